@@ -1,0 +1,72 @@
+"""Small helpers that validate user input once, at the boundary."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from .exceptions import InvalidParameterError
+
+ArrayLike = float | int | Sequence[float] | np.ndarray
+
+
+def per_joint(
+    value: ArrayLike,
+    n: int,
+    name: str,
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+    joint_names: Sequence[str] | None = None,
+) -> np.ndarray:
+    """Return ``value`` as a read-only float array of shape (n,).
+
+    A scalar is broadcast to every joint. Raises :class:`InvalidParameterError` naming the
+    parameter, the expected length and the joint at fault.
+    """
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise InvalidParameterError(
+            f"{name} must be a number or a list of {n} numbers, got {value!r}."
+        ) from e
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    elif arr.ndim != 1 or arr.shape[0] != n:
+        raise InvalidParameterError(
+            f"{name} has shape {arr.shape}, but the robot has {n} controlled joints: "
+            f"give one number (used for every joint) or a list of {n} numbers."
+        )
+    _check_entries(arr, name, positive=positive, nonnegative=nonnegative, joint_names=joint_names)
+    arr.setflags(write=False)
+    return arr
+
+
+def _check_entries(arr, name, *, positive, nonnegative, joint_names):
+    for i, x in enumerate(arr):
+        label = f"{name}[{i}]" + (f" (joint {joint_names[i]!r})" if joint_names else "")
+        if not math.isfinite(x):
+            raise InvalidParameterError(f"{label} is {x}; it must be a finite number.")
+        if positive and x <= 0.0:
+            raise InvalidParameterError(f"{label} is {x:g}; it must be > 0.")
+        if nonnegative and x < 0.0:
+            raise InvalidParameterError(f"{label} is {x:g}; it must be >= 0.")
+
+
+def positive_scalar(value: float, name: str, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as a float, raising if it is not finite and > 0 (>= 0 if allowed)."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as e:
+        raise InvalidParameterError(f"{name} must be a number, got {value!r}.") from e
+    if not math.isfinite(x) or x < 0.0 or (x == 0.0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise InvalidParameterError(f"{name} is {value!r}; it must be a finite number {bound}.")
+    return x
+
+
+def vector(value: ArrayLike, n: int, name: str) -> np.ndarray:
+    """A finite read-only vector of shape (n,); a scalar is broadcast."""
+    return per_joint(value, n, name)

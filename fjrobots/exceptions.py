@@ -1,0 +1,58 @@
+"""One exception hierarchy for fjrobots.
+
+Every error that a user can cause or fix derives from :class:`FJRobotsError`. Errors about
+wrong input also derive from :class:`ValueError`, so ``except ValueError`` keeps working for
+callers that do not know this package. Messages name the bad value and say how to fix it.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "FJRobotsError",
+    "InvalidParameterError",
+    "ModelLoadError",
+    "ResultFileError",
+    "ScenarioError",
+    "SimulationDivergedError",
+    "SimulationError",
+]
+
+
+class FJRobotsError(Exception):
+    """Base class of every error raised on purpose by fjrobots."""
+
+
+class InvalidParameterError(FJRobotsError, ValueError):
+    """A parameter has the wrong shape, sign or type (wrong length, non-positive stiffness...)."""
+
+
+class ModelLoadError(FJRobotsError, ValueError):
+    """A robot description (URDF file, robot name) is missing, malformed or unusable."""
+
+
+class ScenarioError(FJRobotsError, ValueError):
+    """A scenario (initial state, reference, horizon, scenario file) is inconsistent."""
+
+
+class ResultFileError(FJRobotsError, ValueError):
+    """A saved result file is missing, corrupt, or does not match what was asked for."""
+
+
+class SimulationError(FJRobotsError, RuntimeError):
+    """The integrator failed (step size underflow, too many steps...)."""
+
+
+class SimulationDivergedError(SimulationError):
+    """The closed loop blew up: a state left its sanity bound or became NaN/inf.
+
+    Attributes:
+        t: Time of the last accepted state, in [s].
+        variable: Name of the offending state component, e.g. ``"v[2]"``.
+        value: Its value at ``t``.
+    """
+
+    def __init__(self, message: str, *, t: float, variable: str, value: float) -> None:
+        super().__init__(message)
+        self.t = t
+        self.variable = variable
+        self.value = value

@@ -1,0 +1,212 @@
+"""The one entry point that runs a scenario: :func:`simulate`.
+
+The driver owns the loop: it steps a ``scipy.integrate`` solver over the closed loop
+(:class:`~fjrobots.closed_loop.ClosedLoop`), records the samples from the solver's dense
+output, computes the applied torque and the estimates from the same state as each sample,
+shows progress, and stops with :class:`~fjrobots.exceptions.SimulationDivergedError` when a
+state leaves its bound or turns NaN. It never returns NaN arrays as results.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+from scipy import integrate
+
+from . import __version__
+from .closed_loop import ClosedLoop
+from .controller import DynamicSurfaceController
+from .exceptions import SimulationDivergedError, SimulationError
+from .observer import VelocityObserver
+from .result import SimulationResult
+from .scenario import Scenario
+
+__all__ = ["build_closed_loop", "simulate"]
+
+_SOLVERS = {
+    "Radau": integrate.Radau,
+    "BDF": integrate.BDF,
+    "LSODA": integrate.LSODA,
+    "RK45": integrate.RK45,
+    "DOP853": integrate.DOP853,
+    "RK23": integrate.RK23,
+}
+
+
+def build_closed_loop(scenario: Scenario) -> ClosedLoop:
+    """The closed loop of a scenario: plant = scenario.robot, observer/controller on the
+    nominal model."""
+    nominal = scenario.nominal
+    return ClosedLoop(
+        scenario.robot,
+        VelocityObserver(nominal, scenario.gains),
+        DynamicSurfaceController(nominal, scenario.gains),
+        scenario.reference,
+    )
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    progress: bool | Callable[[float, float], None] = False,
+    throw: bool = True,
+) -> SimulationResult:
+    """Simulate the closed loop of ``scenario`` from t = 0 to ``scenario.t_final``.
+
+    Args:
+        scenario: What to simulate.
+        progress: ``True`` shows a progress bar on stderr (tqdm); a callable is called as
+            ``progress(t, t_final)`` after every accepted step.
+        throw: If True (default), a diverging or failing run raises; if False it returns a
+            result with ``success=False`` holding the samples up to the failure.
+
+    Raises:
+        SimulationDivergedError: a state became non-finite or exceeded
+            ``scenario.integrator.divergence_bound``; says when and which state.
+        SimulationError: the integrator itself failed (e.g. step size too small).
+    """
+    loop = build_closed_loop(scenario)
+    init = scenario.initial.resolve(scenario.robot.n)
+    y0 = loop.initial_state(**init)
+    opts = scenario.integrator
+    t_out = scenario.output_times()
+    T = float(scenario.t_final)
+
+    report, close = _progress(progress, T)
+    wall0 = time.perf_counter()
+    solver = _SOLVERS[opts.method](
+        loop, 0.0, y0, T, rtol=opts.rtol, atol=opts.atol, max_step=opts.max_step
+    )
+    ys = np.empty((t_out.size, y0.size))
+    ys[0] = y0
+    k = 1  # next output sample to fill
+    nsteps, success, message, failure = 0, True, "The run reached t_final.", None
+    try:
+        _check_state(loop, 0.0, y0, opts.divergence_bound)
+        while solver.status == "running":
+            t_prev = solver.t
+            msg = solver.step()
+            if solver.status == "failed":
+                failure = SimulationError(
+                    f"The integrator ({opts.method}) failed at t = {t_prev:.6g} s: {msg} "
+                    "Try a tighter rtol/atol, another method (Radau, BDF), or check the gains."
+                )
+                break
+            nsteps += 1
+            _check_state(loop, solver.t, solver.y, opts.divergence_bound)
+            j = int(np.searchsorted(t_out, solver.t, side="right"))
+            if j > k:
+                ys[k:j] = solver.dense_output()(t_out[k:j]).T
+                k = j
+            report(solver.t)
+    except SimulationDivergedError as e:
+        failure = e
+    finally:
+        close()
+    wall = time.perf_counter() - wall0
+    if failure is not None:
+        if throw:
+            raise failure
+        success, message = False, str(failure)
+    result = _record(scenario, loop, t_out[:k], ys[:k])
+    stats = {
+        "nfev": int(loop.nfev),
+        "njev": int(getattr(solver, "njev", 0)),
+        "nlu": int(getattr(solver, "nlu", 0)),
+        "nsteps": nsteps,
+        "wall_time": wall,
+        "method": opts.method,
+        "rtol": opts.rtol,
+        "atol": opts.atol,
+    }
+    return SimulationResult(
+        **result, success=success, message=message, stats=stats, metadata=_metadata(scenario)
+    )
+
+
+def _check_state(loop: ClosedLoop, t: float, y: np.ndarray, bound: float) -> None:
+    finite = np.isfinite(y)
+    if finite.all() and np.abs(y).max() <= bound:
+        return
+    i = int(np.argmin(finite)) if not finite.all() else int(np.argmax(np.abs(y)))
+    name = loop.layout.label(i)
+    raise SimulationDivergedError(
+        f"The closed loop diverged at t = {t:.6g} s: state {name} = {y[i]:.3g} "
+        + ("is not finite" if not np.isfinite(y[i]) else f"exceeds the bound {bound:g}")
+        + ". Check the gains and flexible-joint parameters for this robot (see `fjrobots "
+        "gains`), or raise IntegratorOptions.divergence_bound if such values are expected.",
+        t=float(t),
+        variable=name,
+        value=float(y[i]),
+    )
+
+
+def _record(scenario: Scenario, loop: ClosedLoop, t: np.ndarray, ys: np.ndarray) -> dict:
+    L, n = loop.layout, loop.layout.n
+    N = t.size
+    u = np.empty((N, n))
+    v_hat = np.empty((N, n))
+    vm_hat = np.empty((N, n))
+    for i in range(N):
+        u[i], _, est = loop.control(float(t[i]), ys[i])
+        v_hat[i], vm_hat[i] = est.v_hat, est.vm_hat
+    ref = scenario.reference.sample(t)
+    return {
+        "t": t,
+        "q": ys[:, L["q"]],
+        "v": ys[:, L["v"]],
+        "qm": ys[:, L["qm"]],
+        "vm": ys[:, L["vm"]],
+        "v_hat": v_hat,
+        "vm_hat": vm_hat,
+        "q_d": np.asarray(ref.q).reshape(N, n),
+        "v_d": np.asarray(ref.v).reshape(N, n),
+        "u": u,
+        "z": ys[:, L.observer()],
+        "xf": ys[:, L.filters()],
+    }
+
+
+def _metadata(s: Scenario) -> dict:
+    r = s.robot
+    init = s.initial.resolve(r.n)
+    rigid = r.rigid
+    return {
+        "fjrobots_version": __version__,
+        "scenario": s.name,
+        "robot_name": r.name,
+        "backend": r.backend,
+        "source": getattr(rigid, "source", ""),
+        "joint_names": list(r.joint_names),
+        "n": r.n,
+        "J": r.J.tolist(),
+        "B": r.B.tolist(),
+        "Km": r.Km.tolist(),
+        "F": r.F.tolist(),
+        "gains": s.gains.as_dict(),
+        "initial": {k: v.tolist() for k, v in init.items()},
+        "t_final": s.t_final,
+        "reference": type(s.reference).__name__,
+        "nominal_model_differs": s.model is not None,
+    }
+
+
+def _progress(progress, T: float):
+    if callable(progress):
+        return (lambda t: progress(t, T)), (lambda: None)
+    if not progress:
+        return (lambda t: None), (lambda: None)
+    from tqdm import tqdm
+
+    bar = tqdm(total=T, unit="s sim", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s "
+               "[{elapsed}<{remaining}]", leave=False)  # fmt: skip
+    state = {"last": 0.0}
+
+    def report(t: float) -> None:
+        if t - state["last"] >= 0.01 * T or t >= T:
+            bar.update(t - state["last"])
+            state["last"] = t
+
+    return report, bar.close
