@@ -40,15 +40,16 @@ class InitialState:
         v: Link velocities [rad/s], (n,) or scalar.
         qm: Motor positions [rad]; ``None`` means qm(0) = q(0) (springs unloaded).
         vm: Motor velocities [rad/s].
-        observer: Observer start: ``"zero"`` (z(0) = 0, the paper preset), ``"exact"``
-            (z = [q, v, qm, vm], zero estimation error) or an array of shape (4n,).
+        observer: Observer start: ``"zero"`` (z(0) = 0, the paper preset), ``"measured"``
+            (z = [q, 0, qm, 0]: positions from the sensors, velocities assumed zero),
+            ``"exact"`` (z = [q, v, qm, vm], zero estimation error) or an array (4n,).
     """
 
     q: ArrayLike
     v: ArrayLike = 0.0
     qm: ArrayLike | None = None
     vm: ArrayLike = 0.0
-    observer: Literal["zero", "exact"] | ArrayLike = "zero"
+    observer: Literal["zero", "measured", "exact"] | ArrayLike = "zero"
 
     def resolve(self, n: int) -> dict[str, np.ndarray]:
         """The initial vectors for n joints: q, v, qm, vm (n,) and z (4n,)."""
@@ -61,9 +62,11 @@ class InitialState:
                 z = np.zeros(4 * n)
             elif self.observer == "exact":
                 z = np.concatenate((q, v, qm, vm))
+            elif self.observer == "measured":
+                z = np.concatenate((q, np.zeros(n), qm, np.zeros(n)))
             else:
                 raise ScenarioError(
-                    f"observer start {self.observer!r} is not 'zero', 'exact' or an array of "
+                    f"observer start {self.observer!r} is not 'zero', 'measured', 'exact' or an array of "
                     f"{4 * n} numbers."
                 )
         else:
