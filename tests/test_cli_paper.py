@@ -1,0 +1,148 @@
+"""`fjrobots paper`: outputs, and one clear line (exit 2, no traceback) for each bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import fjrobots as fj
+from fjrobots.cli import main
+
+
+def run_cli(args, capsys):
+    code = main(args)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_paper_writes_metrics_result_and_figures(tmp_path, capsys):
+    out = tmp_path / "run"
+    code, stdout, _ = run_cli(["paper", "--out", str(out), "--t-final", "0.3", "--no-html"]
+                              if "--no-html" in _paper_flags() else
+                              ["paper", "--out", str(out), "--t-final", "0.3"], capsys)  # fmt: skip
+    assert code == 0
+    assert "RMS" in stdout and "joint1" in stdout
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["max_abs_tracking_error"]) == {"0-1s", "1-2s", "2-0.3s"}
+    assert m["rms_tracking_error"]["2-0.3s"] is None  # window outside the run: null
+    assert m["method"] == "Radau" and m["nfev"] > 0 and m["wall_time"] > 0
+    r = fj.SimulationResult.load(out / "result.npz")
+    assert r.t[0] == 0 and r.t[-1] == pytest.approx(0.3) and r.q.shape == (r.t.size, 3)
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert pngs == sorted(fj.plotting.FIGURES)
+    for p in out.glob("*.png"):
+        assert p.stat().st_size > 10_000  # a real drawing, not an empty canvas
+
+
+def _paper_flags():
+    from fjrobots.cli import build_parser
+
+    return build_parser()._subparsers._group_actions[0].choices["paper"].format_help()
+
+
+def test_backend_and_options_reach_the_scenario(tmp_path, capsys):
+    out = tmp_path / "a"
+    code, _, _ = run_cli(["paper", "--out", str(out), "--t-final", "0.05", "--backend", "analytic",
+                          "--q0", "0.4,0.5,0.6", "--friction", "0.1", "--no-figures", "--quiet"],
+                         capsys)  # fmt: skip
+    assert code == 0
+    r = fj.SimulationResult.load(out / "result.npz")
+    assert r.metadata["backend"] == "analytic"
+    np.testing.assert_allclose(r.q[0], [0.4, 0.5, 0.6])
+    assert r.metadata["F"] == [0.1, 0.1, 0.1]
+
+
+BAD_URDF = {
+    "malformed": "<robot name='x'><link name='a'>",
+    "not_a_robot": "<model name='x'/>",
+    "no_inertial": """<robot name='x'><link name='base'/><link name='l1'/>
+        <joint name='j1' type='revolute'><parent link='base'/><child link='l1'/>
+        <axis xyz='1 0 0'/><limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>""",
+    "zero_mass": """<robot name='x'><link name='base'/><link name='l1'><inertial><mass value='0'/>
+        <inertia ixx='1' ixy='0' ixz='0' iyy='1' iyz='0' izz='1'/></inertial></link>
+        <joint name='j1' type='revolute'><parent link='base'/><child link='l1'/>
+        <axis xyz='1 0 0'/><limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>""",
+}
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--urdf", "/no/such/file.urdf"], "not found"),
+        (["--t-final", "0"], "t_final"),
+        (["--t-final", "-2"], "t_final"),
+        (["--q0", "0.1,0.2"], "initial q"),
+        (["--friction", "-1"], "F[0]"),
+        (["--rtol", "0"], "rtol"),
+        (["--urdf", "BAD:malformed"], "not well-formed XML (line 1"),
+        (["--urdf", "BAD:not_a_robot"], "not a URDF"),
+        (["--urdf", "BAD:no_inertial"], "no <inertial>"),
+        (["--urdf", "BAD:zero_mass"], "mass 0"),
+    ],
+)
+def test_bad_input_gives_one_clear_line(tmp_path, capsys, args, needle):
+    args = list(args)
+    for i, a in enumerate(args):
+        if a.startswith("BAD:"):
+            p = tmp_path / f"{a[4:]}.urdf"
+            p.write_text(BAD_URDF[a[4:]])
+            args[i] = str(p)
+    out = tmp_path / "out"
+    code, _, err = run_cli(["paper", "--out", str(out), "--quiet", *args], capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fjrobots: error: "), err
+    assert needle in lines[0]
+    assert "Traceback" not in err
+    assert not out.exists()  # nothing half-written
+
+
+def test_wrong_joint_count_urdf_is_refused(tmp_path, capsys):
+    two = fj.paper_urdf_path().read_text()
+    # drop joint3/link3 and the tool: a two-link arm
+    two = two[: two.index('<joint name="joint3"')] + "</robot>\n"
+    p = tmp_path / "two.urdf"
+    p.write_text(two)
+    code, _, err = run_cli(["paper", "--urdf", str(p), "--out", str(tmp_path / "o"), "--quiet"],
+                           capsys)  # fmt: skip
+    assert code == 2 and "three-joint" in err and "2 controlled joints" in err
+
+
+def test_diverging_run_is_one_line_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    import fjrobots.scenario as sc
+
+    real = sc.Gains.paper
+    monkeypatch.setattr(sc.Gains, "paper", classmethod(lambda cls: real().replace(k1=2000.0)))
+    out = tmp_path / "out"
+    code, _, err = run_cli(["paper", "--out", str(out), "--t-final", "1", "--quiet"], capsys)
+    assert code == 2 and "diverged at t = " in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [
+        ({"J": 0.0}, "J[0] (joint 'joint1') is 0"),
+        ({"Km": [15, -1, 15]}, "Km[1]"),
+        ({"J": [0.5, 0.5]}, "shape (2,)"),
+        ({"B": float("nan")}, "finite"),
+    ],
+)
+def test_flexible_joint_parameters_are_validated(kwargs, needle):
+    rigid = fj.ThreeLinkArmModel()
+    params = {"J": 0.5, "B": 0.02, "Km": 15.0} | kwargs
+    with pytest.raises(fj.InvalidParameterError) as e:
+        fj.FlexibleJointRobot(rigid, **params)
+    assert needle in str(e.value)
+
+
+def test_console_script_runs_without_traceback(tmp_path):
+    p = subprocess.run(
+        [sys.executable, "-m", "fjrobots", "paper", "--t-final", "-1", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert p.returncode == 2 and "Traceback" not in p.stderr and "t_final" in p.stderr
