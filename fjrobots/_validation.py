@@ -35,8 +35,9 @@ def per_joint(
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     elif arr.ndim != 1 or arr.shape[0] != n:
+        joints = f" ({', '.join(joint_names)})" if joint_names else ""
         raise InvalidParameterError(
-            f"{name} has shape {arr.shape}, but the robot has {n} controlled joints: "
+            f"{name} has shape {arr.shape}, but the robot has {n} controlled joints{joints}: "
             f"give one number (used for every joint) or a list of {n} numbers."
         )
     _check_entries(arr, name, positive=positive, nonnegative=nonnegative, joint_names=joint_names)

@@ -56,8 +56,12 @@ def _parse_xml(path: Path) -> ET.Element:
     return root
 
 
-def check_urdf_tree(root: ET.Element, source: str) -> None:
-    """Structural checks that Pinocchio skips; raise :class:`ModelLoadError` on the first."""
+def check_urdf_tree(root: ET.Element, source: str, *, inertials: bool = True) -> None:
+    """Structural checks that Pinocchio skips; raise :class:`ModelLoadError` on the first.
+
+    ``inertials=False`` skips the per-link mass checks (the generic loader in
+    :mod:`fjrobots.loading` checks the bodies that stay controlled after locking instead).
+    """
     links = {}
     for link in root.findall("link"):
         name = link.get("name")
@@ -91,7 +95,7 @@ def check_urdf_tree(root: ET.Element, source: str) -> None:
                 f"({children[child.get('link')]!r} and {jname!r}); a URDF must be a tree."
             )
         children[child.get("link")] = jname
-        if jtype in _MOVING:
+        if inertials and jtype in _MOVING:
             _check_inertial(links[child.get("link")], jname, source)
 
 
