@@ -384,7 +384,7 @@ def _plan(
             raise ModelLoadError(
                 f"{label}: joint {name!r} mimics {leader!r}; fjrobots controls independent "
                 f"joints only. Lock the leader (lock={{{leader!r}: value}}, the mimic joint "
-                "follows) or lock both, or choose a tip link before them."
+                "follows) or lock both, or choose a tip link before them (tip=LINK)."
             )
     _refuse_branches(tree, base, kept, active, label)
     if not active:
