@@ -1,0 +1,122 @@
+"""``fjrobots simulate`` and ``fjrobots inspect``: outputs, and one-line errors (exit 2)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import urdf_snippets as U
+
+from fjrobots import SimulationResult, paper_urdf_path
+from fjrobots.chains import write_serial_chain_urdf
+from fjrobots.cli import main
+
+FAST = ["--method", "RK45", "--rtol", "1e-4", "--atol", "1e-6", "--quiet"]
+
+
+def run(argv, capsys):
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_user_error(code, err, *patterns):
+    assert code == 2
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("fjrobots: error: "), err
+    for p in patterns:
+        assert p in lines[0], (p, lines[0])
+
+
+def test_simulate_robot_writes_paper_outputs(tmp_path, capsys):
+    urdf = write_serial_chain_urdf(tmp_path / "c4.urdf", 4)
+    out = tmp_path / "run"
+    code, _, err = run(["simulate", str(urdf), "--t-final", "0.2", "--out", str(out),
+                        "--J", "0.05", "--B", "1", "--Km", "2000", *FAST], capsys)  # fmt: skip
+    assert code == 0, err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["joint_names"] == ["joint1", "joint2", "joint3", "joint4"] and m["success"]
+    r = SimulationResult.load(out / "result.npz")
+    assert r.t[-1] == pytest.approx(0.2) and r.n == 4
+    assert r.metadata["Km"] == [2000.0] * 4 and r.metadata["F"] == [0.0] * 4
+    assert sorted(p.name for p in out.glob("*.png")) == [
+        "fig1_link_velocity.png", "fig2_motor_velocity.png", "fig3_observation_errors.png",
+        "fig4_tracking.png", "fig5_tracking_errors.png", "fig6_torque.png",
+    ]  # fmt: skip
+
+
+def test_simulate_scenario_file_with_overrides(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "wp.csv").write_text("t,a,b,c\n0,0.5,0.5,0.5\n1,0.6,0.4,0.5\n")
+    (tmp_path / "s.toml").write_text(
+        f'name = "csv"\nt_final = 5.0\n[robot]\nsource = "{paper_urdf_path()}"\n'
+        'J = 0.5\nB = 0.02\nKm = 15.0\n[reference]\nkind = "csv"\nfile = "wp.csv"\n'
+        '[output]\ndir = "from_file"\nfigures = false\n'
+    )
+    code, out, err = run(["simulate", "s.toml", "--t-final", "0.3", "--method", "Radau"], capsys)
+    assert code == 0, err
+    assert "RMS" in out and "wrote from_file/" in out  # the metrics table
+    r = SimulationResult.load(tmp_path / "from_file" / "result.npz")
+    assert r.t[-1] == pytest.approx(0.3) and r.metadata["reference"] == "SplineReference"
+    np.testing.assert_allclose(r.q_d[-1], [0.53, 0.47, 0.5], atol=0.01)
+    assert not list((tmp_path / "from_file").glob("*.png"))
+
+
+def test_inspect_lists_joints_and_changes(capsys):
+    code, out, _ = run(["inspect", "kinova"], capsys)
+    assert code == 0
+    assert "6 controlled joints" in out
+    assert "j2s6s200_joint_1  continuous->revolute" in out
+    assert "continuous joint(s) rebuilt as revolute" in out
+    code, out, _ = run(["inspect", "panda", "--lock", "panda_finger_joint1=0.0"], capsys)
+    assert code == 0 and "panda_joint7" in out and "mimic joint 'panda_finger_joint2'" in out
+    assert "effort" in out and "damping" in out and "body mass [kg]" in out
+
+
+@pytest.mark.parametrize("command", ["simulate", "inspect"])
+def test_unknown_robot_name(command, capsys):
+    code, _, err = run([command, "ur55"], capsys)
+    assert_user_error(code, err, "'ur55'", "Known robot names", "ur5")
+
+
+def test_user_errors_are_one_line(tmp_path, capsys):
+    cases = []
+    missing_inertial = U.write(tmp_path, U.two_link(""), "noinertial.urdf")
+    cases.append((["inspect", str(missing_inertial)], ["link 'l2'", "no <inertial>"]))
+    zero_mass = U.write(tmp_path, U.two_link(U.inertial(mass=0.0)), "zero.urdf")
+    cases.append((["simulate", str(zero_mass)], ["mass 0 kg"]))
+    branching = U.write(tmp_path, U.branching(), "branch.urdf")
+    cases.append((["simulate", str(branching)], ["branches at link 'torso'", "tip=LINK"]))
+    floating = U.write(tmp_path, U.floating(), "float.urdf")
+    cases.append((["inspect", str(floating)], ["floating", "root='body'"]))
+    cases.append((["inspect", "anymal"], ["floating-base robot", "LF_FOOT"]))
+    cases.append((["inspect", "ur5", "--lock", "elbow=0"], ["'elbow'", "elbow_joint"]))
+    cases.append((["simulate", "ur5", "--Km", "1,2,3"], ["Km has shape (3,)", "wrist_3_joint"]))
+    cases.append((["simulate", "panda"], ["mimics", "lock="]))
+    bad_toml = tmp_path / "bad.toml"
+    bad_toml.write_text('[robot\nsource = "ur5"\n')
+    cases.append((["simulate", str(bad_toml)], ["not valid TOML", "line 1"]))
+    unknown = tmp_path / "unknown.toml"
+    unknown.write_text('[robot]\nsource = "ur5"\n[reference]\nkind = "default"\nspeed = 2\n')
+    cases.append((["simulate", str(unknown)], ["unknown key 'speed'", "allowed keys: kind"]))
+    csv = tmp_path / "back.csv"
+    csv.write_text("0,0,0,0\n1,1,1,1\n0.5,1,1,1\n")
+    csv_toml = tmp_path / "csv.toml"
+    csv_toml.write_text(f'[robot]\nsource = "{paper_urdf_path()}"\nJ = 0.5\nB = 0.02\n'
+                        'Km = 15\n[reference]\nkind = "csv"\nfile = "back.csv"\n')  # fmt: skip
+    cases.append((["simulate", str(csv_toml)], ["line 3", "not after"]))
+    cases.append((["simulate", str(tmp_path / "none.toml")], ["scenario file not found"]))
+    cases.append((["simulate", str(csv_toml), "--Km", "5"], ["--Km", "[robot]"]))
+    for argv, patterns in cases:
+        code, _, err = run(argv, capsys)
+        assert_user_error(code, err, *patterns)
+
+
+def test_bad_lock_syntax_is_an_argparse_error(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["inspect", "ur5", "--lock", "elbow_joint"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "NAME=VALUE" in err and "Traceback" not in err
