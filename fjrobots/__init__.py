@@ -7,8 +7,10 @@ Robots*, to any serial chain loaded from a URDF into Pinocchio.
 __version__ = "0.1.0"
 
 from .analytic import ThreeLinkArmModel
+from .chains import serial_chain_urdf, write_serial_chain_urdf
 from .closed_loop import ClosedLoop, StateLayout
 from .controller import DynamicSurfaceController
+from .defaults import default_scenario, equilibrium_initial_state
 from .exceptions import (
     FJRobotsError,
     InvalidParameterError,
@@ -19,13 +21,24 @@ from .exceptions import (
     SimulationError,
 )
 from .gains import Gains
+from .loading import example_robot_names, load_rigid_model, load_robot
 from .metrics import compute_metrics
 from .observer import ObserverEstimate, VelocityObserver
-from .reference import Reference, ReferenceSample, SinusoidReference
+from .reference import (
+    QuinticReference,
+    Reference,
+    ReferenceLimitWarning,
+    ReferenceSample,
+    SinusoidReference,
+    SplineReference,
+    check_reference_limits,
+    default_reference,
+)
 from .result import SimulationResult
 from .rigid_body import PinocchioModel, RigidBodyDynamics, RigidBodyModel
 from .robot import FlexibleJointRobot
 from .scenario import InitialState, IntegratorOptions, Scenario, paper_robot, paper_scenario
+from .scenario_file import ScenarioFile, load_scenario, load_scenario_file
 from .simulate import build_closed_loop, simulate
 from .urdf import load_urdf, paper_urdf_path
 
@@ -41,26 +54,41 @@ __all__ = [
     "ModelLoadError",
     "ObserverEstimate",
     "PinocchioModel",
+    "QuinticReference",
     "Reference",
+    "ReferenceLimitWarning",
     "ReferenceSample",
     "ResultFileError",
     "RigidBodyDynamics",
     "RigidBodyModel",
     "Scenario",
     "ScenarioError",
+    "ScenarioFile",
     "SimulationDivergedError",
     "SimulationError",
     "SimulationResult",
     "SinusoidReference",
+    "SplineReference",
     "StateLayout",
     "ThreeLinkArmModel",
     "VelocityObserver",
     "__version__",
     "build_closed_loop",
+    "check_reference_limits",
     "compute_metrics",
+    "default_reference",
+    "default_scenario",
+    "equilibrium_initial_state",
+    "example_robot_names",
+    "load_rigid_model",
+    "load_robot",
+    "load_scenario",
+    "load_scenario_file",
     "load_urdf",
     "paper_robot",
     "paper_scenario",
     "paper_urdf_path",
+    "serial_chain_urdf",
     "simulate",
+    "write_serial_chain_urdf",
 ]

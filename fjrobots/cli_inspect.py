@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-__all__ = ["register", "describe"]
+__all__ = ["describe", "register"]
 
 
 def register(sub) -> None:
@@ -52,8 +52,8 @@ def describe(source, *, lock=None, root=None, tip=None) -> str:
     lines = [
         f"robot {m.name!r} from {src.label}" + ("" if src.label == str(src.path)
                                                else f" ({src.path})"),
-        f"{rigid.nv} controlled joints; moving mass {total:.4g} kg "
-        "(body mass: the link a joint moves plus what is rigidly attached to it)",
+        (f"{rigid.nv} controlled joints; moving mass {total:.4g} kg "
+         "(body mass: the link a joint moves plus what is rigidly attached to it)"),
         fmt.format(*head),
         *(fmt.format(*r) for r in rows),
     ]

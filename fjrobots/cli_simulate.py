@@ -11,7 +11,7 @@ from pathlib import Path
 from .cli import floats
 from .exceptions import InvalidParameterError
 
-__all__ = ["register", "lock_pairs"]
+__all__ = ["lock_pairs", "register"]
 
 
 def lock_pairs(text: str) -> dict[str, float]:

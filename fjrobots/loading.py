@@ -426,9 +426,9 @@ def _plan(
         )
     if base != tree.root:
         for el in list(xml):
-            if el.tag == "link" and el.get("name") not in kept_links:
-                xml.remove(el)
-            elif el.tag == "joint" and el.get("name") not in kept:
+            gone_link = el.tag == "link" and el.get("name") not in kept_links
+            gone_joint = el.tag == "joint" and el.get("name") not in kept
+            if gone_link or gone_joint:
                 xml.remove(el)
     return _Plan(
         xml=ET.tostring(xml, encoding="unicode"),

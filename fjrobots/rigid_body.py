@@ -87,8 +87,8 @@ class PinocchioModel:
 
             raise ModelLoadError(
                 f"Model {m.name!r} has nq={m.nq} != nv={m.nv} (continuous or free joints). "
-                "Load it with fjrobots.load_urdf, which converts continuous joints into "
-                "unbounded revolute ones."
+                "Load it with fjrobots.load_rigid_model, which converts continuous joints "
+                "into unbounded revolute ones and locks or refuses the others."
             )
         if np.any(m.armature != 0.0):
             # J is the motor's inertia, on the motor side of the spring: never on M's diagonal.

@@ -94,7 +94,7 @@ def _kinetic_mass_matrix(model, q):
     so M_ij = T(e_i + e_j) - T(e_i) - T(e_j) exactly."""
     data, n = model.createData(), model.nv
     E = np.eye(n)
-    T = lambda v: pin.computeKineticEnergy(model, data, q, v)  # noqa: E731
+    T = lambda v: pin.computeKineticEnergy(model, data, q, v)
     Ti = np.array([T(E[i]) for i in range(n)])
     M = np.empty((n, n))
     for i in range(n):
@@ -105,17 +105,17 @@ def _kinetic_mass_matrix(model, q):
 
 def _fd_gravity(model, q, h=1e-6):
     data = model.createData()
-    V = lambda q: pin.computePotentialEnergy(model, data, q)  # noqa: E731
+    V = lambda q: pin.computePotentialEnergy(model, data, q)
     E = np.eye(model.nv)
     return np.array([(V(q + h * e) - V(q - h * e)) / (2 * h) for e in E])
 
 
 def _fd_coriolis_times_v(model, q, v, h=1e-6):
     """Lagrange: C(q, v) v = Ṁ v - ∂T/∂q, by central differences of the kinetic energy."""
-    Mk = lambda q: _kinetic_mass_matrix(model, q)  # noqa: E731
+    Mk = lambda q: _kinetic_mass_matrix(model, q)
     Mdot = (Mk(q + h * v) - Mk(q - h * v)) / (2 * h)
     data = model.createData()
-    T = lambda q: pin.computeKineticEnergy(model, data, q, v)  # noqa: E731
+    T = lambda q: pin.computeKineticEnergy(model, data, q, v)
     dTdq = np.array([(T(q + h * e) - T(q - h * e)) / (2 * h) for e in np.eye(model.nv)])
     return Mdot @ v - dTdq
 
