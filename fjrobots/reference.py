@@ -125,8 +125,19 @@ def _bounded(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
 def home_pose(rigid) -> np.ndarray:
     """Midpoint of each joint's limits [rad]; 0 where a joint is unbounded or its range
     exceeds 2π. Shape (n,)."""
-    lo, hi = np.asarray(rigid.lower_limits, float), np.asarray(rigid.upper_limits, float)
-    return np.where(_bounded(lo, hi), (lo + hi) / 2, 0.0)
+    lo, hi = _limits(rigid)
+    b = _bounded(lo, hi)
+    return np.where(b, (np.where(b, lo, 0.0) + np.where(b, hi, 0.0)) / 2, 0.0)
+
+
+def _limits(rigid) -> tuple[np.ndarray, np.ndarray]:
+    """Joint limits of a model; a model without limits (the analytic arm) is unbounded."""
+    n = rigid.nv
+    lo = getattr(rigid, "lower_limits", None)
+    hi = getattr(rigid, "upper_limits", None)
+    if lo is None or hi is None:
+        return np.full(n, -np.inf), np.full(n, np.inf)
+    return np.asarray(lo, float), np.asarray(hi, float)
 
 
 def default_reference(rigid) -> SinusoidReference:
@@ -142,8 +153,9 @@ def default_reference(rigid) -> SinusoidReference:
             :class:`~fjrobots.rigid_body.PinocchioModel`).
     """
     n = rigid.nv
-    lo, hi = np.asarray(rigid.lower_limits, float), np.asarray(rigid.upper_limits, float)
-    half = np.where(_bounded(lo, hi), (hi - lo) / 2, np.inf)
+    lo, hi = _limits(rigid)
+    b = _bounded(lo, hi)
+    half = np.where(b, (np.where(b, hi, 0.0) - np.where(b, lo, 0.0)) / 2, np.inf)
     amp = np.minimum(DEFAULT_RANGE_FRACTION * half, DEFAULT_AMPLITUDE)
     # sin(x) = cos(x - π/2): SinusoidReference is written with cos.
     phase = np.arange(n) * np.pi / n - np.pi / 2

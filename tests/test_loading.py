@@ -381,3 +381,26 @@ def test_synthetic_chain_simulates_briefly(tmp_path, n):
     assert r.q.shape == (r.t.size, n)
     assert all(np.all(np.isfinite(getattr(r, k))) for k in ("q", "v", "qm", "vm", "u"))
     assert np.abs(r.q - r.q_d).max() < 0.5  # bounded, not diverged
+
+
+@pytest.mark.parametrize(
+    "source,lock",
+    [("ur5", {"elbow_joint": 0.7}), ("kinova", {"j2s6s200_joint_4": 1.2})],
+)
+def test_locking_a_joint_mid_chain_is_exact(source, lock):
+    """A locked joint in the middle of the chain (a continuous one for the Kinova): the
+    reduced model's M and C v + G are the full model's rows/columns of the other joints."""
+    (name, value), = lock.items()
+    m = load_rigid_model(source, lock=lock)
+    full = load_rigid_model(source)
+    k = full.joint_names.index(name)
+    keep = [i for i in range(full.nv) if i != k]
+    assert m.joint_names == tuple(full.joint_names[i] for i in keep)
+    dm, df, rng = m.create_dynamics(), full.create_dynamics(), np.random.default_rng(5)
+    for q in random_q(m, rng):
+        v = rng.normal(size=m.nv)
+        qf, vf = np.insert(q, k, value), np.insert(v, k, 0.0)
+        np.testing.assert_allclose(dm.mass_matrix(q), df.mass_matrix(qf)[np.ix_(keep, keep)],
+                                   atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(dm.nonlinear_effects(q, v),
+                                   df.nonlinear_effects(qf, vf)[keep], atol=1e-10)  # fmt: skip

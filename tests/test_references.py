@@ -163,3 +163,11 @@ def test_limit_check_silent_inside():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert check_reference_limits(ref, rigid, 10.0) == []
+
+
+def test_default_reference_of_a_model_without_limits():
+    from fjrobots.analytic import ThreeLinkArmModel
+
+    ref = default_reference(ThreeLinkArmModel())
+    np.testing.assert_allclose(ref.offset, 0.0)
+    np.testing.assert_allclose(ref.amplitude, 0.3)
