@@ -377,16 +377,18 @@ def _plan(
                 f"controls fixed-base serial chains. Pass root={child!r} to fix that link to "
                 "the world (and tip=LINK to choose a chain if it branches)."
             )
-    for name in active:
-        m = tree.joints[name].find("mimic")
-        if m is not None:
-            leader = m.get("joint")
-            raise ModelLoadError(
-                f"{label}: joint {name!r} mimics {leader!r}; fjrobots controls independent "
-                f"joints only. Lock the leader (lock={{{leader!r}: value}}, the mimic joint "
-                "follows) or lock both, or choose a tip link before them (tip=LINK)."
-            )
-    _refuse_branches(tree, base, kept, active, label)
+    mimics = {
+        name: tree.joints[name].find("mimic").get("joint")
+        for name in active
+        if tree.joints[name].find("mimic") is not None
+    }
+    _refuse_branches(tree, base, kept, active, label, mimics)
+    for name, leader in mimics.items():
+        raise ModelLoadError(
+            f"{label}: joint {name!r} mimics {leader!r}; fjrobots controls independent "
+            f"joints only. Lock the leader (lock={{{leader!r}: value}}, the mimic joint "
+            "follows) or lock both, or choose a tip link before them (tip=LINK)."
+        )
     if not active:
         raise ModelLoadError(
             f"{label}: no revolute, prismatic or continuous joint is left to control"
@@ -456,7 +458,7 @@ def _leaves(tree: _Tree, base: str, kept: list[str]) -> list[str]:
     return out
 
 
-def _refuse_branches(tree: _Tree, base: str, kept: list[str], active: list[str], label):
+def _refuse_branches(tree: _Tree, base, kept, active, label, mimics: dict[str, str]) -> None:
     """A link with two child subtrees that each hold a controlled joint is a branch point."""
     active_set = set(active)
     has_active: dict[str, bool] = {}
@@ -478,7 +480,14 @@ def _refuse_branches(tree: _Tree, base: str, kept: list[str], active: list[str],
                 "is not one serial chain. Choose the chain with tip=LINK (and root=LINK); the "
                 "joints off it are then locked. End links: "
                 f"{_names(_leaves(tree, base, kept))}. Or lock the other branches' joints "
-                "with lock={name: value}."
+                "with lock={name: value}"
+                + (
+                    " (mimic joints follow their locked leader: "
+                    + ", ".join(f"{k!r} follows {v!r}" for k, v in list(mimics.items())[:6])
+                    + ")."
+                    if mimics
+                    else "."
+                )
             )
 
 

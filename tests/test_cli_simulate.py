@@ -94,7 +94,7 @@ def test_user_errors_are_one_line(tmp_path, capsys):
     cases.append((["inspect", "anymal"], ["floating-base robot", "LF_FOOT"]))
     cases.append((["inspect", "ur5", "--lock", "elbow=0"], ["'elbow'", "elbow_joint"]))
     cases.append((["simulate", "ur5", "--Km", "1,2,3"], ["Km has shape (3,)", "wrist_3_joint"]))
-    cases.append((["simulate", "panda"], ["mimics", "lock="]))
+    cases.append((["simulate", "panda"], ["branches", "follows 'panda_finger_joint1'"]))
     bad_toml = tmp_path / "bad.toml"
     bad_toml.write_text('[robot\nsource = "ur5"\n')
     cases.append((["simulate", str(bad_toml)], ["not valid TOML", "line 1"]))

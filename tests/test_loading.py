@@ -164,8 +164,30 @@ def test_locked_fingers_give_the_full_models_submatrix():
 
 
 def test_panda_without_lock_is_refused_with_what_to_do():
-    with pytest.raises(ModelLoadError, match=r"panda_finger_joint2.*mimics.*lock="):
+    with pytest.raises(ModelLoadError, match=r"branches at link 'panda_hand' .*tip=LINK.*"
+                       r"lock=.*'panda_finger_joint2' follows 'panda_finger_joint1'"):  # fmt: skip
         load_rigid_model("panda")
+
+
+def test_mimic_joint_left_controlled_is_refused_and_follows_a_locked_leader(tmp_path):
+    mimic = '<mimic joint="j1" multiplier="2" offset="0.1"/>'
+    text = U.robot('<link name="base"/>', U.link("l1"), U.link("l2"), U.link("l3"),
+                   U.joint("j1", "base", "l1", z=0.0), U.joint("j2", "l1", "l2", extra=mimic),
+                   U.joint("j3", "l2", "l3", axis="1 0 0"))  # fmt: skip
+    p = U.write(tmp_path, text)
+    with pytest.raises(ModelLoadError, match=r"'j2' mimics 'j1'.*lock=\{'j1': value\}"):
+        load_rigid_model(p)
+    m = load_rigid_model(p, lock={"j1": 0.3})
+    assert m.joint_names == ("j3",)
+    assert any("'j2' locked at 0.7" in n for n in m.notes)  # 2 * 0.3 + 0.1
+    full = pin.buildModelFromUrdf(str(p))  # mimic ignored: three independent joints
+    data = full.createData()
+    for q3 in (-0.5, 1.1):
+        Mf = pin.crba(full, data, np.array([0.3, 0.7, q3]))
+        g = pin.computeGeneralizedGravity(full, data, np.array([0.3, 0.7, q3]))
+        dyn = m.create_dynamics()
+        assert dyn.mass_matrix(np.array([q3]))[0, 0] == pytest.approx(Mf[2, 2], abs=1e-14)
+        assert dyn.gravity(np.array([q3]))[0] == pytest.approx(g[2], abs=1e-12)
 
 
 def test_tip_selects_chain_and_locks_the_rest():
