@@ -366,6 +366,9 @@ def _plan(
 
     active = [j for j in kept if tree.jtype(j) != "fixed" and j not in locks]
     active = [j for j in active if j not in locked_multi]
+    # base to tip (the order Pinocchio gives a chain), whatever the order in the file
+    depth = {lk: k for k, lk in enumerate(tree.subtree(base))}
+    active.sort(key=lambda j: depth[_child(tree.joints[j])])
 
     # -- refuse what a serial chain of independent joints cannot be
     for name in active:

@@ -120,3 +120,16 @@ def test_bad_lock_syntax_is_an_argparse_error(capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert "NAME=VALUE" in err and "Traceback" not in err
+
+
+def test_shipped_example_runs_briefly(tmp_path, capsys):
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parent.parent / "examples" / "ur5.toml"
+    out = tmp_path / "ur5"
+    code, _, err = run(["simulate", str(example), "--t-final", "0.2", "--out", str(out),
+                        "--no-figures", *FAST], capsys)  # fmt: skip
+    assert code == 0, err
+    r = SimulationResult.load(out / "result.npz")
+    assert r.n == 6 and r.metadata["scenario"] == "UR5, default reference"
+    assert np.all(np.isfinite(r.q))

@@ -426,3 +426,14 @@ def test_locking_a_joint_mid_chain_is_exact(source, lock):
                                    atol=1e-12)  # fmt: skip
         np.testing.assert_allclose(dm.nonlinear_effects(q, v),
                                    df.nonlinear_effects(qf, vf)[keep], atol=1e-10)  # fmt: skip
+
+
+def test_joint_order_in_the_file_does_not_matter(tmp_path):
+    text = U.robot(U.joint("j2", "l1", "l2"), U.link("l2"), U.link("l1"),
+                   U.joint("j1", "base", "l1", z=0.0), '<link name="base"/>')  # fmt: skip
+    m = load_rigid_model(U.write(tmp_path, text))
+    ref = load_rigid_model(U.write(tmp_path, U.two_link(), "ordered.urdf"))
+    assert m.joint_names == ("j1", "j2")
+    q = np.array([0.4, -0.9])
+    np.testing.assert_array_equal(m.create_dynamics().mass_matrix(q),
+                                  ref.create_dynamics().mass_matrix(q))  # fmt: skip
