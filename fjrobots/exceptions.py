@@ -11,6 +11,8 @@ __all__ = [
     "FJRobotsError",
     "InvalidParameterError",
     "ModelLoadError",
+    "OptionalDependencyError",
+    "PlaybackError",
     "ResultFileError",
     "ScenarioError",
     "SimulationDivergedError",
@@ -56,3 +58,11 @@ class SimulationDivergedError(SimulationError):
         self.t = t
         self.variable = variable
         self.value = value
+
+
+class OptionalDependencyError(FJRobotsError, ImportError):
+    """An optional extra (e.g. meshcat for ``fjrobots[viz]``) is needed but not installed."""
+
+
+class PlaybackError(FJRobotsError, RuntimeError):
+    """The meshcat viewer could not be started or stopped answering."""
