@@ -34,6 +34,8 @@ def register(sub) -> None:
                    help="observer state z(0): zero (paper preset) or exact (no initial error)")
     add_integrator_options(p)
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-html", action="store_true",
+                   help="skip playback.html (the standalone meshcat animation; needs meshcat)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     p.set_defaults(func=run)
 
@@ -68,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
         integrator=integrator_from_args(args),
     )
     result = simulate(scenario, progress=not args.quiet)
-    metrics = write_outputs(result, Path(args.out), figures=not args.no_figures)
+    metrics = write_outputs(result, Path(args.out), figures=not args.no_figures,
+                            html=not args.no_html)
     if not args.quiet:
         print(format_metrics_table(metrics))
         print(f"wrote {args.out}/ (metrics.json, result.npz"
@@ -76,8 +79,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def write_outputs(result, out: Path, *, figures: bool = True) -> dict:
-    """result.npz, metrics.json and (optionally) the figures into ``out``."""
+def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False) -> dict:
+    """result.npz, metrics.json and (optionally) the figures and playback.html into ``out``.
+
+    Without meshcat installed, ``html=True`` warns and skips the HTML.
+    """
     from .metrics import compute_metrics
 
     metrics = compute_metrics(result)
@@ -87,6 +93,14 @@ def write_outputs(result, out: Path, *, figures: bool = True) -> dict:
         from .plotting import paper_figures
 
         paper_figures(result, out)
+    if html:
+        from .exceptions import OptionalDependencyError
+        from .playback import write_html
+
+        try:
+            write_html(result, out / "playback.html")
+        except OptionalDependencyError as e:
+            print(f"fjrobots: warning: playback.html skipped: {e}", file=sys.stderr)
     return metrics
 
 

@@ -40,13 +40,19 @@ from pathlib import Path
 
 import numpy as np
 
-from .exceptions import ModelLoadError, OptionalDependencyError, PlaybackError
+from .exceptions import (
+    InvalidParameterError,
+    ModelLoadError,
+    OptionalDependencyError,
+    PlaybackError,
+)
 from .result import SimulationResult
 
 __all__ = [
     "MeshcatServer",
     "RobotGeometry",
     "RobotScene",
+    "frame_times",
     "play",
     "playback_html",
     "robot_geometry",
@@ -405,7 +411,7 @@ class RobotScene:
 def frame_times(result: SimulationResult, fps: float) -> np.ndarray:
     """Uniform times 0, 1/fps, ... up to the end of the run [s], (K,)."""
     if not fps > 0:
-        raise ValueError(f"fps is {fps!r}; it must be > 0 (30-60 is sensible).")
+        raise InvalidParameterError(f"fps is {fps!r}; it must be > 0 (30-60 is sensible).")
     t0, t1 = float(result.t[0]), float(result.t[-1])
     return t0 + np.arange(int(np.floor((t1 - t0) * fps + 1e-9)) + 1) / fps
 
@@ -462,6 +468,9 @@ def write_html(result: SimulationResult, path: str | os.PathLike, **kwargs) -> P
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(html)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # a page to share: readable like any new file
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -492,7 +501,7 @@ def play(result: SimulationResult, *, speed: float = 1.0, loop: bool = False,
             by default one is started and always terminated on return, error or Ctrl-C.
     """
     if not speed > 0:
-        raise ValueError(f"speed is {speed!r}; it must be > 0 (1 = real time).")
+        raise InvalidParameterError(f"speed is {speed!r}; it must be > 0 (1 = real time).")
     geometry = robot_geometry(result, urdf)
     own = server is None
     server = MeshcatServer() if own else server
