@@ -54,6 +54,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {path} ({size / 1e6:.2f} MB, {len(playback.frame_times(result, args.fps))} "
               f"frames at {args.fps:g} fps)")  # fmt: skip
         return 0
+    # Ctrl-C even when started with SIGINT ignored (e.g. `&` in a script); SIGTERM and SIGHUP
+    # unwind the same way, so the meshcat server is always shut down.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _terminate)
 
