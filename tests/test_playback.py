@@ -1,0 +1,285 @@
+"""Playback without a browser: geometry from the run's URDF, bad input, the server's lifetime.
+
+The Ctrl-C test runs `fjrobots play ... --loop` as a subprocess, waits for the URL, sends
+SIGINT, and checks that no meshcat server (its child) survives and that the ports are free.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import selectors
+import signal
+import socket
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+from playback_support import T_SHORT, short_result, short_result_path  # noqa: F401
+
+pytest.importorskip("meshcat", reason='playback needs meshcat: pip install "fjrobots[viz]"')
+psutil = pytest.importorskip("psutil")
+
+from fjrobots import ModelLoadError, paper_urdf_path  # noqa: E402
+from fjrobots.cli import main  # noqa: E402
+from fjrobots.playback import MeshcatServer, frame_times, play, robot_geometry  # noqa: E402
+
+
+def _urdf_variant(tmp_path, name, **replacements):
+    text = paper_urdf_path().read_text()
+    for old, new in replacements.items():
+        assert old in text
+        text = text.replace(old, new)
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+TWO_LINK = """<?xml version="1.0"?>
+<robot name="two_link">
+  <link name="base"/>
+  <joint name="a" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="1 0 0"/><limit lower="-3" upper="3" effort="10" velocity="10"/></joint>
+  <link name="l1"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01"
+    iyz="0" izz="0.01"/></inertial></link>
+  <joint name="b" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0.5 0"/>
+    <axis xyz="1 0 0"/><limit lower="-3" upper="3" effort="10" velocity="10"/></joint>
+  <link name="l2"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01"
+    iyz="0" izz="0.01"/></inertial></link>
+</robot>
+"""
+
+
+# ---------------------------------------------------------------- geometry, chosen and checked
+
+
+def test_geometry_comes_from_the_runs_urdf(short_result):
+    g = robot_geometry(short_result)
+    assert g.source == short_result.metadata["source"]
+    assert g.model.nq == 3
+    assert [o.name for o in g.visual_model.geometryObjects] == ["link1_0", "link2_0", "link3_0"]
+
+
+def test_analytic_run_is_drawn_with_the_bundled_arm(short_result):
+    meta = {**short_result.metadata, "backend": "analytic", "source": ""}
+    g = robot_geometry(dataclasses.replace(short_result, metadata=meta))
+    assert g.source == str(paper_urdf_path())
+
+
+def test_a_vanished_urdf_falls_back_with_a_warning(short_result):
+    meta = {**short_result.metadata, "source": "/nonexistent/arm.urdf"}
+    with pytest.warns(UserWarning, match="is gone"):
+        g = robot_geometry(dataclasses.replace(short_result, metadata=meta))
+    assert g.source == str(paper_urdf_path())
+
+
+def test_a_urdf_of_another_robot_is_refused(short_result, tmp_path):
+    two = tmp_path / "two_link.urdf"
+    two.write_text(TWO_LINK)
+    with pytest.raises(ModelLoadError, match="different robot"):
+        robot_geometry(short_result, urdf=two)
+    renamed = _urdf_variant(tmp_path, "renamed.urdf", **{'"joint3"': '"wrist"'})
+    with pytest.raises(ModelLoadError, match=r"different robot.*wrist"):
+        robot_geometry(short_result, urdf=renamed)
+
+
+def test_a_run_of_unknown_robot_asks_for_its_urdf(short_result):
+    meta = {**short_result.metadata, "source": "", "n": 2}
+    two = dataclasses.replace(short_result, q=short_result.q[:, :2], metadata=meta)
+    with pytest.raises(ModelLoadError, match="--urdf"):
+        robot_geometry(two)
+
+
+def test_missing_mesh_warns_and_keeps_the_primitives(short_result, tmp_path):
+    p = _urdf_variant(tmp_path, "mesh.urdf", **{
+        '<geometry><cylinder radius="0.018" length="0.4"/></geometry>':
+        '<geometry><mesh filename="package://arm/meshes/link2.stl"/></geometry>'})  # fmt: skip
+    with pytest.warns(UserWarning, match="link2.stl"):
+        g = robot_geometry(short_result, urdf=p)
+    assert [o.name for o in g.visual_model.geometryObjects] == ["link1_0", "link3_0"]
+    assert g.dropped_meshes == ("package://arm/meshes/link2.stl",)
+
+
+def test_frame_times_cover_the_run(short_result):
+    t = frame_times(short_result, 30.0)
+    assert t[0] == 0.0 and len(t) == int(T_SHORT * 30) + 1
+    np.testing.assert_allclose(np.diff(t), 1 / 30)
+    assert t[-1] <= short_result.t[-1] + 1e-12
+
+
+# ---------------------------------------------------------------- bad input at the CLI
+
+
+def _one_line_error(capsys, argv):
+    rc = main(argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and err.startswith("fjrobots: error: "), err
+    assert "Traceback" not in err
+    return err
+
+
+@pytest.mark.parametrize("command", ["play", "plot"])
+def test_cli_missing_result_is_one_line(capsys, tmp_path, command):
+    err = _one_line_error(capsys, [command, str(tmp_path / "none.npz")])
+    assert "No result file" in err
+
+
+def test_cli_corrupt_result_is_one_line(capsys, tmp_path, short_result_path):
+    bad = tmp_path / "result.npz"
+    bad.write_bytes(short_result_path.read_bytes()[:2000])  # a truncated copy
+    err = _one_line_error(capsys, ["play", str(bad), "--html", str(tmp_path / "x.html")])
+    assert "not a readable result" in err
+    assert not (tmp_path / "x.html").exists()
+    _one_line_error(capsys, ["compare", str(bad), str(short_result_path)])
+
+
+def test_cli_urdf_of_another_robot_is_one_line(capsys, tmp_path, short_result_path):
+    two = tmp_path / "two_link.urdf"
+    two.write_text(TWO_LINK)
+    out = tmp_path / "x.html"
+    err = _one_line_error(capsys, ["play", str(short_result_path), "--urdf", str(two),
+                                   "--html", str(out)])  # fmt: skip
+    assert "different robot" in err and "['a', 'b']" in err
+    assert list(tmp_path.iterdir()) == [two]  # nothing half-written
+
+
+def test_cli_play_html_writes_the_file(capsys, tmp_path, short_result_path):
+    out = tmp_path / "sub" / "p.html"
+    assert main(["play", str(short_result_path), "--html", str(out), "--show-motor"]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    text = out.read_text()
+    assert "new MeshCat.Viewer" in text and out.stat().st_size > 100_000
+    assert [p.name for p in out.parent.iterdir()] == ["p.html"]  # no temporary left
+
+
+# ---------------------------------------------------------------- the server's lifetime
+
+
+def _listening_ports(proc: psutil.Process) -> set[int]:
+    return {c.laddr.port for c in proc.net_connections(kind="inet") if c.status == "LISTEN"}
+
+
+def _port_is_free(port: int) -> bool:
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def _start_play(path, *extra):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fjrobots", "play", str(path), *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline:
+        if sel.select(timeout=1.0):
+            line = proc.stdout.readline()
+            if line.startswith("meshcat viewer: http://"):
+                return proc, line.split(": ", 1)[1].strip()
+            if not line and proc.poll() is not None:
+                break
+    proc.kill()
+    pytest.fail(f"`fjrobots play` printed no URL: {proc.communicate()[1][-2000:]}")
+
+
+def _servers_of(proc) -> list[psutil.Process]:
+    kids = psutil.Process(proc.pid).children(recursive=True)
+    servers = [k for k in kids if "meshcat.servers.zmqserver" in " ".join(k.cmdline())]
+    assert servers, f"no meshcat server among the children {[k.cmdline() for k in kids]}"
+    return servers
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_playback_leaves_no_server(short_result_path, sig):
+    proc, url = _start_play(short_result_path, "--loop")
+    try:
+        servers = _servers_of(proc)
+        ports = set().union(*(_listening_ports(s) for s in servers))
+        web_port = int(url.rsplit(":", 1)[1].split("/")[0])
+        assert web_port in ports and len(ports) >= 2  # the web port and the zmq port
+        time.sleep(0.5)  # let it play a few frames
+        proc.send_signal(sig)
+        rc = proc.wait(timeout=30)
+        err = proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert rc == 130, err
+    assert "fjrobots: interrupted" in err and "Traceback" not in err
+    gone, alive = psutil.wait_procs(servers, timeout=10)
+    assert alive == []
+    assert all(_port_is_free(p) for p in ports), ports
+
+
+def test_server_dies_with_a_killed_parent(short_result_path):
+    proc, _ = _start_play(short_result_path, "--loop")
+    servers = _servers_of(proc)
+    proc.kill()  # SIGKILL: no Python cleanup runs; the kernel's parent-death signal must
+    proc.wait(timeout=30)
+    gone, alive = psutil.wait_procs(servers, timeout=10)
+    for p in alive:
+        p.kill()
+    assert alive == []
+
+
+def test_play_from_python_closes_its_server(short_result):
+    urls = []
+    before = {p.pid for p in psutil.Process().children(recursive=True)}
+    t0 = time.monotonic()
+    play(short_result, speed=5.0, on_url=urls.append)
+    wall = time.monotonic() - t0
+    assert urls and urls[0].startswith("http://127.0.0.1:")
+    assert wall >= T_SHORT / 5.0  # it played in (scaled) real time, not instantly
+    left = {p.pid for p in psutil.Process().children(recursive=True)} - before
+    assert not [p for p in left if psutil.pid_exists(p) and
+                psutil.Process(p).status() != psutil.STATUS_ZOMBIE]  # fmt: skip
+
+
+def test_server_context_manager_terminates_on_error():
+    with pytest.raises(RuntimeError, match="boom"):
+        with MeshcatServer() as server:
+            pid = server.pid
+            assert psutil.pid_exists(pid)
+            raise RuntimeError("boom")
+    assert not psutil.pid_exists(pid) or psutil.Process(pid).status() == psutil.STATUS_ZOMBIE
+
+
+# ---------------------------------------------------------------- fjrobots paper writes the HTML
+
+
+def test_paper_writes_playback_html_unless_told_not_to(tmp_path):
+    args = ["paper", "--t-final", "0.1", "--quiet", "--no-figures"]
+    assert main([*args, "--out", str(tmp_path / "with")]) == 0
+    assert (tmp_path / "with" / "playback.html").stat().st_size > 100_000
+    assert main([*args, "--out", str(tmp_path / "without"), "--no-html"]) == 0
+    assert not (tmp_path / "without" / "playback.html").exists()
+    assert (tmp_path / "without" / "result.npz").exists()
+
+
+def test_without_meshcat_the_html_is_skipped_with_a_warning(short_result, tmp_path, capsys,
+                                                            monkeypatch):  # fmt: skip
+    import fjrobots.playback as pb
+    from fjrobots.cli_paper import write_outputs
+    from fjrobots.exceptions import OptionalDependencyError
+
+    def no_meshcat():
+        raise OptionalDependencyError(f"Playback needs meshcat; {pb.INSTALL_HINT}.")
+
+    monkeypatch.setattr(pb, "_require_meshcat", no_meshcat)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        write_outputs(short_result, tmp_path, figures=False, html=True)
+    err = capsys.readouterr().err
+    assert "playback.html skipped" in err and "fjrobots[viz]" in err
+    assert (tmp_path / "metrics.json").exists() and not (tmp_path / "playback.html").exists()
