@@ -8,11 +8,14 @@ __version__ = "0.1.0"
 
 from .analytic import ThreeLinkArmModel
 from .closed_loop import ClosedLoop, StateLayout
+from .compare import RunDifference, compare_runs
 from .controller import DynamicSurfaceController
 from .exceptions import (
     FJRobotsError,
     InvalidParameterError,
     ModelLoadError,
+    OptionalDependencyError,
+    PlaybackError,
     ResultFileError,
     ScenarioError,
     SimulationDivergedError,
@@ -21,6 +24,7 @@ from .exceptions import (
 from .gains import Gains
 from .metrics import compute_metrics
 from .observer import ObserverEstimate, VelocityObserver
+from .playback import play, playback_html, write_html
 from .reference import Reference, ReferenceSample, SinusoidReference
 from .result import SimulationResult
 from .rigid_body import PinocchioModel, RigidBodyDynamics, RigidBodyModel
@@ -40,12 +44,15 @@ __all__ = [
     "InvalidParameterError",
     "ModelLoadError",
     "ObserverEstimate",
+    "OptionalDependencyError",
     "PinocchioModel",
+    "PlaybackError",
     "Reference",
     "ReferenceSample",
     "ResultFileError",
     "RigidBodyDynamics",
     "RigidBodyModel",
+    "RunDifference",
     "Scenario",
     "ScenarioError",
     "SimulationDivergedError",
@@ -57,10 +64,14 @@ __all__ = [
     "VelocityObserver",
     "__version__",
     "build_closed_loop",
+    "compare_runs",
     "compute_metrics",
     "load_urdf",
     "paper_robot",
     "paper_scenario",
     "paper_urdf_path",
+    "play",
+    "playback_html",
     "simulate",
+    "write_html",
 ]

@@ -62,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
 
     def announce(url: str) -> None:
         print(f"meshcat viewer: {url}", flush=True)
-        print("playing" + (" in a loop" if args.loop else "") + "; Ctrl-C to stop", flush=True)
+        print("playing in a loop; Ctrl-C to stop" if args.loop else
+              "playing once, then the viewer stays up until Ctrl-C", flush=True)  # fmt: skip
 
     playback.play(result, speed=args.speed, loop=args.loop, show_motor=args.show_motor,
                   urdf=args.urdf, fps=args.fps, hold=not args.loop, on_url=announce)  # fmt: skip

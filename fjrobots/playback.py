@@ -71,8 +71,8 @@ CAMERA_POSITION = (1.9, 0.2, 0.45)
 
 def _require_meshcat():
     try:
-        import meshcat  # noqa: F401
-        import meshcat.animation  # noqa: F401
+        import meshcat
+        import meshcat.animation
     except ImportError as e:
         raise OptionalDependencyError(f"Playback needs meshcat, which is not importable ({e}); "
                                       f"{INSTALL_HINT}.") from e  # fmt: skip
@@ -233,7 +233,7 @@ class MeshcatServer:
                 env=env, start_new_session=True,
                 preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
             )  # fmt: skip
-            self.zmq_url, web_url = self._read_urls()
+            self.zmq_url, _ = self._read_urls()  # the web URL is asked below
             import zmq
 
             with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself

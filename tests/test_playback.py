@@ -7,7 +7,6 @@ SIGINT, and checks that no meshcat server (its child) survives and that the port
 from __future__ import annotations
 
 import dataclasses
-import os
 import selectors
 import signal
 import socket
@@ -18,15 +17,24 @@ import warnings
 
 import numpy as np
 import pytest
-
-from playback_support import T_SHORT, short_result, short_result_path  # noqa: F401
+from playback_support import T_SHORT, short_run, short_run_file
 
 pytest.importorskip("meshcat", reason='playback needs meshcat: pip install "fjrobots[viz]"')
 psutil = pytest.importorskip("psutil")
 
-from fjrobots import ModelLoadError, paper_urdf_path  # noqa: E402
-from fjrobots.cli import main  # noqa: E402
-from fjrobots.playback import MeshcatServer, frame_times, play, robot_geometry  # noqa: E402
+from fjrobots import ModelLoadError, paper_urdf_path
+from fjrobots.cli import main
+from fjrobots.playback import MeshcatServer, frame_times, play, robot_geometry
+
+
+@pytest.fixture(scope="module")
+def short_result_path():
+    return short_run_file()
+
+
+@pytest.fixture(scope="module")
+def short_result():
+    return short_run()
 
 
 def _urdf_variant(tmp_path, name, **replacements):
@@ -217,7 +225,7 @@ def test_interrupted_playback_leaves_no_server(short_result_path, sig):
             proc.kill()
     assert rc == 130, err
     assert "fjrobots: interrupted" in err and "Traceback" not in err
-    gone, alive = psutil.wait_procs(servers, timeout=10)
+    _, alive = psutil.wait_procs(servers, timeout=10)
     assert alive == []
     assert all(_port_is_free(p) for p in ports), ports
 
@@ -227,7 +235,7 @@ def test_server_dies_with_a_killed_parent(short_result_path):
     servers = _servers_of(proc)
     proc.kill()  # SIGKILL: no Python cleanup runs; the kernel's parent-death signal must
     proc.wait(timeout=30)
-    gone, alive = psutil.wait_procs(servers, timeout=10)
+    _, alive = psutil.wait_procs(servers, timeout=10)
     for p in alive:
         p.kill()
     assert alive == []
@@ -247,11 +255,10 @@ def test_play_from_python_closes_its_server(short_result):
 
 
 def test_server_context_manager_terminates_on_error():
-    with pytest.raises(RuntimeError, match="boom"):
-        with MeshcatServer() as server:
-            pid = server.pid
-            assert psutil.pid_exists(pid)
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError, match="boom"), MeshcatServer() as server:
+        pid = server.pid
+        assert psutil.pid_exists(pid)
+        raise RuntimeError("boom")
     assert not psutil.pid_exists(pid) or psutil.Process(pid).status() == psutil.STATUS_ZOMBIE
 
 
