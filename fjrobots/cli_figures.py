@@ -31,13 +31,24 @@ def register(sub) -> None:
     c.set_defaults(func=run_compare)
 
 
+def _writing(out, fn, *args):
+    """Run a figure writer; an unwritable --out becomes one clear error."""
+    from .exceptions import InvalidParameterError
+
+    try:
+        return fn(*args)
+    except OSError as e:
+        raise InvalidParameterError(f"Cannot write the figures into {out}: {e.strerror or e}. "
+                                    "Choose a writable --out.") from e  # fmt: skip
+
+
 def run_plot(args: argparse.Namespace) -> int:
     from .plotting import paper_figures
     from .result import SimulationResult
 
     result = SimulationResult.load(args.result)
     out = Path(args.out) if args.out else Path(args.result).parent
-    paths = paper_figures(result, out)
+    paths = _writing(out, paper_figures, result, out)
     print(f"wrote {len(paths)} figures into {out}/")
     return 0
 
@@ -61,6 +72,6 @@ def run_compare(args: argparse.Namespace) -> int:
     la, lb = _labels(args.a, a, args.b, b)
     d = compare_runs(a, b, labels=(la, lb))
     print(format_differences(d))
-    paths = compare_figures(d, args.out)
+    paths = _writing(args.out, compare_figures, d, args.out)
     print(f"wrote {len(paths)} figures into {args.out}/")
     return 0

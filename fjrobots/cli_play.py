@@ -48,8 +48,17 @@ def run(args: argparse.Namespace) -> int:
     from . import playback
 
     if args.html:
-        path = playback.write_html(result, args.html, fps=args.fps, show_motor=args.show_motor,
-                                   urdf=args.urdf)  # fmt: skip
+        from pathlib import Path
+
+        if Path(args.html).is_dir():
+            raise InvalidParameterError(f"--html {args.html} is a directory; give a file name, "
+                                        f"e.g. {Path(args.html) / 'playback.html'}.")  # fmt: skip
+        try:
+            path = playback.write_html(result, args.html, fps=args.fps,
+                                       show_motor=args.show_motor, urdf=args.urdf)  # fmt: skip
+        except OSError as e:
+            raise InvalidParameterError(f"Cannot write {args.html}: {e.strerror or e}. Choose "
+                                        "a writable place for --html.") from e  # fmt: skip
         size = path.stat().st_size
         print(f"wrote {path} ({size / 1e6:.2f} MB, {len(playback.frame_times(result, args.fps))} "
               f"frames at {args.fps:g} fps)")  # fmt: skip

@@ -156,6 +156,18 @@ def test_cli_urdf_of_another_robot_is_one_line(capsys, tmp_path, short_result_pa
     assert list(tmp_path.iterdir()) == [two]  # nothing half-written
 
 
+def test_cli_unwritable_outputs_are_one_line(capsys, tmp_path, short_result_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    err = _one_line_error(capsys, ["play", str(short_result_path), "--html", str(tmp_path)])
+    assert "is a directory" in err
+    err = _one_line_error(capsys, ["play", str(short_result_path), "--html",
+                                   str(blocker / "x.html")])  # fmt: skip
+    assert "Cannot write" in err
+    err = _one_line_error(capsys, ["plot", str(short_result_path), "--out", str(blocker / "d")])
+    assert "Cannot write the figures" in err
+
+
 def test_cli_play_html_writes_the_file(capsys, tmp_path, short_result_path):
     out = tmp_path / "sub" / "p.html"
     assert main(["play", str(short_result_path), "--html", str(out), "--show-motor"]) == 0

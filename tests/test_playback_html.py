@@ -90,8 +90,13 @@ class Page:
         self.page = ctx.new_page()
         self.page.on("request", lambda r: self.requests.append(r.url))
         self.page.goto(path.as_uri())
-        self.page.wait_for_function(
-            "() => window.viewer && viewer.animator.actions.length > 0", timeout=30_000)
+        # The page replays the scene from data: URLs asynchronously: wait for the animation
+        # and for the meshes of every copy of the robot.
+        self.page.wait_for_function("""() => window.viewer && viewer.animator.actions.length > 0
+            && ["robot", "reference"].every(c => viewer.scene_tree.find(
+                   ["meshcat", c, "visuals", "link3_0", "<object>"]).object.type === "Mesh")""",
+                                    timeout=30_000)  # fmt: skip
+        self.page.wait_for_timeout(200)
 
     def seek(self, t: float) -> None:
         self.page.evaluate(f"() => {{ viewer.animator.pause(); viewer.animator.seek({t}); }}")
