@@ -209,7 +209,8 @@ class MeshcatServer:
     ``with MeshcatServer() as server: server.visualizer[...]...; print(server.url)``.
     :meth:`close` terminates the server's process group and waits for it; it runs on leaving
     the ``with`` block (also on Ctrl-C), at interpreter exit, and the server also dies with
-    its parent process on Linux.
+    its parent process on Linux (the kernel's parent-death signal follows the thread that
+    started the server: start it from a thread that lives as long as the viewer is needed).
 
     Args:
         timeout: Seconds to wait for the server to start, and for each answer to a command.
@@ -456,7 +457,11 @@ def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bo
         _send_guard(server.visualizer.set_animation, anim, play=True,
                     repetitions=float("inf") if loop else 1)  # fmt: skip
         html = _send_guard(server.visualizer.static_html)
-    return html
+    from html import escape
+
+    name = result.metadata.get("scenario") or result.metadata.get("robot_name") or "run"
+    title = f"fjrobots playback: {name}, {float(result.t[-1]):g} s"
+    return html.replace("<title>MeshCat</title>", f"<title>{escape(title)}</title>", 1)
 
 
 def write_html(result: SimulationResult, path: str | os.PathLike, **kwargs) -> Path:
