@@ -44,6 +44,10 @@ def run(args: argparse.Namespace) -> int:
     for name, val in (("--speed", args.speed), ("--fps", args.fps)):
         if not val > 0:
             raise InvalidParameterError(f"{name} is {val:g}; it must be > 0.")
+    import warnings
+
+    # Warnings (a missing mesh, a vanished URDF) as one line each, like the errors.
+    warnings.formatwarning = lambda msg, *a, **k: f"fjrobots: warning: {msg}\n"
     result = SimulationResult.load(args.result)
     from . import playback
 

@@ -112,6 +112,24 @@ def test_missing_mesh_warns_and_keeps_the_primitives(short_result, tmp_path):
     assert g.dropped_meshes == ("package://arm/meshes/link2.stl",)
 
 
+def test_meshes_are_found_through_package_urls(short_result, tmp_path):
+    pkg = tmp_path / "arm_description"
+    (pkg / "meshes").mkdir(parents=True)
+    (pkg / "urdf").mkdir()
+    tri = "facet normal 0 0 1\n outer loop\n  vertex 0 0 0\n  vertex 0.1 0 0\n  vertex 0 0.1 0\n"
+    (pkg / "meshes" / "link2.stl").write_text(f"solid t\n{tri} endloop\nendfacet\nendsolid t\n")
+    text = paper_urdf_path().read_text().replace(
+        '<geometry><cylinder radius="0.018" length="0.4"/></geometry>',
+        '<geometry><mesh filename="package://arm_description/meshes/link2.stl"/></geometry>')
+    (pkg / "urdf" / "arm.urdf").write_text(text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        g = robot_geometry(short_result, urdf=pkg / "urdf" / "arm.urdf")
+    objs = g.visual_model.geometryObjects
+    assert [o.name for o in objs] == ["link1_0", "link2_0", "link3_0"] and not g.dropped_meshes
+    assert objs[1].meshPath == str(pkg / "meshes" / "link2.stl")
+
+
 def test_frame_times_cover_the_run(short_result):
     t = frame_times(short_result, 30.0)
     assert t[0] == 0.0 and len(t) == int(T_SHORT * 30) + 1
