@@ -9,12 +9,15 @@ __version__ = "0.1.0"
 from .analytic import ThreeLinkArmModel
 from .chains import serial_chain_urdf, write_serial_chain_urdf
 from .closed_loop import ClosedLoop, StateLayout
+from .compare import RunDifference, compare_runs
 from .controller import DynamicSurfaceController
 from .defaults import default_scenario, equilibrium_initial_state
 from .exceptions import (
     FJRobotsError,
     InvalidParameterError,
     ModelLoadError,
+    OptionalDependencyError,
+    PlaybackError,
     ResultFileError,
     ScenarioError,
     SimulationDivergedError,
@@ -24,6 +27,7 @@ from .gains import Gains
 from .loading import example_robot_names, load_rigid_model, load_robot
 from .metrics import compute_metrics
 from .observer import ObserverEstimate, VelocityObserver
+from .playback import play, playback_html, write_html
 from .reference import (
     QuinticReference,
     Reference,
@@ -53,14 +57,17 @@ __all__ = [
     "InvalidParameterError",
     "ModelLoadError",
     "ObserverEstimate",
+    "OptionalDependencyError",
     "PinocchioModel",
     "QuinticReference",
+    "PlaybackError",
     "Reference",
     "ReferenceLimitWarning",
     "ReferenceSample",
     "ResultFileError",
     "RigidBodyDynamics",
     "RigidBodyModel",
+    "RunDifference",
     "Scenario",
     "ScenarioError",
     "ScenarioFile",
@@ -75,6 +82,7 @@ __all__ = [
     "__version__",
     "build_closed_loop",
     "check_reference_limits",
+    "compare_runs",
     "compute_metrics",
     "default_reference",
     "default_scenario",
@@ -91,4 +99,8 @@ __all__ = [
     "serial_chain_urdf",
     "simulate",
     "write_serial_chain_urdf",
+    "play",
+    "playback_html",
+    "simulate",
+    "write_html",
 ]
