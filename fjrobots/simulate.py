@@ -19,6 +19,7 @@ from . import __version__
 from .closed_loop import ClosedLoop
 from .controller import DynamicSurfaceController
 from .exceptions import SimulationDivergedError, SimulationError
+from .fused import FusedClosedLoop, supports_fused
 from .observer import VelocityObserver
 from .result import SimulationResult
 from .scenario import Scenario
@@ -52,6 +53,7 @@ def simulate(
     *,
     progress: bool | Callable[[float, float], None] = False,
     throw: bool = True,
+    fused: bool = True,
 ) -> SimulationResult:
     """Simulate the closed loop of ``scenario`` from t = 0 to ``scenario.t_final``.
 
@@ -61,6 +63,10 @@ def simulate(
             ``progress(t, t_final)`` after every accepted step.
         throw: If True (default), a diverging or failing run raises; if False it returns a
             result with ``success=False`` holding the samples up to the failure.
+        fused: Integrate the fused fast path (:class:`~fjrobots.fused.FusedClosedLoop`, with
+            its exact Jacobian for the implicit methods) where the models allow it; False
+            integrates the plain :class:`~fjrobots.closed_loop.ClosedLoop` (finite-difference
+            Jacobians). Both compute the same right-hand side.
 
     Raises:
         SimulationDivergedError: a state became non-finite or exceeded
@@ -74,10 +80,16 @@ def simulate(
     t_out = scenario.output_times()
     T = float(scenario.t_final)
 
+    fun, jac = loop, None
+    if fused and supports_fused(loop):
+        fun = FusedClosedLoop(loop)
+        jac = fun.jac if opts.method in ("Radau", "BDF", "LSODA") else None
+    extra = {} if jac is None else {"jac": jac}
+
     report, close = _progress(progress, T)
     wall0 = time.perf_counter()
     solver = _SOLVERS[opts.method](
-        loop, 0.0, y0, T, rtol=opts.rtol, atol=opts.atol, max_step=opts.max_step
+        fun, 0.0, y0, T, rtol=opts.rtol, atol=opts.atol, max_step=opts.max_step, **extra
     )
     ys = np.empty((t_out.size, y0.size))
     ys[0] = y0
@@ -112,7 +124,8 @@ def simulate(
         success, message = False, str(failure)
     result = _record(scenario, loop, t_out[:k], ys[:k])
     stats = {
-        "nfev": int(loop.nfev),
+        "nfev": int(fun.nfev),
+        "fused": fun is not loop,
         "njev": int(getattr(solver, "njev", 0)),
         "nlu": int(getattr(solver, "nlu", 0)),
         "nsteps": nsteps,

@@ -1,0 +1,180 @@
+"""The closed loop as *one affine map plus three rigid-body calls*: the fast path.
+
+Everything in the plant (3)-(6), the observer (11)-(14) and the DSC law (20)-(32) is affine in
+the state y, the reference sample r = [q_d, q̇_d] and three rigid-body terms:
+
+    w_p = aba_plant(q, v, -F v - Km (q - qm))                      (link acceleration)
+    w_o = aba_nominal(q, v̂, -F v̂ - Km (q - qm) + D2 x̃1)           (observer, eq 12)
+    w_c = rnea_nominal(q, v̂, -k2 S2 + ẋ2f)                         (controller, eq 24)
+
+whose inputs are themselves affine in [y, r]. So with X = [y, r, w_p, w_o, w_c]::
+
+    pinocchio inputs = P @ [y, r]          ẏ = E @ X          u = U @ X
+
+P, E, U are built once from the gains and the flexible-joint parameters. One evaluation is two
+mat-vecs and three Pinocchio calls, and the exact Jacobian follows from Pinocchio's analytic
+derivatives (``computeABADerivatives``, ``computeRNEADerivatives``) by the chain rule.
+
+:class:`FusedClosedLoop` is checked against the plain, one-concept-per-module
+:class:`~fjrobots.closed_loop.ClosedLoop` in the tests (same ẏ, same u, Jacobian against finite
+differences). It needs Pinocchio models (both backends' models are Pinocchio); the analytic
+backend uses the plain loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .closed_loop import ClosedLoop
+from .rigid_body import PinocchioModel
+
+__all__ = ["FusedClosedLoop", "supports_fused"]
+
+_Y = ("q", "v", "qm", "vm", "z1", "z2", "z3", "z4", "x2f", "x3f", "x4f")
+_COLS = (*_Y, "q_d", "v_d", "w_p", "w_o", "w_c")
+
+
+def supports_fused(loop: ClosedLoop) -> bool:
+    """True if plant and nominal models are Pinocchio models and the reference is standard."""
+    return isinstance(loop.plant.rigid, PinocchioModel) and isinstance(
+        loop.observer.robot.rigid, PinocchioModel
+    )
+
+
+class _Forms:
+    """Affine forms over X, as (n, 16n) matrices indexed by named blocks."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.width = len(_COLS) * n
+
+    def var(self, name: str) -> np.ndarray:
+        f = np.zeros((self.n, self.width))
+        i = _COLS.index(name) * self.n
+        f[:, i : i + self.n] = np.eye(self.n)
+        return f
+
+
+class FusedClosedLoop:
+    """Drop-in ``fun(t, y)`` equal to :class:`ClosedLoop`, with an exact ``jac(t, y)``.
+
+    Args:
+        loop: The plain closed loop to fuse (its plant, observer, controller, reference).
+    """
+
+    def __init__(self, loop: ClosedLoop) -> None:
+        if not supports_fused(loop):
+            raise TypeError("FusedClosedLoop needs Pinocchio models for plant and nominal model")
+        self.plain = loop
+        self.layout = loop.layout
+        self.reference = loop.reference
+        n = self.n = loop.layout.n
+        plant, nom, g = loop.plant, loop.observer.robot, loop.observer.gains
+        self._pm, self._nm = plant.rigid.model, nom.rigid.model
+        self._pd, self._nd = self._pm.createData(), self._nm.createData()
+        self.nfev = 0
+        self.njev = 0
+
+        F = _Forms(n)
+        V = {k: F.var(k) for k in _COLS}
+
+        def d(vec, form):  # diag(vec) @ form
+            return np.asarray(vec)[:, None] * form
+
+        x1t = V["q"] - V["z1"]
+        x3t = V["qm"] - V["z3"]
+        v_hat = V["z2"] + g.l1 * x1t
+        vm_hat = V["z4"] + g.l2 * x3t
+        x2_bar = -g.k1 * (V["q"] - V["q_d"]) + V["v_d"]
+        x2f_dot = (x2_bar - V["x2f"]) / g.tau2
+        a_c = -g.k2 * (v_hat - V["x2f"]) + x2f_dot
+        tau_p = -d(plant.F, V["v"]) - d(plant.Km, V["q"] - V["qm"])
+        tau_o = -d(nom.F, v_hat) - d(nom.Km, V["q"] - V["qm"]) + g.D2 * x1t
+        x3_bar = V["q"] + d(1.0 / nom.Km, V["w_c"] + d(nom.F, v_hat) - g.D2 * x1t)
+        x3f_dot = (x3_bar - V["x3f"]) / g.tau3
+        x4_bar = -g.k3 * (V["qm"] - V["x3f"]) + x3f_dot
+        x4f_dot = (x4_bar - V["x4f"]) / g.tau4
+        u = (d(nom.B, vm_hat) + d(nom.Km, V["qm"] - V["q"])
+             + d(nom.J, -g.k4 * (vm_hat - V["x4f"]) - g.D4 * x3t + x4f_dot))  # fmt: skip
+        vm_dot = d(1.0 / plant.J, u - d(plant.B, V["vm"]) - d(plant.Km, V["qm"] - V["q"]))
+        z4_dot = d(1.0 / nom.J, u - d(nom.B, vm_hat) - d(nom.Km, V["qm"] - V["q"])) + (
+            g.D4 + g.l2 * g.D3
+        ) * x3t
+        E = np.vstack([
+            V["v"], V["w_p"], V["vm"], vm_dot,  # plant
+            v_hat + g.D1 * x1t, V["w_o"] + g.l1 * g.D1 * x1t,  # observer z1, z2
+            vm_hat + g.D3 * x3t, z4_dot,  # observer z3, z4
+            x2f_dot, x3f_dot, x4f_dot,  # filters
+        ])  # fmt: skip
+        P = np.vstack([V["q"], V["v"], tau_p, v_hat, tau_o, a_c])
+        m = 13 * n  # P only reads [y, r]
+        assert not P[:, m:].any()
+        self._P = np.ascontiguousarray(P[:, :m])
+        self._E_yr = np.ascontiguousarray(E[:, :m])
+        self._E_w = np.ascontiguousarray(E[:, m:])
+        self._U = u
+        self._P_y = np.ascontiguousarray(self._P[:, : 11 * n])
+        self._buf = np.empty(m)
+
+    # --- fun(t, y) -----------------------------------------------------------------------
+    def _inputs(self, t: float, y: np.ndarray):
+        n = self.n
+        ref = self.reference.sample(t)
+        b = self._buf
+        b[: 11 * n] = y
+        b[11 * n : 12 * n] = ref.q
+        b[12 * n :] = ref.v
+        return self._P @ b
+
+    def _w(self, p: np.ndarray) -> np.ndarray:
+        n = self.n
+        q = p[:n]
+        w = np.empty(3 * n)
+        w[:n] = pin.aba(self._pm, self._pd, q, p[n : 2 * n], p[2 * n : 3 * n])
+        w[n : 2 * n] = pin.aba(self._nm, self._nd, q, p[3 * n : 4 * n], p[4 * n : 5 * n])
+        w[2 * n :] = pin.rnea(self._nm, self._nd, q, p[3 * n : 4 * n], p[5 * n :])
+        return w
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        self.nfev += 1
+        p = self._inputs(t, y)
+        return self._E_yr @ self._buf + self._E_w @ self._w(p)
+
+    def torque(self, t: float, y: np.ndarray) -> np.ndarray:
+        """u at (t, y), shape (n,) (same value as the plain controller's)."""
+        p = self._inputs(t, y)
+        X = np.concatenate((self._buf, self._w(p)))
+        return self._U @ X
+
+    # --- jac(t, y) -----------------------------------------------------------------------
+    def jac(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Exact ∂ẏ/∂y (11n, 11n) from Pinocchio's analytic derivatives."""
+        self.njev += 1
+        n = self.n
+        p = self._inputs(t, y)
+        q = p[:n]
+        Py = self._P_y
+        rows_q, rows_v, rows_tp = Py[:n], Py[n : 2 * n], Py[2 * n : 3 * n]
+        rows_vh, rows_to, rows_a = Py[3 * n : 4 * n], Py[4 * n : 5 * n], Py[5 * n :]
+        dq_p, dv_p, dtau_p = pin.computeABADerivatives(
+            self._pm, self._pd, q, p[n : 2 * n], p[2 * n : 3 * n]
+        )
+        Minv_p = _sym_upper(dtau_p)
+        dWp = dq_p @ rows_q + dv_p @ rows_v + Minv_p @ rows_tp
+        dq_o, dv_o, dtau_o = pin.computeABADerivatives(
+            self._nm, self._nd, q, p[3 * n : 4 * n], p[4 * n : 5 * n]
+        )
+        dWo = dq_o @ rows_q + dv_o @ rows_vh + _sym_upper(dtau_o) @ rows_to
+        dq_c, dv_c, da_c = pin.computeRNEADerivatives(
+            self._nm, self._nd, q, p[3 * n : 4 * n], p[5 * n :]
+        )
+        dWc = dq_c @ rows_q + dv_c @ rows_vh + _sym_upper(da_c) @ rows_a
+        Ew = self._E_w
+        return (self._E_yr[:, : 11 * n] + Ew[:, :n] @ dWp + Ew[:, n : 2 * n] @ dWo
+                + Ew[:, 2 * n :] @ dWc)  # fmt: skip
+
+
+def _sym_upper(A: np.ndarray) -> np.ndarray:
+    """Pinocchio fills only the upper triangle of M and M^-1 in its derivative routines."""
+    return np.triu(A) + np.triu(A, 1).T

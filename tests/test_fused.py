@@ -1,0 +1,75 @@
+"""The fused fast path against the plain closed loop: same right-hand side, same torque, an
+exact Jacobian (against finite differences), the same simulated trajectory."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import fjrobots as fj
+from fjrobots.fused import FusedClosedLoop
+
+GAINS = fj.Gains(l1=25.0, l2=20.0, D1=5.0, D2=1.5, D3=4.0, D4=0.7, k1=130.0, k2=15.0,
+                 k3=5.0, k4=120.0, tau2=1e-3, tau3=2e-3, tau4=3e-3)  # fmt: skip
+
+
+def loops():
+    paper = fj.paper_robot(F=[0.3, 0.2, 0.1])
+    mismatched = paper.replace(Km=[14.0, 15.5, 16.0], J=0.45, B=0.03, F=0.0)
+    chain = fj.load_robot(fj.write_serial_chain_urdf(_tmp_chain(), 7), J=0.2, B=0.05, Km=400.0)
+    yield "paper", fj.Scenario(robot=paper, gains=GAINS, reference=fj.SinusoidReference.paper(),
+                               initial=fj.InitialState(q=0.5))  # fmt: skip
+    yield "mismatch", fj.Scenario(robot=mismatched, model=paper, gains=GAINS,
+                                  reference=fj.SinusoidReference.paper(),
+                                  initial=fj.InitialState(q=0.5))  # fmt: skip
+    yield "chain7", fj.Scenario(robot=chain, gains=GAINS,
+                                reference=fj.default_reference(chain.rigid),
+                                initial=fj.InitialState(q=0.1))  # fmt: skip
+
+
+def _tmp_chain():
+    import tempfile
+    from pathlib import Path
+
+    return Path(tempfile.mkdtemp()) / "chain7.urdf"
+
+
+@pytest.fixture(scope="module", params=list(loops()), ids=lambda p: p[0])
+def pair(request):
+    loop = fj.build_closed_loop(request.param[1])
+    return loop, FusedClosedLoop(loop)
+
+
+def test_same_rhs_and_torque_at_random_states(pair, rng):
+    plain, fused = pair
+    m = plain.layout.size
+    for _ in range(10):
+        y, t = rng.normal(size=m), rng.uniform(0, 10)
+        a, b = plain(t, y), fused(t, y)
+        np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-9 * np.abs(a).max())
+        u = plain.control(t, y)[0]
+        np.testing.assert_allclose(fused.torque(t, y), u, rtol=1e-10, atol=1e-9 * np.abs(u).max())
+
+
+def test_jacobian_against_central_differences(pair, rng):
+    _, fused = pair
+    m = fused.layout.size
+    y, t = 0.3 * rng.normal(size=m), 1.3
+    J = fused.jac(t, y)
+    h = 1e-6
+    Jn = np.empty_like(J)
+    for i in range(m):
+        e = np.zeros(m)
+        e[i] = h
+        Jn[:, i] = (fused(t, y + e) - fused(t, y - e)) / (2 * h)
+    np.testing.assert_allclose(J, Jn, rtol=1e-5, atol=1e-6 * np.abs(Jn).max())
+
+
+def test_fused_and_plain_runs_agree():
+    s = fj.paper_scenario(t_final=0.5)
+    a = fj.simulate(s, fused=True)
+    b = fj.simulate(s, fused=False)
+    assert a.stats["fused"] and not b.stats["fused"]
+    assert np.abs(a.q - b.q).max() < 1e-8
+    late = a.t > 0.25
+    assert np.abs(a.u[late] - b.u[late]).max() < 0.05
