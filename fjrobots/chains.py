@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._io import atomic_write_text
 from .exceptions import InvalidParameterError
 
 __all__ = ["serial_chain_urdf", "write_serial_chain_urdf"]
@@ -98,9 +99,4 @@ def serial_chain_urdf(
 
 def write_serial_chain_urdf(path: str | os.PathLike, n_links: int, **kwargs) -> Path:
     """Write :func:`serial_chain_urdf` to ``path`` (atomically) and return the path."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(f".{p.name}.tmp")
-    tmp.write_text(serial_chain_urdf(n_links, **kwargs))
-    os.replace(tmp, p)
-    return p
+    return atomic_write_text(path, serial_chain_urdf(n_links, **kwargs))

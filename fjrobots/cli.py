@@ -10,10 +10,10 @@ import argparse
 import json
 import os
 import sys
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from ._io import atomic_write_text
 from .exceptions import FJRobotsError
 
 __all__ = ["main", "write_json"]
@@ -45,18 +45,7 @@ def floats(text: str) -> list[float] | float:
 
 def write_json(path: str | os.PathLike, obj) -> Path:
     """Write JSON atomically (temporary file + rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=2)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -30,7 +30,6 @@ import selectors
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 import warnings
 import xml.etree.ElementTree as ET
@@ -40,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._io import atomic_write_text
 from .exceptions import (
     InvalidParameterError,
     ModelLoadError,
@@ -467,20 +467,7 @@ def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bo
 def write_html(result: SimulationResult, path: str | os.PathLike, **kwargs) -> Path:
     """Write :func:`playback_html` to ``path`` atomically (no half-written file); return it."""
     html = playback_html(result, **kwargs)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(html)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # a page to share: readable like any new file
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_text(path, html)
 
 
 # --------------------------------------------------------------------------------------------

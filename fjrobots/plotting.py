@@ -45,20 +45,30 @@ def _colors(n):
 
 
 def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str):
+    """Per joint: (left) the whole run, its y-range set by t >= 0.2 s so the start-up spike
+    does not flatten the rest; (right) the first 0.5 s, unclipped, where the estimate converges."""
     plt = _plt()
     n = r.n
-    fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n + 0.6), sharex=True, squeeze=False)
-    for j, ax in enumerate(axes[:, 0]):
-        ax.plot(r.t, true[:, j], color="k", lw=1.4, label=f"{symbol} (true)")
-        ax.plot(r.t, est[:, j], color="C3", lw=1.0, ls="--", label=f"{symbol} estimate")
-        lo, hi = np.percentile(true[:, j], [0.5, 99.5])
-        pad = 0.25 * (hi - lo) + 1e-3
-        ax.set_ylim(lo - pad, hi + pad)  # the estimate's first-ms transient would hide the rest
-        ax.set_ylabel(f"joint {j + 1} [rad/s]")
-        ax.set_title(f"({chr(97 + j)}) {r.joint_names[j]}", fontsize=9, loc="left")
-        ax.grid(alpha=0.3)
+    fig, axes = plt.subplots(n, 2, figsize=(11, 2.2 * n + 0.6), squeeze=False,
+                             gridspec_kw={"width_ratios": [2, 1]})  # fmt: skip
+    late = r.t >= min(0.2, 0.5 * r.t[-1])
+    early = r.t <= min(0.5, r.t[-1])
+    for j in range(n):
+        for col, (ax, m) in enumerate(((axes[j, 0], slice(None)), (axes[j, 1], early))):
+            ax.plot(r.t[m], true[m, j], color="k", lw=1.4, label=f"{symbol} (true)")
+            ax.plot(r.t[m], est[m, j], color="C3", lw=1.0, ls="--", label=f"{symbol} estimate")
+            ax.grid(alpha=0.3)
+        lo, hi = true[late, j].min(), true[late, j].max()
+        lo, hi = min(lo, est[late, j].min()), max(hi, est[late, j].max())
+        pad = 0.15 * (hi - lo) + 1e-3
+        axes[j, 0].set_ylim(lo - pad, hi + pad)
+        axes[j, 0].set_ylabel(f"joint {j + 1} [rad/s]")
+        axes[j, 0].set_title(f"({chr(97 + j)}) {r.joint_names[j]}: whole run "
+                             "(y-range from t ≥ 0.2 s)", fontsize=9, loc="left")  # fmt: skip
+        axes[j, 1].set_title(f"({chr(97 + j)}) first 0.5 s", fontsize=9, loc="left")
     axes[0, 0].legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("time [s]")
+    axes[-1, 1].set_xlabel("time [s]")
     fig.suptitle(title)
     fig.tight_layout()
     return fig
@@ -74,8 +84,9 @@ def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
             axes[row, 1].semilogy(r.t, np.abs(x[:, j]) + 1e-16, color=c, lw=0.8)
         axes[row, 0].set_ylabel(yl)
         axes[row, 1].set_ylabel("|" + yl.split(" [")[0] + "| [" + yl.split(" [")[1])
-        axes[row, 0].set_title(f"({chr(97 + row)}) {lab}", fontsize=9, loc="left")
-        axes[row, 1].set_title(f"({chr(97 + row)}) |{lab}|, log scale", fontsize=9, loc="left")
+        axes[row, 0].set_title(f"({chr(97 + 2 * row)}) {lab}", fontsize=9, loc="left")
+        axes[row, 1].set_title(f"({chr(98 + 2 * row)}) |{lab}|, log scale", fontsize=9,
+                               loc="left")
         for ax in axes[row]:
             ax.grid(alpha=0.3)
             ax.set_xlabel("time [s]")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ._io import atomic_open
 from .exceptions import ResultFileError
 
 __all__ = ["SimulationResult"]
@@ -94,7 +94,6 @@ class SimulationResult:
     def save(self, path: str | os.PathLike) -> Path:
         """Write the result to ``path`` (.npz), atomically: no half-written file is left."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         meta = {
             "format_version": FORMAT_VERSION,
             "success": bool(self.success),
@@ -103,14 +102,8 @@ class SimulationResult:
             "metadata": self.metadata,
         }
         arrays = {"t": self.t, **{k: getattr(self, k) for k in SERIES}}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez_compressed(f, metadata=np.array(json.dumps(meta, default=_json)), **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_open(path, "wb") as f:
+            np.savez_compressed(f, metadata=np.array(json.dumps(meta, default=_json)), **arrays)
         return path
 
     @classmethod

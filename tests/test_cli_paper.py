@@ -21,9 +21,8 @@ def run_cli(args, capsys):
 
 def test_paper_writes_metrics_result_and_figures(tmp_path, capsys):
     out = tmp_path / "run"
-    code, stdout, _ = run_cli(["paper", "--out", str(out), "--t-final", "0.3", "--no-html"]
-                              if "--no-html" in _paper_flags() else
-                              ["paper", "--out", str(out), "--t-final", "0.3"], capsys)  # fmt: skip
+    code, stdout, _ = run_cli(["paper", "--out", str(out), "--t-final", "0.3", "--no-html"],
+                              capsys)  # fmt: skip
     assert code == 0
     assert "RMS" in stdout and "joint1" in stdout
     m = json.loads((out / "metrics.json").read_text())
@@ -36,12 +35,6 @@ def test_paper_writes_metrics_result_and_figures(tmp_path, capsys):
     assert pngs == sorted(fj.plotting.FIGURES)
     for p in out.glob("*.png"):
         assert p.stat().st_size > 10_000  # a real drawing, not an empty canvas
-
-
-def _paper_flags():
-    from fjrobots.cli import build_parser
-
-    return build_parser()._subparsers._group_actions[0].choices["paper"].format_help()
 
 
 def test_backend_and_options_reach_the_scenario(tmp_path, capsys):

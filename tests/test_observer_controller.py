@@ -12,7 +12,6 @@ import pytest
 
 import fjrobots as fj
 
-
 #: Every gain different from the others, so that a swapped gain cannot go unnoticed.
 DISTINCT_GAINS = fj.Gains(
     l1=25.0, l2=20.0, D1=5.0, D2=1.5, D3=4.0, D4=0.7,
