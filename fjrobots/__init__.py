@@ -28,8 +28,24 @@ from .robot import FlexibleJointRobot
 from .scenario import InitialState, IntegratorOptions, Scenario, paper_robot, paper_scenario
 from .simulate import build_closed_loop, simulate
 from .urdf import load_urdf, paper_urdf_path
+from .mismatch import ModelMismatch
+from .realtime import RealTimeController, RealTimeDSC
+from .sampled import RealisticLoop, SampledResult, realistic_metrics, simulate_sampled
+from .baselines import CONTROLLERS, FullStateDSC, MotorPD, RigidComputedTorque, build_controller
 
 __all__ = [
+    "CONTROLLERS",
+    "FullStateDSC",
+    "ModelMismatch",
+    "MotorPD",
+    "RealTimeController",
+    "RealTimeDSC",
+    "RealisticLoop",
+    "RigidComputedTorque",
+    "SampledResult",
+    "build_controller",
+    "realistic_metrics",
+    "simulate_sampled",
     "ClosedLoop",
     "DynamicSurfaceController",
     "FJRobotsError",

@@ -1,0 +1,261 @@
+"""Baseline controllers, as real-time steppers, to judge the paper's controller against.
+
+All follow :class:`fjrobots.realtime.RealTimeController` and are built on the *nominal* model:
+
+``dsc``
+    the paper's output-feedback DSC (:class:`~fjrobots.realtime.RealTimeDSC`).
+``dsc-full-state``
+    :class:`FullStateDSC`: the same law with the true velocities, x̂2 = v, x̂4 = vm,
+    x̃1 = x̃3 = 0 (the authors' earlier, state-feedback design). **It is the only controller
+    that is handed the true velocities** (``uses_true_velocity = True``); it isolates what the
+    observer costs. Its positions are the measured ones (noise, quantisation, delay apply).
+``motor-pd``
+    :class:`MotorPD`: the classic flexible-joint regulator, a PD on the motor position with
+    gravity compensation at the reference, u = Kp (qm_d - qm) - Kd vm_f + G(q_d),
+    qm_d = q_d + Km^-1 G(q_d) (the motor position that holds q_d at rest). vm_f is the motor
+    velocity from the motor encoder by filtered differentiation (below). It uses no link
+    sensor and no feedforward of the motion.
+``rigid-ct``
+    :class:`RigidComputedTorque`: computed torque for the rigid robot that ignores the
+    flexibility: it treats the motor position as the link position (qm as q) and the rotor
+    inertia and damping as part of the link, u = (M(qm) + J)(q̈_d + Kd (q̇_d - vm_f) +
+    Kp (q_d - qm)) + C(qm, vm_f) vm_f + G(qm) + (B + F) vm_f.
+
+Filtered differentiation (``motor-pd``, ``rigid-ct``): per call with period h,
+vm_f <- a vm_f + (1 - a) (qm_k - qm_{k-1}) / h, a = exp(-h / tau_v): the exact discretisation
+of a first-order low-pass (time constant ``tau_v``) of the backward difference.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._validation import ArrayLike, per_joint, positive_scalar, vector
+from .exceptions import InvalidParameterError
+from .observer import ObserverEstimate
+from .realtime import RealTimeController, RealTimeDSC
+from .reference import Reference
+from .robot import FlexibleJointRobot
+
+__all__ = [
+    "CONTROLLERS",
+    "FullStateDSC",
+    "MotorPD",
+    "RigidComputedTorque",
+    "build_controller",
+]
+
+
+class FullStateDSC(RealTimeDSC):
+    """The DSC law (20)-(32) with the true velocities instead of the observer's estimates.
+
+    Same arguments as :class:`RealTimeDSC`; ``step(t, q_meas, qm_meas, *, v, vm)`` needs the
+    true link and motor velocities [rad/s]. The filters are advanced exactly as in
+    :class:`RealTimeDSC`, with q, qm, v, vm held over the period.
+    """
+
+    name = "dsc-full-state"
+    uses_true_velocity = True
+
+    def __init__(self, robot, gains, reference, **kw) -> None:
+        super().__init__(robot, gains, reference, **kw)
+        self._nz = 0
+
+    def _true_est(self, v, vm) -> ObserverEstimate:
+        zero = np.zeros(self.n)
+        return ObserverEstimate(q_err=zero, v_hat=v, qm_err=zero, vm_hat=vm)
+
+    def reset(self, q_meas, qm_meas, t: float = 0.0, *, v: ArrayLike = 0.0,
+              vm: ArrayLike = 0.0, z=None) -> None:  # fmt: skip
+        """Start at ``t``; ``v``, ``vm``: true velocities at t (``z`` is ignored)."""
+        n = self.n
+        q = np.array(vector(q_meas, n, "q_meas"))
+        qm = np.array(vector(qm_meas, n, "qm_meas"))
+        self._v, self._vm = np.array(vector(v, n, "v")), np.array(vector(vm, n, "vm"))
+        est = self._true_est(self._v, self._vm)
+        self._w = self.controller.initial_state(q, qm, est, self.reference.sample(float(t)))
+        self._t, self._q, self._qm = float(t), q, qm
+        self._u, self._est = self._law(self._t, self._w, q, qm)
+
+    def _law(self, t, w, q, qm):
+        est = self._true_est(self._v, self._vm)
+        u, _ = self.controller.control(q, qm, est, w, self.reference.sample(t))
+        return u, est
+
+    def _rhs(self, t, w, q, qm, u):
+        est = self._true_est(self._v, self._vm)
+        return self.controller.control(q, qm, est, w, self.reference.sample(t))[1]
+
+    def step(self, t: float, q_meas, qm_meas, *, v, vm) -> np.ndarray:  # type: ignore[override]
+        if self._t is None:
+            raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before step().")
+        t = float(t)
+        if t < self._t:
+            raise InvalidParameterError(
+                f"step() time {t:.9g} s is before the previous call ({self._t:.9g} s)."
+            )
+        if t > self._t:
+            self._advance(self._t, t)  # with the previous q, qm, v, vm held
+            self._t = t
+        self._q = np.array(q_meas, dtype=float)
+        self._qm = np.array(qm_meas, dtype=float)
+        self._v, self._vm = np.array(v, dtype=float), np.array(vm, dtype=float)
+        self._u, self._est = self._law(t, self._w, self._q, self._qm)
+        return self._u.copy()
+
+    def estimates(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._v.copy(), self._vm.copy()
+
+    def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """z is reported as an exact observer would hold it: [q, v, qm, vm]."""
+        return np.concatenate((self._q, self._v, self._qm, self._vm)), self._w.copy()
+
+
+class _MotorVelocityFilter:
+    """Filtered backward difference of the motor encoder (module docstring)."""
+
+    def __init__(self, n: int, tau_v: float) -> None:
+        self.n, self.tau_v = n, positive_scalar(tau_v, "tau_v")
+
+    def reset(self, qm: np.ndarray, t: float) -> None:
+        self.qm, self.t, self.vm = qm.copy(), t, np.zeros(self.n)
+
+    def update(self, t: float, qm: np.ndarray) -> np.ndarray:
+        h = t - self.t
+        if h > 0:
+            a = math.exp(-h / self.tau_v)
+            self.vm = a * self.vm + (1.0 - a) * (qm - self.qm) / h
+            self.qm, self.t = qm.copy(), t
+        return self.vm
+
+
+class _MotorSideBase:
+    uses_true_velocity = False
+
+    def __init__(self, robot: FlexibleJointRobot, reference: Reference, *, tau_v: float) -> None:
+        if reference.n != robot.n:
+            raise InvalidParameterError(
+                f"The reference has {reference.n} joints but the robot has {robot.n}."
+            )
+        self.robot, self.reference, self.n = robot, reference, robot.n
+        self._dyn = robot.create_dynamics()
+        self._filt = _MotorVelocityFilter(self.n, tau_v)
+        self._t: float | None = None
+
+    def reset(self, q_meas, qm_meas, t: float = 0.0, **_ignored) -> None:
+        qm = np.array(vector(qm_meas, self.n, "qm_meas"))
+        self._filt.reset(qm, float(t))
+        self._t = float(t)
+        self._u = self._law(float(t), qm, self._filt.vm)
+
+    def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
+        if self._t is None:
+            raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before step().")
+        t = float(t)
+        if t < self._t:
+            raise InvalidParameterError(
+                f"step() time {t:.9g} s is before the previous call ({self._t:.9g} s)."
+            )
+        qm = np.asarray(qm_meas, dtype=float)
+        vm = self._filt.update(t, qm)
+        self._t = t
+        self._u = self._law(t, qm, vm)
+        return self._u.copy()
+
+    def estimates(self) -> tuple[np.ndarray, np.ndarray]:
+        """Both are the filtered motor velocity (these controllers have no link estimate)."""
+        return self._filt.vm.copy(), self._filt.vm.copy()
+
+    def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(4 * self.n), np.zeros(3 * self.n)
+
+
+class MotorPD(_MotorSideBase):
+    """Motor-side PD with gravity compensation at the reference (module docstring).
+
+    Args:
+        robot: Nominal model (G and Km are used).
+        reference: q_d(t).
+        Kp: Motor position gain [N m/rad], > 0, scalar or (n,).
+        Kd: Motor velocity gain [N m s/rad], > 0, scalar or (n,).
+        tau_v: Time constant of the velocity filter [s].
+
+    The defaults are the best of a 5 x 5 grid (Kp 15-240, Kd 2-40) on the paper's arm (6 s
+    at 1 kHz, RMS error after 3 s); none is good there: the regulator is stable only when the
+    joint stiffness exceeds the gravity gradient (Km > max |dG/dq|, Tomei 1991), and the paper
+    arm's Km = 15 N m/rad is below it (benchmarks/README.md). Scale them for another robot.
+    """
+
+    name = "motor-pd"
+
+    def __init__(self, robot, reference, *, Kp: ArrayLike = 120.0, Kd: ArrayLike = 5.0,
+                 tau_v: float = 2e-3) -> None:  # fmt: skip
+        super().__init__(robot, reference, tau_v=tau_v)
+        self.Kp = per_joint(Kp, self.n, "Kp", positive=True)
+        self.Kd = per_joint(Kd, self.n, "Kd", positive=True)
+
+    def _law(self, t, qm, vm):
+        qd = self.reference.sample(t).q
+        g = self._dyn.gravity(qd)
+        qm_d = qd + g / self.robot.Km
+        return self.Kp * (qm_d - qm) - self.Kd * vm + g
+
+
+class RigidComputedTorque(_MotorSideBase):
+    """Rigid-joint computed torque on the motor position (module docstring).
+
+    Args:
+        robot: Nominal model (M, C, G from its rigid part, J, B, F).
+        reference: q_d(t) with q̇_d and q̈_d.
+        omega: Bandwidth of the error dynamics e'' + 2 zeta omega e' + omega^2 e = 0 [rad/s].
+        zeta: Its damping ratio.
+        tau_v: Time constant of the velocity filter [s].
+
+    The default omega = 5 rad/s, zeta = 1 is the best of a grid (omega 1-12, zeta 0.7-2) on
+    the paper's arm; it stays below the arm's joint resonances (sqrt(Km / M), ~10-20 rad/s),
+    which a faster rigid design excites.
+    """
+
+    name = "rigid-ct"
+
+    def __init__(self, robot, reference, *, omega: float = 5.0, zeta: float = 1.0,
+                 tau_v: float = 2e-3) -> None:  # fmt: skip
+        super().__init__(robot, reference, tau_v=tau_v)
+        w = positive_scalar(omega, "omega")
+        z = positive_scalar(zeta, "zeta")
+        self.Kp, self.Kd = w * w, 2.0 * z * w
+
+    def _law(self, t, qm, vm):
+        r = self.robot
+        ref = self.reference.sample(t)
+        a = ref.a + self.Kd * (ref.v - vm) + self.Kp * (ref.q - qm)
+        return self._dyn.inverse_dynamics(qm, vm, a) + r.J * a + (r.B + r.F) * vm
+
+
+#: Controller names accepted by :func:`build_controller` and the CLI, with one-line summaries.
+CONTROLLERS = {
+    "dsc": "output-feedback DSC with the velocity observer (the paper)",
+    "dsc-full-state": "the same DSC with the true velocities (full-state feedback)",
+    "motor-pd": "motor-side PD + gravity compensation, filtered motor-encoder velocity",
+    "rigid-ct": "rigid-joint computed torque on the motor position (ignores flexibility)",
+}
+
+
+def build_controller(name: str, scenario, loop) -> RealTimeController:
+    """The controller ``name`` for ``scenario`` (nominal model, gains, reference) and ``loop``
+    (rate, discretisation)."""
+    if name not in CONTROLLERS:
+        raise InvalidParameterError(
+            f"controller {name!r} is unknown; choose one of {', '.join(CONTROLLERS)}."
+        )
+    robot, gains, ref = scenario.nominal, scenario.gains, scenario.reference
+    if name in ("dsc", "dsc-full-state"):
+        cls = RealTimeDSC if name == "dsc" else FullStateDSC
+        return cls(robot, gains, ref, rate=loop.rate, discretisation=loop.discretisation,
+                   substeps=loop.substeps)  # fmt: skip
+    if name == "motor-pd":
+        return MotorPD(robot, ref)
+    return RigidComputedTorque(robot, ref)
+

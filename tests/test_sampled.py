@@ -1,0 +1,261 @@
+"""The sampled-data loop, its sensor/limit/mismatch options and the real-time DSC stepper.
+
+Horizons are short (0.05-0.4 s): the first 50 ms hold the paper's torque spike, where
+sampling matters most.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import fjrobots
+from fjrobots import (
+    FullStateDSC,
+    InvalidParameterError,
+    ModelMismatch,
+    RealisticLoop,
+    RealTimeDSC,
+    ScenarioError,
+    simulate_sampled,
+)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return fjrobots.paper_robot()
+
+
+def scenario(t_final, observer="zero", **kw):
+    return fjrobots.paper_scenario(t_final=t_final, observer=observer, **kw)
+
+
+def max_diff_to(ideal, res):
+    """max |q - q_ideal| on the sampled run's grid (ideal interpolated from its 10 µs-1 ms
+    output; the interpolation error is below 1e-6 rad there)."""
+    qi = np.column_stack([np.interp(res.t, ideal.t, ideal.q[:, j]) for j in range(res.n)])
+    return np.abs(res.q - qi).max()
+
+
+def test_high_rate_reproduces_the_ideal_loop():
+    """ZOH + one Euler step per period are first-order in h: the distance to the ideal loop
+    must halve when the rate doubles (an independent check that it converges to the ideal
+    loop and not elsewhere), and at 20 kHz be below 1 mrad (half a sample of delay of a
+    motion that moves by ~1 rad in the first 50 ms gives O(h) = 5e-5 s x ~10 rad/s; the
+    bound leaves a factor 2 above that). The ideal run's own error (Radau, rtol 1e-7) is
+    orders of magnitude below these distances."""
+    sc = scenario(0.2, integrator=fjrobots.IntegratorOptions(rtol=1e-7, atol=1e-9))
+    ideal = fjrobots.simulate(sc)
+    e10 = max_diff_to(ideal, simulate_sampled(sc, RealisticLoop(rate=10_000)))
+    e20 = max_diff_to(ideal, simulate_sampled(sc, RealisticLoop(rate=20_000)))
+    assert e20 < 1e-3
+    assert 1.6 < e10 / e20 < 2.5
+
+
+def test_result_layout_and_defaults():
+    res = simulate_sampled(scenario(0.05))
+    assert isinstance(res, fjrobots.SimulationResult)
+    np.testing.assert_allclose(res.t, np.arange(51) * 1e-3, atol=1e-15)
+    assert res.q.shape == (51, 3) and res.z.shape == (51, 12) and res.xf.shape == (51, 9)
+    np.testing.assert_array_equal(res.u, res.u_command)  # no limit: applied = commanded
+    np.testing.assert_array_equal(res.q_meas, res.q)  # no noise, no delay
+    assert res.torque_limit is None and np.all(res.time_saturated == 0)
+    assert res.metadata["loop"]["rate"] == 1000.0
+
+
+def test_saturated_run_never_exceeds_limit_and_plant_gets_the_clipped_torque(robot):
+    limit = np.array([40.0, 30.0, 20.0])
+    sc = scenario(0.1)
+    res = simulate_sampled(sc, RealisticLoop(rate=1000, torque_limit=limit))
+    assert np.all(np.abs(res.u) <= limit)
+    over = np.abs(res.u_command[:-1]) > limit
+    assert over.any()  # the paper's spike saturates: the test could fail
+    np.testing.assert_allclose(res.time_saturated, 1e-3 * over.sum(axis=0))
+    np.testing.assert_allclose(
+        fjrobots.realistic_metrics(res)["time_saturated"], res.time_saturated
+    )
+    # independent check: integrate the plant alone under the recorded piecewise-constant u
+    dyn, n = robot.create_dynamics(), 3
+    x = np.concatenate((res.q[0], res.v[0], res.qm[0], res.vm[0]))
+    for k in range(10):
+        u = res.u[k]
+        sol = solve_ivp(lambda t, y: robot.plant_derivative(dyn, y[:n], y[n:2*n], y[2*n:3*n],
+                        y[3*n:], u), (res.t[k], res.t[k + 1]), x, rtol=1e-10, atol=1e-12)  # fmt: skip
+        x = sol.y[:, -1]
+    np.testing.assert_allclose(x[:n], res.q[10], atol=1e-7)
+    np.testing.assert_allclose(x[2 * n : 3 * n], res.qm[10], atol=1e-7)
+
+
+def test_urdf_effort_limit(robot):
+    res = simulate_sampled(scenario(0.01), RealisticLoop(torque_limit="urdf"))
+    np.testing.assert_array_equal(res.torque_limit, robot.rigid.effort_limits)
+    assert np.all(np.abs(res.u) <= res.torque_limit)
+
+
+def test_quantised_measurements_are_multiples_of_the_step():
+    counts = 4096
+    step = 2 * math.pi / counts
+    res = simulate_sampled(scenario(0.05), RealisticLoop(counts_per_rev=counts))
+    for meas, true in ((res.q_meas, res.q), (res.qm_meas, res.qm)):
+        k = meas / step
+        np.testing.assert_allclose(k, np.round(k), rtol=0, atol=1e-9)
+        assert np.abs(meas - true).max() <= step / 2 + 1e-12
+        assert np.abs(meas - true).max() > step / 10  # it really quantised
+
+
+def test_delay_hands_the_controller_old_samples():
+    res = simulate_sampled(scenario(0.03), RealisticLoop(delay=3))
+    np.testing.assert_array_equal(res.q_meas[3:], res.q[:-3])
+    np.testing.assert_array_equal(res.q_meas[:3], np.repeat(res.q[:1], 3, axis=0))
+
+
+def test_noise_is_seeded_bit_for_bit_and_has_the_asked_spread():
+    sc = scenario(0.2, observer="measured")
+    loop = RealisticLoop(noise_q=1e-4, noise_qm=2e-4, seed=7)
+    a = simulate_sampled(sc, loop)
+    b = simulate_sampled(sc, loop)
+    c = simulate_sampled(sc, loop.replace(seed=8))
+    for name in ("q", "qm", "u", "q_meas", "z", "xf"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert not np.array_equal(a.u, c.u)
+    assert not np.array_equal(a.q_meas, c.q_meas)
+    # sample std over 201 x 3 draws is within ~10% of sigma (5 standard errors)
+    assert np.std(a.q_meas - a.q) == pytest.approx(1e-4, rel=0.15)
+    assert np.std(a.qm_meas - a.qm) == pytest.approx(2e-4, rel=0.15)
+
+
+def test_full_state_baseline_equals_output_feedback_with_exact_observer():
+    """With the observer started exact, the continuous observer error stays zero, so the two
+    laws coincide. Sampled, the held-measurement Euler observer errs by O(h^2) per period,
+    O(h) over the run: the runs must agree far better than with a wrong observer start, and
+    the gap must shrink like h (rate x4 -> gap / 4)."""
+    law_gap, full = [], []
+    for rate in (1000, 4000):
+        sc = scenario(0.3, observer="exact")
+        loop = RealisticLoop(rate=rate)
+        a = simulate_sampled(sc, loop, controller="dsc")
+        b = simulate_sampled(sc, loop, controller="dsc-full-state")
+        law_gap.append(np.abs(a.q - b.q).max())
+        full.append(b)
+    wrong = simulate_sampled(scenario(0.3, observer="zero"), RealisticLoop(rate=1000))
+    assert law_gap[0] < 1e-3
+    assert law_gap[0] < 1e-2 * np.abs(wrong.q - full[0].q).max()
+    assert 3.0 < law_gap[0] / law_gap[1] < 5.0
+
+
+def test_full_state_law_is_the_dsc_law_at_zero_observer_error(robot):
+    """At one instant, the same positions, velocities and filters give the same torque."""
+    sc = scenario(1.0)
+    q, qm = np.array([0.3, -0.2, 0.9]), np.array([0.35, -0.1, 0.8])
+    v, vm = np.array([0.5, -1.0, 0.2]), np.array([0.1, 0.4, -0.3])
+    dsc = RealTimeDSC(robot, sc.gains, sc.reference)
+    fs = FullStateDSC(robot, sc.gains, sc.reference)
+    dsc.reset(q, qm, 0.2, z=np.concatenate((q, v, qm, vm)))
+    fs.reset(q, qm, 0.2, v=v, vm=vm)
+    np.testing.assert_array_equal(dsc.internal_state()[1], fs.internal_state()[1])
+    np.testing.assert_allclose(dsc.step(0.2, q, qm), fs.step(0.2, q, qm, v=v, vm=vm), rtol=1e-12)
+
+
+def test_realtime_step_contract(robot):
+    sc = scenario(1.0)
+    c = RealTimeDSC(robot, sc.gains, sc.reference, rate=1000)
+    with pytest.raises(InvalidParameterError, match="reset"):
+        c.step(0.0, np.zeros(3), np.zeros(3))
+    c.reset([0.5] * 3, [0.5] * 3)
+    u0 = c.step(0.0, np.full(3, 0.5), np.full(3, 0.5))
+    np.testing.assert_array_equal(u0, c.step(0.0, np.full(3, 0.5), np.full(3, 0.5)))
+    c.step(0.001, np.full(3, 0.5), np.full(3, 0.5))
+    with pytest.raises(InvalidParameterError, match="before the previous call"):
+        c.step(0.0005, np.full(3, 0.5), np.full(3, 0.5))
+    with pytest.raises(InvalidParameterError, match=r"shape \(3,\)"):
+        c.step(0.002, np.zeros(2), np.zeros(3))
+
+
+def test_mismatch_payload_and_scales(robot):
+    q0 = np.zeros(3)  # every link horizontal: extra G1 = m g (a1 + a2 + a3)
+    dyn = robot.create_dynamics()
+    plant = ModelMismatch(payload=0.5).apply(robot)
+    g_extra = plant.create_dynamics().gravity(q0) - dyn.gravity(q0)
+    np.testing.assert_allclose(g_extra, 0.5 * 9.81 * np.array([1.2, 0.7, 0.3]), rtol=1e-12)
+    scaled = ModelMismatch(mass_scale=2.0, Km_scale=[1.0, 1.1, 1.2], J_scale=0.5).apply(robot)
+    q = np.array([0.3, -0.4, 1.1])
+    np.testing.assert_allclose(scaled.create_dynamics().gravity(q), 2 * dyn.gravity(q))
+    np.testing.assert_allclose(scaled.create_dynamics().mass_matrix(q), 2 * dyn.mass_matrix(q))
+    np.testing.assert_allclose(scaled.Km, robot.Km * [1.0, 1.1, 1.2])
+    np.testing.assert_allclose(scaled.J, robot.J * 0.5)
+    assert ModelMismatch().apply(robot) is robot
+    # analytic backend: mass scaling works, a payload is refused
+    ana = fjrobots.paper_robot(backend="analytic")
+    a2 = ModelMismatch(mass_scale=2.0).apply(ana)
+    np.testing.assert_allclose(a2.create_dynamics().gravity(q), 2 * ana.create_dynamics().gravity(q))
+    with pytest.raises(InvalidParameterError, match="Pinocchio backend"):
+        ModelMismatch(payload=1.0).apply(ana)
+
+
+def test_mismatch_reaches_the_plant_not_the_controller():
+    sc = scenario(0.05)
+    a = simulate_sampled(sc, RealisticLoop())
+    b = simulate_sampled(sc, RealisticLoop(mismatch=ModelMismatch(payload=1.0)))
+    # first torque: same measurement, same nominal model -> same command
+    np.testing.assert_array_equal(a.u[0], b.u[0])
+    assert np.abs(a.q[-1] - b.q[-1]).max() > 1e-6
+    assert b.metadata["nominal_model_differs"]
+
+
+# -- bad input: one clear message each ---------------------------------------------------------
+def test_rate_that_does_not_divide_the_horizon():
+    with pytest.raises(ScenarioError, match=r"not a whole number.*t_final = 1 or 1\.001 s"):
+        simulate_sampled(scenario(1.0005), RealisticLoop(rate=1000))
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"noise_q": -1e-3}, "noise_q is -0.001; a noise standard deviation must be >= 0"),
+        ({"noise_qm": float("nan")}, "noise_qm"),
+        ({"torque_limit": 0.0}, "every limit must be a finite number > 0"),
+        ({"torque_limit": [10.0, 0.0, 5.0]}, "every limit must be a finite number > 0"),
+        ({"torque_limit": "effort"}, "torque_limit 'effort' is unknown"),
+        ({"rate": 0.0}, "rate is 0.0"),
+        ({"delay": -1}, "delay is -1"),
+        ({"delay": 1.5}, "whole number of samples"),
+        ({"counts_per_rev": 0}, "counts_per_rev is 0"),
+        ({"discretisation": "rk2"}, "discretisation 'rk2' is unknown; choose one of euler"),
+        ({"plant_method": "Euler"}, "plant_method 'Euler' is unknown"),
+    ],
+)
+def test_bad_loop_options(kw, match):
+    with pytest.raises(InvalidParameterError, match=match):
+        RealisticLoop(**kw)
+
+
+def test_unknown_controller_name():
+    with pytest.raises(InvalidParameterError, match="controller 'pid' is unknown; choose one of dsc"):
+        simulate_sampled(scenario(0.01), controller="pid")
+
+
+def test_wrong_length_torque_limit():
+    with pytest.raises(InvalidParameterError, match="torque_limit has shape"):
+        simulate_sampled(scenario(0.01), RealisticLoop(torque_limit=[1.0, 2.0]))
+
+
+def test_bad_mismatch():
+    with pytest.raises(InvalidParameterError, match="payload"):
+        ModelMismatch(payload=-1.0)
+    with pytest.raises(InvalidParameterError, match=r"mass_scale\[1\]"):
+        ModelMismatch(mass_scale=[1.0, 0.0, 1.0])
+    with pytest.raises(InvalidParameterError, match="payload_frame 'hand'"):
+        ModelMismatch(payload=1.0, payload_frame="hand").apply(fjrobots.paper_robot())
+
+
+def test_divergence_is_reported_not_returned_as_nan():
+    """Below 500 Hz the Euler filter pole 1 - h/tau leaves the unit circle (module doc)."""
+    sc = scenario(0.2)
+    with pytest.raises(fjrobots.SimulationDivergedError, match="diverged at t ="):
+        simulate_sampled(sc, RealisticLoop(rate=250))
+    res = simulate_sampled(sc, RealisticLoop(rate=250), throw=False)
+    assert not res.success and "diverged" in res.message
+    assert np.all(np.isfinite(res.q)) and res.t[-1] < 0.2
