@@ -81,8 +81,11 @@ class FullStateDSC(RealTimeDSC):
 
     def _law(self, t, w, q, qm):
         est = self._true_est(self._v, self._vm)
-        u, _ = self.controller.control(q, qm, est, w, self.reference.sample(t))
+        u, self._xf_dot = self.controller.control(q, qm, est, w, self.reference.sample(t))
         return u, est
+
+    def _rhs_now(self) -> np.ndarray:
+        return self._xf_dot
 
     def _rhs(self, t, w, q, qm, u):
         est = self._true_est(self._v, self._vm)

@@ -182,8 +182,15 @@ class RealTimeDSC:
     def _law(self, t: float, w: np.ndarray, q: np.ndarray, qm: np.ndarray):
         n = self.n
         est = self.observer.estimate(w[: 4 * n], q, qm)
-        u, _ = self.controller.control(q, qm, est, w[4 * n :], self.reference.sample(t))
+        u, xf_dot = self.controller.control(q, qm, est, w[4 * n :], self.reference.sample(t))
+        self._xf_dot = xf_dot  # = the filters' rate at (t, w, q, qm): reused by _advance
         return u, est
+
+    def _rhs_now(self) -> np.ndarray:
+        """dw/dt at the last call's (t, w, q, qm, u), from the values the law computed."""
+        z = self._w[: self._nz]
+        zdot = self.observer.derivative(z, self._q, self._qm, self._u, self._est)
+        return np.concatenate((zdot, self._xf_dot))
 
     def _rhs(self, t: float, w: np.ndarray, q, qm, u) -> np.ndarray:
         """dw/dt of the continuous observer and filters with q, qm and u held."""
@@ -201,17 +208,17 @@ class RealTimeDSC:
             m = max(1, math.ceil(h_total / self.dt - 1e-9))
         h = h_total / m
         t = t0
-        for _ in range(m):
+        for i in range(m):
+            k1 = self._rhs_now() if i == 0 else self._rhs(t, w, q, qm, u)
             if self.discretisation == "rk4":
-                k1 = self._rhs(t, w, q, qm, u)
                 k2 = self._rhs(t + h / 2, w + h / 2 * k1, q, qm, u)
                 k3 = self._rhs(t + h / 2, w + h / 2 * k2, q, qm, u)
                 k4 = self._rhs(t + h, w + h * k3, q, qm, u)
                 w = w + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             elif self.discretisation == "euler":
-                w = w + h * self._rhs(t, w, q, qm, u)
+                w = w + h * k1
             else:  # zoh: exact low-pass for held x̄, Euler for the observer
-                d = self._rhs(t, w, q, qm, u)
+                d = k1
                 n4 = self._nz
                 xf, xf_dot = w[n4:], d[n4:]
                 x_bar = xf + self._tau * xf_dot

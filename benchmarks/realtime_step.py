@@ -1,0 +1,82 @@
+"""Cost of one real-time DSC call, ``RealTimeDSC.step``, for 3, 7 and 25 joints.
+
+    python benchmarks/realtime_step.py [--calls 2000]
+
+Reports the median wall time per call [µs] and its ratio to one ``pinocchio.rnea`` call on the
+same model in the same process (the step makes one RNEA, one ABA and a few vector operations
+per discretisation stage, plus the Python overhead). The 3-joint robot is the paper's arm; the
+7- and 25-joint ones are synthetic chains (benchmarks/_chains.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import fjrobots  # noqa: E402
+from _chains import chain_reference, chain_robot  # noqa: E402
+
+
+def time_calls(fn, calls: int, repeats: int = 5) -> float:
+    """Median over ``repeats`` of the mean time per call [s]."""
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(calls):
+            fn(k)
+        out.append((time.perf_counter() - t0) / calls)
+    return statistics.median(out)
+
+
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--calls", type=int, default=2000)
+    args = p.parse_args(argv)
+    robots = [
+        ("paper arm", fjrobots.paper_robot(), fjrobots.SinusoidReference.paper()),
+        ("chain 7", chain_robot(7), chain_reference(7)),
+        ("chain 25", chain_robot(25), chain_reference(25)),
+    ]
+    print(f"| robot | n | discretisation | step [µs] | one rnea [µs] | step / rnea |")
+    print("|---|---|---|---|---|---|")
+    for disc in ("euler", "zoh", "rk4"):
+        for name, robot, ref in robots:
+            # rk4 calls reset once per repeat; each repeat restarts the time from 0
+            step, rnea = bench_fresh(robot, ref, args.calls, disc)
+            print(f"| {name} | {robot.n} | {disc} | {step * 1e6:.1f} | {rnea * 1e6:.2f} | "
+                  f"{step / rnea:.0f} |", flush=True)
+    return 0
+
+
+def bench_fresh(robot, ref, calls, disc):
+    """Like :func:`bench` but with a fresh controller per repeat (times keep increasing)."""
+    gains = fjrobots.Gains.paper()
+    q0 = np.asarray(ref.sample(0.0).q)
+    rng = np.random.default_rng(0)
+    noise = 1e-4 * rng.standard_normal((calls, 2, robot.n))
+    out = []
+    for _ in range(5):
+        c = fjrobots.RealTimeDSC(robot, gains, ref, rate=1000, discretisation=disc)
+        c.reset(q0, q0)
+        t0 = time.perf_counter()
+        for k in range(calls):
+            c.step((k + 1) * 1e-3, q0 + noise[k, 0], q0 + noise[k, 1])
+        out.append((time.perf_counter() - t0) / calls)
+    model = robot.rigid.model
+    data = model.createData()
+    v = np.zeros(robot.n)
+    rnea = time_calls(lambda k: pin.rnea(model, data, q0, v, v), calls)
+    return statistics.median(out), rnea
+
+
+if __name__ == "__main__":
+    sys.exit(main())
