@@ -1,0 +1,114 @@
+"""Baseline controllers and ``fjrobots compare-controllers``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import fjrobots
+from fjrobots import CONTROLLERS, MotorPD, RealisticLoop, RigidComputedTorque, build_controller
+from fjrobots.cli import main
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return fjrobots.paper_robot(F=0.1)
+
+
+def constant_reference(q):
+    return fjrobots.SinusoidReference(offset=q, amplitude=0.0, omega=0.0)
+
+
+def test_motor_pd_holds_the_static_equilibrium(robot):
+    """At q = q_d, qm = q_d + Km^-1 G(q_d), at rest, the law gives u = G(q_d) and the plant's
+    accelerations are zero: the gravity compensation and qm_d are right."""
+    qd = np.array([0.4, -0.7, 1.1])
+    c = MotorPD(robot, constant_reference(qd))
+    dyn = robot.create_dynamics()
+    qm = qd + dyn.gravity(qd) / robot.Km
+    c.reset(qd, qm, 0.0)
+    u = c.step(0.001, qd, qm)
+    np.testing.assert_allclose(u, dyn.gravity(qd), rtol=1e-12)
+    acc = robot.plant_derivative(dyn, qd, np.zeros(3), qm, np.zeros(3), u)
+    np.testing.assert_allclose(acc, 0.0, atol=1e-12)
+
+
+def test_rigid_ct_is_rigid_inverse_dynamics_on_the_motor_position(robot):
+    """u = (M(qm) + J) a + C(qm, vm) vm + G(qm) + (B + F) vm, checked with the mass matrix and
+    the nonlinear effects (another Pinocchio algorithm than the RNEA the law uses)."""
+    ref = fjrobots.SinusoidReference.paper()
+    c = RigidComputedTorque(robot, ref, omega=4.0, zeta=0.8)
+    dyn = robot.create_dynamics()
+    h, w = 1e-3, np.array([0.3, -0.5, 0.2])  # the motor moves at constant speed w
+    qm0 = np.array([0.5, 0.1, 0.9])
+    c.reset(qm0, qm0, 0.0)
+    for k in range(1, 200):
+        u = c.step(k * h, qm0, qm0 + w * k * h)
+    t, qm = 199 * h, qm0 + w * 199 * h
+    vm = c.estimates()[1]
+    np.testing.assert_allclose(vm, w, rtol=1e-12)  # filtered difference of a ramp -> w
+    s = ref.sample(t)
+    a = s.a + 2 * 0.8 * 4.0 * (s.v - vm) + 16.0 * (s.q - qm)
+    expect = (dyn.mass_matrix(qm) + np.diag(robot.J)) @ a + dyn.nonlinear_effects(qm, vm) + (
+        robot.B + robot.F) * vm  # fmt: skip
+    np.testing.assert_allclose(u, expect, rtol=1e-10)
+
+
+def test_velocity_filter_is_a_first_order_low_pass(robot):
+    """After a step in speed the estimate approaches it as 1 - exp(-t / tau_v)."""
+    c = MotorPD(robot, constant_reference(np.zeros(3)), tau_v=5e-3)
+    c.reset(np.zeros(3), np.zeros(3))
+    w = 2.0
+    for k in range(1, 11):
+        c.step(k * 1e-3, np.zeros(3), np.full(3, w * k * 1e-3))
+    np.testing.assert_allclose(c.estimates()[1], w * (1 - np.exp(-10e-3 / 5e-3)), rtol=1e-12)
+
+
+def test_only_the_full_state_baseline_sees_true_velocities():
+    sc = fjrobots.paper_scenario(t_final=1.0)
+    flags = {n: build_controller(n, sc, RealisticLoop()).uses_true_velocity for n in CONTROLLERS}
+    assert flags == {"dsc": False, "dsc-full-state": True, "motor-pd": False, "rigid-ct": False}
+
+
+def test_every_controller_runs_in_the_sampled_loop():
+    sc = fjrobots.paper_scenario(t_final=0.05)
+    for name in CONTROLLERS:
+        r = fjrobots.simulate_sampled(sc, RealisticLoop(torque_limit=50.0), controller=name)
+        assert r.controller == name and r.success
+        assert np.all(np.abs(r.u) <= 50.0) and np.all(np.isfinite(r.z))
+
+
+def test_cli_compare_controllers_writes_table_and_figure(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    rc = main(["compare-controllers", "--t-final", "0.1", "--settle", "0.05", "--controllers",
+               "dsc,motor-pd", "--torque-limit", "30", "--out", str(out), "--quiet"])  # fmt: skip
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "dsc" in text and "motor-pd" in text and "saturated [s]" in text
+    assert (out / "compare.png").stat().st_size > 10_000
+    data = json.loads((out / "compare.json").read_text())
+    assert set(data["metrics"]) == {"dsc", "motor-pd"}
+    assert data["metrics"]["dsc"]["peak_torque"] <= 30.0
+    assert data["metrics"]["dsc"]["time_saturated_max"] > 0
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--controllers", "dsc,pid"], "controller 'pid' is unknown"),
+        (["nosuch"], "scenario 'nosuch' is unknown"),
+        (["--t-final", "0.0105", "--rate", "1000"], "not a whole number"),
+        (["--noise-q", "-1"], "noise_q is -1.0"),
+        (["--torque-limit", "0"], "every limit must be a finite number > 0"),
+        (["--torque-limit", "lots"], "--torque-limit"),
+    ],
+)
+def test_cli_compare_bad_input_is_one_line(argv, match, tmp_path, capsys):
+    rc = main(["compare-controllers", "--t-final", "0.01", "--out", str(tmp_path), "--quiet",
+               *argv])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.startswith("fjrobots: error:") and match in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1

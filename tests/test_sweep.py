@@ -1,0 +1,144 @@
+"""``fjrobots sweep``: parameter parsing, CSV rows, resume after an interruption."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import fjrobots
+from fjrobots import InvalidParameterError
+from fjrobots.cli import main
+from fjrobots.sweep import SweepSpec, apply_parameters, parse_parameter, run_key, run_sweep
+
+
+def rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_parse_parameter_forms():
+    assert parse_parameter("gains.k1=100,130,160").values == (100.0, 130.0, 160.0)
+    assert parse_parameter("loop.rate=500:2000:4").values == (500.0, 1000.0, 1500.0, 2000.0)
+    np.testing.assert_allclose(parse_parameter("loop.noise=1e-6:1e-4:3log").values,
+                               [1e-6, 1e-5, 1e-4])  # fmt: skip
+    assert parse_parameter("loop.delay=0,1,2").values == (0, 1, 2)
+    assert parse_parameter("controller=dsc,motor-pd").values == ("dsc", "motor-pd")
+    a = parse_parameter("mismatch.payload=0:2")
+    assert a.values is None and (a.low, a.high) == (0.0, 2.0)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("gains.k1", "is not NAME=VALUES"),
+        ("gain.k1=1", "unknown namespace 'gain'"),
+        ("gains.k9=1", "gains has no field 'k9'; choose one of l1"),
+        ("loop.rate=fast", "'fast' is not a number"),
+        ("loop.delay=0.5", "not a whole number"),
+        ("loop.noise=0:1:3log", "bad range"),
+    ],
+)
+def test_parse_parameter_errors(text, match):
+    with pytest.raises(InvalidParameterError, match=match):
+        parse_parameter(text)
+
+
+def test_grid_needs_discrete_values_and_random_is_seeded():
+    spec = SweepSpec(axes=(parse_parameter("mismatch.payload=0:2"),))
+    with pytest.raises(InvalidParameterError, match="needs --random N"):
+        spec.runs()
+    axes = (parse_parameter("mismatch.payload=0:2"), parse_parameter("loop.rate=1000,2000"))
+    r1 = SweepSpec(axes=axes, random=20, seed=3).runs()
+    assert r1 == SweepSpec(axes=axes, random=20, seed=3).runs()
+    assert r1 != SweepSpec(axes=axes, random=20, seed=4).runs()
+    assert all(0 <= p["mismatch.payload"] <= 2 and p["loop.rate"] in (1000, 2000) for p in r1)
+
+
+def test_apply_parameters_aliases():
+    sc = fjrobots.paper_scenario(t_final=1.0)
+    sc2, loop, ctrl = apply_parameters(sc, {"gains.tau": 2e-3, "loop.noise": 1e-5,
+                                            "robot.Km": 30.0, "controller": "motor-pd",
+                                            "scenario.t_final": 0.5})  # fmt: skip
+    g = sc2.gains
+    assert (g.tau2, g.tau3, g.tau4) == (2e-3, 2e-3, 2e-3)
+    assert (loop.noise_q, loop.noise_qm) == (1e-5, 1e-5)
+    assert np.all(sc2.robot.Km == 30.0) and ctrl == "motor-pd" and sc2.t_final == 0.5
+
+
+def test_sweep_writes_one_row_per_run_and_resumes(tmp_path):
+    out = tmp_path / "s.csv"
+    spec = SweepSpec(t_final=0.05, settle=0.02, axes=(
+        parse_parameter("gains.k1=100,130"), parse_parameter("loop.rate=1000,2000")))  # fmt: skip
+    seen = []
+    c = run_sweep(spec, out, workers=0, progress=False, on_row=seen.append)
+    assert c == {"total": 4, "skipped": 0, "ran": 4}
+    got = rows(out)
+    assert len(got) == 4 == len({r["key"] for r in got})
+    assert {(float(r["gains.k1"]), float(r["loop.rate"])) for r in got} == {
+        (100, 1000), (100, 2000), (130, 1000), (130, 2000)}  # fmt: skip
+    assert all(r["success"] == "True" and float(r["rms_error"]) > 0 for r in got)
+    # a bigger grid over the same file only runs the new points
+    spec2 = SweepSpec(t_final=0.05, settle=0.02, axes=(
+        parse_parameter("gains.k1=100,130,160"), parse_parameter("loop.rate=1000,2000")))  # fmt: skip
+    assert run_sweep(spec2, out, workers=0, progress=False) == {"total": 6, "skipped": 4, "ran": 2}
+    assert rows(out)[:4] == got
+    # another set of columns is refused
+    spec3 = SweepSpec(t_final=0.05, axes=(parse_parameter("gains.k2=10"),))
+    with pytest.raises(InvalidParameterError, match="other columns"):
+        run_sweep(spec3, out, workers=0, progress=False)
+
+
+def test_failed_run_is_a_row_not_a_crash(tmp_path):
+    out = tmp_path / "f.csv"
+    spec = SweepSpec(t_final=0.2, axes=(parse_parameter("loop.rate=250,1000"),))
+    run_sweep(spec, out, workers=0, progress=False)
+    r = {float(x["loop.rate"]): x for x in rows(out)}
+    assert r[250.0]["success"] == "False" and "diverged" in r[250.0]["message"]
+    assert r[1000.0]["success"] == "True"
+
+
+def test_killed_sweep_loses_no_finished_row_and_resumes(tmp_path):
+    """Kill a real sweep (SIGKILL, worker processes included) after two rows, cut its last
+    row in half as a kill mid-write would, resume: every run is there exactly once and the
+    rows finished before the kill are unchanged."""
+    out = tmp_path / "k.csv"
+    params = ["-p", "gains.k1=100,115,130,145,160,175", "--t-final", "0.3", "--settle", "0.1"]
+    cmd = [sys.executable, "-m", "fjrobots", "sweep", *params, "--workers", "1", "--quiet",
+           "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if out.exists() and len(out.read_text().splitlines()) >= 3:  # header + 2 rows
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.stderr.read().decode()
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its worker, started here
+        proc.wait()
+    before = rows(out)
+    assert 2 <= len(before) < 6
+    with open(out, "a") as f:
+        f.write('"{""gains.k1"": 175.0}",175.0,Tr')  # a row cut short by the kill
+    assert main(["sweep", *params, "--workers", "0", "--quiet", "--out", str(out)]) == 0
+    after = rows(out)
+    assert after[: len(before)] == before
+    keys = [r["key"] for r in after]
+    assert len(keys) == 6 == len(set(keys))
+    assert set(keys) == {run_key({"gains.k1": float(k)}) for k in (100, 115, 130, 145, 160, 175)}
+
+
+def test_cli_sweep_bad_input(tmp_path, capsys):
+    assert main(["sweep", "--out", str(tmp_path / "x.csv")]) == 2
+    assert "give at least one -p" in capsys.readouterr().err
+    assert main(["sweep", "-p", "gains.k1=1", "--workers", "-1", "--out",
+                 str(tmp_path / "x.csv")]) == 2  # fmt: skip
+    assert "workers is -1" in capsys.readouterr().err
