@@ -16,7 +16,9 @@ A parameter is named ``namespace.field``:
 ``scenario.t_final``, ``scenario.observer``
     the horizon [s] and the observer start.
 ``controller``
-    a name from :data:`fjrobots.baselines.CONTROLLERS`.
+    a name from :data:`fjrobots.baselines.CONTROLLERS`, or ``ideal``: the paper's ideal
+    continuous-time loop (:func:`fjrobots.simulate`, no sampling; ``loop.*`` and
+    ``mismatch.*`` must then be left at their defaults).
 
 Values (text, as on the command line): a comma list ``100,130,160``; ``lo:hi:N`` for N values
 evenly spaced; ``lo:hi:Nlog`` for N values evenly spaced in log. For a random sample,
@@ -170,6 +172,15 @@ def parse_parameter(text: str) -> Axis:
     vals = tuple(_convert(name, v.strip()) for v in spec.split(",") if v.strip())
     if not vals:
         raise InvalidParameterError(f"parameter {name!r} has no values.")
+    if name == "controller":
+        from .baselines import CONTROLLERS
+
+        for v in vals:
+            if v not in (*CONTROLLERS, "ideal"):
+                raise InvalidParameterError(
+                    f"controller {v!r} is unknown; choose one of {', '.join(CONTROLLERS)} or "
+                    "ideal (the continuous-time loop)."
+                )
     return Axis(name, values=vals)
 
 
@@ -278,7 +289,18 @@ def run_one(spec_scenario: str, t_final: float, settle: float, params: dict) -> 
     try:
         sc = scenario_by_name(spec_scenario, t_final=t_final)
         sc, loop, controller = apply_parameters(sc, params)
-        res = simulate_sampled(sc, loop, controller=controller, throw=False)
+        if controller == "ideal":
+            from .sampled import RealisticLoop
+            from .simulate import simulate
+
+            if loop != RealisticLoop():
+                raise InvalidParameterError(
+                    "controller 'ideal' is the continuous-time loop: it takes no loop.* or "
+                    "mismatch.* parameter."
+                )
+            res = simulate(sc, throw=False)
+        else:
+            res = simulate_sampled(sc, loop, controller=controller, throw=False)
         m = realistic_metrics(res, settle=settle)
         row.update({k: m[k] for k in METRIC_COLUMNS if k in m})
         row["rms_error_joint"] = ";".join(f"{x:.6g}" for x in (m["rms_error_joint"] or []))

@@ -43,6 +43,7 @@ def test_parse_parameter_forms():
         ("loop.rate=fast", "'fast' is not a number"),
         ("loop.delay=0.5", "not a whole number"),
         ("loop.noise=0:1:3log", "bad range"),
+        ("controller=dsc,pid", "controller 'pid' is unknown"),
     ],
 )
 def test_parse_parameter_errors(text, match):
@@ -93,6 +94,19 @@ def test_sweep_writes_one_row_per_run_and_resumes(tmp_path):
     spec3 = SweepSpec(t_final=0.05, axes=(parse_parameter("gains.k2=10"),))
     with pytest.raises(InvalidParameterError, match="other columns"):
         run_sweep(spec3, out, workers=0, progress=False)
+
+
+def test_ideal_controller_is_the_continuous_loop(tmp_path):
+    out = tmp_path / "i.csv"
+    spec = SweepSpec(t_final=0.05, settle=0.02, axes=(parse_parameter("controller=ideal"),))
+    run_sweep(spec, out, workers=0, progress=False)
+    ideal = fjrobots.simulate(fjrobots.paper_scenario(t_final=0.05))
+    m = fjrobots.realistic_metrics(ideal, settle=0.02)
+    assert float(rows(out)[0]["rms_error"]) == pytest.approx(m["rms_error"], rel=1e-12)
+    spec = SweepSpec(t_final=0.05, axes=(parse_parameter("controller=ideal"),),
+                     fixed={"loop.rate": 2000.0})  # fmt: skip
+    run_sweep(spec, tmp_path / "j.csv", workers=0, progress=False)
+    assert "takes no loop" in rows(tmp_path / "j.csv")[0]["message"]
 
 
 def test_failed_run_is_a_row_not_a_crash(tmp_path):
