@@ -1,0 +1,103 @@
+"""Robustness maps of the output-feedback DSC on the paper's arm (sampled loop).
+
+    python benchmarks/robustness.py [--workers 2]
+
+Steady-state RMS of q - q_d over [3, 6] s (6 s runs, paper gains, observer started at zero)
+against: encoder noise x control rate (a map), control rate alone, measurement delay, an
+unknown payload at the tip, a wrong joint stiffness Km, and a torque limit.
+Results: benchmarks/results/robust_*.csv, figure benchmarks/figures/robustness.png.
+Resumable: a second run only computes missing points.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _study import FIGURES, column, plt, sweep  # noqa: E402
+
+NOISE = "loop.noise=1e-7,1e-6,1e-5,1e-4,1e-3"
+RATES_MAP = "loop.rate=1000,2000,5000"
+RATES = "loop.rate=500,600,750,1000,1500,2000,5000"
+DELAY = "loop.delay=0,1,2,3,5"
+PAYLOAD = "mismatch.payload=0,0.5,1,2,4,8"
+KM = "mismatch.Km_scale=0.5,0.7,0.85,1,1.2,1.5,2"
+LIMIT = "loop.torque_limit=30,100,300,1000,10000,100000,1000000,10000000"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--workers", type=int, default=2)
+    args = p.parse_args(argv)
+    w = args.workers
+    lines = {
+        "rate": sweep("robust_rate", [RATES], workers=w),
+        "delay": sweep("robust_delay", [DELAY], fixed={"loop.rate": 1000.0}, workers=w),
+        "payload": sweep("robust_payload", [PAYLOAD], fixed={"loop.rate": 1000.0}, workers=w),
+        "Km": sweep("robust_km", [KM], fixed={"loop.rate": 1000.0}, workers=w),
+        "limit": sweep("robust_limit", [LIMIT], fixed={"loop.rate": 1000.0}, workers=w),
+    }
+    grid = sweep("robust_noise_rate", [NOISE, RATES_MAP], workers=w)
+
+    P = plt()
+    fig, ax = P.subplots(2, 3, figsize=(14, 8))
+    # (a) noise x rate map
+    noises = sorted({float(r["loop.noise"]) for r in grid})
+    rates = sorted({float(r["loop.rate"]) for r in grid})
+    Z = np.full((len(rates), len(noises)), np.nan)
+    for r in grid:
+        i, j = rates.index(float(r["loop.rate"])), noises.index(float(r["loop.noise"]))
+        if r["success"] == "True":
+            Z[i, j] = float(r["rms_error"])
+    a = ax[0, 0]
+    im = a.imshow(np.log10(Z), origin="lower", aspect="auto", cmap="viridis")
+    a.set_xticks(range(len(noises)), [f"{x:g}" for x in noises])
+    a.set_yticks(range(len(rates)), [f"{x:g}" for x in rates])
+    for i in range(len(rates)):
+        for j in range(len(noises)):
+            a.text(j, i, "div." if np.isnan(Z[i, j]) else f"{Z[i, j]:.1e}", ha="center",
+                   va="center", fontsize=7, color="w")
+    a.set_xlabel("encoder noise std (q and qm) [rad]")
+    a.set_ylabel("control rate [Hz]")
+    fig.colorbar(im, ax=a, label="log10 RMS error [rad]")
+    a.set_title("(a) noise x rate")
+    panels = [
+        (ax[0, 1], "rate", "loop.rate", "control rate [Hz]", "(b) control rate", True),
+        (ax[0, 2], "delay", "loop.delay", "measurement delay [samples of 1 ms]", "(c) delay", False),
+        (ax[1, 0], "payload", "mismatch.payload", "unknown payload at the tip [kg]", "(d) payload", False),
+        (ax[1, 1], "Km", "mismatch.Km_scale", "true Km / nominal Km", "(e) stiffness error", False),
+        (ax[1, 2], "limit", "loop.torque_limit", "torque limit [N m]", "(f) torque limit", True),
+    ]
+    for a, key, x, xl, title, logx in panels:
+        xs, ys, ok = column(lines[key], x)
+        a.semilogy(xs[ok], ys[ok], "o-")
+        top = np.nanmax(ys[ok]) * 3 if ok.any() else 1.0
+        a.plot(xs[~ok], np.full((~ok).sum(), top), "rx", ms=10, mew=2, label="diverged")
+        if logx:
+            a.set_xscale("log")
+        a.set_xlabel(xl)
+        a.set_title(title)
+        a.grid(True, which="both", alpha=0.3)
+        if (~ok).any():
+            a.legend(fontsize=8)
+        print(f"{key:8s}: " + ", ".join(
+            f"{x:g}:{'%.2e' % y if o else 'diverged'}" for x, y, o in zip(xs, ys, ok)))
+    for a in (ax[0, 1], ax[0, 2], ax[1, 0], ax[1, 1], ax[1, 2]):
+        a.set_ylabel("RMS |q - q_d| 3-6 s [rad]")
+    print("noise x rate (rows: rates %s; cols: noise %s):" % (rates, noises))
+    print(np.array2string(Z, formatter={"float_kind": lambda v: f"{v:.2e}"}))
+    fig.suptitle("Paper arm, output-feedback DSC, paper gains, sampled loop (1 kHz unless varied)",
+                 fontsize=10)
+    fig.tight_layout()
+    FIGURES.mkdir(exist_ok=True)
+    fig.savefig(FIGURES / "robustness.png", dpi=100)
+    print("wrote", FIGURES / "robustness.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""Theorem 1 check: does the steady-state tracking error shrink with the design parameters?
+
+    python benchmarks/theorem1.py [--workers 2]
+
+Sweeps k1 and the filter time constant tau = tau2 = tau3 = tau4 on the paper's arm (6 s runs,
+RMS of q - q_d over [3, 6] s, all other gains the paper's), in three settings: the ideal
+continuous loop, the sampled loop at 1 kHz, and at 1 kHz with 1e-5 rad of encoder noise.
+Results: benchmarks/results/theorem1_*.csv, figure benchmarks/figures/theorem1.png.
+Resumable: a second run only computes missing points.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _study import FIGURES, column, plt, sweep  # noqa: E402
+
+K1 = "gains.k1=20,40,80,130,260,520,1040"
+TAU = "gains.tau=0.00025,0.0005,0.001,0.002,0.004,0.008"
+SETTINGS = {
+    "ideal (continuous)": {"controller": "ideal"},
+    "sampled 1 kHz": {"loop.rate": 1000.0},
+    "1 kHz + noise 1e-5 rad": {"loop.rate": 1000.0, "loop.noise": 1e-5},
+}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--workers", type=int, default=2)
+    args = p.parse_args(argv)
+    data = {}
+    for label, fixed in SETTINGS.items():
+        tag = "_".join(f"{k.split('.')[-1]}{v}" for k, v in fixed.items())
+        for axis, spec in (("k1", K1), ("tau", TAU)):
+            data[label, axis] = sweep(f"theorem1_{axis}_{tag}", [spec], fixed=fixed,
+                                      workers=args.workers)
+    P = plt()
+    fig, ax = P.subplots(1, 2, figsize=(11, 4.2))
+    for label in SETTINGS:
+        for a, axis, x in ((ax[0], "k1", "gains.k1"), (ax[1], "tau", "gains.tau")):
+            xs, ys, ok = column(data[label, axis], x)
+            xs_plot = xs * (1e3 if axis == "tau" else 1)
+            line, = a.loglog(xs_plot[ok], ys[ok], "o-", label=label)
+            if (~ok).any():
+                a.plot(xs_plot[~ok], [a.get_ylim()[1]] * (~ok).sum() if ok.any() else [1] * (~ok).sum(),
+                       "x", color=line.get_color(), ms=10, mew=2)
+            print(f"{label:24s} {axis}: " + ", ".join(
+                f"{x:g}:{'%.2e' % y if o else 'diverged'}" for x, y, o in zip(xs, ys, ok)))
+    from matplotlib.ticker import NullFormatter
+
+    ax[0].set_xticks([20, 40, 80, 130, 260, 520, 1040], ["20", "40", "80", "130", "260", "520", "1040"])
+    ax[1].set_xticks([0.25, 0.5, 1, 2, 4, 8], ["0.25", "0.5", "1", "2", "4", "8"])
+    for a in ax:
+        a.xaxis.set_minor_formatter(NullFormatter())
+    ax[0].set_xlabel("k1 [1/s] (other gains: paper)")
+    ax[1].set_xlabel("tau2 = tau3 = tau4 [ms] (other gains: paper)")
+    for a in ax:
+        a.set_ylabel("RMS |q - q_d| over 3-6 s [rad]")
+        a.grid(True, which="both", alpha=0.3)
+    ax[0].legend(fontsize=8)
+    fig.suptitle("Theorem 1: steady-state error vs design parameters (x: diverged)", fontsize=10)
+    fig.tight_layout()
+    FIGURES.mkdir(exist_ok=True)
+    fig.savefig(FIGURES / "theorem1.png", dpi=110)
+    print("wrote", FIGURES / "theorem1.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
