@@ -31,7 +31,7 @@ def read(path: Path) -> list[dict]:
 
 def column(rows: list[dict], x: str, y: str = "rms_error", where: dict | None = None):
     """(x values, y values, success flags), sorted by x, rows filtered by ``where``."""
-    sel = [r for r in rows if all(float(r[k]) == float(v) for k, v in (where or {}).items())]
+    sel = [r for r in rows if all(r[k] == str(v) for k, v in (where or {}).items())]
     sel.sort(key=lambda r: float(r[x]))
     xs = np.array([float(r[x]) for r in sel])
     ok = np.array([r["success"] == "True" for r in sel])

@@ -39,7 +39,8 @@ def main(argv=None) -> int:
         "delay": sweep("robust_delay", [DELAY], fixed={"loop.rate": 1000.0}, workers=w),
         "payload": sweep("robust_payload", [PAYLOAD], fixed={"loop.rate": 1000.0}, workers=w),
         "Km": sweep("robust_km", [KM], fixed={"loop.rate": 1000.0}, workers=w),
-        "limit": sweep("robust_limit", [LIMIT], fixed={"loop.rate": 1000.0}, workers=w),
+        "limit": sweep("robust_limit", [LIMIT, "loop.limit_known=true,false"],
+                       fixed={"loop.rate": 1000.0}, workers=w),
     }
     grid = sweep("robust_noise_rate", [NOISE, RATES_MAP], workers=w)
 
@@ -73,19 +74,31 @@ def main(argv=None) -> int:
         (ax[1, 2], "limit", "loop.torque_limit", "torque limit [N m]", "(f) torque limit", True),
     ]
     for a, key, x, xl, title, logx in panels:
-        xs, ys, ok = column(lines[key], x)
-        a.semilogy(xs[ok], ys[ok], "o-")
-        top = np.nanmax(ys[ok]) * 3 if ok.any() else 1.0
-        a.plot(xs[~ok], np.full((~ok).sum(), top), "rx", ms=10, mew=2, label="diverged")
+        series = [(None, {})]
+        if key == "limit":
+            series = [("controller knows the limit", {"loop.limit_known": True}),
+                      ("observer fed the unclipped command", {"loop.limit_known": False})]
+        for label, where in series:
+            xs, ys, ok = column(lines[key], x, where=where)
+            line, = a.semilogy(xs, np.where(ok, ys, np.nan), "o-", label=label)
+            top = np.nanmax(ys[ok]) * 3 if ok.any() else 1.0
+            if (~ok).any():
+                a.plot(xs[~ok], np.full((~ok).sum(), top), "x", color=line.get_color(), ms=10,
+                       mew=2, label="diverged" + ("" if label is None else " (" + label[:10] + "...)"))
+            print(f"{key:8s}{'' if label is None else ' (' + label + ')'}: " + ", ".join(
+                f"{x:g}:{'%.2e' % y if o else 'diverged'}" for x, y, o in zip(xs, ys, ok)))
         if logx:
+            from matplotlib.ticker import NullFormatter
+
             a.set_xscale("log")
+            a.set_xticks(xs, [f"{v:g}" for v in xs], rotation=45 if key == "limit" else 0,
+                         fontsize=8)
+            a.xaxis.set_minor_formatter(NullFormatter())
         a.set_xlabel(xl)
         a.set_title(title)
         a.grid(True, which="both", alpha=0.3)
-        if (~ok).any():
+        if a.get_legend_handles_labels()[0]:
             a.legend(fontsize=8)
-        print(f"{key:8s}: " + ", ".join(
-            f"{x:g}:{'%.2e' % y if o else 'diverged'}" for x, y, o in zip(xs, ys, ok)))
     for a in (ax[0, 1], ax[0, 2], ax[1, 0], ax[1, 1], ax[1, 2]):
         a.set_ylabel("RMS |q - q_d| 3-6 s [rad]")
     print("noise x rate (rows: rates %s; cols: noise %s):" % (rates, noises))

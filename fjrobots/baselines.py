@@ -82,6 +82,9 @@ class FullStateDSC(RealTimeDSC):
     def _law(self, t, w, q, qm):
         est = self._true_est(self._v, self._vm)
         u, self._xf_dot = self.controller.control(q, qm, est, w, self.reference.sample(t))
+        self.last_command = u
+        if self._limit is not None:
+            u = np.clip(u, -self._limit, self._limit)
         return u, est
 
     def _rhs_now(self) -> np.ndarray:
@@ -248,16 +251,20 @@ CONTROLLERS = {
 
 def build_controller(name: str, scenario, loop) -> RealTimeController:
     """The controller ``name`` for ``scenario`` (nominal model, gains, reference) and ``loop``
-    (rate, discretisation)."""
+    (rate, discretisation; the torque limit, if ``loop.limit_known``, for the DSCs: they then
+    clip their command and their observer integrates the clipped torque)."""
     if name not in CONTROLLERS:
         raise InvalidParameterError(
             f"controller {name!r} is unknown; choose one of {', '.join(CONTROLLERS)}."
         )
     robot, gains, ref = scenario.nominal, scenario.gains, scenario.reference
     if name in ("dsc", "dsc-full-state"):
+        from .sampled import resolve_torque_limit
+
         cls = RealTimeDSC if name == "dsc" else FullStateDSC
+        limit = resolve_torque_limit(loop, robot) if loop.limit_known else None
         return cls(robot, gains, ref, rate=loop.rate, discretisation=loop.discretisation,
-                   substeps=loop.substeps)  # fmt: skip
+                   substeps=loop.substeps, torque_limit=limit)  # fmt: skip
     if name == "motor-pd":
         return MotorPD(robot, ref)
     return RigidComputedTorque(robot, ref)

@@ -43,7 +43,7 @@ from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
-from ._validation import vector
+from ._validation import ArrayLike, per_joint, vector
 from .controller import DynamicSurfaceController
 from .exceptions import InvalidParameterError
 from .gains import Gains
@@ -105,6 +105,10 @@ class RealTimeDSC:
         rate: Nominal call rate [Hz]; sets the substep length (h = 1/rate / substeps).
         discretisation: ``"rk4"``, ``"zoh"`` or ``"euler"`` (module docstring).
         substeps: Integration steps per nominal period (rk4, euler), >= 1.
+        torque_limit: The actuators' limits [N m], scalar or (n,), or None. When given, the
+            controller clips its own command and its observer integrates the clipped torque
+            (the one the motor really applies), not the command; ``last_command`` keeps the
+            unclipped law output.
 
     ``step`` accepts any increasing times; a longer gap than 1/rate is covered with
     proportionally more substeps, so the cost per call is fixed at the nominal rate.
@@ -122,6 +126,7 @@ class RealTimeDSC:
         rate: float = 1000.0,
         discretisation: Literal["rk4", "zoh", "euler"] = "euler",
         substeps: int = 1,
+        torque_limit: ArrayLike | None = None,
     ) -> None:
         if discretisation not in DISCRETISATIONS:
             raise InvalidParameterError(
@@ -143,6 +148,9 @@ class RealTimeDSC:
         self.controller = DynamicSurfaceController(robot, gains)
         self._tau = np.concatenate(
             [np.full(self.n, gains.tau2), np.full(self.n, gains.tau3), np.full(self.n, gains.tau4)]
+        )
+        self._limit = None if torque_limit is None else np.array(
+            per_joint(torque_limit, self.n, "torque_limit", positive=True)
         )
         self._nz = 4 * self.n  # observer part of the internal state w
         self._t: float | None = None
@@ -184,6 +192,9 @@ class RealTimeDSC:
         est = self.observer.estimate(w[: 4 * n], q, qm)
         u, xf_dot = self.controller.control(q, qm, est, w[4 * n :], self.reference.sample(t))
         self._xf_dot = xf_dot  # = the filters' rate at (t, w, q, qm): reused by _advance
+        self.last_command = u
+        if self._limit is not None:
+            u = np.clip(u, -self._limit, self._limit)
         return u, est
 
     def _rhs_now(self) -> np.ndarray:

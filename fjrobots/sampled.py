@@ -76,6 +76,14 @@ class RealisticLoop:
         torque_limit: |u_i| <= limit_i applied to the plant [N m]: ``None`` (no limit), a
             positive number, a list of n positive numbers, or ``"urdf"`` (the URDF's
             ``effort`` limits, Pinocchio backend).
+        limit_known: Whether the DSC is told the torque limit. False (default, the paper's
+            controller, which knows nothing of limits): the actuator clips the torque outside
+            the controller, whose observer integrates the unclipped command. True: the DSC
+            clips its own command and its observer integrates the clipped torque (the true
+            one). Measured on the paper's arm (benchmarks/README.md), True is *less* robust:
+            with a correct motor-velocity estimate the saturated law winds up (its filters
+            and surfaces keep demanding) and diverges for limits of 300-1000 N m, where the
+            unaware one, whose observer believes the motor obeyed, recovers.
         mismatch: How the plant differs from the nominal model, applied to
             ``scenario.robot`` (the nominal model stays ``scenario.nominal``).
         seed: Seed of the noise generator (``numpy.random.default_rng``): the same seed gives
@@ -95,6 +103,7 @@ class RealisticLoop:
     counts_per_rev: int | None = None
     delay: int = 0
     torque_limit: float | Sequence[float] | Literal["urdf"] | None = None
+    limit_known: bool = False
     mismatch: ModelMismatch = field(default_factory=ModelMismatch)
     seed: int = 0
     discretisation: Literal["rk4", "zoh", "euler"] = "euler"
@@ -143,6 +152,8 @@ class RealisticLoop:
                     "(use None for no limit)."
                 )
             object.__setattr__(self, "torque_limit", float(arr[0]) if np.ndim(lim) == 0 else tuple(arr))
+        if not isinstance(self.limit_known, bool | np.bool_):
+            raise InvalidParameterError(f"limit_known is {self.limit_known!r}; give True or False.")
         if not isinstance(self.mismatch, ModelMismatch):
             raise InvalidParameterError("mismatch must be a fjrobots.ModelMismatch.")
         if self.discretisation not in DISCRETISATIONS:
@@ -335,6 +346,7 @@ def simulate_sampled(
                 u_cmd = ctrl.step(t, q_m, qm_m, v=v_true, vm=vm_true)
             else:
                 u_cmd = ctrl.step(t, q_m, qm_m)
+            u_cmd = getattr(ctrl, "last_command", u_cmd)  # before the controller's own clip
             if not np.all(np.isfinite(u_cmd)):
                 i = int(np.argmin(np.isfinite(u_cmd)))
                 raise SimulationDivergedError(
@@ -391,6 +403,7 @@ def simulate_sampled(
             "counts_per_rev": loop.counts_per_rev,
             "delay": loop.delay,
             "torque_limit": None if limit is None else limit.tolist(),
+            "limit_known": loop.limit_known,
             "seed": loop.seed,
             "discretisation": loop.discretisation,
             "substeps": loop.substeps,

@@ -65,9 +65,12 @@ METRIC_COLUMNS = (
 
 _INT_FIELDS = {"loop.counts_per_rev", "loop.delay", "loop.seed", "loop.substeps"}
 _STR_FIELDS = {"loop.discretisation", "loop.plant_method", "scenario.observer", "controller"}
+_BOOL_FIELDS = {"loop.limit_known"}
 
 
 def _kind(name: str) -> type:
+    if name in _BOOL_FIELDS:
+        return bool
     return int if name in _INT_FIELDS else str if name in _STR_FIELDS else float
 
 
@@ -103,6 +106,10 @@ def _convert(name: str, text: str):
     kind = _kind(name)
     if kind is str:
         return text
+    if kind is bool:
+        if text.lower() not in ("true", "false", "1", "0"):
+            raise InvalidParameterError(f"parameter {name!r}: {text!r} is not true or false.")
+        return text.lower() in ("true", "1")
     try:
         x = float(text)
     except ValueError:
@@ -144,7 +151,7 @@ def parse_parameter(text: str) -> Axis:
             "loop.rate=500:2000:4log)."
         )
     _check_name(name)
-    if ":" in spec and _kind(name) is not str:
+    if ":" in spec and _kind(name) in (int, float):
         parts = spec.split(":")
         try:
             lo, hi = float(parts[0]), float(parts[1])

@@ -89,6 +89,23 @@ def test_saturated_run_never_exceeds_limit_and_plant_gets_the_clipped_torque(rob
     np.testing.assert_allclose(x[2 * n : 3 * n], res.qm[10], atol=1e-7)
 
 
+def test_dsc_that_knows_the_limit_feeds_its_observer_the_clipped_torque(robot):
+    """Euler step: z4' has the term u / J and nothing else depends on u, so after one period
+    the two observers differ in z4 by exactly h (u_clipped - u_command) / J."""
+    sc = scenario(1.0)
+    q = np.full(3, 0.5)
+    a = RealTimeDSC(robot, sc.gains, sc.reference, torque_limit=20.0)
+    b = RealTimeDSC(robot, sc.gains, sc.reference)
+    ua, ub = (c.reset(q, q) or c.step(0.0, q, q) for c in (a, b))
+    assert np.abs(ub).max() > 20.0
+    np.testing.assert_array_equal(ua, np.clip(ub, -20.0, 20.0))
+    np.testing.assert_array_equal(a.last_command, ub)
+    a.step(1e-3, q, q), b.step(1e-3, q, q)
+    dz4 = a.internal_state()[0][9:] - b.internal_state()[0][9:]
+    np.testing.assert_allclose(dz4, 1e-3 * (ua - ub) / robot.J, rtol=1e-9)
+    np.testing.assert_array_equal(a.internal_state()[0][:9], b.internal_state()[0][:9])
+
+
 def test_urdf_effort_limit(robot):
     res = simulate_sampled(scenario(0.01), RealisticLoop(torque_limit="urdf"))
     np.testing.assert_array_equal(res.torque_limit, robot.rigid.effort_limits)
