@@ -41,3 +41,17 @@ def chain_reference(n: int) -> fjrobots.SinusoidReference:
     return fjrobots.SinusoidReference(
         offset=0.3 * np.cos(i), amplitude=0.3, omega=1.5, phase=0.5 * i
     )
+
+
+def chain_scenario(n: int = 7, *, Km: float = 15.0, t_final: float = 6.0) -> fjrobots.Scenario:
+    """The chain with the paper's J, B, Km (default) and gains, tracking
+    :func:`chain_reference` from 0.1 rad off it, observer started from the measured positions."""
+    ref = chain_reference(n)
+    return fjrobots.Scenario(
+        robot=chain_robot(n).replace(Km=Km),
+        gains=fjrobots.Gains.paper(),
+        reference=ref,
+        initial=fjrobots.InitialState(q=np.asarray(ref.sample(0.0).q) + 0.1, observer="measured"),
+        t_final=t_final,
+        name=f"chain{n}",
+    )

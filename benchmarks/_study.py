@@ -15,7 +15,7 @@ FIGURES = HERE / "figures"
 
 
 def sweep(name: str, params: list[str], *, fixed: dict | None = None, t_final: float = 6.0,
-          settle: float = 3.0, workers: int = 2, scenario: str = "paper") -> list[dict]:
+          settle: float = 3.0, workers: int = 2, scenario="paper") -> list[dict]:
     """Run (or resume) a sweep into results/NAME.csv and return its rows."""
     out = RESULTS / f"{name}.csv"
     spec = SweepSpec(scenario=scenario, t_final=t_final, settle=settle,

@@ -5,7 +5,7 @@
 1. the paper's arm at 1 kHz (the `fjrobots compare-controllers` default);
 2. the same arm with stiff joints (Km = 300 N m/rad instead of 15), where the classic
    motor-side regulators' stability condition Km > max |dG/dq| holds;
-3. the paper's arm at 1 kHz with a 100 N m torque limit.
+3. the paper's arm at 1 kHz with a 300 N m torque limit (at 100 N m the DSC loses the arm).
 Writes benchmarks/figures/compare_*.png and prints Markdown tables.
 """
 
@@ -41,8 +41,8 @@ def main() -> int:
         "paper": (sc, RealisticLoop(rate=1000), "paper arm, 1 kHz"),
         "stiff": (sc.replace(robot=sc.robot.replace(Km=300.0)), RealisticLoop(rate=1000),
                   "paper arm with Km = 300 N m/rad, 1 kHz"),
-        "limit100": (sc, RealisticLoop(rate=1000, torque_limit=100.0),
-                     "paper arm, 1 kHz, |u| <= 100 N m"),
+        "limit300": (sc, RealisticLoop(rate=1000, torque_limit=300.0),
+                     "paper arm, 1 kHz, |u| <= 300 N m"),
     }  # fmt: skip
     for tag, (scen, loop, title) in settings.items():
         results, metrics = compare_controllers(scen, loop)

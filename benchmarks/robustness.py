@@ -1,11 +1,13 @@
 """Robustness maps of the output-feedback DSC on the paper's arm (sampled loop).
 
-    python benchmarks/robustness.py [--workers 2]
+    python benchmarks/robustness.py [--workers 2] [--robot chain7]
 
 Steady-state RMS of q - q_d over [3, 6] s (6 s runs, paper gains, observer started at zero)
 against: encoder noise x control rate (a map), control rate alone, measurement delay, an
 unknown payload at the tip, a wrong joint stiffness Km, and a torque limit.
 Results: benchmarks/results/robust_*.csv, figure benchmarks/figures/robustness.png.
+``--robot chain7``: noise, rate and payload on a synthetic 7-joint chain
+(benchmarks/_chains.py), into robust7_*.csv and figures/robustness_chain7.png.
 Resumable: a second run only computes missing points.
 """
 
@@ -29,11 +31,64 @@ KM = "mismatch.Km_scale=0.5,0.7,0.85,1,1.2,1.5,2"
 LIMIT = "loop.torque_limit=30,100,300,1000,10000,100000,1000000,10000000"
 
 
+def chain7(w: int) -> None:
+    """Noise, rate and payload lines for a synthetic 7-joint chain (paper J, B, Km, gains)."""
+    from _chains import chain_scenario
+
+    sc = chain_scenario(7)
+    runs = {
+        "noise": ("loop.noise", "encoder noise std [rad]",
+                  sweep("robust7_noise", ["loop.noise=0,1e-6,1e-5,1e-4,1e-3"],
+                        fixed={"loop.rate": 1000.0}, workers=w, scenario=sc)),
+        "rate": ("loop.rate", "control rate [Hz]",
+                 sweep("robust7_rate", ["loop.rate=500,750,1000,2000,5000"], workers=w,
+                       scenario=sc)),
+        "payload": ("mismatch.payload", "unknown payload at the tip [kg]",
+                    sweep("robust7_payload", ["mismatch.payload=0,0.25,0.5,1,2,4"],
+                          fixed={"loop.rate": 1000.0}, workers=w, scenario=sc)),
+    }  # fmt: skip
+    P = plt()
+    fig, ax = P.subplots(1, 3, figsize=(13, 3.8))
+    for a, (key, (x, xl, rows)) in zip(ax, runs.items()):
+        xs, ys, ok = column(rows, x)
+        line, = a.semilogy(xs, np.where(ok, ys, np.nan), "o-")
+        if (~ok).any():
+            top = np.nanmax(ys[ok]) * 3 if ok.any() else 1.0
+            a.plot(xs[~ok], np.full((~ok).sum(), top), "x", color=line.get_color(), ms=10,
+                   mew=2, label="diverged")
+            a.legend(fontsize=8)
+        if ok.any():  # a fixed span of decades, so that flat lines look flat
+            a.set_ylim(np.nanmin(ys[ok]) / 3, np.nanmax(ys[ok]) * 6)
+        if key == "noise":
+            a.set_xscale("symlog", linthresh=1e-6)
+            a.set_xlim(0, 2e-3)
+        if key == "rate":
+            from matplotlib.ticker import NullFormatter
+
+            a.set_xscale("log")
+            a.set_xticks(xs, [f"{v:g}" for v in xs])
+            a.xaxis.set_minor_formatter(NullFormatter())
+        a.set_xlabel(xl)
+        a.set_ylabel("RMS |q - q_d| 3-6 s [rad]")
+        a.grid(True, which="both", alpha=0.3)
+        print(f"chain7 {key:8s}: " + ", ".join(
+            f"{v:g}:{'%.2e' % y if o else 'diverged'}" for v, y, o in zip(xs, ys, ok)))
+    fig.suptitle("Synthetic 7-joint chain (paper J, B, Km = 15, paper gains), DSC, sampled loop "
+                 "(1 kHz unless varied)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(FIGURES / "robustness_chain7.png", dpi=100)
+    print("wrote", FIGURES / "robustness_chain7.png")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--robot", choices=("paper", "chain7"), default="paper")
     args = p.parse_args(argv)
     w = args.workers
+    if args.robot == "chain7":
+        chain7(w)
+        return 0
     lines = {
         "rate": sweep("robust_rate", [RATES], workers=w),
         "delay": sweep("robust_delay", [DELAY], fixed={"loop.rate": 1000.0}, workers=w),

@@ -196,8 +196,10 @@ class SweepSpec:
     """What a sweep runs.
 
     Attributes:
-        scenario: Scenario name (``fjrobots.cli_compare.SCENARIOS``).
-        t_final: Default horizon [s] (``scenario.t_final`` overrides).
+        scenario: Scenario name (``fjrobots.cli_compare.SCENARIOS``) or a
+            :class:`~fjrobots.scenario.Scenario` (sent to the workers by pickle).
+        t_final: Default horizon [s] (``scenario.t_final`` overrides); replaces the
+            scenario's own.
         settle: Errors are measured after this time [s].
         axes: The swept parameters.
         fixed: Parameters held at one value for every run, ``{name: value}``.
@@ -205,7 +207,7 @@ class SweepSpec:
         seed: Seed of the random sample.
     """
 
-    scenario: str = "paper"
+    scenario: object = "paper"
     t_final: float = 4.0
     settle: float = 2.0
     axes: tuple[Axis, ...] = ()
@@ -284,8 +286,9 @@ def apply_parameters(scenario, params: Mapping[str, object]):
     return scenario, loop, controller
 
 
-def run_one(spec_scenario: str, t_final: float, settle: float, params: dict) -> dict:
-    """Run one parameter set; returns its CSV row (never raises for a user-level failure)."""
+def run_one(spec_scenario, t_final: float, settle: float, params: dict) -> dict:
+    """Run one parameter set on a scenario name or object; returns its CSV row (never raises
+    for a user-level failure)."""
     import time
 
     from .cli_compare import scenario_by_name
@@ -294,7 +297,10 @@ def run_one(spec_scenario: str, t_final: float, settle: float, params: dict) -> 
     t0 = time.perf_counter()
     row: dict[str, object] = {"key": run_key(params), **params}
     try:
-        sc = scenario_by_name(spec_scenario, t_final=t_final)
+        if isinstance(spec_scenario, str):
+            sc = scenario_by_name(spec_scenario, t_final=t_final)
+        else:
+            sc = spec_scenario.replace(t_final=t_final)
         sc, loop, controller = apply_parameters(sc, params)
         if controller == "ideal":
             from .sampled import RealisticLoop
