@@ -1,4 +1,9 @@
-"""Synthetic serial chains for benchmarks: n revolute joints, axes alternating z / y."""
+"""Synthetic serial chains for benchmarks: n revolute joints, axes alternating z / y.
+
+Each link is a rod along z of length a = length / n and mass m = mass / n, with the inertia
+m a^2 / 12 about all three axes (as if a motor housing made it as thick as it is long): a
+thin rod would have almost no inertia about the z joints, which spin it about its own axis.
+"""
 
 from __future__ import annotations
 
@@ -22,7 +27,7 @@ def chain_urdf(n: int, *, length: float = 1.2, mass: float = 4.0) -> str:
             f'<child link="l{i + 1}"/><origin xyz="0 0 {z0}"/><axis xyz="{axis}"/>'
             f'<limit lower="-3.14" upper="3.14" effort="100" velocity="10"/></joint>'
             f'<link name="l{i + 1}"><inertial><origin xyz="0 0 {a / 2}"/><mass value="{m}"/>'
-            f'<inertia ixx="{ixx}" iyy="{ixx}" izz="{1e-4 * m}" ixy="0" ixz="0" iyz="0"/>'
+            f'<inertia ixx="{ixx}" iyy="{ixx}" izz="{ixx}" ixy="0" ixz="0" iyz="0"/>'
             "</inertial></link>"
         )
         parent = f"l{i + 1}"
