@@ -17,7 +17,7 @@ def chain_urdf(n: int, *, length: float = 1.2, mass: float = 4.0) -> str:
     """URDF text of an n-joint chain of total ``length`` [m] and ``mass`` [kg] (uniform rods)."""
     a, m = length / n, mass / n
     ixx = m * a * a / 12.0
-    parts = ['<robot name="chain%d">' % n, '<link name="base"/>']
+    parts = [f'<robot name="chain{n}">', '<link name="base"/>']
     parent = "base"
     for i in range(n):
         axis = "0 0 1" if i % 2 == 0 else "0 1 0"

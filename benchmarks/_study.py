@@ -14,12 +14,25 @@ RESULTS = HERE / "results"
 FIGURES = HERE / "figures"
 
 
-def sweep(name: str, params: list[str], *, fixed: dict | None = None, t_final: float = 6.0,
-          settle: float = 3.0, workers: int = 2, scenario="paper") -> list[dict]:
+def sweep(
+    name: str,
+    params: list[str],
+    *,
+    fixed: dict | None = None,
+    t_final: float = 6.0,
+    settle: float = 3.0,
+    workers: int = 2,
+    scenario="paper",
+) -> list[dict]:
     """Run (or resume) a sweep into results/NAME.csv and return its rows."""
     out = RESULTS / f"{name}.csv"
-    spec = SweepSpec(scenario=scenario, t_final=t_final, settle=settle,
-                     axes=tuple(parse_parameter(p) for p in params), fixed=fixed or {})
+    spec = SweepSpec(
+        scenario=scenario,
+        t_final=t_final,
+        settle=settle,
+        axes=tuple(parse_parameter(p) for p in params),
+        fixed=fixed or {},
+    )
     run_sweep(spec, out, workers=workers, progress=True)
     return read(out)
 

@@ -28,7 +28,7 @@ def main(argv=None) -> int:
     )
     ideal = fjrobots.simulate(sc)
     rates = [float(r) for r in args.rates.split(",")]
-    print("| rate [Hz] | " + " | ".join(("euler", "zoh", "rk4")) + " |")
+    print("| rate [Hz] | euler | zoh | rk4 |")
     print("|---|---|---|---|")
     for rate in rates:
         cells = []

@@ -20,8 +20,9 @@ import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import fjrobots  # noqa: E402
-from _chains import chain_reference, chain_robot  # noqa: E402
+from _chains import chain_reference, chain_robot
+
+import fjrobots
 
 
 def time_calls(fn, calls: int, repeats: int = 5) -> float:
@@ -35,8 +36,6 @@ def time_calls(fn, calls: int, repeats: int = 5) -> float:
     return statistics.median(out)
 
 
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--calls", type=int, default=2000)
@@ -46,14 +45,17 @@ def main(argv=None) -> int:
         ("chain 7", chain_robot(7), chain_reference(7)),
         ("chain 25", chain_robot(25), chain_reference(25)),
     ]
-    print(f"| robot | n | discretisation | step [µs] | one rnea [µs] | step / rnea |")
+    print("| robot | n | discretisation | step [µs] | one rnea [µs] | step / rnea |")
     print("|---|---|---|---|---|---|")
     for disc in ("euler", "zoh", "rk4"):
         for name, robot, ref in robots:
             # rk4 calls reset once per repeat; each repeat restarts the time from 0
             step, rnea = bench_fresh(robot, ref, args.calls, disc)
-            print(f"| {name} | {robot.n} | {disc} | {step * 1e6:.1f} | {rnea * 1e6:.2f} | "
-                  f"{step / rnea:.0f} |", flush=True)
+            print(
+                f"| {name} | {robot.n} | {disc} | {step * 1e6:.1f} | {rnea * 1e6:.2f} | "
+                f"{step / rnea:.0f} |",
+                flush=True,
+            )
     return 0
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _study import FIGURES, column, plt, sweep  # noqa: E402
+from _study import FIGURES, column, plt, sweep
 
 NOISE = "loop.noise=1e-7,1e-6,1e-5,1e-4,1e-3"
 RATES_MAP = "loop.rate=1000,2000,5000"
@@ -51,11 +51,18 @@ def chain7(w: int) -> None:
     fig, ax = P.subplots(1, 3, figsize=(13, 3.8))
     for a, (key, (x, xl, rows)) in zip(ax, runs.items()):
         xs, ys, ok = column(rows, x)
-        line, = a.semilogy(xs, np.where(ok, ys, np.nan), "o-")
+        (line,) = a.semilogy(xs, np.where(ok, ys, np.nan), "o-")
         if (~ok).any():
             top = np.nanmax(ys[ok]) * 3 if ok.any() else 1.0
-            a.plot(xs[~ok], np.full((~ok).sum(), top), "x", color=line.get_color(), ms=10,
-                   mew=2, label="diverged")
+            a.plot(
+                xs[~ok],
+                np.full((~ok).sum(), top),
+                "x",
+                color=line.get_color(),
+                ms=10,
+                mew=2,
+                label="diverged",
+            )
             a.legend(fontsize=8)
         if ok.any():  # a fixed span of decades, so that flat lines look flat
             a.set_ylim(np.nanmin(ys[ok]) / 3, np.nanmax(ys[ok]) * 6)
@@ -71,10 +78,15 @@ def chain7(w: int) -> None:
         a.set_xlabel(xl)
         a.set_ylabel("RMS |q - q_d| 3-6 s [rad]")
         a.grid(True, which="both", alpha=0.3)
-        print(f"chain7 {key:8s}: " + ", ".join(
-            f"{v:g}:{'%.2e' % y if o else 'diverged'}" for v, y, o in zip(xs, ys, ok)))
-    fig.suptitle("Synthetic 7-joint chain (paper J, B, Km = 15, paper gains), DSC, sampled loop "
-                 "(1 kHz unless varied)", fontsize=10)
+        print(
+            f"chain7 {key:8s}: "
+            + ", ".join(f"{v:g}:{f'{y:.2e}' if o else 'diverged'}" for v, y, o in zip(xs, ys, ok))
+        )
+    fig.suptitle(
+        "Synthetic 7-joint chain (paper J, B, Km = 15, paper gains), DSC, sampled loop "
+        "(1 kHz unless varied)",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(FIGURES / "robustness_chain7.png", dpi=100)
     print("wrote", FIGURES / "robustness_chain7.png")
@@ -94,8 +106,12 @@ def main(argv=None) -> int:
         "delay": sweep("robust_delay", [DELAY], fixed={"loop.rate": 1000.0}, workers=w),
         "payload": sweep("robust_payload", [PAYLOAD], fixed={"loop.rate": 1000.0}, workers=w),
         "Km": sweep("robust_km", [KM], fixed={"loop.rate": 1000.0}, workers=w),
-        "limit": sweep("robust_limit", [LIMIT, "loop.limit_known=true,false"],
-                       fixed={"loop.rate": 1000.0}, workers=w),
+        "limit": sweep(
+            "robust_limit",
+            [LIMIT, "loop.limit_known=true,false"],
+            fixed={"loop.rate": 1000.0},
+            workers=w,
+        ),
     }
     grid = sweep("robust_noise_rate", [NOISE, RATES_MAP], workers=w)
 
@@ -115,39 +131,74 @@ def main(argv=None) -> int:
     a.set_yticks(range(len(rates)), [f"{x:g}" for x in rates])
     for i in range(len(rates)):
         for j in range(len(noises)):
-            a.text(j, i, "div." if np.isnan(Z[i, j]) else f"{Z[i, j]:.1e}", ha="center",
-                   va="center", fontsize=7, color="w")
+            a.text(
+                j,
+                i,
+                "div." if np.isnan(Z[i, j]) else f"{Z[i, j]:.1e}",
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="w",
+            )
     a.set_xlabel("encoder noise std (q and qm) [rad]")
     a.set_ylabel("control rate [Hz]")
     fig.colorbar(im, ax=a, label="log10 RMS error [rad]")
     a.set_title("(a) noise x rate")
     panels = [
         (ax[0, 1], "rate", "loop.rate", "control rate [Hz]", "(b) control rate", True),
-        (ax[0, 2], "delay", "loop.delay", "measurement delay [samples of 1 ms]", "(c) delay", False),
-        (ax[1, 0], "payload", "mismatch.payload", "unknown payload at the tip [kg]", "(d) payload", False),
+        (
+            ax[0, 2],
+            "delay",
+            "loop.delay",
+            "measurement delay [samples of 1 ms]",
+            "(c) delay",
+            False,
+        ),
+        (
+            ax[1, 0],
+            "payload",
+            "mismatch.payload",
+            "unknown payload at the tip [kg]",
+            "(d) payload",
+            False,
+        ),
         (ax[1, 1], "Km", "mismatch.Km_scale", "true Km / nominal Km", "(e) stiffness error", False),
         (ax[1, 2], "limit", "loop.torque_limit", "torque limit [N m]", "(f) torque limit", True),
     ]
     for a, key, x, xl, title, logx in panels:
         series = [(None, {})]
         if key == "limit":
-            series = [("controller knows the limit", {"loop.limit_known": True}),
-                      ("observer fed the unclipped command", {"loop.limit_known": False})]
+            series = [
+                ("controller knows the limit", {"loop.limit_known": True}),
+                ("observer fed the unclipped command", {"loop.limit_known": False}),
+            ]
         for label, where in series:
             xs, ys, ok = column(lines[key], x, where=where)
-            line, = a.semilogy(xs, np.where(ok, ys, np.nan), "o-", label=label)
+            (line,) = a.semilogy(xs, np.where(ok, ys, np.nan), "o-", label=label)
             top = np.nanmax(ys[ok]) * 3 if ok.any() else 1.0
             if (~ok).any():
-                a.plot(xs[~ok], np.full((~ok).sum(), top), "x", color=line.get_color(), ms=10,
-                       mew=2, label="diverged" + ("" if label is None else " (" + label[:10] + "...)"))
-            print(f"{key:8s}{'' if label is None else ' (' + label + ')'}: " + ", ".join(
-                f"{x:g}:{'%.2e' % y if o else 'diverged'}" for x, y, o in zip(xs, ys, ok)))
+                a.plot(
+                    xs[~ok],
+                    np.full((~ok).sum(), top),
+                    "x",
+                    color=line.get_color(),
+                    ms=10,
+                    mew=2,
+                    label="diverged" + ("" if label is None else " (" + label[:10] + "...)"),
+                )
+            print(
+                f"{key:8s}{'' if label is None else ' (' + label + ')'}: "
+                + ", ".join(
+                    f"{x:g}:{f'{y:.2e}' if o else 'diverged'}" for x, y, o in zip(xs, ys, ok)
+                )
+            )
         if logx:
             from matplotlib.ticker import NullFormatter
 
             a.set_xscale("log")
-            a.set_xticks(xs, [f"{v:g}" for v in xs], rotation=45 if key == "limit" else 0,
-                         fontsize=8)
+            a.set_xticks(
+                xs, [f"{v:g}" for v in xs], rotation=45 if key == "limit" else 0, fontsize=8
+            )
             a.xaxis.set_minor_formatter(NullFormatter())
         a.set_xlabel(xl)
         a.set_title(title)
@@ -156,10 +207,12 @@ def main(argv=None) -> int:
             a.legend(fontsize=8)
     for a in (ax[0, 1], ax[0, 2], ax[1, 0], ax[1, 1], ax[1, 2]):
         a.set_ylabel("RMS |q - q_d| 3-6 s [rad]")
-    print("noise x rate (rows: rates %s; cols: noise %s):" % (rates, noises))
+    print(f"noise x rate (rows: rates {rates}; cols: noise {noises}):")
     print(np.array2string(Z, formatter={"float_kind": lambda v: f"{v:.2e}"}))
-    fig.suptitle("Paper arm, output-feedback DSC, paper gains, sampled loop (1 kHz unless varied)",
-                 fontsize=10)
+    fig.suptitle(
+        "Paper arm, output-feedback DSC, paper gains, sampled loop (1 kHz unless varied)",
+        fontsize=10,
+    )
     fig.tight_layout()
     FIGURES.mkdir(exist_ok=True)
     fig.savefig(FIGURES / "robustness.png", dpi=100)

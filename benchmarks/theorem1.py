@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _study import FIGURES, column, plt, sweep  # noqa: E402
+from _study import FIGURES, column, plt, sweep
 
 K1 = "gains.k1=20,40,80,130,260,520,1040"
 TAU = "gains.tau=0.00025,0.0005,0.001,0.002,0.004,0.008"
@@ -35,23 +35,36 @@ def main(argv=None) -> int:
     for label, fixed in SETTINGS.items():
         tag = "_".join(f"{k.split('.')[-1]}{v}" for k, v in fixed.items())
         for axis, spec in (("k1", K1), ("tau", TAU)):
-            data[label, axis] = sweep(f"theorem1_{axis}_{tag}", [spec], fixed=fixed,
-                                      workers=args.workers)
+            data[label, axis] = sweep(
+                f"theorem1_{axis}_{tag}", [spec], fixed=fixed, workers=args.workers
+            )
     P = plt()
     fig, ax = P.subplots(1, 2, figsize=(11, 4.2))
     for label in SETTINGS:
         for a, axis, x in ((ax[0], "k1", "gains.k1"), (ax[1], "tau", "gains.tau")):
             xs, ys, ok = column(data[label, axis], x)
             xs_plot = xs * (1e3 if axis == "tau" else 1)
-            line, = a.loglog(xs_plot[ok], ys[ok], "o-", label=label)
+            (line,) = a.loglog(xs_plot[ok], ys[ok], "o-", label=label)
             if (~ok).any():
-                a.plot(xs_plot[~ok], [a.get_ylim()[1]] * (~ok).sum() if ok.any() else [1] * (~ok).sum(),
-                       "x", color=line.get_color(), ms=10, mew=2)
-            print(f"{label:24s} {axis}: " + ", ".join(
-                f"{x:g}:{'%.2e' % y if o else 'diverged'}" for x, y, o in zip(xs, ys, ok)))
+                a.plot(
+                    xs_plot[~ok],
+                    [a.get_ylim()[1]] * (~ok).sum() if ok.any() else [1] * (~ok).sum(),
+                    "x",
+                    color=line.get_color(),
+                    ms=10,
+                    mew=2,
+                )
+            print(
+                f"{label:24s} {axis}: "
+                + ", ".join(
+                    f"{x:g}:{f'{y:.2e}' if o else 'diverged'}" for x, y, o in zip(xs, ys, ok)
+                )
+            )
     from matplotlib.ticker import NullFormatter
 
-    ax[0].set_xticks([20, 40, 80, 130, 260, 520, 1040], ["20", "40", "80", "130", "260", "520", "1040"])
+    ax[0].set_xticks(
+        [20, 40, 80, 130, 260, 520, 1040], ["20", "40", "80", "130", "260", "520", "1040"]
+    )
     ax[1].set_xticks([0.25, 0.5, 1, 2, 4, 8], ["0.25", "0.5", "1", "2", "4", "8"])
     for a in ax:
         a.xaxis.set_minor_formatter(NullFormatter())

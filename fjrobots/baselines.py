@@ -268,4 +268,3 @@ def build_controller(name: str, scenario, loop) -> RealTimeController:
     if name == "motor-pd":
         return MotorPD(robot, ref)
     return RigidComputedTorque(robot, ref)
-

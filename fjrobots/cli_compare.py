@@ -24,9 +24,7 @@ def scenario_by_name(name: str, *, t_final: float, observer: str = "zero"):
         return paper_scenario(t_final=t_final, observer=observer)
     if name == "paper-analytic":
         return paper_scenario(backend="analytic", t_final=t_final, observer=observer)
-    raise ScenarioError(
-        f"scenario {name!r} is unknown; choose one of {', '.join(SCENARIOS)}."
-    )
+    raise ScenarioError(f"scenario {name!r} is unknown; choose one of {', '.join(SCENARIOS)}.")
 
 
 def add_loop_options(p: argparse.ArgumentParser) -> None:
@@ -37,12 +35,23 @@ def add_loop_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--noise-qm", type=float, default=0.0, help="motor encoder noise std [rad]")
     g.add_argument("--counts", type=int, default=None, help="encoder counts per revolution")
     g.add_argument("--delay", type=int, default=0, help="measurement delay [samples]")
-    g.add_argument("--torque-limit", default=None,
-                   help="torque limit [N m]: one value, one per joint (a,b,c) or 'urdf'")
-    g.add_argument("--payload", type=float, default=0.0,
-                   help="payload at the tip that the controller does not know [kg]")
-    g.add_argument("--mass-scale", type=floats, default=1.0,
-                   help="true/nominal link mass factor, one value or one per joint")
+    g.add_argument(
+        "--torque-limit",
+        default=None,
+        help="torque limit [N m]: one value, one per joint (a,b,c) or 'urdf'",
+    )
+    g.add_argument(
+        "--payload",
+        type=float,
+        default=0.0,
+        help="payload at the tip that the controller does not know [kg]",
+    )
+    g.add_argument(
+        "--mass-scale",
+        type=floats,
+        default=1.0,
+        help="true/nominal link mass factor, one value or one per joint",
+    )
     g.add_argument("--km-scale", type=floats, default=1.0, help="true/nominal Km factor")
     g.add_argument("--seed", type=int, default=0, help="noise seed (0)")
 
@@ -66,8 +75,9 @@ def loop_from_args(args: argparse.Namespace):
         counts_per_rev=args.counts,
         delay=args.delay,
         torque_limit=lim,
-        mismatch=ModelMismatch(payload=args.payload, mass_scale=args.mass_scale,
-                               Km_scale=args.km_scale),  # fmt: skip
+        mismatch=ModelMismatch(
+            payload=args.payload, mass_scale=args.mass_scale, Km_scale=args.km_scale
+        ),
         seed=args.seed,
     )
 
@@ -83,15 +93,30 @@ def register(sub) -> None:
         + ") on the same scenario through the sampled-data loop. Prints one table and writes "
         "compare.png and compare.json into --out.",
     )
-    p.add_argument("scenario", nargs="?", default="paper",
-                   help=f"scenario: {', '.join(SCENARIOS)} (default paper)")
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        default="paper",
+        help=f"scenario: {', '.join(SCENARIOS)} (default paper)",
+    )
     p.add_argument("--t-final", type=float, default=10.0, help="horizon [s] (default 10)")
-    p.add_argument("--settle", type=float, default=2.0,
-                   help="errors are measured after this time [s] (default 2)")
-    p.add_argument("--controllers", default=",".join(CONTROLLERS),
-                   help=f"comma-separated subset of {','.join(CONTROLLERS)}")
-    p.add_argument("--observer-start", choices=("zero", "measured", "exact"), default="zero",
-                   help="DSC observer start (default zero, the paper preset)")
+    p.add_argument(
+        "--settle",
+        type=float,
+        default=2.0,
+        help="errors are measured after this time [s] (default 2)",
+    )
+    p.add_argument(
+        "--controllers",
+        default=",".join(CONTROLLERS),
+        help=f"comma-separated subset of {','.join(CONTROLLERS)}",
+    )
+    p.add_argument(
+        "--observer-start",
+        choices=("zero", "measured", "exact"),
+        default="zero",
+        help="DSC observer start (default zero, the paper preset)",
+    )
     add_loop_options(p)
     p.add_argument("--out", default="runs/compare", help="output directory (runs/compare)")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
@@ -111,8 +136,10 @@ def run(args: argparse.Namespace) -> int:
     title = (f"{args.scenario}: {loop.rate:g} Hz, noise {loop.noise_q:g}/{loop.noise_qm:g} rad, "
              f"limit {loop.torque_limit}, payload {loop.mismatch.payload:g} kg")  # fmt: skip
     fig = comparison_figure(results, out / "compare.png", title=title)
-    write_json(out / "compare.json", {"scenario": args.scenario, "metrics": metrics,
-                                       "loop": json.loads(json.dumps(results[names[0]].metadata["loop"], default=str))})  # fmt: skip
+    loop_meta = json.loads(json.dumps(results[names[0]].metadata["loop"], default=str))
+    write_json(
+        out / "compare.json", {"scenario": args.scenario, "metrics": metrics, "loop": loop_meta}
+    )
     print(format_comparison_table(metrics, markdown=args.markdown))
     print(f"wrote {fig} and {out / 'compare.json'}")
     return 0

@@ -20,16 +20,36 @@ def register(sub) -> None:
         "also LO:HI or LO:HI:log.",
     )
     p.add_argument("scenario", nargs="?", default="paper", help="scenario (default paper)")
-    p.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUES",
-                   help="a swept parameter, e.g. gains.k1=100,130,160 (repeat the option)")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="a parameter held fixed for every run, e.g. loop.rate=2000")
-    p.add_argument("--random", type=int, default=0, metavar="N",
-                   help="N random parameter sets instead of the grid")
+    p.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUES",
+        help="a swept parameter, e.g. gains.k1=100,130,160 (repeat the option)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a parameter held fixed for every run, e.g. loop.rate=2000",
+    )
+    p.add_argument(
+        "--random",
+        type=int,
+        default=0,
+        metavar="N",
+        help="N random parameter sets instead of the grid",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the random sample (0)")
     p.add_argument("--t-final", type=float, default=4.0, help="horizon [s] (default 4)")
-    p.add_argument("--settle", type=float, default=2.0,
-                   help="errors are measured after this time [s] (default 2)")
+    p.add_argument(
+        "--settle",
+        type=float,
+        default=2.0,
+        help="errors are measured after this time [s] (default 2)",
+    )
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--out", default="runs/sweep.csv", help="CSV file (default runs/sweep.csv)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

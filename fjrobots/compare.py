@@ -71,7 +71,7 @@ def format_comparison_table(metrics: dict[str, dict], *, markdown: bool = False)
         lines += ["| " + " | ".join(r) + " |" for r in rows]
         return "\n".join(lines)
     w = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
-    fmt = lambda r: "  ".join(f"{c:<{w[i]}}" if i in (0, 7) else f"{c:>{w[i]}}"  # noqa: E731
+    fmt = lambda r: "  ".join(f"{c:<{w[i]}}" if i in (0, 7) else f"{c:>{w[i]}}"
                               for i, c in enumerate(r)).rstrip()  # fmt: skip
     return "\n".join([fmt(head), *(fmt(r) for r in rows)])
 

@@ -60,7 +60,9 @@ class ModelMismatch:
     Km_scale: float | Sequence[float] = 1.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "payload", positive_scalar(self.payload, "payload", allow_zero=True))
+        object.__setattr__(
+            self, "payload", positive_scalar(self.payload, "payload", allow_zero=True)
+        )
         for name in ("mass_scale", "J_scale", "B_scale", "Km_scale"):
             object.__setattr__(self, name, _scale(getattr(self, name), name))
 

@@ -149,8 +149,10 @@ class RealTimeDSC:
         self._tau = np.concatenate(
             [np.full(self.n, gains.tau2), np.full(self.n, gains.tau3), np.full(self.n, gains.tau4)]
         )
-        self._limit = None if torque_limit is None else np.array(
-            per_joint(torque_limit, self.n, "torque_limit", positive=True)
+        self._limit = (
+            None
+            if torque_limit is None
+            else np.array(per_joint(torque_limit, self.n, "torque_limit", positive=True))
         )
         self._nz = 4 * self.n  # observer part of the internal state w
         self._t: float | None = None

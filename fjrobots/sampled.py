@@ -29,7 +29,12 @@ import numpy as np
 from scipy import integrate
 
 from ._validation import per_joint, positive_scalar
-from .exceptions import InvalidParameterError, ScenarioError, SimulationDivergedError, SimulationError
+from .exceptions import (
+    InvalidParameterError,
+    ScenarioError,
+    SimulationDivergedError,
+    SimulationError,
+)
 from .metrics import rms_over
 from .mismatch import ModelMismatch
 from .realtime import DISCRETISATIONS, RealTimeController
@@ -151,7 +156,9 @@ class RealisticLoop:
                     f"torque_limit is {lim!r}; every limit must be a finite number > 0 [N m] "
                     "(use None for no limit)."
                 )
-            object.__setattr__(self, "torque_limit", float(arr[0]) if np.ndim(lim) == 0 else tuple(arr))
+            object.__setattr__(
+                self, "torque_limit", float(arr[0]) if np.ndim(lim) == 0 else tuple(arr)
+            )
         if not isinstance(self.limit_known, bool | np.bool_):
             raise InvalidParameterError(f"limit_known is {self.limit_known!r}; give True or False.")
         if not isinstance(self.mismatch, ModelMismatch):
@@ -246,6 +253,10 @@ class SampledResult(SimulationResult):
         torque_limit: The limits used [N m], (n,), or None.
         time_saturated: Time each joint's command exceeded its limit [s], (n,).
         controller: Name of the controller.
+
+    ``save`` writes the :class:`SimulationResult` arrays only (``load`` returns a
+    :class:`SimulationResult`); the extra attributes are summarised in ``stats`` and
+    ``metadata["loop"]``.
     """
 
     u_command: np.ndarray | None = None
@@ -289,7 +300,9 @@ def simulate_sampled(
     N = loop.periods(scenario.t_final)
     n = scenario.robot.n
     plant = loop.mismatch.apply(scenario.robot)
-    ctrl = build_controller(controller, scenario, loop) if isinstance(controller, str) else controller
+    ctrl = (
+        build_controller(controller, scenario, loop) if isinstance(controller, str) else controller
+    )
     if ctrl.n != n:
         raise InvalidParameterError(f"The controller has {ctrl.n} joints but the robot has {n}.")
     limit = resolve_torque_limit(loop, plant)
@@ -316,7 +329,9 @@ def simulate_sampled(
     u_hold = np.zeros(n)
 
     def plant_rhs(t, x):
-        return plant.plant_derivative(dyn, x[:n], x[n : 2 * n], x[2 * n : 3 * n], x[3 * n :], u_hold)
+        return plant.plant_derivative(
+            dyn, x[:n], x[n : 2 * n], x[2 * n : 3 * n], x[3 * n :], u_hold
+        )
 
     # recording buffers: one row per sample
     rows = N + 1
@@ -505,4 +520,3 @@ def _progress(progress, T: float):
     from .simulate import _progress as p
 
     return p(progress, T)
-

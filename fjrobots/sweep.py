@@ -97,8 +97,7 @@ def _check_name(name: str) -> None:
         )
     if f not in allowed[ns]:
         raise InvalidParameterError(
-            f"parameter {name!r}: {ns} has no field {f!r}; choose one of "
-            f"{', '.join(allowed[ns])}."
+            f"parameter {name!r}: {ns} has no field {f!r}; choose one of {', '.join(allowed[ns])}."
         )
 
 
@@ -138,7 +137,7 @@ class Axis:
             x = math.exp(rng.uniform(math.log(self.low), math.log(self.high)))
         else:
             x = rng.uniform(self.low, self.high)
-        return int(round(x)) if _kind(self.name) is int else float(x)
+        return round(x) if _kind(self.name) is int else float(x)
 
 
 def parse_parameter(text: str) -> Axis:
@@ -156,7 +155,9 @@ def parse_parameter(text: str) -> Axis:
         try:
             lo, hi = float(parts[0]), float(parts[1])
         except (ValueError, IndexError):
-            raise InvalidParameterError(f"parameter {name!r}: range {spec!r} is not LO:HI[:N].") from None
+            raise InvalidParameterError(
+                f"parameter {name!r}: range {spec!r} is not LO:HI[:N]."
+            ) from None
         if len(parts) == 2:
             return Axis(name, low=lo, high=hi)
         tail = parts[2]
@@ -174,7 +175,7 @@ def parse_parameter(text: str) -> Axis:
         if num < 1 or (log and (lo <= 0 or hi <= 0)):
             raise InvalidParameterError(f"parameter {name!r}: bad range {spec!r}.")
         vals = np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)
-        vals = [int(round(v)) if _kind(name) is int else float(v) for v in vals]
+        vals = [round(float(v)) if _kind(name) is int else float(v) for v in vals]
         return Axis(name, values=tuple(vals))
     vals = tuple(_convert(name, v.strip()) for v in spec.split(",") if v.strip())
     if not vals:
@@ -341,8 +342,8 @@ def _read_done(path: Path, columns: list[str]) -> set[str]:
         return set()
     if header != columns:
         raise InvalidParameterError(
-            f"{path} holds a sweep with other columns ({', '.join(header[1:-len(METRIC_COLUMNS)])}"
-            f"); this one has {', '.join(columns[1:-len(METRIC_COLUMNS)])}. Use another --out, "
+            f"{path} holds a sweep with other columns ({', '.join(header[1 : -len(METRIC_COLUMNS)])}"
+            f"); this one has {', '.join(columns[1 : -len(METRIC_COLUMNS)])}. Use another --out, "
             "or delete the file to start again."
         )
     return {r[0] for r in reader if r and len(r) == len(columns)}

@@ -81,9 +81,11 @@ def test_saturated_run_never_exceeds_limit_and_plant_gets_the_clipped_torque(rob
     dyn, n = robot.create_dynamics(), 3
     x = np.concatenate((res.q[0], res.v[0], res.qm[0], res.vm[0]))
     for k in range(10):
-        u = res.u[k]
-        sol = solve_ivp(lambda t, y: robot.plant_derivative(dyn, y[:n], y[n:2*n], y[2*n:3*n],
-                        y[3*n:], u), (res.t[k], res.t[k + 1]), x, rtol=1e-10, atol=1e-12)  # fmt: skip
+
+        def rhs(t, y, u=res.u[k]):
+            return robot.plant_derivative(dyn, y[:n], y[n : 2 * n], y[2 * n : 3 * n], y[3 * n :], u)
+
+        sol = solve_ivp(rhs, (res.t[k], res.t[k + 1]), x, rtol=1e-10, atol=1e-12)
         x = sol.y[:, -1]
     np.testing.assert_allclose(x[:n], res.q[10], atol=1e-7)
     np.testing.assert_allclose(x[2 * n : 3 * n], res.qm[10], atol=1e-7)
@@ -207,7 +209,9 @@ def test_mismatch_payload_and_scales(robot):
     # analytic backend: mass scaling works, a payload is refused
     ana = fjrobots.paper_robot(backend="analytic")
     a2 = ModelMismatch(mass_scale=2.0).apply(ana)
-    np.testing.assert_allclose(a2.create_dynamics().gravity(q), 2 * ana.create_dynamics().gravity(q))
+    np.testing.assert_allclose(
+        a2.create_dynamics().gravity(q), 2 * ana.create_dynamics().gravity(q)
+    )
     with pytest.raises(InvalidParameterError, match="Pinocchio backend"):
         ModelMismatch(payload=1.0).apply(ana)
 
@@ -250,7 +254,9 @@ def test_bad_loop_options(kw, match):
 
 
 def test_unknown_controller_name():
-    with pytest.raises(InvalidParameterError, match="controller 'pid' is unknown; choose one of dsc"):
+    with pytest.raises(
+        InvalidParameterError, match="controller 'pid' is unknown; choose one of dsc"
+    ):
         simulate_sampled(scenario(0.01), controller="pid")
 
 
