@@ -2,8 +2,9 @@
 
     python benchmarks/realtime_step.py [--calls 2000]
 
-Reports the median wall time per call [µs] and its ratio to one ``pinocchio.rnea`` call on the
-same model in the same process (the step makes one RNEA, one ABA and a few vector operations
+Reports the best wall time per call [µs] (the minimum over 7 repeats of the mean over
+``--calls`` calls: the one least disturbed by other load) and its ratio to one
+``pinocchio.rnea`` call on the same model in the same process (the step makes one RNEA, one ABA and a few vector operations
 per discretisation stage, plus the Python overhead). The 3-joint robot is the paper's arm; the
 7- and 25-joint ones are synthetic chains (benchmarks/_chains.py).
 """
@@ -11,7 +12,6 @@ per discretisation stage, plus the Python overhead). The 3-joint robot is the pa
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -25,15 +25,15 @@ from _chains import chain_reference, chain_robot
 import fjrobots
 
 
-def time_calls(fn, calls: int, repeats: int = 5) -> float:
-    """Median over ``repeats`` of the mean time per call [s]."""
+def time_calls(fn, calls: int, repeats: int = 7) -> float:
+    """Minimum over ``repeats`` of the mean time per call [s]."""
     out = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         for k in range(calls):
             fn(k)
         out.append((time.perf_counter() - t0) / calls)
-    return statistics.median(out)
+    return min(out)
 
 
 def main(argv=None) -> int:
@@ -66,7 +66,7 @@ def bench_fresh(robot, ref, calls, disc):
     rng = np.random.default_rng(0)
     noise = 1e-4 * rng.standard_normal((calls, 2, robot.n))
     out = []
-    for _ in range(5):
+    for _ in range(7):
         c = fjrobots.RealTimeDSC(robot, gains, ref, rate=1000, discretisation=disc)
         c.reset(q0, q0)
         t0 = time.perf_counter()
@@ -77,7 +77,7 @@ def bench_fresh(robot, ref, calls, disc):
     data = model.createData()
     v = np.zeros(robot.n)
     rnea = time_calls(lambda k: pin.rnea(model, data, q0, v, v), calls)
-    return statistics.median(out), rnea
+    return min(out), rnea
 
 
 if __name__ == "__main__":
