@@ -355,7 +355,9 @@ def simulate_sampled(
             meas = measure(x)
             buf.append((*meas, x[n : 2 * n].copy(), x[3 * n :].copy()))
             q_m, qm_m, v_true, vm_true = buf[0]  # taken at t_{k - delay} (t_0 before that)
-            if k == 0:
+            if k == 0 and ctrl.uses_true_velocity:
+                ctrl.reset(q_m, qm_m, t, v=v_true, vm=vm_true)
+            elif k == 0:
                 ctrl.reset(q_m, qm_m, t, z=init["z"])
             if ctrl.uses_true_velocity:
                 u_cmd = ctrl.step(t, q_m, qm_m, v=v_true, vm=vm_true)

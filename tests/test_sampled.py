@@ -165,6 +165,18 @@ def test_full_state_baseline_equals_output_feedback_with_exact_observer():
     assert 3.0 < law_gap[0] / law_gap[1] < 5.0
 
 
+def test_full_state_baseline_starts_from_the_true_velocity():
+    """A moving start: at t = 0 the exact observer and the true velocities give one torque."""
+    sc = fjrobots.paper_scenario(t_final=0.01).replace(
+        initial=fjrobots.InitialState(q=0.5, v=[0.3, -0.2, 0.1], vm=[0.1, 0.0, -0.4],
+                                      observer="exact")
+    )  # fmt: skip
+    a = simulate_sampled(sc, controller="dsc")
+    b = simulate_sampled(sc, controller="dsc-full-state")
+    np.testing.assert_allclose(a.u[0], b.u[0], rtol=1e-12)
+    np.testing.assert_allclose(a.xf[0], b.xf[0], rtol=1e-12)
+
+
 def test_full_state_law_is_the_dsc_law_at_zero_observer_error(robot):
     """At one instant, the same positions, velocities and filters give the same torque."""
     sc = scenario(1.0)
