@@ -4,7 +4,8 @@
 
 Sweeps k1 and the filter time constant tau = tau2 = tau3 = tau4 on the paper's arm (6 s runs,
 RMS of q - q_d over [3, 6] s, all other gains the paper's), in three settings: the ideal
-continuous loop, the sampled loop at 1 kHz, and at 1 kHz with 1e-5 rad of encoder noise.
+continuous loop, the sampled loop at 1 kHz, and at 1 kHz with 1e-5 and 1e-4 rad of encoder
+noise.
 Results: benchmarks/results/theorem1_*.csv, figure benchmarks/figures/theorem1.png.
 Resumable: a second run only computes missing points.
 """
@@ -24,6 +25,7 @@ SETTINGS = {
     "ideal (continuous)": {"controller": "ideal"},
     "sampled 1 kHz": {"loop.rate": 1000.0},
     "1 kHz + noise 1e-5 rad": {"loop.rate": 1000.0, "loop.noise": 1e-5},
+    "1 kHz + noise 1e-4 rad": {"loop.rate": 1000.0, "loop.noise": 1e-4},
 }
 
 
