@@ -2,7 +2,7 @@
 
     python benchmarks/theorem1.py [--workers 2]
 
-Sweeps k1 and the filter time constant tau = tau2 = tau3 = tau4 on the paper's arm (6 s runs,
+Sweeps k1, k2 and the filter time constant tau = tau2 = tau3 = tau4 on the paper's arm (6 s runs,
 RMS of q - q_d over [3, 6] s, all other gains the paper's), in three settings: the ideal
 continuous loop, the sampled loop at 1 kHz, and at 1 kHz with 1e-5 and 1e-4 rad of encoder
 noise.
@@ -21,6 +21,7 @@ from _study import FIGURES, column, plt, sweep
 
 K1 = "gains.k1=20,40,80,130,260,520,1040"
 TAU = "gains.tau=0.00025,0.0005,0.001,0.002,0.004,0.008"
+K2 = "gains.k2=3,7.5,15,30,60,120"
 SETTINGS = {
     "ideal (continuous)": {"controller": "ideal"},
     "sampled 1 kHz": {"loop.rate": 1000.0},
@@ -36,14 +37,15 @@ def main(argv=None) -> int:
     data = {}
     for label, fixed in SETTINGS.items():
         tag = "_".join(f"{k.split('.')[-1]}{v}" for k, v in fixed.items())
-        for axis, spec in (("k1", K1), ("tau", TAU)):
+        for axis, spec in (("k1", K1), ("tau", TAU), ("k2", K2)):
             data[label, axis] = sweep(
                 f"theorem1_{axis}_{tag}", [spec], fixed=fixed, workers=args.workers
             )
     P = plt()
-    fig, ax = P.subplots(1, 2, figsize=(11, 4.2))
+    fig, ax = P.subplots(1, 3, figsize=(15, 4.2))
     for label in SETTINGS:
-        for a, axis, x in ((ax[0], "k1", "gains.k1"), (ax[1], "tau", "gains.tau")):
+        for a, axis, x in ((ax[0], "k1", "gains.k1"), (ax[1], "tau", "gains.tau"),
+                           (ax[2], "k2", "gains.k2")):
             xs, ys, ok = column(data[label, axis], x)
             xs_plot = xs * (1e3 if axis == "tau" else 1)
             (line,) = a.loglog(xs_plot[ok], ys[ok], "o-", label=label)
@@ -68,6 +70,8 @@ def main(argv=None) -> int:
         [20, 40, 80, 130, 260, 520, 1040], ["20", "40", "80", "130", "260", "520", "1040"]
     )
     ax[1].set_xticks([0.25, 0.5, 1, 2, 4, 8], ["0.25", "0.5", "1", "2", "4", "8"])
+    ax[2].set_xticks([3, 7.5, 15, 30, 60, 120], ["3", "7.5", "15", "30", "60", "120"])
+    ax[2].set_xlabel("k2 [1/s] (other gains: paper)")
     for a in ax:
         a.xaxis.set_minor_formatter(NullFormatter())
     ax[0].set_xlabel("k1 [1/s] (other gains: paper)")

@@ -279,7 +279,8 @@ def simulate_sampled(
 
     Args:
         scenario: Plant (``scenario.robot``), nominal model, gains, reference, initial state,
-            horizon. ``scenario.integrator`` is not used (see ``loop.plant_method``).
+            horizon. ``scenario.integrator`` and the output spacings are not used: the
+            plant solver is ``loop.plant_method`` and one row is recorded per sample.
         loop: Sampling, sensor, limit and mismatch options; default :meth:`RealisticLoop.paper`.
         controller: A name from :data:`fjrobots.baselines.CONTROLLERS` (built on the nominal
             model with the scenario's gains and reference, at ``loop.rate``) or a ready
