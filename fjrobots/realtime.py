@@ -2,7 +2,13 @@
 
 This is the interface a user calls from a robot loop running at a fixed rate. A controller
 receives the time and the measured link and motor positions, returns the torque to hold until
-the next call, and keeps its own state in between.
+the next call, and keeps its own state in between::
+
+    ctrl = fjrobots.RealTimeDSC(robot, fjrobots.Gains.paper(), reference, rate=1000.0)
+    ctrl.reset(q_meas, qm_meas, t=0.0)
+    while running:                      # every 1 ms
+        t, q_meas, qm_meas = read_encoders()
+        send_torque(ctrl.step(t, q_meas, qm_meas))
 
 :class:`RealTimeDSC` is the paper's output-feedback controller (the observer (7)-(14) and the
 dynamic surface law (20)-(32)) turned into such a stepper. Its internal state
