@@ -294,3 +294,45 @@ def test_divergence_is_reported_not_returned_as_nan():
     res = simulate_sampled(sc, RealisticLoop(rate=250), throw=False)
     assert not res.success and "diverged" in res.message
     assert np.all(np.isfinite(res.q)) and res.t[-1] < 0.2
+
+
+def test_discretisations_advance_the_frozen_input_laws_as_documented(robot):
+    """Over one period with q, qm and u held: rk4 converges at fourth order to an independent
+    tight solve_ivp of the same continuous laws; euler is one explicit step; zoh moves each
+    filter exactly as a first-order low-pass toward its held input x̄ = xf + tau xf'."""
+    sc = scenario(1.0)
+    q, qm = np.array([0.5, 0.4, 0.6]), np.array([0.55, 0.35, 0.6])
+    h = 1e-3
+
+    def make(disc, substeps=1):
+        c = RealTimeDSC(robot, sc.gains, sc.reference, discretisation=disc, substeps=substeps)
+        c.reset(q, qm, 0.0, z=np.concatenate((q - 0.01, np.full(3, 0.2), qm, np.zeros(3))))
+        return c
+
+    ref = make("euler")
+    w0 = np.concatenate(ref.internal_state())
+    u0 = ref.step(0.0, q, qm)
+    rate0 = ref._rhs(0.0, w0, q, qm, u0)  # the continuous laws at the start
+
+    sol = solve_ivp(lambda t, w: ref._rhs(t, w, q, qm, u0), (0.0, h), w0, method="DOP853",
+                    rtol=1e-13, atol=1e-12)  # fmt: skip
+    err = []
+    for m in (10, 20):
+        c = make("rk4", substeps=m)
+        c.step(h, q, qm)
+        err.append(np.abs(np.concatenate(c.internal_state()) - sol.y[:, -1]).max())
+    assert err[1] < 1e-5 * np.abs(sol.y[:, -1]).max()
+    assert 10 < err[0] / err[1] < 24  # fourth order: halving the substep divides by 16
+
+    c = make("euler")
+    c.step(h, q, qm)
+    np.testing.assert_allclose(np.concatenate(c.internal_state()), w0 + h * rate0, rtol=1e-13)
+
+    c = make("zoh")
+    c.step(h, q, qm)
+    z1, xf1 = c.internal_state()
+    tau = np.repeat([sc.gains.tau2, sc.gains.tau3, sc.gains.tau4], 3)
+    xf0, xf_dot0 = w0[12:], rate0[12:]
+    x_bar = xf0 + tau * xf_dot0
+    np.testing.assert_allclose(xf1, x_bar + (xf0 - x_bar) * np.exp(-h / tau), rtol=1e-12)
+    np.testing.assert_allclose(z1, w0[:12] + h * rate0[:12], rtol=1e-13)
