@@ -7,6 +7,7 @@ Robots*, to any serial chain loaded from a URDF into Pinocchio.
 __version__ = "0.1.0"
 
 from .analytic import ThreeLinkArmModel
+from .baselines import CONTROLLERS, FullStateDSC, MotorPD, RigidComputedTorque, build_controller
 from .chains import serial_chain_urdf, write_serial_chain_urdf
 from .closed_loop import ClosedLoop, StateLayout
 from .compare import RunDifference, compare_runs
@@ -26,8 +27,10 @@ from .exceptions import (
 from .gains import Gains
 from .loading import example_robot_names, load_rigid_model, load_robot
 from .metrics import compute_metrics
+from .mismatch import ModelMismatch
 from .observer import ObserverEstimate, VelocityObserver
 from .playback import play, playback_html, write_html
+from .realtime import RealTimeController, RealTimeDSC
 from .reference import (
     QuinticReference,
     Reference,
@@ -41,33 +44,43 @@ from .reference import (
 from .result import SimulationResult
 from .rigid_body import PinocchioModel, RigidBodyDynamics, RigidBodyModel
 from .robot import FlexibleJointRobot
+from .sampled import RealisticLoop, SampledResult, realistic_metrics, simulate_sampled
 from .scenario import InitialState, IntegratorOptions, Scenario, paper_robot, paper_scenario
 from .scenario_file import ScenarioFile, load_scenario, load_scenario_file
 from .simulate import build_closed_loop, simulate
 from .urdf import load_urdf, paper_urdf_path
 
 __all__ = [
+    "CONTROLLERS",
     "ClosedLoop",
     "DynamicSurfaceController",
     "FJRobotsError",
     "FlexibleJointRobot",
+    "FullStateDSC",
     "Gains",
     "InitialState",
     "IntegratorOptions",
     "InvalidParameterError",
     "ModelLoadError",
+    "ModelMismatch",
+    "MotorPD",
     "ObserverEstimate",
     "OptionalDependencyError",
     "PinocchioModel",
-    "QuinticReference",
     "PlaybackError",
+    "QuinticReference",
+    "RealTimeController",
+    "RealTimeDSC",
+    "RealisticLoop",
     "Reference",
     "ReferenceLimitWarning",
     "ReferenceSample",
     "ResultFileError",
     "RigidBodyDynamics",
     "RigidBodyModel",
+    "RigidComputedTorque",
     "RunDifference",
+    "SampledResult",
     "Scenario",
     "ScenarioError",
     "ScenarioFile",
@@ -81,6 +94,7 @@ __all__ = [
     "VelocityObserver",
     "__version__",
     "build_closed_loop",
+    "build_controller",
     "check_reference_limits",
     "compare_runs",
     "compute_metrics",
@@ -96,11 +110,12 @@ __all__ = [
     "paper_robot",
     "paper_scenario",
     "paper_urdf_path",
-    "serial_chain_urdf",
-    "simulate",
-    "write_serial_chain_urdf",
     "play",
     "playback_html",
+    "realistic_metrics",
+    "serial_chain_urdf",
     "simulate",
+    "simulate_sampled",
     "write_html",
+    "write_serial_chain_urdf",
 ]

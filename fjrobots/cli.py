@@ -26,6 +26,8 @@ _COMMAND_MODULES = (
     "fjrobots.cli_inspect",
     "fjrobots.cli_play",
     "fjrobots.cli_figures",
+    "fjrobots.cli_compare",
+    "fjrobots.cli_sweep",
 )
 
 
