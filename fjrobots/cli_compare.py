@@ -16,15 +16,23 @@ SCENARIOS = ("paper", "paper-analytic")
 
 
 def scenario_by_name(name: str, *, t_final: float, observer: str = "zero"):
-    """A named scenario. Other robots will come with the URDF scenario files."""
-    from .exceptions import ScenarioError
+    """A scenario from a name: ``paper``, ``paper-analytic``, a scenario TOML file, or a robot
+    (URDF path or example-robot-data name) with the toolkit's defaults. ``t_final`` replaces
+    the scenario's horizon; ``observer`` applies to the paper scenarios."""
     from .scenario import paper_scenario
 
     if name == "paper":
         return paper_scenario(t_final=t_final, observer=observer)
     if name == "paper-analytic":
         return paper_scenario(backend="analytic", t_final=t_final, observer=observer)
-    raise ScenarioError(f"scenario {name!r} is unknown; choose one of {', '.join(SCENARIOS)}.")
+    if name.endswith(".toml"):
+        from .scenario_file import load_scenario
+
+        return load_scenario(name).replace(t_final=t_final)
+    from .defaults import default_scenario
+    from .loading import load_robot
+
+    return default_scenario(load_robot(name), t_final=t_final)
 
 
 def add_loop_options(p: argparse.ArgumentParser) -> None:
@@ -97,7 +105,8 @@ def register(sub) -> None:
         "scenario",
         nargs="?",
         default="paper",
-        help=f"scenario: {', '.join(SCENARIOS)} (default paper)",
+        help=f"scenario: {', '.join(SCENARIOS)}, a scenario .toml file, or a robot (URDF "
+        "path or example-robot-data name) with default settings (default paper)",
     )
     p.add_argument("--t-final", type=float, default=10.0, help="horizon [s] (default 10)")
     p.add_argument(

@@ -98,7 +98,7 @@ def test_cli_compare_controllers_writes_table_and_figure(tmp_path, capsys):
     ("argv", "match"),
     [
         (["--controllers", "dsc,pid"], "controller 'pid' is unknown"),
-        (["nosuch"], "scenario 'nosuch' is unknown"),
+        (["nosuch"], "'nosuch' is neither a URDF file nor an example-robot-data robot"),
         (["--t-final", "0.0105", "--rate", "1000"], "not a whole number"),
         (["--noise-q", "-1"], "noise_q is -1.0"),
         (["--torque-limit", "0"], "every limit must be a finite number > 0"),
