@@ -20,7 +20,7 @@ __all__ = ["main", "write_json"]
 
 #: Sub-command modules: each has ``register(subparsers)`` that adds its parser and sets
 #: ``func`` (a callable taking the parsed namespace, returning an exit code).
-_COMMAND_MODULES = ("fjrobots.cli_paper",)
+_COMMAND_MODULES = ("fjrobots.cli_paper", "fjrobots.cli_gains")
 
 
 def floats(text: str) -> list[float] | float:
