@@ -7,6 +7,7 @@ Robots*, to any serial chain loaded from a URDF into Pinocchio.
 __version__ = "0.1.0"
 
 from .analytic import ThreeLinkArmModel
+from .bounds import BoundEstimate, ModelBounds, estimate_bounds
 from .closed_loop import ClosedLoop, StateLayout
 from .controller import DynamicSurfaceController
 from .exceptions import (
@@ -27,9 +28,17 @@ from .rigid_body import PinocchioModel, RigidBodyDynamics, RigidBodyModel
 from .robot import FlexibleJointRobot
 from .scenario import InitialState, IntegratorOptions, Scenario, paper_robot, paper_scenario
 from .simulate import build_closed_loop, simulate
+from .tuning import (
+    check_proof_conditions,
+    default_flexible_joint_parameters,
+    default_gains,
+    proof_gains,
+)
 from .urdf import load_urdf, paper_urdf_path
 
 __all__ = [
+    "BoundEstimate",
+    "ModelBounds",
     "ClosedLoop",
     "DynamicSurfaceController",
     "FJRobotsError",
@@ -57,10 +66,15 @@ __all__ = [
     "VelocityObserver",
     "__version__",
     "build_closed_loop",
+    "check_proof_conditions",
     "compute_metrics",
+    "default_flexible_joint_parameters",
+    "default_gains",
+    "estimate_bounds",
     "load_urdf",
     "paper_robot",
     "paper_scenario",
     "paper_urdf_path",
+    "proof_gains",
     "simulate",
 ]
