@@ -236,10 +236,17 @@ def estimate_bounds(
             return 0.0
         return float(np.linalg.norm(dyn.coriolis_matrix(q, w / nw), 2))
 
+    m_m = _extremum(lam_min, Q, lo, hi, n_refine, maximise=False)
+    h_m = _extremum(h_norm, Q, lo, hi, n_refine, maximise=True)
+    if n_refine:
+        # M^-1 Km is largest where M is nearly singular: each optimum is a good start for the
+        # other (this catches basins the samples missed, e.g. on long chains).
+        m_m = _extremum(lam_min, Q, lo, hi, n_refine, maximise=False, extra=(h_m.q,), prev=m_m)
+        h_m = _extremum(h_norm, Q, lo, hi, n_refine, maximise=True, extra=(m_m.q,), prev=h_m)
     estimates = {
-        "M_m": _extremum(lam_min, Q, lo, hi, n_refine, maximise=False),
+        "M_m": m_m,
         "M_M": _extremum(lam_max, Q, lo, hi, n_refine, maximise=True),
-        "H_M": _extremum(h_norm, Q, lo, hi, n_refine, maximise=True),
+        "H_M": h_m,
         "C_M": _extremum(c_norm, np.hstack((Q, W)), np.r_[lo, -np.ones(n) * np.inf],
                          np.r_[hi, np.ones(n) * np.inf], n_refine, maximise=True, n_q=n),
     }  # fmt: skip
@@ -268,19 +275,32 @@ def _extremum(
     *,
     maximise: bool,
     n_q: int | None = None,
+    extra: tuple[np.ndarray, ...] = (),
+    prev: BoundEstimate | None = None,
 ) -> BoundEstimate:
-    """Best of f over the sample rows X, then L-BFGS-B from the ``n_refine`` best rows."""
+    """Best of f over the sample rows X, then L-BFGS-B from the ``n_refine`` best rows.
+
+    With ``prev`` (an earlier estimate over the same samples), only the ``extra`` starting
+    points are refined, and the result keeps ``prev``'s sampled value and evaluation count.
+    """
     sign = -1.0 if maximise else 1.0
-    vals = np.array([sign * f(x) for x in X])
-    order = np.argsort(vals)
-    best_i = int(order[0])
-    best_x, best_val = X[best_i].copy(), float(vals[best_i])
-    sampled = sign * best_val
-    nev = X.shape[0]
     bounds = list(zip(np.where(np.isfinite(lo), lo, None), np.where(np.isfinite(hi), hi, None)))
-    for i in order[:n_refine]:
+    if prev is None:
+        vals = np.array([sign * f(x) for x in X])
+        order = np.argsort(vals)
+        best_i = int(order[0])
+        best_x, best_val = X[best_i].copy(), float(vals[best_i])
+        sampled = sign * best_val
+        nev = X.shape[0]
+        starts = [X[i] for i in order[:n_refine]]
+    else:
+        best_x = prev.q.copy() if prev.v is None else np.r_[prev.q, prev.v]
+        best_val, sampled, nev = sign * prev.value, prev.sampled, prev.n_evaluations
+        starts = []
+    starts += [np.asarray(x, dtype=float) for x in extra]
+    for x0 in starts:
         res = optimize.minimize(
-            lambda x: sign * f(x), X[i], method="L-BFGS-B", bounds=bounds,
+            lambda x: sign * f(x), x0, method="L-BFGS-B", bounds=bounds,
             options={"maxiter": 200},
         )  # fmt: skip
         nev += int(res.nfev)
