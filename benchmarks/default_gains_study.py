@@ -19,11 +19,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
-import fjrobots as fj  # noqa: E402
-from fjrobots.metrics import rms_over  # noqa: E402
-from fjrobots.tuning import modal_frequencies  # noqa: E402
+import _robots
 
-import _robots  # noqa: E402
+import fjrobots as fj
+from fjrobots.metrics import rms_over
+from fjrobots.tuning import modal_frequencies
 
 ROBOTS = {"ur5": _robots.ur5, "panda": _robots.panda_arm, "chain12": lambda: _robots.chain(12)}
 

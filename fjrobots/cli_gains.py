@@ -16,7 +16,7 @@ from pathlib import Path
 from .cli import write_json
 from .exceptions import InvalidParameterError, ModelLoadError
 
-__all__ = ["register", "load_robot", "gains_report", "format_report"]
+__all__ = ["format_report", "gains_report", "load_robot", "register"]
 
 
 def register(sub) -> None:
@@ -45,8 +45,8 @@ def register(sub) -> None:
 
 def load_robot(spec: str):
     """The flexible-joint robot named by ``spec`` (see the module docstring)."""
-    from .robot import FlexibleJointRobot
     from .rigid_body import PinocchioModel
+    from .robot import FlexibleJointRobot
     from .scenario import paper_robot
     from .tuning import default_flexible_joint_parameters
     from .urdf import load_urdf
@@ -88,7 +88,7 @@ def gains_report(robot, *, samples=2000, seed=0, velocity_bound=None, k_star=1.0
     )
 
     b = estimate_bounds(robot, n_samples=samples, seed=seed, velocity_bound=velocity_bound)
-    margins = dict(k_star=k_star, d=d, gamma=gamma, omega2=omega2)
+    margins = {"k_star": k_star, "d": d, "gamma": gamma, "omega2": omega2}
     out: dict = {
         "robot": robot.name,
         "joint_names": list(robot.joint_names),
@@ -123,7 +123,7 @@ def format_report(r: dict) -> str:
     b = r["bounds"]
     lines = [f"robot: {r['robot']} ({len(r['joint_names'])} joints)", ""]
     lines.append(f"model bounds over the joint-limit box ({b['n_samples']} random samples per "
-                 f"bound, seed {b['seed']}, then {_n_refined(b)} local refinements):")  # fmt: skip
+                 f"bound, seed {b['seed']}, then L-BFGS-B refinement):")  # fmt: skip
     units = {"M_m": "kg m^2", "M_M": "kg m^2", "C_M": "kg m^2", "H_M": "1/s^2"}
     labels = {"M_m": "min λ_min(M)", "M_M": "max λ_max(M)", "C_M": "sup |C(q,v)|/|v|",
               "H_M": "sup |M^-1 Km|"}  # fmt: skip
@@ -162,10 +162,6 @@ def format_report(r: dict) -> str:
         f"are {_slower(ratio)} than the default's."
     )
     return "\n".join(lines)
-
-
-def _n_refined(b) -> str:
-    return "L-BFGS-B"
 
 
 def _slower(ratio) -> str:

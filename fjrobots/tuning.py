@@ -42,8 +42,8 @@ from .robot import FlexibleJointRobot
 
 __all__ = [
     "DEFAULT_JOINT_FREQUENCY",
-    "DEFAULT_MOTOR_INERTIA_RATIO",
     "DEFAULT_MOTOR_DAMPING_RATIO",
+    "DEFAULT_MOTOR_INERTIA_RATIO",
     "ProofCheck",
     "ProofCondition",
     "check_proof_conditions",
@@ -248,11 +248,11 @@ DEFAULT_MOTOR_DAMPING_RATIO = 0.01
 _TEMPLATE_MODAL_FREQUENCY = 30.0
 
 #: The default gain template (see default_gains).
-_TEMPLATE = dict(
-    l1=25.0, l2=20.0, D1=5.0, D2=1.0, D3=5.0, D4=1.0,
-    k1=10.0, k2=200.0, k3=20.0, k4=120.0,
-    tau2=1e-2, tau3=1e-3, tau4=1e-2,
-)  # fmt: skip
+_TEMPLATE = {
+    "l1": 25.0, "l2": 20.0, "D1": 5.0, "D2": 1.0, "D3": 5.0, "D4": 1.0,
+    "k1": 10.0, "k2": 200.0, "k3": 20.0, "k4": 120.0,
+    "tau2": 1e-2, "tau3": 1e-3, "tau4": 1e-2,
+}  # fmt: skip
 
 
 def home_pose(rigid: RigidBodyModel) -> np.ndarray:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import _robots
 import numpy as np
 import pytest
 
@@ -14,15 +15,12 @@ from fjrobots.metrics import rms_over
 from fjrobots.tuning import (
     check_proof_conditions,
     default_flexible_joint_parameters,
-    default_gains,
     effective_inertias,
     home_pose,
     modal_frequencies,
     optimal_young_weight,
     proof_gains,
 )
-
-import _robots
 
 
 def _bounds(M_m=0.5, C_M=0.8, H_M=100.0, f_m=0.0, omega1=2.0) -> ModelBounds:
