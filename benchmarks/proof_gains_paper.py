@@ -30,7 +30,7 @@ def run(gains: fj.Gains, t_final: float) -> str:
         return f"DIVERGED ({str(e)[:70]}...)"
     e = r.q - r.q_d
     rms = rms_over(r.t, e, t_final / 2, t_final)
-    return (f"RMS[{t_final / 2:g},{t_final:g}] = {np.array2string(rms, precision=2)} rad, "
+    return (f"RMS[{t_final / 2:g},{t_final:g}] = {np.array2string(rms, formatter={"float_kind": lambda x: f"{x:.2e}"})} rad, "
             f"peak |u| = {np.abs(r.u).max():.3g} N m, after 0.5 s {np.abs(r.u[r.t > 0.5]).max():.3g}"
             f" N m, wall {time.perf_counter() - t0:.1f} s")  # fmt: skip
 
