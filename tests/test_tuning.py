@@ -109,10 +109,18 @@ def test_default_parameters_definition():
     assert np.all(np.diff(w) >= 0) and w.max() < 1.6 * 20.0
 
 
-def _tracks(rigid, t_final=4.0):
+def test_default_gains_track_a_12_link_chain():
+    """Shorter (3 s, RMS over [2, 3]): a 12-link run costs about 2 s per simulated second."""
+    rigid = _robots.chain(12)
+    r, rms = _tracks(rigid, t_final=3.0, t_from=2.0)
+    assert np.all(rms < 1e-3), rms
+    assert np.all(np.abs(r.u[r.t > 0.5]).max(axis=0) < np.asarray(rigid.effort_limits))
+
+
+def _tracks(rigid, t_final=4.0, t_from=None):
     sc = _robots.default_scenario(rigid, t_final)
     r = fj.simulate(sc)
-    rms = rms_over(r.t, r.q - r.q_d, t_final / 2, t_final)
+    rms = rms_over(r.t, r.q - r.q_d, t_final / 2 if t_from is None else t_from, t_final)
     return r, rms
 
 
