@@ -29,8 +29,8 @@ def run(gains: fj.Gains, t_final: float) -> str:
     except fj.SimulationError as e:
         return f"DIVERGED ({str(e)[:70]}...)"
     e = r.q - r.q_d
-    rms = rms_over(r.t, e, t_final / 2, t_final)
-    return (f"RMS[{t_final / 2:g},{t_final:g}] = {np.array2string(rms, formatter={"float_kind": lambda x: f"{x:.2e}"})} rad, "
+    rms = " ".join(f"{x:.2e}" for x in rms_over(r.t, e, t_final / 2, t_final))
+    return (f"RMS[{t_final / 2:g},{t_final:g}] = [{rms}] rad, "
             f"peak |u| = {np.abs(r.u).max():.3g} N m, after 0.5 s {np.abs(r.u[r.t > 0.5]).max():.3g}"
             f" N m, wall {time.perf_counter() - t0:.1f} s")  # fmt: skip
 
