@@ -8,6 +8,7 @@ __version__ = "0.1.0"
 
 from .analytic import ThreeLinkArmModel
 from .baselines import CONTROLLERS, FullStateDSC, MotorPD, RigidComputedTorque, build_controller
+from .bounds import BoundEstimate, ModelBounds, estimate_bounds
 from .chains import serial_chain_urdf, write_serial_chain_urdf
 from .closed_loop import ClosedLoop, StateLayout
 from .compare import RunDifference, compare_runs
@@ -48,9 +49,16 @@ from .sampled import RealisticLoop, SampledResult, realistic_metrics, simulate_s
 from .scenario import InitialState, IntegratorOptions, Scenario, paper_robot, paper_scenario
 from .scenario_file import ScenarioFile, load_scenario, load_scenario_file
 from .simulate import build_closed_loop, simulate
+from .tuning import (
+    check_proof_conditions,
+    default_flexible_joint_parameters,
+    default_gains,
+    proof_gains,
+)
 from .urdf import load_urdf, paper_urdf_path
 
 __all__ = [
+    "BoundEstimate",
     "CONTROLLERS",
     "ClosedLoop",
     "DynamicSurfaceController",
@@ -61,6 +69,7 @@ __all__ = [
     "InitialState",
     "IntegratorOptions",
     "InvalidParameterError",
+    "ModelBounds",
     "ModelLoadError",
     "ModelMismatch",
     "MotorPD",
@@ -95,12 +104,16 @@ __all__ = [
     "__version__",
     "build_closed_loop",
     "build_controller",
+    "check_proof_conditions",
     "check_reference_limits",
     "compare_runs",
     "compute_metrics",
+    "default_flexible_joint_parameters",
+    "default_gains",
     "default_reference",
     "default_scenario",
     "equilibrium_initial_state",
+    "estimate_bounds",
     "example_robot_names",
     "load_rigid_model",
     "load_robot",
@@ -112,6 +125,7 @@ __all__ = [
     "paper_urdf_path",
     "play",
     "playback_html",
+    "proof_gains",
     "realistic_metrics",
     "serial_chain_urdf",
     "simulate",

@@ -28,6 +28,7 @@ _COMMAND_MODULES = (
     "fjrobots.cli_figures",
     "fjrobots.cli_compare",
     "fjrobots.cli_sweep",
+    "fjrobots.cli_gains",
 )
 
 

@@ -15,6 +15,7 @@ from .gains import Gains
 from .reference import Reference, check_reference_limits, default_reference
 from .robot import FlexibleJointRobot
 from .scenario import InitialState, IntegratorOptions, Scenario
+from .tuning import default_gains
 
 __all__ = ["default_scenario", "equilibrium_initial_state"]
 
@@ -34,11 +35,6 @@ def equilibrium_initial_state(
     q0 = vector(q0, robot.n, "initial q")
     G = robot.create_dynamics().gravity(np.array(q0))
     return InitialState(q=q0, qm=q0 + G / robot.Km, observer=observer)
-
-
-def _default_gains(robot: FlexibleJointRobot) -> Gains:
-    # TODO(merge): replace with fjrobots.tuning.default_gains
-    return Gains.paper()
 
 
 def default_scenario(
@@ -73,7 +69,7 @@ def default_scenario(
         initial = equilibrium_initial_state(robot, np.asarray(reference.sample(0.0).q))
     return Scenario(
         robot=robot,
-        gains=_default_gains(robot) if gains is None else gains,
+        gains=default_gains(robot) if gains is None else gains,
         reference=reference,
         initial=initial,
         t_final=t_final,

@@ -621,12 +621,6 @@ def load_rigid_model(
     return _build(_plan(src, lock, root, tip))
 
 
-def _default_flexible_joint_parameters(rigid) -> dict[str, np.ndarray]:
-    # TODO(merge): replace with fjrobots.tuning.default_flexible_joint_parameters
-    n = rigid.nv
-    return {"J": np.full(n, 0.5), "B": np.full(n, 0.02), "Km": np.full(n, 15.0)}
-
-
 def load_robot(
     source: str | os.PathLike,
     *,
@@ -655,7 +649,12 @@ def load_robot(
     """
     rigid = load_rigid_model(source, lock=lock, root=root, tip=tip)
     need = [k for k, v in (("J", J), ("B", B), ("Km", Km)) if v is None]
-    defaults = _default_flexible_joint_parameters(rigid) if need else {}
+    if need:
+        from .tuning import default_flexible_joint_parameters
+
+        defaults = default_flexible_joint_parameters(rigid)
+    else:
+        defaults = {}
     return FlexibleJointRobot(
         rigid,
         J=defaults["J"] if J is None else J,

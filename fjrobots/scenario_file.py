@@ -184,7 +184,7 @@ def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
 
 
 def _build(path: Path, data: dict) -> ScenarioFile:
-    from .defaults import _default_gains, default_scenario, equilibrium_initial_state
+    from .defaults import default_scenario, equilibrium_initial_state
     from .loading import load_robot, resolve_source
     from .reference import (
         QuinticReference,
@@ -194,6 +194,7 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         home_pose,
     )
     from .scenario import InitialState, IntegratorOptions
+    from .tuning import default_gains
 
     rt = data.get("robot", {})
     source = rt["source"]
@@ -208,7 +209,7 @@ def _build(path: Path, data: dict) -> ScenarioFile:
     )  # fmt: skip
     rigid, n = robot.rigid, robot.n
 
-    gains = _default_gains(robot)
+    gains = default_gains(robot)
     if data.get("gains"):
         gains = gains.replace(**{k: float(v) for k, v in data["gains"].items()})
 

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from fjrobots import InvalidParameterError, ModelLoadError, ScenarioError, paper_urdf_path
-from fjrobots.defaults import _default_gains
 from fjrobots.reference import (
     QuinticReference,
     ReferenceLimitWarning,
@@ -18,6 +17,7 @@ from fjrobots.reference import (
     home_pose,
 )
 from fjrobots.scenario_file import load_scenario, load_scenario_file
+from fjrobots.tuning import default_gains
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"
@@ -50,7 +50,7 @@ def test_example_ur5_loads_with_defaults():
     np.testing.assert_allclose(qdd, 0.0, atol=1e-9)
     assert s.initial.observer == "measured"
     assert s.integrator.method == "Radau" and s.integrator.rtol == 1e-6
-    assert s.gains == _default_gains(s.robot)
+    assert s.gains == default_gains(s.robot)
 
 
 def test_example_panda_quintic_loads():
@@ -93,7 +93,7 @@ dt = 0.002
     s = sf.scenario
     assert s.name == "all" and s.t_final == 1.5
     np.testing.assert_array_equal(s.robot.F, [0.1, 0.2, 0.3])
-    default = _default_gains(s.robot)
+    default = default_gains(s.robot)
     assert s.gains == default.replace(k1=100.0, tau2=2e-3)
     assert isinstance(s.reference, SinusoidReference)
     np.testing.assert_array_equal(s.reference.offset, home_pose(s.robot.rigid))
