@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 from .cli import floats, write_json
@@ -75,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(format_metrics_table(metrics))
         print(f"wrote {args.out}/ (metrics.json, result.npz"
-              + ("" if args.no_figures else ", figures") + ")")  # fmt: skip
+              + ("" if args.no_figures else ", figures")
+              + ("" if args.no_html else ", playback.html") + ")")  # fmt: skip
     return 0
 
 
@@ -97,10 +99,15 @@ def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False
         from .exceptions import OptionalDependencyError
         from .playback import write_html
 
-        try:
-            write_html(result, out / "playback.html")
-        except OptionalDependencyError as e:
-            print(f"fjrobots: warning: playback.html skipped: {e}", file=sys.stderr)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                write_html(result, out / "playback.html")
+            except OptionalDependencyError as e:
+                print(f"fjrobots: warning: playback.html skipped: {e}", file=sys.stderr)
+        for w in caught:  # ours, one line each, without the source-line noise
+            if issubclass(w.category, UserWarning):
+                print(f"fjrobots: warning: {w.message}", file=sys.stderr)
     return metrics
 
 

@@ -69,6 +69,8 @@ def register(sub) -> None:
     p.add_argument("--rtol", type=float, default=None, help="relative tolerance (1e-6)")
     p.add_argument("--atol", type=float, default=None, help="absolute tolerance (1e-8)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-html", action="store_true",
+                   help="skip playback.html (the standalone meshcat animation)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     p.set_defaults(func=run)
 
@@ -104,11 +106,12 @@ def run(args: argparse.Namespace) -> int:
             scenario, out, figures = _from_robot(args)
     report_warnings(caught)
     result = simulate(scenario, progress=not args.quiet)
-    metrics = write_outputs(result, out, figures=figures and not args.no_figures)
+    figures = figures and not args.no_figures
+    metrics = write_outputs(result, out, figures=figures, html=not args.no_html)
     if not args.quiet:
         print(format_metrics_table(metrics))
-        print(f"wrote {out}/ (metrics.json, result.npz"
-              + ("" if args.no_figures or not figures else ", figures") + ")")  # fmt: skip
+        print(f"wrote {out}/ (metrics.json, result.npz" + (", figures" if figures else "")
+              + ("" if args.no_html else ", playback.html") + ")")  # fmt: skip
     return 0
 
 

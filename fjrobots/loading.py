@@ -544,23 +544,27 @@ def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) ->
 # ----------------------------------------------------------------------------------------
 
 
-def _build(plan: _Plan) -> PinocchioModel:
+def _full_model(plan: _Plan) -> pin.Model:
     buf = io.StringIO()
     try:
         with contextlib.redirect_stderr(buf):
-            full = pin.buildModelFromXML(plan.xml)
+            return pin.buildModelFromXML(plan.xml)
     except (RuntimeError, ValueError) as e:
         raise ModelLoadError(f"Pinocchio could not build {plan.source}: {e}") from e
-    to_lock = [*plan.locks, *plan.locked_multi]
-    if to_lock:
-        q_ref = pin.neutral(full)
-        for name, value in plan.locks.items():
-            jid = full.getJointId(name)
-            q_ref[full.idx_qs[jid]] = value
-        ids = [full.getJointId(name) for name in to_lock]
-        model = pin.buildReducedModel(full, ids, q_ref)
-    else:
-        model = full
+
+
+def _locking(plan: _Plan, full: pin.Model) -> tuple[list[int], np.ndarray]:
+    """Joint ids to lock and the configuration they are locked at."""
+    q_ref = pin.neutral(full)
+    for name, value in plan.locks.items():
+        q_ref[full.idx_qs[full.getJointId(name)]] = value
+    return [full.getJointId(name) for name in (*plan.locks, *plan.locked_multi)], q_ref
+
+
+def _build(plan: _Plan, spec: dict | None = None) -> PinocchioModel:
+    full = _full_model(plan)
+    ids, q_ref = _locking(plan, full)
+    model = pin.buildReducedModel(full, ids, q_ref) if ids else full
     names = list(model.names[1:])
     if names != plan.controlled or model.nq != model.nv:
         raise ModelLoadError(  # a bug of this loader, not of the file: say so
@@ -568,7 +572,19 @@ def _build(plan: _Plan) -> PinocchioModel:
             f"(nq={model.nq}, nv={model.nv}) instead of {plan.controlled}."
         )
     _check_mass_matrix(model, plan.source)
-    return PinocchioModel(model, source=plan.source, notes=tuple(plan.notes))
+    return PinocchioModel(model, source=plan.source, notes=tuple(plan.notes), spec=spec)
+
+
+def load_model_xml(spec: Mapping) -> tuple[pin.Model, str, Path, list[int], np.ndarray]:
+    """What :func:`load_rigid_model` builds for ``spec`` (a ``PinocchioModel.spec``), before
+    locking: the full Pinocchio model, the URDF text it was built from (continuous joints
+    rewritten), the URDF file, the joint ids to lock and the configuration to lock them at.
+    For playback, which needs the geometry of exactly the model that was simulated."""
+    src = resolve_source(spec.get("urdf") or spec["source"])
+    plan = _plan(src, spec.get("lock") or None, spec.get("root"), spec.get("tip"))
+    full = _full_model(plan)
+    ids, q_ref = _locking(plan, full)
+    return full, plan.xml, src.path, ids, q_ref
 
 
 def _check_mass_matrix(model: pin.Model, source: str) -> None:
@@ -618,7 +634,9 @@ def load_rigid_model(
         InvalidParameterError: a lock value that is not a number inside the joint's limits.
     """
     src = resolve_source(source)
-    return _build(_plan(src, lock, root, tip))
+    spec = {"source": str(source), "urdf": str(src.path), "lock": dict(lock or {}),
+            "root": root, "tip": tip}  # fmt: skip
+    return _build(_plan(src, lock, root, tip), spec)
 
 
 def load_robot(

@@ -130,7 +130,7 @@ def _perturbed_rigid(rigid, mass_scale: np.ndarray, payload: float, frame: str |
             payload, placement.translation, np.zeros((3, 3))
         )
     note = f"mismatch: mass x {mass_scale.tolist()}, payload {payload:g} kg"
-    return PinocchioModel(model, source=rigid.source, notes=(*rigid.notes, note))
+    return PinocchioModel(model, source=rigid.source, notes=(*rigid.notes, note), spec=rigid.spec)
 
 
 def _tip(model: pin.Model, frame: str | None) -> tuple[int, pin.SE3]:

@@ -115,6 +115,8 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
 
     meta = result.metadata
     n = result.n
+    if urdf is None and meta.get("robot_spec"):
+        return _geometry_from_spec(result, meta["robot_spec"])
     if urdf is not None:
         path = Path(urdf)
     else:
@@ -146,13 +148,39 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
     return RobotGeometry(rigid.model, visual_model, str(path), tuple(dropped))
 
 
-def _visual_geometry(model, path: Path):
-    """Visual GeometryModel of ``path``; visuals whose mesh cannot be found are dropped."""
+def _geometry_from_spec(result: SimulationResult, spec: dict) -> RobotGeometry:
+    """Rebuild exactly the model that was simulated (same locks, chain, converted joints)
+    from the loader's record, with its visual geometry."""
     import pinocchio as pin
 
-    root = ET.parse(path).getroot()
+    from .loading import load_model_xml
+
+    full, xml, path, ids, q_ref = load_model_xml(spec)
+    geom, dropped = _visual_geometry(full, Path(path), root=ET.fromstring(xml))
+    if ids:
+        model, geom = pin.buildReducedModel(full, geom, ids, q_ref)
+    else:
+        model = full
+    names = list(model.names[1:])
+    if names != result.joint_names:
+        raise ModelLoadError(
+            f"{spec.get('source')!r} now loads with joints {names}, but the result's are "
+            f"{result.joint_names}; the robot description changed since the run. Pass the "
+            "URDF the run was made with (--urdf PATH)."
+        )
+    return RobotGeometry(model, geom, str(path), tuple(dropped))
+
+
+def _visual_geometry(model, path: Path, *, root: ET.Element | None = None):
+    """Visual GeometryModel of ``path`` (or of the URDF tree ``root``, whose meshes are looked
+    up beside ``path``); visuals whose mesh cannot be found are dropped."""
+    import pinocchio as pin
+
+    root = ET.parse(path).getroot() if root is None else root
     here = path.resolve().parent
-    package_dirs = [str(p) for p in (here, here.parent, here.parent.parent)]
+    # package://NAME/... is looked up as DIR/NAME/...: beside the URDF and every folder above
+    # it (example-robot-data installs its meshes under share/example-robot-data/robots/...).
+    package_dirs = [str(here), *(str(p) for p in here.parents)][:8]
     dropped: list[str] = []
     for _ in range(1 + len(root.findall(".//visual"))):
         xml = ET.tostring(root, encoding="unicode")

@@ -73,11 +73,15 @@ class PinocchioModel:
         model: The ``pin.Model``. Treat it as read-only; fjrobots keeps its own copy.
         source: Where it came from (URDF path or robot name), for reports.
         notes: What the loader changed (locked joints, converted continuous joints...).
+        spec: How to load it again (``source``, ``urdf``, ``lock``, ``root``, ``tip``), as
+            :func:`fjrobots.load_rigid_model` takes them; recorded in results so that
+            playback can rebuild the same model with its geometry. ``None`` if unknown.
     """
 
     model: pin.Model
     source: str = ""
     notes: tuple[str, ...] = ()
+    spec: dict | None = None
     _joint_names: tuple[str, ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:

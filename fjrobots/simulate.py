@@ -192,6 +192,7 @@ def _metadata(s: Scenario) -> dict:
         "robot_name": r.name,
         "backend": r.backend,
         "source": getattr(rigid, "source", ""),
+        "robot_spec": getattr(rigid, "spec", None),
         "joint_names": list(r.joint_names),
         "n": r.n,
         "J": r.J.tolist(),
