@@ -12,8 +12,10 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +24,7 @@ from playback_support import T_SHORT, short_run, short_run_file
 pytest.importorskip("meshcat", reason='playback needs meshcat: pip install "fjrobots[viz]"')
 psutil = pytest.importorskip("psutil")
 
+import fjrobots as fj
 from fjrobots import ModelLoadError, paper_urdf_path
 from fjrobots.cli import main
 from fjrobots.playback import MeshcatServer, frame_times, play, robot_geometry
@@ -320,3 +323,16 @@ def test_without_meshcat_the_html_is_skipped_with_a_warning(short_result, tmp_pa
     err = capsys.readouterr().err
     assert "playback.html skipped" in err and "fjrobots[viz]" in err
     assert (tmp_path / "metrics.json").exists() and not (tmp_path / "playback.html").exists()
+
+
+def test_geometry_of_a_loaded_robot_is_the_simulated_model():
+    """A run of the Panda with its fingers locked replays on the same 7-joint model, rebuilt
+    from the loader's record in the result (not from the raw 9-joint URDF)."""
+    from fjrobots.playback import robot_geometry
+
+    robot = fj.load_robot("panda", lock={"panda_finger_joint1": 0.0})
+    r = fj.simulate(fj.default_scenario(robot, t_final=0.02, warn_limits=False))
+    back = fj.SimulationResult.load(r.save(Path(tempfile.mkdtemp()) / "r.npz"))
+    g = robot_geometry(back)
+    assert g.model.nq == 7 and list(g.model.names[1:]) == back.joint_names
+    assert len(g.visual_model.geometryObjects) > 0
