@@ -45,6 +45,7 @@ __all__ = [
     "MotorPD",
     "RigidComputedTorque",
     "build_controller",
+    "motor_pd_gains",
 ]
 
 
@@ -178,27 +179,56 @@ class _MotorSideBase:
         return np.zeros(4 * self.n), np.zeros(3 * self.n)
 
 
+#: Default motor-PD stiffness ratio Kp_i / Km_i (the paper arm's tuned Kp = 120 at Km = 15).
+MOTOR_PD_STIFFNESS_RATIO = 8.0
+#: Default damping ratio of the motor mode J s^2 + Kd s + (Kp + Km) (the paper arm's tuned
+#: Kd = 5 N m s/rad at Kp = 120, Km = 15, J = 0.5: 5 / (2 sqrt(135 * 0.5)) = 0.304).
+MOTOR_PD_DAMPING_RATIO = 5.0 / (2.0 * math.sqrt(135.0 * 0.5))
+
+
+def motor_pd_gains(robot: FlexibleJointRobot, *, Kp: ArrayLike | None = None,
+                   stiffness_ratio: float = MOTOR_PD_STIFFNESS_RATIO,
+                   damping_ratio: float = MOTOR_PD_DAMPING_RATIO) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Default (Kp, Kd) of :class:`MotorPD` for ``robot``, per joint, each (n,).
+
+    Kp_i = stiffness_ratio · Km_i [N m/rad] and Kd_i = 2 ζ sqrt((Kp_i + Km_i) J_i) [N m s/rad]:
+    the motor, with its link held, is an oscillator J s^2 + Kd s + (Kp + Km) of damping
+    ratio ζ = ``damping_ratio``. The two ratios are the best of a 5 x 5 grid on the paper's
+    arm (Kp = 120, Kd = 5 there, reproduced exactly), expressed in the robot's own units so
+    that they transfer: on the Panda with its default joints a grid of Kp / Km from 0.5 to
+    128 and ζ from 0.3 to 1 has its best at Kp / Km = 32 (RMS error 8.4e-2 rad against 0.113
+    at 8) and diverges from 64 on; 8 keeps a factor 8 of margin (benchmarks/README.md).
+    ``Kp`` given: only Kd is computed from it.
+    """
+    k = positive_scalar(stiffness_ratio, "stiffness_ratio")
+    z = positive_scalar(damping_ratio, "damping_ratio")
+    Km, J = np.asarray(robot.Km, dtype=float), np.asarray(robot.J, dtype=float)
+    Kp = k * Km if Kp is None else np.asarray(per_joint(Kp, robot.n, "Kp", positive=True))
+    return Kp, 2.0 * z * np.sqrt((Kp + Km) * J)
+
+
 class MotorPD(_MotorSideBase):
     """Motor-side PD with gravity compensation at the reference (module docstring).
 
     Args:
-        robot: Nominal model (G and Km are used).
+        robot: Nominal model (G, Km and J are used).
         reference: q_d(t).
-        Kp: Motor position gain [N m/rad], > 0, scalar or (n,).
-        Kd: Motor velocity gain [N m s/rad], > 0, scalar or (n,).
+        Kp: Motor position gain [N m/rad], > 0, scalar or (n,); default
+            :func:`motor_pd_gains`.
+        Kd: Motor velocity gain [N m s/rad], > 0, scalar or (n,); default
+            :func:`motor_pd_gains`.
         tau_v: Time constant of the velocity filter [s].
-
-    The defaults are the best of a 5 x 5 grid (Kp 15-240, Kd 2-40) on the paper's arm (6 s
-    at 1 kHz, RMS error after 3 s); none is good there: the regulator is stable only when the
-    joint stiffness exceeds the gravity gradient (Km > max |dG/dq|, Tomei 1991), and the paper
-    arm's Km = 15 N m/rad is below it (benchmarks/README.md). Scale them for another robot.
     """
 
     name = "motor-pd"
 
-    def __init__(self, robot, reference, *, Kp: ArrayLike = 120.0, Kd: ArrayLike = 5.0,
-                 tau_v: float = 2e-3) -> None:  # fmt: skip
+    def __init__(self, robot, reference, *, Kp: ArrayLike | None = None,
+                 Kd: ArrayLike | None = None, tau_v: float = 2e-3) -> None:  # fmt: skip
         super().__init__(robot, reference, tau_v=tau_v)
+        if Kp is None or Kd is None:
+            Kp0, Kd0 = motor_pd_gains(robot, Kp=Kp)
+            Kp = Kp0 if Kp is None else Kp
+            Kd = Kd0 if Kd is None else Kd
         self.Kp = per_joint(Kp, self.n, "Kp", positive=True)
         self.Kd = per_joint(Kd, self.n, "Kd", positive=True)
 

@@ -15,10 +15,12 @@ __all__ = ["add_loop_options", "loop_from_args", "register", "scenario_by_name"]
 SCENARIOS = ("paper", "paper-analytic")
 
 
-def scenario_by_name(name: str, *, t_final: float, observer: str = "zero"):
+def scenario_by_name(name: str, *, t_final: float, observer: str = "zero", lock=None,
+                     root: str | None = None, tip: str | None = None):  # fmt: skip
     """A scenario from a name: ``paper``, ``paper-analytic``, a scenario TOML file, or a robot
     (URDF path or example-robot-data name) with the toolkit's defaults. ``t_final`` replaces
-    the scenario's horizon; ``observer`` applies to the paper scenarios."""
+    the scenario's horizon; ``observer`` applies to the paper scenarios; ``lock``, ``root``
+    and ``tip`` choose the chain of a robot (as in :func:`fjrobots.load_robot`)."""
     from .scenario import paper_scenario
 
     if name == "paper":
@@ -32,7 +34,7 @@ def scenario_by_name(name: str, *, t_final: float, observer: str = "zero"):
     from .defaults import default_scenario
     from .loading import load_robot
 
-    return default_scenario(load_robot(name), t_final=t_final)
+    return default_scenario(load_robot(name, lock=lock, root=root, tip=tip), t_final=t_final)
 
 
 def add_loop_options(p: argparse.ArgumentParser) -> None:
@@ -108,6 +110,9 @@ def register(sub) -> None:
         help=f"scenario: {', '.join(SCENARIOS)}, a scenario .toml file, or a robot (URDF "
         "path or example-robot-data name) with default settings (default paper)",
     )
+    from .cli_simulate import add_chain_options
+
+    add_chain_options(p)
     p.add_argument("--t-final", type=float, default=10.0, help="horizon [s] (default 10)")
     p.add_argument(
         "--settle",
@@ -137,7 +142,8 @@ def run(args: argparse.Namespace) -> int:
     from .compare_controllers import compare_controllers, comparison_figure, format_comparison_table
 
     names = tuple(c for c in args.controllers.replace(" ", "").split(",") if c)
-    sc = scenario_by_name(args.scenario, t_final=args.t_final, observer=args.observer_start)
+    sc = scenario_by_name(args.scenario, t_final=args.t_final, observer=args.observer_start,
+                          lock=args.lock, root=args.root, tip=args.tip)  # fmt: skip
     loop = loop_from_args(args)
     results, metrics = compare_controllers(sc, loop, names, settle=args.settle,
                                            progress=not args.quiet)  # fmt: skip

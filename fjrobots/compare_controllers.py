@@ -46,7 +46,8 @@ def compare_controllers(
 
 def format_comparison_table(metrics: dict[str, dict], *, markdown: bool = False) -> str:
     """One row per controller: RMS and max |q - q_d| after settling, peak and RMS |u|, time
-    saturated (largest over the joints)."""
+    saturated (largest over the joints). A diverged run shows ``-`` for the errors after
+    settling and its other numbers up to the divergence."""
     any_m = next(iter(metrics.values()))
     head = (
         "controller",
@@ -61,8 +62,11 @@ def format_comparison_table(metrics: dict[str, dict], *, markdown: bool = False)
     rows = []
     for name, m in metrics.items():
         note = "" if m["success"] else f"diverged at {m['t_end']:.3g} s"
+        # a diverged run has no steady state: its window errors would be of its last moments
+        rms, mx = ((f"{m['rms_error']:.3e}", f"{m['max_error']:.3e}") if m["success"]
+                   else ("-", "-"))  # fmt: skip
         rows.append((
-            name, f"{m['rms_error']:.3e}", f"{m['max_error']:.3e}", f"{m['max_error_all']:.3e}",
+            name, rms, mx, f"{m['max_error_all']:.3e}",
             f"{m['peak_torque']:.3e}", f"{m['rms_torque']:.3e}",
             f"{m['time_saturated_max']:.3f}", note,
         ))  # fmt: skip

@@ -112,3 +112,34 @@ def test_cli_compare_bad_input_is_one_line(argv, match, tmp_path, capsys):
     assert rc == 2
     assert err.startswith("fjrobots: error:") and match in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_motor_pd_default_gains_give_the_motor_mode_its_damping_ratio():
+    """Default Kp = 8 Km and Kd such that the motor with its link held, J s^2 + Kd s + Kp + Km,
+    has the damping ratio MOTOR_PD_DAMPING_RATIO (read off its roots), on a robot with unequal
+    joints; on the paper's arm they are the tuned Kp = 120, Kd = 5."""
+    from fjrobots.baselines import MOTOR_PD_DAMPING_RATIO, motor_pd_gains
+
+    robot = fjrobots.paper_robot().replace(J=[0.5, 0.02, 0.003], Km=[15.0, 300.0, 4.0])
+    c = MotorPD(robot, constant_reference(np.zeros(3)))
+    np.testing.assert_allclose(c.Kp, 8.0 * np.array([15.0, 300.0, 4.0]), rtol=1e-12)
+    for J, Kp, Kd, Km in zip(robot.J, c.Kp, c.Kd, robot.Km):
+        root = np.roots([J, Kd, Kp + Km])[0]
+        np.testing.assert_allclose(-root.real / abs(root), MOTOR_PD_DAMPING_RATIO, rtol=1e-9)
+    Kp, Kd = motor_pd_gains(fjrobots.paper_robot())
+    np.testing.assert_allclose(Kp, 120.0, rtol=1e-12)
+    np.testing.assert_allclose(Kd, 5.0, rtol=1e-12)
+
+
+def test_comparison_table_shows_no_steady_error_for_a_diverged_run():
+    from fjrobots.compare_controllers import format_comparison_table
+
+    base = {"settle": 2.0, "rms_error": 1e-3, "max_error": 2e-3, "max_error_all": 0.1,
+            "peak_torque": 10.0, "rms_torque": 1.0, "time_saturated_max": 0.0, "t_end": 10.0}
+    table = format_comparison_table({
+        "a": {**base, "success": True},
+        "b": {**base, "rms_error": 7e-9, "success": False, "t_end": 0.03},
+    }, markdown=True)  # fmt: skip
+    row_a, row_b = table.splitlines()[2:]
+    assert "1.000e-03" in row_a
+    assert "7.000e-09" not in row_b and "| - | - |" in row_b and "diverged at 0.03 s" in row_b
