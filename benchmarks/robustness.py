@@ -41,7 +41,7 @@ def _line_panels(runs: dict, tag: str, title: str, fname: str, ncols: int = 3,
     P = plt()
     nrows = -(-len(runs) // ncols)
     fig, ax = P.subplots(nrows, ncols, figsize=(4.4 * ncols, 3.8 * nrows), squeeze=False)
-    for a in ax.flat[len(runs):]:
+    for a in ax.flat[len(runs) :]:
         a.axis("off")
     if note and len(runs) < ax.size:
         ax.flat[len(runs)].text(0.0, 0.95, note, va="top", fontsize=9, wrap=True,

@@ -121,8 +121,11 @@ def main(argv=None) -> int:
     P = plt()
     fig, ax = P.subplots(1, 3, figsize=(15, 4.2))
     for label in SETTINGS:
-        for a, axis, x in ((ax[0], "k1", "gains.k1"), (ax[1], "tau", "gains.tau"),
-                           (ax[2], "k2", "gains.k2")):
+        for a, axis, x in (
+            (ax[0], "k1", "gains.k1"),
+            (ax[1], "tau", "gains.tau"),
+            (ax[2], "k2", "gains.k2"),
+        ):
             xs, ys, ok = column(data[label, axis], x)
             xs_plot = xs * (1e3 if axis == "tau" else 1)
             (line,) = a.loglog(xs_plot[ok], ys[ok], "o-", label=label)

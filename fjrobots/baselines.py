@@ -12,7 +12,8 @@ All follow :class:`fjrobots.realtime.RealTimeController` and are built on the *n
 ``motor-pd``
     :class:`MotorPD`: the classic flexible-joint regulator, a PD on the motor position with
     gravity compensation at the reference, u = Kp (qm_d - qm) - Kd vm_f + G(q_d),
-    qm_d = q_d + Km^-1 G(q_d) (the motor position that holds q_d at rest). vm_f is the motor
+    qm_d = q_d + Km^-1 G(q_d) (the motor position that holds q_d at rest); default gains
+    scaled to the robot by :func:`motor_pd_gains`. vm_f is the motor
     velocity from the motor encoder by filtered differentiation (below). It uses no link
     sensor and no feedforward of the motion.
 ``rigid-ct``
@@ -251,7 +252,11 @@ class RigidComputedTorque(_MotorSideBase):
 
     The default omega = 5 rad/s, zeta = 1 is the best of a grid (omega 1-12, zeta 0.7-2) on
     the paper's arm; it stays below the arm's joint resonances (sqrt(Km / M), ~10-20 rad/s),
-    which a faster rigid design excites.
+    which a faster rigid design excites. It needs motors that dominate the inertia: above
+    the joint resonance only J responds to the law's M(qm) + J, a loop gain J^-1 (M + J) of
+    up to 4.6 on the paper arm but 768 on the Panda with its default joints (J = 0.1 x the
+    articulated inertia), where it diverges for every omega from 0.05 to 5 rad/s
+    (benchmarks/README.md).
     """
 
     name = "rigid-ct"

@@ -134,8 +134,16 @@ def test_motor_pd_default_gains_give_the_motor_mode_its_damping_ratio():
 def test_comparison_table_shows_no_steady_error_for_a_diverged_run():
     from fjrobots.compare_controllers import format_comparison_table
 
-    base = {"settle": 2.0, "rms_error": 1e-3, "max_error": 2e-3, "max_error_all": 0.1,
-            "peak_torque": 10.0, "rms_torque": 1.0, "time_saturated_max": 0.0, "t_end": 10.0}
+    base = {
+        "settle": 2.0,
+        "rms_error": 1e-3,
+        "max_error": 2e-3,
+        "max_error_all": 0.1,
+        "peak_torque": 10.0,
+        "rms_torque": 1.0,
+        "time_saturated_max": 0.0,
+        "t_end": 10.0,
+    }
     table = format_comparison_table({
         "a": {**base, "success": True},
         "b": {**base, "rms_error": 7e-9, "success": False, "t_end": 0.03},
@@ -143,3 +151,19 @@ def test_comparison_table_shows_no_steady_error_for_a_diverged_run():
     row_a, row_b = table.splitlines()[2:]
     assert "1.000e-03" in row_a
     assert "7.000e-09" not in row_b and "| - | - |" in row_b and "diverged at 0.03 s" in row_b
+
+
+def test_cli_compare_controllers_runs_a_robot_with_a_locked_chain(tmp_path, capsys):
+    """A robot name with --lock: the Panda's 7 arm joints (the mimic finger follows the locked
+    one), default scenario; without --lock the branching hand is one clear error."""
+    out = tmp_path / "cmp"
+    rc = main(["compare-controllers", "panda", "--lock", "panda_finger_joint1=0",
+               "--t-final", "0.02", "--settle", "0.01", "--controllers", "dsc,motor-pd",
+               "--out", str(out), "--quiet"])  # fmt: skip
+    assert rc == 0
+    data = json.loads((out / "compare.json").read_text())
+    assert all(len(m["rms_error_joint"]) == 7 and m["success"] for m in data["metrics"].values())
+    capsys.readouterr()
+    rc = main(["compare-controllers", "panda", "--t-final", "0.02", "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "branches at link 'panda_hand'" in err and "Traceback" not in err
