@@ -142,8 +142,18 @@ def run(args: argparse.Namespace) -> int:
     from .compare_controllers import compare_controllers, comparison_figure, format_comparison_table
 
     names = tuple(c for c in args.controllers.replace(" ", "").split(",") if c)
-    sc = scenario_by_name(args.scenario, t_final=args.t_final, observer=args.observer_start,
-                          lock=args.lock, root=args.root, tip=args.tip)  # fmt: skip
+    from .exceptions import ModelLoadError
+
+    try:
+        sc = scenario_by_name(args.scenario, t_final=args.t_final, observer=args.observer_start,
+                              lock=args.lock, root=args.root, tip=args.tip)  # fmt: skip
+    except ModelLoadError as e:
+        if "lock=" not in str(e) and "tip=" not in str(e):
+            raise
+        raise ModelLoadError(
+            f"{e} On the command line: --lock NAME=VALUE[,...], --tip LINK, --root LINK "
+            "(e.g. fjrobots compare-controllers panda --lock panda_finger_joint1=0)."
+        ) from None
     loop = loop_from_args(args)
     results, metrics = compare_controllers(sc, loop, names, settle=args.settle,
                                            progress=not args.quiet)  # fmt: skip

@@ -167,3 +167,4 @@ def test_cli_compare_controllers_runs_a_robot_with_a_locked_chain(tmp_path, caps
     rc = main(["compare-controllers", "panda", "--t-final", "0.02", "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
     assert rc == 2 and "branches at link 'panda_hand'" in err and "Traceback" not in err
+    assert "--lock NAME=VALUE" in err and len(err.strip().splitlines()) == 1
