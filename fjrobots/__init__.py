@@ -7,7 +7,14 @@ Robots*, to any serial chain loaded from a URDF into Pinocchio.
 __version__ = "0.1.0"
 
 from .analytic import ThreeLinkArmModel
-from .baselines import CONTROLLERS, FullStateDSC, MotorPD, RigidComputedTorque, build_controller
+from .baselines import (
+    CONTROLLERS,
+    FullStateDSC,
+    MotorPD,
+    RigidComputedTorque,
+    build_controller,
+    motor_pd_gains,
+)
 from .bounds import BoundEstimate, ModelBounds, estimate_bounds
 from .chains import serial_chain_urdf, write_serial_chain_urdf
 from .closed_loop import ClosedLoop, StateLayout
@@ -120,6 +127,7 @@ __all__ = [
     "load_scenario",
     "load_scenario_file",
     "load_urdf",
+    "motor_pd_gains",
     "paper_robot",
     "paper_scenario",
     "paper_urdf_path",
