@@ -341,9 +341,11 @@ def default_gains(robot: FlexibleJointRobot) -> Gains:
 
     - k1 = 10, k2 = 200, k3 = 20, k4 = 120; τ2 = τ4 = 10 ms; l1 = 25, l2 = 20, D1 = D3 = 5,
       D2 = D4 = 1 (the paper's observer).
-    - τ3 = 1 ms × (30 rad/s / ω)^2, within [0.05, 5] ms. The steady tracking error of the
-      DSC is mostly the lag of the x3f filter turned into spring torque, about
-      ω^2 τ3 |q̇| / (k1 k2), so τ3 shrinks as the springs stiffen.
+    - τ3 = 1 ms × (30 rad/s / ω)^2, within [0.05, 5] ms: the lag of the x3f filter turns
+      into spring torque, about ω^2 τ3 |q̇| / (k1 k2), so τ3 shrinks as the springs stiffen.
+      With τ3 so chosen, the remaining steady error on the Panda is set mostly by
+      τ2 = τ4 and by k1 (error ∝ 1/k1; halving τ2 = τ4 removes 43 %, halving τ3 only 5 %:
+      the Theorem 1 study in ``benchmarks/README.md``).
 
     Why not the paper's gains: on a robot started at rest on a moving reference, their
     k1 = 130 and 1 ms filters demand a start-up torque hundreds of times the UR5's effort
