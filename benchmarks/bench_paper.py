@@ -37,27 +37,38 @@ def main() -> None:
              + per_call_us(lambda: pin.rnea(model, data, q, v, tau)))  # fmt: skip
     rows.append(("Pinocchio floor: 2 aba + 1 rnea", floor, None, None))
 
-    for backend in ("pinocchio", "analytic"):
+    from fjrobots.fused import FusedClosedLoop
+
+    for backend, fused in (("pinocchio", True), ("pinocchio", False), ("analytic", False)):
         scenario = fj.paper_scenario(backend=backend, t_final=args.t_final)
         loop = fj.build_closed_loop(scenario)
         y0 = loop.initial_state(**scenario.initial.resolve(3))
-        rhs = per_call_us(lambda loop=loop, y0=y0: loop(0.1, y0))
+        label = f"{backend}{' fused' if fused else ' plain'}"
+        if fused:
+            f = FusedClosedLoop(loop)
+            rows.append((f"{label}: one closed-loop rhs", per_call_us(lambda: f(0.1, y0)),
+                         None, None))  # fmt: skip
+            rows.append((f"{label}: exact Jacobian (33x33)",
+                         per_call_us(lambda: f.jac(0.1, y0), number=500), None, None))
+        else:
+            rows.append((f"{label}: one closed-loop rhs",
+                         per_call_us(lambda loop=loop, y0=y0: loop(0.1, y0)), None, None))
         walls, nfev = [], 0
         for _ in range(args.repeat):
-            r = fj.simulate(scenario)
+            r = fj.simulate(scenario, fused=fused)
             walls.append(r.stats["wall_time"])
             nfev = r.stats["nfev"]
-        rows.append((f"{backend}: one closed-loop rhs", rhs, None, None))
-        rows.append((f"{backend}: {args.t_final:g} s run ({r.stats['method']})", None,
+        jac = "exact jac" if r.stats["fused"] else "f.d. jac"
+        rows.append((f"{label}: {args.t_final:g} s run ({r.stats['method']}, {jac})", None,
                      min(walls), nfev))  # fmt: skip
 
     print(f"machine: {platform.processor() or platform.machine()}, python "
           f"{platform.python_version()}, pinocchio {pin.__version__}, numpy {np.__version__}")
-    print(f"{'what':<42} {'µs/call':>9} {'x floor':>8} {'wall [s]':>9} {'rhs evals':>10}"
+    print(f"{'what':<50} {'µs/call':>9} {'x floor':>8} {'wall [s]':>9} {'rhs evals':>10}"
           f" {'x real time':>11}")  # fmt: skip
     for name, us, wall, nfev in rows:
         print(
-            f"{name:<42} "
+            f"{name:<50} "
             + (f"{us:>9.1f} {us / floor:>8.1f} " if us is not None else f"{'':>9} {'':>8} ")
             + (f"{wall:>9.2f} {nfev:>10d} {args.t_final / wall:>11.2f}" if wall else "")
         )
