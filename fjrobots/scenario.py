@@ -84,8 +84,10 @@ class IntegratorOptions:
     """How the closed loop is integrated (``scipy.integrate`` methods).
 
     Attributes:
-        method: One of Radau (default: implicit, L-stable), BDF, LSODA, RK45, DOP853, RK23.
-        rtol: Relative tolerance.
+        method: A ``scipy.integrate`` method: Radau (default: implicit, L-stable, with the
+            exact Jacobian on the fused path), BDF, LSODA, RK45, DOP853, RK23.
+        rtol: Relative tolerance. The default 1e-6 gives q to ~1e-9 rad and u to ~0.01 N m
+            after the first second on the paper's run (see the README).
         atol: Absolute tolerance.
         max_step: Largest step [s].
         divergence_bound: A state component beyond this magnitude stops the run as diverged.

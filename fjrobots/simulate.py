@@ -84,17 +84,47 @@ def simulate(
     if fused and supports_fused(loop):
         fun = FusedClosedLoop(loop)
         jac = fun.jac if opts.method in ("Radau", "BDF", "LSODA") else None
-    extra = {} if jac is None else {"jac": jac}
 
     report, close = _progress(progress, T)
     wall0 = time.perf_counter()
+    try:
+        ys, solver_stats, failure = _integrate_scipy(fun, jac, y0, t_out, opts, report, loop)
+    finally:
+        close()
+    wall = time.perf_counter() - wall0
+    success, message = True, "The run reached t_final."
+    if failure is not None:
+        if throw:
+            raise failure
+        success, message = False, str(failure)
+    k = ys.shape[0]
+    result = _record(scenario, loop, t_out[:k], ys[:k])
+    stats = {
+        "nfev": int(fun.nfev),
+        "fused": fun is not loop,
+        **solver_stats,
+        "wall_time": wall,
+        "method": opts.method,
+        "rtol": opts.rtol,
+        "atol": opts.atol,
+    }
+    return SimulationResult(
+        **result, success=success, message=message, stats=stats, metadata=_metadata(scenario)
+    )
+
+
+def _integrate_scipy(fun, jac, y0, t_out, opts, report, loop):
+    """Step a ``scipy.integrate`` solver, filling the output samples from its dense output.
+
+    Returns (ys (k, m), stats, failure or None); ys holds the samples reached."""
+    extra = {} if jac is None else {"jac": jac}
+    T = float(t_out[-1])
     solver = _SOLVERS[opts.method](
         fun, 0.0, y0, T, rtol=opts.rtol, atol=opts.atol, max_step=opts.max_step, **extra
     )
     ys = np.empty((t_out.size, y0.size))
     ys[0] = y0
-    k = 1  # next output sample to fill
-    nsteps, success, message, failure = 0, True, "The run reached t_final.", None
+    k, nsteps, failure = 1, 0, None  # k: next output sample to fill
     try:
         _check_state(loop, 0.0, y0, opts.divergence_bound)
         while solver.status == "running":
@@ -115,28 +145,9 @@ def simulate(
             report(solver.t)
     except SimulationDivergedError as e:
         failure = e
-    finally:
-        close()
-    wall = time.perf_counter() - wall0
-    if failure is not None:
-        if throw:
-            raise failure
-        success, message = False, str(failure)
-    result = _record(scenario, loop, t_out[:k], ys[:k])
-    stats = {
-        "nfev": int(fun.nfev),
-        "fused": fun is not loop,
-        "njev": int(getattr(solver, "njev", 0)),
-        "nlu": int(getattr(solver, "nlu", 0)),
-        "nsteps": nsteps,
-        "wall_time": wall,
-        "method": opts.method,
-        "rtol": opts.rtol,
-        "atol": opts.atol,
-    }
-    return SimulationResult(
-        **result, success=success, message=message, stats=stats, metadata=_metadata(scenario)
-    )
+    stats = {"njev": int(getattr(solver, "njev", 0)), "nlu": int(getattr(solver, "nlu", 0)),
+             "nsteps": nsteps}  # fmt: skip
+    return ys[:k], stats, failure
 
 
 def _check_state(loop: ClosedLoop, t: float, y: np.ndarray, bound: float) -> None:
