@@ -49,6 +49,15 @@ def split(loop, y):
     return {k: y[L[k]] for k in L.NAMES}
 
 
+def errors(s, g):
+    """x̃1, x̃3, the estimates (7)-(10) written out from the paper, and x̃2, x̃4."""
+    x1t = s["q"] - s["z1"]
+    x3t = s["qm"] - s["z3"]
+    v_hat = s["z2"] + g.l1 * x1t
+    vm_hat = s["z4"] + g.l2 * x3t
+    return x1t, x3t, v_hat, vm_hat, s["v"] - v_hat, s["vm"] - vm_hat
+
+
 def test_observation_error_dynamics_33_to_36(loop, rng):
     g, r = loop.observer.gains, loop.plant
     dyn = r.create_dynamics()
@@ -57,11 +66,7 @@ def test_observation_error_dynamics_33_to_36(loop, rng):
         y = random_y(rng)
         yd = loop(t, y)
         s, d = split(loop, y), split(loop, yd)
-        x1t = s["q"] - s["z1"]
-        x3t = s["qm"] - s["z3"]
-        v_hat = s["z2"] + g.l1 * x1t
-        vm_hat = s["z4"] + g.l2 * x3t
-        x2t, x4t = s["v"] - v_hat, s["vm"] - vm_hat
+        x1t, x3t, v_hat, vm_hat, x2t, x4t = errors(s, g)
         # time derivatives of the errors from the code's derivatives
         dx1t = d["q"] - d["z1"]
         dx2t = d["v"] - d["z2"] - g.l1 * (d["q"] - d["z1"])
@@ -91,11 +96,7 @@ def test_surface_dynamics_45_to_48(loop, rng):
         yd = loop(t, y)
         s, d = split(loop, y), split(loop, yd)
         ref = loop.reference.sample(t)
-        x1t = s["q"] - s["z1"]
-        x3t = s["qm"] - s["z3"]
-        v_hat = s["z2"] + g.l1 * x1t
-        vm_hat = s["z4"] + g.l2 * x3t
-        x2t, x4t = s["v"] - v_hat, s["vm"] - vm_hat
+        x1t, x3t, v_hat, vm_hat, x2t, x4t = errors(s, g)
         S1 = s["q"] - ref.q
         S2 = v_hat - s["x2f"]
         S3 = s["qm"] - s["x3f"]
