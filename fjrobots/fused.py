@@ -43,17 +43,26 @@ def supports_fused(loop: ClosedLoop) -> bool:
 
 
 class _Forms:
-    """Affine forms over X, as (n, 16n) matrices indexed by named blocks."""
+    """Affine forms over X = the blocks ``cols`` (n each), as (n, len(cols) n) matrices.
 
-    def __init__(self, n: int) -> None:
+    ``var(name)`` is the form that picks block ``name``; forms add and scale as matrices, and
+    ``diag(vec, form)`` is diag(vec) @ form. Also used by :mod:`fjrobots.realtime`.
+    """
+
+    def __init__(self, n: int, cols: tuple[str, ...] = _COLS) -> None:
         self.n = n
-        self.width = len(_COLS) * n
+        self.cols = cols
+        self.width = len(cols) * n
 
     def var(self, name: str) -> np.ndarray:
         f = np.zeros((self.n, self.width))
-        i = _COLS.index(name) * self.n
+        i = self.cols.index(name) * self.n
         f[:, i : i + self.n] = np.eye(self.n)
         return f
+
+    @staticmethod
+    def diag(vec, form: np.ndarray) -> np.ndarray:
+        return np.asarray(vec)[:, None] * form
 
 
 class FusedClosedLoop:

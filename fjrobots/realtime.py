@@ -40,6 +40,15 @@ previous torque held, then evaluates the law with the new measurement. How ``w``
 
 More ``substeps`` (rk4, euler) integrate the frozen-input ODE more exactly and so, by the same
 argument, make the loop worse (Euler with 4 substeps diverges at 1 kHz).
+
+Fast path (``fast=True``, the default, for ``"euler"``): the observer and filter rates and the
+law are affine in X = [w, q, qm, q_d, q̇_d, u, w_o, w_c] with two rigid-body terms, the
+observer's w_o = aba(q, v̂, τ_o) (eq 12) and the law's w_c = rnea(q, v̂, a_c) (eq 24), whose
+inputs [v̂, τ_o, a_c] = P X are affine too (the same structure as
+:class:`~fjrobots.fused.FusedClosedLoop`). A call is then: one ``aba`` (the rate at the previous
+sample), ẇ = E X, w += h ẇ, the new measurement and reference into X, P X, one ``rnea``,
+u = U X; all in preallocated buffers. It computes the same numbers as the plain code
+(``fast=False``) up to rounding (tests: 1e-12 relative over hundreds of steps).
 """
 
 from __future__ import annotations
@@ -54,7 +63,8 @@ from .controller import DynamicSurfaceController
 from .exceptions import InvalidParameterError
 from .gains import Gains
 from .observer import ObserverEstimate, VelocityObserver
-from .reference import Reference
+from .reference import Reference, SinusoidReference
+from .rigid_body import PinocchioModel
 from .robot import FlexibleJointRobot
 
 __all__ = ["DISCRETISATIONS", "RealTimeController", "RealTimeDSC"]
@@ -115,6 +125,9 @@ class RealTimeDSC:
             controller clips its own command and its observer integrates the clipped torque
             (the one the motor really applies), not the command; ``last_command`` keeps the
             unclipped law output.
+        fast: Run ``"euler"`` on the preallocated affine fast path (module docstring); False
+            runs the plain observer/controller code (the reference the fast path is tested
+            against). ``"rk4"`` and ``"zoh"`` always run the plain code.
 
     ``step`` accepts any increasing times; a longer gap than 1/rate is covered with
     proportionally more substeps, so the cost per call is fixed at the nominal rate.
@@ -133,6 +146,7 @@ class RealTimeDSC:
         discretisation: Literal["rk4", "zoh", "euler"] = "euler",
         substeps: int = 1,
         torque_limit: ArrayLike | None = None,
+        fast: bool = True,
     ) -> None:
         if discretisation not in DISCRETISATIONS:
             raise InvalidParameterError(
@@ -162,6 +176,20 @@ class RealTimeDSC:
         )
         self._nz = 4 * self.n  # observer part of the internal state w
         self._t: float | None = None
+        self.fast = bool(fast) and discretisation == "euler"
+        self._fp = _FastPath(self) if self.fast else None
+        self._live: str | None = None  # which code holds the state: "fast", "plain" (reset)
+
+    @property
+    def last_command(self) -> np.ndarray:
+        """The law's torque at the last call, before the controller's own clip [N m], (n,)."""
+        if self._live == "fast":
+            return self._fp.u_cmd.copy()
+        return self._last_command
+
+    @last_command.setter
+    def last_command(self, u: np.ndarray) -> None:
+        self._last_command = u
 
     # -- state -------------------------------------------------------------------------------
     def reset(
@@ -193,6 +221,11 @@ class RealTimeDSC:
         self._w = np.concatenate((z, xf))
         self._t = float(t)
         self._q, self._qm = q, qm
+        if self.fast:
+            self._live = "fast"
+            self._fp.reset(self._t, self._w, q, qm)
+            return
+        self._live = "plain"
         self._u, self._est = self._law(self._t, self._w, q, qm)
 
     def _law(self, t: float, w: np.ndarray, q: np.ndarray, qm: np.ndarray):
@@ -264,6 +297,10 @@ class RealTimeDSC:
             raise InvalidParameterError(
                 f"q_meas and qm_meas must have shape ({self.n},); got {q.shape} and {qm.shape}."
             )
+        if self._live == "fast":
+            u = self._fp.step(self._t, t, q, qm, self.dt, self.substeps)
+            self._t = t
+            return u
         if t > self._t:
             self._advance(self._t, t)
             self._t = t
@@ -272,13 +309,202 @@ class RealTimeDSC:
         return self._u.copy()
 
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._est.v_hat.copy(), self._est.vm_hat.copy()
+        e = self.estimate
+        return e.v_hat.copy(), e.vm_hat.copy()
 
     def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
         n4 = 4 * self.n
-        return self._w[:n4].copy(), self._w[n4:].copy()
+        w = self._fp.w if self._live == "fast" else self._w
+        return w[:n4].copy(), w[n4:].copy()
 
     @property
     def estimate(self) -> ObserverEstimate:
         """The observer's estimate at the last call."""
+        if self._live == "fast":
+            fp = self._fp
+            return self.observer.estimate(fp.w[: 4 * self.n].copy(), fp.q.copy(), fp.qm.copy())
         return self._est
+
+
+#: Blocks of the fast path's X, n each, in the order they are filled: controller state w,
+#: measurement, reference; the filter rates s2 = x2f', s3 = x3f', s4 = x4f' and the law's
+#: rigid-body term w_c (filled in stages, each read only by later stages); the held torque u
+#: and the observer's rigid-body term w_o.
+_FAST_COLS = ("z1", "z2", "z3", "z4", "x2f", "x3f", "x4f", "q", "qm", "q_d", "v_d",
+              "s2", "w_c", "s3", "s4", "u", "w_o")  # fmt: skip
+
+
+class _FastPath:
+    """Preallocated buffers and affine maps of one :class:`RealTimeDSC` ("euler").
+
+    X (17n) holds the blocks ``_FAST_COLS``. The law at a sample, in stages that keep the
+    plain code's nesting: each filter rate is formed as the plain code forms it,
+    s_j = (x̄_j - x_jf) / tau_j, from an affine x̄_j, so that the large 1/tau factors multiply
+    the same small difference (exactly 0 when a filter starts at x̄), not an expanded sum.
+    x̄2 = -k1 (q - q_d) + q̇_d, whose rounding the law amplifies most (by ~J M / (Km tau2 tau3
+    tau4), 3e7 on the paper's arm), is computed with the plain code's very operations::
+
+        [v̂, τ_o] = P @ X[:11n]   x̄2, s2   a_c = A @ X[:12n]   w_c = rnea(q, v̂, a_c) (eq 24)
+        x̄3 = S3 @ X[:13n]    s3     x̄4 = S4 @ X[:14n]    s4     u_law = U @ X[:15n]
+
+    and the rate of w with u held: ``w_o = aba(q, v̂, τ_o)`` (eq 12), ẇ = E @ X.
+    """
+
+    def __init__(self, c: RealTimeDSC) -> None:
+        from .fused import _Forms
+
+        n, g, r = c.n, c.gains, c.robot
+        self.n = n
+        F = _Forms(n, _FAST_COLS)
+        V = {k: F.var(k) for k in _FAST_COLS}
+        d = F.diag
+        x1t = V["q"] - V["z1"]
+        x3t = V["qm"] - V["z3"]
+        v_hat = V["z2"] + g.l1 * x1t
+        vm_hat = V["z4"] + g.l2 * x3t
+        tau_o = -d(r.F, v_hat) - d(r.Km, V["q"] - V["qm"]) + g.D2 * x1t
+        x2_bar = -g.k1 * (V["q"] - V["q_d"]) + V["v_d"]
+        x2f_dot = (x2_bar - V["x2f"]) / g.tau2
+        a_c = -g.k2 * (v_hat - V["x2f"]) + V["s2"]
+        x3_bar = V["q"] + d(1.0 / r.Km, V["w_c"] + d(r.F, v_hat) - g.D2 * x1t)
+        x4_bar = -g.k3 * (V["qm"] - V["x3f"]) + V["s3"]
+        u = (d(r.B, vm_hat) + d(r.Km, V["qm"] - V["q"])
+             + d(r.J, -g.k4 * (vm_hat - V["x4f"]) - g.D4 * x3t + V["s4"]))  # fmt: skip
+        z4_dot = d(1.0 / r.J, V["u"] - d(r.B, vm_hat) - d(r.Km, V["qm"] - V["q"])) + (
+            g.D4 + g.l2 * g.D3
+        ) * x3t
+        E = np.vstack([
+            v_hat + g.D1 * x1t, V["w_o"] + g.l1 * g.D1 * x1t, vm_hat + g.D3 * x3t, z4_dot,
+            V["s2"], V["s3"], V["s4"],
+        ])  # fmt: skip
+        P = np.vstack([v_hat, tau_o])
+
+        def reads_only(form, m):  # the stage reads only blocks filled before it
+            assert not form[:, m * n :].any()
+            return np.ascontiguousarray(form[:, : m * n])
+
+        self.P = reads_only(P, 11)
+        self.A = reads_only(a_c, 12)
+        self.S3 = reads_only(x3_bar, 13)
+        self.S4 = reads_only(x4_bar, 14)
+        self.tau2, self.tau3, self.tau4 = g.tau2, g.tau3, g.tau4
+        self.U = reads_only(u, 15)
+        self.E = np.ascontiguousarray(E)
+
+        X = self.X = np.zeros(17 * n)
+        blk = {k: X[i * n : (i + 1) * n] for i, k in enumerate(_FAST_COLS)}
+        self.w, self.X11, self.X12, self.X13, self.X14, self.X15 = (
+            X[: 7 * n], X[: 11 * n], X[: 12 * n], X[: 13 * n], X[: 14 * n], X[: 15 * n]
+        )
+        self.q, self.qm, self.q_d, self.v_d = blk["q"], blk["qm"], blk["q_d"], blk["v_d"]
+        self.s2, self.s3, self.s4 = blk["s2"], blk["s3"], blk["s4"]
+        self.x2f, self.x3f, self.x4f = blk["x2f"], blk["x3f"], blk["x4f"]
+        self.bar = np.zeros(n)  # x̄3, then x̄4
+        self.u, self.w_o, self.w_c = blk["u"], blk["w_o"], blk["w_c"]
+        self.p = np.zeros(2 * n)
+        self.v_hat, self.tau_o = self.p[:n], self.p[n:]
+        self.a_c, self.x2_bar = np.zeros(n), np.zeros(n)
+        self.neg_k1 = -g.k1
+        self.dw = np.zeros(7 * n)
+        self.u_cmd = np.zeros(n)
+        self.limit = c._limit
+        self.neg_limit = None if c._limit is None else -c._limit
+
+        if isinstance(r.rigid, PinocchioModel):
+            import functools
+
+            import pinocchio as pin
+
+            model = r.rigid.model
+            data = model.createData()
+            self.aba = functools.partial(pin.aba, model, data)
+            self.rnea = functools.partial(pin.rnea, model, data)
+        else:
+            dyn = r.create_dynamics()
+            self.aba, self.rnea = dyn.forward_dynamics, dyn.inverse_dynamics
+
+        ref = c.reference
+        self.reference = ref
+        self.sinusoid = type(ref) is SinusoidReference
+        if self.sinusoid:  # q_d = offset + A cos(ω t + φ), q̇_d = (-A ω) sin(ω t + φ)
+            self.omega, self.phase, self.offset = ref.omega, ref.phase, ref.offset
+            self.amp, self.neg_amp_omega = ref.amplitude, -ref.amplitude * ref.omega
+            self.arg, self.cos, self.sin = np.zeros(n), np.zeros(n), np.zeros(n)
+
+    def sample(self, t: float) -> None:
+        """q_d(t), q̇_d(t) into X (the same arithmetic as SinusoidReference.sample)."""
+        if self.sinusoid:
+            arg = self.arg
+            np.multiply(t, self.omega, out=arg)
+            np.add(arg, self.phase, out=arg)
+            np.cos(arg, out=self.cos)
+            np.sin(arg, out=self.sin)
+            np.multiply(self.amp, self.cos, out=self.q_d)
+            np.add(self.offset, self.q_d, out=self.q_d)
+            np.multiply(self.neg_amp_omega, self.sin, out=self.v_d)
+        else:
+            s = self.reference.sample(t)
+            self.q_d[:] = s.q
+            self.v_d[:] = s.v
+
+    def rates(self) -> None:
+        """The law's stages up to s4 at X's (w, q, qm, q_d, v_d)."""
+        np.dot(self.P, self.X11, out=self.p)
+        x2_bar = self.x2_bar  # -k1 (q - q_d) + q̇_d, as the plain law computes it
+        np.subtract(self.q, self.q_d, out=x2_bar)
+        np.multiply(self.neg_k1, x2_bar, out=x2_bar)
+        np.add(x2_bar, self.v_d, out=x2_bar)
+        np.subtract(x2_bar, self.x2f, out=self.s2)
+        np.divide(self.s2, self.tau2, out=self.s2)
+        np.dot(self.A, self.X12, out=self.a_c)
+        self.w_c[:] = self.rnea(self.q, self.v_hat, self.a_c)
+        bar = self.bar
+        np.dot(self.S3, self.X13, out=bar)
+        np.subtract(bar, self.x3f, out=self.s3)
+        np.divide(self.s3, self.tau3, out=self.s3)
+        np.dot(self.S4, self.X14, out=bar)
+        np.subtract(bar, self.x4f, out=self.s4)
+        np.divide(self.s4, self.tau4, out=self.s4)
+
+    def law(self, t: float) -> None:
+        """The law at t with w, q, qm in X: the stages, u_cmd and the applied u."""
+        self.sample(t)
+        self.rates()
+        np.dot(self.U, self.X15, out=self.u_cmd)
+        if self.limit is None:
+            self.u[:] = self.u_cmd
+        else:
+            np.clip(self.u_cmd, self.neg_limit, self.limit, out=self.u)
+
+    def reset(self, t: float, w: np.ndarray, q: np.ndarray, qm: np.ndarray) -> None:
+        self.w[:] = w
+        self.q[:] = q
+        self.qm[:] = qm
+        self.law(t)
+
+    def euler(self, h: float) -> None:
+        """w += h ẇ, with ẇ at X (p and the stages must be those of X)."""
+        self.w_o[:] = self.aba(self.q, self.v_hat, self.tau_o)
+        dw = self.dw
+        np.dot(self.E, self.X, out=dw)
+        np.multiply(dw, h, out=dw)
+        np.add(self.w, dw, out=self.w)
+
+    def step(self, t0: float, t1: float, q, qm, dt: float, substeps: int) -> np.ndarray:
+        """RealTimeDSC.step for 'euler': advance w from t0 to t1 with the held inputs, then
+        the law at t1 with the new measurement. Returns a copy of the applied u."""
+        if t1 > t0:
+            h_total = t1 - t0
+            m = max(1, math.ceil(h_total / dt * substeps - 1e-9))
+            h = h_total / m
+            t = t0
+            for i in range(m):
+                if i > 0:  # the rates at an intermediate time: the law again (held q, qm, u)
+                    self.sample(t)
+                    self.rates()
+                self.euler(h)
+                t += h
+        self.q[:] = q
+        self.qm[:] = qm
+        self.law(t1)
+        return self.u.copy()

@@ -304,8 +304,9 @@ def test_discretisations_advance_the_frozen_input_laws_as_documented(robot):
     q, qm = np.array([0.5, 0.4, 0.6]), np.array([0.55, 0.35, 0.6])
     h = 1e-3
 
-    def make(disc, substeps=1):
-        c = RealTimeDSC(robot, sc.gains, sc.reference, discretisation=disc, substeps=substeps)
+    def make(disc, substeps=1, fast=False):  # the plain code (the fast path: test_realtime_fast)
+        c = RealTimeDSC(robot, sc.gains, sc.reference, discretisation=disc, substeps=substeps,
+                        fast=fast)  # fmt: skip
         c.reset(q, qm, 0.0, z=np.concatenate((q - 0.01, np.full(3, 0.2), qm, np.zeros(3))))
         return c
 
@@ -327,6 +328,9 @@ def test_discretisations_advance_the_frozen_input_laws_as_documented(robot):
     c = make("euler")
     c.step(h, q, qm)
     np.testing.assert_allclose(np.concatenate(c.internal_state()), w0 + h * rate0, rtol=1e-13)
+    c = make("euler", fast=True)
+    c.step(h, q, qm)
+    np.testing.assert_allclose(np.concatenate(c.internal_state()), w0 + h * rate0, rtol=1e-12)
 
     c = make("zoh")
     c.step(h, q, qm)
