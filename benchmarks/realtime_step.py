@@ -4,9 +4,11 @@
 
 Reports the best wall time per call [µs] (the minimum over 7 repeats of the mean over
 ``--calls`` calls: the one least disturbed by other load) and its ratio to one
-``pinocchio.rnea`` call on the same model in the same process (the step makes one RNEA, one ABA and a few vector operations
-per discretisation stage, plus the Python overhead). The 3-joint robot is the paper's arm; the
-7- and 25-joint ones are synthetic chains (benchmarks/_chains.py).
+``pinocchio.rnea`` call on the same model in the same process (the step makes one RNEA, one ABA
+and a few vector operations per discretisation stage, plus the Python overhead). For "euler"
+it times both the fast path (the default, ``fast=True``) and the plain code (``fast=False``)
+in the same process. The 3-joint robot is the paper's arm; the 7- and 25-joint ones are
+synthetic chains (benchmarks/_chains.py).
 """
 
 from __future__ import annotations
@@ -45,29 +47,36 @@ def main(argv=None) -> int:
         ("chain 7", chain_robot(7), chain_reference(7)),
         ("chain 25", chain_robot(25), chain_reference(25)),
     ]
-    print("| robot | n | discretisation | step [µs] | one rnea [µs] | step / rnea |")
-    print("|---|---|---|---|---|---|")
-    for disc in ("euler", "zoh", "rk4"):
+    print("| robot | n | discretisation | step [µs] | one rnea [µs] | step / rnea | plain / fast |")
+    print("|---|---|---|---|---|---|---|")
+    fast_times = {}
+    for disc, fast in (("euler", True), ("euler", False), ("zoh", False), ("rk4", False)):
         for name, robot, ref in robots:
-            # rk4 calls reset once per repeat; each repeat restarts the time from 0
-            step, rnea = bench_fresh(robot, ref, args.calls, disc)
+            step, rnea = bench_fresh(robot, ref, args.calls, disc, fast)
+            speedup = ""
+            if disc == "euler" and not fast:
+                speedup = f"{step / fast_times[name]:.1f}"
+            elif disc == "euler":
+                fast_times[name] = step
+            label = disc + (" fast" if fast else " plain" if disc == "euler" else "")
             print(
-                f"| {name} | {robot.n} | {disc} | {step * 1e6:.1f} | {rnea * 1e6:.2f} | "
-                f"{step / rnea:.0f} |",
+                f"| {name} | {robot.n} | {label} | {step * 1e6:.1f} | {rnea * 1e6:.2f} | "
+                f"{step / rnea:.0f} | {speedup} |",
                 flush=True,
             )
     return 0
 
 
-def bench_fresh(robot, ref, calls, disc):
-    """Like :func:`bench` but with a fresh controller per repeat (times keep increasing)."""
+def bench_fresh(robot, ref, calls, disc, fast=True):
+    """Best mean time per step [s], a fresh controller per repeat (each restarts the time
+    from 0), and one rnea's time [s]."""
     gains = fjrobots.Gains.paper()
     q0 = np.asarray(ref.sample(0.0).q)
     rng = np.random.default_rng(0)
     noise = 1e-4 * rng.standard_normal((calls, 2, robot.n))
     out = []
     for _ in range(7):
-        c = fjrobots.RealTimeDSC(robot, gains, ref, rate=1000, discretisation=disc)
+        c = fjrobots.RealTimeDSC(robot, gains, ref, rate=1000, discretisation=disc, fast=fast)
         c.reset(q0, q0)
         t0 = time.perf_counter()
         for k in range(calls):

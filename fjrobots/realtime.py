@@ -337,17 +337,17 @@ _FAST_COLS = ("z1", "z2", "z3", "z4", "x2f", "x3f", "x4f", "q", "qm", "q_d", "v_
 class _FastPath:
     """Preallocated buffers and affine maps of one :class:`RealTimeDSC` ("euler").
 
-    X (17n) holds the blocks ``_FAST_COLS``. The law at a sample, in stages that keep the
-    plain code's nesting: each filter rate is formed as the plain code forms it,
-    s_j = (x̄_j - x_jf) / tau_j, from an affine x̄_j, so that the large 1/tau factors multiply
-    the same small difference (exactly 0 when a filter starts at x̄), not an expanded sum.
-    x̄2 = -k1 (q - q_d) + q̇_d, whose rounding the law amplifies most (by ~J M / (Km tau2 tau3
-    tau4), 3e7 on the paper's arm), is computed with the plain code's very operations::
+    X (17n) holds the blocks ``_FAST_COLS``. The law at a sample, in stages::
 
-        [v̂, τ_o] = P @ X[:11n]   x̄2, s2   a_c = A @ X[:12n]   w_c = rnea(q, v̂, a_c) (eq 24)
-        x̄3 = S3 @ X[:13n]    s3     x̄4 = S4 @ X[:14n]    s4     u_law = U @ X[:15n]
+        [v̂, τ_o] = P @ X[:11n]     x̄2 = -k1 (q - q_d) + q̇_d     s2 = (x̄2 - x2f) / tau2
+        a_c = A @ X[:12n]     w_c = rnea(q, v̂, a_c)  (eq 24)     [s3, s4] = S @ X[:13n]
+        u_law = U @ X[:15n]
 
-    and the rate of w with u held: ``w_o = aba(q, v̂, τ_o)`` (eq 12), ẇ = E @ X.
+    x̄2 and s2 are computed with the plain law's very operations: the law amplifies their
+    rounding most (s2 by ~J M / (Km tau2 tau3 tau4), 3e7 on the paper's arm), and a filter
+    started at x̄2 must have s2 = 0 exactly, as in the plain code. The rest is affine.
+
+    The rate of w with u held: ``w_o = aba(q, v̂, τ_o)`` (eq 12), ẇ = E @ X.
     """
 
     def __init__(self, c: RealTimeDSC) -> None:
@@ -367,7 +367,8 @@ class _FastPath:
         x2f_dot = (x2_bar - V["x2f"]) / g.tau2
         a_c = -g.k2 * (v_hat - V["x2f"]) + V["s2"]
         x3_bar = V["q"] + d(1.0 / r.Km, V["w_c"] + d(r.F, v_hat) - g.D2 * x1t)
-        x4_bar = -g.k3 * (V["qm"] - V["x3f"]) + V["s3"]
+        x3f_dot = (x3_bar - V["x3f"]) / g.tau3
+        x4f_dot = (-g.k3 * (V["qm"] - V["x3f"]) + x3f_dot - V["x4f"]) / g.tau4
         u = (d(r.B, vm_hat) + d(r.Km, V["qm"] - V["q"])
              + d(r.J, -g.k4 * (vm_hat - V["x4f"]) - g.D4 * x3t + V["s4"]))  # fmt: skip
         z4_dot = d(1.0 / r.J, V["u"] - d(r.B, vm_hat) - d(r.Km, V["qm"] - V["q"])) + (
@@ -385,21 +386,20 @@ class _FastPath:
 
         self.P = reads_only(P, 11)
         self.A = reads_only(a_c, 12)
-        self.S3 = reads_only(x3_bar, 13)
-        self.S4 = reads_only(x4_bar, 14)
-        self.tau2, self.tau3, self.tau4 = g.tau2, g.tau3, g.tau4
+        self.S = reads_only(np.vstack([x3f_dot, x4f_dot]), 13)
+        self.tau2 = g.tau2
         self.U = reads_only(u, 15)
         self.E = np.ascontiguousarray(E)
 
         X = self.X = np.zeros(17 * n)
         blk = {k: X[i * n : (i + 1) * n] for i, k in enumerate(_FAST_COLS)}
-        self.w, self.X11, self.X12, self.X13, self.X14, self.X15 = (
-            X[: 7 * n], X[: 11 * n], X[: 12 * n], X[: 13 * n], X[: 14 * n], X[: 15 * n]
+        self.w, self.X11, self.X12, self.X13, self.X15 = (
+            X[: 7 * n], X[: 11 * n], X[: 12 * n], X[: 13 * n], X[: 15 * n]
         )
+        self.s34 = X[13 * n : 15 * n]
         self.q, self.qm, self.q_d, self.v_d = blk["q"], blk["qm"], blk["q_d"], blk["v_d"]
         self.s2, self.s3, self.s4 = blk["s2"], blk["s3"], blk["s4"]
-        self.x2f, self.x3f, self.x4f = blk["x2f"], blk["x3f"], blk["x4f"]
-        self.bar = np.zeros(n)  # x̄3, then x̄4
+        self.x2f = blk["x2f"]
         self.u, self.w_o, self.w_c = blk["u"], blk["w_o"], blk["w_c"]
         self.p = np.zeros(2 * n)
         self.v_hat, self.tau_o = self.p[:n], self.p[n:]
@@ -448,7 +448,7 @@ class _FastPath:
             self.v_d[:] = s.v
 
     def rates(self) -> None:
-        """The law's stages up to s4 at X's (w, q, qm, q_d, v_d)."""
+        """The law's stages up to [s3, s4] at X's (w, q, qm, q_d, v_d)."""
         np.dot(self.P, self.X11, out=self.p)
         x2_bar = self.x2_bar  # -k1 (q - q_d) + q̇_d, as the plain law computes it
         np.subtract(self.q, self.q_d, out=x2_bar)
@@ -458,13 +458,7 @@ class _FastPath:
         np.divide(self.s2, self.tau2, out=self.s2)
         np.dot(self.A, self.X12, out=self.a_c)
         self.w_c[:] = self.rnea(self.q, self.v_hat, self.a_c)
-        bar = self.bar
-        np.dot(self.S3, self.X13, out=bar)
-        np.subtract(bar, self.x3f, out=self.s3)
-        np.divide(self.s3, self.tau3, out=self.s3)
-        np.dot(self.S4, self.X14, out=bar)
-        np.subtract(bar, self.x4f, out=self.s4)
-        np.divide(self.s4, self.tau4, out=self.s4)
+        np.dot(self.S, self.X13, out=self.s34)
 
     def law(self, t: float) -> None:
         """The law at t with w, q, qm in X: the stages, u_cmd and the applied u."""
