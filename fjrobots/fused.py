@@ -27,9 +27,10 @@ import numpy as np
 import pinocchio as pin
 
 from .closed_loop import ClosedLoop
+from .reference import SinusoidReference
 from .rigid_body import PinocchioModel
 
-__all__ = ["FusedClosedLoop", "supports_fused"]
+__all__ = ["AffineMap", "FusedClosedLoop", "supports_fused"]
 
 _Y = ("q", "v", "qm", "vm", "z1", "z2", "z3", "z4", "x2f", "x3f", "x4f")
 _COLS = (*_Y, "q_d", "v_d", "w_p", "w_o", "w_c")
@@ -63,6 +64,52 @@ class _Forms:
     @staticmethod
     def diag(vec, form: np.ndarray) -> np.ndarray:
         return np.asarray(vec)[:, None] * form
+
+
+#: From this many joints on, an :class:`AffineMap` whose blocks are all diagonal is applied
+#: block-wise (``einsum``, O(n) per block) instead of as a dense mat-vec (O(n²), faster below:
+#: measured 3.5 vs 2.8 µs at n = 12, 0.7 vs 2.4 µs at n = 3, 281 vs 7 µs at n = 100).
+BLOCKWISE_FROM = 12
+
+
+class AffineMap:
+    """x -> M @ x for a matrix M made of (n, n) blocks, applied as fast as its structure allows.
+
+    Every map of the fused loop has diagonal blocks (the gains and the flexible-joint
+    parameters act joint by joint; the rigid-body coupling is inside the Pinocchio calls).
+    For n >= :data:`BLOCKWISE_FROM` such a map is applied as
+    ``einsum('ijk,jk->ik', C, x.reshape(-1, n))`` with C[i, j, k] = M[i n + k, j n + k];
+    otherwise (or if a block is not diagonal) as the dense ``M @ x``.
+
+    Args:
+        M: The matrix, shape (rows n, cols n).
+        n: Block size (joints).
+    """
+
+    def __init__(self, M: np.ndarray, n: int) -> None:
+        self.M = np.ascontiguousarray(M, dtype=float)
+        self.n = n
+        rb, cb = self.M.shape[0] // n, self.M.shape[1] // n
+        assert self.M.shape == (rb * n, cb * n)
+        self.C = None
+        if n >= BLOCKWISE_FROM:
+            k = np.arange(n)
+            blocks = self.M.reshape(rb, n, cb, n)
+            C = np.ascontiguousarray(blocks[:, k, :, k].transpose(1, 2, 0))  # (rb, cb, n)
+            off = blocks.copy()
+            off[:, k, :, k] = 0.0
+            if not off.any():
+                self.C = C
+
+    def __call__(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """M @ x, shape (rows n,); into ``out`` if given."""
+        if self.C is None:
+            return np.dot(self.M, x, out=out)
+        xb = x.reshape(-1, self.n)
+        if out is None:
+            return np.einsum("ijk,jk->ik", self.C, xb).reshape(-1)
+        np.einsum("ijk,jk->ik", self.C, xb, out=out.reshape(-1, self.n))
+        return out
 
 
 class FusedClosedLoop:
@@ -124,37 +171,65 @@ class FusedClosedLoop:
         self._E_w = np.ascontiguousarray(E[:, m:])
         self._U = u
         self._P_y = np.ascontiguousarray(self._P[:, : 11 * n])
-        self._buf = np.empty(m)
+        # the hot path: X = [y, r, w] in one buffer; P and E as AffineMaps
+        self._X = np.zeros(16 * n)
+        self._buf = self._X[:m]  # [y, r]
+        self._X_y, self._X_w = self._X[: 11 * n], self._X[m:]
+        self._X_qd, self._X_vd = self._X[11 * n : 12 * n], self._X[12 * n : m]
+        self._X_wp, self._X_wo, self._X_wc = (self._X[m + i * n : m + (i + 1) * n]
+                                              for i in range(3))  # fmt: skip
+        self._Pmap, self._Emap = AffineMap(self._P, n), AffineMap(E, n)
+        self._p = np.zeros(6 * n)
+        pv = [self._p[i * n : (i + 1) * n] for i in range(6)]
+        self._p_q, self._p_v, self._p_tp, self._p_vh, self._p_to, self._p_ac = pv
+        ref = self.reference
+        self._sinusoid = type(ref) is SinusoidReference
+        if self._sinusoid:  # the arithmetic of SinusoidReference.sample, into buffers
+            self._omega, self._phase, self._offset = ref.omega, ref.phase, ref.offset
+            self._amp, self._neg_amp_omega = ref.amplitude, -ref.amplitude * ref.omega
+            self._arg, self._cos, self._sin = np.zeros(n), np.zeros(n), np.zeros(n)
 
     # --- fun(t, y) -----------------------------------------------------------------------
-    def _inputs(self, t: float, y: np.ndarray):
-        n = self.n
-        ref = self.reference.sample(t)
-        b = self._buf
-        b[: 11 * n] = y
-        b[11 * n : 12 * n] = ref.q
-        b[12 * n :] = ref.v
-        return self._P @ b
+    def _sample(self, t: float) -> None:
+        """q_d(t), q̇_d(t) into X (bit for bit what ``reference.sample(t)`` returns)."""
+        if self._sinusoid:
+            arg = self._arg
+            np.multiply(t, self._omega, out=arg)
+            np.add(arg, self._phase, out=arg)
+            np.cos(arg, out=self._cos)
+            np.sin(arg, out=self._sin)
+            np.multiply(self._amp, self._cos, out=self._X_qd)
+            np.add(self._offset, self._X_qd, out=self._X_qd)
+            np.multiply(self._neg_amp_omega, self._sin, out=self._X_vd)
+        else:
+            ref = self.reference.sample(t)
+            self._X_qd[:] = ref.q
+            self._X_vd[:] = ref.v
 
-    def _w(self, p: np.ndarray) -> np.ndarray:
-        n = self.n
-        q = p[:n]
-        w = np.empty(3 * n)
-        w[:n] = pin.aba(self._pm, self._pd, q, p[n : 2 * n], p[2 * n : 3 * n])
-        w[n : 2 * n] = pin.aba(self._nm, self._nd, q, p[3 * n : 4 * n], p[4 * n : 5 * n])
-        w[2 * n :] = pin.rnea(self._nm, self._nd, q, p[3 * n : 4 * n], p[5 * n :])
-        return w
+    def _inputs(self, t: float, y: np.ndarray) -> np.ndarray:
+        """[y, r] into X; returns the Pinocchio inputs P @ [y, r] (a buffer, (6n,))."""
+        self._X_y[:] = y
+        self._sample(t)
+        return self._Pmap(self._buf, out=self._p)
+
+    def _fill_w(self) -> None:
+        """The three rigid-body terms into X, from the inputs in ``self._p``."""
+        q, vh = self._p_q, self._p_vh
+        self._X_wp[:] = pin.aba(self._pm, self._pd, q, self._p_v, self._p_tp)
+        self._X_wo[:] = pin.aba(self._nm, self._nd, q, vh, self._p_to)
+        self._X_wc[:] = pin.rnea(self._nm, self._nd, q, vh, self._p_ac)
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         self.nfev += 1
-        p = self._inputs(t, y)
-        return self._E_yr @ self._buf + self._E_w @ self._w(p)
+        self._inputs(t, y)
+        self._fill_w()
+        return self._Emap(self._X)  # a new array: solvers keep the rates they are given
 
     def torque(self, t: float, y: np.ndarray) -> np.ndarray:
         """u at (t, y), shape (n,) (same value as the plain controller's)."""
-        p = self._inputs(t, y)
-        X = np.concatenate((self._buf, self._w(p)))
-        return self._U @ X
+        self._inputs(t, y)
+        self._fill_w()
+        return self._U @ self._X
 
     # --- jac(t, y) -----------------------------------------------------------------------
     def jac(self, t: float, y: np.ndarray) -> np.ndarray:
