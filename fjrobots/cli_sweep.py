@@ -51,6 +51,13 @@ def register(sub) -> None:
         help="errors are measured after this time [s] (default 2)",
     )
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        default=None,
+        help="run on a Dask distributed cluster: its scheduler address, e.g. tcp://HOST:8786 "
+        "(needs pip install 'fjrobots[cluster]'); the CSV is written here, resumable as usual",
+    )
     p.add_argument("--out", default="runs/sweep.csv", help="CSV file (default runs/sweep.csv)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -80,7 +87,8 @@ def run(args: argparse.Namespace) -> int:
     from .cli_compare import scenario_by_name
 
     scenario_by_name(spec.scenario, t_final=spec.t_final)  # a bad name fails before any run
-    counts = run_sweep(spec, args.out, workers=args.workers, progress=not args.quiet)
+    counts = run_sweep(spec, args.out, workers=args.workers, progress=not args.quiet,
+                       dask=args.dask)  # fmt: skip
     print(f"{args.out}: {counts['total']} runs, {counts['skipped']} already done, "
           f"{counts['ran']} run now")  # fmt: skip
     return 0

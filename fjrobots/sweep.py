@@ -28,6 +28,12 @@ Every row is keyed by its parameters (canonical JSON, column ``key``). A sweep t
 CSV already there skips the keys it holds and appends the rest: an interrupted sweep resumes
 without redoing finished runs, and loses none (each row is flushed and fsynced when its run
 ends; a row cut short by a kill is dropped when the sweep resumes).
+
+Runs go to local worker processes (``workers``), or to a Dask distributed cluster
+(``dask=``: a scheduler address such as ``tcp://10.0.0.5:8786``, or a ready
+``distributed.Client``/``LocalCluster``; needs the optional extra ``fjrobots[cluster]``). The
+CSV is written here, by the submitting process, as results arrive: the same table, the same
+resume, wherever the runs go.
 """
 
 from __future__ import annotations
@@ -356,16 +362,21 @@ def run_sweep(
     workers: int = 2,
     progress: bool = True,
     on_row: Callable[[dict], None] | None = None,
+    dask: object | None = None,
 ) -> dict[str, int]:
     """Run ``spec``, appending rows to the CSV ``out``; return counts (total, skipped, ran).
 
     Args:
-        workers: Worker processes (``ProcessPoolExecutor``); 0 runs in this process.
+        workers: Worker processes (``ProcessPoolExecutor``); 0 runs in this process. Ignored
+            with ``dask``.
+        dask: Run on a Dask distributed cluster instead: its scheduler address (str), or a
+            ``distributed.Client`` or cluster object. Needs ``pip install 'fjrobots[cluster]'``.
         progress: Show a tqdm bar on stderr.
         on_row: Called with each row after it is written (for tests and front ends).
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
         raise InvalidParameterError(f"workers is {workers!r}; it must be an integer >= 0.")
+    client = None if dask is None else _dask_client(dask)  # fails before any file is touched
     out = Path(out)
     runs = spec.runs()
     columns = spec.columns
@@ -397,13 +408,17 @@ def run_sweep(
 
         args = (spec.scenario, spec.t_final, spec.settle)
         try:
-            if workers == 0:
+            if client is not None:
+                _run_dask(client, args, todo, write)
+            elif workers == 0:
                 for p in todo:
                     write(run_one(*args, p))
             else:
                 _run_pool(args, todo, workers, write)
         finally:
             bar.close()
+            if client is not None and client is not dask:
+                client.close()
     return {"total": len(seen), "skipped": len(done), "ran": len(todo)}
 
 
@@ -422,6 +437,46 @@ def _run_pool(args, todo: Iterable[dict], workers: int, write) -> None:
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
+
+
+#: What to install for ``dask=`` / ``--dask``.
+DASK_HINT = "pip install 'fjrobots[cluster]' (or: pip install 'dask[distributed]')"
+
+
+def _dask_client(dask):
+    """A ``distributed.Client`` for an address, a cluster or a client (returned as is)."""
+    try:
+        import distributed
+    except ImportError:
+        raise InvalidParameterError(
+            f"running a sweep on a Dask cluster needs Dask's distributed scheduler, which is "
+            f"not installed; install it with {DASK_HINT}."
+        ) from None
+    if isinstance(dask, distributed.Client):
+        return dask
+    if isinstance(dask, str) and not dask.strip():
+        raise InvalidParameterError("the Dask scheduler address is empty; give e.g. "
+                                    "tcp://HOST:8786.")  # fmt: skip
+    try:
+        return distributed.Client(dask, timeout=10)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise InvalidParameterError(
+            f"cannot reach the Dask scheduler at {dask!r}: {e}. Start one (dask scheduler; "
+            "dask worker ADDRESS) or check the address."
+        ) from None
+
+
+def _run_dask(client, args, todo: list[dict], write) -> None:
+    """Submit every run to the cluster; write each row as its run finishes."""
+    from distributed import as_completed
+
+    futures = [client.submit(run_one, *args, p, pure=False) for p in todo]
+    try:
+        for fut in as_completed(futures):
+            write(fut.result())
+    except BaseException:
+        client.cancel(futures)
+        raise
 
 
 def _sync(f) -> None:

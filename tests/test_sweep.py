@@ -156,3 +156,42 @@ def test_cli_sweep_bad_input(tmp_path, capsys):
     assert main(["sweep", "-p", "gains.k1=1", "--workers", "-1", "--out",
                  str(tmp_path / "x.csv")]) == 2  # fmt: skip
     assert "workers is -1" in capsys.readouterr().err
+
+
+def test_sweep_on_a_dask_cluster_writes_rows_and_resumes(tmp_path):
+    """The same table and the same resume on a Dask LocalCluster (in-process workers), both
+    through the API (a cluster object) and the CLI (its scheduler address)."""
+    distributed = pytest.importorskip("distributed")
+    out = tmp_path / "d.csv"
+    axes = (parse_parameter("gains.k1=100,130"),)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:  # fmt: skip
+        spec = SweepSpec(t_final=0.05, settle=0.02, axes=axes)
+        c = run_sweep(spec, out, progress=False, dask=cluster)
+        assert c == {"total": 2, "skipped": 0, "ran": 2}
+        got = rows(out)
+        assert {float(r["gains.k1"]) for r in got} == {100.0, 130.0}
+        assert all(r["success"] == "True" and float(r["rms_error"]) > 0 for r in got)
+        # the same rows as in this process
+        local = tmp_path / "l.csv"
+        run_sweep(spec, local, workers=0, progress=False)
+        by_key = {r["key"]: r["rms_error"] for r in rows(local)}
+        assert {r["key"]: r["rms_error"] for r in got} == by_key
+        # resume through the CLI with the scheduler's address: only the new point runs
+        assert main(["sweep", "-p", "gains.k1=100,130,160", "--t-final", "0.05", "--settle",
+                     "0.02", "--dask", cluster.scheduler_address, "--quiet",
+                     "--out", str(out)]) == 0  # fmt: skip
+    got2 = rows(out)
+    assert got2[:2] == got and len(got2) == 3
+    assert float(got2[2]["gains.k1"]) == 160.0
+
+
+def test_dask_option_without_dask_installed(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    out = tmp_path / "n.csv"
+    assert main(["sweep", "-p", "gains.k1=100", "--dask", "tcp://127.0.0.1:8786",
+                 "--out", str(out)]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "fjrobots: error:" in err
+    assert "pip install 'fjrobots[cluster]'" in err
+    assert not out.exists()
