@@ -171,40 +171,52 @@ class FusedClosedLoop:
         self._E_w = np.ascontiguousarray(E[:, m:])
         self._U = u
         self._P_y = np.ascontiguousarray(self._P[:, : 11 * n])
-        # the hot path: X = [y, r, w] in one buffer; P and E as AffineMaps
-        self._X = np.zeros(16 * n)
-        self._buf = self._X[:m]  # [y, r]
-        self._X_y, self._X_w = self._X[: 11 * n], self._X[m:]
-        self._X_qd, self._X_vd = self._X[11 * n : 12 * n], self._X[12 * n : m]
-        self._X_wp, self._X_wo, self._X_wc = (self._X[m + i * n : m + (i + 1) * n]
-                                              for i in range(3))  # fmt: skip
-        self._Pmap, self._Emap = AffineMap(self._P, n), AffineMap(E, n)
+        # The hot path: X = [y, r, w] in one buffer, P, E, U as AffineMaps over it. For a
+        # SinusoidReference, r = [cos(ω t + φ), sin(ω t + φ), 1] (3n) and the maps absorb
+        # q_d = offset + A cos, q̇_d = -A ω sin: sampling is then one multiply-add and one
+        # cos over 2n angles (sin x = cos(x - π/2)), written straight into X.
+        ref = self.reference
+        self._sinusoid = type(ref) is SinusoidReference
+        Pf, Ef, Uf = P, E, u
+        if self._sinusoid:
+            def fold(M):
+                qd, vd = M[:, 11 * n : 12 * n], M[:, 12 * n : 13 * n]
+                return np.hstack([M[:, : 11 * n], qd * ref.amplitude,
+                                  vd * (-ref.amplitude * ref.omega), qd * ref.offset,
+                                  M[:, 13 * n :]])  # fmt: skip
+
+            Pf, Ef, Uf = fold(P), fold(E), fold(u)
+            m = 14 * n
+            self._omega2 = np.concatenate((ref.omega, ref.omega))
+            self._phase2 = np.concatenate((ref.phase, ref.phase - np.pi / 2))
+        self._m = m
+        X = self._X = np.zeros(m + 3 * n)
+        self._buf = X[:m]  # [y, r]
+        self._X_y, self._X_r = X[: 11 * n], X[11 * n : m]
+        if self._sinusoid:
+            X[13 * n : m] = 1.0
+            self._X_cs = X[11 * n : 13 * n]
+        self._X_wp, self._X_wo, self._X_wc = (X[m + i * n : m + (i + 1) * n] for i in range(3))
+        assert not Pf[:, m:].any()
+        self._Pmap = AffineMap(Pf[:, :m], n)
+        self._Emap, self._Umap = AffineMap(Ef, n), AffineMap(Uf, n)
         self._p = np.zeros(6 * n)
         pv = [self._p[i * n : (i + 1) * n] for i in range(6)]
         self._p_q, self._p_v, self._p_tp, self._p_vh, self._p_to, self._p_ac = pv
-        ref = self.reference
-        self._sinusoid = type(ref) is SinusoidReference
-        if self._sinusoid:  # the arithmetic of SinusoidReference.sample, into buffers
-            self._omega, self._phase, self._offset = ref.omega, ref.phase, ref.offset
-            self._amp, self._neg_amp_omega = ref.amplitude, -ref.amplitude * ref.omega
-            self._arg, self._cos, self._sin = np.zeros(n), np.zeros(n), np.zeros(n)
 
     # --- fun(t, y) -----------------------------------------------------------------------
     def _sample(self, t: float) -> None:
-        """q_d(t), q̇_d(t) into X (bit for bit what ``reference.sample(t)`` returns)."""
+        """The reference at t into X (see __init__)."""
         if self._sinusoid:
-            arg = self._arg
-            np.multiply(t, self._omega, out=arg)
-            np.add(arg, self._phase, out=arg)
-            np.cos(arg, out=self._cos)
-            np.sin(arg, out=self._sin)
-            np.multiply(self._amp, self._cos, out=self._X_qd)
-            np.add(self._offset, self._X_qd, out=self._X_qd)
-            np.multiply(self._neg_amp_omega, self._sin, out=self._X_vd)
+            cs = self._X_cs
+            np.multiply(t, self._omega2, out=cs)
+            np.add(cs, self._phase2, out=cs)
+            np.cos(cs, out=cs)
         else:
             ref = self.reference.sample(t)
-            self._X_qd[:] = ref.q
-            self._X_vd[:] = ref.v
+            n = self.n
+            self._X_r[:n] = ref.q
+            self._X_r[n:] = ref.v
 
     def _inputs(self, t: float, y: np.ndarray) -> np.ndarray:
         """[y, r] into X; returns the Pinocchio inputs P @ [y, r] (a buffer, (6n,))."""
@@ -221,15 +233,21 @@ class FusedClosedLoop:
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         self.nfev += 1
-        self._inputs(t, y)
-        self._fill_w()
+        self._X_y[:] = y
+        self._sample(t)
+        p = self._Pmap(self._buf, out=self._p)
+        n = self.n
+        q, vh = p[:n], self._p_vh
+        self._X_wp[:] = pin.aba(self._pm, self._pd, q, self._p_v, self._p_tp)
+        self._X_wo[:] = pin.aba(self._nm, self._nd, q, vh, self._p_to)
+        self._X_wc[:] = pin.rnea(self._nm, self._nd, q, vh, self._p_ac)
         return self._Emap(self._X)  # a new array: solvers keep the rates they are given
 
     def torque(self, t: float, y: np.ndarray) -> np.ndarray:
         """u at (t, y), shape (n,) (same value as the plain controller's)."""
         self._inputs(t, y)
         self._fill_w()
-        return self._U @ self._X
+        return self._Umap(self._X)
 
     # --- jac(t, y) -----------------------------------------------------------------------
     def jac(self, t: float, y: np.ndarray) -> np.ndarray:
