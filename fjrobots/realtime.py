@@ -351,7 +351,7 @@ class _FastPath:
     """
 
     def __init__(self, c: RealTimeDSC) -> None:
-        from .fused import _Forms
+        from .fused import AffineMap, _Forms
 
         n, g, r = c.n, c.gains, c.robot
         self.n = n
@@ -384,12 +384,13 @@ class _FastPath:
             assert not form[:, m * n :].any()
             return np.ascontiguousarray(form[:, : m * n])
 
-        self.P = reads_only(P, 11)
-        self.A = reads_only(a_c, 12)
-        self.S = reads_only(np.vstack([x3f_dot, x4f_dot]), 13)
+        # (block-wise from AffineMap's threshold on: every block is diagonal)
+        self.P = AffineMap(reads_only(P, 11), n)
+        self.A = AffineMap(reads_only(a_c, 12), n)
+        self.S = AffineMap(reads_only(np.vstack([x3f_dot, x4f_dot]), 13), n)
         self.tau2 = g.tau2
-        self.U = reads_only(u, 15)
-        self.E = np.ascontiguousarray(E)
+        self.U = AffineMap(reads_only(u, 15), n)
+        self.E = AffineMap(E, n)
 
         X = self.X = np.zeros(17 * n)
         blk = {k: X[i * n : (i + 1) * n] for i, k in enumerate(_FAST_COLS)}
@@ -449,22 +450,22 @@ class _FastPath:
 
     def rates(self) -> None:
         """The law's stages up to [s3, s4] at X's (w, q, qm, q_d, v_d)."""
-        np.dot(self.P, self.X11, out=self.p)
+        self.P(self.X11, out=self.p)
         x2_bar = self.x2_bar  # -k1 (q - q_d) + q̇_d, as the plain law computes it
         np.subtract(self.q, self.q_d, out=x2_bar)
         np.multiply(self.neg_k1, x2_bar, out=x2_bar)
         np.add(x2_bar, self.v_d, out=x2_bar)
         np.subtract(x2_bar, self.x2f, out=self.s2)
         np.divide(self.s2, self.tau2, out=self.s2)
-        np.dot(self.A, self.X12, out=self.a_c)
+        self.A(self.X12, out=self.a_c)
         self.w_c[:] = self.rnea(self.q, self.v_hat, self.a_c)
-        np.dot(self.S, self.X13, out=self.s34)
+        self.S(self.X13, out=self.s34)
 
     def law(self, t: float) -> None:
         """The law at t with w, q, qm in X: the stages, u_cmd and the applied u."""
         self.sample(t)
         self.rates()
-        np.dot(self.U, self.X15, out=self.u_cmd)
+        self.U(self.X15, out=self.u_cmd)
         if self.limit is None:
             self.u[:] = self.u_cmd
         else:
@@ -480,7 +481,7 @@ class _FastPath:
         """w += h ẇ, with ẇ at X (p and the stages must be those of X)."""
         self.w_o[:] = self.aba(self.q, self.v_hat, self.tau_o)
         dw = self.dw
-        np.dot(self.E, self.X, out=dw)
+        self.E(self.X, out=dw)
         np.multiply(dw, h, out=dw)
         np.add(self.w, dw, out=self.w)
 

@@ -80,6 +80,16 @@ def test_fast_step_matches_plain_step(which, chain7):
     assert np.array_equal(fast["u"], fast["cmd"])  # no limit: command = applied torque
 
 
+def test_fast_step_block_wise_maps(tmp_path):
+    """From fjrobots.fused.BLOCKWISE_FROM joints on the maps run block-wise: same answers."""
+    from fjrobots.fused import BLOCKWISE_FROM
+
+    robot = fj.load_robot(fj.write_serial_chain_urdf(tmp_path / "c.urdf", BLOCKWISE_FROM + 4))
+    sc = fj.default_scenario(robot, t_final=0.3)
+    assert fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference)._fp.E.C is not None
+    _check(sc, _measurements(sc))
+
+
 def test_fast_step_with_torque_limit():
     """The law saturates at 200 N m for a third of the run: clipped torques, and the observer
     fed the clipped torque, agree too. (Saturated, the observer no longer cancels the
