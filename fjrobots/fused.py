@@ -66,10 +66,11 @@ class _Forms:
         return np.asarray(vec)[:, None] * form
 
 
-#: From this many joints on, an :class:`AffineMap` whose blocks are all diagonal is applied
-#: block-wise (``einsum``, O(n) per block) instead of as a dense mat-vec (O(n²), faster below:
-#: measured 3.5 vs 2.8 µs at n = 12, 0.7 vs 2.4 µs at n = 3, 281 vs 7 µs at n = 100).
-BLOCKWISE_FROM = 12
+#: From this many matrix entries on, an :class:`AffineMap` whose blocks are all diagonal is
+#: applied block-wise (``einsum``: about 2.5 µs plus O(blocks n)) instead of as a dense mat-vec
+#: (O(entries), faster below). Measured for the fused loop's 11 x 16-block map: dense 3.5 vs
+#: block-wise 2.8 µs at n = 12 (25k entries), 0.7 vs 2.4 µs at n = 3, 281 vs 7 µs at n = 100.
+BLOCKWISE_ENTRIES = 25_000
 
 
 class AffineMap:
@@ -77,22 +78,30 @@ class AffineMap:
 
     Every map of the fused loop has diagonal blocks (the gains and the flexible-joint
     parameters act joint by joint; the rigid-body coupling is inside the Pinocchio calls).
-    For n >= :data:`BLOCKWISE_FROM` such a map is applied as
-    ``einsum('ijk,jk->ik', C, x.reshape(-1, n))`` with C[i, j, k] = M[i n + k, j n + k];
+    A large such map (``blockwise=None``: from :data:`BLOCKWISE_ENTRIES` entries) is applied
+    as ``einsum('ijk,jk->ik', C, x.reshape(-1, n))`` with C[i, j, k] = M[i n + k, j n + k];
     otherwise (or if a block is not diagonal) as the dense ``M @ x``.
 
     Args:
         M: The matrix, shape (rows n, cols n).
         n: Block size (joints).
+        blockwise: Force (True) or forbid (False) the block-wise form; None decides by size.
+
+    ``apply`` is the fastest callable for ``apply(x, out=None)`` (the bound ``np.dot`` for the
+    dense form, skipping a Python frame per call).
     """
 
-    def __init__(self, M: np.ndarray, n: int) -> None:
+    def __init__(self, M: np.ndarray, n: int, *, blockwise: bool | None = None) -> None:
+        import functools
+
         self.M = np.ascontiguousarray(M, dtype=float)
         self.n = n
         rb, cb = self.M.shape[0] // n, self.M.shape[1] // n
         assert self.M.shape == (rb * n, cb * n)
         self.C = None
-        if n >= BLOCKWISE_FROM:
+        if blockwise is None:
+            blockwise = self.M.size >= BLOCKWISE_ENTRIES
+        if blockwise:
             k = np.arange(n)
             blocks = self.M.reshape(rb, n, cb, n)
             C = np.ascontiguousarray(blocks[:, k, :, k].transpose(1, 2, 0))  # (rb, cb, n)
@@ -100,6 +109,7 @@ class AffineMap:
             off[:, k, :, k] = 0.0
             if not off.any():
                 self.C = C
+        self.apply = functools.partial(np.dot, self.M) if self.C is None else self.__call__
 
     def __call__(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """M @ x, shape (rows n,); into ``out`` if given."""
@@ -200,6 +210,7 @@ class FusedClosedLoop:
         assert not Pf[:, m:].any()
         self._Pmap = AffineMap(Pf[:, :m], n)
         self._Emap, self._Umap = AffineMap(Ef, n), AffineMap(Uf, n)
+        self._P_apply, self._E_apply = self._Pmap.apply, self._Emap.apply
         self._p = np.zeros(6 * n)
         pv = [self._p[i * n : (i + 1) * n] for i in range(6)]
         self._p_q, self._p_v, self._p_tp, self._p_vh, self._p_to, self._p_ac = pv
@@ -235,13 +246,13 @@ class FusedClosedLoop:
         self.nfev += 1
         self._X_y[:] = y
         self._sample(t)
-        p = self._Pmap(self._buf, out=self._p)
+        p = self._P_apply(self._buf, out=self._p)
         n = self.n
         q, vh = p[:n], self._p_vh
         self._X_wp[:] = pin.aba(self._pm, self._pd, q, self._p_v, self._p_tp)
         self._X_wo[:] = pin.aba(self._nm, self._nd, q, vh, self._p_to)
         self._X_wc[:] = pin.rnea(self._nm, self._nd, q, vh, self._p_ac)
-        return self._Emap(self._X)  # a new array: solvers keep the rates they are given
+        return self._E_apply(self._X)  # a new array: solvers keep the rates they are given
 
     def torque(self, t: float, y: np.ndarray) -> np.ndarray:
         """u at (t, y), shape (n,) (same value as the plain controller's)."""

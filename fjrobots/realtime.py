@@ -385,12 +385,15 @@ class _FastPath:
             return np.ascontiguousarray(form[:, : m * n])
 
         # (block-wise from AffineMap's threshold on: every block is diagonal)
-        self.P = AffineMap(reads_only(P, 11), n)
-        self.A = AffineMap(reads_only(a_c, 12), n)
-        self.S = AffineMap(reads_only(np.vstack([x3f_dot, x4f_dot]), 13), n)
+        self.maps = {
+            "P": AffineMap(reads_only(P, 11), n),
+            "A": AffineMap(reads_only(a_c, 12), n),
+            "S": AffineMap(reads_only(np.vstack([x3f_dot, x4f_dot]), 13), n),
+            "U": AffineMap(reads_only(u, 15), n),
+            "E": AffineMap(E, n),
+        }
+        self.P, self.A, self.S, self.U, self.E = (self.maps[k].apply for k in "PASUE")
         self.tau2 = g.tau2
-        self.U = AffineMap(reads_only(u, 15), n)
-        self.E = AffineMap(E, n)
 
         X = self.X = np.zeros(17 * n)
         blk = {k: X[i * n : (i + 1) * n] for i, k in enumerate(_FAST_COLS)}

@@ -76,22 +76,24 @@ def test_fused_and_plain_runs_agree():
 
 
 def test_affine_map_blockwise_equals_dense(rng):
-    from fjrobots.fused import BLOCKWISE_FROM, AffineMap
+    from fjrobots.fused import BLOCKWISE_ENTRIES, AffineMap
 
-    n = BLOCKWISE_FROM + 3
+    n = 15
     M = np.zeros((5 * n, 7 * n))
     for i, j in zip(*np.nonzero(rng.random((5, 7)) < 0.5)):
         M[i * n : (i + 1) * n, j * n : (j + 1) * n] = np.diag(rng.standard_normal(n))
     x = rng.standard_normal(7 * n)
-    A = AffineMap(M, n)
+    A = AffineMap(M, n, blockwise=True)
     assert A.C is not None  # applied block-wise
     np.testing.assert_allclose(A(x), M @ x, rtol=1e-13, atol=1e-13)
     out = np.empty(5 * n)
     assert A(x, out=out) is out and np.allclose(out, M @ x)
+    np.testing.assert_allclose(A.apply(x), M @ x, rtol=1e-13, atol=1e-13)
     M[3, 5] = 1.0  # a block that is not diagonal: dense
-    assert AffineMap(M, n).C is None
-    k = BLOCKWISE_FROM - 1
-    assert AffineMap(np.eye(2 * k), k).C is None  # small n: dense
+    assert AffineMap(M, n, blockwise=True).C is None
+    assert AffineMap(np.eye(20), 10).C is None  # small: dense
+    assert BLOCKWISE_ENTRIES <= 200**2
+    assert AffineMap(np.eye(200), 10).C is not None  # large: block-wise
 
 
 def test_blockwise_fused_loop_equals_plain(rng, tmp_path):

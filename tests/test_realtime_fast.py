@@ -81,12 +81,10 @@ def test_fast_step_matches_plain_step(which, chain7):
 
 
 def test_fast_step_block_wise_maps(tmp_path):
-    """From fjrobots.fused.BLOCKWISE_FROM joints on the maps run block-wise: same answers."""
-    from fjrobots.fused import BLOCKWISE_FROM
-
-    robot = fj.load_robot(fj.write_serial_chain_urdf(tmp_path / "c.urdf", BLOCKWISE_FROM + 4))
+    """With many joints the large maps run block-wise (fjrobots.fused.AffineMap): same answers."""
+    robot = fj.load_robot(fj.write_serial_chain_urdf(tmp_path / "c.urdf", 16))
     sc = fj.default_scenario(robot, t_final=0.3)
-    assert fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference)._fp.E.C is not None
+    assert fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference)._fp.maps["E"].C is not None
     _check(sc, _measurements(sc))
 
 
