@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 import fjrobots as fj
+import fjrobots.fused
 
 
 def per_call_us(fn, number: int = 2000, repeat: int = 5) -> float:
@@ -42,12 +43,16 @@ def main() -> None:
         loop = fj.build_closed_loop(scenario)
         y0 = loop.initial_state(**scenario.initial.resolve(3))
         rhs = per_call_us(lambda loop=loop, y0=y0: loop(0.1, y0))
+        if fj.fused.supports_fused(loop):
+            fused = fj.fused.FusedClosedLoop(loop)
+            rows.append((f"{backend}: one fused rhs (simulate's)",
+                         per_call_us(lambda f=fused, y0=y0: f(0.1, y0)), None, None))  # fmt: skip
         walls, nfev = [], 0
         for _ in range(args.repeat):
             r = fj.simulate(scenario)
             walls.append(r.stats["wall_time"])
             nfev = r.stats["nfev"]
-        rows.append((f"{backend}: one closed-loop rhs", rhs, None, None))
+        rows.append((f"{backend}: one plain closed-loop rhs", rhs, None, None))
         rows.append((f"{backend}: {args.t_final:g} s run ({r.stats['method']})", None,
                      min(walls), nfev))  # fmt: skip
 

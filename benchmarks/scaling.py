@@ -3,7 +3,7 @@
     python benchmarks/scaling.py [--n 3,7,12,25,50,100] [--out benchmarks/figures/scaling.png]
 
 For synthetic chains of n joints (``fjrobots.write_serial_chain_urdf``) it times, in one
-process, the best-of-5 mean of:
+process, the best-of-9 mean of:
 
 * the fused right-hand side (:class:`fjrobots.fused.FusedClosedLoop`, what ``simulate`` uses),
 * the plain :class:`fjrobots.ClosedLoop` (one concept per module, for reference),
@@ -29,7 +29,7 @@ import fjrobots as fj
 from fjrobots.fused import FusedClosedLoop
 
 
-def per_call_us(fn, number: int | None = None, repeat: int = 5) -> float:
+def per_call_us(fn, number: int | None = None, repeat: int = 9) -> float:
     """Best-of-``repeat`` mean time of one call [µs]; ``number`` chosen for ~50 ms a repeat."""
     if number is None:
         t = timeit.timeit(fn, number=20) / 20
