@@ -363,8 +363,7 @@ class _FastPath:
         v_hat = V["z2"] + g.l1 * x1t
         vm_hat = V["z4"] + g.l2 * x3t
         tau_o = -d(r.F, v_hat) - d(r.Km, V["q"] - V["qm"]) + g.D2 * x1t
-        x2_bar = -g.k1 * (V["q"] - V["q_d"]) + V["v_d"]
-        x2f_dot = (x2_bar - V["x2f"]) / g.tau2
+        # x̄2 = -k1 (q - q_d) + q̇_d and s2 = (x̄2 - x2f) / tau2: elementwise, in rates()
         a_c = -g.k2 * (v_hat - V["x2f"]) + V["s2"]
         x3_bar = V["q"] + d(1.0 / r.Km, V["w_c"] + d(r.F, v_hat) - g.D2 * x1t)
         x3f_dot = (x3_bar - V["x3f"]) / g.tau3
