@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 import fjrobots as fj
+import fjrobots.fused
 
 
 def per_call_us(fn, number: int = 2000, repeat: int = 5) -> float:

@@ -27,9 +27,10 @@ import numpy as np
 import pinocchio as pin
 
 from .closed_loop import ClosedLoop
+from .reference import SinusoidReference
 from .rigid_body import PinocchioModel
 
-__all__ = ["FusedClosedLoop", "supports_fused"]
+__all__ = ["AffineMap", "FusedClosedLoop", "supports_fused"]
 
 _Y = ("q", "v", "qm", "vm", "z1", "z2", "z3", "z4", "x2f", "x3f", "x4f")
 _COLS = (*_Y, "q_d", "v_d", "w_p", "w_o", "w_c")
@@ -43,17 +44,82 @@ def supports_fused(loop: ClosedLoop) -> bool:
 
 
 class _Forms:
-    """Affine forms over X, as (n, 16n) matrices indexed by named blocks."""
+    """Affine forms over X = the blocks ``cols`` (n each), as (n, len(cols) n) matrices.
 
-    def __init__(self, n: int) -> None:
+    ``var(name)`` is the form that picks block ``name``; forms add and scale as matrices, and
+    ``diag(vec, form)`` is diag(vec) @ form. Also used by :mod:`fjrobots.realtime`.
+    """
+
+    def __init__(self, n: int, cols: tuple[str, ...] = _COLS) -> None:
         self.n = n
-        self.width = len(_COLS) * n
+        self.cols = cols
+        self.width = len(cols) * n
 
     def var(self, name: str) -> np.ndarray:
         f = np.zeros((self.n, self.width))
-        i = _COLS.index(name) * self.n
+        i = self.cols.index(name) * self.n
         f[:, i : i + self.n] = np.eye(self.n)
         return f
+
+    @staticmethod
+    def diag(vec, form: np.ndarray) -> np.ndarray:
+        return np.asarray(vec)[:, None] * form
+
+
+#: From this many matrix entries on, an :class:`AffineMap` whose blocks are all diagonal is
+#: applied block-wise (``einsum``: about 2.5 µs plus O(blocks n)) instead of as a dense mat-vec
+#: (O(entries), faster below). Measured for the fused loop's 11 x 16-block map: dense 3.5 vs
+#: block-wise 2.8 µs at n = 12 (25k entries), 0.7 vs 2.4 µs at n = 3, 281 vs 7 µs at n = 100.
+BLOCKWISE_ENTRIES = 25_000
+
+
+class AffineMap:
+    """x -> M @ x for a matrix M made of (n, n) blocks, applied as fast as its structure allows.
+
+    Every map of the fused loop has diagonal blocks (the gains and the flexible-joint
+    parameters act joint by joint; the rigid-body coupling is inside the Pinocchio calls).
+    A large such map (``blockwise=None``: from :data:`BLOCKWISE_ENTRIES` entries) is applied
+    as ``einsum('ijk,jk->ik', C, x.reshape(-1, n))`` with C[i, j, k] = M[i n + k, j n + k];
+    otherwise (or if a block is not diagonal) as the dense ``M @ x``.
+
+    Args:
+        M: The matrix, shape (rows n, cols n).
+        n: Block size (joints).
+        blockwise: Force (True) or forbid (False) the block-wise form; None decides by size.
+
+    ``apply`` is the fastest callable for ``apply(x, out=None)`` (the bound ``np.dot`` for the
+    dense form, skipping a Python frame per call).
+    """
+
+    def __init__(self, M: np.ndarray, n: int, *, blockwise: bool | None = None) -> None:
+        import functools
+
+        self.M = np.ascontiguousarray(M, dtype=float)
+        self.n = n
+        rb, cb = self.M.shape[0] // n, self.M.shape[1] // n
+        assert self.M.shape == (rb * n, cb * n)
+        self.C = None
+        if blockwise is None:
+            blockwise = self.M.size >= BLOCKWISE_ENTRIES
+        if blockwise:
+            k = np.arange(n)
+            blocks = self.M.reshape(rb, n, cb, n)
+            C = np.ascontiguousarray(blocks[:, k, :, k].transpose(1, 2, 0))  # (rb, cb, n)
+            off = blocks.copy()
+            off[:, k, :, k] = 0.0
+            if not off.any():
+                self.C = C
+        self.apply = functools.partial(np.dot, self.M) if self.C is None else self.__call__
+
+    def __call__(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """M @ x, shape (rows n,); into ``out`` if given."""
+        if self.C is None:
+            return np.dot(self.M, x, out=out)
+        xb = x.reshape(-1, self.n)
+        if out is None:
+            return np.einsum("ijk,jk->ik", self.C, xb).reshape(-1)
+        np.einsum("ijk,jk->ik", self.C, xb, out=out.reshape(-1, self.n))
+        return out
 
 
 class FusedClosedLoop:
@@ -115,37 +181,84 @@ class FusedClosedLoop:
         self._E_w = np.ascontiguousarray(E[:, m:])
         self._U = u
         self._P_y = np.ascontiguousarray(self._P[:, : 11 * n])
-        self._buf = np.empty(m)
+        # The hot path: X = [y, r, w] in one buffer, P, E, U as AffineMaps over it. For a
+        # SinusoidReference, r = [cos(ω t + φ), sin(ω t + φ), 1] (3n) and the maps absorb
+        # q_d = offset + A cos, q̇_d = -A ω sin: sampling is then one multiply-add and one
+        # cos over 2n angles (sin x = cos(x - π/2)), written straight into X.
+        ref = self.reference
+        self._sinusoid = type(ref) is SinusoidReference
+        Pf, Ef, Uf = P, E, u
+        if self._sinusoid:
+            def fold(M):
+                qd, vd = M[:, 11 * n : 12 * n], M[:, 12 * n : 13 * n]
+                return np.hstack([M[:, : 11 * n], qd * ref.amplitude,
+                                  vd * (-ref.amplitude * ref.omega), qd * ref.offset,
+                                  M[:, 13 * n :]])  # fmt: skip
+
+            Pf, Ef, Uf = fold(P), fold(E), fold(u)
+            m = 14 * n
+            self._omega2 = np.concatenate((ref.omega, ref.omega))
+            self._phase2 = np.concatenate((ref.phase, ref.phase - np.pi / 2))
+        self._m = m
+        X = self._X = np.zeros(m + 3 * n)
+        self._buf = X[:m]  # [y, r]
+        self._X_y, self._X_r = X[: 11 * n], X[11 * n : m]
+        if self._sinusoid:
+            X[13 * n : m] = 1.0
+            self._X_cs = X[11 * n : 13 * n]
+        self._X_wp, self._X_wo, self._X_wc = (X[m + i * n : m + (i + 1) * n] for i in range(3))
+        assert not Pf[:, m:].any()
+        self._Pmap = AffineMap(Pf[:, :m], n)
+        self._Emap, self._Umap = AffineMap(Ef, n), AffineMap(Uf, n)
+        self._P_apply, self._E_apply = self._Pmap.apply, self._Emap.apply
+        self._p = np.zeros(6 * n)
+        pv = [self._p[i * n : (i + 1) * n] for i in range(6)]
+        self._p_q, self._p_v, self._p_tp, self._p_vh, self._p_to, self._p_ac = pv
 
     # --- fun(t, y) -----------------------------------------------------------------------
-    def _inputs(self, t: float, y: np.ndarray):
-        n = self.n
-        ref = self.reference.sample(t)
-        b = self._buf
-        b[: 11 * n] = y
-        b[11 * n : 12 * n] = ref.q
-        b[12 * n :] = ref.v
-        return self._P @ b
+    def _sample(self, t: float) -> None:
+        """The reference at t into X (see __init__)."""
+        if self._sinusoid:
+            cs = self._X_cs
+            np.multiply(t, self._omega2, out=cs)
+            np.add(cs, self._phase2, out=cs)
+            np.cos(cs, out=cs)
+        else:
+            ref = self.reference.sample(t)
+            n = self.n
+            self._X_r[:n] = ref.q
+            self._X_r[n:] = ref.v
 
-    def _w(self, p: np.ndarray) -> np.ndarray:
-        n = self.n
-        q = p[:n]
-        w = np.empty(3 * n)
-        w[:n] = pin.aba(self._pm, self._pd, q, p[n : 2 * n], p[2 * n : 3 * n])
-        w[n : 2 * n] = pin.aba(self._nm, self._nd, q, p[3 * n : 4 * n], p[4 * n : 5 * n])
-        w[2 * n :] = pin.rnea(self._nm, self._nd, q, p[3 * n : 4 * n], p[5 * n :])
-        return w
+    def _inputs(self, t: float, y: np.ndarray) -> np.ndarray:
+        """[y, r] into X; returns the Pinocchio inputs P @ [y, r] (a buffer, (6n,))."""
+        self._X_y[:] = y
+        self._sample(t)
+        return self._Pmap(self._buf, out=self._p)
+
+    def _fill_w(self) -> None:
+        """The three rigid-body terms into X, from the inputs in ``self._p``."""
+        q, vh = self._p_q, self._p_vh
+        self._X_wp[:] = pin.aba(self._pm, self._pd, q, self._p_v, self._p_tp)
+        self._X_wo[:] = pin.aba(self._nm, self._nd, q, vh, self._p_to)
+        self._X_wc[:] = pin.rnea(self._nm, self._nd, q, vh, self._p_ac)
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         self.nfev += 1
-        p = self._inputs(t, y)
-        return self._E_yr @ self._buf + self._E_w @ self._w(p)
+        self._X_y[:] = y
+        self._sample(t)
+        p = self._P_apply(self._buf, out=self._p)
+        n = self.n
+        q, vh = p[:n], self._p_vh
+        self._X_wp[:] = pin.aba(self._pm, self._pd, q, self._p_v, self._p_tp)
+        self._X_wo[:] = pin.aba(self._nm, self._nd, q, vh, self._p_to)
+        self._X_wc[:] = pin.rnea(self._nm, self._nd, q, vh, self._p_ac)
+        return self._E_apply(self._X)  # a new array: solvers keep the rates they are given
 
     def torque(self, t: float, y: np.ndarray) -> np.ndarray:
         """u at (t, y), shape (n,) (same value as the plain controller's)."""
-        p = self._inputs(t, y)
-        X = np.concatenate((self._buf, self._w(p)))
-        return self._U @ X
+        self._inputs(t, y)
+        self._fill_w()
+        return self._Umap(self._X)
 
     # --- jac(t, y) -----------------------------------------------------------------------
     def jac(self, t: float, y: np.ndarray) -> np.ndarray:
