@@ -36,7 +36,7 @@ import numpy as np
 from ._validation import ArrayLike, per_joint, positive_scalar, vector
 from .exceptions import InvalidParameterError
 from .observer import ObserverEstimate
-from .realtime import RealTimeController, RealTimeDSC
+from .realtime import RealTimeController, RealTimeDSC, check_step_time
 from .reference import Reference
 from .robot import FlexibleJointRobot
 
@@ -97,13 +97,7 @@ class FullStateDSC(RealTimeDSC):
         return self.controller.control(q, qm, est, w, self.reference.sample(t))[1]
 
     def step(self, t: float, q_meas, qm_meas, *, v, vm) -> np.ndarray:  # type: ignore[override]
-        if self._t is None:
-            raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before step().")
-        t = float(t)
-        if t < self._t:
-            raise InvalidParameterError(
-                f"step() time {t:.9g} s is before the previous call ({self._t:.9g} s)."
-            )
+        t = check_step_time(self._t, t)
         if t > self._t:
             self._advance(self._t, t)  # with the previous q, qm, v, vm held
             self._t = t
@@ -159,13 +153,7 @@ class _MotorSideBase:
         self._u = self._law(float(t), qm, self._filt.vm)
 
     def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
-        if self._t is None:
-            raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before step().")
-        t = float(t)
-        if t < self._t:
-            raise InvalidParameterError(
-                f"step() time {t:.9g} s is before the previous call ({self._t:.9g} s)."
-            )
+        t = check_step_time(self._t, t)
         qm = np.asarray(qm_meas, dtype=float)
         vm = self._filt.update(t, qm)
         self._t = t

@@ -67,10 +67,23 @@ from .reference import Reference, SinusoidReference
 from .rigid_body import PinocchioModel
 from .robot import FlexibleJointRobot
 
-__all__ = ["DISCRETISATIONS", "RealTimeController", "RealTimeDSC"]
+__all__ = ["DISCRETISATIONS", "RealTimeController", "RealTimeDSC", "check_step_time"]
 
 #: Ways :class:`RealTimeDSC` advances its observer and filters over one period.
 DISCRETISATIONS = ("euler", "rk4", "zoh")
+
+
+def check_step_time(previous: float | None, t: float) -> float:
+    """``t`` as a float, or a clear error if the stepper was not reset or time went back."""
+    if previous is None:
+        raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before step().")
+    t = float(t)
+    if t < previous:
+        raise InvalidParameterError(
+            f"step() time {t:.9g} s is before the previous call ({previous:.9g} s); "
+            "times must not decrease (call reset() to restart)."
+        )
+    return t
 
 
 @runtime_checkable
@@ -283,14 +296,7 @@ class RealTimeDSC:
     # -- the real-time call ----------------------------------------------------------------
     def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
         """Advance to ``t`` [s] and return the torque u [N m] (n,) for the new measurement."""
-        if self._t is None:
-            raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before step().")
-        t = float(t)
-        if t < self._t:
-            raise InvalidParameterError(
-                f"step() time {t:.9g} s is before the previous call ({self._t:.9g} s); "
-                "times must not decrease (call reset() to restart)."
-            )
+        t = check_step_time(self._t, t)
         q = np.asarray(q_meas, dtype=float)
         qm = np.asarray(qm_meas, dtype=float)
         if q.shape != (self.n,) or qm.shape != (self.n,):
