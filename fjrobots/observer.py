@@ -83,15 +83,17 @@ class VelocityObserver:
         return np.concatenate(parts)
 
     def estimate(self, z: np.ndarray, q_meas: np.ndarray, qm_meas: np.ndarray) -> ObserverEstimate:
-        """Estimates (7)-(10) from the state and the measured positions."""
+        """Estimates (7)-(10) from the state and the measured positions.
+
+        Also works on whole recordings: z of shape (N, 4n), q_meas and qm_meas (N, n)."""
         n, g = self.n, self.gains
-        q_err = q_meas - z[:n]
-        qm_err = qm_meas - z[2 * n : 3 * n]
+        q_err = q_meas - z[..., :n]
+        qm_err = qm_meas - z[..., 2 * n : 3 * n]
         return ObserverEstimate(
             q_err=q_err,
-            v_hat=z[n : 2 * n] + g.l1 * q_err,
+            v_hat=z[..., n : 2 * n] + g.l1 * q_err,
             qm_err=qm_err,
-            vm_hat=z[3 * n :] + g.l2 * qm_err,
+            vm_hat=z[..., 3 * n :] + g.l2 * qm_err,
         )
 
     def derivative(

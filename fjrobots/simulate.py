@@ -91,14 +91,14 @@ def simulate(
         ys, solver_stats, failure = _integrate_scipy(fun, jac, y0, t_out, opts, report, loop)
     finally:
         close()
-    wall = time.perf_counter() - wall0
     success, message = True, "The run reached t_final."
     if failure is not None:
         if throw:
             raise failure
         success, message = False, str(failure)
     k = ys.shape[0]
-    result = _record(scenario, loop, t_out[:k], ys[:k])
+    result = _record(scenario, loop, t_out[:k], ys[:k], fun)
+    wall = time.perf_counter() - wall0  # integration and recording
     stats = {
         "nfev": int(fun.nfev),
         "fused": fun is not loop,
@@ -167,15 +167,18 @@ def _check_state(loop: ClosedLoop, t: float, y: np.ndarray, bound: float) -> Non
     )
 
 
-def _record(scenario: Scenario, loop: ClosedLoop, t: np.ndarray, ys: np.ndarray) -> dict:
+def _record(scenario: Scenario, loop: ClosedLoop, t: np.ndarray, ys: np.ndarray, fun) -> dict:
+    """The recorded series; u from the same state as each row (with the fused path's torque
+    where the run used it: the same law, tested equal to the plain controller's)."""
     L, n = loop.layout, loop.layout.n
     N = t.size
     u = np.empty((N, n))
-    v_hat = np.empty((N, n))
-    vm_hat = np.empty((N, n))
+    torque = fun.torque if isinstance(fun, FusedClosedLoop) else (
+        lambda ti, yi: loop.control(ti, yi)[0])  # fmt: skip
     for i in range(N):
-        u[i], _, est = loop.control(float(t[i]), ys[i])
-        v_hat[i], vm_hat[i] = est.v_hat, est.vm_hat
+        u[i] = torque(float(t[i]), ys[i])
+    est = loop.observer.estimate(ys[:, L.observer()], ys[:, L["q"]], ys[:, L["qm"]])
+    v_hat, vm_hat = est.v_hat, est.vm_hat
     ref = scenario.reference.sample(t)
     return {
         "t": t,
