@@ -26,8 +26,41 @@ from .scenario import Scenario
 
 __all__ = ["build_closed_loop", "simulate"]
 
+class _Radau(integrate.Radau):
+    """scipy's Radau with LU factorisations and solves going straight to LAPACK.
+
+    ``scipy.linalg.lu_factor``/``lu_solve`` check their inputs on every call, which for a
+    33x33 system costs several times the solve itself (a third of the paper run's time). The
+    method and its step control are scipy's, unchanged; only these two calls are leaner.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        if not isinstance(self.J, np.ndarray):  # sparse Jacobians keep scipy's path
+            return
+        from scipy.linalg import lapack
+
+        getrf = {np.dtype(float): lapack.dgetrf, np.dtype(complex): lapack.zgetrf}
+        getrs = {np.dtype(float): lapack.dgetrs, np.dtype(complex): lapack.zgetrs}
+
+        def lu(A):
+            self.nlu += 1
+            lu_, piv, info = getrf[A.dtype](A, overwrite_a=True)
+            if info < 0:
+                raise ValueError(f"illegal value in argument {-info} of getrf")
+            return lu_, piv, getrs[A.dtype]
+
+        def solve_lu(LU, b):
+            lu_, piv, rs = LU
+            x, info = rs(lu_, piv, b, overwrite_b=True)
+            return x
+
+        self.lu = lu
+        self.solve_lu = solve_lu
+
+
 _SOLVERS = {
-    "Radau": integrate.Radau,
+    "Radau": _Radau,
     "BDF": integrate.BDF,
     "LSODA": integrate.LSODA,
     "RK45": integrate.RK45,

@@ -168,3 +168,20 @@ def test_rms_and_max_metrics_against_closed_forms():
     np.testing.assert_allclose(rms_over(t, x, 2.0, 4.0), [1 / np.sqrt(2), 3.0], rtol=1e-6)
     np.testing.assert_allclose(max_abs_over(t, x, 0.0, 1.0), [1.0, 3.0], rtol=1e-6)
     assert rms_over(t, x, 5.0) is None
+
+
+def test_lean_radau_is_scipys_radau(monkeypatch):
+    """The LAPACK-direct LU in simulate's Radau changes nothing but the cost: same steps, same
+    numbers as scipy.integrate.Radau, to the last bit."""
+    import importlib
+
+    from scipy import integrate
+
+    sim = importlib.import_module("fjrobots.simulate")
+    s = fj.paper_scenario(t_final=0.3)
+    lean = fj.simulate(s)
+    monkeypatch.setitem(sim._SOLVERS, "Radau", integrate.Radau)
+    plain = fj.simulate(s)
+    assert lean.stats["nsteps"] == plain.stats["nsteps"]
+    np.testing.assert_array_equal(lean.q, plain.q)
+    np.testing.assert_array_equal(lean.u, plain.u)
