@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from playback_support import short_run, short_run_file
 
 import fjrobots as fj
 
@@ -27,3 +28,15 @@ def paper_run() -> fj.SimulationResult:
 @pytest.fixture()
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="module")
+def short_result_path():
+    """result.npz of a 0.5 s paper run, simulated once per test process (playback_support)."""
+    return short_run_file()
+
+
+@pytest.fixture(scope="module")
+def short_result():
+    """That run, loaded afresh for each module."""
+    return short_run()

@@ -1,7 +1,7 @@
 """Shared by the playback, compare and notebook tests: one short paper run, made once.
 
-Plain functions, not fixtures (each test module wraps them in its own fixture), so that no
-conftest.py is needed: the run is simulated once per test process and cached.
+Plain functions (``tests/conftest.py`` wraps them in the ``short_result*`` fixtures): the run
+is simulated once per test process and cached.
 """
 
 from __future__ import annotations

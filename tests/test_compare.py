@@ -6,21 +6,10 @@ import dataclasses
 
 import numpy as np
 import pytest
-from playback_support import short_run, short_run_file
 
 from fjrobots import ResultFileError, SimulationResult
 from fjrobots.cli import main
 from fjrobots.compare import COMPARED, compare_runs, format_differences
-
-
-@pytest.fixture(scope="module")
-def short_result_path():
-    return short_run_file()
-
-
-@pytest.fixture(scope="module")
-def short_result():
-    return short_run()
 
 
 def _synthetic(t, q):

@@ -49,6 +49,14 @@ def split(loop, y):
     return {k: y[L[k]] for k in L.NAMES}
 
 
+def samples(loop, rng, k=10):
+    """k random (t, state blocks, derivative blocks) of the closed loop."""
+    for _ in range(k):
+        t = rng.uniform(0, 10)
+        y = random_y(rng)
+        yield t, split(loop, y), split(loop, loop(t, y))
+
+
 def errors(s, g):
     """x̃1, x̃3, the estimates (7)-(10) written out from the paper, and x̃2, x̃4."""
     x1t = s["q"] - s["z1"]
@@ -61,11 +69,7 @@ def errors(s, g):
 def test_observation_error_dynamics_33_to_36(loop, rng):
     g, r = loop.observer.gains, loop.plant
     dyn = r.create_dynamics()
-    for _ in range(10):
-        t = rng.uniform(0, 10)
-        y = random_y(rng)
-        yd = loop(t, y)
-        s, d = split(loop, y), split(loop, yd)
+    for t, s, d in samples(loop, rng):
         x1t, x3t, v_hat, vm_hat, x2t, x4t = errors(s, g)
         # time derivatives of the errors from the code's derivatives
         dx1t = d["q"] - d["z1"]
@@ -90,11 +94,7 @@ def test_observation_error_dynamics_33_to_36(loop, rng):
 def test_surface_dynamics_45_to_48(loop, rng):
     g, r = loop.controller.gains, loop.plant
     dyn = r.create_dynamics()
-    for _ in range(10):
-        t = rng.uniform(0, 10)
-        y = random_y(rng)
-        yd = loop(t, y)
-        s, d = split(loop, y), split(loop, yd)
+    for t, s, d in samples(loop, rng):
         ref = loop.reference.sample(t)
         x1t, x3t, v_hat, vm_hat, x2t, x4t = errors(s, g)
         S1 = s["q"] - ref.q

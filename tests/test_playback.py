@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from playback_support import T_SHORT, short_run, short_run_file
+from playback_support import T_SHORT
 
 pytest.importorskip("meshcat", reason='playback needs meshcat: pip install "fjrobots[viz]"')
 psutil = pytest.importorskip("psutil")
@@ -28,16 +28,6 @@ import fjrobots as fj
 from fjrobots import ModelLoadError, paper_urdf_path
 from fjrobots.cli import main
 from fjrobots.playback import MeshcatServer, frame_times, play, robot_geometry
-
-
-@pytest.fixture(scope="module")
-def short_result_path():
-    return short_run_file()
-
-
-@pytest.fixture(scope="module")
-def short_result():
-    return short_run()
 
 
 def _urdf_variant(tmp_path, name, **replacements):

@@ -19,19 +19,9 @@ import shutil
 
 import numpy as np
 import pytest
-from playback_support import T_SHORT, short_run, short_run_file
+from playback_support import T_SHORT
 
 pytest.importorskip("meshcat", reason='playback needs meshcat: pip install "fjrobots[viz]"')
-
-@pytest.fixture(scope="module")
-def short_result_path():
-    return short_run_file()
-
-
-@pytest.fixture(scope="module")
-def short_result():
-    return short_run()
-
 
 CHROMIUM = os.environ.get("FJROBOTS_CHROMIUM", "/usr/bin/chromium")
 HOW = ("install it with `apt-get update && apt-get install -y chromium` and `pip install "
