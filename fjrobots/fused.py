@@ -23,14 +23,23 @@ backend uses the plain loop.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pinocchio as pin
 
+from . import _kernels as K
 from .closed_loop import ClosedLoop
 from .reference import SinusoidReference
 from .rigid_body import PinocchioModel
 
 __all__ = ["AffineMap", "FusedClosedLoop", "supports_fused"]
+
+_HAS_PARALLEL = hasattr(pin, "abaInParallel") and hasattr(pin, "rneaInParallel")
+#: Batches from this size on (the recorded samples) use both cores in Pinocchio's
+#: parallel calls: 15k samples of the paper run in 8.4 instead of 15 ms.
+_THREADED_BATCH = 512
+_THREADS = max(1, min(2, os.cpu_count() or 1))
 
 _Y = ("q", "v", "qm", "vm", "z1", "z2", "z3", "z4", "x2f", "x3f", "x4f")
 _COLS = (*_Y, "q_d", "v_d", "w_p", "w_o", "w_c")
@@ -110,6 +119,13 @@ class AffineMap:
             if not off.any():
                 self.C = C
         self.apply = functools.partial(np.dot, self.M) if self.C is None else self.__call__
+
+    def cols(self, X: np.ndarray) -> np.ndarray:
+        """M @ X for a batch of columns X, shape (cols n, b) -> (rows n, b)."""
+        if self.C is None:
+            return self.M @ X
+        b = X.shape[1]
+        return np.einsum("ijk,jkb->ikb", self.C, X.reshape(-1, self.n, b)).reshape(-1, b)
 
     def __call__(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """M @ x, shape (rows n,); into ``out`` if given."""
@@ -211,6 +227,17 @@ class FusedClosedLoop:
         self._Pmap = AffineMap(Pf[:, :m], n)
         self._Emap, self._Umap = AffineMap(Ef, n), AffineMap(Uf, n)
         self._P_apply, self._E_apply = self._Pmap.apply, self._Emap.apply
+        self._pools: dict = {}  # threads -> Pinocchio ModelPools (plant, nominal)
+        self._t1 = np.empty(1)
+        self._ws: dict = {}  # batch size -> (X, p, views of p): workspaces of _batch
+        # The compiled kernels' form of the maps (blocks of X: y 11, r 3 or 2, w 3).
+        self._nblocks = m // n + 3
+        self._wb = m // n
+        self._CP = K.block_diagonal(Pf[:, :m], n)
+        self._CE = K.block_diagonal(Ef, n)
+        self._CU = K.block_diagonal(Uf, n)
+        if not self._sinusoid:
+            self._omega2 = self._phase2 = np.zeros(2 * n)
         self._p = np.zeros(6 * n)
         pv = [self._p[i * n : (i + 1) * n] for i in range(6)]
         self._p_q, self._p_v, self._p_tp, self._p_vh, self._p_to, self._p_ac = pv
@@ -244,21 +271,84 @@ class FusedClosedLoop:
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         self.nfev += 1
-        self._X_y[:] = y
-        self._sample(t)
-        p = self._P_apply(self._buf, out=self._p)
-        n = self.n
-        q, vh = p[:n], self._p_vh
-        self._X_wp[:] = pin.aba(self._pm, self._pd, q, self._p_v, self._p_tp)
-        self._X_wo[:] = pin.aba(self._nm, self._nd, q, vh, self._p_to)
-        self._X_wc[:] = pin.rnea(self._nm, self._nd, q, vh, self._p_ac)
-        return self._E_apply(self._X)  # a new array: solvers keep the rates they are given
+        ts = self._t1
+        ts[0] = t
+        return self._batch(ts, y.reshape(1, -1), self._CE)[0]  # new: solvers keep the rates
 
     def torque(self, t: float, y: np.ndarray) -> np.ndarray:
         """u at (t, y), shape (n,) (same value as the plain controller's)."""
         self._inputs(t, y)
         self._fill_w()
         return self._Umap(self._X)
+
+    # --- batches: the three Radau stages, and the recorded samples ---------------------
+    def _batch(self, ts: np.ndarray, Y: np.ndarray, C_out: np.ndarray) -> np.ndarray:
+        """C_out applied to X = [y_i, r(t_i), w_i] for b states at once, shape (b, rows n).
+
+        The affine maps run as compiled block-diagonal kernels (:mod:`fjrobots._kernels`),
+        the three rigid-body terms as Pinocchio's ``abaInParallel``/``rneaInParallel`` (or
+        ``aba``/``rnea`` for a single state).
+
+        Args:
+            ts: Times [s], shape (b,).
+            Y: States, shape (b, 11n).
+            C_out: Block-diagonal coefficients of the output map (E or U).
+        """
+        n = self.n
+        b = ts.shape[0]
+        ws = self._ws.get(b)
+        if ws is None:  # a workspace per batch size used in a loop (1, 3); others are fresh
+            X, p = np.empty((b, self._nblocks, n)), np.empty((6, n, b))
+            views = tuple(p[i, :, 0] for i in range(6)) if b == 1 else tuple(p)
+            ws = (X, p, views)
+            if b <= 3:
+                self._ws[b] = ws
+        X, p, (q, v, tau_p, vh, tau_o, a_c) = ws
+        if not self._sinusoid:
+            ref = self.reference.sample(ts)
+            X[:, 11] = np.asarray(ref.q).reshape(b, n)
+            X[:, 12] = np.asarray(ref.v).reshape(b, n)
+        K.loop_inputs(X, Y, ts, self._omega2, self._phase2, self._sinusoid, self._CP, p)
+        if b == 1:
+            wp = pin.aba(self._pm, self._pd, q, v, tau_p)[:, None]
+            wo = pin.aba(self._nm, self._nd, q, vh, tau_o)[:, None]
+            wc = pin.rnea(self._nm, self._nd, q, vh, a_c)[:, None]
+        elif not _HAS_PARALLEL:  # a Pinocchio built without its parallel module
+            cols = [(p[:, :, s].copy()) for s in range(b)]
+            wp = np.column_stack([pin.aba(self._pm, self._pd, c[0], c[1], c[2]) for c in cols])
+            wo = np.column_stack([pin.aba(self._nm, self._nd, c[0], c[3], c[4]) for c in cols])
+            wc = np.column_stack([pin.rnea(self._nm, self._nd, c[0], c[3], c[5]) for c in cols])
+        else:
+            threads = _THREADS if b >= _THREADED_BATCH else 1
+            pools = self._pools.get(threads)
+            if pools is None:
+                pools = self._pools[threads] = (
+                    pin.ModelPool(self._pm, threads), pin.ModelPool(self._nm, threads))
+            pp, pn = pools
+            wp = pin.abaInParallel(threads, pp, q, v, tau_p)
+            wo = pin.abaInParallel(threads, pn, q, vh, tau_o)
+            wc = pin.rneaInParallel(threads, pn, q, vh, a_c)
+        out = np.empty((b, C_out.shape[0] * n))
+        K.loop_outputs(X, self._wb, wp, wo, wc, C_out, out)
+        return out
+
+    def stages(self, ts: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """ẏ at b states in one batch.
+
+        Args:
+            ts: Times [s], shape (b,).
+            Y: States, shape (b, 11n).
+
+        Returns:
+            ẏ, shape (b, 11n).
+        """
+        self.nfev += ts.shape[0]
+        return self._batch(ts, Y, self._CE)
+
+    def torques(self, ts: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """u at b states, shape (b, n) (row i equals ``torque(ts[i], Y[i])``)."""
+        ts = np.ascontiguousarray(ts, dtype=float)
+        return self._batch(ts, np.ascontiguousarray(Y, dtype=float), self._CU)
 
     # --- jac(t, y) -----------------------------------------------------------------------
     def jac(self, t: float, y: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from .controller import DynamicSurfaceController
 from .exceptions import SimulationDivergedError, SimulationError
 from .fused import FusedClosedLoop, supports_fused
 from .observer import VelocityObserver
+from .radau import radau_integrate
 from .result import SimulationResult
 from .scenario import Scenario
 
@@ -121,7 +122,10 @@ def simulate(
     report, close = _progress(progress, T)
     wall0 = time.perf_counter()
     try:
-        ys, solver_stats, failure = _integrate_scipy(fun, jac, y0, t_out, opts, report, loop)
+        if isinstance(fun, FusedClosedLoop) and opts.method == "Radau":
+            ys, solver_stats, failure = _integrate_lean(fun, y0, t_out, opts, report, loop)
+        else:
+            ys, solver_stats, failure = _integrate_scipy(fun, jac, y0, t_out, opts, report, loop)
     finally:
         close()
     success, message = True, "The run reached t_final."
@@ -144,6 +148,36 @@ def simulate(
     return SimulationResult(
         **result, success=success, message=message, stats=stats, metadata=_metadata(scenario)
     )
+
+
+def _integrate_lean(fun: FusedClosedLoop, y0, t_out, opts, report, loop):
+    """The fused loop with fjrobots' own Radau IIA (:mod:`fjrobots.radau`: scipy's method,
+    batched stages, compiled algebra). Returns what :func:`_integrate_scipy` returns."""
+    bound = opts.divergence_bound
+
+    def on_step(t: float, y: np.ndarray) -> None:
+        _check_state(loop, t, y, bound)
+        report(t)
+
+    failure = None
+    try:
+        _check_state(loop, 0.0, y0, bound)
+    except SimulationDivergedError as e:
+        return y0[None, :], {"njev": 0, "nlu": 0, "nsteps": 0}, e
+    res = radau_integrate(fun, fun.jac, y0, t_out, rtol=opts.rtol, atol=opts.atol,
+                          max_step=opts.max_step, stages=fun.stages, on_step=on_step)  # fmt: skip
+    if res.error is not None:
+        if not isinstance(res.error, SimulationDivergedError):
+            raise res.error
+        failure = res.error
+    elif not res.success:
+        failure = SimulationError(
+            f"The integrator (Radau) failed at t = {t_out[res.y.shape[0] - 1]:.6g} s: "
+            f"{res.message} Try a tighter rtol/atol, another method (BDF), or check the gains."
+        )
+    stats = {k: res.stats[k] for k in ("njev", "nlu", "nsteps", "nrejected")}
+    stats["integrator"] = "fjrobots.radau"
+    return res.y, stats, failure
 
 
 def _integrate_scipy(fun, jac, y0, t_out, opts, report, loop):
@@ -179,14 +213,14 @@ def _integrate_scipy(fun, jac, y0, t_out, opts, report, loop):
     except SimulationDivergedError as e:
         failure = e
     stats = {"njev": int(getattr(solver, "njev", 0)), "nlu": int(getattr(solver, "nlu", 0)),
-             "nsteps": nsteps}  # fmt: skip
+             "nsteps": nsteps, "integrator": f"scipy.integrate.{opts.method}"}  # fmt: skip
     return ys[:k], stats, failure
 
 
 def _check_state(loop: ClosedLoop, t: float, y: np.ndarray, bound: float) -> None:
-    finite = np.isfinite(y)
-    if finite.all() and np.abs(y).max() <= bound:
+    if np.abs(y).max() <= bound:  # False for NaN too
         return
+    finite = np.isfinite(y)
     i = int(np.argmin(finite)) if not finite.all() else int(np.argmax(np.abs(y)))
     name = loop.layout.label(i)
     raise SimulationDivergedError(
@@ -205,11 +239,12 @@ def _record(scenario: Scenario, loop: ClosedLoop, t: np.ndarray, ys: np.ndarray,
     where the run used it: the same law, tested equal to the plain controller's)."""
     L, n = loop.layout, loop.layout.n
     N = t.size
-    u = np.empty((N, n))
-    torque = fun.torque if isinstance(fun, FusedClosedLoop) else (
-        lambda ti, yi: loop.control(ti, yi)[0])  # fmt: skip
-    for i in range(N):
-        u[i] = torque(float(t[i]), ys[i])
+    if isinstance(fun, FusedClosedLoop):
+        u = fun.torques(t, ys)
+    else:
+        u = np.empty((N, n))
+        for i in range(N):
+            u[i] = loop.control(float(t[i]), ys[i])[0]
     est = loop.observer.estimate(ys[:, L.observer()], ys[:, L["q"]], ys[:, L["qm"]])
     v_hat, vm_hat = est.v_hat, est.vm_hat
     ref = scenario.reference.sample(t)

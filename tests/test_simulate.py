@@ -170,18 +170,44 @@ def test_rms_and_max_metrics_against_closed_forms():
     assert rms_over(t, x, 5.0) is None
 
 
-def test_lean_radau_is_scipys_radau(monkeypatch):
-    """The LAPACK-direct LU in simulate's Radau changes nothing but the cost: same steps, same
-    numbers as scipy.integrate.Radau, to the last bit."""
+def test_lapack_direct_radau_is_scipys_radau(monkeypatch):
+    """The LAPACK-direct LU in the scipy path's Radau (the plain loop) changes nothing but
+    the cost: same steps, same numbers as scipy.integrate.Radau, to the last bit."""
     import importlib
 
     from scipy import integrate
 
     sim = importlib.import_module("fjrobots.simulate")
-    s = fj.paper_scenario(t_final=0.3)
-    lean = fj.simulate(s)
+    s = fj.paper_scenario(t_final=0.05)
+    lean = fj.simulate(s, fused=False)
     monkeypatch.setitem(sim._SOLVERS, "Radau", integrate.Radau)
-    plain = fj.simulate(s)
+    plain = fj.simulate(s, fused=False)
+    assert lean.stats["integrator"] == plain.stats["integrator"] == "scipy.integrate.Radau"
     assert lean.stats["nsteps"] == plain.stats["nsteps"]
     np.testing.assert_array_equal(lean.q, plain.q)
     np.testing.assert_array_equal(lean.u, plain.u)
+
+
+def test_fused_radau_run_matches_scipys_radau_on_the_same_loop():
+    """fjrobots' own Radau (the fused default) against scipy.integrate.Radau stepping the same
+    fused right-hand side with the same exact Jacobian: the same method and step control, so
+    about the same steps and the same solution to far below the tolerance."""
+    s = fj.paper_scenario(t_final=1.0)
+    own = fj.simulate(s)
+    assert own.stats["integrator"] == "fjrobots.radau"
+    import importlib
+
+    sim = importlib.import_module("fjrobots.simulate")
+    loop = sim.build_closed_loop(s)
+    fused = sim.FusedClosedLoop(loop)
+    y0 = loop.initial_state(**s.initial.resolve(3))
+    ys, stats, failure = sim._integrate_scipy(
+        fused, fused.jac, y0, s.output_times(), s.integrator, lambda t: None, loop
+    )
+    assert failure is None and stats["integrator"] == "scipy.integrate.Radau"
+    assert abs(own.stats["nsteps"] - stats["nsteps"]) <= 0.05 * stats["nsteps"]
+    L = loop.layout
+    assert np.abs(own.q - ys[:, L["q"]]).max() < 1e-8  # rtol 1e-6: 100x below
+    late = own.t >= 0.5
+    u_scipy = fused.torques(own.t, ys)
+    assert np.abs(own.u[late] - u_scipy[late]).max() < 0.05  # two rtol-1e-6 runs: ~0.015

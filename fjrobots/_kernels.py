@@ -1,0 +1,231 @@
+"""Compiled (numba) kernels for the hot loops: block-diagonal affine maps and Radau algebra.
+
+Everything here is plain array arithmetic with no model knowledge: the fused closed loop
+(:mod:`fjrobots.fused`) keeps the meaning of its maps, the Radau driver
+(:mod:`fjrobots.radau`) keeps the step logic. A Python call into NumPy costs about 1 µs
+whatever the size of a 33-element array; one of these kernels replaces ten to twenty such
+calls. ``cache=True`` keeps the machine code on disk after the first run (about 5 s of
+compilation, once per installation).
+
+Block-diagonal maps: a matrix M made of (n, n) blocks that are all diagonal is stored as
+C[i, j, k] = M[i n + k, j n + k], shape (row blocks, column blocks, n), and applied to a
+batch of b vectors X (b, column blocks, n) as out[s, i, k] = sum_j C[i, j, k] X[s, j, k].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["block_diagonal"]
+
+
+def block_diagonal(M: np.ndarray, n: int) -> np.ndarray:
+    """C[i, j, k] = M[i n + k, j n + k] for a matrix of diagonal (n, n) blocks.
+
+    Raises:
+        ValueError: a block has an off-diagonal entry (the map couples joints).
+    """
+    rb, cb = M.shape[0] // n, M.shape[1] // n
+    if M.shape != (rb * n, cb * n):
+        raise ValueError(f"matrix of shape {M.shape} is not made of ({n}, {n}) blocks")
+    blocks = M.reshape(rb, n, cb, n)
+    k = np.arange(n)
+    C = np.ascontiguousarray(blocks[:, k, :, k].transpose(1, 2, 0))
+    off = blocks.copy()
+    off[:, k, :, k] = 0.0
+    if off.any():
+        raise ValueError("a block of the map is not diagonal")
+    return C
+
+
+# --- the fused closed loop -----------------------------------------------------------------
+@njit(cache=True)
+def loop_inputs(X, Y, ts, omega2, phase2, sinusoid, CP, p):  # pragma: no cover - compiled
+    """Fill X (b, blocks, n) with the states Y (b, 11n) and, for a sinusoid reference,
+    [cos(omega2 t + phase2), 1] in blocks 11..13; then p[i, k, s] = (CP X[s])[i, k]:
+    the Pinocchio inputs, shape (6, n, b)."""
+    b, nb, n = X.shape
+    for s in range(b):
+        for j in range(11):
+            for k in range(n):
+                X[s, j, k] = Y[s, j * n + k]
+        if sinusoid:
+            for j in range(2):
+                for k in range(n):
+                    X[s, 11 + j, k] = np.cos(omega2[j * n + k] * ts[s] + phase2[j * n + k])
+            for k in range(n):
+                X[s, 13, k] = 1.0
+    rp, cp = CP.shape[0], CP.shape[1]
+    for s in range(b):
+        for i in range(rp):
+            for k in range(n):
+                acc = 0.0
+                for j in range(cp):
+                    acc += CP[i, j, k] * X[s, j, k]
+                p[i, k, s] = acc
+
+
+@njit(cache=True)
+def loop_outputs(X, wb, wp, wo, wc, CE, out):  # pragma: no cover - compiled
+    """Put the rigid-body terms wp, wo, wc (n, b) in X's blocks wb, wb+1, wb+2; then
+    out[s, i n + k] = (CE X[s])[i, k], shape (b, rows n)."""
+    b, nb, n = X.shape
+    for s in range(b):
+        for k in range(n):
+            X[s, wb, k] = wp[k, s]
+            X[s, wb + 1, k] = wo[k, s]
+            X[s, wb + 2, k] = wc[k, s]
+    re, ce = CE.shape[0], CE.shape[1]
+    for s in range(b):
+        for i in range(re):
+            for k in range(n):
+                acc = 0.0
+                for j in range(ce):
+                    acc += CE[i, j, k] * X[s, j, k]
+                out[s, i * n + k] = acc
+
+
+# --- Radau IIA algebra -----------------------------------------------------------------------
+@njit(cache=True)
+def lu_solve(lu, piv, b):  # pragma: no cover - compiled
+    """Solve A x = b in place in b, from LAPACK getrf's (lu, 0-based piv) of A."""
+    m = b.shape[0]
+    for i in range(m):
+        j = piv[i]
+        if j != i:
+            b[i], b[j] = b[j], b[i]
+    for i in range(1, m):
+        acc = b[i]
+        for j in range(i):
+            acc -= lu[i, j] * b[j]
+        b[i] = acc
+    for i in range(m - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, m):
+            acc -= lu[i, j] * b[j]
+        b[i] = acc / lu[i, i]
+
+
+@njit(cache=True)
+def radau_newton(F, W, mh, TI, T, lr, pr, lc, pc, inv_scale, y, dW, Y):  # pragma: no cover
+    """One simplified-Newton update of the collocation system in W = TI Z.
+
+    R = TI F - mh W; dW[0] = Ar^-1 R[0]; dW[1] + i dW[2] = Ac^-1 (R[1] + i R[2]) with the
+    LU factors (lr, pr) of Ar = MU_REAL/h I - J and (lc, pc) of Ac = MU_COMPLEX/h I - J;
+    W += dW; Y = y + T W (the next stage states). Returns the RMS of dW * inv_scale.
+    """
+    m = y.shape[0]
+    r0 = np.empty(m)
+    rc = np.empty(m, dtype=np.complex128)
+    for i in range(m):
+        f0, f1, f2 = F[0, i], F[1, i], F[2, i]
+        w0, w1, w2 = W[0, i], W[1, i], W[2, i]
+        r0[i] = TI[0, 0] * f0 + TI[0, 1] * f1 + TI[0, 2] * f2 - mh[0, 0] * w0
+        re = TI[1, 0] * f0 + TI[1, 1] * f1 + TI[1, 2] * f2 - (mh[1, 1] * w1 + mh[1, 2] * w2)
+        im = TI[2, 0] * f0 + TI[2, 1] * f1 + TI[2, 2] * f2 - (mh[2, 1] * w1 + mh[2, 2] * w2)
+        rc[i] = re + 1j * im
+    lu_solve(lr, pr, r0)
+    lu_solve(lc, pc, rc)
+    acc = 0.0
+    for i in range(m):
+        a, c = r0[i], rc[i]
+        dW[0, i] = a
+        dW[1, i] = c.real
+        dW[2, i] = c.imag
+        sc = inv_scale[i]
+        acc += (a * sc) ** 2 + (c.real * sc) ** 2 + (c.imag * sc) ** 2
+    for i in range(m):
+        w0 = W[0, i] + dW[0, i]
+        w1 = W[1, i] + dW[1, i]
+        w2 = W[2, i] + dW[2, i]
+        W[0, i], W[1, i], W[2, i] = w0, w1, w2
+        for s in range(3):
+            Y[s, i] = y[i] + T[s, 0] * w0 + T[s, 1] * w1 + T[s, 2] * w2
+    return np.sqrt(acc / (3 * m))
+
+
+@njit(cache=True)
+def radau_begin(Q, y_old, y, t, h, t_old, h_last, atol, rtol, C, TI, mu, ts, inv_scale, mh, W, Y):  # noqa: E501  # pragma: no cover
+    """Set up a step of size h from (t, y).
+
+    ts = t + h C (the stage times); inv_scale = 1 / (atol + rtol |y|); mh = mu / h; and
+    the Newton start from the last step's collocation polynomial Q (m, 3) at the new nodes:
+    Z0 = y_old + Q [x, x^2, x^3] - y with x = (ts - t_old) / h_last, W = TI Z0, Y = y + Z0.
+    With no last step (Q of size 0), Z0 = 0.
+    """
+    m = y.shape[0]
+    for s in range(3):
+        ts[s] = t + h * C[s]
+        for c in range(3):
+            mh[s, c] = mu[s, c] / h
+    first = Q.shape[0] == 0
+    z = np.empty(3)
+    for i in range(m):
+        inv_scale[i] = 1.0 / (atol + rtol * abs(y[i]))
+        for s in range(3):
+            if first:
+                z[s] = 0.0
+            else:
+                xs = (ts[s] - t_old) / h_last
+                z[s] = y_old[i] - y[i] + xs * (Q[i, 0] + xs * (Q[i, 1] + xs * Q[i, 2]))
+            Y[s, i] = y[i] + z[s]
+        for s in range(3):
+            W[s, i] = TI[s, 0] * z[0] + TI[s, 1] * z[1] + TI[s, 2] * z[2]
+
+
+@njit(cache=True)
+def radau_error(W, T, Ecoef, h, f, y, lr, pr, atol, rtol, y_new, ZE, err):  # pragma: no cover
+    """Finish a step: Z = T W, y_new = y + Z[2], ZE = E Z / h, err = Ar^-1 (f + ZE).
+
+    Returns the RMS of err / (atol + rtol max(|y|, |y_new|)).
+    """
+    m = y.shape[0]
+    rhs = np.empty(m)
+    for i in range(m):
+        w0, w1, w2 = W[0, i], W[1, i], W[2, i]
+        z0 = T[0, 0] * w0 + T[0, 1] * w1 + T[0, 2] * w2
+        z1 = T[1, 0] * w0 + T[1, 1] * w1 + T[1, 2] * w2
+        z2 = T[2, 0] * w0 + T[2, 1] * w1 + T[2, 2] * w2
+        y_new[i] = y[i] + z2
+        ZE[i] = (Ecoef[0] * z0 + Ecoef[1] * z1 + Ecoef[2] * z2) / h
+        rhs[i] = f[i] + ZE[i]
+    lu_solve(lr, pr, rhs)
+    acc = 0.0
+    for i in range(m):
+        a = rhs[i]
+        err[i] = a
+        sc = atol + rtol * max(abs(y[i]), abs(y_new[i]))
+        acc += (a / sc) ** 2
+    return np.sqrt(acc / m)
+
+
+@njit(cache=True)
+def radau_dense(W, T, P, Q):  # pragma: no cover - compiled
+    """Q = Z^T P with Z = T W: the step's collocation polynomial, shape (m, 3)."""
+    m = W.shape[1]
+    for i in range(m):
+        w0, w1, w2 = W[0, i], W[1, i], W[2, i]
+        z0 = T[0, 0] * w0 + T[0, 1] * w1 + T[0, 2] * w2
+        z1 = T[1, 0] * w0 + T[1, 1] * w1 + T[1, 2] * w2
+        z2 = T[2, 0] * w0 + T[2, 1] * w1 + T[2, 2] * w2
+        for c in range(3):
+            Q[i, c] = z0 * P[0, c] + z1 * P[1, c] + z2 * P[2, c]
+
+
+@njit(cache=True)
+def radau_sample(ys, k, t_out, t_old, h, y_old, Q, t, y):  # pragma: no cover - compiled
+    """Fill ys[k:j] for the samples t_out[k:j] in (t_old, t] from the polynomial Q (the
+    sample at t itself exactly y). Returns j."""
+    N, m = ys.shape
+    j = k
+    while j < N and t_out[j] <= t:
+        if t_out[j] == t:
+            for i in range(m):
+                ys[j, i] = y[i]
+        else:
+            x = (t_out[j] - t_old) / h
+            for i in range(m):
+                ys[j, i] = y_old[i] + x * (Q[i, 0] + x * (Q[i, 1] + x * Q[i, 2]))
+        j += 1
+    return j

@@ -1,0 +1,315 @@
+"""A lean Radau IIA (order 5) integrator for small dense systems with an exact Jacobian.
+
+This is ``scipy.integrate.Radau``'s method, step by step: the same Butcher tableau and
+eigen-decomposition, the same simplified Newton iteration and its convergence test, the same
+embedded error estimate, step-size controller (Gustafsson's predictive rule) and Jacobian
+reuse policy, and the same cubic collocation polynomial as dense output. One change: the LU
+factors are renewed whenever the step differs from the one they were made for (scipy keeps
+them when the last step is cut to reach ``t_bound``, which costs accuracy there). What
+differs otherwise is the bookkeeping, which for the paper's 33-state loop costs scipy about
+200 µs per step against ~30 µs of right-hand side:
+
+- the three stages of a Newton iteration are evaluated in *one* batched call,
+  ``stages(ts (3,), Y (3, m)) -> F (3, m)`` (the fused closed loop does it with Pinocchio's
+  ``abaInParallel``/``rneaInParallel``), instead of three;
+- the per-step algebra (Newton update with the LU solves, error estimate, dense output and
+  sampling) runs in compiled kernels (:mod:`fjrobots._kernels`, numba), the LU
+  factorisations in LAPACK (``getrf``), without ``scipy.linalg``'s input checks;
+- scalars stay Python floats, buffers are reused.
+
+The tests check it against closed-form solutions, ``scipy.integrate.Radau`` (same steps, same
+solution) and a tighter run of the paper's loop (:mod:`tests.test_radau`).
+
+Reference: E. Hairer, G. Wanner, *Solving Ordinary Differential Equations II*, Sec. IV.8.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scipy.linalg import lapack
+
+from . import _kernels as K
+
+__all__ = ["RadauResult", "radau_integrate"]
+
+S6 = 6**0.5
+#: Collocation nodes c_i.
+C = np.array([(4 - S6) / 10, (4 + S6) / 10, 1.0])
+#: Embedded error-estimate weights.
+E = np.array([-13 - 7 * S6, -13 + 7 * S6, -1]) / 3
+#: Eigenvalues of A^-1: one real, one complex pair.
+MU_REAL = 3 + 3 ** (2 / 3) - 3 ** (1 / 3)
+MU_COMPLEX = 3 + 0.5 * (3 ** (1 / 3) - 3 ** (2 / 3)) - 0.5j * (3 ** (5 / 6) + 3 ** (7 / 6))
+#: A = T diag(mu)^-1 T^-1 (T, TI as in scipy / Hairer-Wanner).
+T = np.array([
+    [0.09443876248897524, -0.14125529502095421, 0.03002919410514742],
+    [0.25021312296533332, 0.20412935229379994, -0.38294211275726192],
+    [1, 1, 0],
+])  # fmt: skip
+TI = np.array([
+    [4.17871859155190428, 0.32768282076106237, 0.52337644549944951],
+    [-4.17871859155190428, -0.32768282076106237, 0.47662355450055044],
+    [0.50287263494578682, -2.57192694985560522, 0.59603920482822492],
+])  # fmt: skip
+TI_REAL = TI[0]
+TI_COMPLEX = TI[1] + 1j * TI[2]
+#: Dense output: y(t_old + x h) = y_old + Z^T P [x, x^2, x^3].
+P = np.array([
+    [13 / 3 + 7 * S6 / 3, -23 / 3 - 22 * S6 / 3, 10 / 3 + 5 * S6],
+    [13 / 3 - 7 * S6 / 3, -23 / 3 + 22 * S6 / 3, 10 / 3 - 5 * S6],
+    [1 / 3, -8 / 3, 10 / 3],
+])  # fmt: skip
+#: diag(MU_REAL, MU_COMPLEX) acting on W = [w_real, Re w_c, Im w_c] as a real 3x3 matrix.
+MU_BLOCK = np.array([
+    [MU_REAL, 0.0, 0.0],
+    [0.0, MU_COMPLEX.real, -MU_COMPLEX.imag],
+    [0.0, MU_COMPLEX.imag, MU_COMPLEX.real],
+])  # fmt: skip
+EPS = float(np.finfo(float).eps)
+NEWTON_MAXITER = 6
+MIN_FACTOR = 0.2
+MAX_FACTOR = 10.0
+
+Stages = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass
+class RadauResult:
+    """What :func:`radau_integrate` returns.
+
+    Attributes:
+        y: The solution at the requested times reached, shape (k, m), k <= len(t_out).
+        success: True if t_out[-1] was reached.
+        message: Why the run stopped, if it did not succeed.
+        stats: nfev (right-hand sides, a batch of three counting three), njev, nlu, nsteps
+            (accepted), nrejected.
+        error: The exception ``on_step`` raised, if that ended the run.
+    """
+
+    y: np.ndarray
+    success: bool
+    message: str = ""
+    stats: dict = field(default_factory=dict)
+    error: Exception | None = None
+
+
+def _rms(x: np.ndarray) -> float:
+    x = x.reshape(-1)
+    return math.sqrt(float(np.dot(x, x)) / x.size)
+
+
+def radau_integrate(
+    fun: Callable[[float, np.ndarray], np.ndarray],
+    jac: Callable[[float, np.ndarray], np.ndarray],
+    y0: np.ndarray,
+    t_out: np.ndarray,
+    *,
+    rtol: float,
+    atol: float,
+    max_step: float = math.inf,
+    stages: Stages | None = None,
+    on_step: Callable[[float, np.ndarray], None] | None = None,
+) -> RadauResult:
+    """Integrate y' = fun(t, y) from t_out[0] to t_out[-1], sampling y at ``t_out``.
+
+    Args:
+        fun: Right-hand side, ``fun(t, y) -> (m,)``.
+        jac: Its Jacobian, ``jac(t, y) -> (m, m)``.
+        y0: State at t_out[0], shape (m,).
+        t_out: Increasing sample times [s], shape (N,).
+        rtol, atol: Tolerances (scalars), as in ``scipy.integrate.solve_ivp``.
+        max_step: Largest step [s].
+        stages: Batched right-hand side ``stages(ts (3,), Y (3, m)) -> (3, m)``; by default
+            three calls of ``fun``.
+        on_step: Called as ``on_step(t, y)`` after every accepted step; an exception it
+            raises (e.g. a divergence check) ends the run and is returned as ``error``.
+
+    Returns:
+        A :class:`RadauResult`; on failure ``y`` holds the samples reached.
+    """
+    y = np.array(y0, dtype=float)
+    t_out = np.ascontiguousarray(t_out, dtype=float)
+    m = y.size
+    if stages is None:
+
+        def stages(ts: np.ndarray, Y: np.ndarray) -> np.ndarray:
+            return np.stack([fun(float(ts[i]), Y[i]) for i in range(3)])
+
+    nfev = njev = nlu = nsteps = nrej = 0
+    t = float(t_out[0])
+    t_bound = float(t_out[-1])
+    ys = np.empty((t_out.size, m))
+    ys[0] = y
+    k = 1  # next sample to fill
+    eye = np.eye(m)
+    dgetrf, zgetrf = lapack.dgetrf, lapack.zgetrf
+
+    f = fun(t, y)
+    nfev += 1
+    J = jac(t, y)
+    njev += 1
+    newton_tol = max(10 * EPS / rtol, min(0.03, rtol**0.5))
+
+    interval = t_bound - t
+    if interval <= 0.0:
+        return RadauResult(ys[:1], True, "", {"nfev": 1, "njev": 1, "nlu": 0, "nsteps": 0})
+    # Initial step (Hairer, Norsett & Wanner I, II.4; as scipy's select_initial_step, order 3).
+    scale = atol + np.abs(y) * rtol
+    d0, d1 = _rms(y / scale), _rms(f / scale)
+    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+    h0 = min(h0, interval)
+    f1 = fun(t + h0, y + h0 * f)
+    nfev += 1
+    d2 = _rms((f1 - f) / scale) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** 0.25
+    h_abs = min(100 * h0, h1, interval, max_step)
+
+    h_abs_old: float | None = None
+    err_old: float | None = None
+    LU: tuple | None = None  # LU factors of MU_REAL/h I - J and MU_COMPLEX/h I - J
+    h_lu = 0.0  # the h they were made for
+    current_jac = True
+    Q = np.empty((0, 3))  # the last step's collocation polynomial (m, 3); none yet
+    Qn = np.empty((m, 3))
+    t_old = h_last = 1.0
+    y_old = y
+    W, Y, dW = np.empty((3, m)), np.empty((3, m)), np.empty((3, m))
+    ts, inv_scale, mh = np.empty(3), np.empty(m), np.empty((3, 3))
+    y_new, ZE, error = np.empty(m), np.empty(m), np.empty(m)
+
+    def predict(h_abs, h_abs_old, err, err_old) -> float:
+        if err_old is None or h_abs_old is None or err == 0:
+            mult = 1.0
+        else:
+            mult = h_abs / h_abs_old * (err_old / err) ** 0.25
+        return min(1.0, mult) * (err**-0.25 if err > 0 else math.inf)
+
+    message = ""
+    success = True
+    stop_error: Exception | None = None
+    while t < t_bound:
+        min_step = 10 * abs(math.nextafter(t, math.inf) - t)
+        h_entry = h_abs
+        if h_abs > max_step:
+            h_abs, h_abs_old, err_old = max_step, None, None
+        elif h_abs < min_step:
+            h_abs, h_abs_old, err_old = min_step, None, None
+        rejected = False
+        while True:  # until a step is accepted
+            if h_abs < min_step:
+                success = False
+                message = "Required step size is less than spacing between numbers."
+                break
+            t_new = t + h_abs
+            if t_new > t_bound:
+                t_new = t_bound
+            h = t_new - t
+            h_abs = abs(h)
+
+            converged = False
+            while not converged:
+                if LU is None or h != h_lu:  # (also when t_bound or max_step cut the step)
+                    h_lu = h
+                    lr, pr, info_r = dgetrf(eye * (MU_REAL / h) - J, overwrite_a=True)
+                    lc, pc, info_c = zgetrf(eye * (MU_COMPLEX / h) - J, overwrite_a=True)
+                    LU = (lr, pr, lc, pc)
+                    nlu += 2
+                lr, pr, lc, pc = LU
+                # --- simplified Newton on the collocation system, in W = TI Z ---
+                K.radau_begin(Q, y_old, y, t, h, t_old, h_last, atol, rtol, C, TI, MU_BLOCK,
+                              ts, inv_scale, mh, W, Y)  # fmt: skip
+                dW_norm_old = 0.0
+                rate = None
+                n_iter = 0
+                for it in range(NEWTON_MAXITER):
+                    n_iter = it + 1
+                    Fz = stages(ts, Y)
+                    nfev += 3
+                    dW_norm = K.radau_newton(
+                        Fz, W, mh, TI, T, lr, pr, lc, pc, inv_scale, y, dW, Y
+                    )
+                    if not math.isfinite(dW_norm):  # a non-finite stage: not converged
+                        break
+                    if it > 0:
+                        rate = dW_norm / dW_norm_old
+                        if rate >= 1 or (
+                            rate ** (NEWTON_MAXITER - it) / (1 - rate) * dW_norm > newton_tol
+                        ):
+                            break
+                    if dW_norm == 0 or (
+                        rate is not None and rate / (1 - rate) * dW_norm < newton_tol
+                    ):
+                        converged = True
+                        break
+                    dW_norm_old = dW_norm
+                if not converged:
+                    if current_jac:
+                        break
+                    J = jac(t, y)
+                    njev += 1
+                    current_jac = True
+                    LU = None
+
+            if not converged:
+                h_abs *= 0.5
+                LU = None
+                continue
+
+            err = K.radau_error(W, T, E, h, f, y, lr, pr, atol, rtol, y_new, ZE, error)
+            safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER + n_iter)
+            if rejected and err > 1:
+                error = fun(t, y + error) + ZE
+                K.lu_solve(lr, pr, error)
+                nfev += 1
+                err = _rms(error / (atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol))
+            if err > 1:
+                factor = predict(h_abs, h_abs_old, err, err_old)
+                h_abs *= max(MIN_FACTOR, safety * factor)
+                LU = None
+                rejected = True
+                nrej += 1
+                continue
+            break
+        if not success:
+            break
+
+        recompute_jac = n_iter > 2 and rate is not None and rate > 1e-3
+        factor = min(MAX_FACTOR, safety * predict(h_abs, h_abs_old, err, err_old))
+        if not recompute_jac and factor < 1.2:
+            factor = 1.0
+        else:
+            LU = None
+        y_step = y_new.copy()
+        f = fun(t_new, y_step)
+        nfev += 1
+        if recompute_jac:
+            J = jac(t_new, y_step)
+            njev += 1
+            current_jac = True
+        else:
+            current_jac = False
+        h_abs_old, err_old = h_entry, err
+        h_abs = h_abs * factor
+        t_old, h_last, y_old = t, h, y
+        t, y = t_new, y_step
+        K.radau_dense(W, T, P, Qn)
+        Q, Qn = Qn, (Q if Q.shape[0] == m else np.empty((m, 3)))
+        nsteps += 1
+        k = K.radau_sample(ys, k, t_out, t_old, h_last, y_old, Q, t, y)
+        if on_step is not None:
+            try:
+                on_step(t, y)
+            except Exception as e:  # the caller's stop: keep what was reached
+                stop_error, success, message = e, False, str(e)
+                break
+
+    stats = {"nfev": nfev, "njev": njev, "nlu": nlu, "nsteps": nsteps, "nrejected": nrej}
+    return RadauResult(ys[:k], success and k == t_out.size, message, stats, stop_error)

@@ -1,0 +1,131 @@
+"""fjrobots' own Radau IIA (fjrobots.radau) and its compiled kernels, against independent
+answers: closed-form solutions, scipy.integrate.Radau, numpy's linear algebra, and a tighter
+run of the paper's loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import integrate
+from scipy.linalg import expm, lapack
+
+import fjrobots as fj
+from fjrobots import _kernels as K
+from fjrobots.radau import radau_integrate
+
+
+def _stiff_linear(rng, m=8):
+    """y' = A y with eigenvalues from -1 to -3000, a complex pair among them, non-normal."""
+    lam = -np.logspace(0, np.log10(3000), m)
+    D = np.diag(lam)
+    D[0:2, 0:2] = [[-50.0, 200.0], [-200.0, -50.0]]
+    V = np.eye(m) + 0.3 * rng.standard_normal((m, m))
+    A = V @ D @ np.linalg.inv(V)
+    return A, rng.standard_normal(m)
+
+
+@pytest.mark.parametrize("rtol", [1e-4, 1e-6, 1e-8])
+def test_linear_stiff_system_against_matrix_exponential(rng, rtol):
+    A, y0 = _stiff_linear(rng)
+    t_out = np.linspace(0.0, 2.0, 401)
+    res = radau_integrate(lambda t, y: A @ y, lambda t, y: A, y0, t_out, rtol=rtol,
+                          atol=rtol * 1e-2)  # fmt: skip
+    assert res.success and res.y.shape == (t_out.size, y0.size)
+    exact = np.stack([expm(A * t) @ y0 for t in t_out])
+    err = np.abs(res.y - exact).max()
+    assert err < 50 * rtol * np.abs(exact).max()  # dense output included, not only step ends
+
+
+def test_error_falls_with_tolerance_and_matches_scipy(rng):
+    """The same method as scipy.integrate.Radau: about the same steps and the same error."""
+    A, y0 = _stiff_linear(rng)
+    t_out = np.linspace(0.0, 1.0, 11)
+    exact = expm(A) @ y0
+    errs = []
+    for rtol in (1e-5, 1e-7, 1e-9):
+        own = radau_integrate(lambda t, y: A @ y, lambda t, y: A, y0, t_out, rtol=rtol,
+                              atol=rtol * 1e-2)  # fmt: skip
+        ref = integrate.solve_ivp(lambda t, y: A @ y, (0, 1), y0, method="Radau", jac=A,
+                                  rtol=rtol, atol=rtol * 1e-2)  # fmt: skip
+        e_own = np.abs(own.y[-1] - exact).max()
+        e_ref = np.abs(ref.y[:, -1] - exact).max()
+        errs.append(e_own)
+        assert abs(own.stats["nsteps"] - ref.t.size + 1) <= max(3, 0.1 * ref.t.size)
+        assert e_own < 10 * e_ref + 1e-13
+    assert errs[1] < errs[0] / 20 and errs[2] < errs[1] / 20
+
+
+def test_nonlinear_scalar_against_closed_form():
+    """y' = -y^2 (stiff-free, nonlinear): y = 1 / (1 + t)."""
+    t_out = np.linspace(0.0, 5.0, 51)
+    res = radau_integrate(lambda t, y: -y * y, lambda t, y: np.array([[-2 * y[0]]]),
+                          np.array([1.0]), t_out, rtol=1e-9, atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(res.y[:, 0], 1 / (1 + t_out), rtol=1e-7)
+
+
+def test_on_step_exception_stops_and_keeps_samples():
+    class Stop(Exception):
+        pass
+
+    def on_step(t, y):
+        if t > 0.5:
+            raise Stop(f"stopped at {t}")
+
+    t_out = np.linspace(0.0, 1.0, 101)
+    res = radau_integrate(lambda t, y: -y, lambda t, y: -np.eye(1), np.ones(1), t_out,
+                          rtol=1e-6, atol=1e-9, on_step=on_step)  # fmt: skip
+    assert not res.success and isinstance(res.error, Stop)
+    k = res.y.shape[0]
+    assert 40 < k < 101
+    np.testing.assert_allclose(res.y[:, 0], np.exp(-t_out[:k]), rtol=1e-5)
+
+
+def test_non_finite_right_hand_side_fails_cleanly():
+    """A right-hand side that turns NaN past t = 0.3 cannot be stepped over: the step shrinks
+    to nothing and the run reports failure, with the samples before it."""
+
+    def fun(t, y):
+        return np.full(1, np.nan) if t > 0.3 else -y
+
+    t_out = np.linspace(0.0, 1.0, 11)
+    res = radau_integrate(fun, lambda t, y: -np.eye(1), np.ones(1), t_out, rtol=1e-6,
+                          atol=1e-9)  # fmt: skip
+    assert not res.success and "step size" in res.message
+    assert res.y.shape[0] <= 4 and np.isfinite(res.y).all()
+
+
+def test_lu_solve_kernel_against_numpy(rng):
+    for dtype in (float, complex):
+        A = rng.standard_normal((12, 12)) + (1j * rng.standard_normal((12, 12)) if dtype is complex else 0)
+        b = rng.standard_normal(12).astype(dtype)
+        getrf = lapack.zgetrf if dtype is complex else lapack.dgetrf
+        lu, piv, info = getrf(A)
+        x = b.copy()
+        K.lu_solve(lu, piv, x)
+        np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-10, atol=1e-12)
+
+
+def test_block_diagonal_form_and_its_refusal(rng):
+    n = 4
+    M = np.zeros((2 * n, 3 * n))
+    for i, j in [(0, 0), (0, 2), (1, 1)]:
+        M[i * n : (i + 1) * n, j * n : (j + 1) * n] = np.diag(rng.standard_normal(n))
+    C = K.block_diagonal(M, n)
+    X = rng.standard_normal((5, 3, n))  # a batch of 5 vectors
+    out = np.einsum("ijk,sjk->sik", C, X).reshape(5, -1)
+    np.testing.assert_allclose(out, X.reshape(5, -1) @ M.T, rtol=1e-13, atol=1e-14)
+    M[0, 1] = 1.0
+    with pytest.raises(ValueError, match="not diagonal"):
+        K.block_diagonal(M, n)
+
+
+def test_paper_run_converges_to_a_tighter_run():
+    """The default tolerance against rtol 1e-7 (itself within 6e-5 N m of rtol 1e-8 over the
+    10 s run, see benchmarks/README.md) over [1, 1.3] s: the accuracy the speed goal is
+    quoted at, 1e-6 rad on q and 0.01 N m on u."""
+    s = fj.paper_scenario(t_final=1.3)
+    a = fj.simulate(s)
+    b = fj.simulate(fj.paper_scenario(t_final=1.3, integrator=fj.IntegratorOptions(rtol=1e-7, atol=1e-9)))
+    late = a.t >= 1.0
+    assert np.abs(a.q[late] - b.q[late]).max() < 1e-6
+    assert np.abs(a.u[late] - b.u[late]).max() < 0.01
