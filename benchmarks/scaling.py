@@ -6,6 +6,7 @@ For synthetic chains of n joints (``fjrobots.write_serial_chain_urdf``) it times
 process, the best-of-9 mean of:
 
 * the fused right-hand side (:class:`fjrobots.fused.FusedClosedLoop`, what ``simulate`` uses),
+  for one state and per state of the batch of three Radau stages (``FusedClosedLoop.stages``),
 * the plain :class:`fjrobots.ClosedLoop` (one concept per module, for reference),
 * the Pinocchio floor of one evaluation: 2 ``aba`` + 1 ``rnea`` (the three rigid-body terms
   the fused loop needs), and ``aba`` + ``crba`` + ``nonLinearEffects`` (the plain loop's calls),
@@ -59,9 +60,12 @@ def measure(n: int, tmp: Path, rng: np.random.Generator) -> dict:
     rnea = per_call_us(lambda: pin.rnea(model, data, q, v, tau))
     crba = per_call_us(lambda: pin.crba(model, data, q))
     nle = per_call_us(lambda: pin.nonLinearEffects(model, data, q, v))
+    Y = y + 1e-3 * rng.standard_normal((3, y.size))
+    ts = np.array([0.3, 0.31, 0.32])
     return {
         "n": n,
         "fused": per_call_us(lambda: fused(0.3, y)),
+        "batch": per_call_us(lambda: fused.stages(ts, Y)) / 3,
         "plain": per_call_us(lambda: loop(0.3, y)),
         "floor": 2 * aba + rnea,
         "floor_crba": aba + crba + nle,
@@ -80,7 +84,8 @@ def plot(rows: list[dict], out: Path) -> None:
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     for key, label, style in (
         ("plain", "plain ClosedLoop rhs", "s-"),
-        ("fused", "fused rhs (simulate's)", "o-"),
+        ("fused", "fused rhs, one state", "o-"),
+        ("batch", "fused rhs, per state of a 3-stage batch (simulate's)", "^-"),
         ("floor", "floor: 2 aba + 1 rnea", "k--"),
         ("floor_crba", "aba + crba + nle", "k:"),
     ):
@@ -113,13 +118,14 @@ def main(argv=None) -> int:
     print(f"machine: {platform.machine()} ({platform.processor() or 'processor not reported'}), "
           f"python {platform.python_version()}, pinocchio {pin.__version__}, "
           f"numpy {np.__version__}")  # fmt: skip
-    print("| n | fused rhs [µs] | plain rhs [µs] | floor 2 aba + rnea [µs] | aba + crba + nle [µs] "
-          "| fused / floor | plain / fused |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|")
+    print("| n | fused rhs [µs] | per state, 3-stage batch [µs] | plain rhs [µs] "
+          "| floor 2 aba + rnea [µs] | aba + crba + nle [µs] | fused / floor | batch / floor "
+          "| plain / fused |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['n']} | {r['fused']:.1f} | {r['plain']:.1f} | {r['floor']:.1f} | "
-              f"{r['floor_crba']:.1f} | {r['fused'] / r['floor']:.2f} | "
-              f"{r['plain'] / r['fused']:.1f} |")  # fmt: skip
+        print(f"| {r['n']} | {r['fused']:.1f} | {r['batch']:.1f} | {r['plain']:.1f} | "
+              f"{r['floor']:.1f} | {r['floor_crba']:.1f} | {r['fused'] / r['floor']:.2f} | "
+              f"{r['batch'] / r['floor']:.2f} | {r['plain'] / r['fused']:.1f} |")  # fmt: skip
     plot(rows, Path(args.out))
     print(f"plot: {args.out}")
     return 0

@@ -45,7 +45,7 @@ def loop_inputs(X, Y, ts, omega2, phase2, sinusoid, CP, p):  # pragma: no cover 
     """Fill X (b, blocks, n) with the states Y (b, 11n) and, for a sinusoid reference,
     [cos(omega2 t + phase2), 1] in blocks 11..13; then p[i, k, s] = (CP X[s])[i, k]:
     the Pinocchio inputs, shape (6, n, b)."""
-    b, nb, n = X.shape
+    b, _, n = X.shape
     for s in range(b):
         for j in range(11):
             for k in range(n):
@@ -70,7 +70,7 @@ def loop_inputs(X, Y, ts, omega2, phase2, sinusoid, CP, p):  # pragma: no cover 
 def loop_outputs(X, wb, wp, wo, wc, CE, out):  # pragma: no cover - compiled
     """Put the rigid-body terms wp, wo, wc (n, b) in X's blocks wb, wb+1, wb+2; then
     out[s, i n + k] = (CE X[s])[i, k], shape (b, rows n)."""
-    b, nb, n = X.shape
+    b, _, n = X.shape
     for s in range(b):
         for k in range(n):
             X[s, wb, k] = wp[k, s]
@@ -84,6 +84,23 @@ def loop_outputs(X, wb, wp, wo, wc, CE, out):  # pragma: no cover - compiled
                 for j in range(ce):
                     acc += CE[i, j, k] * X[s, j, k]
                 out[s, i * n + k] = acc
+
+
+@njit(cache=True)
+def loop_output(X, wb, wp, wo, wc, CE, out):  # pragma: no cover - compiled
+    """:func:`loop_outputs` for one state: X (1, blocks, n), wp, wo, wc (n,), out (rows n,)."""
+    n = X.shape[2]
+    for k in range(n):
+        X[0, wb, k] = wp[k]
+        X[0, wb + 1, k] = wo[k]
+        X[0, wb + 2, k] = wc[k]
+    re, ce = CE.shape[0], CE.shape[1]
+    for i in range(re):
+        for k in range(n):
+            acc = 0.0
+            for j in range(ce):
+                acc += CE[i, j, k] * X[0, j, k]
+            out[i * n + k] = acc
 
 
 # --- Radau IIA algebra -----------------------------------------------------------------------
@@ -146,7 +163,7 @@ def radau_newton(F, W, mh, TI, T, lr, pr, lc, pc, inv_scale, y, dW, Y):  # pragm
 
 
 @njit(cache=True)
-def radau_begin(Q, y_old, y, t, h, t_old, h_last, atol, rtol, C, TI, mu, ts, inv_scale, mh, W, Y):  # noqa: E501  # pragma: no cover
+def radau_begin(Q, y_old, y, t, h, t_old, h_last, atol, rtol, C, TI, mu, ts, inv_scale, mh, W, Y):  # noqa: E501, RUF100  # pragma: no cover
     """Set up a step of size h from (t, y).
 
     ts = t + h C (the stage times); inv_scale = 1 / (atol + rtol |y|); mh = mu / h; and

@@ -229,6 +229,8 @@ class FusedClosedLoop:
         self._P_apply, self._E_apply = self._Pmap.apply, self._Emap.apply
         self._pools: dict = {}  # threads -> Pinocchio ModelPools (plant, nominal)
         self._t1 = np.empty(1)
+        X1, p1 = np.empty((1, m // n + 3, n)), np.empty((6, n, 1))
+        self._ws1 = (X1, p1, tuple(p1[i, :, 0] for i in range(6)))
         self._ws: dict = {}  # batch size -> (X, p, views of p): workspaces of _batch
         # The compiled kernels' form of the maps (blocks of X: y 11, r 3 or 2, w 3).
         self._nblocks = m // n + 3
@@ -273,7 +275,15 @@ class FusedClosedLoop:
         self.nfev += 1
         ts = self._t1
         ts[0] = t
-        return self._batch(ts, y.reshape(1, -1), self._CE)[0]  # new: solvers keep the rates
+        if not self._sinusoid:
+            return self._batch(ts, y.reshape(1, -1), self._CE)[0]
+        X, p, (q, v, tau_p, vh, tau_o, a_c) = self._ws1
+        K.loop_inputs(X, y.reshape(1, -1), ts, self._omega2, self._phase2, True, self._CP, p)
+        out = np.empty(11 * self.n)  # new: solvers keep the rates they are given
+        K.loop_output(X, self._wb, pin.aba(self._pm, self._pd, q, v, tau_p),
+                      pin.aba(self._nm, self._nd, q, vh, tau_o),
+                      pin.rnea(self._nm, self._nd, q, vh, a_c), self._CE, out)  # fmt: skip
+        return out
 
     def torque(self, t: float, y: np.ndarray) -> np.ndarray:
         """u at (t, y), shape (n,) (same value as the plain controller's)."""

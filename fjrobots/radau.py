@@ -30,7 +30,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from scipy.linalg import lapack
 
 from . import _kernels as K
@@ -218,8 +217,8 @@ def radau_integrate(
             while not converged:
                 if LU is None or h != h_lu:  # (also when t_bound or max_step cut the step)
                     h_lu = h
-                    lr, pr, info_r = dgetrf(eye * (MU_REAL / h) - J, overwrite_a=True)
-                    lc, pc, info_c = zgetrf(eye * (MU_COMPLEX / h) - J, overwrite_a=True)
+                    lr, pr, _ = dgetrf(eye * (MU_REAL / h) - J, overwrite_a=True)
+                    lc, pc, _ = zgetrf(eye * (MU_COMPLEX / h) - J, overwrite_a=True)
                     LU = (lr, pr, lc, pc)
                     nlu += 2
                 lr, pr, lc, pc = LU
@@ -233,9 +232,7 @@ def radau_integrate(
                     n_iter = it + 1
                     Fz = stages(ts, Y)
                     nfev += 3
-                    dW_norm = K.radau_newton(
-                        Fz, W, mh, TI, T, lr, pr, lc, pc, inv_scale, y, dW, Y
-                    )
+                    dW_norm = K.radau_newton(Fz, W, mh, TI, T, lr, pr, lc, pc, inv_scale, y, dW, Y)
                     if not math.isfinite(dW_norm):  # a non-finite stage: not converged
                         break
                     if it > 0:

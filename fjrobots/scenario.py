@@ -81,13 +81,16 @@ class InitialState:
 
 @dataclass(frozen=True, kw_only=True)
 class IntegratorOptions:
-    """How the closed loop is integrated (``scipy.integrate`` methods).
+    """How the closed loop is integrated.
 
     Attributes:
-        method: A ``scipy.integrate`` method: Radau (default: implicit, L-stable, with the
-            exact Jacobian on the fused path), BDF, LSODA, RK45, DOP853, RK23.
-        rtol: Relative tolerance. The default 1e-6 gives q to ~1e-9 rad and u to ~0.01 N m
-            after the first second on the paper's run (see the README).
+        method: Radau (default: implicit, L-stable; on the fused path fjrobots' own Radau IIA,
+            :mod:`fjrobots.radau`, scipy's method with batched stages and compiled algebra,
+            elsewhere scipy's), or a ``scipy.integrate`` method: BDF, LSODA, RK45, DOP853,
+            RK23. The implicit ones get the exact Jacobian on the fused path.
+        rtol: Relative tolerance. The default 1e-6 gives q to ~1e-12 rad and u to ~1e-3 N m
+            after the first second on the paper's run, against an rtol 1e-8 run (rtol 2e-6:
+            u to 0.013 N m; see benchmarks/README.md, section 7).
         atol: Absolute tolerance.
         max_step: Largest step [s].
         divergence_bound: A state component beyond this magnitude stops the run as diverged.

@@ -1,9 +1,10 @@
 """The one entry point that runs a scenario: :func:`simulate`.
 
-The driver owns the loop: it steps a ``scipy.integrate`` solver over the closed loop
-(:class:`~fjrobots.closed_loop.ClosedLoop`), records the samples from the solver's dense
-output, computes the applied torque and the estimates from the same state as each sample,
-shows progress, and stops with :class:`~fjrobots.exceptions.SimulationDivergedError` when a
+The driver owns the loop: it steps the closed loop (:class:`~fjrobots.closed_loop.ClosedLoop`,
+or its fused fast form :class:`~fjrobots.fused.FusedClosedLoop`) with fjrobots' own Radau IIA
+(:mod:`fjrobots.radau`, on the fused path) or a ``scipy.integrate`` solver, records the
+samples from the solver's dense output, computes the applied torque and the estimates from the
+same state as each sample, shows progress, and stops with :class:`~fjrobots.exceptions.SimulationDivergedError` when a
 state leaves its bound or turns NaN. It never returns NaN arrays as results.
 """
 

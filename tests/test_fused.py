@@ -25,6 +25,10 @@ def loops():
     yield "chain7", fj.Scenario(robot=chain, gains=GAINS,
                                 reference=fj.default_reference(chain.rigid),
                                 initial=fj.InitialState(q=0.1))  # fmt: skip
+    yield "quintic", fj.Scenario(robot=paper, gains=GAINS,
+                                 reference=fj.QuinticReference(q0=[0.5] * 3, q1=[1.0, -0.2, 0.3],
+                                                               t0=0.5, t1=3.0),
+                                 initial=fj.InitialState(q=0.5))  # fmt: skip
 
 
 def _tmp_chain():
@@ -49,6 +53,31 @@ def test_same_rhs_and_torque_at_random_states(pair, rng):
         np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-9 * np.abs(a).max())
         u = plain.control(t, y)[0]
         np.testing.assert_allclose(fused.torque(t, y), u, rtol=1e-10, atol=1e-9 * np.abs(u).max())
+
+
+@pytest.mark.parametrize("b", [1, 3, 700])  # 700: the threaded batch of the recording
+def test_batched_rhs_and_torques_equal_the_single_calls(pair, rng, b):
+    """stages() (the Radau stages) and torques() (the recording) against the plain loop,
+    state by state; and the fallback without Pinocchio's parallel calls."""
+    import fjrobots.fused as fused_mod
+
+    plain, fused = pair
+    m = plain.layout.size
+    Y, ts = rng.normal(size=(b, m)), np.sort(rng.uniform(0, 5, size=b))
+    F, U = fused.stages(ts, Y), fused.torques(ts, Y)
+    assert F.shape == (b, m) and U.shape == (b, plain.layout.n)
+    for i in range(0, b, max(1, b // 7)):
+        a = plain(ts[i], Y[i])
+        np.testing.assert_allclose(F[i], a, rtol=1e-10, atol=1e-9 * np.abs(a).max())
+        u = plain.control(ts[i], Y[i])[0]
+        np.testing.assert_allclose(U[i], u, rtol=1e-10, atol=1e-9 * np.abs(u).max())
+    if b == 3:
+        saved = fused_mod._HAS_PARALLEL
+        fused_mod._HAS_PARALLEL = False
+        try:
+            np.testing.assert_allclose(fused.stages(ts, Y), F, rtol=1e-13, atol=1e-12 * np.abs(F).max())
+        finally:
+            fused_mod._HAS_PARALLEL = saved
 
 
 def test_jacobian_against_central_differences(pair, rng):

@@ -96,10 +96,12 @@ def test_non_finite_right_hand_side_fails_cleanly():
 
 def test_lu_solve_kernel_against_numpy(rng):
     for dtype in (float, complex):
-        A = rng.standard_normal((12, 12)) + (1j * rng.standard_normal((12, 12)) if dtype is complex else 0)
+        A = rng.standard_normal((12, 12)) + (
+            1j * rng.standard_normal((12, 12)) if dtype is complex else 0
+        )
         b = rng.standard_normal(12).astype(dtype)
         getrf = lapack.zgetrf if dtype is complex else lapack.dgetrf
-        lu, piv, info = getrf(A)
+        lu, piv, _ = getrf(A)
         x = b.copy()
         K.lu_solve(lu, piv, x)
         np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-10, atol=1e-12)
@@ -125,7 +127,9 @@ def test_paper_run_converges_to_a_tighter_run():
     quoted at, 1e-6 rad on q and 0.01 N m on u."""
     s = fj.paper_scenario(t_final=1.3)
     a = fj.simulate(s)
-    b = fj.simulate(fj.paper_scenario(t_final=1.3, integrator=fj.IntegratorOptions(rtol=1e-7, atol=1e-9)))
+    b = fj.simulate(
+        fj.paper_scenario(t_final=1.3, integrator=fj.IntegratorOptions(rtol=1e-7, atol=1e-9))
+    )
     late = a.t >= 1.0
     assert np.abs(a.q[late] - b.q[late]).max() < 1e-6
     assert np.abs(a.u[late] - b.u[late]).max() < 0.01
