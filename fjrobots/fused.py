@@ -28,12 +28,23 @@ import os
 import numpy as np
 import pinocchio as pin
 
-from . import _kernels as K
 from .closed_loop import ClosedLoop
 from .reference import SinusoidReference
 from .rigid_body import PinocchioModel
 
 __all__ = ["AffineMap", "FusedClosedLoop", "supports_fused"]
+
+K = None  # fjrobots._kernels, imported on first use: numba takes ~0.2 s to import
+
+
+def _load_kernels():
+    global K
+    if K is None:
+        from . import _kernels
+
+        K = _kernels
+    return K
+
 
 _HAS_PARALLEL = hasattr(pin, "abaInParallel") and hasattr(pin, "rneaInParallel")
 #: Batches from this size on (the recorded samples) use both cores in Pinocchio's
@@ -235,6 +246,7 @@ class FusedClosedLoop:
         # The compiled kernels' form of the maps (blocks of X: y 11, r 3 or 2, w 3).
         self._nblocks = m // n + 3
         self._wb = m // n
+        _load_kernels()
         self._CP = K.block_diagonal(Pf[:, :m], n)
         self._CE = K.block_diagonal(Ef, n)
         self._CU = K.block_diagonal(Uf, n)

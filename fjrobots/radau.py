@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import lapack
 
-from . import _kernels as K
 
 __all__ = ["RadauResult", "radau_integrate"]
 
@@ -131,6 +130,8 @@ def radau_integrate(
     Returns:
         A :class:`RadauResult`; on failure ``y`` holds the samples reached.
     """
+    from . import _kernels as K  # numba: imported on first use
+
     y = np.array(y0, dtype=float)
     t_out = np.ascontiguousarray(t_out, dtype=float)
     m = y.size

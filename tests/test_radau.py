@@ -133,3 +133,13 @@ def test_paper_run_converges_to_a_tighter_run():
     late = a.t >= 1.0
     assert np.abs(a.q[late] - b.q[late]).max() < 1e-6
     assert np.abs(a.u[late] - b.u[late]).max() < 0.01
+
+
+def test_max_step_is_honoured_and_t_out_endpoints_exact(rng):
+    A, y0 = _stiff_linear(rng, m=4)
+    t_out = np.array([0.0, 0.25, 0.5, 1.0])
+    res = radau_integrate(lambda t, y: A @ y, lambda t, y: A, y0, t_out, rtol=1e-3, atol=1e-6,
+                          max_step=1e-2)  # fmt: skip
+    assert res.success and res.stats["nsteps"] >= 100  # 1 s in steps of at most 10 ms
+    exact = expm(A * 1.0) @ y0
+    assert np.abs(res.y[-1] - exact).max() < 1e-3 * np.abs(exact).max() + 1e-6
