@@ -179,7 +179,10 @@ def f_u(robot, dyn, x, u):
     return robot.plant_derivative(dyn, x[:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:], u)
 
 
-def speed(mujoco, t_final: float, h: float = 1e-4, rate: float = 1000.0) -> dict:
+def pd_runs(mujoco, t_final: float, h: float = 1e-4, rate: float = 1000.0):
+    """The paper arm's plant in MuJoCo under the 1 kHz motor PD: ``(run, bare, steps)``, where
+    ``run()`` -> (wall [s], max tracking error over the second half [rad]) is the PD loop and
+    ``bare()`` -> wall [s] is MuJoCo stepping alone with ctrl fixed (the floor of the loop)."""
     robot = fj.paper_robot()
     ref = fj.SinusoidReference.paper()
     dyn = robot.create_dynamics()
@@ -208,17 +211,21 @@ def speed(mujoco, t_final: float, h: float = 1e-4, rate: float = 1000.0) -> dict
                 err = max(err, float(np.abs(data.qpos[jq] - ref.sample(data.time).q).max()))
         return time.perf_counter() - t0, err
 
-    def bare():  # MuJoCo stepping alone, ctrl fixed: the floor of the loop above
+    def bare():
         mujoco.mj_resetData(model, data)
         data.qpos[jq], data.qpos[mq] = q0, qm0
         t0 = time.perf_counter()
         mujoco.mj_step(model, data, nstep=periods * every)
         return time.perf_counter() - t0
 
+    return run, bare, periods * every
+
+
+def speed(mujoco, t_final: float, h: float = 1e-4, rate: float = 1000.0) -> dict:
+    run, bare, steps = pd_runs(mujoco, t_final, h, rate)
     walls, errs = zip(*(run() for _ in range(3)))
     wall = min(walls)
     bare_wall = min(bare() for _ in range(3))
-    steps = periods * every
     t_fj = []
     for _ in range(2):
         r = fj.simulate(fj.paper_scenario(t_final=t_final))

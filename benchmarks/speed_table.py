@@ -129,44 +129,11 @@ def mujoco_rows(repeat: int) -> list[tuple] | None:
         import mujoco
     except ImportError:
         return None
-    from mujoco_plant import _index, mjcf, rest_state
+    from mujoco_plant import pd_runs
 
-    robot, ref = fj.paper_robot(), fj.SinusoidReference.paper()
-    dyn = robot.create_dynamics()
-    h, rate, T = 1e-4, 1000.0, 10.0
-    kp, kd = 120.0, 5.0
-    model = mujoco.MjModel.from_xml_string(
-        mjcf(J=float(robot.J[0]), B=float(robot.B[0]), Km=float(robot.Km[0]), h=h, kp=kp, kd=kd)
-    )
-    data = mujoco.MjData(model)
-    jq, mq, _, _ = _index(model, mujoco)
-    q0 = np.asarray(ref.sample(0.0).q)
-    qm0, _ = rest_state(robot, q0)
-    every, periods = round(1.0 / rate / h), round(T * rate)
-
-    def reset():
-        mujoco.mj_resetData(model, data)
-        data.qpos[jq], data.qpos[mq] = q0, qm0
-
-    def bare():
-        reset()
-        t0 = time.perf_counter()
-        mujoco.mj_step(model, data, nstep=periods * every)
-        return time.perf_counter() - t0
-
-    def pd():
-        reset()
-        t0 = time.perf_counter()
-        for k in range(periods):
-            qd = ref.sample(k / rate).q
-            g = dyn.gravity(qd)
-            data.ctrl[:] = qd + g / robot.Km + g / kp
-            mujoco.mj_step(model, data, nstep=every)
-        return time.perf_counter() - t0
-
+    run, bare, steps = pd_runs(mujoco, 10.0)
     b = [bare() for _ in range(repeat)]
-    p = [pd() for _ in range(max(1, repeat // 2))]
-    steps = periods * every
+    p = [run()[0] for _ in range(max(1, repeat // 2))]
     return [
         (
             f"MuJoCo {mujoco.__version__}: bare plant, 10 s at h = 1e-4 s (Euler)",

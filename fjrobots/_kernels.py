@@ -40,6 +40,15 @@ def block_diagonal(M: np.ndarray, n: int) -> np.ndarray:
 
 
 # --- the fused closed loop -----------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _row(C, X, s, i, k):  # pragma: no cover - compiled
+    """(C X[s])[i, k] = sum_j C[i, j, k] X[s, j, k]."""
+    acc = 0.0
+    for j in range(C.shape[1]):
+        acc += C[i, j, k] * X[s, j, k]
+    return acc
+
+
 @njit(cache=True)
 def loop_inputs(X, Y, ts, omega2, phase2, sinusoid, CP, p):  # pragma: no cover - compiled
     """Fill X (b, blocks, n) with the states Y (b, 11n) and, for a sinusoid reference,
@@ -56,14 +65,10 @@ def loop_inputs(X, Y, ts, omega2, phase2, sinusoid, CP, p):  # pragma: no cover 
                     X[s, 11 + j, k] = np.cos(omega2[j * n + k] * ts[s] + phase2[j * n + k])
             for k in range(n):
                 X[s, 13, k] = 1.0
-    rp, cp = CP.shape[0], CP.shape[1]
     for s in range(b):
-        for i in range(rp):
+        for i in range(CP.shape[0]):
             for k in range(n):
-                acc = 0.0
-                for j in range(cp):
-                    acc += CP[i, j, k] * X[s, j, k]
-                p[i, k, s] = acc
+                p[i, k, s] = _row(CP, X, s, i, k)
 
 
 @njit(cache=True)
@@ -76,14 +81,10 @@ def loop_outputs(X, wb, wp, wo, wc, CE, out):  # pragma: no cover - compiled
             X[s, wb, k] = wp[k, s]
             X[s, wb + 1, k] = wo[k, s]
             X[s, wb + 2, k] = wc[k, s]
-    re, ce = CE.shape[0], CE.shape[1]
     for s in range(b):
-        for i in range(re):
+        for i in range(CE.shape[0]):
             for k in range(n):
-                acc = 0.0
-                for j in range(ce):
-                    acc += CE[i, j, k] * X[s, j, k]
-                out[s, i * n + k] = acc
+                out[s, i * n + k] = _row(CE, X, s, i, k)
 
 
 @njit(cache=True)
@@ -94,13 +95,9 @@ def loop_output(X, wb, wp, wo, wc, CE, out):  # pragma: no cover - compiled
         X[0, wb, k] = wp[k]
         X[0, wb + 1, k] = wo[k]
         X[0, wb + 2, k] = wc[k]
-    re, ce = CE.shape[0], CE.shape[1]
-    for i in range(re):
+    for i in range(CE.shape[0]):
         for k in range(n):
-            acc = 0.0
-            for j in range(ce):
-                acc += CE[i, j, k] * X[0, j, k]
-            out[i * n + k] = acc
+            out[i * n + k] = _row(CE, X, 0, i, k)
 
 
 # --- Radau IIA algebra -----------------------------------------------------------------------
