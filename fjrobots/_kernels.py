@@ -243,3 +243,63 @@ def radau_sample(ys, k, t_out, t_old, h, y_old, Q, t, y):  # pragma: no cover - 
                 ys[j, i] = y_old[i] + x * (Q[i, 0] + x * (Q[i, 1] + x * Q[i, 2]))
         j += 1
     return j
+
+
+# --- the real-time controller's fast path (fjrobots.realtime) --------------------------------
+@njit(cache=True)
+def rt_rates(X, CP, CA, neg_k1, tau2, p):  # pragma: no cover - compiled
+    """The law's first stages on X (17, n): p = [v̂; τ_o] = CP X[:11]; x̄2 = -k1 (q - q_d)
+    + q̇_d and s2 = (x̄2 - x2f) / tau2 into block 11 (the plain law's very operations); the
+    controller's acceleration a_c = CA X[:12] into p[2]."""
+    n = X.shape[2]
+    for i in range(2):
+        for k in range(n):
+            p[i, k] = _row(CP, X, 0, i, k)
+    for k in range(n):
+        x2_bar = neg_k1 * (X[0, 7, k] - X[0, 9, k]) + X[0, 10, k]
+        X[0, 11, k] = (x2_bar - X[0, 4, k]) / tau2
+    for k in range(n):
+        p[2, k] = _row(CA, X, 0, 0, k)
+
+
+@njit(cache=True)
+def rt_filters(X, CS):  # pragma: no cover - compiled
+    """[s3; s4] = CS X[:13] into blocks 13, 14 (w_c in block 12)."""
+    n = X.shape[2]
+    for i in range(2):
+        for k in range(n):
+            X[0, 13 + i, k] = _row(CS, X, 0, i, k)
+
+
+@njit(cache=True)
+def rt_torque(X, CU, limit, u_cmd):  # pragma: no cover - compiled
+    """u_cmd = CU X[:15]; the applied u, clipped to +-limit (inf: none), into block 15."""
+    n = X.shape[2]
+    for k in range(n):
+        c = _row(CU, X, 0, 0, k)
+        u_cmd[k] = c
+        lim = limit[k]
+        X[0, 15, k] = min(max(c, -lim), lim)
+
+
+@njit(cache=True)
+def rt_euler(X, CE, h, dw):  # pragma: no cover - compiled
+    """w += h ẇ with ẇ = CE X (w_o in block 16): the controller state in blocks 0..6."""
+    n = X.shape[2]
+    for i in range(7):
+        for k in range(n):
+            dw[i * n + k] = _row(CE, X, 0, i, k) * h
+    for i in range(7):
+        for k in range(n):
+            X[0, i, k] = X[0, i, k] + dw[i * n + k]
+
+
+@njit(cache=True)
+def rt_sinusoid(X, t, omega, phase, offset, amp, neg_amp_omega):  # pragma: no cover
+    """q_d = offset + amp cos(omega t + phase), q̇_d = (-amp omega) sin(...) into blocks 9,
+    10 (SinusoidReference.sample's operations)."""
+    n = X.shape[2]
+    for k in range(n):
+        arg = t * omega[k] + phase[k]
+        X[0, 9, k] = offset[k] + amp[k] * np.cos(arg)
+        X[0, 10, k] = neg_amp_omega[k] * np.sin(arg)

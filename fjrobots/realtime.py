@@ -343,7 +343,9 @@ _FAST_COLS = ("z1", "z2", "z3", "z4", "x2f", "x3f", "x4f", "q", "qm", "q_d", "v_
 class _FastPath:
     """Preallocated buffers and affine maps of one :class:`RealTimeDSC` ("euler").
 
-    X (17n) holds the blocks ``_FAST_COLS``. The law at a sample, in stages::
+    X (17n) holds the blocks ``_FAST_COLS``; each stage below is one compiled kernel over X
+    (:mod:`fjrobots._kernels`, ``rt_*``) between the two Pinocchio calls. The law at a sample,
+    in stages::
 
         [v̂, τ_o] = P @ X[:11n]     x̄2 = -k1 (q - q_d) + q̇_d     s2 = (x̄2 - x2f) / tau2
         a_c = A @ X[:12n]     w_c = rnea(q, v̂, a_c)  (eq 24)     [s3, s4] = S @ X[:13n]
@@ -357,7 +359,7 @@ class _FastPath:
     """
 
     def __init__(self, c: RealTimeDSC) -> None:
-        from .fused import AffineMap, _Forms
+        from .fused import _Forms, _load_kernels
 
         n, g, r = c.n, c.gains, c.robot
         self.n = n
@@ -389,35 +391,35 @@ class _FastPath:
             assert not form[:, m * n :].any()
             return np.ascontiguousarray(form[:, : m * n])
 
-        # (block-wise from AffineMap's threshold on: every block is diagonal)
-        self.maps = {
-            "P": AffineMap(reads_only(P, 11), n),
-            "A": AffineMap(reads_only(a_c, 12), n),
-            "S": AffineMap(reads_only(np.vstack([x3f_dot, x4f_dot]), 13), n),
-            "U": AffineMap(reads_only(u, 15), n),
-            "E": AffineMap(E, n),
+        maps = {
+            "P": reads_only(P, 11),
+            "A": reads_only(a_c, 12),
+            "S": reads_only(np.vstack([x3f_dot, x4f_dot]), 13),
+            "U": reads_only(u, 15),
+            "E": E,
         }
-        self.P, self.A, self.S, self.U, self.E = (self.maps[k].apply for k in "PASUE")
         self.tau2 = g.tau2
+        # The stages as compiled kernels over X's blocks (every block of the maps is
+        # diagonal: gains and flexible-joint parameters act joint by joint).
+        self.K = _load_kernels()
+        self.C = {k: self.K.block_diagonal(M, n) for k, M in maps.items()}
 
         X = self.X = np.zeros(17 * n)
         blk = {k: X[i * n : (i + 1) * n] for i, k in enumerate(_FAST_COLS)}
-        self.w, self.X11, self.X12, self.X13, self.X15 = (
-            X[: 7 * n], X[: 11 * n], X[: 12 * n], X[: 13 * n], X[: 15 * n]
-        )
-        self.s34 = X[13 * n : 15 * n]
+        self.w = X[: 7 * n]
         self.q, self.qm, self.q_d, self.v_d = blk["q"], blk["qm"], blk["q_d"], blk["v_d"]
         self.s2, self.s3, self.s4 = blk["s2"], blk["s3"], blk["s4"]
         self.x2f = blk["x2f"]
         self.u, self.w_o, self.w_c = blk["u"], blk["w_o"], blk["w_c"]
-        self.p = np.zeros(2 * n)
-        self.v_hat, self.tau_o = self.p[:n], self.p[n:]
-        self.a_c, self.x2_bar = np.zeros(n), np.zeros(n)
+        self.X3 = X.reshape(1, 17, n)
+        self.p = np.zeros((3, n))
+        self.v_hat, self.tau_o, self.a_c = self.p
         self.neg_k1 = -g.k1
         self.dw = np.zeros(7 * n)
         self.u_cmd = np.zeros(n)
         self.limit = c._limit
         self.neg_limit = None if c._limit is None else -c._limit
+        self.limit_or_inf = np.full(n, np.inf) if c._limit is None else np.array(c._limit, float) * np.ones(n)
 
         if isinstance(r.rigid, PinocchioModel):
             import functools
@@ -437,20 +439,14 @@ class _FastPath:
         self.sinusoid = type(ref) is SinusoidReference
         if self.sinusoid:  # q_d = offset + A cos(ω t + φ), q̇_d = (-A ω) sin(ω t + φ)
             self.omega, self.phase, self.offset = ref.omega, ref.phase, ref.offset
-            self.amp, self.neg_amp_omega = ref.amplitude, -ref.amplitude * ref.omega
-            self.arg, self.cos, self.sin = np.zeros(n), np.zeros(n), np.zeros(n)
+            self.amp = ref.amplitude * np.ones(n)
+            self.neg_amp_omega = -ref.amplitude * ref.omega * np.ones(n)
 
     def sample(self, t: float) -> None:
         """q_d(t), q̇_d(t) into X (the same arithmetic as SinusoidReference.sample)."""
         if self.sinusoid:
-            arg = self.arg
-            np.multiply(t, self.omega, out=arg)
-            np.add(arg, self.phase, out=arg)
-            np.cos(arg, out=self.cos)
-            np.sin(arg, out=self.sin)
-            np.multiply(self.amp, self.cos, out=self.q_d)
-            np.add(self.offset, self.q_d, out=self.q_d)
-            np.multiply(self.neg_amp_omega, self.sin, out=self.v_d)
+            self.K.rt_sinusoid(self.X3, t, self.omega, self.phase, self.offset, self.amp,
+                               self.neg_amp_omega)  # fmt: skip
         else:
             s = self.reference.sample(t)
             self.q_d[:] = s.q
@@ -458,26 +454,16 @@ class _FastPath:
 
     def rates(self) -> None:
         """The law's stages up to [s3, s4] at X's (w, q, qm, q_d, v_d)."""
-        self.P(self.X11, out=self.p)
-        x2_bar = self.x2_bar  # -k1 (q - q_d) + q̇_d, as the plain law computes it
-        np.subtract(self.q, self.q_d, out=x2_bar)
-        np.multiply(self.neg_k1, x2_bar, out=x2_bar)
-        np.add(x2_bar, self.v_d, out=x2_bar)
-        np.subtract(x2_bar, self.x2f, out=self.s2)
-        np.divide(self.s2, self.tau2, out=self.s2)
-        self.A(self.X12, out=self.a_c)
+        C = self.C
+        self.K.rt_rates(self.X3, C["P"], C["A"], self.neg_k1, self.tau2, self.p)
         self.w_c[:] = self.rnea(self.q, self.v_hat, self.a_c)
-        self.S(self.X13, out=self.s34)
+        self.K.rt_filters(self.X3, C["S"])
 
     def law(self, t: float) -> None:
         """The law at t with w, q, qm in X: the stages, u_cmd and the applied u."""
         self.sample(t)
         self.rates()
-        self.U(self.X15, out=self.u_cmd)
-        if self.limit is None:
-            self.u[:] = self.u_cmd
-        else:
-            np.clip(self.u_cmd, self.neg_limit, self.limit, out=self.u)
+        self.K.rt_torque(self.X3, self.C["U"], self.limit_or_inf, self.u_cmd)
 
     def reset(self, t: float, w: np.ndarray, q: np.ndarray, qm: np.ndarray) -> None:
         self.w[:] = w
@@ -488,10 +474,7 @@ class _FastPath:
     def euler(self, h: float) -> None:
         """w += h ẇ, with ẇ at X (p and the stages must be those of X)."""
         self.w_o[:] = self.aba(self.q, self.v_hat, self.tau_o)
-        dw = self.dw
-        self.E(self.X, out=dw)
-        np.multiply(dw, h, out=dw)
-        np.add(self.w, dw, out=self.w)
+        self.K.rt_euler(self.X3, self.C["E"], h, self.dw)
 
     def step(self, t0: float, t1: float, q, qm, dt: float, substeps: int) -> np.ndarray:
         """RealTimeDSC.step for 'euler': advance w from t0 to t1 with the held inputs, then

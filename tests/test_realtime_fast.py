@@ -81,10 +81,11 @@ def test_fast_step_matches_plain_step(which, chain7):
 
 
 def test_fast_step_block_wise_maps(tmp_path):
-    """With many joints the large maps run block-wise (fjrobots.fused.AffineMap): same answers."""
+    """16 joints (the maps as block-diagonal kernels, (7, 17, 16) coefficients for E): same
+    answers."""
     robot = fj.load_robot(fj.write_serial_chain_urdf(tmp_path / "c.urdf", 16))
     sc = fj.default_scenario(robot, t_final=0.3)
-    assert fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference)._fp.maps["E"].C is not None
+    assert fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference)._fp.C["E"].shape == (7, 17, 16)
     _check(sc, _measurements(sc))
 
 
