@@ -17,7 +17,8 @@ Rows:
   numpy baseline* (:class:`fjrobots.ClosedLoop`, one concept per module), and the fused path
   (:class:`fjrobots.fused.FusedClosedLoop`) for one state and per state in the batch of three
   Radau stages.
-* **The 10 s paper run**: ``fjrobots.simulate`` (the fused loop under fjrobots' own Radau),
+* **The 10 s paper run**: ``fjrobots.simulate`` (the fused loop under fjrobots' own Radau;
+  and with ``method="Radau9"``, its 5-stage order-9 Radau IIA, at rtol 1e-7),
   scipy's Radau on the same fused loop and exact Jacobian, and the naive baseline (plain loop,
   scipy Radau with finite-difference Jacobians); MuJoCo stepping the same flexible-joint plant
   (benchmarks/mujoco_plant.py: rotor hinges + tendon springs, agreement 7e-16 rad) for 10 s,
@@ -99,8 +100,11 @@ def _scipy_radau_on_fused(scenario):
 def run_rows(repeat: int, accuracy: bool) -> tuple[list[tuple], dict]:
     s = fj.paper_scenario()
     fj.simulate(fj.paper_scenario(t_final=0.05))  # load the compiled kernels once
+    s9 = fj.paper_scenario(integrator=fj.IntegratorOptions(method="Radau9", rtol=1e-7, atol=1e-9))
+    fj.simulate(fj.paper_scenario(t_final=0.05, integrator=s9.integrator))
     runs = {
         "fjrobots.simulate (own Radau, fused loop)": lambda: fj.simulate(s),
+        "fjrobots.simulate, method Radau9 (order 9), rtol 1e-7": lambda: fj.simulate(s9),
         "scipy Radau, same fused loop + exact Jacobian": lambda: _scipy_radau_on_fused(s),
         "naive: ClosedLoop + scipy Radau, f.d. Jacobian": lambda: fj.simulate(s, fused=False),
     }

@@ -122,41 +122,55 @@ def lu_solve(lu, piv, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def radau_newton(F, W, mh, TI, T, lr, pr, lc, pc, inv_scale, y, dW, Y):  # pragma: no cover
-    """One simplified-Newton update of the collocation system in W = TI Z.
+def radau_newton(F, W, mh, TI, T, lr, pr, lcs, pcs, inv_scale, y, dW, Y, znorm):  # noqa: E501, RUF100  # pragma: no cover
+    """One simplified-Newton update of the s-stage collocation system in W = TI Z.
 
-    R = TI F - mh W; dW[0] = Ar^-1 R[0]; dW[1] + i dW[2] = Ac^-1 (R[1] + i R[2]) with the
-    LU factors (lr, pr) of Ar = MU_REAL/h I - J and (lc, pc) of Ac = MU_COMPLEX/h I - J;
-    W += dW; Y = y + T W (the next stage states). Returns the RMS of dW * inv_scale.
+    R = TI F - mh W (s, m); dW[0] = Ar^-1 R[0]; per complex pair p,
+    dW[1+2p] + i dW[2+2p] = Ap^-1 (R[1+2p] + i R[2+2p]), with the LU factors (lr, pr) of
+    Ar = MU[0,0]/h I - J and (lcs[p], pcs[p]) of Ap = mu_p/h I - J; then W += dW and
+    Y = y + T W (the next stage states). Returns the RMS of dW * inv_scale, or with
+    ``znorm`` of (T dW) * inv_scale.
     """
-    m = y.shape[0]
-    r0 = np.empty(m)
-    rc = np.empty(m, dtype=np.complex128)
+    s, m = W.shape
+    R = np.empty((s, m))
     for i in range(m):
-        f0, f1, f2 = F[0, i], F[1, i], F[2, i]
-        w0, w1, w2 = W[0, i], W[1, i], W[2, i]
-        r0[i] = TI[0, 0] * f0 + TI[0, 1] * f1 + TI[0, 2] * f2 - mh[0, 0] * w0
-        re = TI[1, 0] * f0 + TI[1, 1] * f1 + TI[1, 2] * f2 - (mh[1, 1] * w1 + mh[1, 2] * w2)
-        im = TI[2, 0] * f0 + TI[2, 1] * f1 + TI[2, 2] * f2 - (mh[2, 1] * w1 + mh[2, 2] * w2)
-        rc[i] = re + 1j * im
+        for a in range(s):
+            acc = 0.0
+            for b in range(s):
+                acc += TI[a, b] * F[b, i] - mh[a, b] * W[b, i]
+            R[a, i] = acc
+    r0 = R[0].copy()
     lu_solve(lr, pr, r0)
-    lu_solve(lc, pc, rc)
+    for i in range(m):
+        dW[0, i] = r0[i]
+    rc = np.empty(m, dtype=np.complex128)
+    for p in range(lcs.shape[0]):
+        for i in range(m):
+            rc[i] = R[1 + 2 * p, i] + 1j * R[2 + 2 * p, i]
+        lu_solve(lcs[p], pcs[p], rc)
+        for i in range(m):
+            dW[1 + 2 * p, i] = rc[i].real
+            dW[2 + 2 * p, i] = rc[i].imag
     acc = 0.0
     for i in range(m):
-        a, c = r0[i], rc[i]
-        dW[0, i] = a
-        dW[1, i] = c.real
-        dW[2, i] = c.imag
         sc = inv_scale[i]
-        acc += (a * sc) ** 2 + (c.real * sc) ** 2 + (c.imag * sc) ** 2
+        for a in range(s):
+            if znorm:  # the increment in Z = T W (the stage states' own units)
+                d = 0.0
+                for b in range(s):
+                    d += T[a, b] * dW[b, i]
+            else:
+                d = dW[a, i]
+            acc += (d * sc) ** 2
     for i in range(m):
-        w0 = W[0, i] + dW[0, i]
-        w1 = W[1, i] + dW[1, i]
-        w2 = W[2, i] + dW[2, i]
-        W[0, i], W[1, i], W[2, i] = w0, w1, w2
-        for s in range(3):
-            Y[s, i] = y[i] + T[s, 0] * w0 + T[s, 1] * w1 + T[s, 2] * w2
-    return np.sqrt(acc / (3 * m))
+        for a in range(s):
+            W[a, i] += dW[a, i]
+        for a in range(s):
+            z = 0.0
+            for b in range(s):
+                z += T[a, b] * W[b, i]
+            Y[a, i] = y[i] + z
+    return np.sqrt(acc / (s * m))
 
 
 @njit(cache=True)
@@ -164,45 +178,55 @@ def radau_begin(Q, y_old, y, t, h, t_old, h_last, atol, rtol, C, TI, mu, ts, inv
     """Set up a step of size h from (t, y).
 
     ts = t + h C (the stage times); inv_scale = 1 / (atol + rtol |y|); mh = mu / h; and
-    the Newton start from the last step's collocation polynomial Q (m, 3) at the new nodes:
-    Z0 = y_old + Q [x, x^2, x^3] - y with x = (ts - t_old) / h_last, W = TI Z0, Y = y + Z0.
-    With no last step (Q of size 0), Z0 = 0.
+    the Newton start from the last step's collocation polynomial Q (m, s) at the new nodes:
+    Z0 = y_old + sum_k Q[:, k] x^(k+1) - y with x = (ts - t_old) / h_last, W = TI Z0,
+    Y = y + Z0. With no last step (Q of size 0), Z0 = 0.
     """
-    m = y.shape[0]
-    for s in range(3):
-        ts[s] = t + h * C[s]
-        for c in range(3):
-            mh[s, c] = mu[s, c] / h
+    s, m = W.shape
+    for a in range(s):
+        ts[a] = t + h * C[a]
+        for b in range(s):
+            mh[a, b] = mu[a, b] / h
     first = Q.shape[0] == 0
-    z = np.empty(3)
+    z = np.empty(s)
     for i in range(m):
         inv_scale[i] = 1.0 / (atol + rtol * abs(y[i]))
-        for s in range(3):
+        for a in range(s):
             if first:
-                z[s] = 0.0
+                z[a] = 0.0
             else:
-                xs = (ts[s] - t_old) / h_last
-                z[s] = y_old[i] - y[i] + xs * (Q[i, 0] + xs * (Q[i, 1] + xs * Q[i, 2]))
-            Y[s, i] = y[i] + z[s]
-        for s in range(3):
-            W[s, i] = TI[s, 0] * z[0] + TI[s, 1] * z[1] + TI[s, 2] * z[2]
+                x = (ts[a] - t_old) / h_last
+                acc = 0.0
+                for k in range(s - 1, -1, -1):
+                    acc = (acc + Q[i, k]) * x
+                z[a] = y_old[i] - y[i] + acc
+            Y[a, i] = y[i] + z[a]
+        for a in range(s):
+            acc = 0.0
+            for b in range(s):
+                acc += TI[a, b] * z[b]
+            W[a, i] = acc
 
 
 @njit(cache=True)
 def radau_error(W, T, Ecoef, h, f, y, lr, pr, atol, rtol, y_new, ZE, err):  # pragma: no cover
-    """Finish a step: Z = T W, y_new = y + Z[2], ZE = E Z / h, err = Ar^-1 (f + ZE).
+    """Finish a step: Z = T W, y_new = y + Z[-1], ZE = E Z / h, err = Ar^-1 (f + ZE).
 
     Returns the RMS of err / (atol + rtol max(|y|, |y_new|)).
     """
-    m = y.shape[0]
+    s, m = W.shape
     rhs = np.empty(m)
     for i in range(m):
-        w0, w1, w2 = W[0, i], W[1, i], W[2, i]
-        z0 = T[0, 0] * w0 + T[0, 1] * w1 + T[0, 2] * w2
-        z1 = T[1, 0] * w0 + T[1, 1] * w1 + T[1, 2] * w2
-        z2 = T[2, 0] * w0 + T[2, 1] * w1 + T[2, 2] * w2
-        y_new[i] = y[i] + z2
-        ZE[i] = (Ecoef[0] * z0 + Ecoef[1] * z1 + Ecoef[2] * z2) / h
+        ze = 0.0
+        zl = 0.0
+        for a in range(s):
+            z = 0.0
+            for b in range(s):
+                z += T[a, b] * W[b, i]
+            ze += Ecoef[a] * z
+            zl = z
+        y_new[i] = y[i] + zl
+        ZE[i] = ze / h
         rhs[i] = f[i] + ZE[i]
     lu_solve(lr, pr, rhs)
     acc = 0.0
@@ -216,22 +240,28 @@ def radau_error(W, T, Ecoef, h, f, y, lr, pr, atol, rtol, y_new, ZE, err):  # pr
 
 @njit(cache=True)
 def radau_dense(W, T, P, Q):  # pragma: no cover - compiled
-    """Q = Z^T P with Z = T W: the step's collocation polynomial, shape (m, 3)."""
-    m = W.shape[1]
+    """Q = Z^T P with Z = T W: the step's collocation polynomial, shape (m, s)."""
+    s, m = W.shape
+    z = np.empty(s)
     for i in range(m):
-        w0, w1, w2 = W[0, i], W[1, i], W[2, i]
-        z0 = T[0, 0] * w0 + T[0, 1] * w1 + T[0, 2] * w2
-        z1 = T[1, 0] * w0 + T[1, 1] * w1 + T[1, 2] * w2
-        z2 = T[2, 0] * w0 + T[2, 1] * w1 + T[2, 2] * w2
-        for c in range(3):
-            Q[i, c] = z0 * P[0, c] + z1 * P[1, c] + z2 * P[2, c]
+        for a in range(s):
+            acc = 0.0
+            for b in range(s):
+                acc += T[a, b] * W[b, i]
+            z[a] = acc
+        for c in range(s):
+            acc = 0.0
+            for a in range(s):
+                acc += z[a] * P[a, c]
+            Q[i, c] = acc
 
 
 @njit(cache=True)
 def radau_sample(ys, k, t_out, t_old, h, y_old, Q, t, y):  # pragma: no cover - compiled
-    """Fill ys[k:j] for the samples t_out[k:j] in (t_old, t] from the polynomial Q (the
-    sample at t itself exactly y). Returns j."""
+    """Fill ys[k:j] for the samples t_out[k:j] in (t_old, t] from the polynomial Q (m, s)
+    (the sample at t itself exactly y). Returns j."""
     N, m = ys.shape
+    s = Q.shape[1]
     j = k
     while j < N and t_out[j] <= t:
         if t_out[j] == t:
@@ -240,7 +270,10 @@ def radau_sample(ys, k, t_out, t_old, h, y_old, Q, t, y):  # pragma: no cover - 
         else:
             x = (t_out[j] - t_old) / h
             for i in range(m):
-                ys[j, i] = y_old[i] + x * (Q[i, 0] + x * (Q[i, 1] + x * Q[i, 2]))
+                acc = 0.0
+                for c in range(s - 1, -1, -1):
+                    acc = (acc + Q[i, c]) * x
+                ys[j, i] = y_old[i] + acc
         j += 1
     return j
 

@@ -319,11 +319,11 @@ class FusedClosedLoop:
         n = self.n
         b = ts.shape[0]
         ws = self._ws.get(b)
-        if ws is None:  # a workspace per batch size used in a loop (1, 3); others are fresh
+        if ws is None:  # a workspace per batch size used in a loop (Radau's 3 or 5 stages)
             X, p = np.empty((b, self._nblocks, n)), np.empty((6, n, b))
             views = tuple(p[i, :, 0] for i in range(6)) if b == 1 else tuple(p)
             ws = (X, p, views)
-            if b <= 3:
+            if b <= 5:
                 self._ws[b] = ws
         X, p, (q, v, tau_p, vh, tau_o, a_c) = ws
         if not self._sinusoid:

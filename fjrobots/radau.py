@@ -35,41 +35,100 @@ from scipy.linalg import lapack
 
 __all__ = ["RadauResult", "radau_integrate"]
 
-S6 = 6**0.5
-#: Collocation nodes c_i.
-C = np.array([(4 - S6) / 10, (4 + S6) / 10, 1.0])
-#: Embedded error-estimate weights.
-E = np.array([-13 - 7 * S6, -13 + 7 * S6, -1]) / 3
-#: Eigenvalues of A^-1: one real, one complex pair.
-MU_REAL = 3 + 3 ** (2 / 3) - 3 ** (1 / 3)
-MU_COMPLEX = 3 + 0.5 * (3 ** (1 / 3) - 3 ** (2 / 3)) - 0.5j * (3 ** (5 / 6) + 3 ** (7 / 6))
-#: A = T diag(mu)^-1 T^-1 (T, TI as in scipy / Hairer-Wanner).
-T = np.array([
-    [0.09443876248897524, -0.14125529502095421, 0.03002919410514742],
-    [0.25021312296533332, 0.20412935229379994, -0.38294211275726192],
-    [1, 1, 0],
-])  # fmt: skip
-TI = np.array([
-    [4.17871859155190428, 0.32768282076106237, 0.52337644549944951],
-    [-4.17871859155190428, -0.32768282076106237, 0.47662355450055044],
-    [0.50287263494578682, -2.57192694985560522, 0.59603920482822492],
-])  # fmt: skip
-TI_REAL = TI[0]
-TI_COMPLEX = TI[1] + 1j * TI[2]
-#: Dense output: y(t_old + x h) = y_old + Z^T P [x, x^2, x^3].
-P = np.array([
-    [13 / 3 + 7 * S6 / 3, -23 / 3 - 22 * S6 / 3, 10 / 3 + 5 * S6],
-    [13 / 3 - 7 * S6 / 3, -23 / 3 + 22 * S6 / 3, 10 / 3 - 5 * S6],
-    [1 / 3, -8 / 3, 10 / 3],
-])  # fmt: skip
-#: diag(MU_REAL, MU_COMPLEX) acting on W = [w_real, Re w_c, Im w_c] as a real 3x3 matrix.
-MU_BLOCK = np.array([
-    [MU_REAL, 0.0, 0.0],
-    [0.0, MU_COMPLEX.real, -MU_COMPLEX.imag],
-    [0.0, MU_COMPLEX.imag, MU_COMPLEX.real],
-])  # fmt: skip
+@dataclass(frozen=True)
+class RadauTableau:
+    """The s-stage Radau IIA method (order 2s - 1) in the form the integrator uses.
+
+    Attributes:
+        s: Stages (3: order 5, scipy's method; 5: order 9).
+        C: Collocation nodes, (s,), C[-1] = 1.
+        T, TI: A^-1 = T MU TI with TI = T^-1, (s, s).
+        MU: Real block-diagonal: A^-1's real eigenvalue, then per complex pair a 2x2 block
+            [[a, b], [-b, a]] for the eigenvalue a + ib, (s, s).
+        mu_pairs: a - ib per pair (the complex systems' shifts), (npairs,).
+        E: Error estimate: err = (MU[0,0]/h I - J)^-1 (f0 + E Z / h), (s,).
+        P: Dense output: y(t_old + x h) = y_old + sum_k (Z^T P)[:, k] x^(k+1), (s, s).
+        newton_maxiter: Simplified-Newton iterations allowed per step.
+        newton_norm_in_z: Measure the Newton increments in Z = T W (s = 5: TI's entries reach
+            33, and increments in W would ask for 30x more than the tolerance) or, as scipy
+            for s = 3, in W.
+    """
+
+    s: int
+    C: np.ndarray
+    T: np.ndarray
+    TI: np.ndarray
+    MU: np.ndarray
+    mu_pairs: np.ndarray
+    E: np.ndarray
+    P: np.ndarray
+    newton_maxiter: int
+    newton_norm_in_z: bool
+
+
+def radau_tableau(s: int) -> RadauTableau:
+    """The coefficients of the s-stage Radau IIA method, computed (s odd: 3 or 5).
+
+    Nodes: the zeros of d^(s-1)/dx^(s-1) [x^(s-1) (x-1)^s]; A by integrating the Lagrange
+    basis; the embedded error estimate (Hairer & Wanner IV.8) from the order-s quadrature on
+    the nodes (0, C) with weight gamma0 = 1 / (A^-1's real eigenvalue) at 0. For s = 3 this is
+    scipy's tableau (its E and P are reproduced to rounding: tests/test_radau.py).
+    """
+    from numpy.polynomial import polynomial as npp
+
+    if s not in (3, 5):
+        raise ValueError(f"Radau IIA with {s} stages is not provided; use 3 or 5.")
+    d = npp.polyder(npp.polymul(npp.polypow([0.0, 1.0], s - 1), npp.polypow([-1.0, 1.0], s)),
+                    s - 1)  # fmt: skip
+    c = np.sort(np.real(npp.polyroots(d)))
+    c[-1] = 1.0
+    A = np.empty((s, s))
+    for j in range(s):
+        lj = np.array([1.0])
+        for k in range(s):
+            if k != j:
+                lj = npp.polymul(lj, np.array([-c[k], 1.0]) / (c[j] - c[k]))
+        A[:, j] = npp.polyval(c, npp.polyint(lj))
+    Ainv = np.linalg.inv(A)
+    ev, V = np.linalg.eig(Ainv)
+    r = int(np.argmin(np.abs(ev.imag)))
+    pairs = [i for i in range(s) if ev[i].imag > 1e-12]
+    pairs.sort(key=lambda i: ev[i].real)
+    # Eigenvectors scaled so that their last entry is 1 (T[-1] = [1, 1, 0, 1, 0, ...], as
+    # scipy's): W = TI Z is then in the units of Z, which the Newton test relies on.
+    cols = [(V[:, r] / V[-1, r]).real]
+    for i in pairs:
+        v = V[:, i] / V[-1, i]
+        cols += [v.real, v.imag]
+    T = np.column_stack(cols)
+    TI = np.linalg.inv(T)
+    MU = TI @ Ainv @ T
+    MU[np.abs(MU) < 1e-12 * np.abs(MU).max()] = 0.0
+    mu_pairs = np.array([MU[1 + 2 * p, 1 + 2 * p] - 1j * MU[1 + 2 * p, 2 + 2 * p]
+                         for p in range(len(pairs))])  # fmt: skip
+    mu_real = MU[0, 0]
+    g0 = 1.0 / mu_real
+    M = np.array([c ** (k - 1) for k in range(1, s + 1)])
+    b_hat = np.linalg.solve(M, [1.0 / k - (g0 if k == 1 else 0.0) for k in range(1, s + 1)])
+    e = b_hat @ Ainv
+    e[-1] -= 1.0
+    Vand = np.array([[ci ** (k + 1) for k in range(s)] for ci in c])
+    return RadauTableau(s=s, C=c, T=T, TI=TI, MU=MU, mu_pairs=mu_pairs, E=e * mu_real,
+                        P=np.linalg.inv(Vand).T, newton_maxiter=6 if s == 3 else 7,
+                        newton_norm_in_z=s != 3)  # fmt: skip
+
+
+_TABLEAUX: dict[int, RadauTableau] = {}
+
+
+def tableau(s: int) -> RadauTableau:
+    """:func:`radau_tableau`, computed once per s."""
+    if s not in _TABLEAUX:
+        _TABLEAUX[s] = radau_tableau(s)
+    return _TABLEAUX[s]
+
+
 EPS = float(np.finfo(float).eps)
-NEWTON_MAXITER = 6
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
 
@@ -112,6 +171,7 @@ def radau_integrate(
     max_step: float = math.inf,
     stages: Stages | None = None,
     on_step: Callable[[float, np.ndarray], None] | None = None,
+    s: int = 3,
 ) -> RadauResult:
     """Integrate y' = fun(t, y) from t_out[0] to t_out[-1], sampling y at ``t_out``.
 
@@ -122,10 +182,12 @@ def radau_integrate(
         t_out: Increasing sample times [s], shape (N,).
         rtol, atol: Tolerances (scalars), as in ``scipy.integrate.solve_ivp``.
         max_step: Largest step [s].
-        stages: Batched right-hand side ``stages(ts (3,), Y (3, m)) -> (3, m)``; by default
-            three calls of ``fun``.
+        stages: Batched right-hand side ``stages(ts (s,), Y (s, m)) -> (s, m)``; by default
+            s calls of ``fun``.
         on_step: Called as ``on_step(t, y)`` after every accepted step; an exception it
             raises (e.g. a divergence check) ends the run and is returned as ``error``.
+        s: Stages: 3 (order 5, scipy's method, the default) or 5 (order 9: far fewer steps
+            at a given tolerance on smooth solutions; see benchmarks/README.md).
 
     Returns:
         A :class:`RadauResult`; on failure ``y`` holds the samples reached.
@@ -138,7 +200,13 @@ def radau_integrate(
     if stages is None:
 
         def stages(ts: np.ndarray, Y: np.ndarray) -> np.ndarray:
-            return np.stack([fun(float(ts[i]), Y[i]) for i in range(3)])
+            return np.stack([fun(float(ts[i]), Y[i]) for i in range(Y.shape[0])])
+
+    tab = tableau(s)
+    C, T, TI, MU, E, P = tab.C, tab.T, tab.TI, tab.MU, tab.E, tab.P
+    MU_REAL, mu_pairs, NEWTON_MAXITER = float(MU[0, 0]), tab.mu_pairs, tab.newton_maxiter
+    expo = 1.0 / (s + 1)  # the error estimate is O(h^(s+1))
+    znorm = tab.newton_norm_in_z
 
     nfev = njev = nlu = nsteps = nrej = 0
     t = float(t_out[0])
@@ -169,28 +237,31 @@ def radau_integrate(
     if d1 <= 1e-15 and d2 <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
     else:
-        h1 = (0.01 / max(d1, d2)) ** 0.25
+        h1 = (0.01 / max(d1, d2)) ** expo
     h_abs = min(100 * h0, h1, interval, max_step)
 
     h_abs_old: float | None = None
     err_old: float | None = None
-    LU: tuple | None = None  # LU factors of MU_REAL/h I - J and MU_COMPLEX/h I - J
+    LU: tuple | None = None  # LU factors of MU_REAL/h I - J and of mu_p/h I - J per pair
     h_lu = 0.0  # the h they were made for
     current_jac = True
-    Q = np.empty((0, 3))  # the last step's collocation polynomial (m, 3); none yet
-    Qn = np.empty((m, 3))
+    Q = np.empty((0, s))  # the last step's collocation polynomial (m, s); none yet
+    Qn = np.empty((m, s))
     t_old = h_last = 1.0
     y_old = y
-    W, Y, dW = np.empty((3, m)), np.empty((3, m)), np.empty((3, m))
-    ts, inv_scale, mh = np.empty(3), np.empty(m), np.empty((3, 3))
+    W, Y, dW = np.empty((s, m)), np.empty((s, m)), np.empty((s, m))
+    ts, inv_scale, mh = np.empty(s), np.empty(m), np.empty((s, s))
+    npairs = len(mu_pairs)
+    lcs = np.empty((npairs, m, m), dtype=complex)
+    pcs = np.empty((npairs, m), dtype=np.int32)
     y_new, ZE, error = np.empty(m), np.empty(m), np.empty(m)
 
     def predict(h_abs, h_abs_old, err, err_old) -> float:
         if err_old is None or h_abs_old is None or err == 0:
             mult = 1.0
         else:
-            mult = h_abs / h_abs_old * (err_old / err) ** 0.25
-        return min(1.0, mult) * (err**-0.25 if err > 0 else math.inf)
+            mult = h_abs / h_abs_old * (err_old / err) ** expo
+        return min(1.0, mult) * (err**-expo if err > 0 else math.inf)
 
     message = ""
     success = True
@@ -219,12 +290,14 @@ def radau_integrate(
                 if LU is None or h != h_lu:  # (also when t_bound or max_step cut the step)
                     h_lu = h
                     lr, pr, _ = dgetrf(eye * (MU_REAL / h) - J, overwrite_a=True)
-                    lc, pc, _ = zgetrf(eye * (MU_COMPLEX / h) - J, overwrite_a=True)
-                    LU = (lr, pr, lc, pc)
-                    nlu += 2
-                lr, pr, lc, pc = LU
+                    for p_ in range(npairs):
+                        lcs[p_], pcs[p_], _ = zgetrf(eye * (mu_pairs[p_] / h) - J,
+                                                     overwrite_a=True)  # fmt: skip
+                    LU = (lr, pr)
+                    nlu += 1 + npairs
+                lr, pr = LU
                 # --- simplified Newton on the collocation system, in W = TI Z ---
-                K.radau_begin(Q, y_old, y, t, h, t_old, h_last, atol, rtol, C, TI, MU_BLOCK,
+                K.radau_begin(Q, y_old, y, t, h, t_old, h_last, atol, rtol, C, TI, MU,
                               ts, inv_scale, mh, W, Y)  # fmt: skip
                 dW_norm_old = 0.0
                 rate = None
@@ -233,7 +306,9 @@ def radau_integrate(
                     n_iter = it + 1
                     Fz = stages(ts, Y)
                     nfev += 3
-                    dW_norm = K.radau_newton(Fz, W, mh, TI, T, lr, pr, lc, pc, inv_scale, y, dW, Y)
+                    dW_norm = K.radau_newton(
+                        Fz, W, mh, TI, T, lr, pr, lcs, pcs, inv_scale, y, dW, Y, znorm
+                    )
                     if not math.isfinite(dW_norm):  # a non-finite stage: not converged
                         break
                     if it > 0:
@@ -299,7 +374,7 @@ def radau_integrate(
         t_old, h_last, y_old = t, h, y
         t, y = t_new, y_step
         K.radau_dense(W, T, P, Qn)
-        Q, Qn = Qn, (Q if Q.shape[0] == m else np.empty((m, 3)))
+        Q, Qn = Qn, (Q if Q.shape[0] == m else np.empty((m, s)))
         nsteps += 1
         k = K.radau_sample(ys, k, t_out, t_old, h_last, y_old, Q, t, y)
         if on_step is not None:

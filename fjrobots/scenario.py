@@ -25,7 +25,7 @@ __all__ = [
 ]
 
 #: Methods of ``scipy.integrate`` that the simulation accepts.
-METHODS = ("Radau", "BDF", "LSODA", "RK45", "DOP853", "RK23")
+METHODS = ("Radau", "Radau9", "BDF", "LSODA", "RK45", "DOP853", "RK23")
 
 #: Section 4's flexible-joint parameters.
 PAPER_J, PAPER_B, PAPER_KM = 0.5, 0.02, 15.0  # [kg m^2], [N m s/rad], [N m/rad]
@@ -84,10 +84,13 @@ class IntegratorOptions:
     """How the closed loop is integrated.
 
     Attributes:
-        method: Radau (default: implicit, L-stable; on the fused path fjrobots' own Radau IIA,
-            :mod:`fjrobots.radau`, scipy's method with batched stages and compiled algebra,
-            elsewhere scipy's), or a ``scipy.integrate`` method: BDF, LSODA, RK45, DOP853,
-            RK23. The implicit ones get the exact Jacobian on the fused path.
+        method: Radau (default: implicit, L-stable, order 5; on the fused path fjrobots' own
+            Radau IIA, :mod:`fjrobots.radau`, scipy's method with batched stages and compiled
+            algebra, elsewhere scipy's); Radau9 (fjrobots' 5-stage Radau IIA, order 9, fused
+            path only: on the paper's run rtol 1e-7 gives the default's accuracy in ~1000
+            instead of ~6000 steps, about twice as fast); or a ``scipy.integrate`` method:
+            BDF, LSODA, RK45, DOP853, RK23. The implicit ones get the exact Jacobian on the
+            fused path.
         rtol: Relative tolerance. The default 1e-6 gives q to ~1e-12 rad and u to ~1e-3 N m
             after the first second on the paper's run, against an rtol 1e-8 run (rtol 2e-6:
             u to 0.013 N m; see benchmarks/README.md, section 7).

@@ -19,7 +19,7 @@ from scipy import integrate
 from . import __version__
 from .closed_loop import ClosedLoop
 from .controller import DynamicSurfaceController
-from .exceptions import SimulationDivergedError, SimulationError
+from .exceptions import InvalidParameterError, SimulationDivergedError, SimulationError
 from .fused import FusedClosedLoop, supports_fused
 from .observer import VelocityObserver
 from .radau import radau_integrate
@@ -119,11 +119,16 @@ def simulate(
     if fused and supports_fused(loop):
         fun = FusedClosedLoop(loop)
         jac = fun.jac if opts.method in ("Radau", "BDF", "LSODA") else None
+    elif opts.method == "Radau9":
+        raise InvalidParameterError(
+            "Radau9 runs on the fused path only (Pinocchio models for plant and nominal model, "
+            "fused=True); use method 'Radau' for this run."
+        )
 
     report, close = _progress(progress, T)
     wall0 = time.perf_counter()
     try:
-        if isinstance(fun, FusedClosedLoop) and opts.method == "Radau":
+        if isinstance(fun, FusedClosedLoop) and opts.method in ("Radau", "Radau9"):
             ys, solver_stats, failure = _integrate_lean(fun, y0, t_out, opts, report, loop)
         else:
             ys, solver_stats, failure = _integrate_scipy(fun, jac, y0, t_out, opts, report, loop)
@@ -165,19 +170,21 @@ def _integrate_lean(fun: FusedClosedLoop, y0, t_out, opts, report, loop):
         _check_state(loop, 0.0, y0, bound)
     except SimulationDivergedError as e:
         return y0[None, :], {"njev": 0, "nlu": 0, "nsteps": 0}, e
+    s = 5 if opts.method == "Radau9" else 3
     res = radau_integrate(fun, fun.jac, y0, t_out, rtol=opts.rtol, atol=opts.atol,
-                          max_step=opts.max_step, stages=fun.stages, on_step=on_step)  # fmt: skip
+                          max_step=opts.max_step, stages=fun.stages, on_step=on_step,
+                          s=s)  # fmt: skip
     if res.error is not None:
         if not isinstance(res.error, SimulationDivergedError):
             raise res.error
         failure = res.error
     elif not res.success:
         failure = SimulationError(
-            f"The integrator (Radau) failed at t = {t_out[res.y.shape[0] - 1]:.6g} s: "
+            f"The integrator ({opts.method}) failed at t = {t_out[res.y.shape[0] - 1]:.6g} s: "
             f"{res.message} Try a tighter rtol/atol, another method (BDF), or check the gains."
         )
     stats = {k: res.stats[k] for k in ("njev", "nlu", "nsteps", "nrejected")}
-    stats["integrator"] = "fjrobots.radau"
+    stats["integrator"] = f"fjrobots.radau ({s} stages)"
     return res.y, stats, failure
 
 

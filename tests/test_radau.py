@@ -24,12 +24,13 @@ def _stiff_linear(rng, m=8):
     return A, rng.standard_normal(m)
 
 
+@pytest.mark.parametrize("s", [3, 5])
 @pytest.mark.parametrize("rtol", [1e-4, 1e-6, 1e-8])
-def test_linear_stiff_system_against_matrix_exponential(rng, rtol):
+def test_linear_stiff_system_against_matrix_exponential(rng, rtol, s):
     A, y0 = _stiff_linear(rng)
     t_out = np.linspace(0.0, 2.0, 401)
     res = radau_integrate(lambda t, y: A @ y, lambda t, y: A, y0, t_out, rtol=rtol,
-                          atol=rtol * 1e-2)  # fmt: skip
+                          atol=rtol * 1e-2, s=s)  # fmt: skip
     assert res.success and res.y.shape == (t_out.size, y0.size)
     exact = np.stack([expm(A * t) @ y0 for t in t_out])
     err = np.abs(res.y - exact).max()
@@ -55,11 +56,12 @@ def test_error_falls_with_tolerance_and_matches_scipy(rng):
     assert errs[1] < errs[0] / 20 and errs[2] < errs[1] / 20
 
 
-def test_nonlinear_scalar_against_closed_form():
+@pytest.mark.parametrize("s", [3, 5])
+def test_nonlinear_scalar_against_closed_form(s):
     """y' = -y^2 (stiff-free, nonlinear): y = 1 / (1 + t)."""
     t_out = np.linspace(0.0, 5.0, 51)
     res = radau_integrate(lambda t, y: -y * y, lambda t, y: np.array([[-2 * y[0]]]),
-                          np.array([1.0]), t_out, rtol=1e-9, atol=1e-12)  # fmt: skip
+                          np.array([1.0]), t_out, rtol=1e-9, atol=1e-12, s=s)  # fmt: skip
     np.testing.assert_allclose(res.y[:, 0], 1 / (1 + t_out), rtol=1e-7)
 
 
@@ -143,3 +145,62 @@ def test_max_step_is_honoured_and_t_out_endpoints_exact(rng):
     assert res.success and res.stats["nsteps"] >= 100  # 1 s in steps of at most 10 ms
     exact = expm(A * 1.0) @ y0
     assert np.abs(res.y[-1] - exact).max() < 1e-3 * np.abs(exact).max() + 1e-6
+
+
+def test_tableaux_scipys_constants_and_the_collocation_conditions():
+    """s = 3 reproduces scipy's Radau constants; for s = 3 and 5 the tableau satisfies
+    A^-1 = T MU TI, the collocation conditions A c^(k-1) = c^k / k (k <= s), and the error
+    estimate is of order s on the embedded quadrature."""
+    from scipy.integrate._ivp import radau as sr
+
+    from fjrobots.radau import radau_tableau
+
+    t3 = radau_tableau(3)
+    np.testing.assert_allclose(t3.C, sr.C, rtol=1e-14)
+    np.testing.assert_allclose(t3.E, sr.E, rtol=1e-12)
+    np.testing.assert_allclose(t3.P, sr.P, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(t3.T, sr.T, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(t3.TI, sr.TI, rtol=1e-12, atol=1e-14)
+    assert t3.MU[0, 0] == pytest.approx(sr.MU_REAL, rel=1e-14)
+    assert t3.mu_pairs[0] == pytest.approx(sr.MU_COMPLEX, rel=1e-14)
+    for s in (3, 5):
+        tab = radau_tableau(s)
+        Ainv = tab.T @ tab.MU @ tab.TI
+        A = np.linalg.inv(Ainv)
+        for k in range(1, s + 1):
+            np.testing.assert_allclose(A @ tab.C ** (k - 1), tab.C**k / k, rtol=1e-11, atol=1e-14)
+        # the pairs' shifts are MU's 2x2 blocks [[a, b], [-b, a]] as a - ib
+        for p, mu in enumerate(tab.mu_pairs):
+            blk = tab.MU[1 + 2 * p : 3 + 2 * p, 1 + 2 * p : 3 + 2 * p]
+            np.testing.assert_allclose(blk, [[mu.real, -mu.imag], [mu.imag, mu.real]], rtol=1e-12)
+
+
+def test_radau9_order_beats_radau5_on_a_smooth_problem(rng):
+    """At the same tolerance the 9th-order method needs several times fewer steps on a
+    smooth solution, and is at least as accurate."""
+    A, y0 = _stiff_linear(rng)
+    t_out = np.linspace(0.0, 2.0, 5)
+    exact = expm(2.0 * A) @ y0
+    r3 = radau_integrate(lambda t, y: A @ y, lambda t, y: A, y0, t_out, rtol=1e-8, atol=1e-10)
+    r5 = radau_integrate(lambda t, y: A @ y, lambda t, y: A, y0, t_out, rtol=1e-8, atol=1e-10,
+                         s=5)  # fmt: skip
+    assert r5.stats["nsteps"] * 2 < r3.stats["nsteps"]
+    assert np.abs(r5.y[-1] - exact).max() <= np.abs(r3.y[-1] - exact).max() + 1e-8 * np.abs(y0).max()
+
+
+def test_paper_run_radau9_against_a_tighter_run():
+    """method='Radau9' at rtol 1e-7 on [1, 1.3] s: the same accuracy goal as the default."""
+    opts = fj.IntegratorOptions(method="Radau9", rtol=1e-7, atol=1e-9)
+    a = fj.simulate(fj.paper_scenario(t_final=1.3, integrator=opts))
+    assert a.stats["integrator"] == "fjrobots.radau (5 stages)"
+    b = fj.simulate(fj.paper_scenario(t_final=1.3, integrator=fj.IntegratorOptions(rtol=1e-8, atol=1e-10)))
+    late = a.t >= 1.0
+    assert np.abs(a.q[late] - b.q[late]).max() < 1e-6
+    assert np.abs(a.u[late] - b.u[late]).max() < 0.01
+    assert a.stats["nsteps"] * 3 < b.stats["nsteps"]
+
+
+def test_radau9_refused_off_the_fused_path():
+    s = fj.paper_scenario(t_final=0.1, integrator=fj.IntegratorOptions(method="Radau9"))
+    with pytest.raises(fj.InvalidParameterError, match="fused path only"):
+        fj.simulate(s, fused=False)

@@ -194,7 +194,7 @@ def test_fused_radau_run_matches_scipys_radau_on_the_same_loop():
     about the same steps and the same solution to far below the tolerance."""
     s = fj.paper_scenario(t_final=1.0)
     own = fj.simulate(s)
-    assert own.stats["integrator"] == "fjrobots.radau"
+    assert own.stats["integrator"] == "fjrobots.radau (3 stages)"
     import importlib
 
     sim = importlib.import_module("fjrobots.simulate")
