@@ -32,8 +32,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import lapack
 
-
 __all__ = ["RadauResult", "radau_integrate"]
+
 
 @dataclass(frozen=True)
 class RadauTableau:
@@ -143,7 +143,7 @@ class RadauResult:
         y: The solution at the requested times reached, shape (k, m), k <= len(t_out).
         success: True if t_out[-1] was reached.
         message: Why the run stopped, if it did not succeed.
-        stats: nfev (right-hand sides, a batch of three counting three), njev, nlu, nsteps
+        stats: nfev (right-hand sides, a batch of s stages counting s), njev, nlu, nsteps
             (accepted), nrejected.
         error: The exception ``on_step`` raised, if that ended the run.
     """
@@ -305,7 +305,7 @@ def radau_integrate(
                 for it in range(NEWTON_MAXITER):
                     n_iter = it + 1
                     Fz = stages(ts, Y)
-                    nfev += 3
+                    nfev += s
                     dW_norm = K.radau_newton(
                         Fz, W, mh, TI, T, lr, pr, lcs, pcs, inv_scale, y, dW, Y, znorm
                     )
