@@ -255,6 +255,10 @@ class FusedClosedLoop:
         self._p = np.zeros(6 * n)
         pv = [self._p[i * n : (i + 1) * n] for i in range(6)]
         self._p_q, self._p_v, self._p_tp, self._p_vh, self._p_to, self._p_ac = pv
+        # Load the compiled kernels now (~0.1 s on the first loop of a process), not mid-run.
+        self(0.0, np.zeros(11 * n))
+        self.stages(np.zeros(3), np.zeros((3, 11 * n)))
+        self.nfev = 0
 
     # --- fun(t, y) -----------------------------------------------------------------------
     def _sample(self, t: float) -> None:

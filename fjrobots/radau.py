@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import lapack
 
-__all__ = ["RadauResult", "radau_integrate"]
+__all__ = ["RadauResult", "RadauTableau", "load_kernels", "radau_integrate", "radau_tableau"]
 
 
 @dataclass(frozen=True)
@@ -153,6 +153,30 @@ class RadauResult:
     message: str = ""
     stats: dict = field(default_factory=dict)
     error: Exception | None = None
+
+
+def load_kernels(s: int = 3) -> None:
+    """Load (or, once per installation, compile) the compiled kernels the s-stage integrator
+    uses, by calling each on a one-state system: ~0.2 s on the first call in a process."""
+    from . import _kernels as K
+
+    tab = tableau(s)
+    m = 1
+    y = np.ones(m)
+    W, Y, dW = np.zeros((s, m)), np.zeros((s, m)), np.zeros((s, m))
+    lr, pr = np.ones((m, m)), np.zeros(m, dtype=np.int32)
+    lcs, pcs = np.ones((len(tab.mu_pairs), m, m), dtype=complex), np.zeros((len(tab.mu_pairs), m), dtype=np.int32)
+    K.radau_begin(np.empty((0, s)), y, y, 0.0, 1.0, 0.0, 1.0, 1e-6, 1e-6, tab.C, tab.TI, tab.MU,
+                  np.empty(s), np.empty(m), np.empty((s, s)), W, Y)  # fmt: skip
+    K.radau_newton(np.zeros((s, m)), W, tab.MU, tab.TI, tab.T, lr, pr, lcs, pcs, y, y, dW, Y,
+                   tab.newton_norm_in_z)  # fmt: skip
+    K.radau_error(W, tab.T, tab.E, 1.0, y, y, lr, pr, 1e-6, 1e-6, np.empty(m), np.empty(m),
+                  np.empty(m))  # fmt: skip
+    Q = np.zeros((m, s))
+    K.radau_dense(W, tab.T, tab.P, Q)
+    K.radau_sample(np.zeros((2, m)), 1, np.array([0.0, 1.0]), 0.0, 1.0, y, Q, 1.0, y)
+    err = np.zeros(m)
+    K.lu_solve(lr, pr, err)
 
 
 def _rms(x: np.ndarray) -> float:

@@ -47,7 +47,8 @@ class SimulationResult:
         z: Observer state, (N, 4n). xf: DSC filter state, (N, 3n).
         success: False if the run stopped early (then the arrays end where it stopped).
         message: What happened, in one sentence.
-        stats: nfev, njev, nlu, nsteps, wall_time [s], method, rtol, atol.
+        stats: nfev, njev, nlu, nsteps, nrejected, integrator, wall_time [s] (integration and
+            recording; not building the loop or loading compiled kernels), method, rtol, atol.
         metadata: robot name, joint names, backend, J, B, Km, F, gains, initial state...
     """
 

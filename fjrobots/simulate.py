@@ -22,7 +22,7 @@ from .controller import DynamicSurfaceController
 from .exceptions import InvalidParameterError, SimulationDivergedError, SimulationError
 from .fused import FusedClosedLoop, supports_fused
 from .observer import VelocityObserver
-from .radau import radau_integrate
+from .radau import load_kernels, radau_integrate
 from .result import SimulationResult
 from .scenario import Scenario
 
@@ -125,6 +125,8 @@ def simulate(
             "fused=True); use method 'Radau' for this run."
         )
 
+    if isinstance(fun, FusedClosedLoop) and opts.method in ("Radau", "Radau9"):
+        load_kernels(5 if opts.method == "Radau9" else 3)  # first run of a process: ~0.2 s
     report, close = _progress(progress, T)
     wall0 = time.perf_counter()
     try:
