@@ -1,24 +1,27 @@
-"""A lean Radau IIA (order 5) integrator for small dense systems with an exact Jacobian.
+"""Lean Radau IIA integrators (3 stages, order 5; 5 stages, order 9) for small dense
+systems with an exact Jacobian.
 
-This is ``scipy.integrate.Radau``'s method, step by step: the same Butcher tableau and
-eigen-decomposition, the same simplified Newton iteration and its convergence test, the same
-embedded error estimate, step-size controller (Gustafsson's predictive rule) and Jacobian
-reuse policy, and the same cubic collocation polynomial as dense output. One change: the LU
-factors are renewed whenever the step differs from the one they were made for (scipy keeps
-them when the last step is cut to reach ``t_bound``, which costs accuracy there). What
-differs otherwise is the bookkeeping, which for the paper's 33-state loop costs scipy about
-200 µs per step against ~30 µs of right-hand side:
+With 3 stages this is ``scipy.integrate.Radau``'s method, step by step: the same Butcher
+tableau and eigen-decomposition, the same simplified Newton iteration and its convergence
+test, the same embedded error estimate, step-size controller (Gustafsson's predictive rule)
+and Jacobian reuse policy, and the same collocation polynomial as dense output. One change:
+the LU factors are renewed whenever the step differs from the one they were made for (scipy
+keeps them when it cuts a step to reach ``t_bound`` or ``max_step``). With 5 stages
+(``s=5``, the ``Radau9`` method) the same algorithm runs on the order-9 tableau, its Newton
+increments measured in the stage states' units (see :class:`RadauTableau`). What differs
+from scipy otherwise is the bookkeeping, which for the paper's 33-state loop costs scipy
+about 200 µs per step against ~30 µs of right-hand side:
 
-- the three stages of a Newton iteration are evaluated in *one* batched call,
-  ``stages(ts (3,), Y (3, m)) -> F (3, m)`` (the fused closed loop does it with Pinocchio's
-  ``abaInParallel``/``rneaInParallel``), instead of three;
+- the s stages of a Newton iteration are evaluated in *one* batched call,
+  ``stages(ts (s,), Y (s, m)) -> F (s, m)`` (the fused closed loop does it with Pinocchio's
+  ``abaInParallel``/``rneaInParallel``), instead of s;
 - the per-step algebra (Newton update with the LU solves, error estimate, dense output and
   sampling) runs in compiled kernels (:mod:`fjrobots._kernels`, numba), the LU
   factorisations in LAPACK (``getrf``), without ``scipy.linalg``'s input checks;
 - scalars stay Python floats, buffers are reused.
 
-The tests check it against closed-form solutions, ``scipy.integrate.Radau`` (same steps, same
-solution) and a tighter run of the paper's loop (:mod:`tests.test_radau`).
+The tests check it against closed-form solutions, ``scipy.integrate.Radau`` (its constants,
+its steps, its solution) and tighter runs of the paper's loop (:mod:`tests.test_radau`).
 
 Reference: E. Hairer, G. Wanner, *Solving Ordinary Differential Equations II*, Sec. IV.8.
 """
