@@ -11,9 +11,13 @@ whose inputs are themselves affine in [y, r]. So with X = [y, r, w_p, w_o, w_c]:
 
     pinocchio inputs = P @ [y, r]          ẏ = E @ X          u = U @ X
 
-P, E, U are built once from the gains and the flexible-joint parameters. One evaluation is two
-mat-vecs and three Pinocchio calls, and the exact Jacobian follows from Pinocchio's analytic
-derivatives (``computeABADerivatives``, ``computeRNEADerivatives``) by the chain rule.
+P, E, U are built once from the gains and the flexible-joint parameters; every (n, n) block of
+them is diagonal (gains and parameters act joint by joint, the coupling is inside Pinocchio),
+so they are applied as compiled block-diagonal kernels (:mod:`fjrobots._kernels`), O(blocks n).
+One evaluation is two such kernels and three Pinocchio calls; a batch of states (the Radau
+stages, the recorded samples) goes to Pinocchio's ``abaInParallel``/``rneaInParallel`` in one
+call each. The exact Jacobian follows from Pinocchio's analytic derivatives
+(``computeABADerivatives``, ``computeRNEADerivatives``) by the chain rule.
 
 :class:`FusedClosedLoop` is checked against the plain, one-concept-per-module
 :class:`~fjrobots.closed_loop.ClosedLoop` in the tests (same ẏ, same u, Jacobian against finite
@@ -32,7 +36,7 @@ from .closed_loop import ClosedLoop
 from .reference import SinusoidReference
 from .rigid_body import PinocchioModel
 
-__all__ = ["AffineMap", "FusedClosedLoop", "supports_fused"]
+__all__ = ["FusedClosedLoop", "supports_fused"]
 
 K = None  # fjrobots._kernels, imported on first use: numba takes ~0.2 s to import
 
@@ -86,69 +90,6 @@ class _Forms:
         return np.asarray(vec)[:, None] * form
 
 
-#: From this many matrix entries on, an :class:`AffineMap` whose blocks are all diagonal is
-#: applied block-wise (``einsum``: about 2.5 µs plus O(blocks n)) instead of as a dense mat-vec
-#: (O(entries), faster below). Measured for the fused loop's 11 x 16-block map: dense 3.5 vs
-#: block-wise 2.8 µs at n = 12 (25k entries), 0.7 vs 2.4 µs at n = 3, 281 vs 7 µs at n = 100.
-BLOCKWISE_ENTRIES = 25_000
-
-
-class AffineMap:
-    """x -> M @ x for a matrix M made of (n, n) blocks, applied as fast as its structure allows.
-
-    Every map of the fused loop has diagonal blocks (the gains and the flexible-joint
-    parameters act joint by joint; the rigid-body coupling is inside the Pinocchio calls).
-    A large such map (``blockwise=None``: from :data:`BLOCKWISE_ENTRIES` entries) is applied
-    as ``einsum('ijk,jk->ik', C, x.reshape(-1, n))`` with C[i, j, k] = M[i n + k, j n + k];
-    otherwise (or if a block is not diagonal) as the dense ``M @ x``.
-
-    Args:
-        M: The matrix, shape (rows n, cols n).
-        n: Block size (joints).
-        blockwise: Force (True) or forbid (False) the block-wise form; None decides by size.
-
-    ``apply`` is the fastest callable for ``apply(x, out=None)`` (the bound ``np.dot`` for the
-    dense form, skipping a Python frame per call).
-    """
-
-    def __init__(self, M: np.ndarray, n: int, *, blockwise: bool | None = None) -> None:
-        import functools
-
-        self.M = np.ascontiguousarray(M, dtype=float)
-        self.n = n
-        rb, cb = self.M.shape[0] // n, self.M.shape[1] // n
-        assert self.M.shape == (rb * n, cb * n)
-        self.C = None
-        if blockwise is None:
-            blockwise = self.M.size >= BLOCKWISE_ENTRIES
-        if blockwise:
-            k = np.arange(n)
-            blocks = self.M.reshape(rb, n, cb, n)
-            C = np.ascontiguousarray(blocks[:, k, :, k].transpose(1, 2, 0))  # (rb, cb, n)
-            off = blocks.copy()
-            off[:, k, :, k] = 0.0
-            if not off.any():
-                self.C = C
-        self.apply = functools.partial(np.dot, self.M) if self.C is None else self.__call__
-
-    def cols(self, X: np.ndarray) -> np.ndarray:
-        """M @ X for a batch of columns X, shape (cols n, b) -> (rows n, b)."""
-        if self.C is None:
-            return self.M @ X
-        b = X.shape[1]
-        return np.einsum("ijk,jkb->ikb", self.C, X.reshape(-1, self.n, b)).reshape(-1, b)
-
-    def __call__(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """M @ x, shape (rows n,); into ``out`` if given."""
-        if self.C is None:
-            return np.dot(self.M, x, out=out)
-        xb = x.reshape(-1, self.n)
-        if out is None:
-            return np.einsum("ijk,jk->ik", self.C, xb).reshape(-1)
-        np.einsum("ijk,jk->ik", self.C, xb, out=out.reshape(-1, self.n))
-        return out
-
-
 class FusedClosedLoop:
     """Drop-in ``fun(t, y)`` equal to :class:`ClosedLoop`, with an exact ``jac(t, y)``.
 
@@ -168,6 +109,7 @@ class FusedClosedLoop:
         self._pd, self._nd = self._pm.createData(), self._nm.createData()
         self.nfev = 0
         self.njev = 0
+        _load_kernels()
 
         F = _Forms(n)
         V = {k: F.var(k) for k in _COLS}
@@ -206,12 +148,11 @@ class FusedClosedLoop:
         self._P = np.ascontiguousarray(P[:, :m])
         self._E_yr = np.ascontiguousarray(E[:, :m])
         self._E_w = np.ascontiguousarray(E[:, m:])
-        self._U = u
         self._P_y = np.ascontiguousarray(self._P[:, : 11 * n])
-        # The hot path: X = [y, r, w] in one buffer, P, E, U as AffineMaps over it. For a
-        # SinusoidReference, r = [cos(ω t + φ), sin(ω t + φ), 1] (3n) and the maps absorb
-        # q_d = offset + A cos, q̇_d = -A ω sin: sampling is then one multiply-add and one
-        # cos over 2n angles (sin x = cos(x - π/2)), written straight into X.
+        # The hot path: X = [y, r, w] per state, P, E, U as block-diagonal kernels over it.
+        # For a SinusoidReference, r = [cos(ω t + φ), sin(ω t + φ), 1] (3n) and the maps
+        # absorb q_d = offset + A cos, q̇_d = -A ω sin: sampling is then one multiply-add and
+        # one cos over 2n angles (sin x = cos(x - π/2)), written straight into X.
         ref = self.reference
         self._sinusoid = type(ref) is SinusoidReference
         Pf, Ef, Uf = P, E, u
@@ -226,86 +167,54 @@ class FusedClosedLoop:
             m = 14 * n
             self._omega2 = np.concatenate((ref.omega, ref.omega))
             self._phase2 = np.concatenate((ref.phase, ref.phase - np.pi / 2))
-        self._m = m
-        X = self._X = np.zeros(m + 3 * n)
-        self._buf = X[:m]  # [y, r]
-        self._X_y, self._X_r = X[: 11 * n], X[11 * n : m]
-        if self._sinusoid:
-            X[13 * n : m] = 1.0
-            self._X_cs = X[11 * n : 13 * n]
-        self._X_wp, self._X_wo, self._X_wc = (X[m + i * n : m + (i + 1) * n] for i in range(3))
         assert not Pf[:, m:].any()
-        self._Pmap = AffineMap(Pf[:, :m], n)
-        self._Emap, self._Umap = AffineMap(Ef, n), AffineMap(Uf, n)
-        self._P_apply, self._E_apply = self._Pmap.apply, self._Emap.apply
-        self._pools: dict = {}  # threads -> Pinocchio ModelPools (plant, nominal)
-        self._t1 = np.empty(1)
-        X1, p1 = np.empty((1, m // n + 3, n)), np.empty((6, n, 1))
-        self._ws1 = (X1, p1, tuple(p1[i, :, 0] for i in range(6)))
-        self._ws: dict = {}  # batch size -> (X, p, views of p): workspaces of _batch
-        # The compiled kernels' form of the maps (blocks of X: y 11, r 3 or 2, w 3).
+        # The compiled kernels' form of the maps over X's blocks (y 11, r 3 or 2, w 3).
         self._nblocks = m // n + 3
         self._wb = m // n
-        _load_kernels()
         self._CP = K.block_diagonal(Pf[:, :m], n)
         self._CE = K.block_diagonal(Ef, n)
         self._CU = K.block_diagonal(Uf, n)
         if not self._sinusoid:
             self._omega2 = self._phase2 = np.zeros(2 * n)
-        self._p = np.zeros(6 * n)
-        pv = [self._p[i * n : (i + 1) * n] for i in range(6)]
-        self._p_q, self._p_v, self._p_tp, self._p_vh, self._p_to, self._p_ac = pv
+        self._pools: dict = {}  # threads -> Pinocchio ModelPools (plant, nominal)
+        self._t1 = np.empty(1)
+        X1, p1 = np.empty((1, self._nblocks, n)), np.empty((6, n, 1))
+        self._ws1 = (X1, p1, tuple(p1[i, :, 0] for i in range(6)))
+        self._ws: dict = {}  # batch size -> (X, p, views of p): workspaces of _batch
         # Load the compiled kernels now (~0.1 s on the first loop of a process), not mid-run.
         self(0.0, np.zeros(11 * n))
         self.stages(np.zeros(3), np.zeros((3, 11 * n)))
         self.nfev = 0
 
     # --- fun(t, y) -----------------------------------------------------------------------
-    def _sample(self, t: float) -> None:
-        """The reference at t into X (see __init__)."""
-        if self._sinusoid:
-            cs = self._X_cs
-            np.multiply(t, self._omega2, out=cs)
-            np.add(cs, self._phase2, out=cs)
-            np.cos(cs, out=cs)
-        else:
+    def _inputs(self, t: float, y: np.ndarray) -> tuple:
+        """[y, r(t)] into the one-state workspace; returns the Pinocchio inputs (q, v, τ_p,
+        v̂, τ_o, a_c), views of (n,) each."""
+        ts = self._t1
+        ts[0] = t
+        X, p, views = self._ws1
+        if not self._sinusoid:
             ref = self.reference.sample(t)
-            n = self.n
-            self._X_r[:n] = ref.q
-            self._X_r[n:] = ref.v
+            X[0, 11], X[0, 12] = ref.q, ref.v
+        K.loop_inputs(X, y.reshape(1, -1), ts, self._omega2, self._phase2, self._sinusoid,
+                      self._CP, p)  # fmt: skip
+        return views
 
-    def _inputs(self, t: float, y: np.ndarray) -> np.ndarray:
-        """[y, r] into X; returns the Pinocchio inputs P @ [y, r] (a buffer, (6n,))."""
-        self._X_y[:] = y
-        self._sample(t)
-        return self._Pmap(self._buf, out=self._p)
-
-    def _fill_w(self) -> None:
-        """The three rigid-body terms into X, from the inputs in ``self._p``."""
-        q, vh = self._p_q, self._p_vh
-        self._X_wp[:] = pin.aba(self._pm, self._pd, q, self._p_v, self._p_tp)
-        self._X_wo[:] = pin.aba(self._nm, self._nd, q, vh, self._p_to)
-        self._X_wc[:] = pin.rnea(self._nm, self._nd, q, vh, self._p_ac)
+    def _one(self, t: float, y: np.ndarray, C_out: np.ndarray) -> np.ndarray:
+        q, v, tau_p, vh, tau_o, a_c = self._inputs(t, y)
+        out = np.empty(C_out.shape[0] * self.n)  # new: solvers keep the rates they are given
+        K.loop_output(self._ws1[0], self._wb, pin.aba(self._pm, self._pd, q, v, tau_p),
+                      pin.aba(self._nm, self._nd, q, vh, tau_o),
+                      pin.rnea(self._nm, self._nd, q, vh, a_c), C_out, out)  # fmt: skip
+        return out
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         self.nfev += 1
-        ts = self._t1
-        ts[0] = t
-        if not self._sinusoid:
-            return self._batch(ts, y.reshape(1, -1), self._CE)[0]
-        X, p, (q, v, tau_p, vh, tau_o, a_c) = self._ws1
-        K.loop_inputs(X, y.reshape(1, -1), ts, self._omega2, self._phase2, True, self._CP, p)
-        out = np.empty(11 * self.n)  # new: solvers keep the rates they are given
-        K.loop_output(X, self._wb, pin.aba(self._pm, self._pd, q, v, tau_p),
-                      pin.aba(self._nm, self._nd, q, vh, tau_o),
-                      pin.rnea(self._nm, self._nd, q, vh, a_c), self._CE, out)  # fmt: skip
-        return out
+        return self._one(t, y, self._CE)
 
     def torque(self, t: float, y: np.ndarray) -> np.ndarray:
         """u at (t, y), shape (n,) (same value as the plain controller's)."""
-        self._inputs(t, y)
-        self._fill_w()
-        return self._Umap(self._X)
+        return self._one(t, y, self._CU)
 
     # --- batches: the three Radau stages, and the recorded samples ---------------------
     def _batch(self, ts: np.ndarray, Y: np.ndarray, C_out: np.ndarray) -> np.ndarray:
@@ -381,23 +290,16 @@ class FusedClosedLoop:
         """Exact ∂ẏ/∂y (11n, 11n) from Pinocchio's analytic derivatives."""
         self.njev += 1
         n = self.n
-        p = self._inputs(t, y)
-        q = p[:n]
+        q, v, tau_p, vh, tau_o, a_c = self._inputs(t, y)
         Py = self._P_y
         rows_q, rows_v, rows_tp = Py[:n], Py[n : 2 * n], Py[2 * n : 3 * n]
         rows_vh, rows_to, rows_a = Py[3 * n : 4 * n], Py[4 * n : 5 * n], Py[5 * n :]
-        dq_p, dv_p, dtau_p = pin.computeABADerivatives(
-            self._pm, self._pd, q, p[n : 2 * n], p[2 * n : 3 * n]
-        )
+        dq_p, dv_p, dtau_p = pin.computeABADerivatives(self._pm, self._pd, q, v, tau_p)
         Minv_p = _sym_upper(dtau_p)
         dWp = dq_p @ rows_q + dv_p @ rows_v + Minv_p @ rows_tp
-        dq_o, dv_o, dtau_o = pin.computeABADerivatives(
-            self._nm, self._nd, q, p[3 * n : 4 * n], p[4 * n : 5 * n]
-        )
+        dq_o, dv_o, dtau_o = pin.computeABADerivatives(self._nm, self._nd, q, vh, tau_o)
         dWo = dq_o @ rows_q + dv_o @ rows_vh + _sym_upper(dtau_o) @ rows_to
-        dq_c, dv_c, da_c = pin.computeRNEADerivatives(
-            self._nm, self._nd, q, p[3 * n : 4 * n], p[5 * n :]
-        )
+        dq_c, dv_c, da_c = pin.computeRNEADerivatives(self._nm, self._nd, q, vh, a_c)
         dWc = dq_c @ rows_q + dv_c @ rows_vh + _sym_upper(da_c) @ rows_a
         Ew = self._E_w
         return (self._E_yr[:, : 11 * n] + Ew[:, :n] @ dWp + Ew[:, n : 2 * n] @ dWo

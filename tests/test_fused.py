@@ -104,35 +104,15 @@ def test_fused_and_plain_runs_agree():
     assert np.abs(a.u[late] - b.u[late]).max() < 0.05
 
 
-def test_affine_map_blockwise_equals_dense(rng):
-    from fjrobots.fused import BLOCKWISE_ENTRIES, AffineMap
-
-    n = 15
-    M = np.zeros((5 * n, 7 * n))
-    for i, j in zip(*np.nonzero(rng.random((5, 7)) < 0.5)):
-        M[i * n : (i + 1) * n, j * n : (j + 1) * n] = np.diag(rng.standard_normal(n))
-    x = rng.standard_normal(7 * n)
-    A = AffineMap(M, n, blockwise=True)
-    assert A.C is not None  # applied block-wise
-    np.testing.assert_allclose(A(x), M @ x, rtol=1e-13, atol=1e-13)
-    out = np.empty(5 * n)
-    assert A(x, out=out) is out and np.allclose(out, M @ x)
-    np.testing.assert_allclose(A.apply(x), M @ x, rtol=1e-13, atol=1e-13)
-    M[3, 5] = 1.0  # a block that is not diagonal: dense
-    assert AffineMap(M, n, blockwise=True).C is None
-    assert AffineMap(np.eye(20), 10).C is None  # small: dense
-    assert BLOCKWISE_ENTRIES <= 200**2
-    assert AffineMap(np.eye(200), 10).C is not None  # large: block-wise
-
-
 def test_blockwise_fused_loop_equals_plain(rng, tmp_path):
-    """A 20-joint chain runs the block-wise maps; same rhs and torque as the plain loop."""
+    """A 20-joint chain (block-diagonal maps of (11, 17, 20) coefficients): same rhs and
+    torque as the plain loop."""
     robot = fj.load_robot(fj.write_serial_chain_urdf(tmp_path / "c20.urdf", 20))
     s = fj.Scenario(robot=robot, gains=GAINS, reference=fj.default_reference(robot.rigid),
                     initial=fj.InitialState(q=0.1))  # fmt: skip
     plain = fj.build_closed_loop(s)
     fused = FusedClosedLoop(plain)
-    assert fused._Emap.C is not None
+    assert fused._CE.shape == (11, 17, 20)
     for _ in range(5):
         y, t = 0.3 * rng.normal(size=plain.layout.size), rng.uniform(0, 10)
         a, b = plain(t, y), fused(t, y)
