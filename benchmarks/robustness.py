@@ -34,6 +34,16 @@ KM = "mismatch.Km_scale=0.5,0.7,0.85,1,1.2,1.5,2"
 LIMIT = "loop.torque_limit=30,100,300,1000,10000,100000,1000000,10000000"
 
 
+def _mark_diverged(a, line, xs, ys, ok, label: str) -> bool:
+    """Crosses above the curve where a run diverged (no error value to plot); True if any."""
+    if not (~ok).any():
+        return False
+    top = np.nanmax(ys[ok]) * 3 if ok.any() else 1.0
+    a.plot(xs[~ok], np.full((~ok).sum(), top), "x", color=line.get_color(), ms=10, mew=2,
+           label=label)  # fmt: skip
+    return True
+
+
 def _line_panels(runs: dict, tag: str, title: str, fname: str, ncols: int = 3,
                  note: str = "") -> None:  # fmt: skip
     """One semilog panel per study line (x: diverged), printed and saved to figures/FNAME;
@@ -49,17 +59,7 @@ def _line_panels(runs: dict, tag: str, title: str, fname: str, ncols: int = 3,
     for a, (key, (x, xl, rows)) in zip(ax.flat, runs.items()):
         xs, ys, ok = column(rows, x)
         (line,) = a.semilogy(xs, np.where(ok, ys, np.nan), "o-")
-        if (~ok).any():
-            top = np.nanmax(ys[ok]) * 3 if ok.any() else 1.0
-            a.plot(
-                xs[~ok],
-                np.full((~ok).sum(), top),
-                "x",
-                color=line.get_color(),
-                ms=10,
-                mew=2,
-                label="diverged",
-            )
+        if _mark_diverged(a, line, xs, ys, ok, "diverged"):
             a.legend(fontsize=8)
         if ok.any():  # a fixed span of decades, so that flat lines look flat
             a.set_ylim(np.nanmin(ys[ok]) / 3, np.nanmax(ys[ok]) * 6)
@@ -253,17 +253,8 @@ def main(argv=None) -> int:
         for label, where in series:
             xs, ys, ok = column(lines[key], x, where=where)
             (line,) = a.semilogy(xs, np.where(ok, ys, np.nan), "o-", label=label)
-            top = np.nanmax(ys[ok]) * 3 if ok.any() else 1.0
-            if (~ok).any():
-                a.plot(
-                    xs[~ok],
-                    np.full((~ok).sum(), top),
-                    "x",
-                    color=line.get_color(),
-                    ms=10,
-                    mew=2,
-                    label="diverged" + ("" if label is None else " (" + label[:10] + "...)"),
-                )
+            _mark_diverged(a, line, xs, ys, ok,
+                           "diverged" + ("" if label is None else " (" + label[:10] + "...)"))
             print(
                 f"{key:8s}{'' if label is None else ' (' + label + ')'}: "
                 + ", ".join(

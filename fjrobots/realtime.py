@@ -408,8 +408,6 @@ class _FastPath:
         blk = {k: X[i * n : (i + 1) * n] for i, k in enumerate(_FAST_COLS)}
         self.w = X[: 7 * n]
         self.q, self.qm, self.q_d, self.v_d = blk["q"], blk["qm"], blk["q_d"], blk["v_d"]
-        self.s2, self.s3, self.s4 = blk["s2"], blk["s3"], blk["s4"]
-        self.x2f = blk["x2f"]
         self.u, self.w_o, self.w_c = blk["u"], blk["w_o"], blk["w_c"]
         self.X3 = X.reshape(1, 17, n)
         self.p = np.zeros((3, n))
@@ -417,9 +415,9 @@ class _FastPath:
         self.neg_k1 = -g.k1
         self.dw = np.zeros(7 * n)
         self.u_cmd = np.zeros(n)
-        self.limit = c._limit
-        self.neg_limit = None if c._limit is None else -c._limit
-        self.limit_or_inf = np.full(n, np.inf) if c._limit is None else np.array(c._limit, float) * np.ones(n)
+        # the torque limit per joint, inf where there is none (the kernel clips to it)
+        lim = np.inf if c._limit is None else c._limit
+        self.limit_or_inf = np.broadcast_to(np.asarray(lim, dtype=float), (n,)).copy()
 
         if isinstance(r.rigid, PinocchioModel):
             import functools
