@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 import fjrobots
-from fjrobots.urdf import build_pinocchio_model
+from fjrobots.model.urdf import build_pinocchio_model
 
 
 def chain_urdf(n: int, *, length: float = 1.2, mass: float = 4.0) -> str:

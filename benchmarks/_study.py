@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fjrobots.sweep import SweepSpec, parse_parameter, run_sweep
+from fjrobots.studies.sweep import SweepSpec, parse_parameter, run_sweep
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"

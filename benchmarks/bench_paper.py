@@ -38,7 +38,7 @@ def main() -> None:
              + per_call_us(lambda: pin.rnea(model, data, q, v, tau)))  # fmt: skip
     rows.append(("Pinocchio floor: 2 aba + 1 rnea", floor, None, None))
 
-    from fjrobots.fused import FusedClosedLoop
+    from fjrobots.simulation.fused import FusedClosedLoop
 
     for backend, fused in (("pinocchio", True), ("pinocchio", False), ("analytic", False)):
         scenario = fj.paper_scenario(backend=backend, t_final=args.t_final)

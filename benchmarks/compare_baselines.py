@@ -10,7 +10,7 @@ Writes benchmarks/figures/compare_*.png and prints Markdown tables.
 
 ``--robot panda``: the Panda (fingers locked) with its default joints, gains and scenario.
 First the baselines' gain grids (6 s at 1 kHz, RMS error over [3, 6] s): motor-pd with
-Kp = a Km, Kd = 2 zeta sqrt((Kp + Km) J) (``fjrobots.baselines.motor_pd_gains``) over a and
+Kp = a Km, Kd = 2 zeta sqrt((Kp + Km) J) (``fjrobots.control.baselines.motor_pd_gains``) over a and
 zeta, rigid-ct over omega and the velocity filter tau_v; then the comparison with the
 default gains (10 s, as ``fjrobots compare-controllers panda --lock panda_finger_joint1=0``),
 figure compare_panda.png.
@@ -25,7 +25,7 @@ import numpy as np
 
 import fjrobots
 from fjrobots import RealisticLoop
-from fjrobots.compare_controllers import (
+from fjrobots.studies.compare_controllers import (
     compare_controllers,
     comparison_figure,
     format_comparison_table,
@@ -46,8 +46,8 @@ def gravity_gradient_bound(robot, samples: int = 2000) -> float:
 
 
 def panda() -> int:
-    from fjrobots.baselines import MotorPD, RigidComputedTorque, motor_pd_gains
-    from fjrobots.sampled import realistic_metrics, simulate_sampled
+    from fjrobots.control.baselines import MotorPD, RigidComputedTorque, motor_pd_gains
+    from fjrobots.simulation.sampled import realistic_metrics, simulate_sampled
 
     robot = fjrobots.load_robot("panda", lock={"panda_finger_joint1": 0.0})
     sc6 = fjrobots.default_scenario(robot, t_final=6.0)

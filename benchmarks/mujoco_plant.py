@@ -24,7 +24,7 @@ Checks and timing, in one process:
    pre-loaded), 1 s, MuJoCo RK4 at h = 1e-4 s against fjrobots' plant
    (``FlexibleJointRobot.plant_derivative``) integrated by ``solve_ivp`` (DOP853, rtol 1e-11).
 2. **Speed**: a motor PD, u = Kp (qm_d - qm) - Kd vm + G(q_d) with qm_d = q_d + G(q_d)/Km
-   (the gains of ``fjrobots.baselines.MotorPD``), as MuJoCo's own ``general`` actuator
+   (the gains of ``fjrobots.control.baselines.MotorPD``), as MuJoCo's own ``general`` actuator
    (u = Kp ctrl - Kp qm - Kd vm; ctrl = qm_d + G(q_d)/Kp set from Python at 1 kHz);
    h = 1e-4 s, MuJoCo's default Euler integrator. Steps per second and the run's wall time,
    against fjrobots on the same arm: the whole paper run (the ideal closed loop with observer
@@ -186,7 +186,7 @@ def pd_runs(mujoco, t_final: float, h: float = 1e-4, rate: float = 1000.0):
     robot = fj.paper_robot()
     ref = fj.SinusoidReference.paper()
     dyn = robot.create_dynamics()
-    kp, kd = 120.0, 5.0  # fjrobots.baselines.MotorPD's defaults
+    kp, kd = 120.0, 5.0  # fjrobots.control.baselines.MotorPD's defaults
     model = mujoco.MjModel.from_xml_string(
         mjcf(J=float(robot.J[0]), B=float(robot.B[0]), Km=float(robot.Km[0]), h=h, kp=kp, kd=kd)
     )
@@ -230,7 +230,7 @@ def speed(mujoco, t_final: float, h: float = 1e-4, rate: float = 1000.0) -> dict
     for _ in range(2):
         r = fj.simulate(fj.paper_scenario(t_final=t_final))
         t_fj.append(r.stats["wall_time"])
-    from fjrobots.sampled import simulate_sampled
+    from fjrobots.simulation.sampled import simulate_sampled
 
     t0 = time.perf_counter()
     sampled = simulate_sampled(fj.paper_scenario(t_final=t_final), controller="motor-pd")

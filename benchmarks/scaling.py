@@ -5,7 +5,7 @@
 For synthetic chains of n joints (``fjrobots.write_serial_chain_urdf``) it times, in one
 process, the best-of-9 mean of:
 
-* the fused right-hand side (:class:`fjrobots.fused.FusedClosedLoop`, what ``simulate`` uses),
+* the fused right-hand side (:class:`fjrobots.simulation.fused.FusedClosedLoop`, what ``simulate`` uses),
   for one state and per state of the batch of three Radau stages (``FusedClosedLoop.stages``),
 * the plain :class:`fjrobots.ClosedLoop` (one concept per module, for reference),
 * the Pinocchio floor of one evaluation: 2 ``aba`` + 1 ``rnea`` (the three rigid-body terms
@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 import fjrobots as fj
-from fjrobots.fused import FusedClosedLoop
+from fjrobots.simulation.fused import FusedClosedLoop
 
 
 def per_call_us(fn, number: int | None = None, repeat: int = 9) -> float:

@@ -15,7 +15,7 @@ Rows:
   paper's arm (n = 3) and synthetic 7- and 25-joint chains: the *Pinocchio floor* (the three
   rigid-body calls it cannot avoid, 2 ``aba`` + 1 ``rnea``, called from Python), the *naive
   numpy baseline* (:class:`fjrobots.ClosedLoop`, one concept per module), and the fused path
-  (:class:`fjrobots.fused.FusedClosedLoop`) for one state and per state in the batch of three
+  (:class:`fjrobots.simulation.fused.FusedClosedLoop`) for one state and per state in the batch of three
   Radau stages.
 * **The 10 s paper run**: ``fjrobots.simulate`` (the fused loop under fjrobots' own Radau;
   and with ``method="Radau9"``, its 5-stage order-9 Radau IIA, at rtol 1e-7),
@@ -47,9 +47,9 @@ from scaling import chain_loop, per_call_us  # noqa: E402
 from _chains import chain_reference, chain_robot  # noqa: E402
 
 import fjrobots as fj  # noqa: E402
-from fjrobots.fused import FusedClosedLoop  # noqa: E402
+from fjrobots.simulation.fused import FusedClosedLoop  # noqa: E402
 
-sim = importlib.import_module("fjrobots.simulate")
+sim = importlib.import_module("fjrobots.simulation.simulate")
 
 
 def rhs_rows(repeat: int) -> list[tuple]:

@@ -5,7 +5,7 @@
 For the paper's arm (paper scenario) and a 7-joint chain (``fjrobots.write_serial_chain_urdf``,
 the toolkit's default scenario), a grid of ``--runs`` values of ``gains.k1`` (±10 % around the
 scenario's) is swept with
-:func:`fjrobots.sweep.run_sweep` in the sampled loop (1 kHz DSC) and in the ideal loop
+:func:`fjrobots.studies.sweep.run_sweep` in the sampled loop (1 kHz DSC) and in the ideal loop
 (``controller=ideal``: ``fjrobots.simulate``), with 1 and 2 worker processes, each into a
 fresh CSV. Reports runs x horizon / wall time (worker start-up included: what a user waits
 for), and the 2-worker speed-up measured in the same process. The machine is shared: the speed-up is bounded by what the other users leave free.
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import fjrobots as fj
-from fjrobots.sweep import SweepSpec, parse_parameter, run_sweep
+from fjrobots.studies.sweep import SweepSpec, parse_parameter, run_sweep
 
 
 def throughput(scenario, controller: str, runs: int, t_final: float, workers: int,

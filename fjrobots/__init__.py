@@ -6,8 +6,8 @@ Robots*, to any serial chain loaded from a URDF into Pinocchio.
 
 __version__ = "0.1.0"
 
-from .analytic import ThreeLinkArmModel
-from .baselines import (
+from fjrobots.model.analytic import ThreeLinkArmModel
+from fjrobots.control.baselines import (
     CONTROLLERS,
     FullStateDSC,
     MotorPD,
@@ -15,13 +15,13 @@ from .baselines import (
     build_controller,
     motor_pd_gains,
 )
-from .bounds import BoundEstimate, ModelBounds, estimate_bounds
-from .chains import serial_chain_urdf, write_serial_chain_urdf
-from .closed_loop import ClosedLoop, StateLayout
-from .compare import RunDifference, compare_runs
-from .controller import DynamicSurfaceController
-from .defaults import default_scenario, equilibrium_initial_state
-from .exceptions import (
+from fjrobots.control.bounds import BoundEstimate, ModelBounds, estimate_bounds
+from fjrobots.model.chains import serial_chain_urdf, write_serial_chain_urdf
+from fjrobots.simulation.closed_loop import ClosedLoop, StateLayout
+from fjrobots.studies.compare import RunDifference, compare_runs
+from fjrobots.control.controller import DynamicSurfaceController
+from fjrobots.simulation.defaults import default_scenario, equilibrium_initial_state
+from fjrobots.exceptions import (
     FJRobotsError,
     InvalidParameterError,
     ModelLoadError,
@@ -32,14 +32,14 @@ from .exceptions import (
     SimulationDivergedError,
     SimulationError,
 )
-from .gains import Gains
-from .loading import example_robot_names, load_rigid_model, load_robot
-from .metrics import compute_metrics
-from .mismatch import ModelMismatch
-from .observer import ObserverEstimate, VelocityObserver
-from .playback import play, playback_html, write_html
-from .realtime import RealTimeController, RealTimeDSC
-from .reference import (
+from fjrobots.control.gains import Gains
+from fjrobots.model.loading import example_robot_names, load_rigid_model, load_robot
+from fjrobots.simulation.metrics import compute_metrics
+from fjrobots.model.mismatch import ModelMismatch
+from fjrobots.control.observer import ObserverEstimate, VelocityObserver
+from fjrobots.viz.playback import play, playback_html, write_html
+from fjrobots.control.realtime import RealTimeController, RealTimeDSC
+from fjrobots.reference.joint import (
     QuinticReference,
     Reference,
     ReferenceLimitWarning,
@@ -49,20 +49,20 @@ from .reference import (
     check_reference_limits,
     default_reference,
 )
-from .result import SimulationResult
-from .rigid_body import PinocchioModel, RigidBodyDynamics, RigidBodyModel
-from .robot import FlexibleJointRobot
-from .sampled import RealisticLoop, SampledResult, realistic_metrics, simulate_sampled
-from .scenario import InitialState, IntegratorOptions, Scenario, paper_robot, paper_scenario
-from .scenario_file import ScenarioFile, load_scenario, load_scenario_file
-from .simulate import build_closed_loop, simulate
-from .tuning import (
+from fjrobots.simulation.result import SimulationResult
+from fjrobots.model.rigid_body import PinocchioModel, RigidBodyDynamics, RigidBodyModel
+from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.simulation.sampled import RealisticLoop, SampledResult, realistic_metrics, simulate_sampled
+from fjrobots.simulation.scenario import InitialState, IntegratorOptions, Scenario, paper_robot, paper_scenario
+from fjrobots.simulation.scenario_file import ScenarioFile, load_scenario, load_scenario_file
+from fjrobots.simulation.simulate import build_closed_loop, simulate
+from fjrobots.control.tuning import (
     check_proof_conditions,
     default_flexible_joint_parameters,
     default_gains,
     proof_gains,
 )
-from .urdf import load_urdf, paper_urdf_path
+from fjrobots.model.urdf import load_urdf, paper_urdf_path
 
 __all__ = [
     "BoundEstimate",

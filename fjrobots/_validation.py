@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .exceptions import InvalidParameterError
+from fjrobots.exceptions import InvalidParameterError
 
 ArrayLike = float | int | Sequence[float] | np.ndarray
 

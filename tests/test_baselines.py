@@ -118,7 +118,7 @@ def test_motor_pd_default_gains_give_the_motor_mode_its_damping_ratio():
     """Default Kp = 8 Km and Kd such that the motor with its link held, J s^2 + Kd s + Kp + Km,
     has the damping ratio MOTOR_PD_DAMPING_RATIO (read off its roots), on a robot with unequal
     joints; on the paper's arm they are the tuned Kp = 120, Kd = 5."""
-    from fjrobots.baselines import MOTOR_PD_DAMPING_RATIO, motor_pd_gains
+    from fjrobots.control.baselines import MOTOR_PD_DAMPING_RATIO, motor_pd_gains
 
     robot = fjrobots.paper_robot().replace(J=[0.5, 0.02, 0.003], Km=[15.0, 300.0, 4.0])
     c = MotorPD(robot, constant_reference(np.zeros(3)))
@@ -132,7 +132,7 @@ def test_motor_pd_default_gains_give_the_motor_mode_its_damping_ratio():
 
 
 def test_comparison_table_shows_no_steady_error_for_a_diverged_run():
-    from fjrobots.compare_controllers import format_comparison_table
+    from fjrobots.studies.compare_controllers import format_comparison_table
 
     base = {
         "settle": 2.0,

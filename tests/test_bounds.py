@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import fjrobots as fj
-from fjrobots.bounds import estimate_bounds, joint_box
+from fjrobots.control.bounds import estimate_bounds, joint_box
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,7 @@ import pytest
 
 import fjrobots as fj
 from fjrobots.cli import main
+from fjrobots.viz.plotting import FIGURES
 
 
 def run_cli(args, capsys):
@@ -32,7 +33,7 @@ def test_paper_writes_metrics_result_and_figures(tmp_path, capsys):
     r = fj.SimulationResult.load(out / "result.npz")
     assert r.t[0] == 0 and r.t[-1] == pytest.approx(0.3) and r.q.shape == (r.t.size, 3)
     pngs = sorted(p.name for p in out.glob("*.png"))
-    assert pngs == sorted(fj.plotting.FIGURES)
+    assert pngs == sorted(FIGURES)
     for p in out.glob("*.png"):
         assert p.stat().st_size > 10_000  # a real drawing, not an empty canvas
 
@@ -106,7 +107,7 @@ def test_wrong_joint_count_urdf_is_refused(tmp_path, capsys):
 
 
 def test_diverging_run_is_one_line_and_writes_nothing(tmp_path, monkeypatch, capsys):
-    import fjrobots.scenario as sc
+    import fjrobots.simulation.scenario as sc
 
     real = sc.Gains.paper
     monkeypatch.setattr(sc.Gains, "paper", classmethod(lambda cls: real().replace(k1=2000.0)))

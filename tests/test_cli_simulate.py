@@ -9,7 +9,7 @@ import pytest
 import urdf_snippets as U
 
 from fjrobots import SimulationResult, paper_urdf_path
-from fjrobots.chains import write_serial_chain_urdf
+from fjrobots.model.chains import write_serial_chain_urdf
 from fjrobots.cli import main
 
 FAST = ["--method", "RK45", "--rtol", "1e-4", "--atol", "1e-6", "--quiet"]

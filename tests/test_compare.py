@@ -9,7 +9,7 @@ import pytest
 
 from fjrobots import ResultFileError, SimulationResult
 from fjrobots.cli import main
-from fjrobots.compare import COMPARED, compare_runs, format_differences
+from fjrobots.studies.compare import COMPARED, compare_runs, format_differences
 
 
 def _synthetic(t, q):

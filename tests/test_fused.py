@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import fjrobots as fj
-from fjrobots.fused import FusedClosedLoop
+from fjrobots.simulation.fused import FusedClosedLoop
 
 GAINS = fj.Gains(l1=25.0, l2=20.0, D1=5.0, D2=1.5, D3=4.0, D4=0.7, k1=130.0, k2=15.0,
                  k3=5.0, k4=120.0, tau2=1e-3, tau3=2e-3, tau4=3e-3)  # fmt: skip
@@ -59,7 +59,7 @@ def test_same_rhs_and_torque_at_random_states(pair, rng):
 def test_batched_rhs_and_torques_equal_the_single_calls(pair, rng, b):
     """stages() (the Radau stages) and torques() (the recording) against the plain loop,
     state by state; and the fallback without Pinocchio's parallel calls."""
-    import fjrobots.fused as fused_mod
+    import fjrobots.simulation.fused as fused_mod
 
     plain, fused = pair
     m = plain.layout.size

@@ -15,9 +15,9 @@ import pytest
 import urdf_snippets as U
 
 from fjrobots import InvalidParameterError, ModelLoadError, paper_robot, paper_urdf_path
-from fjrobots.analytic import ThreeLinkArmModel
-from fjrobots.chains import serial_chain_urdf, write_serial_chain_urdf
-from fjrobots.loading import (
+from fjrobots.model.analytic import ThreeLinkArmModel
+from fjrobots.model.chains import serial_chain_urdf, write_serial_chain_urdf
+from fjrobots.model.loading import (
     UNBOUNDED_LIMIT,
     example_robot_names,
     load_rigid_model,
@@ -393,7 +393,7 @@ def test_synthetic_chain_simulates_briefly(tmp_path, n):
     """Loads and runs 0.2 s with the paper's gains (tracking them is not the point here;
     the flexible-joint parameters are stiff enough for those gains to stay bounded)."""
     from fjrobots import IntegratorOptions, simulate
-    from fjrobots.defaults import default_scenario
+    from fjrobots.simulation.defaults import default_scenario
 
     robot = load_robot(write_serial_chain_urdf(tmp_path / "c.urdf", n), J=0.05, B=1.0, Km=2000.0)
     s = default_scenario(robot, t_final=0.2,

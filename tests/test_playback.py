@@ -27,7 +27,7 @@ psutil = pytest.importorskip("psutil")
 import fjrobots as fj
 from fjrobots import ModelLoadError, paper_urdf_path
 from fjrobots.cli import main
-from fjrobots.playback import MeshcatServer, frame_times, play, robot_geometry
+from fjrobots.viz.playback import MeshcatServer, frame_times, play, robot_geometry
 
 
 def _urdf_variant(tmp_path, name, **replacements):
@@ -299,8 +299,8 @@ def test_paper_writes_playback_html_unless_told_not_to(tmp_path):
 
 def test_without_meshcat_the_html_is_skipped_with_a_warning(short_result, tmp_path, capsys,
                                                             monkeypatch):  # fmt: skip
-    import fjrobots.playback as pb
-    from fjrobots.cli_paper import write_outputs
+    import fjrobots.viz.playback as pb
+    from fjrobots.cli.paper import write_outputs
     from fjrobots.exceptions import OptionalDependencyError
 
     def no_meshcat():
@@ -318,7 +318,7 @@ def test_without_meshcat_the_html_is_skipped_with_a_warning(short_result, tmp_pa
 def test_geometry_of_a_loaded_robot_is_the_simulated_model():
     """A run of the Panda with its fingers locked replays on the same 7-joint model, rebuilt
     from the loader's record in the result (not from the raw 9-joint URDF)."""
-    from fjrobots.playback import robot_geometry
+    from fjrobots.viz.playback import robot_geometry
 
     robot = fj.load_robot("panda", lock={"panda_finger_joint1": 0.0})
     r = fj.simulate(fj.default_scenario(robot, t_final=0.02, warn_limits=False))

@@ -43,7 +43,7 @@ def _no_browser(why: str):
 
 @pytest.fixture(scope="module")
 def html_files(short_result, tmp_path_factory):
-    from fjrobots.playback import write_html
+    from fjrobots.viz.playback import write_html
 
     d = tmp_path_factory.mktemp("html")
     shown = write_html(short_result, d / "playback.html", fps=FPS)
@@ -151,7 +151,7 @@ def test_robot_is_drawn(browser, html_files):
 def test_animation_advances_and_follows_the_run(browser, html_files, short_result):
     import pinocchio as pin
 
-    from fjrobots.playback import frame_times, robot_geometry
+    from fjrobots.viz.playback import frame_times, robot_geometry
 
     shown, _ = html_files
     geom = robot_geometry(short_result)

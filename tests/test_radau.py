@@ -10,8 +10,8 @@ from scipy import integrate
 from scipy.linalg import expm, lapack
 
 import fjrobots as fj
-from fjrobots import _kernels as K
-from fjrobots.radau import radau_integrate
+from fjrobots.simulation import kernels as K
+from fjrobots.simulation.radau import radau_integrate
 
 
 def _stiff_linear(rng, m=8):
@@ -153,7 +153,7 @@ def test_tableaux_scipys_constants_and_the_collocation_conditions():
     estimate is of order s on the embedded quadrature."""
     from scipy.integrate._ivp import radau as sr
 
-    from fjrobots.radau import radau_tableau
+    from fjrobots.simulation.radau import radau_tableau
 
     t3 = radau_tableau(3)
     np.testing.assert_allclose(t3.C, sr.C, rtol=1e-14)

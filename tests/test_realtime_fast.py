@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import fjrobots as fj
-from fjrobots.sampled import RealisticLoop, simulate_sampled
+from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
 
 
 @pytest.fixture(scope="module")

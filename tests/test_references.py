@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fjrobots import InvalidParameterError, ScenarioError
-from fjrobots.reference import (
+from fjrobots.reference.joint import (
     QuinticReference,
     ReferenceLimitWarning,
     SinusoidReference,
@@ -54,7 +54,7 @@ def test_default_reference_formula():
 
 
 def test_default_reference_stays_inside_the_limits_of_real_robots():
-    from fjrobots.loading import load_rigid_model
+    from fjrobots.model.loading import load_rigid_model
 
     for source, kw in (("panda", {"lock": {"panda_finger_joint1": 0.0}}), ("kinova", {}),
                        ("ur5", {})):  # fmt: skip
@@ -166,7 +166,7 @@ def test_limit_check_silent_inside():
 
 
 def test_default_reference_of_a_model_without_limits():
-    from fjrobots.analytic import ThreeLinkArmModel
+    from fjrobots.model.analytic import ThreeLinkArmModel
 
     ref = default_reference(ThreeLinkArmModel())
     np.testing.assert_allclose(ref.offset, 0.0)

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 import fjrobots as fj
-from fjrobots.analytic import PAPER_INERTIAS, PAPER_LENGTHS, PAPER_MASSES
+from fjrobots.model.analytic import PAPER_INERTIAS, PAPER_LENGTHS, PAPER_MASSES
 
 
 def random_states(rng, k=20):

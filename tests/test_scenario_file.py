@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fjrobots import InvalidParameterError, ModelLoadError, ScenarioError, paper_urdf_path
-from fjrobots.reference import (
+from fjrobots.reference.joint import (
     QuinticReference,
     ReferenceLimitWarning,
     SinusoidReference,
@@ -16,8 +16,8 @@ from fjrobots.reference import (
     default_reference,
     home_pose,
 )
-from fjrobots.scenario_file import load_scenario, load_scenario_file
-from fjrobots.tuning import default_gains
+from fjrobots.simulation.scenario_file import load_scenario, load_scenario_file
+from fjrobots.control.tuning import default_gains
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"

@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
 import fjrobots as fj
-from fjrobots.metrics import max_abs_over, rms_over
+from fjrobots.simulation.metrics import max_abs_over, rms_over
 
 #: Accuracy on q that the default integrator is stated to reach (README), [rad].
 STATED_Q_ACCURACY = 1e-8
@@ -177,7 +177,7 @@ def test_lapack_direct_radau_is_scipys_radau(monkeypatch):
 
     from scipy import integrate
 
-    sim = importlib.import_module("fjrobots.simulate")
+    sim = importlib.import_module("fjrobots.simulation.simulate")
     s = fj.paper_scenario(t_final=0.05)
     lean = fj.simulate(s, fused=False)
     monkeypatch.setitem(sim._SOLVERS, "Radau", integrate.Radau)
@@ -197,7 +197,7 @@ def test_fused_radau_run_matches_scipys_radau_on_the_same_loop():
     assert own.stats["integrator"] == "fjrobots.radau (3 stages)"
     import importlib
 
-    sim = importlib.import_module("fjrobots.simulate")
+    sim = importlib.import_module("fjrobots.simulation.simulate")
     loop = sim.build_closed_loop(s)
     fused = sim.FusedClosedLoop(loop)
     y0 = loop.initial_state(**s.initial.resolve(3))

@@ -15,7 +15,7 @@ import pytest
 import fjrobots
 from fjrobots import InvalidParameterError
 from fjrobots.cli import main
-from fjrobots.sweep import SweepSpec, apply_parameters, parse_parameter, run_key, run_sweep
+from fjrobots.studies.sweep import SweepSpec, apply_parameters, parse_parameter, run_key, run_sweep
 
 
 def rows(path):

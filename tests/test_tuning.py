@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import fjrobots as fj
-from fjrobots.bounds import ModelBounds, estimate_bounds
+from fjrobots.control.bounds import ModelBounds, estimate_bounds
 from fjrobots.cli import main
-from fjrobots.metrics import rms_over
-from fjrobots.tuning import (
+from fjrobots.simulation.metrics import rms_over
+from fjrobots.control.tuning import (
     check_proof_conditions,
     default_flexible_joint_parameters,
     effective_inertias,

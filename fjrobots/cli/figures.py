@@ -1,0 +1,77 @@
+"""``fjrobots plot`` and ``fjrobots compare``: figures from saved runs."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "plot",
+        help="redraw the figures of a saved run (result.npz)",
+        description="Redraw the paper's figures (Figs 1-5 and the torque) from RESULT.npz.",
+    )
+    p.add_argument("result", metavar="RESULT.npz", help="a result written by fjrobots")
+    p.add_argument("--out", default=None, help="output directory (default: beside RESULT.npz)")
+    p.set_defaults(func=run_plot)
+
+    c = sub.add_parser(
+        "compare",
+        help="overlay two saved runs and plot their difference",
+        description="Overlay runs A and B (e.g. the pinocchio and the analytic backend): "
+        "q, u and the observer estimates x̂2, x̂4, with |B - A| on a log scale. Prints the "
+        "maximum differences.",
+    )
+    c.add_argument("a", metavar="A.npz")
+    c.add_argument("b", metavar="B.npz")
+    c.add_argument("--out", default="runs/compare", help="output directory (default runs/compare)")
+    c.set_defaults(func=run_compare)
+
+
+def _writing(out, fn, *args):
+    """Run a figure writer; an unwritable --out becomes one clear error."""
+    from fjrobots.exceptions import InvalidParameterError
+
+    try:
+        return fn(*args)
+    except OSError as e:
+        raise InvalidParameterError(f"Cannot write the figures into {out}: {e.strerror or e}. "
+                                    "Choose a writable --out.") from e  # fmt: skip
+
+
+def run_plot(args: argparse.Namespace) -> int:
+    from fjrobots.viz.plotting import paper_figures
+    from fjrobots.simulation.result import SimulationResult
+
+    result = SimulationResult.load(args.result)
+    out = Path(args.out) if args.out else Path(args.result).parent
+    paths = _writing(out, paper_figures, result, out)
+    print(f"wrote {len(paths)} figures into {out}/")
+    return 0
+
+
+def _labels(pa: str, a, pb: str, b) -> tuple[str, str]:
+    """Name the runs by backend if they differ, else by folder, else A / B."""
+    ba, bb = a.metadata.get("backend"), b.metadata.get("backend")
+    if ba and bb and ba != bb:
+        return ba, bb
+    da, db = Path(pa).resolve().parent.name, Path(pb).resolve().parent.name
+    if da != db:
+        return da, db
+    return "A", "B"
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    from fjrobots.studies.compare import compare_figures, compare_runs, format_differences
+    from fjrobots.simulation.result import SimulationResult
+
+    a, b = SimulationResult.load(args.a), SimulationResult.load(args.b)
+    la, lb = _labels(args.a, a, args.b, b)
+    d = compare_runs(a, b, labels=(la, lb))
+    print(format_differences(d))
+    paths = _writing(args.out, compare_figures, d, args.out)
+    print(f"wrote {len(paths)} figures into {args.out}/")
+    return 0

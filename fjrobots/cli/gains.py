@@ -1,0 +1,171 @@
+"""``fjrobots gains ROBOT``: model bounds, the proof's gain set and the practical default.
+
+ROBOT is ``paper`` (the bundled three-link arm with the paper's J, B, Km), a URDF path, or an
+``example-robot-data`` name, loaded by :func:`fjrobots.load_robot` (``--lock``, ``--root``,
+``--tip`` as for ``fjrobots simulate``). A robot other than the paper's gets the default
+flexible joints (:func:`fjrobots.control.tuning.default_flexible_joint_parameters`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from fjrobots.cli import write_json
+from fjrobots.cli.simulate import add_chain_options
+from fjrobots.exceptions import InvalidParameterError
+
+__all__ = ["format_report", "gains_report", "load_robot", "register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "gains",
+        help="estimate a robot's model bounds and print the proof's and the default gain sets",
+        description="Estimate the bounds of Appendix I (M_m, M_M, C_M, H_M, f_m, ω1) over the "
+        "joint-limit box, turn them into the proof's gain set for the given margins, and print "
+        "the practical default gain set. ROBOT: 'paper', a URDF path or an example-robot-data "
+        "name.",
+    )
+    p.add_argument("robot", metavar="ROBOT", help="'paper', a URDF file, or an "
+                   "example-robot-data name (e.g. ur5)")  # fmt: skip
+    add_chain_options(p)
+    p.add_argument("--samples", type=int, default=2000, help="random samples per bound (2000)")
+    p.add_argument("--seed", type=int, default=0, help="sampler seed (0)")
+    p.add_argument("--velocity-bound", type=float, default=None,
+                   help="ω1 [rad/s] (default: from the URDF velocity limits)")
+    p.add_argument("--k-star", type=float, default=1.0, help="proof margin k_l* (1)")
+    p.add_argument("--d", type=float, default=1.0, help="proof margin d_l (1)")
+    p.add_argument("--gamma", type=float, default=1.0, help="proof margin γ_j (1)")
+    p.add_argument("--omega2", type=float, default=1.0,
+                   help="bound ω2 on the observer's link-velocity error [rad/s] (1)")
+    p.add_argument("--json", metavar="PATH", default=None, help="also write the numbers here")
+    p.set_defaults(func=run)
+
+
+def load_robot(spec: str, *, lock=None, root=None, tip=None):
+    """The flexible-joint robot named by ``spec`` (see the module docstring)."""
+    from fjrobots.model.loading import load_robot as load
+    from fjrobots.simulation.scenario import paper_robot
+
+    if spec == "paper":
+        return paper_robot()
+    return load(spec, lock=lock, root=root, tip=tip)
+
+
+def gains_report(robot, *, samples=2000, seed=0, velocity_bound=None, k_star=1.0, d=1.0,
+                 gamma=1.0, omega2=1.0) -> dict:  # fmt: skip
+    """Bounds, the proof's gain sets, the default gains and the comparison, JSON-ready."""
+    from fjrobots.control.bounds import estimate_bounds
+    from fjrobots.control.gains import Gains
+    from fjrobots.control.tuning import (
+        check_proof_conditions,
+        default_gains,
+        optimal_young_weight,
+        proof_gains,
+    )
+
+    b = estimate_bounds(robot, n_samples=samples, seed=seed, velocity_bound=velocity_bound)
+    margins = {"k_star": k_star, "d": d, "gamma": gamma, "omega2": omega2}
+    out: dict = {
+        "robot": robot.name,
+        "joint_names": list(robot.joint_names),
+        "J": robot.J.tolist(), "B": robot.B.tolist(), "Km": robot.Km.tolist(),
+        "F": robot.F.tolist(),
+        "bounds": b.as_dict(),
+        "margins": margins,
+    }  # fmt: skip
+    try:
+        out["proof_gains_paper_split"] = proof_gains(b, **margins).as_dict()
+        out["proof_gains_paper_split_refused"] = None
+    except InvalidParameterError as e:
+        out["proof_gains_paper_split"] = None
+        out["proof_gains_paper_split_refused"] = str(e)
+    eps = optimal_young_weight(b)
+    proof = proof_gains(b, **margins, young_weight=eps)
+    out["young_weight"] = eps
+    out["proof_gains"] = proof.as_dict()
+    default = default_gains(robot)
+    out["default_gains"] = default.as_dict()
+    out["default_gains_proof_check"] = check_proof_conditions(
+        b, default, omega2=omega2, young_weight=eps).as_dict()  # fmt: skip
+    out["paper_gains_proof_check"] = check_proof_conditions(
+        b, Gains.paper(), omega2=omega2, young_weight=eps).as_dict()  # fmt: skip
+    out["proof_over_default"] = {
+        k: proof.as_dict()[k] / v for k, v in default.as_dict().items()
+    }
+    return out
+
+
+def format_report(r: dict) -> str:
+    b = r["bounds"]
+    lines = [f"robot: {r['robot']} ({len(r['joint_names'])} joints)", ""]
+    lines.append(f"model bounds over the joint-limit box ({b['n_samples']} random samples per "
+                 f"bound, seed {b['seed']}, then L-BFGS-B refinement):")  # fmt: skip
+    units = {"M_m": "kg m^2", "M_M": "kg m^2", "C_M": "kg m^2", "H_M": "1/s^2"}
+    labels = {"M_m": "min λ_min(M)", "M_M": "max λ_max(M)", "C_M": "sup |C(q,v)|/|v|",
+              "H_M": "sup |M^-1 Km|"}  # fmt: skip
+    for k in ("M_m", "M_M", "C_M", "H_M"):
+        e = b["estimates"][k]
+        lines.append(f"  {k} = {b[k]:<11.5g} {units[k]:<7} {labels[k]:<17} sampled "
+                     f"{e['sampled']:.5g}, refinement moved it {100 * e['refinement_change']:.2f}%")  # fmt: skip
+    lines.append(f"  f_m = {b['f_m']:<11.5g} N m s/rad  min F")
+    lines.append(f"  ω1  = {b['omega1']:<11.5g} rad/s   ({b['omega1_source']})")
+    lines.append("")
+    m = r["margins"]
+    lines.append(f"proof gain set (Appendix I) for margins k* = {m['k_star']:g}, d = {m['d']:g}, "
+                 f"γ = {m['gamma']:g}, ω2 = {m['omega2']:g} rad/s:")  # fmt: skip
+    if r["proof_gains_paper_split_refused"]:
+        lines.append("  paper's split (ε = 1): refused. " + r["proof_gains_paper_split_refused"])
+    lines.append(f"  with the weighted Young split ε = 1/(2 M_m) = {r['young_weight']:.4g}:")
+    keys = list(r["default_gains"])
+    w = max(len(k) for k in keys)
+    lines.append(f"  {'gain':<{w}}  {'proof':>12}  {'default':>12}  {'proof/default':>13}")
+    for k in keys:
+        lines.append(f"  {k:<{w}}  {r['proof_gains'][k]:>12.5g}  {r['default_gains'][k]:>12.5g}"
+                     f"  {r['proof_over_default'][k]:>13.4g}")  # fmt: skip
+    for label, key in (("default", "default_gains_proof_check"),
+                       ("paper's", "paper_gains_proof_check")):  # fmt: skip
+        chk = r[key]
+        bad = [c for c in chk["conditions"] if not c["satisfied"]]
+        text = ", ".join(f"{c['name']} = {c['value']:.4g}" for c in bad) or "none"
+        lines.append(f"{label} gains: proof inequalities violated (ε = {chk['young_weight']:.4g})"
+                     f": {text}" + ("" if chk["any_young_weight_works"] else
+                                    "; no split weight ε satisfies both d2 > 0 and k2* > 0"))  # fmt: skip
+    ratio = r["proof_over_default"]
+    big = max(("k2", "l1", "k3"), key=lambda k: ratio[k])
+    lines.append(
+        f"conservatism: the proof set needs {big} {ratio[big]:.3g}x the default "
+        f"(k2 {ratio['k2']:.3g}x, l1 {ratio['l1']:.3g}x, k3 {ratio['k3']:.3g}x); its filters "
+        f"are {_slower(ratio)} than the default's."
+    )
+    return "\n".join(lines)
+
+
+def _slower(ratio) -> str:
+    t = [ratio[k] for k in ("tau2", "tau3", "tau4")]
+    return "τ2/τ3/τ4 = " + "/".join(f"{x:.3g}x" for x in t)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.samples < 1:
+        raise InvalidParameterError(f"--samples is {args.samples}; give a positive integer.")
+    for name in ("velocity_bound", "k_star", "d", "gamma", "omega2"):
+        val = getattr(args, name)
+        if val is not None and not (math.isfinite(val) and val > 0):
+            raise InvalidParameterError(f"--{name.replace('_', '-')} is {val}; it must be > 0.")
+    robot = load_robot(args.robot, lock=args.lock, root=args.root, tip=args.tip)
+    report = gains_report(
+        robot, samples=args.samples, seed=args.seed, velocity_bound=args.velocity_bound,
+        k_star=args.k_star, d=args.d, gamma=args.gamma, omega2=args.omega2,
+    )  # fmt: skip
+    print(format_report(report))
+    if args.json:
+        write_json(args.json, report)
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(0)

@@ -1,0 +1,69 @@
+"""``fjrobots inspect``: what fjrobots would control on a robot, and what it changed."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+__all__ = ["describe", "register"]
+
+
+def register(sub) -> None:
+    from fjrobots.cli.simulate import add_chain_options
+
+    p = sub.add_parser(
+        "inspect",
+        help="list the joints fjrobots would control on a robot, their limits and masses",
+        description="Load ROBOT (a URDF file or an example-robot-data name) as fjrobots "
+        "would, and list the controlled joints (type, limits, effort, velocity limit, "
+        "damping), the mass each moves, and what was locked, dropped or converted.",
+    )
+    p.add_argument("robot", metavar="ROBOT", help="URDF path or example-robot-data name")
+    add_chain_options(p)
+    p.set_defaults(func=run)
+
+
+def describe(source, *, lock=None, root=None, tip=None) -> str:
+    """The text ``fjrobots inspect`` prints."""
+    from fjrobots.model.loading import _build, _plan, resolve_source
+
+    src = resolve_source(source)
+    plan = _plan(src, lock, root, tip)
+    rigid = _build(plan)
+    m = rigid.model
+    rows = []
+    for i, name in enumerate(rigid.joint_names):
+        jt = plan.original_types.get(name, "?")
+        shown = "continuous->revolute" if jt == "continuous" else jt
+        lo, hi = m.lowerPositionLimit[i], m.upperPositionLimit[i]
+        unit = "m" if jt == "prismatic" else "rad"
+        rows.append((
+            str(i + 1), name, shown, f"{lo:.4g}", f"{hi:.4g}", unit,
+            f"{m.effortLimit[i]:.4g}", f"{m.velocityLimit[i]:.4g}", f"{m.damping[i]:.4g}",
+            f"{m.inertias[i + 1].mass:.4g}",
+        ))  # fmt: skip
+    head = ("#", "joint", "type", "lower", "upper", "unit", "effort", "velocity", "damping",
+            "body mass [kg]")  # fmt: skip
+    widths = [max(len(r[k]) for r in [head, *rows]) for k in range(len(head))]
+    fmt = "  ".join(f"{{:<{w}}}" if k in (1, 2, 5) else f"{{:>{w}}}"
+                    for k, w in enumerate(widths))  # fmt: skip
+    total = sum(m.inertias[i].mass for i in range(1, m.njoints))
+    lines = [
+        f"robot {m.name!r} from {src.label}" + ("" if src.label == str(src.path)
+                                               else f" ({src.path})"),
+        (f"{rigid.nv} controlled joints; moving mass {total:.4g} kg "
+         "(body mass: the link a joint moves plus what is rigidly attached to it)"),
+        fmt.format(*head),
+        *(fmt.format(*r) for r in rows),
+    ]
+    lines.append("changes:" if plan.notes else "changes: none (every moving joint is controlled)")
+    lines += [f"  - {note}" for note in plan.notes]
+    if not np.all(np.isfinite(m.effortLimit)) or np.any(m.effortLimit <= 0):
+        lines.append("  note: some effort limits are missing or zero in the URDF")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    print(describe(args.robot, lock=args.lock, root=args.root, tip=args.tip))
+    return 0

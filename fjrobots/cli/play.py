@@ -1,0 +1,87 @@
+"""``fjrobots play``: watch a saved run in meshcat, live or as one standalone HTML file."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "play",
+        help="play a saved run (result.npz) in meshcat, or write it as a standalone HTML file",
+        description="Play RESULT.npz in a meshcat viewer in real time (it prints the URL; "
+        "Ctrl-C stops it). The robot is solid, the reference q_d a translucent ghost, the "
+        "motor positions qm a red ghost with --show-motor. With --html OUT.html it writes one "
+        "self-contained page (no server, no network; play/pause/scrub under 'Animations') and "
+        "exits. Needs meshcat: pip install \"fjrobots[viz]\".",
+    )
+    p.add_argument("result", metavar="RESULT.npz", help="a result written by fjrobots")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="simulated seconds per second (default 1 = real time)")
+    p.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
+    p.add_argument("--show-motor", action="store_true", help="also draw the motor positions qm")
+    p.add_argument("--html", metavar="OUT.html", default=None,
+                   help="write a standalone HTML file instead of serving a live viewer")
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="frames per second of the HTML animation / live updates (default 30)")
+    p.add_argument("--urdf", default=None,
+                   help="URDF to draw (default: the one the run was made with)")
+    p.set_defaults(func=run)
+
+
+def _terminate(signum, frame):  # SIGTERM / SIGHUP: unwind like Ctrl-C, so the server is shut
+    raise KeyboardInterrupt
+
+
+def run(args: argparse.Namespace) -> int:
+    from fjrobots.exceptions import InvalidParameterError
+    from fjrobots.simulation.result import SimulationResult
+
+    for name, val in (("--speed", args.speed), ("--fps", args.fps)):
+        if not val > 0:
+            raise InvalidParameterError(f"{name} is {val:g}; it must be > 0.")
+    import warnings
+
+    # Warnings (a missing mesh, a vanished URDF) as one line each, like the errors.
+    warnings.formatwarning = lambda msg, *a, **k: f"fjrobots: warning: {msg}\n"
+    result = SimulationResult.load(args.result)
+    from fjrobots.viz import playback
+
+    if args.html:
+        from pathlib import Path
+
+        if Path(args.html).is_dir():
+            raise InvalidParameterError(f"--html {args.html} is a directory; give a file name, "
+                                        f"e.g. {Path(args.html) / 'playback.html'}.")  # fmt: skip
+        try:
+            path = playback.write_html(result, args.html, fps=args.fps,
+                                       show_motor=args.show_motor, urdf=args.urdf)  # fmt: skip
+        except OSError as e:
+            raise InvalidParameterError(f"Cannot write {args.html}: {e.strerror or e}. Choose "
+                                        "a writable place for --html.") from e  # fmt: skip
+        size = path.stat().st_size
+        print(f"wrote {path} ({size / 1e6:.2f} MB, {len(playback.frame_times(result, args.fps))} "
+              f"frames at {args.fps:g} fps)")  # fmt: skip
+        return 0
+    # Ctrl-C even when started with SIGINT ignored (e.g. `&` in a script); SIGTERM and SIGHUP
+    # unwind the same way, so the meshcat server is always shut down.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _terminate)
+
+    def announce(url: str) -> None:
+        print(f"meshcat viewer: {url}", flush=True)
+        print("playing in a loop; Ctrl-C to stop" if args.loop else
+              "playing once, then the viewer stays up until Ctrl-C", flush=True)  # fmt: skip
+
+    playback.play(result, speed=args.speed, loop=args.loop, show_motor=args.show_motor,
+                  urdf=args.urdf, fps=args.fps, hold=not args.loop, on_url=announce)  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(0)

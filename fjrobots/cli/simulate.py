@@ -1,0 +1,151 @@
+"""``fjrobots simulate``: any robot (URDF path or example-robot-data name) or a TOML scenario
+file, with the same outputs as ``fjrobots paper`` (metrics.json, result.npz, figures)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+
+from fjrobots.cli import floats
+from fjrobots.exceptions import InvalidParameterError
+
+__all__ = ["lock_pairs", "register"]
+
+
+def lock_pairs(text: str) -> dict[str, float]:
+    """Parse ``name=value,name2=value2`` (for ``--lock``)."""
+    out: dict[str, float] = {}
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        name, sep, value = part.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{part!r} is not NAME=VALUE (e.g. --lock panda_finger_joint1=0.0)"
+            ) from None
+    if not out:
+        raise argparse.ArgumentTypeError("expected NAME=VALUE[,NAME=VALUE...]")
+    return out
+
+
+def add_chain_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--lock", type=lock_pairs, default=None, metavar="NAME=VAL,...",
+                   help="joints to freeze at a position [rad or m], e.g. the Panda's fingers")
+    p.add_argument("--root", default=None, metavar="LINK",
+                   help="link fixed to the world (default: the URDF's root link)")
+    p.add_argument("--tip", default=None, metavar="LINK",
+                   help="last link of the chain to control; other moving joints are locked")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate any robot (URDF path, example-robot-data name) or a TOML scenario",
+        description="Simulate a flexible-joint version of ROBOT (a URDF file or an "
+        "example-robot-data name such as ur5, panda, kinova) under output-feedback DSC, "
+        "tracking the default reference; or run a TOML scenario file. Writes metrics.json, "
+        "result.npz and PNG figures into --out.",
+    )
+    p.add_argument("robot", metavar="ROBOT|SCENARIO.toml",
+                   help="URDF path, example-robot-data name, or scenario file (.toml)")
+    p.add_argument("--t-final", type=float, default=None, help="horizon [s] (default 10)")
+    p.add_argument("--out", default=None, help="output directory (default runs/<name>)")
+    p.add_argument("--J", type=floats, default=None,
+                   help="motor inertia [kg m^2], one value or one per joint")
+    p.add_argument("--B", type=floats, default=None,
+                   help="motor damping [N m s/rad], one value or one per joint")
+    p.add_argument("--Km", type=floats, default=None,
+                   help="joint stiffness [N m/rad], one value or one per joint")
+    p.add_argument("--F", type=floats, default=None,
+                   help="link friction [N m s/rad] (default: the URDF's <dynamics damping>)")
+    add_chain_options(p)
+    p.add_argument("--method", default=None, help="integrator (default Radau)")
+    p.add_argument("--rtol", type=float, default=None, help="relative tolerance (1e-6)")
+    p.add_argument("--atol", type=float, default=None, help="absolute tolerance (1e-8)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-html", action="store_true",
+                   help="skip playback.html (the standalone meshcat animation)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    p.set_defaults(func=run)
+
+
+def _integrator(args, base=None):
+    from fjrobots.simulation.scenario import IntegratorOptions
+
+    base = IntegratorOptions() if base is None else base
+    return IntegratorOptions(
+        method=base.method if args.method is None else args.method,
+        rtol=base.rtol if args.rtol is None else args.rtol,
+        atol=base.atol if args.atol is None else args.atol,
+        max_step=base.max_step,
+        divergence_bound=base.divergence_bound,
+    )
+
+
+def report_warnings(caught, quiet: bool = False) -> None:
+    """Print caught warnings as one line each (no file/line noise)."""
+    for w in caught:
+        print(f"fjrobots: warning: {w.message}", file=sys.stderr)
+
+
+def run(args: argparse.Namespace) -> int:
+    from fjrobots.cli.paper import format_metrics_table, write_outputs
+    from fjrobots.simulation.simulate import simulate
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if args.robot.lower().endswith(".toml"):
+            scenario, out, figures = _from_file(args)
+        else:
+            scenario, out, figures = _from_robot(args)
+    report_warnings(caught)
+    result = simulate(scenario, progress=not args.quiet)
+    figures = figures and not args.no_figures
+    metrics = write_outputs(result, out, figures=figures, html=not args.no_html)
+    if not args.quiet:
+        print(format_metrics_table(metrics))
+        print(f"wrote {out}/ (metrics.json, result.npz" + (", figures" if figures else "")
+              + ("" if args.no_html else ", playback.html") + ")")  # fmt: skip
+    return 0
+
+
+def _from_file(args):
+    from fjrobots.simulation.scenario_file import load_scenario_file
+
+    given = [f"--{k.replace('_', '-')}" for k in ("J", "B", "Km", "F", "lock", "root", "tip")
+             if getattr(args, k) is not None]  # fmt: skip
+    if given:
+        raise InvalidParameterError(
+            f"{', '.join(given)} apply to a robot, not to a scenario file; set them in the "
+            f"[robot] table of {args.robot}."
+        )
+    sf = load_scenario_file(args.robot)
+    s = sf.scenario
+    changes = {"integrator": _integrator(args, s.integrator)}
+    if args.t_final is not None:
+        changes["t_final"] = args.t_final
+    s = s.replace(**changes)
+    out = Path(args.out) if args.out else sf.out_dir
+    return s, out, sf.figures
+
+
+def _from_robot(args):
+    from fjrobots.simulation.defaults import default_scenario
+    from fjrobots.model.loading import load_robot
+
+    robot = load_robot(args.robot, J=args.J, B=args.B, Km=args.Km, F=args.F,
+                       lock=args.lock, root=args.root, tip=args.tip)  # fmt: skip
+    s = default_scenario(
+        robot,
+        t_final=10.0 if args.t_final is None else args.t_final,
+        integrator=_integrator(args),
+        name=f"{robot.name} (default reference)",
+    )
+    out = Path(args.out) if args.out else Path("runs") / Path(args.robot).stem
+    return s, out, True

@@ -1,0 +1,94 @@
+"""``fjrobots sweep [SCENARIO] -p NAME=VALUES ...``: a resumable parameter sweep to CSV."""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="run a grid or random sample of sampled-loop scenarios into a CSV (resumable)",
+        description="Run a grid (default) or a random sample (--random N) of scenarios through "
+        "the sampled-data loop in worker processes, writing one CSV row of metrics per run as "
+        "it finishes. Run the same command again to resume: finished rows are kept and not "
+        "redone. Parameters: gains.FIELD (gains.tau = tau2 = tau3 = tau4), loop.FIELD "
+        "(loop.noise = both noise std), mismatch.FIELD, robot.J|B|Km|F, scenario.t_final, "
+        "scenario.observer, controller. Values: 1,2,3 or LO:HI:N or LO:HI:Nlog; with --random "
+        "also LO:HI or LO:HI:log.",
+    )
+    p.add_argument("scenario", nargs="?", default="paper", help="scenario (default paper)")
+    p.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUES",
+        help="a swept parameter, e.g. gains.k1=100,130,160 (repeat the option)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a parameter held fixed for every run, e.g. loop.rate=2000",
+    )
+    p.add_argument(
+        "--random",
+        type=int,
+        default=0,
+        metavar="N",
+        help="N random parameter sets instead of the grid",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the random sample (0)")
+    p.add_argument("--t-final", type=float, default=4.0, help="horizon [s] (default 4)")
+    p.add_argument(
+        "--settle",
+        type=float,
+        default=2.0,
+        help="errors are measured after this time [s] (default 2)",
+    )
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        default=None,
+        help="run on a Dask distributed cluster: its scheduler address, e.g. tcp://HOST:8786 "
+        "(needs pip install 'fjrobots[cluster]'); the CSV is written here, resumable as usual",
+    )
+    p.add_argument("--out", default="runs/sweep.csv", help="CSV file (default runs/sweep.csv)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from fjrobots.exceptions import InvalidParameterError
+    from fjrobots.studies.sweep import SweepSpec, parse_parameter, run_sweep
+
+    if not args.param:
+        raise InvalidParameterError("give at least one -p NAME=VALUES, e.g. -p gains.k1=100,130")
+    fixed = {}
+    for text in args.set:
+        a = parse_parameter(text)
+        if a.values is None or len(a.values) != 1:
+            raise InvalidParameterError(f"--set {text!r} must give exactly one value.")
+        fixed[a.name] = a.values[0]
+    spec = SweepSpec(
+        scenario=args.scenario,
+        t_final=args.t_final,
+        settle=args.settle,
+        axes=tuple(parse_parameter(t) for t in args.param),
+        fixed=fixed,
+        random=args.random,
+        seed=args.seed,
+    )
+    from fjrobots.cli.compare import scenario_by_name
+
+    scenario_by_name(spec.scenario, t_final=spec.t_final)  # a bad name fails before any run
+    counts = run_sweep(spec, args.out, workers=args.workers, progress=not args.quiet,
+                       dask=args.dask)  # fmt: skip
+    print(f"{args.out}: {counts['total']} runs, {counts['skipped']} already done, "
+          f"{counts['ran']} run now")  # fmt: skip
+    return 0

@@ -1,0 +1,293 @@
+"""Baseline controllers, as real-time steppers, to judge the paper's controller against.
+
+All follow :class:`fjrobots.control.realtime.RealTimeController` and are built on the *nominal* model:
+
+``dsc``
+    the paper's output-feedback DSC (:class:`~fjrobots.control.realtime.RealTimeDSC`).
+``dsc-full-state``
+    :class:`FullStateDSC`: the same law with the true velocities, x̂2 = v, x̂4 = vm,
+    x̃1 = x̃3 = 0 (the authors' earlier, state-feedback design). **It is the only controller
+    that is handed the true velocities** (``uses_true_velocity = True``); it isolates what the
+    observer costs. Its positions are the measured ones (noise, quantisation, delay apply).
+``motor-pd``
+    :class:`MotorPD`: the classic flexible-joint regulator, a PD on the motor position with
+    gravity compensation at the reference, u = Kp (qm_d - qm) - Kd vm_f + G(q_d),
+    qm_d = q_d + Km^-1 G(q_d) (the motor position that holds q_d at rest); default gains
+    scaled to the robot by :func:`motor_pd_gains`. vm_f is the motor
+    velocity from the motor encoder by filtered differentiation (below). It uses no link
+    sensor and no feedforward of the motion.
+``rigid-ct``
+    :class:`RigidComputedTorque`: computed torque for the rigid robot that ignores the
+    flexibility: it treats the motor position as the link position (qm as q) and the rotor
+    inertia and damping as part of the link, u = (M(qm) + J)(q̈_d + Kd (q̇_d - vm_f) +
+    Kp (q_d - qm)) + C(qm, vm_f) vm_f + G(qm) + (B + F) vm_f.
+
+Filtered differentiation (``motor-pd``, ``rigid-ct``): per call with period h,
+vm_f <- a vm_f + (1 - a) (qm_k - qm_{k-1}) / h, a = exp(-h / tau_v): the exact discretisation
+of a first-order low-pass (time constant ``tau_v``) of the backward difference.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fjrobots._validation import ArrayLike, per_joint, positive_scalar, vector
+from fjrobots.exceptions import InvalidParameterError
+from fjrobots.control.observer import ObserverEstimate
+from fjrobots.control.realtime import RealTimeController, RealTimeDSC, check_step_time
+from fjrobots.reference.joint import Reference
+from fjrobots.model.plant import FlexibleJointRobot
+
+__all__ = [
+    "CONTROLLERS",
+    "FullStateDSC",
+    "MotorPD",
+    "RigidComputedTorque",
+    "build_controller",
+    "motor_pd_gains",
+]
+
+
+class FullStateDSC(RealTimeDSC):
+    """The DSC law (20)-(32) with the true velocities instead of the observer's estimates.
+
+    Same arguments as :class:`RealTimeDSC`; ``step(t, q_meas, qm_meas, *, v, vm)`` needs the
+    true link and motor velocities [rad/s]. The filters are advanced exactly as in
+    :class:`RealTimeDSC`, with q, qm, v, vm held over the period.
+    """
+
+    name = "dsc-full-state"
+    uses_true_velocity = True
+
+    def __init__(self, robot, gains, reference, **kw) -> None:
+        super().__init__(robot, gains, reference, **kw)
+        self._nz = 0
+
+    def _true_est(self, v, vm) -> ObserverEstimate:
+        zero = np.zeros(self.n)
+        return ObserverEstimate(q_err=zero, v_hat=v, qm_err=zero, vm_hat=vm)
+
+    def reset(self, q_meas, qm_meas, t: float = 0.0, *, v: ArrayLike = 0.0,
+              vm: ArrayLike = 0.0, z=None) -> None:  # fmt: skip
+        """Start at ``t``; ``v``, ``vm``: true velocities at t (``z`` is ignored)."""
+        n = self.n
+        q = np.array(vector(q_meas, n, "q_meas"))
+        qm = np.array(vector(qm_meas, n, "qm_meas"))
+        self._v, self._vm = np.array(vector(v, n, "v")), np.array(vector(vm, n, "vm"))
+        est = self._true_est(self._v, self._vm)
+        self._w = self.controller.initial_state(q, qm, est, self.reference.sample(float(t)))
+        self._t, self._q, self._qm = float(t), q, qm
+        self._u, self._est = self._law(self._t, self._w, q, qm)
+
+    def _law(self, t, w, q, qm):
+        est = self._true_est(self._v, self._vm)
+        u, self._xf_dot = self.controller.control(q, qm, est, w, self.reference.sample(t))
+        self.last_command = u
+        if self._limit is not None:
+            u = np.clip(u, -self._limit, self._limit)
+        return u, est
+
+    def _rhs_now(self) -> np.ndarray:
+        return self._xf_dot
+
+    def _rhs(self, t, w, q, qm, u):
+        est = self._true_est(self._v, self._vm)
+        return self.controller.control(q, qm, est, w, self.reference.sample(t))[1]
+
+    def step(self, t: float, q_meas, qm_meas, *, v, vm) -> np.ndarray:  # type: ignore[override]
+        t = check_step_time(self._t, t)
+        if t > self._t:
+            self._advance(self._t, t)  # with the previous q, qm, v, vm held
+            self._t = t
+        self._q = np.array(q_meas, dtype=float)
+        self._qm = np.array(qm_meas, dtype=float)
+        self._v, self._vm = np.array(v, dtype=float), np.array(vm, dtype=float)
+        self._u, self._est = self._law(t, self._w, self._q, self._qm)
+        return self._u.copy()
+
+    def estimates(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._v.copy(), self._vm.copy()
+
+    def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """z is reported as an exact observer would hold it: [q, v, qm, vm]."""
+        return np.concatenate((self._q, self._v, self._qm, self._vm)), self._w.copy()
+
+
+class _MotorVelocityFilter:
+    """Filtered backward difference of the motor encoder (module docstring)."""
+
+    def __init__(self, n: int, tau_v: float) -> None:
+        self.n, self.tau_v = n, positive_scalar(tau_v, "tau_v")
+
+    def reset(self, qm: np.ndarray, t: float) -> None:
+        self.qm, self.t, self.vm = qm.copy(), t, np.zeros(self.n)
+
+    def update(self, t: float, qm: np.ndarray) -> np.ndarray:
+        h = t - self.t
+        if h > 0:
+            a = math.exp(-h / self.tau_v)
+            self.vm = a * self.vm + (1.0 - a) * (qm - self.qm) / h
+            self.qm, self.t = qm.copy(), t
+        return self.vm
+
+
+class _MotorSideBase:
+    uses_true_velocity = False
+
+    def __init__(self, robot: FlexibleJointRobot, reference: Reference, *, tau_v: float) -> None:
+        if reference.n != robot.n:
+            raise InvalidParameterError(
+                f"The reference has {reference.n} joints but the robot has {robot.n}."
+            )
+        self.robot, self.reference, self.n = robot, reference, robot.n
+        self._dyn = robot.create_dynamics()
+        self._filt = _MotorVelocityFilter(self.n, tau_v)
+        self._t: float | None = None
+
+    def reset(self, q_meas, qm_meas, t: float = 0.0, **_ignored) -> None:
+        qm = np.array(vector(qm_meas, self.n, "qm_meas"))
+        self._filt.reset(qm, float(t))
+        self._t = float(t)
+        self._u = self._law(float(t), qm, self._filt.vm)
+
+    def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
+        t = check_step_time(self._t, t)
+        qm = np.asarray(qm_meas, dtype=float)
+        vm = self._filt.update(t, qm)
+        self._t = t
+        self._u = self._law(t, qm, vm)
+        return self._u.copy()
+
+    def estimates(self) -> tuple[np.ndarray, np.ndarray]:
+        """Both are the filtered motor velocity (these controllers have no link estimate)."""
+        return self._filt.vm.copy(), self._filt.vm.copy()
+
+    def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(4 * self.n), np.zeros(3 * self.n)
+
+
+#: Default motor-PD stiffness ratio Kp_i / Km_i (the paper arm's tuned Kp = 120 at Km = 15).
+MOTOR_PD_STIFFNESS_RATIO = 8.0
+#: Default damping ratio of the motor mode J s^2 + Kd s + (Kp + Km) (the paper arm's tuned
+#: Kd = 5 N m s/rad at Kp = 120, Km = 15, J = 0.5: 5 / (2 sqrt(135 * 0.5)) = 0.304).
+MOTOR_PD_DAMPING_RATIO = 5.0 / (2.0 * math.sqrt(135.0 * 0.5))
+
+
+def motor_pd_gains(robot: FlexibleJointRobot, *, Kp: ArrayLike | None = None,
+                   stiffness_ratio: float = MOTOR_PD_STIFFNESS_RATIO,
+                   damping_ratio: float = MOTOR_PD_DAMPING_RATIO) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Default (Kp, Kd) of :class:`MotorPD` for ``robot``, per joint, each (n,).
+
+    Kp_i = stiffness_ratio · Km_i [N m/rad] and Kd_i = 2 ζ sqrt((Kp_i + Km_i) J_i) [N m s/rad]:
+    the motor, with its link held, is an oscillator J s^2 + Kd s + (Kp + Km) of damping
+    ratio ζ = ``damping_ratio``. The two ratios are the best of a 5 x 5 grid on the paper's
+    arm (Kp = 120, Kd = 5 there, reproduced exactly), expressed in the robot's own units so
+    that they transfer: on the Panda with its default joints a grid of Kp / Km from 0.5 to
+    128 and ζ from 0.3 to 1 has its best at Kp / Km = 32 (RMS error 8.4e-2 rad against 0.113
+    at 8) and diverges from 64 on; 8 keeps a factor 8 of margin (benchmarks/README.md).
+    ``Kp`` given: only Kd is computed from it.
+    """
+    k = positive_scalar(stiffness_ratio, "stiffness_ratio")
+    z = positive_scalar(damping_ratio, "damping_ratio")
+    Km, J = np.asarray(robot.Km, dtype=float), np.asarray(robot.J, dtype=float)
+    Kp = k * Km if Kp is None else np.asarray(per_joint(Kp, robot.n, "Kp", positive=True))
+    return Kp, 2.0 * z * np.sqrt((Kp + Km) * J)
+
+
+class MotorPD(_MotorSideBase):
+    """Motor-side PD with gravity compensation at the reference (module docstring).
+
+    Args:
+        robot: Nominal model (G, Km and J are used).
+        reference: q_d(t).
+        Kp: Motor position gain [N m/rad], > 0, scalar or (n,); default
+            :func:`motor_pd_gains`.
+        Kd: Motor velocity gain [N m s/rad], > 0, scalar or (n,); default
+            :func:`motor_pd_gains`.
+        tau_v: Time constant of the velocity filter [s].
+    """
+
+    name = "motor-pd"
+
+    def __init__(self, robot, reference, *, Kp: ArrayLike | None = None,
+                 Kd: ArrayLike | None = None, tau_v: float = 2e-3) -> None:  # fmt: skip
+        super().__init__(robot, reference, tau_v=tau_v)
+        if Kp is None or Kd is None:
+            Kp0, Kd0 = motor_pd_gains(robot, Kp=Kp)
+            Kp = Kp0 if Kp is None else Kp
+            Kd = Kd0 if Kd is None else Kd
+        self.Kp = per_joint(Kp, self.n, "Kp", positive=True)
+        self.Kd = per_joint(Kd, self.n, "Kd", positive=True)
+
+    def _law(self, t, qm, vm):
+        qd = self.reference.sample(t).q
+        g = self._dyn.gravity(qd)
+        qm_d = qd + g / self.robot.Km
+        return self.Kp * (qm_d - qm) - self.Kd * vm + g
+
+
+class RigidComputedTorque(_MotorSideBase):
+    """Rigid-joint computed torque on the motor position (module docstring).
+
+    Args:
+        robot: Nominal model (M, C, G from its rigid part, J, B, F).
+        reference: q_d(t) with q̇_d and q̈_d.
+        omega: Bandwidth of the error dynamics e'' + 2 zeta omega e' + omega^2 e = 0 [rad/s].
+        zeta: Its damping ratio.
+        tau_v: Time constant of the velocity filter [s].
+
+    The default omega = 5 rad/s, zeta = 1 is the best of a grid (omega 1-12, zeta 0.7-2) on
+    the paper's arm; it stays below the arm's joint resonances (sqrt(Km / M), ~10-20 rad/s),
+    which a faster rigid design excites. It needs motors that dominate the inertia: above
+    the joint resonance only J responds to the law's M(qm) + J, a loop gain J^-1 (M + J) of
+    up to 4.6 on the paper arm but 768 on the Panda with its default joints (J = 0.1 x the
+    articulated inertia), where it diverges for every omega from 0.05 to 5 rad/s
+    (benchmarks/README.md).
+    """
+
+    name = "rigid-ct"
+
+    def __init__(self, robot, reference, *, omega: float = 5.0, zeta: float = 1.0,
+                 tau_v: float = 2e-3) -> None:  # fmt: skip
+        super().__init__(robot, reference, tau_v=tau_v)
+        w = positive_scalar(omega, "omega")
+        z = positive_scalar(zeta, "zeta")
+        self.Kp, self.Kd = w * w, 2.0 * z * w
+
+    def _law(self, t, qm, vm):
+        r = self.robot
+        ref = self.reference.sample(t)
+        a = ref.a + self.Kd * (ref.v - vm) + self.Kp * (ref.q - qm)
+        return self._dyn.inverse_dynamics(qm, vm, a) + r.J * a + (r.B + r.F) * vm
+
+
+#: Controller names accepted by :func:`build_controller` and the CLI, with one-line summaries.
+CONTROLLERS = {
+    "dsc": "output-feedback DSC with the velocity observer (the paper)",
+    "dsc-full-state": "the same DSC with the true velocities (full-state feedback)",
+    "motor-pd": "motor-side PD + gravity compensation, filtered motor-encoder velocity",
+    "rigid-ct": "rigid-joint computed torque on the motor position (ignores flexibility)",
+}
+
+
+def build_controller(name: str, scenario, loop) -> RealTimeController:
+    """The controller ``name`` for ``scenario`` (nominal model, gains, reference) and ``loop``
+    (rate, discretisation; the torque limit, if ``loop.limit_known``, for the DSCs: they then
+    clip their command and their observer integrates the clipped torque)."""
+    if name not in CONTROLLERS:
+        raise InvalidParameterError(
+            f"controller {name!r} is unknown; choose one of {', '.join(CONTROLLERS)}."
+        )
+    robot, gains, ref = scenario.nominal, scenario.gains, scenario.reference
+    if name in ("dsc", "dsc-full-state"):
+        from fjrobots.simulation.sampled import resolve_torque_limit
+
+        cls = RealTimeDSC if name == "dsc" else FullStateDSC
+        limit = resolve_torque_limit(loop, robot) if loop.limit_known else None
+        return cls(robot, gains, ref, rate=loop.rate, discretisation=loop.discretisation,
+                   substeps=loop.substeps, torque_limit=limit)  # fmt: skip
+    if name == "motor-pd":
+        return MotorPD(robot, ref)
+    return RigidComputedTorque(robot, ref)

@@ -1,0 +1,494 @@
+"""Real-time (sampled-data) controllers: ``reset(...)`` once, then ``step(t, q, qm) -> u``.
+
+This is the interface a user calls from a robot loop running at a fixed rate. A controller
+receives the time and the measured link and motor positions, returns the torque to hold until
+the next call, and keeps its own state in between::
+
+    ctrl = fjrobots.RealTimeDSC(robot, fjrobots.Gains.paper(), reference, rate=1000.0)
+    ctrl.reset(q_meas, qm_meas, t=0.0)
+    while running:                      # every 1 ms
+        t, q_meas, qm_meas = read_encoders()
+        send_torque(ctrl.step(t, q_meas, qm_meas))
+
+:class:`RealTimeDSC` is the paper's output-feedback controller (the observer (7)-(14) and the
+dynamic surface law (20)-(32)) turned into such a stepper. Its internal state
+``w = [z (4n), xf (3n)]`` obeys the continuous laws with the measurements and the applied
+torque held constant over a period (they are all it knows between samples). A call at
+``t_k`` first advances ``w`` from ``t_{k-1}`` to ``t_k`` with the previous measurement and the
+previous torque held, then evaluates the law with the new measurement. How ``w`` is advanced
+(``discretisation``), measured on the paper's arm against the ideal continuous loop
+(``benchmarks/README.md``, "Discretising the controller"):
+
+``"euler"`` (default)
+    one forward-Euler step of the continuous observer and filter laws per period,
+    w <- w + h dw/dt(t_k-1). The filter update x_f <- x_f + (h/tau)(x̄ - x_f) has its pole at
+    1 - h/tau: at 1 kHz with the paper's tau = 1 ms it is dead-beat (x_f takes the previous
+    x̄, and x_f' becomes the backward difference of x̄), and it is unstable for h > 2 tau
+    (below 500 Hz). Measured: the sampled loop converges to the ideal one at first order in
+    h (max |q - q_ideal| over 1 s: 3.6e-3 rad at 2 kHz, 3.6e-4 at 20 kHz) and runs at 1 kHz.
+``"rk4"``
+    the classic Runge-Kutta 4 of the same laws, ``substeps`` per period. More accurate for
+    the frozen-input ODE, but that ODE is not the continuous loop: with q, qm held, the
+    filters catch up with a stale x̄ and lose the lag they have in the continuous loop
+    (the h^2 term f_x f is kept, its partner f_q q' is not). Measured: unstable on the
+    paper's arm below 20 kHz, and 0.65 rad off at 20 kHz. Kept for study, not for use.
+``"zoh"``
+    the filters discretised exactly for an input held over the period,
+    x_f <- x̄ + (x_f - x̄) exp(-h/tau) (a first-order low-pass with pole exp(-h/tau)), the
+    observer by forward Euler; stable for any h on its own. Measured: first-order
+    convergence too, but 60 times further from the ideal loop than Euler (0.2 rad at 2 kHz).
+
+More ``substeps`` (rk4, euler) integrate the frozen-input ODE more exactly and so, by the same
+argument, make the loop worse (Euler with 4 substeps diverges at 1 kHz).
+
+Fast path (``fast=True``, the default, for ``"euler"``): the observer and filter rates and the
+law are affine in X = [w, q, qm, q_d, q̇_d, u, w_o, w_c] with two rigid-body terms, the
+observer's w_o = aba(q, v̂, τ_o) (eq 12) and the law's w_c = rnea(q, v̂, a_c) (eq 24), whose
+inputs [v̂, τ_o, a_c] = P X are affine too (the same structure as
+:class:`~fjrobots.simulation.fused.FusedClosedLoop`). A call is then: one ``aba`` (the rate at the previous
+sample), ẇ = E X, w += h ẇ, the new measurement and reference into X, P X, one ``rnea``,
+u = U X; all in preallocated buffers. It computes the same numbers as the plain code
+(``fast=False``) up to rounding (tests: 1e-12 relative over hundreds of steps).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, Protocol, runtime_checkable
+
+import numpy as np
+
+from fjrobots._validation import ArrayLike, per_joint, vector
+from fjrobots.control.controller import DynamicSurfaceController
+from fjrobots.exceptions import InvalidParameterError
+from fjrobots.control.gains import Gains
+from fjrobots.control.observer import ObserverEstimate, VelocityObserver
+from fjrobots.reference.joint import Reference, SinusoidReference
+from fjrobots.model.rigid_body import PinocchioModel
+from fjrobots.model.plant import FlexibleJointRobot
+
+__all__ = ["DISCRETISATIONS", "RealTimeController", "RealTimeDSC", "check_step_time"]
+
+#: Ways :class:`RealTimeDSC` advances its observer and filters over one period.
+DISCRETISATIONS = ("euler", "rk4", "zoh")
+
+
+def check_step_time(previous: float | None, t: float) -> float:
+    """``t`` as a float, or a clear error if the stepper was not reset or time went back."""
+    if previous is None:
+        raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before step().")
+    t = float(t)
+    if t < previous:
+        raise InvalidParameterError(
+            f"step() time {t:.9g} s is before the previous call ({previous:.9g} s); "
+            "times must not decrease (call reset() to restart)."
+        )
+    return t
+
+
+@runtime_checkable
+class RealTimeController(Protocol):
+    """A sampled-data controller.
+
+    Attributes:
+        name: Short name used in tables.
+        n: Number of joints.
+        uses_true_velocity: True only for the full-state baseline, which is handed the true
+            velocities (``step(..., v=, vm=)``); every other controller sees positions only.
+    """
+
+    name: str
+    n: int
+    uses_true_velocity: bool
+
+    def reset(self, q_meas, qm_meas, t: float = 0.0, **start) -> None:
+        """Start (or restart) at time ``t`` [s] from the measured positions [rad]."""
+
+    def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
+        """Torque u [N m], shape (n,), to hold from ``t`` until the next call."""
+
+    def estimates(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current link and motor velocity estimates (v_hat, vm_hat) [rad/s], (n,) each."""
+
+    def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(z (4n,), xf (3n,)): observer and filter states; zeros where a controller has none."""
+
+
+def _period(rate: float) -> float:
+    try:
+        r = float(rate)
+    except (TypeError, ValueError) as e:
+        raise InvalidParameterError(f"rate must be a number [Hz], got {rate!r}.") from e
+    if not math.isfinite(r) or r <= 0:
+        raise InvalidParameterError(f"rate is {rate!r}; the control rate must be > 0 Hz.")
+    return 1.0 / r
+
+
+class RealTimeDSC:
+    """The output-feedback dynamic surface controller as a real-time stepper.
+
+    Args:
+        robot: The nominal model (what the controller believes in).
+        gains: Observer and controller gains.
+        reference: q_d(t) with q̇_d(t) (q̈_d is not used by the law).
+        rate: Nominal call rate [Hz]; sets the substep length (h = 1/rate / substeps).
+        discretisation: ``"rk4"``, ``"zoh"`` or ``"euler"`` (module docstring).
+        substeps: Integration steps per nominal period (rk4, euler), >= 1.
+        torque_limit: The actuators' limits [N m], scalar or (n,), or None. When given, the
+            controller clips its own command and its observer integrates the clipped torque
+            (the one the motor really applies), not the command; ``last_command`` keeps the
+            unclipped law output.
+        fast: Run ``"euler"`` on the preallocated affine fast path (module docstring); False
+            runs the plain observer/controller code (the reference the fast path is tested
+            against). ``"rk4"`` and ``"zoh"`` always run the plain code.
+
+    ``step`` accepts any increasing times; a longer gap than 1/rate is covered with
+    proportionally more substeps, so the cost per call is fixed at the nominal rate.
+    """
+
+    name = "dsc"
+    uses_true_velocity = False
+
+    def __init__(
+        self,
+        robot: FlexibleJointRobot,
+        gains: Gains,
+        reference: Reference,
+        *,
+        rate: float = 1000.0,
+        discretisation: Literal["rk4", "zoh", "euler"] = "euler",
+        substeps: int = 1,
+        torque_limit: ArrayLike | None = None,
+        fast: bool = True,
+    ) -> None:
+        if discretisation not in DISCRETISATIONS:
+            raise InvalidParameterError(
+                f"discretisation {discretisation!r} is unknown; choose one of "
+                f"{', '.join(DISCRETISATIONS)}."
+            )
+        if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
+            raise InvalidParameterError(f"substeps is {substeps!r}; it must be an integer >= 1.")
+        if reference.n != robot.n:
+            raise InvalidParameterError(
+                f"The reference has {reference.n} joints but the robot has {robot.n}."
+            )
+        self.robot, self.gains, self.reference = robot, gains, reference
+        self.n = robot.n
+        self.dt = _period(rate)
+        self.discretisation = discretisation
+        self.substeps = int(substeps)
+        self.observer = VelocityObserver(robot, gains)
+        self.controller = DynamicSurfaceController(robot, gains)
+        self._tau = np.concatenate(
+            [np.full(self.n, gains.tau2), np.full(self.n, gains.tau3), np.full(self.n, gains.tau4)]
+        )
+        self._limit = (
+            None
+            if torque_limit is None
+            else np.array(per_joint(torque_limit, self.n, "torque_limit", positive=True))
+        )
+        self._nz = 4 * self.n  # observer part of the internal state w
+        self._t: float | None = None
+        self.fast = bool(fast) and discretisation == "euler"
+        self._fp = _FastPath(self) if self.fast else None
+        self._live: str | None = None  # which code holds the state: "fast", "plain" (reset)
+
+    @property
+    def last_command(self) -> np.ndarray:
+        """The law's torque at the last call, before the controller's own clip [N m], (n,)."""
+        if self._live == "fast":
+            return self._fp.u_cmd.copy()
+        return self._last_command
+
+    @last_command.setter
+    def last_command(self, u: np.ndarray) -> None:
+        self._last_command = u
+
+    # -- state -------------------------------------------------------------------------------
+    def reset(
+        self,
+        q_meas,
+        qm_meas,
+        t: float = 0.0,
+        *,
+        z: np.ndarray | None = None,
+    ) -> None:
+        """Start at time ``t`` from the measured positions.
+
+        Args:
+            q_meas, qm_meas: Measured link and motor positions [rad], (n,).
+            t: Start time [s].
+            z: Observer start (4n,); default ``[q_meas, 0, qm_meas, 0]`` (positions from the
+                sensors, velocities assumed zero: what a real robot at rest gives).
+        """
+        n = self.n
+        q = np.array(vector(q_meas, n, "q_meas"))
+        qm = np.array(vector(qm_meas, n, "qm_meas"))
+        if z is None:
+            z = self.observer.initial_state(q, qm)
+        z = np.array(z, dtype=float)
+        if z.shape != (4 * n,):
+            raise InvalidParameterError(f"z has shape {z.shape}; it must be (4n,) = ({4 * n},).")
+        est = self.observer.estimate(z, q, qm)
+        xf = self.controller.initial_state(q, qm, est, self.reference.sample(float(t)))
+        self._w = np.concatenate((z, xf))
+        self._t = float(t)
+        self._q, self._qm = q, qm
+        if self.fast:
+            self._live = "fast"
+            self._fp.reset(self._t, self._w, q, qm)
+            return
+        self._live = "plain"
+        self._u, self._est = self._law(self._t, self._w, q, qm)
+
+    def _law(self, t: float, w: np.ndarray, q: np.ndarray, qm: np.ndarray):
+        n = self.n
+        est = self.observer.estimate(w[: 4 * n], q, qm)
+        u, xf_dot = self.controller.control(q, qm, est, w[4 * n :], self.reference.sample(t))
+        self._xf_dot = xf_dot  # = the filters' rate at (t, w, q, qm): reused by _advance
+        self.last_command = u
+        if self._limit is not None:
+            u = np.clip(u, -self._limit, self._limit)
+        return u, est
+
+    def _rhs_now(self) -> np.ndarray:
+        """dw/dt at the last call's (t, w, q, qm, u), from the values the law computed."""
+        z = self._w[: self._nz]
+        zdot = self.observer.derivative(z, self._q, self._qm, self._u, self._est)
+        return np.concatenate((zdot, self._xf_dot))
+
+    def _rhs(self, t: float, w: np.ndarray, q, qm, u) -> np.ndarray:
+        """dw/dt of the continuous observer and filters with q, qm and u held."""
+        n = self.n
+        z = w[: 4 * n]
+        est = self.observer.estimate(z, q, qm)
+        _, xf_dot = self.controller.control(q, qm, est, w[4 * n :], self.reference.sample(t))
+        return np.concatenate((self.observer.derivative(z, q, qm, u, est), xf_dot))
+
+    def _advance(self, t0: float, t1: float) -> None:
+        h_total = t1 - t0
+        q, qm, u, w = self._q, self._qm, self._u, self._w
+        m = max(1, math.ceil(h_total / self.dt * self.substeps - 1e-9))
+        if self.discretisation == "zoh":
+            m = max(1, math.ceil(h_total / self.dt - 1e-9))
+        h = h_total / m
+        t = t0
+        for i in range(m):
+            k1 = self._rhs_now() if i == 0 else self._rhs(t, w, q, qm, u)
+            if self.discretisation == "rk4":
+                k2 = self._rhs(t + h / 2, w + h / 2 * k1, q, qm, u)
+                k3 = self._rhs(t + h / 2, w + h / 2 * k2, q, qm, u)
+                k4 = self._rhs(t + h, w + h * k3, q, qm, u)
+                w = w + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            elif self.discretisation == "euler":
+                w = w + h * k1
+            else:  # zoh: exact low-pass for held x̄, Euler for the observer
+                d = k1
+                n4 = self._nz
+                xf, xf_dot = w[n4:], d[n4:]
+                x_bar = xf + self._tau * xf_dot
+                w = np.concatenate(
+                    (w[:n4] + h * d[:n4], x_bar + (xf - x_bar) * np.exp(-h / self._tau))
+                )
+            t += h
+        self._w = w
+
+    # -- the real-time call ----------------------------------------------------------------
+    def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
+        """Advance to ``t`` [s] and return the torque u [N m] (n,) for the new measurement."""
+        t = check_step_time(self._t, t)
+        q = np.asarray(q_meas, dtype=float)
+        qm = np.asarray(qm_meas, dtype=float)
+        if q.shape != (self.n,) or qm.shape != (self.n,):
+            raise InvalidParameterError(
+                f"q_meas and qm_meas must have shape ({self.n},); got {q.shape} and {qm.shape}."
+            )
+        if self._live == "fast":
+            u = self._fp.step(self._t, t, q, qm, self.dt, self.substeps)
+            self._t = t
+            return u
+        if t > self._t:
+            self._advance(self._t, t)
+            self._t = t
+        self._q, self._qm = q.copy(), qm.copy()
+        self._u, self._est = self._law(t, self._w, self._q, self._qm)
+        return self._u.copy()
+
+    def estimates(self) -> tuple[np.ndarray, np.ndarray]:
+        e = self.estimate
+        return e.v_hat.copy(), e.vm_hat.copy()
+
+    def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
+        n4 = 4 * self.n
+        w = self._fp.w if self._live == "fast" else self._w
+        return w[:n4].copy(), w[n4:].copy()
+
+    @property
+    def estimate(self) -> ObserverEstimate:
+        """The observer's estimate at the last call."""
+        if self._live == "fast":
+            fp = self._fp
+            return self.observer.estimate(fp.w[: 4 * self.n].copy(), fp.q.copy(), fp.qm.copy())
+        return self._est
+
+
+#: Blocks of the fast path's X, n each, in the order they are filled: controller state w,
+#: measurement, reference; the filter rates s2 = x2f', s3 = x3f', s4 = x4f' and the law's
+#: rigid-body term w_c (filled in stages, each read only by later stages); the held torque u
+#: and the observer's rigid-body term w_o.
+_FAST_COLS = ("z1", "z2", "z3", "z4", "x2f", "x3f", "x4f", "q", "qm", "q_d", "v_d",
+              "s2", "w_c", "s3", "s4", "u", "w_o")  # fmt: skip
+
+
+class _FastPath:
+    """Preallocated buffers and affine maps of one :class:`RealTimeDSC` ("euler").
+
+    X (17n) holds the blocks ``_FAST_COLS``; each stage below is one compiled kernel over X
+    (:mod:`fjrobots._kernels`, ``rt_*``) between the two Pinocchio calls. The law at a sample,
+    in stages::
+
+        [v̂, τ_o] = P @ X[:11n]     x̄2 = -k1 (q - q_d) + q̇_d     s2 = (x̄2 - x2f) / tau2
+        a_c = A @ X[:12n]     w_c = rnea(q, v̂, a_c)  (eq 24)     [s3, s4] = S @ X[:13n]
+        u_law = U @ X[:15n]
+
+    x̄2 and s2 are computed with the plain law's very operations: the law amplifies their
+    rounding most (s2 by ~J M / (Km tau2 tau3 tau4), 3e7 on the paper's arm), and a filter
+    started at x̄2 must have s2 = 0 exactly, as in the plain code. The rest is affine.
+
+    The rate of w with u held: ``w_o = aba(q, v̂, τ_o)`` (eq 12), ẇ = E @ X.
+    """
+
+    def __init__(self, c: RealTimeDSC) -> None:
+        from fjrobots.simulation.fused import _Forms, _load_kernels
+
+        n, g, r = c.n, c.gains, c.robot
+        self.n = n
+        F = _Forms(n, _FAST_COLS)
+        V = {k: F.var(k) for k in _FAST_COLS}
+        d = F.diag
+        x1t = V["q"] - V["z1"]
+        x3t = V["qm"] - V["z3"]
+        v_hat = V["z2"] + g.l1 * x1t
+        vm_hat = V["z4"] + g.l2 * x3t
+        tau_o = -d(r.F, v_hat) - d(r.Km, V["q"] - V["qm"]) + g.D2 * x1t
+        # x̄2 = -k1 (q - q_d) + q̇_d and s2 = (x̄2 - x2f) / tau2: elementwise, in rates()
+        a_c = -g.k2 * (v_hat - V["x2f"]) + V["s2"]
+        x3_bar = V["q"] + d(1.0 / r.Km, V["w_c"] + d(r.F, v_hat) - g.D2 * x1t)
+        x3f_dot = (x3_bar - V["x3f"]) / g.tau3
+        x4f_dot = (-g.k3 * (V["qm"] - V["x3f"]) + x3f_dot - V["x4f"]) / g.tau4
+        u = (d(r.B, vm_hat) + d(r.Km, V["qm"] - V["q"])
+             + d(r.J, -g.k4 * (vm_hat - V["x4f"]) - g.D4 * x3t + V["s4"]))  # fmt: skip
+        z4_dot = d(1.0 / r.J, V["u"] - d(r.B, vm_hat) - d(r.Km, V["qm"] - V["q"])) + (
+            g.D4 + g.l2 * g.D3
+        ) * x3t
+        E = np.vstack([
+            v_hat + g.D1 * x1t, V["w_o"] + g.l1 * g.D1 * x1t, vm_hat + g.D3 * x3t, z4_dot,
+            V["s2"], V["s3"], V["s4"],
+        ])  # fmt: skip
+        P = np.vstack([v_hat, tau_o])
+
+        def reads_only(form, m):  # the stage reads only blocks filled before it
+            assert not form[:, m * n :].any()
+            return np.ascontiguousarray(form[:, : m * n])
+
+        maps = {
+            "P": reads_only(P, 11),
+            "A": reads_only(a_c, 12),
+            "S": reads_only(np.vstack([x3f_dot, x4f_dot]), 13),
+            "U": reads_only(u, 15),
+            "E": E,
+        }
+        self.tau2 = g.tau2
+        # The stages as compiled kernels over X's blocks (every block of the maps is
+        # diagonal: gains and flexible-joint parameters act joint by joint).
+        self.K = _load_kernels()
+        self.C = {k: self.K.block_diagonal(M, n) for k, M in maps.items()}
+
+        X = self.X = np.zeros(17 * n)
+        blk = {k: X[i * n : (i + 1) * n] for i, k in enumerate(_FAST_COLS)}
+        self.w = X[: 7 * n]
+        self.q, self.qm, self.q_d, self.v_d = blk["q"], blk["qm"], blk["q_d"], blk["v_d"]
+        self.u, self.w_o, self.w_c = blk["u"], blk["w_o"], blk["w_c"]
+        self.X3 = X.reshape(1, 17, n)
+        self.p = np.zeros((3, n))
+        self.v_hat, self.tau_o, self.a_c = self.p
+        self.neg_k1 = -g.k1
+        self.dw = np.zeros(7 * n)
+        self.u_cmd = np.zeros(n)
+        # the torque limit per joint, inf where there is none (the kernel clips to it)
+        lim = np.inf if c._limit is None else c._limit
+        self.limit_or_inf = np.broadcast_to(np.asarray(lim, dtype=float), (n,)).copy()
+
+        if isinstance(r.rigid, PinocchioModel):
+            import functools
+
+            import pinocchio as pin
+
+            model = r.rigid.model
+            data = model.createData()
+            self.aba = functools.partial(pin.aba, model, data)
+            self.rnea = functools.partial(pin.rnea, model, data)
+        else:
+            dyn = r.create_dynamics()
+            self.aba, self.rnea = dyn.forward_dynamics, dyn.inverse_dynamics
+
+        ref = c.reference
+        self.reference = ref
+        self.sinusoid = type(ref) is SinusoidReference
+        if self.sinusoid:  # q_d = offset + A cos(ω t + φ), q̇_d = (-A ω) sin(ω t + φ)
+            self.omega, self.phase, self.offset = ref.omega, ref.phase, ref.offset
+            self.amp = ref.amplitude * np.ones(n)
+            self.neg_amp_omega = -ref.amplitude * ref.omega * np.ones(n)
+
+    def sample(self, t: float) -> None:
+        """q_d(t), q̇_d(t) into X (the same arithmetic as SinusoidReference.sample)."""
+        if self.sinusoid:
+            self.K.rt_sinusoid(self.X3, t, self.omega, self.phase, self.offset, self.amp,
+                               self.neg_amp_omega)  # fmt: skip
+        else:
+            s = self.reference.sample(t)
+            self.q_d[:] = s.q
+            self.v_d[:] = s.v
+
+    def rates(self) -> None:
+        """The law's stages up to [s3, s4] at X's (w, q, qm, q_d, v_d)."""
+        C = self.C
+        self.K.rt_rates(self.X3, C["P"], C["A"], self.neg_k1, self.tau2, self.p)
+        self.w_c[:] = self.rnea(self.q, self.v_hat, self.a_c)
+        self.K.rt_filters(self.X3, C["S"])
+
+    def law(self, t: float) -> None:
+        """The law at t with w, q, qm in X: the stages, u_cmd and the applied u."""
+        self.sample(t)
+        self.rates()
+        self.K.rt_torque(self.X3, self.C["U"], self.limit_or_inf, self.u_cmd)
+
+    def reset(self, t: float, w: np.ndarray, q: np.ndarray, qm: np.ndarray) -> None:
+        self.w[:] = w
+        self.q[:] = q
+        self.qm[:] = qm
+        self.law(t)
+
+    def euler(self, h: float) -> None:
+        """w += h ẇ, with ẇ at X (p and the stages must be those of X)."""
+        self.w_o[:] = self.aba(self.q, self.v_hat, self.tau_o)
+        self.K.rt_euler(self.X3, self.C["E"], h, self.dw)
+
+    def step(self, t0: float, t1: float, q, qm, dt: float, substeps: int) -> np.ndarray:
+        """RealTimeDSC.step for 'euler': advance w from t0 to t1 with the held inputs, then
+        the law at t1 with the new measurement. Returns a copy of the applied u."""
+        if t1 > t0:
+            h_total = t1 - t0
+            m = max(1, math.ceil(h_total / dt * substeps - 1e-9))
+            h = h_total / m
+            t = t0
+            for i in range(m):
+                if i > 0:  # the rates at an intermediate time: the law again (held q, qm, u)
+                    self.sample(t)
+                    self.rates()
+                self.euler(h)
+                t += h
+        self.q[:] = q
+        self.qm[:] = qm
+        self.law(t1)
+        return self.u.copy()

@@ -1,0 +1,358 @@
+"""Gains for a robot that is not the paper's: the proof's gain set and a practical default.
+
+Two ways to turn a robot into a :class:`~fjrobots.control.gains.Gains`:
+
+1. :func:`proof_gains` - the choices of Appendix I, which make the Lyapunov derivative (57)
+   negative outside a ball, from the model bounds of :func:`fjrobots.control.bounds.estimate_bounds`
+   and chosen margins k_l* > 0, d_l > 0, γ_j > 0. :func:`check_proof_conditions` runs the
+   proof backwards: which margins a given gain set implies, and which are not positive.
+2. :func:`default_flexible_joint_parameters` and :func:`default_gains` - a tuned default
+   that tracks the default reference on a new robot with plausible torques (see their
+   docstrings for how they were chosen, and ``benchmarks/default_gains_study.py``).
+
+The proof's Young-inequality split
+----------------------------------
+Appendix I bounds every cross term with ``ab <= a^2 + b^2/4``. For the term
+``l1 |S2| |x̃2|`` this gives ``l1 (|S2|^2 + |x̃2|^2 / 4)``, and requiring the x̃2 coefficient of
+V' to be -d2 gives ``l1 (M_m - 1/4) = d2 + f_m + C_M (ω1 + ω2) + 5/4``: solvable only when
+M_m > 1/4 kg m^2. The 1/4 is not physical: V adds |S_l|^2 of different units, so the split is
+unit-dependent. Real arms have λ_min(M) of a few 1e-2 kg m^2 (the paper's arm 0.0127), so the
+paper's split fails for them. The same proof goes through with a weighted split
+``l1 |S2| |x̃2| <= l1 (ε |S2|^2 + |x̃2|^2 / (4 ε))`` for any ε > 0, giving
+
+    l1 = [d2 + f_m + C_M (ω1 + ω2) + 5/4] / [M_m - 1/(4 ε)],   k2 = k2* + 2 H_M + ε l1 + 1/4,
+
+which needs ε > 1/(4 M_m); ε = 1/(2 M_m) minimises ε l1 (the price paid in k2). ε = 1 is the
+paper's proof. (The paper writes β1 = l1 M_m - f_m - C_M (ω1 + ω2); friction only helps, so
+``+ f_m`` would do, but the paper's conservative sign is kept.)
+
+What the proof's set is worth (``benchmarks/proof_gains_paper.py``)
+---------------------------------------------------------------------
+The inequalities make V' <= -2ϖV + C, but C bounds the filter terms Ω_j, which grow with the
+gains; the proof never closes that loop. On the paper's arm (ω1 = 2 rad/s given, ε = 1/(2 M_m))
+the set for k* = d = γ = 1 has k2 ≈ 3.1e4 with τ2 = 0.44 s and diverges within 0.07 s; γ = 1000
+(τ ≈ 1 ms) diverges too; only γ = 3e4 (τ ≈ 33 µs) stays bounded, converging slowly
+(k1 = 4: RMS error 1.5-2.9e-3 rad over [1.5, 3] s against 0.7-2.1e-4 for the paper's gains)
+with a start-up torque of 7.5e7 N m (the paper's: 1.6e6). The paper's own gains violate the proof's k2, k3 and d2 (l1) inequalities by
+orders of magnitude, and track far better: the proof's conditions are sufficient on paper,
+neither necessary nor, as printed, sufficient in simulation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fjrobots._validation import ArrayLike, positive_scalar
+from fjrobots.control.bounds import ModelBounds
+from fjrobots.exceptions import InvalidParameterError
+from fjrobots.control.gains import Gains
+from fjrobots.reference.joint import home_pose
+from fjrobots.model.rigid_body import RigidBodyModel
+from fjrobots.model.plant import FlexibleJointRobot
+
+__all__ = [
+    "DEFAULT_JOINT_FREQUENCY",
+    "DEFAULT_MOTOR_DAMPING_RATIO",
+    "DEFAULT_MOTOR_INERTIA_RATIO",
+    "ProofCheck",
+    "ProofCondition",
+    "check_proof_conditions",
+    "default_flexible_joint_parameters",
+    "default_gains",
+    "effective_inertias",
+    "home_pose",
+    "modal_frequencies",
+    "optimal_young_weight",
+    "proof_gains",
+]
+
+
+# --------------------------------------------------------------------------- proof gains
+
+
+def _tuple(value, k: int, name: str) -> tuple[float, ...]:
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if arr.shape == (1,):
+        arr = np.full(k, arr[0])
+    if arr.shape != (k,):
+        raise InvalidParameterError(
+            f"{name} has {arr.size} values; give one number or {k} numbers."
+        )
+    return tuple(positive_scalar(x, f"{name}[{i}]") for i, x in enumerate(arr))
+
+
+def optimal_young_weight(bounds: ModelBounds) -> float:
+    """ε = 1/(2 M_m): the weight of the split that needs the smallest k2 (see module doc)."""
+    return 1.0 / (2.0 * bounds.M_m)
+
+
+def proof_gains(
+    bounds: ModelBounds,
+    *,
+    k_star: float | ArrayLike = 1.0,
+    d: float | ArrayLike = 1.0,
+    gamma: float | ArrayLike = 1.0,
+    omega2: float = 1.0,
+    young_weight: float = 1.0,
+) -> Gains:
+    """The gain set of Appendix I for margins k_l*, d_l, γ_j.
+
+    k1 = k1* + 3, k2 = k2* + 2 H_M + ε l1 + 1/4, k3 = k3* + H_M/4 + 3, k4 = k4* + 1/4 + l2,
+    1/τ2 = γ2 + 5/4, 1/τ3 = γ3 + H_M/4 + 1, 1/τ4 = γ4 + 5/4,
+    l1 = [d2 + f_m + C_M (ω1 + ω2) + 5/4] / [M_m - 1/(4 ε)], l2 = (4/3) d4 + 5/3,
+    D1 = d1, D3 = d3, D2 = D4 = 1 (the proof's choice, which cancels the x̃1-x̃2 and x̃3-x̃4
+    cross terms of V_o').
+
+    Args:
+        bounds: Model bounds (M_m, C_M, H_M, f_m, ω1).
+        k_star: k1*..k4* > 0, one number or four [1/s].
+        d: d1..d4 > 0, one number or four.
+        gamma: γ2..γ4 > 0, one number or three [1/s].
+        omega2: ω2 > 0, the bound on the link-velocity observation error |x̃2| [rad/s].
+        young_weight: ε > 0 of the split of l1 |S2| |x̃2| (1 = the paper's proof).
+
+    Raises:
+        InvalidParameterError: a margin is not positive, or M_m <= 1/(4 ε), where no l1 > 0
+            satisfies the proof's x̃2 inequality (the message gives the ε that works).
+    """
+    ks = _tuple(k_star, 4, "k_star")
+    ds = _tuple(d, 4, "d")
+    gs = _tuple(gamma, 3, "gamma")
+    w2 = positive_scalar(omega2, "omega2")
+    eps = positive_scalar(young_weight, "young_weight")
+    denom = bounds.M_m - 1.0 / (4.0 * eps)
+    if not denom > 0.0:
+        eps_min = 1.0 / (4.0 * bounds.M_m)
+        raise InvalidParameterError(
+            f"The proof's l1 = [d2 + f_m + C_M(ω1+ω2) + 5/4] / [M_m - 1/(4ε)] has "
+            f"M_m = {bounds.M_m:.4g} kg m^2 <= 1/(4ε) = {1 / (4 * eps):.4g} (ε = {eps:g}): l1 "
+            "would be negative or infinite, so no observer gain satisfies the proof's "
+            "inequality for x̃2. With the paper's split (ε = 1) the proof assumes M_m > 1/4 in "
+            f"SI units, which this robot does not meet. Use a weighted split, young_weight > "
+            f"{eps_min:.4g} (e.g. {optimal_young_weight(bounds):.4g} = 1/(2 M_m), which needs "
+            "the smallest k2)."
+        )
+    A = ds[1] + bounds.f_m + bounds.C_M * (bounds.omega1 + w2) + 1.25
+    l1 = A / denom
+    l2 = (4.0 / 3.0) * ds[3] + 5.0 / 3.0
+    H = bounds.H_M
+    return Gains(
+        l1=l1,
+        l2=l2,
+        D1=ds[0],
+        D2=1.0,
+        D3=ds[2],
+        D4=1.0,
+        k1=ks[0] + 3.0,
+        k2=ks[1] + 2.0 * H + eps * l1 + 0.25,
+        k3=ks[2] + H / 4.0 + 3.0,
+        k4=ks[3] + 0.25 + l2,
+        tau2=1.0 / (gs[0] + 1.25),
+        tau3=1.0 / (gs[1] + H / 4.0 + 1.0),
+        tau4=1.0 / (gs[2] + 1.25),
+    )
+
+
+@dataclass(frozen=True)
+class ProofCondition:
+    """One of the proof's requirements, as the margin a gain set implies.
+
+    Attributes:
+        name: The margin (``"k2*"``, ``"d2"``, ``"γ3"``, ``"D2 = 1"``...).
+        requirement: The requirement in words, e.g. ``"k2* = k2 - 2 H_M - ε l1 - 1/4 > 0"``.
+        value: The implied margin (for D2/D4: the gain itself).
+        satisfied: Whether the requirement holds.
+    """
+
+    name: str
+    requirement: str
+    value: float
+    satisfied: bool
+
+
+@dataclass(frozen=True)
+class ProofCheck:
+    """The proof run backwards on one gain set (see :func:`check_proof_conditions`).
+
+    Attributes:
+        conditions: Every requirement, in the order of Appendix I.
+        young_weight: The ε used for the l1 split.
+        any_young_weight_works: Whether some ε > 0 makes both d2 > 0 and k2* > 0.
+    """
+
+    conditions: tuple[ProofCondition, ...]
+    young_weight: float
+    any_young_weight_works: bool
+
+    @property
+    def satisfied(self) -> bool:
+        return all(c.satisfied for c in self.conditions)
+
+    @property
+    def violated(self) -> tuple[ProofCondition, ...]:
+        return tuple(c for c in self.conditions if not c.satisfied)
+
+    def as_dict(self) -> dict:
+        return {
+            "young_weight": self.young_weight,
+            "satisfied": self.satisfied,
+            "any_young_weight_works": self.any_young_weight_works,
+            "conditions": [
+                {"name": c.name, "requirement": c.requirement, "value": c.value,
+                 "satisfied": c.satisfied}
+                for c in self.conditions
+            ],
+        }  # fmt: skip
+
+
+def check_proof_conditions(
+    bounds: ModelBounds, gains: Gains, *, omega2: float = 1.0, young_weight: float = 1.0
+) -> ProofCheck:
+    """Which of Appendix I's inequalities ``gains`` satisfies on a robot with ``bounds``.
+
+    Inverts :func:`proof_gains`: the margins k_l*, d_l, γ_j that the gains imply must all be
+    > 0, and the proof needs D2 = D4 = 1 exactly (D1 = d1 and D3 = d3 are free).
+    """
+    g, b = gains, bounds
+    eps = positive_scalar(young_weight, "young_weight")
+    w2 = positive_scalar(omega2, "omega2")
+    H = b.H_M
+    A0 = b.f_m + b.C_M * (b.omega1 + w2) + 1.25
+    d2 = g.l1 * (b.M_m - 1.0 / (4.0 * eps)) - A0
+    d4 = 0.75 * (g.l2 - 5.0 / 3.0)
+    rows = [
+        ("k1*", "k1 - 3 > 0", g.k1 - 3.0),
+        ("k2*", "k2 - 2 H_M - ε l1 - 1/4 > 0", g.k2 - 2.0 * H - eps * g.l1 - 0.25),
+        ("k3*", "k3 - H_M/4 - 3 > 0", g.k3 - H / 4.0 - 3.0),
+        ("k4*", "k4 - 1/4 - l2 > 0", g.k4 - 0.25 - g.l2),
+        ("γ2", "1/τ2 - 5/4 > 0", 1.0 / g.tau2 - 1.25),
+        ("γ3", "1/τ3 - H_M/4 - 1 > 0", 1.0 / g.tau3 - H / 4.0 - 1.0),
+        ("γ4", "1/τ4 - 5/4 > 0", 1.0 / g.tau4 - 1.25),
+        ("d1", "D1 > 0", g.D1),
+        ("d2", "l1 (M_m - 1/(4ε)) - f_m - C_M (ω1 + ω2) - 5/4 > 0", d2),
+        ("d3", "D3 > 0", g.D3),
+        ("d4", "(3/4)(l2 - 5/3) > 0", d4),
+    ]
+    conds = [ProofCondition(n, r, float(v), bool(v > 0.0)) for n, r, v in rows]
+    for name, val in (("D2", g.D2), ("D4", g.D4)):
+        conds.append(ProofCondition(f"{name} = 1", f"{name} = 1 (cancels a cross term of V_o')",
+                                    float(val), bool(np.isclose(val, 1.0))))  # fmt: skip
+    # Some ε works iff l1 M_m - A0 > l1/(4ε) and ε l1 < k2 - 2 H_M - 1/4 for one ε > 0:
+    # i.e. the interval (l1 / (4 (l1 M_m - A0)), (k2 - 2 H_M - 1/4) / l1) is non-empty.
+    slack = g.l1 * b.M_m - A0
+    top = (g.k2 - 2.0 * H - 0.25) / g.l1
+    any_eps = bool(slack > 0.0 and top > 0.0 and g.l1 / (4.0 * slack) < top)
+    return ProofCheck(tuple(conds), eps, any_eps)
+
+
+# --------------------------------------------------------------------- practical default
+
+#: Locked-rotor frequency sqrt(Km_i / m_i) of each default flexible joint [rad/s], with
+#: m_i = 1 / (M(home)^-1)_ii the effective inertia joint i moves.
+DEFAULT_JOINT_FREQUENCY = 20.0
+#: Default motor inertia J_i as a fraction of the effective inertia m_i.
+DEFAULT_MOTOR_INERTIA_RATIO = 0.1
+#: Default motor damping ratio ζ: B_i = 2 ζ sqrt(Km_i J_i).
+DEFAULT_MOTOR_DAMPING_RATIO = 0.01
+#: Highest locked-rotor modal frequency at which the template was tuned [rad/s].
+_TEMPLATE_MODAL_FREQUENCY = 30.0
+
+#: The default gain template (see default_gains).
+_TEMPLATE = {
+    "l1": 25.0, "l2": 20.0, "D1": 5.0, "D2": 1.0, "D3": 5.0, "D4": 1.0,
+    "k1": 10.0, "k2": 200.0, "k3": 20.0, "k4": 120.0,
+    "tau2": 1e-2, "tau3": 1e-3, "tau4": 1e-2,
+}  # fmt: skip
+
+
+def effective_inertias(rigid: RigidBodyModel) -> np.ndarray:
+    """m_i = 1 / (M(home)^-1)_ii [kg m^2], (n,): the inertia joint i accelerates when the
+    other joints carry no torque (its articulated inertia; m_i <= M_ii)."""
+    M = rigid.create_dynamics().mass_matrix(home_pose(rigid))
+    try:
+        Minv_diag = np.diag(np.linalg.inv(M))
+    except np.linalg.LinAlgError as e:
+        raise InvalidParameterError(
+            f"M is singular at the home pose of {rigid.name!r}: some joint moves no inertia. "
+            "Check the URDF's <inertial> of the links it carries."
+        ) from e
+    if not np.all(np.isfinite(Minv_diag) & (Minv_diag > 0.0)):
+        i = int(np.argmin(np.where(np.isfinite(Minv_diag), Minv_diag, -np.inf)))
+        raise InvalidParameterError(
+            f"Joint {rigid.joint_names[i]!r} has no positive effective inertia at the home "
+            "pose. Check the URDF's <inertial> of the links it carries."
+        )
+    return 1.0 / Minv_diag
+
+
+def default_flexible_joint_parameters(
+    rigid: RigidBodyModel,
+    *,
+    joint_frequency: float = DEFAULT_JOINT_FREQUENCY,
+    inertia_ratio: float = DEFAULT_MOTOR_INERTIA_RATIO,
+    damping_ratio: float = DEFAULT_MOTOR_DAMPING_RATIO,
+) -> dict[str, np.ndarray]:
+    """J, B, Km for a robot whose user gave none, each (n,).
+
+    With m_i = 1 / (M^-1)_ii at :func:`home_pose` (:func:`effective_inertias`):
+
+    - ``Km_i = ω_j^2 m_i``: every joint's spring, with its motor locked, rings at the same
+      frequency ω_j (``joint_frequency``, 20 rad/s ≈ 3.2 Hz) against the inertia it moves.
+      The paper's arm spans 2.7-15 rad/s; real harmonic-drive arms are stiffer (10-30 Hz).
+      One frequency for all joints gives every robot the same time scales, so one gain
+      template fits all. The effective inertia m_i, not M_ii, is used because with
+      Km_i = ω_j^2 M_ii the coupled locked-rotor modes spread far above ω_j (UR5 up to
+      61 rad/s, Panda 176, a 12-link chain 229), and the DSC's tracking error grows with
+      the stiffest mode (about like ω^2 τ3); with m_i they stay within 1.5 ω_j (UR5 30,
+      Panda 30 rad/s).
+    - ``J_i = 0.1 m_i``: a motor inertia reflected through the gear a tenth of the link's
+      (the paper's J/M_ii spans 0.25-8). The start-up torque is about proportional to J.
+    - ``B_i = 2 ζ sqrt(Km_i J_i)`` with ζ = 0.01: lightly damped motors (the paper's
+      B = 0.02 is ζ ≈ 0.004). B is known to the controller and cancelled.
+    """
+    w = positive_scalar(joint_frequency, "joint_frequency")
+    r = positive_scalar(inertia_ratio, "inertia_ratio")
+    z = positive_scalar(damping_ratio, "damping_ratio", allow_zero=True)
+    m = effective_inertias(rigid)
+    Km = w**2 * m
+    J = r * m
+    B = 2.0 * z * np.sqrt(Km * J)
+    return {"J": J, "B": B, "Km": Km}
+
+
+def modal_frequencies(robot: FlexibleJointRobot) -> np.ndarray:
+    """Locked-rotor modal frequencies at the home pose [rad/s], ascending, (n,): the square
+    roots of the eigenvalues of M(home)^-1 Km (links on their springs, motors held)."""
+    from scipy.linalg import eigh
+
+    M = robot.create_dynamics().mass_matrix(home_pose(robot.rigid))
+    lam = eigh(np.diag(np.asarray(robot.Km)), M, eigvals_only=True)
+    return np.sqrt(np.maximum(lam, 0.0))
+
+
+def default_gains(robot: FlexibleJointRobot) -> Gains:
+    """Practical gains for a new robot.
+
+    A template tuned on UR5, Panda and a 12-link chain with the default flexible joints
+    (``benchmarks/default_gains_study.py``), adapted to the robot's stiffest locked-rotor
+    mode ω (:func:`modal_frequencies`):
+
+    - k1 = 10, k2 = 200, k3 = 20, k4 = 120; τ2 = τ4 = 10 ms; l1 = 25, l2 = 20, D1 = D3 = 5,
+      D2 = D4 = 1 (the paper's observer).
+    - τ3 = 1 ms × (30 rad/s / ω)^2, within [0.05, 5] ms: the lag of the x3f filter turns
+      into spring torque, about ω^2 τ3 |q̇| / (k1 k2), so τ3 shrinks as the springs stiffen.
+      With τ3 so chosen, the remaining steady error on the Panda is set mostly by
+      τ2 = τ4 and by k1 (error ∝ 1/k1; halving τ2 = τ4 removes 43 %, halving τ3 only 5 %:
+      the Theorem 1 study in ``benchmarks/README.md``).
+
+    Why not the paper's gains: on a robot started at rest on a moving reference, their
+    k1 = 130 and 1 ms filters demand a start-up torque hundreds of times the UR5's effort
+    limits (the spike grows like J k1 / τ^2). The template trades k1 for k2, which the error
+    needs but the spike barely feels, and keeps k2 τ2 = 2, below the k2 τ2 ≈ 4 where the loop
+    was seen to diverge.
+    """
+    w = float(np.max(modal_frequencies(robot)))
+    tau3 = _TEMPLATE["tau3"] * (_TEMPLATE_MODAL_FREQUENCY / max(w, 1e-9)) ** 2
+    return Gains(**{**_TEMPLATE, "tau3": float(np.clip(tau3, 5e-5, 5e-3))})

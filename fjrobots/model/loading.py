@@ -1,0 +1,682 @@
+"""Any serial robot, from a URDF file or an ``example-robot-data`` name, checked and reduced.
+
+:func:`load_rigid_model` turns a robot description into the rigid-body model of a fixed-base
+serial chain whose coordinates are one angle (or length) per controlled joint, and
+:func:`load_robot` wraps it into a :class:`~fjrobots.model.plant.FlexibleJointRobot`.
+
+What happens to each kind of joint, before Pinocchio sees the XML:
+
+- ``revolute`` and ``prismatic`` joints are controlled;
+- ``fixed`` joints fold into their parent body (Pinocchio does that);
+- ``continuous`` joints are rewritten as revolute joints with limits ±:data:`UNBOUNDED_LIMIT`,
+  so q is the angle and nq == nv (Pinocchio would otherwise give them two coordinates,
+  cos and sin);
+- joints named in ``lock`` are frozen at the given position (``pin.buildReducedModel``: the
+  bodies they carry stay, rigidly attached, so the dynamics keep their mass);
+- a ``mimic`` joint whose leader is locked is locked where the mimic rule puts it; a mimic
+  joint left controlled is refused (fjrobots controls independent joints);
+- ``floating`` and ``planar`` joints, floating-base robots and branching trees are refused
+  unless a serial chain is chosen with ``root`` (the link fixed to the world) and ``tip``:
+  everything above ``root`` is dropped, every other moving joint below ``root`` is locked
+  (at the value in ``lock``, else at 0 clipped into its limits) and the notes say which.
+
+Nothing is done silently: every conversion, lock and drop is recorded in
+:attr:`PinocchioModel.notes`. Mesh files are never opened (dynamics need none).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from fjrobots._validation import ArrayLike
+from fjrobots.exceptions import InvalidParameterError, ModelLoadError
+from fjrobots.model.rigid_body import PinocchioModel
+from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.model.urdf import _parse_xml, check_urdf_tree
+
+__all__ = [
+    "UNBOUNDED_LIMIT",
+    "RobotSource",
+    "example_robot_names",
+    "load_rigid_model",
+    "load_robot",
+    "resolve_source",
+]
+
+#: Limit given to a continuous joint rebuilt as revolute [rad] (urdfdom rejects "inf").
+UNBOUNDED_LIMIT = 1e3 * np.pi
+
+_ONE_DOF = ("revolute", "prismatic", "continuous")
+_MULTI_DOF = ("floating", "planar")
+_ERD_HINT = (
+    "install the example-robot-data loaders (pip install 'fjrobots[robots]', i.e. "
+    "example-robot-data-loaders) or give the path of a URDF file"
+)
+
+
+# ----------------------------------------------------------------------------------------
+# Where the URDF is
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RobotSource:
+    """A resolved robot description.
+
+    Attributes:
+        path: The URDF file.
+        label: How reports name it: the example-robot-data name or the path.
+        robot_name: The example-robot-data name, or ``None`` for a plain file.
+        floating_base: True if example-robot-data gives the robot a free-flyer root joint
+            (a legged robot, a humanoid, a drone...).
+    """
+
+    path: Path
+    label: str
+    robot_name: str | None = None
+    floating_base: bool = False
+
+
+def _erd_robots() -> dict:
+    try:
+        from example_robot_data.robots_loader import ROBOTS
+    except ImportError:
+        return {}
+    return dict(ROBOTS)
+
+
+def example_robot_names() -> tuple[str, ...]:
+    """Names of the robots example-robot-data knows (empty if it is not installed)."""
+    return tuple(sorted(_erd_robots()))
+
+
+def resolve_source(source: str | os.PathLike) -> RobotSource:
+    """Find the URDF of ``source``: a file path, or an example-robot-data robot name.
+
+    The file is located through the example-robot-data loader classes (their ``path``,
+    ``urdf_subpath``, ``urdf_filename``) without building their model.
+
+    Raises:
+        ModelLoadError: no such file or robot name (the message lists the known names).
+    """
+    text = os.fspath(source)
+    p = Path(text).expanduser()
+    if p.is_file():
+        return RobotSource(path=p, label=str(p))
+    looks_like_path = p.suffix.lower() in (".urdf", ".xml") or os.sep in text or "/" in text
+    if looks_like_path:
+        raise ModelLoadError(f"URDF file not found: {text!r}. Check the path.")
+    robots = _erd_robots()
+    if not robots:
+        raise ModelLoadError(
+            f"{text!r} is neither a file nor a robot name that can be looked up: {_ERD_HINT}."
+        )
+    cls = robots.get(text)
+    if cls is None:
+        raise ModelLoadError(
+            f"{text!r} is neither a URDF file nor an example-robot-data robot. "
+            f"Known robot names: {', '.join(sorted(robots))}."
+        )
+    if not getattr(cls, "urdf_filename", ""):
+        raise ModelLoadError(
+            f"example-robot-data describes {text!r} with an SDF file, not a URDF; fjrobots "
+            "reads URDF only. Convert it to URDF and give the file's path."
+        )
+    from example_robot_data.utils import getModelPath
+
+    sub = os.path.join(cls.path, cls.urdf_subpath, cls.urdf_filename)
+    try:
+        base = cls.model_path or getModelPath(sub)
+    except OSError as e:
+        raise ModelLoadError(
+            f"example-robot-data knows {text!r} but its file {sub} is not installed: {e}. "
+            "Reinstall example-robot-data."
+        ) from e
+    path = Path(base, sub).resolve()
+    return RobotSource(
+        path=path, label=text, robot_name=text, floating_base=bool(cls.free_flyer)
+    )
+
+
+# ----------------------------------------------------------------------------------------
+# The URDF tree, and what to do with each joint
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Tree:
+    xml: ET.Element
+    source: str
+    links: dict[str, ET.Element]
+    joints: dict[str, ET.Element]  # by name, document order
+    parent_joint: dict[str, str]  # child link -> joint name
+    child_joints: dict[str, list[str]]  # link -> joint names
+    root: str
+
+    @classmethod
+    def parse(cls, xml: ET.Element, source: str) -> _Tree:
+        links = {lk.get("name"): lk for lk in xml.findall("link")}
+        joints = {j.get("name"): j for j in xml.findall("joint")}
+        parent_joint, child_joints = {}, {name: [] for name in links}
+        for name, j in joints.items():
+            parent_joint[_child(j)] = name
+            child_joints[_parent(j)].append(name)
+        roots = [lk for lk in links if lk not in parent_joint]
+        if len(roots) != 1:
+            raise ModelLoadError(
+                f"{source}: a URDF must be one tree with one root link; it has "
+                f"{len(roots)} root links: {roots[:10]}."
+                + (" A joint must connect them." if roots else " Its joints form a loop.")
+            )
+        return cls(xml, source, links, joints, parent_joint, child_joints, roots[0])
+
+    def jtype(self, name: str) -> str:
+        return self.joints[name].get("type")
+
+    def subtree(self, link: str) -> list[str]:
+        """Links below ``link`` (itself included), depth first."""
+        out, stack = [], [link]
+        while stack:
+            lk = stack.pop()
+            out.append(lk)
+            stack.extend(_child(self.joints[j]) for j in reversed(self.child_joints[lk]))
+        return out
+
+    def path_joints(self, root: str, tip: str) -> list[str]:
+        """Joints from ``root`` down to ``tip``, in order."""
+        out, lk = [], tip
+        while lk != root:
+            j = self.parent_joint.get(lk)
+            if j is None:
+                raise ModelLoadError(
+                    f"{self.source}: tip link {tip!r} is not below root link {root!r}. "
+                    f"The links below {root!r} are: {_names(self.subtree(root))}."
+                )
+            out.append(j)
+            lk = _parent(self.joints[j])
+        return out[::-1]
+
+    def limits(self, name: str) -> tuple[float, float]:
+        j = self.joints[name]
+        if j.get("type") == "continuous":
+            return -np.inf, np.inf
+        lim = j.find("limit")
+        lo = _float_attr(lim, "lower", 0.0, self.source, name)
+        hi = _float_attr(lim, "upper", 0.0, self.source, name)
+        return lo, hi
+
+
+def _child(j: ET.Element) -> str:
+    return j.find("child").get("link")
+
+
+def _parent(j: ET.Element) -> str:
+    return j.find("parent").get("link")
+
+
+def _names(items, limit: int = 25) -> str:
+    items = list(items)
+    shown = ", ".join(repr(x) for x in items[:limit])
+    return shown + (f", ... ({len(items)} in all)" if len(items) > limit else "")
+
+
+def _float_attr(el, attr, default, source, what) -> float:
+    if el is None or el.get(attr) is None:
+        return default
+    try:
+        return float(el.get(attr))
+    except ValueError as e:
+        raise ModelLoadError(
+            f"{source}: {attr}={el.get(attr)!r} of {what!r} is not a number."
+        ) from e
+
+
+@dataclass
+class _Plan:
+    """What the loader does with the URDF: the XML Pinocchio will see, and the report."""
+
+    xml: str
+    source: str
+    controlled: list[str]
+    locks: dict[str, float]  # joint -> position, 1-dof joints
+    locked_multi: list[str]  # floating/planar joints locked at their neutral placement
+    original_types: dict[str, str]
+    notes: list[str] = field(default_factory=list)
+
+
+def _plan(
+    src: RobotSource,
+    lock: Mapping[str, float] | None,
+    root: str | None,
+    tip: str | None,
+) -> _Plan:
+    label = src.label
+    xml = _parse_xml(src.path)
+    check_urdf_tree(xml, label, inertials=False)
+    tree = _Tree.parse(xml, label)
+    notes: list[str] = []
+    moving = [j for j in tree.joints if tree.jtype(j) != "fixed"]
+
+    # -- the user's locks: real joint names, numeric positions inside the limits
+    locks: dict[str, float] = {}
+    for name, value in dict(lock or {}).items():
+        if name not in tree.joints or tree.jtype(name) == "fixed":
+            what = "is fixed already" if name in tree.joints else "does not exist"
+            raise ModelLoadError(
+                f"{label}: cannot lock joint {name!r}: it {what}. Joints that can be locked: "
+                f"{_names(j for j in moving if tree.jtype(j) in _ONE_DOF)}."
+            )
+        if tree.jtype(name) in _MULTI_DOF:
+            raise ModelLoadError(
+                f"{label}: joint {name!r} is {tree.jtype(name)}; only one-coordinate joints "
+                "can be locked at a value. Choose root below it instead."
+            )
+        try:
+            v = float(value)
+        except (TypeError, ValueError) as e:
+            raise InvalidParameterError(
+                f"lock value of joint {name!r} is {value!r}; it must be a number [rad or m]."
+            ) from e
+        lo, hi = tree.limits(name)
+        if not np.isfinite(v) or not lo - 1e-12 <= v <= hi + 1e-12:
+            raise InvalidParameterError(
+                f"lock value {v:g} of joint {name!r} is outside its limits [{lo:g}, {hi:g}]."
+            )
+        locks[name] = v
+
+    user_locks = dict(locks)
+
+    # -- root and tip
+    for what, link in (("root", root), ("tip", tip)):
+        if link is not None and link not in tree.links:
+            raise ModelLoadError(
+                f"{label}: {what} link {link!r} does not exist. Links: {_names(tree.links)}."
+            )
+    base = root if root is not None else tree.root
+    kept_links = set(tree.subtree(base))
+    kept = [j for j in tree.joints if _parent(tree.joints[j]) in kept_links]
+    if base != tree.root:
+        dropped = [lk for lk in tree.links if lk not in kept_links]
+        notes.append(
+            f"root link {base!r} is fixed to the world; dropped {len(dropped)} link(s) above "
+            f"or beside it: {_names(dropped, 8)}"
+        )
+        for name in list(locks):
+            if name not in kept:
+                notes.append(f"lock of {name!r} ignored: it is not below root {base!r}")
+                del locks[name]
+    if src.floating_base:
+        if root is None and tip is None:
+            raise ModelLoadError(
+                f"{label!r} is a floating-base robot (example-robot-data gives it a free-flyer "
+                "root joint); fjrobots controls fixed-base serial chains. Choose one: "
+                f"tip=LINK (and root=LINK, default {tree.root!r}, which is then fixed to the "
+                f"world). End links: {_names(_leaves(tree, base, kept))}."
+            )
+        notes.append(f"floating base of {label!r} fixed to the world at link {base!r}")
+
+    # -- mimic joints follow their leader when it is locked
+    for name in kept:
+        m = tree.joints[name].find("mimic")
+        if m is None or name in locks:
+            continue
+        leader = m.get("joint")
+        if leader in locks:
+            mult = _float_attr(m, "multiplier", 1.0, label, name)
+            off = _float_attr(m, "offset", 0.0, label, name)
+            locks[name] = mult * locks[leader] + off
+            notes.append(
+                f"mimic joint {name!r} locked at {locks[name]:g} with its leader {leader!r}"
+            )
+
+    # -- the chain to tip: every other moving joint is locked
+    locked_multi: list[str] = []
+    if tip is not None:
+        chain = set(tree.path_joints(base, tip))
+        auto = []
+        for name in kept:
+            jt = tree.jtype(name)
+            if jt == "fixed" or name in chain or name in locks:
+                continue
+            if jt in _MULTI_DOF:
+                locked_multi.append(name)
+                auto.append(f"{name}=neutral")
+            else:
+                lo, hi = tree.limits(name)
+                locks[name] = float(np.clip(0.0, lo, hi))
+                auto.append(f"{name}={locks[name]:g}")
+        if auto:
+            notes.append(
+                f"chain {base!r} -> {tip!r}: locked {len(auto)} joint(s) off the chain: "
+                + ", ".join(auto[:12])
+                + (f", ... ({len(auto)} in all)" if len(auto) > 12 else "")
+            )
+    asked = [f"{k}={v:g}" for k, v in user_locks.items() if k in locks]
+    if asked:
+        notes.insert(0, f"locked as asked: {', '.join(asked)}")
+
+    active = [j for j in kept if tree.jtype(j) != "fixed" and j not in locks]
+    active = [j for j in active if j not in locked_multi]
+    # base to tip (the order Pinocchio gives a chain), whatever the order in the file
+    depth = {lk: k for k, lk in enumerate(tree.subtree(base))}
+    active.sort(key=lambda j: depth[_child(tree.joints[j])])
+
+    # -- refuse what a serial chain of independent joints cannot be
+    for name in active:
+        jt = tree.jtype(name)
+        if jt in _MULTI_DOF:
+            child = _child(tree.joints[name])
+            raise ModelLoadError(
+                f"{label}: joint {name!r} is {jt} (a floating base or a free body); fjrobots "
+                f"controls fixed-base serial chains. Pass root={child!r} to fix that link to "
+                "the world (and tip=LINK to choose a chain if it branches)."
+            )
+    mimics = {
+        name: tree.joints[name].find("mimic").get("joint")
+        for name in active
+        if tree.joints[name].find("mimic") is not None
+    }
+    _refuse_branches(tree, base, kept, active, label, mimics)
+    for name, leader in mimics.items():
+        raise ModelLoadError(
+            f"{label}: joint {name!r} mimics {leader!r}; fjrobots controls independent "
+            f"joints only. Lock the leader (lock={{{leader!r}: value}}, the mimic joint "
+            "follows) or lock both, or choose a tip link before them (tip=LINK)."
+        )
+    if not active:
+        raise ModelLoadError(
+            f"{label}: no revolute, prismatic or continuous joint is left to control"
+            + (f" (locked: {_names(locks)})" if locks else "")
+            + "."
+        )
+    for name in active:
+        _check_body_mass(tree, name, active, label)
+        jt = tree.jtype(name)
+        if jt in ("revolute", "prismatic") and tree.joints[name].find("limit") is None:
+            raise ModelLoadError(
+                f"{label}: {jt} joint {name!r} has no <limit>. Add "
+                '<limit lower="..." upper="..." effort="..." velocity="..."/>'
+                + (", or make it continuous." if jt == "revolute" else ".")
+            )
+    for lk in kept_links:
+        _check_no_negative_mass(tree.links[lk], label)
+
+    # -- the XML Pinocchio sees: the kept tree, continuous joints rebuilt as revolute
+    original_types = {j: tree.jtype(j) for j in kept}
+    converted = []
+    for name in kept:
+        j = tree.joints[name]
+        if j.get("type") == "continuous":
+            j.set("type", "revolute")
+            lim = j.find("limit")
+            if lim is None:
+                lim = ET.SubElement(j, "limit", effort="0", velocity="0")
+            lim.set("lower", repr(-UNBOUNDED_LIMIT))
+            lim.set("upper", repr(UNBOUNDED_LIMIT))
+            if name in active:
+                converted.append(name)
+    if converted:
+        notes.append(
+            f"continuous joint(s) rebuilt as revolute with limits ±{UNBOUNDED_LIMIT:.6g} rad "
+            f"(q is the angle): {', '.join(converted)}"
+        )
+    if base != tree.root:
+        for el in list(xml):
+            gone_link = el.tag == "link" and el.get("name") not in kept_links
+            gone_joint = el.tag == "joint" and el.get("name") not in kept
+            if gone_link or gone_joint:
+                xml.remove(el)
+    return _Plan(
+        xml=ET.tostring(xml, encoding="unicode"),
+        source=label,
+        controlled=active,
+        locks={k: v for k, v in locks.items() if k in kept},
+        locked_multi=locked_multi,
+        original_types=original_types,
+        notes=notes,
+    )
+
+
+def _leaves(tree: _Tree, base: str, kept: list[str]) -> list[str]:
+    """End links below ``base`` reached through at least one moving joint."""
+    out = []
+    for lk in tree.subtree(base):
+        if tree.child_joints[lk]:
+            continue
+        j, moving = tree.parent_joint.get(lk), False
+        while j is not None and _child(tree.joints[j]) != base:
+            moving |= tree.jtype(j) != "fixed"
+            j = tree.parent_joint.get(_parent(tree.joints[j]))
+        if moving:
+            out.append(lk)
+    return out
+
+
+def _refuse_branches(tree: _Tree, base, kept, active, label, mimics: dict[str, str]) -> None:
+    """A link with two child subtrees that each hold a controlled joint is a branch point."""
+    active_set = set(active)
+    has_active: dict[str, bool] = {}
+    for lk in reversed(tree.subtree(base)):  # children before parents
+        has_active[lk] = any(
+            j in active_set or has_active[_child(tree.joints[j])]
+            for j in tree.child_joints[lk]
+            if j in kept
+        )
+    for lk in tree.subtree(base):
+        branches = [
+            j
+            for j in tree.child_joints[lk]
+            if j in kept and (j in active_set or has_active[_child(tree.joints[j])])
+        ]
+        if len(branches) >= 2:
+            raise ModelLoadError(
+                f"{label}: the tree branches at link {lk!r} (joints {_names(branches)}), so it "
+                "is not one serial chain. Choose the chain with tip=LINK (and root=LINK); the "
+                "joints off it are then locked. End links: "
+                f"{_names(_leaves(tree, base, kept))}. Or lock the other branches' joints "
+                "with lock={name: value}"
+                + (
+                    " (mimic joints follow their locked leader: "
+                    + ", ".join(f"{k!r} follows {v!r}" for k, v in list(mimics.items())[:6])
+                    + ")."
+                    if mimics
+                    else "."
+                )
+            )
+
+
+def _link_mass(link: ET.Element, source: str) -> float | None:
+    inertial = link.find("inertial")
+    if inertial is None or inertial.find("mass") is None:
+        return None
+    return _float_attr(inertial.find("mass"), "value", None, source, link.get("name"))
+
+
+def _check_no_negative_mass(link: ET.Element, source: str) -> None:
+    m = _link_mass(link, source)
+    if m is not None and not m >= 0.0:
+        raise ModelLoadError(
+            f"{source}: link {link.get('name')!r} has mass {m:g} kg; masses must be > 0 "
+            "(fix the <mass value>)."
+        )
+
+
+def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) -> None:
+    """The body a controlled joint moves (its child link and what is rigidly attached to it,
+    through fixed or locked joints) must have a mass > 0."""
+    child = _child(tree.joints[joint])
+    total, stack, active_set = 0.0, [child], set(active)
+    while stack:
+        lk = stack.pop()
+        m = _link_mass(tree.links[lk], source)
+        if m is not None:
+            _check_no_negative_mass(tree.links[lk], source)
+            total += m
+        stack.extend(
+            _child(tree.joints[j]) for j in tree.child_joints[lk] if j not in active_set
+        )
+    if total > 0.0:
+        return
+    m = _link_mass(tree.links[child], source)
+    if m is None:
+        raise ModelLoadError(
+            f"{source}: link {child!r}, moved by joint {joint!r}, has no <inertial> with a "
+            "<mass> (and nothing rigidly attached to it has mass). Add its mass, centre of "
+            "mass and inertia, or lock or fix the joint."
+        )
+    raise ModelLoadError(
+        f"{source}: link {child!r}, moved by joint {joint!r}, has mass {m:g} kg; the body a "
+        "controlled joint moves needs a mass > 0. Fix its <mass value>, or lock the joint."
+    )
+
+
+# ----------------------------------------------------------------------------------------
+# Building the Pinocchio model
+# ----------------------------------------------------------------------------------------
+
+
+def _full_model(plan: _Plan) -> pin.Model:
+    buf = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(buf):
+            return pin.buildModelFromXML(plan.xml)
+    except (RuntimeError, ValueError) as e:
+        raise ModelLoadError(f"Pinocchio could not build {plan.source}: {e}") from e
+
+
+def _locking(plan: _Plan, full: pin.Model) -> tuple[list[int], np.ndarray]:
+    """Joint ids to lock and the configuration they are locked at."""
+    q_ref = pin.neutral(full)
+    for name, value in plan.locks.items():
+        q_ref[full.idx_qs[full.getJointId(name)]] = value
+    return [full.getJointId(name) for name in (*plan.locks, *plan.locked_multi)], q_ref
+
+
+def _build(plan: _Plan, spec: dict | None = None) -> PinocchioModel:
+    full = _full_model(plan)
+    ids, q_ref = _locking(plan, full)
+    model = pin.buildReducedModel(full, ids, q_ref) if ids else full
+    names = list(model.names[1:])
+    if names != plan.controlled or model.nq != model.nv:
+        raise ModelLoadError(  # a bug of this loader, not of the file: say so
+            f"{plan.source}: internal error, the reduced model has joints {names} "
+            f"(nq={model.nq}, nv={model.nv}) instead of {plan.controlled}."
+        )
+    _check_mass_matrix(model, plan.source)
+    return PinocchioModel(model, source=plan.source, notes=tuple(plan.notes), spec=spec)
+
+
+def load_model_xml(spec: Mapping) -> tuple[pin.Model, str, Path, list[int], np.ndarray]:
+    """What :func:`load_rigid_model` builds for ``spec`` (a ``PinocchioModel.spec``), before
+    locking: the full Pinocchio model, the URDF text it was built from (continuous joints
+    rewritten), the URDF file, the joint ids to lock and the configuration to lock them at.
+    For playback, which needs the geometry of exactly the model that was simulated."""
+    src = resolve_source(spec.get("urdf") or spec["source"])
+    plan = _plan(src, spec.get("lock") or None, spec.get("root"), spec.get("tip"))
+    full = _full_model(plan)
+    ids, q_ref = _locking(plan, full)
+    return full, plan.xml, src.path, ids, q_ref
+
+
+def _check_mass_matrix(model: pin.Model, source: str) -> None:
+    """M(q) must be positive definite: refuse bodies whose inertia about the axis is 0."""
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    q = np.where(np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 2 * np.pi), (lo + hi) / 2, 0.0)
+    data = model.createData()
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    w, V = np.linalg.eigh(M)
+    if not w[0] > 1e-12 * max(w[-1], 1e-300):
+        i = int(np.argmax(np.abs(V[:, 0])))
+        raise ModelLoadError(
+            f"{source}: the mass matrix is singular (smallest eigenvalue {w[0]:.3g}); the body "
+            f"moved by joint {model.names[i + 1]!r} has no inertia about its axis. Give it an "
+            "inertia, or lock the joint."
+        )
+
+
+def load_rigid_model(
+    source: str | os.PathLike,
+    *,
+    lock: Mapping[str, float] | None = None,
+    root: str | None = None,
+    tip: str | None = None,
+) -> PinocchioModel:
+    """Rigid-body model of a fixed-base serial chain, from a URDF or a robot name.
+
+    Args:
+        source: Path of a URDF file, or the name of an example-robot-data robot
+            (``"ur5"``, ``"panda"``, ``"kinova"``...; see :func:`example_robot_names`).
+        lock: Joints to freeze, ``{name: position}`` [rad] or [m]; e.g. the Panda's fingers
+            ``{"panda_finger_joint1": 0.0}`` (the mimic finger follows).
+        root: The link fixed to the world (default: the URDF's root link); links above it
+            are dropped.
+        tip: The last link of the chain to control; every other moving joint below ``root``
+            is locked (at its ``lock`` value, else at 0 clipped into its limits).
+
+    Returns:
+        A :class:`PinocchioModel` whose joints are the controlled ones, base to tip; its
+        ``notes`` say what was converted, locked or dropped.
+
+    Raises:
+        ModelLoadError: unknown file or name, malformed URDF, a moving link without mass,
+            an unknown joint or link name, a floating-base, branching or mimic model without
+            a chosen chain (the message says what to pass).
+        InvalidParameterError: a lock value that is not a number inside the joint's limits.
+    """
+    src = resolve_source(source)
+    spec = {"source": str(source), "urdf": str(src.path), "lock": dict(lock or {}),
+            "root": root, "tip": tip}  # fmt: skip
+    return _build(_plan(src, lock, root, tip), spec)
+
+
+def load_robot(
+    source: str | os.PathLike,
+    *,
+    J: ArrayLike | None = None,
+    B: ArrayLike | None = None,
+    Km: ArrayLike | None = None,
+    F: ArrayLike | None = None,
+    lock: Mapping[str, float] | None = None,
+    root: str | None = None,
+    tip: str | None = None,
+) -> FlexibleJointRobot:
+    """A flexible-joint robot from a URDF or an example-robot-data name.
+
+    Args:
+        source, lock, root, tip: As in :func:`load_rigid_model`.
+        J: Motor inertia [kg m^2], scalar or one per controlled joint; default: the
+            toolkit's default for this robot.
+        B: Motor damping [N m s/rad]; same default.
+        Km: Joint stiffness [N m/rad]; same default.
+        F: Link viscous friction [N m s/rad]; default: the URDF's ``<dynamics damping>``.
+
+    Raises:
+        ModelLoadError: see :func:`load_rigid_model`.
+        InvalidParameterError: a parameter with the wrong length (the message lists the
+            joints) or sign.
+    """
+    rigid = load_rigid_model(source, lock=lock, root=root, tip=tip)
+    need = [k for k, v in (("J", J), ("B", B), ("Km", Km)) if v is None]
+    if need:
+        from fjrobots.control.tuning import default_flexible_joint_parameters
+
+        defaults = default_flexible_joint_parameters(rigid)
+    else:
+        defaults = {}
+    return FlexibleJointRobot(
+        rigid,
+        J=defaults["J"] if J is None else J,
+        B=defaults["B"] if B is None else B,
+        Km=defaults["Km"] if Km is None else Km,
+        F=np.array(rigid.model.damping) if F is None else F,
+    )

@@ -1,0 +1,149 @@
+"""Model mismatch: a plant that differs from the model the observer and controller believe in.
+
+:class:`ModelMismatch` turns a nominal :class:`~fjrobots.model.plant.FlexibleJointRobot` into the
+"true" plant of a run: a payload (point mass) at the tip, the mass and rotational inertia of
+each link scaled, J, B or Km off by a factor. The nominal model is never changed; the
+controller keeps using it.
+
+Link changes need a Pinocchio backend (they edit a copy of ``pin.Model.inertias``), or, for the
+analytic three-link arm, mass scaling only (its masses and inertias are scaled together).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from fjrobots._validation import ArrayLike, per_joint, positive_scalar
+from fjrobots.exceptions import InvalidParameterError
+from fjrobots.model.plant import FlexibleJointRobot
+
+__all__ = ["ModelMismatch"]
+
+
+def _scale(value: ArrayLike, name: str) -> float | tuple[float, ...]:
+    """A positive scale factor: scalar or per joint (length checked when applied)."""
+    if np.ndim(value) == 0:
+        return positive_scalar(value, name)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise InvalidParameterError(f"{name} must be a number or a list, got {value!r}.") from e
+    if arr.ndim != 1 or arr.size == 0:
+        raise InvalidParameterError(f"{name} must be one number or a list of per-joint numbers.")
+    return tuple(positive_scalar(x, f"{name}[{i}]") for i, x in enumerate(arr))
+
+
+@dataclass(frozen=True, kw_only=True)
+class ModelMismatch:
+    """How the plant differs from the nominal model (all identity by default).
+
+    Attributes:
+        payload: Point mass added at the tip [kg], >= 0.
+        payload_frame: Pinocchio frame where the payload sits; ``None`` = the last frame
+            attached to the last joint (the URDF's tool/end-effector link).
+        mass_scale: Factor on each link's mass and rotational inertia (centre of mass kept),
+            > 0; scalar or (n,).
+        J_scale: Factor on the motor inertia J, > 0; scalar or (n,).
+        B_scale: Factor on the motor damping B, > 0; scalar or (n,).
+        Km_scale: Factor on the joint stiffness Km, > 0; scalar or (n,).
+    """
+
+    payload: float = 0.0
+    payload_frame: str | None = None
+    mass_scale: float | Sequence[float] = 1.0
+    J_scale: float | Sequence[float] = 1.0
+    B_scale: float | Sequence[float] = 1.0
+    Km_scale: float | Sequence[float] = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "payload", positive_scalar(self.payload, "payload", allow_zero=True)
+        )
+        for name in ("mass_scale", "J_scale", "B_scale", "Km_scale"):
+            object.__setattr__(self, name, _scale(getattr(self, name), name))
+
+    @property
+    def is_identity(self) -> bool:
+        """True if the plant equals the nominal model."""
+        return self.payload == 0.0 and all(
+            np.all(np.asarray(getattr(self, k)) == 1.0)
+            for k in ("mass_scale", "J_scale", "B_scale", "Km_scale")
+        )
+
+    @property
+    def changes_links(self) -> bool:
+        return self.payload != 0.0 or not np.all(np.asarray(self.mass_scale) == 1.0)
+
+    def apply(self, robot: FlexibleJointRobot) -> FlexibleJointRobot:
+        """The true plant: ``robot`` with this mismatch. ``robot`` itself is unchanged."""
+        if self.is_identity:
+            return robot
+        n, names = robot.n, robot.joint_names
+        per = {
+            k: per_joint(getattr(self, k), n, k, positive=True, joint_names=names)
+            for k in ("mass_scale", "J_scale", "B_scale", "Km_scale")
+        }
+        rigid = robot.rigid
+        if self.changes_links:
+            rigid = _perturbed_rigid(rigid, per["mass_scale"], self.payload, self.payload_frame)
+        return FlexibleJointRobot(
+            rigid,
+            J=robot.J * per["J_scale"],
+            B=robot.B * per["B_scale"],
+            Km=robot.Km * per["Km_scale"],
+            F=robot.F,
+        )
+
+
+def _perturbed_rigid(rigid, mass_scale: np.ndarray, payload: float, frame: str | None):
+    from fjrobots.model.analytic import ThreeLinkArmModel
+    from fjrobots.model.rigid_body import PinocchioModel
+
+    if isinstance(rigid, ThreeLinkArmModel):
+        if payload != 0.0:
+            raise InvalidParameterError(
+                "A payload cannot be added to the analytic three-link model (its centres of "
+                "mass are fixed at a_i/2); use the Pinocchio backend (the default) instead."
+            )
+        return ThreeLinkArmModel(
+            masses=rigid.masses * mass_scale,
+            lengths=rigid.lengths,
+            inertias=rigid.inertias * mass_scale,
+            g=rigid.g,
+        )
+    if not isinstance(rigid, PinocchioModel):
+        raise InvalidParameterError(
+            f"Link mismatch needs a Pinocchio or analytic model; got {type(rigid).__name__}."
+        )
+    model = pin.Model(rigid.model)
+    for j in range(1, model.njoints):  # joint j moves body j; scales index j - 1
+        inertia = model.inertias[j]
+        s = float(mass_scale[j - 1])
+        model.inertias[j] = pin.Inertia(s * inertia.mass, inertia.lever, s * inertia.inertia)
+    if payload > 0.0:
+        joint, placement = _tip(model, frame)
+        model.inertias[joint] = model.inertias[joint] + pin.Inertia(
+            payload, placement.translation, np.zeros((3, 3))
+        )
+    note = f"mismatch: mass x {mass_scale.tolist()}, payload {payload:g} kg"
+    return PinocchioModel(model, source=rigid.source, notes=(*rigid.notes, note), spec=rigid.spec)
+
+
+def _tip(model: pin.Model, frame: str | None) -> tuple[int, pin.SE3]:
+    """(joint index, placement in that joint's frame) of the payload."""
+    if frame is not None:
+        if not model.existFrame(frame):
+            names = [f.name for f in model.frames]
+            raise InvalidParameterError(
+                f"payload_frame {frame!r} is not a frame of {model.name!r}; frames: {names}."
+            )
+        f = model.frames[model.getFrameId(frame)]
+        return int(f.parentJoint), f.placement
+    last = model.njoints - 1
+    on_last = [f for f in model.frames if f.parentJoint == last]
+    f = on_last[-1]
+    return last, f.placement

@@ -1,0 +1,311 @@
+"""The closed loop as *one affine map plus three rigid-body calls*: the fast path.
+
+Everything in the plant (3)-(6), the observer (11)-(14) and the DSC law (20)-(32) is affine in
+the state y, the reference sample r = [q_d, q̇_d] and three rigid-body terms:
+
+    w_p = aba_plant(q, v, -F v - Km (q - qm))                      (link acceleration)
+    w_o = aba_nominal(q, v̂, -F v̂ - Km (q - qm) + D2 x̃1)           (observer, eq 12)
+    w_c = rnea_nominal(q, v̂, -k2 S2 + ẋ2f)                         (controller, eq 24)
+
+whose inputs are themselves affine in [y, r]. So with X = [y, r, w_p, w_o, w_c]::
+
+    pinocchio inputs = P @ [y, r]          ẏ = E @ X          u = U @ X
+
+P, E, U are built once from the gains and the flexible-joint parameters; every (n, n) block of
+them is diagonal (gains and parameters act joint by joint, the coupling is inside Pinocchio),
+so they are applied as compiled block-diagonal kernels (:mod:`fjrobots._kernels`), O(blocks n).
+One evaluation is two such kernels and three Pinocchio calls; a batch of states (the Radau
+stages, the recorded samples) goes to Pinocchio's ``abaInParallel``/``rneaInParallel`` in one
+call each. The exact Jacobian follows from Pinocchio's analytic derivatives
+(``computeABADerivatives``, ``computeRNEADerivatives``) by the chain rule.
+
+:class:`FusedClosedLoop` is checked against the plain, one-concept-per-module
+:class:`~fjrobots.simulation.closed_loop.ClosedLoop` in the tests (same ẏ, same u, Jacobian against finite
+differences). It needs Pinocchio models (both backends' models are Pinocchio); the analytic
+backend uses the plain loop.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pinocchio as pin
+
+from fjrobots.simulation.closed_loop import ClosedLoop
+from fjrobots.reference.joint import SinusoidReference
+from fjrobots.model.rigid_body import PinocchioModel
+
+__all__ = ["FusedClosedLoop", "supports_fused"]
+
+K = None  # fjrobots._kernels, imported on first use: numba takes ~0.2 s to import
+
+
+def _load_kernels():
+    global K
+    if K is None:
+        from fjrobots.simulation import kernels as _kernels
+
+        K = _kernels
+    return K
+
+
+_HAS_PARALLEL = hasattr(pin, "abaInParallel") and hasattr(pin, "rneaInParallel")
+#: Batches from this size on (the recorded samples) use both cores in Pinocchio's
+#: parallel calls: 15k samples of the paper run in 8.4 instead of 15 ms.
+_THREADED_BATCH = 512
+_THREADS = max(1, min(2, os.cpu_count() or 1))
+
+_Y = ("q", "v", "qm", "vm", "z1", "z2", "z3", "z4", "x2f", "x3f", "x4f")
+_COLS = (*_Y, "q_d", "v_d", "w_p", "w_o", "w_c")
+
+
+def supports_fused(loop: ClosedLoop) -> bool:
+    """True if plant and nominal models are Pinocchio models and the reference is standard."""
+    return isinstance(loop.plant.rigid, PinocchioModel) and isinstance(
+        loop.observer.robot.rigid, PinocchioModel
+    )
+
+
+class _Forms:
+    """Affine forms over X = the blocks ``cols`` (n each), as (n, len(cols) n) matrices.
+
+    ``var(name)`` is the form that picks block ``name``; forms add and scale as matrices, and
+    ``diag(vec, form)`` is diag(vec) @ form. Also used by :mod:`fjrobots.realtime`.
+    """
+
+    def __init__(self, n: int, cols: tuple[str, ...] = _COLS) -> None:
+        self.n = n
+        self.cols = cols
+        self.width = len(cols) * n
+
+    def var(self, name: str) -> np.ndarray:
+        f = np.zeros((self.n, self.width))
+        i = self.cols.index(name) * self.n
+        f[:, i : i + self.n] = np.eye(self.n)
+        return f
+
+    @staticmethod
+    def diag(vec, form: np.ndarray) -> np.ndarray:
+        return np.asarray(vec)[:, None] * form
+
+
+class FusedClosedLoop:
+    """Drop-in ``fun(t, y)`` equal to :class:`ClosedLoop`, with an exact ``jac(t, y)``.
+
+    Args:
+        loop: The plain closed loop to fuse (its plant, observer, controller, reference).
+    """
+
+    def __init__(self, loop: ClosedLoop) -> None:
+        if not supports_fused(loop):
+            raise TypeError("FusedClosedLoop needs Pinocchio models for plant and nominal model")
+        self.plain = loop
+        self.layout = loop.layout
+        self.reference = loop.reference
+        n = self.n = loop.layout.n
+        plant, nom, g = loop.plant, loop.observer.robot, loop.observer.gains
+        self._pm, self._nm = plant.rigid.model, nom.rigid.model
+        self._pd, self._nd = self._pm.createData(), self._nm.createData()
+        self.nfev = 0
+        self.njev = 0
+        _load_kernels()
+
+        F = _Forms(n)
+        V = {k: F.var(k) for k in _COLS}
+
+        def d(vec, form):  # diag(vec) @ form
+            return np.asarray(vec)[:, None] * form
+
+        x1t = V["q"] - V["z1"]
+        x3t = V["qm"] - V["z3"]
+        v_hat = V["z2"] + g.l1 * x1t
+        vm_hat = V["z4"] + g.l2 * x3t
+        x2_bar = -g.k1 * (V["q"] - V["q_d"]) + V["v_d"]
+        x2f_dot = (x2_bar - V["x2f"]) / g.tau2
+        a_c = -g.k2 * (v_hat - V["x2f"]) + x2f_dot
+        tau_p = -d(plant.F, V["v"]) - d(plant.Km, V["q"] - V["qm"])
+        tau_o = -d(nom.F, v_hat) - d(nom.Km, V["q"] - V["qm"]) + g.D2 * x1t
+        x3_bar = V["q"] + d(1.0 / nom.Km, V["w_c"] + d(nom.F, v_hat) - g.D2 * x1t)
+        x3f_dot = (x3_bar - V["x3f"]) / g.tau3
+        x4_bar = -g.k3 * (V["qm"] - V["x3f"]) + x3f_dot
+        x4f_dot = (x4_bar - V["x4f"]) / g.tau4
+        u = (d(nom.B, vm_hat) + d(nom.Km, V["qm"] - V["q"])
+             + d(nom.J, -g.k4 * (vm_hat - V["x4f"]) - g.D4 * x3t + x4f_dot))  # fmt: skip
+        vm_dot = d(1.0 / plant.J, u - d(plant.B, V["vm"]) - d(plant.Km, V["qm"] - V["q"]))
+        z4_dot = d(1.0 / nom.J, u - d(nom.B, vm_hat) - d(nom.Km, V["qm"] - V["q"])) + (
+            g.D4 + g.l2 * g.D3
+        ) * x3t
+        E = np.vstack([
+            V["v"], V["w_p"], V["vm"], vm_dot,  # plant
+            v_hat + g.D1 * x1t, V["w_o"] + g.l1 * g.D1 * x1t,  # observer z1, z2
+            vm_hat + g.D3 * x3t, z4_dot,  # observer z3, z4
+            x2f_dot, x3f_dot, x4f_dot,  # filters
+        ])  # fmt: skip
+        P = np.vstack([V["q"], V["v"], tau_p, v_hat, tau_o, a_c])
+        m = 13 * n  # P only reads [y, r]
+        assert not P[:, m:].any()
+        self._P = np.ascontiguousarray(P[:, :m])
+        self._E_yr = np.ascontiguousarray(E[:, :m])
+        self._E_w = np.ascontiguousarray(E[:, m:])
+        self._P_y = np.ascontiguousarray(self._P[:, : 11 * n])
+        # The hot path: X = [y, r, w] per state, P, E, U as block-diagonal kernels over it.
+        # For a SinusoidReference, r = [cos(ω t + φ), sin(ω t + φ), 1] (3n) and the maps
+        # absorb q_d = offset + A cos, q̇_d = -A ω sin: sampling is then one multiply-add and
+        # one cos over 2n angles (sin x = cos(x - π/2)), written straight into X.
+        ref = self.reference
+        self._sinusoid = type(ref) is SinusoidReference
+        Pf, Ef, Uf = P, E, u
+        if self._sinusoid:
+            def fold(M):
+                qd, vd = M[:, 11 * n : 12 * n], M[:, 12 * n : 13 * n]
+                return np.hstack([M[:, : 11 * n], qd * ref.amplitude,
+                                  vd * (-ref.amplitude * ref.omega), qd * ref.offset,
+                                  M[:, 13 * n :]])  # fmt: skip
+
+            Pf, Ef, Uf = fold(P), fold(E), fold(u)
+            m = 14 * n
+            self._omega2 = np.concatenate((ref.omega, ref.omega))
+            self._phase2 = np.concatenate((ref.phase, ref.phase - np.pi / 2))
+        assert not Pf[:, m:].any()
+        # The compiled kernels' form of the maps over X's blocks (y 11, r 3 or 2, w 3).
+        self._nblocks = m // n + 3
+        self._wb = m // n
+        self._CP = K.block_diagonal(Pf[:, :m], n)
+        self._CE = K.block_diagonal(Ef, n)
+        self._CU = K.block_diagonal(Uf, n)
+        if not self._sinusoid:
+            self._omega2 = self._phase2 = np.zeros(2 * n)
+        self._pools: dict = {}  # threads -> Pinocchio ModelPools (plant, nominal)
+        self._t1 = np.empty(1)
+        X1, p1 = np.empty((1, self._nblocks, n)), np.empty((6, n, 1))
+        self._ws1 = (X1, p1, tuple(p1[i, :, 0] for i in range(6)))
+        self._ws: dict = {}  # batch size -> (X, p, views of p): workspaces of _batch
+        # Load the compiled kernels now (~0.1 s on the first loop of a process), not mid-run.
+        self(0.0, np.zeros(11 * n))
+        self.stages(np.zeros(3), np.zeros((3, 11 * n)))
+        self.nfev = 0
+
+    # --- fun(t, y) -----------------------------------------------------------------------
+    def _inputs(self, t: float, y: np.ndarray) -> tuple:
+        """[y, r(t)] into the one-state workspace; returns the Pinocchio inputs (q, v, τ_p,
+        v̂, τ_o, a_c), views of (n,) each."""
+        ts = self._t1
+        ts[0] = t
+        X, p, views = self._ws1
+        if not self._sinusoid:
+            ref = self.reference.sample(t)
+            X[0, 11], X[0, 12] = ref.q, ref.v
+        K.loop_inputs(X, y.reshape(1, -1), ts, self._omega2, self._phase2, self._sinusoid,
+                      self._CP, p)  # fmt: skip
+        return views
+
+    def _one(self, t: float, y: np.ndarray, C_out: np.ndarray) -> np.ndarray:
+        q, v, tau_p, vh, tau_o, a_c = self._inputs(t, y)
+        out = np.empty(C_out.shape[0] * self.n)  # new: solvers keep the rates they are given
+        K.loop_output(self._ws1[0], self._wb, pin.aba(self._pm, self._pd, q, v, tau_p),
+                      pin.aba(self._nm, self._nd, q, vh, tau_o),
+                      pin.rnea(self._nm, self._nd, q, vh, a_c), C_out, out)  # fmt: skip
+        return out
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        self.nfev += 1
+        return self._one(t, y, self._CE)
+
+    def torque(self, t: float, y: np.ndarray) -> np.ndarray:
+        """u at (t, y), shape (n,) (same value as the plain controller's)."""
+        return self._one(t, y, self._CU)
+
+    # --- batches: the three Radau stages, and the recorded samples ---------------------
+    def _batch(self, ts: np.ndarray, Y: np.ndarray, C_out: np.ndarray) -> np.ndarray:
+        """C_out applied to X = [y_i, r(t_i), w_i] for b states at once, shape (b, rows n).
+
+        The affine maps run as compiled block-diagonal kernels (:mod:`fjrobots._kernels`),
+        the three rigid-body terms as Pinocchio's ``abaInParallel``/``rneaInParallel`` (or
+        ``aba``/``rnea`` for a single state).
+
+        Args:
+            ts: Times [s], shape (b,).
+            Y: States, shape (b, 11n).
+            C_out: Block-diagonal coefficients of the output map (E or U).
+        """
+        n = self.n
+        b = ts.shape[0]
+        ws = self._ws.get(b)
+        if ws is None:  # a workspace per batch size used in a loop (Radau's 3 or 5 stages)
+            X, p = np.empty((b, self._nblocks, n)), np.empty((6, n, b))
+            views = tuple(p[i, :, 0] for i in range(6)) if b == 1 else tuple(p)
+            ws = (X, p, views)
+            if b <= 5:
+                self._ws[b] = ws
+        X, p, (q, v, tau_p, vh, tau_o, a_c) = ws
+        if not self._sinusoid:
+            ref = self.reference.sample(ts)
+            X[:, 11] = np.asarray(ref.q).reshape(b, n)
+            X[:, 12] = np.asarray(ref.v).reshape(b, n)
+        K.loop_inputs(X, Y, ts, self._omega2, self._phase2, self._sinusoid, self._CP, p)
+        if b == 1:
+            wp = pin.aba(self._pm, self._pd, q, v, tau_p)[:, None]
+            wo = pin.aba(self._nm, self._nd, q, vh, tau_o)[:, None]
+            wc = pin.rnea(self._nm, self._nd, q, vh, a_c)[:, None]
+        elif not _HAS_PARALLEL:  # a Pinocchio built without its parallel module
+            cols = [(p[:, :, s].copy()) for s in range(b)]
+            wp = np.column_stack([pin.aba(self._pm, self._pd, c[0], c[1], c[2]) for c in cols])
+            wo = np.column_stack([pin.aba(self._nm, self._nd, c[0], c[3], c[4]) for c in cols])
+            wc = np.column_stack([pin.rnea(self._nm, self._nd, c[0], c[3], c[5]) for c in cols])
+        else:
+            threads = _THREADS if b >= _THREADED_BATCH else 1
+            pools = self._pools.get(threads)
+            if pools is None:
+                pools = self._pools[threads] = (
+                    pin.ModelPool(self._pm, threads), pin.ModelPool(self._nm, threads))
+            pp, pn = pools
+            wp = pin.abaInParallel(threads, pp, q, v, tau_p)
+            wo = pin.abaInParallel(threads, pn, q, vh, tau_o)
+            wc = pin.rneaInParallel(threads, pn, q, vh, a_c)
+        out = np.empty((b, C_out.shape[0] * n))
+        K.loop_outputs(X, self._wb, wp, wo, wc, C_out, out)
+        return out
+
+    def stages(self, ts: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """ẏ at b states in one batch.
+
+        Args:
+            ts: Times [s], shape (b,).
+            Y: States, shape (b, 11n).
+
+        Returns:
+            ẏ, shape (b, 11n).
+        """
+        self.nfev += ts.shape[0]
+        return self._batch(ts, Y, self._CE)
+
+    def torques(self, ts: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """u at b states, shape (b, n) (row i equals ``torque(ts[i], Y[i])``)."""
+        ts = np.ascontiguousarray(ts, dtype=float)
+        return self._batch(ts, np.ascontiguousarray(Y, dtype=float), self._CU)
+
+    # --- jac(t, y) -----------------------------------------------------------------------
+    def jac(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Exact ∂ẏ/∂y (11n, 11n) from Pinocchio's analytic derivatives."""
+        self.njev += 1
+        n = self.n
+        q, v, tau_p, vh, tau_o, a_c = self._inputs(t, y)
+        Py = self._P_y
+        rows_q, rows_v, rows_tp = Py[:n], Py[n : 2 * n], Py[2 * n : 3 * n]
+        rows_vh, rows_to, rows_a = Py[3 * n : 4 * n], Py[4 * n : 5 * n], Py[5 * n :]
+        dq_p, dv_p, dtau_p = pin.computeABADerivatives(self._pm, self._pd, q, v, tau_p)
+        Minv_p = _sym_upper(dtau_p)
+        dWp = dq_p @ rows_q + dv_p @ rows_v + Minv_p @ rows_tp
+        dq_o, dv_o, dtau_o = pin.computeABADerivatives(self._nm, self._nd, q, vh, tau_o)
+        dWo = dq_o @ rows_q + dv_o @ rows_vh + _sym_upper(dtau_o) @ rows_to
+        dq_c, dv_c, da_c = pin.computeRNEADerivatives(self._nm, self._nd, q, vh, a_c)
+        dWc = dq_c @ rows_q + dv_c @ rows_vh + _sym_upper(da_c) @ rows_a
+        Ew = self._E_w
+        return (self._E_yr[:, : 11 * n] + Ew[:, :n] @ dWp + Ew[:, n : 2 * n] @ dWo
+                + Ew[:, 2 * n :] @ dWc)  # fmt: skip
+
+
+def _sym_upper(A: np.ndarray) -> np.ndarray:
+    """Pinocchio fills only the upper triangle of M and M^-1 in its derivative routines."""
+    return np.triu(A) + np.triu(A, 1).T

@@ -1,0 +1,166 @@
+"""The result of a simulation: time series, success flag, stats; saved to and loaded from .npz.
+
+Time is on the first axis: ``t`` has shape (N,), every per-joint series (N, n).
+The file is a plain ``numpy.savez_compressed`` archive (load it with ``np.load`` anywhere) with
+one extra entry, ``metadata``: a JSON string (robot, gains, parameters, stats).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fjrobots._io import atomic_open
+from fjrobots.exceptions import ResultFileError
+
+__all__ = ["SimulationResult"]
+
+#: Arrays stored in a result, with their per-sample width in multiples of n.
+SERIES = {
+    "q": 1, "v": 1, "qm": 1, "vm": 1,  # true plant state
+    "v_hat": 1, "vm_hat": 1,  # observer estimates (x̂2, x̂4)
+    "q_d": 1, "v_d": 1,  # reference
+    "u": 1,  # applied torque
+    "z": 4,  # observer state [z1, z2, z3, z4]
+    "xf": 3,  # DSC filter state [x2f, x3f, x4f]
+}  # fmt: skip
+
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Recorded closed-loop run.
+
+    Attributes:
+        t: Sample times [s], (N,).
+        q, v, qm, vm: True link/motor positions [rad] and velocities [rad/s], (N, n).
+        v_hat, vm_hat: Observer estimates of v and vm [rad/s], (N, n).
+        q_d, v_d: Reference and its derivative, (N, n).
+        u: Applied torque [N m], (N, n), computed from the same state as the row it is on.
+        z: Observer state, (N, 4n). xf: DSC filter state, (N, 3n).
+        success: False if the run stopped early (then the arrays end where it stopped).
+        message: What happened, in one sentence.
+        stats: nfev, njev, nlu, nsteps, nrejected, integrator, wall_time [s] (integration and
+            recording; not building the loop or loading compiled kernels), method, rtol, atol.
+        metadata: robot name, joint names, backend, J, B, Km, F, gains, initial state...
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    qm: np.ndarray
+    vm: np.ndarray
+    v_hat: np.ndarray
+    vm_hat: np.ndarray
+    q_d: np.ndarray
+    v_d: np.ndarray
+    u: np.ndarray
+    z: np.ndarray
+    xf: np.ndarray
+    success: bool = True
+    message: str = ""
+    stats: dict[str, Any] = field(default_factory=dict)
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return self.q.shape[1]
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.metadata.get("joint_names", [f"joint{i + 1}" for i in range(self.n)]))
+
+    @property
+    def observation_error_v(self) -> np.ndarray:
+        """x̃2 = v - v_hat [rad/s], (N, n)."""
+        return self.v - self.v_hat
+
+    @property
+    def observation_error_vm(self) -> np.ndarray:
+        """x̃4 = vm - vm_hat [rad/s], (N, n)."""
+        return self.vm - self.vm_hat
+
+    @property
+    def tracking_error(self) -> np.ndarray:
+        """q - q_d [rad], (N, n)."""
+        return self.q - self.q_d
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the result to ``path`` (.npz), atomically: no half-written file is left."""
+        path = Path(path)
+        meta = {
+            "format_version": FORMAT_VERSION,
+            "success": bool(self.success),
+            "message": self.message,
+            "stats": self.stats,
+            "metadata": self.metadata,
+        }
+        arrays = {"t": self.t, **{k: getattr(self, k) for k in SERIES}}
+        with atomic_open(path, "wb") as f:
+            np.savez_compressed(f, metadata=np.array(json.dumps(meta, default=_json)), **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> SimulationResult:
+        """Read a result written by :meth:`save`.
+
+        Raises:
+            ResultFileError: the file is missing, not a result archive, or inconsistent.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise ResultFileError(
+                f"No result file at {str(path)!r}. Run `fjrobots paper --out DIR` (or "
+                "`fjrobots simulate`) first; it writes DIR/result.npz."
+            )
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                contents = {k: data[k] for k in data.files}
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+            raise ResultFileError(
+                f"{path} is not a readable result archive ({e}). It may be truncated or not "
+                "written by fjrobots; run the simulation again."
+            ) from e
+        missing = [k for k in ("metadata", "t", *SERIES) if k not in contents]
+        if missing:
+            raise ResultFileError(
+                f"{path} lacks the arrays {missing}; it was not written by fjrobots' "
+                "SimulationResult.save."
+            )
+        try:
+            meta = json.loads(str(contents.pop("metadata")))
+        except json.JSONDecodeError as e:
+            raise ResultFileError(f"{path}: its metadata is not valid JSON ({e}).") from e
+        t = contents.pop("t")
+        n_rows = t.shape[0]
+        n = contents["q"].shape[1] if contents["q"].ndim == 2 else -1
+        for k, w in SERIES.items():
+            a = contents[k]
+            if a.shape != (n_rows, w * n):
+                raise ResultFileError(
+                    f"{path}: array {k!r} has shape {a.shape}, expected {(n_rows, w * n)}; "
+                    "the file is inconsistent."
+                )
+        return cls(
+            t=t,
+            **contents,
+            success=bool(meta.get("success", True)),
+            message=str(meta.get("message", "")),
+            stats=dict(meta.get("stats", {})),
+            metadata=dict(meta.get("metadata", {})),
+        )
+
+
+def _json(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

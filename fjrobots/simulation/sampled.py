@@ -1,0 +1,525 @@
+"""The sampled-data ("realistic") loop: a real-time controller at a fixed rate, a continuous plant.
+
+At each sample time t_k = k / rate the positions are measured (optionally with Gaussian noise,
+encoder quantisation and a delay of whole samples), the controller's ``step`` returns a torque,
+the torque is clipped to the joint limits and held (zero-order hold) while the plant alone is
+integrated in continuous time over [t_k, t_k+1] with a ``scipy.integrate`` solver (restarted
+at every sample, since u jumps there). Everything is optional; :meth:`RealisticLoop.paper`
+(the defaults) has no noise, no quantisation, no delay, no limit and no mismatch.
+
+The controller sees only what a real one would: the (corrupted) measured positions; only the
+full-state baseline, which says so (``uses_true_velocity``), is also handed the true
+velocities, delayed like the positions.
+
+Entry point: :func:`simulate_sampled` returns a :class:`SampledResult`, a
+:class:`~fjrobots.simulation.result.SimulationResult` whose ``u`` is the held torque actually applied,
+plus the commanded torque, the measurements and the time each joint spent saturated.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from scipy import integrate
+
+from fjrobots._validation import per_joint, positive_scalar
+from fjrobots.exceptions import (
+    InvalidParameterError,
+    ScenarioError,
+    SimulationDivergedError,
+    SimulationError,
+)
+from fjrobots.simulation.metrics import rms_over
+from fjrobots.model.mismatch import ModelMismatch
+from fjrobots.control.realtime import DISCRETISATIONS, RealTimeController
+from fjrobots.simulation.result import SimulationResult
+from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.simulation.scenario import Scenario
+
+__all__ = [
+    "PLANT_METHODS",
+    "RealisticLoop",
+    "SampledResult",
+    "realistic_metrics",
+    "resolve_torque_limit",
+    "simulate_sampled",
+]
+
+#: Solvers accepted for the plant between samples.
+PLANT_METHODS = {
+    "RK45": integrate.RK45,
+    "DOP853": integrate.DOP853,
+    "LSODA": integrate.LSODA,
+    "Radau": integrate.Radau,
+}
+
+#: Relative slack allowed when checking that the rate divides the horizon.
+_DIVIDE_TOL = 1e-9
+
+
+@dataclass(frozen=True, kw_only=True)
+class RealisticLoop:
+    """Options of the sampled-data loop. The defaults are the paper preset: all effects off.
+
+    Attributes:
+        rate: Control rate [Hz]: the observer and controller run every 1/rate s; the horizon
+            must be a whole number of periods.
+        noise_q: Standard deviation of the Gaussian noise on the measured link positions
+            [rad], >= 0.
+        noise_qm: Same for the motor positions [rad], >= 0.
+        counts_per_rev: Encoder resolution [counts per revolution]; the measured positions
+            are rounded to multiples of 2 pi / counts_per_rev (after the noise is added).
+            ``None``: no quantisation.
+        delay: Measurement delay in whole samples, >= 0: the controller at t_k receives the
+            measurement taken at t_{k-delay} (the one at t = 0 before that).
+        torque_limit: |u_i| <= limit_i applied to the plant [N m]: ``None`` (no limit), a
+            positive number, a list of n positive numbers, or ``"urdf"`` (the URDF's
+            ``effort`` limits, Pinocchio backend).
+        limit_known: Whether the DSC is told the torque limit. False (default, the paper's
+            controller, which knows nothing of limits): the actuator clips the torque outside
+            the controller, whose observer integrates the unclipped command. True: the DSC
+            clips its own command and its observer integrates the clipped torque (the true
+            one). Measured on the paper's arm (benchmarks/README.md), True is *less* robust:
+            with a correct motor-velocity estimate the saturated law winds up (its filters
+            and surfaces keep demanding) and diverges for limits of 300-1000 N m, where the
+            unaware one, whose observer believes the motor obeyed, recovers.
+        mismatch: How the plant differs from the nominal model, applied to
+            ``scenario.robot`` (the nominal model stays ``scenario.nominal``).
+        seed: Seed of the noise generator (``numpy.random.default_rng``): the same seed gives
+            the same run bit for bit.
+        discretisation: How the DSC's observer and filters are advanced over a period:
+            ``"euler"`` (default), ``"rk4"`` or ``"zoh"`` (see :mod:`fjrobots.realtime`, which
+            says why the default is Euler).
+        substeps: Integration steps per period for the DSC internal state, >= 1.
+        plant_method: Solver for the plant between samples (RK45, DOP853, LSODA, Radau).
+        plant_rtol, plant_atol: Its tolerances.
+        divergence_bound: A plant state beyond this magnitude stops the run as diverged.
+    """
+
+    rate: float = 1000.0
+    noise_q: float = 0.0
+    noise_qm: float = 0.0
+    counts_per_rev: int | None = None
+    delay: int = 0
+    torque_limit: float | Sequence[float] | Literal["urdf"] | None = None
+    limit_known: bool = False
+    mismatch: ModelMismatch = field(default_factory=ModelMismatch)
+    seed: int = 0
+    discretisation: Literal["rk4", "zoh", "euler"] = "euler"
+    substeps: int = 1
+    plant_method: str = "RK45"
+    plant_rtol: float = 1e-8
+    plant_atol: float = 1e-10
+    divergence_bound: float = 1e8
+
+    def __post_init__(self) -> None:
+        rate = positive_scalar(self.rate, "rate")
+        object.__setattr__(self, "rate", rate)
+        for name in ("noise_q", "noise_qm"):
+            v = getattr(self, name)
+            try:
+                x = float(v)
+            except (TypeError, ValueError) as e:
+                raise InvalidParameterError(f"{name} must be a number [rad], got {v!r}.") from e
+            if not math.isfinite(x) or x < 0:
+                raise InvalidParameterError(
+                    f"{name} is {v!r}; a noise standard deviation must be >= 0 [rad] "
+                    "(0 for no noise)."
+                )
+            object.__setattr__(self, name, x)
+        c = self.counts_per_rev
+        if c is not None and (isinstance(c, bool) or not isinstance(c, int | np.integer) or c < 1):
+            raise InvalidParameterError(
+                f"counts_per_rev is {c!r}; it must be a whole number of encoder counts per "
+                "revolution >= 1, or None for no quantisation."
+            )
+        d = self.delay
+        if isinstance(d, bool) or not isinstance(d, int | np.integer) or d < 0:
+            raise InvalidParameterError(
+                f"delay is {d!r}; it must be a whole number of samples >= 0."
+            )
+        lim = self.torque_limit
+        if lim is not None and not (isinstance(lim, str) and lim == "urdf"):
+            if isinstance(lim, str):
+                raise InvalidParameterError(
+                    f"torque_limit {lim!r} is unknown; give a number, a list, 'urdf' or None."
+                )
+            arr = np.atleast_1d(np.asarray(lim, dtype=float))
+            if arr.ndim != 1 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+                raise InvalidParameterError(
+                    f"torque_limit is {lim!r}; every limit must be a finite number > 0 [N m] "
+                    "(use None for no limit)."
+                )
+            object.__setattr__(
+                self, "torque_limit", float(arr[0]) if np.ndim(lim) == 0 else tuple(arr)
+            )
+        if not isinstance(self.limit_known, bool | np.bool_):
+            raise InvalidParameterError(f"limit_known is {self.limit_known!r}; give True or False.")
+        if not isinstance(self.mismatch, ModelMismatch):
+            raise InvalidParameterError("mismatch must be a fjrobots.ModelMismatch.")
+        if self.discretisation not in DISCRETISATIONS:
+            raise InvalidParameterError(
+                f"discretisation {self.discretisation!r} is unknown; choose one of "
+                f"{', '.join(DISCRETISATIONS)}."
+            )
+        s = self.substeps
+        if isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 1:
+            raise InvalidParameterError(f"substeps is {s!r}; it must be an integer >= 1.")
+        if self.plant_method not in PLANT_METHODS:
+            raise InvalidParameterError(
+                f"plant_method {self.plant_method!r} is unknown; choose one of "
+                f"{', '.join(PLANT_METHODS)}."
+            )
+        positive_scalar(self.plant_rtol, "plant_rtol")
+        positive_scalar(self.plant_atol, "plant_atol")
+        positive_scalar(self.divergence_bound, "divergence_bound")
+
+    @classmethod
+    def paper(cls, *, rate: float = 1000.0) -> RealisticLoop:
+        """The paper's assumptions at a sampled rate: no noise, limit, delay or mismatch."""
+        return cls(rate=rate)
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.rate
+
+    @property
+    def quantum(self) -> float | None:
+        """Encoder step [rad], or None."""
+        return None if self.counts_per_rev is None else 2.0 * math.pi / self.counts_per_rev
+
+    def replace(self, **changes) -> RealisticLoop:
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+    def periods(self, t_final: float) -> int:
+        """Number of control periods in ``t_final``; raises if it is not a whole number."""
+        x = t_final * self.rate
+        k = round(x)
+        if k < 1 or abs(x - k) > _DIVIDE_TOL * max(1.0, x):
+            lo, hi = math.floor(x), math.ceil(x)
+            raise ScenarioError(
+                f"t_final = {t_final:g} s is {x:.6g} control periods at {self.rate:g} Hz, not a "
+                f"whole number: choose t_final = {max(lo, 1) / self.rate:g} or "
+                f"{max(hi, 1) / self.rate:g} s, or a rate that divides the horizon."
+            )
+        return k
+
+
+def resolve_torque_limit(loop: RealisticLoop, plant: FlexibleJointRobot) -> np.ndarray | None:
+    """The per-joint torque limits [N m] (n,) of ``loop`` for ``plant``, or None."""
+    lim = loop.torque_limit
+    if lim is None:
+        return None
+    if isinstance(lim, str):  # "urdf"
+        eff = getattr(plant.rigid, "effort_limits", None)
+        if eff is None:
+            raise InvalidParameterError(
+                "torque_limit='urdf' needs a URDF (Pinocchio) model; this robot has none. "
+                "Give the limits as numbers."
+            )
+        eff = np.asarray(eff, dtype=float)
+        if not np.all(np.isfinite(eff)) or np.any(eff <= 0):
+            raise InvalidParameterError(
+                f"The URDF's effort limits {eff.tolist()} are not all finite and > 0; give "
+                "torque_limit as numbers."
+            )
+        return eff
+    return np.array(per_joint(lim, plant.n, "torque_limit", positive=True,
+                              joint_names=plant.joint_names))  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class SampledResult(SimulationResult):
+    """A sampled-data run: the :class:`SimulationResult` arrays, one row per sample time.
+
+    ``u`` is the held torque actually applied over [t_k, t_k+1) (after the limit);
+    ``v_hat, vm_hat, z, xf`` are the controller's at t_k (zeros where a controller has no
+    observer or filters). The last row (t = t_final) holds the torque the controller would
+    apply next; it is not integrated.
+
+    Extra attributes:
+        u_command: Torque the controller asked for, before the limit [N m], (N, n).
+        q_meas, qm_meas: Positions the controller received at t_k (noise, quantisation and
+            delay included) [rad], (N, n).
+        torque_limit: The limits used [N m], (n,), or None.
+        time_saturated: Time each joint's command exceeded its limit [s], (n,).
+        controller: Name of the controller.
+
+    ``save`` writes the :class:`SimulationResult` arrays only (``load`` returns a
+    :class:`SimulationResult`); the extra attributes are summarised in ``stats`` and
+    ``metadata["loop"]``.
+    """
+
+    u_command: np.ndarray | None = None
+    q_meas: np.ndarray | None = None
+    qm_meas: np.ndarray | None = None
+    torque_limit: np.ndarray | None = None
+    time_saturated: np.ndarray | None = None
+    controller: str = ""
+
+
+def simulate_sampled(
+    scenario: Scenario,
+    loop: RealisticLoop | None = None,
+    *,
+    controller: str | RealTimeController = "dsc",
+    progress: bool | Callable[[float, float], None] = False,
+    throw: bool = True,
+) -> SampledResult:
+    """Run ``scenario`` as a sampled-data loop.
+
+    Args:
+        scenario: Plant (``scenario.robot``), nominal model, gains, reference, initial state,
+            horizon. ``scenario.integrator`` and the output spacings are not used: the
+            plant solver is ``loop.plant_method`` and one row is recorded per sample.
+        loop: Sampling, sensor, limit and mismatch options; default :meth:`RealisticLoop.paper`.
+        controller: A name from :data:`fjrobots.control.baselines.CONTROLLERS` (built on the nominal
+            model with the scenario's gains and reference, at ``loop.rate``) or a ready
+            :class:`~fjrobots.control.realtime.RealTimeController`.
+        progress: ``True`` for a tqdm bar on stderr, or a callable ``progress(t, t_final)``.
+        throw: If False, a diverging run returns the samples so far with ``success=False``.
+
+    Raises:
+        ScenarioError: the horizon is not a whole number of control periods.
+        InvalidParameterError: an unknown controller name or a bad option.
+        SimulationDivergedError: the plant state left ``loop.divergence_bound`` or became NaN.
+    """
+    from fjrobots.control.baselines import build_controller
+
+    loop = RealisticLoop.paper() if loop is None else loop
+    if not isinstance(loop, RealisticLoop):
+        raise InvalidParameterError("loop must be a fjrobots.RealisticLoop.")
+    N = loop.periods(scenario.t_final)
+    n = scenario.robot.n
+    plant = loop.mismatch.apply(scenario.robot)
+    ctrl = (
+        build_controller(controller, scenario, loop) if isinstance(controller, str) else controller
+    )
+    if ctrl.n != n:
+        raise InvalidParameterError(f"The controller has {ctrl.n} joints but the robot has {n}.")
+    limit = resolve_torque_limit(loop, plant)
+    init = scenario.initial.resolve(n)
+    dt = loop.dt
+    t_grid = np.arange(N + 1) * dt
+    t_grid[-1] = scenario.t_final
+
+    rng = np.random.default_rng(loop.seed)
+    quantum = loop.quantum
+
+    def measure(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q, qm = x[:n], x[2 * n : 3 * n]
+        if loop.noise_q > 0:
+            q = q + rng.normal(0.0, loop.noise_q, n)
+        if loop.noise_qm > 0:
+            qm = qm + rng.normal(0.0, loop.noise_qm, n)
+        if quantum is not None:
+            q = np.round(q / quantum) * quantum
+            qm = np.round(qm / quantum) * quantum
+        return q, qm
+
+    dyn = plant.create_dynamics()
+    u_hold = np.zeros(n)
+
+    def plant_rhs(t, x):
+        return plant.plant_derivative(
+            dyn, x[:n], x[n : 2 * n], x[2 * n : 3 * n], x[3 * n :], u_hold
+        )
+
+    # recording buffers: one row per sample
+    rows = N + 1
+    X = np.empty((rows, 4 * n))
+    U, UC, QM, QMM = (np.empty((rows, n)) for _ in range(4))
+    VH, VMH = np.empty((rows, n)), np.empty((rows, n))
+    Z, XF = np.empty((rows, 4 * n)), np.empty((rows, 3 * n))
+    sat_time = np.zeros(n)
+
+    x = np.concatenate((init["q"], init["v"], init["qm"], init["vm"]))
+    buf: deque = deque(maxlen=loop.delay + 1)  # the last delay + 1 measurements
+    solver_cls = PLANT_METHODS[loop.plant_method]
+    report, close = _progress(progress, float(scenario.t_final))
+    wall0 = time.perf_counter()
+    nfev, success, message, failure, k_done = 0, True, "The run reached t_final.", None, 0
+    h_first = None
+    try:
+        for k in range(rows):
+            t = float(t_grid[k])
+            _check(x, t, loop.divergence_bound, n)
+            meas = measure(x)
+            buf.append((*meas, x[n : 2 * n].copy(), x[3 * n :].copy()))
+            q_m, qm_m, v_true, vm_true = buf[0]  # taken at t_{k - delay} (t_0 before that)
+            if k == 0 and ctrl.uses_true_velocity:
+                ctrl.reset(q_m, qm_m, t, v=v_true, vm=vm_true)
+            elif k == 0:
+                ctrl.reset(q_m, qm_m, t, z=init["z"])
+            if ctrl.uses_true_velocity:
+                u_cmd = ctrl.step(t, q_m, qm_m, v=v_true, vm=vm_true)
+            else:
+                u_cmd = ctrl.step(t, q_m, qm_m)
+            u_cmd = getattr(ctrl, "last_command", u_cmd)  # before the controller's own clip
+            if not np.all(np.isfinite(u_cmd)):
+                i = int(np.argmin(np.isfinite(u_cmd)))
+                raise SimulationDivergedError(
+                    f"The controller returned a non-finite torque u[{i}] = {u_cmd[i]} at "
+                    f"t = {t:.6g} s. Check the gains, the rate and the discretisation.",
+                    t=t, variable=f"u[{i}]", value=float(u_cmd[i]),
+                )  # fmt: skip
+            u_app = u_cmd if limit is None else np.clip(u_cmd, -limit, limit)
+            X[k], U[k], UC[k], QM[k], QMM[k] = x, u_app, u_cmd, q_m, qm_m
+            VH[k], VMH[k] = ctrl.estimates()
+            Z[k], XF[k] = ctrl.internal_state()
+            k_done = k + 1
+            if k == N:
+                break
+            if limit is not None:
+                sat_time += dt * (np.abs(u_cmd) > limit)
+            u_hold[:] = u_app
+            t1 = float(t_grid[k + 1])
+            solver = solver_cls(plant_rhs, t, x, t1, rtol=loop.plant_rtol, atol=loop.plant_atol,
+                                **({"first_step": min(h_first, t1 - t)} if h_first else {}))  # fmt: skip
+            while solver.status == "running":
+                msg = solver.step()
+                if solver.status == "failed":
+                    raise SimulationError(
+                        f"The plant integrator ({loop.plant_method}) failed at t = "
+                        f"{solver.t:.6g} s: {msg} Try plant_method='Radau' or looser tolerances."
+                    )
+            nfev += solver.nfev
+            h_first = solver.step_size if loop.plant_method != "LSODA" else None
+            x = solver.y.copy()
+            report(t1)
+    except SimulationError as e:
+        failure = e
+    finally:
+        close()
+    wall = time.perf_counter() - wall0
+    if failure is not None:
+        if throw:
+            raise failure
+        success, message = False, str(failure)
+    k = k_done
+    ts = t_grid[:k]
+    ref = scenario.reference.sample(ts)
+    from fjrobots.simulation.simulate import _metadata
+
+    meta = _metadata(scenario)
+    meta.update(
+        controller=ctrl.name,
+        sampled=True,
+        loop={
+            "rate": loop.rate,
+            "noise_q": loop.noise_q,
+            "noise_qm": loop.noise_qm,
+            "counts_per_rev": loop.counts_per_rev,
+            "delay": loop.delay,
+            "torque_limit": None if limit is None else limit.tolist(),
+            "limit_known": loop.limit_known,
+            "seed": loop.seed,
+            "discretisation": loop.discretisation,
+            "substeps": loop.substeps,
+            "mismatch": {
+                "payload": loop.mismatch.payload,
+                "mass_scale": loop.mismatch.mass_scale,
+                "J_scale": loop.mismatch.J_scale,
+                "B_scale": loop.mismatch.B_scale,
+                "Km_scale": loop.mismatch.Km_scale,
+            },
+        },
+        nominal_model_differs=scenario.model is not None or not loop.mismatch.is_identity,
+    )
+    stats = {
+        "nfev": int(nfev),
+        "nsteps": int(max(k - 1, 0)),
+        "wall_time": wall,
+        "method": f"sampled {loop.rate:g} Hz + {loop.plant_method}",
+        "rtol": loop.plant_rtol,
+        "atol": loop.plant_atol,
+        "time_saturated": sat_time.tolist(),
+    }
+    return SampledResult(
+        t=ts,
+        q=X[:k, :n],
+        v=X[:k, n : 2 * n],
+        qm=X[:k, 2 * n : 3 * n],
+        vm=X[:k, 3 * n :],
+        v_hat=VH[:k],
+        vm_hat=VMH[:k],
+        q_d=np.asarray(ref.q).reshape(k, n),
+        v_d=np.asarray(ref.v).reshape(k, n),
+        u=U[:k],
+        z=Z[:k],
+        xf=XF[:k],
+        success=success,
+        message=message,
+        stats=stats,
+        metadata=meta,
+        u_command=UC[:k],
+        q_meas=QM[:k],
+        qm_meas=QMM[:k],
+        torque_limit=limit,
+        time_saturated=sat_time,
+        controller=ctrl.name,
+    )
+
+
+def _check(x: np.ndarray, t: float, bound: float, n: int) -> None:
+    finite = np.isfinite(x)
+    if finite.all() and np.abs(x).max() <= bound:
+        return
+    i = int(np.argmin(finite)) if not finite.all() else int(np.argmax(np.abs(x)))
+    name = f"{('q', 'v', 'qm', 'vm')[i // n]}[{i % n}]"
+    raise SimulationDivergedError(
+        f"The sampled loop diverged at t = {t:.6g} s: plant state {name} = {x[i]:.3g}"
+        + (" is not finite" if not np.isfinite(x[i]) else f" exceeds the bound {bound:g}")
+        + ". Check the gains, the control rate and the torque limit.",
+        t=float(t),
+        variable=name,
+        value=float(x[i]),
+    )
+
+
+def realistic_metrics(result: SimulationResult, *, settle: float = 2.0) -> dict:
+    """Summary numbers for comparisons and sweeps, JSON-ready.
+
+    Keys: ``rms_error`` (RMS of |q - q_d| over all joints after ``settle`` s) [rad],
+    ``max_error`` (max over joints and time after ``settle``) [rad], ``max_error_all``
+    (from t = 0), ``peak_torque`` (max |u| over joints and time) [N m], ``rms_torque`` (RMS of
+    u over all joints, whole run) [N m], ``time_saturated`` (per joint [s]) and
+    ``time_saturated_max`` [s], per-joint ``rms_error_joint`` and ``peak_torque_joint``,
+    ``success``. If the run is shorter than ``settle`` the window starts at half the run.
+    """
+    t, e, u = result.t, result.tracking_error, result.u
+    T = float(t[-1])
+    t0 = settle if T > settle else 0.5 * T
+    m = t >= t0
+    rms_j = rms_over(t, e, t0, T)
+    rms_u = rms_over(t, u, 0.0, T)
+    sat = getattr(result, "time_saturated", None)
+    sat = np.zeros(result.n) if sat is None else np.asarray(sat)
+    return {
+        "settle": t0,
+        "rms_error": float(np.sqrt(np.mean(rms_j**2))) if rms_j is not None else float("nan"),
+        "max_error": float(np.abs(e[m]).max()),
+        "max_error_all": float(np.abs(e).max()),
+        "peak_torque": float(np.abs(u).max()),
+        "rms_torque": float(np.sqrt(np.mean(rms_u**2))) if rms_u is not None else float("nan"),
+        "time_saturated_max": float(sat.max()),
+        "time_saturated": [float(x) for x in sat],
+        "rms_error_joint": None if rms_j is None else [float(x) for x in rms_j],
+        "peak_torque_joint": [float(x) for x in np.abs(u).max(axis=0)],
+        "success": bool(result.success),
+    }
+
+
+def _progress(progress, T: float):
+    from fjrobots.simulation.simulate import _progress as p
+
+    return p(progress, T)

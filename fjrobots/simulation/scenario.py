@@ -1,0 +1,247 @@
+"""A scenario: everything one closed-loop simulation needs, frozen and validated once."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from fjrobots._validation import ArrayLike, positive_scalar, vector
+from fjrobots.model.analytic import ThreeLinkArmModel
+from fjrobots.exceptions import InvalidParameterError, ScenarioError
+from fjrobots.control.gains import Gains
+from fjrobots.reference.joint import Reference, SinusoidReference
+from fjrobots.model.plant import FlexibleJointRobot
+
+__all__ = [
+    "InitialState",
+    "IntegratorOptions",
+    "Scenario",
+    "paper_robot",
+    "paper_scenario",
+]
+
+#: Methods of ``scipy.integrate`` that the simulation accepts.
+METHODS = ("Radau", "Radau9", "BDF", "LSODA", "RK45", "DOP853", "RK23")
+
+#: Section 4's flexible-joint parameters.
+PAPER_J, PAPER_B, PAPER_KM = 0.5, 0.02, 15.0  # [kg m^2], [N m s/rad], [N m/rad]
+
+
+@dataclass(frozen=True, kw_only=True)
+class InitialState:
+    """Initial plant state and observer start.
+
+    Attributes:
+        q: Link positions q(0) [rad], (n,).
+        v: Link velocities [rad/s], (n,) or scalar.
+        qm: Motor positions [rad]; ``None`` means qm(0) = q(0) (springs unloaded).
+        vm: Motor velocities [rad/s].
+        observer: Observer start: ``"zero"`` (z(0) = 0, the paper preset), ``"measured"``
+            (z = [q, 0, qm, 0]: positions from the sensors, velocities assumed zero),
+            ``"exact"`` (z = [q, v, qm, vm], zero estimation error) or an array (4n,).
+    """
+
+    q: ArrayLike
+    v: ArrayLike = 0.0
+    qm: ArrayLike | None = None
+    vm: ArrayLike = 0.0
+    observer: Literal["zero", "measured", "exact"] | ArrayLike = "zero"
+
+    def resolve(self, n: int) -> dict[str, np.ndarray]:
+        """The initial vectors for n joints: q, v, qm, vm (n,) and z (4n,)."""
+        q = vector(self.q, n, "initial q")
+        v = vector(self.v, n, "initial v")
+        qm = q if self.qm is None else vector(self.qm, n, "initial qm")
+        vm = vector(self.vm, n, "initial vm")
+        if isinstance(self.observer, str):
+            if self.observer == "zero":
+                z = np.zeros(4 * n)
+            elif self.observer == "exact":
+                z = np.concatenate((q, v, qm, vm))
+            elif self.observer == "measured":
+                z = np.concatenate((q, np.zeros(n), qm, np.zeros(n)))
+            else:
+                raise ScenarioError(
+                    f"observer start {self.observer!r} is not 'zero', 'measured', 'exact' or an array of "
+                    f"{4 * n} numbers."
+                )
+        else:
+            z = np.asarray(self.observer, dtype=float)
+            if z.shape != (4 * n,) or not np.all(np.isfinite(z)):
+                raise ScenarioError(
+                    f"observer start has shape {z.shape}; it must be 4n = {4 * n} finite "
+                    "numbers [z1, z2, z3, z4], or 'zero' / 'exact'."
+                )
+        return {"q": q, "v": v, "qm": qm, "vm": vm, "z": z}
+
+
+@dataclass(frozen=True, kw_only=True)
+class IntegratorOptions:
+    """How the closed loop is integrated.
+
+    Attributes:
+        method: Radau (default: implicit, L-stable, order 5; on the fused path fjrobots' own
+            Radau IIA, :mod:`fjrobots.radau`, scipy's method with batched stages and compiled
+            algebra, elsewhere scipy's); Radau9 (fjrobots' 5-stage Radau IIA, order 9, fused
+            path only: on the paper's run rtol 1e-7 gives the default's accuracy in ~1000
+            instead of ~6000 steps, about twice as fast); or a ``scipy.integrate`` method:
+            BDF, LSODA, RK45, DOP853, RK23. The implicit ones get the exact Jacobian on the
+            fused path.
+        rtol: Relative tolerance. The default 1e-6 gives q to ~1e-12 rad and u to ~1e-3 N m
+            after the first second on the paper's run, against an rtol 1e-8 run (rtol 2e-6:
+            u to 0.013 N m; see benchmarks/README.md, section 7).
+        atol: Absolute tolerance.
+        max_step: Largest step [s].
+        divergence_bound: A state component beyond this magnitude stops the run as diverged.
+    """
+
+    method: str = "Radau"
+    rtol: float = 1e-6
+    atol: float = 1e-8
+    max_step: float = np.inf
+    divergence_bound: float = 1e8
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise InvalidParameterError(
+                f"Integrator method {self.method!r} is unknown; choose one of {', '.join(METHODS)}."
+            )
+        positive_scalar(self.rtol, "rtol")
+        positive_scalar(self.atol, "atol")
+        if not self.max_step > 0:
+            raise InvalidParameterError(f"max_step is {self.max_step!r}; it must be > 0.")
+        positive_scalar(self.divergence_bound, "divergence_bound")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """One closed-loop run.
+
+    Attributes:
+        robot: The plant, integrated as the truth.
+        gains: Observer and controller gains.
+        reference: q_d(t); its ``n`` must equal the robot's.
+        initial: Initial state and observer start.
+        t_final: Horizon [s], > 0.
+        model: The nominal model used by observer and controller; ``None`` = the plant.
+        integrator: Integration options.
+        output_dt: Spacing of the recorded samples [s].
+        fine_output_dt: Finer spacing used over the first ``fine_output_window`` seconds,
+            where the torque spikes [s].
+        fine_output_window: Length of that finer window [s]; 0 to disable.
+        name: A label for reports.
+    """
+
+    robot: FlexibleJointRobot
+    gains: Gains
+    reference: Reference
+    initial: InitialState
+    t_final: float = 10.0
+    model: FlexibleJointRobot | None = None
+    integrator: IntegratorOptions = field(default_factory=IntegratorOptions)
+    output_dt: float = 1e-3
+    fine_output_dt: float = 1e-5
+    fine_output_window: float = 0.05
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        n = self.robot.n
+        positive_scalar(self.t_final, "t_final")
+        positive_scalar(self.output_dt, "output_dt")
+        positive_scalar(self.fine_output_dt, "fine_output_dt")
+        positive_scalar(self.fine_output_window, "fine_output_window", allow_zero=True)
+        if self.reference.n != n:
+            raise ScenarioError(
+                f"The reference has {self.reference.n} joints but the robot has {n}."
+            )
+        if self.model is not None and self.model.n != n:
+            raise ScenarioError(
+                f"The nominal model has {self.model.n} joints but the plant has {n}."
+            )
+        self.initial.resolve(n)  # validate now, not mid-run
+
+    @property
+    def nominal(self) -> FlexibleJointRobot:
+        """The model the observer and controller use."""
+        return self.robot if self.model is None else self.model
+
+    def replace(self, **changes) -> Scenario:
+        return dataclasses.replace(self, **changes)
+
+    def output_times(self) -> np.ndarray:
+        """Recorded sample times, shape (N,), from 0 to t_final inclusive."""
+        T = self.t_final
+        coarse = np.arange(0.0, T, self.output_dt)
+        fine_end = min(self.fine_output_window, T)
+        fine = np.arange(0.0, fine_end, self.fine_output_dt) if fine_end > 0 else coarse[:0]
+        t = np.union1d(np.union1d(coarse, fine), [T])
+        return t[(t >= 0.0) & (t <= T)]
+
+
+def paper_robot(
+    *,
+    backend: Literal["pinocchio", "analytic"] = "pinocchio",
+    urdf: str | os.PathLike | None = None,
+    F: ArrayLike = 0.0,
+    J: ArrayLike = PAPER_J,
+    B: ArrayLike = PAPER_B,
+    Km: ArrayLike = PAPER_KM,
+) -> FlexibleJointRobot:
+    """The paper's three-link flexible-joint arm.
+
+    Args:
+        backend: ``"pinocchio"`` (from the URDF) or ``"analytic"`` (Appendix II).
+        urdf: A URDF to use instead of the bundled one (pinocchio backend only).
+        F: Link friction [N m s/rad] (not given in the paper; 0 by default).
+        J, B, Km: Motor inertia, motor damping, joint stiffness (Section 4's values).
+    """
+    if backend == "analytic":
+        if urdf is not None:
+            raise InvalidParameterError(
+                "A URDF was given with backend 'analytic'; the analytic model has no URDF. "
+                "Use backend 'pinocchio' to load a URDF."
+            )
+        rigid = ThreeLinkArmModel()
+    elif backend == "pinocchio":
+        from fjrobots.model.urdf import load_urdf, paper_urdf_path
+
+        rigid = load_urdf(paper_urdf_path() if urdf is None else urdf)
+    else:
+        raise InvalidParameterError(
+            f"backend {backend!r} is unknown; choose 'pinocchio' or 'analytic'."
+        )
+    return FlexibleJointRobot(rigid, J=J, B=B, Km=Km, F=F)
+
+
+def paper_scenario(
+    *,
+    backend: Literal["pinocchio", "analytic"] = "pinocchio",
+    urdf: str | os.PathLike | None = None,
+    t_final: float = 10.0,
+    q0: ArrayLike = 0.5,
+    F: ArrayLike = 0.0,
+    observer: Literal["zero", "exact"] | ArrayLike = "zero",
+    integrator: IntegratorOptions | None = None,
+) -> Scenario:
+    """Section 4's simulation: the arm at rest at q(0) = qm(0) = q0, observer started at z = 0.
+
+    The paper's initial value was lost in extraction; 0.5 rad on every joint is used.
+    """
+    robot = paper_robot(backend=backend, urdf=urdf, F=F)
+    if robot.n != 3:
+        raise ScenarioError(
+            f"The paper scenario needs a three-joint arm; {urdf} has {robot.n} controlled joints."
+        )
+    return Scenario(
+        robot=robot,
+        gains=Gains.paper(),
+        reference=SinusoidReference.paper(),
+        initial=InitialState(q=q0, observer=observer),
+        t_final=t_final,
+        integrator=IntegratorOptions() if integrator is None else integrator,
+        name=f"paper ({backend})",
+    )

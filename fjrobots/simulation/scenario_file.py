@@ -1,0 +1,318 @@
+"""A whole scenario in one TOML file: robot, parameters, gains, reference, initial state,
+horizon, integrator and outputs.
+
+Every table and key is optional except ``[robot] source``; what is left out takes the
+toolkit's default for a new robot (see :mod:`fjrobots.defaults`). Paths in the file (URDF,
+CSV) are relative to the file; the output directory is relative to the working directory.
+An unknown key anywhere is an error that names it and lists the allowed ones::
+
+    name = "UR5, default reference"   # a label for reports
+    t_final = 10.0                    # [s]
+
+    [robot]
+    source = "ur5"                    # example-robot-data name, or a URDF path
+    # root = "base_link"              # the link fixed to the world
+    # tip = "tool0"                   # the last link of the chain to control
+    # lock = { panda_finger_joint1 = 0.0 }
+    # J = 0.5                         # [kg m^2]: a number, or one per joint
+    # B = 0.02                        # [N m s/rad]
+    # Km = 15.0                       # [N m/rad]
+    # F = 0.0                         # [N m s/rad]; default: the URDF's <dynamics damping>
+
+    [gains]                           # any of l1 l2 D1 D2 D3 D4 k1 k2 k3 k4 tau2 tau3 tau4
+    # k1 = 130.0                      # the others keep the default gains
+
+    [reference]
+    kind = "default"                  # "default" | "sinusoid" | "quintic" | "csv"
+    # sinusoid: offset (default: home pose), amplitude, omega, phase (default 0);
+    #           q_d = offset + amplitude cos(omega t + phase)
+    # quintic:  q0 (default: home pose), q1, t0 (default 0), t1
+    # csv:      file, bc = "clamped" | "natural"
+
+    [initial]                         # default: at rest on q_d(0), springs pre-loaded
+    # q = [...]                       # default q_d(0)
+    # v = 0.0
+    # qm = [...]                      # default q + G(q)/Km (equilibrium)
+    # vm = 0.0
+    # observer = "measured"           # "zero" | "measured" | "exact"
+
+    [integrator]                      # method rtol atol max_step divergence_bound
+    # method = "Radau"
+
+    [output]
+    # dir = "runs/ur5"                # default: runs/<file stem>
+    # figures = true
+    # dt = 1e-3                       # sample spacing [s]
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fjrobots.exceptions import FJRobotsError, InvalidParameterError, ScenarioError
+from fjrobots.simulation.scenario import Scenario
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["ScenarioFile", "load_scenario", "load_scenario_file"]
+
+_GAINS = ("l1", "l2", "D1", "D2", "D3", "D4", "k1", "k2", "k3", "k4", "tau2", "tau3", "tau4")
+_SCHEMA: dict[str, Any] = {
+    "name": str,
+    "t_final": float,
+    "robot": {
+        "source": str, "root": str, "tip": str, "lock": dict,
+        "J": "vec", "B": "vec", "Km": "vec", "F": "vec",
+    },
+    "gains": {g: float for g in _GAINS},
+    "reference": {
+        "kind": str, "offset": "vec", "amplitude": "vec", "omega": "vec", "phase": "vec",
+        "q0": "vec", "q1": "vec", "t0": float, "t1": float, "file": str, "bc": str,
+    },
+    "initial": {"q": "vec", "v": "vec", "qm": "vec", "vm": "vec", "observer": str},
+    "integrator": {
+        "method": str, "rtol": float, "atol": float, "max_step": float,
+        "divergence_bound": float,
+    },
+    "output": {"dir": str, "figures": bool, "dt": float},
+}  # fmt: skip
+_KINDS = {
+    "default": set(),
+    "sinusoid": {"offset", "amplitude", "omega", "phase"},
+    "quintic": {"q0", "q1", "t0", "t1"},
+    "csv": {"file", "bc"},
+}
+
+
+@dataclass(frozen=True)
+class ScenarioFile:
+    """A loaded scenario file.
+
+    Attributes:
+        scenario: The scenario to simulate.
+        out_dir: Where outputs go (``[output] dir``, default ``runs/<file stem>``).
+        figures: Whether to draw figures.
+        path: The TOML file.
+    """
+
+    scenario: Scenario
+    out_dir: Path
+    figures: bool
+    path: Path
+
+
+def _check_keys(table: dict, schema: dict, where: str, path: Path) -> None:
+    for key, value in table.items():
+        if key not in schema:
+            raise ScenarioError(
+                f"{path}: unknown key {key!r} in {where}; allowed keys: "
+                f"{', '.join(schema)}."
+            )
+        kind = schema[key]
+        label = f"{where}.{key}" if where != "the top level" else key
+        if isinstance(kind, dict):
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{path}: {label} must be a table [{key}].")
+            _check_keys(value, kind, f"[{key}]", path)
+        elif kind is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ScenarioError(f"{path}: {label} = {value!r} must be a number.")
+        elif kind == "vec":
+            ok = (isinstance(value, (int, float)) and not isinstance(value, bool)) or (
+                isinstance(value, list)
+                and value
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
+            )
+            if not ok:
+                raise ScenarioError(
+                    f"{path}: {label} = {value!r} must be a number or a list of numbers."
+                )
+        elif kind is dict:
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{path}: {label} must be a table, e.g. {{ name = 0.0 }}.")
+        elif not isinstance(value, kind):
+            raise ScenarioError(
+                f"{path}: {label} = {value!r} must be a {kind.__name__}."
+            )
+
+
+def _relative(path: Path, text: str) -> Path:
+    p = Path(text).expanduser()
+    return p if p.is_absolute() else path.parent / p
+
+
+def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
+    """Read and check a TOML scenario file (see the module docstring for its keys).
+
+    Raises:
+        ScenarioError: missing file, malformed TOML (with the line), unknown key (named,
+            with the allowed ones), wrong type, or inconsistent values.
+        ModelLoadError: the robot cannot be loaded.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file not found: {str(path)!r}. Check the path.")
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path} is not valid TOML: {e}.") from e
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path} is not a UTF-8 text file: {e}.") from e
+    _check_keys(data, _SCHEMA, "the top level", path)
+    robot_t = data.get("robot", {})
+    if "source" not in robot_t:
+        raise ScenarioError(
+            f'{path}: [robot] source is missing; give a robot name (source = "ur5") or a '
+            'URDF path (source = "arm.urdf").'
+        )
+    try:
+        return _build(path, data)
+    except ScenarioError:
+        raise
+    except FJRobotsError as e:
+        raise type(e)(f"{path}: {e}") from e
+
+
+def _build(path: Path, data: dict) -> ScenarioFile:
+    from fjrobots.simulation.defaults import default_scenario, equilibrium_initial_state
+    from fjrobots.model.loading import load_robot, resolve_source
+    from fjrobots.reference.joint import (
+        QuinticReference,
+        SinusoidReference,
+        SplineReference,
+        default_reference,
+        home_pose,
+    )
+    from fjrobots.simulation.scenario import InitialState, IntegratorOptions
+    from fjrobots.control.tuning import default_gains
+
+    rt = data.get("robot", {})
+    source = rt["source"]
+    candidate = _relative(path, source)
+    if candidate.is_file() or Path(source).suffix.lower() in (".urdf", ".xml"):
+        source = str(candidate)
+    resolve_source(source)
+    robot = load_robot(
+        source,
+        J=rt.get("J"), B=rt.get("B"), Km=rt.get("Km"), F=rt.get("F"),
+        lock=rt.get("lock"), root=rt.get("root"), tip=rt.get("tip"),
+    )  # fmt: skip
+    rigid, n = robot.rigid, robot.n
+
+    gains = default_gains(robot)
+    if data.get("gains"):
+        gains = gains.replace(**{k: float(v) for k, v in data["gains"].items()})
+
+    ref_t = dict(data.get("reference", {}))
+    kind = ref_t.pop("kind", "default")
+    if kind not in _KINDS:
+        raise ScenarioError(
+            f"{path}: [reference] kind = {kind!r} is unknown; choose one of "
+            f"{', '.join(repr(k) for k in _KINDS)}."
+        )
+    extra = set(ref_t) - _KINDS[kind]
+    if extra:
+        raise ScenarioError(
+            f"{path}: [reference] key(s) {', '.join(sorted(extra))} do not apply to kind = "
+            f"{kind!r}; it takes: {', '.join(sorted(_KINDS[kind])) or 'no other key'}."
+        )
+
+    def need(key: str):
+        if key not in ref_t:
+            raise ScenarioError(f"{path}: [reference] kind = {kind!r} needs {key!r}.")
+        return ref_t[key]
+
+    def per_joint(value, key):
+        arr = np.array(value, dtype=float)
+        if arr.ndim == 0:
+            return np.full(n, float(arr))
+        if arr.shape != (n,):
+            raise ScenarioError(
+                f"{path}: [reference] {key} has {arr.size} values but the robot has {n} "
+                f"controlled joints ({', '.join(robot.joint_names)})."
+            )
+        return arr
+
+    try:
+        if kind == "default":
+            reference = default_reference(rigid)
+        elif kind == "sinusoid":
+            reference = SinusoidReference(
+                offset=per_joint(ref_t.get("offset", home_pose(rigid)), "offset"),
+                amplitude=per_joint(need("amplitude"), "amplitude"),
+                omega=per_joint(need("omega"), "omega"),
+                phase=per_joint(ref_t.get("phase", 0.0), "phase"),
+            )
+        elif kind == "quintic":
+            reference = QuinticReference(
+                q0=per_joint(ref_t.get("q0", home_pose(rigid)), "q0"),
+                q1=per_joint(need("q1"), "q1"),
+                t0=ref_t.get("t0", 0.0),
+                t1=need("t1"),
+            )
+        else:
+            reference = SplineReference.from_csv(
+                _relative(path, need("file")), bc_type=ref_t.get("bc", "clamped")
+            )
+    except InvalidParameterError as e:
+        raise ScenarioError(f"{path}: [reference] {e}") from e
+    if reference.n != n:
+        raise ScenarioError(
+            f"{path}: the reference has {reference.n} joint column(s) but the robot has {n} "
+            f"controlled joints ({', '.join(robot.joint_names)})."
+        )
+
+    it = data.get("integrator", {})
+    integrator = IntegratorOptions(**{k: (v if k == "method" else float(v)) for k, v in it.items()})
+
+    ini = data.get("initial", {})
+    observer = ini.get("observer", "measured")
+    if observer not in ("zero", "measured", "exact"):
+        raise ScenarioError(
+            f"{path}: [initial] observer = {observer!r}; choose 'zero', 'measured' or 'exact'."
+        )
+    q0 = ini.get("q", np.asarray(reference.sample(0.0).q))
+    base = equilibrium_initial_state(robot, q0, observer=observer)
+    initial = InitialState(
+        q=base.q,
+        v=ini.get("v", 0.0),
+        qm=ini.get("qm", base.qm),
+        vm=ini.get("vm", 0.0),
+        observer=observer,
+    )
+
+    t_final = float(data.get("t_final", 10.0))
+    scenario = default_scenario(
+        robot,
+        reference=reference,
+        gains=gains,
+        initial=initial,
+        t_final=t_final,
+        integrator=integrator,
+        name=data.get("name", path.stem),
+    )
+    out = data.get("output", {})
+    if "dt" in out:
+        scenario = scenario.replace(output_dt=float(out["dt"]))
+    return ScenarioFile(
+        scenario=scenario,
+        out_dir=Path(out.get("dir", f"runs/{path.stem}")),
+        figures=bool(out.get("figures", True)),
+        path=path,
+    )
+
+
+def load_scenario(path: str | os.PathLike) -> Scenario:
+    """The :class:`~fjrobots.simulation.scenario.Scenario` of a TOML scenario file
+    (:func:`load_scenario_file` also gives its output options)."""
+    return load_scenario_file(path).scenario

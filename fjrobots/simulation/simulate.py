@@ -1,0 +1,318 @@
+"""The one entry point that runs a scenario: :func:`simulate`.
+
+The driver owns the loop: it steps the closed loop (:class:`~fjrobots.simulation.closed_loop.ClosedLoop`,
+or its fused fast form :class:`~fjrobots.simulation.fused.FusedClosedLoop`) with fjrobots' own Radau IIA
+(:mod:`fjrobots.radau`, on the fused path) or a ``scipy.integrate`` solver, records the
+samples from the solver's dense output, computes the applied torque and the estimates from the
+same state as each sample, shows progress, and stops with :class:`~fjrobots.exceptions.SimulationDivergedError` when a
+state leaves its bound or turns NaN. It never returns NaN arrays as results.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+from scipy import integrate
+
+from fjrobots import __version__
+from fjrobots.simulation.closed_loop import ClosedLoop
+from fjrobots.control.controller import DynamicSurfaceController
+from fjrobots.exceptions import InvalidParameterError, SimulationDivergedError, SimulationError
+from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
+from fjrobots.control.observer import VelocityObserver
+from fjrobots.simulation.radau import load_kernels, radau_integrate
+from fjrobots.simulation.result import SimulationResult
+from fjrobots.simulation.scenario import Scenario
+
+__all__ = ["build_closed_loop", "simulate"]
+
+class _Radau(integrate.Radau):
+    """scipy's Radau with LU factorisations and solves going straight to LAPACK.
+
+    ``scipy.linalg.lu_factor``/``lu_solve`` check their inputs on every call, which for a
+    33x33 system costs several times the solve itself (a third of the paper run's time). The
+    method and its step control are scipy's, unchanged; only these two calls are leaner.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        if not isinstance(self.J, np.ndarray):  # sparse Jacobians keep scipy's path
+            return
+        from scipy.linalg import lapack
+
+        getrf = {np.dtype(float): lapack.dgetrf, np.dtype(complex): lapack.zgetrf}
+        getrs = {np.dtype(float): lapack.dgetrs, np.dtype(complex): lapack.zgetrs}
+
+        def lu(A):
+            self.nlu += 1
+            lu_, piv, info = getrf[A.dtype](A, overwrite_a=True)
+            if info < 0:
+                raise ValueError(f"illegal value in argument {-info} of getrf")
+            return lu_, piv, getrs[A.dtype]
+
+        def solve_lu(LU, b):
+            lu_, piv, rs = LU
+            x, info = rs(lu_, piv, b, overwrite_b=True)
+            return x
+
+        self.lu = lu
+        self.solve_lu = solve_lu
+
+
+_SOLVERS = {
+    "Radau": _Radau,
+    "BDF": integrate.BDF,
+    "LSODA": integrate.LSODA,
+    "RK45": integrate.RK45,
+    "DOP853": integrate.DOP853,
+    "RK23": integrate.RK23,
+}
+
+
+def build_closed_loop(scenario: Scenario) -> ClosedLoop:
+    """The closed loop of a scenario: plant = scenario.robot, observer/controller on the
+    nominal model."""
+    nominal = scenario.nominal
+    return ClosedLoop(
+        scenario.robot,
+        VelocityObserver(nominal, scenario.gains),
+        DynamicSurfaceController(nominal, scenario.gains),
+        scenario.reference,
+    )
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    progress: bool | Callable[[float, float], None] = False,
+    throw: bool = True,
+    fused: bool = True,
+) -> SimulationResult:
+    """Simulate the closed loop of ``scenario`` from t = 0 to ``scenario.t_final``.
+
+    Args:
+        scenario: What to simulate.
+        progress: ``True`` shows a progress bar on stderr (tqdm); a callable is called as
+            ``progress(t, t_final)`` after every accepted step.
+        throw: If True (default), a diverging or failing run raises; if False it returns a
+            result with ``success=False`` holding the samples up to the failure.
+        fused: Integrate the fused fast path (:class:`~fjrobots.simulation.fused.FusedClosedLoop`, with
+            its exact Jacobian for the implicit methods) where the models allow it; False
+            integrates the plain :class:`~fjrobots.simulation.closed_loop.ClosedLoop` (finite-difference
+            Jacobians). Both compute the same right-hand side.
+
+    Raises:
+        SimulationDivergedError: a state became non-finite or exceeded
+            ``scenario.integrator.divergence_bound``; says when and which state.
+        SimulationError: the integrator itself failed (e.g. step size too small).
+    """
+    loop = build_closed_loop(scenario)
+    init = scenario.initial.resolve(scenario.robot.n)
+    y0 = loop.initial_state(**init)
+    opts = scenario.integrator
+    t_out = scenario.output_times()
+    T = float(scenario.t_final)
+
+    fun, jac = loop, None
+    if fused and supports_fused(loop):
+        fun = FusedClosedLoop(loop)
+        jac = fun.jac if opts.method in ("Radau", "BDF", "LSODA") else None
+    elif opts.method == "Radau9":
+        raise InvalidParameterError(
+            "Radau9 runs on the fused path only (Pinocchio models for plant and nominal model, "
+            "fused=True); use method 'Radau' for this run."
+        )
+
+    if isinstance(fun, FusedClosedLoop) and opts.method in ("Radau", "Radau9"):
+        load_kernels(5 if opts.method == "Radau9" else 3)  # first run of a process: ~0.2 s
+    report, close = _progress(progress, T)
+    wall0 = time.perf_counter()
+    try:
+        if isinstance(fun, FusedClosedLoop) and opts.method in ("Radau", "Radau9"):
+            ys, solver_stats, failure = _integrate_lean(fun, y0, t_out, opts, report, loop)
+        else:
+            ys, solver_stats, failure = _integrate_scipy(fun, jac, y0, t_out, opts, report, loop)
+    finally:
+        close()
+    success, message = True, "The run reached t_final."
+    if failure is not None:
+        if throw:
+            raise failure
+        success, message = False, str(failure)
+    k = ys.shape[0]
+    result = _record(scenario, loop, t_out[:k], ys[:k], fun)
+    wall = time.perf_counter() - wall0  # integration and recording
+    stats = {
+        "nfev": int(fun.nfev),
+        "fused": fun is not loop,
+        **solver_stats,
+        "wall_time": wall,
+        "method": opts.method,
+        "rtol": opts.rtol,
+        "atol": opts.atol,
+    }
+    return SimulationResult(
+        **result, success=success, message=message, stats=stats, metadata=_metadata(scenario)
+    )
+
+
+def _integrate_lean(fun: FusedClosedLoop, y0, t_out, opts, report, loop):
+    """The fused loop with fjrobots' own Radau IIA (:mod:`fjrobots.radau`: scipy's method,
+    batched stages, compiled algebra). Returns what :func:`_integrate_scipy` returns."""
+    bound = opts.divergence_bound
+
+    def on_step(t: float, y: np.ndarray) -> None:
+        _check_state(loop, t, y, bound)
+        report(t)
+
+    failure = None
+    try:
+        _check_state(loop, 0.0, y0, bound)
+    except SimulationDivergedError as e:
+        return y0[None, :], {"njev": 0, "nlu": 0, "nsteps": 0}, e
+    s = 5 if opts.method == "Radau9" else 3
+    res = radau_integrate(fun, fun.jac, y0, t_out, rtol=opts.rtol, atol=opts.atol,
+                          max_step=opts.max_step, stages=fun.stages, on_step=on_step,
+                          s=s)  # fmt: skip
+    if res.error is not None:
+        if not isinstance(res.error, SimulationDivergedError):
+            raise res.error
+        failure = res.error
+    elif not res.success:
+        failure = SimulationError(
+            f"The integrator ({opts.method}) failed at t = {t_out[res.y.shape[0] - 1]:.6g} s: "
+            f"{res.message} Try a tighter rtol/atol, another method (BDF), or check the gains."
+        )
+    stats = {k: res.stats[k] for k in ("njev", "nlu", "nsteps", "nrejected")}
+    stats["integrator"] = f"fjrobots.radau ({s} stages)"
+    return res.y, stats, failure
+
+
+def _integrate_scipy(fun, jac, y0, t_out, opts, report, loop):
+    """Step a ``scipy.integrate`` solver, filling the output samples from its dense output.
+
+    Returns (ys (k, m), stats, failure or None); ys holds the samples reached."""
+    extra = {} if jac is None else {"jac": jac}
+    T = float(t_out[-1])
+    solver = _SOLVERS[opts.method](
+        fun, 0.0, y0, T, rtol=opts.rtol, atol=opts.atol, max_step=opts.max_step, **extra
+    )
+    ys = np.empty((t_out.size, y0.size))
+    ys[0] = y0
+    k, nsteps, failure = 1, 0, None  # k: next output sample to fill
+    try:
+        _check_state(loop, 0.0, y0, opts.divergence_bound)
+        while solver.status == "running":
+            t_prev = solver.t
+            msg = solver.step()
+            if solver.status == "failed":
+                failure = SimulationError(
+                    f"The integrator ({opts.method}) failed at t = {t_prev:.6g} s: {msg} "
+                    "Try a tighter rtol/atol, another method (Radau, BDF), or check the gains."
+                )
+                break
+            nsteps += 1
+            _check_state(loop, solver.t, solver.y, opts.divergence_bound)
+            j = int(np.searchsorted(t_out, solver.t, side="right"))
+            if j > k:
+                ys[k:j] = solver.dense_output()(t_out[k:j]).T
+                k = j
+            report(solver.t)
+    except SimulationDivergedError as e:
+        failure = e
+    stats = {"njev": int(getattr(solver, "njev", 0)), "nlu": int(getattr(solver, "nlu", 0)),
+             "nsteps": nsteps, "integrator": f"scipy.integrate.{opts.method}"}  # fmt: skip
+    return ys[:k], stats, failure
+
+
+def _check_state(loop: ClosedLoop, t: float, y: np.ndarray, bound: float) -> None:
+    if np.abs(y).max() <= bound:  # False for NaN too
+        return
+    finite = np.isfinite(y)
+    i = int(np.argmin(finite)) if not finite.all() else int(np.argmax(np.abs(y)))
+    name = loop.layout.label(i)
+    raise SimulationDivergedError(
+        f"The closed loop diverged at t = {t:.6g} s: state {name} = {y[i]:.3g} "
+        + ("is not finite" if not np.isfinite(y[i]) else f"exceeds the bound {bound:g}")
+        + ". Check the gains and flexible-joint parameters for this robot (see `fjrobots "
+        "gains`), or raise IntegratorOptions.divergence_bound if such values are expected.",
+        t=float(t),
+        variable=name,
+        value=float(y[i]),
+    )
+
+
+def _record(scenario: Scenario, loop: ClosedLoop, t: np.ndarray, ys: np.ndarray, fun) -> dict:
+    """The recorded series; u from the same state as each row (with the fused path's torque
+    where the run used it: the same law, tested equal to the plain controller's)."""
+    L, n = loop.layout, loop.layout.n
+    N = t.size
+    if isinstance(fun, FusedClosedLoop):
+        u = fun.torques(t, ys)
+    else:
+        u = np.empty((N, n))
+        for i in range(N):
+            u[i] = loop.control(float(t[i]), ys[i])[0]
+    est = loop.observer.estimate(ys[:, L.observer()], ys[:, L["q"]], ys[:, L["qm"]])
+    v_hat, vm_hat = est.v_hat, est.vm_hat
+    ref = scenario.reference.sample(t)
+    return {
+        "t": t,
+        "q": ys[:, L["q"]],
+        "v": ys[:, L["v"]],
+        "qm": ys[:, L["qm"]],
+        "vm": ys[:, L["vm"]],
+        "v_hat": v_hat,
+        "vm_hat": vm_hat,
+        "q_d": np.asarray(ref.q).reshape(N, n),
+        "v_d": np.asarray(ref.v).reshape(N, n),
+        "u": u,
+        "z": ys[:, L.observer()],
+        "xf": ys[:, L.filters()],
+    }
+
+
+def _metadata(s: Scenario) -> dict:
+    r = s.robot
+    init = s.initial.resolve(r.n)
+    rigid = r.rigid
+    return {
+        "fjrobots_version": __version__,
+        "scenario": s.name,
+        "robot_name": r.name,
+        "backend": r.backend,
+        "source": getattr(rigid, "source", ""),
+        "robot_spec": getattr(rigid, "spec", None),
+        "joint_names": list(r.joint_names),
+        "n": r.n,
+        "J": r.J.tolist(),
+        "B": r.B.tolist(),
+        "Km": r.Km.tolist(),
+        "F": r.F.tolist(),
+        "gains": s.gains.as_dict(),
+        "initial": {k: v.tolist() for k, v in init.items()},
+        "t_final": s.t_final,
+        "reference": type(s.reference).__name__,
+        "nominal_model_differs": s.model is not None,
+    }
+
+
+def _progress(progress, T: float):
+    if callable(progress):
+        return (lambda t: progress(t, T)), (lambda: None)
+    if not progress:
+        return (lambda t: None), (lambda: None)
+    from tqdm import tqdm
+
+    bar = tqdm(total=T, unit="s sim", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s "
+               "[{elapsed}<{remaining}]", leave=False)  # fmt: skip
+    state = {"last": 0.0}
+
+    def report(t: float) -> None:
+        if t - state["last"] >= 0.01 * T or t >= T:
+            bar.update(t - state["last"])
+            state["last"] = t
+
+    return report, bar.close

@@ -1,0 +1,492 @@
+"""Parameter sweeps of the sampled loop: a grid or a random sample, in worker processes, one CSV
+row per run written as results arrive, resumable.
+
+A parameter is named ``namespace.field``:
+
+``gains.<field>``
+    a :class:`~fjrobots.control.gains.Gains` field (``gains.k1``...); ``gains.tau`` sets tau2 = tau3 =
+    tau4.
+``loop.<field>``
+    a :class:`~fjrobots.simulation.sampled.RealisticLoop` field (``loop.rate``, ``loop.noise_q``,
+    ``loop.noise``: both noise_q and noise_qm, ``loop.torque_limit``, ``loop.delay``...).
+``mismatch.<field>``
+    a :class:`~fjrobots.model.mismatch.ModelMismatch` field (``mismatch.payload``...).
+``robot.<J|B|Km|F>``
+    the plant's and the nominal model's flexible-joint parameter (both: no mismatch).
+``scenario.t_final``, ``scenario.observer``
+    the horizon [s] and the observer start.
+``controller``
+    a name from :data:`fjrobots.control.baselines.CONTROLLERS`, or ``ideal``: the paper's ideal
+    continuous-time loop (:func:`fjrobots.simulate`, no sampling; ``loop.*`` and
+    ``mismatch.*`` must then be left at their defaults).
+
+Values (text, as on the command line): a comma list ``100,130,160``; ``lo:hi:N`` for N values
+evenly spaced; ``lo:hi:Nlog`` for N values evenly spaced in log. For a random sample,
+``lo:hi`` (uniform), ``lo:hi:log`` (log-uniform) or a comma list (uniform choice).
+
+Every row is keyed by its parameters (canonical JSON, column ``key``). A sweep that finds its
+CSV already there skips the keys it holds and appends the rest: an interrupted sweep resumes
+without redoing finished runs, and loses none (each row is flushed and fsynced when its run
+ends; a row cut short by a kill is dropped when the sweep resumes).
+
+Runs go to local worker processes (``workers``), or to a Dask distributed cluster
+(``dask=``: a scheduler address such as ``tcp://10.0.0.5:8786``, or a ready
+``distributed.Client``/``LocalCluster``; needs the optional extra ``fjrobots[cluster]``). The
+CSV is written here, by the submitting process, as results arrive: the same table, the same
+resume, wherever the runs go.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import itertools
+import json
+import math
+import os
+from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fjrobots.exceptions import FJRobotsError, InvalidParameterError
+
+__all__ = [
+    "METRIC_COLUMNS",
+    "SweepSpec",
+    "apply_parameters",
+    "parse_parameter",
+    "run_one",
+    "run_sweep",
+]
+
+#: Metric columns of the CSV, after ``key`` and the parameters.
+METRIC_COLUMNS = (
+    "success", "rms_error", "max_error", "max_error_all", "peak_torque", "rms_torque",
+    "time_saturated_max", "rms_error_joint", "wall_time", "message",
+)  # fmt: skip
+
+_INT_FIELDS = {"loop.counts_per_rev", "loop.delay", "loop.seed", "loop.substeps"}
+_STR_FIELDS = {"loop.discretisation", "loop.plant_method", "scenario.observer", "controller"}
+_BOOL_FIELDS = {"loop.limit_known"}
+
+
+def _kind(name: str) -> type:
+    if name in _BOOL_FIELDS:
+        return bool
+    return int if name in _INT_FIELDS else str if name in _STR_FIELDS else float
+
+
+def _check_name(name: str) -> None:
+    from fjrobots.control.gains import Gains
+    from fjrobots.model.mismatch import ModelMismatch
+    from fjrobots.simulation.sampled import RealisticLoop
+
+    if name == "controller":
+        return
+    ns, _, f = name.partition(".")
+    allowed = {
+        "gains": [x.name for x in dataclasses.fields(Gains)] + ["tau"],
+        "loop": [x.name for x in dataclasses.fields(RealisticLoop) if x.name != "mismatch"]
+        + ["noise"],
+        "mismatch": [x.name for x in dataclasses.fields(ModelMismatch)],
+        "robot": ["J", "B", "Km", "F"],
+        "scenario": ["t_final", "observer"],
+    }
+    if ns not in allowed:
+        raise InvalidParameterError(
+            f"parameter {name!r}: unknown namespace {ns!r}; use gains., loop., mismatch., "
+            "robot., scenario. or controller (e.g. gains.k1=100,130)."
+        )
+    if f not in allowed[ns]:
+        raise InvalidParameterError(
+            f"parameter {name!r}: {ns} has no field {f!r}; choose one of {', '.join(allowed[ns])}."
+        )
+
+
+def _convert(name: str, text: str):
+    kind = _kind(name)
+    if kind is str:
+        return text
+    if kind is bool:
+        if text.lower() not in ("true", "false", "1", "0"):
+            raise InvalidParameterError(f"parameter {name!r}: {text!r} is not true or false.")
+        return text.lower() in ("true", "1")
+    try:
+        x = float(text)
+    except ValueError:
+        raise InvalidParameterError(f"parameter {name!r}: {text!r} is not a number.") from None
+    if kind is int:
+        if not x.is_integer():
+            raise InvalidParameterError(f"parameter {name!r}: {text!r} is not a whole number.")
+        return int(x)
+    return x
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept parameter: its name and either grid ``values`` or a random ``sampler``."""
+
+    name: str
+    values: tuple | None = None
+    low: float | None = None
+    high: float | None = None
+    log: bool = False
+
+    def sample(self, rng: np.random.Generator):
+        if self.values is not None:
+            return self.values[int(rng.integers(len(self.values)))]
+        if self.log:
+            x = math.exp(rng.uniform(math.log(self.low), math.log(self.high)))
+        else:
+            x = rng.uniform(self.low, self.high)
+        return round(x) if _kind(self.name) is int else float(x)
+
+
+def parse_parameter(text: str) -> Axis:
+    """``name=values`` (module docstring) -> :class:`Axis`."""
+    name, eq, spec = text.partition("=")
+    name, spec = name.strip(), spec.strip()
+    if not eq or not name or not spec:
+        raise InvalidParameterError(
+            f"parameter {text!r} is not NAME=VALUES (e.g. gains.k1=100,130,160 or "
+            "loop.rate=500:2000:4log)."
+        )
+    _check_name(name)
+    if ":" in spec and _kind(name) in (int, float):
+        parts = spec.split(":")
+        try:
+            lo, hi = float(parts[0]), float(parts[1])
+        except (ValueError, IndexError):
+            raise InvalidParameterError(
+                f"parameter {name!r}: range {spec!r} is not LO:HI[:N]."
+            ) from None
+        if len(parts) == 2:
+            return Axis(name, low=lo, high=hi)
+        tail = parts[2]
+        if tail == "log":
+            if lo <= 0 or hi <= 0:
+                raise InvalidParameterError(f"parameter {name!r}: a log range needs LO, HI > 0.")
+            return Axis(name, low=lo, high=hi, log=True)
+        log = tail.endswith("log")
+        try:
+            num = int(tail[:-3] if log else tail)
+        except ValueError:
+            raise InvalidParameterError(
+                f"parameter {name!r}: {spec!r}: the third part must be N or Nlog."
+            ) from None
+        if num < 1 or (log and (lo <= 0 or hi <= 0)):
+            raise InvalidParameterError(f"parameter {name!r}: bad range {spec!r}.")
+        vals = np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)
+        vals = [round(float(v)) if _kind(name) is int else float(v) for v in vals]
+        return Axis(name, values=tuple(vals))
+    vals = tuple(_convert(name, v.strip()) for v in spec.split(",") if v.strip())
+    if not vals:
+        raise InvalidParameterError(f"parameter {name!r} has no values.")
+    if name == "controller":
+        from fjrobots.control.baselines import CONTROLLERS
+
+        for v in vals:
+            if v not in (*CONTROLLERS, "ideal"):
+                raise InvalidParameterError(
+                    f"controller {v!r} is unknown; choose one of {', '.join(CONTROLLERS)} or "
+                    "ideal (the continuous-time loop)."
+                )
+    return Axis(name, values=vals)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepSpec:
+    """What a sweep runs.
+
+    Attributes:
+        scenario: Scenario name (``fjrobots.cli.compare.SCENARIOS``) or a
+            :class:`~fjrobots.simulation.scenario.Scenario` (sent to the workers by pickle).
+        t_final: Default horizon [s] (``scenario.t_final`` overrides); replaces the
+            scenario's own.
+        settle: Errors are measured after this time [s].
+        axes: The swept parameters.
+        fixed: Parameters held at one value for every run, ``{name: value}``.
+        random: Number of random runs (0: the full grid).
+        seed: Seed of the random sample.
+    """
+
+    scenario: object = "paper"
+    t_final: float = 4.0
+    settle: float = 2.0
+    axes: tuple[Axis, ...] = ()
+    fixed: Mapping[str, object] = field(default_factory=dict)
+    random: int = 0
+    seed: int = 0
+
+    def runs(self) -> list[dict]:
+        """The parameter sets, in order (grid: last axis fastest)."""
+        names = [a.name for a in self.axes]
+        if len(set(names)) != len(names):
+            raise InvalidParameterError(f"a parameter is given twice: {names}.")
+        if self.random:
+            rng = np.random.default_rng(self.seed)
+            sets = [{a.name: a.sample(rng) for a in self.axes} for _ in range(self.random)]
+        else:
+            for a in self.axes:
+                if a.values is None:
+                    raise InvalidParameterError(
+                        f"parameter {a.name!r} is a range LO:HI, which needs --random N; "
+                        "for a grid give LO:HI:N or a comma list."
+                    )
+            sets = [dict(zip(names, combo)) for combo in
+                    itertools.product(*(a.values for a in self.axes))]  # fmt: skip
+        return [{**self.fixed, **s} for s in sets]
+
+    @property
+    def columns(self) -> list[str]:
+        return ["key", *sorted({*self.fixed, *(a.name for a in self.axes)}), *METRIC_COLUMNS]
+
+
+def run_key(params: Mapping[str, object]) -> str:
+    """Canonical key of a run: sorted JSON of its parameters (floats by repr)."""
+    return json.dumps({k: params[k] for k in sorted(params)}, sort_keys=True)
+
+
+def apply_parameters(scenario, params: Mapping[str, object]):
+    """(scenario, loop, controller name) with ``params`` applied to the defaults."""
+    from fjrobots.model.mismatch import ModelMismatch
+    from fjrobots.simulation.sampled import RealisticLoop
+
+    g, lp, mm, rb, sc = {}, {}, {}, {}, {}
+    controller = "dsc"
+    for name, value in params.items():
+        if name == "controller":
+            controller = str(value)
+            continue
+        ns, _, f = name.partition(".")
+        if ns == "gains" and f == "tau":
+            g.update(tau2=value, tau3=value, tau4=value)
+        elif ns == "gains":
+            g[f] = value
+        elif ns == "loop" and f == "noise":
+            lp.update(noise_q=value, noise_qm=value)
+        elif ns == "loop":
+            lp[f] = value
+        elif ns == "mismatch":
+            mm[f] = value
+        elif ns == "robot":
+            rb[f] = value
+        elif ns == "scenario":
+            sc[f] = value
+        else:
+            raise InvalidParameterError(f"parameter {name!r} is unknown.")
+    if g:
+        scenario = scenario.replace(gains=scenario.gains.replace(**g))
+    if rb:
+        scenario = scenario.replace(robot=scenario.robot.replace(**rb))
+    if "t_final" in sc:
+        scenario = scenario.replace(t_final=float(sc["t_final"]))
+    if "observer" in sc:
+        scenario = scenario.replace(
+            initial=dataclasses.replace(scenario.initial, observer=sc["observer"])
+        )
+    loop = RealisticLoop(**lp, mismatch=ModelMismatch(**mm))
+    return scenario, loop, controller
+
+
+def run_one(spec_scenario, t_final: float, settle: float, params: dict) -> dict:
+    """Run one parameter set on a scenario name or object; returns its CSV row (never raises
+    for a user-level failure)."""
+    import time
+
+    from fjrobots.cli.compare import scenario_by_name
+    from fjrobots.simulation.sampled import realistic_metrics, simulate_sampled
+
+    t0 = time.perf_counter()
+    row: dict[str, object] = {"key": run_key(params), **params}
+    try:
+        if isinstance(spec_scenario, str):
+            sc = scenario_by_name(spec_scenario, t_final=t_final)
+        else:
+            sc = spec_scenario.replace(t_final=t_final)
+        sc, loop, controller = apply_parameters(sc, params)
+        if controller == "ideal":
+            from fjrobots.simulation.sampled import RealisticLoop
+            from fjrobots.simulation.simulate import simulate
+
+            if loop != RealisticLoop():
+                raise InvalidParameterError(
+                    "controller 'ideal' is the continuous-time loop: it takes no loop.* or "
+                    "mismatch.* parameter."
+                )
+            res = simulate(sc, throw=False)
+        else:
+            res = simulate_sampled(sc, loop, controller=controller, throw=False)
+        m = realistic_metrics(res, settle=settle)
+        row.update({k: m[k] for k in METRIC_COLUMNS if k in m})
+        row["rms_error_joint"] = ";".join(f"{x:.6g}" for x in (m["rms_error_joint"] or []))
+        row["message"] = res.message
+    except FJRobotsError as e:
+        row.update(success=False, message=f"error: {e}")
+    row["wall_time"] = time.perf_counter() - t0
+    row["message"] = " ".join(str(row.get("message", "")).split())[:300]
+    return row
+
+
+def _read_done(path: Path, columns: list[str]) -> set[str]:
+    """Keys already in ``path``; drops a last row cut short by a kill; checks the header."""
+    if not path.exists() or path.stat().st_size == 0:
+        return set()
+    data = path.read_bytes()
+    if not data.endswith(b"\n"):  # a row cut short: keep everything up to the last newline
+        cut = data.rfind(b"\n") + 1
+        with open(path, "r+b") as f:
+            f.truncate(cut)
+        data = data[:cut]
+    reader = csv.reader(io.StringIO(data.decode()))
+    header = next(reader, None)
+    if header is None:
+        return set()
+    if header != columns:
+        raise InvalidParameterError(
+            f"{path} holds a sweep with other columns ({', '.join(header[1 : -len(METRIC_COLUMNS)])}"
+            f"); this one has {', '.join(columns[1 : -len(METRIC_COLUMNS)])}. Use another --out, "
+            "or delete the file to start again."
+        )
+    return {r[0] for r in reader if r and len(r) == len(columns)}
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out: str | os.PathLike,
+    *,
+    workers: int = 2,
+    progress: bool = True,
+    on_row: Callable[[dict], None] | None = None,
+    dask: object | None = None,
+) -> dict[str, int]:
+    """Run ``spec``, appending rows to the CSV ``out``; return counts (total, skipped, ran).
+
+    Args:
+        workers: Worker processes (``ProcessPoolExecutor``); 0 runs in this process. Ignored
+            with ``dask``.
+        dask: Run on a Dask distributed cluster instead: its scheduler address (str), or a
+            ``distributed.Client`` or cluster object. Needs ``pip install 'fjrobots[cluster]'``.
+        progress: Show a tqdm bar on stderr.
+        on_row: Called with each row after it is written (for tests and front ends).
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise InvalidParameterError(f"workers is {workers!r}; it must be an integer >= 0.")
+    client = None if dask is None else _dask_client(dask)  # fails before any file is touched
+    out = Path(out)
+    runs = spec.runs()
+    columns = spec.columns
+    done = _read_done(out, columns)
+    todo, seen = [], set(done)
+    for p in runs:
+        k = run_key(p)
+        if k not in seen:
+            todo.append(p)
+            seen.add(k)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    new_file = not out.exists() or out.stat().st_size == 0
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(seen), initial=len(done), unit="run", disable=not progress,
+               leave=False)  # fmt: skip
+    with open(out, "a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+        if new_file:
+            writer.writeheader()
+            _sync(f)
+
+        def write(row: dict) -> None:
+            writer.writerow({k: _cell(row.get(k, "")) for k in columns})
+            _sync(f)
+            bar.update(1)
+            if on_row is not None:
+                on_row(row)
+
+        args = (spec.scenario, spec.t_final, spec.settle)
+        try:
+            if client is not None:
+                _run_dask(client, args, todo, write)
+            elif workers == 0:
+                for p in todo:
+                    write(run_one(*args, p))
+            else:
+                _run_pool(args, todo, workers, write)
+        finally:
+            bar.close()
+            if client is not None and client is not dask:
+                client.close()
+    return {"total": len(seen), "skipped": len(done), "ran": len(todo)}
+
+
+def _run_pool(args, todo: Iterable[dict], workers: int, write) -> None:
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    try:
+        pending = {pool.submit(run_one, *args, p) for p in todo}
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                write(fut.result())
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+#: What to install for ``dask=`` / ``--dask``.
+DASK_HINT = "pip install 'fjrobots[cluster]' (or: pip install 'dask[distributed]')"
+
+
+def _dask_client(dask):
+    """A ``distributed.Client`` for an address, a cluster or a client (returned as is)."""
+    try:
+        import distributed
+    except ImportError:
+        raise InvalidParameterError(
+            f"running a sweep on a Dask cluster needs Dask's distributed scheduler, which is "
+            f"not installed; install it with {DASK_HINT}."
+        ) from None
+    if isinstance(dask, distributed.Client):
+        return dask
+    if isinstance(dask, str) and not dask.strip():
+        raise InvalidParameterError("the Dask scheduler address is empty; give e.g. "
+                                    "tcp://HOST:8786.")  # fmt: skip
+    try:
+        return distributed.Client(dask, timeout=10)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise InvalidParameterError(
+            f"cannot reach the Dask scheduler at {dask!r}: {e}. Start one (dask scheduler; "
+            "dask worker ADDRESS) or check the address."
+        ) from None
+
+
+def _run_dask(client, args, todo: list[dict], write) -> None:
+    """Submit every run to the cluster; write each row as its run finishes."""
+    from distributed import as_completed
+
+    futures = [client.submit(run_one, *args, p, pure=False) for p in todo]
+    try:
+        for fut in as_completed(futures):
+            write(fut.result())
+    except BaseException:
+        client.cancel(futures)
+        raise
+
+
+def _sync(f) -> None:
+    f.flush()
+    os.fsync(f.fileno())
+
+
+def _cell(v):
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, bool | np.bool_):
+        return str(bool(v))
+    return v

@@ -1,0 +1,552 @@
+"""Watching a run: a :class:`~fjrobots.simulation.result.SimulationResult` played in meshcat.
+
+Three copies of the robot, drawn by Pinocchio's ``MeshcatVisualizer`` from the URDF the run
+was made with: the robot at q (solid), a translucent ghost at the reference q_d, and, on
+request, a second ghost at the motor positions qm (which differ from q on a flexible joint).
+
+Two ways to watch:
+
+- :func:`play`: a live meshcat viewer in the browser, driven in real time (``speed``, ``loop``);
+- :func:`write_html` / :func:`playback_html`: one standalone HTML file made by meshcat's own
+  animation recording and static export; it needs no server and no network, loops, and has
+  meshcat's play / pause / time-scrubber controls (open "Animations" in the panel).
+
+meshcat is an optional extra (``pip install "fjrobots[viz]"``). The meshcat server is a
+subprocess owned by :class:`MeshcatServer`; it is terminated on every exit path (exceptions,
+Ctrl-C, and the parent's death: on Linux the server gets SIGTERM when its parent dies). Known
+traps of meshcat 0.3.2 avoided here: ``Visualizer.close()`` is broken (the server process is
+terminated directly), ``vis.wait()`` can break the connection (never called), Pinocchio's
+``setCamera*`` helpers fail (the camera is set with a raw ``set_property``), and the URL is
+asked from the server (port 7000 may be taken).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import re
+import selectors
+import signal
+import subprocess
+import sys
+import time
+import warnings
+import xml.etree.ElementTree as ET
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fjrobots._io import atomic_write_text
+from fjrobots.exceptions import (
+    InvalidParameterError,
+    ModelLoadError,
+    OptionalDependencyError,
+    PlaybackError,
+)
+from fjrobots.simulation.result import SimulationResult
+
+__all__ = [
+    "MeshcatServer",
+    "RobotGeometry",
+    "RobotScene",
+    "frame_times",
+    "play",
+    "playback_html",
+    "robot_geometry",
+    "write_html",
+]
+
+INSTALL_HINT = 'install the viewer extra: pip install "fjrobots[viz]" (or pip install meshcat)'
+
+#: RGBA of the ghosts: the reference q_d and the motor positions qm.
+REFERENCE_COLOR = (0.55, 0.55, 0.60, 0.30)
+MOTOR_COLOR = (0.90, 0.15, 0.15, 0.30)
+
+#: Camera position in the world frame (z up) [m]; meshcat's orbit target is the origin.
+CAMERA_POSITION = (1.9, 0.2, 0.45)
+
+
+def _require_meshcat():
+    try:
+        import meshcat
+        import meshcat.animation
+    except ImportError as e:
+        raise OptionalDependencyError(f"Playback needs meshcat, which is not importable ({e}); "
+                                      f"{INSTALL_HINT}.") from e  # fmt: skip
+    return meshcat
+
+
+# --------------------------------------------------------------------------------------------
+# Geometry: which URDF, checked against the result
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class RobotGeometry:
+    """Kinematics and visual geometry of the robot a result was made with.
+
+    Attributes:
+        model: Pinocchio model whose configuration is the result's q (nq == n).
+        visual_model: Its visual geometry (``pin.GeometryModel``); meshes that could not be
+            found are left out (with a warning), primitives are kept.
+        source: Path of the URDF the geometry came from.
+        dropped_meshes: Mesh file names that could not be found.
+    """
+
+    model: object
+    visual_model: object
+    source: str
+    dropped_meshes: tuple[str, ...] = ()
+
+
+def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = None) -> RobotGeometry:
+    """The URDF geometry for ``result``: ``urdf`` if given, else ``metadata["source"]``.
+
+    For the analytic backend, or a source that is missing, the bundled paper URDF is used when
+    the result has 3 joints. The URDF's joints must be the result's (count and names).
+
+    Raises:
+        ModelLoadError: no usable URDF, or a URDF of a different robot than the result's.
+    """
+    from fjrobots.model.urdf import load_urdf, paper_urdf_path
+
+    meta = result.metadata
+    n = result.n
+    if urdf is None and meta.get("robot_spec"):
+        return _geometry_from_spec(result, meta["robot_spec"])
+    if urdf is not None:
+        path = Path(urdf)
+    else:
+        src = str(meta.get("source") or "")
+        path = Path(src) if src and src.endswith(".urdf") else None
+        if path is not None and not path.is_file():
+            if n == 3:
+                warnings.warn(f"the run's URDF {src!r} is gone; drawing the bundled paper arm",
+                              stacklevel=2)  # fmt: skip
+            path = None
+        if path is None:
+            if n != 3:
+                raise ModelLoadError(
+                    f"The result names no URDF that exists (source {src!r}) and has {n} joints, "
+                    "so the bundled three-link arm does not fit. Pass the robot's URDF with "
+                    "--urdf PATH (urdf= in Python)."
+                )
+            path = paper_urdf_path()
+    rigid = load_urdf(path)
+    names = list(rigid.joint_names)
+    want = result.joint_names
+    if len(names) != n or (meta.get("joint_names") and names != list(want)):
+        raise ModelLoadError(
+            f"{path} is a different robot than the result's: its joints are {names}, the "
+            f"result's are {list(want)} ({n} joints). Pass the URDF the run was made with "
+            "(--urdf PATH), or play a result of this robot."
+        )
+    visual_model, dropped = _visual_geometry(rigid.model, path)
+    return RobotGeometry(rigid.model, visual_model, str(path), tuple(dropped))
+
+
+def _geometry_from_spec(result: SimulationResult, spec: dict) -> RobotGeometry:
+    """Rebuild exactly the model that was simulated (same locks, chain, converted joints)
+    from the loader's record, with its visual geometry."""
+    import pinocchio as pin
+
+    from fjrobots.model.loading import load_model_xml
+
+    full, xml, path, ids, q_ref = load_model_xml(spec)
+    geom, dropped = _visual_geometry(full, Path(path), root=ET.fromstring(xml))
+    if ids:
+        model, geom = pin.buildReducedModel(full, geom, ids, q_ref)
+    else:
+        model = full
+    names = list(model.names[1:])
+    if names != result.joint_names:
+        raise ModelLoadError(
+            f"{spec.get('source')!r} now loads with joints {names}, but the result's are "
+            f"{result.joint_names}; the robot description changed since the run. Pass the "
+            "URDF the run was made with (--urdf PATH)."
+        )
+    return RobotGeometry(model, geom, str(path), tuple(dropped))
+
+
+def _visual_geometry(model, path: Path, *, root: ET.Element | None = None):
+    """Visual GeometryModel of ``path`` (or of the URDF tree ``root``, whose meshes are looked
+    up beside ``path``); visuals whose mesh cannot be found are dropped."""
+    import pinocchio as pin
+
+    root = ET.parse(path).getroot() if root is None else root
+    here = path.resolve().parent
+    # package://NAME/... is looked up as DIR/NAME/...: beside the URDF and every folder above
+    # it (example-robot-data installs its meshes under share/example-robot-data/robots/...).
+    package_dirs = [str(here), *(str(p) for p in here.parents)][:8]
+    dropped: list[str] = []
+    for _ in range(1 + len(root.findall(".//visual"))):
+        xml = ET.tostring(root, encoding="unicode")
+        try:
+            with contextlib.redirect_stderr(io.StringIO()):
+                geom = pin.buildGeomFromUrdfString(
+                    model, xml, pin.GeometryType.VISUAL, package_dirs=package_dirs
+                )
+            break
+        except ValueError as e:
+            m = re.search(r"Mesh (.+) could not be found", str(e))
+            if not m:
+                raise ModelLoadError(f"Pinocchio could not read the visuals of {path}: {e}") from e
+            missing = m.group(1).strip()
+            n_before = len(dropped)
+            for link in root.findall("link"):
+                for vis in link.findall("visual"):
+                    mesh = vis.find("geometry/mesh")
+                    if mesh is not None and mesh.get("filename") == missing:
+                        link.remove(vis)
+                        dropped.append(missing)
+            if len(dropped) == n_before:
+                raise ModelLoadError(f"Pinocchio could not read the visuals of {path}: {e}") from e
+    if dropped:
+        warnings.warn(
+            f"{path}: mesh file(s) not found, those visuals are not drawn: "
+            f"{sorted(set(dropped))}. Primitive shapes are still drawn; put the meshes where the "
+            "URDF says (package:// is looked up beside the URDF and one or two folders up).",
+            stacklevel=3,
+        )
+    return geom, dropped
+
+
+# --------------------------------------------------------------------------------------------
+# The meshcat server, owned
+# --------------------------------------------------------------------------------------------
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
+    """Linux: ask the kernel to SIGTERM this process when its parent dies."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except Exception:
+        pass
+
+
+class MeshcatServer:
+    """A meshcat server subprocess and a connected ``meshcat.Visualizer``; a context manager.
+
+    ``with MeshcatServer() as server: server.visualizer[...]...; print(server.url)``.
+    :meth:`close` terminates the server's process group and waits for it; it runs on leaving
+    the ``with`` block (also on Ctrl-C), at interpreter exit, and the server also dies with
+    its parent process on Linux (the kernel's parent-death signal follows the thread that
+    started the server: start it from a thread that lives as long as the viewer is needed).
+
+    Args:
+        timeout: Seconds to wait for the server to start, and for each answer to a command.
+    """
+
+    def __init__(self, *, timeout: float = 30.0) -> None:
+        meshcat = _require_meshcat()
+        self.timeout = float(timeout)
+        self.process: subprocess.Popen | None = None
+        self.visualizer = None
+        self.zmq_url = ""
+        self.url = ""
+        cmd = [sys.executable, "-u", "-m", "meshcat.servers.zmqserver"]
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(
+            p for p in (str(Path(meshcat.__file__).resolve().parent.parent),
+                        env.get("PYTHONPATH", "")) if p)  # fmt: skip
+        try:
+            self.process = subprocess.Popen(
+                cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+                env=env, start_new_session=True,
+                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+            )  # fmt: skip
+            self.zmq_url, _ = self._read_urls()  # the web URL is asked below
+            import zmq
+
+            with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
+                self.visualizer = meshcat.Visualizer(zmq_url=self.zmq_url)
+            window = self.visualizer.window
+            for opt, val in ((zmq.RCVTIMEO, int(1000 * self.timeout)),
+                             (zmq.SNDTIMEO, int(1000 * self.timeout)), (zmq.LINGER, 0)):
+                window.zmq_socket.setsockopt(opt, val)  # fmt: skip
+            self.url = self.visualizer.url()  # asked from the server: the port it really has
+        except BaseException:
+            self.close()
+            raise
+        import atexit
+
+        atexit.register(self.close)
+
+    def _read_urls(self) -> tuple[str, str]:
+        sel = selectors.DefaultSelector()
+        sel.register(self.process.stdout, selectors.EVENT_READ)
+        deadline = time.monotonic() + self.timeout
+        lines: list[str] = []
+        zmq_url = web_url = ""
+        buf = b""
+        while not (zmq_url and web_url):
+            left = deadline - time.monotonic()
+            if left <= 0 or self.process.poll() is not None:
+                why = ("exited with code " + str(self.process.returncode)
+                       if self.process.poll() is not None else f"did not start in {self.timeout:g} s")
+                raise PlaybackError(f"The meshcat server {why} (output: {lines[-3:]}). Check that "
+                                    f"meshcat is installed ({INSTALL_HINT}).")  # fmt: skip
+            if not sel.select(timeout=min(left, 0.2)):
+                continue
+            chunk = os.read(self.process.stdout.fileno(), 4096)
+            if not chunk:
+                continue
+            buf += chunk
+            while b"\n" in buf:
+                raw, buf = buf.split(b"\n", 1)
+                line = raw.decode("utf-8", "replace").strip()
+                lines.append(line)
+                if line.startswith("zmq_url="):
+                    zmq_url = line.split("=", 1)[1]
+                elif line.startswith("web_url="):
+                    web_url = line.split("=", 1)[1]
+        sel.close()
+        return zmq_url, web_url
+
+    @property
+    def pid(self) -> int | None:
+        return None if self.process is None else self.process.pid
+
+    def close(self) -> None:
+        """Terminate the server (its whole process group) and close the connection. Idempotent."""
+        if self.visualizer is not None:
+            with contextlib.suppress(Exception):
+                self.visualizer.window.zmq_socket.close(linger=0)
+            self.visualizer = None
+        proc, self.process = self.process, None
+        if proc is None:
+            return
+        if proc.poll() is None:
+            for sig, wait in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 5.0)):
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.killpg(proc.pid, sig)
+                try:
+                    proc.wait(timeout=wait)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
+        with contextlib.suppress(Exception):
+            proc.stdout.close()
+
+    def __enter__(self) -> MeshcatServer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
+
+
+def _send_guard(fn: Callable, *args, **kwargs):
+    """Run a meshcat call; a timeout or a dead server becomes a PlaybackError."""
+    import zmq
+
+    try:
+        return fn(*args, **kwargs)
+    except zmq.ZMQError as e:
+        raise PlaybackError(f"The meshcat server stopped answering ({e}).") from e
+
+
+# --------------------------------------------------------------------------------------------
+# The scene: robot, reference ghost, motor ghost
+# --------------------------------------------------------------------------------------------
+
+
+class RobotScene:
+    """The robot at q, a translucent ghost at q_d and (optionally) one at qm, in one viewer.
+
+    Args:
+        visualizer: A ``meshcat.Visualizer`` (e.g. ``MeshcatServer().visualizer``).
+        geometry: From :func:`robot_geometry`.
+        show_reference: Draw the q_d ghost.
+        show_motor: Draw the qm ghost.
+    """
+
+    #: meshcat node names (under /meshcat) of the three copies.
+    ROBOT, REFERENCE, MOTOR = "robot", "reference", "motor"
+
+    def __init__(self, visualizer, geometry: RobotGeometry, *, show_reference: bool = True,
+                 show_motor: bool = False) -> None:  # fmt: skip
+        _require_meshcat()
+        from pinocchio.visualize import MeshcatVisualizer
+
+        self.visualizer = visualizer
+        self.geometry = geometry
+        self.copies: dict[str, MeshcatVisualizer] = {}
+        wanted = [(self.ROBOT, None)]
+        if show_reference:
+            wanted.append((self.REFERENCE, REFERENCE_COLOR))
+        if show_motor:
+            wanted.append((self.MOTOR, MOTOR_COLOR))
+        for name, color in wanted:
+            viz = MeshcatVisualizer(geometry.model, None, geometry.visual_model, copy_models=False)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # reported once by robot_geometry
+                _send_guard(viz.initViewer, viewer=visualizer)
+                _send_guard(viz.loadViewerModel, rootNodeName=name,
+                            visual_color=None if color is None else list(color))  # fmt: skip
+            self.copies[name] = viz
+        # Pinocchio's setCamera* fail against meshcat 0.3.2: a raw property on the camera node.
+        x, y, z = CAMERA_POSITION
+        _send_guard(visualizer["/Cameras/default/rotated/<object>"].set_property,
+                    "position", [x, z, -y])  # three.js is y-up: world (x, y, z) -> (x, z, -y)
+
+    def display(self, q, q_d=None, qm=None) -> None:
+        """Show the robot at q [rad], the ghosts at q_d and qm (those given and drawn)."""
+        for name, cfg in ((self.ROBOT, q), (self.REFERENCE, q_d), (self.MOTOR, qm)):
+            if cfg is not None and name in self.copies:
+                _send_guard(self.copies[name].display, np.asarray(cfg, dtype=float))
+
+    def set_robot_visible(self, visible: bool) -> None:
+        """Show or hide the solid robot (the ghosts stay)."""
+        _send_guard(self.visualizer[self.ROBOT].set_property, "visible", bool(visible))
+
+    def record(self, frames: dict[str, np.ndarray], fps: float):
+        """A ``meshcat.animation.Animation`` with one keyframe per row of ``frames``.
+
+        Args:
+            frames: Per copy name, configurations (K, n), row k shown at time k / fps.
+            fps: Frame rate [1/s].
+        """
+        import pinocchio as pin
+        from meshcat.animation import Animation
+
+        anim = Animation(default_framerate=fps)
+        for name, viz in self.copies.items():
+            qs = frames.get(name)
+            if qs is None:
+                continue
+            gm, gd = viz.visual_model, viz.visual_data
+            nodes = [viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in gm.geometryObjects]
+            for k, q in enumerate(qs):
+                pin.forwardKinematics(viz.model, viz.data, np.asarray(q, dtype=float))
+                pin.updateGeometryPlacements(viz.model, viz.data, gm, gd)
+                with anim.at_frame(self.visualizer, k) as frame:
+                    for i, node in enumerate(nodes):
+                        # Unscaled placement: a mesh's scale was set once by display().
+                        frame[node].set_transform(gd.oMg[i].homogeneous)
+        return anim
+
+
+def frame_times(result: SimulationResult, fps: float) -> np.ndarray:
+    """Uniform times 0, 1/fps, ... up to the end of the run [s], (K,)."""
+    if not fps > 0:
+        raise InvalidParameterError(f"fps is {fps!r}; it must be > 0 (30-60 is sensible).")
+    t0, t1 = float(result.t[0]), float(result.t[-1])
+    return t0 + np.arange(int(np.floor((t1 - t0) * fps + 1e-9)) + 1) / fps
+
+
+def _interp(t: np.ndarray, ts: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """x (N, n) sampled at ts, linearly interpolated at t (K,) -> (K, n)."""
+    return np.column_stack([np.interp(t, ts, x[:, j]) for j in range(x.shape[1])])
+
+
+def _frames(result: SimulationResult, t: np.ndarray) -> dict[str, np.ndarray]:
+    return {
+        RobotScene.ROBOT: _interp(t, result.t, result.q),
+        RobotScene.REFERENCE: _interp(t, result.t, result.q_d),
+        RobotScene.MOTOR: _interp(t, result.t, result.qm),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Standalone HTML
+# --------------------------------------------------------------------------------------------
+
+
+def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bool = False,
+                  urdf: str | os.PathLike | None = None, loop: bool = True,
+                  robot_visible: bool = True, timeout: float = 60.0) -> str:  # fmt: skip
+    """One standalone HTML page that plays ``result`` (meshcat's static export).
+
+    The run is resampled at ``fps`` [1/s] (30 keeps a 10 s run near 1.3 MB). The page embeds
+    meshcat's JavaScript and the scene, requests nothing from the network, starts playing,
+    repeats forever if ``loop``, and has play / pause / a time scrubber under "Animations".
+    ``robot_visible=False`` hides the solid robot (the ghosts stay): a reference image for tests.
+    """
+    geometry = robot_geometry(result, urdf)
+    t = frame_times(result, fps)
+    frames = _frames(result, t)
+    with MeshcatServer(timeout=timeout) as server:
+        scene = RobotScene(server.visualizer, geometry, show_motor=show_motor)
+        scene.display(*(frames[k][0] for k in (scene.ROBOT, scene.REFERENCE, scene.MOTOR)))
+        if not robot_visible:
+            scene.set_robot_visible(False)
+        anim = scene.record(frames, fps)
+        _send_guard(server.visualizer.set_animation, anim, play=True,
+                    repetitions=float("inf") if loop else 1)  # fmt: skip
+        html = _send_guard(server.visualizer.static_html)
+    from html import escape
+
+    name = result.metadata.get("scenario") or result.metadata.get("robot_name") or "run"
+    title = f"fjrobots playback: {name}, {float(result.t[-1]):g} s"
+    return html.replace("<title>MeshCat</title>", f"<title>{escape(title)}</title>", 1)
+
+
+def write_html(result: SimulationResult, path: str | os.PathLike, **kwargs) -> Path:
+    """Write :func:`playback_html` to ``path`` atomically (no half-written file); return it."""
+    html = playback_html(result, **kwargs)
+    return atomic_write_text(path, html)
+
+
+# --------------------------------------------------------------------------------------------
+# Live playback
+# --------------------------------------------------------------------------------------------
+
+
+def play(result: SimulationResult, *, speed: float = 1.0, loop: bool = False,
+         show_motor: bool = False, urdf: str | os.PathLike | None = None, fps: float = 30.0,
+         hold: bool = False, on_url: Callable[[str], None] | None = print,
+         server: MeshcatServer | None = None) -> None:  # fmt: skip
+    """Play ``result`` in a live meshcat viewer, in real time.
+
+    Args:
+        speed: Simulated seconds per wall-clock second (0.5 = half speed), > 0.
+        loop: Start again at the end, until interrupted (Ctrl-C).
+        show_motor: Also draw the motor positions qm as a red ghost.
+        urdf: URDF to draw instead of the one the run names.
+        fps: Display updates per wall-clock second.
+        hold: After the last frame (without ``loop``), keep the viewer up until Ctrl-C.
+        on_url: Called with the viewer's URL once it is up (default: print it).
+        server: A running :class:`MeshcatServer` to draw into (then it is not closed here);
+            by default one is started and always terminated on return, error or Ctrl-C.
+    """
+    if not speed > 0:
+        raise InvalidParameterError(f"speed is {speed!r}; it must be > 0 (1 = real time).")
+    geometry = robot_geometry(result, urdf)
+    own = server is None
+    server = MeshcatServer() if own else server
+    try:
+        scene = RobotScene(server.visualizer, geometry, show_motor=show_motor)
+        q0 = _frames(result, result.t[:1])
+        scene.display(q0["robot"][0], q0["reference"][0], q0["motor"][0])
+        if on_url is not None:
+            on_url(server.url)
+        t0, t1 = float(result.t[0]), float(result.t[-1])
+        period = 1.0 / fps
+        while True:
+            start = time.monotonic()
+            while True:
+                ts = t0 + speed * (time.monotonic() - start)
+                last = ts >= t1
+                f = _frames(result, np.array([min(ts, t1)]))
+                scene.display(f["robot"][0], f["reference"][0], f["motor"][0])
+                if last:
+                    break
+                time.sleep(period)  # the time shown comes from the clock, not a frame count
+            if not loop:
+                break
+        while hold:
+            time.sleep(0.5)
+    finally:
+        if own:
+            server.close()

@@ -1,0 +1,173 @@
+"""Figures of a run, read from a :class:`~fjrobots.simulation.result.SimulationResult` (never recomputed).
+
+:func:`paper_figures` draws what the paper's Figs 1-5 show, plus the torque (Fig 6 here):
+
+1. link velocity x2 and its estimate, per joint;
+2. motor velocity x4 and its estimate, per joint;
+3. the observation errors x̃2 and x̃4;
+4. tracking: q and q_d per joint;
+5. tracking errors q - q_d;
+6. the torque u: |u| on a log scale over the run, and u over the first 50 ms where it spikes.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from fjrobots.simulation.result import SimulationResult
+
+__all__ = ["FIGURES", "paper_figures"]
+
+FIGURES = {
+    "fig1_link_velocity.png": "x2 = q̇ and its estimate x̂2",
+    "fig2_motor_velocity.png": "x4 = q̇m and its estimate x̂4",
+    "fig3_observation_errors.png": "observation errors x̃2, x̃4",
+    "fig4_tracking.png": "q and q_d",
+    "fig5_tracking_errors.png": "q - q_d",
+    "fig6_torque.png": "torque u",
+}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _colors(n):
+    return [f"C{i % 10}" for i in range(n)]
+
+
+def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str):
+    """Per joint: (left) the whole run, its y-range set by t >= 0.2 s so the start-up spike
+    does not flatten the rest; (right) the first 0.5 s, unclipped, where the estimate converges."""
+    plt = _plt()
+    n = r.n
+    fig, axes = plt.subplots(n, 2, figsize=(11, 2.2 * n + 0.6), squeeze=False,
+                             gridspec_kw={"width_ratios": [2, 1]})  # fmt: skip
+    late = r.t >= min(0.2, 0.5 * r.t[-1])
+    early = r.t <= min(0.5, r.t[-1])
+    for j in range(n):
+        for col, (ax, m) in enumerate(((axes[j, 0], slice(None)), (axes[j, 1], early))):
+            ax.plot(r.t[m], true[m, j], color="k", lw=1.4, label=f"{symbol} (true)")
+            ax.plot(r.t[m], est[m, j], color="C3", lw=1.0, ls="--", label=f"{symbol} estimate")
+            ax.grid(alpha=0.3)
+        lo, hi = true[late, j].min(), true[late, j].max()
+        lo, hi = min(lo, est[late, j].min()), max(hi, est[late, j].max())
+        pad = 0.15 * (hi - lo) + 1e-3
+        axes[j, 0].set_ylim(lo - pad, hi + pad)
+        axes[j, 0].set_ylabel(f"joint {j + 1} [rad/s]")
+        axes[j, 0].set_title(f"({chr(97 + j)}) {r.joint_names[j]}: whole run "
+                             "(y-range from t ≥ 0.2 s)", fontsize=9, loc="left")  # fmt: skip
+        axes[j, 1].set_title(f"({chr(97 + j)}) first 0.5 s", fontsize=9, loc="left")
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[-1, 1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
+    """Two panels per series: linear, and |.| on a log scale (the steady state)."""
+    plt = _plt()
+    fig, axes = plt.subplots(len(series), 2, figsize=(11, 3.0 * len(series) + 0.6), squeeze=False)
+    for row, (x, lab, yl) in enumerate(zip(series, labels, ylabel)):
+        for j, c in enumerate(_colors(r.n)):
+            axes[row, 0].plot(r.t, x[:, j], color=c, lw=1.0, label=r.joint_names[j])
+            axes[row, 1].semilogy(r.t, np.abs(x[:, j]) + 1e-16, color=c, lw=0.8)
+        axes[row, 0].set_ylabel(yl)
+        axes[row, 1].set_ylabel("|" + yl.split(" [")[0] + "| [" + yl.split(" [")[1])
+        axes[row, 0].set_title(f"({chr(97 + 2 * row)}) {lab}", fontsize=9, loc="left")
+        axes[row, 1].set_title(f"({chr(98 + 2 * row)}) |{lab}|, log scale", fontsize=9,
+                               loc="left")
+        for ax in axes[row]:
+            ax.grid(alpha=0.3)
+            ax.set_xlabel("time [s]")
+        axes[row, 0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _tracking(r: SimulationResult):
+    plt = _plt()
+    n = r.n
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n + 0.6), sharex=True, squeeze=False)
+    for j, ax in enumerate(axes[:, 0]):
+        ax.plot(r.t, r.q_d[:, j], color="k", lw=1.4, label="q_d (reference)")
+        ax.plot(r.t, r.q[:, j], color="C0", lw=1.0, ls="--", label="q (link)")
+        ax.set_ylabel(f"joint {j + 1} [rad]")
+        ax.set_title(f"({chr(97 + j)}) {r.joint_names[j]}", fontsize=9, loc="left")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle("Fig. 4: tracking")
+    fig.tight_layout()
+    return fig
+
+
+def _torque(r: SimulationResult):
+    plt = _plt()
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 3.8))
+    window = r.t <= min(0.05, r.t[-1])
+    for j, c in enumerate(_colors(r.n)):
+        a0.semilogy(r.t, np.abs(r.u[:, j]) + 1e-12, color=c, lw=0.8, label=r.joint_names[j])
+        a1.plot(1e3 * r.t[window], r.u[window, j], color=c, lw=1.0, label=r.joint_names[j])
+    a0.set_title("(a) |u| over the run, log scale", fontsize=9, loc="left")
+    a0.set_ylabel("|u| [N m]")
+    a0.set_xlabel("time [s]")
+    a1.set_title("(b) u over the first 50 ms", fontsize=9, loc="left")
+    a1.set_ylabel("u [N m]")
+    a1.set_xlabel("time [ms]")
+    for ax in (a0, a1):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("Torque (not shown in the paper)")
+    fig.tight_layout()
+    return fig
+
+
+def paper_figures(result: SimulationResult, out_dir: str | os.PathLike) -> list[Path]:
+    """Write the six PNG figures of :data:`FIGURES` into ``out_dir``; return their paths."""
+    plt = _plt()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    r = result
+    figs = {
+        "fig1_link_velocity.png": _true_vs_estimate(
+            r, r.v, r.v_hat, symbol="x2", title="Fig. 1: link velocity x2 and its estimate"
+        ),
+        "fig2_motor_velocity.png": _true_vs_estimate(
+            r, r.vm, r.vm_hat, symbol="x4", title="Fig. 2: motor velocity x4 and its estimate"
+        ),
+        "fig3_observation_errors.png": _errors(
+            r,
+            [r.observation_error_v, r.observation_error_vm],
+            ylabel=["x̃2 [rad/s]", "x̃4 [rad/s]"],
+            labels=["x̃2 = x2 - x̂2", "x̃4 = x4 - x̂4"],
+            title="Fig. 3: observation errors",
+        ),
+        "fig4_tracking.png": _tracking(r),
+        "fig5_tracking_errors.png": _errors(
+            r,
+            [r.tracking_error],
+            ylabel=["q - q_d [rad]"],
+            labels=["tracking error q - q_d"],
+            title="Fig. 5: tracking errors",
+        ),
+        "fig6_torque.png": _torque(r),
+    }
+    paths = []
+    for name, fig in figs.items():
+        p = out / name
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    return paths
