@@ -11,11 +11,11 @@ import argparse
 import platform
 import timeit
 
+import fjrobots.fused
 import numpy as np
 import pinocchio as pin
 
 import fjrobots as fj
-import fjrobots.fused
 
 
 def per_call_us(fn, number: int = 2000, repeat: int = 5) -> float:
@@ -31,7 +31,7 @@ def main() -> None:
 
     rng = np.random.default_rng(0)
     rows = []
-    model = fj.load_urdf(fj.paper_urdf_path()).model
+    model = fj.model.load_urdf(fj.model.paper_urdf_path()).model
     data = model.createData()
     q, v, tau = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
     floor = (2 * per_call_us(lambda: pin.aba(model, data, q, v, tau))
@@ -42,7 +42,7 @@ def main() -> None:
 
     for backend, fused in (("pinocchio", True), ("pinocchio", False), ("analytic", False)):
         scenario = fj.paper_scenario(backend=backend, t_final=args.t_final)
-        loop = fj.build_closed_loop(scenario)
+        loop = fj.simulation.build_closed_loop(scenario)
         y0 = loop.initial_state(**scenario.initial.resolve(3))
         label = f"{backend}{' fused' if fused else ' plain'}"
         if fused:

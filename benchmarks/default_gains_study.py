@@ -22,8 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 import _robots
 
 import fjrobots as fj
-from fjrobots.simulation.metrics import rms_over
 from fjrobots.control.tuning import modal_frequencies
+from fjrobots.simulation.metrics import rms_over
 
 ROBOTS = {
     "ur5": _robots.ur5,

@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 import fjrobots as fj
-from fjrobots.simulation.metrics import rms_over
 from fjrobots.control.tuning import check_proof_conditions, optimal_young_weight, proof_gains
+from fjrobots.simulation.metrics import rms_over
 
 
 def run(gains: fj.Gains, t_final: float) -> str:

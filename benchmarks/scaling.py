@@ -2,12 +2,12 @@
 
     python benchmarks/scaling.py [--n 3,7,12,25,50,100] [--out benchmarks/figures/scaling.png]
 
-For synthetic chains of n joints (``fjrobots.write_serial_chain_urdf``) it times, in one
+For synthetic chains of n joints (``fjrobots.model.write_serial_chain_urdf``) it times, in one
 process, the best-of-9 mean of:
 
 * the fused right-hand side (:class:`fjrobots.simulation.fused.FusedClosedLoop`, what ``simulate`` uses),
   for one state and per state of the batch of three Radau stages (``FusedClosedLoop.stages``),
-* the plain :class:`fjrobots.ClosedLoop` (one concept per module, for reference),
+* the plain :class:`fjrobots.simulation.ClosedLoop` (one concept per module, for reference),
 * the Pinocchio floor of one evaluation: 2 ``aba`` + 1 ``rnea`` (the three rigid-body terms
   the fused loop needs), and ``aba`` + ``crba`` + ``nonLinearEffects`` (the plain loop's calls),
 
@@ -39,11 +39,11 @@ def per_call_us(fn, number: int | None = None, repeat: int = 9) -> float:
 
 
 def chain_loop(n: int, tmp: Path):
-    robot = fj.load_robot(fj.write_serial_chain_urdf(tmp / f"chain{n}.urdf", n))
+    robot = fj.load_robot(fj.model.write_serial_chain_urdf(tmp / f"chain{n}.urdf", n))
     sc = fj.Scenario(robot=robot, gains=fj.Gains.paper(),
-                     reference=fj.default_reference(robot.rigid),
+                     reference=fj.reference.default_reference(robot.rigid),
                      initial=fj.InitialState(q=0.1))  # fmt: skip
-    loop = fj.build_closed_loop(sc)
+    loop = fj.simulation.build_closed_loop(sc)
     return robot, loop
 
 

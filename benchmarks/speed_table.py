@@ -14,7 +14,7 @@ Rows:
 * **One right-hand side** of the closed loop (plant + observer + DSC, 11n states) for the
   paper's arm (n = 3) and synthetic 7- and 25-joint chains: the *Pinocchio floor* (the three
   rigid-body calls it cannot avoid, 2 ``aba`` + 1 ``rnea``, called from Python), the *naive
-  numpy baseline* (:class:`fjrobots.ClosedLoop`, one concept per module), and the fused path
+  numpy baseline* (:class:`fjrobots.simulation.ClosedLoop`, one concept per module), and the fused path
   (:class:`fjrobots.simulation.fused.FusedClosedLoop`) for one state and per state in the batch of three
   Radau stages.
 * **The 10 s paper run**: ``fjrobots.simulate`` (the fused loop under fjrobots' own Radau;
@@ -35,16 +35,15 @@ import platform
 import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _chains import chain_reference, chain_robot  # noqa: E402
 from realtime_step import bench_fresh  # noqa: E402
 from scaling import chain_loop, per_call_us  # noqa: E402
-from _chains import chain_reference, chain_robot  # noqa: E402
 
 import fjrobots as fj  # noqa: E402
 from fjrobots.simulation.fused import FusedClosedLoop  # noqa: E402
@@ -56,7 +55,7 @@ def rhs_rows(repeat: int) -> list[tuple]:
     rows = []
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
-        loops = [("paper arm", fj.build_closed_loop(fj.paper_scenario()))]
+        loops = [("paper arm", fj.simulation.build_closed_loop(fj.paper_scenario()))]
         for n in (7, 25):
             loops.append((f"chain {n}", chain_loop(n, Path(tmp))[1]))
         for name, loop in loops:

@@ -2,7 +2,7 @@
 
     python benchmarks/sweep_throughput.py [--runs 8] [--t-final 2]
 
-For the paper's arm (paper scenario) and a 7-joint chain (``fjrobots.write_serial_chain_urdf``,
+For the paper's arm (paper scenario) and a 7-joint chain (``fjrobots.model.write_serial_chain_urdf``,
 the toolkit's default scenario), a grid of ``--runs`` values of ``gains.k1`` (±10 % around the
 scenario's) is swept with
 :func:`fjrobots.studies.sweep.run_sweep` in the sampled loop (1 kHz DSC) and in the ideal loop
@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        chain = fj.write_serial_chain_urdf(tmp / "chain7.urdf", 7)
+        chain = fj.model.write_serial_chain_urdf(tmp / "chain7.urdf", 7)
         robots = (
             ("paper arm", fj.paper_scenario()),
             ("chain 7", fj.default_scenario(fj.load_robot(chain))),

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 import fjrobots
-from fjrobots import CONTROLLERS, MotorPD, RealisticLoop, RigidComputedTorque, build_controller
+from fjrobots import RealisticLoop
 from fjrobots.cli import main
+from fjrobots.control import CONTROLLERS, MotorPD, RigidComputedTorque, build_controller
 
 
 @pytest.fixture(scope="module")

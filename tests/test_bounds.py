@@ -12,7 +12,7 @@ from fjrobots.control.bounds import estimate_bounds, joint_box
 
 @pytest.fixture(scope="module")
 def analytic_robot():
-    return fj.FlexibleJointRobot(fj.ThreeLinkArmModel(), J=0.5, B=0.02, Km=15.0, F=0.1)
+    return fj.FlexibleJointRobot(fj.model.ThreeLinkArmModel(), J=0.5, B=0.02, Km=15.0, F=0.1)
 
 
 @pytest.fixture(scope="module")
@@ -129,7 +129,7 @@ def test_seed_makes_it_reproducible(analytic_robot):
 
 
 def test_box_clips_unbounded_joints_and_rejects_bad_input(analytic_robot):
-    lo, hi = joint_box(fj.ThreeLinkArmModel())
+    lo, hi = joint_box(fj.model.ThreeLinkArmModel())
     assert np.allclose(lo, -np.pi) and np.allclose(hi, np.pi)
     with pytest.raises(fj.InvalidParameterError, match="velocity_bound"):
         estimate_bounds(analytic_robot, n_samples=10)  # the analytic model has no limits

@@ -96,7 +96,7 @@ def test_bad_input_gives_one_clear_line(tmp_path, capsys, args, needle):
 
 
 def test_wrong_joint_count_urdf_is_refused(tmp_path, capsys):
-    two = fj.paper_urdf_path().read_text()
+    two = fj.model.paper_urdf_path().read_text()
     # drop joint3/link3 and the tool: a two-link arm
     two = two[: two.index('<joint name="joint3"')] + "</robot>\n"
     p = tmp_path / "two.urdf"
@@ -127,7 +127,7 @@ def test_diverging_run_is_one_line_and_writes_nothing(tmp_path, monkeypatch, cap
     ],
 )
 def test_flexible_joint_parameters_are_validated(kwargs, needle):
-    rigid = fj.ThreeLinkArmModel()
+    rigid = fj.model.ThreeLinkArmModel()
     params = {"J": 0.5, "B": 0.02, "Km": 15.0} | kwargs
     with pytest.raises(fj.InvalidParameterError) as e:
         fj.FlexibleJointRobot(rigid, **params)

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 import urdf_snippets as U
 
-from fjrobots import SimulationResult, paper_urdf_path
-from fjrobots.model.chains import write_serial_chain_urdf
+from fjrobots import SimulationResult
 from fjrobots.cli import main
+from fjrobots.model import paper_urdf_path
+from fjrobots.model.chains import write_serial_chain_urdf
 
 FAST = ["--method", "RK45", "--rtol", "1e-4", "--atol", "1e-6", "--quiet"]
 

@@ -16,14 +16,14 @@ GAINS = fj.Gains(l1=25.0, l2=20.0, D1=5.0, D2=1.5, D3=4.0, D4=0.7, k1=130.0, k2=
 def loops():
     paper = fj.paper_robot(F=[0.3, 0.2, 0.1])
     mismatched = paper.replace(Km=[14.0, 15.5, 16.0], J=0.45, B=0.03, F=0.0)
-    chain = fj.load_robot(fj.write_serial_chain_urdf(_tmp_chain(), 7), J=0.2, B=0.05, Km=400.0)
+    chain = fj.load_robot(fj.model.write_serial_chain_urdf(_tmp_chain(), 7), J=0.2, B=0.05, Km=400.0)
     yield "paper", fj.Scenario(robot=paper, gains=GAINS, reference=fj.SinusoidReference.paper(),
                                initial=fj.InitialState(q=0.5))  # fmt: skip
     yield "mismatch", fj.Scenario(robot=mismatched, model=paper, gains=GAINS,
                                   reference=fj.SinusoidReference.paper(),
                                   initial=fj.InitialState(q=0.5))  # fmt: skip
     yield "chain7", fj.Scenario(robot=chain, gains=GAINS,
-                                reference=fj.default_reference(chain.rigid),
+                                reference=fj.reference.default_reference(chain.rigid),
                                 initial=fj.InitialState(q=0.1))  # fmt: skip
     yield "quintic", fj.Scenario(robot=paper, gains=GAINS,
                                  reference=fj.QuinticReference(q0=[0.5] * 3, q1=[1.0, -0.2, 0.3],
@@ -40,7 +40,7 @@ def _tmp_chain():
 
 @pytest.fixture(scope="module", params=list(loops()), ids=lambda p: p[0])
 def pair(request):
-    loop = fj.build_closed_loop(request.param[1])
+    loop = fj.simulation.build_closed_loop(request.param[1])
     return loop, FusedClosedLoop(loop)
 
 
@@ -107,10 +107,10 @@ def test_fused_and_plain_runs_agree():
 def test_blockwise_fused_loop_equals_plain(rng, tmp_path):
     """A 20-joint chain (block-diagonal maps of (11, 17, 20) coefficients): same rhs and
     torque as the plain loop."""
-    robot = fj.load_robot(fj.write_serial_chain_urdf(tmp_path / "c20.urdf", 20))
-    s = fj.Scenario(robot=robot, gains=GAINS, reference=fj.default_reference(robot.rigid),
+    robot = fj.load_robot(fj.model.write_serial_chain_urdf(tmp_path / "c20.urdf", 20))
+    s = fj.Scenario(robot=robot, gains=GAINS, reference=fj.reference.default_reference(robot.rigid),
                     initial=fj.InitialState(q=0.1))  # fmt: skip
-    plain = fj.build_closed_loop(s)
+    plain = fj.simulation.build_closed_loop(s)
     fused = FusedClosedLoop(plain)
     assert fused._CE.shape == (11, 17, 20)
     for _ in range(5):

@@ -14,7 +14,8 @@ import pinocchio as pin
 import pytest
 import urdf_snippets as U
 
-from fjrobots import InvalidParameterError, ModelLoadError, paper_robot, paper_urdf_path
+from fjrobots import InvalidParameterError, ModelLoadError, paper_robot
+from fjrobots.model import paper_urdf_path
 from fjrobots.model.analytic import ThreeLinkArmModel
 from fjrobots.model.chains import serial_chain_urdf, write_serial_chain_urdf
 from fjrobots.model.loading import (

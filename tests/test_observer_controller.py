@@ -22,7 +22,7 @@ DISTINCT_GAINS = fj.Gains(
 @pytest.fixture(scope="module", params=["pinocchio", "analytic"])
 def loop(request):
     robot = fj.paper_robot(backend=request.param, F=[0.3, 0.2, 0.1])  # F != 0 exercises F terms
-    return fj.build_closed_loop(
+    return fj.simulation.build_closed_loop(
         fj.Scenario(
             robot=robot,
             gains=DISTINCT_GAINS,

@@ -25,8 +25,9 @@ pytest.importorskip("meshcat", reason='playback needs meshcat: pip install "fjro
 psutil = pytest.importorskip("psutil")
 
 import fjrobots as fj
-from fjrobots import ModelLoadError, paper_urdf_path
+from fjrobots import ModelLoadError
 from fjrobots.cli import main
+from fjrobots.model import paper_urdf_path
 from fjrobots.viz.playback import MeshcatServer, frame_times, play, robot_geometry
 
 

@@ -20,7 +20,7 @@ from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
 
 @pytest.fixture(scope="module")
 def chain7(tmp_path_factory):
-    path = fj.write_serial_chain_urdf(tmp_path_factory.mktemp("chain") / "chain7.urdf", 7)
+    path = fj.model.write_serial_chain_urdf(tmp_path_factory.mktemp("chain") / "chain7.urdf", 7)
     return fj.load_robot(path)
 
 
@@ -83,7 +83,7 @@ def test_fast_step_matches_plain_step(which, chain7):
 def test_fast_step_block_wise_maps(tmp_path):
     """16 joints (the maps as block-diagonal kernels, (7, 17, 16) coefficients for E): same
     answers."""
-    robot = fj.load_robot(fj.write_serial_chain_urdf(tmp_path / "c.urdf", 16))
+    robot = fj.load_robot(fj.model.write_serial_chain_urdf(tmp_path / "c.urdf", 16))
     sc = fj.default_scenario(robot, t_final=0.3)
     assert fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference)._fp.C["E"].shape == (7, 17, 16)
     _check(sc, _measurements(sc))

@@ -14,14 +14,14 @@ from scipy.integrate import solve_ivp
 
 import fjrobots
 from fjrobots import (
-    FullStateDSC,
     InvalidParameterError,
-    ModelMismatch,
     RealisticLoop,
     RealTimeDSC,
     ScenarioError,
     simulate_sampled,
 )
+from fjrobots.control import FullStateDSC
+from fjrobots.model import ModelMismatch
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +75,7 @@ def test_saturated_run_never_exceeds_limit_and_plant_gets_the_clipped_torque(rob
     assert over.any()  # the paper's spike saturates: the test could fail
     np.testing.assert_allclose(res.time_saturated, 1e-3 * over.sum(axis=0))
     np.testing.assert_allclose(
-        fjrobots.realistic_metrics(res)["time_saturated"], res.time_saturated
+        fjrobots.simulation.realistic_metrics(res)["time_saturated"], res.time_saturated
     )
     # independent check: integrate the plant alone under the recorded piecewise-constant u
     dyn, n = robot.create_dynamics(), 3

@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fjrobots import InvalidParameterError, ModelLoadError, ScenarioError, paper_urdf_path
+from fjrobots import InvalidParameterError, ModelLoadError, ScenarioError
+from fjrobots.control.tuning import default_gains
+from fjrobots.model import paper_urdf_path
 from fjrobots.reference.joint import (
     QuinticReference,
     ReferenceLimitWarning,
@@ -17,7 +19,6 @@ from fjrobots.reference.joint import (
     home_pose,
 )
 from fjrobots.simulation.scenario_file import load_scenario, load_scenario_file
-from fjrobots.control.tuning import default_gains
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"

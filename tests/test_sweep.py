@@ -101,7 +101,7 @@ def test_ideal_controller_is_the_continuous_loop(tmp_path):
     spec = SweepSpec(t_final=0.05, settle=0.02, axes=(parse_parameter("controller=ideal"),))
     run_sweep(spec, out, workers=0, progress=False)
     ideal = fjrobots.simulate(fjrobots.paper_scenario(t_final=0.05))
-    m = fjrobots.realistic_metrics(ideal, settle=0.02)
+    m = fjrobots.simulation.realistic_metrics(ideal, settle=0.02)
     assert float(rows(out)[0]["rms_error"]) == pytest.approx(m["rms_error"], rel=1e-12)
     spec = SweepSpec(t_final=0.05, axes=(parse_parameter("controller=ideal"),),
                      fixed={"loop.rate": 2000.0})  # fmt: skip

@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 import fjrobots as fj
-from fjrobots.control.bounds import ModelBounds, estimate_bounds
 from fjrobots.cli import main
-from fjrobots.simulation.metrics import rms_over
+from fjrobots.control.bounds import ModelBounds, estimate_bounds
 from fjrobots.control.tuning import (
     check_proof_conditions,
     default_flexible_joint_parameters,
@@ -21,6 +20,7 @@ from fjrobots.control.tuning import (
     optimal_young_weight,
     proof_gains,
 )
+from fjrobots.simulation.metrics import rms_over
 
 
 def _bounds(M_m=0.5, C_M=0.8, H_M=100.0, f_m=0.0, omega1=2.0) -> ModelBounds:
@@ -154,7 +154,7 @@ def test_cli_gains_paper(tmp_path, capsys):
     assert "M_m" in text and "refused" in text and "300 random samples" in text
     rep = json.loads(out.read_text())
     # M_m, M_M against Appendix II's M over a dense (q2, q3) grid (the box is ±π).
-    dyn = fj.ThreeLinkArmModel().create_dynamics()
+    dyn = fj.model.ThreeLinkArmModel().create_dynamics()
     g = np.linspace(-np.pi, np.pi, 91)
     lam = np.array([np.linalg.eigvalsh(dyn.mass_matrix(np.array([0, a, c]))) for a in g for c in g])
     assert rep["bounds"]["M_m"] == pytest.approx(lam[:, 0].min(), rel=2e-3)

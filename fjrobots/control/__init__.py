@@ -1,0 +1,43 @@
+"""The observer (7)-(14), the dynamic surface controller (20)-(32), real-time steppers, baselines and gain design."""
+
+from fjrobots.control.baselines import (
+    CONTROLLERS,
+    FullStateDSC,
+    MotorPD,
+    RigidComputedTorque,
+    build_controller,
+    motor_pd_gains,
+)
+from fjrobots.control.bounds import BoundEstimate, ModelBounds, estimate_bounds
+from fjrobots.control.controller import DynamicSurfaceController
+from fjrobots.control.gains import Gains
+from fjrobots.control.observer import ObserverEstimate, VelocityObserver
+from fjrobots.control.realtime import RealTimeController, RealTimeDSC
+from fjrobots.control.tuning import (
+    check_proof_conditions,
+    default_flexible_joint_parameters,
+    default_gains,
+    proof_gains,
+)
+
+__all__ = [
+    "BoundEstimate",
+    "CONTROLLERS",
+    "DynamicSurfaceController",
+    "FullStateDSC",
+    "Gains",
+    "ModelBounds",
+    "MotorPD",
+    "ObserverEstimate",
+    "RealTimeController",
+    "RealTimeDSC",
+    "RigidComputedTorque",
+    "VelocityObserver",
+    "build_controller",
+    "check_proof_conditions",
+    "default_flexible_joint_parameters",
+    "default_gains",
+    "estimate_bounds",
+    "motor_pd_gains",
+    "proof_gains",
+]
