@@ -25,11 +25,8 @@ import numpy as np
 
 import fjrobots
 from fjrobots import RealisticLoop
-from fjrobots.studies.compare_controllers import (
-    compare_controllers,
-    comparison_figure,
-    format_comparison_table,
-)
+from fjrobots.studies.compare_controllers import compare_controllers, format_comparison_table
+from fjrobots.viz.comparisons import comparison_figure
 
 FIG = Path(__file__).resolve().parent / "figures"
 

@@ -10,7 +10,8 @@ import pytest
 import fjrobots
 from fjrobots import RealisticLoop
 from fjrobots.cli import main
-from fjrobots.control import CONTROLLERS, MotorPD, RigidComputedTorque, build_controller
+from fjrobots.control import MotorPD, RigidComputedTorque
+from fjrobots.simulation.controllers import CONTROLLERS, build_controller
 
 
 @pytest.fixture(scope="module")

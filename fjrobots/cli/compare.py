@@ -8,33 +8,12 @@ import json
 from pathlib import Path
 
 from fjrobots.cli import floats, write_json
+from fjrobots.simulation.presets import scenario_by_name
 
-__all__ = ["add_loop_options", "loop_from_args", "register", "scenario_by_name"]
+__all__ = ["add_loop_options", "loop_from_args", "register"]
 
 #: Scenario names accepted on the command line.
 SCENARIOS = ("paper", "paper-analytic")
-
-
-def scenario_by_name(name: str, *, t_final: float, observer: str = "zero", lock=None,
-                     root: str | None = None, tip: str | None = None):  # fmt: skip
-    """A scenario from a name: ``paper``, ``paper-analytic``, a scenario TOML file, or a robot
-    (URDF path or example-robot-data name) with the toolkit's defaults. ``t_final`` replaces
-    the scenario's horizon; ``observer`` applies to the paper scenarios; ``lock``, ``root``
-    and ``tip`` choose the chain of a robot (as in :func:`fjrobots.load_robot`)."""
-    from fjrobots.simulation.scenario import paper_scenario
-
-    if name == "paper":
-        return paper_scenario(t_final=t_final, observer=observer)
-    if name == "paper-analytic":
-        return paper_scenario(backend="analytic", t_final=t_final, observer=observer)
-    if name.endswith(".toml"):
-        from fjrobots.simulation.scenario_file import load_scenario
-
-        return load_scenario(name).replace(t_final=t_final)
-    from fjrobots.simulation.defaults import default_scenario
-    from fjrobots.model.loading import load_robot
-
-    return default_scenario(load_robot(name, lock=lock, root=root, tip=tip), t_final=t_final)
 
 
 def add_loop_options(p: argparse.ArgumentParser) -> None:
@@ -93,7 +72,7 @@ def loop_from_args(args: argparse.Namespace):
 
 
 def register(sub) -> None:
-    from fjrobots.control.baselines import CONTROLLERS
+    from fjrobots.simulation.controllers import CONTROLLERS
 
     p = sub.add_parser(
         "compare-controllers",
@@ -139,7 +118,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fjrobots.studies.compare_controllers import compare_controllers, comparison_figure, format_comparison_table
+    from fjrobots.studies.compare_controllers import compare_controllers, format_comparison_table
+    from fjrobots.viz.comparisons import comparison_figure
 
     names = tuple(c for c in args.controllers.replace(" ", "").split(",") if c)
     from fjrobots.exceptions import ModelLoadError

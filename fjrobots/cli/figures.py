@@ -43,8 +43,8 @@ def _writing(out, fn, *args):
 
 
 def run_plot(args: argparse.Namespace) -> int:
-    from fjrobots.viz.plotting import paper_figures
     from fjrobots.simulation.result import SimulationResult
+    from fjrobots.viz.plotting import paper_figures
 
     result = SimulationResult.load(args.result)
     out = Path(args.out) if args.out else Path(args.result).parent
@@ -65,8 +65,9 @@ def _labels(pa: str, a, pb: str, b) -> tuple[str, str]:
 
 
 def run_compare(args: argparse.Namespace) -> int:
-    from fjrobots.studies.compare import compare_figures, compare_runs, format_differences
     from fjrobots.simulation.result import SimulationResult
+    from fjrobots.studies.compare import compare_runs, format_differences
+    from fjrobots.viz.comparisons import compare_figures
 
     a, b = SimulationResult.load(args.a), SimulationResult.load(args.b)
     la, lb = _labels(args.a, a, args.b, b)

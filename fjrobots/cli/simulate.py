@@ -136,8 +136,8 @@ def _from_file(args):
 
 
 def _from_robot(args):
-    from fjrobots.simulation.defaults import default_scenario
     from fjrobots.model.loading import load_robot
+    from fjrobots.simulation.defaults import default_scenario
 
     robot = load_robot(args.robot, J=args.J, B=args.B, Km=args.Km, F=args.F,
                        lock=args.lock, root=args.root, tip=args.tip)  # fmt: skip

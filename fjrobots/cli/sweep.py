@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         random=args.random,
         seed=args.seed,
     )
-    from fjrobots.cli.compare import scenario_by_name
+    from fjrobots.simulation.presets import scenario_by_name
 
     scenario_by_name(spec.scenario, t_final=spec.t_final)  # a bad name fails before any run
     counts = run_sweep(spec, args.out, workers=args.workers, progress=not args.quiet,

@@ -1,11 +1,9 @@
 """The observer (7)-(14), the dynamic surface controller (20)-(32), real-time steppers, baselines and gain design."""
 
 from fjrobots.control.baselines import (
-    CONTROLLERS,
     FullStateDSC,
     MotorPD,
     RigidComputedTorque,
-    build_controller,
     motor_pd_gains,
 )
 from fjrobots.control.bounds import BoundEstimate, ModelBounds, estimate_bounds
@@ -22,7 +20,6 @@ from fjrobots.control.tuning import (
 
 __all__ = [
     "BoundEstimate",
-    "CONTROLLERS",
     "DynamicSurfaceController",
     "FullStateDSC",
     "Gains",
@@ -33,7 +30,6 @@ __all__ = [
     "RealTimeDSC",
     "RigidComputedTorque",
     "VelocityObserver",
-    "build_controller",
     "check_proof_conditions",
     "default_flexible_joint_parameters",
     "default_gains",

@@ -34,18 +34,16 @@ import math
 import numpy as np
 
 from fjrobots._validation import ArrayLike, per_joint, positive_scalar, vector
-from fjrobots.exceptions import InvalidParameterError
 from fjrobots.control.observer import ObserverEstimate
-from fjrobots.control.realtime import RealTimeController, RealTimeDSC, check_step_time
-from fjrobots.reference.joint import Reference
+from fjrobots.control.realtime import RealTimeDSC, check_step_time
+from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.reference.joint import Reference
 
 __all__ = [
-    "CONTROLLERS",
     "FullStateDSC",
     "MotorPD",
     "RigidComputedTorque",
-    "build_controller",
     "motor_pd_gains",
 ]
 
@@ -261,33 +259,3 @@ class RigidComputedTorque(_MotorSideBase):
         ref = self.reference.sample(t)
         a = ref.a + self.Kd * (ref.v - vm) + self.Kp * (ref.q - qm)
         return self._dyn.inverse_dynamics(qm, vm, a) + r.J * a + (r.B + r.F) * vm
-
-
-#: Controller names accepted by :func:`build_controller` and the CLI, with one-line summaries.
-CONTROLLERS = {
-    "dsc": "output-feedback DSC with the velocity observer (the paper)",
-    "dsc-full-state": "the same DSC with the true velocities (full-state feedback)",
-    "motor-pd": "motor-side PD + gravity compensation, filtered motor-encoder velocity",
-    "rigid-ct": "rigid-joint computed torque on the motor position (ignores flexibility)",
-}
-
-
-def build_controller(name: str, scenario, loop) -> RealTimeController:
-    """The controller ``name`` for ``scenario`` (nominal model, gains, reference) and ``loop``
-    (rate, discretisation; the torque limit, if ``loop.limit_known``, for the DSCs: they then
-    clip their command and their observer integrates the clipped torque)."""
-    if name not in CONTROLLERS:
-        raise InvalidParameterError(
-            f"controller {name!r} is unknown; choose one of {', '.join(CONTROLLERS)}."
-        )
-    robot, gains, ref = scenario.nominal, scenario.gains, scenario.reference
-    if name in ("dsc", "dsc-full-state"):
-        from fjrobots.simulation.sampled import resolve_torque_limit
-
-        cls = RealTimeDSC if name == "dsc" else FullStateDSC
-        limit = resolve_torque_limit(loop, robot) if loop.limit_known else None
-        return cls(robot, gains, ref, rate=loop.rate, discretisation=loop.discretisation,
-                   substeps=loop.substeps, torque_limit=limit)  # fmt: skip
-    if name == "motor-pd":
-        return MotorPD(robot, ref)
-    return RigidComputedTorque(robot, ref)

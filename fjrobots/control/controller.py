@@ -26,8 +26,8 @@ import numpy as np
 
 from fjrobots.control.gains import Gains
 from fjrobots.control.observer import ObserverEstimate
-from fjrobots.reference.joint import ReferenceSample
 from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.reference.joint import ReferenceSample
 
 __all__ = ["DynamicSurfaceController"]
 

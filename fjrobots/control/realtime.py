@@ -60,12 +60,12 @@ import numpy as np
 
 from fjrobots._validation import ArrayLike, per_joint, vector
 from fjrobots.control.controller import DynamicSurfaceController
-from fjrobots.exceptions import InvalidParameterError
 from fjrobots.control.gains import Gains
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
-from fjrobots.reference.joint import Reference, SinusoidReference
-from fjrobots.model.rigid_body import PinocchioModel
+from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.model.rigid_body import PinocchioModel
+from fjrobots.reference.joint import Reference, SinusoidReference
 
 __all__ = ["DISCRETISATIONS", "RealTimeController", "RealTimeDSC", "check_step_time"]
 

@@ -46,11 +46,11 @@ import numpy as np
 
 from fjrobots._validation import ArrayLike, positive_scalar
 from fjrobots.control.bounds import ModelBounds
-from fjrobots.exceptions import InvalidParameterError
 from fjrobots.control.gains import Gains
-from fjrobots.reference.joint import home_pose
-from fjrobots.model.rigid_body import RigidBodyModel
+from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.model.rigid_body import RigidBodyModel
+from fjrobots.reference.joint import home_pose
 
 __all__ = [
     "DEFAULT_JOINT_FREQUENCY",

@@ -39,8 +39,8 @@ import pinocchio as pin
 
 from fjrobots._validation import ArrayLike
 from fjrobots.exceptions import InvalidParameterError, ModelLoadError
-from fjrobots.model.rigid_body import PinocchioModel
 from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.model.rigid_body import PinocchioModel
 from fjrobots.model.urdf import _parse_xml, check_urdf_tree
 
 __all__ = [

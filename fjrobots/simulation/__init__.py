@@ -1,6 +1,7 @@
 """Scenarios, the closed loop (plain and fused), integrators, the drivers, results and metrics."""
 
 from fjrobots.simulation.closed_loop import ClosedLoop, StateLayout
+from fjrobots.simulation.controllers import CONTROLLERS, build_controller
 from fjrobots.simulation.defaults import default_scenario, equilibrium_initial_state
 from fjrobots.simulation.metrics import compute_metrics
 from fjrobots.simulation.result import SimulationResult
@@ -21,6 +22,8 @@ from fjrobots.simulation.scenario_file import ScenarioFile, load_scenario, load_
 from fjrobots.simulation.simulate import build_closed_loop, simulate
 
 __all__ = [
+    "CONTROLLERS",
+    "build_controller",
     "ClosedLoop",
     "InitialState",
     "IntegratorOptions",

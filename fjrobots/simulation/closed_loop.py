@@ -18,8 +18,8 @@ import numpy as np
 
 from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
-from fjrobots.reference.joint import Reference
 from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.reference.joint import Reference
 
 __all__ = ["ClosedLoop", "StateLayout"]
 

@@ -12,10 +12,10 @@ import numpy as np
 
 from fjrobots._validation import ArrayLike, vector
 from fjrobots.control.gains import Gains
-from fjrobots.reference.joint import Reference, check_reference_limits, default_reference
-from fjrobots.model.plant import FlexibleJointRobot
-from fjrobots.simulation.scenario import InitialState, IntegratorOptions, Scenario
 from fjrobots.control.tuning import default_gains
+from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.reference.joint import Reference, check_reference_limits, default_reference
+from fjrobots.simulation.scenario import InitialState, IntegratorOptions, Scenario
 
 __all__ = ["default_scenario", "equilibrium_initial_state"]
 

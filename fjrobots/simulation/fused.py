@@ -32,9 +32,9 @@ import os
 import numpy as np
 import pinocchio as pin
 
-from fjrobots.simulation.closed_loop import ClosedLoop
-from fjrobots.reference.joint import SinusoidReference
 from fjrobots.model.rigid_body import PinocchioModel
+from fjrobots.reference.joint import SinusoidReference
+from fjrobots.simulation.closed_loop import ClosedLoop
 
 __all__ = ["FusedClosedLoop", "supports_fused"]
 

@@ -28,26 +28,26 @@ from typing import Literal
 import numpy as np
 from scipy import integrate
 
-from fjrobots._validation import per_joint, positive_scalar
+from fjrobots._validation import positive_scalar
+from fjrobots.control.realtime import DISCRETISATIONS, RealTimeController
 from fjrobots.exceptions import (
     InvalidParameterError,
     ScenarioError,
     SimulationDivergedError,
     SimulationError,
 )
-from fjrobots.simulation.metrics import rms_over
 from fjrobots.model.mismatch import ModelMismatch
-from fjrobots.control.realtime import DISCRETISATIONS, RealTimeController
+from fjrobots.simulation.controllers import build_controller, resolve_torque_limit
+from fjrobots.simulation.metrics import rms_over
 from fjrobots.simulation.result import SimulationResult
-from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.simulation.scenario import Scenario
+from fjrobots.simulation.simulate import progress_reporter, run_metadata
 
 __all__ = [
     "PLANT_METHODS",
     "RealisticLoop",
     "SampledResult",
     "realistic_metrics",
-    "resolve_torque_limit",
     "simulate_sampled",
 ]
 
@@ -214,29 +214,6 @@ class RealisticLoop:
         return k
 
 
-def resolve_torque_limit(loop: RealisticLoop, plant: FlexibleJointRobot) -> np.ndarray | None:
-    """The per-joint torque limits [N m] (n,) of ``loop`` for ``plant``, or None."""
-    lim = loop.torque_limit
-    if lim is None:
-        return None
-    if isinstance(lim, str):  # "urdf"
-        eff = getattr(plant.rigid, "effort_limits", None)
-        if eff is None:
-            raise InvalidParameterError(
-                "torque_limit='urdf' needs a URDF (Pinocchio) model; this robot has none. "
-                "Give the limits as numbers."
-            )
-        eff = np.asarray(eff, dtype=float)
-        if not np.all(np.isfinite(eff)) or np.any(eff <= 0):
-            raise InvalidParameterError(
-                f"The URDF's effort limits {eff.tolist()} are not all finite and > 0; give "
-                "torque_limit as numbers."
-            )
-        return eff
-    return np.array(per_joint(lim, plant.n, "torque_limit", positive=True,
-                              joint_names=plant.joint_names))  # fmt: skip
-
-
 @dataclass(frozen=True, eq=False)
 class SampledResult(SimulationResult):
     """A sampled-data run: the :class:`SimulationResult` arrays, one row per sample time.
@@ -282,7 +259,7 @@ def simulate_sampled(
             horizon. ``scenario.integrator`` and the output spacings are not used: the
             plant solver is ``loop.plant_method`` and one row is recorded per sample.
         loop: Sampling, sensor, limit and mismatch options; default :meth:`RealisticLoop.paper`.
-        controller: A name from :data:`fjrobots.control.baselines.CONTROLLERS` (built on the nominal
+        controller: A name from :data:`fjrobots.simulation.controllers.CONTROLLERS` (built on the nominal
             model with the scenario's gains and reference, at ``loop.rate``) or a ready
             :class:`~fjrobots.control.realtime.RealTimeController`.
         progress: ``True`` for a tqdm bar on stderr, or a callable ``progress(t, t_final)``.
@@ -293,7 +270,6 @@ def simulate_sampled(
         InvalidParameterError: an unknown controller name or a bad option.
         SimulationDivergedError: the plant state left ``loop.divergence_bound`` or became NaN.
     """
-    from fjrobots.control.baselines import build_controller
 
     loop = RealisticLoop.paper() if loop is None else loop
     if not isinstance(loop, RealisticLoop):
@@ -345,7 +321,7 @@ def simulate_sampled(
     x = np.concatenate((init["q"], init["v"], init["qm"], init["vm"]))
     buf: deque = deque(maxlen=loop.delay + 1)  # the last delay + 1 measurements
     solver_cls = PLANT_METHODS[loop.plant_method]
-    report, close = _progress(progress, float(scenario.t_final))
+    report, close = progress_reporter(progress, float(scenario.t_final))
     wall0 = time.perf_counter()
     nfev, success, message, failure, k_done = 0, True, "The run reached t_final.", None, 0
     h_first = None
@@ -408,9 +384,7 @@ def simulate_sampled(
     k = k_done
     ts = t_grid[:k]
     ref = scenario.reference.sample(ts)
-    from fjrobots.simulation.simulate import _metadata
-
-    meta = _metadata(scenario)
+    meta = run_metadata(scenario)
     meta.update(
         controller=ctrl.name,
         sampled=True,
@@ -518,8 +492,3 @@ def realistic_metrics(result: SimulationResult, *, settle: float = 2.0) -> dict:
         "success": bool(result.success),
     }
 
-
-def _progress(progress, T: float):
-    from fjrobots.simulation.simulate import _progress as p
-
-    return p(progress, T)

@@ -10,11 +10,11 @@ from typing import Literal
 import numpy as np
 
 from fjrobots._validation import ArrayLike, positive_scalar, vector
-from fjrobots.model.analytic import ThreeLinkArmModel
-from fjrobots.exceptions import InvalidParameterError, ScenarioError
 from fjrobots.control.gains import Gains
-from fjrobots.reference.joint import Reference, SinusoidReference
+from fjrobots.exceptions import InvalidParameterError, ScenarioError
+from fjrobots.model.analytic import ThreeLinkArmModel
 from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.reference.joint import Reference, SinusoidReference
 
 __all__ = [
     "InitialState",

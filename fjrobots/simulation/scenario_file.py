@@ -184,7 +184,7 @@ def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
 
 
 def _build(path: Path, data: dict) -> ScenarioFile:
-    from fjrobots.simulation.defaults import default_scenario, equilibrium_initial_state
+    from fjrobots.control.tuning import default_gains
     from fjrobots.model.loading import load_robot, resolve_source
     from fjrobots.reference.joint import (
         QuinticReference,
@@ -193,8 +193,8 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         default_reference,
         home_pose,
     )
+    from fjrobots.simulation.defaults import default_scenario, equilibrium_initial_state
     from fjrobots.simulation.scenario import InitialState, IntegratorOptions
-    from fjrobots.control.tuning import default_gains
 
     rt = data.get("robot", {})
     source = rt["source"]

@@ -17,16 +17,16 @@ import numpy as np
 from scipy import integrate
 
 from fjrobots import __version__
-from fjrobots.simulation.closed_loop import ClosedLoop
 from fjrobots.control.controller import DynamicSurfaceController
-from fjrobots.exceptions import InvalidParameterError, SimulationDivergedError, SimulationError
-from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
 from fjrobots.control.observer import VelocityObserver
+from fjrobots.exceptions import InvalidParameterError, SimulationDivergedError, SimulationError
+from fjrobots.simulation.closed_loop import ClosedLoop
+from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
 from fjrobots.simulation.radau import load_kernels, radau_integrate
 from fjrobots.simulation.result import SimulationResult
 from fjrobots.simulation.scenario import Scenario
 
-__all__ = ["build_closed_loop", "simulate"]
+__all__ = ["build_closed_loop", "progress_reporter", "run_metadata", "simulate"]
 
 class _Radau(integrate.Radau):
     """scipy's Radau with LU factorisations and solves going straight to LAPACK.
@@ -127,7 +127,7 @@ def simulate(
 
     if isinstance(fun, FusedClosedLoop) and opts.method in ("Radau", "Radau9"):
         load_kernels(5 if opts.method == "Radau9" else 3)  # first run of a process: ~0.2 s
-    report, close = _progress(progress, T)
+    report, close = progress_reporter(progress, T)
     wall0 = time.perf_counter()
     try:
         if isinstance(fun, FusedClosedLoop) and opts.method in ("Radau", "Radau9"):
@@ -154,7 +154,7 @@ def simulate(
         "atol": opts.atol,
     }
     return SimulationResult(
-        **result, success=success, message=message, stats=stats, metadata=_metadata(scenario)
+        **result, success=success, message=message, stats=stats, metadata=run_metadata(scenario)
     )
 
 
@@ -274,7 +274,8 @@ def _record(scenario: Scenario, loop: ClosedLoop, t: np.ndarray, ys: np.ndarray,
     }
 
 
-def _metadata(s: Scenario) -> dict:
+def run_metadata(s: Scenario) -> dict:
+    """The JSON-able description of ``s`` saved with its result (robot, gains, start)."""
     r = s.robot
     init = s.initial.resolve(r.n)
     rigid = r.rigid
@@ -299,7 +300,9 @@ def _metadata(s: Scenario) -> dict:
     }
 
 
-def _progress(progress, T: float):
+def progress_reporter(progress, T: float):
+    """``(report(t), close())`` for a run of ``T`` s: ``progress`` is a bool (a tqdm bar) or a
+    callable ``progress(t, T)``."""
     if callable(progress):
         return (lambda t: progress(t, T)), (lambda: None)
     if not progress:

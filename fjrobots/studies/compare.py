@@ -7,15 +7,12 @@ the time span both cover).
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 
 from fjrobots.exceptions import ResultFileError
 from fjrobots.simulation.result import SimulationResult
 
-__all__ = ["COMPARED", "RunDifference", "compare_figures", "compare_runs", "format_differences"]
+__all__ = ["COMPARED", "RunDifference", "compare_runs", "format_differences"]
 
 #: The compared series: attribute, symbol, unit, what it is.
 COMPARED = (
@@ -80,54 +77,3 @@ def format_differences(d: RunDifference) -> str:
     lines.append(f"Δ = {d.labels[1]} - {d.labels[0]} over 0-{d.t[-1]:g} s"
                  + ("" if d.same_grid else f" ({d.labels[1]} interpolated)"))  # fmt: skip
     return "\n".join(lines)
-
-
-def compare_figures(d: RunDifference, out_dir: str | os.PathLike) -> list[Path]:
-    """One PNG per compared series: both runs overlaid per joint (left), |B - A| log (right)."""
-    from fjrobots.viz.plotting import _plt
-
-    plt = _plt()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    la, lb = d.labels
-    t_clip = min(0.1, 0.2 * float(d.t[-1]))  # [s]
-    for key, sym, unit, what in COMPARED:
-        n = d.a[key].shape[1]
-        fig, axes = plt.subplots(n, 2, figsize=(11, 2.3 * n + 0.8), sharex=True, squeeze=False)
-        for j in range(n):
-            a0, a1 = axes[j]
-            a0.plot(d.t, d.a[key][:, j], color="k", lw=1.4, label=la)
-            a0.plot(d.t, d.b[key][:, j], color="C1", lw=1.0, ls="--", label=lb)
-            clip = ""
-            if key in ("u", "v_hat", "vm_hat"):  # the start-up spike would hide the rest
-                late = d.t >= t_clip
-                both = np.concatenate((d.a[key][late, j], d.b[key][late, j]))
-                lo, hi = np.min(both), np.max(both)
-                pad = 0.1 * (hi - lo) + 1e-3
-                a0.set_ylim(lo - pad, hi + pad)
-                clip = f" (y range of t ≥ {t_clip:g} s; the start-up peak is clipped)"
-            a0.set_ylabel(f"{sym} [{unit}]")
-            a0.set_title(f"({chr(97 + 2 * j)}) {d.joint_names[j]}: {sym}{clip}", fontsize=9,
-                         loc="left")  # fmt: skip
-            err = np.abs(d.diff[key][:, j])
-            if np.any(err > 0):
-                a1.semilogy(d.t, np.where(err > 0, err, np.nan), color="C3", lw=0.8)
-            else:
-                a1.text(0.5, 0.5, "identical (difference 0)", ha="center", va="center",
-                        transform=a1.transAxes)
-            a1.set_ylabel(f"|Δ{sym}| [{unit}]")
-            a1.set_title(f"({chr(98 + 2 * j)}) {d.joint_names[j]}: |{lb} - {la}|, log scale",
-                         fontsize=9, loc="left")  # fmt: skip
-            for ax in (a0, a1):
-                ax.grid(alpha=0.3)
-        axes[0, 0].legend(loc="upper right", fontsize=8)
-        for ax in axes[-1]:
-            ax.set_xlabel("time [s]")
-        fig.suptitle(f"{what} {sym}: {la} vs {lb}")
-        fig.tight_layout()
-        p = out / f"compare_{key}.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
-    return paths

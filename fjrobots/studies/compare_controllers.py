@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
-import numpy as np
-
-from fjrobots.control.baselines import CONTROLLERS
 from fjrobots.exceptions import InvalidParameterError
-from fjrobots.simulation.sampled import RealisticLoop, SampledResult, realistic_metrics, simulate_sampled
+from fjrobots.simulation.controllers import CONTROLLERS
+from fjrobots.simulation.sampled import (
+    RealisticLoop,
+    SampledResult,
+    realistic_metrics,
+    simulate_sampled,
+)
 from fjrobots.simulation.scenario import Scenario
 
-__all__ = ["compare_controllers", "comparison_figure", "format_comparison_table"]
+__all__ = ["compare_controllers", "format_comparison_table"]
 
 
 def compare_controllers(
@@ -78,52 +78,3 @@ def format_comparison_table(metrics: dict[str, dict], *, markdown: bool = False)
     fmt = lambda r: "  ".join(f"{c:<{w[i]}}" if i in (0, 7) else f"{c:>{w[i]}}"
                               for i, c in enumerate(r)).rstrip()  # fmt: skip
     return "\n".join([fmt(head), *(fmt(r) for r in rows)])
-
-
-def comparison_figure(results: dict[str, SampledResult], path: str | os.PathLike,
-                      *, title: str = "") -> Path:  # fmt: skip
-    """Three panels: joint-1 tracking, |q - q_d| (log) and max_j |u_j| (log), per controller.
-    Written atomically to ``path`` (PNG)."""
-    import tempfile
-
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
-    first = next(iter(results.values()))
-    ax[0].plot(first.t, first.q_d[:, 0], "k--", lw=1.2, label="q_d1")
-    for name, r in results.items():
-        lab = name + ("" if r.success else " (diverged)")
-        ax[0].plot(r.t, r.q[:, 0], lw=1, label=lab)
-        ax[1].semilogy(r.t, np.maximum(np.linalg.norm(r.tracking_error, axis=1), 1e-12), lw=1,
-                       label=lab)  # fmt: skip
-        ax[2].semilogy(r.t, np.maximum(np.abs(r.u).max(axis=1), 1e-6), lw=1, label=lab)
-    lim = first.torque_limit
-    if lim is not None:
-        ax[2].axhline(float(np.max(lim)), color="k", ls=":", lw=1, label="torque limit")
-    ax[0].set_ylabel("q1 [rad]")
-    ax[1].set_ylabel("|q - q_d| [rad]")
-    ax[2].set_ylabel("max_j |u_j| [N m]")
-    ax[2].set_xlabel("t [s]")
-    for a in ax:
-        a.grid(True, which="both", alpha=0.3)
-    ax[0].legend(fontsize=8, ncol=3, loc="best")
-    ax[2].legend(fontsize=8, ncol=3, loc="upper right")
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    finally:
-        plt.close(fig)
-    return path

@@ -16,7 +16,7 @@ A parameter is named ``namespace.field``:
 ``scenario.t_final``, ``scenario.observer``
     the horizon [s] and the observer start.
 ``controller``
-    a name from :data:`fjrobots.control.baselines.CONTROLLERS`, or ``ideal``: the paper's ideal
+    a name from :data:`fjrobots.simulation.controllers.CONTROLLERS`, or ``ideal``: the paper's ideal
     continuous-time loop (:func:`fjrobots.simulate`, no sampling; ``loop.*`` and
     ``mismatch.*`` must then be left at their defaults).
 
@@ -187,7 +187,7 @@ def parse_parameter(text: str) -> Axis:
     if not vals:
         raise InvalidParameterError(f"parameter {name!r} has no values.")
     if name == "controller":
-        from fjrobots.control.baselines import CONTROLLERS
+        from fjrobots.simulation.controllers import CONTROLLERS
 
         for v in vals:
             if v not in (*CONTROLLERS, "ideal"):
@@ -298,7 +298,7 @@ def run_one(spec_scenario, t_final: float, settle: float, params: dict) -> dict:
     for a user-level failure)."""
     import time
 
-    from fjrobots.cli.compare import scenario_by_name
+    from fjrobots.simulation.presets import scenario_by_name
     from fjrobots.simulation.sampled import realistic_metrics, simulate_sampled
 
     t0 = time.perf_counter()

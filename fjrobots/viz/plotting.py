@@ -19,7 +19,7 @@ import numpy as np
 
 from fjrobots.simulation.result import SimulationResult
 
-__all__ = ["FIGURES", "paper_figures"]
+__all__ = ["FIGURES", "paper_figures", "pyplot"]
 
 FIGURES = {
     "fig1_link_velocity.png": "x2 = q̇ and its estimate x̂2",
@@ -31,7 +31,8 @@ FIGURES = {
 }
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (files only; imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -47,7 +48,7 @@ def _colors(n):
 def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str):
     """Per joint: (left) the whole run, its y-range set by t >= 0.2 s so the start-up spike
     does not flatten the rest; (right) the first 0.5 s, unclipped, where the estimate converges."""
-    plt = _plt()
+    plt = pyplot()
     n = r.n
     fig, axes = plt.subplots(n, 2, figsize=(11, 2.2 * n + 0.6), squeeze=False,
                              gridspec_kw={"width_ratios": [2, 1]})  # fmt: skip
@@ -76,7 +77,7 @@ def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str
 
 def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
     """Two panels per series: linear, and |.| on a log scale (the steady state)."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(len(series), 2, figsize=(11, 3.0 * len(series) + 0.6), squeeze=False)
     for row, (x, lab, yl) in enumerate(zip(series, labels, ylabel)):
         for j, c in enumerate(_colors(r.n)):
@@ -97,7 +98,7 @@ def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
 
 
 def _tracking(r: SimulationResult):
-    plt = _plt()
+    plt = pyplot()
     n = r.n
     fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n + 0.6), sharex=True, squeeze=False)
     for j, ax in enumerate(axes[:, 0]):
@@ -114,7 +115,7 @@ def _tracking(r: SimulationResult):
 
 
 def _torque(r: SimulationResult):
-    plt = _plt()
+    plt = pyplot()
     fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 3.8))
     window = r.t <= min(0.05, r.t[-1])
     for j, c in enumerate(_colors(r.n)):
@@ -136,7 +137,7 @@ def _torque(r: SimulationResult):
 
 def paper_figures(result: SimulationResult, out_dir: str | os.PathLike) -> list[Path]:
     """Write the six PNG figures of :data:`FIGURES` into ``out_dir``; return their paths."""
-    plt = _plt()
+    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     r = result

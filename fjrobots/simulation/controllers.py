@@ -1,0 +1,70 @@
+"""The registry of controllers a sampled run can use, by name (``dsc``, ``motor-pd``, ...).
+
+Each name maps to a one-line summary; :func:`build_controller` makes the real-time stepper for
+a scenario (its nominal model, gains and reference) and a sampled loop (rate, discretisation,
+torque limit). Studies and the command line list and pick controllers through this module.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fjrobots._validation import per_joint
+from fjrobots.control.baselines import FullStateDSC, MotorPD, RigidComputedTorque
+from fjrobots.control.realtime import RealTimeController, RealTimeDSC
+from fjrobots.exceptions import InvalidParameterError
+from fjrobots.model.plant import FlexibleJointRobot
+
+__all__ = ["CONTROLLERS", "build_controller", "resolve_torque_limit"]
+
+
+#: Controller names accepted by :func:`build_controller` and the CLI, with one-line summaries.
+CONTROLLERS = {
+    "dsc": "output-feedback DSC with the velocity observer (the paper)",
+    "dsc-full-state": "the same DSC with the true velocities (full-state feedback)",
+    "motor-pd": "motor-side PD + gravity compensation, filtered motor-encoder velocity",
+    "rigid-ct": "rigid-joint computed torque on the motor position (ignores flexibility)",
+}
+
+
+def build_controller(name: str, scenario, loop) -> RealTimeController:
+    """The controller ``name`` for ``scenario`` (nominal model, gains, reference) and ``loop``
+    (rate, discretisation; the torque limit, if ``loop.limit_known``, for the DSCs: they then
+    clip their command and their observer integrates the clipped torque)."""
+    if name not in CONTROLLERS:
+        raise InvalidParameterError(
+            f"controller {name!r} is unknown; choose one of {', '.join(CONTROLLERS)}."
+        )
+    robot, gains, ref = scenario.nominal, scenario.gains, scenario.reference
+    if name in ("dsc", "dsc-full-state"):
+        cls = RealTimeDSC if name == "dsc" else FullStateDSC
+        limit = resolve_torque_limit(loop, robot) if loop.limit_known else None
+        return cls(robot, gains, ref, rate=loop.rate, discretisation=loop.discretisation,
+                   substeps=loop.substeps, torque_limit=limit)  # fmt: skip
+    if name == "motor-pd":
+        return MotorPD(robot, ref)
+    return RigidComputedTorque(robot, ref)
+
+
+def resolve_torque_limit(loop, plant: FlexibleJointRobot) -> np.ndarray | None:
+    """The per-joint torque limits [N m] (n,) of ``loop`` (its ``torque_limit``: None, a number,
+    one per joint, or ``"urdf"``) for ``plant``, or None."""
+    lim = loop.torque_limit
+    if lim is None:
+        return None
+    if isinstance(lim, str):  # "urdf"
+        eff = getattr(plant.rigid, "effort_limits", None)
+        if eff is None:
+            raise InvalidParameterError(
+                "torque_limit='urdf' needs a URDF (Pinocchio) model; this robot has none. "
+                "Give the limits as numbers."
+            )
+        eff = np.asarray(eff, dtype=float)
+        if not np.all(np.isfinite(eff)) or np.any(eff <= 0):
+            raise InvalidParameterError(
+                f"The URDF's effort limits {eff.tolist()} are not all finite and > 0; give "
+                "torque_limit as numbers."
+            )
+        return eff
+    return np.array(per_joint(lim, plant.n, "torque_limit", positive=True,
+                              joint_names=plant.joint_names))  # fmt: skip
