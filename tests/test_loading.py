@@ -286,6 +286,18 @@ def test_zero_or_negative_mass(tmp_path, mass):
         load_rigid_model(U.write(tmp_path, U.two_link(U.inertial(mass=float(mass)))))
 
 
+def test_negative_mass_on_a_link_fixed_to_a_moving_one(tmp_path):
+    """A tool of negative mass bolted (fixed joint) to the last link: the body the joint moves
+    still has a positive total mass (1 - 0.4 kg), so only the per-link check can refuse it."""
+    text = U.robot(
+        '<link name="base"/>', U.link("l1"), U.link("l2"), U.link("tool", U.inertial(mass=-0.4)),
+        U.joint("j1", "base", "l1", z=0.0), U.joint("j2", "l1", "l2"),
+        U.joint("mount", "l2", "tool", jtype="fixed"),
+    )  # fmt: skip
+    with pytest.raises(ModelLoadError, match=r"link 'tool' has mass -0.4 kg"):
+        load_rigid_model(U.write(tmp_path, text))
+
+
 def test_unknown_lock_joint_lists_the_real_ones(tmp_path):
     with pytest.raises(ModelLoadError, match=r"'elbow'.*does not exist.*'j1', 'j2'"):
         load_rigid_model(U.write(tmp_path, U.two_link()), lock={"elbow": 0.0})

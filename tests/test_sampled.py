@@ -340,3 +340,21 @@ def test_discretisations_advance_the_frozen_input_laws_as_documented(robot):
     x_bar = xf0 + tau * xf_dot0
     np.testing.assert_allclose(xf1, x_bar + (xf0 - x_bar) * np.exp(-h / tau), rtol=1e-12)
     np.testing.assert_allclose(z1, w0[:12] + h * rate0[:12], rtol=1e-13)
+
+
+def test_sampled_result_loads_back_as_itself(tmp_path):
+    """A sampled run's file keeps what only a sampled run has: the commanded torque before the
+    limit, the measured positions, the limits and the controller's name."""
+    from fjrobots.simulation import SampledResult, SimulationResult
+
+    sc = fjrobots.paper_scenario(t_final=0.02)
+    r = simulate_sampled(sc, RealisticLoop(torque_limit=50.0))
+    assert np.any(np.abs(r.u_command) > 50.0)  # the paper's start saturates: u != u_command
+    back = SimulationResult.load(r.save(tmp_path / "r.npz"))
+    assert type(back) is SampledResult and back.controller == r.controller == "dsc"
+    for k in ("u", "u_command", "q_meas", "qm_meas", "torque_limit", "time_saturated"):
+        np.testing.assert_array_equal(getattr(back, k), getattr(r, k))
+    ideal = fjrobots.simulate(fjrobots.paper_scenario(t_final=0.02))
+    assert type(SimulationResult.load(ideal.save(tmp_path / "i.npz"))) is SimulationResult
+    with pytest.raises(fjrobots.ResultFileError, match="kind 'ideal'"):
+        SampledResult.load(tmp_path / "i.npz")

@@ -3,7 +3,7 @@
 An explicit-state stepper: its state is the three first-order filters
 ``xf = [x2f, x3f, x4f]`` of shape (3n,). Each call receives the time, the measured link and motor
 positions, the observer's estimate and the reference sample; it returns the torque u and dxf/dt.
-It never sees the true velocities. Only known signals enter the law (NOTES.md): the terms
+It never sees the true velocities. Only known signals enter the law (docs/paper_notes.md): the terms
 l1 x̃2 and l2 x̃4 of (23) and (31) belong to the analysis, not to the law.
 
 With S1 = q - q_d::

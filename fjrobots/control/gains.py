@@ -16,7 +16,7 @@ class Gains:
 
     The matrix gains are multiples of the identity, as in the paper (``D1 = D1 * I``...).
     D2 and D4 are the paper's *new* observer gains: the observer uses
-    D̄2 = D2 + l1 M(q) D1 and D̄4 = D4 + l2 D3 (see ``shared/paper/NOTES.md``).
+    D̄2 = D2 + l1 M(q) D1 and D̄4 = D4 + l2 D3 (see ``docs/paper_notes.md``).
 
     Attributes:
         l1: Link-velocity observer gain, > 0 [1/s].

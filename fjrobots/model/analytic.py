@@ -3,7 +3,7 @@
 A planar arm in a vertical plane with relative joint angles; q = 0 has every link horizontal;
 the centre of mass of link i is at a_i / 2 and I_oi is its inertia about that centre.
 The printed M(q) and G(q) were garbled in the text; the multiplied-out forms here follow
-``shared/paper/NOTES.md`` and are checked against Pinocchio in the tests.
+``docs/paper_notes.md`` and are checked against Pinocchio in the tests.
 """
 
 from __future__ import annotations

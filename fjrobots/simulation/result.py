@@ -12,14 +12,14 @@ import os
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from fjrobots._io import atomic_open
 from fjrobots.exceptions import ResultFileError
 
-__all__ = ["SimulationResult"]
+__all__ = ["SampledResult", "SimulationResult"]
 
 #: Arrays stored in a result, with their per-sample width in multiples of n.
 SERIES = {
@@ -69,6 +69,9 @@ class SimulationResult:
     stats: dict[str, Any] = field(default_factory=dict)
     metadata: dict[str, Any] = field(default_factory=dict)
 
+    #: What the file's ``kind`` entry says; :meth:`load` returns the class of that kind.
+    KIND: ClassVar[str] = "ideal"
+
     @property
     def n(self) -> int:
         return self.q.shape[1]
@@ -101,8 +104,10 @@ class SimulationResult:
             "message": self.message,
             "stats": self.stats,
             "metadata": self.metadata,
+            "kind": self.KIND,
+            **self._extra_metadata(),
         }
-        arrays = {"t": self.t, **{k: getattr(self, k) for k in SERIES}}
+        arrays = {"t": self.t, **{k: getattr(self, k) for k in SERIES}, **self._extra_arrays()}
         with atomic_open(path, "wb") as f:
             np.savez_compressed(f, metadata=np.array(json.dumps(meta, default=_json)), **arrays)
         return path
@@ -148,14 +153,90 @@ class SimulationResult:
                     f"{path}: array {k!r} has shape {a.shape}, expected {(n_rows, w * n)}; "
                     "the file is inconsistent."
                 )
-        return cls(
+        kind = meta.get("kind", SimulationResult.KIND)
+        target = _KINDS.get(kind) if isinstance(kind, str) else None
+        if target is None or not issubclass(target, cls):
+            raise ResultFileError(
+                f"{path} holds a result of kind {kind!r}; load it with "
+                f"{(target or SimulationResult).__name__}.load."
+            )
+        extra = {k: contents.pop(k) for k in list(contents) if k not in SERIES}
+        return target(
             t=t,
             **contents,
+            **target._extra_fields(extra, meta, n_rows, n, path),
             success=bool(meta.get("success", True)),
             message=str(meta.get("message", "")),
             stats=dict(meta.get("stats", {})),
             metadata=dict(meta.get("metadata", {})),
         )
+
+
+    def _extra_arrays(self) -> dict[str, np.ndarray]:
+        return {}
+
+    def _extra_metadata(self) -> dict[str, Any]:
+        return {}
+
+    @classmethod
+    def _extra_fields(cls, arrays: dict, meta: dict, n_rows: int, n: int, path: Path) -> dict:
+        return {}
+
+
+@dataclass(frozen=True, eq=False)
+class SampledResult(SimulationResult):
+    """A sampled-data run: the :class:`SimulationResult` arrays, one row per sample time.
+
+    ``u`` is the held torque actually applied over [t_k, t_k+1) (after the limit);
+    ``v_hat, vm_hat, z, xf`` are the controller's at t_k (zeros where a controller has no
+    observer or filters). The last row (t = t_final) holds the torque the controller would
+    apply next; it is not integrated.
+
+    Extra attributes (saved too; :meth:`SimulationResult.load` gives a SampledResult back):
+        u_command: Torque the controller asked for, before the limit [N m], (N, n).
+        q_meas, qm_meas: Positions the controller received at t_k (noise, quantisation and
+            delay included) [rad], (N, n).
+        torque_limit: The limits used [N m], (n,), or None.
+        time_saturated: Time each joint's command exceeded its limit [s], (n,).
+        controller: Name of the controller.
+    """
+
+    u_command: np.ndarray | None = None
+    q_meas: np.ndarray | None = None
+    qm_meas: np.ndarray | None = None
+    torque_limit: np.ndarray | None = None
+    time_saturated: np.ndarray | None = None
+    controller: str = ""
+
+    KIND: ClassVar[str] = "sampled"
+
+    def _extra_arrays(self) -> dict[str, np.ndarray]:
+        names = (*SAMPLED_SERIES, "torque_limit", "time_saturated")
+        return {k: np.asarray(getattr(self, k)) for k in names if getattr(self, k) is not None}
+
+    def _extra_metadata(self) -> dict[str, Any]:
+        return {"controller": self.controller}
+
+    @classmethod
+    def _extra_fields(cls, arrays: dict, meta: dict, n_rows: int, n: int, path: Path) -> dict:
+        expected = {**{k: (n_rows, n) for k in SAMPLED_SERIES}, "torque_limit": (n,),
+                    "time_saturated": (n,)}  # fmt: skip
+        for k, a in arrays.items():
+            if k not in expected or a.shape != expected[k]:
+                raise ResultFileError(
+                    f"{path}: array {k!r} of shape {a.shape} does not belong in a sampled "
+                    "result; the file is inconsistent."
+                )
+        return {**{k: arrays.get(k) for k in expected}, "controller": str(meta.get("controller", ""))}
+
+
+#: The per-joint series a sampled result adds, (N, n) each.
+SAMPLED_SERIES = ("u_command", "q_meas", "qm_meas")
+
+_KINDS: dict[str, type[SimulationResult]] = {
+    SimulationResult.KIND: SimulationResult,
+    SampledResult.KIND: SampledResult,
+}
 
 
 def _json(o: Any) -> Any:

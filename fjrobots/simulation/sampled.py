@@ -39,7 +39,7 @@ from fjrobots.exceptions import (
 from fjrobots.model.mismatch import ModelMismatch
 from fjrobots.simulation.controllers import build_controller, resolve_torque_limit
 from fjrobots.simulation.metrics import rms_over
-from fjrobots.simulation.result import SimulationResult
+from fjrobots.simulation.result import SampledResult, SimulationResult
 from fjrobots.simulation.scenario import Scenario
 from fjrobots.simulation.simulate import progress_reporter, run_metadata
 
@@ -212,36 +212,6 @@ class RealisticLoop:
                 f"{max(hi, 1) / self.rate:g} s, or a rate that divides the horizon."
             )
         return k
-
-
-@dataclass(frozen=True, eq=False)
-class SampledResult(SimulationResult):
-    """A sampled-data run: the :class:`SimulationResult` arrays, one row per sample time.
-
-    ``u`` is the held torque actually applied over [t_k, t_k+1) (after the limit);
-    ``v_hat, vm_hat, z, xf`` are the controller's at t_k (zeros where a controller has no
-    observer or filters). The last row (t = t_final) holds the torque the controller would
-    apply next; it is not integrated.
-
-    Extra attributes:
-        u_command: Torque the controller asked for, before the limit [N m], (N, n).
-        q_meas, qm_meas: Positions the controller received at t_k (noise, quantisation and
-            delay included) [rad], (N, n).
-        torque_limit: The limits used [N m], (n,), or None.
-        time_saturated: Time each joint's command exceeded its limit [s], (n,).
-        controller: Name of the controller.
-
-    ``save`` writes the :class:`SimulationResult` arrays only (``load`` returns a
-    :class:`SimulationResult`); the extra attributes are summarised in ``stats`` and
-    ``metadata["loop"]``.
-    """
-
-    u_command: np.ndarray | None = None
-    q_meas: np.ndarray | None = None
-    qm_meas: np.ndarray | None = None
-    torque_limit: np.ndarray | None = None
-    time_saturated: np.ndarray | None = None
-    controller: str = ""
 
 
 def simulate_sampled(
