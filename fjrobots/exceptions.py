@@ -51,13 +51,22 @@ class SimulationDivergedError(SimulationError):
         t: Time of the last accepted state, in [s].
         variable: Name of the offending state component, e.g. ``"v[2]"``.
         value: Its value at ``t``.
+        joint: Name of the joint at fault, or None (e.g. an observer state).
+        reason: ``"state bound"``, ``"error bound"`` or ``"growing error"``
+            (see :mod:`fjrobots.simulation.divergence`).
+        bound: The bound that was exceeded, or None.
     """
 
-    def __init__(self, message: str, *, t: float, variable: str, value: float) -> None:
+    def __init__(self, message: str, *, t: float, variable: str, value: float,
+                 joint: str | None = None, reason: str = "state bound",
+                 bound: float | None = None) -> None:  # fmt: skip
         super().__init__(message)
         self.t = t
         self.variable = variable
         self.value = value
+        self.joint = joint
+        self.reason = reason
+        self.bound = bound
 
 
 class OptionalDependencyError(FJRobotsError, ImportError):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from fjrobots.cli import floats, write_json
@@ -134,6 +135,9 @@ def run(args: argparse.Namespace) -> int:
             f"{e} On the command line: --lock NAME=VALUE[,...], --tip LINK, --root LINK "
             "(e.g. fjrobots compare-controllers panda --lock panda_finger_joint1=0)."
         ) from None
+    from fjrobots.simulation.metrics import metric_windows
+
+    metric_windows(args.t_final, args.settle)  # a bad --settle fails before the runs
     loop = loop_from_args(args)
     results, metrics = compare_controllers(sc, loop, names, settle=args.settle,
                                            progress=not args.quiet)  # fmt: skip
@@ -147,4 +151,14 @@ def run(args: argparse.Namespace) -> int:
     )
     print(format_comparison_table(metrics, markdown=args.markdown))
     print(f"wrote {fig} and {out / 'compare.json'}")
+    bad = {c: r for c, r in results.items() if not r.success}
+    if bad:
+        what = "; ".join(f"{c} {r.status} at t = {r.t[-1]:.4g} s"
+                         + (f" (joint {r.divergence['joint']!r})"
+                            if r.divergence and r.divergence.get("joint") else "")
+                         for c, r in bad.items())  # fmt: skip
+        print(f"fjrobots: error: {len(bad)} of {len(results)} controllers did not finish: "
+              f"{what}. Their rows and compare.json say so (written for diagnosis).",
+              file=sys.stderr)  # fmt: skip
+        return 2
     return 0

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from fjrobots.cli import floats, write_json
 
-__all__ = ["register", "write_outputs", "format_metrics_table"]
+__all__ = ["finish_run", "format_metrics_table", "register", "write_outputs"]
 
 
 def register(sub) -> None:
@@ -34,6 +34,7 @@ def register(sub) -> None:
     p.add_argument("--observer-start", choices=("zero", "exact"), default="zero",
                    help="observer state z(0): zero (paper preset) or exact (no initial error)")
     add_integrator_options(p)
+    add_outcome_options(p)
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-html", action="store_true",
                    help="skip playback.html (the standalone meshcat animation; needs meshcat)")
@@ -51,16 +52,34 @@ def add_integrator_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--atol", type=float, default=d.atol, help=f"absolute tolerance ({d.atol:g})")
 
 
+def add_outcome_options(p: argparse.ArgumentParser) -> None:
+    """--settle and --error-bound (``paper`` and ``simulate``)."""
+    p.add_argument("--settle", type=float, default=2.0,
+                   help="errors are judged after this time [s]; the metric windows are 0-t1, "
+                   "t1-settle, settle-t_final with t1 = min(1, settle/2), or the second half of "
+                   "a run no longer than settle (default 2)")
+    p.add_argument("--error-bound", type=floats, default=None, metavar="B",
+                   help="|q - q_d| [rad or m] that ends the run as diverged, one value or one "
+                   "per joint (default: twice each joint's range, π rad / 1 m without limits)")
+
+
 def integrator_from_args(args):
     from fjrobots.simulation.scenario import IntegratorOptions
 
-    return IntegratorOptions(method=args.method, rtol=args.rtol, atol=args.atol)
+    return IntegratorOptions(method=args.method, rtol=args.rtol, atol=args.atol,
+                             error_bound=_bound(args.error_bound))  # fmt: skip
+
+
+def _bound(b):
+    return tuple(b) if isinstance(b, list) else b
 
 
 def run(args: argparse.Namespace) -> int:
+    from fjrobots.simulation.metrics import metric_windows
     from fjrobots.simulation.scenario import paper_scenario
     from fjrobots.simulation.simulate import simulate
 
+    metric_windows(args.t_final, args.settle)  # a bad --settle fails before the run
     scenario = paper_scenario(
         backend=args.backend,
         urdf=args.urdf,
@@ -70,25 +89,43 @@ def run(args: argparse.Namespace) -> int:
         observer=args.observer_start,
         integrator=integrator_from_args(args),
     )
-    result = simulate(scenario, progress=not args.quiet)
-    metrics = write_outputs(result, Path(args.out), figures=not args.no_figures,
-                            html=not args.no_html)
-    if not args.quiet:
-        print(format_metrics_table(metrics))
-        print(f"wrote {args.out}/ (metrics.json, result.npz"
-              + ("" if args.no_figures else ", figures")
-              + ("" if args.no_html else ", playback.html") + ")")  # fmt: skip
-    return 0
+    result = simulate(scenario, progress=not args.quiet, throw=False)
+    return finish_run(result, Path(args.out), figures=not args.no_figures,
+                      html=not args.no_html, quiet=args.quiet, settle=args.settle)
 
 
-def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False) -> dict:
-    """result.npz, metrics.json and (optionally) the figures and playback.html into ``out``.
+def finish_run(result, out: Path, *, figures: bool, html: bool, quiet: bool,
+               settle: float = 2.0) -> int:  # fmt: skip
+    """Write the outputs of a run and report it; return the exit code.
+
+    A successful run prints the metrics table and "wrote ..." (unless ``quiet``); exit 0.
+    A run that diverged or failed prints one line ``fjrobots: error: ...`` (what happened,
+    when, which joint) and exits 2; its outputs are still written, for diagnosis (metrics.json
+    and result.npz say ``status``; the arrays end where the run stopped), unless it stopped
+    before a second sample, when nothing is written.
+    """
+    if result.success:
+        write_outputs(result, out, figures=figures, html=html, settle=settle, quiet=quiet)
+        return 0
+    if result.t.size >= 2:
+        write_outputs(result, out, figures=figures, html=html, settle=settle, quiet=True)
+        where = f" Outputs written to {out}/ for diagnosis (status {result.status!r})."
+    else:
+        where = " No outputs written (the run stopped at its first sample)."
+    print(f"fjrobots: error: {result.message}{where}", file=sys.stderr)
+    return 2
+
+
+def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False,
+                  settle: float = 2.0, quiet: bool = True) -> dict:  # fmt: skip
+    """result.npz, metrics.json and (optionally) the figures and playback.html into ``out``;
+    unless ``quiet``, print the metrics table and what was written.
 
     Without meshcat installed, ``html=True`` warns and skips the HTML.
     """
     from fjrobots.simulation.metrics import compute_metrics
 
-    metrics = compute_metrics(result)
+    metrics = compute_metrics(result, settle=settle)
     result.save(out / "result.npz")
     write_json(out / "metrics.json", metrics)
     if figures:
@@ -108,31 +145,40 @@ def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False
         for w in caught:  # ours, one line each, without the source-line noise
             if issubclass(w.category, UserWarning):
                 print(f"fjrobots: warning: {w.message}", file=sys.stderr)
+    if not quiet:
+        print(format_metrics_table(metrics))
+        print(f"wrote {out}/ (metrics.json, result.npz" + (", figures" if figures else "")
+              + (", playback.html" if html else "") + ")")  # fmt: skip
     return metrics
 
 
 def format_metrics_table(m: dict) -> str:
-    """A short per-joint table of the headline metrics."""
+    """A short per-joint table of the headline metrics, over the windows ``m`` was computed
+    with (``m["windows"]``); units per joint (rad/N m, or m/N for a prismatic joint)."""
     names = m["joint_names"]
+    units = m.get("units") or {}
+    pos = " or ".join(dict.fromkeys(units.get("position", ["rad"])))
+    vel = " or ".join(dict.fromkeys(units.get("velocity", ["rad/s"])))
+    eff = " or ".join(dict.fromkeys(units.get("effort", ["N m"])))
     rows = []
-    for label, key, sub in (
-        ("max|q-q_d| 0-1 s [rad]", "max_abs_tracking_error", "0-1s"),
-        ("max|q-q_d| 1-2 s [rad]", "max_abs_tracking_error", "1-2s"),
-        (f"max|q-q_d| 2-{m['t_final']:g} s [rad]", "max_abs_tracking_error", None),
-        (f"RMS q-q_d 2-{m['t_final']:g} s [rad]", "rms_tracking_error", None),
-        ("max|x̃2| after 1 s [rad/s]", "max_abs_observation_error_v_after_1s", ""),
-        ("max|x̃4| after 1 s [rad/s]", "max_abs_observation_error_vm_after_1s", ""),
-        ("peak |u| [N m]", "peak_abs_torque", ""),
-        ("peak |u| at [s]", "peak_torque_time", ""),
-    ):
-        val = m[key]
-        if isinstance(val, dict):
-            val = val[sub] if sub else next(iter(v for k, v in val.items() if k.startswith("2-")))
-        rows.append((label, val))
+    for key, label in (("transient", "max|q-q_d|"), ("settling", "max|q-q_d|"),
+                       ("steady", "max|q-q_d|")):  # fmt: skip
+        a, b = m["windows"][key]
+        rows.append((f"{label} {a:g}-{b:g} s [{pos}]", m["max_abs_tracking_error"][f"{a:g}-{b:g}s"]))
+    a, b = m["windows"]["steady"]
+    rows.append((f"RMS q-q_d {a:g}-{b:g} s [{pos}]", m["rms_tracking_error"][f"{a:g}-{b:g}s"]))
+    (after, v2), = m["max_abs_observation_error_v"].items()
+    rows.append((f"max|x̃2| {after[:-1]} s [{vel}]", v2))
+    rows.append((f"max|x̃4| {after[:-1]} s [{vel}]", m["max_abs_observation_error_vm"][after]))
+    rows.append((f"peak |u| [{eff}]", m["peak_abs_torque"]))
+    rows.append(("peak |u| at [s]", m["peak_torque_time"]))
     w = max(len(r[0]) for r in rows)
     cols = max(10, *(len(nm) for nm in names))
     head = " " * w + "  " + "  ".join(f"{nm:>{cols}}" for nm in names)
     lines = [head]
+    if len(set(units.get("position", ["rad"]))) > 1:
+        lines.append(f"{'unit (q; u)':<{w}}  " + "  ".join(
+            f"{p + '; ' + u:>{cols}}" for p, u in zip(units["position"], units["effort"])))  # fmt: skip
     for label, val in rows:
         cells = ["n/a".rjust(cols)] * len(names) if val is None else [
             f"{x:>{cols}.3e}" for x in val]  # fmt: skip

@@ -68,6 +68,9 @@ def register(sub) -> None:
     p.add_argument("--method", default=None, help="integrator (default Radau)")
     p.add_argument("--rtol", type=float, default=None, help="relative tolerance (1e-6)")
     p.add_argument("--atol", type=float, default=None, help="absolute tolerance (1e-8)")
+    from fjrobots.cli.paper import add_outcome_options
+
+    add_outcome_options(p)
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-html", action="store_true",
                    help="skip playback.html (the standalone meshcat animation)")
@@ -85,6 +88,9 @@ def _integrator(args, base=None):
         atol=base.atol if args.atol is None else args.atol,
         max_step=base.max_step,
         divergence_bound=base.divergence_bound,
+        error_bound=base.error_bound if args.error_bound is None else (
+            tuple(args.error_bound) if isinstance(args.error_bound, list) else args.error_bound),
+        growth_check=base.growth_check,
     )
 
 
@@ -95,7 +101,8 @@ def report_warnings(caught, quiet: bool = False) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fjrobots.cli.paper import format_metrics_table, write_outputs
+    from fjrobots.cli.paper import finish_run
+    from fjrobots.simulation.metrics import metric_windows
     from fjrobots.simulation.simulate import simulate
 
     with warnings.catch_warnings(record=True) as caught:
@@ -105,14 +112,10 @@ def run(args: argparse.Namespace) -> int:
         else:
             scenario, out, figures = _from_robot(args)
     report_warnings(caught)
-    result = simulate(scenario, progress=not args.quiet)
-    figures = figures and not args.no_figures
-    metrics = write_outputs(result, out, figures=figures, html=not args.no_html)
-    if not args.quiet:
-        print(format_metrics_table(metrics))
-        print(f"wrote {out}/ (metrics.json, result.npz" + (", figures" if figures else "")
-              + ("" if args.no_html else ", playback.html") + ")")  # fmt: skip
-    return 0
+    metric_windows(scenario.t_final, args.settle)  # a bad --settle fails before the run
+    result = simulate(scenario, progress=not args.quiet, throw=False)
+    return finish_run(result, out, figures=figures and not args.no_figures,
+                      html=not args.no_html, quiet=args.quiet, settle=args.settle)
 
 
 def _from_file(args):

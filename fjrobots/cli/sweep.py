@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 __all__ = ["register"]
 
@@ -90,5 +91,10 @@ def run(args: argparse.Namespace) -> int:
     counts = run_sweep(spec, args.out, workers=args.workers, progress=not args.quiet,
                        dask=args.dask)  # fmt: skip
     print(f"{args.out}: {counts['total']} runs, {counts['skipped']} already done, "
-          f"{counts['ran']} run now")  # fmt: skip
+          f"{counts['ran']} run now, {counts['diverged']} diverged")  # fmt: skip
+    if counts["diverged"]:
+        print(f"fjrobots: error: {counts['diverged']} of {counts['total']} runs diverged (their "
+              f"rows in {args.out} have status 'diverged' and say when and which joint).",
+              file=sys.stderr)  # fmt: skip
+        return 2
     return 0

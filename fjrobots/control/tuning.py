@@ -6,9 +6,10 @@ Two ways to turn a robot into a :class:`~fjrobots.control.gains.Gains`:
    negative outside a ball, from the model bounds of :func:`fjrobots.control.bounds.estimate_bounds`
    and chosen margins k_l* > 0, d_l > 0, γ_j > 0. :func:`check_proof_conditions` runs the
    proof backwards: which margins a given gain set implies, and which are not positive.
-2. :func:`default_flexible_joint_parameters` and :func:`default_gains` - a tuned default
-   that tracks the default reference on a new robot with plausible torques (see their
-   docstrings for how they were chosen, and ``benchmarks/default_gains_study.py``).
+2. :func:`default_gains` - a tuned default that tracks the default reference on a new robot
+   with plausible torques (see its docstring and ``benchmarks/default_gains_study.py``), on
+   the flexible joints of :func:`fjrobots.model.actuators.default_flexible_joint_parameters`
+   (re-exported here).
 
 The proof's Young-inequality split
 ----------------------------------
@@ -48,8 +49,14 @@ from fjrobots._validation import ArrayLike, positive_scalar
 from fjrobots.control.bounds import ModelBounds
 from fjrobots.control.gains import Gains
 from fjrobots.exceptions import InvalidParameterError
+from fjrobots.model.actuators import (
+    DEFAULT_JOINT_FREQUENCY,
+    DEFAULT_MOTOR_DAMPING_RATIO,
+    DEFAULT_MOTOR_INERTIA_RATIO,
+    default_flexible_joint_parameters,
+    effective_inertias,
+)
 from fjrobots.model.plant import FlexibleJointRobot
-from fjrobots.model.rigid_body import RigidBodyModel
 from fjrobots.reference.joint import home_pose
 
 __all__ = [
@@ -249,13 +256,6 @@ def check_proof_conditions(
 
 # --------------------------------------------------------------------- practical default
 
-#: Locked-rotor frequency sqrt(Km_i / m_i) of each default flexible joint [rad/s], with
-#: m_i = 1 / (M(home)^-1)_ii the effective inertia joint i moves.
-DEFAULT_JOINT_FREQUENCY = 20.0
-#: Default motor inertia J_i as a fraction of the effective inertia m_i.
-DEFAULT_MOTOR_INERTIA_RATIO = 0.1
-#: Default motor damping ratio ζ: B_i = 2 ζ sqrt(Km_i J_i).
-DEFAULT_MOTOR_DAMPING_RATIO = 0.01
 #: Highest locked-rotor modal frequency at which the template was tuned [rad/s].
 _TEMPLATE_MODAL_FREQUENCY = 30.0
 
@@ -265,61 +265,6 @@ _TEMPLATE = {
     "k1": 10.0, "k2": 200.0, "k3": 20.0, "k4": 120.0,
     "tau2": 1e-2, "tau3": 1e-3, "tau4": 1e-2,
 }  # fmt: skip
-
-
-def effective_inertias(rigid: RigidBodyModel) -> np.ndarray:
-    """m_i = 1 / (M(home)^-1)_ii [kg m^2], (n,): the inertia joint i accelerates when the
-    other joints carry no torque (its articulated inertia; m_i <= M_ii)."""
-    M = rigid.create_dynamics().mass_matrix(home_pose(rigid))
-    try:
-        Minv_diag = np.diag(np.linalg.inv(M))
-    except np.linalg.LinAlgError as e:
-        raise InvalidParameterError(
-            f"M is singular at the home pose of {rigid.name!r}: some joint moves no inertia. "
-            "Check the URDF's <inertial> of the links it carries."
-        ) from e
-    if not np.all(np.isfinite(Minv_diag) & (Minv_diag > 0.0)):
-        i = int(np.argmin(np.where(np.isfinite(Minv_diag), Minv_diag, -np.inf)))
-        raise InvalidParameterError(
-            f"Joint {rigid.joint_names[i]!r} has no positive effective inertia at the home "
-            "pose. Check the URDF's <inertial> of the links it carries."
-        )
-    return 1.0 / Minv_diag
-
-
-def default_flexible_joint_parameters(
-    rigid: RigidBodyModel,
-    *,
-    joint_frequency: float = DEFAULT_JOINT_FREQUENCY,
-    inertia_ratio: float = DEFAULT_MOTOR_INERTIA_RATIO,
-    damping_ratio: float = DEFAULT_MOTOR_DAMPING_RATIO,
-) -> dict[str, np.ndarray]:
-    """J, B, Km for a robot whose user gave none, each (n,).
-
-    With m_i = 1 / (M^-1)_ii at :func:`home_pose` (:func:`effective_inertias`):
-
-    - ``Km_i = ω_j^2 m_i``: every joint's spring, with its motor locked, rings at the same
-      frequency ω_j (``joint_frequency``, 20 rad/s ≈ 3.2 Hz) against the inertia it moves.
-      The paper's arm spans 2.7-15 rad/s; real harmonic-drive arms are stiffer (10-30 Hz).
-      One frequency for all joints gives every robot the same time scales, so one gain
-      template fits all. The effective inertia m_i, not M_ii, is used because with
-      Km_i = ω_j^2 M_ii the coupled locked-rotor modes spread far above ω_j (UR5 up to
-      61 rad/s, Panda 176, a 12-link chain 229), and the DSC's tracking error grows with
-      the stiffest mode (about like ω^2 τ3); with m_i they stay within 1.5 ω_j (UR5 30,
-      Panda 30 rad/s).
-    - ``J_i = 0.1 m_i``: a motor inertia reflected through the gear a tenth of the link's
-      (the paper's J/M_ii spans 0.25-8). The start-up torque is about proportional to J.
-    - ``B_i = 2 ζ sqrt(Km_i J_i)`` with ζ = 0.01: lightly damped motors (the paper's
-      B = 0.02 is ζ ≈ 0.004). B is known to the controller and cancelled.
-    """
-    w = positive_scalar(joint_frequency, "joint_frequency")
-    r = positive_scalar(inertia_ratio, "inertia_ratio")
-    z = positive_scalar(damping_ratio, "damping_ratio", allow_zero=True)
-    m = effective_inertias(rigid)
-    Km = w**2 * m
-    J = r * m
-    B = 2.0 * z * np.sqrt(Km * J)
-    return {"J": J, "B": B, "Km": Km}
 
 
 def modal_frequencies(robot: FlexibleJointRobot) -> np.ndarray:

@@ -37,8 +37,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from fjrobots._validation import ArrayLike
+from fjrobots._validation import ArrayLike, per_joint
 from fjrobots.exceptions import InvalidParameterError, ModelLoadError
+from fjrobots.model.actuators import default_flexible_joint_parameters
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioModel
 from fjrobots.model.urdf import _parse_xml, check_urdf_tree
@@ -655,9 +656,10 @@ def load_robot(
     Args:
         source, lock, root, tip: As in :func:`load_rigid_model`.
         J: Motor inertia [kg m^2], scalar or one per controlled joint; default: the
-            toolkit's default for this robot.
+            toolkit's default for this robot and its F
+            (:func:`fjrobots.model.actuators.default_flexible_joint_parameters`).
         B: Motor damping [N m s/rad]; same default.
-        Km: Joint stiffness [N m/rad]; same default.
+        Km: Joint stiffness [N m/rad]; same default (it accounts for F).
         F: Link viscous friction [N m s/rad]; default: the URDF's ``<dynamics damping>``.
 
     Raises:
@@ -666,11 +668,11 @@ def load_robot(
             joints) or sign.
     """
     rigid = load_rigid_model(source, lock=lock, root=root, tip=tip)
+    F = np.array(rigid.model.damping) if F is None else F
     need = [k for k, v in (("J", J), ("B", B), ("Km", Km)) if v is None]
     if need:
-        from fjrobots.control.tuning import default_flexible_joint_parameters
-
-        defaults = default_flexible_joint_parameters(rigid)
+        F_arr = per_joint(F, rigid.nv, "F", nonnegative=True, joint_names=rigid.joint_names)
+        defaults = default_flexible_joint_parameters(rigid, F=F_arr)
     else:
         defaults = {}
     return FlexibleJointRobot(
@@ -678,5 +680,5 @@ def load_robot(
         J=defaults["J"] if J is None else J,
         B=defaults["B"] if B is None else B,
         Km=defaults["Km"] if Km is None else Km,
-        F=np.array(rigid.model.damping) if F is None else F,
+        F=F,
     )

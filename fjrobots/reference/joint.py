@@ -17,6 +17,7 @@ import numpy as np
 
 from fjrobots._validation import ArrayLike, per_joint, positive_scalar
 from fjrobots.exceptions import InvalidParameterError, ScenarioError
+from fjrobots.model.actuators import home_pose
 
 __all__ = [
     "QuinticReference",
@@ -120,14 +121,6 @@ DEFAULT_OMEGA = 1.0
 def _bounded(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Joints with finite limits spanning at most 2π (others count as unbounded)."""
     return np.isfinite(lower) & np.isfinite(upper) & (upper - lower <= 2 * np.pi)
-
-
-def home_pose(rigid) -> np.ndarray:
-    """Midpoint of each joint's limits [rad]; 0 where a joint is unbounded or its range
-    exceeds 2π. Shape (n,)."""
-    lo, hi = _limits(rigid)
-    b = _bounded(lo, hi)
-    return np.where(b, (np.where(b, lo, 0.0) + np.where(b, hi, 0.0)) / 2, 0.0)
 
 
 def _limits(rigid) -> tuple[np.ndarray, np.ndarray]:

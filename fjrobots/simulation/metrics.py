@@ -1,12 +1,29 @@
-"""Numbers that summarise a run, as in ``metrics.json``."""
+"""Numbers that summarise a run, as in ``metrics.json``.
+
+The windows follow the horizon T (the last sample) and the settling time S
+(:func:`metric_windows`): with s = S if S < T, else T/2 (a run too short to settle is judged
+on its second half), and t1 = min(1 s, s/2):
+
+- transient [0, t1], settling [t1, s], steady [s, T].
+
+The paper's 10 s run with S = 2 s gets 0-1, 1-2 and 2-10 s, its published windows; a 2 s run
+gets 0-0.5, 0.5-1 and 1-2 s (never a "2-2 s" window, never an RMS over no samples).
+"""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.result import SimulationResult
 
-__all__ = ["compute_metrics", "rms_over", "max_abs_over"]
+__all__ = ["DEFAULT_SETTLE", "compute_metrics", "max_abs_over", "metric_windows", "rms_over",
+           "window_label"]  # fmt: skip
+
+#: Default settling time [s]: errors are judged after it (the paper's figures: 2 s).
+DEFAULT_SETTLE = 2.0
 
 
 def _window(t: np.ndarray, t0: float, t1: float | None) -> np.ndarray:
@@ -31,37 +48,78 @@ def rms_over(t: np.ndarray, x: np.ndarray, t0: float, t1: float | None = None):
     return np.sqrt(np.trapezoid(xx**2, tt, axis=0) / (tt[-1] - tt[0]))
 
 
-def compute_metrics(result: SimulationResult) -> dict:
+def metric_windows(t_final: float, settle: float = DEFAULT_SETTLE) -> dict[str, tuple[float, float]]:
+    """The transient, settling and steady windows [s] of a run ending at ``t_final``
+    (module doc): ``{"transient": (0, t1), "settling": (t1, s), "steady": (s, t_final)}``.
+
+    Raises:
+        InvalidParameterError: ``settle`` or ``t_final`` is not a finite number > 0.
+    """
+    for name, v in (("settle", settle), ("t_final", t_final)):
+        if not (isinstance(v, int | float | np.floating | np.integer) and math.isfinite(v)
+                and v > 0):  # fmt: skip
+            raise InvalidParameterError(
+                f"{name} is {v!r}; it must be a time > 0 [s] (errors are judged after settle)."
+            )
+    T = float(t_final)
+    s = float(settle) if settle < T else 0.5 * T
+    t1 = min(1.0, 0.5 * s)
+    return {"transient": (0.0, t1), "settling": (t1, s), "steady": (s, T)}
+
+
+def window_label(window: tuple[float, float]) -> str:
+    """``"2-10s"``: the key of a window in ``metrics.json``."""
+    return f"{window[0]:g}-{window[1]:g}s"
+
+
+def _lst(a):
+    return None if a is None else [float(x) for x in a]
+
+
+def compute_metrics(result: SimulationResult, *, settle: float = DEFAULT_SETTLE) -> dict:
     """The run's metrics, JSON-ready: per joint lists, in the joints' order.
 
-    Keys: ``max_abs_tracking_error`` over [0, 1], [1, 2], [2, t_final] s [rad];
-    ``rms_tracking_error`` over [2, t_final] [rad]; ``max_abs_observation_error_v`` and
-    ``_vm`` after 1 s [rad/s]; ``peak_abs_torque`` [N m] and ``peak_torque_time`` [s]; the
-    run's ``wall_time`` [s], ``method`` and ``nfev``. A window outside the run gives null.
+    Keys (windows from :func:`metric_windows` on the run's last sample time, labelled like
+    ``"2-10s"``):
+
+    - ``joint_names``, ``units`` (per joint ``position`` "rad"/"m", ``velocity``, ``effort``
+      "N m"/"N"), ``t_final`` [s] (the last sample), ``settle`` (s above) and ``windows``
+      (name -> [t0, t1]);
+    - ``status`` ("success", "diverged", "failed"), ``success``, ``message``, ``divergence``
+      (see :class:`~fjrobots.simulation.result.SimulationResult`);
+    - ``max_abs_tracking_error``: {transient, settling, steady label: per joint} [rad or m];
+    - ``rms_tracking_error``: {steady label: per joint} [rad or m];
+    - ``max_abs_observation_error_v`` and ``_vm``: {settling+steady label "t1-T s": per
+      joint} [rad/s or m/s];
+    - ``peak_abs_torque`` [N m or N] and ``peak_torque_time`` [s]; the run's ``wall_time``
+      [s], ``method`` and ``nfev``.
     """
     t, e = result.t, result.tracking_error
     T = float(t[-1])
-
-    def lst(a):
-        return None if a is None else [float(x) for x in a]
-
+    w = metric_windows(T if T > 0 else 1.0, settle)
+    (_, t1), (_, s) = w["transient"], w["settling"]
+    after = (t1, T)
     iu = np.abs(result.u).argmax(axis=0)
     return {
         "joint_names": result.joint_names,
+        "units": {k: result.units(k) for k in ("position", "velocity", "effort")},
         "t_final": T,
+        "settle": s,
+        "windows": {k: list(v) for k, v in w.items()},
+        "status": result.status,
         "success": bool(result.success),
+        "message": result.message,
+        "divergence": result.divergence,
         "max_abs_tracking_error": {
-            "0-1s": lst(max_abs_over(t, e, 0.0, 1.0)),
-            "1-2s": lst(max_abs_over(t, e, 1.0, 2.0)),
-            f"2-{T:g}s": lst(max_abs_over(t, e, 2.0, T)),
+            window_label(v): _lst(max_abs_over(t, e, *v)) for v in w.values()
         },
-        "rms_tracking_error": {f"2-{T:g}s": lst(rms_over(t, e, 2.0, T))},
-        "max_abs_observation_error_v_after_1s": lst(
-            max_abs_over(t, result.observation_error_v, 1.0)
-        ),
-        "max_abs_observation_error_vm_after_1s": lst(
-            max_abs_over(t, result.observation_error_vm, 1.0)
-        ),
+        "rms_tracking_error": {window_label(w["steady"]): _lst(rms_over(t, e, *w["steady"]))},
+        "max_abs_observation_error_v": {
+            window_label(after): _lst(max_abs_over(t, result.observation_error_v, *after))
+        },
+        "max_abs_observation_error_vm": {
+            window_label(after): _lst(max_abs_over(t, result.observation_error_vm, *after))
+        },
         "peak_abs_torque": [float(abs(result.u[i, j])) for j, i in enumerate(iu)],
         "peak_torque_time": [float(t[i]) for i in iu],
         "wall_time": float(result.stats.get("wall_time", float("nan"))),

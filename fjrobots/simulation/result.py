@@ -33,6 +33,9 @@ SERIES = {
 
 FORMAT_VERSION = 1
 
+#: Values of :attr:`SimulationResult.status`.
+STATUSES = ("success", "diverged", "failed")
+
 
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
@@ -45,8 +48,17 @@ class SimulationResult:
         q_d, v_d: Reference and its derivative, (N, n).
         u: Applied torque [N m], (N, n), computed from the same state as the row it is on.
         z: Observer state, (N, 4n). xf: DSC filter state, (N, 3n).
-        success: False if the run stopped early (then the arrays end where it stopped).
+        success: True only if the run reached t_final without diverging (``status`` is
+            ``"success"``).
         message: What happened, in one sentence.
+        status: ``"success"``; ``"diverged"`` (a state or tracking error left its bound, or
+            the error kept growing: :mod:`fjrobots.simulation.divergence`; the arrays end
+            where the run stopped, at t_final for a growing error); or ``"failed"`` (the
+            integrator failed; the arrays end there). Like ``solve_ivp``'s status/success/
+            message.
+        divergence: For a diverged run: ``t`` [s], ``joint`` (name, or None), ``variable``,
+            ``value``, ``bound``, ``reason`` ("state bound", "error bound", "growing
+            error"); else None.
         stats: nfev, njev, nlu, nsteps, nrejected, integrator, wall_time [s] (integration and
             recording; not building the loop or loading compiled kernels), method, rtol, atol.
         metadata: robot name, joint names, backend, J, B, Km, F, gains, initial state...
@@ -68,6 +80,20 @@ class SimulationResult:
     message: str = ""
     stats: dict[str, Any] = field(default_factory=dict)
     metadata: dict[str, Any] = field(default_factory=dict)
+    status: str = ""
+    divergence: dict[str, Any] | None = None
+
+    def __post_init__(self) -> None:
+        status = self.status or ("success" if self.success else
+                                 "diverged" if self.divergence else "failed")  # fmt: skip
+        if status not in STATUSES:
+            raise ValueError(f"status {status!r} is not one of {', '.join(STATUSES)}")
+        object.__setattr__(self, "status", status)
+        object.__setattr__(self, "success", status == "success")
+
+    @property
+    def diverged(self) -> bool:
+        return self.status == "diverged"
 
     #: What the file's ``kind`` entry says; :meth:`load` returns the class of that kind.
     KIND: ClassVar[str] = "ideal"
@@ -79,6 +105,24 @@ class SimulationResult:
     @property
     def joint_names(self) -> list[str]:
         return list(self.metadata.get("joint_names", [f"joint{i + 1}" for i in range(self.n)]))
+
+    @property
+    def joint_kinds(self) -> list[str]:
+        """"revolute" or "prismatic" per joint (``metadata["joint_kinds"]``; revolute if absent)."""
+        kinds = self.metadata.get("joint_kinds")
+        return list(kinds) if kinds and len(kinds) == self.n else ["revolute"] * self.n
+
+    def units(self, quantity: str) -> list[str]:
+        """Per-joint unit of ``quantity``: "position" (rad/m), "velocity" (rad/s, m/s) or
+        "effort" (N m/N)."""
+        table = {"position": ("rad", "m"), "velocity": ("rad/s", "m/s"), "effort": ("N m", "N")}
+        rev, pri = table[quantity]
+        return [pri if k == "prismatic" else rev for k in self.joint_kinds]
+
+    def unit_label(self, quantity: str) -> str:
+        """The unit of ``quantity`` for a label shared by all joints: "rad", or "rad or m"
+        when revolute and prismatic joints are mixed."""
+        return " or ".join(dict.fromkeys(self.units(quantity)))
 
     @property
     def observation_error_v(self) -> np.ndarray:
@@ -101,6 +145,8 @@ class SimulationResult:
         meta = {
             "format_version": FORMAT_VERSION,
             "success": bool(self.success),
+            "status": self.status,
+            "divergence": self.divergence,
             "message": self.message,
             "stats": self.stats,
             "metadata": self.metadata,
@@ -143,6 +189,11 @@ class SimulationResult:
             meta = json.loads(str(contents.pop("metadata")))
         except json.JSONDecodeError as e:
             raise ResultFileError(f"{path}: its metadata is not valid JSON ({e}).") from e
+        if str(meta.get("status", "")) not in ("", *STATUSES):
+            raise ResultFileError(
+                f"{path}: status {meta.get('status')!r} is not one of {', '.join(STATUSES)}; "
+                "the file is inconsistent."
+            )
         t = contents.pop("t")
         n_rows = t.shape[0]
         n = contents["q"].shape[1] if contents["q"].ndim == 2 else -1
@@ -166,11 +217,12 @@ class SimulationResult:
             **contents,
             **target._extra_fields(extra, meta, n_rows, n, path),
             success=bool(meta.get("success", True)),
+            status=str(meta.get("status", "")),
+            divergence=meta.get("divergence"),
             message=str(meta.get("message", "")),
             stats=dict(meta.get("stats", {})),
             metadata=dict(meta.get("metadata", {})),
         )
-
 
     def _extra_arrays(self) -> dict[str, np.ndarray]:
         return {}

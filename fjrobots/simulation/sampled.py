@@ -36,12 +36,13 @@ from fjrobots.exceptions import (
     SimulationDivergedError,
     SimulationError,
 )
+from fjrobots.simulation.divergence import DivergenceMonitor
 from fjrobots.model.mismatch import ModelMismatch
 from fjrobots.simulation.controllers import build_controller, resolve_torque_limit
-from fjrobots.simulation.metrics import rms_over
+from fjrobots.simulation.metrics import metric_windows, rms_over
 from fjrobots.simulation.result import SampledResult, SimulationResult
 from fjrobots.simulation.scenario import Scenario
-from fjrobots.simulation.simulate import progress_reporter, run_metadata
+from fjrobots.simulation.simulate import progress_reporter, run_metadata, run_outcome
 
 __all__ = [
     "PLANT_METHODS",
@@ -226,19 +227,23 @@ def simulate_sampled(
 
     Args:
         scenario: Plant (``scenario.robot``), nominal model, gains, reference, initial state,
-            horizon. ``scenario.integrator`` and the output spacings are not used: the
+            horizon. Of ``scenario.integrator`` only ``error_bound`` and ``growth_check`` are used
+            (the divergence checks); it and the output spacings are otherwise unused: the
             plant solver is ``loop.plant_method`` and one row is recorded per sample.
         loop: Sampling, sensor, limit and mismatch options; default :meth:`RealisticLoop.paper`.
         controller: A name from :data:`fjrobots.simulation.controllers.CONTROLLERS` (built on the nominal
             model with the scenario's gains and reference, at ``loop.rate``) or a ready
             :class:`~fjrobots.control.realtime.RealTimeController`.
         progress: ``True`` for a tqdm bar on stderr, or a callable ``progress(t, t_final)``.
-        throw: If False, a diverging run returns the samples so far with ``success=False``.
+        throw: If False, a diverging run returns the samples so far with ``success=False``
+            and ``status="diverged"``.
 
     Raises:
         ScenarioError: the horizon is not a whole number of control periods.
         InvalidParameterError: an unknown controller name or a bad option.
-        SimulationDivergedError: the plant state left ``loop.divergence_bound`` or became NaN.
+        SimulationDivergedError: the plant state left ``loop.divergence_bound`` or became
+            NaN, a tracking error left ``scenario.integrator.error_bound`` or kept growing
+            (the checks of :mod:`fjrobots.simulation.divergence`, shared with the ideal loop).
     """
 
     loop = RealisticLoop.paper() if loop is None else loop
@@ -257,6 +262,10 @@ def simulate_sampled(
     dt = loop.dt
     t_grid = np.arange(N + 1) * dt
     t_grid[-1] = scenario.t_final
+
+    q_d_grid = np.asarray(scenario.reference.sample(t_grid).q, dtype=float).reshape(N + 1, n)
+    monitor = DivergenceMonitor.for_scenario(scenario, state_bound=loop.divergence_bound,
+                                             hint=_HINT)  # fmt: skip
 
     rng = np.random.default_rng(loop.seed)
     quantum = loop.quantum
@@ -293,12 +302,13 @@ def simulate_sampled(
     solver_cls = PLANT_METHODS[loop.plant_method]
     report, close = progress_reporter(progress, float(scenario.t_final))
     wall0 = time.perf_counter()
-    nfev, success, message, failure, k_done = 0, True, "The run reached t_final.", None, 0
+    nfev, failure, k_done = 0, None, 0
     h_first = None
     try:
         for k in range(rows):
             t = float(t_grid[k])
-            _check(x, t, loop.divergence_bound, n)
+            monitor.check_state(t, x, lambda i: f"{('q', 'v', 'qm', 'vm')[i // n]}[{i % n}]")
+            monitor.check_error(t, x[:n], q_d_grid[k])
             meas = measure(x)
             buf.append((*meas, x[n : 2 * n].copy(), x[3 * n :].copy()))
             q_m, qm_m, v_true, vm_true = buf[0]  # taken at t_{k - delay} (t_0 before that)
@@ -347,13 +357,13 @@ def simulate_sampled(
     finally:
         close()
     wall = time.perf_counter() - wall0
-    if failure is not None:
-        if throw:
-            raise failure
-        success, message = False, str(failure)
     k = k_done
     ts = t_grid[:k]
     ref = scenario.reference.sample(ts)
+    if failure is None:
+        failure = monitor.check_growth(ts, X[:k, :n] - q_d_grid[:k])
+    if failure is not None and throw:
+        raise failure
     meta = run_metadata(scenario)
     meta.update(
         controller=ctrl.name,
@@ -401,8 +411,7 @@ def simulate_sampled(
         u=U[:k],
         z=Z[:k],
         xf=XF[:k],
-        success=success,
-        message=message,
+        **run_outcome(failure),
         stats=stats,
         metadata=meta,
         u_command=UC[:k],
@@ -414,20 +423,8 @@ def simulate_sampled(
     )
 
 
-def _check(x: np.ndarray, t: float, bound: float, n: int) -> None:
-    finite = np.isfinite(x)
-    if finite.all() and np.abs(x).max() <= bound:
-        return
-    i = int(np.argmin(finite)) if not finite.all() else int(np.argmax(np.abs(x)))
-    name = f"{('q', 'v', 'qm', 'vm')[i // n]}[{i % n}]"
-    raise SimulationDivergedError(
-        f"The sampled loop diverged at t = {t:.6g} s: plant state {name} = {x[i]:.3g}"
-        + (" is not finite" if not np.isfinite(x[i]) else f" exceeds the bound {bound:g}")
-        + ". Check the gains, the control rate and the torque limit.",
-        t=float(t),
-        variable=name,
-        value=float(x[i]),
-    )
+#: Advice appended to a divergence message of the sampled loop.
+_HINT = "Check the gains, the control rate and the torque limit."
 
 
 def realistic_metrics(result: SimulationResult, *, settle: float = 2.0) -> dict:
@@ -438,11 +435,13 @@ def realistic_metrics(result: SimulationResult, *, settle: float = 2.0) -> dict:
     (from t = 0), ``peak_torque`` (max |u| over joints and time) [N m], ``rms_torque`` (RMS of
     u over all joints, whole run) [N m], ``time_saturated`` (per joint [s]) and
     ``time_saturated_max`` [s], per-joint ``rms_error_joint`` and ``peak_torque_joint``,
-    ``success``. If the run is shorter than ``settle`` the window starts at half the run.
+    ``success``, ``status``. The window after settling is the steady window of
+    :func:`fjrobots.simulation.metrics.metric_windows` (the one ``compute_metrics`` uses):
+    [settle, T], or the second half of a run no longer than ``settle``.
     """
     t, e, u = result.t, result.tracking_error, result.u
     T = float(t[-1])
-    t0 = settle if T > settle else 0.5 * T
+    t0 = metric_windows(T, settle)["steady"][0] if T > 0 else 0.0
     m = t >= t0
     rms_j = rms_over(t, e, t0, T)
     rms_u = rms_over(t, u, 0.0, T)
@@ -460,5 +459,6 @@ def realistic_metrics(result: SimulationResult, *, settle: float = 2.0) -> dict:
         "rms_error_joint": None if rms_j is None else [float(x) for x in rms_j],
         "peak_torque_joint": [float(x) for x in np.abs(u).max(axis=0)],
         "success": bool(result.success),
+        "status": result.status,
     }
 

@@ -97,6 +97,12 @@ class IntegratorOptions:
         atol: Absolute tolerance.
         max_step: Largest step [s].
         divergence_bound: A state component beyond this magnitude stops the run as diverged.
+        error_bound: A tracking error |q_i - q_d,i| beyond this [rad or m] stops the run as
+            diverged: one number or one per joint; ``None`` (default): twice the joint's
+            range (π rad / 1 m for a joint without finite limits). Both drivers (ideal and
+            sampled) use it; see :mod:`fjrobots.simulation.divergence`.
+        growth_check: Whether a tracking error that keeps growing over the last half of the
+            run marks it as diverged (default True; see :mod:`fjrobots.simulation.divergence`).
     """
 
     method: str = "Radau"
@@ -104,6 +110,8 @@ class IntegratorOptions:
     atol: float = 1e-8
     max_step: float = np.inf
     divergence_bound: float = 1e8
+    error_bound: float | tuple[float, ...] | None = None
+    growth_check: bool = True
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -115,6 +123,25 @@ class IntegratorOptions:
         if not self.max_step > 0:
             raise InvalidParameterError(f"max_step is {self.max_step!r}; it must be > 0.")
         positive_scalar(self.divergence_bound, "divergence_bound")
+        b = self.error_bound
+        if b is not None:
+            arr = np.atleast_1d(np.asarray(b, dtype=float)) if _numeric(b) else None
+            if arr is None or arr.ndim != 1 or not np.all(np.isfinite(arr) & (arr > 0)):
+                raise InvalidParameterError(
+                    f"error_bound is {b!r}; give a number > 0 [rad or m], one per joint, or "
+                    "None for twice each joint's range."
+                )
+            object.__setattr__(self, "error_bound", float(arr[0]) if np.ndim(b) == 0 else tuple(arr))
+        if not isinstance(self.growth_check, bool | np.bool_):
+            raise InvalidParameterError(f"growth_check is {self.growth_check!r}; give True or False.")
+
+
+def _numeric(b) -> bool:
+    try:
+        np.asarray(b, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return not isinstance(b, str | bool)
 
 
 @dataclass(frozen=True, kw_only=True)

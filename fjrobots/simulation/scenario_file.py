@@ -37,6 +37,8 @@ An unknown key anywhere is an error that names it and lists the allowed ones::
     # observer = "measured"           # "zero" | "measured" | "exact"
 
     [integrator]                      # method rtol atol max_step divergence_bound
+    # error_bound = 6.3               # |q - q_d| [rad or m] that ends the run as diverged
+    # growth_check = true             # a steadily growing error also ends it as diverged
     # method = "Radau"
 
     [output]
@@ -81,7 +83,7 @@ _SCHEMA: dict[str, Any] = {
     "initial": {"q": "vec", "v": "vec", "qm": "vec", "vm": "vec", "observer": str},
     "integrator": {
         "method": str, "rtol": float, "atol": float, "max_step": float,
-        "divergence_bound": float,
+        "divergence_bound": float, "error_bound": "vec", "growth_check": bool,
     },
     "output": {"dir": str, "figures": bool, "dt": float},
 }  # fmt: skip
@@ -273,7 +275,11 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         )
 
     it = data.get("integrator", {})
-    integrator = IntegratorOptions(**{k: (v if k == "method" else float(v)) for k, v in it.items()})
+    integrator = IntegratorOptions(**{
+        k: (v if k in ("method", "growth_check") else tuple(map(float, v))
+            if k == "error_bound" and isinstance(v, list) else float(v))
+        for k, v in it.items()
+    })  # fmt: skip
 
     ini = data.get("initial", {})
     observer = ini.get("observer", "measured")

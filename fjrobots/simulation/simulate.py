@@ -5,7 +5,9 @@ or its fused fast form :class:`~fjrobots.simulation.fused.FusedClosedLoop`) with
 (:mod:`fjrobots.radau`, on the fused path) or a ``scipy.integrate`` solver, records the
 samples from the solver's dense output, computes the applied torque and the estimates from the
 same state as each sample, shows progress, and stops with :class:`~fjrobots.exceptions.SimulationDivergedError` when a
-state leaves its bound or turns NaN. It never returns NaN arrays as results.
+state leaves its bound or turns NaN, or a tracking error leaves its bound; a tracking error
+that keeps growing to t_final also makes the run "diverged" (:mod:`fjrobots.simulation.divergence`).
+It never returns NaN arrays as results.
 """
 
 from __future__ import annotations
@@ -20,13 +22,16 @@ from fjrobots import __version__
 from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.observer import VelocityObserver
 from fjrobots.exceptions import InvalidParameterError, SimulationDivergedError, SimulationError
+from fjrobots.model.actuators import joint_kinds
 from fjrobots.simulation.closed_loop import ClosedLoop
+from fjrobots.simulation.divergence import DivergenceMonitor, divergence_record
 from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
 from fjrobots.simulation.radau import load_kernels, radau_integrate
 from fjrobots.simulation.result import SimulationResult
 from fjrobots.simulation.scenario import Scenario
 
-__all__ = ["build_closed_loop", "progress_reporter", "run_metadata", "simulate"]
+__all__ = ["build_closed_loop", "progress_reporter", "run_metadata", "run_outcome", "simulate"]
+
 
 class _Radau(integrate.Radau):
     """scipy's Radau with LU factorisations and solves going straight to LAPACK.
@@ -97,7 +102,8 @@ def simulate(
         progress: ``True`` shows a progress bar on stderr (tqdm); a callable is called as
             ``progress(t, t_final)`` after every accepted step.
         throw: If True (default), a diverging or failing run raises; if False it returns a
-            result with ``success=False`` holding the samples up to the failure.
+            result with ``success=False`` and ``status`` "diverged" or "failed" holding the
+            samples up to the failure (all of them for an error that kept growing).
         fused: Integrate the fused fast path (:class:`~fjrobots.simulation.fused.FusedClosedLoop`, with
             its exact Jacobian for the implicit methods) where the models allow it; False
             integrates the plain :class:`~fjrobots.simulation.closed_loop.ClosedLoop` (finite-difference
@@ -105,7 +111,9 @@ def simulate(
 
     Raises:
         SimulationDivergedError: a state became non-finite or exceeded
-            ``scenario.integrator.divergence_bound``; says when and which state.
+            ``scenario.integrator.divergence_bound``, a tracking error left
+            ``scenario.integrator.error_bound``, or it kept growing over the last half of the
+            run (:mod:`fjrobots.simulation.divergence`); says when, which joint or state.
         SimulationError: the integrator itself failed (e.g. step size too small).
     """
     loop = build_closed_loop(scenario)
@@ -127,22 +135,26 @@ def simulate(
 
     if isinstance(fun, FusedClosedLoop) and opts.method in ("Radau", "Radau9"):
         load_kernels(5 if opts.method == "Radau9" else 3)  # first run of a process: ~0.2 s
+    monitor = DivergenceMonitor.for_scenario(scenario, state_bound=opts.divergence_bound,
+                                             hint=_HINT)  # fmt: skip
+    check = _step_check(monitor, loop)
     report, close = progress_reporter(progress, T)
     wall0 = time.perf_counter()
     try:
         if isinstance(fun, FusedClosedLoop) and opts.method in ("Radau", "Radau9"):
-            ys, solver_stats, failure = _integrate_lean(fun, y0, t_out, opts, report, loop)
+            ys, solver_stats, failure = _integrate_lean(fun, y0, t_out, opts, report, check)
         else:
-            ys, solver_stats, failure = _integrate_scipy(fun, jac, y0, t_out, opts, report, loop)
+            ys, solver_stats, failure = _integrate_scipy(fun, jac, y0, t_out, opts, report,
+                                                         check)  # fmt: skip
     finally:
         close()
-    success, message = True, "The run reached t_final."
-    if failure is not None:
-        if throw:
-            raise failure
-        success, message = False, str(failure)
     k = ys.shape[0]
     result = _record(scenario, loop, t_out[:k], ys[:k], fun)
+    if failure is None:
+        failure = monitor.check_growth(result["t"], result["q"] - result["q_d"])
+    outcome = run_outcome(failure)
+    if failure is not None and throw:
+        raise failure
     wall = time.perf_counter() - wall0  # integration and recording
     stats = {
         "nfev": int(fun.nfev),
@@ -153,23 +165,49 @@ def simulate(
         "rtol": opts.rtol,
         "atol": opts.atol,
     }
-    return SimulationResult(
-        **result, success=success, message=message, stats=stats, metadata=run_metadata(scenario)
-    )
+    return SimulationResult(**result, **outcome, stats=stats, metadata=run_metadata(scenario))
 
 
-def _integrate_lean(fun: FusedClosedLoop, y0, t_out, opts, report, loop):
+#: Advice appended to a divergence message of the ideal loop.
+_HINT = ("Check the gains and flexible-joint parameters for this robot (see `fjrobots gains`), "
+         "or set IntegratorOptions.error_bound / divergence_bound if such values are expected.")  # fmt: skip
+
+
+def run_outcome(failure: Exception | None) -> dict:
+    """``success``, ``status``, ``message`` and ``divergence`` of a run that ended with
+    ``failure`` (None: it reached t_final)."""
+    if failure is None:
+        return {"success": True, "status": "success", "message": "The run reached t_final.",
+                "divergence": None}  # fmt: skip
+    if isinstance(failure, SimulationDivergedError):
+        return {"success": False, "status": "diverged", "message": str(failure),
+                "divergence": divergence_record(failure)}  # fmt: skip
+    return {"success": False, "status": "failed", "message": str(failure), "divergence": None}
+
+
+def _step_check(monitor: DivergenceMonitor, loop: ClosedLoop) -> Callable[[float, np.ndarray], None]:
+    """check(t, y): the state bound, then the tracking-error bound, at an accepted step."""
+    L = loop.layout
+    q = L["q"]
+
+    def check(t: float, y: np.ndarray) -> None:
+        monitor.check_state(t, y, L.label)
+        monitor.check_error(t, y[q])
+
+    return check
+
+
+def _integrate_lean(fun: FusedClosedLoop, y0, t_out, opts, report, check):
     """The fused loop with fjrobots' own Radau IIA (:mod:`fjrobots.radau`: scipy's method,
     batched stages, compiled algebra). Returns what :func:`_integrate_scipy` returns."""
-    bound = opts.divergence_bound
 
     def on_step(t: float, y: np.ndarray) -> None:
-        _check_state(loop, t, y, bound)
+        check(t, y)
         report(t)
 
     failure = None
     try:
-        _check_state(loop, 0.0, y0, bound)
+        check(0.0, y0)
     except SimulationDivergedError as e:
         return y0[None, :], {"njev": 0, "nlu": 0, "nsteps": 0}, e
     s = 5 if opts.method == "Radau9" else 3
@@ -190,7 +228,7 @@ def _integrate_lean(fun: FusedClosedLoop, y0, t_out, opts, report, loop):
     return res.y, stats, failure
 
 
-def _integrate_scipy(fun, jac, y0, t_out, opts, report, loop):
+def _integrate_scipy(fun, jac, y0, t_out, opts, report, check):
     """Step a ``scipy.integrate`` solver, filling the output samples from its dense output.
 
     Returns (ys (k, m), stats, failure or None); ys holds the samples reached."""
@@ -203,7 +241,7 @@ def _integrate_scipy(fun, jac, y0, t_out, opts, report, loop):
     ys[0] = y0
     k, nsteps, failure = 1, 0, None  # k: next output sample to fill
     try:
-        _check_state(loop, 0.0, y0, opts.divergence_bound)
+        check(0.0, y0)
         while solver.status == "running":
             t_prev = solver.t
             msg = solver.step()
@@ -214,7 +252,7 @@ def _integrate_scipy(fun, jac, y0, t_out, opts, report, loop):
                 )
                 break
             nsteps += 1
-            _check_state(loop, solver.t, solver.y, opts.divergence_bound)
+            check(solver.t, solver.y)
             j = int(np.searchsorted(t_out, solver.t, side="right"))
             if j > k:
                 ys[k:j] = solver.dense_output()(t_out[k:j]).T
@@ -225,23 +263,6 @@ def _integrate_scipy(fun, jac, y0, t_out, opts, report, loop):
     stats = {"njev": int(getattr(solver, "njev", 0)), "nlu": int(getattr(solver, "nlu", 0)),
              "nsteps": nsteps, "integrator": f"scipy.integrate.{opts.method}"}  # fmt: skip
     return ys[:k], stats, failure
-
-
-def _check_state(loop: ClosedLoop, t: float, y: np.ndarray, bound: float) -> None:
-    if np.abs(y).max() <= bound:  # False for NaN too
-        return
-    finite = np.isfinite(y)
-    i = int(np.argmin(finite)) if not finite.all() else int(np.argmax(np.abs(y)))
-    name = loop.layout.label(i)
-    raise SimulationDivergedError(
-        f"The closed loop diverged at t = {t:.6g} s: state {name} = {y[i]:.3g} "
-        + ("is not finite" if not np.isfinite(y[i]) else f"exceeds the bound {bound:g}")
-        + ". Check the gains and flexible-joint parameters for this robot (see `fjrobots "
-        "gains`), or raise IntegratorOptions.divergence_bound if such values are expected.",
-        t=float(t),
-        variable=name,
-        value=float(y[i]),
-    )
 
 
 def _record(scenario: Scenario, loop: ClosedLoop, t: np.ndarray, ys: np.ndarray, fun) -> dict:
@@ -287,6 +308,7 @@ def run_metadata(s: Scenario) -> dict:
         "source": getattr(rigid, "source", ""),
         "robot_spec": getattr(rigid, "spec", None),
         "joint_names": list(r.joint_names),
+        "joint_kinds": list(joint_kinds(rigid)),
         "n": r.n,
         "J": r.J.tolist(),
         "B": r.B.tolist(),

@@ -65,7 +65,7 @@ __all__ = [
 
 #: Metric columns of the CSV, after ``key`` and the parameters.
 METRIC_COLUMNS = (
-    "success", "rms_error", "max_error", "max_error_all", "peak_torque", "rms_torque",
+    "success", "status", "rms_error", "max_error", "max_error_all", "peak_torque", "rms_torque",
     "time_saturated_max", "rms_error_joint", "wall_time", "message",
 )  # fmt: skip
 
@@ -326,7 +326,7 @@ def run_one(spec_scenario, t_final: float, settle: float, params: dict) -> dict:
         row["rms_error_joint"] = ";".join(f"{x:.6g}" for x in (m["rms_error_joint"] or []))
         row["message"] = res.message
     except FJRobotsError as e:
-        row.update(success=False, message=f"error: {e}")
+        row.update(success=False, status="error", message=f"error: {e}")
     row["wall_time"] = time.perf_counter() - t0
     row["message"] = " ".join(str(row.get("message", "")).split())[:300]
     return row
@@ -364,7 +364,8 @@ def run_sweep(
     on_row: Callable[[dict], None] | None = None,
     dask: object | None = None,
 ) -> dict[str, int]:
-    """Run ``spec``, appending rows to the CSV ``out``; return counts (total, skipped, ran).
+    """Run ``spec``, appending rows to the CSV ``out``; return counts (total, skipped, ran,
+    diverged: rows of this spec, old or new, whose ``status`` is "diverged").
 
     Args:
         workers: Worker processes (``ProcessPoolExecutor``); 0 runs in this process. Ignored
@@ -419,7 +420,14 @@ def run_sweep(
             bar.close()
             if client is not None and client is not dask:
                 client.close()
-    return {"total": len(seen), "skipped": len(done), "ran": len(todo)}
+    diverged = _count_status(out, "diverged", seen)
+    return {"total": len(seen), "skipped": len(done), "ran": len(todo), "diverged": diverged}
+
+
+def _count_status(path: Path, status: str, keys: set[str]) -> int:
+    """Rows of ``path`` among ``keys`` whose ``status`` column is ``status``."""
+    with open(path, newline="") as f:
+        return sum(1 for r in csv.DictReader(f) if r.get("key") in keys and r.get("status") == status)
 
 
 def _run_pool(args, todo: Iterable[dict], workers: int, write) -> None:
