@@ -27,8 +27,11 @@ def test_paper_writes_metrics_result_and_figures(tmp_path, capsys):
     assert code == 0
     assert "RMS" in stdout and "joint1" in stdout
     m = json.loads((out / "metrics.json").read_text())
-    assert set(m["max_abs_tracking_error"]) == {"0-1s", "1-2s", "2-0.3s"}
-    assert m["rms_tracking_error"]["2-0.3s"] is None  # window outside the run: null
+    # a run shorter than --settle is judged on its second half: no "2-0.3s" window, no null
+    assert set(m["max_abs_tracking_error"]) == {"0-0.075s", "0.075-0.15s", "0.15-0.3s"}
+    assert len(m["rms_tracking_error"]["0.15-0.3s"]) == 3
+    assert m["status"] == "success" and m["divergence"] is None
+    assert "n/a" not in stdout and "2-0.3" not in stdout
     assert m["method"] == "Radau" and m["nfev"] > 0 and m["wall_time"] > 0
     r = fj.SimulationResult.load(out / "result.npz")
     assert r.t[0] == 0 and r.t[-1] == pytest.approx(0.3) and r.q.shape == (r.t.size, 3)
@@ -106,15 +109,23 @@ def test_wrong_joint_count_urdf_is_refused(tmp_path, capsys):
     assert code == 2 and "three-joint" in err and "2 controlled joints" in err
 
 
-def test_diverging_run_is_one_line_and_writes_nothing(tmp_path, monkeypatch, capsys):
+def test_diverging_run_is_one_line_and_writes_its_outputs_for_diagnosis(tmp_path, monkeypatch,
+                                                                        capsys):  # fmt: skip
     import fjrobots.simulation.scenario as sc
 
     real = sc.Gains.paper
     monkeypatch.setattr(sc.Gains, "paper", classmethod(lambda cls: real().replace(k1=2000.0)))
     out = tmp_path / "out"
-    code, _, err = run_cli(["paper", "--out", str(out), "--t-final", "1", "--quiet"], capsys)
+    code, stdout, err = run_cli(["paper", "--out", str(out), "--t-final", "1", "--quiet",
+                                 "--no-figures", "--no-html"], capsys)  # fmt: skip
     assert code == 2 and "diverged at t = " in err and len(err.strip().splitlines()) == 1
-    assert not out.exists()
+    assert "for diagnosis" in err and str(out) in err and stdout == ""
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "diverged" and m["success"] is False
+    assert m["divergence"]["reason"] in ("state bound", "error bound")
+    r = fj.SimulationResult.load(out / "result.npz")
+    assert r.status == "diverged" and not r.success and r.t[-1] < 1.0
+    assert r.divergence["t"] == pytest.approx(m["divergence"]["t"])
 
 
 @pytest.mark.parametrize(

@@ -79,7 +79,7 @@ def test_sweep_writes_one_row_per_run_and_resumes(tmp_path):
         parse_parameter("gains.k1=100,130"), parse_parameter("loop.rate=1000,2000")))  # fmt: skip
     seen = []
     c = run_sweep(spec, out, workers=0, progress=False, on_row=seen.append)
-    assert c == {"total": 4, "skipped": 0, "ran": 4}
+    assert c == {"total": 4, "skipped": 0, "ran": 4, "diverged": 0}
     got = rows(out)
     assert len(got) == 4 == len({r["key"] for r in got})
     assert {(float(r["gains.k1"]), float(r["loop.rate"])) for r in got} == {
@@ -88,7 +88,7 @@ def test_sweep_writes_one_row_per_run_and_resumes(tmp_path):
     # a bigger grid over the same file only runs the new points
     spec2 = SweepSpec(t_final=0.05, settle=0.02, axes=(
         parse_parameter("gains.k1=100,130,160"), parse_parameter("loop.rate=1000,2000")))  # fmt: skip
-    assert run_sweep(spec2, out, workers=0, progress=False) == {"total": 6, "skipped": 4, "ran": 2}
+    assert run_sweep(spec2, out, workers=0, progress=False) == {"total": 6, "skipped": 4, "ran": 2, "diverged": 0}
     assert rows(out)[:4] == got
     # another set of columns is refused
     spec3 = SweepSpec(t_final=0.05, axes=(parse_parameter("gains.k2=10"),))
@@ -168,7 +168,7 @@ def test_sweep_on_a_dask_cluster_writes_rows_and_resumes(tmp_path):
                                   dashboard_address=None) as cluster:  # fmt: skip
         spec = SweepSpec(t_final=0.05, settle=0.02, axes=axes)
         c = run_sweep(spec, out, progress=False, dask=cluster)
-        assert c == {"total": 2, "skipped": 0, "ran": 2}
+        assert c == {"total": 2, "skipped": 0, "ran": 2, "diverged": 0}
         got = rows(out)
         assert {float(r["gains.k1"]) for r in got} == {100.0, 130.0}
         assert all(r["success"] == "True" and float(r["rms_error"]) > 0 for r in got)

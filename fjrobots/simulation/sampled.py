@@ -308,7 +308,6 @@ def simulate_sampled(
         for k in range(rows):
             t = float(t_grid[k])
             monitor.check_state(t, x, lambda i: f"{('q', 'v', 'qm', 'vm')[i // n]}[{i % n}]")
-            monitor.check_error(t, x[:n], q_d_grid[k])
             meas = measure(x)
             buf.append((*meas, x[n : 2 * n].copy(), x[3 * n :].copy()))
             q_m, qm_m, v_true, vm_true = buf[0]  # taken at t_{k - delay} (t_0 before that)
@@ -333,6 +332,7 @@ def simulate_sampled(
             VH[k], VMH[k] = ctrl.estimates()
             Z[k], XF[k] = ctrl.internal_state()
             k_done = k + 1
+            monitor.check_error(t, x[:n], q_d_grid[k])  # after recording: row k shows it
             if k == N:
                 break
             if limit is not None:

@@ -1,0 +1,163 @@
+"""No silent divergence: the shared check of both drivers, the result's status, the CLI's exit."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import urdf_snippets as U
+
+import fjrobots as fj
+from fjrobots.cli import main
+from fjrobots.model.actuators import effective_inertias
+from fjrobots.simulation.divergence import (
+    ERROR_BOUND_FACTOR,
+    default_error_bounds,
+    growth_divergence,
+)
+
+
+def light_damped_arm(tmp_path):
+    """Two links, the last light (0.17 kg) with a URDF damping of 2 N m s/rad: the issue's
+    xArm7 case in small."""
+    text = U.robot(
+        '<link name="base"/>', U.link("l1"), U.link("l2", U.inertial(mass=0.17, z=0.03, i=1e-4)),
+        U.joint("j1", "base", "l1", z=0.0, axis="0 0 1"),
+        U.joint("j2", "l1", "l2", extra='<dynamics damping="2.0"/>'),
+    )  # fmt: skip
+    return U.write(tmp_path, text)
+
+
+def inertia_only_parameters(path):
+    """J, B, Km from the link inertia alone (the defaults before F was accounted for):
+    F/Km = 20 s on the light joint, and the run drifts away slowly."""
+    m = effective_inertias(fj.model.load_rigid_model(path))
+    Km = 20.0**2 * m
+    J = 0.1 * m
+    return {"Km": Km, "J": J, "B": 2 * 0.01 * np.sqrt(Km * J)}
+
+
+# ---------------------------------------------------------------- the growth test, closed form
+
+
+def test_growth_test_flags_a_growing_error_and_nothing_else():
+    t = np.linspace(0.0, 10.0, 2001)
+    grow = 1e-3 * np.exp(0.5 * t) * (1.5 + np.sin(3 * t))  # oscillating, envelope e^(t/2)
+    settle = 0.5 * np.exp(-t) * np.sin(5 * t)  # converging
+    steady = 1e-2 * np.sin(t)  # periodic, bounded
+    tiny = 1e-6 * np.exp(0.5 * t)  # growing but below the 1e-3 floor
+    e = np.column_stack((settle, steady, tiny, grow))
+    assert growth_divergence(t, e) == (3, pytest.approx(np.abs(grow[t >= 5]).max()))
+    assert growth_divergence(t, e[:, :3]) is None
+    # the start-up transient (before 1 s) is never judged
+    assert growth_divergence(t[t <= 1.2], e[t <= 1.2, 3:]) is None
+
+
+def test_default_error_bound_is_twice_the_range_or_pi(tmp_path):
+    rigid = fj.model.load_rigid_model(light_damped_arm(tmp_path))  # limits [-2, 2]
+    assert default_error_bounds(rigid) == pytest.approx([ERROR_BOUND_FACTOR * 4.0] * 2)
+    analytic = fj.paper_robot(backend="analytic").rigid  # no limits: π rad
+    assert default_error_bounds(analytic) == pytest.approx([ERROR_BOUND_FACTOR * np.pi] * 3)
+    cont = U.robot('<link name="base"/>', U.link("l1"),
+                   U.joint("j1", "base", "l1", jtype="continuous", z=0.0))  # fmt: skip
+    rigid = fj.model.load_rigid_model(U.write(tmp_path, cont, "c.urdf"))
+    assert default_error_bounds(rigid) == pytest.approx([ERROR_BOUND_FACTOR * np.pi])
+    prism = U.robot('<link name="base"/>', U.link("l1"),
+                    U.joint("j1", "base", "l1", jtype="prismatic", z=0.0))  # fmt: skip
+    rigid = fj.model.load_rigid_model(U.write(tmp_path, prism, "p.urdf"))
+    assert default_error_bounds(rigid) == pytest.approx([ERROR_BOUND_FACTOR * 4.0])  # 4 m
+
+
+# --------------------------------------------------------------------------- the ideal loop
+
+
+def test_slowly_diverging_run_is_reported_and_a_good_one_is_not(tmp_path):
+    path = light_damped_arm(tmp_path)
+    bad = fj.default_scenario(fj.load_robot(path, **inertia_only_parameters(path)), t_final=10.0)
+    r = fj.simulate(bad, throw=False)
+    assert r.status == "diverged" and not r.success and r.diverged
+    assert r.divergence["joint"] == "j2" and r.divergence["reason"] == "growing error"
+    assert r.divergence["t"] == pytest.approx(10.0) and r.t[-1] == pytest.approx(10.0)
+    e = np.abs(r.tracking_error[:, 1])
+    assert e[r.t >= 9].max() > 2 * e[(r.t >= 5) & (r.t < 6)].max()  # it does grow
+    with pytest.raises(fj.SimulationDivergedError, match="kept growing") as info:
+        fj.simulate(bad)
+    assert info.value.joint == "j2"
+    # with the defaults (Km accounts for F) the same arm tracks
+    good = fj.simulate(fj.default_scenario(fj.load_robot(path), t_final=10.0), throw=False)
+    assert good.status == "success" and good.divergence is None
+    # saved and loaded back
+    r.save(tmp_path / "r.npz")
+    back = fj.SimulationResult.load(tmp_path / "r.npz")
+    assert back.status == "diverged" and back.divergence == r.divergence
+
+
+def test_error_bound_stops_the_run_where_the_error_crosses_it(tmp_path):
+    path = light_damped_arm(tmp_path)
+    robot = fj.load_robot(path, **inertia_only_parameters(path))
+    s = fj.default_scenario(robot, t_final=10.0,
+                            integrator=fj.IntegratorOptions(error_bound=0.05))  # fmt: skip
+    r = fj.simulate(s, throw=False)
+    assert r.status == "diverged" and r.divergence["reason"] == "error bound"
+    assert r.divergence["joint"] == "j2" and r.divergence["value"] > 0.05
+    e = np.abs(r.tracking_error[:, 1])
+    assert e.max() <= 0.05 + 1e-12 or r.t[-1] < 10.0  # recorded samples end at the crossing
+    # the error first reaches 0.05 rad just before the reported time
+    full = fj.simulate(s.replace(integrator=fj.IntegratorOptions(growth_check=False,
+                                                                 error_bound=10.0)))  # fmt: skip
+    cross = full.t[np.argmax(np.abs(full.tracking_error[:, 1]) > 0.05)]
+    assert r.divergence["t"] == pytest.approx(cross, abs=0.05)
+
+
+def test_bad_error_bound_is_refused():
+    with pytest.raises(fj.InvalidParameterError, match="error_bound"):
+        fj.IntegratorOptions(error_bound=-1.0)
+    with pytest.raises(fj.InvalidParameterError, match="error_bound"):
+        fj.IntegratorOptions(error_bound="big")
+
+
+# ------------------------------------------------------------------------- the sampled loop
+
+
+def test_sampled_loop_uses_the_same_check():
+    s = fj.paper_scenario(t_final=1.0, integrator=fj.IntegratorOptions(error_bound=1.0))
+    r = fj.simulate_sampled(s, fj.RealisticLoop(rate=1000.0), throw=False)
+    assert r.status == "success"  # the paper's arm starts 0.82 rad off the reference at most
+    s = s.replace(integrator=fj.IntegratorOptions(error_bound=0.5))
+    r = fj.simulate_sampled(s, fj.RealisticLoop(rate=1000.0), throw=False)
+    assert r.status == "diverged" and r.divergence["reason"] == "error bound"
+    assert r.t[-1] == 0.0 and r.divergence["joint"] == "joint3"  # 0.82 rad at t = 0
+    m = fj.simulation.realistic_metrics(r)
+    assert m["status"] == "diverged" and m["success"] is False
+
+
+# ------------------------------------------------------------------------------------ the CLI
+
+
+def test_cli_exits_2_with_one_line_for_a_slowly_diverging_run(tmp_path, capsys):
+    path = light_damped_arm(tmp_path)
+    p = inertia_only_parameters(path)
+    vec = {k: ",".join(f"{x:.6g}" for x in v) for k, v in p.items()}
+    out = tmp_path / "bad"
+    code = main(["simulate", str(path), "--t-final", "10", "--out", str(out), "--no-figures",
+                 "--no-html", "--quiet", "--Km", vec["Km"], "--J", vec["J"], "--B", vec["B"]])
+    stdout, err = capsys.readouterr()
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("fjrobots: error: "), err
+    assert "'j2'" in lines[0] and "kept growing" in lines[0] and "for diagnosis" in lines[0]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "diverged" and m["divergence"]["joint"] == "j2"
+    out = tmp_path / "good"
+    code = main(["simulate", str(path), "--t-final", "10", "--out", str(out), "--no-figures",
+                 "--no-html", "--quiet"])
+    assert code == 0 and json.loads((out / "metrics.json").read_text())["status"] == "success"
+
+
+def test_cli_error_bound_option(tmp_path, capsys):
+    out = tmp_path / "p"
+    code = main(["paper", "--t-final", "0.2", "--out", str(out), "--no-figures", "--no-html",
+                 "--quiet", "--error-bound", "0.5"])
+    _, err = capsys.readouterr()
+    assert code == 2 and "error bound 0.5 rad" in err and "'joint3'" in err
+    assert not out.exists()  # stopped at its first sample: nothing to diagnose
