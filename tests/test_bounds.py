@@ -48,16 +48,31 @@ def test_mass_bounds_match_the_dense_grid_of_the_analytic_model(analytic_bounds)
     lam_min, lam_max, _ = _grid_mass_eigs()
     # The grid (2° spacing) brackets the true extrema from inside; the estimates must agree
     # to well within the grid's own resolution and never be looser than the grid.
-    assert analytic_bounds.M_m == pytest.approx(lam_min, rel=2e-3)
-    assert analytic_bounds.M_M == pytest.approx(lam_max, rel=2e-3)
-    assert analytic_bounds.M_m <= lam_min * (1 + 1e-9)
-    assert analytic_bounds.M_M >= lam_max * (1 - 1e-9)
+    est = analytic_bounds.estimates
+    assert est["M_m"].value == pytest.approx(lam_min, rel=2e-3)
+    assert est["M_M"].value == pytest.approx(lam_max, rel=2e-3)
+    assert est["M_m"].value <= lam_min * (1 + 1e-9)
+    assert est["M_M"].value >= lam_max * (1 - 1e-9)
+
+
+def test_bounds_carry_the_margin_in_the_direction_the_proof_needs(analytic_bounds):
+    """M_m below the search's infimum, M_M, C_M, H_M above its suprema, by the margin."""
+    b, est, m = analytic_bounds, analytic_bounds.estimates, analytic_bounds.margin
+    assert m == pytest.approx(1e-2)
+    assert b.M_m == pytest.approx((1 - m) * est["M_m"].value, rel=1e-12)
+    for k in ("M_M", "C_M", "H_M"):
+        assert getattr(b, k) == pytest.approx((1 + m) * est[k].value, rel=1e-12), k
+    # the margin covers more than the search error measured on the Panda (5e-4, 9e-4)
+    lam_min, lam_max, _ = _grid_mass_eigs()
+    assert b.M_m < lam_min * (1 - 5e-3) and b.M_M > lam_max * (1 + 5e-3)
+    with pytest.raises(fj.InvalidParameterError, match="margin"):
+        estimate_bounds(fj.paper_robot(), n_samples=5, margin=1.0)
 
 
 def test_h_bound_matches_the_grid(analytic_bounds):
     _, _, M = _grid_mass_eigs(121)
     H = np.linalg.norm(np.linalg.inv(M) * 15.0, ord=2, axis=(-2, -1)).max()
-    assert analytic_bounds.H_M == pytest.approx(H, rel=5e-3)
+    assert analytic_bounds.estimates["H_M"].value == pytest.approx(H, rel=5e-3)
     assert analytic_bounds.H_M >= H * (1 - 1e-9)
 
 
@@ -77,7 +92,7 @@ def test_coriolis_bound_against_brute_force(analytic_robot, analytic_bounds):
             Cs = np.einsum("nk,kij->nij", V, Ck)
             best = max(best, np.linalg.norm(Cs, ord=2, axis=(1, 2)).max())
     assert analytic_bounds.C_M >= best * (1 - 1e-9)
-    assert analytic_bounds.C_M == pytest.approx(best, rel=0.03)
+    assert analytic_bounds.estimates["C_M"].value == pytest.approx(best, rel=0.03)
 
 
 def test_estimates_are_never_exceeded_by_fresh_samples(analytic_robot, analytic_bounds):
@@ -147,5 +162,18 @@ def test_a_smaller_box_is_searched_as_given(analytic_robot, analytic_bounds):
     dyn = analytic_robot.create_dynamics()
     g = np.linspace(1.0, 2.0, 41)
     lams = [np.linalg.eigvalsh(dyn.mass_matrix(np.array([0.0, a, c]))) for a in g for c in g]
-    assert b.M_m == pytest.approx(min(lam[0] for lam in lams), rel=1e-6)
-    assert b.M_M == pytest.approx(max(lam[-1] for lam in lams), rel=1e-6)
+    assert b.estimates["M_m"].value == pytest.approx(min(lam[0] for lam in lams), rel=1e-6)
+    assert b.estimates["M_M"].value == pytest.approx(max(lam[-1] for lam in lams), rel=1e-6)
+
+
+def test_continuous_joint_gets_the_pi_box(tmp_path):
+    """The loader rebuilds a continuous joint with limits ±1000π; the box is ±π."""
+    import urdf_snippets as U
+
+    text = U.robot('<link name="base"/>', U.link("l1"), U.link("l2"),
+                   U.joint("j1", "base", "l1", jtype="continuous", z=0.0),
+                   U.joint("j2", "l1", "l2"))  # fmt: skip
+    rigid = fj.model.load_rigid_model(U.write(tmp_path, text))
+    assert abs(rigid.upper_limits[0]) > 3000  # what Pinocchio holds
+    lo, hi = joint_box(rigid)
+    assert lo == pytest.approx([-np.pi, -2.0]) and hi == pytest.approx([np.pi, 2.0])

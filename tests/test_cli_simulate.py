@@ -134,3 +134,31 @@ def test_shipped_example_runs_briefly(tmp_path, capsys):
     r = SimulationResult.load(out / "result.npz")
     assert r.n == 6 and r.metadata["scenario"] == "UR5, default reference"
     assert np.all(np.isfinite(r.q))
+
+
+def test_prismatic_joint_in_m_and_n_in_inspect_table_and_figures(tmp_path, capsys):
+    text = U.robot('<link name="base"/>', U.link("l1"), U.link("l2"),
+                   U.joint("j1", "base", "l1", z=0.0, axis="0 0 1"),
+                   U.joint("slide", "l1", "l2", jtype="prismatic", axis="1 0 0"))  # fmt: skip
+    urdf = U.write(tmp_path, text)
+    code, out, _ = run(["inspect", str(urdf)], capsys)
+    row = next(ln for ln in out.splitlines() if "slide" in ln)
+    assert code == 0 and " m " in row and "50 N " in row and "3 m/s" in row and "N s/m" in row
+    run_dir = tmp_path / "run"
+    code, _, err = run(["simulate", str(urdf), "--t-final", "0.2", "--out", str(run_dir),
+                        "--no-html", "--method", "RK45", "--rtol", "1e-4", "--atol", "1e-6"],
+                       capsys)  # fmt: skip
+    assert code == 0, err
+    m = json.loads((run_dir / "metrics.json").read_text())
+    assert m["units"]["position"] == ["rad", "m"] and m["units"]["effort"] == ["N m", "N"]
+    r = SimulationResult.load(run_dir / "result.npz")
+    assert r.joint_kinds == ["revolute", "prismatic"]
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from fjrobots.viz import plotting
+
+    fig = plotting._tracking(r)
+    assert [a.get_ylabel() for a in fig.axes] == ["joint 1 [rad]", "joint 2 [m]"]
+    fig = plotting._torque(r)
+    assert fig.axes[0].get_ylabel() == "|u| [N m or N]"

@@ -450,3 +450,17 @@ def test_joint_order_in_the_file_does_not_matter(tmp_path):
     q = np.array([0.4, -0.9])
     np.testing.assert_array_equal(m.create_dynamics().mass_matrix(q),
                                   ref.create_dynamics().mass_matrix(q))  # fmt: skip
+
+
+def test_a_robot_name_that_loads_another_robot_is_reported():
+    """example-robot-data's ``ur3`` loads the UR5's file: a note and a warning say so."""
+    import warnings
+
+    from fjrobots.model.loading import RobotAliasWarning
+
+    with pytest.warns(RobotAliasWarning, match="'ur3' loads ur5_robot.urdf.*'ur5'"):
+        rigid = load_rigid_model("ur3")
+    assert any("'ur3' loads ur5_robot.urdf" in n for n in rigid.notes)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # ur5 loads its own file: no warning
+        assert not any("loads" in n for n in load_rigid_model("ur5").notes)

@@ -157,8 +157,9 @@ def test_cli_gains_paper(tmp_path, capsys):
     dyn = fj.model.ThreeLinkArmModel().create_dynamics()
     g = np.linspace(-np.pi, np.pi, 91)
     lam = np.array([np.linalg.eigvalsh(dyn.mass_matrix(np.array([0, a, c]))) for a in g for c in g])
-    assert rep["bounds"]["M_m"] == pytest.approx(lam[:, 0].min(), rel=2e-3)
-    assert rep["bounds"]["M_M"] == pytest.approx(lam[:, -1].max(), rel=2e-3)
+    est = rep["bounds"]["estimates"]  # the search's values; the bounds add a 1 % margin
+    assert est["M_m"]["value"] == pytest.approx(lam[:, 0].min(), rel=2e-3)
+    assert est["M_M"]["value"] == pytest.approx(lam[:, -1].max(), rel=2e-3)
     assert rep["bounds"]["M_m"] <= lam[:, 0].min() * (1 + 1e-9)
     assert rep["proof_gains_paper_split"] is None
     # Its practical gain set, simulated on the paper's arm and reference, tracks.

@@ -26,22 +26,26 @@ def register(sub) -> None:
 
 def describe(source, *, lock=None, root=None, tip=None) -> str:
     """The text ``fjrobots inspect`` prints."""
+    from fjrobots.model.actuators import joint_units
     from fjrobots.model.loading import _build, _plan, resolve_source
 
     src = resolve_source(source)
     plan = _plan(src, lock, root, tip)
     rigid = _build(plan)
     m = rigid.model
+    units = joint_units(rigid)
     rows = []
     for i, name in enumerate(rigid.joint_names):
         jt = plan.original_types.get(name, "?")
         shown = "continuous->revolute" if jt == "continuous" else jt
         lo, hi = m.lowerPositionLimit[i], m.upperPositionLimit[i]
-        unit = "m" if jt == "prismatic" else "rad"
+        if jt == "continuous":
+            lo, hi = -np.inf, np.inf  # the loader's ±1000π stands for "no limit"
+        u = units[i]
         rows.append((
-            str(i + 1), name, shown, f"{lo:.4g}", f"{hi:.4g}", unit,
-            f"{m.effortLimit[i]:.4g}", f"{m.velocityLimit[i]:.4g}", f"{m.damping[i]:.4g}",
-            f"{m.inertias[i + 1].mass:.4g}",
+            str(i + 1), name, shown, f"{lo:.4g}", f"{hi:.4g}", u.position,
+            f"{m.effortLimit[i]:.4g} {u.effort}", f"{m.velocityLimit[i]:.4g} {u.velocity}",
+            f"{m.damping[i]:.4g} {u.damping}", f"{m.inertias[i + 1].mass:.4g}",
         ))  # fmt: skip
     head = ("#", "joint", "type", "lower", "upper", "unit", "effort", "velocity", "damping",
             "body mass [kg]")  # fmt: skip

@@ -16,7 +16,8 @@ constants of the model (Properties 1-4 and Assumption 3):
 
 The extrema over q are estimated, not proven: seeded uniform samples of the box, then a bounded
 local optimisation (``scipy.optimize.minimize``, L-BFGS-B) started from the best few samples.
-A sup estimated this way can only be too small (and an inf too large); :class:`BoundEstimate`
+A sup estimated this way can only be too small (and an inf too large), so the bounds carry a
+relative margin in the safe direction (:func:`estimate_bounds`); :class:`BoundEstimate`
 reports how far the refinement moved each value, which says how flat the landscape is.
 """
 
@@ -30,12 +31,11 @@ from scipy import optimize
 
 from fjrobots._validation import ArrayLike, per_joint, positive_scalar
 from fjrobots.exceptions import InvalidParameterError
+from fjrobots.model.actuators import UNLIMITED, joint_limits
 from fjrobots.model.plant import FlexibleJointRobot
 
 __all__ = ["BoundEstimate", "ModelBounds", "estimate_bounds", "joint_box"]
 
-#: Limits beyond this magnitude are treated as "no limit" (Pinocchio stores ±1.8e308).
-_UNBOUNDED = 1e10
 
 
 @dataclass(frozen=True)
@@ -77,7 +77,10 @@ class ModelBounds:
         lower, upper: The box searched [rad], (n,) each (unbounded joints clipped to ±π).
         n_samples: Random samples of the box.
         seed: Seed of the sampler.
-        estimates: The details of M_m, M_M, C_M, H_M (keys of those names).
+        estimates: The details of M_m, M_M, C_M, H_M (keys of those names): the search's
+            own values, before the margin.
+        margin: The relative margin applied: M_m = (1 - margin) estimates["M_m"].value,
+            M_M, C_M, H_M = (1 + margin) × theirs.
     """
 
     M_m: float
@@ -92,6 +95,7 @@ class ModelBounds:
     n_samples: int
     seed: int
     estimates: dict[str, BoundEstimate]
+    margin: float = 0.0
 
     def as_dict(self) -> dict:
         """JSON-ready numbers."""
@@ -107,6 +111,7 @@ class ModelBounds:
             "upper": self.upper.tolist(),
             "n_samples": self.n_samples,
             "seed": self.seed,
+            "margin": self.margin,
             "estimates": {
                 k: {
                     "value": e.value,
@@ -125,13 +130,15 @@ def joint_box(
     rigid, *, lower: ArrayLike | None = None, upper: ArrayLike | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The joint-limit box [rad] to search: the model's limits (``lower_limits`` /
-    ``upper_limits`` when it has them), or the given ones; infinite or missing limits are
-    clipped to ±π (a revolute joint's dynamics repeat every 2π)."""
+    ``upper_limits`` when it has them), or the given ones; infinite or missing limits, and
+    the ±1000π the loader gives a continuous joint, are clipped to ±π (a revolute joint's
+    dynamics repeat every 2π)."""
     n, names = rigid.nv, rigid.joint_names
-    lo = _limits_or(rigid, "lower_limits", lower, -np.pi, n, "lower", names)
-    hi = _limits_or(rigid, "upper_limits", upper, np.pi, n, "upper", names)
-    lo = np.where(np.abs(lo) >= _UNBOUNDED, -np.pi, lo)
-    hi = np.where(np.abs(hi) >= _UNBOUNDED, np.pi, hi)
+    model_lo, model_hi = joint_limits(rigid)
+    lo = _given_or(lower, model_lo, n, "lower")
+    hi = _given_or(upper, model_hi, n, "upper")
+    lo = np.where(~(np.abs(lo) < UNLIMITED), -np.pi, lo)
+    hi = np.where(~(np.abs(hi) < UNLIMITED), np.pi, hi)
     bad = np.flatnonzero(~(hi >= lo))
     if bad.size:
         i = int(bad[0])
@@ -142,14 +149,10 @@ def joint_box(
     return lo, hi
 
 
-def _limits_or(rigid, attr, given, default, n, label, names) -> np.ndarray:
-    if given is not None:
-        return np.array(per_joint(given, n, label, joint_names=None), dtype=float)
-    vals = getattr(rigid, attr, None)
-    if vals is None:
-        return np.full(n, default)
-    arr = np.array(vals, dtype=float)
-    return np.where(np.isfinite(arr), arr, default)
+def _given_or(given, model_value: np.ndarray, n: int, label: str) -> np.ndarray:
+    if given is None:
+        return model_value
+    return np.array(per_joint(given, n, label, joint_names=None), dtype=float)
 
 
 def velocity_limits(rigid) -> np.ndarray | None:
@@ -166,6 +169,10 @@ def velocity_limits(rigid) -> np.ndarray | None:
     return arr
 
 
+#: Default relative margin on the estimated bounds (see :func:`estimate_bounds`).
+DEFAULT_MARGIN = 1e-2
+
+
 def estimate_bounds(
     robot: FlexibleJointRobot,
     *,
@@ -175,86 +182,47 @@ def estimate_bounds(
     n_samples: int = 2000,
     n_refine: int = 4,
     seed: int = 0,
+    margin: float = DEFAULT_MARGIN,
 ) -> ModelBounds:
     """Estimate M_m, M_M, C_M, H_M, f_m and ω1 over the joint-limit box.
 
+    The search (random samples, then local refinement) finds an extremum from inside: an
+    estimated infimum can only be too large, a supremum too small (measured on the Panda:
+    M_m over by 5e-4, C_M under by 9e-4, relative, against a much longer search). The proof
+    needs the other direction, so the reported bounds carry a relative ``margin``:
+    M_m = (1 - margin) × the smallest λ_min found, and M_M, C_M, H_M = (1 + margin) × the
+    largest values found. The unmodified search results stay in ``estimates``.
+
     Args:
         robot: The flexible-joint robot (its rigid model, Km and F are used).
-        lower, upper: Box to search [rad]; default the model's joint limits, unbounded joints
-            clipped to ±π.
+        lower, upper: Box to search [rad]; default the model's joint limits, unbounded and
+            continuous joints clipped to ±π.
         velocity_bound: ω1 [rad/s]; default ``sqrt(sum vmax_i^2)`` from the model's velocity
             limits (required when the model has none).
         n_samples: Uniform random samples of the box (each bound gets this many).
         n_refine: Local refinements, started from the best samples, per bound.
         seed: Seed of the sampler (the result is reproducible).
+        margin: Relative safety margin, 0 <= margin < 1 (default 1e-2, ten times the error
+            measured on the Panda).
 
     Raises:
-        InvalidParameterError: bad box, no velocity bound available, bad counts.
+        InvalidParameterError: bad box, no velocity bound available, bad counts or margin.
     """
-    if int(n_samples) != n_samples or n_samples < 1:
-        raise InvalidParameterError(f"n_samples is {n_samples!r}; it must be an integer >= 1.")
-    if int(n_refine) != n_refine or n_refine < 0:
-        raise InvalidParameterError(f"n_refine is {n_refine!r}; it must be an integer >= 0.")
-    n_samples, n_refine = int(n_samples), int(n_refine)
-    rigid = robot.rigid
-    n = robot.n
-    lo, hi = joint_box(rigid, lower=lower, upper=upper)
-    if velocity_bound is None:
-        vmax = velocity_limits(rigid)
-        if vmax is None:
-            raise InvalidParameterError(
-                f"Robot {robot.name!r} has no velocity limits to bound |q'|; pass "
-                "velocity_bound=ω1 [rad/s] (e.g. the largest link speed you expect)."
-            )
-        omega1, source = float(np.linalg.norm(vmax)), "velocity limits"
-    else:
-        omega1, source = positive_scalar(velocity_bound, "velocity_bound"), "given"
-
-    dyn = robot.create_dynamics()
-    Km = np.asarray(robot.Km)
+    n_samples, n_refine, margin = _check_counts(n_samples, n_refine, margin)
+    lo, hi = joint_box(robot.rigid, lower=lower, upper=upper)
+    omega1, source = _omega1(robot, velocity_bound)
     rng = np.random.default_rng(seed)
+    n = robot.n
     Q = lo + (hi - lo) * rng.random((n_samples, n))
     W = rng.standard_normal((n_samples, n))
     W /= np.linalg.norm(W, axis=1, keepdims=True)
-
-    def sym(q):
-        return dyn.mass_matrix(q)
-
-    def lam_min(q):
-        return float(np.linalg.eigvalsh(sym(q))[0])
-
-    def lam_max(q):
-        return float(np.linalg.eigvalsh(sym(q))[-1])
-
-    def h_norm(q):
-        return float(np.linalg.norm(np.linalg.solve(sym(q), np.diag(Km)), 2))
-
-    def c_norm(x):
-        q, w = x[:n], x[n:]
-        nw = np.linalg.norm(w)
-        if nw == 0.0:
-            return 0.0
-        return float(np.linalg.norm(dyn.coriolis_matrix(q, w / nw), 2))
-
-    m_m = _extremum(lam_min, Q, lo, hi, n_refine, maximise=False)
-    h_m = _extremum(h_norm, Q, lo, hi, n_refine, maximise=True)
-    if n_refine:
-        # M^-1 Km is largest where M is nearly singular: each optimum is a good start for the
-        # other (this catches basins the samples missed, e.g. on long chains).
-        m_m = _extremum(lam_min, Q, lo, hi, n_refine, maximise=False, extra=(h_m.q,), prev=m_m)
-        h_m = _extremum(h_norm, Q, lo, hi, n_refine, maximise=True, extra=(m_m.q,), prev=h_m)
-    estimates = {
-        "M_m": m_m,
-        "M_M": _extremum(lam_max, Q, lo, hi, n_refine, maximise=True),
-        "H_M": h_m,
-        "C_M": _extremum(c_norm, np.hstack((Q, W)), np.r_[lo, -np.ones(n) * np.inf],
-                         np.r_[hi, np.ones(n) * np.inf], n_refine, maximise=True, n_q=n),
-    }  # fmt: skip
+    estimates = _search(_bound_functions(robot), Q, W, lo, hi, n_refine)
+    lower_factor, upper_factor = 1.0 - margin, 1.0 + margin
     return ModelBounds(
-        M_m=estimates["M_m"].value,
-        M_M=estimates["M_M"].value,
-        C_M=estimates["C_M"].value,
-        H_M=estimates["H_M"].value,
+        M_m=lower_factor * estimates["M_m"].value,
+        M_M=upper_factor * estimates["M_M"].value,
+        C_M=upper_factor * estimates["C_M"].value,
+        H_M=upper_factor * estimates["H_M"].value,
         f_m=float(np.min(robot.F)),
         omega1=omega1,
         omega1_source=source,
@@ -263,7 +231,71 @@ def estimate_bounds(
         n_samples=n_samples,
         seed=int(seed),
         estimates=estimates,
+        margin=margin,
     )
+
+
+def _check_counts(n_samples, n_refine, margin) -> tuple[int, int, float]:
+    if int(n_samples) != n_samples or n_samples < 1:
+        raise InvalidParameterError(f"n_samples is {n_samples!r}; it must be an integer >= 1.")
+    if int(n_refine) != n_refine or n_refine < 0:
+        raise InvalidParameterError(f"n_refine is {n_refine!r}; it must be an integer >= 0.")
+    m = positive_scalar(margin, "margin", allow_zero=True)
+    if not m < 1.0:
+        raise InvalidParameterError(f"margin is {margin!r}; it must be in [0, 1) (relative).")
+    return int(n_samples), int(n_refine), m
+
+
+def _omega1(robot: FlexibleJointRobot, velocity_bound) -> tuple[float, str]:
+    """ω1 and where it came from: the given bound, or the norm of the velocity limits."""
+    if velocity_bound is not None:
+        return positive_scalar(velocity_bound, "velocity_bound"), "given"
+    vmax = velocity_limits(robot.rigid)
+    if vmax is None:
+        raise InvalidParameterError(
+            f"Robot {robot.name!r} has no velocity limits to bound |q'|; pass "
+            "velocity_bound=ω1 [rad/s] (e.g. the largest link speed you expect)."
+        )
+    return float(np.linalg.norm(vmax)), "velocity limits"
+
+
+def _bound_functions(robot: FlexibleJointRobot) -> dict[str, Callable[[np.ndarray], float]]:
+    """The functions whose extrema are the bounds: λ_min(M), λ_max(M), |M^-1 Km|_2 of q,
+    and |C(q, w/|w|)|_2 of x = [q, w]."""
+    dyn = robot.create_dynamics()
+    Km = np.diag(np.asarray(robot.Km))
+    n = robot.n
+
+    def c_norm(x):
+        q, w = x[:n], x[n:]
+        nw = np.linalg.norm(w)
+        return 0.0 if nw == 0.0 else float(np.linalg.norm(dyn.coriolis_matrix(q, w / nw), 2))
+
+    return {
+        "M_m": lambda q: float(np.linalg.eigvalsh(dyn.mass_matrix(q))[0]),
+        "M_M": lambda q: float(np.linalg.eigvalsh(dyn.mass_matrix(q))[-1]),
+        "H_M": lambda q: float(np.linalg.norm(np.linalg.solve(dyn.mass_matrix(q), Km), 2)),
+        "C_M": c_norm,
+    }
+
+
+def _search(f: dict, Q, W, lo, hi, n_refine: int) -> dict[str, BoundEstimate]:
+    """The extrema of the bound functions over the samples, refined (no margin yet)."""
+    n = Q.shape[1]
+    m_m = _extremum(f["M_m"], Q, lo, hi, n_refine, maximise=False)
+    h_m = _extremum(f["H_M"], Q, lo, hi, n_refine, maximise=True)
+    if n_refine:
+        # M^-1 Km is largest where M is nearly singular: each optimum is a good start for the
+        # other (this catches basins the samples missed, e.g. on long chains).
+        m_m = _extremum(f["M_m"], Q, lo, hi, n_refine, maximise=False, extra=(h_m.q,), prev=m_m)
+        h_m = _extremum(f["H_M"], Q, lo, hi, n_refine, maximise=True, extra=(m_m.q,), prev=h_m)
+    return {
+        "M_m": m_m,
+        "M_M": _extremum(f["M_M"], Q, lo, hi, n_refine, maximise=True),
+        "H_M": h_m,
+        "C_M": _extremum(f["C_M"], np.hstack((Q, W)), np.r_[lo, -np.ones(n) * np.inf],
+                         np.r_[hi, np.ones(n) * np.inf], n_refine, maximise=True, n_q=n),
+    }  # fmt: skip
 
 
 def _extremum(

@@ -29,6 +29,7 @@ __all__ = [
     "effective_inertias",
     "home_pose",
     "joint_kinds",
+    "joint_limits",
     "joint_units",
 ]
 
@@ -75,15 +76,30 @@ def joint_units(rigid) -> tuple[JointUnits, ...]:
     return tuple(_PRISMATIC if k == "prismatic" else _REVOLUTE for k in joint_kinds(rigid))
 
 
-def home_pose(rigid) -> np.ndarray:
-    """Midpoint of each joint's limits [rad or m]; 0 where a joint is unbounded or its range
-    exceeds 2π. Shape (n,)."""
+#: Limits at or beyond this magnitude mean "no limit": the loader gives continuous joints
+#: ±1000 π rad (:data:`fjrobots.model.loading.UNBOUNDED_LIMIT`); Pinocchio stores missing
+#: limits as ±1.8e308.
+UNLIMITED = 1e3 * np.pi * (1.0 - 1e-9)
+
+
+def joint_limits(rigid) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) position limits [rad or m], (n,) each; ±inf where a joint has none (a
+    continuous joint, a model without limits such as the paper's analytic arm)."""
     n = rigid.nv
     lo = getattr(rigid, "lower_limits", None)
     hi = getattr(rigid, "upper_limits", None)
     if lo is None or hi is None:
-        return np.zeros(n)
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        return np.full(n, -np.inf), np.full(n, np.inf)
+    lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    lo[~(np.abs(lo) < UNLIMITED)] = -np.inf
+    hi[~(np.abs(hi) < UNLIMITED)] = np.inf
+    return lo, hi
+
+
+def home_pose(rigid) -> np.ndarray:
+    """Midpoint of each joint's limits [rad or m]; 0 where a joint is unbounded or its range
+    exceeds 2π. Shape (n,)."""
+    lo, hi = joint_limits(rigid)
     b = np.isfinite(lo) & np.isfinite(hi) & (hi - lo <= 2 * np.pi)
     return np.where(b, (np.where(b, lo, 0.0) + np.where(b, hi, 0.0)) / 2, 0.0)
 

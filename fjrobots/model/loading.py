@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -46,6 +47,7 @@ from fjrobots.model.urdf import _parse_xml, check_urdf_tree
 
 __all__ = [
     "UNBOUNDED_LIMIT",
+    "RobotAliasWarning",
     "RobotSource",
     "example_robot_names",
     "load_rigid_model",
@@ -79,12 +81,16 @@ class RobotSource:
         robot_name: The example-robot-data name, or ``None`` for a plain file.
         floating_base: True if example-robot-data gives the robot a free-flyer root joint
             (a legged robot, a humanoid, a drone...).
+        alias_of: Other example-robot-data names that load the same file, when the file is
+            not named after this one (``ur3`` loads the UR5's ``ur5_robot.urdf``); the loader
+            notes it and warns.
     """
 
     path: Path
     label: str
     robot_name: str | None = None
     floating_base: bool = False
+    alias_of: tuple[str, ...] = ()
 
 
 def _erd_robots() -> dict:
@@ -144,8 +150,20 @@ def resolve_source(source: str | os.PathLike) -> RobotSource:
         ) from e
     path = Path(base, sub).resolve()
     return RobotSource(
-        path=path, label=text, robot_name=text, floating_base=bool(cls.free_flyer)
+        path=path, label=text, robot_name=text, floating_base=bool(cls.free_flyer),
+        alias_of=_alias_of(text, cls, robots),
     )
+
+
+def _alias_of(name: str, cls, robots: Mapping) -> tuple[str, ...]:
+    """The other example-robot-data names that load the same file as ``name``, when the file
+    is not named after ``name`` (``ur3`` loads ``ur5_robot.urdf``, as ``ur5`` does): the name
+    then loads another robot. Empty otherwise."""
+    key = (cls.path, cls.urdf_subpath, cls.urdf_filename)
+    if name.replace("_", "").lower() in Path(cls.urdf_filename).stem.replace("_", "").lower():
+        return ()
+    return tuple(sorted(k for k, c in robots.items() if k != name and
+                        (c.path, c.urdf_subpath, getattr(c, "urdf_filename", "")) == key))  # fmt: skip
 
 
 # ----------------------------------------------------------------------------------------
@@ -265,6 +283,8 @@ def _plan(
     check_urdf_tree(xml, label, inertials=False)
     tree = _Tree.parse(xml, label)
     notes: list[str] = []
+    if src.alias_of:
+        notes.append(alias_note(src))
     moving = [j for j in tree.joints if tree.jtype(j) != "fixed"]
 
     # -- the user's locks: real joint names, numeric positions inside the limits
@@ -445,6 +465,13 @@ def _plan(
         original_types=original_types,
         notes=notes,
     )
+
+
+def alias_note(src: RobotSource) -> str:
+    """The note (and warning) for a robot name that loads another robot's file."""
+    return (f"robot name {src.label!r} loads {src.path.name}, the file example-robot-data "
+            f"also gives {', '.join(repr(a) for a in src.alias_of)}: this is that robot's "
+            f"model, not one named {src.label!r}. Give a URDF of the robot you mean.")  # fmt: skip
 
 
 def _leaves(tree: _Tree, base: str, kept: list[str]) -> list[str]:
@@ -637,7 +664,13 @@ def load_rigid_model(
     src = resolve_source(source)
     spec = {"source": str(source), "urdf": str(src.path), "lock": dict(lock or {}),
             "root": root, "tip": tip}  # fmt: skip
+    if src.alias_of:
+        warnings.warn(alias_note(src), RobotAliasWarning, stacklevel=2)
     return _build(_plan(src, lock, root, tip), spec)
+
+
+class RobotAliasWarning(UserWarning):
+    """An example-robot-data name loads another robot's file (e.g. ``ur3`` loads the UR5)."""
 
 
 def load_robot(

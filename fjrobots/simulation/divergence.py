@@ -35,7 +35,7 @@ import numpy as np
 
 from fjrobots._validation import per_joint
 from fjrobots.exceptions import SimulationDivergedError
-from fjrobots.model.actuators import joint_kinds
+from fjrobots.model.actuators import joint_kinds, joint_limits
 
 __all__ = [
     "ERROR_BOUND_FACTOR",
@@ -51,9 +51,6 @@ __all__ = [
 ERROR_BOUND_FACTOR = 2.0
 #: Range used for a revolute joint without finite limits [rad], and a prismatic one [m].
 UNBOUNDED_RANGE = {"revolute": np.pi, "prismatic": 1.0}
-#: Limits at or beyond this magnitude count as "no limit" (the loader gives continuous
-#: joints ±1000 π rad; Pinocchio stores missing limits as ±1.8e308).
-UNLIMITED = 1e3 * np.pi * (1 - 1e-9)
 #: Segments of the last half of the run the growth test compares.
 GROWTH_SEGMENTS = 4
 #: Growth (last record / first segment's peak) that counts as diverging.
@@ -70,14 +67,10 @@ GROWTH_MIN_SPAN = 0.5
 
 def default_error_bounds(rigid) -> np.ndarray:
     """b_i = 2 × (range of joint i), π rad or 1 m for a joint without finite limits, (n,)."""
-    n = rigid.nv
     kinds = joint_kinds(rigid)
-    lo = getattr(rigid, "lower_limits", None)
-    hi = getattr(rigid, "upper_limits", None)
-    lo = np.full(n, -np.inf) if lo is None else np.asarray(lo, float)
-    hi = np.full(n, np.inf) if hi is None else np.asarray(hi, float)
-    finite = np.isfinite(lo) & np.isfinite(hi) & (np.abs(lo) < UNLIMITED) & (np.abs(hi) < UNLIMITED)
-    span = np.where(finite & (hi > lo), hi - lo, [UNBOUNDED_RANGE[k] for k in kinds])
+    lo, hi = joint_limits(rigid)
+    finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+    span = np.where(finite, hi - lo, [UNBOUNDED_RANGE[k] for k in kinds])
     return ERROR_BOUND_FACTOR * span
 
 

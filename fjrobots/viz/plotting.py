@@ -8,6 +8,9 @@
 4. tracking: q and q_d per joint;
 5. tracking errors q - q_d;
 6. the torque u: |u| on a log scale over the run, and u over the first 50 ms where it spikes.
+
+Axis labels carry the joints' units: rad, rad/s, N m, or m, m/s, N for a prismatic joint
+(``result.metadata["joint_kinds"]``); an axis shared by both kinds says "rad or m".
 """
 
 from __future__ import annotations
@@ -63,7 +66,7 @@ def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str
         lo, hi = min(lo, est[late, j].min()), max(hi, est[late, j].max())
         pad = 0.15 * (hi - lo) + 1e-3
         axes[j, 0].set_ylim(lo - pad, hi + pad)
-        axes[j, 0].set_ylabel(f"joint {j + 1} [rad/s]")
+        axes[j, 0].set_ylabel(f"joint {j + 1} [{r.units('velocity')[j]}]")
         axes[j, 0].set_title(f"({chr(97 + j)}) {r.joint_names[j]}: whole run "
                              "(y-range from t ≥ 0.2 s)", fontsize=9, loc="left")  # fmt: skip
         axes[j, 1].set_title(f"({chr(97 + j)}) first 0.5 s", fontsize=9, loc="left")
@@ -104,7 +107,7 @@ def _tracking(r: SimulationResult):
     for j, ax in enumerate(axes[:, 0]):
         ax.plot(r.t, r.q_d[:, j], color="k", lw=1.4, label="q_d (reference)")
         ax.plot(r.t, r.q[:, j], color="C0", lw=1.0, ls="--", label="q (link)")
-        ax.set_ylabel(f"joint {j + 1} [rad]")
+        ax.set_ylabel(f"joint {j + 1} [{r.units('position')[j]}]")
         ax.set_title(f"({chr(97 + j)}) {r.joint_names[j]}", fontsize=9, loc="left")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(loc="upper right", fontsize=8)
@@ -122,10 +125,10 @@ def _torque(r: SimulationResult):
         a0.semilogy(r.t, np.abs(r.u[:, j]) + 1e-12, color=c, lw=0.8, label=r.joint_names[j])
         a1.plot(1e3 * r.t[window], r.u[window, j], color=c, lw=1.0, label=r.joint_names[j])
     a0.set_title("(a) |u| over the run, log scale", fontsize=9, loc="left")
-    a0.set_ylabel("|u| [N m]")
+    a0.set_ylabel(f"|u| [{r.unit_label('effort')}]")
     a0.set_xlabel("time [s]")
     a1.set_title("(b) u over the first 50 ms", fontsize=9, loc="left")
-    a1.set_ylabel("u [N m]")
+    a1.set_ylabel(f"u [{r.unit_label('effort')}]")
     a1.set_xlabel("time [ms]")
     for ax in (a0, a1):
         ax.grid(alpha=0.3)
@@ -151,7 +154,7 @@ def paper_figures(result: SimulationResult, out_dir: str | os.PathLike) -> list[
         "fig3_observation_errors.png": _errors(
             r,
             [r.observation_error_v, r.observation_error_vm],
-            ylabel=["x̃2 [rad/s]", "x̃4 [rad/s]"],
+            ylabel=[f"x̃2 [{r.unit_label('velocity')}]", f"x̃4 [{r.unit_label('velocity')}]"],
             labels=["x̃2 = x2 - x̂2", "x̃4 = x4 - x̂4"],
             title="Fig. 3: observation errors",
         ),
@@ -159,7 +162,7 @@ def paper_figures(result: SimulationResult, out_dir: str | os.PathLike) -> list[
         "fig5_tracking_errors.png": _errors(
             r,
             [r.tracking_error],
-            ylabel=["q - q_d [rad]"],
+            ylabel=[f"q - q_d [{r.unit_label('position')}]"],
             labels=["tracking error q - q_d"],
             title="Fig. 5: tracking errors",
         ),
