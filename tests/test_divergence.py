@@ -161,3 +161,26 @@ def test_cli_error_bound_option(tmp_path, capsys):
     _, err = capsys.readouterr()
     assert code == 2 and "error bound 0.5 rad" in err and "'joint3'" in err
     assert not out.exists()  # stopped at its first sample: nothing to diagnose
+
+
+def test_sweep_and_compare_controllers_exit_2_when_a_run_diverged(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "s.csv"
+    code = main(["sweep", "paper", "-p", "gains.k1=130,5000", "--t-final", "0.3", "--settle",
+                 "0.1", "--workers", "0", "--quiet", "--out", str(out)])  # fmt: skip
+    stdout, err = capsys.readouterr()
+    assert code == 2 and "1 diverged" in stdout
+    assert err.startswith("fjrobots: error: 1 of 2 runs diverged") and len(err.splitlines()) == 1
+    import csv
+
+    rows = list(csv.DictReader(out.open()))
+    assert sorted(r["status"] for r in rows) == ["diverged", "success"]
+    import fjrobots.simulation.scenario as sc
+
+    real = sc.Gains.paper
+    monkeypatch.setattr(sc.Gains, "paper", classmethod(lambda cls: real().replace(k1=5000.0)))
+    code = main(["compare-controllers", "paper", "--controllers", "dsc", "--t-final", "0.3",
+                 "--quiet", "--out", str(tmp_path / "cc")])  # fmt: skip
+    stdout, err = capsys.readouterr()
+    assert code == 2 and "diverged at" in stdout  # the table's note
+    assert err.startswith("fjrobots: error: 1 of 1 controllers did not finish: dsc diverged")
+    assert (tmp_path / "cc" / "compare.json").exists()
