@@ -142,7 +142,7 @@ def test_cli_exits_2_with_one_line_for_a_slowly_diverging_run(tmp_path, capsys):
     out = tmp_path / "bad"
     code = main(["simulate", str(path), "--t-final", "10", "--out", str(out), "--no-figures",
                  "--no-html", "--quiet", "--Km", vec["Km"], "--J", vec["J"], "--B", vec["B"]])
-    stdout, err = capsys.readouterr()
+    _, err = capsys.readouterr()
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert code == 2 and len(lines) == 1 and lines[0].startswith("fjrobots: error: "), err
     assert "'j2'" in lines[0] and "kept growing" in lines[0] and "for diagnosis" in lines[0]

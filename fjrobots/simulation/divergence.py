@@ -35,7 +35,7 @@ import numpy as np
 
 from fjrobots._validation import per_joint
 from fjrobots.exceptions import SimulationDivergedError
-from fjrobots.model.actuators import joint_kinds, joint_limits
+from fjrobots.model.actuators import joint_kinds, joint_limits, joint_units
 
 __all__ = [
     "ERROR_BOUND_FACTOR",
@@ -138,8 +138,6 @@ class DivergenceMonitor:
         else:
             bound = per_joint(opts.error_bound, robot.n, "error_bound", positive=True,
                               joint_names=robot.joint_names)  # fmt: skip
-        from fjrobots.model.actuators import joint_units
-
         return cls(joint_names=robot.joint_names,
                    units=[u.position for u in joint_units(robot.rigid)],
                    reference=scenario.reference, error_bound=bound, state_bound=state_bound,

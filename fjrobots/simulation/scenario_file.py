@@ -275,11 +275,7 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         )
 
     it = data.get("integrator", {})
-    integrator = IntegratorOptions(**{
-        k: (v if k in ("method", "growth_check") else tuple(map(float, v))
-            if k == "error_bound" and isinstance(v, list) else float(v))
-        for k, v in it.items()
-    })  # fmt: skip
+    integrator = IntegratorOptions(**{k: _integrator_value(k, v) for k, v in it.items()})
 
     ini = data.get("initial", {})
     observer = ini.get("observer", "measured")
@@ -322,3 +318,12 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
     """The :class:`~fjrobots.simulation.scenario.Scenario` of a TOML scenario file
     (:func:`load_scenario_file` also gives its output options)."""
     return load_scenario_file(path).scenario
+
+
+def _integrator_value(key: str, value):
+    """An [integrator] value as IntegratorOptions takes it."""
+    if key in ("method", "growth_check"):
+        return value
+    if key == "error_bound" and isinstance(value, list):
+        return tuple(float(x) for x in value)
+    return float(value)
