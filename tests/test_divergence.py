@@ -184,3 +184,15 @@ def test_sweep_and_compare_controllers_exit_2_when_a_run_diverged(tmp_path, monk
     assert code == 2 and "diverged at" in stdout  # the table's note
     assert err.startswith("fjrobots: error: 1 of 1 controllers did not finish: dsc diverged")
     assert (tmp_path / "cc" / "compare.json").exists()
+
+
+def test_scenario_file_sets_the_error_bound_and_growth_check(tmp_path):
+    path = light_damped_arm(tmp_path)
+    toml = tmp_path / "s.toml"
+    toml.write_text(f'[robot]\nsource = "{path.name}"\n[integrator]\n'
+                    'error_bound = [1.0, 0.5]\ngrowth_check = false\n')  # fmt: skip
+    s = fj.load_scenario(toml)
+    assert s.integrator.error_bound == (1.0, 0.5) and s.integrator.growth_check is False
+    toml.write_text(f'[robot]\nsource = "{path.name}"\n[integrator]\nerror_bound = "x"\n')
+    with pytest.raises(fj.ScenarioError, match="error_bound"):
+        fj.load_scenario(toml)
