@@ -25,7 +25,12 @@ from fjrobots.exceptions import (
     SimulationError,
 )
 from fjrobots.model import FlexibleJointRobot, example_robot_names, load_robot
-from fjrobots.reference import QuinticReference, SinusoidReference, SplineReference
+from fjrobots.reference import (
+    CartesianReference,
+    QuinticReference,
+    SinusoidReference,
+    SplineReference,
+)
 from fjrobots.simulation import (
     InitialState,
     IntegratorOptions,
@@ -45,6 +50,7 @@ from fjrobots.viz import play, write_html
 
 __all__ = [
     "__version__",
+    "CartesianReference",
     "DynamicSurfaceController",
     "FJRobotsError",
     "FlexibleJointRobot",

@@ -129,9 +129,10 @@ def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False
     result.save(out / "result.npz")
     write_json(out / "metrics.json", metrics)
     if figures:
-        from fjrobots.viz.plotting import paper_figures
+        from fjrobots.viz.plotting import paper_figures, task_space_figures
 
         paper_figures(result, out)
+        task_space_figures(result, out)
     if html:
         from fjrobots.exceptions import OptionalDependencyError
         from fjrobots.viz.playback import write_html

@@ -632,18 +632,101 @@ def _check_mass_matrix(model: pin.Model, source: str) -> None:
         )
 
 
+def _is_pinocchio(source) -> bool:
+    return isinstance(source, pin.Model) or isinstance(getattr(source, "model", None), pin.Model)
+
+
+def _from_pinocchio(source, visual_model, lock, root, tip) -> PinocchioModel:
+    """A PinocchioModel from a ``pin.Model`` or a ``RobotWrapper`` (and its visual model):
+    the named joints locked (``pin.buildReducedModel``, geometry too), then checked to be a
+    fixed-base serial chain of one-coordinate joints."""
+    model = source if isinstance(source, pin.Model) else source.model
+    if visual_model is None and not isinstance(source, pin.Model):
+        visual_model = getattr(source, "visual_model", None)
+    label = f"Pinocchio model {model.name!r}"
+    if root is not None or tip is not None:
+        raise InvalidParameterError(
+            f"{label}: root/tip choose a chain in a URDF; for a Pinocchio model, lock the "
+            "joints off the chain (lock={name: value}) or reduce the model yourself."
+        )
+    if visual_model is not None and not isinstance(visual_model, pin.GeometryModel):
+        raise InvalidParameterError(
+            f"visual_model is a {type(visual_model).__name__}; it must be a pin.GeometryModel."
+        )
+    notes, ids = [], []
+    q_ref = pin.neutral(model)
+    for name, value in dict(lock or {}).items():
+        if not model.existJointName(name):
+            raise ModelLoadError(f"{label}: cannot lock joint {name!r}: it does not exist. "
+                                 f"Joints: {_names(model.names[1:])}.")  # fmt: skip
+        jid = model.getJointId(name)
+        if model.nqs[jid] != 1:
+            raise ModelLoadError(f"{label}: joint {name!r} has {model.nqs[jid]} coordinates; "
+                                 "only 1-coordinate joints can be locked at a value.")  # fmt: skip
+        i = model.idx_qs[jid]
+        try:
+            v = float(value)
+        except (TypeError, ValueError) as e:
+            raise InvalidParameterError(
+                f"lock value of joint {name!r} is {value!r}; it must be a number [rad or m]."
+            ) from e
+        lo, hi = model.lowerPositionLimit[i], model.upperPositionLimit[i]
+        if not np.isfinite(v) or not lo - 1e-12 <= v <= hi + 1e-12:
+            raise InvalidParameterError(
+                f"lock value {v:g} of joint {name!r} is outside its limits [{lo:g}, {hi:g}]."
+            )
+        q_ref[i] = v
+        ids.append(jid)
+    if ids:
+        asked = ", ".join(f"{k}={float(v):g}" for k, v in lock.items())
+        notes.append(f"locked as asked: {asked}")
+        if visual_model is not None:
+            model, visual_model = pin.buildReducedModel(model, visual_model, ids, q_ref)
+        else:
+            model = pin.buildReducedModel(model, ids, q_ref)
+    _check_pinocchio_chain(model, label)
+    _check_mass_matrix(model, label)
+    return PinocchioModel(model, source=label, notes=tuple(notes), spec=None,
+                          visual_model=visual_model)  # fmt: skip
+
+
+def _check_pinocchio_chain(model: pin.Model, label: str) -> None:
+    """One coordinate per joint (revolute or prismatic), each joint the child of the previous."""
+    if model.njoints < 2:
+        raise ModelLoadError(f"{label}: no joint is left to control.")
+    for jid in range(1, model.njoints):
+        name, kind = model.names[jid], model.joints[jid].shortname()
+        if model.nqs[jid] != 1 or model.nvs[jid] != 1:
+            raise ModelLoadError(
+                f"{label}: joint {name!r} is a {kind} ({model.nqs[jid]} coordinates); fjrobots "
+                "controls chains of one-coordinate joints. Lock it (lock={name: value}) or load "
+                "the robot from its URDF (continuous joints are rewritten there)."
+            )
+        if model.parents[jid] != jid - 1:
+            raise ModelLoadError(
+                f"{label}: joint {name!r} hangs from {model.names[model.parents[jid]]!r}, not "
+                f"from {model.names[jid - 1]!r}: the model branches. Lock the joints off the "
+                "chain (lock={name: value})."
+            )
+
+
 def load_rigid_model(
-    source: str | os.PathLike,
+    source,
     *,
     lock: Mapping[str, float] | None = None,
     root: str | None = None,
     tip: str | None = None,
+    visual_model=None,
 ) -> PinocchioModel:
-    """Rigid-body model of a fixed-base serial chain, from a URDF or a robot name.
+    """Rigid-body model of a fixed-base serial chain, from a URDF, a robot name or
+    Pinocchio objects.
 
     Args:
-        source: Path of a URDF file, or the name of an example-robot-data robot
-            (``"ur5"``, ``"panda"``, ``"kinova"``...; see :func:`example_robot_names`).
+        source: Path of a URDF file, the name of an example-robot-data robot
+            (``"ur5"``, ``"panda"``, ``"kinova"``...; see :func:`example_robot_names`), a
+            ``pinocchio.RobotWrapper`` (its visual model comes along) or a ``pin.Model``.
+        visual_model: The visual ``pin.GeometryModel`` of a ``pin.Model`` source (for
+            playback); overrides a RobotWrapper's.
         lock: Joints to freeze, ``{name: position}`` [rad] or [m]; e.g. the Panda's fingers
             ``{"panda_finger_joint1": 0.0}`` (the mimic finger follows).
         root: The link fixed to the world (default: the URDF's root link); links above it
@@ -661,6 +744,17 @@ def load_rigid_model(
             a chosen chain (the message says what to pass).
         InvalidParameterError: a lock value that is not a number inside the joint's limits.
     """
+    if _is_pinocchio(source):
+        return _from_pinocchio(source, visual_model, lock, root, tip)
+    if visual_model is not None:
+        raise InvalidParameterError(
+            "visual_model applies to a pin.Model source; a URDF brings its own visuals."
+        )
+    if not isinstance(source, (str, os.PathLike)):
+        raise InvalidParameterError(
+            f"a robot source is a URDF path, an example-robot-data name, a RobotWrapper or a "
+            f"pin.Model; got a {type(source).__name__}."
+        )
     src = resolve_source(source)
     spec = {"source": str(source), "urdf": str(src.path), "lock": dict(lock or {}),
             "root": root, "tip": tip}  # fmt: skip
@@ -674,7 +768,7 @@ class RobotAliasWarning(UserWarning):
 
 
 def load_robot(
-    source: str | os.PathLike,
+    source,
     *,
     J: ArrayLike | None = None,
     B: ArrayLike | None = None,
@@ -683,11 +777,13 @@ def load_robot(
     lock: Mapping[str, float] | None = None,
     root: str | None = None,
     tip: str | None = None,
+    visual_model=None,
 ) -> FlexibleJointRobot:
-    """A flexible-joint robot from a URDF or an example-robot-data name.
+    """A flexible-joint robot from a URDF, an example-robot-data name, a
+    ``pinocchio.RobotWrapper`` or a ``pin.Model`` (with ``visual_model`` for playback).
 
     Args:
-        source, lock, root, tip: As in :func:`load_rigid_model`.
+        source, lock, root, tip, visual_model: As in :func:`load_rigid_model`.
         J: Motor inertia [kg m^2], scalar or one per controlled joint; default: the
             toolkit's default for this robot and its F
             (:func:`fjrobots.model.actuators.default_flexible_joint_parameters`).
@@ -700,7 +796,7 @@ def load_robot(
         InvalidParameterError: a parameter with the wrong length (the message lists the
             joints) or sign.
     """
-    rigid = load_rigid_model(source, lock=lock, root=root, tip=tip)
+    rigid = load_rigid_model(source, lock=lock, root=root, tip=tip, visual_model=visual_model)
     F = np.array(rigid.model.damping) if F is None else F
     need = [k for k, v in (("J", J), ("B", B), ("Km", Km)) if v is None]
     if need:

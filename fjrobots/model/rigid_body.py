@@ -76,12 +76,16 @@ class PinocchioModel:
         spec: How to load it again (``source``, ``urdf``, ``lock``, ``root``, ``tip``), as
             :func:`fjrobots.load_rigid_model` takes them; recorded in results so that
             playback can rebuild the same model with its geometry. ``None`` if unknown.
+        visual_model: The visual ``pin.GeometryModel`` of a model given as Pinocchio objects
+            (:func:`fjrobots.load_rigid_model` of a ``RobotWrapper`` or a ``pin.Model``), for
+            playback; ``None`` for a URDF (its geometry is rebuilt from ``spec``).
     """
 
     model: pin.Model
     source: str = ""
     notes: tuple[str, ...] = ()
     spec: dict | None = None
+    visual_model: object | None = field(default=None, repr=False)
     _joint_names: tuple[str, ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:

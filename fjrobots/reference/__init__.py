@@ -1,5 +1,12 @@
 """References q_d(t) with their first and second derivatives."""
 
+from fjrobots.reference.cartesian import (
+    CartesianReference,
+    circle,
+    line,
+    square,
+    task_space_series,
+)
 from fjrobots.reference.joint import (
     QuinticReference,
     Reference,
@@ -13,6 +20,7 @@ from fjrobots.reference.joint import (
 )
 
 __all__ = [
+    "CartesianReference",
     "QuinticReference",
     "Reference",
     "ReferenceLimitWarning",
@@ -20,6 +28,10 @@ __all__ = [
     "SinusoidReference",
     "SplineReference",
     "check_reference_limits",
+    "circle",
     "default_reference",
     "home_pose",
+    "line",
+    "square",
+    "task_space_series",
 ]

@@ -3,7 +3,7 @@
 from fjrobots.simulation.closed_loop import ClosedLoop, StateLayout
 from fjrobots.simulation.controllers import CONTROLLERS, build_controller
 from fjrobots.simulation.defaults import default_scenario, equilibrium_initial_state
-from fjrobots.simulation.metrics import compute_metrics
+from fjrobots.simulation.metrics import compute_metrics, task_space_metrics
 from fjrobots.simulation.result import SimulationResult
 from fjrobots.simulation.sampled import (
     RealisticLoop,
@@ -44,4 +44,5 @@ __all__ = [
     "realistic_metrics",
     "simulate",
     "simulate_sampled",
+    "task_space_metrics",
 ]

@@ -20,7 +20,7 @@ from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.result import SimulationResult
 
 __all__ = ["DEFAULT_SETTLE", "compute_metrics", "max_abs_over", "metric_windows", "rms_over",
-           "window_label"]  # fmt: skip
+           "task_space_metrics", "window_label"]  # fmt: skip
 
 #: Default settling time [s]: errors are judged after it (the paper's figures: 2 s).
 DEFAULT_SETTLE = 2.0
@@ -100,7 +100,7 @@ def compute_metrics(result: SimulationResult, *, settle: float = DEFAULT_SETTLE)
     (_, t1), (_, s) = w["transient"], w["settling"]
     after = (t1, T)
     iu = np.abs(result.u).argmax(axis=0)
-    return {
+    return task_space_metrics(result) | {
         "joint_names": result.joint_names,
         "units": {k: result.units(k) for k in ("position", "velocity", "effort")},
         "t_final": T,
@@ -126,3 +126,34 @@ def compute_metrics(result: SimulationResult, *, settle: float = DEFAULT_SETTLE)
         "method": result.stats.get("method"),
         "nfev": result.stats.get("nfev"),
     }
+
+
+def task_space_metrics(result: SimulationResult, *, after: float = 1.0) -> dict:
+    """The frame's task-space errors of a run with a Cartesian reference; {} otherwise.
+
+    ``task_space``: ``frame``; ``max_position_error_m`` (|p - p_d|, Euclidean) and
+    ``max_orientation_error_rad`` (|Log(R_dᵀ R)|) over [0, after] and [after, t_final] s;
+    ``rms_position_error_m`` over [after, t_final] s. A window outside the run gives null.
+    """
+    task = getattr(result, "task", None)
+    if not task:
+        return {}
+    t = result.t
+    T = float(t[-1])
+    e_p = np.linalg.norm(task["p"] - task["p_d"], axis=1)[:, None]
+    e_r = np.asarray(task["angle_error"])[:, None]
+
+    def one(a):
+        return None if a is None else float(a[0])
+
+    early, late = f"0-{after:g}s", f"{after:g}-{T:g}s"
+    return {
+        "task_space": {
+            "frame": task["frame"],
+            "max_position_error_m": {early: one(max_abs_over(t, e_p, 0.0, after)),
+                                     late: one(max_abs_over(t, e_p, after, T))},
+            "rms_position_error_m": {late: one(rms_over(t, e_p, after, T))},
+            "max_orientation_error_rad": {early: one(max_abs_over(t, e_r, 0.0, after)),
+                                          late: one(max_abs_over(t, e_r, after, T))},
+        }
+    }  # fmt: skip

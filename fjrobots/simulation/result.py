@@ -31,6 +31,9 @@ SERIES = {
     "xf": 3,  # DSC filter state [x2f, x3f, x4f]
 }  # fmt: skip
 
+#: Task-space arrays (a Cartesian reference's run), saved as ``task_<name>``, with their width.
+TASK_SERIES = {"p": 3, "p_d": 3, "angle_error": 0}
+
 FORMAT_VERSION = 1
 
 #: Values of :attr:`SimulationResult.status`.
@@ -62,6 +65,12 @@ class SimulationResult:
         stats: nfev, njev, nlu, nsteps, nrejected, integrator, wall_time [s] (integration and
             recording; not building the loop or loading compiled kernels), method, rtol, atol.
         metadata: robot name, joint names, backend, J, B, Km, F, gains, initial state...
+        task: For a Cartesian reference, the task-space view of the run: ``frame`` (its
+            name), ``p`` and ``p_d`` the frame's actual and desired positions [m] (N, 3),
+            ``angle_error`` the orientation error |Log(R_dᵀ R)| [rad] (N,); else empty.
+        robot: The :class:`~fjrobots.model.plant.FlexibleJointRobot` simulated, in memory only
+            (not saved; ``None`` after :meth:`load`): playback draws a robot built from
+            Pinocchio objects from it.
     """
 
     t: np.ndarray
@@ -82,6 +91,8 @@ class SimulationResult:
     metadata: dict[str, Any] = field(default_factory=dict)
     status: str = ""
     divergence: dict[str, Any] | None = None
+    task: dict[str, Any] = field(default_factory=dict)
+    robot: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         status = self.status or ("success" if self.success else
@@ -154,6 +165,9 @@ class SimulationResult:
             **self._extra_metadata(),
         }
         arrays = {"t": self.t, **{k: getattr(self, k) for k in SERIES}, **self._extra_arrays()}
+        if self.task:
+            meta["task_frame"] = self.task["frame"]
+            arrays.update({f"task_{k}": self.task[k] for k in TASK_SERIES})
         with atomic_open(path, "wb") as f:
             np.savez_compressed(f, metadata=np.array(json.dumps(meta, default=_json)), **arrays)
         return path
@@ -204,6 +218,7 @@ class SimulationResult:
                     f"{path}: array {k!r} has shape {a.shape}, expected {(n_rows, w * n)}; "
                     "the file is inconsistent."
                 )
+        task = _load_task(path, contents, meta, n_rows)
         kind = meta.get("kind", SimulationResult.KIND)
         target = _KINDS.get(kind) if isinstance(kind, str) else None
         if target is None or not issubclass(target, cls):
@@ -216,6 +231,7 @@ class SimulationResult:
             t=t,
             **contents,
             **target._extra_fields(extra, meta, n_rows, n, path),
+            task=task,
             success=bool(meta.get("success", True)),
             status=str(meta.get("status", "")),
             divergence=meta.get("divergence"),
@@ -289,6 +305,24 @@ _KINDS: dict[str, type[SimulationResult]] = {
     SimulationResult.KIND: SimulationResult,
     SampledResult.KIND: SampledResult,
 }
+
+
+def _load_task(path: Path, contents: dict, meta: dict, n_rows: int) -> dict:
+    """The task-space arrays of a result file (removed from ``contents``); {} if none."""
+    keys = [f"task_{k}" for k in TASK_SERIES]
+    found = [k for k in keys if k in contents]
+    if not found:
+        return {}
+    if len(found) != len(keys) or "task_frame" not in meta:
+        raise ResultFileError(f"{path}: its task-space arrays are incomplete ({found}).")
+    task = {"frame": str(meta["task_frame"])}
+    for k, w in TASK_SERIES.items():
+        a = contents.pop(f"task_{k}")
+        if a.shape != ((n_rows, w) if w else (n_rows,)):
+            raise ResultFileError(f"{path}: array 'task_{k}' has shape {a.shape}; the file is "
+                                  "inconsistent.")  # fmt: skip
+        task[k] = a
+    return task
 
 
 def _json(o: Any) -> Any:

@@ -38,6 +38,7 @@ from fjrobots.exceptions import (
 )
 from fjrobots.simulation.divergence import DivergenceMonitor
 from fjrobots.model.mismatch import ModelMismatch
+from fjrobots.reference.cartesian import task_space_series
 from fjrobots.simulation.controllers import build_controller, resolve_torque_limit
 from fjrobots.simulation.metrics import metric_windows, rms_over
 from fjrobots.simulation.result import SampledResult, SimulationResult
@@ -414,6 +415,8 @@ def simulate_sampled(
         **run_outcome(failure),
         stats=stats,
         metadata=meta,
+        task=task_space_series(scenario.reference, ts, X[:k, :n]),
+        robot=scenario.robot,
         u_command=UC[:k],
         q_meas=QM[:k],
         qm_meas=QMM[:k],

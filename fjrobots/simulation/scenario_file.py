@@ -23,11 +23,16 @@ An unknown key anywhere is an error that names it and lists the allowed ones::
     # k1 = 130.0                      # the others keep the default gains
 
     [reference]
-    kind = "default"                  # "default" | "sinusoid" | "quintic" | "csv"
+    kind = "default"                  # "default" | "sinusoid" | "quintic" | "csv" | "cartesian"
     # sinusoid: offset (default: home pose), amplitude, omega, phase (default 0);
     #           q_d = offset + amplitude cos(omega t + phase)
     # quintic:  q0 (default: home pose), q1, t0 (default 0), t1
     # csv:      file, bc = "clamped" | "natural"
+    # cartesian: waypoints = [[x, y, z], ...] [m], times = [...] [s] (> 0), frame (default:
+    #           the last body frame), relative (waypoints as offsets from the start, default
+    #           false), orientations = [[roll, pitch, yaw], ...] [rad] (default: hold the
+    #           start's), position_only (default false), q0 (start, default: home pose);
+    #           the frame's path, by IK (fjrobots.reference.cartesian)
 
     [initial]                         # default: at rest on q_d(0), springs pre-loaded
     # q = [...]                       # default q_d(0)
@@ -79,6 +84,8 @@ _SCHEMA: dict[str, Any] = {
     "reference": {
         "kind": str, "offset": "vec", "amplitude": "vec", "omega": "vec", "phase": "vec",
         "q0": "vec", "q1": "vec", "t0": float, "t1": float, "file": str, "bc": str,
+        "frame": str, "waypoints": "mat", "times": "vec", "orientations": "mat",
+        "relative": bool, "position_only": bool,
     },
     "initial": {"q": "vec", "v": "vec", "qm": "vec", "vm": "vec", "observer": str},
     "integrator": {
@@ -92,6 +99,8 @@ _KINDS = {
     "sinusoid": {"offset", "amplitude", "omega", "phase"},
     "quintic": {"q0", "q1", "t0", "t1"},
     "csv": {"file", "bc"},
+    "cartesian": {"frame", "waypoints", "times", "orientations", "relative", "position_only",
+                  "q0"},
 }
 
 
@@ -137,6 +146,16 @@ def _check_keys(table: dict, schema: dict, where: str, path: Path) -> None:
             if not ok:
                 raise ScenarioError(
                     f"{path}: {label} = {value!r} must be a number or a list of numbers."
+                )
+        elif kind == "mat":
+            ok = isinstance(value, list) and value and all(
+                isinstance(row, list) and row and all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool) for x in row)
+                for row in value)  # fmt: skip
+            if not ok:
+                raise ScenarioError(
+                    f"{path}: {label} = {value!r} must be a list of rows of numbers, e.g. "
+                    "[[0.1, 0.0, 0.0], [0.1, 0.1, 0.0]]."
                 )
         elif kind is dict:
             if not isinstance(value, dict):
@@ -188,6 +207,7 @@ def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
 def _build(path: Path, data: dict) -> ScenarioFile:
     from fjrobots.control.tuning import default_gains
     from fjrobots.model.loading import load_robot, resolve_source
+    from fjrobots.reference.cartesian import CartesianReference
     from fjrobots.reference.joint import (
         QuinticReference,
         SinusoidReference,
@@ -261,6 +281,17 @@ def _build(path: Path, data: dict) -> ScenarioFile:
                 q1=per_joint(need("q1"), "q1"),
                 t0=ref_t.get("t0", 0.0),
                 t1=need("t1"),
+            )
+        elif kind == "cartesian":
+            reference = CartesianReference(
+                robot,
+                waypoints=need("waypoints"),
+                times=need("times"),
+                frame=ref_t.get("frame"),
+                orientations=ref_t.get("orientations"),
+                position_only=ref_t.get("position_only", False),
+                relative=ref_t.get("relative", False),
+                q0=per_joint(ref_t["q0"], "q0") if "q0" in ref_t else None,
             )
         else:
             reference = SplineReference.from_csv(

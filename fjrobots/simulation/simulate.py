@@ -23,6 +23,7 @@ from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.observer import VelocityObserver
 from fjrobots.exceptions import InvalidParameterError, SimulationDivergedError, SimulationError
 from fjrobots.model.actuators import joint_kinds
+from fjrobots.reference.cartesian import task_space_series
 from fjrobots.simulation.closed_loop import ClosedLoop
 from fjrobots.simulation.divergence import DivergenceMonitor, divergence_record
 from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
@@ -292,6 +293,8 @@ def _record(scenario: Scenario, loop: ClosedLoop, t: np.ndarray, ys: np.ndarray,
         "u": u,
         "z": ys[:, L.observer()],
         "xf": ys[:, L.filters()],
+        "task": task_space_series(scenario.reference, t, ys[:, L["q"]]),
+        "robot": scenario.robot,
     }
 
 

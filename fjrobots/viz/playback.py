@@ -52,6 +52,7 @@ __all__ = [
     "MeshcatServer",
     "RobotGeometry",
     "RobotScene",
+    "draw_task_path",
     "frame_times",
     "play",
     "playback_html",
@@ -102,8 +103,11 @@ class RobotGeometry:
     dropped_meshes: tuple[str, ...] = ()
 
 
-def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = None) -> RobotGeometry:
-    """The URDF geometry for ``result``: ``urdf`` if given, else ``metadata["source"]``.
+def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = None, *,
+                   robot=None) -> RobotGeometry:  # fmt: skip
+    """The geometry for ``result``: ``urdf`` if given; else the visual model of a robot built
+    from Pinocchio objects (``robot``, or the one the result holds in memory); else the
+    URDF the result names (``metadata["robot_spec"]``, then ``metadata["source"]``).
 
     For the analytic backend, or a source that is missing, the bundled paper URDF is used when
     the result has 3 joints. The URDF's joints must be the result's (count and names).
@@ -115,6 +119,10 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
 
     meta = result.metadata
     n = result.n
+    if urdf is None:
+        held = _geometry_in_memory(result, robot)
+        if held is not None:
+            return held
     if urdf is None and meta.get("robot_spec"):
         return _geometry_from_spec(result, meta["robot_spec"])
     if urdf is not None:
@@ -146,6 +154,31 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
         )
     visual_model, dropped = _visual_geometry(rigid.model, path)
     return RobotGeometry(rigid.model, visual_model, str(path), tuple(dropped))
+
+
+def _geometry_in_memory(result: SimulationResult, robot) -> RobotGeometry | None:
+    """The Pinocchio model and visual model of ``robot`` (or ``result.robot``) when it was
+    built from Pinocchio objects; ``None`` for a URDF robot. Refuses a result whose robot
+    came from Pinocchio objects when none is at hand (a result loaded from a file)."""
+    robot = getattr(result, "robot", None) if robot is None else robot
+    rigid = getattr(robot, "rigid", robot)
+    visual = getattr(rigid, "visual_model", None)
+    if visual is None:
+        meta = result.metadata
+        if robot is None and not meta.get("robot_spec") and str(
+            meta.get("source", "")).startswith("Pinocchio model"):  # fmt: skip
+            raise ModelLoadError(
+                f"the run was made with a {meta['source']} held in memory; pass that robot "
+                "(playback_html(result, robot=robot)) or its URDF (--urdf PATH)."
+            )
+        return None
+    names = list(rigid.joint_names)
+    if names != result.joint_names:
+        raise ModelLoadError(
+            f"the robot given has joints {names}, the result's are {result.joint_names}; pass "
+            "the robot the run was made with."
+        )
+    return RobotGeometry(rigid.model, visual, getattr(rigid, "source", ""), ())
 
 
 def _geometry_from_spec(result: SimulationResult, spec: dict) -> RobotGeometry:
@@ -437,6 +470,29 @@ class RobotScene:
         return anim
 
 
+#: Colour of the desired task-space path (a Cartesian reference's), 0xRRGGBB.
+TASK_PATH_COLOR = 0xFF6A00
+#: Name of the desired path's node in the meshcat scene.
+TASK_PATH_NODE = "task_path_desired"
+
+
+def draw_task_path(visualizer, result: SimulationResult) -> bool:
+    """Draw the desired path of the frame (``result.task["p_d"]``) as a line; return whether
+    the result has one (a run with a Cartesian reference)."""
+    task = getattr(result, "task", None)
+    if not task:
+        return False
+    import meshcat.geometry as g
+
+    pts = np.asarray(task["p_d"], dtype=np.float32)
+    step = max(1, pts.shape[0] // 2000)  # a few thousand vertices draw the path exactly
+    pts = np.vstack([pts[::step], pts[-1:]])
+    line = g.Line(g.PointsGeometry(pts.T), g.LineBasicMaterial(color=TASK_PATH_COLOR,
+                                                               linewidth=2))  # fmt: skip
+    _send_guard(visualizer[TASK_PATH_NODE].set_object, line)
+    return True
+
+
 def frame_times(result: SimulationResult, fps: float) -> np.ndarray:
     """Uniform times 0, 1/fps, ... up to the end of the run [s], (K,)."""
     if not fps > 0:
@@ -465,15 +521,19 @@ def _frames(result: SimulationResult, t: np.ndarray) -> dict[str, np.ndarray]:
 
 def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bool = False,
                   urdf: str | os.PathLike | None = None, loop: bool = True,
-                  robot_visible: bool = True, timeout: float = 60.0) -> str:  # fmt: skip
+                  robot_visible: bool = True, timeout: float = 60.0,
+                  robot=None) -> str:  # fmt: skip
     """One standalone HTML page that plays ``result`` (meshcat's static export).
 
     The run is resampled at ``fps`` [1/s] (30 keeps a 10 s run near 1.3 MB). The page embeds
     meshcat's JavaScript and the scene, requests nothing from the network, starts playing,
     repeats forever if ``loop``, and has play / pause / a time scrubber under "Animations".
     ``robot_visible=False`` hides the solid robot (the ghosts stay): a reference image for tests.
+    ``robot``: the robot to draw when it was built from Pinocchio objects and the result was
+    loaded from a file (a fresh result holds it). A Cartesian run's desired path is drawn as a
+    line (:func:`draw_task_path`).
     """
-    geometry = robot_geometry(result, urdf)
+    geometry = robot_geometry(result, urdf, robot=robot)
     t = frame_times(result, fps)
     frames = _frames(result, t)
     with MeshcatServer(timeout=timeout) as server:
@@ -481,6 +541,7 @@ def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bo
         scene.display(*(frames[k][0] for k in (scene.ROBOT, scene.REFERENCE, scene.MOTOR)))
         if not robot_visible:
             scene.set_robot_visible(False)
+        draw_task_path(server.visualizer, result)
         anim = scene.record(frames, fps)
         _send_guard(server.visualizer.set_animation, anim, play=True,
                     repetitions=float("inf") if loop else 1)  # fmt: skip
@@ -506,7 +567,7 @@ def write_html(result: SimulationResult, path: str | os.PathLike, **kwargs) -> P
 def play(result: SimulationResult, *, speed: float = 1.0, loop: bool = False,
          show_motor: bool = False, urdf: str | os.PathLike | None = None, fps: float = 30.0,
          hold: bool = False, on_url: Callable[[str], None] | None = print,
-         server: MeshcatServer | None = None) -> None:  # fmt: skip
+         server: MeshcatServer | None = None, robot=None) -> None:  # fmt: skip
     """Play ``result`` in a live meshcat viewer, in real time.
 
     Args:
@@ -519,16 +580,19 @@ def play(result: SimulationResult, *, speed: float = 1.0, loop: bool = False,
         on_url: Called with the viewer's URL once it is up (default: print it).
         server: A running :class:`MeshcatServer` to draw into (then it is not closed here);
             by default one is started and always terminated on return, error or Ctrl-C.
+        robot: The robot to draw, when it was built from Pinocchio objects (see
+            :func:`playback_html`).
     """
     if not speed > 0:
         raise InvalidParameterError(f"speed is {speed!r}; it must be > 0 (1 = real time).")
-    geometry = robot_geometry(result, urdf)
+    geometry = robot_geometry(result, urdf, robot=robot)
     own = server is None
     server = MeshcatServer() if own else server
     try:
         scene = RobotScene(server.visualizer, geometry, show_motor=show_motor)
         q0 = _frames(result, result.t[:1])
         scene.display(q0["robot"][0], q0["reference"][0], q0["motor"][0])
+        draw_task_path(server.visualizer, result)
         if on_url is not None:
             on_url(server.url)
         t0, t1 = float(result.t[0]), float(result.t[-1])

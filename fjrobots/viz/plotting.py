@@ -22,7 +22,7 @@ import numpy as np
 
 from fjrobots.simulation.result import SimulationResult
 
-__all__ = ["FIGURES", "paper_figures", "pyplot"]
+__all__ = ["FIGURES", "TASK_FIGURE", "paper_figures", "pyplot", "task_space_figures"]
 
 FIGURES = {
     "fig1_link_velocity.png": "x2 = q̇ and its estimate x̂2",
@@ -175,3 +175,76 @@ def paper_figures(result: SimulationResult, out_dir: str | os.PathLike) -> list[
         plt.close(fig)
         paths.append(p)
     return paths
+
+
+#: The task-space figure of a run with a Cartesian reference (:func:`task_space_figures`).
+TASK_FIGURE = "fig7_task_space.png"
+
+
+def _task_space(r: SimulationResult):
+    """(a) the frame's path against the desired one in 3D; (b) its top view (x-y) with the
+    error magnified; (c) position error [mm] and (d) orientation error [mrad], log scale."""
+    plt = _plt()
+    task = r.task
+    p, pd = 1e3 * np.asarray(task["p"]), 1e3 * np.asarray(task["p_d"])
+    e_p = np.linalg.norm(p - pd, axis=1)
+    e_r = 1e3 * np.asarray(task["angle_error"])
+    fig = plt.figure(figsize=(12, 7.5))
+    a0 = fig.add_subplot(2, 2, 1, projection="3d")
+    a0.plot(*pd.T, color="k", lw=1.6, label="desired p_d")
+    a0.plot(*p.T, color="C3", lw=1.0, ls="--", label="actual p")
+    a0.scatter(*pd[0], color="k", s=18)
+    centre = (pd.max(axis=0) + pd.min(axis=0)) / 2  # equal scales: the path's true shape
+    half = max(float(np.ptp(pd, axis=0).max()) / 2, 1.0) * 1.05
+    for setter, c in zip((a0.set_xlim, a0.set_ylim, a0.set_zlim), centre):
+        setter(c - half, c + half)
+    a0.set_box_aspect((1, 1, 1))
+    a0.set_xlabel("x [mm]")
+    a0.set_ylabel("y [mm]")
+    a0.set_zlabel("z [mm]")
+    a0.set_title(f"(a) path of frame {task['frame']!r}", fontsize=9, loc="left")
+    a0.legend(fontsize=8)
+    a1 = fig.add_subplot(2, 2, 2)
+    gain = 100.0
+    a1.plot(pd[:, 0], pd[:, 1], color="k", lw=1.6, label="desired p_d")
+    a1.plot(*(pd + gain * (p - pd))[:, :2].T, color="C3", lw=1.0, ls="--",
+            label=f"p_d + {gain:g} (p - p_d)")  # fmt: skip
+    a1.set_aspect("equal", adjustable="datalim")
+    a1.set_xlabel("x [mm]")
+    a1.set_ylabel("y [mm]")
+    a1.set_title(f"(b) top view, error magnified {gain:g} times", fontsize=9, loc="left")
+    a1.legend(fontsize=8)
+    a2 = fig.add_subplot(2, 2, 3)
+    a2.semilogy(r.t, e_p + 1e-9, color="C0", lw=1.0)
+    a2.axhline(1.0, color="k", lw=0.8, ls=":", label="1 mm")
+    a2.set_ylim(bottom=max(1e-3 * e_p.max(), 1e-9))
+    a2.legend(fontsize=8)
+    a2.set_ylabel("|p - p_d| [mm]")
+    a2.set_title("(c) position error", fontsize=9, loc="left")
+    a3 = fig.add_subplot(2, 2, 4, sharex=a2)
+    a3.semilogy(r.t, e_r + 1e-9, color="C1", lw=1.0)
+    a3.set_ylim(bottom=max(1e-3 * e_r.max(), 1e-9))
+    a3.set_ylabel("|Log(R_dᵀ R)| [mrad]")
+    a3.set_title("(d) orientation error", fontsize=9, loc="left")
+    for ax in (a1, a2, a3):
+        ax.grid(alpha=0.3)
+    for ax in (a2, a3):
+        ax.set_xlabel("time [s]")
+    fig.suptitle("Task space: the frame's path and its errors")
+    fig.tight_layout()
+    return fig
+
+
+def task_space_figures(result: SimulationResult, out_dir: str | os.PathLike) -> list[Path]:
+    """Write :data:`TASK_FIGURE` into ``out_dir`` if the run followed a Cartesian reference
+    (``result.task``); return the paths written (none otherwise)."""
+    if not getattr(result, "task", None):
+        return []
+    plt = _plt()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fig = _task_space(result)
+    path = out / TASK_FIGURE
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
