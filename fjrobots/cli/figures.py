@@ -44,11 +44,12 @@ def _writing(out, fn, *args):
 
 def run_plot(args: argparse.Namespace) -> int:
     from fjrobots.simulation.result import SimulationResult
-    from fjrobots.viz.plotting import paper_figures
+    from fjrobots.viz.plotting import paper_figures, task_space_figures
 
     result = SimulationResult.load(args.result)
     out = Path(args.out) if args.out else Path(args.result).parent
     paths = _writing(out, paper_figures, result, out)
+    paths += _writing(out, task_space_figures, result, out)
     print(f"wrote {len(paths)} figures into {out}/")
     return 0
 
