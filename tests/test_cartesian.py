@@ -174,6 +174,24 @@ def test_cli_refuses_unreachable_waypoint(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize(
+    ("waypoints", "extra", "match"),
+    [
+        ("[0.0, 0.5, 0.8]", "", "must be a list of rows of numbers"),
+        ("[[0.0, 0.5, 0.8]]", 'file = "a.csv"', "do not apply to kind = 'cartesian'"),
+        ("[[0.0, 0.5, 0.8]]", 'frame = "link9"', "frame 'link9' is not in the robot"),
+    ],
+)
+def test_scenario_file_checks_cartesian_keys(tmp_path, waypoints, extra, match):
+    from fjrobots.exceptions import ScenarioError
+    from fjrobots.simulation.scenario_file import load_scenario_file
+
+    f, _ = _toml(tmp_path, waypoints, "[1.0]")
+    f.write_text(f.read_text().replace("[output]", extra + "\n[output]"))
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario_file(f)
+
+
 def test_cli_cartesian_run_writes_task_space_results(tmp_path, capsys):
     import json
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from fjrobots.cli import floats, write_json
 
-__all__ = ["finish_run", "format_metrics_table", "register", "write_outputs"]
+__all__ = ["finish_run", "format_metrics_table", "format_task_space", "register", "write_outputs"]
 
 
 def register(sub) -> None:
@@ -148,9 +148,21 @@ def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False
                 print(f"fjrobots: warning: {w.message}", file=sys.stderr)
     if not quiet:
         print(format_metrics_table(metrics))
+        if "task_space" in metrics:
+            print(format_task_space(metrics["task_space"]))
         print(f"wrote {out}/ (metrics.json, result.npz" + (", figures" if figures else "")
               + (", playback.html" if html else "") + ")")  # fmt: skip
     return metrics
+
+
+def format_task_space(ts: dict) -> str:
+    """One line: the frame's largest position and orientation errors after the first second."""
+    late = next(k for k in ts["max_position_error_m"] if not k.startswith("0-"))
+    e_p, e_r = ts["max_position_error_m"][late], ts["max_orientation_error_rad"][late]
+    if e_p is None:
+        return f"frame {ts['frame']!r}: the run is too short for the {late} window"
+    return (f"frame {ts['frame']!r}, {late}: max |p - p_d| = {1e3 * e_p:.3g} mm, "
+            f"max orientation error = {1e3 * e_r:.3g} mrad")  # fmt: skip
 
 
 def format_metrics_table(m: dict) -> str:

@@ -104,6 +104,13 @@ class PinocchioModel:
         object.__setattr__(self, "model", m)
         object.__setattr__(self, "_joint_names", tuple(m.names[1:]))
 
+    def __getstate__(self) -> dict:
+        # A visual model pickles its meshes' triangles (100+ MB for a UR5): a copy sent to
+        # another process (a sweep's workers) leaves it behind; dynamics need none.
+        state = dict(self.__dict__)
+        state["visual_model"] = None
+        return state
+
     @property
     def name(self) -> str:
         return self.model.name
