@@ -197,15 +197,16 @@ def test_cli_cartesian_run_writes_task_space_results(tmp_path, capsys):
 
     from fjrobots.cli import main
     from fjrobots.simulation.result import SimulationResult
+    from fjrobots.viz.plotting import task_space_figures
 
     f, out = _toml(tmp_path, "[[0.0, 0.55, 0.85]]", "[0.3]")
-    assert main(["simulate", str(f), "--quiet", "--no-html"]) == 0
+    assert main(["simulate", str(f), "--quiet", "--no-html", "--no-figures"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     ts = m["task_space"]
     assert ts["frame"] == "tool"
-    assert (out / "fig7_task_space.png").is_file()
     # independent: the tool's error from the saved q through Pinocchio's FK
     r = SimulationResult.load(out / "result.npz")
+    assert [p.name for p in task_space_figures(r, tmp_path)] == ["fig7_task_space.png"]
     arm = load_rigid_model(paper_urdf_path())
     p = np.array([M.translation for M in _fk(arm.model, "tool", r.q)])
     np.testing.assert_allclose(r.task["p"], p, atol=1e-12)
