@@ -57,6 +57,23 @@ def test_ik_reaches_waypoints_with_orientation(ur5):
     assert np.abs(got - want).max() <= 1e-6
 
 
+def test_ik_reaches_orientation_waypoints(ur5):
+    start = _fk(ur5.model, "tool0", UR5_Q0)[0]
+    R1 = start.rotation @ pin.rpy.rpyToMatrix(0.0, 0.0, 0.4)
+    rpy1 = pin.rpy.matrixToRpy(R1)
+    ref = CartesianReference(ur5, waypoints=[[0.05, 0.0, 0.0]], times=[1.0], relative=True,
+                             orientations=[rpy1], q0=UR5_Q0)  # fmt: skip
+    M = _fk(ur5.model, "tool0", ref.sample(1.0).q)[0]
+    assert np.linalg.norm(M.translation - start.translation - [0.05, 0, 0]) <= 1e-6
+    assert np.linalg.norm(pin.log3(R1.T @ M.rotation)) <= 1e-6
+    # half way, the geodesic: a rotation of 0.2 rad about the tool's z
+    Mh = _fk(ur5.model, "tool0", ref.sample(0.5).q)[0]
+    want = start.rotation @ pin.rpy.rpyToMatrix(0.0, 0.0, 0.2)
+    assert np.linalg.norm(pin.log3(want.T @ Mh.rotation)) <= 1e-6
+    with pytest.raises(AttributeError, match="immutable"):
+        ref.frame = "wrist_3_link"
+
+
 def test_ik_absolute_waypoints_and_default_frame(arm):
     ref = CartesianReference(arm, waypoints=[[0.0, 0.6, 0.9], [0.0, 0.4, 1.0]],
                              times=[1.0, 2.0], position_only=True, q0=ARM_Q0)  # fmt: skip

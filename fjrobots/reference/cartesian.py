@@ -151,6 +151,11 @@ class CartesianReference:
             follow (one line naming the waypoint).
     """
 
+    def __setattr__(self, name, value) -> None:
+        if getattr(self, "_frozen", False):
+            raise AttributeError(f"a CartesianReference is immutable; cannot set {name!r}.")
+        object.__setattr__(self, name, value)
+
     def __init__(
         self,
         robot,
@@ -279,6 +284,8 @@ class CartesianReference:
         self._t_end = float(grid[-1])
         self._grid_t, self._grid_q = grid, q
         self._check_limits(grid, owner)
+        self.q0.setflags(write=False)
+        self._frozen = True
 
     def _grid(self):
         """IK sample times: every segment split into steps <= dt, waypoint times included;
