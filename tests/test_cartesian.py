@@ -289,7 +289,21 @@ def test_robot_wrapper_round_trips_through_simulate_and_playback(wrapper, tmp_pa
     html = _scene_bytes(playback_html(r, fps=10))  # geometry from the wrapper's visual model
     assert b"link3_0" in html and TASK_PATH_NODE.encode() in html
     r.save(tmp_path / "r.npz")
-    loaded = SimulationResult.load(tmp_path / "r.npz")
-    with pytest.raises(ModelLoadError, match="held in memory; pass that robot"):
-        playback_html(loaded, fps=10)
-    assert b"link3_0" in _scene_bytes(playback_html(loaded, fps=10, robot=robot))
+    loaded = SimulationResult.load(tmp_path / "r.npz")  # the model and visuals saved with it
+    from fjrobots.viz.playback import robot_geometry
+
+    g = robot_geometry(loaded)
+    assert [o.name for o in g.visual_model.geometryObjects] == ["link1_0", "link2_0", "link3_0"]
+    for a, b in zip(g.visual_model.geometryObjects, robot.rigid.visual_model.geometryObjects):
+        assert a.placement.isApprox(b.placement) and a.parentJoint == b.parentJoint
+        assert type(a.geometry) is type(b.geometry)
+    q = np.array([0.3, -0.2, 0.5])
+    d1, d2 = g.model.createData(), robot.rigid.model.createData()
+    pin.forwardKinematics(g.model, d1, q)
+    pin.forwardKinematics(robot.rigid.model, d2, q)
+    assert d1.oMi[3].isApprox(d2.oMi[3])
+    assert b"link3_0" in _scene_bytes(playback_html(loaded, fps=10))
+    bare = load_robot(wrapper.model)  # no visual model: nothing to draw, said in one line
+    r2 = simulate(default_scenario(bare, t_final=0.01))
+    with pytest.raises(ModelLoadError, match="without a visual model; pass the robot"):
+        playback_html(r2, fps=10)

@@ -52,6 +52,8 @@ __all__ = [
     "example_robot_names",
     "load_rigid_model",
     "load_robot",
+    "model_from_record",
+    "pinocchio_record",
     "resolve_source",
 ]
 
@@ -708,6 +710,91 @@ def _check_pinocchio_chain(model: pin.Model, label: str) -> None:
                 f"from {model.names[jid - 1]!r}: the model branches. Lock the joints off the "
                 "chain (lock={name: value})."
             )
+
+
+_MESH_SUFFIXES = (".dae", ".stl", ".obj")
+
+
+def _shape_record(geometry) -> dict | None:
+    """A coal primitive as {"type", dimensions}; ``None`` for a mesh or anything else."""
+    import coal
+
+    kinds = {coal.Box: ("box", lambda g: {"half": g.halfSide.tolist()}),
+             coal.Sphere: ("sphere", lambda g: {"radius": g.radius}),
+             coal.Cylinder: ("cylinder", lambda g: {"radius": g.radius, "half": g.halfLength}),
+             coal.Capsule: ("capsule", lambda g: {"radius": g.radius, "half": g.halfLength}),
+             coal.Cone: ("cone", lambda g: {"radius": g.radius, "half": g.halfLength}),
+             coal.Ellipsoid: ("ellipsoid", lambda g: {"radii": g.radii.tolist()})}  # fmt: skip
+    for cls, (name, dims) in kinds.items():
+        if type(geometry) is cls:
+            return {"type": name, **dims(geometry)}
+    return None
+
+
+def _shape(rec: dict):
+    import coal
+
+    t = rec["type"]
+    if t == "box":
+        return coal.Box(*(2 * np.asarray(rec["half"], float)))
+    if t == "sphere":
+        return coal.Sphere(rec["radius"])
+    if t == "ellipsoid":
+        return coal.Ellipsoid(*rec["radii"])
+    cls = {"cylinder": coal.Cylinder, "capsule": coal.Capsule, "cone": coal.Cone}[t]
+    return cls(rec["radius"], 2 * rec["half"])
+
+
+def pinocchio_record(rigid) -> dict | None:
+    """A JSON-ready record of a model given as Pinocchio objects (``rigid.visual_model`` set):
+    the kinematic model (Pinocchio's text serialisation) and each visual object's frame,
+    placement, primitive shape or mesh file, scale and colour, so that a saved result can be
+    played back without the objects. ``None`` for a model without a visual model."""
+    visual = getattr(rigid, "visual_model", None)
+    if visual is None:
+        return None
+    objs = []
+    for g in visual.geometryObjects:
+        shape = _shape_record(g.geometry)
+        mesh = "" if shape is not None else str(g.meshPath)
+        if shape is None and not mesh.lower().endswith(_MESH_SUFFIXES):
+            continue  # neither a primitive nor a mesh file: not drawable from a record
+        objs.append({"name": g.name, "joint": int(g.parentJoint), "frame": int(g.parentFrame),
+                     "placement": g.placement.homogeneous.tolist(), "shape": shape,
+                     "mesh": mesh, "scale": g.meshScale.tolist(), "color": g.meshColor.tolist(),
+                     "override_material": bool(g.overrideMaterial)})  # fmt: skip
+    return {"model": rigid.model.saveToString(), "visuals": objs}
+
+
+def model_from_record(record: Mapping) -> tuple[pin.Model, pin.GeometryModel, list[str]]:
+    """The model and visual model of a :func:`pinocchio_record`, and the mesh files that were
+    not found (their objects are left out).
+
+    Raises:
+        ModelLoadError: the record is not one this Pinocchio can read.
+    """
+    import coal
+
+    try:
+        model = pin.Model()
+        model.loadFromString(str(record["model"]))
+        geom, dropped = pin.GeometryModel(), []
+        for r in record["visuals"]:
+            if r["shape"] is None and not Path(r["mesh"]).is_file():
+                dropped.append(r["mesh"])
+                continue
+            shape = coal.BVHModelOBBRSS() if r["shape"] is None else _shape(r["shape"])
+            go = pin.GeometryObject(r["name"], int(r["joint"]), int(r["frame"]),
+                                    pin.SE3(np.asarray(r["placement"], float)), shape, r["mesh"],
+                                    np.asarray(r["scale"], float), bool(r["override_material"]),
+                                    np.asarray(r["color"], float))  # fmt: skip
+            geom.addGeometryObject(go)
+    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise ModelLoadError(
+            f"the result's record of its Pinocchio model cannot be read ({e}); pass the robot "
+            "(robot=...) or its URDF (--urdf PATH)."
+        ) from e
+    return model, geom, dropped
 
 
 def load_rigid_model(

@@ -165,6 +165,9 @@ class SimulationResult:
             **self._extra_metadata(),
         }
         arrays = {"t": self.t, **{k: getattr(self, k) for k in SERIES}, **self._extra_arrays()}
+        record = _robot_record(self.robot)
+        if record is not None:  # a robot given as Pinocchio objects: playback needs it
+            meta["metadata"] = {**self.metadata, "pinocchio_robot": record}
         if self.task:
             meta["task_frame"] = self.task["frame"]
             arrays.update({f"task_{k}": self.task[k] for k in TASK_SERIES})
@@ -305,6 +308,14 @@ _KINDS: dict[str, type[SimulationResult]] = {
     SimulationResult.KIND: SimulationResult,
     SampledResult.KIND: SampledResult,
 }
+
+
+def _robot_record(robot) -> dict | None:
+    if robot is None:
+        return None
+    from fjrobots.model.loading import pinocchio_record
+
+    return pinocchio_record(getattr(robot, "rigid", robot))
 
 
 def _load_task(path: Path, contents: dict, meta: dict, n_rows: int) -> dict:

@@ -160,16 +160,19 @@ def _geometry_in_memory(result: SimulationResult, robot) -> RobotGeometry | None
     """The Pinocchio model and visual model of ``robot`` (or ``result.robot``) when it was
     built from Pinocchio objects; ``None`` for a URDF robot. Refuses a result whose robot
     came from Pinocchio objects when none is at hand (a result loaded from a file)."""
+    meta = result.metadata
+    if robot is None and getattr(result, "robot", None) is None and meta.get("pinocchio_robot"):
+        return _geometry_from_record(result, meta["pinocchio_robot"])  # a saved result
     robot = getattr(result, "robot", None) if robot is None else robot
     rigid = getattr(robot, "rigid", robot)
     visual = getattr(rigid, "visual_model", None)
     if visual is None:
-        meta = result.metadata
-        if robot is None and not meta.get("robot_spec") and str(
-            meta.get("source", "")).startswith("Pinocchio model"):  # fmt: skip
+        if not meta.get("robot_spec") and str(meta.get("source", "")).startswith(
+                "Pinocchio model"):  # fmt: skip
             raise ModelLoadError(
-                f"the run was made with a {meta['source']} held in memory; pass that robot "
-                "(playback_html(result, robot=robot)) or its URDF (--urdf PATH)."
+                f"the run was made with a {meta['source']} without a visual model; pass the "
+                "robot with its visual model (playback_html(result, robot=robot)) or its "
+                "URDF (--urdf PATH)."
             )
         return None
     names = list(rigid.joint_names)
@@ -179,6 +182,22 @@ def _geometry_in_memory(result: SimulationResult, robot) -> RobotGeometry | None
             "the robot the run was made with."
         )
     return RobotGeometry(rigid.model, visual, getattr(rigid, "source", ""), ())
+
+
+def _geometry_from_record(result: SimulationResult, record: dict) -> RobotGeometry:
+    """The model and visual model saved with a result of a robot given as Pinocchio objects
+    (:func:`fjrobots.model.loading.pinocchio_record`); mesh files that are gone are left out."""
+    from fjrobots.model.loading import model_from_record
+
+    model, geom, dropped = model_from_record(record)
+    names = list(model.names[1:])
+    if names != result.joint_names:
+        raise ModelLoadError(f"the result's Pinocchio model has joints {names}, its series "
+                             f"{result.joint_names}; the file is inconsistent.")  # fmt: skip
+    if dropped:
+        warnings.warn(f"mesh file(s) not found, those visuals are not drawn: "
+                      f"{sorted(set(dropped))}.", stacklevel=3)  # fmt: skip
+    return RobotGeometry(model, geom, str(result.metadata.get("source", "")), tuple(dropped))
 
 
 def _geometry_from_spec(result: SimulationResult, spec: dict) -> RobotGeometry:
