@@ -93,6 +93,11 @@ def test_derivatives_match_finite_differences(arm):
     s, sp, sm = ref.sample(t), ref.sample(t + h), ref.sample(t - h)
     np.testing.assert_allclose(s.v, (sp.q - sm.q) / (2 * h), atol=1e-6 * np.abs(s.v).max())
     np.testing.assert_allclose(s.a, (sp.v - sm.v) / (2 * h), atol=1e-6 * np.abs(s.a).max())
+    # one time at a time (the integrator's call: the polynomial pieces) = the spline's values
+    for tk in (*t[::4], 0.0, 2.0, -0.5, 3.0):
+        one, arr = ref.sample(float(tk)), ref.sample(np.array([tk]))
+        for a, b in zip(one, arr):
+            np.testing.assert_allclose(a, b[0], rtol=1e-9, atol=1e-9 * np.abs(s.a).max())
     # continuous at the ends (at rest) and across a segment boundary of a line path
     for ends in (ref.sample(np.array([0.0, 2.0])),):
         assert np.abs(ends.v).max() < 1e-9 and np.abs(ends.a).max() < 1e-9

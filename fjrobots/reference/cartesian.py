@@ -281,6 +281,7 @@ class CartesianReference:
         zero = np.zeros(q.shape[1])
         bc = ([(1, zero), (2, zero)], [(1, zero), (2, zero)])
         self._spline = make_interp_spline(grid, q, k=5, bc_type=bc, axis=0)
+        self._pieces = _Pieces(self._spline)
         self._t_end = float(grid[-1])
         self._grid_t, self._grid_q = grid, q
         self._check_limits(grid, owner)
@@ -412,6 +413,10 @@ class CartesianReference:
         return self._grid_t.copy(), self._grid_q.copy()
 
     def sample(self, t: float | np.ndarray) -> ReferenceSample:
+        if isinstance(t, (float, int)) or np.ndim(t) == 0:  # the integrator's call: one time
+            t = float(t)
+            end = self._t_end
+            return self._pieces.at(min(max(t, 0.0), end), 0.0 <= t <= end)
         t = np.asarray(t, dtype=float)
         tc = np.clip(t, 0.0, self._t_end)
         inside = ((t >= 0.0) & (t <= self._t_end))[..., None]
@@ -444,6 +449,36 @@ class CartesianReference:
         else:
             ang = np.array([np.linalg.norm(pin.log3(a.T @ b)) for a, b in zip(R_d, R)])
         return {"frame": self.frame, "p": p, "p_d": p_d, "angle_error": ang}
+
+
+class _Pieces:
+    """The quintic spline as polynomial pieces, evaluated at one time with a bisection and one
+    (3, 6) @ (6, n) product: q, q̇, q̈ in a few µs (the spline's own call costs ~70 µs, most of
+    a run's time when the integrator samples it at every evaluation). Piece i is the Taylor
+    expansion of the spline at its left knot x_i, exact for a quintic: c_m = q^(m)(x_i) / m!."""
+
+    def __init__(self, spline) -> None:
+        from math import factorial
+
+        knots = np.unique(spline.t[spline.k : -spline.k])  # breakpoints, first to last
+        x = knots[:-1]
+        c = np.stack([spline(x, nu=m) / factorial(m) for m in range(spline.k + 1)], axis=1)
+        self.x = x.tolist()
+        self.c = np.ascontiguousarray(c)  # (M, 6, n): the powers 0..5 of t - x_i
+
+    def at(self, t: float, inside: bool) -> ReferenceSample:
+        from bisect import bisect_right
+
+        i = min(max(bisect_right(self.x, t) - 1, 0), len(self.x) - 1)
+        h = t - self.x[i]
+        h2, h3 = h * h, h * h * h
+        P = np.array([[1.0, h, h2, h3, h3 * h, h3 * h2],
+                      [0.0, 1.0, 2 * h, 3 * h2, 4 * h3, 5 * h3 * h],
+                      [0.0, 0.0, 2.0, 6 * h, 12 * h2, 20 * h3]])  # fmt: skip
+        if not inside:
+            P[1:] = 0.0
+        q, v, a = P @ self.c[i]
+        return ReferenceSample(q=q, v=v, a=a)
 
 
 def task_space_series(reference, t: np.ndarray, q: np.ndarray) -> dict:
