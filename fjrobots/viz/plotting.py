@@ -184,7 +184,7 @@ TASK_FIGURE = "fig7_task_space.png"
 def _task_space(r: SimulationResult):
     """(a) the frame's path against the desired one in 3D; (b) its top view (x-y) with the
     error magnified; (c) position error [mm] and (d) orientation error [mrad], log scale."""
-    plt = _plt()
+    plt = pyplot()
     task = r.task
     p, pd = 1e3 * np.asarray(task["p"]), 1e3 * np.asarray(task["p_d"])
     e_p = np.linalg.norm(p - pd, axis=1)
@@ -240,7 +240,7 @@ def task_space_figures(result: SimulationResult, out_dir: str | os.PathLike) -> 
     (``result.task``); return the paths written (none otherwise)."""
     if not getattr(result, "task", None):
         return []
-    plt = _plt()
+    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fig = _task_space(result)
