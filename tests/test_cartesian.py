@@ -312,3 +312,20 @@ def test_robot_wrapper_round_trips_through_simulate_and_playback(wrapper, tmp_pa
     r2 = simulate(default_scenario(bare, t_final=0.01))
     with pytest.raises(ModelLoadError, match="without a visual model; pass the robot"):
         playback_html(r2, fps=10)
+
+
+def test_sampled_result_keeps_the_task_space_series(arm, tmp_path):
+    from fjrobots.simulation.defaults import default_scenario
+    from fjrobots.simulation.result import SampledResult, SimulationResult
+    from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
+
+    robot = load_robot(paper_urdf_path())
+    ref = line(robot, to=[0.0, 0.01, 0.0], duration=0.05, position_only=True, q0=ARM_Q0)
+    r = simulate_sampled(default_scenario(robot, reference=ref, t_final=0.05),
+                         RealisticLoop(rate=1000.0))  # fmt: skip
+    assert r.task["p"].shape == (r.t.size, 3)
+    r.save(tmp_path / "s.npz")
+    back = SimulationResult.load(tmp_path / "s.npz")
+    assert isinstance(back, SampledResult) and back.task["frame"] == "tool"
+    np.testing.assert_array_equal(back.task["p_d"], r.task["p_d"])
+    np.testing.assert_array_equal(back.u_command, r.u_command)
