@@ -56,8 +56,10 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     rows = [run_one(r, lp, args.out, args.html) for r in args.robots.split(",")
             for lp in ("ideal", "1kHz")]  # fmt: skip
-    print("| robot | frame | loop | max error 0-1 s [mm] | max error 1-8 s [mm] | "
-          "RMS 1-8 s [mm] | max orientation error 1-8 s [mrad] | wall [s] |")
+    print(
+        "| robot | frame | loop | max error 0-1 s [mm] | max error 1-8 s [mm] | "
+        "RMS 1-8 s [mm] | max orientation error 1-8 s [mrad] | wall [s] |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['robot']} | {r['frame']} | {r['loop']} | {1e3 * r['early']:.3f} | "

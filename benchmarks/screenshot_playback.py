@@ -40,10 +40,15 @@ if __name__ == "__main__":
     ap.add_argument("html", type=Path)
     ap.add_argument("png", type=Path)
     ap.add_argument("--t", type=float, default=3.0, help="time shown [s]")
-    ap.add_argument("--camera", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
-                    help="camera position in the world frame [m] (z up)")
-    ap.add_argument("--chromium",
-                    default=os.environ.get("FJROBOTS_CHROMIUM", "/usr/bin/chromium"))
+    ap.add_argument(
+        "--camera",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("X", "Y", "Z"),
+        help="camera position in the world frame [m] (z up)",
+    )
+    ap.add_argument("--chromium", default=os.environ.get("FJROBOTS_CHROMIUM", "/usr/bin/chromium"))
     a = ap.parse_args()
     screenshot(a.html, a.png, a.t, a.chromium, a.camera)
     print(f"wrote {a.png}")
