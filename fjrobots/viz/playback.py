@@ -157,9 +157,10 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
 
 
 def _geometry_in_memory(result: SimulationResult, robot) -> RobotGeometry | None:
-    """The Pinocchio model and visual model of ``robot`` (or ``result.robot``) when it was
-    built from Pinocchio objects; ``None`` for a URDF robot. Refuses a result whose robot
-    came from Pinocchio objects when none is at hand (a result loaded from a file)."""
+    """The Pinocchio model and visual model of a robot built from Pinocchio objects: ``robot``
+    if given, else the one a fresh result holds, else the record a saved result carries
+    (``metadata["pinocchio_robot"]``); ``None`` for a URDF robot. Refuses such a robot
+    without a visual model (nothing to draw)."""
     meta = result.metadata
     if robot is None and getattr(result, "robot", None) is None and meta.get("pinocchio_robot"):
         return _geometry_from_record(result, meta["pinocchio_robot"])  # a saved result
@@ -548,9 +549,9 @@ def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bo
     meshcat's JavaScript and the scene, requests nothing from the network, starts playing,
     repeats forever if ``loop``, and has play / pause / a time scrubber under "Animations".
     ``robot_visible=False`` hides the solid robot (the ghosts stay): a reference image for tests.
-    ``robot``: the robot to draw when it was built from Pinocchio objects and the result was
-    loaded from a file (a fresh result holds it). A Cartesian run's desired path is drawn as a
-    line (:func:`draw_task_path`).
+    ``robot``: the robot to draw when it was built from Pinocchio objects, instead of the one
+    the result holds or records. A Cartesian run's desired path is drawn as a line
+    (:func:`draw_task_path`).
     """
     geometry = robot_geometry(result, urdf, robot=robot)
     t = frame_times(result, fps)
