@@ -322,6 +322,7 @@ class CartesianReference:
         """pink differential IK along the task path, warm-started sample to sample."""
         import pink
         import pinocchio as pin
+        from pink.exceptions import NoSolutionFound
         from pink.limits import ConfigurationLimit, VelocityLimit
 
         model = self._model
@@ -335,9 +336,13 @@ class CartesianReference:
         for i in range(1, grid.size):
             h = grid[i] - grid[i - 1]
             task.set_target(pin.SE3(R[i], P[i]))
+            e_p, e_r = self._residual(conf.q, P[i], R[i])
             for _ in range(_MAX_ITER):
-                v = pink.solve_ik(conf, [task], h, solver="daqp", damping=1e-12,
-                                  limits=limits, safety_break=False)  # fmt: skip
+                try:
+                    v = pink.solve_ik(conf, [task], h, solver="daqp", damping=1e-12,
+                                      limits=limits, safety_break=False)  # fmt: skip
+                except NoSolutionFound:  # the limits leave no feasible step: stuck
+                    break
                 conf.update(conf.integrate(v, h))
                 e_p, e_r = self._residual(conf.q, P[i], R[i])
                 if e_p <= self.tolerance and e_r <= self.tolerance:
