@@ -48,7 +48,8 @@ __all__ = ["CartesianReference", "circle", "line", "square", "task_space_series"
 IK_DT = 0.01
 #: Default task residual accepted at every IK sample [m] and [rad].
 IK_TOLERANCE = 1e-9
-#: Largest residual (m, rad) the path may keep: above it the waypoint is unreachable.
+#: Largest residual (m, rad) the path may keep (or ``tolerance`` if larger): above it the
+#: waypoint is unreachable.
 REACH_TOLERANCE = 1e-6
 _MAX_ITER = 50
 
@@ -347,7 +348,7 @@ class CartesianReference:
                 e_p, e_r = self._residual(conf.q, P[i], R[i])
                 if e_p <= self.tolerance and e_r <= self.tolerance:
                     break
-            if e_p > REACH_TOLERANCE or e_r > REACH_TOLERANCE:
+            if max(e_p, e_r) > max(REACH_TOLERANCE, self.tolerance):
                 self._refuse(owner[i], grid[i], conf.q, e_p, e_r)
             out[i] = conf.q
         return out
