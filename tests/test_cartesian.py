@@ -214,6 +214,24 @@ def test_scenario_file_checks_cartesian_keys(tmp_path, waypoints, extra, match):
         load_scenario_file(f)
 
 
+def test_cli_refuses_a_path_through_a_joint_limit(tmp_path, capsys):
+    from fjrobots.cli import main
+
+    urdf = tmp_path / "tight.urdf"  # the paper arm, each joint limited to [0.45, 0.75] rad
+    urdf.write_text(paper_urdf_path().read_text().replace(
+        'lower="-3.14159265" upper="3.14159265"', 'lower="0.45" upper="0.75"'))  # fmt: skip
+    f = tmp_path / "tight.toml"
+    out = tmp_path / "out"
+    f.write_text(TOML.format(urdf=urdf, waypoints="[[0.0, 0.3, 0.0]]", times="[1.0]",
+                             t_final=1.0, out=out).replace("[0.6, 0.9, 0.7]", "[0.6, 0.6, 0.6]")
+                 .replace('kind = "cartesian"', 'kind = "cartesian"\nrelative = true'))  # fmt: skip
+    assert main(["simulate", str(f), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("fjrobots: error: ")
+    assert "the path to waypoint 1 " in err and "goes through the limit of joint(s) joint" in err
+    assert not out.exists()
+
+
 def test_cli_cartesian_run_writes_task_space_results(tmp_path, capsys):
     import json
 
