@@ -25,6 +25,7 @@ __all__ = [
     "ReferenceLimitWarning",
     "ReferenceSample",
     "SinusoidReference",
+    "SoftStartReference",
     "SplineReference",
     "check_reference_limits",
     "default_reference",
@@ -207,6 +208,51 @@ class QuinticReference:
             q=self.q0 + np.multiply.outer(s, d),
             v=np.multiply.outer(ds, d),
             a=np.multiply.outer(dds, d),
+        )
+
+
+@dataclass(frozen=True, init=False, eq=False)
+class SoftStartReference:
+    """A reference that leaves ``q_start`` at rest and blends into ``reference`` over ``settle``.
+
+    q_r(t) = q_start + σ(τ) (q_d(t) - q_start), τ = t / settle clipped to [0, 1], with the
+    quintic σ = 10τ³ - 15τ⁴ + 6τ⁵ (σ = σ' = σ'' = 0 at τ = 0, σ = 1 and σ' = σ'' = 0 at τ = 1),
+    so q_r is C2 (as smooth as q_d), q_r(0) = q_start, q̇_r(0) = 0, and q_r = q_d for
+    t >= settle. Built from the first measured position, it asks the controller for no jump
+    at the start: the torque of the start is that of a smooth motion, not of a step.
+
+    Args:
+        reference: The reference to blend into, (n joints).
+        q_start: Where the robot is at t = 0 (the first measurement) [rad], (n,).
+        settle: Length of the blend [s], > 0.
+    """
+
+    reference: Reference
+    q_start: np.ndarray
+    settle: float
+
+    def __init__(self, reference: Reference, q_start: ArrayLike, settle: float) -> None:
+        object.__setattr__(self, "reference", reference)
+        object.__setattr__(self, "q_start", per_joint(q_start, reference.n, "q_start"))
+        object.__setattr__(self, "settle", positive_scalar(settle, "settle"))
+
+    @property
+    def n(self) -> int:
+        return self.reference.n
+
+    def sample(self, t: float | np.ndarray) -> ReferenceSample:
+        t = np.asarray(t, dtype=float)
+        T = self.settle
+        tau = np.clip(t / T, 0.0, 1.0)
+        s = (tau**3 * (10 - 15 * tau + 6 * tau**2))[..., None]
+        ds = (30 * tau**2 * (1 - tau) ** 2 / T)[..., None]
+        dds = (60 * tau * (1 - tau) * (1 - 2 * tau) / T**2)[..., None]
+        r = self.reference.sample(t)
+        d = r.q - self.q_start
+        return ReferenceSample(
+            q=self.q_start + s * d,
+            v=s * r.v + ds * d,
+            a=s * r.a + 2 * ds * r.v + dds * d,
         )
 
 

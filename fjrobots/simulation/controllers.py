@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from fjrobots._validation import per_joint
+from fjrobots.control.antiwindup import AntiWindupDSC
 from fjrobots.control.baselines import FullStateDSC, MotorPD, RigidComputedTorque
 from fjrobots.control.realtime import RealTimeController, RealTimeDSC
 from fjrobots.exceptions import InvalidParameterError
@@ -21,6 +22,7 @@ __all__ = ["CONTROLLERS", "build_controller", "resolve_torque_limit"]
 #: Controller names accepted by :func:`build_controller` and the CLI, with one-line summaries.
 CONTROLLERS = {
     "dsc": "output-feedback DSC with the velocity observer (the paper)",
+    "dsc-aw": "the DSC with anti-windup: knows the torque (and rate) limits, compensated surfaces",
     "dsc-full-state": "the same DSC with the true velocities (full-state feedback)",
     "motor-pd": "motor-side PD + gravity compensation, filtered motor-encoder velocity",
     "rigid-ct": "rigid-joint computed torque on the motor position (ignores flexibility)",
@@ -30,7 +32,8 @@ CONTROLLERS = {
 def build_controller(name: str, scenario, loop) -> RealTimeController:
     """The controller ``name`` for ``scenario`` (nominal model, gains, reference) and ``loop``
     (rate, discretisation; the torque limit, if ``loop.limit_known``, for the DSCs: they then
-    clip their command and their observer integrates the clipped torque)."""
+    clip their command and their observer integrates the clipped torque). ``dsc-aw`` always
+    knows the loop's torque limit and torque rate limit: that is its design."""
     if name not in CONTROLLERS:
         raise InvalidParameterError(
             f"controller {name!r} is unknown; choose one of {', '.join(CONTROLLERS)}."
@@ -41,6 +44,10 @@ def build_controller(name: str, scenario, loop) -> RealTimeController:
         limit = resolve_torque_limit(loop, robot) if loop.limit_known else None
         return cls(robot, gains, ref, rate=loop.rate, discretisation=loop.discretisation,
                    substeps=loop.substeps, torque_limit=limit)  # fmt: skip
+    if name == "dsc-aw":
+        return AntiWindupDSC(robot, gains, ref, rate=loop.rate,
+                             torque_limit=resolve_torque_limit(loop, robot),
+                             rate_limit=loop.torque_rate_limit)  # fmt: skip
     if name == "motor-pd":
         return MotorPD(robot, ref)
     return RigidComputedTorque(robot, ref)

@@ -28,7 +28,7 @@ from typing import Literal
 import numpy as np
 from scipy import integrate
 
-from fjrobots._validation import positive_scalar
+from fjrobots._validation import per_joint, positive_scalar
 from fjrobots.control.realtime import DISCRETISATIONS, RealTimeController
 from fjrobots.exceptions import (
     InvalidParameterError,
@@ -39,6 +39,7 @@ from fjrobots.exceptions import (
 from fjrobots.simulation.divergence import DivergenceMonitor
 from fjrobots.model.mismatch import ModelMismatch
 from fjrobots.reference.cartesian import task_space_series
+from fjrobots.reference.joint import SoftStartReference
 from fjrobots.simulation.controllers import build_controller, resolve_torque_limit
 from fjrobots.simulation.metrics import metric_windows, rms_over
 from fjrobots.simulation.result import SampledResult, SimulationResult
@@ -49,6 +50,7 @@ __all__ = [
     "PLANT_METHODS",
     "RealisticLoop",
     "SampledResult",
+    "check_start_torque",
     "realistic_metrics",
     "simulate_sampled",
 ]
@@ -91,6 +93,15 @@ class RealisticLoop:
             with a correct motor-velocity estimate the saturated law winds up (its filters
             and surfaces keep demanding) and diverges for limits of 300-1000 N m, where the
             unaware one, whose observer believes the motor obeyed, recovers.
+        torque_rate_limit: |du_i/dt| <= R_i applied to the plant [N m/s]: ``None`` (no limit),
+            a positive number or n of them. The actuator moves the held torque by at most
+            R_i / rate per sample (the first sample is limited in magnitude only).
+            ``dsc-aw`` knows it (and the magnitude limit); the other controllers do not.
+        soft_start: Settle time of the soft start [s]; 0 (default, the paper's start): off.
+            > 0: the controller is built on a reference that leaves the first measured
+            position at rest and blends into q_d over this time
+            (:class:`~fjrobots.reference.joint.SoftStartReference`), and its observer starts
+            from the first measurement (z = [q, 0, qm, 0]) instead of the scenario's start.
         mismatch: How the plant differs from the nominal model, applied to
             ``scenario.robot`` (the nominal model stays ``scenario.nominal``).
         seed: Seed of the noise generator (``numpy.random.default_rng``): the same seed gives
@@ -111,6 +122,8 @@ class RealisticLoop:
     delay: int = 0
     torque_limit: float | Sequence[float] | Literal["urdf"] | None = None
     limit_known: bool = False
+    torque_rate_limit: float | Sequence[float] | None = None
+    soft_start: float = 0.0
     mismatch: ModelMismatch = field(default_factory=ModelMismatch)
     seed: int = 0
     discretisation: Literal["rk4", "zoh", "euler"] = "euler"
@@ -161,6 +174,20 @@ class RealisticLoop:
             object.__setattr__(
                 self, "torque_limit", float(arr[0]) if np.ndim(lim) == 0 else tuple(arr)
             )
+        rl = self.torque_rate_limit
+        if rl is not None:
+            arr = np.atleast_1d(np.asarray(rl, dtype=float)) if not isinstance(rl, str) else None
+            if arr is None or arr.ndim != 1 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+                raise InvalidParameterError(
+                    f"torque_rate_limit is {rl!r}; every rate limit must be a finite number > 0 "
+                    "[N m/s] (leave it out for no rate limit)."
+                )
+            object.__setattr__(
+                self, "torque_rate_limit", float(arr[0]) if np.ndim(rl) == 0 else tuple(arr)
+            )
+        object.__setattr__(
+            self, "soft_start", positive_scalar(self.soft_start, "soft_start", allow_zero=True)
+        )
         if not isinstance(self.limit_known, bool | np.bool_):
             raise InvalidParameterError(f"limit_known is {self.limit_known!r}; give True or False.")
         if not isinstance(self.mismatch, ModelMismatch):
@@ -253,6 +280,12 @@ def simulate_sampled(
     N = loop.periods(scenario.t_final)
     n = scenario.robot.n
     plant = loop.mismatch.apply(scenario.robot)
+    soft = loop.soft_start > 0
+    if soft and not isinstance(controller, str):
+        raise InvalidParameterError(
+            "soft_start builds the controller on the first measurement; give the controller "
+            "by name, or wrap your reference in SoftStartReference yourself."
+        )
     ctrl = (
         build_controller(controller, scenario, loop) if isinstance(controller, str) else controller
     )
@@ -260,6 +293,12 @@ def simulate_sampled(
         raise InvalidParameterError(f"The controller has {ctrl.n} joints but the robot has {n}.")
     limit = resolve_torque_limit(loop, plant)
     init = scenario.initial.resolve(n)
+    check_start_torque(limit, plant, init["q"])
+    rate_limit = (
+        None if loop.torque_rate_limit is None
+        else np.array(per_joint(loop.torque_rate_limit, n, "torque_rate_limit", positive=True))
+    )  # fmt: skip
+    tracked = scenario
     dt = loop.dt
     t_grid = np.arange(N + 1) * dt
     t_grid[-1] = scenario.t_final
@@ -312,15 +351,20 @@ def simulate_sampled(
             meas = measure(x)
             buf.append((*meas, x[n : 2 * n].copy(), x[3 * n :].copy()))
             q_m, qm_m, v_true, vm_true = buf[0]  # taken at t_{k - delay} (t_0 before that)
+            if k == 0 and soft:  # the reference leaves the first measurement, at rest
+                ref = SoftStartReference(scenario.reference, q_m, loop.soft_start)
+                tracked = scenario.replace(reference=ref)
+                ctrl = build_controller(controller, tracked, loop)
+                q_d_grid = np.asarray(ref.sample(t_grid).q, dtype=float).reshape(N + 1, n)
             if k == 0 and ctrl.uses_true_velocity:
                 ctrl.reset(q_m, qm_m, t, v=v_true, vm=vm_true)
             elif k == 0:
-                ctrl.reset(q_m, qm_m, t, z=init["z"])
+                ctrl.reset(q_m, qm_m, t, **({} if soft else {"z": init["z"]}))
             if ctrl.uses_true_velocity:
-                u_cmd = ctrl.step(t, q_m, qm_m, v=v_true, vm=vm_true)
+                u_out = ctrl.step(t, q_m, qm_m, v=v_true, vm=vm_true)
             else:
-                u_cmd = ctrl.step(t, q_m, qm_m)
-            u_cmd = getattr(ctrl, "last_command", u_cmd)  # before the controller's own clip
+                u_out = ctrl.step(t, q_m, qm_m)
+            u_cmd = getattr(ctrl, "last_command", u_out)  # before the controller's own limits
             if not np.all(np.isfinite(u_cmd)):
                 i = int(np.argmin(np.isfinite(u_cmd)))
                 raise SimulationDivergedError(
@@ -328,7 +372,11 @@ def simulate_sampled(
                     f"t = {t:.6g} s. Check the gains, the rate and the discretisation.",
                     t=t, variable=f"u[{i}]", value=float(u_cmd[i]),
                 )  # fmt: skip
-            u_app = u_cmd if limit is None else np.clip(u_cmd, -limit, limit)
+            u_app = u_out
+            if rate_limit is not None and k > 0:
+                u_app = np.clip(u_app, u_hold - rate_limit * dt, u_hold + rate_limit * dt)
+            if limit is not None:
+                u_app = np.clip(u_app, -limit, limit)
             X[k], U[k], UC[k], QM[k], QMM[k] = x, u_app, u_cmd, q_m, qm_m
             VH[k], VMH[k] = ctrl.estimates()
             Z[k], XF[k] = ctrl.internal_state()
@@ -336,8 +384,8 @@ def simulate_sampled(
             monitor.check_error(t, x[:n], q_d_grid[k])  # after recording: row k shows it
             if k == N:
                 break
-            if limit is not None:
-                sat_time += dt * (np.abs(u_cmd) > limit)
+            if limit is not None or rate_limit is not None:
+                sat_time += dt * (u_app != u_cmd)
             u_hold[:] = u_app
             t1 = float(t_grid[k + 1])
             solver = solver_cls(plant_rhs, t, x, t1, rtol=loop.plant_rtol, atol=loop.plant_atol,
@@ -360,7 +408,7 @@ def simulate_sampled(
     wall = time.perf_counter() - wall0
     k = k_done
     ts = t_grid[:k]
-    ref = scenario.reference.sample(ts)
+    ref = tracked.reference.sample(ts)
     if failure is None:
         failure = monitor.check_growth(ts, X[:k, :n] - q_d_grid[:k])
     if failure is not None and throw:
@@ -377,6 +425,8 @@ def simulate_sampled(
             "delay": loop.delay,
             "torque_limit": None if limit is None else limit.tolist(),
             "limit_known": loop.limit_known,
+            "torque_rate_limit": None if rate_limit is None else rate_limit.tolist(),
+            "soft_start": loop.soft_start,
             "seed": loop.seed,
             "discretisation": loop.discretisation,
             "substeps": loop.substeps,
@@ -428,6 +478,23 @@ def simulate_sampled(
 
 #: Advice appended to a divergence message of the sampled loop.
 _HINT = "Check the gains, the control rate and the torque limit."
+
+
+def check_start_torque(limit: np.ndarray | None, plant, q0: np.ndarray) -> None:
+    """Raise if a torque limit [N m] (n,) cannot even hold the links against gravity at the
+    start pose q0 [rad]: |G_i(q0)| > limit_i (G from the plant's rigid-body model)."""
+    if limit is None:
+        return
+    G = plant.create_dynamics().gravity(np.array(q0, dtype=float))
+    bad = np.flatnonzero(np.abs(G) > limit)
+    if bad.size:
+        i = int(bad[0])
+        raise InvalidParameterError(
+            f"torque limit {limit[i]:g} N m on joint {plant.joint_names[i]} is below the "
+            f"{abs(G[i]):.4g} N m that gravity needs at the start pose (|G(q0)|); raise the "
+            "limit or start from a pose the actuators can hold."
+        )
+
 
 
 def realistic_metrics(result: SimulationResult, *, settle: float = 2.0) -> dict:
