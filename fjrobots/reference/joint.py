@@ -216,9 +216,12 @@ class SoftStartReference:
     """A reference that leaves ``q_start`` at rest and blends into ``reference`` over ``settle``.
 
     q_r(t) = q_start + σ(τ) (q_d(t) - q_start), τ = t / settle clipped to [0, 1], with the
-    quintic σ = 10τ³ - 15τ⁴ + 6τ⁵ (σ = σ' = σ'' = 0 at τ = 0, σ = 1 and σ' = σ'' = 0 at τ = 1),
-    so q_r is C2 (as smooth as q_d), q_r(0) = q_start, q̇_r(0) = 0, and q_r = q_d for
-    t >= settle. Built from the first measured position, it asks the controller for no jump
+    ninth-order smoothstep σ = τ⁵ (126 - 420τ + 540τ² - 315τ³ + 70τ⁴), whose first four
+    derivatives vanish at both ends (σ' = 630 τ⁴ (1 - τ)⁴). So q_r(0) = q_start, q̇_r(0) = 0,
+    q_r = q_d for t >= settle, and q_r is C4 where q_d is: the DSC's 1 ms filters
+    differentiate the reference up to its fourth derivative into the torque, and a quintic
+    (C2) blend's jerk jumps at both ends cost torque spikes of J Δx̄4 / tau4 (~2000 N m on the
+    paper's arm). Built from the first measured position, it asks the controller for no jump
     at the start: the torque of the start is that of a smooth motion, not of a step.
 
     Args:
@@ -244,9 +247,9 @@ class SoftStartReference:
         t = np.asarray(t, dtype=float)
         T = self.settle
         tau = np.clip(t / T, 0.0, 1.0)
-        s = (tau**3 * (10 - 15 * tau + 6 * tau**2))[..., None]
-        ds = (30 * tau**2 * (1 - tau) ** 2 / T)[..., None]
-        dds = (60 * tau * (1 - tau) * (1 - 2 * tau) / T**2)[..., None]
+        s = (tau**5 * (126 - 420 * tau + 540 * tau**2 - 315 * tau**3 + 70 * tau**4))[..., None]
+        ds = (630 * tau**4 * (1 - tau) ** 4 / T)[..., None]
+        dds = (2520 * tau**3 * (1 - tau) ** 3 * (1 - 2 * tau) / T**2)[..., None]
         r = self.reference.sample(t)
         d = r.q - self.q_start
         return ReferenceSample(

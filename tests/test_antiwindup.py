@@ -1,0 +1,171 @@
+"""The anti-windup DSC (docs/antiwindup.md): its claimed properties, each against an
+independent answer (the paper's controller, finite differences, the limits themselves)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import fjrobots as fj
+from fjrobots.control.antiwindup import AntiWindupDSC, AntiWindupLaw
+from fjrobots.control.observer import VelocityObserver
+from fjrobots.control.realtime import RealTimeDSC
+from fjrobots.exceptions import InvalidParameterError
+from fjrobots.reference.joint import SinusoidReference, SoftStartReference
+from fjrobots.simulation.defaults import equilibrium_initial_state
+from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
+
+
+@pytest.fixture(scope="module")
+def paper_short():
+    return fj.paper_scenario(t_final=0.3)
+
+
+def test_without_saturation_it_is_the_papers_dsc_sample_by_sample(paper_short):
+    sc = paper_short
+    plain = RealTimeDSC(sc.nominal, sc.gains, sc.reference, fast=False)
+    aw = AntiWindupDSC(sc.nominal, sc.gains, sc.reference)
+    r_dsc = simulate_sampled(sc, controller=plain)
+    r_aw = simulate_sampled(sc, controller=aw)
+    assert np.abs(r_dsc.u).max() > 1e6  # the paper's start: far from trivial torques
+    np.testing.assert_array_equal(r_aw.u, r_dsc.u)  # bit for bit
+    np.testing.assert_array_equal(r_aw.q, r_dsc.q)
+    np.testing.assert_array_equal(aw.aux_state(), 0.0)
+    fast = simulate_sampled(sc, controller="dsc")  # the fast path, equal up to rounding
+    np.testing.assert_allclose(r_aw.u, fast.u, rtol=0, atol=1e-11 * np.abs(fast.u).max())
+
+
+def test_applied_torque_never_exceeds_the_magnitude_and_rate_limits(paper_short):
+    L, R = np.array([100.0, 60.0, 40.0]), 2.0e4
+    loop = RealisticLoop(torque_limit=L.tolist(), torque_rate_limit=R)
+    r = simulate_sampled(paper_short, loop, controller="dsc-aw")
+    assert r.success
+    assert np.all(np.abs(r.u) <= L)  # every sample, every joint
+    assert np.all(np.abs(np.diff(r.u, axis=0)) <= R * loop.dt * (1 + 1e-12))
+    assert np.abs(r.u_command).max() > 10 * L.max()  # the limits were really active
+    assert np.any(np.abs(r.u) == L)
+
+
+def test_a_saturated_run_stays_bounded_and_recovers():
+    # the paper's start (observer at z = 0, springs unloaded) asks ~1e6 N m; under 300 N m
+    sc = fj.paper_scenario(t_final=3.0)
+    ctrl = AntiWindupDSC(sc.nominal, sc.gains, sc.reference, torque_limit=300.0)
+    r = simulate_sampled(sc, RealisticLoop(torque_limit=300.0), controller=ctrl)
+    assert r.success and np.all(np.abs(r.u) <= 300.0)
+    sat = np.any(r.u != r.u_command, axis=1)
+    assert sat[:10].all() and not sat[r.t > 0.5].any()  # saturated at the start only
+    e = np.abs(r.tracking_error).max(axis=1)
+    assert e[r.t >= 2.5].max() < 0.02 * e[:100].max()  # recovered
+    assert np.abs(ctrl.aux_state()).max() < 0.2  # ξ decays once the limit lets go
+
+
+def _random_state(rng, n):
+    return {
+        "q": rng.uniform(-1, 1, n), "v": rng.uniform(-2, 2, n),
+        "qm": rng.uniform(-1, 1, n), "vm": rng.uniform(-2, 2, n),
+        "z": rng.uniform(-1, 1, 4 * n), "xf": rng.uniform(-2, 2, 3 * n),
+        "xi": rng.uniform(-0.5, 0.5, 4 * n),
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compensated_surfaces_obey_the_unsaturated_error_dynamics(analytic_robot, seed):
+    """dS̄/dt along the closed loop (u = sat(u_c) into plant and observer), by central
+    differences, against the derived right-hand sides (docs/antiwindup.md)."""
+    rob, g = analytic_robot, fj.Gains.paper()
+    n, ref = rob.n, SinusoidReference.paper()
+    law, obs, dyn = AntiWindupLaw(rob, g), VelocityObserver(rob, g), rob.create_dynamics()
+    L = 40.0
+    s0, t0 = _random_state(np.random.default_rng(seed), n), 0.7
+
+    def at(s, t):
+        est = obs.estimate(s["z"], s["q"], s["qm"])
+        tm = law.terms(s["q"], s["qm"], est, s["xf"], s["xi"], ref.sample(t))
+        return est, tm
+
+    est, tm = at(s0, t0)
+    u = np.clip(tm.u_c, -L, L)
+    assert np.any(u != tm.u_c)  # saturated: Δu != 0 drives ξ
+    x = rob.plant_derivative(dyn, s0["q"], s0["v"], s0["qm"], s0["vm"], u)
+    rate = {"q": x[:n], "v": x[n : 2 * n], "qm": x[2 * n : 3 * n], "vm": x[3 * n :],
+            "z": obs.derivative(s0["z"], s0["q"], s0["qm"], u), "xf": tm.xf_dot,
+            "xi": law.xi_derivative(s0["q"], s0["xi"], u - tm.u_c)}  # fmt: skip
+    eps = 1e-6
+    plus = at({k: s0[k] + eps * rate[k] for k in s0}, t0 + eps)[1].s_bar
+    minus = at({k: s0[k] - eps * rate[k] for k in s0}, t0 - eps)[1].s_bar
+    fd = (plus - minus) / (2 * eps)
+
+    sb = tm.s_bar.reshape(4, n)
+    y = (s0["xf"] - tm.x_bar).reshape(3, n)  # filter errors y2, y3, y4
+    x2t, x4t = s0["v"] - est.v_hat, s0["vm"] - est.vm_hat
+    m_inv_km = np.linalg.solve(dyn.mass_matrix(s0["q"]), np.diag(rob.Km))
+    rhs = np.concatenate((
+        -g.k1 * sb[0] + sb[1] + y[0] + x2t,
+        -g.k2 * sb[1] + m_inv_km @ (sb[2] + y[1]) + g.l1 * x2t,
+        -g.k3 * sb[2] + sb[3] + y[2] + x4t,
+        -g.k4 * sb[3] + g.l2 * x4t,
+    ))  # fmt: skip
+    np.testing.assert_allclose(fd, rhs, rtol=1e-6, atol=1e-6 * np.abs(rhs).max())
+
+
+def test_aux_states_are_zero_without_saturation_and_decay_after(analytic_robot):
+    law = AntiWindupLaw(analytic_robot, fj.Gains.paper())
+    q = np.full(3, 0.3)
+    assert np.all(law.xi_derivative(q, np.zeros(12), np.zeros(3)) == 0)
+    xi = np.random.default_rng(0).normal(size=12)
+    h = 1e-3  # forward Euler with Δu = 0: the linear ξ system (Hurwitz: -c_i on the diagonal)
+    for _ in range(10000):
+        xi = xi + h * law.xi_derivative(q, xi, np.zeros(3))
+    assert np.abs(xi).max() < 1e-6
+
+
+def test_soft_start_reference_is_smooth_and_blends_into_q_d():
+    ref = SinusoidReference.paper()
+    q0 = np.array([0.5, -0.2, 0.1])
+    s = SoftStartReference(ref, q0, 1.5)
+    a = s.sample(0.0)
+    np.testing.assert_array_equal(a.q, q0)
+    np.testing.assert_array_equal(a.v, 0.0)
+    np.testing.assert_array_equal(a.a, 0.0)
+    t = np.linspace(1.5, 4.0, 50)
+    np.testing.assert_allclose(s.sample(t).q, ref.sample(t).q, rtol=0, atol=1e-15)
+    t = np.linspace(0.01, 1.49, 40)  # v, a are the derivatives of q (central differences)
+    h = 1e-5
+    fd_v = (s.sample(t + h).q - s.sample(t - h).q) / (2 * h)
+    fd_a = (s.sample(t + h).v - s.sample(t - h).v) / (2 * h)
+    np.testing.assert_allclose(s.sample(t).v, fd_v, atol=1e-7)
+    np.testing.assert_allclose(s.sample(t).a, fd_a, atol=1e-6)
+    # smooth at both ends: the jerk (FD of a) is continuous across t = 0 and t = settle
+    jerk = lambda t: (s.sample(t + h).a - s.sample(t - h).a) / (2 * h)  # noqa: E731
+    np.testing.assert_allclose(jerk(2 * h), 0.0, atol=1e-6)
+    ref_jerk = (ref.sample(1.5 + 3 * h).a - ref.sample(1.5 + h).a) / (2 * h)
+    np.testing.assert_allclose(jerk(1.5 - 2 * h), ref_jerk, atol=1e-3)
+
+
+def test_soft_start_asks_no_more_than_tracking_and_far_less_than_the_paper_start():
+    # from a rest the arm can hold (springs loaded), the paper's gains and reference
+    sc = fj.paper_scenario(t_final=3.0)
+    rest = sc.replace(initial=equilibrium_initial_state(sc.robot, 0.5))
+    soft = simulate_sampled(rest, RealisticLoop(soft_start=2.0), controller="dsc")
+    paper = simulate_sampled(sc.replace(t_final=0.1), controller="dsc")
+    peak_start = np.abs(soft.u[soft.t < 1.0]).max()
+    peak_track = np.abs(soft.u[soft.t >= 1.0]).max()
+    assert peak_start <= peak_track
+    assert np.abs(paper.u).max() > 1e4 * peak_start
+    np.testing.assert_allclose(soft.q_d[0], soft.q[0], atol=0)  # leaves the measured position
+
+
+def test_bad_limits_one_clear_message_each(paper_short):
+    with pytest.raises(InvalidParameterError, match="finite number > 0"):
+        RealisticLoop(torque_limit=0.0)
+    with pytest.raises(InvalidParameterError, match="rate limit must be a finite number > 0"):
+        RealisticLoop(torque_rate_limit=0.0)
+    with pytest.raises(InvalidParameterError, match="rate limit must be a finite number > 0"):
+        RealisticLoop(torque_rate_limit=-5.0)
+    with pytest.raises(InvalidParameterError, match="gravity needs at the start pose"):
+        simulate_sampled(paper_short, RealisticLoop(torque_limit=5.0), controller="dsc-aw")
+    sc = paper_short
+    with pytest.raises(InvalidParameterError, match="finite number > 0"):
+        AntiWindupDSC(sc.nominal, sc.gains, sc.reference, rate_limit=0.0)
+    with pytest.raises(InvalidParameterError, match="aw_ratio"):
+        AntiWindupDSC(sc.nominal, sc.gains, sc.reference, aw_ratio=0.0)
