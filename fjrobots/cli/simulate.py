@@ -74,7 +74,13 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-html", action="store_true",
                    help="skip playback.html (the standalone meshcat animation)")
+    from fjrobots.cli.compare import add_loop_options
+    from fjrobots.simulation.controllers import CONTROLLERS
+
+    p.add_argument("--controller", choices=tuple(CONTROLLERS), default=None,
+                   help="controller (default dsc; any other runs the sampled loop)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    add_loop_options(p)
     p.set_defaults(func=run)
 
 
@@ -103,19 +109,50 @@ def report_warnings(caught, quiet: bool = False) -> None:
 def run(args: argparse.Namespace) -> int:
     from fjrobots.cli.paper import finish_run
     from fjrobots.simulation.metrics import metric_windows
-    from fjrobots.simulation.simulate import simulate
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         if args.robot.lower().endswith(".toml"):
-            scenario, out, figures = _from_file(args)
+            scenario, out, figures, loop, controller = _from_file(args)
         else:
             scenario, out, figures = _from_robot(args)
+            loop, controller = None, "dsc"
     report_warnings(caught)
     metric_windows(scenario.t_final, args.settle)  # a bad --settle fails before the run
-    result = simulate(scenario, progress=not args.quiet, throw=False)
+    loop, controller = _sampled_loop(args, loop, controller)
+    if loop is None:
+        result = _ideal(scenario, quiet=args.quiet)
+    else:
+        from fjrobots.simulation.sampled import simulate_sampled
+
+        result = simulate_sampled(scenario, loop, controller=controller, progress=not args.quiet,
+                                  throw=False)  # fmt: skip
     return finish_run(result, out, figures=figures and not args.no_figures,
                       html=not args.no_html, quiet=args.quiet, settle=args.settle)
+
+
+def _sampled_loop(args, loop, controller):
+    """(RealisticLoop or None, controller): the sampled loop when the file has a [loop] table,
+    a loop flag is given or a controller other than dsc; else None (the ideal loop)."""
+    from fjrobots.cli.compare import loop_from_args, loop_options_given
+
+    if args.controller is not None:
+        controller = args.controller
+    if loop is None and not loop_options_given(args) and controller == "dsc":
+        return None, controller
+    return loop_from_args(args, loop), controller
+
+
+def _ideal(scenario, *, quiet: bool):
+    """The ideal continuous loop; warns, one line per joint, where the command exceeds the
+    URDF's effort limits (the ideal loop applies whatever the law asks)."""
+    from fjrobots.simulation.metrics import effort_limit_excess
+    from fjrobots.simulation.simulate import simulate
+
+    result = simulate(scenario, progress=not quiet, throw=False)
+    for line in effort_limit_excess(result, getattr(scenario.robot.rigid, "effort_limits", None)):
+        print(f"fjrobots: warning: {line}", file=sys.stderr)
+    return result
 
 
 def _from_file(args):
@@ -135,7 +172,7 @@ def _from_file(args):
         changes["t_final"] = args.t_final
     s = s.replace(**changes)
     out = Path(args.out) if args.out else sf.out_dir
-    return s, out, sf.figures
+    return s, out, sf.figures, sf.loop, sf.controller
 
 
 def _from_robot(args):

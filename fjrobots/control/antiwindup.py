@@ -16,12 +16,14 @@ law acts on the compensated surfaces S̄_i = S_i - ξ_i (derivation: docs/antiwi
     ξ1' = -c1 ξ1 + ξ2                ξ2' = -c2 ξ2 + M(q)^-1 Km ξ3
     ξ3' = -c3 ξ3 + ξ4                ξ4' = -c4 ξ4 + J^-1 (u - u_c)
 
-with c_i = ``aw_ratio`` k_i, 0 < aw_ratio < 1. The filters (21), (25), (29) and the observer
+with c_i = max(ρ k_i, min_j k_j) (never above k_i), ρ = ``aw_ratio`` = 0.25 by default: the
+gain on the windup part drops to a quarter, but ξ never recovers slower than the paper's
+slowest surface (k3 = 5 1/s on the paper's arm). The filters (21), (25), (29) and the observer
 (7)-(14) are the paper's; the observer integrates the applied torque u. Then, whatever Δu =
 u - u_c is, the S̄_i obey the paper's unsaturated error dynamics, and ξ is a stable linear
 system driven by Δu alone: with ξ(0) = 0 and no saturation, ξ stays 0 and the torque is the
 paper's ``dsc`` torque, sample by sample. Since -k_i S̄_i - c_i ξ_i = -k_i S_i + (k_i - c_i) ξ_i,
-the law's gain on the part of S_i that ξ_i holds drops from k_i to c_i while saturated.
+the law's gain on the part of S_i that ξ_i holds is c_i instead of k_i.
 
 :class:`AntiWindupDSC` is the real-time stepper (forward Euler per period, the same
 discretisation as :class:`~fjrobots.control.realtime.RealTimeDSC`'s default).
@@ -45,8 +47,9 @@ from fjrobots.reference.joint import Reference, ReferenceSample
 
 __all__ = ["AntiWindupDSC", "AntiWindupLaw", "AntiWindupTerms", "DEFAULT_AW_RATIO"]
 
-#: Default c_i / k_i (benchmarks/actuator_limits.py: 0.1 recovers too slowly, 1 winds up).
-DEFAULT_AW_RATIO = 0.5
+#: Default ρ in c_i = max(ρ k_i, min_j k_j) (benchmarks/README.md, "Effort limits": smaller
+#: recovers too slowly, larger loses the arm at low limits, 1 is the plain dsc).
+DEFAULT_AW_RATIO = 0.25
 
 
 class AntiWindupTerms(NamedTuple):
@@ -64,8 +67,8 @@ class AntiWindupLaw(DynamicSurfaceController):
     Args:
         robot: The model the controller believes in.
         gains: The paper's gains (k1..k4, tau2..tau4, D2, D4).
-        aw_ratio: c_i / k_i in (0, 1]; 1 makes ξ pure bookkeeping (the law is then ``dsc``'s
-            whatever ξ is).
+        aw_ratio: ρ in (0, 1]: c_i = max(ρ k_i, min_j k_j), at most k_i. 1 makes ξ pure
+            bookkeeping (c = k: the law is then ``dsc``'s whatever ξ is).
     """
 
     def __init__(
@@ -75,12 +78,13 @@ class AntiWindupLaw(DynamicSurfaceController):
         r = float(aw_ratio)
         if not (math.isfinite(r) and 0.0 < r <= 1.0):
             raise InvalidParameterError(
-                f"aw_ratio is {aw_ratio!r}; it must be in (0, 1] (c_i = aw_ratio k_i)."
+                f"aw_ratio is {aw_ratio!r}; it must be in (0, 1] (c_i = max(aw_ratio k_i, "
+                "min k))."
             )
         self.aw_ratio = r
         g = gains
         self.k = np.array([g.k1, g.k2, g.k3, g.k4])
-        self.c = r * self.k
+        self.c = np.minimum(self.k, np.maximum(r * self.k, self.k.min()))
 
     def terms(self, q, qm, est: ObserverEstimate, xf, xi, ref: ReferenceSample) -> AntiWindupTerms:
         """u_c, the filter rates, the virtual controls and the S̄_i at one instant."""
@@ -147,7 +151,7 @@ class AntiWindupDSC:
         torque_limit: |u_i| <= L_i [N m], scalar or (n,); None: no magnitude limit.
         rate_limit: |du_i/dt| <= R_i [N m/s], scalar or (n,); None: no rate limit. The first
             torque after ``reset`` has no previous one and is limited in magnitude only.
-        aw_ratio: c_i / k_i (:class:`AntiWindupLaw`).
+        aw_ratio: ρ of c_i = max(ρ k_i, min_j k_j) (:class:`AntiWindupLaw`).
     """
 
     name = "dsc-aw"

@@ -19,8 +19,8 @@ import numpy as np
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.result import SimulationResult
 
-__all__ = ["DEFAULT_SETTLE", "compute_metrics", "max_abs_over", "metric_windows", "rms_over",
-           "task_space_metrics", "window_label"]  # fmt: skip
+__all__ = ["DEFAULT_SETTLE", "compute_metrics", "effort_limit_excess", "max_abs_over",
+           "metric_windows", "rms_over", "task_space_metrics", "window_label"]  # fmt: skip
 
 #: Default settling time [s]: errors are judged after it (the paper's figures: 2 s).
 DEFAULT_SETTLE = 2.0
@@ -157,3 +157,26 @@ def task_space_metrics(result: SimulationResult, *, after: float = 1.0) -> dict:
                                           late: one(max_abs_over(t, e_r, after, T))},
         }
     }  # fmt: skip
+
+
+def effort_limit_excess(result: SimulationResult, effort_limits) -> list[str]:
+    """One line per joint whose torque ``result.u`` exceeds its effort limit [N m] (n,):
+    peak / limit and the time spent above it (trapezoid weights of the samples). An empty list
+    if none does, or if there are no limits (``None``)."""
+    if effort_limits is None:
+        return []
+    lim = np.asarray(effort_limits, dtype=float)
+    t, u = result.t, np.abs(result.u)
+    w = np.gradient(t) if t.size > 1 else np.zeros_like(t)  # each sample's share of time
+    names = result.joint_names or tuple(f"joint {i}" for i in range(result.n))
+    out = []
+    known = np.isfinite(lim) & (lim > 0)  # URDFs write effort="0" for "not given"
+    for i in np.flatnonzero(known & (u.max(axis=0) > np.where(known, lim, np.inf))):
+        above = float(w[u[:, i] > lim[i]].sum())
+        out.append(
+            f"joint {names[i]}: the command peaks at {u[:, i].max():.4g} N m against its URDF "
+            f"effort limit {lim[i]:.4g} N m ({u[:, i].max() / lim[i]:.3g}x), above it for "
+            f"{above:.3g} s; a real drive would clip it (try --torque-limit urdf "
+            "--controller dsc-aw)."
+        )
+    return out

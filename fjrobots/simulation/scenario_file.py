@@ -50,6 +50,15 @@ An unknown key anywhere is an error that names it and lists the allowed ones::
     # dir = "runs/ur5"                # default: runs/<file stem>
     # figures = true
     # dt = 1e-3                       # sample spacing [s]
+
+    [loop]                            # present: run the sampled ("realistic") loop
+    # controller = "dsc-aw"           # any name of fjrobots.simulation.CONTROLLERS
+    # rate = 1000.0                   # [Hz]
+    # torque_limit = "urdf"           # a number, one per joint, or "urdf" [N m]
+    # torque_rate_limit = 5e4         # [N m/s], a number or one per joint
+    # soft_start = 2.0                # [s]: blend from the first measurement into q_d
+    # noise_q = 0.0                   # also noise_qm [rad], counts_per_rev, delay [samples],
+    # payload = 0.0                   # payload [kg], mass_scale, km_scale, seed
 """
 
 from __future__ import annotations
@@ -63,6 +72,7 @@ from typing import Any
 import numpy as np
 
 from fjrobots.exceptions import FJRobotsError, InvalidParameterError, ScenarioError
+from fjrobots.simulation.sampled import RealisticLoop
 from fjrobots.simulation.scenario import Scenario
 
 if sys.version_info >= (3, 11):
@@ -93,6 +103,12 @@ _SCHEMA: dict[str, Any] = {
         "divergence_bound": float, "error_bound": "vec", "growth_check": bool,
     },
     "output": {"dir": str, "figures": bool, "dt": float},
+    "loop": {
+        "controller": str, "rate": float, "noise_q": float, "noise_qm": float,
+        "counts_per_rev": int, "delay": int, "torque_limit": "limit",
+        "torque_rate_limit": "vec", "soft_start": float, "payload": float,
+        "mass_scale": "vec", "km_scale": "vec", "seed": int,
+    },
 }  # fmt: skip
 _KINDS = {
     "default": set(),
@@ -113,12 +129,18 @@ class ScenarioFile:
         out_dir: Where outputs go (``[output] dir``, default ``runs/<file stem>``).
         figures: Whether to draw figures.
         path: The TOML file.
+        loop: The sampled loop of the ``[loop]`` table (rate, noise, counts, delay, limits,
+            soft start, payload, seed), or None (no table: the ideal continuous loop).
+        controller: ``[loop] controller`` (a name of
+            :data:`~fjrobots.simulation.controllers.CONTROLLERS`), default ``"dsc"``.
     """
 
     scenario: Scenario
     out_dir: Path
     figures: bool
     path: Path
+    loop: RealisticLoop | None = None
+    controller: str = "dsc"
 
 
 def _check_keys(table: dict, schema: dict, where: str, path: Path) -> None:
@@ -157,6 +179,12 @@ def _check_keys(table: dict, schema: dict, where: str, path: Path) -> None:
                     f"{path}: {label} = {value!r} must be a list of rows of numbers, e.g. "
                     "[[0.1, 0.0, 0.0], [0.1, 0.1, 0.0]]."
                 )
+        elif kind is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ScenarioError(f"{path}: {label} = {value!r} must be a whole number.")
+        elif kind == "limit":
+            if value != "urdf":
+                _check_keys({key: value}, {key: "vec"}, where, path)
         elif kind is dict:
             if not isinstance(value, dict):
                 raise ScenarioError(f"{path}: {label} must be a table, e.g. {{ name = 0.0 }}.")
@@ -337,12 +365,38 @@ def _build(path: Path, data: dict) -> ScenarioFile:
     out = data.get("output", {})
     if "dt" in out:
         scenario = scenario.replace(output_dt=float(out["dt"]))
+    loop, controller = _loop(path, data.get("loop"))
     return ScenarioFile(
         scenario=scenario,
         out_dir=Path(out.get("dir", f"runs/{path.stem}")),
         figures=bool(out.get("figures", True)),
         path=path,
+        loop=loop,
+        controller=controller,
     )
+
+
+def _loop(path: Path, table: dict | None) -> tuple[RealisticLoop | None, str]:
+    """The ``[loop]`` table as a RealisticLoop (keys as the command line's flags)."""
+    if table is None:
+        return None, "dsc"
+    from fjrobots.model.mismatch import ModelMismatch
+    from fjrobots.simulation.controllers import CONTROLLERS
+
+    t = dict(table)
+    controller = t.pop("controller", "dsc")
+    if controller not in CONTROLLERS:
+        raise ScenarioError(
+            f"{path}: [loop] controller = {controller!r} is unknown; choose one of "
+            f"{', '.join(CONTROLLERS)}."
+        )
+    mm = {k: t.pop(k) for k in ("payload", "mass_scale") if k in t}
+    if "km_scale" in t:
+        mm["Km_scale"] = t.pop("km_scale")
+    try:
+        return RealisticLoop(mismatch=ModelMismatch(**mm), **t), controller
+    except InvalidParameterError as e:
+        raise ScenarioError(f"{path}: [loop] {e}") from e
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:
