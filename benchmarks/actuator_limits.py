@@ -119,7 +119,7 @@ def _table(tag, rows, rms0) -> None:
         for L, c, s, m in rows:
             w.writerow([L, c, s, *m.values()])
     print("\n| limit [N m] | controller | start | RMS [3,10] s [rad] | / unlimited dsc | "
-          "peak |u| [N m] | max(|u| - limit) | time saturated [s] | status |")
+          "peak \\|u\\| [N m] | max(\\|u\\| - limit) | time saturated [s] | status |")
     print("|---|---|---|---|---|---|---|---|---|")
     for L, c, s, m in rows:
         print(f"| {L} | {c} | {s} | {m['rms']:.3e} | {m['rms'] / rms0:.2f} | {m['peak']:.3g} | "
@@ -135,7 +135,7 @@ def _robot_table(rows) -> None:
             w.writerow([*r[:4], *r[4].values()])
     base = {r[0]: r[4]["rms"] for r in rows if r[1] == "none"}
     print("\n| robot | limit | controller | start | RMS [3,10] s [rad] | / unlimited | "
-          "max(|u| - limit) | peak |u| 0-1 s | peak |u| 1-10 s | status |")
+          "max(\\|u\\| - limit) | peak \\|u\\| 0-1 s | peak \\|u\\| 1-10 s | status |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for name, L, c, s, m in rows:
         print(f"| {name} | {L} | {c} | {s} | {m['rms']:.3e} | {m['rms'] / base[name]:.2f} | "
