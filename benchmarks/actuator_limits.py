@@ -1,6 +1,6 @@
 """Effort limits: the paper's `dsc` against the anti-windup `dsc-aw`, with and without soft start.
 
-    python benchmarks/actuator_limits.py [paper|robots|all]
+    python benchmarks/actuator_limits.py [paper|robots|rates|all]
 
 paper: the paper's arm at 1 kHz (sampled loop), |u| <= 30, 50, 100, 300, 1000 N m.
   - the torque the reference itself needs: u_ref = J q̈m_d + B q̇m_d + Km (qm_d - q_d) with
@@ -15,7 +15,8 @@ paper: the paper's arm at 1 kHz (sampled loop), |u| <= 30, 50, 100, 300, 1000 N 
 robots: Panda (fingers locked), UR5, Kinova at 1 kHz with their URDF effort limits, default
   scenario: dsc unlimited; dsc-aw with the limits, with and without the soft start; the peak
   applied torque over the first second against that over the rest.
-Writes benchmarks/results/actuator_limits_*.csv and prints Markdown tables.
+rates: the torque rate limit (a second saturation) on both starts.
+Writes benchmarks/results/actuator_limits_{paper,robots}.csv and prints Markdown tables.
 """
 
 from __future__ import annotations
@@ -67,6 +68,8 @@ def run(sc, loop, ctrl):
         "early": float(early),
         "late": float(late),
         "sat": float(np.max(res.time_saturated)),
+        "max_rate": float(np.abs(np.diff(res.u[t > 0.0], axis=0)).max() * loop.rate)
+        if t.size > 2 else float("nan"),
         "status": "ok" if res.success else f"diverged {t[-1]:.2f} s",
     }
 
@@ -92,6 +95,28 @@ def paper() -> None:
             rows.append((f"{L:g}", ctrl, start, m))
             print(f"  {L:g} {ctrl} {start}: {m}", flush=True)
     _table("paper", rows, base["rms"])
+
+
+def rates() -> None:
+    """The rate limit as a second saturation: paper start at 100 N m with 1e4 and 2e3 N m/s
+    (the tracking itself moves the torque by at most ~25 N m/s), rest + soft start at 30 N m
+    with 50 N m/s."""
+    sc = paper_scenario(t_final=10.0)
+    rest = sc.replace(initial=equilibrium_initial_state(sc.robot, 0.5))
+    rows = []
+    for start, s, L, R, soft in (("paper", sc, 100.0, 1e4, 0.0), ("paper", sc, 100.0, 2e3, 0.0),
+                                 ("rest+soft", rest, 30.0, 50.0, SOFT)):  # fmt: skip
+        for ctrl in ("dsc", "dsc-aw"):
+            loop = RealisticLoop(torque_limit=L, torque_rate_limit=R, soft_start=soft)
+            m = run(s, loop, ctrl)
+            rate = m["max_rate"]
+            rows.append((f"{L:g}", f"{R:g}", ctrl, start, m, rate))
+            print(f"  {L:g} N m, {R:g} N m/s, {ctrl} {start}: {m} max rate {rate:.6g}", flush=True)
+    print("\n| limit [N m] | rate limit [N m/s] | controller | start | RMS [3,10] s [rad] | "
+          "max \\|du/dt\\| [N m/s] | status |")
+    print("|---|---|---|---|---|---|---|")
+    for L, R, c, st, m, rate in rows:
+        print(f"| {L} | {R} | {c} | {st} | {m['rms']:.3e} | {rate:.6g} | {m['status']} |")
 
 
 def robots() -> None:
@@ -148,3 +173,5 @@ if __name__ == "__main__":
         paper()
     if what in ("robots", "all"):
         robots()
+    if what in ("rates", "all"):
+        rates()

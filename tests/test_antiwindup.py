@@ -136,7 +136,7 @@ def test_soft_start_reference_is_smooth_and_blends_into_q_d():
     np.testing.assert_allclose(s.sample(t).v, fd_v, atol=1e-7)
     np.testing.assert_allclose(s.sample(t).a, fd_a, atol=1e-6)
     # smooth at both ends: the jerk (FD of a) is continuous across t = 0 and t = settle
-    jerk = lambda t: (s.sample(t + h).a - s.sample(t - h).a) / (2 * h)  # noqa: E731
+    jerk = lambda t: (s.sample(t + h).a - s.sample(t - h).a) / (2 * h)
     np.testing.assert_allclose(jerk(2 * h), 0.0, atol=1e-6)
     ref_jerk = (ref.sample(1.5 + 3 * h).a - ref.sample(1.5 + h).a) / (2 * h)
     np.testing.assert_allclose(jerk(1.5 - 2 * h), ref_jerk, atol=1e-3)

@@ -97,7 +97,7 @@ def loop_from_args(args: argparse.Namespace, base=None):
         mismatch=dataclasses.replace(
             mm, payload=get("payload", mm.payload), mass_scale=get("mass_scale", mm.mass_scale),
             Km_scale=get("km_scale", mm.Km_scale),
-        ),  # fmt: skip
+        ),
         seed=get("seed", base.seed),
     )
 

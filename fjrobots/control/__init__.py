@@ -1,5 +1,6 @@
 """The observer (7)-(14), the dynamic surface controller (20)-(32), real-time steppers, baselines and gain design."""
 
+from fjrobots.control.antiwindup import AntiWindupDSC, AntiWindupLaw
 from fjrobots.control.baselines import (
     FullStateDSC,
     MotorPD,
@@ -19,6 +20,8 @@ from fjrobots.control.tuning import (
 )
 
 __all__ = [
+    "AntiWindupDSC",
+    "AntiWindupLaw",
     "BoundEstimate",
     "DynamicSurfaceController",
     "FullStateDSC",

@@ -45,7 +45,7 @@ from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.reference.joint import Reference, ReferenceSample
 
-__all__ = ["AntiWindupDSC", "AntiWindupLaw", "AntiWindupTerms", "DEFAULT_AW_RATIO"]
+__all__ = ["DEFAULT_AW_RATIO", "AntiWindupDSC", "AntiWindupLaw", "AntiWindupTerms"]
 
 #: Default ρ in c_i = max(ρ k_i, min_j k_j) (benchmarks/README.md, "Effort limits": smaller
 #: recovers too slowly, larger loses the arm at low limits, 1 is the plain dsc).

@@ -36,11 +36,11 @@ from fjrobots.exceptions import (
     SimulationDivergedError,
     SimulationError,
 )
-from fjrobots.simulation.divergence import DivergenceMonitor
 from fjrobots.model.mismatch import ModelMismatch
 from fjrobots.reference.cartesian import task_space_series
 from fjrobots.reference.joint import SoftStartReference
 from fjrobots.simulation.controllers import build_controller, resolve_torque_limit
+from fjrobots.simulation.divergence import DivergenceMonitor
 from fjrobots.simulation.metrics import metric_windows, rms_over
 from fjrobots.simulation.result import SampledResult, SimulationResult
 from fjrobots.simulation.scenario import Scenario
