@@ -169,3 +169,45 @@ def test_bad_limits_one_clear_message_each(paper_short):
         AntiWindupDSC(sc.nominal, sc.gains, sc.reference, rate_limit=0.0)
     with pytest.raises(InvalidParameterError, match="aw_ratio"):
         AntiWindupDSC(sc.nominal, sc.gains, sc.reference, aw_ratio=0.0)
+
+
+class _Recorder(AntiWindupDSC):
+    """dsc-aw that keeps its terms, estimate, filters and measurement at every evaluation."""
+
+    def _evaluate(self, t, q, qm):
+        super()._evaluate(t, q, qm)
+        self.log.append((self.terms, self.estimate, self._xf.copy(), q.copy()))
+
+
+def _sampled_fd_error(rate: float) -> tuple[np.ndarray, float]:
+    sc = fj.paper_scenario(t_final=0.05, observer="measured")
+    sc = sc.replace(initial=equilibrium_initial_state(sc.robot, 0.5, observer="measured"))
+    L, n, g, rob = 18.0, 3, sc.gains, sc.nominal  # 18 N m: saturated the whole run
+    c = _Recorder(sc.nominal, sc.gains, sc.reference, rate=rate, torque_limit=L)
+    c.log = []
+    r = simulate_sampled(sc, RealisticLoop(rate=rate, torque_limit=L), controller=c)
+    log, dyn = c.log[1:], rob.create_dynamics()  # [0] is reset's evaluation
+    sb = np.array([m[0].s_bar for m in log]).reshape(-1, 4, n)
+    fd = (sb[2:] - sb[:-2]) * (rate / 2)
+    rhs = []
+    for k in range(1, len(log) - 1):
+        tm, est, xf, q = log[k]
+        s, y = tm.s_bar.reshape(4, n), (xf - tm.x_bar).reshape(3, n)
+        x2t, x4t = r.v[k] - est.v_hat, r.vm[k] - est.vm_hat
+        mk = np.linalg.solve(dyn.mass_matrix(q), np.diag(rob.Km))
+        rhs.append([-g.k1 * s[0] + s[1] + y[0] + x2t, -g.k2 * s[1] + mk @ (s[2] + y[1]) + g.l1 * x2t,
+                    -g.k3 * s[2] + s[3] + y[2] + x4t, -g.k4 * s[3] + g.l2 * x4t])  # fmt: skip
+    rhs = np.array(rhs)
+    sat = float(np.mean(np.any(r.u != r.u_command, axis=1)))
+    return np.abs(fd - rhs).max(axis=(0, 2)) / np.abs(rhs).max(axis=(0, 2)), sat
+
+
+def test_compensated_error_dynamics_hold_on_a_sampled_run_to_first_order():
+    """On the sampled loop (Euler controller, continuous plant) the derived dS̄/dt match
+    central differences of the recorded S̄ up to O(h): the mismatch halves when the rate
+    doubles. S̄3 goes through the 1 ms filter x3f, whose Euler step is off by O(h / tau3)."""
+    e4, sat4 = _sampled_fd_error(4000.0)
+    e8, sat8 = _sampled_fd_error(8000.0)
+    assert sat4 == 1.0 and sat8 == 1.0  # Δu != 0 at every sample
+    assert np.all(e8 < 0.65 * e4)
+    assert np.all(e8[[0, 1, 3]] < 0.03) and e8[2] < 0.3
