@@ -4,49 +4,52 @@ Generalises Yoo, Park and Choi, *Output Feedback Dynamic Surface Control of Flex
 Robots*, to any serial chain loaded from a URDF into Pinocchio.
 """
 
+from fjrobots._lazy import lazy_exports
+
 __version__ = "0.1.0"
 
-from fjrobots import control, model, reference, simulation, studies, viz  # noqa: F401  (subpackages)
-from fjrobots.control import (
-    DynamicSurfaceController,
-    Gains,
-    RealTimeDSC,
-    VelocityObserver,
-    default_gains,
-    estimate_bounds,
+#: Public name -> the module defining it; imported on first access (PEP 562).
+_EXPORTS = {
+    "DynamicSurfaceController": "fjrobots.control",
+    "Gains": "fjrobots.control",
+    "RealTimeDSC": "fjrobots.control",
+    "VelocityObserver": "fjrobots.control",
+    "default_gains": "fjrobots.control",
+    "estimate_bounds": "fjrobots.control",
+    "FJRobotsError": "fjrobots.exceptions",
+    "InvalidParameterError": "fjrobots.exceptions",
+    "ModelLoadError": "fjrobots.exceptions",
+    "ResultFileError": "fjrobots.exceptions",
+    "ScenarioError": "fjrobots.exceptions",
+    "SimulationDivergedError": "fjrobots.exceptions",
+    "SimulationError": "fjrobots.exceptions",
+    "FlexibleJointRobot": "fjrobots.model",
+    "example_robot_names": "fjrobots.model",
+    "load_robot": "fjrobots.model",
+    "CartesianReference": "fjrobots.reference",
+    "QuinticReference": "fjrobots.reference",
+    "SinusoidReference": "fjrobots.reference",
+    "SplineReference": "fjrobots.reference",
+    "InitialState": "fjrobots.simulation",
+    "IntegratorOptions": "fjrobots.simulation",
+    "RealisticLoop": "fjrobots.simulation",
+    "Scenario": "fjrobots.simulation",
+    "SimulationResult": "fjrobots.simulation",
+    "compute_metrics": "fjrobots.simulation",
+    "default_scenario": "fjrobots.simulation",
+    "load_scenario": "fjrobots.simulation",
+    "paper_robot": "fjrobots.simulation",
+    "paper_scenario": "fjrobots.simulation",
+    "simulate": "fjrobots.simulation",
+    "simulate_sampled": "fjrobots.simulation",
+    "compare_runs": "fjrobots.studies",
+    "play": "fjrobots.viz",
+    "write_html": "fjrobots.viz",
+}
+
+__getattr__, __dir__ = lazy_exports(
+    __name__, globals(), _EXPORTS, ("control", "model", "reference", "simulation", "studies", "viz")
 )
-from fjrobots.exceptions import (
-    FJRobotsError,
-    InvalidParameterError,
-    ModelLoadError,
-    ResultFileError,
-    ScenarioError,
-    SimulationDivergedError,
-    SimulationError,
-)
-from fjrobots.model import FlexibleJointRobot, example_robot_names, load_robot
-from fjrobots.reference import (
-    CartesianReference,
-    QuinticReference,
-    SinusoidReference,
-    SplineReference,
-)
-from fjrobots.simulation import (
-    InitialState,
-    IntegratorOptions,
-    RealisticLoop,
-    Scenario,
-    SimulationResult,
-    compute_metrics,
-    default_scenario,
-    load_scenario,
-    paper_robot,
-    paper_scenario,
-    simulate,
-    simulate_sampled,
-)
-from fjrobots.studies import compare_runs
-from fjrobots.viz import play, write_html
 
 __all__ = [
     "__version__",

@@ -9,7 +9,6 @@ import sys
 from pathlib import Path
 
 from fjrobots.cli import floats, write_json
-from fjrobots.simulation.presets import scenario_by_name
 
 __all__ = ["add_loop_options", "loop_from_args", "loop_options_given", "register"]
 
@@ -149,6 +148,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from fjrobots.simulation.presets import scenario_by_name  # loads Pinocchio, SciPy
     from fjrobots.studies.compare_controllers import compare_controllers, format_comparison_table
     from fjrobots.viz.comparisons import comparison_figure
 

@@ -1,23 +1,31 @@
 """The observer (7)-(14), the dynamic surface controller (20)-(32), real-time steppers, baselines and gain design."""
 
-from fjrobots.control.antiwindup import AntiWindupDSC, AntiWindupLaw
-from fjrobots.control.baselines import (
-    FullStateDSC,
-    MotorPD,
-    RigidComputedTorque,
-    motor_pd_gains,
-)
-from fjrobots.control.bounds import BoundEstimate, ModelBounds, estimate_bounds
-from fjrobots.control.controller import DynamicSurfaceController
-from fjrobots.control.gains import Gains
-from fjrobots.control.observer import ObserverEstimate, VelocityObserver
-from fjrobots.control.realtime import RealTimeController, RealTimeDSC
-from fjrobots.control.tuning import (
-    check_proof_conditions,
-    default_flexible_joint_parameters,
-    default_gains,
-    proof_gains,
-)
+from fjrobots._lazy import lazy_exports
+
+#: Public name -> the module defining it; imported on first access (PEP 562).
+_EXPORTS = {
+    "AntiWindupDSC": "fjrobots.control.antiwindup",
+    "AntiWindupLaw": "fjrobots.control.antiwindup",
+    "FullStateDSC": "fjrobots.control.baselines",
+    "MotorPD": "fjrobots.control.baselines",
+    "RigidComputedTorque": "fjrobots.control.baselines",
+    "motor_pd_gains": "fjrobots.control.baselines",
+    "BoundEstimate": "fjrobots.control.bounds",
+    "ModelBounds": "fjrobots.control.bounds",
+    "estimate_bounds": "fjrobots.control.bounds",
+    "DynamicSurfaceController": "fjrobots.control.controller",
+    "Gains": "fjrobots.control.gains",
+    "ObserverEstimate": "fjrobots.control.observer",
+    "VelocityObserver": "fjrobots.control.observer",
+    "RealTimeController": "fjrobots.control.realtime",
+    "RealTimeDSC": "fjrobots.control.realtime",
+    "check_proof_conditions": "fjrobots.control.tuning",
+    "default_flexible_joint_parameters": "fjrobots.control.tuning",
+    "default_gains": "fjrobots.control.tuning",
+    "proof_gains": "fjrobots.control.tuning",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
 __all__ = [
     "AntiWindupDSC",

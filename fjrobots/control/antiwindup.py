@@ -32,7 +32,7 @@ discretisation as :class:`~fjrobots.control.realtime.RealTimeDSC`'s default).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -42,8 +42,10 @@ from fjrobots.control.gains import Gains
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
 from fjrobots.control.realtime import check_step_time
 from fjrobots.exceptions import InvalidParameterError
-from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.reference.joint import Reference, ReferenceSample
+
+if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
+    from fjrobots.model.plant import FlexibleJointRobot
 
 __all__ = ["DEFAULT_AW_RATIO", "AntiWindupDSC", "AntiWindupLaw", "AntiWindupTerms"]
 

@@ -30,6 +30,7 @@ of a first-order low-pass (time constant ``tau_v``) of the backward difference.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,8 +38,10 @@ from fjrobots._validation import ArrayLike, per_joint, positive_scalar, vector
 from fjrobots.control.observer import ObserverEstimate
 from fjrobots.control.realtime import RealTimeDSC, check_step_time
 from fjrobots.exceptions import InvalidParameterError
-from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.reference.joint import Reference
+
+if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
+    from fjrobots.model.plant import FlexibleJointRobot
 
 __all__ = [
     "FullStateDSC",

@@ -22,12 +22,16 @@ The bracket of (24) is one inverse-dynamics (RNEA) call: rnea(q, v_hat, -k2 S2 +
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from fjrobots.control.gains import Gains
 from fjrobots.control.observer import ObserverEstimate
-from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.reference.joint import ReferenceSample
+
+if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
+    from fjrobots.model.plant import FlexibleJointRobot
 
 __all__ = ["DynamicSurfaceController"]
 

@@ -19,12 +19,15 @@ and the observer dynamics (11)-(14), with D̄2 = D2 + l1 M(q) D1 and D̄4 = D4 +
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fjrobots._validation import ArrayLike, vector
 from fjrobots.control.gains import Gains
-from fjrobots.model.plant import FlexibleJointRobot
+
+if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
+    from fjrobots.model.plant import FlexibleJointRobot
 
 __all__ = ["ObserverEstimate", "VelocityObserver"]
 

@@ -54,7 +54,7 @@ u = U X; all in preallocated buffers. It computes the same numbers as the plain 
 from __future__ import annotations
 
 import math
-from typing import Literal, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -63,9 +63,10 @@ from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.gains import Gains
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
 from fjrobots.exceptions import InvalidParameterError
-from fjrobots.model.plant import FlexibleJointRobot
-from fjrobots.model.rigid_body import PinocchioModel
 from fjrobots.reference.joint import Reference, SinusoidReference
+
+if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
+    from fjrobots.model.plant import FlexibleJointRobot
 
 __all__ = ["DISCRETISATIONS", "RealTimeController", "RealTimeDSC", "check_step_time"]
 
@@ -418,6 +419,8 @@ class _FastPath:
         # the torque limit per joint, inf where there is none (the kernel clips to it)
         lim = np.inf if c._limit is None else c._limit
         self.limit_or_inf = np.broadcast_to(np.asarray(lim, dtype=float), (n,)).copy()
+
+        from fjrobots.model.rigid_body import PinocchioModel
 
         if isinstance(r.rigid, PinocchioModel):
             import functools

@@ -1,18 +1,29 @@
-"""Robot models: rigid-body backends (Pinocchio, the paper's Appendix II), URDF loading, the flexible-joint plant."""
+"""Robot models: rigid-body backends (Pinocchio, the paper"s Appendix II), URDF loading, the flexible-joint plant."""
 
-from fjrobots.model.actuators import (
-    default_flexible_joint_parameters,
-    effective_inertias,
-    joint_kinds,
-    joint_units,
-)
-from fjrobots.model.analytic import ThreeLinkArmModel
-from fjrobots.model.chains import serial_chain_urdf, write_serial_chain_urdf
-from fjrobots.model.loading import example_robot_names, load_rigid_model, load_robot
-from fjrobots.model.mismatch import ModelMismatch
-from fjrobots.model.plant import FlexibleJointRobot
-from fjrobots.model.rigid_body import PinocchioModel, RigidBodyDynamics, RigidBodyModel
-from fjrobots.model.urdf import load_urdf, paper_urdf_path
+from fjrobots._lazy import lazy_exports
+
+#: Public name -> the module defining it; imported on first access (PEP 562).
+_EXPORTS = {
+    "default_flexible_joint_parameters": "fjrobots.model.actuators",
+    "effective_inertias": "fjrobots.model.actuators",
+    "joint_kinds": "fjrobots.model.actuators",
+    "joint_units": "fjrobots.model.actuators",
+    "ThreeLinkArmModel": "fjrobots.model.analytic",
+    "serial_chain_urdf": "fjrobots.model.chains",
+    "write_serial_chain_urdf": "fjrobots.model.chains",
+    "example_robot_names": "fjrobots.model.loading",
+    "load_rigid_model": "fjrobots.model.loading",
+    "load_robot": "fjrobots.model.loading",
+    "ModelMismatch": "fjrobots.model.mismatch",
+    "FlexibleJointRobot": "fjrobots.model.plant",
+    "PinocchioModel": "fjrobots.model.rigid_body",
+    "RigidBodyDynamics": "fjrobots.model.rigid_body",
+    "RigidBodyModel": "fjrobots.model.rigid_body",
+    "load_urdf": "fjrobots.model.urdf",
+    "paper_urdf_path": "fjrobots.model.urdf",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
 __all__ = [
     "FlexibleJointRobot",

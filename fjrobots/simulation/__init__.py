@@ -1,25 +1,35 @@
 """Scenarios, the closed loop (plain and fused), integrators, the drivers, results and metrics."""
 
-from fjrobots.simulation.closed_loop import ClosedLoop, StateLayout
-from fjrobots.simulation.controllers import CONTROLLERS, build_controller
-from fjrobots.simulation.defaults import default_scenario, equilibrium_initial_state
-from fjrobots.simulation.metrics import compute_metrics, task_space_metrics
-from fjrobots.simulation.result import SimulationResult
-from fjrobots.simulation.sampled import (
-    RealisticLoop,
-    SampledResult,
-    realistic_metrics,
-    simulate_sampled,
-)
-from fjrobots.simulation.scenario import (
-    InitialState,
-    IntegratorOptions,
-    Scenario,
-    paper_robot,
-    paper_scenario,
-)
-from fjrobots.simulation.scenario_file import ScenarioFile, load_scenario, load_scenario_file
-from fjrobots.simulation.simulate import build_closed_loop, simulate
+from fjrobots._lazy import lazy_exports
+
+#: Public name -> the module defining it; imported on first access (PEP 562).
+_EXPORTS = {
+    "ClosedLoop": "fjrobots.simulation.closed_loop",
+    "StateLayout": "fjrobots.simulation.closed_loop",
+    "CONTROLLERS": "fjrobots.simulation.controllers",
+    "build_controller": "fjrobots.simulation.controllers",
+    "default_scenario": "fjrobots.simulation.defaults",
+    "equilibrium_initial_state": "fjrobots.simulation.defaults",
+    "compute_metrics": "fjrobots.simulation.metrics",
+    "task_space_metrics": "fjrobots.simulation.metrics",
+    "SimulationResult": "fjrobots.simulation.result",
+    "RealisticLoop": "fjrobots.simulation.sampled",
+    "SampledResult": "fjrobots.simulation.sampled",
+    "realistic_metrics": "fjrobots.simulation.sampled",
+    "simulate_sampled": "fjrobots.simulation.sampled",
+    "InitialState": "fjrobots.simulation.scenario",
+    "IntegratorOptions": "fjrobots.simulation.scenario",
+    "Scenario": "fjrobots.simulation.scenario",
+    "paper_robot": "fjrobots.simulation.scenario",
+    "paper_scenario": "fjrobots.simulation.scenario",
+    "ScenarioFile": "fjrobots.simulation.scenario_file",
+    "load_scenario": "fjrobots.simulation.scenario_file",
+    "load_scenario_file": "fjrobots.simulation.scenario_file",
+    "build_closed_loop": "fjrobots.simulation.simulate",
+    "simulate": "fjrobots.simulation.simulate",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
 __all__ = [
     "CONTROLLERS",

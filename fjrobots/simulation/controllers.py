@@ -7,6 +7,8 @@ torque limit). Studies and the command line list and pick controllers through th
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from fjrobots._validation import per_joint
@@ -14,7 +16,9 @@ from fjrobots.control.antiwindup import AntiWindupDSC
 from fjrobots.control.baselines import FullStateDSC, MotorPD, RigidComputedTorque
 from fjrobots.control.realtime import RealTimeController, RealTimeDSC
 from fjrobots.exceptions import InvalidParameterError
-from fjrobots.model.plant import FlexibleJointRobot
+
+if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
+    from fjrobots.model.plant import FlexibleJointRobot
 
 __all__ = ["CONTROLLERS", "build_controller", "resolve_torque_limit"]
 

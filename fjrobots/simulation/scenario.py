@@ -5,16 +5,17 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
 from fjrobots._validation import ArrayLike, positive_scalar, vector
 from fjrobots.control.gains import Gains
 from fjrobots.exceptions import InvalidParameterError, ScenarioError
-from fjrobots.model.analytic import ThreeLinkArmModel
-from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.reference.joint import Reference, SinusoidReference
+
+if TYPE_CHECKING:  # the plant pulls in Pinocchio: imported where a robot is built
+    from fjrobots.model.plant import FlexibleJointRobot
 
 __all__ = [
     "InitialState",
@@ -226,6 +227,9 @@ def paper_robot(
         F: Link friction [N m s/rad] (not given in the paper; 0 by default).
         J, B, Km: Motor inertia, motor damping, joint stiffness (Section 4's values).
     """
+    from fjrobots.model.analytic import ThreeLinkArmModel
+    from fjrobots.model.plant import FlexibleJointRobot
+
     if backend == "analytic":
         if urdf is not None:
             raise InvalidParameterError(

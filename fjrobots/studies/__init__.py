@@ -1,8 +1,17 @@
 """Studies over many runs: run comparison, controller comparison, parameter sweeps."""
 
-from fjrobots.studies.compare import RunDifference, compare_runs
-from fjrobots.studies.compare_controllers import compare_controllers
-from fjrobots.studies.sweep import SweepSpec, run_sweep
+from fjrobots._lazy import lazy_exports
+
+#: Public name -> the module defining it; imported on first access (PEP 562).
+_EXPORTS = {
+    "RunDifference": "fjrobots.studies.compare",
+    "compare_runs": "fjrobots.studies.compare",
+    "compare_controllers": "fjrobots.studies.compare_controllers",
+    "SweepSpec": "fjrobots.studies.sweep",
+    "run_sweep": "fjrobots.studies.sweep",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
 __all__ = [
     "RunDifference",

@@ -1,0 +1,52 @@
+"""The package's import cost: ``import fjrobots`` loads its names lazily (PEP 562)."""
+
+import subprocess
+import sys
+
+import pytest
+
+HEAVY = ("matplotlib", "meshcat", "numba", "scipy.integrate", "scipy.optimize", "pinocchio")
+
+
+def _loaded_after(code: str) -> set[str]:
+    out = subprocess.run(
+        [sys.executable, "-c", f"{code}\nimport sys; print(' '.join(sorted(sys.modules)))"],
+        capture_output=True, text=True, check=True, timeout=120,
+    )  # fmt: skip
+    return set(out.stdout.split())
+
+
+def test_import_fjrobots_loads_no_heavy_dependency():
+    loaded = _loaded_after("import fjrobots")
+    assert not loaded & set(HEAVY), loaded & set(HEAVY)
+
+
+def test_cli_parser_loads_no_heavy_dependency():
+    """``fjrobots --help`` builds every subcommand's parser: none may pull the solvers in."""
+    loaded = _loaded_after("from fjrobots.cli import build_parser; build_parser()")
+    assert not loaded & set(HEAVY), loaded & set(HEAVY)
+
+
+def test_lazy_names_resolve_to_the_defining_objects():
+    import fjrobots
+    import fjrobots.simulation.simulate  # the module import must not hide the function
+    from fjrobots import simulate
+    from fjrobots.simulation.simulate import simulate as defined
+
+    assert simulate is defined and fjrobots.simulation.simulate is defined
+    assert set(fjrobots.__all__) <= set(dir(fjrobots))
+    for name in fjrobots.__all__:
+        assert getattr(fjrobots, name) is not None
+    assert "viz" in dir(fjrobots) and fjrobots.viz.write_html is fjrobots.write_html
+
+
+@pytest.mark.parametrize("pkg", ["control", "model", "reference", "simulation", "studies", "viz"])
+def test_subpackage_exports_all_resolve(pkg):
+    import importlib
+
+    mod = importlib.import_module(f"fjrobots.{pkg}")
+    for name in mod.__all__:
+        assert hasattr(mod, name), f"fjrobots.{pkg}.{name}"
+    assert set(mod.__all__) <= set(dir(mod))
+    with pytest.raises(AttributeError):
+        _ = mod.no_such_name
