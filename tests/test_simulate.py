@@ -87,6 +87,24 @@ def test_exact_initial_estimate_keeps_the_observer_error_at_zero():
     assert np.abs(r.q - r.z[:, :3]).max() < 1e-12
 
 
+def test_time_axis_has_no_near_duplicate_samples(short_run):
+    """The fine and coarse output grids join without a pair of samples ~1e-18 s apart."""
+    t = short_run.t
+    assert t[0] == 0.0 and t[-1] == 1.0
+    assert np.diff(t).min() > 1e-9
+    for T in (0.03, 0.05, 0.0501, 2.0005, 10.0):
+        tt = fj.paper_scenario(t_final=T).output_times()
+        assert tt[0] == 0.0 and tt[-1] == T and np.diff(tt).min() > 1e-9, T
+
+
+def test_finite_differences_of_q_match_the_recorded_velocity(short_run):
+    """np.gradient(q, t) is the recorded link velocity to the grid's second-order error
+    (with a duplicated sample it reached 64 rad/s against a 3.7 rad/s peak)."""
+    r = short_run
+    dq = np.gradient(r.q, r.t, axis=0)
+    assert np.abs(dq - r.v).max() <= 1e-3 * np.abs(r.v).max()
+
+
 def test_backends_give_the_same_closed_loop(short_run):
     a = fj.simulate(fj.paper_scenario(t_final=1.0, backend="analytic"))
     np.testing.assert_array_equal(a.t, short_run.t)

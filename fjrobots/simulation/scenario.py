@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
@@ -27,6 +28,9 @@ __all__ = [
 
 #: Methods of ``scipy.integrate`` that the simulation accepts.
 METHODS = ("Radau", "Radau9", "BDF", "LSODA", "RK45", "DOP853", "RK23")
+
+#: Smallest spacing of recorded samples [s] (:meth:`Scenario.output_times`).
+MIN_SAMPLE_GAP = 1e-9
 
 #: Section 4's flexible-joint parameters.
 PAPER_J, PAPER_B, PAPER_KM = 0.5, 0.02, 15.0  # [kg m^2], [N m s/rad], [N m/rad]
@@ -201,13 +205,20 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def output_times(self) -> np.ndarray:
-        """Recorded sample times, shape (N,), from 0 to t_final inclusive."""
+        """Recorded sample times, shape (N,), from 0 to t_final inclusive.
+
+        Strictly increasing with no two samples closer than :data:`MIN_SAMPLE_GAP`: the fine
+        and coarse grids meet where their points coincide up to rounding (0.001 vs
+        100 * 1e-5), and such a pair would make finite differences of the samples blow up.
+        """
         T = self.t_final
-        coarse = np.arange(0.0, T, self.output_dt)
         fine_end = min(self.fine_output_window, T)
-        fine = np.arange(0.0, fine_end, self.fine_output_dt) if fine_end > 0 else coarse[:0]
-        t = np.union1d(np.union1d(coarse, fine), [T])
-        return t[(t >= 0.0) & (t <= T)]
+        fine = self.fine_output_dt * np.arange(math.ceil(fine_end / self.fine_output_dt))
+        coarse = self.output_dt * np.arange(math.ceil(T / self.output_dt))
+        t = np.concatenate((fine, coarse[coarse >= fine_end], [T]))
+        t = np.unique(t[(t >= 0.0) & (t <= T)])
+        keep = np.append(np.diff(t) > MIN_SAMPLE_GAP, True)  # of a close pair keep the later
+        return t[keep]
 
 
 def paper_robot(
