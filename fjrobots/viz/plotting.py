@@ -15,6 +15,7 @@ Axis labels carry the joints' units: rad, rad/s, N m, or m, m/s, N for a prismat
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -42,6 +43,35 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _fixed_layout(fig, *, left=0.85, right=0.2, top=0.7, bottom=0.55, hgap=0.55, wgap=0.9):
+    """Margins and gaps in inches, set once: what ``tight_layout`` found for these figures,
+    without its text measurements (half the drawing time of a figure)."""
+    w, h = fig.get_size_inches()
+    gs = fig.axes[0].get_subplotspec().get_gridspec()
+    nrows, ncols = gs.get_geometry()
+    aw = (w - left - right - (ncols - 1) * wgap) / ncols
+    ah = (h - top - bottom - (nrows - 1) * hgap) / nrows
+    fig.subplots_adjust(left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h,
+                        wspace=wgap / aw, hspace=hgap / ah)  # fmt: skip
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _plain_log_ticks(ax) -> None:
+    """Label a log y-axis 10⁻³ in plain text: matplotlib's default (mathtext) builds its
+    parser on first use, a fifth of the six figures' drawing time."""
+    from matplotlib.ticker import FuncFormatter, LogLocator
+
+    def label(y: float, _pos) -> str:
+        e = round(math.log10(y)) if y > 0 else 0
+        return f"10{str(e).translate(_SUPERSCRIPT)}" if math.isclose(y, 10.0**e) else ""
+
+    ax.yaxis.set_major_locator(LogLocator(base=10.0, numticks=8))
+    ax.yaxis.set_major_formatter(FuncFormatter(label))
+    ax.yaxis.set_minor_formatter(FuncFormatter(lambda y, _pos: ""))
 
 
 def _colors(n):
@@ -74,7 +104,7 @@ def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str
     axes[-1, 0].set_xlabel("time [s]")
     axes[-1, 1].set_xlabel("time [s]")
     fig.suptitle(title)
-    fig.tight_layout()
+    _fixed_layout(fig)
     return fig
 
 
@@ -86,6 +116,7 @@ def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
         for j, c in enumerate(_colors(r.n)):
             axes[row, 0].plot(r.t, x[:, j], color=c, lw=1.0, label=r.joint_names[j])
             axes[row, 1].semilogy(r.t, np.abs(x[:, j]) + 1e-16, color=c, lw=0.8)
+        _plain_log_ticks(axes[row, 1])
         axes[row, 0].set_ylabel(yl)
         axes[row, 1].set_ylabel("|" + yl.split(" [")[0] + "| [" + yl.split(" [")[1])
         axes[row, 0].set_title(f"({chr(97 + 2 * row)}) {lab}", fontsize=9, loc="left")
@@ -96,7 +127,7 @@ def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
             ax.set_xlabel("time [s]")
         axes[row, 0].legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
+    _fixed_layout(fig, hgap=0.75)
     return fig
 
 
@@ -113,7 +144,7 @@ def _tracking(r: SimulationResult):
     axes[0, 0].legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle("Fig. 4: tracking")
-    fig.tight_layout()
+    _fixed_layout(fig, hgap=0.35)
     return fig
 
 
@@ -124,6 +155,7 @@ def _torque(r: SimulationResult):
     for j, c in enumerate(_colors(r.n)):
         a0.semilogy(r.t, np.abs(r.u[:, j]) + 1e-12, color=c, lw=0.8, label=r.joint_names[j])
         a1.plot(1e3 * r.t[window], r.u[window, j], color=c, lw=1.0, label=r.joint_names[j])
+    _plain_log_ticks(a0)
     a0.set_title("(a) |u| over the run, log scale", fontsize=9, loc="left")
     a0.set_ylabel(f"|u| [{r.unit_label('effort')}]")
     a0.set_xlabel("time [s]")
@@ -134,7 +166,7 @@ def _torque(r: SimulationResult):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle("Torque (not shown in the paper)")
-    fig.tight_layout()
+    _fixed_layout(fig)
     return fig
 
 
