@@ -32,7 +32,7 @@ def test_paper_writes_metrics_result_and_figures(tmp_path, capsys):
     assert len(m["rms_tracking_error"]["0.15-0.3s"]) == 3
     assert m["status"] == "success" and m["divergence"] is None
     assert "n/a" not in stdout and "2-0.3" not in stdout
-    assert m["method"] == "Radau" and m["nfev"] > 0 and m["wall_time"] > 0
+    assert m["method"] == "Radau9" and m["nfev"] > 0 and m["wall_time"] > 0
     r = fj.SimulationResult.load(out / "result.npz")
     assert r.t[0] == 0 and r.t[-1] == pytest.approx(0.3) and r.q.shape == (r.t.size, 3)
     pngs = sorted(p.name for p in out.glob("*.png"))

@@ -200,7 +200,13 @@ def test_paper_run_radau9_against_a_tighter_run():
     assert a.stats["nsteps"] * 3 < b.stats["nsteps"]
 
 
-def test_radau9_refused_off_the_fused_path():
+def test_radau9_off_the_fused_path_runs_scipys_radau():
+    """The default method needs the fused loop's Jacobian; elsewhere the run says it used
+    scipy's 3-stage Radau, and agrees with the fused Radau9 run."""
     s = fj.paper_scenario(t_final=0.1, integrator=fj.IntegratorOptions(method="Radau9"))
-    with pytest.raises(fj.InvalidParameterError, match="fused path only"):
-        fj.simulate(s, fused=False)
+    plain = fj.simulate(s, fused=False)
+    assert plain.stats["method"] == "Radau"
+    assert plain.stats["integrator"] == "scipy.integrate.Radau"
+    fused = fj.simulate(s)
+    assert fused.stats["integrator"] == "fjrobots.radau (5 stages)"
+    assert np.abs(plain.q - fused.q).max() < 1e-7

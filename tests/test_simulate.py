@@ -210,7 +210,8 @@ def test_fused_radau_run_matches_scipys_radau_on_the_same_loop():
     """fjrobots' own Radau (the fused default) against scipy.integrate.Radau stepping the same
     fused right-hand side with the same exact Jacobian: the same method and step control, so
     about the same steps and the same solution to far below the tolerance."""
-    s = fj.paper_scenario(t_final=1.0)
+    opts = fj.IntegratorOptions(method="Radau", rtol=1e-6, atol=1e-8)
+    s = fj.paper_scenario(t_final=1.0, integrator=opts)
     own = fj.simulate(s)
     assert own.stats["integrator"] == "fjrobots.radau (3 stages)"
     import importlib

@@ -2,21 +2,28 @@
 
 User errors (bad file, bad parameter, diverging run) print one line ``fjrobots: error: ...``
 and exit with status 2; no traceback. ``--debug`` shows the traceback.
+
+Every subcommand takes ``--quiet`` (no progress, no tables; warnings and errors only) and
+``--verbose`` (each phase's time on stderr), added here once. Progress bars are drawn only
+when stderr is a terminal: a log gets none of their carriage-return updates.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import logging
 import os
 import sys
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from fjrobots._io import atomic_write_text
 from fjrobots.exceptions import FJRobotsError
 
-__all__ = ["main", "write_json"]
+__all__ = ["main", "phase", "progress_wanted", "step_bar", "write_json"]
 
 #: Sub-command modules: each has ``register(subparsers)`` that adds its parser and sets
 #: ``func`` (a callable taking the parsed namespace, returning an exit code).
@@ -51,6 +58,66 @@ def write_json(path: str | os.PathLike, obj) -> Path:
     return atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
 
 
+def add_common_options(p: argparse.ArgumentParser) -> None:
+    """``--quiet`` and ``--verbose``, on every subcommand."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress and no tables: only warnings and errors")
+    g.add_argument("-v", "--verbose", action="store_true",
+                   help="also print each phase's time (simulation, figures, page) on stderr")  # fmt: skip
+
+
+def progress_wanted(args: argparse.Namespace) -> bool:
+    """Draw progress: not --quiet and stderr is a terminal."""
+    return not getattr(args, "quiet", False) and sys.stderr.isatty()
+
+
+@contextlib.contextmanager
+def phase(args: argparse.Namespace, name: str) -> Iterator[None]:
+    """Time a phase of a command; with --verbose print it on stderr."""
+    t0 = time.perf_counter()
+    yield
+    if getattr(args, "verbose", False):
+        print(f"fjrobots: {name}: {time.perf_counter() - t0:.2f} s", file=sys.stderr)
+
+
+def step_bar(args: argparse.Namespace, total: int, desc: str):
+    """A progress bar over ``total`` steps (figures, the page, runs), or a silent stand-in
+    when progress is not wanted (see :func:`progress_wanted`). ``bar.set_description`` names
+    the step under way; ``bar.update()`` counts one done."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", leave=False,
+                disable=not progress_wanted(args),
+                bar_format="{desc}: {n}/{total} [{elapsed}]")  # fmt: skip
+
+
+class _LineHandler(logging.StreamHandler):
+    """``fjrobots: message`` on stderr; a record with ``extra={"end": ""}`` leaves its line
+    open and the next one with ``extra={"continued": True}`` completes it ("compiling ...
+    done in 9.8 s" as one line, in a log as on a terminal)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            head = "" if getattr(record, "continued", False) else "fjrobots: "
+            self.stream.write(head + record.getMessage() + getattr(record, "end", "\n"))
+            self.flush()
+        except Exception:  # noqa: BLE001 - logging must not end the command
+            self.handleError(record)
+
+
+def configure_logging(args: argparse.Namespace) -> None:
+    """The library's ``logging.getLogger("fjrobots")`` notes (e.g. the one-time kernel
+    compilation) on stderr: info by default, none with --quiet, debug with --verbose."""
+    log = logging.getLogger("fjrobots")
+    for h in [h for h in log.handlers if isinstance(h, _LineHandler)]:
+        log.removeHandler(h)
+    log.addHandler(_LineHandler(sys.stderr))
+    log.propagate = False
+    quiet, verbose = getattr(args, "quiet", False), getattr(args, "verbose", False)
+    log.setLevel(logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from importlib import import_module
 
@@ -66,12 +133,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in _COMMAND_MODULES:
         import_module(name).register(sub)
+    for p in sub.choices.values():  # once here, for every subcommand
+        add_common_options(p)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    configure_logging(args)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return int(func(args) or 0)

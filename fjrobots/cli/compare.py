@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from fjrobots.cli import floats, write_json
+from fjrobots.cli import floats, progress_wanted, write_json
 
 __all__ = ["add_loop_options", "loop_from_args", "loop_options_given", "register"]
 
@@ -143,7 +143,6 @@ def register(sub) -> None:
     add_loop_options(p)
     p.add_argument("--out", default="runs/compare", help="output directory (runs/compare)")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
 
@@ -170,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
     metric_windows(args.t_final, args.settle)  # a bad --settle fails before the runs
     loop = loop_from_args(args)
     results, metrics = compare_controllers(sc, loop, names, settle=args.settle,
-                                           progress=not args.quiet)  # fmt: skip
+                                           progress=progress_wanted(args))  # fmt: skip
     out = Path(args.out)
     title = (f"{args.scenario}: {loop.rate:g} Hz, noise {loop.noise_q:g}/{loop.noise_qm:g} rad, "
              f"limit {loop.torque_limit}, payload {loop.mismatch.payload:g} kg")  # fmt: skip

@@ -7,7 +7,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from fjrobots.cli import floats, write_json
+from fjrobots.cli import floats, phase, progress_wanted, step_bar, write_json
 
 __all__ = ["finish_run", "format_metrics_table", "format_task_space", "register", "write_outputs"]
 
@@ -38,7 +38,6 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-html", action="store_true",
                    help="skip playback.html (the standalone meshcat animation; needs meshcat)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     p.set_defaults(func=run)
 
 
@@ -89,26 +88,30 @@ def run(args: argparse.Namespace) -> int:
         observer=args.observer_start,
         integrator=integrator_from_args(args),
     )
-    result = simulate(scenario, progress=not args.quiet, throw=False)
+    with phase(args, "simulation"):
+        result = simulate(scenario, progress=progress_wanted(args), throw=False)
     return finish_run(result, Path(args.out), figures=not args.no_figures,
-                      html=not args.no_html, quiet=args.quiet, settle=args.settle)
+                      html=not args.no_html, quiet=args.quiet, settle=args.settle,
+                      args=args)  # fmt: skip
 
 
 def finish_run(result, out: Path, *, figures: bool, html: bool, quiet: bool,
-               settle: float = 2.0) -> int:  # fmt: skip
+               settle: float = 2.0, args: argparse.Namespace | None = None) -> int:  # fmt: skip
     """Write the outputs of a run and report it; return the exit code.
 
     A successful run prints the metrics table and "wrote ..." (unless ``quiet``); exit 0.
     A run that diverged or failed prints one line ``fjrobots: error: ...`` (what happened,
     when, which joint) and exits 2; its outputs are still written, for diagnosis (metrics.json
     and result.npz say ``status``; the arrays end where the run stopped), unless it stopped
-    before a second sample, when nothing is written.
+    before a second sample, when nothing is written. ``args``: see :func:`write_outputs`.
     """
     if result.success:
-        write_outputs(result, out, figures=figures, html=html, settle=settle, quiet=quiet)
+        write_outputs(result, out, figures=figures, html=html, settle=settle, quiet=quiet,
+                      args=args)  # fmt: skip
         return 0
     if result.t.size >= 2:
-        write_outputs(result, out, figures=figures, html=html, settle=settle, quiet=True)
+        write_outputs(result, out, figures=figures, html=html, settle=settle, quiet=True,
+                      args=args)  # fmt: skip
         where = f" Outputs written to {out}/ for diagnosis (status {result.status!r})."
     else:
         where = " No outputs written (the run stopped at its first sample)."
@@ -117,35 +120,39 @@ def finish_run(result, out: Path, *, figures: bool, html: bool, quiet: bool,
 
 
 def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False,
-                  settle: float = 2.0, quiet: bool = True) -> dict:  # fmt: skip
+                  settle: float = 2.0, quiet: bool = True,
+                  args: argparse.Namespace | None = None) -> dict:  # fmt: skip
     """result.npz, metrics.json and (optionally) the figures and playback.html into ``out``;
     unless ``quiet``, print the metrics table and what was written.
 
-    Without meshcat installed, ``html=True`` warns and skips the HTML.
+    With ``args`` (the command's), a progress bar over the steps on a terminal and, with
+    --verbose, each phase's time. Without meshcat installed, ``html=True`` warns and skips
+    the HTML.
     """
     from fjrobots.simulation.metrics import compute_metrics
+    from fjrobots.viz.plotting import FIGURES
 
-    metrics = compute_metrics(result, settle=settle)
-    result.save(out / "result.npz")
-    write_json(out / "metrics.json", metrics)
-    if figures:
-        from fjrobots.viz.plotting import paper_figures, task_space_figures
+    args = argparse.Namespace(quiet=quiet) if args is None else args
+    steps = 2 + (len(FIGURES) if figures else 0) + (1 if html else 0)
+    with step_bar(args, steps, "writing outputs") as bar:
+        with phase(args, "result.npz and metrics.json"):
+            bar.set_description("metrics")
+            metrics = compute_metrics(result, settle=settle)
+            result.save(out / "result.npz")
+            write_json(out / "metrics.json", metrics)
+            bar.update(2)
+        if figures:
+            from fjrobots.viz.plotting import paper_figures, task_space_figures
 
-        paper_figures(result, out)
-        task_space_figures(result, out)
-    if html:
-        from fjrobots.exceptions import OptionalDependencyError
-        from fjrobots.viz.playback import write_html
-
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                write_html(result, out / "playback.html")
-            except OptionalDependencyError as e:
-                print(f"fjrobots: warning: playback.html skipped: {e}", file=sys.stderr)
-        for w in caught:  # ours, one line each, without the source-line noise
-            if issubclass(w.category, UserWarning):
-                print(f"fjrobots: warning: {w.message}", file=sys.stderr)
+            with phase(args, "figures"):
+                bar.set_description("figures")
+                paper_figures(result, out, progress=lambda _name: bar.update())
+                task_space_figures(result, out)
+        if html:
+            with phase(args, "playback.html"):
+                bar.set_description("playback.html")
+                _write_html(result, out)
+                bar.update()
     if not quiet:
         print(format_metrics_table(metrics))
         if "task_space" in metrics:
@@ -163,6 +170,21 @@ def format_task_space(ts: dict) -> str:
         return f"frame {ts['frame']!r}: the run is too short for the {late} window"
     return (f"frame {ts['frame']!r}, {late}: max |p - p_d| = {1e3 * e_p:.3g} mm, "
             f"max orientation error = {1e3 * e_r:.3g} mrad")  # fmt: skip
+
+
+def _write_html(result, out: Path) -> None:
+    from fjrobots.exceptions import OptionalDependencyError
+    from fjrobots.viz.playback import write_html
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            write_html(result, out / "playback.html")
+        except OptionalDependencyError as e:
+            print(f"fjrobots: warning: playback.html skipped: {e}", file=sys.stderr)
+    for w in caught:  # ours, one line each, without the source-line noise
+        if issubclass(w.category, UserWarning):
+            print(f"fjrobots: warning: {w.message}", file=sys.stderr)
 
 
 def format_metrics_table(m: dict) -> str:

@@ -8,7 +8,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from fjrobots.cli import floats
+from fjrobots.cli import floats, phase, progress_wanted
 from fjrobots.exceptions import InvalidParameterError
 
 __all__ = ["lock_pairs", "register"]
@@ -79,7 +79,6 @@ def register(sub) -> None:
 
     p.add_argument("--controller", choices=tuple(CONTROLLERS), default=None,
                    help="controller (default dsc; any other runs the sampled loop)")  # fmt: skip
-    p.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     add_loop_options(p)
     p.set_defaults(func=run)
 
@@ -120,15 +119,17 @@ def run(args: argparse.Namespace) -> int:
     report_warnings(caught)
     metric_windows(scenario.t_final, args.settle)  # a bad --settle fails before the run
     loop, controller = _sampled_loop(args, loop, controller)
-    if loop is None:
-        result = _ideal(scenario, quiet=args.quiet)
-    else:
-        from fjrobots.simulation.sampled import simulate_sampled
+    with phase(args, "simulation"):
+        if loop is None:
+            result = _ideal(scenario, progress=progress_wanted(args))
+        else:
+            from fjrobots.simulation.sampled import simulate_sampled
 
-        result = simulate_sampled(scenario, loop, controller=controller, progress=not args.quiet,
-                                  throw=False)  # fmt: skip
+            result = simulate_sampled(scenario, loop, controller=controller,
+                                      progress=progress_wanted(args), throw=False)  # fmt: skip
     return finish_run(result, out, figures=figures and not args.no_figures,
-                      html=not args.no_html, quiet=args.quiet, settle=args.settle)
+                      html=not args.no_html, quiet=args.quiet, settle=args.settle,
+                      args=args)  # fmt: skip
 
 
 def _sampled_loop(args, loop, controller):
@@ -143,13 +144,13 @@ def _sampled_loop(args, loop, controller):
     return loop_from_args(args, loop), controller
 
 
-def _ideal(scenario, *, quiet: bool):
+def _ideal(scenario, *, progress: bool):
     """The ideal continuous loop; warns, one line per joint, where the command exceeds the
     URDF's effort limits (the ideal loop applies whatever the law asks)."""
     from fjrobots.simulation.metrics import effort_limit_excess
     from fjrobots.simulation.simulate import simulate
 
-    result = simulate(scenario, progress=not quiet, throw=False)
+    result = simulate(scenario, progress=progress, throw=False)
     for line in effort_limit_excess(result, getattr(scenario.robot.rigid, "effort_limits", None)):
         print(f"fjrobots: warning: {line}", file=sys.stderr)
     return result

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from fjrobots.cli import progress_wanted
+
 __all__ = ["register"]
 
 
@@ -60,7 +62,6 @@ def register(sub) -> None:
         "(needs pip install 'fjrobots[cluster]'); the CSV is written here, resumable as usual",
     )
     p.add_argument("--out", default="runs/sweep.csv", help="CSV file (default runs/sweep.csv)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     from fjrobots.simulation.presets import scenario_by_name
 
     scenario_by_name(spec.scenario, t_final=spec.t_final)  # a bad name fails before any run
-    counts = run_sweep(spec, args.out, workers=args.workers, progress=not args.quiet,
+    counts = run_sweep(spec, args.out, workers=args.workers, progress=progress_wanted(args),
                        dask=args.dask)  # fmt: skip
     print(f"{args.out}: {counts['total']} runs, {counts['skipped']} already done, "
           f"{counts['ran']} run now, {counts['diverged']} diverged")  # fmt: skip

@@ -89,16 +89,17 @@ class IntegratorOptions:
     """How the closed loop is integrated.
 
     Attributes:
-        method: Radau (default: implicit, L-stable, order 5; on the fused path fjrobots' own
-            Radau IIA, :mod:`fjrobots.radau`, scipy's method with batched stages and compiled
-            algebra, elsewhere scipy's); Radau9 (fjrobots' 5-stage Radau IIA, order 9, fused
-            path only: on the paper's run rtol 1e-7 gives the default's accuracy in ~1000
-            instead of ~6000 steps, about twice as fast); or a ``scipy.integrate`` method:
-            BDF, LSODA, RK45, DOP853, RK23. The implicit ones get the exact Jacobian on the
-            fused path.
-        rtol: Relative tolerance. The default 1e-6 gives q to ~1e-12 rad and u to ~1e-3 N m
-            after the first second on the paper's run, against an rtol 1e-8 run (rtol 2e-6:
-            u to 0.013 N m; see benchmarks/README.md, section 7).
+        method: Radau9 (default: fjrobots' 5-stage Radau IIA, order 9, :mod:`fjrobots.radau`,
+            on the fused path; where that path is not available, the analytic backend or
+            ``fused=False``, scipy's 3-stage Radau runs instead at the same tolerances); Radau
+            (implicit, L-stable, order 5; on the fused path fjrobots' own Radau IIA, scipy's
+            method with batched stages and compiled algebra, elsewhere scipy's); or a
+            ``scipy.integrate`` method: BDF, LSODA, RK45, DOP853, RK23. The implicit ones
+            get the exact Jacobian on the fused path.
+        rtol: Relative tolerance. The default 2e-7 (with Radau9) gives q to ~1e-11 rad and
+            u to ~6e-3 N m after the first second on the paper's run, against an rtol 1e-10
+            run, in ~440 steps (Radau at rtol 1e-6: 1.5e-3 N m in ~6100 steps; see
+            benchmarks/README.md, "The default integrator").
         atol: Absolute tolerance.
         max_step: Largest step [s].
         divergence_bound: A state component beyond this magnitude stops the run as diverged.
@@ -110,8 +111,8 @@ class IntegratorOptions:
             run marks it as diverged (default True; see :mod:`fjrobots.simulation.divergence`).
     """
 
-    method: str = "Radau"
-    rtol: float = 1e-6
+    method: str = "Radau9"
+    rtol: float = 2e-7
     atol: float = 1e-8
     max_step: float = np.inf
     divergence_bound: float = 1e8

@@ -12,8 +12,11 @@ It never returns NaN arrays as results.
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from scipy import integrate
@@ -21,7 +24,7 @@ from scipy import integrate
 from fjrobots import __version__
 from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.observer import VelocityObserver
-from fjrobots.exceptions import InvalidParameterError, SimulationDivergedError, SimulationError
+from fjrobots.exceptions import SimulationDivergedError, SimulationError
 from fjrobots.model.actuators import joint_kinds
 from fjrobots.reference.cartesian import task_space_series
 from fjrobots.simulation.closed_loop import ClosedLoop
@@ -33,6 +36,8 @@ from fjrobots.simulation.scenario import Scenario
 
 __all__ = ["build_closed_loop", "progress_reporter", "run_metadata", "run_outcome", "simulate"]
 
+
+_log = logging.getLogger("fjrobots")
 
 class _Radau(integrate.Radau):
     """scipy's Radau with LU factorisations and solves going straight to LAPACK.
@@ -100,7 +105,8 @@ def simulate(
 
     Args:
         scenario: What to simulate.
-        progress: ``True`` shows a progress bar on stderr (tqdm); a callable is called as
+        progress: ``True`` shows a progress bar on stderr (tqdm) when stderr is a terminal
+            (nothing in a log); a callable is called as
             ``progress(t, t_final)`` after every accepted step.
         throw: If True (default), a diverging or failing run raises; if False it returns a
             result with ``success=False`` and ``status`` "diverged" or "failed" holding the
@@ -126,16 +132,13 @@ def simulate(
 
     fun, jac = loop, None
     if fused and supports_fused(loop):
-        fun = FusedClosedLoop(loop)
+        fun = _fused_loop(loop, y0, 5 if opts.method == "Radau9" else 3,
+                          radau=opts.method in ("Radau", "Radau9"))  # fmt: skip
         jac = fun.jac if opts.method in ("Radau", "BDF", "LSODA") else None
-    elif opts.method == "Radau9":
-        raise InvalidParameterError(
-            "Radau9 runs on the fused path only (Pinocchio models for plant and nominal model, "
-            "fused=True); use method 'Radau' for this run."
-        )
+    elif opts.method == "Radau9":  # the 5-stage method needs the fused loop's Jacobian
+        opts = dataclasses.replace(opts, method="Radau")
+        _log.debug("Radau9 needs the fused path; this run uses scipy's Radau")
 
-    if isinstance(fun, FusedClosedLoop) and opts.method in ("Radau", "Radau9"):
-        load_kernels(5 if opts.method == "Radau9" else 3)  # first run of a process: ~0.2 s
     monitor = DivergenceMonitor.for_scenario(scenario, state_bound=opts.divergence_bound,
                                              hint=_HINT)  # fmt: skip
     check = _step_check(monitor, loop)
@@ -196,6 +199,54 @@ def _step_check(monitor: DivergenceMonitor, loop: ClosedLoop) -> Callable[[float
         monitor.check_error(t, y[q])
 
     return check
+
+
+#: Modules holding the compiled (numba, ``cache=True``) kernels.
+_KERNEL_MODULES = (
+    "fjrobots.simulation.kernels",
+    "fjrobots.control.kernels",
+    "fjrobots.simulation.radau_kernels",
+)
+
+
+def _fused_loop(loop: ClosedLoop, y0: np.ndarray, s: int, *, radau: bool) -> FusedClosedLoop:
+    """The fused loop with its compiled kernels loaded, or compiled (once after installing:
+    ~10 s, which the ``fjrobots`` logger says in one line, "compiling ... done in 9.8 s"),
+    before the run's clock starts: ~0.2 s in a new process when they are cached."""
+    import importlib
+    import importlib.util
+
+    import numba
+
+    dispatchers = []
+    for name in _KERNEL_MODULES:
+        if importlib.util.find_spec(name) is not None:
+            mod = importlib.import_module(name)
+            dispatchers += [d for d in vars(mod).values()
+                            if isinstance(d, numba.core.dispatcher.Dispatcher)]  # fmt: skip
+    cached = any(_has_cache(d) for d in dispatchers)  # (inlined helpers have none)
+    if not cached:
+        _log.info("compiling the simulation kernels (once after installing) ...", extra={"end": ""})
+    t0 = time.perf_counter()
+    fun = FusedClosedLoop(loop)
+    if radau:
+        load_kernels(s)
+    fun(0.0, y0)  # the one-state kernels
+    fun.nfev = 0
+    dt = time.perf_counter() - t0
+    if not cached:
+        _log.info(" done in %.1f s", dt, extra={"continued": True})
+    elif sum(sum(d.stats.cache_misses.values()) for d in dispatchers):
+        _log.info("compiled the simulation kernels in %.1f s (once after installing)", dt)
+    return fun
+
+
+def _has_cache(dispatcher) -> bool:
+    """Whether numba's on-disk cache (``cache=True``) holds an index for the kernel: its
+    files are named after the function in ``stats.cache_path``."""
+    name = dispatcher.py_func.__qualname__
+    module = dispatcher.py_func.__module__.rsplit(".", 1)[-1]
+    return any(Path(dispatcher.stats.cache_path).glob(f"{module}.{name}-*.nbi"))
 
 
 def _integrate_lean(fun: FusedClosedLoop, y0, t_out, opts, report, check):
@@ -335,7 +386,7 @@ def progress_reporter(progress, T: float):
     from tqdm import tqdm
 
     bar = tqdm(total=T, unit="s sim", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s "
-               "[{elapsed}<{remaining}]", leave=False)  # fmt: skip
+               "[{elapsed}<{remaining}]", leave=False, disable=None)  # fmt: skip
     state = {"last": 0.0}
 
     def report(t: float) -> None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -170,42 +171,52 @@ def _torque(r: SimulationResult):
     return fig
 
 
-def paper_figures(result: SimulationResult, out_dir: str | os.PathLike) -> list[Path]:
-    """Write the six PNG figures of :data:`FIGURES` into ``out_dir``; return their paths."""
+def paper_figures(
+    result: SimulationResult,
+    out_dir: str | os.PathLike,
+    *,
+    progress: Callable[[str], None] | None = None,
+) -> list[Path]:
+    """Write the six PNG figures of :data:`FIGURES` into ``out_dir``; return their paths.
+
+    ``progress(name)`` is called after each figure is written."""
     plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     r = result
-    figs = {
-        "fig1_link_velocity.png": _true_vs_estimate(
+    figs = {  # drawn one at a time: each is written before the next is built
+        "fig1_link_velocity.png": lambda: _true_vs_estimate(
             r, r.v, r.v_hat, symbol="x2", title="Fig. 1: link velocity x2 and its estimate"
         ),
-        "fig2_motor_velocity.png": _true_vs_estimate(
+        "fig2_motor_velocity.png": lambda: _true_vs_estimate(
             r, r.vm, r.vm_hat, symbol="x4", title="Fig. 2: motor velocity x4 and its estimate"
         ),
-        "fig3_observation_errors.png": _errors(
+        "fig3_observation_errors.png": lambda: _errors(
             r,
             [r.observation_error_v, r.observation_error_vm],
             ylabel=[f"x̃2 [{r.unit_label('velocity')}]", f"x̃4 [{r.unit_label('velocity')}]"],
             labels=["x̃2 = x2 - x̂2", "x̃4 = x4 - x̂4"],
             title="Fig. 3: observation errors",
         ),
-        "fig4_tracking.png": _tracking(r),
-        "fig5_tracking_errors.png": _errors(
+        "fig4_tracking.png": lambda: _tracking(r),
+        "fig5_tracking_errors.png": lambda: _errors(
             r,
             [r.tracking_error],
             ylabel=[f"q - q_d [{r.unit_label('position')}]"],
             labels=["tracking error q - q_d"],
             title="Fig. 5: tracking errors",
         ),
-        "fig6_torque.png": _torque(r),
+        "fig6_torque.png": lambda: _torque(r),
     }
     paths = []
-    for name, fig in figs.items():
+    for name, draw in figs.items():
         p = out / name
+        fig = draw()
         fig.savefig(p, dpi=110)
         plt.close(fig)
         paths.append(p)
+        if progress is not None:
+            progress(name)
     return paths
 
 
