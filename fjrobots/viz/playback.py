@@ -23,6 +23,8 @@ asked from the server (port 7000 may be taken).
 from __future__ import annotations
 
 import contextlib
+import functools
+import hashlib
 import io
 import os
 import re
@@ -68,6 +70,10 @@ MOTOR_COLOR = (0.90, 0.15, 0.15, 0.30)
 
 #: Camera position in the world frame (z up) [m]; meshcat's orbit target is the origin.
 CAMERA_POSITION = (1.9, 0.2, 0.45)
+
+#: Triangles per mesh in playback pages (:func:`playback_html`): the UR5's largest mesh has
+#: 29k, the Panda's 80k; 4000 keeps their shapes and a 10 s page near 1.5 / 2.5 MB.
+DEFAULT_MAX_FACES = 4000
 
 
 def _require_meshcat():
@@ -409,6 +415,57 @@ def _send_guard(fn: Callable, *args, **kwargs):
         raise PlaybackError(f"The meshcat server stopped answering ({e}).") from e
 
 
+def simplified_mesh(path: str, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """A mesh file's triangles, at most ``max_faces`` of them: vertices (V, 3) float32 [the
+    file's units] and faces (F, 3) uint32.
+
+    trimesh reads the file (DAE through pycollada), merges coincident vertices and, above
+    ``max_faces``, decimates it by quadric error (trimesh's ``simplify_quadric_decimation``,
+    the ``fast-simplification`` package). ``path`` is the file Pinocchio resolved for the
+    visual; nothing else is read.
+
+    Raises:
+        OptionalDependencyError: trimesh, pycollada or fast-simplification is missing.
+    """
+    return _simplified_mesh(str(path), int(max_faces))
+
+
+@functools.lru_cache(maxsize=256)
+def _simplified_mesh(path: str, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        import trimesh
+
+        mesh = trimesh.load(path, force="mesh")
+        mesh.merge_vertices()
+        if len(mesh.faces) > max_faces:
+            mesh = mesh.simplify_quadric_decimation(face_count=max_faces)
+    except ImportError as e:
+        raise OptionalDependencyError(
+            f"Simplifying meshes needs trimesh, pycollada and fast-simplification ({e}); "
+            'pip install "fjrobots[viz]", or draw the meshes as they are (max_faces=None).'
+        ) from e
+    return (np.ascontiguousarray(mesh.vertices, dtype=np.float32),
+            np.ascontiguousarray(mesh.faces, dtype=np.uint32))  # fmt: skip
+
+
+def _visualizer_class(max_faces: int | None):
+    """Pinocchio's MeshcatVisualizer, or one that draws each mesh file simplified."""
+    from pinocchio.visualize import MeshcatVisualizer
+
+    if max_faces is None:
+        return MeshcatVisualizer
+    import meshcat.geometry as mg
+
+    class SimplifyingVisualizer(MeshcatVisualizer):
+        def loadMeshFromFile(self, geometry_object):  # noqa: N802 - Pinocchio's name
+            if not geometry_object.meshPath:
+                return super().loadMeshFromFile(geometry_object)
+            vertices, faces = simplified_mesh(geometry_object.meshPath, max_faces)
+            return mg.TriangularMeshGeometry(vertices, faces)
+
+    return SimplifyingVisualizer
+
+
 # --------------------------------------------------------------------------------------------
 # The scene: robot, reference ghost, motor ghost
 # --------------------------------------------------------------------------------------------
@@ -422,15 +479,17 @@ class RobotScene:
         geometry: From :func:`robot_geometry`.
         show_reference: Draw the q_d ghost.
         show_motor: Draw the qm ghost.
+        max_faces: Draw each mesh file simplified to at most this many triangles
+            (:func:`simplified_mesh`); None draws the files as they are.
     """
 
     #: meshcat node names (under /meshcat) of the three copies.
     ROBOT, REFERENCE, MOTOR = "robot", "reference", "motor"
 
     def __init__(self, visualizer, geometry: RobotGeometry, *, show_reference: bool = True,
-                 show_motor: bool = False) -> None:  # fmt: skip
+                 show_motor: bool = False, max_faces: int | None = None) -> None:  # fmt: skip
         _require_meshcat()
-        from pinocchio.visualize import MeshcatVisualizer
+        MeshcatVisualizer = _visualizer_class(max_faces)  # noqa: N806
 
         self.visualizer = visualizer
         self.geometry = geometry
@@ -542,7 +601,7 @@ def _frames(result: SimulationResult, t: np.ndarray) -> dict[str, np.ndarray]:
 def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bool = False,
                   urdf: str | os.PathLike | None = None, loop: bool = True,
                   robot_visible: bool = True, timeout: float = 60.0,
-                  robot=None) -> str:  # fmt: skip
+                  robot=None, max_faces: int | None = DEFAULT_MAX_FACES) -> str:  # fmt: skip
     """One standalone HTML page that plays ``result`` (meshcat's static export).
 
     The run is resampled at ``fps`` [1/s] (30 keeps a 10 s run near 1.3 MB). The page embeds
@@ -552,20 +611,31 @@ def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bo
     ``robot``: the robot to draw when it was built from Pinocchio objects, instead of the one
     the result holds or records. A Cartesian run's desired path is drawn as a line
     (:func:`draw_task_path`).
+
+    Each mesh is stored once and shared by the three copies, the scene is gzipped (the
+    browser unpacks it), and meshes are drawn with at most ``max_faces`` triangles each
+    (:func:`simplified_mesh`; ``None``: the files as they are, with their own colours). Without
+    trimesh/fast-simplification the files are drawn as they are, with a warning. The page is
+    made in this process (no meshcat server; ``timeout`` is kept for compatibility).
     """
+    meshcat = _require_meshcat()
     geometry = robot_geometry(result, urdf, robot=robot)
     t = frame_times(result, fps)
     frames = _frames(result, t)
-    with MeshcatServer(timeout=timeout) as server:
-        scene = RobotScene(server.visualizer, geometry, show_motor=show_motor)
-        scene.display(*(frames[k][0] for k in (scene.ROBOT, scene.REFERENCE, scene.MOTOR)))
-        if not robot_visible:
-            scene.set_robot_visible(False)
-        draw_task_path(server.visualizer, result)
-        anim = scene.record(frames, fps)
-        _send_guard(server.visualizer.set_animation, anim, play=True,
-                    repetitions=float("inf") if loop else 1)  # fmt: skip
-        html = _send_guard(server.visualizer.static_html)
+    visualizer = meshcat.Visualizer(window=_SceneRecorder())  # in-process: no server
+    if max_faces is not None and not _can_simplify():
+        warnings.warn("meshes drawn as they are (bigger page): simplifying them needs trimesh, "
+                      'pycollada and fast-simplification: pip install "fjrobots[viz]"',
+                      stacklevel=2)  # fmt: skip
+        max_faces = None
+    scene = RobotScene(visualizer, geometry, show_motor=show_motor, max_faces=max_faces)
+    scene.display(*(frames[k][0] for k in (scene.ROBOT, scene.REFERENCE, scene.MOTOR)))
+    if not robot_visible:
+        scene.set_robot_visible(False)
+    draw_task_path(visualizer, result)
+    anim = scene.record(frames, fps)
+    visualizer.set_animation(anim, play=True, repetitions=float("inf") if loop else 1)
+    html = visualizer.static_html()
     from html import escape
 
     name = result.metadata.get("scenario") or result.metadata.get("robot_name") or "run"
@@ -577,6 +647,195 @@ def write_html(result: SimulationResult, path: str | os.PathLike, **kwargs) -> P
     """Write :func:`playback_html` to ``path`` atomically (no half-written file); return it."""
     html = playback_html(result, **kwargs)
     return atomic_write_text(path, html)
+
+
+# --------------------------------------------------------------------------------------------
+# The page: the scene recorded in-process, each mesh stored once, compressed
+# --------------------------------------------------------------------------------------------
+
+def _can_simplify() -> bool:
+    import importlib.util
+
+    return all(importlib.util.find_spec(m) is not None
+               for m in ("trimesh", "collada", "fast_simplification"))  # fmt: skip
+
+
+#: Mesh payloads (a mesh file's contents, a vertex array) at least this long [bytes] are
+#: stored once in the page and referenced by every copy of the robot that draws them.
+SHARED_PAYLOAD_BYTES = 256
+
+
+class _SceneRecorder:
+    """A meshcat "window" that keeps the scene instead of sending it to a server.
+
+    It mirrors the server's scene tree (the last object, transform and animation of a path,
+    its properties since the object was set), so the page it writes replays what
+    ``Visualizer.static_html()`` would, without starting the meshcat server. Every ``send``
+    is answered at once.
+    """
+
+    def __init__(self) -> None:
+        self.nodes: dict[str, dict] = {}  # path -> {"object", "properties", "transform"}
+        self.animations: list[dict] = []
+
+    def send(self, command) -> None:
+        data = command.lower()
+        kind, path = data["type"], data.get("path", "")
+        if kind == "set_animation":
+            self.animations = [data]
+            return
+        if kind == "delete":
+            for p in [p for p in self.nodes if p == path or p.startswith(path + "/")]:
+                del self.nodes[p]
+            return
+        node = self.nodes.setdefault(path, {"object": None, "properties": [], "transform": None})
+        if kind == "set_object":
+            node["object"], node["properties"] = data, []
+        elif kind == "set_property":
+            node["properties"].append(data)
+        elif kind == "set_transform":
+            node["transform"] = data
+
+    def commands(self) -> list[dict]:
+        """The scene as commands: objects with their properties and transforms, then the
+        animation."""
+        out: list[dict] = []
+        for node in self.nodes.values():
+            out += [c for c in (node["object"], *node["properties"], node["transform"]) if c]
+        return out + [_compact_animation(a) for a in self.animations]
+
+    def get_scene(self) -> str:
+        return page_html(self.commands())
+
+
+def _payload_bytes(value) -> bytes | None:
+    """The bytes of a mesh payload (file text, STL bytes, packed array), else None."""
+    import umsgpack
+
+    if isinstance(value, str):
+        return value.encode("utf-8")
+    if isinstance(value, bytes | bytearray):
+        return bytes(value)
+    if isinstance(value, umsgpack.Ext):
+        return bytes([value.type & 0xFF]) + value.data
+    return None
+
+
+def _share_payloads(obj, blobs: dict[bytes, tuple[int, object]]):
+    """``obj`` with every large mesh payload replaced by ``{"fjrobots_blob": i}``, the payload
+    kept once in ``blobs`` (keyed by content: the robot and its ghosts draw the same files)."""
+    if isinstance(obj, dict):
+        out = {}
+        for k, v in obj.items():
+            raw = _payload_bytes(v) if k in ("data", "array") else None
+            if raw is not None and len(raw) >= SHARED_PAYLOAD_BYTES:
+                key = hashlib.sha256(raw).digest()
+                if key not in blobs:
+                    blobs[key] = (len(blobs), v)
+                out[k] = {"fjrobots_blob": blobs[key][0]}
+            else:
+                out[k] = _share_payloads(v, blobs)
+        return out
+    if isinstance(obj, list):
+        return [_share_payloads(v, blobs) for v in obj]
+    return obj
+
+
+def _compact_animation(cmd: dict) -> dict:
+    """meshcat's keyframes as flat float32 arrays (``times``, ``values``: three.js reads both
+    forms) instead of one ``{"time", "value"}`` map per keyframe: ~6x smaller."""
+    import umsgpack
+
+    def f32(x) -> umsgpack.Ext:
+        return umsgpack.Ext(0x17, np.ascontiguousarray(x, dtype="<f4").tobytes())
+
+    anims = []
+    for a in cmd["animations"]:
+        tracks = []
+        for tr in a["clip"]["tracks"]:
+            keys = tr["keys"]
+            tracks.append({"name": tr["name"], "type": tr["type"],
+                           "times": f32([k["time"] for k in keys]),
+                           "values": f32(np.ravel([k["value"] for k in keys]))})  # fmt: skip
+        anims.append({"path": a["path"], "clip": {**a["clip"], "tracks": tracks}})
+    return {**cmd, "animations": anims}
+
+
+_PAGE_SCRIPT = """
+(async function () {
+  // Mesh payloads are stored once ("fjrobots_blob" commands) and put back into every
+  // set_object that names them: the robot, the reference ghost and the motor ghost.
+  const blobs = [];
+  const handle = viewer.handle_command.bind(viewer);
+  const resolve = (x) => {
+    if (x === null || typeof x !== "object" || ArrayBuffer.isView(x)) return;
+    for (const k of Object.keys(x)) {
+      const v = x[k];
+      if (v !== null && typeof v === "object" && v.fjrobots_blob !== undefined) x[k] = blobs[v.fjrobots_blob];
+      else resolve(v);
+    }
+  };
+  viewer.handle_command = function (cmd) {
+    if (cmd.type === "fjrobots_blob") { blobs[cmd.index] = cmd.data; return; }
+    if (cmd.type === "set_object") resolve(cmd.object);
+    handle(cmd);
+  };
+  // The scene: msgpack commands, each after its length (uint32, little-endian), gzipped.
+  const packed = Uint8Array.from(atob(document.getElementById("fjrobots-scene").textContent.trim()),
+                                 c => c.charCodeAt(0));
+  const stream = new Blob([packed]).stream().pipeThrough(new DecompressionStream("gzip"));
+  const buf = new Uint8Array(await new Response(stream).arrayBuffer());
+  const view = new DataView(buf.buffer);
+  for (let off = 0; off < buf.length;) {
+    const n = view.getUint32(off, true);
+    viewer.handle_command_bytearray(buf.slice(off + 4, off + 4 + n));
+    off += 4 + n;
+  }
+})();
+"""
+
+
+def page_html(commands: list[dict]) -> str:
+    """A standalone page replaying meshcat ``commands`` (lowered dicts) with meshcat's own
+    viewer script: every mesh payload once, the commands gzipped (the browser's
+    ``DecompressionStream`` unpacks them), nothing requested from the network."""
+    import base64
+    import gzip
+    import struct
+
+    import umsgpack
+    from meshcat.servers.zmqserver import VIEWER_ROOT
+
+    blobs: dict[bytes, tuple[int, object]] = {}
+    shared = [_share_payloads(c, blobs) if c["type"] == "set_object" else c for c in commands]
+    ordered = [{"type": "fjrobots_blob", "index": i, "data": v, "path": ""}
+               for i, v in sorted(blobs.values(), key=lambda x: x[0])]  # fmt: skip
+    stream = io.BytesIO()
+    for c in ordered + shared:
+        b = umsgpack.packb(c)
+        stream.write(struct.pack("<I", len(b)) + b)
+    scene = base64.b64encode(gzip.compress(stream.getvalue(), compresslevel=6, mtime=0))
+    main_js = Path(VIEWER_ROOT, "main.min.js").read_text(encoding="utf-8")
+    return f"""<!DOCTYPE html>
+<html>
+<head><meta charset=utf-8><title>MeshCat</title>
+<style>body {{margin: 0;}} #meshcat-pane {{width: 100vw; height: 100vh; overflow: hidden;}}</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<script>
+{main_js}
+</script>
+<script id="fjrobots-scene" type="application/octet-stream">
+{scene.decode("ascii")}
+</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+{_PAGE_SCRIPT}
+</script>
+</body>
+</html>
+"""
 
 
 # --------------------------------------------------------------------------------------------
