@@ -7,6 +7,7 @@ SIGINT, and checks that no meshcat server (its child) survives and that the port
 from __future__ import annotations
 
 import dataclasses
+import re
 import selectors
 import signal
 import socket
@@ -327,3 +328,83 @@ def test_geometry_of_a_loaded_robot_is_the_simulated_model():
     g = robot_geometry(back)
     assert g.model.nq == 7 and list(g.model.names[1:]) == back.joint_names
     assert len(g.visual_model.geometryObjects) > 0
+
+
+def _page_commands(html: str) -> list[dict]:
+    """The msgpack commands a playback page replays (base64, gzip, length-prefixed)."""
+    import base64
+    import gzip
+    import struct
+
+    import umsgpack
+
+    text = re.search(r'<script id="fjrobots-scene"[^>]*>\s*([^<]+)</script>', html).group(1)
+    buf = gzip.decompress(base64.b64decode(text.strip()))
+    out, off = [], 0
+    while off < len(buf):
+        (n,) = struct.unpack_from("<I", buf, off)
+        out.append(umsgpack.unpackb(buf[off + 4:off + 4 + n]))
+        off += 4 + n
+    return out
+
+
+def _blob_refs(obj) -> list[int]:
+    if isinstance(obj, dict):
+        if set(obj) == {"fjrobots_blob"}:
+            return [obj["fjrobots_blob"]]
+        return [i for v in obj.values() for i in _blob_refs(v)]
+    if isinstance(obj, list):
+        return [i for v in obj for i in _blob_refs(v)]
+    return []
+
+
+@pytest.fixture(scope="module")
+def mesh_arm(tmp_path_factory):
+    """The paper arm with link 2 drawn from a 5120-triangle STL mesh (a package:// URL)."""
+    import trimesh
+
+    pkg = tmp_path_factory.mktemp("meshes") / "arm_description"
+    (pkg / "meshes").mkdir(parents=True)
+    (pkg / "urdf").mkdir()
+    trimesh.creation.icosphere(subdivisions=4, radius=0.05).export(pkg / "meshes" / "link2.stl")
+    text = paper_urdf_path().read_text().replace(
+        '<geometry><cylinder radius="0.018" length="0.4"/></geometry>',
+        '<geometry><mesh filename="package://arm_description/meshes/link2.stl"/></geometry>')
+    (pkg / "urdf" / "arm.urdf").write_text(text)
+    return pkg / "urdf" / "arm.urdf"
+
+
+@pytest.mark.parametrize("max_faces", [None, 300])
+def test_page_stores_each_mesh_once_for_all_three_copies(short_result, mesh_arm, max_faces):
+    from fjrobots.viz.playback import playback_html
+
+    html = playback_html(short_result, urdf=mesh_arm, show_motor=True, max_faces=max_faces)
+    cmds = _page_commands(html)
+    blobs = {c["index"]: c["data"] for c in cmds if c["type"] == "fjrobots_blob"}
+    mesh_objects = [c for c in cmds if c["type"] == "set_object" and "link2_0" in c["path"]]
+    assert len(mesh_objects) == 3  # robot, reference ghost, motor ghost
+    refs = [sorted(_blob_refs(c)) for c in mesh_objects]
+    assert refs[0] and refs[0] == refs[1] == refs[2]  # the same stored payloads, once
+    assert len(blobs) == len(refs[0])
+    if max_faces is None:  # the STL file itself, stored once
+        (data,) = blobs.values()
+        assert len(data.data) == (mesh_arm.parents[1] / "meshes" / "link2.stl").stat().st_size
+    else:  # simplified: at most max_faces triangles (uint32 index array), positions once
+        sizes = sorted(len(b.data) for b in blobs.values())
+        assert 0 < sizes[0] and max(sizes) <= 4 * 3 * max_faces
+    # the three copies cost one mesh: the page barely grows with the ghosts
+    single = playback_html(short_result, urdf=mesh_arm, show_motor=False, max_faces=max_faces)
+    assert len(html) < 1.1 * len(single)
+
+
+def test_simplified_mesh_keeps_the_shape(mesh_arm):
+    import trimesh
+
+    from fjrobots.viz.playback import simplified_mesh
+
+    path = mesh_arm.parents[1] / "meshes" / "link2.stl"
+    v, f = simplified_mesh(path, 500)
+    assert v.dtype == np.float32 and f.dtype == np.uint32 and 100 < len(f) <= 500
+    r = np.linalg.norm(v, axis=1)  # an icosphere of radius 5 cm stays one
+    np.testing.assert_allclose(r, 0.05, atol=2e-3)
+    assert trimesh.Trimesh(v, f).is_watertight
