@@ -75,10 +75,11 @@ def progress_wanted(args: argparse.Namespace) -> bool:
 @contextlib.contextmanager
 def phase(args: argparse.Namespace, name: str) -> Iterator[None]:
     """Time a phase of a command; with --verbose print it on stderr."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     yield
     if getattr(args, "verbose", False):
-        print(f"fjrobots: {name}: {time.perf_counter() - t0:.2f} s", file=sys.stderr)
+        print(f"fjrobots: {name}: {time.perf_counter() - t0:.2f} s "
+              f"(cpu {time.process_time() - c0:.2f} s)", file=sys.stderr)
 
 
 def step_bar(args: argparse.Namespace, total: int, desc: str):

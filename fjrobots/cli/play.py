@@ -30,6 +30,9 @@ def register(sub) -> None:
                    help="frames per second of the HTML animation / live updates (default 30)")
     p.add_argument("--urdf", default=None,
                    help="URDF to draw (default: the one the run was made with)")
+    p.add_argument("--mesh-faces", type=int, default=4000, metavar="N",
+                   help="HTML: draw each mesh simplified to at most N triangles (default 4000; "
+                   "0: the mesh files as they are, with their colours, a bigger page)")
     p.set_defaults(func=run)
 
 
@@ -44,6 +47,9 @@ def run(args: argparse.Namespace) -> int:
     for name, val in (("--speed", args.speed), ("--fps", args.fps)):
         if not val > 0:
             raise InvalidParameterError(f"{name} is {val:g}; it must be > 0.")
+    if args.mesh_faces < 0:
+        raise InvalidParameterError(f"--mesh-faces is {args.mesh_faces}; give a triangle count "
+                                    "per mesh (e.g. 4000), or 0 for the mesh files as they are.")
     import warnings
 
     # Warnings (a missing mesh, a vanished URDF) as one line each, like the errors.
@@ -59,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
                                         f"e.g. {Path(args.html) / 'playback.html'}.")  # fmt: skip
         try:
             path = playback.write_html(result, args.html, fps=args.fps,
-                                       show_motor=args.show_motor, urdf=args.urdf)  # fmt: skip
+                                       show_motor=args.show_motor, urdf=args.urdf,
+                                       max_faces=args.mesh_faces or None)  # fmt: skip
         except OSError as e:
             raise InvalidParameterError(f"Cannot write {args.html}: {e.strerror or e}. Choose "
                                         "a writable place for --html.") from e  # fmt: skip

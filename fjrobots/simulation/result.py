@@ -1,7 +1,8 @@
 """The result of a simulation: time series, success flag, stats; saved to and loaded from .npz.
 
 Time is on the first axis: ``t`` has shape (N,), every per-joint series (N, n).
-The file is a plain ``numpy.savez_compressed`` archive (load it with ``np.load`` anywhere) with
+The file is a plain ``numpy.savez`` archive (uncompressed: float samples barely compress,
+and deflating them cost the paper command a tenth of its time) (load it with ``np.load`` anywhere) with
 one extra entry, ``metadata``: a JSON string (robot, gains, parameters, stats).
 """
 
@@ -172,7 +173,7 @@ class SimulationResult:
             meta["task_frame"] = self.task["frame"]
             arrays.update({f"task_{k}": self.task[k] for k in TASK_SERIES})
         with atomic_open(path, "wb") as f:
-            np.savez_compressed(f, metadata=np.array(json.dumps(meta, default=_json)), **arrays)
+            np.savez(f, metadata=np.array(json.dumps(meta, default=_json)), **arrays)
         return path
 
     @classmethod

@@ -238,6 +238,8 @@ def _fused_loop(loop: ClosedLoop, y0: np.ndarray, s: int, *, radau: bool) -> Fus
         _log.info(" done in %.1f s", dt, extra={"continued": True})
     elif sum(sum(d.stats.cache_misses.values()) for d in dispatchers):
         _log.info("compiled the simulation kernels in %.1f s (once after installing)", dt)
+    else:
+        _log.debug("compiled kernels loaded: %.2f s", dt)
     return fun
 
 

@@ -1,0 +1,87 @@
+"""The whole ``fjrobots paper --out X`` command against its simulation (issue 14).
+
+    python benchmarks/end_to_end.py [--repeat 5]
+
+Runs the command as a user would, in a fresh interpreter each time (``python -m fjrobots
+paper --out TMP --verbose``), and reads its phases from ``--verbose``: the run's own
+simulation wall (integration and recording, ``metrics.json``'s ``wall_time``), the
+``simulate()`` call around it (closed loop built, compiled kernels loaded), result.npz and
+metrics.json, the six figures, playback.html; what is left of the command's wall time is the
+interpreter and the imports. Also ``import fjrobots`` and ``fjrobots --help``. Best of
+``--repeat`` (the least disturbed run on this shared machine) and the median; every ratio is
+against the simulation wall of the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+PHASE = re.compile(r"^fjrobots: (.+?): ([0-9.]+) s \(cpu ([0-9.]+) s\)$")
+
+
+def timed(cmd: list[str]) -> tuple[float, float, str]:
+    """Wall and CPU time (user + system) of a command, and its stderr."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), out.stderr
+
+
+def one_run(tmp: Path, cpu: bool) -> dict[str, float]:
+    wall, cpu_s, err = timed([sys.executable, "-m", "fjrobots", "paper", "--out", str(tmp), "-v"])
+    col = 3 if cpu else 2
+    phases = {m.group(1): float(m.group(col)) for m in map(PHASE.match, err.splitlines()) if m}
+    wall = cpu_s if cpu else wall
+    sim = json.loads((tmp / "metrics.json").read_text())["wall_time"]
+    row = {"whole command": wall, "simulation (integration + recording)": sim}
+    row["simulate() setup (loop, kernels loaded)"] = phases["simulation"] - sim
+    for name in ("result.npz and metrics.json", "figures", "playback.html"):
+        row[name] = phases[name]
+    row["interpreter and imports, rest"] = wall - phases["simulation"] - sum(
+        phases[k] for k in ("result.npz and metrics.json", "figures", "playback.html"))
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--cpu", action="store_true",
+                    help="CPU seconds (user + system) per phase instead of wall seconds: "
+                    "steadier on a loaded machine (the simulation row stays its wall time)")
+    args = ap.parse_args()
+    rows: list[dict[str, float]] = []
+    imports, helps = [], []
+    with tempfile.TemporaryDirectory() as d:
+        subprocess.run([sys.executable, "-m", "fjrobots", "paper", "--out", d, "-q"], check=True)
+        for _ in range(args.repeat):
+            rows.append(one_run(Path(d), args.cpu))
+            k = 1 if args.cpu else 0
+            imports.append(timed([sys.executable, "-c", "import fjrobots"])[k])
+            helps.append(timed([sys.executable, "-m", "fjrobots", "--help"])[k])
+    best = min(rows, key=lambda r: r["whole command"])
+    sim = best["simulation (integration + recording)"]
+    unit = "CPU seconds" if args.cpu else "wall seconds"
+    print(f"`fjrobots paper --out X`, {args.repeat} runs, fresh interpreter each, {unit}; the "
+          f"best run (least disturbed) and the median of each phase\n")
+    print("| phase | best run [s] | x simulation | median [s] |")
+    print("|---|---:|---:|---:|")
+    for k in best:
+        med = statistics.median(r[k] for r in rows)
+        print(f"| {k} | {best[k]:.3f} | {best[k] / sim:.1f} | {med:.3f} |")
+    print(f"| `python -c 'import fjrobots'` | {min(imports):.3f} | | {statistics.median(imports):.3f} |")
+    print(f"| `fjrobots --help` | {min(helps):.3f} | | {statistics.median(helps):.3f} |")
+
+
+if __name__ == "__main__":
+    main()
