@@ -7,9 +7,10 @@ request, a second ghost at the motor positions qm (which differ from q on a flex
 Two ways to watch:
 
 - :func:`play`: a live meshcat viewer in the browser, driven in real time (``speed``, ``loop``);
-- :func:`write_html` / :func:`playback_html`: one standalone HTML file made by meshcat's own
-  animation recording and static export; it needs no server and no network, loops, and has
-  meshcat's play / pause / time-scrubber controls (open "Animations" in the panel).
+- :func:`write_html` / :func:`playback_html`: one standalone HTML file with meshcat's viewer
+  and animation, the scene recorded in this process (no server): each mesh stored once for
+  the three copies, simplified by default, the scene gzipped; it needs no network, loops, and
+  has meshcat's play / pause / time-scrubber controls (open "Animations" in the panel).
 
 meshcat is an optional extra (``pip install "fjrobots[viz]"``). The meshcat server is a
 subprocess owned by :class:`MeshcatServer`; it is terminated on every exit path (exceptions,
