@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -151,3 +152,56 @@ def test_console_script_runs_without_traceback(tmp_path):
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert p.returncode == 2 and "Traceback" not in p.stderr and "t_final" in p.stderr
+
+
+SHORT = ["--t-final", "0.1", "--no-html"]
+
+
+def test_no_progress_written_when_stderr_is_not_a_terminal(tmp_path, capsys):
+    code, stdout, err = run_cli(["paper", "--out", str(tmp_path / "a"), *SHORT], capsys)
+    assert code == 0 and "RMS" in stdout
+    assert "\r" not in err and "%|" not in err  # no progress-bar updates in a log
+
+
+def test_progress_on_a_terminal_quiet_and_verbose(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    code, _, err = run_cli(["paper", "--out", str(tmp_path / "b"), *SHORT], capsys)
+    assert code == 0 and "\r" in err and "figures" in err  # simulation and output bars
+    code, stdout, err = run_cli(["paper", "--out", str(tmp_path / "c"), *SHORT, "--quiet"],
+                                capsys)  # fmt: skip
+    assert code == 0 and stdout == "" and "\r" not in err
+    code, _, err = run_cli(["paper", "--out", str(tmp_path / "d"), *SHORT, "--no-figures", "-v"],
+                           capsys)  # fmt: skip
+    assert code == 0 and re.search(r"fjrobots: simulation: [0-9.]+ s", err)
+
+
+@pytest.mark.parametrize("command", ["paper", "simulate", "sweep", "play", "plot", "compare",
+                                     "compare-controllers", "inspect", "gains"])  # fmt: skip
+def test_every_subcommand_takes_quiet_and_verbose(command):
+    from fjrobots.cli import build_parser
+
+    sub = build_parser()._subparsers._group_actions[0].choices
+    if command not in sub:
+        pytest.skip(f"no {command} subcommand")
+    opts = {o for a in sub[command]._actions for o in a.option_strings}
+    assert {"--quiet", "-q", "--verbose", "-v"} <= opts
+
+
+def test_kernel_compilation_is_announced_once_in_one_line(tmp_path, capsys, monkeypatch):
+    """A first run (no kernel in numba's cache) says so in one line with its duration; a run
+    with the kernels cached says nothing about them."""
+    import importlib
+
+    sim = importlib.import_module("fjrobots.simulation.simulate")
+    code, _, err = run_cli(["paper", "--out", str(tmp_path / "a"), *SHORT, "--no-figures"],
+                           capsys)  # fmt: skip
+    assert code == 0 and "kernels" not in err
+    monkeypatch.setattr(sim, "_has_cache", lambda d: False)
+    code, _, err = run_cli(["paper", "--out", str(tmp_path / "b"), *SHORT, "--no-figures"],
+                           capsys)  # fmt: skip
+    lines = [ln for ln in err.splitlines() if "kernels" in ln]
+    assert code == 0 and len(lines) == 1, err
+    assert re.fullmatch(r"fjrobots: compiling the simulation kernels \(once after installing\)"
+                        r" \.\.\. done in [0-9.]+ s", lines[0])  # fmt: skip

@@ -372,7 +372,7 @@ def run_sweep(
             with ``dask``.
         dask: Run on a Dask distributed cluster instead: its scheduler address (str), or a
             ``distributed.Client`` or cluster object. Needs ``pip install 'fjrobots[cluster]'``.
-        progress: Show a tqdm bar on stderr.
+        progress: Show a tqdm bar on stderr (only when it is a terminal).
         on_row: Called with each row after it is written (for tests and front ends).
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
@@ -392,8 +392,8 @@ def run_sweep(
     new_file = not out.exists() or out.stat().st_size == 0
     from tqdm import tqdm
 
-    bar = tqdm(total=len(seen), initial=len(done), unit="run", disable=not progress,
-               leave=False)  # fmt: skip
+    bar = tqdm(total=len(seen), initial=len(done), unit="run", leave=False,
+               disable=None if progress else True)  # fmt: skip
     with open(out, "a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
         if new_file:
