@@ -44,8 +44,11 @@ def one_run(tmp: Path, cpu: bool) -> dict[str, float]:
     phases = {m.group(1): float(m.group(col)) for m in map(PHASE.match, err.splitlines()) if m}
     wall = cpu_s if cpu else wall
     sim = json.loads((tmp / "metrics.json").read_text())["wall_time"]
-    row = {"whole command": wall, "simulation (integration + recording)": sim}
-    row["simulate() setup (loop, kernels loaded)"] = phases["simulation"] - sim
+    row = {"whole command": wall, "simulation (integration + recording), wall": sim}
+    if cpu:  # the run's own clock is a wall clock: the whole simulate() call in CPU seconds
+        row["simulate() call (loop, kernels loaded, run)"] = phases["simulation"]
+    else:
+        row["simulate() setup (loop, kernels loaded)"] = phases["simulation"] - sim
     for name in ("result.npz and metrics.json", "figures", "playback.html"):
         row[name] = phases[name]
     row["interpreter and imports, rest"] = wall - phases["simulation"] - sum(
@@ -70,7 +73,7 @@ def main() -> None:
             imports.append(timed([sys.executable, "-c", "import fjrobots"])[k])
             helps.append(timed([sys.executable, "-m", "fjrobots", "--help"])[k])
     best = min(rows, key=lambda r: r["whole command"])
-    sim = best["simulation (integration + recording)"]
+    sim = best["simulation (integration + recording), wall"]
     unit = "CPU seconds" if args.cpu else "wall seconds"
     print(f"`fjrobots paper --out X`, {args.repeat} runs, fresh interpreter each, {unit}; the "
           f"best run (least disturbed) and the median of each phase\n")
