@@ -291,11 +291,13 @@ def test_pin_model_lock_and_refusals(wrapper):
 
 
 def _scene_bytes(html: str) -> bytes:
-    """The meshcat commands a static page replays (base64 msgpack blobs), concatenated."""
+    """The meshcat commands a playback page replays (msgpack, gzipped, base64), unpacked."""
     import base64
+    import gzip
     import re
 
-    return b"".join(base64.b64decode(m) for m in re.findall(r"base64,([A-Za-z0-9+/=]+)", html))
+    text = re.search(r'<script id="fjrobots-scene"[^>]*>\s*([^<]+)</script>', html).group(1)
+    return gzip.decompress(base64.b64decode(text.strip()))
 
 
 def test_robot_wrapper_round_trips_through_simulate_and_playback(wrapper, tmp_path):
