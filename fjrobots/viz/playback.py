@@ -458,7 +458,7 @@ def _visualizer_class(max_faces: int | None):
     import meshcat.geometry as mg
 
     class SimplifyingVisualizer(MeshcatVisualizer):
-        def loadMeshFromFile(self, geometry_object):  # noqa: N802 - Pinocchio's name
+        def loadMeshFromFile(self, geometry_object):  # Pinocchio's name
             if not geometry_object.meshPath:
                 return super().loadMeshFromFile(geometry_object)
             vertices, faces = simplified_mesh(geometry_object.meshPath, max_faces)
@@ -490,7 +490,7 @@ class RobotScene:
     def __init__(self, visualizer, geometry: RobotGeometry, *, show_reference: bool = True,
                  show_motor: bool = False, max_faces: int | None = None) -> None:  # fmt: skip
         _require_meshcat()
-        MeshcatVisualizer = _visualizer_class(max_faces)  # noqa: N806
+        MeshcatVisualizer = _visualizer_class(max_faces)
 
         self.visualizer = visualizer
         self.geometry = geometry
