@@ -10,7 +10,7 @@ from scipy import integrate
 from scipy.linalg import expm, lapack
 
 import fjrobots as fj
-from fjrobots.simulation import kernels as K
+from fjrobots.simulation import radau_kernels as K
 from fjrobots.simulation.radau import radau_integrate
 
 
@@ -110,17 +110,19 @@ def test_lu_solve_kernel_against_numpy(rng):
 
 
 def test_block_diagonal_form_and_its_refusal(rng):
+    from fjrobots.control import kernels as CK
+
     n = 4
     M = np.zeros((2 * n, 3 * n))
     for i, j in [(0, 0), (0, 2), (1, 1)]:
         M[i * n : (i + 1) * n, j * n : (j + 1) * n] = np.diag(rng.standard_normal(n))
-    C = K.block_diagonal(M, n)
+    C = CK.block_diagonal(M, n)
     X = rng.standard_normal((5, 3, n))  # a batch of 5 vectors
     out = np.einsum("ijk,sjk->sik", C, X).reshape(5, -1)
     np.testing.assert_allclose(out, X.reshape(5, -1) @ M.T, rtol=1e-13, atol=1e-14)
     M[0, 1] = 1.0
     with pytest.raises(ValueError, match="not diagonal"):
-        K.block_diagonal(M, n)
+        CK.block_diagonal(M, n)
 
 
 def test_paper_run_converges_to_a_tighter_run():

@@ -31,7 +31,9 @@ def _measurements(sc, noise=1e-6):
     return res.t, res.q_meas, res.qm_meas, sc.initial.resolve(sc.robot.n)["z"]
 
 
-def _drive(sc, meas, *, fast, times=None, nudge=False, **kw):
+def _drive(sc, meas, *, fast, times=None, nudge=False, torque_limit=None, **kw):
+    """Drive the controller as the sampled loop does: step, then report the applied torque
+    (the command clipped to ``torque_limit``, if given)."""
     t, q, qm, z0 = meas
     c = fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference, fast=fast, **kw)
     assert c.fast == fast
@@ -39,8 +41,11 @@ def _drive(sc, meas, *, fast, times=None, nudge=False, **kw):
     out = {k: [] for k in ("u", "cmd", "v_hat", "vm_hat", "z", "xf")}
     for k in range(len(t)) if times is None else times:
         qk = np.nextafter(q[k], np.inf) if nudge and k == 1 else q[k]
-        out["u"].append(c.step(t[k], qk, qm[k]))
-        out["cmd"].append(c.last_command)
+        cmd = c.step(t[k], qk, qm[k])
+        u = cmd if torque_limit is None else np.clip(cmd, -torque_limit, torque_limit)
+        c.applied(u)
+        out["u"].append(u)
+        out["cmd"].append(cmd)
         vh, vmh = c.estimates()
         out["v_hat"].append(vh)
         out["vm_hat"].append(vmh)
@@ -128,7 +133,12 @@ def test_fast_is_euler_only_and_restarts_cleanly(chain7):
         c.step(k * 1e-3, q0 + 1e-3, q0)
     c.reset(q0, q0)  # a reset forgets everything
     np.testing.assert_array_equal(c.step(0.0, q0, q0), u0)
+    twin = fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference)
+    twin.reset(q0, q0)
+    twin.step(0.0, q0, q0)
     u = c.step(0.001, q0, q0)
+    twin.step(0.001, q0, q0)
     u[:] = 1e9  # the returned torque is the caller's copy
-    assert np.abs(c.last_command).max() < 1e9
+    np.testing.assert_array_equal(c.step(0.002, q0, q0), twin.step(0.002, q0, q0))
+    assert np.abs(c.step(0.003, q0, q0)).max() < 1e9
     assert dataclasses.is_dataclass(c.estimate)

@@ -93,19 +93,54 @@ def test_saturated_run_never_exceeds_limit_and_plant_gets_the_clipped_torque(rob
 
 def test_dsc_that_knows_the_limit_feeds_its_observer_the_clipped_torque(robot):
     """Euler step: z4' has the term u / J and nothing else depends on u, so after one period
-    the two observers differ in z4 by exactly h (u_clipped - u_command) / J."""
+    the two observers differ in z4 by exactly h (u_applied - u_command) / J."""
     sc = scenario(1.0)
     q = np.full(3, 0.5)
-    a = RealTimeDSC(robot, sc.gains, sc.reference, torque_limit=20.0)
+    a = RealTimeDSC(robot, sc.gains, sc.reference)
     b = RealTimeDSC(robot, sc.gains, sc.reference)
-    ua, ub = (c.reset(q, q) or c.step(0.0, q, q) for c in (a, b))
+    ua_cmd, ub = (c.reset(q, q) or c.step(0.0, q, q) for c in (a, b))
     assert np.abs(ub).max() > 20.0
-    np.testing.assert_array_equal(ua, np.clip(ub, -20.0, 20.0))
-    np.testing.assert_array_equal(a.last_command, ub)
+    np.testing.assert_array_equal(ua_cmd, ub)  # the command is the law's, unclipped
+    ua = np.clip(ub, -20.0, 20.0)
+    a.applied(ua)  # the actuator clipped a's torque; b's was applied as commanded
     a.step(1e-3, q, q), b.step(1e-3, q, q)
     dz4 = a.internal_state()[0][9:] - b.internal_state()[0][9:]
     np.testing.assert_allclose(dz4, 1e-3 * (ua - ub) / robot.J, rtol=1e-9)
     np.testing.assert_array_equal(a.internal_state()[0][:9], b.internal_state()[0][:9])
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_dsc_that_does_not_observe_the_applied_torque_ignores_the_report(robot, fast):
+    sc = scenario(1.0)
+    q = np.full(3, 0.5)
+    a = RealTimeDSC(robot, sc.gains, sc.reference, observe_applied=False, fast=fast)
+    b = RealTimeDSC(robot, sc.gains, sc.reference, fast=fast)
+    for c in (a, b):
+        c.reset(q, q)
+        c.applied(np.clip(c.step(0.0, q, q), -20.0, 20.0))
+    for c in (a, b):
+        c.step(1e-3, q, q)
+    b_cmd = RealTimeDSC(robot, sc.gains, sc.reference, fast=fast)  # no report at all
+    b_cmd.reset(q, q), b_cmd.step(0.0, q, q), b_cmd.step(1e-3, q, q)
+    np.testing.assert_array_equal(a.internal_state()[0], b_cmd.internal_state()[0])
+    assert not np.array_equal(a.internal_state()[0], b.internal_state()[0])
+
+
+@pytest.mark.parametrize("known", [True, False])
+def test_limit_known_is_the_dsc_listening_to_the_applied_torque(known):
+    """The loop reports the clipped torque to every controller (``applied``); limit_known
+    only decides whether the DSC built by name listens: the same run as a ready
+    RealTimeDSC(observe_applied=known)."""
+    sc = scenario(0.05)
+    loop = RealisticLoop(torque_limit=200.0, limit_known=known)
+    by_name = simulate_sampled(sc, loop)
+    ready = RealTimeDSC(sc.nominal, sc.gains, sc.reference, observe_applied=known)
+    mine = simulate_sampled(sc, loop, controller=ready)
+    assert (np.abs(by_name.u_command) > 200.0).any()
+    for k in ("u", "u_command", "z", "q"):
+        np.testing.assert_array_equal(getattr(by_name, k), getattr(mine, k))
+    other = simulate_sampled(sc, loop.replace(limit_known=not known))
+    assert not np.array_equal(other.z, by_name.z)
 
 
 def test_urdf_effort_limit(robot):

@@ -142,8 +142,10 @@ class AntiWindupDSC:
 
     Its state is w = [z (4n), xf (3n), ξ (4n)], advanced by one forward-Euler step of the
     continuous laws per period with the previous measurement and the previous *applied* torque
-    held, then the law is evaluated at the new measurement. ``step`` returns the applied
-    torque u = sat_L(sat_R(u_c)) (never above the limits); ``last_command`` is u_c.
+    held, then the law is evaluated at the new measurement. ``step`` returns the command u_c
+    (the :class:`~fjrobots.control.realtime.RealTimeController` protocol); the torque it
+    integrates is the one the loop reports through :meth:`applied`, by default its own
+    saturated u = sat_L(sat_R(u_c)) (never above the limits, :attr:`limited`).
 
     Args:
         robot: The nominal model.
@@ -218,7 +220,7 @@ class AntiWindupDSC:
             u = np.clip(u, self._u_prev - du_max, self._u_prev + du_max)
         if self.torque_limit is not None:
             u = np.clip(u, -self.torque_limit, self.torque_limit)
-        self._u = u
+        self._u = self._limited = u
         self._t_prev = t
 
     def applied(self, u) -> None:
@@ -252,8 +254,8 @@ class AntiWindupDSC:
 
     # -- the real-time call ----------------------------------------------------------------
     def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
-        """Advance to ``t`` [s] and return the applied torque u [N m] (n,) for the new
-        measurement (within the limits)."""
+        """Advance to ``t`` [s] and return the command u_c [N m] (n,) for the new
+        measurement (:attr:`limited` is the same within the limits)."""
         t = check_step_time(self._t, t)
         q = np.array(q_meas, dtype=float)
         qm = np.array(qm_meas, dtype=float)
@@ -266,11 +268,17 @@ class AntiWindupDSC:
             self._u_prev = self._u
             self._t = t
         self._evaluate(t, q, qm)
-        return self._u.copy()
+        return self._terms.u_c.copy()
+
+    @property
+    def limited(self) -> np.ndarray:
+        """sat_L(sat_R(u_c)) at the last call [N m] (n,): the torque to send to drives that
+        do not limit it themselves (what the controller integrates unless told otherwise)."""
+        return self._limited.copy()
 
     @property
     def last_command(self) -> np.ndarray:
-        """u_c at the last call, before the limits [N m] (n,)."""
+        """u_c at the last call, before the limits [N m] (n,) (what ``step`` returned)."""
         return self._terms.u_c.copy()
 
     @property

@@ -85,9 +85,6 @@ class FullStateDSC(RealTimeDSC):
     def _law(self, t, w, q, qm):
         est = self._true_est(self._v, self._vm)
         u, self._xf_dot = self.controller.control(q, qm, est, w, self.reference.sample(t))
-        self.last_command = u
-        if self._limit is not None:
-            u = np.clip(u, -self._limit, self._limit)
         return u, est
 
     def _rhs_now(self) -> np.ndarray:
@@ -160,6 +157,9 @@ class _MotorSideBase:
         self._t = t
         self._u = self._law(t, qm, vm)
         return self._u.copy()
+
+    def applied(self, u) -> None:
+        """Nothing here depends on the torque applied (no observer): the report is ignored."""
 
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
         """Both are the filtered motor velocity (these controllers have no link estimate)."""

@@ -8,7 +8,8 @@ the next call, and keeps its own state in between::
     ctrl.reset(q_meas, qm_meas, t=0.0)
     while running:                      # every 1 ms
         t, q_meas, qm_meas = read_encoders()
-        send_torque(ctrl.step(t, q_meas, qm_meas))
+        u = ctrl.step(t, q_meas, qm_meas)
+        ctrl.applied(send_torque(u))    # the torque the drives really apply (saturated, say)
 
 :class:`RealTimeDSC` is the paper's output-feedback controller (the observer (7)-(14) and the
 dynamic surface law (20)-(32)) turned into such a stepper. Its internal state
@@ -42,13 +43,20 @@ More ``substeps`` (rk4, euler) integrate the frozen-input ODE more exactly and s
 argument, make the loop worse (Euler with 4 substeps diverges at 1 kHz).
 
 Fast path (``fast=True``, the default, for ``"euler"``): the observer and filter rates and the
-law are affine in X = [w, q, qm, q_d, q̇_d, u, w_o, w_c] with two rigid-body terms, the
-observer's w_o = aba(q, v̂, τ_o) (eq 12) and the law's w_c = rnea(q, v̂, a_c) (eq 24), whose
-inputs [v̂, τ_o, a_c] = P X are affine too (the same structure as
-:class:`~fjrobots.simulation.fused.FusedClosedLoop`). A call is then: one ``aba`` (the rate at the previous
-sample), ẇ = E X, w += h ẇ, the new measurement and reference into X, P X, one ``rnea``,
-u = U X; all in preallocated buffers. It computes the same numbers as the plain code
-(``fast=False``) up to rounding (tests: 1e-12 relative over hundreds of steps).
+law are affine in X = [w, q, qm, q_d, q̇_d, x2f', w_c, x3f', x4f', u_applied, w_o] with two
+rigid-body terms, the observer's w_o = aba(q, v̂, τ_o) (eq 12) and the law's
+w_c = rnea(q, v̂, a_c) (eq 24). The maps come from the one description of the law,
+:func:`fjrobots.control.law.law_forms` (which also builds
+:class:`~fjrobots.simulation.fused.FusedClosedLoop`), over the layout :data:`FAST_COLUMNS`. A
+call is then: one ``aba`` (the rate at the previous sample), ẇ = E X, w += h ẇ, the new
+measurement and reference into X, the law's stages, one ``rnea``, u = U X; all in
+preallocated buffers. It computes the same numbers as the plain code (``fast=False``) up to
+rounding (tests: 1e-12 relative over hundreds of steps).
+
+The loop tells the controller what torque the actuators really applied after each step
+(:meth:`RealTimeDSC.applied`, part of the :class:`RealTimeController` protocol); the observer
+integrates that torque over the next period (or, with ``observe_applied=False``, its own
+command).
 """
 
 from __future__ import annotations
@@ -58,9 +66,10 @@ from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
-from fjrobots._validation import ArrayLike, per_joint, vector
+from fjrobots._validation import vector
 from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.gains import Gains
+from fjrobots.control.law import FILTER_RATES, OBSERVER_RATES, ColumnLayout, law_forms
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.reference.joint import Reference, SinusoidReference
@@ -68,7 +77,14 @@ from fjrobots.reference.joint import Reference, SinusoidReference
 if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
     from fjrobots.model.plant import FlexibleJointRobot
 
-__all__ = ["DISCRETISATIONS", "RealTimeController", "RealTimeDSC", "check_step_time"]
+__all__ = [
+    "DISCRETISATIONS",
+    "FAST_COLUMNS",
+    "RealTimeController",
+    "RealTimeDSC",
+    "check_step_time",
+    "fast_path_maps",
+]
 
 #: Ways :class:`RealTimeDSC` advances its observer and filters over one period.
 DISCRETISATIONS = ("euler", "rk4", "zoh")
@@ -106,7 +122,13 @@ class RealTimeController(Protocol):
         """Start (or restart) at time ``t`` [s] from the measured positions [rad]."""
 
     def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
-        """Torque u [N m], shape (n,), to hold from ``t`` until the next call."""
+        """The torque command u [N m], shape (n,), to hold from ``t`` until the next call."""
+
+    def applied(self, u) -> None:
+        """The torque [N m], (n,), the actuators really apply from the last ``step`` on (the
+        command after saturation, say). The loop calls it after every ``step``; a controller
+        whose state depends on the torque (an observer) integrates this one, if it is built
+        to listen; without a call, the command counts as applied."""
 
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
         """Current link and motor velocity estimates (v_hat, vm_hat) [rad/s], (n,) each."""
@@ -135,10 +157,10 @@ class RealTimeDSC:
         rate: Nominal call rate [Hz]; sets the substep length (h = 1/rate / substeps).
         discretisation: ``"rk4"``, ``"zoh"`` or ``"euler"`` (module docstring).
         substeps: Integration steps per nominal period (rk4, euler), >= 1.
-        torque_limit: The actuators' limits [N m], scalar or (n,), or None. When given, the
-            controller clips its own command and its observer integrates the clipped torque
-            (the one the motor really applies), not the command; ``last_command`` keeps the
-            unclipped law output.
+        observe_applied: Whether the observer integrates the torque reported by
+            :meth:`applied` (True: a controller told what the actuators did, e.g. after
+            saturation) or always its own command, ignoring :meth:`applied` (False: the
+            paper's controller, which knows nothing of limits).
         fast: Run ``"euler"`` on the preallocated affine fast path (module docstring); False
             runs the plain observer/controller code (the reference the fast path is tested
             against). ``"rk4"`` and ``"zoh"`` always run the plain code.
@@ -159,7 +181,7 @@ class RealTimeDSC:
         rate: float = 1000.0,
         discretisation: Literal["rk4", "zoh", "euler"] = "euler",
         substeps: int = 1,
-        torque_limit: ArrayLike | None = None,
+        observe_applied: bool = True,
         fast: bool = True,
     ) -> None:
         if discretisation not in DISCRETISATIONS:
@@ -183,27 +205,12 @@ class RealTimeDSC:
         self._tau = np.concatenate(
             [np.full(self.n, gains.tau2), np.full(self.n, gains.tau3), np.full(self.n, gains.tau4)]
         )
-        self._limit = (
-            None
-            if torque_limit is None
-            else np.array(per_joint(torque_limit, self.n, "torque_limit", positive=True))
-        )
+        self.observe_applied = bool(observe_applied)
         self._nz = 4 * self.n  # observer part of the internal state w
         self._t: float | None = None
         self.fast = bool(fast) and discretisation == "euler"
         self._fp = _FastPath(self) if self.fast else None
         self._live: str | None = None  # which code holds the state: "fast", "plain" (reset)
-
-    @property
-    def last_command(self) -> np.ndarray:
-        """The law's torque at the last call, before the controller's own clip [N m], (n,)."""
-        if self._live == "fast":
-            return self._fp.u_cmd.copy()
-        return self._last_command
-
-    @last_command.setter
-    def last_command(self, u: np.ndarray) -> None:
-        self._last_command = u
 
     # -- state -------------------------------------------------------------------------------
     def reset(
@@ -247,9 +254,6 @@ class RealTimeDSC:
         est = self.observer.estimate(w[: 4 * n], q, qm)
         u, xf_dot = self.controller.control(q, qm, est, w[4 * n :], self.reference.sample(t))
         self._xf_dot = xf_dot  # = the filters' rate at (t, w, q, qm): reused by _advance
-        self.last_command = u
-        if self._limit is not None:
-            u = np.clip(u, -self._limit, self._limit)
         return u, est
 
     def _rhs_now(self) -> np.ndarray:
@@ -315,6 +319,22 @@ class RealTimeDSC:
         self._u, self._est = self._law(t, self._w, self._q, self._qm)
         return self._u.copy()
 
+    def applied(self, u) -> None:
+        """The torque the actuators apply from the last call on [N m], (n,): the observer
+        integrates it over the next period instead of the command (if ``observe_applied``).
+        """
+        if self._t is None:
+            raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before applied().")
+        u = np.asarray(u, dtype=float)
+        if u.shape != (self.n,):
+            raise InvalidParameterError(f"applied torque must have shape ({self.n},); got {u.shape}.")
+        if not self.observe_applied:
+            return
+        if self._live == "fast":
+            self._fp.u[:] = u
+        else:
+            self._u = u.copy()
+
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
         e = self.estimate
         return e.v_hat.copy(), e.vm_hat.copy()
@@ -334,108 +354,82 @@ class RealTimeDSC:
 
 
 #: Blocks of the fast path's X, n each, in the order they are filled: controller state w,
-#: measurement, reference; the filter rates s2 = x2f', s3 = x3f', s4 = x4f' and the law's
-#: rigid-body term w_c (filled in stages, each read only by later stages); the held torque u
-#: and the observer's rigid-body term w_o.
-_FAST_COLS = ("z1", "z2", "z3", "z4", "x2f", "x3f", "x4f", "q", "qm", "q_d", "v_d",
-              "s2", "w_c", "s3", "s4", "u", "w_o")  # fmt: skip
+#: measurement, reference; the filter rates x2f', x3f', x4f' and the law's rigid-body term
+#: w_c (filled in stages, each read only by later stages); the applied torque and the
+#: observer's rigid-body term w_o. The blocks named like signals of the law cut it there
+#: (:mod:`fjrobots.control.law`).
+FAST_COLUMNS = ("z1", "z2", "z3", "z4", "x2f", "x3f", "x4f", "q", "qm", "q_d", "v_d",
+                "x2f_dot", "w_c", "x3f_dot", "x4f_dot", "u_applied", "w_o")  # fmt: skip
+
+
+def fast_path_maps(gains: Gains, robot: FlexibleJointRobot) -> dict[str, np.ndarray]:
+    """The real-time fast path's stage maps over :data:`FAST_COLUMNS`, from the one
+    description of the law (:func:`fjrobots.control.law.law_forms`).
+
+    Returns:
+        ``P`` [v̂, τ_o] and ``A`` a_c (the rigid-body inputs), ``S`` [x3f', x4f'] and ``U`` u
+        (each restricted to the blocks filled before it), ``E`` the rates of w (7n, 17n).
+    """
+    layout = ColumnLayout(robot.n, FAST_COLUMNS)
+    law = law_forms(layout, gains, robot)
+    ro, ex = layout.reads_only, law.expr
+    return {
+        "P": ro(np.vstack([ex["v_hat"], ex["tau_o"]]), "x2f_dot"),
+        "A": ro(ex["a_c"], "w_c"),
+        "S": ro(law.stack(("x3f_dot", "x4f_dot"), values=False), "u_applied"),
+        "U": ro(ex["u"], "u_applied"),
+        "E": law.stack(OBSERVER_RATES + FILTER_RATES),
+    }
 
 
 class _FastPath:
     """Preallocated buffers and affine maps of one :class:`RealTimeDSC` ("euler").
 
-    X (17n) holds the blocks ``_FAST_COLS``; each stage below is one compiled kernel over X
-    (:mod:`fjrobots._kernels`, ``rt_*``) between the two Pinocchio calls. The law at a sample,
-    in stages::
+    X (17n) holds the blocks :data:`FAST_COLUMNS`; each stage below is one compiled kernel
+    over X (:mod:`fjrobots.control.kernels`, ``rt_*``) between the two Pinocchio calls. The law
+    at a sample, in stages (maps from :func:`fast_path_maps`)::
 
-        [v̂, τ_o] = P @ X[:11n]     x̄2 = -k1 (q - q_d) + q̇_d     s2 = (x̄2 - x2f) / tau2
-        a_c = A @ X[:12n]     w_c = rnea(q, v̂, a_c)  (eq 24)     [s3, s4] = S @ X[:13n]
-        u_law = U @ X[:15n]
+        [v̂, τ_o] = P @ X     x̄2 = -k1 (q - q_d) + q̇_d     x2f' = (x̄2 - x2f) / tau2
+        a_c = A @ X     w_c = rnea(q, v̂, a_c)  (eq 24)     x3f' then x4f' = S @ X
+        u = U @ X  (also the applied torque until ``applied`` says otherwise)
 
-    x̄2 and s2 are computed with the plain law's very operations: the law amplifies their
-    rounding most (s2 by ~J M / (Km tau2 tau3 tau4), 3e7 on the paper's arm), and a filter
-    started at x̄2 must have s2 = 0 exactly, as in the plain code. The rest is affine.
+    x̄2 and x2f' are computed with the plain law's very operations: the law amplifies their
+    rounding most (x2f' by ~J M / (Km tau2 tau3 tau4), 3e7 on the paper's arm), and a filter
+    started at x̄2 must have x2f' = 0 exactly, as in the plain code. The rest is affine.
 
-    The rate of w with u held: ``w_o = aba(q, v̂, τ_o)`` (eq 12), ẇ = E @ X.
+    The rate of w with u_applied held: ``w_o = aba(q, v̂, τ_o)`` (eq 12), ẇ = E @ X.
     """
 
     def __init__(self, c: RealTimeDSC) -> None:
-        from fjrobots.simulation.fused import _Forms, _load_kernels
+        from fjrobots.control import kernels  # numba: imported on first use
 
-        n, g, r = c.n, c.gains, c.robot
-        self.n = n
-        F = _Forms(n, _FAST_COLS)
-        V = {k: F.var(k) for k in _FAST_COLS}
-        d = F.diag
-        x1t = V["q"] - V["z1"]
-        x3t = V["qm"] - V["z3"]
-        v_hat = V["z2"] + g.l1 * x1t
-        vm_hat = V["z4"] + g.l2 * x3t
-        tau_o = -d(r.F, v_hat) - d(r.Km, V["q"] - V["qm"]) + g.D2 * x1t
-        # x̄2 = -k1 (q - q_d) + q̇_d and s2 = (x̄2 - x2f) / tau2: elementwise, in rates()
-        a_c = -g.k2 * (v_hat - V["x2f"]) + V["s2"]
-        x3_bar = V["q"] + d(1.0 / r.Km, V["w_c"] + d(r.F, v_hat) - g.D2 * x1t)
-        x3f_dot = (x3_bar - V["x3f"]) / g.tau3
-        x4f_dot = (-g.k3 * (V["qm"] - V["x3f"]) + x3f_dot - V["x4f"]) / g.tau4
-        u = (d(r.B, vm_hat) + d(r.Km, V["qm"] - V["q"])
-             + d(r.J, -g.k4 * (vm_hat - V["x4f"]) - g.D4 * x3t + V["s4"]))  # fmt: skip
-        z4_dot = d(1.0 / r.J, V["u"] - d(r.B, vm_hat) - d(r.Km, V["qm"] - V["q"])) + (
-            g.D4 + g.l2 * g.D3
-        ) * x3t
-        E = np.vstack([
-            v_hat + g.D1 * x1t, V["w_o"] + g.l1 * g.D1 * x1t, vm_hat + g.D3 * x3t, z4_dot,
-            V["s2"], V["s3"], V["s4"],
-        ])  # fmt: skip
-        P = np.vstack([v_hat, tau_o])
-
-        def reads_only(form, m):  # the stage reads only blocks filled before it
-            assert not form[:, m * n :].any()
-            return np.ascontiguousarray(form[:, : m * n])
-
-        maps = {
-            "P": reads_only(P, 11),
-            "A": reads_only(a_c, 12),
-            "S": reads_only(np.vstack([x3f_dot, x4f_dot]), 13),
-            "U": reads_only(u, 15),
-            "E": E,
-        }
-        self.tau2 = g.tau2
+        n, g = c.n, c.gains
+        self.n, self.K = n, kernels
         # The stages as compiled kernels over X's blocks (every block of the maps is
         # diagonal: gains and flexible-joint parameters act joint by joint).
-        self.K = _load_kernels()
-        self.C = {k: self.K.block_diagonal(M, n) for k, M in maps.items()}
+        self.C = {k: kernels.block_diagonal(M, n) for k, M in fast_path_maps(g, c.robot).items()}
+        self.neg_k1, self.tau2 = -g.k1, g.tau2
+        self.idx = tuple(FAST_COLUMNS.index(k) for k in ("q", "q_d", "v_d", "x2f", "x2f_dot"))
+        self.first_s, self.first_u = (FAST_COLUMNS.index(k) for k in ("x3f_dot", "u_applied"))
+        self._buffers()
+        self.aba, self.rnea = _rigid_body_calls(c.robot)
+        self._reference(c.reference)
 
-        X = self.X = np.zeros(17 * n)
-        blk = {k: X[i * n : (i + 1) * n] for i, k in enumerate(_FAST_COLS)}
+    def _buffers(self) -> None:
+        n = self.n
+        X = self.X = np.zeros(len(FAST_COLUMNS) * n)
+        blk = {k: X[i * n : (i + 1) * n] for i, k in enumerate(FAST_COLUMNS)}
         self.w = X[: 7 * n]
         self.q, self.qm, self.q_d, self.v_d = blk["q"], blk["qm"], blk["q_d"], blk["v_d"]
-        self.u, self.w_o, self.w_c = blk["u"], blk["w_o"], blk["w_c"]
-        self.X3 = X.reshape(1, 17, n)
+        self.u, self.w_o, self.w_c = blk["u_applied"], blk["w_o"], blk["w_c"]
+        self.X3 = X.reshape(1, len(FAST_COLUMNS), n)
         self.p = np.zeros((3, n))
         self.v_hat, self.tau_o, self.a_c = self.p
-        self.neg_k1 = -g.k1
         self.dw = np.zeros(7 * n)
         self.u_cmd = np.zeros(n)
-        # the torque limit per joint, inf where there is none (the kernel clips to it)
-        lim = np.inf if c._limit is None else c._limit
-        self.limit_or_inf = np.broadcast_to(np.asarray(lim, dtype=float), (n,)).copy()
 
-        from fjrobots.model.rigid_body import PinocchioModel
-
-        if isinstance(r.rigid, PinocchioModel):
-            import functools
-
-            import pinocchio as pin
-
-            model = r.rigid.model
-            data = model.createData()
-            self.aba = functools.partial(pin.aba, model, data)
-            self.rnea = functools.partial(pin.rnea, model, data)
-        else:
-            dyn = r.create_dynamics()
-            self.aba, self.rnea = dyn.forward_dynamics, dyn.inverse_dynamics
-
-        ref = c.reference
+    def _reference(self, ref: Reference) -> None:
+        n = self.n
         self.reference = ref
         self.sinusoid = type(ref) is SinusoidReference
         if self.sinusoid:  # q_d = offset + A cos(ω t + φ), q̇_d = (-A ω) sin(ω t + φ)
@@ -447,24 +441,26 @@ class _FastPath:
         """q_d(t), q̇_d(t) into X (the same arithmetic as SinusoidReference.sample)."""
         if self.sinusoid:
             self.K.rt_sinusoid(self.X3, t, self.omega, self.phase, self.offset, self.amp,
-                               self.neg_amp_omega)  # fmt: skip
+                               self.neg_amp_omega, self.idx[1], self.idx[2])  # fmt: skip
         else:
             s = self.reference.sample(t)
             self.q_d[:] = s.q
             self.v_d[:] = s.v
 
     def rates(self) -> None:
-        """The law's stages up to [s3, s4] at X's (w, q, qm, q_d, v_d)."""
+        """The law's stages up to [x3f', x4f'] at X's (w, q, qm, q_d, v_d)."""
         C = self.C
-        self.K.rt_rates(self.X3, C["P"], C["A"], self.neg_k1, self.tau2, self.p)
+        self.K.rt_rates(self.X3, C["P"], C["A"], self.neg_k1, self.tau2, *self.idx, self.p)
         self.w_c[:] = self.rnea(self.q, self.v_hat, self.a_c)
-        self.K.rt_filters(self.X3, C["S"])
+        self.K.rt_stage(self.X3, C["S"], self.first_s)
 
     def law(self, t: float) -> None:
-        """The law at t with w, q, qm in X: the stages, u_cmd and the applied u."""
+        """The law at t with w, q, qm in X: the stages and the command u_cmd (also taken as
+        the applied torque until :meth:`applied` says otherwise)."""
         self.sample(t)
         self.rates()
-        self.K.rt_torque(self.X3, self.C["U"], self.limit_or_inf, self.u_cmd)
+        self.K.rt_stage(self.X3, self.C["U"], self.first_u)
+        self.u_cmd[:] = self.u
 
     def reset(self, t: float, w: np.ndarray, q: np.ndarray, qm: np.ndarray) -> None:
         self.w[:] = w
@@ -479,7 +475,7 @@ class _FastPath:
 
     def step(self, t0: float, t1: float, q, qm, dt: float, substeps: int) -> np.ndarray:
         """RealTimeDSC.step for 'euler': advance w from t0 to t1 with the held inputs, then
-        the law at t1 with the new measurement. Returns a copy of the applied u."""
+        the law at t1 with the new measurement. Returns a copy of the command."""
         if t1 > t0:
             h_total = t1 - t0
             m = max(1, math.ceil(h_total / dt * substeps - 1e-9))
@@ -494,4 +490,21 @@ class _FastPath:
         self.q[:] = q
         self.qm[:] = qm
         self.law(t1)
-        return self.u.copy()
+        return self.u_cmd.copy()
+
+
+def _rigid_body_calls(robot: FlexibleJointRobot):
+    """(aba, rnea) of the nominal model: Pinocchio's own functions when it is a Pinocchio
+    model (no wrapper in the hot loop), else the backend's."""
+    from fjrobots.model.rigid_body import PinocchioModel
+
+    if isinstance(robot.rigid, PinocchioModel):
+        import functools
+
+        import pinocchio as pin
+
+        model = robot.rigid.model
+        data = model.createData()
+        return functools.partial(pin.aba, model, data), functools.partial(pin.rnea, model, data)
+    dyn = robot.create_dynamics()
+    return dyn.forward_dynamics, dyn.inverse_dynamics

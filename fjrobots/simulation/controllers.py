@@ -35,9 +35,9 @@ CONTROLLERS = {
 
 def build_controller(name: str, scenario, loop) -> RealTimeController:
     """The controller ``name`` for ``scenario`` (nominal model, gains, reference) and ``loop``
-    (rate, discretisation; the torque limit, if ``loop.limit_known``, for the DSCs: they then
-    clip their command and their observer integrates the clipped torque). ``dsc-aw`` always
-    knows the loop's torque limit and torque rate limit: that is its design."""
+    (rate, discretisation; ``loop.limit_known``: the DSC's observer integrates the applied,
+    clipped torque the loop reports through ``applied``, else its own command). ``dsc-aw``
+    always knows the loop's torque limit and torque rate limit: that is its design."""
     if name not in CONTROLLERS:
         raise InvalidParameterError(
             f"controller {name!r} is unknown; choose one of {', '.join(CONTROLLERS)}."
@@ -45,9 +45,8 @@ def build_controller(name: str, scenario, loop) -> RealTimeController:
     robot, gains, ref = scenario.nominal, scenario.gains, scenario.reference
     if name in ("dsc", "dsc-full-state"):
         cls = RealTimeDSC if name == "dsc" else FullStateDSC
-        limit = resolve_torque_limit(loop, robot) if loop.limit_known else None
         return cls(robot, gains, ref, rate=loop.rate, discretisation=loop.discretisation,
-                   substeps=loop.substeps, torque_limit=limit)  # fmt: skip
+                   substeps=loop.substeps, observe_applied=loop.limit_known)  # fmt: skip
     if name == "dsc-aw":
         return AntiWindupDSC(robot, gains, ref, rate=loop.rate,
                              torque_limit=resolve_torque_limit(loop, robot),

@@ -11,9 +11,11 @@ whose inputs are themselves affine in [y, r]. So with X = [y, r, w_p, w_o, w_c]:
 
     pinocchio inputs = P @ [y, r]          ẏ = E @ X          u = U @ X
 
-P, E, U are built once from the gains and the flexible-joint parameters; every (n, n) block of
-them is diagonal (gains and parameters act joint by joint, the coupling is inside Pinocchio),
-so they are applied as compiled block-diagonal kernels (:mod:`fjrobots._kernels`), O(blocks n).
+P, E, U are built once (:func:`loop_maps`): the observer and law rows from the one description
+of the law, :func:`fjrobots.control.law.law_forms` (shared with the real-time fast path), the
+plant rows here. Every (n, n) block of them is diagonal (gains and parameters act joint by
+joint, the coupling is inside Pinocchio), so they are applied as compiled block-diagonal
+kernels (:mod:`fjrobots.control.kernels`), O(blocks n).
 One evaluation is two such kernels and three Pinocchio calls; a batch of states (the Radau
 stages, the recorded samples) goes to Pinocchio's ``abaInParallel``/``rneaInParallel`` in one
 call each. The exact Jacobian follows from Pinocchio's analytic derivatives
@@ -32,21 +34,22 @@ import os
 import numpy as np
 import pinocchio as pin
 
+from fjrobots.control.law import FILTER_RATES, OBSERVER_RATES, ColumnLayout, law_forms
 from fjrobots.model.rigid_body import PinocchioModel
 from fjrobots.reference.joint import SinusoidReference
-from fjrobots.simulation.closed_loop import ClosedLoop
+from fjrobots.simulation.closed_loop import ClosedLoop, StateLayout
 
-__all__ = ["FusedClosedLoop", "supports_fused"]
+__all__ = ["FusedClosedLoop", "loop_maps", "supports_fused"]
 
-K = None  # fjrobots._kernels, imported on first use: numba takes ~0.2 s to import
+K = None  # fjrobots.control.kernels, imported on first use: numba takes ~0.2 s to import
 
 
-def _load_kernels():
+def _kernels():
     global K
     if K is None:
-        from fjrobots.simulation import kernels as _kernels
+        from fjrobots.control import kernels
 
-        K = _kernels
+        K = kernels
     return K
 
 
@@ -56,8 +59,8 @@ _HAS_PARALLEL = hasattr(pin, "abaInParallel") and hasattr(pin, "rneaInParallel")
 _THREADED_BATCH = 512
 _THREADS = max(1, min(2, os.cpu_count() or 1))
 
-_Y = ("q", "v", "qm", "vm", "z1", "z2", "z3", "z4", "x2f", "x3f", "x4f")
-_COLS = (*_Y, "q_d", "v_d", "w_p", "w_o", "w_c")
+#: X's blocks: the closed-loop state, the reference sample, the three rigid-body terms.
+_COLS = (*StateLayout.NAMES, "q_d", "v_d", "w_p", "w_o", "w_c")
 
 
 def supports_fused(loop: ClosedLoop) -> bool:
@@ -67,27 +70,28 @@ def supports_fused(loop: ClosedLoop) -> bool:
     )
 
 
-class _Forms:
-    """Affine forms over X = the blocks ``cols`` (n each), as (n, len(cols) n) matrices.
+def loop_maps(loop: ClosedLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The closed loop's maps (P, E, U) over X = [y, q_d, q̇_d, w_p, w_o, w_c] (16n).
 
-    ``var(name)`` is the form that picks block ``name``; forms add and scale as matrices, and
-    ``diag(vec, form)`` is diag(vec) @ form. Also used by :mod:`fjrobots.realtime`.
+    The observer and the law come from :func:`fjrobots.control.law.law_forms` (no signal cut:
+    everything expanded down to X); the plant (3)-(6) adds w_p = aba_plant(q, v, τ_p) with
+    τ_p = -F v - Km (q - qm) and J vm' = u - B vm - Km (qm - q).
+
+    Returns:
+        P (6n, 16n): the Pinocchio inputs [q, v, τ_p, v̂, τ_o, a_c]; E (11n, 16n): ẏ;
+        U (n, 16n): the torque u.
     """
-
-    def __init__(self, n: int, cols: tuple[str, ...] = _COLS) -> None:
-        self.n = n
-        self.cols = cols
-        self.width = len(cols) * n
-
-    def var(self, name: str) -> np.ndarray:
-        f = np.zeros((self.n, self.width))
-        i = self.cols.index(name) * self.n
-        f[:, i : i + self.n] = np.eye(self.n)
-        return f
-
-    @staticmethod
-    def diag(vec, form: np.ndarray) -> np.ndarray:
-        return np.asarray(vec)[:, None] * form
+    layout = ColumnLayout(loop.layout.n, _COLS)
+    law = law_forms(layout, loop.observer.gains, loop.observer.robot)
+    plant, V, d = loop.plant, layout.var, layout.diag
+    u = law.value["u_applied"]  # = u: the ideal loop applies the law's torque
+    tau_p = -d(plant.F, V("v")) - d(plant.Km, V("q") - V("qm"))
+    vm_dot = d(1.0 / plant.J, u - d(plant.B, V("vm")) - d(plant.Km, V("qm") - V("q")))
+    E = np.vstack([V("v"), V("w_p"), V("vm"), vm_dot,  # plant
+                   law.stack(OBSERVER_RATES), law.stack(FILTER_RATES)])  # fmt: skip
+    P = np.vstack([V("q"), V("v"), tau_p, law.value["v_hat"], law.value["tau_o"],
+                   law.value["a_c"]])  # fmt: skip
+    return P, E, law.value["u"]
 
 
 class FusedClosedLoop:
@@ -103,88 +107,67 @@ class FusedClosedLoop:
         self.plain = loop
         self.layout = loop.layout
         self.reference = loop.reference
-        n = self.n = loop.layout.n
-        plant, nom, g = loop.plant, loop.observer.robot, loop.observer.gains
-        self._pm, self._nm = plant.rigid.model, nom.rigid.model
+        self.n = loop.layout.n
+        self._pm, self._nm = loop.plant.rigid.model, loop.observer.robot.rigid.model
         self._pd, self._nd = self._pm.createData(), self._nm.createData()
         self.nfev = 0
         self.njev = 0
-        _load_kernels()
+        _kernels()
+        P, E, U = loop_maps(loop)
+        self._jacobian_maps(P, E)
+        self._compile(P, E, U)
+        self._workspaces()
+        # Load the compiled kernels now (~0.1 s on the first loop of a process), not mid-run.
+        self(0.0, np.zeros(11 * self.n))
+        self.stages(np.zeros(3), np.zeros((3, 11 * self.n)))
+        self.nfev = 0
 
-        F = _Forms(n)
-        V = {k: F.var(k) for k in _COLS}
-
-        def d(vec, form):  # diag(vec) @ form
-            return np.asarray(vec)[:, None] * form
-
-        x1t = V["q"] - V["z1"]
-        x3t = V["qm"] - V["z3"]
-        v_hat = V["z2"] + g.l1 * x1t
-        vm_hat = V["z4"] + g.l2 * x3t
-        x2_bar = -g.k1 * (V["q"] - V["q_d"]) + V["v_d"]
-        x2f_dot = (x2_bar - V["x2f"]) / g.tau2
-        a_c = -g.k2 * (v_hat - V["x2f"]) + x2f_dot
-        tau_p = -d(plant.F, V["v"]) - d(plant.Km, V["q"] - V["qm"])
-        tau_o = -d(nom.F, v_hat) - d(nom.Km, V["q"] - V["qm"]) + g.D2 * x1t
-        x3_bar = V["q"] + d(1.0 / nom.Km, V["w_c"] + d(nom.F, v_hat) - g.D2 * x1t)
-        x3f_dot = (x3_bar - V["x3f"]) / g.tau3
-        x4_bar = -g.k3 * (V["qm"] - V["x3f"]) + x3f_dot
-        x4f_dot = (x4_bar - V["x4f"]) / g.tau4
-        u = (d(nom.B, vm_hat) + d(nom.Km, V["qm"] - V["q"])
-             + d(nom.J, -g.k4 * (vm_hat - V["x4f"]) - g.D4 * x3t + x4f_dot))  # fmt: skip
-        vm_dot = d(1.0 / plant.J, u - d(plant.B, V["vm"]) - d(plant.Km, V["qm"] - V["q"]))
-        z4_dot = d(1.0 / nom.J, u - d(nom.B, vm_hat) - d(nom.Km, V["qm"] - V["q"])) + (
-            g.D4 + g.l2 * g.D3
-        ) * x3t
-        E = np.vstack([
-            V["v"], V["w_p"], V["vm"], vm_dot,  # plant
-            v_hat + g.D1 * x1t, V["w_o"] + g.l1 * g.D1 * x1t,  # observer z1, z2
-            vm_hat + g.D3 * x3t, z4_dot,  # observer z3, z4
-            x2f_dot, x3f_dot, x4f_dot,  # filters
-        ])  # fmt: skip
-        P = np.vstack([V["q"], V["v"], tau_p, v_hat, tau_o, a_c])
+    def _jacobian_maps(self, P: np.ndarray, E: np.ndarray) -> None:
+        """The maps' parts the exact Jacobian uses: P on y, E on [y, r] and on w."""
+        n = self.n
         m = 13 * n  # P only reads [y, r]
         assert not P[:, m:].any()
-        self._P = np.ascontiguousarray(P[:, :m])
+        self._P_y = np.ascontiguousarray(P[:, : 11 * n])
         self._E_yr = np.ascontiguousarray(E[:, :m])
         self._E_w = np.ascontiguousarray(E[:, m:])
-        self._P_y = np.ascontiguousarray(self._P[:, : 11 * n])
-        # The hot path: X = [y, r, w] per state, P, E, U as block-diagonal kernels over it.
-        # For a SinusoidReference, r = [cos(ω t + φ), sin(ω t + φ), 1] (3n) and the maps
-        # absorb q_d = offset + A cos, q̇_d = -A ω sin: sampling is then one multiply-add and
-        # one cos over 2n angles (sin x = cos(x - π/2)), written straight into X.
-        ref = self.reference
+
+    def _compile(self, P: np.ndarray, E: np.ndarray, U: np.ndarray) -> None:
+        """The maps as block-diagonal coefficients over X's blocks (y 11, r 2 or 3, w 3).
+
+        For a SinusoidReference, r = [cos(ω t + φ), sin(ω t + φ), 1] (3n) and the maps
+        absorb q_d = offset + A cos, q̇_d = -A ω sin: sampling is then one multiply-add and one
+        cos over 2n angles (sin x = cos(x - π/2)), written straight into X.
+        """
+        n, ref = self.n, self.reference
         self._sinusoid = type(ref) is SinusoidReference
-        Pf, Ef, Uf = P, E, u
+        m = 13 * n
+        self._omega2 = self._phase2 = np.zeros(2 * n)
         if self._sinusoid:
+
             def fold(M):
                 qd, vd = M[:, 11 * n : 12 * n], M[:, 12 * n : 13 * n]
                 return np.hstack([M[:, : 11 * n], qd * ref.amplitude,
                                   vd * (-ref.amplitude * ref.omega), qd * ref.offset,
                                   M[:, 13 * n :]])  # fmt: skip
 
-            Pf, Ef, Uf = fold(P), fold(E), fold(u)
+            P, E, U = fold(P), fold(E), fold(U)
             m = 14 * n
             self._omega2 = np.concatenate((ref.omega, ref.omega))
             self._phase2 = np.concatenate((ref.phase, ref.phase - np.pi / 2))
-        assert not Pf[:, m:].any()
-        # The compiled kernels' form of the maps over X's blocks (y 11, r 3 or 2, w 3).
+        assert not P[:, m:].any()
         self._nblocks = m // n + 3
         self._wb = m // n
-        self._CP = K.block_diagonal(Pf[:, :m], n)
-        self._CE = K.block_diagonal(Ef, n)
-        self._CU = K.block_diagonal(Uf, n)
-        if not self._sinusoid:
-            self._omega2 = self._phase2 = np.zeros(2 * n)
+        self._CP = K.block_diagonal(P[:, :m], n)
+        self._CE = K.block_diagonal(E, n)
+        self._CU = K.block_diagonal(U, n)
+
+    def _workspaces(self) -> None:
+        n = self.n
         self._pools: dict = {}  # threads -> Pinocchio ModelPools (plant, nominal)
         self._t1 = np.empty(1)
         X1, p1 = np.empty((1, self._nblocks, n)), np.empty((6, n, 1))
         self._ws1 = (X1, p1, tuple(p1[i, :, 0] for i in range(6)))
         self._ws: dict = {}  # batch size -> (X, p, views of p): workspaces of _batch
-        # Load the compiled kernels now (~0.1 s on the first loop of a process), not mid-run.
-        self(0.0, np.zeros(11 * n))
-        self.stages(np.zeros(3), np.zeros((3, 11 * n)))
-        self.nfev = 0
 
     # --- fun(t, y) -----------------------------------------------------------------------
     def _inputs(self, t: float, y: np.ndarray) -> tuple:
@@ -220,7 +203,7 @@ class FusedClosedLoop:
     def _batch(self, ts: np.ndarray, Y: np.ndarray, C_out: np.ndarray) -> np.ndarray:
         """C_out applied to X = [y_i, r(t_i), w_i] for b states at once, shape (b, rows n).
 
-        The affine maps run as compiled block-diagonal kernels (:mod:`fjrobots._kernels`),
+        The affine maps run as compiled block-diagonal kernels (:mod:`fjrobots.control.kernels`),
         the three rigid-body terms as Pinocchio's ``abaInParallel``/``rneaInParallel`` (or
         ``aba``/``rnea`` for a single state).
 

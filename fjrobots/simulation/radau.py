@@ -16,7 +16,7 @@ about 200 µs per step against ~30 µs of right-hand side:
   ``stages(ts (s,), Y (s, m)) -> F (s, m)`` (the fused closed loop does it with Pinocchio's
   ``abaInParallel``/``rneaInParallel``), instead of s;
 - the per-step algebra (Newton update with the LU solves, error estimate, dense output and
-  sampling) runs in compiled kernels (:mod:`fjrobots._kernels`, numba), the LU
+  sampling) runs in compiled kernels (:mod:`fjrobots.simulation.radau_kernels`, numba), the LU
   factorisations in LAPACK (``getrf``), without ``scipy.linalg``'s input checks;
 - scalars stay Python floats, buffers are reused.
 
@@ -161,7 +161,7 @@ class RadauResult:
 def load_kernels(s: int = 3) -> None:
     """Load (or, once per installation, compile) the compiled kernels the s-stage integrator
     uses, by calling each on a one-state system: ~0.2 s on the first call in a process."""
-    from fjrobots.simulation import kernels as K
+    from fjrobots.simulation import radau_kernels as K
 
     tab = tableau(s)
     m = 1
@@ -219,7 +219,7 @@ def radau_integrate(
     Returns:
         A :class:`RadauResult`; on failure ``y`` holds the samples reached.
     """
-    from fjrobots.simulation import kernels as K  # numba: imported on first use
+    from fjrobots.simulation import radau_kernels as K  # numba: imported on first use
 
     y = np.array(y0, dtype=float)
     t_out = np.ascontiguousarray(t_out, dtype=float)

@@ -85,14 +85,16 @@ class RealisticLoop:
         torque_limit: |u_i| <= limit_i applied to the plant [N m]: ``None`` (no limit), a
             positive number, a list of n positive numbers, or ``"urdf"`` (the URDF's
             ``effort`` limits, Pinocchio backend).
-        limit_known: Whether the DSC is told the torque limit. False (default, the paper's
-            controller, which knows nothing of limits): the actuator clips the torque outside
-            the controller, whose observer integrates the unclipped command. True: the DSC
-            clips its own command and its observer integrates the clipped torque (the true
-            one). Measured on the paper's arm (benchmarks/README.md), True is *less* robust:
-            with a correct motor-velocity estimate the saturated law winds up (its filters
-            and surfaces keep demanding) and diverges for limits of 300-1000 N m, where the
-            unaware one, whose observer believes the motor obeyed, recovers.
+        limit_known: Whether the DSC (built by name) listens to the applied torque. The
+            loop clips the command to the limit and reports the result to every controller
+            (``applied``). False (default, the paper's controller, which knows nothing of
+            limits): the DSC's observer integrates its unclipped command. True: it integrates
+            the clipped torque (the true one). A ready controller object keeps its own
+            setting (``RealTimeDSC(observe_applied=...)``). Measured on the paper's arm
+            (benchmarks/README.md), True is *less* robust: with a correct motor-velocity
+            estimate the saturated law winds up (its filters and surfaces keep demanding) and
+            diverges for limits of 300-1000 N m, where the unaware one, whose observer
+            believes the motor obeyed, recovers.
         torque_rate_limit: |du_i/dt| <= R_i applied to the plant [N m/s]: ``None`` (no limit),
             a positive number or n of them. The actuator moves the held torque by at most
             R_i / rate per sample (the first sample is limited in magnitude only).
@@ -361,10 +363,9 @@ def simulate_sampled(
             elif k == 0:
                 ctrl.reset(q_m, qm_m, t, **({} if soft else {"z": init["z"]}))
             if ctrl.uses_true_velocity:
-                u_out = ctrl.step(t, q_m, qm_m, v=v_true, vm=vm_true)
+                u_cmd = ctrl.step(t, q_m, qm_m, v=v_true, vm=vm_true)
             else:
-                u_out = ctrl.step(t, q_m, qm_m)
-            u_cmd = getattr(ctrl, "last_command", u_out)  # before the controller's own limits
+                u_cmd = ctrl.step(t, q_m, qm_m)
             if not np.all(np.isfinite(u_cmd)):
                 i = int(np.argmin(np.isfinite(u_cmd)))
                 raise SimulationDivergedError(
@@ -372,11 +373,12 @@ def simulate_sampled(
                     f"t = {t:.6g} s. Check the gains, the rate and the discretisation.",
                     t=t, variable=f"u[{i}]", value=float(u_cmd[i]),
                 )  # fmt: skip
-            u_app = u_out
+            u_app = u_cmd
             if rate_limit is not None and k > 0:
                 u_app = np.clip(u_app, u_hold - rate_limit * dt, u_hold + rate_limit * dt)
             if limit is not None:
                 u_app = np.clip(u_app, -limit, limit)
+            ctrl.applied(u_app)  # what the actuators do: an observer may integrate it
             X[k], U[k], UC[k], QM[k], QMM[k] = x, u_app, u_cmd, q_m, qm_m
             VH[k], VMH[k] = ctrl.estimates()
             Z[k], XF[k] = ctrl.internal_state()

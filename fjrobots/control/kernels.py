@@ -1,0 +1,161 @@
+"""Compiled (numba) kernels that apply the law's affine maps (:mod:`fjrobots.control.law`).
+
+Plain array arithmetic with no model knowledge: the fused closed loop
+(:mod:`fjrobots.simulation.fused`) and the real-time fast path
+(:mod:`fjrobots.control.realtime`) keep the meaning of their maps. A Python call into NumPy
+costs about 1 µs whatever the size of a 33-element array; one of these kernels replaces ten to
+twenty such calls. ``cache=True`` keeps the machine code on disk after the first run (a few
+seconds of compilation, once per installation). Import this module on first use only (numba
+takes ~0.2 s to import): ``import fjrobots`` must not import numba.
+
+Block-diagonal maps: a matrix M made of (n, n) blocks that are all diagonal is stored as
+C[i, j, k] = M[i n + k, j n + k], shape (row blocks, column blocks, n), and applied to a
+batch of b vectors X (b, column blocks, n) as out[s, i, k] = sum_j C[i, j, k] X[s, j, k].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "block_diagonal",
+    "loop_inputs",
+    "loop_output",
+    "loop_outputs",
+    "rt_euler",
+    "rt_rates",
+    "rt_sinusoid",
+    "rt_stage",
+]
+
+
+def block_diagonal(M: np.ndarray, n: int) -> np.ndarray:
+    """C[i, j, k] = M[i n + k, j n + k] for a matrix of diagonal (n, n) blocks.
+
+    Raises:
+        ValueError: a block has an off-diagonal entry (the map couples joints).
+    """
+    rb, cb = M.shape[0] // n, M.shape[1] // n
+    if M.shape != (rb * n, cb * n):
+        raise ValueError(f"matrix of shape {M.shape} is not made of ({n}, {n}) blocks")
+    blocks = M.reshape(rb, n, cb, n)
+    k = np.arange(n)
+    C = np.ascontiguousarray(blocks[:, k, :, k].transpose(1, 2, 0))
+    off = blocks.copy()
+    off[:, k, :, k] = 0.0
+    if off.any():
+        raise ValueError("a block of the map is not diagonal")
+    return C
+
+
+# --- the fused closed loop -----------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _row(C, X, s, i, k):  # pragma: no cover - compiled
+    """(C X[s])[i, k] = sum_j C[i, j, k] X[s, j, k]."""
+    acc = 0.0
+    for j in range(C.shape[1]):
+        acc += C[i, j, k] * X[s, j, k]
+    return acc
+
+
+@njit(cache=True)
+def loop_inputs(X, Y, ts, omega2, phase2, sinusoid, CP, p):  # pragma: no cover - compiled
+    """Fill X (b, blocks, n) with the states Y (b, 11n) and, for a sinusoid reference,
+    [cos(omega2 t + phase2), 1] in blocks 11..13; then p[i, k, s] = (CP X[s])[i, k]:
+    the Pinocchio inputs, shape (6, n, b)."""
+    b, _, n = X.shape
+    for s in range(b):
+        for j in range(11):
+            for k in range(n):
+                X[s, j, k] = Y[s, j * n + k]
+        if sinusoid:
+            for j in range(2):
+                for k in range(n):
+                    X[s, 11 + j, k] = np.cos(omega2[j * n + k] * ts[s] + phase2[j * n + k])
+            for k in range(n):
+                X[s, 13, k] = 1.0
+    for s in range(b):
+        for i in range(CP.shape[0]):
+            for k in range(n):
+                p[i, k, s] = _row(CP, X, s, i, k)
+
+
+@njit(cache=True)
+def loop_outputs(X, wb, wp, wo, wc, CE, out):  # pragma: no cover - compiled
+    """Put the rigid-body terms wp, wo, wc (n, b) in X's blocks wb, wb+1, wb+2; then
+    out[s, i n + k] = (CE X[s])[i, k], shape (b, rows n)."""
+    b, _, n = X.shape
+    for s in range(b):
+        for k in range(n):
+            X[s, wb, k] = wp[k, s]
+            X[s, wb + 1, k] = wo[k, s]
+            X[s, wb + 2, k] = wc[k, s]
+    for s in range(b):
+        for i in range(CE.shape[0]):
+            for k in range(n):
+                out[s, i * n + k] = _row(CE, X, s, i, k)
+
+
+@njit(cache=True)
+def loop_output(X, wb, wp, wo, wc, CE, out):  # pragma: no cover - compiled
+    """:func:`loop_outputs` for one state: X (1, blocks, n), wp, wo, wc (n,), out (rows n,)."""
+    n = X.shape[2]
+    for k in range(n):
+        X[0, wb, k] = wp[k]
+        X[0, wb + 1, k] = wo[k]
+        X[0, wb + 2, k] = wc[k]
+    for i in range(CE.shape[0]):
+        for k in range(n):
+            out[i * n + k] = _row(CE, X, 0, i, k)
+
+
+# --- the real-time controller's fast path (fjrobots.control.realtime) ------------------------
+@njit(cache=True)
+def rt_rates(X, CP, CA, neg_k1, tau2, iq, iqd, ivd, ix2f, ix2fd, p):  # pragma: no cover
+    """The law's first stages on X (1, blocks, n): p[:2] = [v̂; τ_o] = CP X; then
+    x̄2 = -k1 (q - q_d) + q̇_d and ẋ2f = (x̄2 - x2f) / tau2 (the plain law's very operations,
+    blocks iq, iqd, ivd, ix2f) into block ix2fd; then a_c = CA X into p[2]."""
+    n = X.shape[2]
+    for i in range(2):
+        for k in range(n):
+            p[i, k] = _row(CP, X, 0, i, k)
+    for k in range(n):
+        x2_bar = neg_k1 * (X[0, iq, k] - X[0, iqd, k]) + X[0, ivd, k]
+        X[0, ix2fd, k] = (x2_bar - X[0, ix2f, k]) / tau2
+    for k in range(n):
+        p[2, k] = _row(CA, X, 0, 0, k)
+
+
+@njit(cache=True)
+def rt_stage(X, C, first):  # pragma: no cover - compiled
+    """Row block i of C X into X's block first + i, row after row (a row may read the blocks
+    the rows before it filled)."""
+    n = X.shape[2]
+    for i in range(C.shape[0]):
+        for k in range(n):
+            X[0, first + i, k] = _row(C, X, 0, i, k)
+
+
+@njit(cache=True)
+def rt_euler(X, CE, h, dw):  # pragma: no cover - compiled
+    """w += h ẇ with ẇ = CE X: the controller state in blocks 0..rows-1."""
+    n = X.shape[2]
+    rows = CE.shape[0]
+    for i in range(rows):
+        for k in range(n):
+            dw[i * n + k] = _row(CE, X, 0, i, k) * h
+    for i in range(rows):
+        for k in range(n):
+            X[0, i, k] = X[0, i, k] + dw[i * n + k]
+
+
+@njit(cache=True)
+def rt_sinusoid(X, t, omega, phase, offset, amp, neg_amp_omega, iqd, ivd):  # pragma: no cover
+    """q_d = offset + amp cos(omega t + phase), q̇_d = (-amp omega) sin(...) into blocks
+    iqd, ivd (SinusoidReference.sample's operations)."""
+    n = X.shape[2]
+    for k in range(n):
+        arg = t * omega[k] + phase[k]
+        X[0, iqd, k] = offset[k] + amp[k] * np.cos(arg)
+        X[0, ivd, k] = neg_amp_omega[k] * np.sin(arg)
