@@ -69,7 +69,7 @@ import numpy as np
 from fjrobots._validation import vector
 from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.gains import Gains
-from fjrobots.control.law import FILTER_RATES, OBSERVER_RATES, ColumnLayout, law_forms
+from fjrobots.control import law
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.reference.joint import Reference, SinusoidReference
@@ -370,15 +370,15 @@ def fast_path_maps(gains: Gains, robot: FlexibleJointRobot) -> dict[str, np.ndar
         ``P`` [v̂, τ_o] and ``A`` a_c (the rigid-body inputs), ``S`` [x3f', x4f'] and ``U`` u
         (each restricted to the blocks filled before it), ``E`` the rates of w (7n, 17n).
     """
-    layout = ColumnLayout(robot.n, FAST_COLUMNS)
-    law = law_forms(layout, gains, robot)
-    ro, ex = layout.reads_only, law.expr
+    layout = law.ColumnLayout(robot.n, FAST_COLUMNS)
+    forms = law.law_forms(layout, gains, robot)
+    ro, ex = layout.reads_only, forms.expr
     return {
         "P": ro(np.vstack([ex["v_hat"], ex["tau_o"]]), "x2f_dot"),
         "A": ro(ex["a_c"], "w_c"),
-        "S": ro(law.stack(("x3f_dot", "x4f_dot"), values=False), "u_applied"),
+        "S": ro(forms.stack(("x3f_dot", "x4f_dot"), values=False), "u_applied"),
         "U": ro(ex["u"], "u_applied"),
-        "E": law.stack(OBSERVER_RATES + FILTER_RATES),
+        "E": forms.stack(law.OBSERVER_RATES + law.FILTER_RATES),
     }
 
 

@@ -34,7 +34,7 @@ import os
 import numpy as np
 import pinocchio as pin
 
-from fjrobots.control.law import FILTER_RATES, OBSERVER_RATES, ColumnLayout, law_forms
+from fjrobots.control import law
 from fjrobots.model.rigid_body import PinocchioModel
 from fjrobots.reference.joint import SinusoidReference
 from fjrobots.simulation.closed_loop import ClosedLoop, StateLayout
@@ -81,17 +81,17 @@ def loop_maps(loop: ClosedLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         P (6n, 16n): the Pinocchio inputs [q, v, τ_p, v̂, τ_o, a_c]; E (11n, 16n): ẏ;
         U (n, 16n): the torque u.
     """
-    layout = ColumnLayout(loop.layout.n, _COLS)
-    law = law_forms(layout, loop.observer.gains, loop.observer.robot)
+    layout = law.ColumnLayout(loop.layout.n, _COLS)
+    forms = law.law_forms(layout, loop.observer.gains, loop.observer.robot)
     plant, V, d = loop.plant, layout.var, layout.diag
-    u = law.value["u_applied"]  # = u: the ideal loop applies the law's torque
+    u = forms.value["u_applied"]  # = u: the ideal loop applies the law's torque
     tau_p = -d(plant.F, V("v")) - d(plant.Km, V("q") - V("qm"))
     vm_dot = d(1.0 / plant.J, u - d(plant.B, V("vm")) - d(plant.Km, V("qm") - V("q")))
     E = np.vstack([V("v"), V("w_p"), V("vm"), vm_dot,  # plant
-                   law.stack(OBSERVER_RATES), law.stack(FILTER_RATES)])  # fmt: skip
-    P = np.vstack([V("q"), V("v"), tau_p, law.value["v_hat"], law.value["tau_o"],
-                   law.value["a_c"]])  # fmt: skip
-    return P, E, law.value["u"]
+                   forms.stack(law.OBSERVER_RATES), forms.stack(law.FILTER_RATES)])  # fmt: skip
+    P = np.vstack([V("q"), V("v"), tau_p, forms.value["v_hat"], forms.value["tau_o"],
+                   forms.value["a_c"]])  # fmt: skip
+    return P, E, forms.value["u"]
 
 
 class FusedClosedLoop:

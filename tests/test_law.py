@@ -1,0 +1,139 @@
+"""The one description of the law (fjrobots.control.law) and the two fast paths built from it.
+
+Both fast paths (the fused closed loop, the real-time DSC's fast path) must follow the plain
+observer/controller code (the readable reference) whatever the gains: change any one gain
+and both still agree with the plain law, and do change (the gain is not ignored). An edit of
+the law in ``law_forms`` reaches both fast paths at once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import fjrobots as fj
+from fjrobots.control import law
+from fjrobots.control.realtime import FAST_COLUMNS, fast_path_maps
+from fjrobots.simulation.fused import FusedClosedLoop
+
+BASE = fj.Gains(l1=25.0, l2=20.0, D1=5.0, D2=1.5, D3=4.0, D4=0.7, k1=130.0, k2=15.0,
+                k3=5.0, k4=120.0, tau2=1e-3, tau3=2e-3, tau4=3e-3)  # fmt: skip
+
+
+def _scenario(gains):
+    robot = fj.paper_robot(F=[0.3, 0.2, 0.1])
+    return fj.Scenario(robot=robot, gains=gains, reference=fj.SinusoidReference.paper(),
+                       initial=fj.InitialState(q=0.5))  # fmt: skip
+
+
+def _fused_vs_plain(gains, rng):
+    """Largest relative gap between the fused and the plain rhs and torque at random
+    states, and the fused outputs (to see that a gain change changes them)."""
+    plain = fj.simulation.build_closed_loop(_scenario(gains))
+    fused = FusedClosedLoop(plain)
+    gap, outs = 0.0, []
+    for _ in range(5):
+        y, t = rng.normal(size=plain.layout.size), rng.uniform(0, 10)
+        a, b = plain(t, y), fused(t, y)
+        u_p, u_f = plain.control(t, y)[0], fused.torque(t, y)
+        gap = max(gap, np.abs(a - b).max() / np.abs(a).max(),
+                  np.abs(u_p - u_f).max() / np.abs(u_p).max())  # fmt: skip
+        outs.append(np.concatenate((b, u_f)))
+    return gap, np.concatenate(outs)
+
+
+def _realtime(gains, fast, steps=60):
+    """Torques and internal states of RealTimeDSC over ``steps`` calls at 1 kHz, with
+    measurements near the reference and a clipped torque reported back."""
+    sc = _scenario(gains)
+    c = fj.RealTimeDSC(sc.nominal, gains, sc.reference, fast=fast)
+    assert c.fast == fast
+    out = []
+    for k in range(steps):
+        t = k * 1e-3
+        q = np.asarray(sc.reference.sample(t).q) + 0.01 * np.sin(3 * t + np.arange(3))
+        qm = q + 0.02 * np.cos(5 * t + np.arange(3))
+        if k == 0:
+            c.reset(q, qm, t)
+        u = c.step(t, q, qm)
+        c.applied(np.clip(u, -300.0, 300.0))
+        out.append(np.concatenate((u, *c.internal_state())))
+    return np.array(out)
+
+
+GAIN_NAMES = [f for f in BASE.as_dict()]
+
+
+@pytest.mark.parametrize("name", GAIN_NAMES)
+def test_both_fast_paths_follow_the_plain_law_when_one_gain_changes(name, rng):
+    changed = BASE.replace(**{name: 1.3 * getattr(BASE, name)})
+    gap, out = _fused_vs_plain(changed, np.random.default_rng(1))
+    _, out_base = _fused_vs_plain(BASE, np.random.default_rng(1))
+    assert gap < 1e-10
+    # the gain acts: it moves the outputs 100 times more than fused and plain differ
+    assert np.abs(out - out_base).max() > 100 * max(gap, 1e-16) * np.abs(out_base).max()
+    fast, plain = _realtime(changed, True), _realtime(changed, False)
+    scale = np.abs(plain).max(axis=0) + 1e-300
+    rt_gap = (np.abs(fast - plain) / scale).max()
+    assert rt_gap < 1e-9
+    base = _realtime(BASE, True)
+    assert (np.abs(fast - base) / scale).max() > 100 * max(rt_gap, 1e-16)
+
+
+def test_an_edit_of_the_law_reaches_both_fast_paths(monkeypatch, rng):
+    """Add 0.5 x̃3 to the torque u in ``law_forms`` only: the fused loop's torque and the
+    real-time fast path's command both move by exactly that (the plain code does not)."""
+    sc = _scenario(BASE)
+    plain = fj.simulation.build_closed_loop(sc)
+    before = FusedClosedLoop(plain)
+    q, qm = np.full(3, 0.4), np.full(3, 0.45)
+    rt_before = fj.RealTimeDSC(sc.nominal, BASE, sc.reference)
+    rt_before.reset(q, qm, z=np.concatenate((q, np.zeros(3), qm - 0.01, np.zeros(3))))
+    original = law.law_forms
+
+    def edited(layout, gains, robot):
+        f = original(layout, gains, robot)
+        f.expr["u"] = f.expr["u"] + 0.5 * f.value["x3t"]
+        f.value["u"] = f.expr["u"] if "u" not in layout.cols else f.value["u"]
+        return f
+
+    monkeypatch.setattr(law, "law_forms", edited)
+    after = FusedClosedLoop(plain)
+    rt_after = fj.RealTimeDSC(sc.nominal, BASE, sc.reference)
+    z0 = np.concatenate((q, np.zeros(3), qm - 0.01, np.zeros(3)))
+    rt_after.reset(q, qm, z=z0)
+    y = rng.normal(size=plain.layout.size)
+    x3t = y[2 * 3 : 3 * 3] - y[6 * 3 : 7 * 3]  # qm - z3
+    u0 = before.torque(0.3, y)
+    np.testing.assert_allclose(after.torque(0.3, y) - u0, 0.5 * x3t, rtol=0,
+                               atol=1e-13 * np.abs(u0).max())  # fmt: skip
+    np.testing.assert_allclose(rt_after.step(0.0, q, qm) - rt_before.step(0.0, q, qm),
+                               np.full(3, 0.5 * 0.01), rtol=1e-9, atol=1e-9)  # fmt: skip
+
+
+def test_the_elementwise_x2_stage_is_the_laws_x2f_rate(rng):
+    """The real-time kernel computes x̄2, x2f' elementwise (for rounding); it must be the
+    law's affine x2f_dot."""
+    from fjrobots.control import kernels
+
+    n = 3
+    robot = fj.paper_robot()
+    layout = law.ColumnLayout(n, FAST_COLUMNS)
+    forms = law.law_forms(layout, BASE, robot)
+    X = rng.normal(size=(1, len(FAST_COLUMNS), n))
+    C = {k: kernels.block_diagonal(M, n) for k, M in fast_path_maps(BASE, robot).items()}
+    idx = tuple(FAST_COLUMNS.index(k) for k in ("q", "q_d", "v_d", "x2f", "x2f_dot"))
+    want = forms.expr["x2f_dot"] @ X.reshape(-1)
+    kernels.rt_rates(X, C["P"], C["A"], -BASE.k1, BASE.tau2, *idx, np.zeros((3, n)))
+    np.testing.assert_allclose(X[0, idx[-1]], want, rtol=1e-12, atol=1e-9)
+
+
+def test_layout_checks():
+    with pytest.raises(ValueError, match="input columns"):
+        law.law_forms(law.ColumnLayout(2, ("q", "qm")), BASE, fj.paper_robot())
+    with pytest.raises(ValueError, match="repeat"):
+        law.ColumnLayout(2, ("q", "q"))
+    lay = law.ColumnLayout(2, ("a", "b", "c"))
+    with pytest.raises(ValueError, match=r"\['c'\]"):
+        lay.reads_only(lay.var("a") + lay.var("c"), "b")
+    np.testing.assert_array_equal(lay.reads_only(lay.var("a"), "b"), np.eye(2, 2))
