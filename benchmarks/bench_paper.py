@@ -11,7 +11,6 @@ import argparse
 import platform
 import timeit
 
-import fjrobots.fused
 import numpy as np
 import pinocchio as pin
 
@@ -56,10 +55,10 @@ def main() -> None:
                          per_call_us(lambda loop=loop, y0=y0: loop(0.1, y0)), None, None))
         walls, nfev = [], 0
         for _ in range(args.repeat):
-            r = fj.simulate(scenario, fused=fused)
+            r = fj.simulate(scenario, fast=fused)
             walls.append(r.stats["wall_time"])
             nfev = r.stats["nfev"]
-        jac = "exact jac" if r.stats["fused"] else "f.d. jac"
+        jac = "exact jac" if r.stats["fast"] else "f.d. jac"
         rows.append((f"{label}: {args.t_final:g} s run ({r.stats['method']}, {jac})", None,
                      min(walls), nfev))  # fmt: skip
 

@@ -105,7 +105,7 @@ def run_rows(repeat: int, accuracy: bool) -> tuple[list[tuple], dict]:
         "fjrobots.simulate (own Radau, fused loop)": lambda: fj.simulate(s),
         "fjrobots.simulate, method Radau9 (order 9), rtol 1e-7": lambda: fj.simulate(s9),
         "scipy Radau, same fused loop + exact Jacobian": lambda: _scipy_radau_on_fused(s),
-        "naive: ClosedLoop + scipy Radau, f.d. Jacobian": lambda: fj.simulate(s, fused=False),
+        "naive: ClosedLoop + scipy Radau, f.d. Jacobian": lambda: fj.simulate(s, fast=False),
     }
     out, results = [], {}
     for name, fn in runs.items():

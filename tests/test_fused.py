@@ -96,9 +96,9 @@ def test_jacobian_against_central_differences(pair, rng):
 
 def test_fused_and_plain_runs_agree():
     s = fj.paper_scenario(t_final=0.5)
-    a = fj.simulate(s, fused=True)
-    b = fj.simulate(s, fused=False)
-    assert a.stats["fused"] and not b.stats["fused"]
+    a = fj.simulate(s, fast=True)
+    b = fj.simulate(s, fast=False)
+    assert a.stats["fast"] and not b.stats["fast"]
     assert np.abs(a.q - b.q).max() < 1e-8
     late = a.t > 0.25
     assert np.abs(a.u[late] - b.u[late]).max() < 0.05

@@ -206,7 +206,7 @@ def test_radau9_off_the_fused_path_runs_scipys_radau():
     """The default method needs the fused loop's Jacobian; elsewhere the run says it used
     scipy's 3-stage Radau, and agrees with the fused Radau9 run."""
     s = fj.paper_scenario(t_final=0.1, integrator=fj.IntegratorOptions(method="Radau9"))
-    plain = fj.simulate(s, fused=False)
+    plain = fj.simulate(s, fast=False)
     assert plain.stats["method"] == "Radau"
     assert plain.stats["integrator"] == "scipy.integrate.Radau"
     fused = fj.simulate(s)

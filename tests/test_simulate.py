@@ -197,9 +197,9 @@ def test_lapack_direct_radau_is_scipys_radau(monkeypatch):
 
     sim = importlib.import_module("fjrobots.simulation.simulate")
     s = fj.paper_scenario(t_final=0.05)
-    lean = fj.simulate(s, fused=False)
+    lean = fj.simulate(s, fast=False)
     monkeypatch.setitem(sim._SOLVERS, "Radau", integrate.Radau)
-    plain = fj.simulate(s, fused=False)
+    plain = fj.simulate(s, fast=False)
     assert lean.stats["integrator"] == plain.stats["integrator"] == "scipy.integrate.Radau"
     assert lean.stats["nsteps"] == plain.stats["nsteps"]
     np.testing.assert_array_equal(lean.q, plain.q)

@@ -91,7 +91,7 @@ class IntegratorOptions:
     Attributes:
         method: Radau9 (default: fjrobots' 5-stage Radau IIA, order 9, :mod:`fjrobots.radau`,
             on the fused path; where that path is not available, the analytic backend or
-            ``fused=False``, scipy's 3-stage Radau runs instead at the same tolerances); Radau
+            ``fast=False``, scipy's 3-stage Radau runs instead at the same tolerances); Radau
             (implicit, L-stable, order 5; on the fused path fjrobots' own Radau IIA, scipy's
             method with batched stages and compiled algebra, elsewhere scipy's); or a
             ``scipy.integrate`` method: BDF, LSODA, RK45, DOP853, RK23. The implicit ones

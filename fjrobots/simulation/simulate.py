@@ -99,7 +99,7 @@ def simulate(
     *,
     progress: bool | Callable[[float, float], None] = False,
     throw: bool = True,
-    fused: bool = True,
+    fast: bool = True,
 ) -> SimulationResult:
     """Simulate the closed loop of ``scenario`` from t = 0 to ``scenario.t_final``.
 
@@ -111,10 +111,12 @@ def simulate(
         throw: If True (default), a diverging or failing run raises; if False it returns a
             result with ``success=False`` and ``status`` "diverged" or "failed" holding the
             samples up to the failure (all of them for an error that kept growing).
-        fused: Integrate the fused fast path (:class:`~fjrobots.simulation.fused.FusedClosedLoop`, with
-            its exact Jacobian for the implicit methods) where the models allow it; False
-            integrates the plain :class:`~fjrobots.simulation.closed_loop.ClosedLoop` (finite-difference
-            Jacobians). Both compute the same right-hand side.
+        fast: Integrate the fused fast path
+            (:class:`~fjrobots.simulation.fused.FusedClosedLoop`, with its exact Jacobian for
+            the implicit methods) where the models allow it; False integrates the plain
+            :class:`~fjrobots.simulation.closed_loop.ClosedLoop` (finite-difference
+            Jacobians). Both compute the same right-hand side. (The same switch as
+            ``RealTimeDSC(fast=...)``.)
 
     Raises:
         SimulationDivergedError: a state became non-finite or exceeded
@@ -131,7 +133,7 @@ def simulate(
     T = float(scenario.t_final)
 
     fun, jac = loop, None
-    if fused and supports_fused(loop):
+    if fast and supports_fused(loop):
         fun = _fused_loop(loop, y0, 5 if opts.method == "Radau9" else 3,
                           radau=opts.method in ("Radau", "Radau9"))  # fmt: skip
         jac = fun.jac if opts.method in ("Radau", "BDF", "LSODA") else None
@@ -162,7 +164,7 @@ def simulate(
     wall = time.perf_counter() - wall0  # integration and recording
     stats = {
         "nfev": int(fun.nfev),
-        "fused": fun is not loop,
+        "fast": fun is not loop,
         **solver_stats,
         "wall_time": wall,
         "method": opts.method,
