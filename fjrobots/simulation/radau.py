@@ -219,197 +219,252 @@ def radau_integrate(
     Returns:
         A :class:`RadauResult`; on failure ``y`` holds the samples reached.
     """
-    from fjrobots.simulation import radau_kernels as K  # numba: imported on first use
-
-    y = np.array(y0, dtype=float)
-    t_out = np.ascontiguousarray(t_out, dtype=float)
-    m = y.size
     if stages is None:
 
         def stages(ts: np.ndarray, Y: np.ndarray) -> np.ndarray:
             return np.stack([fun(float(ts[i]), Y[i]) for i in range(Y.shape[0])])
 
-    tab = tableau(s)
-    C, T, TI, MU, E, P = tab.C, tab.T, tab.TI, tab.MU, tab.E, tab.P
-    MU_REAL, mu_pairs, NEWTON_MAXITER = float(MU[0, 0]), tab.mu_pairs, tab.newton_maxiter
-    expo = 1.0 / (s + 1)  # the error estimate is O(h^(s+1))
-    znorm = tab.newton_norm_in_z
+    run = _RadauRun(fun, jac, stages, y0, t_out, rtol=rtol, atol=atol, max_step=max_step,
+                    on_step=on_step, s=s)  # fmt: skip
+    return run.run()
 
-    nfev = njev = nlu = nsteps = nrej = 0
-    t = float(t_out[0])
-    t_bound = float(t_out[-1])
-    ys = np.empty((t_out.size, m))
-    ys[0] = y
-    k = 1  # next sample to fill
-    eye = np.eye(m)
-    dgetrf, zgetrf = lapack.dgetrf, lapack.zgetrf
 
-    f = fun(t, y)
-    nfev += 1
-    J = jac(t, y)
-    njev += 1
-    newton_tol = max(10 * EPS / rtol, min(0.03, rtol**0.5))
+class _RadauRun:
+    """One :func:`radau_integrate` call: its constants, buffers and step state.
 
-    interval = t_bound - t
-    if interval <= 0.0:
-        return RadauResult(ys[:1], True, "", {"nfev": 1, "njev": 1, "nlu": 0, "nsteps": 0})
-    # Initial step (Hairer, Norsett & Wanner I, II.4; as scipy's select_initial_step, order 3).
-    scale = atol + np.abs(y) * rtol
-    d0, d1 = _rms(y / scale), _rms(f / scale)
-    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
-    h0 = min(h0, interval)
-    f1 = fun(t + h0, y + h0 * f)
-    nfev += 1
-    d2 = _rms((f1 - f) / scale) / h0
-    if d1 <= 1e-15 and d2 <= 1e-15:
-        h1 = max(1e-6, h0 * 1e-3)
-    else:
-        h1 = (0.01 / max(d1, d2)) ** expo
-    h_abs = min(100 * h0, h1, interval, max_step)
+    The steps of the algorithm are the methods: :meth:`_first_step` (the initial step size),
+    :meth:`_factor` (the LU factors for h), :meth:`_newton` (the simplified Newton iteration
+    on the collocation system), :meth:`_solve` (Newton with a Jacobian refresh on failure),
+    :meth:`_step` (one accepted step: shrink on Newton failure, reject on the error estimate),
+    :meth:`_accept` (advance, next step size, dense output, sampling).
+    """
 
-    h_abs_old: float | None = None
-    err_old: float | None = None
-    LU: tuple | None = None  # LU factors of MU_REAL/h I - J and of mu_p/h I - J per pair
-    h_lu = 0.0  # the h they were made for
-    current_jac = True
-    Q = np.empty((0, s))  # the last step's collocation polynomial (m, s); none yet
-    Qn = np.empty((m, s))
-    t_old = h_last = 1.0
-    y_old = y
-    W, Y, dW = np.empty((s, m)), np.empty((s, m)), np.empty((s, m))
-    ts, inv_scale, mh = np.empty(s), np.empty(m), np.empty((s, s))
-    npairs = len(mu_pairs)
-    lcs = np.empty((npairs, m, m), dtype=complex)
-    pcs = np.empty((npairs, m), dtype=np.int32)
-    y_new, ZE, error = np.empty(m), np.empty(m), np.empty(m)
+    def __init__(self, fun, jac, stages, y0, t_out, *, rtol, atol, max_step, on_step, s):
+        from fjrobots.simulation import radau_kernels  # numba: imported on first use
 
-    def predict(h_abs, h_abs_old, err, err_old) -> float:
+        self.K = radau_kernels
+        self.fun, self.jac, self.stages, self.on_step = fun, jac, stages, on_step
+        self.rtol, self.atol, self.max_step = rtol, atol, max_step
+        self.y = np.array(y0, dtype=float)
+        self.t_out = np.ascontiguousarray(t_out, dtype=float)
+        m = self.m = self.y.size
+        self.s = s
+        self.tab = tab = tableau(s)
+        self.mu_real = float(tab.MU[0, 0])
+        self.expo = 1.0 / (s + 1)  # the error estimate is O(h^(s+1))
+        self.newton_tol = max(10 * EPS / rtol, min(0.03, rtol**0.5))
+        self.nfev = self.njev = self.nlu = self.nsteps = self.nrej = 0
+        self.t = float(self.t_out[0])
+        self.t_bound = float(self.t_out[-1])
+        self.ys = np.empty((self.t_out.size, m))
+        self.ys[0] = self.y
+        self.k = 1  # next sample to fill
+        self.eye = np.eye(m)
+        self.h_abs_old: float | None = None
+        self.err_old: float | None = None
+        self.LU: tuple | None = None  # LU factors of MU_REAL/h I - J and of mu_p/h I - J
+        self.h_lu = 0.0  # the h they were made for
+        self.current_jac = True
+        self.Q = np.empty((0, s))  # the last step's collocation polynomial (m, s); none yet
+        self.Qn = np.empty((m, s))
+        self.t_old = self.h_last = 1.0
+        self.y_old = self.y
+        self.W, self.Y, self.dW = np.empty((s, m)), np.empty((s, m)), np.empty((s, m))
+        self.ts, self.inv_scale, self.mh = np.empty(s), np.empty(m), np.empty((s, s))
+        npairs = len(tab.mu_pairs)
+        self.lcs = np.empty((npairs, m, m), dtype=complex)
+        self.pcs = np.empty((npairs, m), dtype=np.int32)
+        self.y_new, self.ZE, self.error = np.empty(m), np.empty(m), np.empty(m)
+        self.message, self.success, self.stop_error = "", True, None
+        # What the per-step methods read, unpacked in one go (the loop runs ~10^4 times):
+        self._newton_fixed = (radau_kernels.radau_begin, radau_kernels.radau_newton, stages,
+                              tab.C, tab.TI, tab.MU, tab.T, tab.newton_maxiter,
+                              self.newton_tol, tab.newton_norm_in_z, s, self.W, self.Y,
+                              self.dW, self.ts, self.mh, self.lcs, self.pcs, self.inv_scale,
+                              atol, rtol)  # fmt: skip
+        self._step_fixed = (radau_kernels.radau_error, tab.T, tab.E, self.y_new, self.ZE, atol,
+                            rtol, tab.newton_maxiter)  # fmt: skip
+        self._accept_fixed = (radau_kernels.radau_dense, radau_kernels.radau_sample, tab.T,
+                              tab.P, self.W, self.ys, self.t_out, fun, jac)  # fmt: skip
+
+    def _stats(self) -> dict:
+        return {"nfev": self.nfev, "njev": self.njev, "nlu": self.nlu, "nsteps": self.nsteps,
+                "nrejected": self.nrej}  # fmt: skip
+
+    def run(self) -> RadauResult:
+        self.f = self.fun(self.t, self.y)
+        self.nfev += 1
+        self.J = self.jac(self.t, self.y)
+        self.njev += 1
+        if self.t_bound - self.t <= 0.0:
+            return RadauResult(self.ys[:1], True, "", {"nfev": 1, "njev": 1, "nlu": 0,
+                                                       "nsteps": 0})  # fmt: skip
+        self.h_abs = self._first_step()
+        while self.t < self.t_bound:
+            if not self._step():
+                break
+            if not self._accept():
+                break
+        k = self.k
+        return RadauResult(self.ys[:k], self.success and k == self.t_out.size, self.message,
+                           self._stats(), self.stop_error)  # fmt: skip
+
+    def _first_step(self) -> float:
+        """Initial step (Hairer, Norsett & Wanner I, II.4; as scipy's select_initial_step)."""
+        t, y, f, rtol, atol = self.t, self.y, self.f, self.rtol, self.atol
+        interval = self.t_bound - t
+        scale = atol + np.abs(y) * rtol
+        d0, d1 = _rms(y / scale), _rms(f / scale)
+        h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+        h0 = min(h0, interval)
+        f1 = self.fun(t + h0, y + h0 * f)
+        self.nfev += 1
+        d2 = _rms((f1 - f) / scale) / h0
+        if d1 <= 1e-15 and d2 <= 1e-15:
+            h1 = max(1e-6, h0 * 1e-3)
+        else:
+            h1 = (0.01 / max(d1, d2)) ** self.expo
+        return min(100 * h0, h1, interval, self.max_step)
+
+    def _predict(self, h_abs: float, err: float) -> float:
+        """Gustafsson's predictive step-size factor."""
+        expo, h_abs_old, err_old = self.expo, self.h_abs_old, self.err_old
         if err_old is None or h_abs_old is None or err == 0:
             mult = 1.0
         else:
             mult = h_abs / h_abs_old * (err_old / err) ** expo
         return min(1.0, mult) * (err**-expo if err > 0 else math.inf)
 
-    message = ""
-    success = True
-    stop_error: Exception | None = None
-    while t < t_bound:
+    def _factor(self, h: float) -> tuple:
+        """New LU factors for step h (:meth:`_solve` renews them whenever h differs from
+        their own, also when t_bound or max_step cut the step)."""
+        self.h_lu = h
+        eye, J, tab = self.eye, self.J, self.tab
+        lr, pr, _ = lapack.dgetrf(eye * (self.mu_real / h) - J, overwrite_a=True)
+        for p_ in range(len(tab.mu_pairs)):
+            self.lcs[p_], self.pcs[p_], _ = lapack.zgetrf(eye * (tab.mu_pairs[p_] / h) - J,
+                                                          overwrite_a=True)  # fmt: skip
+        self.LU = (lr, pr)
+        self.nlu += 1 + len(tab.mu_pairs)
+        return self.LU
+
+    def _newton(self, h: float, lr, pr) -> tuple[bool, int, float | None]:
+        """Simplified Newton on the collocation system, in W = TI Z: (converged, iterations,
+        convergence rate)."""
+        (begin, newton, stages, C, TI, MU, T, maxiter, newton_tol, znorm, s, W, Y, dW, ts, mh,
+         lcs, pcs, inv_scale, atol, rtol) = self._newton_fixed  # fmt: skip
+        y = self.y
+        begin(self.Q, self.y_old, y, self.t, h, self.t_old, self.h_last, atol, rtol, C, TI, MU,
+              ts, inv_scale, mh, W, Y)  # fmt: skip
+        dW_norm_old = 0.0
+        rate = None
+        n_iter = 0
+        for it in range(maxiter):
+            n_iter = it + 1
+            Fz = stages(ts, Y)
+            self.nfev += s
+            dW_norm = newton(Fz, W, mh, TI, T, lr, pr, lcs, pcs, inv_scale, y, dW, Y, znorm)
+            if not math.isfinite(dW_norm):  # a non-finite stage: not converged
+                return False, n_iter, rate
+            if it > 0:
+                rate = dW_norm / dW_norm_old
+                if rate >= 1 or rate ** (maxiter - it) / (1 - rate) * dW_norm > newton_tol:
+                    return False, n_iter, rate
+            if dW_norm == 0 or (rate is not None and rate / (1 - rate) * dW_norm < newton_tol):
+                return True, n_iter, rate
+            dW_norm_old = dW_norm
+        return False, n_iter, rate
+
+    def _solve(self, h: float) -> bool:
+        """Newton for step h; on failure with an old Jacobian, a new Jacobian and again."""
+        while True:
+            LU = self.LU
+            lr, pr = LU if LU is not None and h == self.h_lu else self._factor(h)
+            converged, self.n_iter, self.rate = self._newton(h, lr, pr)
+            self.lr, self.pr = lr, pr
+            if converged:
+                return True
+            if self.current_jac:
+                return False
+            self.J = self.jac(self.t, self.y)
+            self.njev += 1
+            self.current_jac = True
+            self.LU = None
+
+    def _step(self) -> bool:
+        """Find an accepted step from (t, y): sets h, t_new, err, safety. False (with the
+        message) if the step size fell below the spacing of the floats."""
+        error_kernel, T, E, y_new, ZE, atol, rtol, maxiter = self._step_fixed
+        t, y = self.t, self.y
         min_step = 10 * abs(math.nextafter(t, math.inf) - t)
-        h_entry = h_abs
-        if h_abs > max_step:
-            h_abs, h_abs_old, err_old = max_step, None, None
+        self.h_entry = h_abs = self.h_abs
+        if h_abs > self.max_step:
+            h_abs, self.h_abs_old, self.err_old = self.max_step, None, None
         elif h_abs < min_step:
-            h_abs, h_abs_old, err_old = min_step, None, None
+            h_abs, self.h_abs_old, self.err_old = min_step, None, None
         rejected = False
         while True:  # until a step is accepted
             if h_abs < min_step:
-                success = False
-                message = "Required step size is less than spacing between numbers."
-                break
-            t_new = t + h_abs
-            if t_new > t_bound:
-                t_new = t_bound
+                self.success = False
+                self.message = "Required step size is less than spacing between numbers."
+                return False
+            t_new = min(t + h_abs, self.t_bound)
             h = t_new - t
             h_abs = abs(h)
-
-            converged = False
-            while not converged:
-                if LU is None or h != h_lu:  # (also when t_bound or max_step cut the step)
-                    h_lu = h
-                    lr, pr, _ = dgetrf(eye * (MU_REAL / h) - J, overwrite_a=True)
-                    for p_ in range(npairs):
-                        lcs[p_], pcs[p_], _ = zgetrf(eye * (mu_pairs[p_] / h) - J,
-                                                     overwrite_a=True)  # fmt: skip
-                    LU = (lr, pr)
-                    nlu += 1 + npairs
-                lr, pr = LU
-                # --- simplified Newton on the collocation system, in W = TI Z ---
-                K.radau_begin(Q, y_old, y, t, h, t_old, h_last, atol, rtol, C, TI, MU,
-                              ts, inv_scale, mh, W, Y)  # fmt: skip
-                dW_norm_old = 0.0
-                rate = None
-                n_iter = 0
-                for it in range(NEWTON_MAXITER):
-                    n_iter = it + 1
-                    Fz = stages(ts, Y)
-                    nfev += s
-                    dW_norm = K.radau_newton(
-                        Fz, W, mh, TI, T, lr, pr, lcs, pcs, inv_scale, y, dW, Y, znorm
-                    )
-                    if not math.isfinite(dW_norm):  # a non-finite stage: not converged
-                        break
-                    if it > 0:
-                        rate = dW_norm / dW_norm_old
-                        if rate >= 1 or (
-                            rate ** (NEWTON_MAXITER - it) / (1 - rate) * dW_norm > newton_tol
-                        ):
-                            break
-                    if dW_norm == 0 or (
-                        rate is not None and rate / (1 - rate) * dW_norm < newton_tol
-                    ):
-                        converged = True
-                        break
-                    dW_norm_old = dW_norm
-                if not converged:
-                    if current_jac:
-                        break
-                    J = jac(t, y)
-                    njev += 1
-                    current_jac = True
-                    LU = None
-
-            if not converged:
+            if not self._solve(h):
                 h_abs *= 0.5
-                LU = None
+                self.LU = None
                 continue
-
-            err = K.radau_error(W, T, E, h, f, y, lr, pr, atol, rtol, y_new, ZE, error)
-            safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER + n_iter)
+            err = error_kernel(self.W, T, E, h, self.f, y, self.lr, self.pr, atol, rtol, y_new,
+                               ZE, self.error)  # fmt: skip
+            safety = 0.9 * (2 * maxiter + 1) / (2 * maxiter + self.n_iter)
             if rejected and err > 1:
-                error = fun(t, y + error) + ZE
-                K.lu_solve(lr, pr, error)
-                nfev += 1
+                error = self.fun(t, y + self.error) + ZE
+                self.K.lu_solve(self.lr, self.pr, error)
+                self.error = error
+                self.nfev += 1
                 err = _rms(error / (atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol))
             if err > 1:
-                factor = predict(h_abs, h_abs_old, err, err_old)
-                h_abs *= max(MIN_FACTOR, safety * factor)
-                LU = None
+                h_abs *= max(MIN_FACTOR, safety * self._predict(h_abs, err))
+                self.LU = None
                 rejected = True
-                nrej += 1
+                self.nrej += 1
                 continue
-            break
-        if not success:
-            break
+            self.h_abs, self.h, self.t_new, self.err, self.safety = h_abs, h, t_new, err, safety
+            return True
 
-        recompute_jac = n_iter > 2 and rate is not None and rate > 1e-3
-        factor = min(MAX_FACTOR, safety * predict(h_abs, h_abs_old, err, err_old))
+    def _accept(self) -> bool:
+        """Advance to the accepted step's end; the next step size; sample. False if
+        ``on_step`` stopped the run."""
+        dense, sample, T, P, W, ys, t_out, fun, jac = self._accept_fixed
+        rate, err, h_abs = self.rate, self.err, self.h_abs
+        recompute_jac = self.n_iter > 2 and rate is not None and rate > 1e-3
+        factor = min(MAX_FACTOR, self.safety * self._predict(h_abs, err))
         if not recompute_jac and factor < 1.2:
             factor = 1.0
         else:
-            LU = None
-        y_step = y_new.copy()
-        f = fun(t_new, y_step)
-        nfev += 1
+            self.LU = None
+        t_old, y_old = self.t, self.y
+        t = self.t_new
+        y = self.y_new.copy()
+        self.f = fun(t, y)
+        self.nfev += 1
         if recompute_jac:
-            J = jac(t_new, y_step)
-            njev += 1
-            current_jac = True
-        else:
-            current_jac = False
-        h_abs_old, err_old = h_entry, err
-        h_abs = h_abs * factor
-        t_old, h_last, y_old = t, h, y
-        t, y = t_new, y_step
-        K.radau_dense(W, T, P, Qn)
-        Q, Qn = Qn, (Q if Q.shape[0] == m else np.empty((m, s)))
-        nsteps += 1
-        k = K.radau_sample(ys, k, t_out, t_old, h_last, y_old, Q, t, y)
-        if on_step is not None:
+            self.J = jac(t, y)
+            self.njev += 1
+        self.current_jac = recompute_jac
+        h = self.h
+        self.h_abs_old, self.err_old, self.h_abs = self.h_entry, err, h_abs * factor
+        self.t_old, self.h_last, self.y_old, self.t, self.y = t_old, h, y_old, t, y
+        Q, Qn = self.Qn, self.Q
+        dense(W, T, P, Q)
+        self.Q, self.Qn = Q, (Qn if Qn.shape[0] == self.m else np.empty((self.m, self.s)))
+        self.nsteps += 1
+        self.k = sample(ys, self.k, t_out, t_old, h, y_old, Q, t, y)
+        if self.on_step is not None:
             try:
-                on_step(t, y)
+                self.on_step(t, y)
             except Exception as e:  # the caller's stop: keep what was reached
-                stop_error, success, message = e, False, str(e)
-                break
-
-    stats = {"nfev": nfev, "njev": njev, "nlu": nlu, "nsteps": nsteps, "nrejected": nrej}
-    return RadauResult(ys[:k], success and k == t_out.size, message, stats, stop_error)
+                self.stop_error, self.success, self.message = e, False, str(e)
+                return False
+        return True
