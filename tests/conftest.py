@@ -9,6 +9,19 @@ from playback_support import short_run, short_run_file
 import fjrobots as fj
 
 
+@pytest.fixture(scope="session", autouse=True)
+def radau_canary():
+    """Stop the whole suite at once if fjrobots' Radau is broken (a wrong node makes every
+    simulation creep at ~1e-6 s steps: hours, not a failure): the Prothero-Robinson
+    problem with a step limit, ~0.1 s (tests/prothero_robinson.py)."""
+    import prothero_robinson
+
+    problems = prothero_robinson.problems()
+    if problems:
+        pytest.exit("fjrobots.simulation.radau is broken on the Prothero-Robinson problem "
+                    "(tests/test_radau.py): " + "; ".join(problems), returncode=1)  # fmt: skip
+
+
 @pytest.fixture(scope="session")
 def pin_robot() -> fj.FlexibleJointRobot:
     return fj.paper_robot(backend="pinocchio")

@@ -137,3 +137,14 @@ def test_layout_checks():
     with pytest.raises(ValueError, match=r"\['c'\]"):
         lay.reads_only(lay.var("a") + lay.var("c"), "b")
     np.testing.assert_array_equal(lay.reads_only(lay.var("a"), "b"), np.eye(2, 2))
+
+
+def test_import_fjrobots_does_not_import_numba():
+    """The compiled kernels (control/kernels.py, simulation/radau_kernels.py) load on first
+    use only: numba takes ~0.2 s to import."""
+    import subprocess
+    import sys
+
+    code = ("import sys, fjrobots, fjrobots.control.realtime, fjrobots.simulation.fused; "
+            "sys.exit('numba' in sys.modules)")  # fmt: skip
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

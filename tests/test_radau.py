@@ -5,6 +5,7 @@ run of the paper's loop."""
 from __future__ import annotations
 
 import numpy as np
+import prothero_robinson as PR
 import pytest
 from scipy import integrate
 from scipy.linalg import expm, lapack
@@ -63,6 +64,27 @@ def test_nonlinear_scalar_against_closed_form(s):
     res = radau_integrate(lambda t, y: -y * y, lambda t, y: np.array([[-2 * y[0]]]),
                           np.array([1.0]), t_out, rtol=1e-9, atol=1e-12, s=s)  # fmt: skip
     np.testing.assert_allclose(res.y[:, 0], 1 / (1 + t_out), rtol=1e-7)
+
+
+@pytest.mark.parametrize(("s", "rtol"), list(PR.STEP_LIMITS))
+def test_prothero_robinson_stiff_time_dependent_closed_form(s, rtol):
+    """Prothero-Robinson (tests/prothero_robinson.py), λ = -1e6: at the step points the
+    error stays at the tolerance (measured: 2.5e-6, 1.1e-8 for 3 stages, 8e-7, 2.8e-9 for
+    5), within the step limit."""
+    _, r, steps = PR.run(s, rtol, PR.STEP_LIMITS[s, rtol])
+    assert r.success, r.message
+    assert PR.step_point_error(steps) < 30 * rtol
+    assert r.stats["nsteps"] == len(steps)
+
+
+@pytest.mark.parametrize(("s", "tol"), [(3, 1e-6), (5, 1e-10)])
+def test_prothero_robinson_dense_output(s, tol):
+    """With steps of at most 0.05 s the collocation polynomial between the step points is
+    g to the interpolation error (measured: 1.8e-7 for 3 stages, 4e-12 for 5)."""
+    t_out, r, steps = PR.run(s, 1e-6, 250, max_step=0.05)
+    assert r.success, r.message
+    assert np.abs(r.y[:, 0] - PR.g(t_out)).max() < tol
+    assert PR.step_point_error(steps) < 1e-9
 
 
 def test_on_step_exception_stops_and_keeps_samples():
