@@ -300,11 +300,9 @@ class _RadauRun:
             return RadauResult(self.ys[:1], True, "", {"nfev": 1, "njev": 1, "nlu": 0,
                                                        "nsteps": 0})  # fmt: skip
         self.h_abs = self._first_step()
-        while self.t < self.t_bound:
-            if not self._step():
-                break
-            if not self._accept():
-                break
+        step, accept, t_bound = self._step, self._accept, self.t_bound
+        while self.t < t_bound and step() and accept():
+            pass
         k = self.k
         return RadauResult(self.ys[:k], self.success and k == self.t_out.size, self.message,
                            self._stats(), self.stop_error)  # fmt: skip
@@ -359,21 +357,23 @@ class _RadauRun:
         dW_norm_old = 0.0
         rate = None
         n_iter = 0
+        converged = False
         for it in range(maxiter):
             n_iter = it + 1
             Fz = stages(ts, Y)
-            self.nfev += s
             dW_norm = newton(Fz, W, mh, TI, T, lr, pr, lcs, pcs, inv_scale, y, dW, Y, znorm)
             if not math.isfinite(dW_norm):  # a non-finite stage: not converged
-                return False, n_iter, rate
+                break
             if it > 0:
                 rate = dW_norm / dW_norm_old
                 if rate >= 1 or rate ** (maxiter - it) / (1 - rate) * dW_norm > newton_tol:
-                    return False, n_iter, rate
+                    break
             if dW_norm == 0 or (rate is not None and rate / (1 - rate) * dW_norm < newton_tol):
-                return True, n_iter, rate
+                converged = True
+                break
             dW_norm_old = dW_norm
-        return False, n_iter, rate
+        self.nfev += s * n_iter
+        return converged, n_iter, rate
 
     def _solve(self, h: float) -> bool:
         """Newton for step h; on failure with an old Jacobian, a new Jacobian and again."""
