@@ -393,3 +393,13 @@ def test_sampled_result_loads_back_as_itself(tmp_path):
     assert type(SimulationResult.load(ideal.save(tmp_path / "i.npz"))) is SimulationResult
     with pytest.raises(fjrobots.ResultFileError, match="kind 'ideal'"):
         SampledResult.load(tmp_path / "i.npz")
+
+
+def test_applied_torque_report_is_checked(robot):
+    sc = scenario(1.0)
+    c = RealTimeDSC(robot, sc.gains, sc.reference)
+    with pytest.raises(InvalidParameterError, match="reset"):
+        c.applied(np.zeros(3))
+    c.reset(np.zeros(3), np.zeros(3))
+    with pytest.raises(InvalidParameterError, match=r"shape \(3,\)"):
+        c.applied(np.zeros(2))
