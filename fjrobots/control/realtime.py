@@ -67,9 +67,9 @@ from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
 import numpy as np
 
 from fjrobots._validation import vector
+from fjrobots.control import law
 from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.gains import Gains
-from fjrobots.control import law
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.reference.joint import Reference, SinusoidReference

@@ -205,7 +205,6 @@ def _step_check(monitor: DivergenceMonitor, loop: ClosedLoop) -> Callable[[float
 
 #: Modules holding the compiled (numba, ``cache=True``) kernels.
 _KERNEL_MODULES = (
-    "fjrobots.simulation.kernels",
     "fjrobots.control.kernels",
     "fjrobots.simulation.radau_kernels",
 )
