@@ -228,7 +228,7 @@ def _start_play(path, *extra):
 
 def _servers_of(proc) -> list[psutil.Process]:
     kids = psutil.Process(proc.pid).children(recursive=True)
-    servers = [k for k in kids if "meshcat.servers.zmqserver" in " ".join(k.cmdline())]
+    servers = [k for k in kids if "meshcat_bridge" in " ".join(k.cmdline())]
     assert servers, f"no meshcat server among the children {[k.cmdline() for k in kids]}"
     return servers
 

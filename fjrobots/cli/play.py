@@ -33,6 +33,10 @@ def register(sub) -> None:
     p.add_argument("--mesh-faces", type=int, default=4000, metavar="N",
                    help="HTML: draw each mesh simplified to at most N triangles (default 4000; "
                    "0: the mesh files as they are, with their colours, a bigger page)")
+    # add_package_dir_option(p)
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address the live viewer listens on (default 127.0.0.1: this machine "
+                   "only; 0.0.0.0 shares it with the network, with a warning)")
     p.set_defaults(func=run)
 
 
@@ -85,8 +89,14 @@ def run(args: argparse.Namespace) -> int:
         print("playing in a loop; Ctrl-C to stop" if args.loop else
               "playing once, then the viewer stays up until Ctrl-C", flush=True)  # fmt: skip
 
+    from fjrobots.viz.meshcat_bridge import is_loopback
+
+    if not is_loopback(args.host):
+        warnings.warn(f"--host {args.host}: the viewer is not on loopback; anyone who can reach "
+                      "this machine on that address can open it (it has no password).")  # fmt: skip
     playback.play(result, speed=args.speed, loop=args.loop, show_motor=args.show_motor,
-                  urdf=args.urdf, fps=args.fps, hold=not args.loop, on_url=announce)  # fmt: skip
+                  urdf=args.urdf, fps=args.fps, hold=not args.loop, on_url=announce,
+                  host=args.host)  # fmt: skip
     return 0
 
 

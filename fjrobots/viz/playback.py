@@ -302,16 +302,23 @@ class MeshcatServer:
 
     Args:
         timeout: Seconds to wait for the server to start, and for each answer to a command.
+        host: Address the web page listens on: loopback (127.0.0.1) by default, so only this
+            machine sees it; ``0.0.0.0`` or another interface's address shares it on the network.
+            The command socket (ZeroMQ) is always on 127.0.0.1.
     """
 
-    def __init__(self, *, timeout: float = 30.0) -> None:
+    def __init__(self, *, timeout: float = 30.0, host: str = "127.0.0.1") -> None:
         meshcat = _require_meshcat()
         self.timeout = float(timeout)
+        self.host = str(host)
         self.process: subprocess.Popen | None = None
         self.visualizer = None
         self.zmq_url = ""
         self.url = ""
-        cmd = [sys.executable, "-u", "-m", "meshcat.servers.zmqserver"]
+        # meshcat's own server puts its web page on every interface: ours binds it to `host`.
+        bridge = str(Path(__file__).with_name("meshcat_bridge.py"))
+        cmd = [sys.executable, "-u", "-c", "import runpy, sys; sys.argv = sys.argv[1:]; "
+               "runpy.run_path(sys.argv[0], run_name='__main__')", bridge, "--host", self.host]
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(
             p for p in (str(Path(meshcat.__file__).resolve().parent.parent),
@@ -847,7 +854,8 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 def play(result: SimulationResult, *, speed: float = 1.0, loop: bool = False,
          show_motor: bool = False, urdf: str | os.PathLike | None = None, fps: float = 30.0,
          hold: bool = False, on_url: Callable[[str], None] | None = print,
-         server: MeshcatServer | None = None, robot=None) -> None:  # fmt: skip
+         server: MeshcatServer | None = None, robot=None,
+         host: str = "127.0.0.1") -> None:  # fmt: skip
     """Play ``result`` in a live meshcat viewer, in real time.
 
     Args:
@@ -862,12 +870,14 @@ def play(result: SimulationResult, *, speed: float = 1.0, loop: bool = False,
             by default one is started and always terminated on return, error or Ctrl-C.
         robot: The robot to draw, when it was built from Pinocchio objects (see
             :func:`playback_html`).
+        host: Address of the viewer's web page when a server is started here (default
+            loopback: this machine only).
     """
     if not speed > 0:
         raise InvalidParameterError(f"speed is {speed!r}; it must be > 0 (1 = real time).")
     geometry = robot_geometry(result, urdf, robot=robot)
     own = server is None
-    server = MeshcatServer() if own else server
+    server = MeshcatServer(host=host) if own else server
     try:
         scene = RobotScene(server.visualizer, geometry, show_motor=show_motor)
         q0 = _frames(result, result.t[:1])
