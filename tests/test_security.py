@@ -91,3 +91,70 @@ def test_play_host_shares_the_viewer_with_a_warning(short_result_path):
     zmq = [a for a in addrs if a[1] != port]
     assert zmq and all(ipaddress.ip_address(ip).is_loopback for ip, _ in zmq)  # commands: local
     assert "fjrobots: warning: --host 0.0.0.0: the viewer is not on loopback" in err
+
+
+# ------------------------------------------------- 3-5. impossible URDF values, refused up front
+
+
+def _paper_variant(tmp_path, old: str, new: str, name: str = "arm.urdf") -> Path:
+    from fjrobots.model import paper_urdf_path
+
+    text = paper_urdf_path().read_text()
+    assert old in text
+    p = tmp_path / name
+    p.write_text(text.replace(old, new, 1))
+    return p
+
+
+LINK2_MASS = '<mass value="0.7"/>'
+LINK2_INERTIA = '<inertia ixx="25.08e-3" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="25.08e-3"/>'
+JOINT2_LIMIT = '<limit lower="-3.14159265" upper="3.14159265" effort="1000" velocity="20"/>\n' \
+               '    <dynamics damping="0" friction="0"/>\n  </joint>\n  <link name="link2">'
+BAD_VALUES = {
+    "mass inf": (LINK2_MASS, '<mass value="inf"/>', ["link 'link2'", "not finite"]),
+    "ixx nan": (LINK2_INERTIA, LINK2_INERTIA.replace('ixx="25.08e-3"', 'ixx="nan"'),
+                ["link 'link2'", "ixx='nan'", "not finite"]),
+    "negative moment": (LINK2_INERTIA, LINK2_INERTIA.replace('ixx="25.08e-3"', 'ixx="-0.02"'),
+                        ["link 'link2'", "indefinite"]),
+    "indefinite": (LINK2_INERTIA, LINK2_INERTIA.replace('ixy="0"', 'ixy="0.03"'),
+                   ["link 'link2'", "indefinite"]),
+    "triangle": (LINK2_INERTIA, LINK2_INERTIA.replace('iyy="1e-4"', 'iyy="0.2"'),
+                 ["link 'link2'", "triangle inequality"]),
+    "lower > upper": (JOINT2_LIMIT, JOINT2_LIMIT.replace('lower="-3.14159265" upper="3.14159265"',
+                      'lower="1" upper="-1"'), ["joint 'joint2'", "lower limit 1 > upper limit -1"]),
+    "mass 1e308": (LINK2_MASS, '<mass value="1e308"/>', ["link 'link2'", "absurdly large"]),
+    "origin 1e308": ('<origin xyz="0 0.5 0" rpy="0 0 0"/>', '<origin xyz="0 1e308 0" rpy="0 0 0"/>',
+                     ["joint 'joint2'", "absurdly large"]),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", BAD_VALUES)
+@pytest.mark.parametrize("command", ["inspect", "simulate"])
+def test_impossible_urdf_values_are_one_line(case, command, tmp_path, capfd):
+    old, new, words = BAD_VALUES[case]
+    p = _paper_variant(tmp_path, old, new)
+    out = tmp_path / "out"
+    extra = ["--t-final", "0.01", "--quiet", "--out", str(out)] if command == "simulate" else []
+    assert main([command, str(p), *extra]) == 2
+    err = capfd.readouterr().err  # the file descriptor: Pinocchio's C++ text would show here
+    assert err.count("\n") == 1 and err.startswith("fjrobots: error: "), err
+    for w in words:
+        assert w in err, err
+    assert not out.exists()
+
+
+def test_example_robot_data_files_still_load():
+    """The shipped files' placeholder inertias are on links that never move or weigh
+    nothing, or (a broken triangle inequality on a moving link) give a warning."""
+    pytest.importorskip("example_robot_data")
+    import warnings
+
+    from fjrobots.model import load_rigid_model
+
+    for name, kw in (("ur5", {}), ("hyq", {"tip": "lf_foot"}), ("tiago", {"tip": "arm_7_link"})):
+        load_rigid_model(name, **kw)
+    with pytest.warns(UserWarning, match="triangle inequality.*example-robot-data ships it"):
+        load_rigid_model("allegro_left_hand", tip="link_3.0_tip")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_rigid_model("panda", lock={"panda_finger_joint1": 0.0})

@@ -140,9 +140,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(argv)
     configure_logging(args)
+    # A warning is one line too, like an error (no file and line of the library's code).
+    warnings.formatwarning = lambda msg, *a, **k: f"fjrobots: warning: {msg}\n"
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return int(func(args) or 0)

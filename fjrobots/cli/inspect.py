@@ -27,11 +27,11 @@ def register(sub) -> None:
 def describe(source, *, lock=None, root=None, tip=None) -> str:
     """The text ``fjrobots inspect`` prints."""
     from fjrobots.model.actuators import joint_units
-    from fjrobots.model.loading import _build, _plan, resolve_source
+    from fjrobots.model.loading import build_model, plan_model, resolve_source
 
     src = resolve_source(source)
-    plan = _plan(src, lock, root, tip)
-    rigid = _build(plan)
+    plan = plan_model(src, lock, root, tip)
+    rigid = build_model(plan)
     m = rigid.model
     units = joint_units(rigid)
     rows = []

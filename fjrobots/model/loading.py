@@ -43,17 +43,20 @@ from fjrobots.exceptions import InvalidParameterError, ModelLoadError
 from fjrobots.model.actuators import default_flexible_joint_parameters
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioModel
-from fjrobots.model.urdf import _parse_xml, check_urdf_tree
+from fjrobots.model.urdf import check_inertia, check_urdf_tree, parse_xml
 
 __all__ = [
     "UNBOUNDED_LIMIT",
+    "LoadPlan",
     "RobotAliasWarning",
     "RobotSource",
+    "build_model",
     "example_robot_names",
     "load_rigid_model",
     "load_robot",
     "model_from_record",
     "pinocchio_record",
+    "plan_model",
     "resolve_source",
 ]
 
@@ -182,6 +185,7 @@ class _Tree:
     parent_joint: dict[str, str]  # child link -> joint name
     child_joints: dict[str, list[str]]  # link -> joint names
     root: str
+    shipped: bool = False  # a file of example-robot-data, loaded by its name
 
     @classmethod
     def parse(cls, xml: ET.Element, source: str) -> _Tree:
@@ -262,8 +266,19 @@ def _float_attr(el, attr, default, source, what) -> float:
 
 
 @dataclass
-class _Plan:
-    """What the loader does with the URDF: the XML Pinocchio will see, and the report."""
+class LoadPlan:
+    """What the loader does with the URDF: the XML Pinocchio will see, and the report.
+
+    Attributes:
+        xml: URDF text Pinocchio builds the full model from (continuous joints rebuilt as
+            revolute, links above ``root`` dropped).
+        source: How reports name the robot.
+        controlled: The controlled joints, base to tip.
+        locks: One-coordinate joints locked, ``{name: position}`` [rad or m].
+        locked_multi: Floating or planar joints locked at their neutral placement.
+        original_types: Each kept joint's type in the file.
+        notes: What was converted, locked or dropped (one sentence each).
+    """
 
     xml: str
     source: str
@@ -274,22 +289,55 @@ class _Plan:
     notes: list[str] = field(default_factory=list)
 
 
-def _plan(
+def plan_model(
     src: RobotSource,
     lock: Mapping[str, float] | None,
     root: str | None,
     tip: str | None,
-) -> _Plan:
+) -> LoadPlan:
+    """Read and check the URDF of ``src`` and decide what to control, lock and drop (see the
+    module docstring); nothing is built yet (:func:`build_model` does that).
+
+    Raises:
+        ModelLoadError, InvalidParameterError: as :func:`load_rigid_model`.
+    """
     label = src.label
-    xml = _parse_xml(src.path)
+    xml = parse_xml(src.path)
     check_urdf_tree(xml, label, inertials=False)
     tree = _Tree.parse(xml, label)
+    tree.shipped = src.robot_name is not None
     notes: list[str] = []
     if src.alias_of:
         notes.append(alias_note(src))
-    moving = [j for j in tree.joints if tree.jtype(j) != "fixed"]
+    locks = _user_locks(tree, lock, label)
+    user_locks = dict(locks)
+    base, kept_links, kept = _choose_root(tree, src, root, tip, locks, notes)
+    _follow_mimics(tree, kept, locks, notes)
+    locked_multi = _lock_off_chain(tree, base, kept, tip, locks, notes)
+    asked = [f"{k}={v:g}" for k, v in user_locks.items() if k in locks]
+    if asked:
+        notes.insert(0, f"locked as asked: {', '.join(asked)}")
+    active = [j for j in kept if tree.jtype(j) != "fixed" and j not in locks]
+    active = [j for j in active if j not in locked_multi]
+    # base to tip (the order Pinocchio gives a chain), whatever the order in the file
+    depth = {lk: k for k, lk in enumerate(tree.subtree(base))}
+    active.sort(key=lambda j: depth[_child(tree.joints[j])])
+    _refuse_unsupported(tree, base, kept, kept_links, active, locks)
+    original_types = {j: tree.jtype(j) for j in kept}
+    return LoadPlan(
+        xml=_pinocchio_xml(tree, base, kept, kept_links, active, notes),
+        source=label,
+        controlled=active,
+        locks={k: v for k, v in locks.items() if k in kept},
+        locked_multi=locked_multi,
+        original_types=original_types,
+        notes=notes,
+    )
 
-    # -- the user's locks: real joint names, numeric positions inside the limits
+
+def _user_locks(tree: _Tree, lock: Mapping[str, float] | None, label: str) -> dict[str, float]:
+    """The user's locks: real one-coordinate joint names, numeric positions inside the limits."""
+    moving = [j for j in tree.joints if tree.jtype(j) != "fixed"]
     locks: dict[str, float] = {}
     for name, value in dict(lock or {}).items():
         if name not in tree.joints or tree.jtype(name) == "fixed":
@@ -315,10 +363,13 @@ def _plan(
                 f"lock value {v:g} of joint {name!r} is outside its limits [{lo:g}, {hi:g}]."
             )
         locks[name] = v
+    return locks
 
-    user_locks = dict(locks)
 
-    # -- root and tip
+def _choose_root(tree: _Tree, src: RobotSource, root, tip, locks: dict, notes: list):
+    """(base link, links kept, joints kept): the subtree below ``root``; locks above it are
+    dropped (noted), a floating base needs a chosen chain."""
+    label = src.label
     for what, link in (("root", root), ("tip", tip)):
         if link is not None and link not in tree.links:
             raise ModelLoadError(
@@ -346,54 +397,58 @@ def _plan(
                 f"world). End links: {_names(_leaves(tree, base, kept))}."
             )
         notes.append(f"floating base of {label!r} fixed to the world at link {base!r}")
+    return base, kept_links, kept
 
-    # -- mimic joints follow their leader when it is locked
+
+def _follow_mimics(tree: _Tree, kept: list[str], locks: dict, notes: list) -> None:
+    """A mimic joint whose leader is locked is locked where the mimic rule puts it."""
     for name in kept:
         m = tree.joints[name].find("mimic")
         if m is None or name in locks:
             continue
         leader = m.get("joint")
         if leader in locks:
-            mult = _float_attr(m, "multiplier", 1.0, label, name)
-            off = _float_attr(m, "offset", 0.0, label, name)
+            mult = _float_attr(m, "multiplier", 1.0, tree.source, name)
+            off = _float_attr(m, "offset", 0.0, tree.source, name)
             locks[name] = mult * locks[leader] + off
             notes.append(
                 f"mimic joint {name!r} locked at {locks[name]:g} with its leader {leader!r}"
             )
 
-    # -- the chain to tip: every other moving joint is locked
+
+def _lock_off_chain(tree: _Tree, base: str, kept, tip, locks: dict, notes: list) -> list[str]:
+    """With a ``tip``, lock every moving joint off the chain base -> tip (one-coordinate ones
+    at 0 clipped into their limits, added to ``locks``); return the multi-dof ones locked."""
     locked_multi: list[str] = []
-    if tip is not None:
-        chain = set(tree.path_joints(base, tip))
-        auto = []
-        for name in kept:
-            jt = tree.jtype(name)
-            if jt == "fixed" or name in chain or name in locks:
-                continue
-            if jt in _MULTI_DOF:
-                locked_multi.append(name)
-                auto.append(f"{name}=neutral")
-            else:
-                lo, hi = tree.limits(name)
-                locks[name] = float(np.clip(0.0, lo, hi))
-                auto.append(f"{name}={locks[name]:g}")
-        if auto:
-            notes.append(
-                f"chain {base!r} -> {tip!r}: locked {len(auto)} joint(s) off the chain: "
-                + ", ".join(auto[:12])
-                + (f", ... ({len(auto)} in all)" if len(auto) > 12 else "")
-            )
-    asked = [f"{k}={v:g}" for k, v in user_locks.items() if k in locks]
-    if asked:
-        notes.insert(0, f"locked as asked: {', '.join(asked)}")
+    if tip is None:
+        return locked_multi
+    chain = set(tree.path_joints(base, tip))
+    auto = []
+    for name in kept:
+        jt = tree.jtype(name)
+        if jt == "fixed" or name in chain or name in locks:
+            continue
+        if jt in _MULTI_DOF:
+            locked_multi.append(name)
+            auto.append(f"{name}=neutral")
+        else:
+            lo, hi = tree.limits(name)
+            locks[name] = float(np.clip(0.0, lo, hi))
+            auto.append(f"{name}={locks[name]:g}")
+    if auto:
+        notes.append(
+            f"chain {base!r} -> {tip!r}: locked {len(auto)} joint(s) off the chain: "
+            + ", ".join(auto[:12])
+            + (f", ... ({len(auto)} in all)" if len(auto) > 12 else "")
+        )
+    return locked_multi
 
-    active = [j for j in kept if tree.jtype(j) != "fixed" and j not in locks]
-    active = [j for j in active if j not in locked_multi]
-    # base to tip (the order Pinocchio gives a chain), whatever the order in the file
-    depth = {lk: k for k, lk in enumerate(tree.subtree(base))}
-    active.sort(key=lambda j: depth[_child(tree.joints[j])])
 
-    # -- refuse what a serial chain of independent joints cannot be
+def _refuse_unsupported(tree: _Tree, base, kept, kept_links, active, locks) -> None:
+    """Refuse what a serial chain of independent joints cannot be: a free joint left
+    controlled, a branch, a controlled mimic joint, nothing to control, a moving body without
+    mass, a revolute or prismatic joint without limits."""
+    label = tree.source
     for name in active:
         jt = tree.jtype(name)
         if jt in _MULTI_DOF:
@@ -433,8 +488,10 @@ def _plan(
     for lk in kept_links:
         _check_no_negative_mass(tree.links[lk], label)
 
-    # -- the XML Pinocchio sees: the kept tree, continuous joints rebuilt as revolute
-    original_types = {j: tree.jtype(j) for j in kept}
+
+def _pinocchio_xml(tree: _Tree, base, kept, kept_links, active, notes: list) -> str:
+    """The XML Pinocchio sees: the kept tree, continuous joints rebuilt as revolute (noted)."""
+    xml = tree.xml
     converted = []
     for name in kept:
         j = tree.joints[name]
@@ -458,15 +515,7 @@ def _plan(
             gone_joint = el.tag == "joint" and el.get("name") not in kept
             if gone_link or gone_joint:
                 xml.remove(el)
-    return _Plan(
-        xml=ET.tostring(xml, encoding="unicode"),
-        source=label,
-        controlled=active,
-        locks={k: v for k, v in locks.items() if k in kept},
-        locked_multi=locked_multi,
-        original_types=original_types,
-        notes=notes,
-    )
+    return ET.tostring(xml, encoding="unicode")
 
 
 def alias_note(src: RobotSource) -> str:
@@ -542,18 +591,24 @@ def _check_no_negative_mass(link: ET.Element, source: str) -> None:
 
 def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) -> None:
     """The body a controlled joint moves (its child link and what is rigidly attached to it,
-    through fixed or locked joints) must have a mass > 0."""
+    through fixed or locked joints) must have a mass > 0 and physically possible inertias."""
     child = _child(tree.joints[joint])
-    total, stack, active_set = 0.0, [child], set(active)
+    total, stack, active_set, body = 0.0, [child], set(active), {}
     while stack:
         lk = stack.pop()
         m = _link_mass(tree.links[lk], source)
         if m is not None:
             _check_no_negative_mass(tree.links[lk], source)
             total += m
+            body[lk] = m
         stack.extend(
             _child(tree.joints[j]) for j in tree.child_joints[lk] if j not in active_set
         )
+    # An impossible inertia is refused on the joint's own link and on any part of the body
+    # that weighs 1 % of it or more (files put placeholders on microgram sensor frames).
+    for lk, m in body.items():
+        if lk == child or m >= 0.01 * total:
+            check_inertia(tree.links[lk], source, shipped=tree.shipped)
     if total > 0.0:
         return
     m = _link_mass(tree.links[child], source)
@@ -574,7 +629,7 @@ def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) ->
 # ----------------------------------------------------------------------------------------
 
 
-def _full_model(plan: _Plan) -> pin.Model:
+def _full_model(plan: LoadPlan) -> pin.Model:
     buf = io.StringIO()
     try:
         with contextlib.redirect_stderr(buf):
@@ -583,7 +638,7 @@ def _full_model(plan: _Plan) -> pin.Model:
         raise ModelLoadError(f"Pinocchio could not build {plan.source}: {e}") from e
 
 
-def _locking(plan: _Plan, full: pin.Model) -> tuple[list[int], np.ndarray]:
+def _locking(plan: LoadPlan, full: pin.Model) -> tuple[list[int], np.ndarray]:
     """Joint ids to lock and the configuration they are locked at."""
     q_ref = pin.neutral(full)
     for name, value in plan.locks.items():
@@ -591,7 +646,12 @@ def _locking(plan: _Plan, full: pin.Model) -> tuple[list[int], np.ndarray]:
     return [full.getJointId(name) for name in (*plan.locks, *plan.locked_multi)], q_ref
 
 
-def _build(plan: _Plan, spec: dict | None = None) -> PinocchioModel:
+def build_model(plan: LoadPlan, spec: dict | None = None) -> PinocchioModel:
+    """The reduced Pinocchio model of ``plan`` (locked joints frozen), its mass matrix checked.
+
+    Args:
+        spec: The loader's record (:attr:`PinocchioModel.spec`) to store with it.
+    """
     full = _full_model(plan)
     ids, q_ref = _locking(plan, full)
     model = pin.buildReducedModel(full, ids, q_ref) if ids else full
@@ -611,7 +671,7 @@ def load_model_xml(spec: Mapping) -> tuple[pin.Model, str, Path, list[int], np.n
     rewritten), the URDF file, the joint ids to lock and the configuration to lock them at.
     For playback, which needs the geometry of exactly the model that was simulated."""
     src = resolve_source(spec.get("urdf") or spec["source"])
-    plan = _plan(src, spec.get("lock") or None, spec.get("root"), spec.get("tip"))
+    plan = plan_model(src, spec.get("lock") or None, spec.get("root"), spec.get("tip"))
     full = _full_model(plan)
     ids, q_ref = _locking(plan, full)
     return full, plan.xml, src.path, ids, q_ref
@@ -847,7 +907,7 @@ def load_rigid_model(
             "root": root, "tip": tip}  # fmt: skip
     if src.alias_of:
         warnings.warn(alias_note(src), RobotAliasWarning, stacklevel=2)
-    return _build(_plan(src, lock, root, tip), spec)
+    return build_model(plan_model(src, lock, root, tip), spec)
 
 
 class RobotAliasWarning(UserWarning):

@@ -3,7 +3,11 @@
 Pinocchio's parser reports broken files with terse C++ errors and accepts some broken models,
 so every file is checked here before Pinocchio sees it: XML syntax (with the line), the
 ``<robot>`` root, links and joints that refer to each other, an ``<inertial>`` with a positive
-mass on every link moved by a joint. Mesh files are never opened: dynamics need none.
+mass on every link moved by a joint, and every number Pinocchio would read (:func:`check_urdf_values`):
+finite, of a plausible size, a physically possible inertia, joint limits in order. Pinocchio's
+parser drops an inertial it cannot read (``inf``, ``nan``) with a C++ message and goes on, so
+without these checks a different robot than the file's would be simulated without a word.
+Mesh files are never opened: dynamics need none.
 """
 
 from __future__ import annotations
@@ -15,14 +19,36 @@ import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import numpy as np
 import pinocchio as pin
 
 from fjrobots.exceptions import ModelLoadError
 from fjrobots.model.rigid_body import PinocchioModel
 
-__all__ = ["load_urdf", "paper_urdf_path"]
+__all__ = [
+    "MAX_JOINTS",
+    "MAX_LIMIT",
+    "MAX_MAGNITUDE",
+    "check_inertia",
+    "check_urdf_tree",
+    "check_urdf_values",
+    "load_urdf",
+    "paper_urdf_path",
+    "parse_xml",
+]
 
 _MOVING = ("revolute", "prismatic", "continuous")
+
+#: Largest magnitude accepted for any number of a URDF (mass [kg], length [m], inertia
+#: [kg m^2], joint limit [rad or m]): far above any robot, far below what breaks the numerics.
+MAX_MAGNITUDE = 1e6
+
+#: Largest magnitude of a ``<limit>`` attribute: files write 1e16 for "no limit".
+MAX_LIMIT = 1e18
+
+#: Most moving (non-fixed) joints a URDF may have: Pinocchio's data grows with their square
+#: and beyond a few hundred joints runs out of memory (no real manipulator has 100).
+MAX_JOINTS = 200
 
 
 def paper_urdf_path() -> Path:
@@ -32,7 +58,9 @@ def paper_urdf_path() -> Path:
     return Path(str(resources.files("fjrobots").joinpath("data", "three_link_arm.urdf")))
 
 
-def _parse_xml(path: Path) -> ET.Element:
+def parse_xml(path: Path) -> ET.Element:
+    """The ``<robot>`` element of the URDF at ``path``; :class:`ModelLoadError` (with the line
+    and column) if it is not well-formed XML or not a URDF."""
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
@@ -91,6 +119,153 @@ def check_urdf_tree(root: ET.Element, source: str, *, inertials: bool = True) ->
         children[child.get("link")] = jname
         if inertials and jtype in _MOVING:
             _check_inertial(links[child.get("link")], jname, source)
+    moving = sum(j.get("type") != "fixed" for j in joints)
+    if moving > MAX_JOINTS:
+        raise ModelLoadError(
+            f"{source} has {moving} moving joints; fjrobots handles at most {MAX_JOINTS} "
+            "(Pinocchio's memory grows with their square). Fix the joints you do not control "
+            "(type=\"fixed\") or choose a chain."
+        )
+    check_urdf_values(root, source)
+    if inertials:
+        for j in joints:
+            if j.get("type") in _MOVING:
+                check_inertia(links[j.find("child").get("link")], source)
+
+
+def _numbers(el: ET.Element | None, attr: str, source: str, what: str, count: int = 1,
+             bound: float = MAX_MAGNITUDE) -> np.ndarray | None:
+    """``count`` finite numbers of plausible size from ``el.attr`` (None if absent)."""
+    text = None if el is None else el.get(attr)
+    if text is None:
+        return None
+    try:
+        vals = np.array([float(x) for x in text.split()], dtype=float)
+    except ValueError:
+        vals = None
+    if vals is None or vals.shape != (count,):
+        raise ModelLoadError(
+            f"{source}: {what}: {attr}={text!r} is not "
+            + ("a number." if count == 1 else f"{count} numbers separated by spaces.")
+        )
+    if not np.all(np.isfinite(vals)) or np.any(np.abs(vals) > bound):
+        raise ModelLoadError(
+            f"{source}: {what}: {attr}={text!r} is "
+            + ("not finite" if not np.all(np.isfinite(vals)) else "absurdly large")
+            + f"; it must be a finite number within ±{bound:g}."
+        )
+    return vals if count > 1 else vals[:1]
+
+
+def _check_origin(el: ET.Element, source: str, what: str) -> None:
+    origin = el.find("origin")
+    for attr in ("xyz", "rpy"):
+        _numbers(origin, attr, source, f"{what} <origin>", 3)
+
+
+def check_urdf_values(root: ET.Element, source: str) -> None:
+    """Every number Pinocchio reads, checked; raise :class:`ModelLoadError` naming the first
+    bad link or joint.
+
+    Inertials: mass >= 0, all six inertia moments given. Joints: a non-zero axis, limits
+    lower <= upper, effort and velocity >= 0, damping and friction >= 0. Every number finite
+    and within ±:data:`MAX_MAGNITUDE`. Whether an inertia is physically possible is
+    :func:`check_inertia`'s job, for the links that move (real robot files carry impossible
+    placeholder inertias on sensor frames that never move, or weigh a microgram).
+    """
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is not None:
+            _check_inertial_values(inertial, source, f"link {link.get('name')!r}")
+    for j in root.findall("joint"):
+        what = f"joint {j.get('name')!r}"
+        _check_origin(j, source, what)
+        axis = _numbers(j.find("axis"), "xyz", source, f"{what} <axis>", 3)
+        if axis is not None and j.get("type") != "fixed" and not np.linalg.norm(axis) > 0:
+            raise ModelLoadError(f"{source}: {what} has axis 0 0 0; give its direction.")
+        lim = j.find("limit")
+        vals = {a: _numbers(lim, a, source, f"{what} <limit>", bound=MAX_LIMIT) for a in
+                ("lower", "upper", "effort", "velocity")}  # fmt: skip
+        for a in ("effort", "velocity"):
+            if vals[a] is not None and vals[a][0] < 0:
+                raise ModelLoadError(f"{source}: {what} has {a} limit {vals[a][0]:g}; it must "
+                                     "be >= 0.")  # fmt: skip
+        if j.get("type") in ("revolute", "prismatic") and lim is not None:
+            lo = 0.0 if vals["lower"] is None else vals["lower"][0]
+            hi = 0.0 if vals["upper"] is None else vals["upper"][0]
+            if lo > hi:
+                raise ModelLoadError(
+                    f"{source}: {what} has lower limit {lo:g} > upper limit {hi:g}; swap them "
+                    "(lower <= upper)."
+                )
+        for tag, attrs in (("dynamics", ("damping", "friction")),
+                           ("mimic", ("multiplier", "offset"))):  # fmt: skip
+            for a in attrs:
+                v = _numbers(j.find(tag), a, source, f"{what} <{tag}>")
+                if tag == "dynamics" and v is not None and v[0] < 0:
+                    raise ModelLoadError(f"{source}: {what} has {a} {v[0]:g}; it must be >= 0.")
+
+
+def _check_inertial_values(inertial: ET.Element, source: str, what: str) -> None:
+    _check_origin(inertial, source, f"{what} <inertial>")
+    mass = _numbers(inertial.find("mass"), "value", source, f"{what} <mass>")
+    if mass is not None and mass[0] < 0:
+        raise ModelLoadError(f"{source}: {what} has mass {mass[0]:g} kg; masses must be >= 0 "
+                             "(fix the <mass value>).")  # fmt: skip
+    el = inertial.find("inertia")
+    if el is None:
+        return
+    names = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    for a in names:
+        if _numbers(el, a, source, f"{what} <inertia>") is None:
+            raise ModelLoadError(f"{source}: {what}: <inertia> has no {a}; give all of "
+                                 f"{', '.join(names)} [kg m^2].")  # fmt: skip
+
+
+def principal_moments(link: ET.Element) -> np.ndarray | None:
+    """The principal moments of inertia of ``link`` [kg m^2], ascending (None if it has no
+    ``<inertia>``); its values must have passed :func:`check_urdf_values`."""
+    el = link.find("inertial/inertia")
+    if el is None:
+        return None
+    v = {a: float(el.get(a)) for a in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]],
+                        [v["ixy"], v["iyy"], v["iyz"]],
+                        [v["ixz"], v["iyz"], v["izz"]]])  # fmt: skip
+    return np.linalg.eigvalsh(inertia)
+
+
+def check_inertia(link: ET.Element, source: str, *, shipped: bool = False) -> None:
+    """Refuse an inertia no rigid body has: a negative principal moment (an indefinite
+    matrix), or principal moments that break the triangle inequality (the largest above the
+    sum of the other two). Tolerance: 1e-6 of the largest moment plus 1e-12 kg m^2, for the
+    rounding of CAD exports.
+
+    ``shipped=True`` (a file of example-robot-data, which the user cannot fix: its Allegro
+    hand, PR2 and Psyonic hands break the triangle inequality on moving links) turns the
+    triangle-inequality error into a warning; an indefinite matrix is refused all the same.
+    """
+    p = principal_moments(link)
+    if p is None:
+        return
+    tol = 1e-6 * max(float(np.abs(p).max()), 0.0) + 1e-12
+    moments = ", ".join(f"{x:.3g}" for x in p)
+    what = f"{source}: link {link.get('name')!r}"
+    if p[0] < -tol:
+        raise ModelLoadError(
+            f"{what} has an indefinite inertia matrix (principal moments {moments} kg m^2, one "
+            "negative), which no body has. Fix its <inertia> (a sign, or ixy/ixz/iyz too large)."
+        )
+    if p[2] > p[0] + p[1] + tol:
+        text = (f"{what} has principal moments of inertia {moments} kg m^2: the largest "
+                "exceeds the sum of the other two (triangle inequality), which no body's mass "
+                "distribution gives")  # fmt: skip
+        if not shipped:
+            raise ModelLoadError(f"{text}. Fix its <inertia>.")
+        import warnings
+
+        warnings.warn(f"{text}; example-robot-data ships it so, simulated as given.",
+                      stacklevel=2)  # fmt: skip
 
 
 def _check_inertial(link: ET.Element, joint: str, source: str) -> None:
@@ -123,7 +298,7 @@ def load_urdf(path: str | os.PathLike) -> PinocchioModel:
     p = Path(path)
     if not p.is_file():
         raise ModelLoadError(f"URDF file not found: {str(p)!r}. Check the path.")
-    root = _parse_xml(p)
+    root = parse_xml(p)
     check_urdf_tree(root, str(p))
     xml = ET.tostring(root, encoding="unicode")
     return build_pinocchio_model(xml, source=str(p))
