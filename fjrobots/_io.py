@@ -1,18 +1,28 @@
 """Atomic file writing: a temporary file in the same folder, then a rename.
 
-A crash or Ctrl-C mid-write leaves the old file (or none), never a half-written one.
+A crash or Ctrl-C mid-write leaves the old file (or none), never a half-written one. A command
+that writes several files into a folder writes them into a temporary folder beside it
+(:func:`staged_dir`) and moves them in only when everything succeeded. Output paths are
+checked before the work starts (:func:`check_output_dir`, :func:`check_output_file`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-__all__ = ["atomic_open", "atomic_write_text"]
+__all__ = [
+    "atomic_open",
+    "atomic_write_text",
+    "check_output_dir",
+    "check_output_file",
+    "staged_dir",
+]
 
 
 @contextlib.contextmanager
@@ -41,3 +51,92 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     with atomic_open(path, "w", encoding="utf-8") as f:
         f.write(text)
     return Path(path)
+
+
+def _error(message: str):
+    from fjrobots.exceptions import InvalidParameterError
+
+    return InvalidParameterError(message)
+
+
+def _existing_ancestor(path: Path) -> Path:
+    for p in (path, *path.parents):
+        if os.path.lexists(p):
+            return p
+    return Path(".")
+
+
+def _check_writable_folder(path: Path, option: str) -> None:
+    """The folder ``path`` (or, if it does not exist yet, its nearest existing ancestor) must
+    be a folder this process can create files in (probed: root ignores permission bits)."""
+    anc = _existing_ancestor(path)
+    if not anc.is_dir():
+        raise _error(f"{option} {path}: {anc} is a file, not a folder. Choose another "
+                     f"{option}.")  # fmt: skip
+    try:
+        fd, probe = tempfile.mkstemp(dir=anc, prefix=".fjrobots-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise _error(f"{option} {path}: cannot write into {anc} ({e.strerror or e}). Choose a "
+                     f"writable {option}.") from None  # fmt: skip
+
+
+def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
+    """Check, before any work, that ``path`` can be an output folder: not a file, inside a
+    folder that can be written. Raises :class:`~fjrobots.exceptions.InvalidParameterError`."""
+    path = Path(path)
+    if os.path.lexists(path) and not path.is_dir():
+        raise _error(f"{option} {path} is a file; it must be a folder (the outputs go into it). "
+                     f"Choose another {option}, e.g. {path.with_suffix('')}_out.")  # fmt: skip
+    _check_writable_folder(path, option)
+    return path
+
+
+def check_output_file(path: str | os.PathLike, option: str) -> Path:
+    """Check, before any work, that ``path`` can be written as a file: not a folder, in a
+    folder that can be written (an existing file is replaced)."""
+    path = Path(path)
+    if path.is_dir():
+        raise _error(f"{option} {path} is a folder; give a file name, e.g. "
+                     f"{path / 'out.json'}.")  # fmt: skip
+    if os.path.lexists(path) and not path.is_file():
+        raise _error(f"{option} {path} exists and is not a regular file; choose another "
+                     f"{option}.")  # fmt: skip
+    _check_writable_folder(path.parent, option)
+    return path
+
+
+@contextlib.contextmanager
+def staged_dir(out: str | os.PathLike) -> Iterator[Path]:
+    """A temporary folder beside ``out`` to write the outputs into; on success its files are
+    moved into ``out`` (created if needed; files of the same name replaced), on any error it
+    is removed with the parent folders made for it: nothing is left behind."""
+    out = Path(out)
+    check_output_dir(out)
+    made = [p for p in (out.parent, *out.parent.parents) if not os.path.lexists(p)]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
+    try:
+        yield tmp
+        if not os.path.lexists(out):
+            os.rename(tmp, out)
+        else:
+            _merge(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        for p in made:  # deepest first
+            with contextlib.suppress(OSError):
+                p.rmdir()
+        raise
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _merge(src: Path, dst: Path) -> None:
+    dst.mkdir(exist_ok=True)
+    for entry in src.iterdir():
+        target = dst / entry.name
+        if entry.is_dir() and not entry.is_symlink():
+            _merge(entry, target)
+        else:
+            os.replace(entry, target)

@@ -117,9 +117,12 @@ def test_meshes_are_found_through_package_urls(short_result, tmp_path):
         '<geometry><cylinder radius="0.018" length="0.4"/></geometry>',
         '<geometry><mesh filename="package://arm_description/meshes/link2.stl"/></geometry>')
     (pkg / "urdf" / "arm.urdf").write_text(text)
+    with pytest.warns(UserWarning, match="link2.stl"):  # the package's folder is not named
+        robot_geometry(short_result, urdf=pkg / "urdf" / "arm.urdf")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        g = robot_geometry(short_result, urdf=pkg / "urdf" / "arm.urdf")
+        g = robot_geometry(short_result, urdf=pkg / "urdf" / "arm.urdf",
+                           package_dirs={"arm_description": pkg})
     objs = g.visual_model.geometryObjects
     assert [o.name for o in objs] == ["link1_0", "link2_0", "link3_0"] and not g.dropped_meshes
     assert objs[1].meshPath == str(pkg / "meshes" / "link2.stl")

@@ -158,3 +158,103 @@ def test_example_robot_data_files_still_load():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         load_rigid_model("panda", lock={"panda_finger_joint1": 0.0})
+
+
+# ------------------------------------------------ 2. meshes only from the URDF's folder and roots
+
+SECRET = b"SECRET-7f3a9c-do-not-share"
+
+
+def _secret_mesh(folder: Path) -> Path:
+    """An OBJ that is a valid mesh with a secret in a comment (what the issue found copied)."""
+    p = folder / "secret.obj"
+    p.write_bytes(b"# " + SECRET + b"\nv 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nf 1 2 3\n")
+    return p
+
+
+def _mesh_urdf(folder: Path, filename: str) -> Path:
+    return _paper_variant(folder, '<geometry><cylinder radius="0.018" length="0.4"/></geometry>',
+                          f'<geometry><mesh filename="{filename}"/></geometry>')
+
+
+def _embedded_bytes(html: str) -> bytes:
+    """Everything the page holds: its text and its base64 data: blobs, decoded."""
+    import base64
+    import re
+
+    blobs = re.findall(r"base64,([A-Za-z0-9+/=]+)", html)
+    return html.encode() + b"".join(base64.b64decode(b) for b in blobs)
+
+
+def _outside_mesh_cases(tmp_path) -> dict[str, Path]:
+    robot = tmp_path / "robot"
+    robot.mkdir()
+    secret = _secret_mesh(tmp_path)
+    (robot / "link.obj").symlink_to(secret)
+    return {
+        "absolute": str(secret),
+        "dot-dot": "../secret.obj",
+        "file url": f"file://{secret}",
+        "symlink out": "link.obj",
+        "package dot-dot": "package://robot/../secret.obj",
+    }
+
+
+@pytest.mark.parametrize("case", ["absolute", "dot-dot", "file url", "symlink out",
+                                  "package dot-dot"])  # fmt: skip
+def test_a_mesh_outside_the_urdfs_folder_is_refused(case, tmp_path, short_result_path, capsys):
+    pytest.importorskip("meshcat")
+    filename = _outside_mesh_cases(tmp_path)[case]
+    urdf = _mesh_urdf(tmp_path / "robot", filename)
+    page = tmp_path / "page.html"
+    rc = main(["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page)])
+    err = capsys.readouterr().err
+    if page.exists():
+        assert SECRET not in _embedded_bytes(page.read_text())
+    assert rc == 2 and err.count("\n") == 1, err
+    assert "fjrobots: error:" in err and filename in err and "outside" in err
+    assert not page.exists()
+
+
+def test_a_mesh_inside_the_folder_or_a_named_package_is_drawn(tmp_path, short_result_path):
+    """The control: the same kind of file inside the URDF's folder is embedded (so the test
+    above would see the bytes if they were copied), and a package folder the user names."""
+    pytest.importorskip("meshcat")
+    robot = tmp_path / "robot"
+    robot.mkdir()
+    _secret_mesh(robot)
+    page = tmp_path / "page.html"
+    urdf = _mesh_urdf(robot, "secret.obj")
+    assert main(["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page)]) == 0
+    assert SECRET in _embedded_bytes(page.read_text())
+    pkg = tmp_path / "elsewhere" / "arm_pkg"
+    pkg.mkdir(parents=True)
+    _secret_mesh(pkg)
+    urdf = _mesh_urdf(robot, "package://arm_pkg/secret.obj")
+    args = ["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page)]
+    with pytest.warns(UserWarning, match="not found"):  # not beside the URDF, not named:
+        assert main(args) == 0  # missing (drawn without it), never looked up elsewhere
+    assert SECRET not in _embedded_bytes(page.read_text())
+    assert main([*args, "--package-dir", f"arm_pkg={pkg}"]) == 0
+    assert SECRET in _embedded_bytes(page.read_text())
+
+
+def test_a_result_cannot_point_play_at_any_urdf(tmp_path, short_result, capsys):
+    """A result's metadata names its URDF; one outside the current folder and the result's
+    folder is drawn only if the user names it with --urdf."""
+    pytest.importorskip("meshcat")
+    import dataclasses
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    _secret_mesh(elsewhere)
+    urdf = _mesh_urdf(elsewhere, "secret.obj")
+    meta = {**short_result.metadata, "source": str(urdf)}
+    res = dataclasses.replace(short_result, metadata=meta).save(tmp_path / "run" / "result.npz")
+    page = tmp_path / "page.html"
+    assert main(["play", str(res), "--html", str(page)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--urdf {urdf}" in err, err
+    assert not page.exists()
+    assert main(["play", str(res), "--html", str(page), "--urdf", str(urdf)]) == 0
+    assert SECRET in _embedded_bytes(page.read_text())

@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 from fjrobots.cli import floats, progress_wanted, write_json
 
@@ -147,11 +146,13 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from fjrobots._io import check_output_dir, staged_dir
     from fjrobots.simulation.presets import scenario_by_name  # loads Pinocchio, SciPy
     from fjrobots.studies.compare_controllers import compare_controllers, format_comparison_table
     from fjrobots.viz.comparisons import comparison_figure
 
     names = tuple(c for c in args.controllers.replace(" ", "").split(",") if c)
+    out = check_output_dir(args.out)
     from fjrobots.exceptions import ModelLoadError
 
     try:
@@ -170,16 +171,16 @@ def run(args: argparse.Namespace) -> int:
     loop = loop_from_args(args)
     results, metrics = compare_controllers(sc, loop, names, settle=args.settle,
                                            progress=progress_wanted(args))  # fmt: skip
-    out = Path(args.out)
     title = (f"{args.scenario}: {loop.rate:g} Hz, noise {loop.noise_q:g}/{loop.noise_qm:g} rad, "
              f"limit {loop.torque_limit}, payload {loop.mismatch.payload:g} kg")  # fmt: skip
-    fig = comparison_figure(results, out / "compare.png", title=title)
     loop_meta = json.loads(json.dumps(results[names[0]].metadata["loop"], default=str))
-    write_json(
-        out / "compare.json", {"scenario": args.scenario, "metrics": metrics, "loop": loop_meta}
-    )
+    with staged_dir(out) as tmp:  # both files, or neither
+        comparison_figure(results, tmp / "compare.png", title=title)
+        write_json(
+            tmp / "compare.json", {"scenario": args.scenario, "metrics": metrics, "loop": loop_meta}
+        )
     print(format_comparison_table(metrics, markdown=args.markdown))
-    print(f"wrote {fig} and {out / 'compare.json'}")
+    print(f"wrote {out / 'compare.png'} and {out / 'compare.json'}")
     bad = {c: r for c, r in results.items() if not r.success}
     if bad:
         what = "; ".join(f"{c} {r.status} at t = {r.t[-1]:.4g} s"

@@ -32,24 +32,30 @@ def register(sub) -> None:
 
 
 def _writing(out, fn, *args):
-    """Run a figure writer; an unwritable --out becomes one clear error."""
+    """Run a figure writer into a temporary folder beside ``out``, moved in when every figure
+    is written (:func:`fjrobots._io.staged_dir`); an unwritable --out is one clear error."""
+    from fjrobots._io import staged_dir
     from fjrobots.exceptions import InvalidParameterError
 
     try:
-        return fn(*args)
+        with staged_dir(out) as tmp:
+            paths = fn(*args, tmp)
     except OSError as e:
         raise InvalidParameterError(f"Cannot write the figures into {out}: {e.strerror or e}. "
                                     "Choose a writable --out.") from e  # fmt: skip
+    return [Path(out) / Path(p).name for p in paths]
 
 
 def run_plot(args: argparse.Namespace) -> int:
     from fjrobots.simulation.result import SimulationResult
     from fjrobots.viz.plotting import paper_figures, task_space_figures
 
+    from fjrobots._io import check_output_dir
+
+    out = check_output_dir(Path(args.out) if args.out else Path(args.result).parent)
     result = SimulationResult.load(args.result)
-    out = Path(args.out) if args.out else Path(args.result).parent
-    paths = _writing(out, paper_figures, result, out)
-    paths += _writing(out, task_space_figures, result, out)
+    paths = _writing(out, lambda r, d: [*paper_figures(r, d), *task_space_figures(r, d)],
+                     result)  # fmt: skip
     print(f"wrote {len(paths)} figures into {out}/")
     return 0
 
@@ -70,10 +76,13 @@ def run_compare(args: argparse.Namespace) -> int:
     from fjrobots.studies.compare import compare_runs, format_differences
     from fjrobots.viz.comparisons import compare_figures
 
+    from fjrobots._io import check_output_dir
+
+    check_output_dir(args.out)
     a, b = SimulationResult.load(args.a), SimulationResult.load(args.b)
     la, lb = _labels(args.a, a, args.b, b)
     d = compare_runs(a, b, labels=(la, lb))
     print(format_differences(d))
-    paths = _writing(args.out, compare_figures, d, args.out)
+    paths = _writing(args.out, compare_figures, d)
     print(f"wrote {len(paths)} figures into {args.out}/")
     return 0

@@ -155,6 +155,10 @@ def run(args: argparse.Namespace) -> int:
         val = getattr(args, name)
         if val is not None and not (math.isfinite(val) and val > 0):
             raise InvalidParameterError(f"--{name.replace('_', '-')} is {val}; it must be > 0.")
+    if args.json:
+        from fjrobots._io import check_output_file
+
+        check_output_file(args.json, "--json")
     robot = load_robot(args.robot, lock=args.lock, root=args.root, tip=args.tip)
     report = gains_report(
         robot, samples=args.samples, seed=args.seed, velocity_bound=args.velocity_bound,

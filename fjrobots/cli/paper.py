@@ -74,11 +74,13 @@ def _bound(b):
 
 
 def run(args: argparse.Namespace) -> int:
+    from fjrobots._io import check_output_dir
     from fjrobots.simulation.metrics import metric_windows
     from fjrobots.simulation.scenario import paper_scenario
     from fjrobots.simulation.simulate import simulate
 
     metric_windows(args.t_final, args.settle)  # a bad --settle fails before the run
+    check_output_dir(args.out)  # so does a --out that cannot be written
     scenario = paper_scenario(
         backend=args.backend,
         urdf=args.urdf,
@@ -96,22 +98,24 @@ def run(args: argparse.Namespace) -> int:
 
 
 def finish_run(result, out: Path, *, figures: bool, html: bool, quiet: bool,
-               settle: float = 2.0, args: argparse.Namespace | None = None) -> int:  # fmt: skip
+               settle: float = 2.0, args: argparse.Namespace | None = None,
+               package_dirs: dict | None = None) -> int:  # fmt: skip
     """Write the outputs of a run and report it; return the exit code.
 
     A successful run prints the metrics table and "wrote ..." (unless ``quiet``); exit 0.
     A run that diverged or failed prints one line ``fjrobots: error: ...`` (what happened,
     when, which joint) and exits 2; its outputs are still written, for diagnosis (metrics.json
     and result.npz say ``status``; the arrays end where the run stopped), unless it stopped
-    before a second sample, when nothing is written. ``args``: see :func:`write_outputs`.
+    before a second sample, when nothing is written. ``args``, ``package_dirs``: see
+    :func:`write_outputs`.
     """
+    kw = {"figures": figures, "html": html, "settle": settle, "args": args,
+          "package_dirs": package_dirs}  # fmt: skip
     if result.success:
-        write_outputs(result, out, figures=figures, html=html, settle=settle, quiet=quiet,
-                      args=args)  # fmt: skip
+        write_outputs(result, out, quiet=quiet, **kw)
         return 0
     if result.t.size >= 2:
-        write_outputs(result, out, figures=figures, html=html, settle=settle, quiet=True,
-                      args=args)  # fmt: skip
+        write_outputs(result, out, quiet=True, **kw)
         where = f" Outputs written to {out}/ for diagnosis (status {result.status!r})."
     else:
         where = " No outputs written (the run stopped at its first sample)."
@@ -121,18 +125,38 @@ def finish_run(result, out: Path, *, figures: bool, html: bool, quiet: bool,
 
 def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False,
                   settle: float = 2.0, quiet: bool = True,
-                  args: argparse.Namespace | None = None) -> dict:  # fmt: skip
-    """result.npz, metrics.json and (optionally) the figures and playback.html into ``out``;
+                  args: argparse.Namespace | None = None,
+                  package_dirs: dict | None = None) -> dict:  # fmt: skip
+    """result.npz, metrics.json and (optionally) the figures and playback.html into ``out``:
+    all of them, or (on any error) none (written beside ``out``, moved in at the end);
     unless ``quiet``, print the metrics table and what was written.
 
     With ``args`` (the command's), a progress bar over the steps on a terminal and, with
     --verbose, each phase's time. Without meshcat installed, ``html=True`` warns and skips
-    the HTML.
+    the HTML. ``result`` is a run of this process, so the URDF its metadata names is the
+    user's own (trusted for the page); ``package_dirs`` name the folders of its
+    ``package://`` meshes.
     """
+    from fjrobots._io import staged_dir
+
+    args = argparse.Namespace(quiet=quiet) if args is None else args
+    with staged_dir(out) as tmp:
+        metrics = _write_outputs(result, tmp, figures=figures, html=html, settle=settle,
+                                 args=args, package_dirs=package_dirs)  # fmt: skip
+    if not quiet:
+        print(format_metrics_table(metrics))
+        if "task_space" in metrics:
+            print(format_task_space(metrics["task_space"]))
+        print(f"wrote {out}/ (metrics.json, result.npz" + (", figures" if figures else "")
+              + (", playback.html" if html else "") + ")")  # fmt: skip
+    return metrics
+
+
+def _write_outputs(result, out: Path, *, figures: bool, html: bool, settle: float,
+                   args: argparse.Namespace, package_dirs) -> dict:  # fmt: skip
     from fjrobots.simulation.metrics import compute_metrics
     from fjrobots.viz.plotting import FIGURES
 
-    args = argparse.Namespace(quiet=quiet) if args is None else args
     steps = 2 + (len(FIGURES) if figures else 0) + (1 if html else 0)
     with step_bar(args, steps, "writing outputs") as bar:
         with phase(args, "result.npz and metrics.json"):
@@ -151,15 +175,17 @@ def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False
         if html:
             with phase(args, "playback.html"):
                 bar.set_description("playback.html")
-                _write_html(result, out)
+                _write_html(result, out, package_dirs)
                 bar.update()
-    if not quiet:
-        print(format_metrics_table(metrics))
-        if "task_space" in metrics:
-            print(format_task_space(metrics["task_space"]))
-        print(f"wrote {out}/ (metrics.json, result.npz" + (", figures" if figures else "")
-              + (", playback.html" if html else "") + ")")  # fmt: skip
     return metrics
+
+
+def _run_urdf_dirs(result) -> list[Path]:
+    """The folder of the URDF a run of this process was made with (for the playback page)."""
+    meta = result.metadata
+    spec = meta.get("robot_spec") or {}
+    names = [spec.get("urdf"), meta.get("source")]
+    return [Path(x).resolve().parent for x in names if isinstance(x, str) and Path(x).is_file()]
 
 
 def format_task_space(ts: dict) -> str:
@@ -172,14 +198,15 @@ def format_task_space(ts: dict) -> str:
             f"max orientation error = {1e3 * e_r:.3g} mrad")  # fmt: skip
 
 
-def _write_html(result, out: Path) -> None:
+def _write_html(result, out: Path, package_dirs: dict | None) -> None:
     from fjrobots.exceptions import OptionalDependencyError
     from fjrobots.viz.playback import write_html
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            write_html(result, out / "playback.html")
+            write_html(result, out / "playback.html", package_dirs=package_dirs,
+                       trusted_dirs=_run_urdf_dirs(result))
         except OptionalDependencyError as e:
             print(f"fjrobots: warning: playback.html skipped: {e}", file=sys.stderr)
     for w in caught:  # ours, one line each, without the source-line noise

@@ -6,6 +6,8 @@ import argparse
 import signal
 import sys
 
+from fjrobots.model.meshes import parse_package_dir
+
 __all__ = ["register"]
 
 
@@ -33,11 +35,23 @@ def register(sub) -> None:
     p.add_argument("--mesh-faces", type=int, default=4000, metavar="N",
                    help="HTML: draw each mesh simplified to at most N triangles (default 4000; "
                    "0: the mesh files as they are, with their colours, a bigger page)")
-    # add_package_dir_option(p)
+    p.add_argument("--package-dir", action="append", default=[], metavar="NAME=FOLDER",
+                   type=parse_package_dir,
+                   help="where package://NAME/... meshes are (repeat the option); meshes are "
+                   "read only from the URDF's folder and these")
     p.add_argument("--host", default="127.0.0.1",
                    help="address the live viewer listens on (default 127.0.0.1: this machine "
                    "only; 0.0.0.0 shares it with the network, with a warning)")
     p.set_defaults(func=run)
+
+
+def _where(args) -> dict:
+    """Where meshes and the result's URDF may come from: the named package folders, and the
+    result file's own folder (besides the current one)."""
+    from pathlib import Path
+
+    return {"package_dirs": dict(args.package_dir),
+            "trusted_dirs": [Path(args.result).resolve().parent]}  # fmt: skip
 
 
 def _terminate(signum, frame):  # SIGTERM / SIGHUP: unwind like Ctrl-C, so the server is shut
@@ -64,13 +78,17 @@ def run(args: argparse.Namespace) -> int:
     if args.html:
         from pathlib import Path
 
+        from fjrobots._io import check_output_file
+
         if Path(args.html).is_dir():
             raise InvalidParameterError(f"--html {args.html} is a directory; give a file name, "
                                         f"e.g. {Path(args.html) / 'playback.html'}.")  # fmt: skip
+        check_output_file(args.html, "--html")
         try:
             path = playback.write_html(result, args.html, fps=args.fps,
                                        show_motor=args.show_motor, urdf=args.urdf,
-                                       max_faces=args.mesh_faces or None)  # fmt: skip
+                                       max_faces=args.mesh_faces or None,
+                                       **_where(args))  # fmt: skip
         except OSError as e:
             raise InvalidParameterError(f"Cannot write {args.html}: {e.strerror or e}. Choose "
                                         "a writable place for --html.") from e  # fmt: skip
@@ -96,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
                       "this machine on that address can open it (it has no password).")  # fmt: skip
     playback.play(result, speed=args.speed, loop=args.loop, show_motor=args.show_motor,
                   urdf=args.urdf, fps=args.fps, hold=not args.loop, on_url=announce,
-                  host=args.host)  # fmt: skip
+                  host=args.host, **_where(args))  # fmt: skip
     return 0
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from fjrobots.cli import floats, phase, progress_wanted
 from fjrobots.exceptions import InvalidParameterError
+from fjrobots.model.meshes import parse_package_dir
 
 __all__ = ["lock_pairs", "register"]
 
@@ -79,6 +80,10 @@ def register(sub) -> None:
 
     p.add_argument("--controller", choices=tuple(CONTROLLERS), default=None,
                    help="controller (default dsc; any other runs the sampled loop)")  # fmt: skip
+    p.add_argument("--package-dir", action="append", default=[], metavar="NAME=FOLDER",
+                   type=parse_package_dir,
+                   help="where package://NAME/... meshes are, for playback.html (repeat the "
+                   "option); meshes are read only from the URDF's folder and these")
     add_loop_options(p)
     p.set_defaults(func=run)
 
@@ -106,9 +111,12 @@ def report_warnings(caught, quiet: bool = False) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from fjrobots._io import check_output_dir
     from fjrobots.cli.paper import finish_run
     from fjrobots.simulation.metrics import metric_windows
 
+    if args.out is not None:
+        check_output_dir(args.out)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         if args.robot.lower().endswith(".toml"):
@@ -118,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
             loop, controller = None, "dsc"
     report_warnings(caught)
     metric_windows(scenario.t_final, args.settle)  # a bad --settle fails before the run
+    check_output_dir(out)
     loop, controller = _sampled_loop(args, loop, controller)
     with phase(args, "simulation"):
         if loop is None:
@@ -129,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
                                       progress=progress_wanted(args), throw=False)  # fmt: skip
     return finish_run(result, out, figures=figures and not args.no_figures,
                       html=not args.no_html, quiet=args.quiet, settle=args.settle,
-                      args=args)  # fmt: skip
+                      args=args, package_dirs=dict(args.package_dir))  # fmt: skip
 
 
 def _sampled_loop(args, loop, controller):

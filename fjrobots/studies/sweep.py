@@ -377,8 +377,10 @@ def run_sweep(
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
         raise InvalidParameterError(f"workers is {workers!r}; it must be an integer >= 0.")
+    from fjrobots._io import check_output_file
+
+    out = check_output_file(out, "--out")  # a folder, a read-only place: before any run
     client = None if dask is None else _dask_client(dask)  # fails before any file is touched
-    out = Path(out)
     runs = spec.runs()
     columns = spec.columns
     done = _read_done(out, columns)

@@ -28,7 +28,6 @@ import functools
 import hashlib
 import io
 import os
-import re
 import selectors
 import signal
 import subprocess
@@ -36,7 +35,7 @@ import sys
 import time
 import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -111,7 +110,8 @@ class RobotGeometry:
 
 
 def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = None, *,
-                   robot=None) -> RobotGeometry:  # fmt: skip
+                   robot=None, package_dirs: Mapping[str, str | os.PathLike] | None = None,
+                   trusted_dirs: Iterable[str | os.PathLike] = ()) -> RobotGeometry:  # fmt: skip
     """The geometry for ``result``: ``urdf`` if given; else the visual model of a robot built
     from Pinocchio objects (``robot``, or the one the result holds in memory); else the
     URDF the result names (``metadata["robot_spec"]``, then ``metadata["source"]``).
@@ -119,8 +119,16 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
     For the analytic backend, or a source that is missing, the bundled paper URDF is used when
     the result has 3 joints. The URDF's joints must be the result's (count and names).
 
+    A result file can come from anywhere, so the URDF its metadata names is used only if it
+    lies in a folder the user vouches for (:func:`check_metadata_urdf`): the current folder,
+    ``trusted_dirs`` (the CLI passes the result file's folder), example-robot-data's install,
+    or the bundled arm's folder. ``urdf`` (the user's own choice) is always used. Meshes come
+    only from the URDF's folder and its package roots (``package_dirs``:
+    :mod:`fjrobots.model.meshes`).
+
     Raises:
-        ModelLoadError: no usable URDF, or a URDF of a different robot than the result's.
+        ModelLoadError: no usable URDF, a URDF of a different robot than the result's, a
+            metadata URDF outside those folders, a mesh outside the URDF's roots.
     """
     from fjrobots.model.urdf import load_urdf, paper_urdf_path
 
@@ -131,11 +139,12 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
         if held is not None:
             return held
     if urdf is None and meta.get("robot_spec"):
-        return _geometry_from_spec(result, meta["robot_spec"])
+        return _geometry_from_spec(result, meta["robot_spec"], package_dirs, trusted_dirs)
     if urdf is not None:
         path = Path(urdf)
     else:
-        src = str(meta.get("source") or "")
+        src = meta.get("source") or ""
+        src = src if isinstance(src, str) else ""
         path = Path(src) if src and src.endswith(".urdf") else None
         if path is not None and not path.is_file():
             if n == 3:
@@ -150,6 +159,7 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
                     "--urdf PATH (urdf= in Python)."
                 )
             path = paper_urdf_path()
+        check_metadata_urdf(path, trusted_dirs)
     rigid = load_urdf(path)
     names = list(rigid.joint_names)
     want = result.joint_names
@@ -159,7 +169,7 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
             f"result's are {list(want)} ({n} joints). Pass the URDF the run was made with "
             "(--urdf PATH), or play a result of this robot."
         )
-    visual_model, dropped = _visual_geometry(rigid.model, path)
+    visual_model, dropped = _visual_geometry(rigid.model, path, package_dirs=package_dirs)
     return RobotGeometry(rigid.model, visual_model, str(path), tuple(dropped))
 
 
@@ -208,15 +218,60 @@ def _geometry_from_record(result: SimulationResult, record: dict) -> RobotGeomet
     return RobotGeometry(model, geom, str(result.metadata.get("source", "")), tuple(dropped))
 
 
-def _geometry_from_spec(result: SimulationResult, spec: dict) -> RobotGeometry:
+def check_metadata_urdf(path: str | os.PathLike, trusted_dirs: Iterable[str | os.PathLike] = ()
+                        ) -> None:  # fmt: skip
+    """Refuse a URDF named by a result's metadata unless it lies (symlinks followed) in the
+    current folder, one of ``trusted_dirs``, example-robot-data's install or the bundled
+    arm's folder: a result file must not make fjrobots read, and embed the meshes of, any
+    URDF on the machine.
+
+    Raises:
+        ModelLoadError: it lies elsewhere (the message says to pass ``--urdf`` to draw it).
+    """
+    from fjrobots.model.meshes import MeshRoots
+    from fjrobots.model.urdf import paper_urdf_path
+
+    real = Path(os.path.realpath(path))
+    dirs = [Path.cwd(), *map(Path, trusted_dirs), paper_urdf_path().parent]
+    erd = MeshRoots.for_urdf(real).packages.get("example-robot-data")
+    dirs += [erd] if erd is not None else []
+    if any(real.is_relative_to(Path(os.path.realpath(d))) for d in dirs):
+        return
+    raise ModelLoadError(
+        f"the result names the URDF {str(path)!r}, which is outside the current folder and the "
+        "result's folder; a result file may not point fjrobots at other files. If you trust "
+        f"it, pass it yourself: --urdf {path} (urdf= in Python)."
+    )
+
+
+def _spec_source(spec) -> str:
+    """The URDF path or robot name a result's ``robot_spec`` names (checked to be text)."""
+    ok = isinstance(spec, dict) and isinstance(spec.get("source"), str) and (
+        spec.get("urdf") is None or isinstance(spec.get("urdf"), str)) and all(
+        spec.get(k) is None or isinstance(spec.get(k), str) for k in ("root", "tip")) and (
+        spec.get("lock") is None or (isinstance(spec["lock"], dict) and all(
+            isinstance(v, int | float) for v in spec["lock"].values())))  # fmt: skip
+    if not ok:
+        raise ModelLoadError(
+            "the result's metadata has a malformed robot_spec (it must be a table with text "
+            "source/urdf/root/tip and numeric locks); the file was not written by fjrobots or "
+            "was edited. Pass the robot's URDF with --urdf PATH."
+        )
+    return spec.get("urdf") or spec["source"]
+
+
+def _geometry_from_spec(result: SimulationResult, spec: dict, package_dirs=None,
+                        trusted_dirs: Iterable = ()) -> RobotGeometry:  # fmt: skip
     """Rebuild exactly the model that was simulated (same locks, chain, converted joints)
     from the loader's record, with its visual geometry."""
     import pinocchio as pin
 
-    from fjrobots.model.loading import load_model_xml
+    from fjrobots.model.loading import load_model_xml, resolve_source
 
+    check_metadata_urdf(resolve_source(_spec_source(spec)).path, trusted_dirs)
     full, xml, path, ids, q_ref = load_model_xml(spec)
-    geom, dropped = _visual_geometry(full, Path(path), root=ET.fromstring(xml))
+    geom, dropped = _visual_geometry(full, Path(path), root=ET.fromstring(xml),
+                                     package_dirs=package_dirs)  # fmt: skip
     if ids:
         model, geom = pin.buildReducedModel(full, geom, ids, q_ref)
     else:
@@ -231,44 +286,30 @@ def _geometry_from_spec(result: SimulationResult, spec: dict) -> RobotGeometry:
     return RobotGeometry(model, geom, str(path), tuple(dropped))
 
 
-def _visual_geometry(model, path: Path, *, root: ET.Element | None = None):
+def _visual_geometry(model, path: Path, *, root: ET.Element | None = None,
+                     package_dirs: Mapping[str, str | os.PathLike] | None = None):  # fmt: skip
     """Visual GeometryModel of ``path`` (or of the URDF tree ``root``, whose meshes are looked
-    up beside ``path``); visuals whose mesh cannot be found are dropped."""
+    up beside ``path``); visuals whose mesh cannot be found are dropped. Meshes are read only
+    from the URDF's folder and its package roots (:mod:`fjrobots.model.meshes`)."""
     import pinocchio as pin
 
+    from fjrobots.model.meshes import MeshRoots, resolve_meshes
+
     root = ET.parse(path).getroot() if root is None else root
-    here = path.resolve().parent
-    # package://NAME/... is looked up as DIR/NAME/...: beside the URDF and every folder above
-    # it (example-robot-data installs its meshes under share/example-robot-data/robots/...).
-    package_dirs = [str(here), *(str(p) for p in here.parents)][:8]
-    dropped: list[str] = []
-    for _ in range(1 + len(root.findall(".//visual"))):
-        xml = ET.tostring(root, encoding="unicode")
-        try:
-            with contextlib.redirect_stderr(io.StringIO()):
-                geom = pin.buildGeomFromUrdfString(
-                    model, xml, pin.GeometryType.VISUAL, package_dirs=package_dirs
-                )
-            break
-        except ValueError as e:
-            m = re.search(r"Mesh (.+) could not be found", str(e))
-            if not m:
-                raise ModelLoadError(f"Pinocchio could not read the visuals of {path}: {e}") from e
-            missing = m.group(1).strip()
-            n_before = len(dropped)
-            for link in root.findall("link"):
-                for vis in link.findall("visual"):
-                    mesh = vis.find("geometry/mesh")
-                    if mesh is not None and mesh.get("filename") == missing:
-                        link.remove(vis)
-                        dropped.append(missing)
-            if len(dropped) == n_before:
-                raise ModelLoadError(f"Pinocchio could not read the visuals of {path}: {e}") from e
+    dropped = resolve_meshes(root, MeshRoots.for_urdf(path, package_dirs), str(path))
+    xml = ET.tostring(root, encoding="unicode")  # every mesh now an absolute, checked path
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):
+            geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL,
+                                               package_dirs=[])  # fmt: skip
+    except ValueError as e:
+        raise ModelLoadError(f"Pinocchio could not read the visuals of {path}: {e}") from e
     if dropped:
         warnings.warn(
             f"{path}: mesh file(s) not found, those visuals are not drawn: "
             f"{sorted(set(dropped))}. Primitive shapes are still drawn; put the meshes where the "
-            "URDF says (package:// is looked up beside the URDF and one or two folders up).",
+            "URDF says (package://NAME is looked up in NAME beside the URDF, or where "
+            "--package-dir NAME=FOLDER says).",
             stacklevel=3,
         )
     return geom, dropped
@@ -317,8 +358,9 @@ class MeshcatServer:
         self.url = ""
         # meshcat's own server puts its web page on every interface: ours binds it to `host`.
         bridge = str(Path(__file__).with_name("meshcat_bridge.py"))
-        cmd = [sys.executable, "-u", "-c", "import runpy, sys; sys.argv = sys.argv[1:]; "
-               "runpy.run_path(sys.argv[0], run_name='__main__')", bridge, "--host", self.host]
+        launch = ("import runpy, sys; sys.argv = sys.argv[1:]; "
+                  "runpy.run_path(sys.argv[0], run_name='__main__')")
+        cmd = [sys.executable, "-u", "-c", launch, bridge, "--host", self.host]
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(
             p for p in (str(Path(meshcat.__file__).resolve().parent.parent),
@@ -609,7 +651,9 @@ def _frames(result: SimulationResult, t: np.ndarray) -> dict[str, np.ndarray]:
 def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bool = False,
                   urdf: str | os.PathLike | None = None, loop: bool = True,
                   robot_visible: bool = True, timeout: float = 60.0,
-                  robot=None, max_faces: int | None = DEFAULT_MAX_FACES) -> str:  # fmt: skip
+                  robot=None, max_faces: int | None = DEFAULT_MAX_FACES,
+                  package_dirs: Mapping[str, str | os.PathLike] | None = None,
+                  trusted_dirs: Iterable[str | os.PathLike] = ()) -> str:  # fmt: skip
     """One standalone HTML page that plays ``result`` (meshcat's static export).
 
     The run is resampled at ``fps`` [1/s] (30 keeps a 10 s run near 1.3 MB). The page embeds
@@ -618,7 +662,8 @@ def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bo
     ``robot_visible=False`` hides the solid robot (the ghosts stay): a reference image for tests.
     ``robot``: the robot to draw when it was built from Pinocchio objects, instead of the one
     the result holds or records. A Cartesian run's desired path is drawn as a line
-    (:func:`draw_task_path`).
+    (:func:`draw_task_path`). The scene holds every mesh drawn: only meshes from the URDF's
+    folder and its package roots (``package_dirs``), see :func:`robot_geometry`.
 
     Each mesh is stored once and shared by the three copies, the scene is gzipped (the
     browser unpacks it), and meshes are drawn with at most ``max_faces`` triangles each
@@ -627,7 +672,8 @@ def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bo
     made in this process (no meshcat server; ``timeout`` is kept for compatibility).
     """
     meshcat = _require_meshcat()
-    geometry = robot_geometry(result, urdf, robot=robot)
+    geometry = robot_geometry(result, urdf, robot=robot, package_dirs=package_dirs,
+                              trusted_dirs=trusted_dirs)  # fmt: skip
     t = frame_times(result, fps)
     frames = _frames(result, t)
     visualizer = meshcat.Visualizer(window=_SceneRecorder())  # in-process: no server
@@ -854,8 +900,9 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 def play(result: SimulationResult, *, speed: float = 1.0, loop: bool = False,
          show_motor: bool = False, urdf: str | os.PathLike | None = None, fps: float = 30.0,
          hold: bool = False, on_url: Callable[[str], None] | None = print,
-         server: MeshcatServer | None = None, robot=None,
-         host: str = "127.0.0.1") -> None:  # fmt: skip
+         server: MeshcatServer | None = None, robot=None, host: str = "127.0.0.1",
+         package_dirs: Mapping[str, str | os.PathLike] | None = None,
+         trusted_dirs: Iterable[str | os.PathLike] = ()) -> None:  # fmt: skip
     """Play ``result`` in a live meshcat viewer, in real time.
 
     Args:
@@ -872,10 +919,12 @@ def play(result: SimulationResult, *, speed: float = 1.0, loop: bool = False,
             :func:`playback_html`).
         host: Address of the viewer's web page when a server is started here (default
             loopback: this machine only).
+        package_dirs, trusted_dirs: As in :func:`robot_geometry`.
     """
     if not speed > 0:
         raise InvalidParameterError(f"speed is {speed!r}; it must be > 0 (1 = real time).")
-    geometry = robot_geometry(result, urdf, robot=robot)
+    geometry = robot_geometry(result, urdf, robot=robot, package_dirs=package_dirs,
+                              trusted_dirs=trusted_dirs)  # fmt: skip
     own = server is None
     server = MeshcatServer(host=host) if own else server
     try:
