@@ -11,6 +11,25 @@ from fjrobots.exceptions import InvalidParameterError
 
 ArrayLike = float | int | Sequence[float] | np.ndarray
 
+#: Most memory a run may ask for its recorded samples [bytes] (each sample holds the time and
+#: 16 values per joint: q, v, qm, vm, their estimates, q_d, v_d, u, z, the filters).
+MAX_RECORDED_BYTES = 2**31
+
+#: Largest magnitude of a reference waypoint (time [s], position [rad or m]).
+MAX_WAYPOINT = 1e6
+
+
+def check_recorded_size(samples: float, n: int, what: str) -> None:
+    """Refuse, before anything is allocated, a run whose recorded arrays would exceed
+    :data:`MAX_RECORDED_BYTES`; ``what`` says how the count came about and how to lower it."""
+    size = float(samples) * (1 + 16 * n) * 8
+    if not size <= MAX_RECORDED_BYTES:
+        raise InvalidParameterError(
+            f"{what} gives {float(samples):.3g} recorded samples of {n} joints, "
+            f"{size / 2**30:.3g} GiB; at most {MAX_RECORDED_BYTES / 2**30:g} GiB are allowed. "
+            "Shorten t_final or record more coarsely."
+        )
+
 
 def per_joint(
     value: ArrayLike,

@@ -258,3 +258,213 @@ def test_a_result_cannot_point_play_at_any_urdf(tmp_path, short_result, capsys):
     assert not page.exists()
     assert main(["play", str(res), "--html", str(page), "--urdf", str(urdf)]) == 0
     assert SECRET in _embedded_bytes(page.read_text())
+
+
+# ------------------------------------------- 6. outputs checked before the work; 8. all or none
+
+
+def _read_only_place(tmp_path) -> Path:
+    """A folder this process cannot write into (root ignores permission bits: use /sys)."""
+    import os
+
+    if os.geteuid() == 0:
+        return Path("/sys/fs/fjrobots-test-out")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    return ro / "out"
+
+
+def _no_work(monkeypatch):
+    """Make every long step fail loudly: the checks must come before them."""
+    from importlib import import_module
+
+    def boom(*a, **k):
+        raise AssertionError("the work started before the output was checked")
+
+    for module, name in (("fjrobots.simulation.simulate", "simulate"),
+                         ("fjrobots.cli.gains", "load_robot"),
+                         ("fjrobots.studies.compare_controllers", "compare_controllers"),
+                         ("fjrobots.studies.sweep", "run_one")):  # fmt: skip
+        monkeypatch.setattr(import_module(module), name, boom)
+
+
+def _output_cases(tmp_path) -> dict[str, tuple[list[str], str]]:
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    a_dir = tmp_path / "a_dir"
+    a_dir.mkdir()
+    ro = str(_read_only_place(tmp_path))
+    return {
+        "simulate --out file": (["simulate", "ur5", "--t-final", "0.01", "--out", str(a_file)],
+                                "is a file"),
+        "simulate --out read-only": (["simulate", "ur5", "--t-final", "0.01", "--out", ro],
+                                     "cannot write"),
+        "paper --out under a file": (["paper", "--out", str(a_file / "sub")], "is a file"),
+        "gains --json dir": (["gains", "ur5", "--json", str(a_dir)], "is a folder"),
+        "gains --json read-only": (["gains", "ur5", "--json", ro + ".json"], "cannot write"),
+        "sweep --out dir": (["sweep", "-p", "gains.k1=100", "--workers", "0", "--out",
+                             str(a_dir)], "is a folder"),
+        "compare-controllers --out file": (["compare-controllers", "--out", str(a_file)],
+                                           "is a file"),
+        "compare-controllers --out read-only": (["compare-controllers", "--out", ro],
+                                                "cannot write"),
+    }  # fmt: skip
+
+
+CASES_6 = ["simulate --out file", "simulate --out read-only", "paper --out under a file",
+           "gains --json dir", "gains --json read-only", "sweep --out dir",
+           "compare-controllers --out file", "compare-controllers --out read-only"]  # fmt: skip
+
+
+@pytest.mark.parametrize("case", CASES_6)
+def test_bad_outputs_are_one_line_before_the_work(case, tmp_path, monkeypatch, capsys):
+    argv, words = _output_cases(tmp_path)[case]
+    _no_work(monkeypatch)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("fjrobots: error: ") and words in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_a_failing_simulate_writes_nothing(tmp_path, capsys):
+    """The page is refused (a mesh outside the URDF's folder) after the run: result.npz,
+    metrics.json and the figures must not be left behind, nor the folders made for them."""
+    pytest.importorskip("meshcat")
+    robot = tmp_path / "robot"
+    robot.mkdir()
+    _secret_mesh(tmp_path)
+    urdf = _mesh_urdf(robot, "../secret.obj")
+    out = tmp_path / "runs" / "deep" / "out"
+    assert main(["simulate", str(urdf), "--t-final", "0.01", "--quiet", "--out", str(out)]) == 2
+    assert "secret.obj" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_plot_and_compare_of_bad_results_leave_nothing(tmp_path, short_result):
+    import dataclasses
+
+    import numpy as np
+
+    t = short_result.t.copy()
+    t[3] = np.nan
+    bad = dataclasses.replace(short_result, t=t).save(tmp_path / "bad" / "result.npz")
+    good = short_result.save(tmp_path / "good" / "result.npz")
+    out = tmp_path / "new" / "figs"
+    assert main(["plot", str(bad), "--out", str(out)]) == 2
+    assert main(["compare", str(good), str(bad), "--out", str(out)]) == 2
+    assert not (tmp_path / "new").exists()
+    assert sorted(p.name for p in (tmp_path / "bad").iterdir()) == ["result.npz"]
+
+
+def test_staged_dir_moves_everything_or_nothing(tmp_path):
+    from fjrobots._io import staged_dir
+
+    out = tmp_path / "a" / "b" / "out"
+    with pytest.raises(RuntimeError), staged_dir(out) as tmp:
+        (tmp / "result.npz").write_text("1")
+        raise RuntimeError("the last step failed")
+    assert list(tmp_path.iterdir()) == []  # not even the parent folders made for it
+    with staged_dir(out) as tmp:
+        (tmp / "x.json").write_text("1")
+    (out / "keep.txt").write_text("mine")
+    with staged_dir(out) as tmp:
+        (tmp / "x.json").write_text("2")
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt", "x.json"]
+    assert (out / "x.json").read_text() == "2"
+    assert sorted(p.name for p in out.parent.iterdir()) == ["out"]  # no temporary folder left
+
+
+# ---------------------------------------------------- 7. size limits up front, malformed results
+
+
+def _chain_urdf(tmp_path, n: int) -> Path:
+    from fjrobots.model import write_serial_chain_urdf
+
+    return write_serial_chain_urdf(tmp_path / f"chain{n}.urdf", n)
+
+
+SIZE_CASES = {
+    "301 joints": (lambda tp: ["inspect", str(_chain_urdf(tp, 301))], "301 moving joints"),
+    "t_final 1e9": (lambda tp: ["simulate", "ur5", "--t-final", "1e9"], "GiB"),
+    "sweep t_final 1e9": (lambda tp: ["sweep", "-p", "gains.k1=100", "--workers", "0",
+                                      "--t-final", "1e9", "--out", str(tp / "s.csv")], "GiB"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", SIZE_CASES)
+def test_sizes_are_checked_up_front(case, tmp_path, capsys):
+    make, words = SIZE_CASES[case]
+    assert main(make(tmp_path)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("fjrobots: error: ") and words in err, err
+
+
+def test_output_dt_1e12_is_refused_with_its_size(tmp_path, capsys):
+    scenario = tmp_path / "s.toml"
+    from fjrobots.model import paper_urdf_path
+
+    scenario.write_text(f't_final = 1.0\n[robot]\nsource = "{paper_urdf_path()}"\n'
+                        '[output]\ndt = 1e-12\n')  # fmt: skip
+    rc = main(["simulate", str(scenario), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "GiB" in err, err
+
+
+def test_a_csv_reference_of_1e308_is_one_line(tmp_path):
+    from fjrobots.exceptions import ScenarioError
+    from fjrobots.reference import SplineReference
+
+    p = tmp_path / "ref.csv"
+    p.write_text("t,q1\n0,0\n1,1e308\n2,0\n")
+    with pytest.raises(ScenarioError, match=r"waypoint 2 .*1e\+308.*absurdly large"):
+        SplineReference.from_csv(p)
+
+
+def _tamper(path: Path, out: Path, **changes) -> Path:
+    """Rewrite a result archive with some entries replaced (the metadata as JSON text)."""
+    import json
+
+    import numpy as np
+
+    with np.load(path, allow_pickle=False) as data:
+        contents = {k: data[k] for k in data.files}
+    for k, v in changes.items():
+        contents[k] = np.array(json.dumps(v)) if k == "metadata" else v
+    np.savez(out, **contents)
+    return out
+
+
+def _malformed(tmp_path, short_result_path) -> dict[str, Path]:
+    import json
+
+    import numpy as np
+
+    with np.load(short_result_path, allow_pickle=False) as data:
+        meta = json.loads(str(data["metadata"]))
+        t, q = data["t"], data["q"]
+    p = short_result_path
+    return {
+        "metadata a list": _tamper(p, tmp_path / "a.npz", metadata=[1, 2]),
+        "bad robot spec": _tamper(p, tmp_path / "b.npz", metadata={
+            **meta, "metadata": {**meta["metadata"], "robot_spec": {"source": 5}}}),
+        "2-D t": _tamper(p, tmp_path / "c.npz", t=np.stack([t, t], axis=1)),
+        "NaN t": _tamper(p, tmp_path / "d.npz", t=np.where(np.arange(t.size) == 2, np.nan, t)),
+        "zero rows": _tamper(p, tmp_path / "e.npz", t=t[:0], **{
+            k: v[:0] for k, v in np.load(p).items() if k not in ("t", "metadata")}),
+        "q as strings": _tamper(p, tmp_path / "f.npz", q=q.astype(str)),
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize("case", ["metadata a list", "bad robot spec", "2-D t", "NaN t",
+                                  "zero rows", "q as strings"])  # fmt: skip
+def test_malformed_results_are_one_line(case, tmp_path, short_result_path, capsys):
+    pytest.importorskip("meshcat")
+    path = _malformed(tmp_path, short_result_path)[case]
+    for argv in (["plot", str(path), "--out", str(tmp_path / "figs")],
+                 ["play", str(path), "--html", str(tmp_path / "p.html")]):  # fmt: skip
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("fjrobots: error: "), err
+    assert not (tmp_path / "figs").exists() and not (tmp_path / "p.html").exists()

@@ -15,7 +15,7 @@ from typing import Literal, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from fjrobots._validation import ArrayLike, per_joint, positive_scalar
+from fjrobots._validation import MAX_WAYPOINT, ArrayLike, per_joint, positive_scalar
 from fjrobots.exceptions import InvalidParameterError, ScenarioError
 from fjrobots.model.actuators import home_pose
 
@@ -303,6 +303,13 @@ class SplineReference:
             )
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
             raise InvalidParameterError("spline waypoints must be finite numbers.")
+        big = np.flatnonzero((np.abs(t) > MAX_WAYPOINT) | np.any(np.abs(q) > MAX_WAYPOINT, axis=1))
+        if big.size:
+            k = int(big[0])
+            raise InvalidParameterError(
+                f"waypoint {k + 1} (time {t[k]:g} s, positions {', '.join(f'{x:g}' for x in q[k])})"
+                f" is absurdly large; times and positions must be within ±{MAX_WAYPOINT:g}."
+            )
         bad = np.flatnonzero(np.diff(t) <= 0)
         if bad.size:
             k = int(bad[0])
@@ -405,11 +412,13 @@ def check_reference_limits(
 ) -> list[tuple[str, float]]:
     """Warn if q_d leaves the joint limits on [0, t_final]; name each joint and its first time.
 
-    The reference is sampled every ``dt`` [s] (and at t_final). Returns the offending
+    The reference is sampled every ``dt`` [s] (and at t_final; at most a million samples: a
+    longer horizon is sampled more coarsely). Returns the offending
     ``(joint, first time [s])`` pairs (empty if none) and issues one
     :class:`ReferenceLimitWarning` listing them.
     """
     t_final = positive_scalar(t_final, "t_final")
+    dt = max(dt, t_final / 1e6)
     t = np.union1d(np.arange(0.0, t_final, dt), [t_final])
     q = np.asarray(reference.sample(t).q).reshape(t.size, -1)
     lo, hi = np.asarray(rigid.lower_limits, float), np.asarray(rigid.upper_limits, float)

@@ -40,6 +40,9 @@ FORMAT_VERSION = 1
 #: Values of :attr:`SimulationResult.status`.
 STATUSES = ("success", "diverged", "failed")
 
+#: Most joints a result file may have (as many as a URDF: fjrobots.model.urdf.MAX_JOINTS).
+MAX_RESULT_JOINTS = 200
+
 
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
@@ -207,21 +210,15 @@ class SimulationResult:
             meta = json.loads(str(contents.pop("metadata")))
         except json.JSONDecodeError as e:
             raise ResultFileError(f"{path}: its metadata is not valid JSON ({e}).") from e
+        t = contents.pop("t")
+        _check_arrays(path, t, contents)
+        _check_metadata(path, meta, contents["q"].shape[1])
         if str(meta.get("status", "")) not in ("", *STATUSES):
             raise ResultFileError(
                 f"{path}: status {meta.get('status')!r} is not one of {', '.join(STATUSES)}; "
                 "the file is inconsistent."
             )
-        t = contents.pop("t")
-        n_rows = t.shape[0]
-        n = contents["q"].shape[1] if contents["q"].ndim == 2 else -1
-        for k, w in SERIES.items():
-            a = contents[k]
-            if a.shape != (n_rows, w * n):
-                raise ResultFileError(
-                    f"{path}: array {k!r} has shape {a.shape}, expected {(n_rows, w * n)}; "
-                    "the file is inconsistent."
-                )
+        n_rows, n = t.shape[0], contents["q"].shape[1]
         task = _load_task(path, contents, meta, n_rows)
         kind = meta.get("kind", SimulationResult.KIND)
         target = _KINDS.get(kind) if isinstance(kind, str) else None
@@ -335,6 +332,69 @@ def _load_task(path: Path, contents: dict, meta: dict, n_rows: int) -> dict:
                                   "inconsistent.")  # fmt: skip
         task[k] = a
     return task
+
+
+def _check_arrays(path: Path, t: np.ndarray, contents: dict) -> None:
+    """Shapes, types and times of a loaded result: one clear error, before any use."""
+    for k, a in (("t", t), *contents.items()):
+        if a.dtype.kind not in "fiu":
+            raise ResultFileError(f"{path}: array {k!r} holds {a.dtype} values, not numbers; the "
+                                  "file was not written by fjrobots or was edited.")  # fmt: skip
+    if t.ndim != 1 or t.shape[0] < 1:
+        raise ResultFileError(f"{path}: the times 't' have shape {t.shape}; a result has one "
+                              "row per sample, at least one.")  # fmt: skip
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+        raise ResultFileError(f"{path}: the times 't' are not finite and increasing; the file "
+                              "is corrupt. Run the simulation again.")  # fmt: skip
+    n_rows = t.shape[0]
+    n = contents["q"].shape[1] if contents["q"].ndim == 2 else -1
+    for k, w in SERIES.items():
+        a = contents[k]
+        if a.shape != (n_rows, w * n):
+            raise ResultFileError(
+                f"{path}: array {k!r} has shape {a.shape}, expected {(n_rows, w * n)}; "
+                "the file is inconsistent."
+            )
+    if not 1 <= n <= MAX_RESULT_JOINTS:
+        raise ResultFileError(f"{path}: the result has {n} joints; a result has 1 to "
+                              f"{MAX_RESULT_JOINTS}.")  # fmt: skip
+
+
+def robot_spec_ok(spec: Any) -> bool:
+    """True if ``spec`` has the shape of a loader record (``PinocchioModel.spec``): text
+    ``source``, optional text ``urdf``, ``root``, ``tip``, a table of numeric ``lock``."""
+    def text_or_none(x):
+        return x is None or isinstance(x, str)
+
+    lock = spec.get("lock") if isinstance(spec, dict) else None
+    return (isinstance(spec, dict) and isinstance(spec.get("source"), str)
+            and all(text_or_none(spec.get(k)) for k in ("urdf", "root", "tip"))
+            and (lock is None or (isinstance(lock, dict) and all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in lock.values()))))  # fmt: skip
+
+
+def _check_metadata(path: Path, meta: Any, n: int) -> None:
+    """The metadata tables a result's readers rely on: their types, one clear error."""
+    bad = None
+    if not isinstance(meta, dict):
+        bad = f"its metadata is a {type(meta).__name__}, not a table"
+    elif not isinstance(meta.get("metadata", {}), dict) or not isinstance(
+            meta.get("stats", {}), dict):  # fmt: skip
+        bad = "its 'metadata' or 'stats' entry is not a table"
+    else:
+        md = meta.get("metadata", {})
+        names = md.get("joint_names")
+        if names is not None and not (isinstance(names, list) and len(names) == n
+                                      and all(isinstance(x, str) for x in names)):  # fmt: skip
+            bad = f"its joint_names are not {n} names"
+        elif not isinstance(md.get("source", ""), str | type(None)):
+            bad = "its source is not text"
+        elif md.get("robot_spec") is not None and not robot_spec_ok(md["robot_spec"]):
+            bad = ("its robot_spec is malformed (a table with text source, urdf, root, tip "
+                   "and numeric locks)")
+    if bad:
+        raise ResultFileError(f"{path}: {bad}; the file was not written by fjrobots or was "
+                              "edited. Run the simulation again.")  # fmt: skip
 
 
 def _json(o: Any) -> Any:

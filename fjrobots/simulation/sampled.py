@@ -28,7 +28,7 @@ from typing import Literal
 import numpy as np
 from scipy import integrate
 
-from fjrobots._validation import per_joint, positive_scalar
+from fjrobots._validation import check_recorded_size, per_joint, positive_scalar
 from fjrobots.control.realtime import DISCRETISATIONS, RealTimeController
 from fjrobots.exceptions import (
     InvalidParameterError,
@@ -281,6 +281,7 @@ def simulate_sampled(
         raise InvalidParameterError("loop must be a fjrobots.RealisticLoop.")
     N = loop.periods(scenario.t_final)
     n = scenario.robot.n
+    check_recorded_size(N + 1, n, f"t_final = {scenario.t_final:g} s at {loop.rate:g} Hz")
     plant = loop.mismatch.apply(scenario.robot)
     soft = loop.soft_start > 0
     if soft and not isinstance(controller, str):

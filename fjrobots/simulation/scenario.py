@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from fjrobots._validation import ArrayLike, positive_scalar, vector
+from fjrobots._validation import ArrayLike, check_recorded_size, positive_scalar, vector
 from fjrobots.control.gains import Gains
 from fjrobots.exceptions import InvalidParameterError, ScenarioError
 from fjrobots.reference.joint import Reference, SinusoidReference
@@ -187,6 +187,11 @@ class Scenario:
         positive_scalar(self.output_dt, "output_dt")
         positive_scalar(self.fine_output_dt, "fine_output_dt")
         positive_scalar(self.fine_output_window, "fine_output_window", allow_zero=True)
+        window = min(self.fine_output_window, self.t_final)
+        check_recorded_size(self.t_final / self.output_dt + window / self.fine_output_dt + 2, n,
+                            f"t_final = {self.t_final:g} s at output_dt = {self.output_dt:g} s "
+                            f"(fine_output_dt = {self.fine_output_dt:g} s over the first "
+                            f"{window:g} s)")  # fmt: skip
         if self.reference.n != n:
             raise ScenarioError(
                 f"The reference has {self.reference.n} joints but the robot has {n}."

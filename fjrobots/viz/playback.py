@@ -246,12 +246,9 @@ def check_metadata_urdf(path: str | os.PathLike, trusted_dirs: Iterable[str | os
 
 def _spec_source(spec) -> str:
     """The URDF path or robot name a result's ``robot_spec`` names (checked to be text)."""
-    ok = isinstance(spec, dict) and isinstance(spec.get("source"), str) and (
-        spec.get("urdf") is None or isinstance(spec.get("urdf"), str)) and all(
-        spec.get(k) is None or isinstance(spec.get(k), str) for k in ("root", "tip")) and (
-        spec.get("lock") is None or (isinstance(spec["lock"], dict) and all(
-            isinstance(v, int | float) for v in spec["lock"].values())))  # fmt: skip
-    if not ok:
+    from fjrobots.simulation.result import robot_spec_ok
+
+    if not robot_spec_ok(spec):
         raise ModelLoadError(
             "the result's metadata has a malformed robot_spec (it must be a table with text "
             "source/urdf/root/tip and numeric locks); the file was not written by fjrobots or "
