@@ -8,6 +8,7 @@ checked before the work and written all or nothing, size limits up front, malfor
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 import selectors
 import subprocess
@@ -468,3 +469,77 @@ def test_malformed_results_are_one_line(case, tmp_path, short_result_path, capsy
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("fjrobots: error: "), err
     assert not (tmp_path / "figs").exists() and not (tmp_path / "p.html").exists()
+
+
+# --------------------------------------------------- 9-10. sweeps: one writer, no orphan worker
+
+SWEEP = ["-p", "gains.k1=100:200:24", "--t-final", "1.0", "--settle", "0.5", "--quiet"]
+
+
+def _start_sweep(out: Path, workers: int = 1):
+    """A real `fjrobots sweep` process, returned once its first row is written."""
+    cmd = [sys.executable, "-m", "fjrobots", "sweep", *SWEEP, "--workers", str(workers),
+           "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if out.exists() and len(out.read_text().splitlines()) >= 2:  # header + a row
+            return proc
+        time.sleep(0.05)
+    _kill_group(proc)
+    pytest.fail(f"the sweep wrote no row: {proc.stderr.read().decode()[-2000:]}")
+
+
+def _kill_group(proc) -> None:
+    import os
+    import signal
+
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)  # the sweep's group, started by the test
+    proc.wait(timeout=30)
+
+
+def _descendants(proc):
+    psutil = pytest.importorskip("psutil")
+    return psutil.Process(proc.pid).children(recursive=True)
+
+
+def test_a_second_sweep_on_the_same_table_is_refused(tmp_path, capsys):
+    import csv
+
+    out = tmp_path / "s.csv"
+    proc = _start_sweep(out)
+    try:
+        assert main(["sweep", *SWEEP, "--workers", "0", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "being written by another sweep" in err, err
+    finally:
+        _kill_group(proc)
+    lines = out.read_text().splitlines()
+    assert sum(line.startswith("key,") for line in lines) == 1  # one header
+    keys = [r[0] for r in csv.reader(lines[1:]) if r]
+    assert len(keys) == len(set(keys))  # no run twice
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
+def test_no_worker_outlives_its_sweep(how, tmp_path):
+    import signal
+
+    psutil = pytest.importorskip("psutil")
+    proc = _start_sweep(tmp_path / "s.csv", workers=2)
+    kids = _descendants(proc)
+    try:
+        assert len(kids) >= 2, [k.cmdline() for k in kids]  # the workers (and the tracker)
+        proc.send_signal(getattr(signal, how))  # the sweep alone, not its process group
+        rc = proc.wait(timeout=60)
+        _, alive = psutil.wait_procs(kids, timeout=15)
+    finally:
+        _kill_group(proc)
+        for k in kids:  # the test's own grandchildren, if the check below fails
+            with contextlib.suppress(psutil.NoSuchProcess):
+                k.kill()
+    assert alive == [], [k.cmdline() for k in alive]
+    if how == "SIGTERM":
+        err = proc.stderr.read().decode()
+        assert rc == 130 and "Traceback" not in err, err

@@ -29,6 +29,13 @@ CSV already there skips the keys it holds and appends the rest: an interrupted s
 without redoing finished runs, and loses none (each row is flushed and fsynced when its run
 ends; a row cut short by a kill is dropped when the sweep resumes).
 
+One sweep at a time writes a table: the CSV is locked (``fcntl.flock`` on ``.NAME.lock``
+beside it) for the whole sweep, and a second sweep on the same CSV is refused with one line,
+so no key is run twice and no header or row is torn. Worker processes exit with their sweep:
+on Ctrl-C or SIGTERM the pool is shut down and its workers terminated, and each worker asks
+the kernel to kill it when its parent dies (Linux ``PR_SET_PDEATHSIG``) and also watches its
+parent, so a SIGKILLed sweep leaves no worker computing for nobody.
+
 Runs go to local worker processes (``workers``), or to a Dask distributed cluster
 (``dask=``: a scheduler address such as ``tcp://10.0.0.5:8786``, or a ready
 ``distributed.Client``/``LocalCluster``; needs the optional extra ``fjrobots[cluster]``). The
@@ -38,6 +45,7 @@ resume, wherever the runs go.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
@@ -380,8 +388,14 @@ def run_sweep(
     from fjrobots._io import check_output_file
 
     out = check_output_file(out, "--out")  # a folder, a read-only place: before any run
-    client = None if dask is None else _dask_client(dask)  # fails before any file is touched
     runs = spec.runs()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with _table_lock(out):  # one writer per table
+        client = None if dask is None else _dask_client(dask)
+        return _sweep_locked(spec, out, runs, workers, progress, on_row, client, dask)
+
+
+def _sweep_locked(spec, out: Path, runs, workers, progress, on_row, client, dask) -> dict:
     columns = spec.columns
     done = _read_done(out, columns)
     todo, seen = [], set(done)
@@ -390,7 +404,6 @@ def run_sweep(
         if k not in seen:
             todo.append(p)
             seen.add(k)
-    out.parent.mkdir(parents=True, exist_ok=True)
     new_file = not out.exists() or out.stat().st_size == 0
     from tqdm import tqdm
 
@@ -432,11 +445,75 @@ def _count_status(path: Path, status: str, keys: set[str]) -> int:
         return sum(1 for r in csv.DictReader(f) if r.get("key") in keys and r.get("status") == status)
 
 
+@contextlib.contextmanager
+def _table_lock(out: Path):
+    """Hold an exclusive ``flock`` on ``.NAME.lock`` beside the CSV ``out`` (refuse with one
+    line if another sweep holds it); the lock file is removed when the sweep ends."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock (documented)
+        yield
+        return
+    lock = out.with_name(f".{out.name}.lock")
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 64).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise InvalidParameterError(
+                f"{out} is being written by another sweep (pid {holder}, lock {lock}); wait "
+                "for it to finish (then run again to resume), or use another --out."
+            ) from None
+        try:  # the previous holder may have removed the file between our open and lock
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        os.close(fd)
+
+
+def _worker_init(parent: int) -> None:  # pragma: no cover - runs in the worker processes
+    """Make a pool worker die with its parent: the kernel's parent-death signal (Linux), and
+    a thread that exits the process once the parent is gone (any POSIX system)."""
+    import signal
+    import sys
+    import threading
+    import time
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="fjrobots-parent-watch", daemon=True).start()
+
+
 def _run_pool(args, todo: Iterable[dict], workers: int, write) -> None:
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
+                               initargs=(os.getpid(),))  # fmt: skip
     try:
         pending = {pool.submit(run_one, *args, p) for p in todo}
         while pending:
@@ -444,9 +521,24 @@ def _run_pool(args, todo: Iterable[dict], workers: int, write) -> None:
             for fut in finished:
                 write(fut.result())
     except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
+        _stop_pool(pool)
         raise
     pool.shutdown(wait=True)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and terminate the workers (a running run is not waited
+    for: ``shutdown(wait=False)`` alone leaves them computing until their run ends)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.kill()
 
 
 #: What to install for ``dask=`` / ``--dask``.
