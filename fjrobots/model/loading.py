@@ -26,8 +26,6 @@ Nothing is done silently: every conversion, lock and drop is recorded in
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 import warnings
 import xml.etree.ElementTree as ET
@@ -43,7 +41,7 @@ from fjrobots.exceptions import InvalidParameterError, ModelLoadError
 from fjrobots.model.actuators import default_flexible_joint_parameters
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioModel
-from fjrobots.model.urdf import check_inertia, check_urdf_tree, parse_xml
+from fjrobots.model.urdf import check_inertia, check_urdf_tree, parse_xml, quiet_stderr
 
 __all__ = [
     "UNBOUNDED_LIMIT",
@@ -630,9 +628,8 @@ def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) ->
 
 
 def _full_model(plan: LoadPlan) -> pin.Model:
-    buf = io.StringIO()
     try:
-        with contextlib.redirect_stderr(buf):
+        with quiet_stderr():
             return pin.buildModelFromXML(plan.xml)
     except (RuntimeError, ValueError) as e:
         raise ModelLoadError(f"Pinocchio could not build {plan.source}: {e}") from e

@@ -17,6 +17,7 @@ import io
 import logging
 import os
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,7 @@ __all__ = [
     "load_urdf",
     "paper_urdf_path",
     "parse_xml",
+    "quiet_stderr",
 ]
 
 _MOVING = ("revolute", "prismatic", "continuous")
@@ -163,6 +165,34 @@ def _check_origin(el: ET.Element, source: str, what: str) -> None:
         _numbers(origin, attr, source, f"{what} <origin>", 3)
 
 
+@contextlib.contextmanager
+def quiet_stderr() -> Iterator[io.StringIO]:
+    """Capture what C++ code (urdfdom, Pinocchio, assimp) writes to the stderr file
+    descriptor, and Python's ``sys.stderr``, into the yielded buffer: such text never reaches
+    the user, errors are reported as one line instead."""
+    import sys
+    import tempfile
+
+    buf = io.StringIO()
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no stderr descriptor (embedded interpreters)
+        with contextlib.redirect_stderr(buf):
+            yield buf
+        return
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            with contextlib.redirect_stderr(buf):
+                yield buf
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            buf.write(tmp.read().decode("utf-8", "replace"))
+
+
 def check_urdf_values(root: ET.Element, source: str) -> None:
     """Every number Pinocchio reads, checked; raise :class:`ModelLoadError` naming the first
     bad link or joint.
@@ -177,6 +207,9 @@ def check_urdf_values(root: ET.Element, source: str) -> None:
         inertial = link.find("inertial")
         if inertial is not None:
             _check_inertial_values(inertial, source, f"link {link.get('name')!r}")
+        for tag in ("visual", "collision"):
+            for el in link.findall(tag):
+                _check_geometry(el, source, f"link {link.get('name')!r} <{tag}>")
     for j in root.findall("joint"):
         what = f"joint {j.get('name')!r}"
         _check_origin(j, source, what)
@@ -204,6 +237,19 @@ def check_urdf_values(root: ET.Element, source: str) -> None:
                 v = _numbers(j.find(tag), a, source, f"{what} <{tag}>")
                 if tag == "dynamics" and v is not None and v[0] < 0:
                     raise ModelLoadError(f"{source}: {what} has {a} {v[0]:g}; it must be >= 0.")
+
+
+_SHAPES = {"box": (("size", 3),), "cylinder": (("radius", 1), ("length", 1)),
+           "sphere": (("radius", 1),), "mesh": (("scale", 3),)}  # fmt: skip
+
+
+def _check_geometry(el: ET.Element, source: str, what: str) -> None:
+    """A visual or collision: its origin and shape sizes finite and plausible."""
+    _check_origin(el, source, what)
+    geom = el.find("geometry")
+    for shape in [] if geom is None else list(geom):
+        for attr, count in _SHAPES.get(shape.tag, ()):
+            _numbers(shape, attr, source, f"{what} <{shape.tag}>", count)
 
 
 def _check_inertial_values(inertial: ET.Element, source: str, what: str) -> None:
@@ -306,9 +352,8 @@ def load_urdf(path: str | os.PathLike) -> PinocchioModel:
 
 def build_pinocchio_model(xml: str, *, source: str, notes: tuple[str, ...] = ()) -> PinocchioModel:
     """Pinocchio model from checked URDF text; its C++ messages are turned into one line."""
-    buf = io.StringIO()
     try:
-        with contextlib.redirect_stderr(buf):
+        with quiet_stderr():
             model = pin.buildModelFromXML(xml)
     except (RuntimeError, ValueError) as e:
         raise ModelLoadError(f"Pinocchio could not build {source}: {e}") from e

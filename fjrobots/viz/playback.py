@@ -291,12 +291,13 @@ def _visual_geometry(model, path: Path, *, root: ET.Element | None = None,
     import pinocchio as pin
 
     from fjrobots.model.meshes import MeshRoots, resolve_meshes
+    from fjrobots.model.urdf import quiet_stderr
 
     root = ET.parse(path).getroot() if root is None else root
     dropped = resolve_meshes(root, MeshRoots.for_urdf(path, package_dirs), str(path))
     xml = ET.tostring(root, encoding="unicode")  # every mesh now an absolute, checked path
     try:
-        with contextlib.redirect_stderr(io.StringIO()):
+        with quiet_stderr():
             geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL,
                                                package_dirs=[])  # fmt: skip
     except ValueError as e:
