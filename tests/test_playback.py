@@ -179,9 +179,9 @@ def test_cli_unwritable_outputs_are_one_line(capsys, tmp_path, short_result_path
     assert "is a directory" in err
     err = _one_line_error(capsys, ["play", str(short_result_path), "--html",
                                    str(blocker / "x.html")])  # fmt: skip
-    assert "Cannot write" in err
+    assert "is a file, not a folder" in err
     err = _one_line_error(capsys, ["plot", str(short_result_path), "--out", str(blocker / "d")])
-    assert "Cannot write the figures" in err
+    assert "is a file, not a folder" in err
 
 
 def test_cli_play_html_writes_the_file(capsys, tmp_path, short_result_path):

@@ -127,6 +127,11 @@ def run(args: argparse.Namespace) -> int:
     report_warnings(caught)
     metric_windows(scenario.t_final, args.settle)  # a bad --settle fails before the run
     check_output_dir(out)
+    spec = getattr(scenario.robot.rigid, "spec", None) or {}
+    if not args.no_html and spec.get("urdf"):  # a mesh the page would refuse: refused now
+        from fjrobots.model.meshes import check_meshes
+
+        check_meshes(spec["urdf"], dict(args.package_dir))
     loop, controller = _sampled_loop(args, loop, controller)
     with phase(args, "simulation"):
         if loop is None:

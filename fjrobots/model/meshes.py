@@ -28,7 +28,7 @@ from urllib.parse import unquote
 
 from fjrobots.exceptions import ModelLoadError
 
-__all__ = ["MeshRoots", "parse_package_dir", "resolve_mesh", "resolve_meshes"]
+__all__ = ["MeshRoots", "check_meshes", "parse_package_dir", "resolve_mesh", "resolve_meshes"]
 
 #: The package name example-robot-data's URDFs use for their meshes.
 ERD_PACKAGE = "example-robot-data"
@@ -135,6 +135,14 @@ def resolve_mesh(filename: str, roots: MeshRoots, *, what: str = "a mesh") -> Pa
             f"mesh in the URDF's folder{hint}."
         )
     return inside[0]
+
+
+def check_meshes(urdf: str | os.PathLike,
+                 package_dirs: Mapping[str, str | os.PathLike] | None = None) -> None:  # fmt: skip
+    """Refuse, before any long work, a URDF whose meshes lead outside its roots (what
+    drawing it would do later); nothing is read but the URDF."""
+    root = ET.parse(urdf).getroot()
+    resolve_meshes(root, MeshRoots.for_urdf(urdf, package_dirs), str(urdf))
 
 
 def resolve_meshes(root: ET.Element, roots: MeshRoots, source: str) -> list[str]:
