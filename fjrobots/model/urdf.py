@@ -48,8 +48,9 @@ MAX_MAGNITUDE = 1e6
 #: Largest magnitude of a ``<limit>`` attribute: files write 1e16 for "no limit".
 MAX_LIMIT = 1e18
 
-#: Most moving (non-fixed) joints a URDF may have: Pinocchio's data grows with their square
-#: and beyond a few hundred joints runs out of memory (no real manipulator has 100).
+#: Most moving (non-fixed) joints a URDF may have: loading a chain of 200 takes ~0.7 GB and
+#: 7 s here, one of ~300 runs out of memory in Pinocchio's createData; example-robot-data's
+#: largest file, tiago_dual, has 101.
 MAX_JOINTS = 200
 
 
@@ -125,7 +126,7 @@ def check_urdf_tree(root: ET.Element, source: str, *, inertials: bool = True) ->
     if moving > MAX_JOINTS:
         raise ModelLoadError(
             f"{source} has {moving} moving joints; fjrobots handles at most {MAX_JOINTS} "
-            "(Pinocchio's memory grows with their square). Fix the joints you do not control "
+            "(beyond that Pinocchio runs out of memory). Fix the joints you do not control "
             "(type=\"fixed\") or choose a chain."
         )
     check_urdf_values(root, source)
