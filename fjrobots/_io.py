@@ -118,6 +118,9 @@ def staged_dir(out: str | os.PathLike) -> Iterator[Path]:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)  # a new folder's mode, not mkdtemp's 0700
         yield tmp
         if not os.path.lexists(out):
             os.rename(tmp, out)

@@ -369,6 +369,11 @@ def test_staged_dir_moves_everything_or_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []  # not even the parent folders made for it
     with staged_dir(out) as tmp:
         (tmp / "x.json").write_text("1")
+    import os
+
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o777 & ~umask  # an ordinary folder's mode
     (out / "keep.txt").write_text("mine")
     with staged_dir(out) as tmp:
         (tmp / "x.json").write_text("2")
