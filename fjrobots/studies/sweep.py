@@ -530,7 +530,7 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
     """Cancel what has not started and terminate the workers (a running run is not waited
     for: ``shutdown(wait=False)`` alone leaves them computing until their run ends)."""
     # The executor has no public handle on its processes; ``_processes`` (pid -> Process) is
-    # there since Python 3.2. Without it the workers still die: their parent watch (above).
+    # there since Python 3.2 (without it, running runs finish and the workers then exit).
     procs = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
     for proc in procs:
