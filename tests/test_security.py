@@ -548,3 +548,34 @@ def test_no_worker_outlives_its_sweep(how, tmp_path):
     if how == "SIGTERM":
         err = proc.stderr.read().decode()
         assert rc == 130 and "Traceback" not in err, err
+
+
+def test_a_saved_pinocchio_record_cannot_name_an_outside_mesh(tmp_path, capsys):
+    """A result of a robot given as Pinocchio objects records its visuals' mesh files; a
+    tampered record naming a file elsewhere is refused like a URDF elsewhere."""
+    pytest.importorskip("meshcat")
+    import json
+
+    import numpy as np
+    import pinocchio as pin
+
+    from fjrobots.model import load_robot, paper_urdf_path
+    from fjrobots.simulation.defaults import default_scenario
+    from fjrobots.simulation.simulate import simulate
+
+    robot = load_robot(pin.RobotWrapper.BuildFromURDF(str(paper_urdf_path())))
+    saved = simulate(default_scenario(robot, t_final=0.01)).save(tmp_path / "run" / "r.npz")
+    secret = _secret_mesh(tmp_path)
+    with np.load(saved, allow_pickle=False) as data:
+        contents = {k: data[k] for k in data.files}
+    meta = json.loads(str(contents["metadata"]))
+    vis = meta["metadata"]["pinocchio_robot"]["visuals"][1]
+    vis.update(shape=None, mesh=str(secret))
+    contents["metadata"] = np.array(json.dumps(meta))
+    np.savez(saved, **contents)
+    page = tmp_path / "page.html"
+    rc = main(["play", str(saved), "--html", str(page)])
+    err = capsys.readouterr().err
+    if page.exists():
+        assert SECRET not in _embedded_bytes(page.read_text())
+    assert rc == 2 and err.count("\n") == 1 and "mesh" in err and str(secret) in err, err

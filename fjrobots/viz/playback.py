@@ -135,7 +135,7 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
     meta = result.metadata
     n = result.n
     if urdf is None:
-        held = _geometry_in_memory(result, robot)
+        held = _geometry_in_memory(result, robot, trusted_dirs)
         if held is not None:
             return held
     if urdf is None and meta.get("robot_spec"):
@@ -173,14 +173,15 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
     return RobotGeometry(rigid.model, visual_model, str(path), tuple(dropped))
 
 
-def _geometry_in_memory(result: SimulationResult, robot) -> RobotGeometry | None:
+def _geometry_in_memory(result: SimulationResult, robot,
+                        trusted_dirs: Iterable = ()) -> RobotGeometry | None:  # fmt: skip
     """The Pinocchio model and visual model of a robot built from Pinocchio objects: ``robot``
     if given, else the one a fresh result holds, else the record a saved result carries
     (``metadata["pinocchio_robot"]``); ``None`` for a URDF robot. Refuses such a robot
     without a visual model (nothing to draw)."""
     meta = result.metadata
     if robot is None and getattr(result, "robot", None) is None and meta.get("pinocchio_robot"):
-        return _geometry_from_record(result, meta["pinocchio_robot"])  # a saved result
+        return _geometry_from_record(result, meta["pinocchio_robot"], trusted_dirs)  # saved
     robot = getattr(result, "robot", None) if robot is None else robot
     rigid = getattr(robot, "rigid", robot)
     visual = getattr(rigid, "visual_model", None)
@@ -202,10 +203,20 @@ def _geometry_in_memory(result: SimulationResult, robot) -> RobotGeometry | None
     return RobotGeometry(rigid.model, visual, getattr(rigid, "source", ""), ())
 
 
-def _geometry_from_record(result: SimulationResult, record: dict) -> RobotGeometry:
+def _geometry_from_record(result: SimulationResult, record: dict,
+                          trusted_dirs: Iterable = ()) -> RobotGeometry:  # fmt: skip
     """The model and visual model saved with a result of a robot given as Pinocchio objects
-    (:func:`fjrobots.model.loading.pinocchio_record`); mesh files that are gone are left out."""
+    (:func:`fjrobots.model.loading.pinocchio_record`); mesh files that are gone are left out.
+    The record's mesh paths come from the file: each must lie where a result may point
+    (:func:`check_metadata_urdf`'s folders)."""
     from fjrobots.model.loading import model_from_record
+
+    visuals = record.get("visuals") if isinstance(record, dict) else None
+    for r in visuals if isinstance(visuals, list) else []:
+        mesh = r.get("mesh") if isinstance(r, dict) else None
+        if isinstance(mesh, str) and mesh:
+            _check_named_by_result(mesh, trusted_dirs, "mesh", "draw the run with its URDF "
+                                   "(--urdf PATH) or pass the robot (robot=...)")  # fmt: skip
 
     model, geom, dropped = model_from_record(record)
     names = list(model.names[1:])
@@ -228,6 +239,13 @@ def check_metadata_urdf(path: str | os.PathLike, trusted_dirs: Iterable[str | os
     Raises:
         ModelLoadError: it lies elsewhere (the message says to pass ``--urdf`` to draw it).
     """
+    _check_named_by_result(path, trusted_dirs, "URDF", f"pass it yourself: --urdf {path} "
+                           "(urdf= in Python)")  # fmt: skip
+
+
+def _check_named_by_result(path, trusted_dirs, what: str, fix: str) -> None:
+    """A file a result names (its URDF, the meshes of its Pinocchio record) may be read only
+    from the current folder, ``trusted_dirs``, example-robot-data or the bundled arm's."""
     from fjrobots.model.meshes import MeshRoots
     from fjrobots.model.urdf import paper_urdf_path
 
@@ -238,9 +256,9 @@ def check_metadata_urdf(path: str | os.PathLike, trusted_dirs: Iterable[str | os
     if any(real.is_relative_to(Path(os.path.realpath(d))) for d in dirs):
         return
     raise ModelLoadError(
-        f"the result names the URDF {str(path)!r}, which is outside the current folder and the "
-        "result's folder; a result file may not point fjrobots at other files. If you trust "
-        f"it, pass it yourself: --urdf {path} (urdf= in Python)."
+        f"the result names the {what} {str(path)!r}, which is outside the current folder and "
+        "the result's folder; a result file may not point fjrobots at other files. If you "
+        f"trust it, {fix}."
     )
 
 
