@@ -43,26 +43,26 @@ def mutate_urdf(text: str, rng: random.Random) -> str:
         attrs = _numeric_attrs(text)
         if op <= 2 and attrs:  # a number replaced by a nasty one
             m = rng.choice(attrs)
-            text = text[: m.start(2)] + rng.choice(NASTY) + text[m.end(2):]
+            text = text[: m.start(2)] + rng.choice(NASTY) + text[m.end(2) :]
         elif op == 3:  # an element removed
             tag = rng.choice(["inertial", "mass", "inertia", "limit", "origin", "axis", "parent",
                               "child", "visual", "dynamics"])  # fmt: skip
-            found = list(re.finditer(rf"<{tag}\b[^>]*/>|<{tag}\b.*?</{tag}>", text, re.S))
+            found = list(re.finditer(rf"<{tag}\b[^>]*/>|<{tag}\b.*?</{tag}>", text, re.DOTALL))
             if found:
                 m = rng.choice(found)
-                text = text[: m.start()] + text[m.end():]
+                text = text[: m.start()] + text[m.end() :]
         elif op == 4:  # a joint type changed
             found = list(re.finditer(r'type="(\w*)"', text))
             if found:
                 m = rng.choice(found)
-                text = text[: m.start(1)] + rng.choice(TYPES) + text[m.end(1):]
+                text = text[: m.start(1)] + rng.choice(TYPES) + text[m.end(1) :]
         elif op == 5:  # a link name broken or duplicated
             found = list(re.finditer(r'link="(\w+)"|<link name="(\w+)"', text))
             if found:
                 m = rng.choice(found)
                 g = 1 if m.group(1) else 2
                 new = rng.choice(["nope", "link1", "base_link", ""])
-                text = text[: m.start(g)] + new + text[m.end(g):]
+                text = text[: m.start(g)] + new + text[m.end(g) :]
         elif op == 6:  # truncated
             text = text[: rng.randrange(len(text))]
         elif op == 7:  # limits swapped or absurd
@@ -120,7 +120,9 @@ def random_csv(rng: random.Random) -> str:
     t = 0.0
     for _ in range(rng.randint(0, 5)):
         t += rng.choice([0.5, 0.0, -1.0, 1e308])
-        cells = [rng.choice(["0.1", "1e308", "nan", "x", "0"]) for _ in range(rng.choice([3, 3, 2]))]
+        cells = [
+            rng.choice(["0.1", "1e308", "nan", "x", "0"]) for _ in range(rng.choice([3, 3, 2]))
+        ]
         rows.append(",".join([repr(t), *cells]))
     return "\n".join(rows) + "\n"
 
@@ -194,6 +196,6 @@ def test_a_few_fuzzed_inputs_in_a_real_process(tmp_path):
         p = tmp_path / f"u{k}.urdf"
         p.write_text(mutate_urdf(base, rng), errors="surrogateescape")
         argv = [sys.executable, "-m", "fjrobots", "inspect", str(p)]
-        proc = subprocess.run(argv, capture_output=True, text=True, timeout=120,
+        proc = subprocess.run(argv, capture_output=True, text=True, timeout=120, check=False,
                               stdin=subprocess.DEVNULL)  # fmt: skip
         _check(proc.returncode, proc.stderr, argv)

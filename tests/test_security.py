@@ -109,8 +109,10 @@ def _paper_variant(tmp_path, old: str, new: str, name: str = "arm.urdf") -> Path
 
 LINK2_MASS = '<mass value="0.7"/>'
 LINK2_INERTIA = '<inertia ixx="25.08e-3" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="25.08e-3"/>'
-JOINT2_LIMIT = '<limit lower="-3.14159265" upper="3.14159265" effort="1000" velocity="20"/>\n' \
-               '    <dynamics damping="0" friction="0"/>\n  </joint>\n  <link name="link2">'
+JOINT2_LIMIT = (
+    '<limit lower="-3.14159265" upper="3.14159265" effort="1000" velocity="20"/>\n'
+    '    <dynamics damping="0" friction="0"/>\n  </joint>\n  <link name="link2">'
+)
 BAD_VALUES = {
     "mass inf": (LINK2_MASS, '<mass value="inf"/>', ["link 'link2'", "not finite"]),
     "ixx nan": (LINK2_INERTIA, LINK2_INERTIA.replace('ixx="25.08e-3"', 'ixx="nan"'),
@@ -174,8 +176,11 @@ def _secret_mesh(folder: Path) -> Path:
 
 
 def _mesh_urdf(folder: Path, filename: str) -> Path:
-    return _paper_variant(folder, '<geometry><cylinder radius="0.018" length="0.4"/></geometry>',
-                          f'<geometry><mesh filename="{filename}"/></geometry>')
+    return _paper_variant(
+        folder,
+        '<geometry><cylinder radius="0.018" length="0.4"/></geometry>',
+        f'<geometry><mesh filename="{filename}"/></geometry>',
+    )
 
 
 def _embedded_bytes(html: str) -> bytes:

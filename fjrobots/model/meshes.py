@@ -104,7 +104,7 @@ def resolve_mesh(filename: str, roots: MeshRoots, *, what: str = "a mesh") -> Pa
     text = filename.strip()
     candidates: list[tuple[Path, Path]] = []  # (path, the root it must stay in)
     if text.startswith("package://"):
-        name, _, rest = text[len("package://"):].partition("/")
+        name, _, rest = text[len("package://") :].partition("/")
         rest = unquote(rest)
         if name in roots.packages:
             candidates.append((roots.packages[name] / rest, roots.packages[name]))
@@ -113,7 +113,7 @@ def resolve_mesh(filename: str, roots: MeshRoots, *, what: str = "a mesh") -> Pa
             candidates.append((roots.urdf_dir / rest, roots.urdf_dir))
     else:
         if text.startswith("file://"):
-            text = unquote(text[len("file://"):])
+            text = unquote(text[len("file://") :])
         p = Path(text).expanduser()
         candidates.append((p if p.is_absolute() else roots.urdf_dir / p, None))
     inside, escaped = [], False
