@@ -584,3 +584,16 @@ def test_a_saved_pinocchio_record_cannot_name_an_outside_mesh(tmp_path, capsys):
     if page.exists():
         assert SECRET not in _embedded_bytes(page.read_text())
     assert rc == 2 and err.count("\n") == 1 and "mesh" in err and str(secret) in err, err
+
+
+def test_simulate_refuses_an_outside_mesh_before_the_run(tmp_path, monkeypatch, capsys):
+    robot = tmp_path / "robot"
+    robot.mkdir()
+    _secret_mesh(tmp_path)
+    urdf = _mesh_urdf(robot, "../secret.obj")
+    _no_work(monkeypatch)
+    out = tmp_path / "out"
+    assert main(["simulate", str(urdf), "--t-final", "0.01", "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "../secret.obj" in err and "outside" in err, err
+    assert not out.exists()
