@@ -390,7 +390,7 @@ def run_sweep(
     out = check_output_file(out, "--out")  # a folder, a read-only place: before any run
     runs = spec.runs()
     out.parent.mkdir(parents=True, exist_ok=True)
-    with _table_lock(out):  # one writer per table
+    with _table_lock(Path(os.path.realpath(out))):  # one writer per table, however named
         client = None if dask is None else _dask_client(dask)
         return _sweep_locked(spec, out, runs, workers, progress, on_row, client, dask)
 
