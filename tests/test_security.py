@@ -94,6 +94,35 @@ def test_play_host_shares_the_viewer_with_a_warning(short_result_path):
     assert "fjrobots: warning: --host 0.0.0.0: the viewer is not on loopback" in err
 
 
+def test_the_viewer_answers_only_loopback_host_names():
+    """DNS rebinding: a page of evil.example whose name resolves to 127.0.0.1 must not read
+    the scene; the server refuses a Host that is not a loopback name."""
+    pytest.importorskip("meshcat")
+    import http.client
+    import urllib.parse
+
+    from fjrobots.viz.playback import MeshcatServer
+
+    def status(url, host: str) -> int:
+        u = urllib.parse.urlparse(url)
+        c = http.client.HTTPConnection(u.hostname, u.port, timeout=10)
+        c.putrequest("GET", "/static/", skip_host=True)
+        c.putheader("Host", host)
+        c.endheaders()
+        try:
+            return c.getresponse().status
+        finally:
+            c.close()
+
+    with MeshcatServer() as server:
+        port = urllib.parse.urlparse(server.url).port
+        assert status(server.url, f"127.0.0.1:{port}") == 200
+        assert status(server.url, "localhost") == 200
+        assert status(server.url, f"[::1]:{port}") == 200
+        assert status(server.url, f"evil.example:{port}") == 403
+        assert status(server.url, "127.0.0.1.evil.example") == 403
+
+
 # ------------------------------------------------- 3-5. impossible URDF values, refused up front
 
 

@@ -3,7 +3,10 @@
 meshcat 0.3.2's ``meshcat.servers.zmqserver`` binds its command socket (ZeroMQ) to 127.0.0.1
 but its web server (tornado's ``app.listen(port)``) to every interface, ``0.0.0.0`` and
 ``[::]``: anyone on the network could open the page. :class:`BoundBridge` passes the address
-to ``listen``; the ZeroMQ socket stays on 127.0.0.1 whatever the web address.
+to ``listen``; the ZeroMQ socket stays on 127.0.0.1 whatever the web address. On loopback it
+also answers only requests whose ``Host`` is a loopback name (403 otherwise), so a web page
+elsewhere cannot reach it through DNS rebinding (a name of its own that resolves to
+127.0.0.1).
 
 Run as a script (``python meshcat_bridge.py --host 127.0.0.1``), by
 :class:`fjrobots.viz.playback.MeshcatServer`; it imports meshcat only, not fjrobots, so the
@@ -15,7 +18,7 @@ from __future__ import annotations
 import argparse
 import ipaddress
 
-__all__ = ["is_loopback", "url_host"]
+__all__ = ["host_allowed", "is_loopback", "url_host"]
 
 
 def is_loopback(host: str) -> bool:
@@ -33,8 +36,32 @@ def url_host(host: str) -> str:
     return f"[{host}]" if ":" in host and not host.startswith("[") else host
 
 
+def host_allowed(header: str | None, web_host: str) -> bool:
+    """Whether a request's ``Host`` header may reach a server listening on ``web_host``: any
+    when it was shared on purpose (not loopback), else a loopback name or address only."""
+    if not is_loopback(web_host):
+        return True
+    name = (header or "").strip()
+    if name.startswith("["):
+        name = name[1:].split("]", 1)[0]
+    elif name.count(":") == 1:
+        name = name.split(":", 1)[0]
+    return bool(name) and is_loopback(name)
+
+
 def _bridge_class():
+    import tornado.web
+    from meshcat.servers import zmqserver
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+    def guarded(handler):
+        class Guarded(handler):
+            def prepare(self):
+                if not host_allowed(self.request.headers.get("Host"), self.application.web_host):
+                    raise tornado.web.HTTPError(403)
+                return super().prepare()
+
+        return Guarded
 
     class BoundBridge(ZMQWebSocketBridge):
         """``ZMQWebSocketBridge`` whose web server listens on ``web_host`` only."""
@@ -45,7 +72,12 @@ def _bridge_class():
             self.web_url = f"http://{url_host(web_host)}:{self.fileserver_port}/static/"
 
         def make_app(self):
-            app = super().make_app()
+            app = tornado.web.Application([
+                (r"/static/(.*)", guarded(zmqserver.StaticFileHandlerNoCache),
+                 {"path": zmqserver.VIEWER_ROOT, "default_filename": zmqserver.VIEWER_HTML}),
+                (r"/", guarded(zmqserver.WebSocketHandler), {"bridge": self}),
+            ])  # meshcat's routes, each behind the Host check
+            app.web_host = self.web_host
             listen = app.listen
             app.listen = lambda port, **kw: listen(port, address=self.web_host, **kw)
             return app
