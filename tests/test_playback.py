@@ -381,7 +381,9 @@ def mesh_arm(tmp_path_factory):
 def test_page_stores_each_mesh_once_for_all_three_copies(short_result, mesh_arm, max_faces):
     from fjrobots.viz.playback import playback_html
 
-    html = playback_html(short_result, urdf=mesh_arm, show_motor=True, max_faces=max_faces)
+    pkg = {"arm_description": mesh_arm.parents[1]}  # package:// roots are named, not guessed
+    html = playback_html(short_result, urdf=mesh_arm, show_motor=True, max_faces=max_faces,
+                         package_dirs=pkg)
     cmds = _page_commands(html)
     blobs = {c["index"]: c["data"] for c in cmds if c["type"] == "fjrobots_blob"}
     mesh_objects = [c for c in cmds if c["type"] == "set_object" and "link2_0" in c["path"]]
@@ -396,7 +398,8 @@ def test_page_stores_each_mesh_once_for_all_three_copies(short_result, mesh_arm,
         sizes = sorted(len(b.data) for b in blobs.values())
         assert 0 < sizes[0] and max(sizes) <= 4 * 3 * max_faces
     # the three copies cost one mesh: the page barely grows with the ghosts
-    single = playback_html(short_result, urdf=mesh_arm, show_motor=False, max_faces=max_faces)
+    single = playback_html(short_result, urdf=mesh_arm, show_motor=False, max_faces=max_faces,
+                           package_dirs=pkg)
     assert len(html) < 1.1 * len(single)
 
 
