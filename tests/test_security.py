@@ -194,6 +194,9 @@ def test_example_robot_data_files_still_load():
 
 # ------------------------------------------------ 2. meshes only from the URDF's folder and roots
 
+#: Pages made with the mesh files embedded as they are (no simplification), so that a file
+#: that was read would show its bytes in the page.
+RAW = ["--mesh-faces", "0"]
 SECRET = b"SECRET-7f3a9c-do-not-share"
 
 
@@ -242,7 +245,7 @@ def test_a_mesh_outside_the_urdfs_folder_is_refused(case, tmp_path, short_result
     filename = _outside_mesh_cases(tmp_path)[case]
     urdf = _mesh_urdf(tmp_path / "robot", filename)
     page = tmp_path / "page.html"
-    rc = main(["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page)])
+    rc = main(["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page), *RAW])
     err = capsys.readouterr().err
     if page.exists():
         assert SECRET not in _embedded_bytes(page.read_text())
@@ -260,13 +263,13 @@ def test_a_mesh_inside_the_folder_or_a_named_package_is_drawn(tmp_path, short_re
     _secret_mesh(robot)
     page = tmp_path / "page.html"
     urdf = _mesh_urdf(robot, "secret.obj")
-    assert main(["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page)]) == 0
+    assert main(["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page), *RAW]) == 0
     assert SECRET in _embedded_bytes(page.read_text())
     pkg = tmp_path / "elsewhere" / "arm_pkg"
     pkg.mkdir(parents=True)
     _secret_mesh(pkg)
     urdf = _mesh_urdf(robot, "package://arm_pkg/secret.obj")
-    args = ["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page)]
+    args = ["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page), *RAW]
     with pytest.warns(UserWarning, match="not found"):  # not beside the URDF, not named:
         assert main(args) == 0  # missing (drawn without it), never looked up elsewhere
     assert SECRET not in _embedded_bytes(page.read_text())
@@ -287,11 +290,11 @@ def test_a_result_cannot_point_play_at_any_urdf(tmp_path, short_result, capsys):
     meta = {**short_result.metadata, "source": str(urdf)}
     res = dataclasses.replace(short_result, metadata=meta).save(tmp_path / "run" / "result.npz")
     page = tmp_path / "page.html"
-    assert main(["play", str(res), "--html", str(page)]) == 2
+    assert main(["play", str(res), "--html", str(page), *RAW]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"--urdf {urdf}" in err, err
     assert not page.exists()
-    assert main(["play", str(res), "--html", str(page), "--urdf", str(urdf)]) == 0
+    assert main(["play", str(res), "--html", str(page), "--urdf", str(urdf), *RAW]) == 0
     assert SECRET in _embedded_bytes(page.read_text())
 
 
@@ -608,7 +611,7 @@ def test_a_saved_pinocchio_record_cannot_name_an_outside_mesh(tmp_path, capsys):
     contents["metadata"] = np.array(json.dumps(meta))
     np.savez(saved, **contents)
     page = tmp_path / "page.html"
-    rc = main(["play", str(saved), "--html", str(page)])
+    rc = main(["play", str(saved), "--html", str(page), *RAW])
     err = capsys.readouterr().err
     if page.exists():
         assert SECRET not in _embedded_bytes(page.read_text())
