@@ -216,12 +216,17 @@ def _mesh_urdf(folder: Path, filename: str) -> Path:
 
 
 def _embedded_bytes(html: str) -> bytes:
-    """Everything the page holds: its text and its base64 data: blobs, decoded."""
+    """Everything the page holds: its text, its base64 data: blobs decoded, and its scene
+    (a gzipped, base64 script of msgpack commands that carry the mesh files' bytes) unpacked."""
     import base64
+    import gzip
     import re
 
     blobs = re.findall(r"base64,([A-Za-z0-9+/=]+)", html)
-    return html.encode() + b"".join(base64.b64decode(b) for b in blobs)
+    scenes = re.findall(r'<script id="fjrobots-scene"[^>]*>\s*([^<]+)</script>', html)
+    assert scenes, "the page's scene script was not found: the test would see nothing"
+    return (html.encode() + b"".join(base64.b64decode(b) for b in blobs)
+            + b"".join(gzip.decompress(base64.b64decode(x.strip())) for x in scenes))
 
 
 def _outside_mesh_cases(tmp_path) -> dict[str, Path]:
