@@ -226,6 +226,11 @@ def _fused_loop(loop: ClosedLoop, y0: np.ndarray, s: int, *, radau: bool) -> Fus
             dispatchers += [d for d in vars(mod).values()
                             if isinstance(d, numba.core.dispatcher.Dispatcher)]  # fmt: skip
     cached = any(_has_cache(d) for d in dispatchers)  # (inlined helpers have none)
+
+    def misses() -> int:  # numba counts them per process: compare before and after
+        return sum(sum(d.stats.cache_misses.values()) for d in dispatchers)
+
+    misses_before = misses()
     if not cached:
         _log.info("compiling the simulation kernels (once after installing) ...", extra={"end": ""})
     t0 = time.perf_counter()
@@ -237,7 +242,7 @@ def _fused_loop(loop: ClosedLoop, y0: np.ndarray, s: int, *, radau: bool) -> Fus
     dt = time.perf_counter() - t0
     if not cached:
         _log.info(" done in %.1f s", dt, extra={"continued": True})
-    elif sum(sum(d.stats.cache_misses.values()) for d in dispatchers):
+    elif misses() > misses_before:
         _log.info("compiled the simulation kernels in %.1f s (once after installing)", dt)
     else:
         _log.debug("compiled kernels loaded: %.2f s", dt)
