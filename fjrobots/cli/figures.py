@@ -47,10 +47,9 @@ def _writing(out, fn, *args):
 
 
 def run_plot(args: argparse.Namespace) -> int:
+    from fjrobots._io import check_output_dir
     from fjrobots.simulation.result import SimulationResult
     from fjrobots.viz.plotting import paper_figures, task_space_figures
-
-    from fjrobots._io import check_output_dir
 
     out = check_output_dir(Path(args.out) if args.out else Path(args.result).parent)
     result = SimulationResult.load(args.result)
@@ -72,11 +71,10 @@ def _labels(pa: str, a, pb: str, b) -> tuple[str, str]:
 
 
 def run_compare(args: argparse.Namespace) -> int:
+    from fjrobots._io import check_output_dir
     from fjrobots.simulation.result import SimulationResult
     from fjrobots.studies.compare import compare_runs, format_differences
     from fjrobots.viz.comparisons import compare_figures
-
-    from fjrobots._io import check_output_dir
 
     check_output_dir(args.out)
     a, b = SimulationResult.load(args.a), SimulationResult.load(args.b)

@@ -13,7 +13,7 @@ import math
 import sys
 
 from fjrobots.cli import write_json
-from fjrobots.cli.simulate import add_chain_options
+from fjrobots.cli.options import add_chain_options
 from fjrobots.exceptions import InvalidParameterError
 
 __all__ = ["format_report", "gains_report", "load_robot", "register"]

@@ -10,7 +10,7 @@ __all__ = ["describe", "register"]
 
 
 def register(sub) -> None:
-    from fjrobots.cli.simulate import add_chain_options
+    from fjrobots.cli.options import add_chain_options
 
     p = sub.add_parser(
         "inspect",

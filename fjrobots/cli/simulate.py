@@ -9,39 +9,17 @@ import warnings
 from pathlib import Path
 
 from fjrobots.cli import floats, phase, progress_wanted
+from fjrobots.cli.options import (
+    add_chain_options,
+    add_loop_options,
+    lock_pairs,
+    loop_from_args,
+    loop_options_given,
+)
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.meshes import parse_package_dir
 
 __all__ = ["lock_pairs", "register"]
-
-
-def lock_pairs(text: str) -> dict[str, float]:
-    """Parse ``name=value,name2=value2`` (for ``--lock``)."""
-    out: dict[str, float] = {}
-    for part in (p.strip() for p in text.split(",")):
-        if not part:
-            continue
-        name, sep, value = part.partition("=")
-        try:
-            if not sep or not name.strip():
-                raise ValueError
-            out[name.strip()] = float(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{part!r} is not NAME=VALUE (e.g. --lock panda_finger_joint1=0.0)"
-            ) from None
-    if not out:
-        raise argparse.ArgumentTypeError("expected NAME=VALUE[,NAME=VALUE...]")
-    return out
-
-
-def add_chain_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--lock", type=lock_pairs, default=None, metavar="NAME=VAL,...",
-                   help="joints to freeze at a position [rad or m], e.g. the Panda's fingers")
-    p.add_argument("--root", default=None, metavar="LINK",
-                   help="link fixed to the world (default: the URDF's root link)")
-    p.add_argument("--tip", default=None, metavar="LINK",
-                   help="last link of the chain to control; other moving joints are locked")
 
 
 def register(sub) -> None:
@@ -75,7 +53,6 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-html", action="store_true",
                    help="skip playback.html (the standalone meshcat animation)")
-    from fjrobots.cli.compare import add_loop_options
     from fjrobots.simulation.controllers import CONTROLLERS
 
     p.add_argument("--controller", choices=tuple(CONTROLLERS), default=None,
@@ -149,7 +126,6 @@ def run(args: argparse.Namespace) -> int:
 def _sampled_loop(args, loop, controller):
     """(RealisticLoop or None, controller): the sampled loop when the file has a [loop] table,
     a loop flag is given or a controller other than dsc; else None (the ideal loop)."""
-    from fjrobots.cli.compare import loop_from_args, loop_options_given
 
     if args.controller is not None:
         controller = args.controller

@@ -1,0 +1,132 @@
+"""The package's layering, read from its source: layers import only downward, nothing in the
+library imports the command line, no private name crosses a module boundary, no import cycle."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parent.parent / "fjrobots"
+
+#: Lowest first; a module may import from its own layer and the layers before it.
+LAYERS = ("base", "model", "reference", "control", "simulation", "studies", "viz", "cli")
+
+
+def module_name(path: Path, pkg: Path) -> str:
+    parts = path.relative_to(pkg.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def modules(pkg: Path = PKG) -> dict[str, Path]:
+    return {module_name(p, pkg): p for p in sorted(pkg.rglob("*.py"))}
+
+
+def layer(mod: str) -> str:
+    parts = mod.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in LAYERS else "base"
+
+
+def imports(path: Path, mods: dict[str, Path]) -> list[tuple[str, str, int]]:
+    """(module imported from, name taken or "", line) for each package import in ``path``;
+    ``from pkg.sub import mod`` counts as importing the module ``pkg.sub.mod``."""
+    root = next(iter(mods)).split(".")[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                raise AssertionError(f"{path}:{node.lineno}: use absolute imports")
+            if node.module and node.module.split(".")[0] == root:
+                for a in node.names:
+                    sub = f"{node.module}.{a.name}"
+                    out.append((sub, "", node.lineno) if sub in mods else
+                               (node.module, a.name, node.lineno))  # fmt: skip
+        elif isinstance(node, ast.Import):
+            out += [(a.name, "", node.lineno) for a in node.names
+                    if a.name.split(".")[0] == root]  # fmt: skip
+    return out
+
+
+def upward_imports(mods: dict[str, Path]) -> list[str]:
+    root = next(iter(mods)).split(".")[0]
+    bad = []
+    for mod, path in mods.items():
+        if mod in (root, f"{root}.__main__"):
+            continue  # the package root re-exports every layer; __main__ runs the CLI
+        for target, name, line in imports(path, mods):
+            if target == root and name == "__version__":
+                continue
+            if LAYERS.index(layer(target)) > LAYERS.index(layer(mod)):
+                bad.append(f"{mod}:{line} ({layer(mod)}) imports {target} ({layer(target)})")
+    return bad
+
+
+def private_crossings(mods: dict[str, Path]) -> list[str]:
+    return [
+        f"{mod}:{line} imports {name} from {target}"
+        for mod, path in mods.items()
+        for target, name, line in imports(path, mods)
+        if name.startswith("_") and name != "__version__"
+    ]
+
+
+def import_cycle(mods: dict[str, Path]) -> list[str]:
+    """One import cycle among the modules (a list of names, first == last), or []."""
+    root = next(iter(mods)).split(".")[0]
+    graph = {m: sorted({t for t, _, _ in imports(p, mods) if t in mods and t not in (m, root)})
+             for m, p in mods.items()}  # fmt: skip
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m: str) -> list[str]:
+        state[m] = 1
+        stack.append(m)
+        for t in graph[m]:
+            if state.get(t) == 1:
+                return stack[stack.index(t):] + [t]
+            if t not in state and (found := visit(t)):
+                return found
+        stack.pop()
+        state[m] = 2
+        return []
+
+    for m in graph:
+        if m not in state and (found := visit(m)):
+            return found
+    return []
+
+
+def test_layers_import_only_downward():
+    bad = upward_imports(modules())
+    assert not bad, "imports that go up a layer:\n" + "\n".join(bad)
+
+
+def test_no_private_name_crosses_a_module():
+    bad = private_crossings(modules())
+    assert not bad, "\n".join(bad)
+
+
+def test_no_import_cycle():
+    assert import_cycle(modules()) == []
+
+
+def test_the_checks_find_planted_violations(tmp_path):
+    pkg = tmp_path / "fjrobots"
+    files = {
+        "__init__.py": "",
+        "model/__init__.py": "",
+        "model/a.py": "from fjrobots.control.b import f\n",  # upward, and half of a cycle
+        "control/__init__.py": "",
+        "control/b.py": "from fjrobots.model.a import _hidden\n",  # private, closes the cycle
+        "cli/__init__.py": "",
+        "cli/c.py": "from fjrobots.model import a\n",  # downward: fine
+    }
+    for name, text in files.items():
+        (pkg / name).parent.mkdir(parents=True, exist_ok=True)
+        (pkg / name).write_text(text)
+    mods = modules(pkg)
+    assert upward_imports(mods) == ["fjrobots.model.a:1 (model) imports fjrobots.control.b (control)"]
+    assert private_crossings(mods) == ["fjrobots.control.b:1 imports _hidden from fjrobots.model.a"]
+    assert import_cycle(mods) in (
+        ["fjrobots.control.b", "fjrobots.model.a", "fjrobots.control.b"],
+        ["fjrobots.model.a", "fjrobots.control.b", "fjrobots.model.a"],
+    )
