@@ -4,6 +4,8 @@ from fjrobots._lazy import lazy_exports
 
 #: Public name -> the module defining it; imported on first access (PEP 562).
 _EXPORTS = {
+    "AdaptationGains": "fjrobots.control.adaptive",
+    "AdaptiveDSC": "fjrobots.control.adaptive",
     "AntiWindupDSC": "fjrobots.control.antiwindup",
     "AntiWindupLaw": "fjrobots.control.antiwindup",
     "FullStateDSC": "fjrobots.control.baselines",
@@ -15,6 +17,10 @@ _EXPORTS = {
     "estimate_bounds": "fjrobots.control.bounds",
     "DynamicSurfaceController": "fjrobots.control.controller",
     "Gains": "fjrobots.control.gains",
+    "InertialProjection": "fjrobots.control.inertial",
+    "dynamic_parameters": "fjrobots.control.inertial",
+    "is_physically_consistent": "fjrobots.control.inertial",
+    "pseudo_inertia": "fjrobots.control.inertial",
     "ObserverEstimate": "fjrobots.control.observer",
     "VelocityObserver": "fjrobots.control.observer",
     "RealTimeController": "fjrobots.control.realtime",

@@ -16,15 +16,15 @@ with phi = [theta (10), km (n)] and phi~ = phi - phî:
 
   where Y_p is the last body's 10 columns of ``pin.computeJointTorqueRegressor`` and â the
   observer's model acceleration. Only x̃1 and x̃3 of that error are measured.
-* **Identifier (swapping / Zhang's adaptive observer).** A matrix filter Upsilon = [U1..U4]
-  (each n x p) copies the linear part of the error dynamics with Phi as input, so that
-  x̃1 = U1 phi~ + eps1, x̃3 = U3 phi~ + eps3 with eps decaying like the observer error when the
-  observer is augmented by Upsilon phî' (below). The update is a normalised gradient on that
-  prediction error, projected::
+* **Identifier (swapping).** A matrix filter Upsilon = [U1..U4] (each n x p) copies the
+  linear part of the error dynamics (33)-(36) with Phi as input, so that x̃1 ≈ U1 phi~ and
+  x̃3 ≈ U3 phi~ once the observer's own start error has decayed. The update is normalised
+  least squares on that prediction error, as a cascade (K̂m from the motor side, where theta
+  does not enter; thetâ from the link side), projected after every step::
 
-      phî' = Proj( Gamma Uyᵀ ey / (1 + tr(Uy Gamma Uyᵀ) / rho) ),  Uy = [U1; U3], ey = [x̃1; x̃3]
+      phî' = P Uᵀ e / m²,  P' = -P Uᵀ U P / m²,  m² = 1 + tr(U P Uᵀ) / rho,  P(0) = Gamma
 
-  thetâ stays in a compact set of physically consistent parameters
+  thetâ stays in a compact set of physically consistent parameters
   (:class:`~fjrobots.control.inertial.InertialProjection`), each K̂m_i in [km_min_i, km_max_i].
 
 The stepper advances everything by forward Euler over each period with the measurement and the
@@ -71,11 +71,11 @@ class AdaptationGains:
     """Options of the adaptation in :class:`AdaptiveDSC` (docs/adaptive.md).
 
     Attributes:
-        gamma_payload: Gain of the inertial-parameter update, >= 0 (0: no payload adaptation)
-            [1/(rad² s)]; it multiplies the metric m_ref² Q⁻¹ (Q the Frobenius metric of the
-            scaled pseudo-inertia, m_ref = 1 kg).
-        gamma_km: Gain of the stiffness update, >= 0 (0: Km fixed) [1/(rad² s)]; it
-            multiplies diag(Km_nominal²).
+        gamma_payload: Initial gain of the inertial-parameter update, >= 0 (0: no payload
+            adaptation) [1/(rad² s)]: P(0) = gamma_payload · (1 kg)² Q⁻¹, Q the Frobenius
+            metric of the scaled pseudo-inertia.
+        gamma_km: Initial gain of the stiffness update, >= 0 (0: Km fixed) [1/(rad² s)]:
+            P(0) = gamma_km · diag(Km_nominal²).
         max_rate: rho [1/s], > 0: the normalisation 1 + tr(Uy Gamma Uyᵀ) / rho bounds the
             update's rate of convergence by rho, whatever the signal size.
         start_time: Adaptation starts this long after ``reset`` [s], >= 0: the observer's own
@@ -91,7 +91,7 @@ class AdaptationGains:
             gyration (:class:`~fjrobots.control.inertial.InertialProjection`).
     """
 
-    gamma_payload: float = 2e6
+    gamma_payload: float = 2e8
     gamma_km: float = 2e6
     max_rate: float = 20.0
     start_time: float = 1.0
@@ -333,6 +333,7 @@ class AdaptiveDSC:
                     self._law(self._t)
                 dw, dU, dphi, dP = self._rates(self._t)
                 self._P = self._P + h * dP
+                self._P = 0.5 * (self._P + self._P.T)
                 self._w = self._w + h * dw
                 self._ups = self._ups + h * dU
                 self._phi = self._project(self._phi + h * dphi)

@@ -75,14 +75,16 @@ def _project_eigenvalues(lam: np.ndarray, eps: float, total: float) -> np.ndarra
     x = np.maximum(lam, eps)
     if x.sum() <= total:
         return x
-    # x_i = max(lam_i - s, eps) with s > 0 chosen so that Σ x_i = total (KKT of the projection)
-    srt = np.sort(lam)[::-1]
-    k_all = len(lam)
-    for k in range(1, k_all + 1):
-        s = (srt[:k].sum() - (total - (k_all - k) * eps)) / k
-        if srt[k - 1] - s > eps and (k == k_all or srt[k] - s <= eps):
-            return np.maximum(lam - s, eps)
-    return np.full_like(lam, total / k_all)  # unreachable for total >= len * eps
+    # x_i = max(lam_i - s, eps) with the s > 0 that makes Σ x_i = total (KKT of the
+    # projection); Σ max(lam_i - s, eps) decreases in s: bisection, robust at the boundary
+    lo, hi = 0.0, float(lam.max() - eps)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if np.maximum(lam - mid, eps).sum() > total:
+            lo = mid
+        else:
+            hi = mid
+    return np.maximum(lam - hi, eps)
 
 
 class InertialProjection:

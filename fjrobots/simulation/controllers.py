@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fjrobots._validation import per_joint
+from fjrobots.control.adaptive import AdaptiveDSC
 from fjrobots.control.antiwindup import AntiWindupDSC
 from fjrobots.control.baselines import FullStateDSC, MotorPD, RigidComputedTorque
 from fjrobots.control.realtime import RealTimeController, RealTimeDSC
@@ -27,6 +28,7 @@ __all__ = ["CONTROLLERS", "build_controller", "resolve_torque_limit"]
 CONTROLLERS = {
     "dsc": "output-feedback DSC with the velocity observer (the paper)",
     "dsc-aw": "the DSC with anti-windup: knows the torque (and rate) limits, compensated surfaces",
+    "dsc-adaptive": "the DSC with on-line payload (last body) and joint-stiffness estimates",
     "dsc-full-state": "the same DSC with the true velocities (full-state feedback)",
     "motor-pd": "motor-side PD + gravity compensation, filtered motor-encoder velocity",
     "rigid-ct": "rigid-joint computed torque on the motor position (ignores flexibility)",
@@ -51,6 +53,9 @@ def build_controller(name: str, scenario, loop) -> RealTimeController:
         return AntiWindupDSC(robot, gains, ref, rate=loop.rate,
                              torque_limit=resolve_torque_limit(loop, robot),
                              rate_limit=loop.torque_rate_limit)  # fmt: skip
+    if name == "dsc-adaptive":
+        limit = resolve_torque_limit(loop, robot) if loop.limit_known else None
+        return AdaptiveDSC(robot, gains, ref, rate=loop.rate, torque_limit=limit)
     if name == "motor-pd":
         return MotorPD(robot, ref)
     return RigidComputedTorque(robot, ref)

@@ -268,6 +268,10 @@ class SampledResult(SimulationResult):
         torque_limit: The limits used [N m], (n,), or None.
         time_saturated: Time each joint's command exceeded its limit [s], (n,).
         controller: Name of the controller.
+        estimates: The parameter estimates of an adaptive controller at each t_k, by name,
+            (N, k) each (``dsc-adaptive``: ``"inertial"`` (N, 10), the last body's standard
+            parameters in Pinocchio's order, and ``"Km"`` (N, n) [N m/rad]); None otherwise.
+            Saved as arrays ``estimate__NAME``.
     """
 
     u_command: np.ndarray | None = None
@@ -276,12 +280,16 @@ class SampledResult(SimulationResult):
     torque_limit: np.ndarray | None = None
     time_saturated: np.ndarray | None = None
     controller: str = ""
+    estimates: dict[str, np.ndarray] | None = None
 
     KIND: ClassVar[str] = "sampled"
 
     def _extra_arrays(self) -> dict[str, np.ndarray]:
         names = (*SAMPLED_SERIES, "torque_limit", "time_saturated")
-        return {k: np.asarray(getattr(self, k)) for k in names if getattr(self, k) is not None}
+        out = {k: np.asarray(getattr(self, k)) for k in names if getattr(self, k) is not None}
+        for k, a in (self.estimates or {}).items():
+            out[ESTIMATE_PREFIX + k] = np.asarray(a)
+        return out
 
     def _extra_metadata(self) -> dict[str, Any]:
         return {"controller": self.controller}
@@ -290,17 +298,29 @@ class SampledResult(SimulationResult):
     def _extra_fields(cls, arrays: dict, meta: dict, n_rows: int, n: int, path: Path) -> dict:
         expected = {**{k: (n_rows, n) for k in SAMPLED_SERIES}, "torque_limit": (n,),
                     "time_saturated": (n,)}  # fmt: skip
+        estimates = {}
+        for k in [k for k in arrays if k.startswith(ESTIMATE_PREFIX)]:
+            a = arrays.pop(k)
+            if a.ndim != 2 or a.shape[0] != n_rows:
+                raise ResultFileError(
+                    f"{path}: array {k!r} has shape {a.shape}; an estimate series must be "
+                    f"({n_rows}, k). The file is inconsistent."
+                )
+            estimates[k[len(ESTIMATE_PREFIX) :]] = a
         for k, a in arrays.items():
             if k not in expected or a.shape != expected[k]:
                 raise ResultFileError(
                     f"{path}: array {k!r} of shape {a.shape} does not belong in a sampled "
                     "result; the file is inconsistent."
                 )
-        return {**{k: arrays.get(k) for k in expected}, "controller": str(meta.get("controller", ""))}
+        return {**{k: arrays.get(k) for k in expected}, "controller": str(meta.get("controller", "")),
+                "estimates": estimates or None}
 
 
 #: The per-joint series a sampled result adds, (N, n) each.
 SAMPLED_SERIES = ("u_command", "q_meas", "qm_meas")
+#: File prefix of the estimate series of :attr:`SampledResult.estimates`.
+ESTIMATE_PREFIX = "estimate__"
 
 _KINDS: dict[str, type[SimulationResult]] = {
     SimulationResult.KIND: SimulationResult,

@@ -24,7 +24,8 @@ import numpy as np
 
 from fjrobots.simulation.result import SimulationResult
 
-__all__ = ["FIGURES", "TASK_FIGURE", "paper_figures", "pyplot", "task_space_figures"]
+__all__ = ["FIGURES", "TASK_FIGURE", "estimates_figure", "paper_figures", "pyplot",
+           "task_space_figures"]  # fmt: skip
 
 FIGURES = {
     "fig1_link_velocity.png": "x2 = q̇ and its estimate x̂2",
@@ -291,3 +292,53 @@ def task_space_figures(result: SimulationResult, out_dir: str | os.PathLike) -> 
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return [path]
+
+
+def estimates_figure(result, path: str | os.PathLike, *,
+                     truth: dict[str, np.ndarray] | None = None) -> Path:  # fmt: skip
+    """The parameter estimates of an adaptive run (``result.estimates``) over time, into ``path``.
+
+    Panels: (a) the last body's mass, (b) its centre of mass (first moments / mass), (c) K̂m_i
+    over its starting (nominal) value, per joint. ``truth``: the true ``"inertial"`` (10,) and
+    ``"Km"`` (n,), drawn as dashed lines (a result does not know the true plant).
+    """
+    est = getattr(result, "estimates", None)
+    if not est or "inertial" not in est or "Km" not in est:
+        from fjrobots.exceptions import InvalidParameterError
+
+        raise InvalidParameterError(
+            "This result has no parameter estimates; run it with controller='dsc-adaptive'."
+        )
+    plt = pyplot()
+    th, km, t = est["inertial"], est["Km"], result.t
+    fig, (a0, a1, a2) = plt.subplots(1, 3, figsize=(14, 3.8))
+    a0.plot(t, th[:, 0], color="C0", label="estimate")
+    com = th[:, 1:4] / th[:, :1]
+    for i, c in enumerate("xyz"):
+        a1.plot(t, com[:, i], color=f"C{i}", label=f"c_{c} estimate")
+    km0 = km[0]
+    for j, c in enumerate(_colors(km.shape[1])):
+        a2.plot(t, km[:, j] / km0[j], color=c, lw=1.0, label=result.joint_names[j])
+    if truth is not None:
+        tt = np.asarray(truth["inertial"], dtype=float)
+        a0.axhline(tt[0], color="k", ls="--", lw=1.0, label="true")
+        for i in range(3):
+            a1.axhline(tt[1 + i] / tt[0], color=f"C{i}", ls="--", lw=0.8)
+        for j, c in enumerate(_colors(km.shape[1])):
+            a2.axhline(np.asarray(truth["Km"])[j] / km0[j], color=c, ls="--", lw=0.8)
+    a0.set_title("(a) mass of the last body (with payload)", fontsize=9, loc="left")
+    a0.set_ylabel("[kg]")
+    a1.set_title("(b) its centre of mass (dashed: true)", fontsize=9, loc="left")
+    a1.set_ylabel("[m]")
+    a2.set_title("(c) K̂m / nominal Km (dashed: true)", fontsize=9, loc="left")
+    for ax in (a0, a1, a2):
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("time [s]")
+        ax.legend(fontsize=7)
+    fig.suptitle(f"Parameter estimates ({result.metadata.get('robot_name', '')}, "
+                 f"{getattr(result, 'controller', '')})")  # fmt: skip
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
