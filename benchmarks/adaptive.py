@@ -52,8 +52,10 @@ def truth(sc, mismatch: ModelMismatch) -> dict[str, np.ndarray]:
 def run(robot: str, t_final: float) -> None:
     sc = scenario(robot, t_final)
     print(f"\n### {robot} ({sc.robot.n} joints), {t_final:g} s at 1 kHz\n")
-    print("| payload [kg] | Km true/nominal | dsc RMS [rad] | dsc-adaptive RMS [rad] | ratio to "
-          "exact dsc | dsc peak [N m] | adaptive peak [N m] | mass est./true | Km est./true |")
+    print(
+        "| payload [kg] | Km true/nominal | dsc RMS [rad] | dsc-adaptive RMS [rad] | ratio to "
+        "exact dsc | dsc peak [N m] | adaptive peak [N m] | mass est./true | Km est./true |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     exact = None
     for payload, kms in CASES:

@@ -38,7 +38,9 @@ def test_regressor_reproduces_rnea_on_random_states(pin_robot, rng):
     body's 10 columns carry exactly a change of its parameters (what the controller adapts)."""
     model = pin_robot.rigid.model
     data = model.createData()
-    theta = np.concatenate([model.inertias[i].toDynamicParameters() for i in range(1, model.njoints)])
+    theta = np.concatenate(
+        [model.inertias[i].toDynamicParameters() for i in range(1, model.njoints)]
+    )
     pert = pin.Model(model)
     dtheta = np.array([0.7, 0.05, -0.1, 0.02, 0.03, 0.001, 0.02, -0.002, 0.001, 0.04])
     last = model.njoints - 1
@@ -116,7 +118,7 @@ def test_projection_is_nonexpansive_in_its_metric(projection, raw):
     """A projection onto a convex set never increases distances (the Lyapunov property)."""
     a, b = np.asarray(raw[:10]), np.asarray(raw[10:])
     Q = projection.metric
-    d = lambda x, y: float(np.sqrt(max((x - y) @ Q @ (x - y), 0.0)))  # noqa: E731
+    d = lambda x, y: float(np.sqrt(max((x - y) @ Q @ (x - y), 0.0)))
     assert d(projection.project(a), projection.project(b)) <= d(a, b) * (1 + 1e-9) + 1e-12
 
 

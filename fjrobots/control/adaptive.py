@@ -17,7 +17,8 @@ with phi = [theta (10), km (n)] and phi~ = phi - phî:
   where Y_p is the last body's 10 columns of ``pin.computeJointTorqueRegressor`` and â the
   observer's model acceleration. Only x̃1 and x̃3 of that error are measured.
 * **Identifier (swapping).** A matrix filter Upsilon = [U1..U4] (each n x p) copies the
-  linear part of the error dynamics (33)-(36) with Phi as input, so that x̃1 ≈ U1 phi~ and
+  linear part of the error dynamics (33)-(36) (Coriolis difference to first order, (37)) with
+  Phi as input, so that x̃1 ≈ U1 phi~ and
   x̃3 ≈ U3 phi~ once the observer's own start error has decayed. The update is normalised
   least squares on that prediction error, as a cascade (K̂m from the motor side, where theta
   does not enter; thetâ from the link side), projected after every step::
@@ -76,8 +77,11 @@ class AdaptationGains:
             metric of the scaled pseudo-inertia.
         gamma_km: Initial gain of the stiffness update, >= 0 (0: Km fixed) [1/(rad² s)]:
             P(0) = gamma_km · diag(Km_nominal²).
-        max_rate: rho [1/s], > 0: the normalisation 1 + tr(Uy Gamma Uyᵀ) / rho bounds the
-            update's rate of convergence by rho, whatever the signal size.
+        max_rate: rho [1/s], > 0: the normalisation m² = 1 + tr(U P Uᵀ) / rho bounds the
+            update's rate by rho, whatever the signal size. Default min(D1, D3) (5/s with the
+            paper's gains), the observer's slowest error mode, so that the estimates do not
+            chase the observer's transients (measured on the paper's arm with a 1 kg payload
+            on a constant reference: rho = 10/s and 20/s diverge, 5/s does not).
         start_time: Adaptation starts this long after ``reset`` [s], >= 0: the observer's own
             transient (its start error) is not a parameter error.
         km_min, km_max: The interval each K̂m_i is kept in [N m/rad], scalar or (n,), with
@@ -93,7 +97,7 @@ class AdaptationGains:
 
     gamma_payload: float = 2e8
     gamma_km: float = 2e6
-    max_rate: float = 20.0
+    max_rate: float | None = None
     start_time: float = 1.0
     km_min: ArrayLike | None = None
     km_max: ArrayLike | None = None
@@ -104,7 +108,8 @@ class AdaptationGains:
     def __post_init__(self) -> None:
         for name in ("gamma_payload", "gamma_km"):
             object.__setattr__(self, name, _nonnegative(getattr(self, name), name))
-        object.__setattr__(self, "max_rate", positive_scalar(self.max_rate, "max_rate"))
+        if self.max_rate is not None:
+            object.__setattr__(self, "max_rate", positive_scalar(self.max_rate, "max_rate"))
         object.__setattr__(self, "start_time",
                            positive_scalar(self.start_time, "start_time", allow_zero=True))  # fmt: skip
         object.__setattr__(self, "mass_max", positive_scalar(self.mass_max, "mass_max"))
@@ -214,22 +219,22 @@ class AdaptiveDSC:
         self.observer = VelocityObserver(self.est_robot, gains)
         self.controller = DynamicSurfaceController(self.est_robot, gains)
         self._data = self.est_robot.model.createData()
-        self._model0g = pin.Model(self.est_robot.model)  # no gravity: M(q) a's regressor
-        self._model0g.gravity.linear[:] = 0.0
-        self._data0g = self._model0g.createData()
         m = robot.rigid.model
         self.theta0 = m.inertias[m.njoints - 1].toDynamicParameters().copy()
         self.km_min, self.km_max = a.km_interval(robot)
         reach = a.reach
         if reach is None:
             tip = [f for f in m.frames if f.parentJoint == m.njoints - 1][-1]
-            r_g = math.sqrt(max(np.trace(pseudo_inertia(self.theta0)[:3, :3]) / self.theta0[0], 0.0))
+            r_g = math.sqrt(
+                max(np.trace(pseudo_inertia(self.theta0)[:3, :3]) / self.theta0[0], 0.0)
+            )
             reach = float(np.linalg.norm(tip.placement.translation)) + r_g
         self.projection = InertialProjection(self.theta0, mass_max=a.mass_max, reach=reach,
                                              length_scale=a.length_scale)  # fmt: skip
         self._gamma = np.zeros((self.p, self.p))  # blockdiag(gamma_p Q^-1, gamma_k Km^2)
         self._gamma[:10, :10] = a.gamma_payload * self.projection.metric_inverse
         self._gamma[10:, 10:] = np.diag(a.gamma_km * np.asarray(robot.Km) ** 2)
+        self.max_rate = a.max_rate if a.max_rate is not None else min(gains.D1, gains.D3)
         self._t: float | None = None
 
     # -- the estimates -----------------------------------------------------------------------
@@ -292,14 +297,13 @@ class AdaptiveDSC:
         Y = pin.computeJointTorqueRegressor(model, data, q, e.v_hat, a_hat)[:, -10:]
         Minv = pin.computeMinverse(model, data, q)
         Minv = np.triu(Minv) + np.triu(Minv, 1).T
-        # M - M̂ = M(theta~) acts on the acceleration error, l1 D1 x̃1 when quasi-static
-        Y_M = pin.computeJointTorqueRegressor(self._model0g, self._data0g, q, 0.0 * q,
-                                              g.l1 * g.D1 * e.q_err)[:, -10:]  # fmt: skip
-        phi_l = np.hstack((Y + Y_M, np.diag(q - qm)))
+        phi_l = np.hstack((Y, np.diag(q - qm)))
+        # (37): C(x2) x2 - C(x̂2) x̂2 ≈ 2 C(x̂2) x̃2 to first order
+        Cm = pin.computeCoriolisMatrix(model, data, q, e.v_hat)
         U1, U2, U3, U4 = self._ups
         dU = np.empty_like(self._ups)
         dU[0] = U2 - g.D1 * U1
-        dU[1] = -g.l1 * U2 - Minv @ (r.F[:, None] * U2 + g.D2 * U1 + phi_l)
+        dU[1] = -g.l1 * U2 - Minv @ (r.F[:, None] * U2 + 2.0 * Cm @ U2 + g.D2 * U1 + phi_l)
         dU[2] = U4 - g.D3 * U3
         dU[3] = -(g.l2 + (r.B / r.J)[:, None]) * U4 - g.D4 * U3
         dU[3][:, 10:] -= np.diag((qm - q) / r.J)
@@ -313,7 +317,7 @@ class AdaptiveDSC:
     def _rls(self, U: np.ndarray, err: np.ndarray, P: np.ndarray):
         """Normalised least squares: (P Uᵀ err / m², -P Uᵀ U P / m²), m² = 1 + tr(U P Uᵀ)/rho."""
         PU = P @ U.T
-        m2 = 1.0 + np.einsum("ij,ji->", U, PU) / self.adaptation.max_rate
+        m2 = 1.0 + np.einsum("ij,ji->", U, PU) / self.max_rate
         return PU @ err / m2, -(PU @ PU.T) / m2
 
     def step(self, t: float, q_meas, qm_meas) -> np.ndarray:

@@ -108,7 +108,9 @@ class InertialProjection:
                  length_scale: float | None = None, margin: float = 0.01) -> None:  # fmt: skip
         nominal = np.asarray(nominal, dtype=float)
         if nominal.shape != (10,) or not np.all(np.isfinite(nominal)):
-            raise InvalidParameterError("The nominal inertial parameters must be 10 finite numbers.")
+            raise InvalidParameterError(
+                "The nominal inertial parameters must be 10 finite numbers."
+            )
         J0 = pseudo_inertia(nominal)
         if np.linalg.eigvalsh(J0).min() <= 0.0:
             raise InvalidParameterError(

@@ -313,8 +313,11 @@ class SampledResult(SimulationResult):
                     f"{path}: array {k!r} of shape {a.shape} does not belong in a sampled "
                     "result; the file is inconsistent."
                 )
-        return {**{k: arrays.get(k) for k in expected}, "controller": str(meta.get("controller", "")),
-                "estimates": estimates or None}
+        return {
+            **{k: arrays.get(k) for k in expected},
+            "controller": str(meta.get("controller", "")),
+            "estimates": estimates or None,
+        }
 
 
 #: The per-joint series a sampled result adds, (N, n) each.
