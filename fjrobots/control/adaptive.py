@@ -15,11 +15,12 @@ with phi = [theta (10), km (n)] and phi~ = phi - phî:
       J x̃4' = J (36) - Phi_m phi~,   Phi_m = [0, diag(qm - q)]
 
   where Y_p is the last body's 10 columns of ``pin.computeJointTorqueRegressor`` and â the
-  observer's model acceleration. Only x̃1 and x̃3 of that error are measured.
+  observer's model acceleration. Only x̃1 and x̃3 of that error are measured. (The filter's
+  link input adds Y_M(q, l1 D1 x̃1_lp), the regressor of M(q) w: M - M̂ acting on the
+  quasi-steady acceleration error, which makes the regression exact at rest.)
 * **Identifier (swapping).** A matrix filter Upsilon = [U1..U4] (each n x p) copies the
   linear part of the error dynamics (33)-(36) (Coriolis difference to first order, (37)) with
-  Phi as input, so that x̃1 ≈ U1 phi~ and
-  x̃3 ≈ U3 phi~ once the observer's own start error has decayed. The update is normalised
+  Phi as input, so that x̃1 ≈ U1 phi~ and x̃3 ≈ U3 phi~ once the observer's own start error has decayed. The update is normalised
   least squares on that prediction error, as a cascade (K̂m from the motor side, where theta
   does not enter; thetâ from the link side), projected after every step::
 
@@ -219,6 +220,9 @@ class AdaptiveDSC:
         self.observer = VelocityObserver(self.est_robot, gains)
         self.controller = DynamicSurfaceController(self.est_robot, gains)
         self._data = self.est_robot.model.createData()
+        self._model0g = pin.Model(self.est_robot.model)  # no gravity: M(q) a's regressor
+        self._model0g.gravity.linear[:] = 0.0
+        self._data0g = self._model0g.createData()
         m = robot.rigid.model
         self.theta0 = m.inertias[m.njoints - 1].toDynamicParameters().copy()
         self.km_min, self.km_max = a.km_interval(robot)
@@ -275,6 +279,7 @@ class AdaptiveDSC:
         self._w = np.concatenate((z, xf))
         self._ups = np.zeros((4, n, self.p))
         self._P = self._gamma.copy()
+        self._x1f = np.zeros(n)
         self._t0 = self._t = float(t)
         self._q, self._qm = q, qm
         self._law(self._t)
@@ -294,10 +299,9 @@ class AdaptiveDSC:
         zdot = self.observer.derivative(self._w[: 4 * n], q, qm, self._u, e)
         a_hat = zdot[n : 2 * n] - g.l1 * g.D1 * e.q_err  # the observer's model acceleration
         model, data = r.model, self._data
-        Y = pin.computeJointTorqueRegressor(model, data, q, e.v_hat, a_hat)[:, -10:]
+        phi_l = self._link_regressor(q, qm, e, a_hat)
         Minv = pin.computeMinverse(model, data, q)
         Minv = np.triu(Minv) + np.triu(Minv, 1).T
-        phi_l = np.hstack((Y, np.diag(q - qm)))
         # (37): C(x2) x2 - C(x̂2) x̂2 ≈ 2 C(x̂2) x̃2 to first order
         Cm = pin.computeCoriolisMatrix(model, data, q, e.v_hat)
         U1, U2, U3, U4 = self._ups
@@ -313,6 +317,20 @@ class AdaptiveDSC:
             dphi[:10], dP[:10, :10] = self._rls(U1[:, :10], e.q_err, self._P[:10, :10])
             dphi[10:], dP[10:, 10:] = self._rls(U3[:, 10:], e.qm_err, self._P[10:, 10:])
         return np.concatenate((zdot, self._xf_dot)), dU, dphi, dP
+
+    def _link_regressor(self, q, qm, e: ObserverEstimate, a_hat) -> np.ndarray:
+        """Phi_l' (n, p): [Y_p(q, x̂2, â) + Y_M(q, l1 D1 x̃1_lp), diag(q - qm)].
+
+        Y_M is the regressor of M(q) w (zero gravity): M - M̂ = M(theta~) acting on the
+        quasi-steady acceleration error l1 D1 x̃1, with x̃1 low-passed (pole rho/5) so that it
+        is exact at rest while the fast part of x̃1 is not fed back (docs/adaptive.md)."""
+        g = self.gains
+        Y = pin.computeJointTorqueRegressor(self.est_robot.model, self._data, q, e.v_hat, a_hat)
+        Y_M = pin.computeJointTorqueRegressor(
+            self._model0g, self._data0g, q, 0.0 * q, g.l1 * g.D1 * self._x1f
+        )
+        self._dx1f = 0.2 * self.max_rate * (e.q_err - self._x1f)
+        return np.hstack((Y[:, -10:] + Y_M[:, -10:], np.diag(q - qm)))
 
     def _rls(self, U: np.ndarray, err: np.ndarray, P: np.ndarray):
         """Normalised least squares: (P Uᵀ err / m², -P Uᵀ U P / m²), m² = 1 + tr(U P Uᵀ)/rho."""
@@ -337,6 +355,7 @@ class AdaptiveDSC:
                     self._law(self._t)
                 dw, dU, dphi, dP = self._rates(self._t)
                 self._P = self._P + h * dP
+                self._x1f = self._x1f + h * self._dx1f
                 self._P = 0.5 * (self._P + self._P.T)
                 self._w = self._w + h * dw
                 self._ups = self._ups + h * dU
