@@ -71,8 +71,8 @@ def test_velocity_filter_is_a_first_order_low_pass(robot):
 def test_only_the_full_state_baseline_sees_true_velocities():
     sc = fjrobots.paper_scenario(t_final=1.0)
     flags = {n: build_controller(n, sc, RealisticLoop()).uses_true_velocity for n in CONTROLLERS}
-    assert flags == {"dsc": False, "dsc-aw": False, "dsc-full-state": True, "motor-pd": False,
-                     "rigid-ct": False}
+    assert flags == {"dsc": False, "dsc-aw": False, "dsc-adaptive": False,
+                     "dsc-full-state": True, "motor-pd": False, "rigid-ct": False}  # fmt: skip
 
 
 def test_every_controller_runs_in_the_sampled_loop():
