@@ -220,7 +220,8 @@ class AdaptiveDSC:
         self.observer = VelocityObserver(self.est_robot, gains)
         self.controller = DynamicSurfaceController(self.est_robot, gains)
         self._data = self.est_robot.model.createData()
-        self._model0g = pin.Model(self.est_robot.model)  # no gravity: M(q) a's regressor
+        # a zero-gravity copy for the regressor of M(q) w (a regressor reads only kinematics)
+        self._model0g = pin.Model(self.est_robot.model)
         self._model0g.gravity.linear[:] = 0.0
         self._data0g = self._model0g.createData()
         m = robot.rigid.model
@@ -264,8 +265,9 @@ class AdaptiveDSC:
 
     # -- state -------------------------------------------------------------------------------
     def reset(self, q_meas, qm_meas, t: float = 0.0, *, z: np.ndarray | None = None) -> None:
-        """Start at ``t`` from the measured positions; estimates at the nominal, filters at
-        zero. ``z``: observer start (4n,), default [q_meas, 0, qm_meas, 0]."""
+        """Start at ``t`` from the measured positions: estimates at the nominal, P = Gamma, the
+        swapping filter at zero, the DSC filters at their virtual controls. ``z``: observer
+        start (4n,), default [q_meas, 0, qm_meas, 0]."""
         n = self.n
         q = np.array(vector(q_meas, n, "q_meas"))
         qm = np.array(vector(qm_meas, n, "qm_meas"))
