@@ -233,3 +233,22 @@ def test_cli_bad_input_one_line(capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert len(err) == 1 and err[0].startswith("fjrobots: error:") and "Pinocchio" in err[0]
+
+
+def test_cli_simulate_dsc_adaptive_writes_the_estimates(tmp_path):
+    """`simulate --controller dsc-adaptive`: the result holds the estimates and the run's
+    figures include them; `plot` draws them again from the saved result."""
+    from fjrobots.cli import main
+    from fjrobots.model.urdf import paper_urdf_path
+    from fjrobots.viz.plotting import ESTIMATES_FIGURE
+
+    out = tmp_path / "run"
+    code = main(["simulate", str(paper_urdf_path()), "--controller", "dsc-adaptive", "--t-final", "0.02",
+                 "--out", str(out), "--quiet", "--no-html"])  # fmt: skip
+    assert code == 0
+    r = SimulationResult.load(out / "result.npz")
+    assert r.controller == "dsc-adaptive" and r.estimates["Km"].shape == (21, 3)
+    assert (out / ESTIMATES_FIGURE).stat().st_size > 1000
+    (out / ESTIMATES_FIGURE).unlink()
+    assert main(["plot", str(out / "result.npz"), "--out", str(tmp_path / "again")]) == 0
+    assert (tmp_path / "again" / ESTIMATES_FIGURE).is_file()

@@ -49,12 +49,12 @@ def _writing(out, fn, *args):
 def run_plot(args: argparse.Namespace) -> int:
     from fjrobots._io import check_output_dir
     from fjrobots.simulation.result import SimulationResult
-    from fjrobots.viz.plotting import paper_figures, task_space_figures
+    from fjrobots.viz.plotting import estimates_figures, paper_figures, task_space_figures
 
     out = check_output_dir(Path(args.out) if args.out else Path(args.result).parent)
     result = SimulationResult.load(args.result)
-    paths = _writing(out, lambda r, d: [*paper_figures(r, d), *task_space_figures(r, d)],
-                     result)  # fmt: skip
+    paths = _writing(out, lambda r, d: [*paper_figures(r, d), *task_space_figures(r, d),
+                                        *estimates_figures(r, d)], result)  # fmt: skip
     print(f"wrote {len(paths)} figures into {out}/")
     return 0
 

@@ -166,12 +166,17 @@ def _write_outputs(result, out: Path, *, figures: bool, html: bool, settle: floa
             write_json(out / "metrics.json", metrics)
             bar.update(2)
         if figures:
-            from fjrobots.viz.plotting import paper_figures, task_space_figures
+            from fjrobots.viz.plotting import (
+                estimates_figures,
+                paper_figures,
+                task_space_figures,
+            )
 
             with phase(args, "figures"):
                 bar.set_description("figures")
                 paper_figures(result, out, progress=lambda _name: bar.update())
                 task_space_figures(result, out)
+                estimates_figures(result, out)
         if html:
             with phase(args, "playback.html"):
                 bar.set_description("playback.html")

@@ -24,8 +24,8 @@ import numpy as np
 
 from fjrobots.simulation.result import SimulationResult
 
-__all__ = ["FIGURES", "TASK_FIGURE", "estimates_figure", "paper_figures", "pyplot",
-           "task_space_figures"]  # fmt: skip
+__all__ = ["ESTIMATES_FIGURE", "FIGURES", "TASK_FIGURE", "estimates_figure", "estimates_figures",
+           "paper_figures", "pyplot", "task_space_figures"]  # fmt: skip
 
 FIGURES = {
     "fig1_link_velocity.png": "x2 = q̇ and its estimate x̂2",
@@ -292,6 +292,20 @@ def task_space_figures(result: SimulationResult, out_dir: str | os.PathLike) -> 
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return [path]
+
+
+#: The parameter-estimates figure of an adaptive run (:func:`estimates_figures`).
+ESTIMATES_FIGURE = "fig8_parameter_estimates.png"
+
+
+def estimates_figures(result: SimulationResult, out_dir: str | os.PathLike) -> list[Path]:
+    """Write :data:`ESTIMATES_FIGURE` into ``out_dir`` if the run has parameter estimates
+    (``dsc-adaptive``); return the paths written (none otherwise)."""
+    if not getattr(result, "estimates", None):
+        return []
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return [estimates_figure(result, out / ESTIMATES_FIGURE)]
 
 
 def estimates_figure(result, path: str | os.PathLike, *,
