@@ -34,12 +34,15 @@ _EXPORTS = {
 __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 
 __all__ = [
+    "AdaptationGains",
+    "AdaptiveDSC",
     "AntiWindupDSC",
     "AntiWindupLaw",
     "BoundEstimate",
     "DynamicSurfaceController",
     "FullStateDSC",
     "Gains",
+    "InertialProjection",
     "ModelBounds",
     "MotorPD",
     "ObserverEstimate",
@@ -50,7 +53,10 @@ __all__ = [
     "check_proof_conditions",
     "default_flexible_joint_parameters",
     "default_gains",
+    "dynamic_parameters",
     "estimate_bounds",
+    "is_physically_consistent",
     "motor_pd_gains",
     "proof_gains",
+    "pseudo_inertia",
 ]

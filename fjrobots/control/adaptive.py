@@ -185,8 +185,8 @@ class AdaptiveDSC:
         reference: q_d(t) with q̇_d(t).
         adaptation: :class:`AdaptationGains` (default: the defaults).
         rate: Nominal call rate [Hz] (the Euler step is 1/rate).
-        torque_limit: As for :class:`RealTimeDSC`: the controller clips its command and its
-            observer integrates the clipped torque.
+        observe_applied: As for :class:`RealTimeDSC`: whether the observer integrates the
+            torque reported by :meth:`applied` (the actuators' one) instead of the command.
 
     ``step(t, q_meas, qm_meas) -> u`` as :class:`~fjrobots.control.realtime.RealTimeController`;
     :meth:`parameter_estimates` gives the current estimates.
@@ -197,7 +197,7 @@ class AdaptiveDSC:
 
     def __init__(self, robot: FlexibleJointRobot, gains: Gains, reference: Reference, *,
                  adaptation: AdaptationGains | None = None, rate: float = 1000.0,
-                 torque_limit: ArrayLike | None = None) -> None:  # fmt: skip
+                 observe_applied: bool = True) -> None:  # fmt: skip
         if not isinstance(robot.rigid, PinocchioModel):
             raise InvalidParameterError(
                 "dsc-adaptive needs a Pinocchio model (it uses Pinocchio's joint-torque "
@@ -214,8 +214,7 @@ class AdaptiveDSC:
         self.n = n = robot.n
         self.dt = 1.0 / positive_scalar(rate, "rate")
         self.p = 10 + n
-        self._limit = (None if torque_limit is None
-                       else np.array(per_joint(torque_limit, n, "torque_limit", positive=True)))  # fmt: skip
+        self.observe_applied = bool(observe_applied)
         self.est_robot = _EstimatedRobot(robot)
         self.observer = VelocityObserver(self.est_robot, gains)
         self.controller = DynamicSurfaceController(self.est_robot, gains)
@@ -291,8 +290,7 @@ class AdaptiveDSC:
         self._est = self.observer.estimate(self._w[: 4 * n], self._q, self._qm)
         u, self._xf_dot = self.controller.control(self._q, self._qm, self._est, self._w[4 * n :],
                                                   self.reference.sample(t))  # fmt: skip
-        self.last_command = u
-        self._u = u if self._limit is None else np.clip(u, -self._limit, self._limit)
+        self._u = u  # the torque the observer integrates until applied() says otherwise
 
     def _rates(self, t: float):
         """(dw/dt, dUpsilon/dt, dphi/dt) at the last call's values, inputs held."""
@@ -368,6 +366,19 @@ class AdaptiveDSC:
         self._q, self._qm = q.copy(), qm.copy()
         self._law(t)
         return self._u.copy()
+
+    def applied(self, u) -> None:
+        """The torque the actuators apply from the last call on [N m], (n,): the observer
+        integrates it over the next period instead of the command (if ``observe_applied``)."""
+        if self._t is None:
+            raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before applied().")
+        u = np.asarray(u, dtype=float)
+        if u.shape != (self.n,):
+            raise InvalidParameterError(
+                f"applied torque must have shape ({self.n},); got {u.shape}."
+            )
+        if self.observe_applied:
+            self._u = u.copy()
 
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
         return self._est.v_hat.copy(), self._est.vm_hat.copy()

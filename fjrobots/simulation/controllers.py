@@ -54,8 +54,7 @@ def build_controller(name: str, scenario, loop) -> RealTimeController:
                              torque_limit=resolve_torque_limit(loop, robot),
                              rate_limit=loop.torque_rate_limit)  # fmt: skip
     if name == "dsc-adaptive":
-        limit = resolve_torque_limit(loop, robot) if loop.limit_known else None
-        return AdaptiveDSC(robot, gains, ref, rate=loop.rate, torque_limit=limit)
+        return AdaptiveDSC(robot, gains, ref, rate=loop.rate, observe_applied=loop.limit_known)
     if name == "motor-pd":
         return MotorPD(robot, ref)
     return RigidComputedTorque(robot, ref)
