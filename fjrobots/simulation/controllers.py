@@ -12,7 +12,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fjrobots._validation import per_joint
-from fjrobots.control.adaptive import AdaptiveDSC
 from fjrobots.control.antiwindup import AntiWindupDSC
 from fjrobots.control.baselines import FullStateDSC, MotorPD, RigidComputedTorque
 from fjrobots.control.realtime import RealTimeController, RealTimeDSC
@@ -54,6 +53,8 @@ def build_controller(name: str, scenario, loop) -> RealTimeController:
                              torque_limit=resolve_torque_limit(loop, robot),
                              rate_limit=loop.torque_rate_limit)  # fmt: skip
     if name == "dsc-adaptive":
+        from fjrobots.control.adaptive import AdaptiveDSC  # Pinocchio: not at CLI start-up
+
         return AdaptiveDSC(robot, gains, ref, rate=loop.rate, observe_applied=loop.limit_known)
     if name == "motor-pd":
         return MotorPD(robot, ref)
