@@ -171,3 +171,22 @@ def test_cli_compare_controllers_runs_a_robot_with_a_locked_chain(tmp_path, caps
     err = capsys.readouterr().err
     assert rc == 2 and "branches at link 'panda_hand'" in err and "Traceback" not in err
     assert "--lock NAME=VALUE" in err and len(err.strip().splitlines()) == 1
+
+
+def test_every_registered_controller_follows_the_protocol():
+    """The sampled loop treats every controller alike: each has every method of
+    RealTimeController (reset, step, applied, estimates, internal_state, parameter_estimates)."""
+    import inspect
+
+    from fjrobots.control.realtime import RealTimeController
+
+    sc = fjrobots.paper_scenario(t_final=0.01)
+    methods = [m for m, _ in inspect.getmembers(RealTimeController, inspect.isfunction)
+               if not m.startswith("_")]  # fmt: skip
+    assert "parameter_estimates" in methods and "applied" in methods
+    for name in CONTROLLERS:
+        ctrl = build_controller(name, sc, RealisticLoop())
+        missing = [m for m in methods if not callable(getattr(ctrl, m, None))]
+        assert not missing, f"{name} lacks {missing}"
+        ctrl.reset(np.full(3, 0.5), np.full(3, 0.5), 0.0)
+        assert isinstance(ctrl.parameter_estimates(), dict)

@@ -297,6 +297,10 @@ class AntiWindupDSC:
     def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
         return self._z.copy(), self._xf.copy()
 
+    def parameter_estimates(self) -> dict[str, np.ndarray]:
+        """No model parameter is estimated on line: ``{}``."""
+        return {}
+
     def aux_state(self) -> np.ndarray:
         """ξ (4n,) at the last call."""
         return self._xi.copy()

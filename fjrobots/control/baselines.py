@@ -168,6 +168,10 @@ class _MotorSideBase:
     def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(4 * self.n), np.zeros(3 * self.n)
 
+    def parameter_estimates(self) -> dict[str, np.ndarray]:
+        """No model parameter is estimated on line: ``{}``."""
+        return {}
+
 
 #: Default motor-PD stiffness ratio Kp_i / Km_i (the paper arm's tuned Kp = 120 at Km = 15).
 MOTOR_PD_STIFFNESS_RATIO = 8.0

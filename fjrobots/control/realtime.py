@@ -136,6 +136,10 @@ class RealTimeController(Protocol):
     def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(z (4n,), xf (3n,)): observer and filter states; zeros where a controller has none."""
 
+    def parameter_estimates(self) -> dict[str, np.ndarray]:
+        """Model parameters the controller estimates on line, by name (each an array; the loop
+        records them as time series); ``{}`` for a controller with a fixed model."""
+
 
 def _period(rate: float) -> float:
     try:
@@ -343,6 +347,10 @@ class RealTimeDSC:
         n4 = 4 * self.n
         w = self._fp.w if self._live == "fast" else self._w
         return w[:n4].copy(), w[n4:].copy()
+
+    def parameter_estimates(self) -> dict[str, np.ndarray]:
+        """No model parameter is estimated on line: ``{}``."""
+        return {}
 
     @property
     def estimate(self) -> ObserverEstimate:

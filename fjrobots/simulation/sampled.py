@@ -339,7 +339,6 @@ def simulate_sampled(
     VH, VMH = np.empty((rows, n)), np.empty((rows, n))
     Z, XF = np.empty((rows, 4 * n)), np.empty((rows, 3 * n))
     sat_time = np.zeros(n)
-    estimates = getattr(ctrl, "parameter_estimates", None)  # adaptive controllers only
     EST: dict[str, np.ndarray] = {}
 
     x = np.concatenate((init["q"], init["v"], init["qm"], init["vm"]))
@@ -385,9 +384,8 @@ def simulate_sampled(
             X[k], U[k], UC[k], QM[k], QMM[k] = x, u_app, u_cmd, q_m, qm_m
             VH[k], VMH[k] = ctrl.estimates()
             Z[k], XF[k] = ctrl.internal_state()
-            if estimates is not None:
-                for name, val in estimates().items():
-                    EST.setdefault(name, np.empty((rows, np.size(val))))[k] = val
+            for name, val in ctrl.parameter_estimates().items():
+                EST.setdefault(name, np.empty((rows, np.size(val))))[k] = val
             k_done = k + 1
             monitor.check_error(t, x[:n], q_d_grid[k])  # after recording: row k shows it
             if k == N:
