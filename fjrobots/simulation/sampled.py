@@ -12,8 +12,8 @@ full-state baseline, which says so (``uses_true_velocity``), is also handed the 
 velocities, delayed like the positions.
 
 Entry point: :func:`simulate_sampled` returns a :class:`SampledResult`, a
-:class:`~fjrobots.simulation.result.SimulationResult` whose ``u`` is the held torque actually applied,
-plus the commanded torque, the measurements and the time each joint spent saturated.
+:class:`~fjrobots.simulation.result.SimulationResult` whose ``u`` is the held torque actually
+applied, plus the commanded torque, the measurements and the time each joint spent saturated.
 """
 
 from __future__ import annotations
@@ -279,171 +279,280 @@ def simulate_sampled(
     loop = RealisticLoop.paper() if loop is None else loop
     if not isinstance(loop, RealisticLoop):
         raise InvalidParameterError("loop must be a fjrobots.RealisticLoop.")
-    N = loop.periods(scenario.t_final)
-    n = scenario.robot.n
-    check_recorded_size(N + 1, n, f"t_final = {scenario.t_final:g} s at {loop.rate:g} Hz")
-    plant = loop.mismatch.apply(scenario.robot)
-    soft = loop.soft_start > 0
-    if soft and not isinstance(controller, str):
-        raise InvalidParameterError(
-            "soft_start builds the controller on the first measurement; give the controller "
-            "by name, or wrap your reference in SoftStartReference yourself."
-        )
-    ctrl = (
-        build_controller(controller, scenario, loop) if isinstance(controller, str) else controller
-    )
-    if ctrl.n != n:
-        raise InvalidParameterError(f"The controller has {ctrl.n} joints but the robot has {n}.")
-    limit = resolve_torque_limit(loop, plant)
-    init = scenario.initial.resolve(n)
-    check_start_torque(limit, plant, init["q"])
-    rate_limit = (
-        None if loop.torque_rate_limit is None
-        else np.array(per_joint(loop.torque_rate_limit, n, "torque_rate_limit", positive=True))
-    )  # fmt: skip
-    tracked = scenario
-    dt = loop.dt
-    t_grid = np.arange(N + 1) * dt
-    t_grid[-1] = scenario.t_final
-
-    q_d_grid = np.asarray(scenario.reference.sample(t_grid).q, dtype=float).reshape(N + 1, n)
-    monitor = DivergenceMonitor.for_scenario(scenario, state_bound=loop.divergence_bound,
-                                             hint=_HINT)  # fmt: skip
-
-    rng = np.random.default_rng(loop.seed)
-    quantum = loop.quantum
-
-    def measure(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q, qm = x[:n], x[2 * n : 3 * n]
-        if loop.noise_q > 0:
-            q = q + rng.normal(0.0, loop.noise_q, n)
-        if loop.noise_qm > 0:
-            qm = qm + rng.normal(0.0, loop.noise_qm, n)
-        if quantum is not None:
-            q = np.round(q / quantum) * quantum
-            qm = np.round(qm / quantum) * quantum
-        return q, qm
-
-    dyn = plant.create_dynamics()
-    u_hold = np.zeros(n)
-
-    def plant_rhs(t, x):
-        return plant.plant_derivative(
-            dyn, x[:n], x[n : 2 * n], x[2 * n : 3 * n], x[3 * n :], u_hold
-        )
-
-    # recording buffers: one row per sample
-    rows = N + 1
-    X = np.empty((rows, 4 * n))
-    U, UC, QM, QMM = (np.empty((rows, n)) for _ in range(4))
-    VH, VMH = np.empty((rows, n)), np.empty((rows, n))
-    Z, XF = np.empty((rows, 4 * n)), np.empty((rows, 3 * n))
-    sat_time = np.zeros(n)
-    EST: dict[str, np.ndarray] = {}
-
-    x = np.concatenate((init["q"], init["v"], init["qm"], init["vm"]))
-    buf: deque = deque(maxlen=loop.delay + 1)  # the last delay + 1 measurements
-    solver_cls = PLANT_METHODS[loop.plant_method]
+    setup = _Setup.build(scenario, loop, controller)
+    rec = _Recorder(setup.N + 1, setup.n)
+    sensor = _Sensor(loop, setup.n)
+    plant = _PlantStepper(setup.plant, loop)
     report, close = progress_reporter(progress, float(scenario.t_final))
     wall0 = time.perf_counter()
-    nfev, failure, k_done = 0, None, 0
-    h_first = None
     try:
-        for k in range(rows):
-            t = float(t_grid[k])
-            monitor.check_state(t, x, lambda i: f"{('q', 'v', 'qm', 'vm')[i // n]}[{i % n}]")
-            meas = measure(x)
-            buf.append((*meas, x[n : 2 * n].copy(), x[3 * n :].copy()))
-            q_m, qm_m, v_true, vm_true = buf[0]  # taken at t_{k - delay} (t_0 before that)
-            if k == 0 and soft:  # the reference leaves the first measurement, at rest
-                ref = SoftStartReference(scenario.reference, q_m, loop.soft_start)
-                tracked = scenario.replace(reference=ref)
-                ctrl = build_controller(controller, tracked, loop)
-                q_d_grid = np.asarray(ref.sample(t_grid).q, dtype=float).reshape(N + 1, n)
-            if k == 0 and ctrl.uses_true_velocity:
-                ctrl.reset(q_m, qm_m, t, v=v_true, vm=vm_true)
-            elif k == 0:
-                ctrl.reset(q_m, qm_m, t, **({} if soft else {"z": init["z"]}))
+        failure = _run(setup, rec, sensor, plant, report)
+    finally:
+        close()
+    wall = time.perf_counter() - wall0
+    k = rec.rows_done
+    ts = setup.t_grid[:k]
+    if failure is None:
+        failure = setup.monitor.check_growth(ts, rec.X[:k, : setup.n] - setup.q_d_grid[:k])
+    if failure is not None and throw:
+        raise failure
+    return _result(setup, rec, ts, failure, nfev=plant.nfev, wall=wall)
+
+
+@dataclass(eq=False)
+class _Setup:
+    """What a sampled run is made of, checked before it starts (the controller and the tracked
+    scenario are replaced at the first sample under a soft start)."""
+
+    scenario: Scenario
+    tracked: Scenario
+    loop: RealisticLoop
+    controller: str | RealTimeController
+    ctrl: RealTimeController
+    plant: object
+    limit: np.ndarray | None
+    rate_limit: np.ndarray | None
+    init: dict
+    t_grid: np.ndarray
+    q_d_grid: np.ndarray
+    monitor: DivergenceMonitor
+
+    @property
+    def n(self) -> int:
+        return self.scenario.robot.n
+
+    @property
+    def N(self) -> int:
+        return self.t_grid.size - 1
+
+    @property
+    def soft(self) -> bool:
+        return self.loop.soft_start > 0
+
+    @classmethod
+    def build(cls, scenario: Scenario, loop: RealisticLoop, controller) -> _Setup:
+        N = loop.periods(scenario.t_final)
+        n = scenario.robot.n
+        check_recorded_size(N + 1, n, f"t_final = {scenario.t_final:g} s at {loop.rate:g} Hz")
+        plant = loop.mismatch.apply(scenario.robot)
+        if loop.soft_start > 0 and not isinstance(controller, str):
+            raise InvalidParameterError(
+                "soft_start builds the controller on the first measurement; give the "
+                "controller by name, or wrap your reference in SoftStartReference yourself."
+            )
+        ctrl = (build_controller(controller, scenario, loop) if isinstance(controller, str)
+                else controller)  # fmt: skip
+        if ctrl.n != n:
+            raise InvalidParameterError(
+                f"The controller has {ctrl.n} joints but the robot has {n}."
+            )
+        limit = resolve_torque_limit(loop, plant)
+        init = scenario.initial.resolve(n)
+        check_start_torque(limit, plant, init["q"])
+        rate_limit = (
+            None if loop.torque_rate_limit is None
+            else np.array(per_joint(loop.torque_rate_limit, n, "torque_rate_limit",
+                                    positive=True))
+        )  # fmt: skip
+        t_grid = np.arange(N + 1) * loop.dt
+        t_grid[-1] = scenario.t_final
+        q_d = np.asarray(scenario.reference.sample(t_grid).q, dtype=float).reshape(N + 1, n)
+        monitor = DivergenceMonitor.for_scenario(scenario, state_bound=loop.divergence_bound,
+                                                 hint=_HINT)  # fmt: skip
+        return cls(scenario=scenario, tracked=scenario, loop=loop, controller=controller,
+                   ctrl=ctrl, plant=plant, limit=limit, rate_limit=rate_limit, init=init,
+                   t_grid=t_grid, q_d_grid=q_d, monitor=monitor)  # fmt: skip
+
+    def start(self, t: float, q_m, qm_m, v_true, vm_true) -> None:
+        """At the first sample: a soft start's reference leaves the first measurement (and the
+        controller is built on it); the controller is reset from the measurement."""
+        if self.soft:
+            ref = SoftStartReference(self.scenario.reference, q_m, self.loop.soft_start)
+            self.tracked = self.scenario.replace(reference=ref)
+            self.ctrl = build_controller(self.controller, self.tracked, self.loop)
+            self.q_d_grid = np.asarray(ref.sample(self.t_grid).q, dtype=float).reshape(
+                self.N + 1, self.n)  # fmt: skip
+        if self.ctrl.uses_true_velocity:
+            self.ctrl.reset(q_m, qm_m, t, v=v_true, vm=vm_true)
+        else:
+            self.ctrl.reset(q_m, qm_m, t, **({} if self.soft else {"z": self.init["z"]}))
+
+    def limited(self, u_cmd: np.ndarray, u_hold: np.ndarray, first: bool) -> np.ndarray:
+        """The torque the actuators apply for the command ``u_cmd``: the rate limit (against
+        the torque held so far, not at the first sample), then the magnitude limit."""
+        u = u_cmd
+        if self.rate_limit is not None and not first:
+            du = self.rate_limit * self.loop.dt
+            u = np.clip(u, u_hold - du, u_hold + du)
+        if self.limit is not None:
+            u = np.clip(u, -self.limit, self.limit)
+        return u
+
+
+class _Sensor:
+    """The encoders: noise, quantisation and a delay of whole samples (the true velocities go
+    through the same delay, for the full-state baseline only)."""
+
+    def __init__(self, loop: RealisticLoop, n: int) -> None:
+        self.loop, self.n = loop, n
+        self.rng = np.random.default_rng(loop.seed)
+        self.quantum = loop.quantum
+        self.buf: deque = deque(maxlen=loop.delay + 1)  # the last delay + 1 measurements
+
+    def measure(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(q, qm, v, vm) as the controller receives them at this sample (taken delay samples
+        ago; the first measurement until then)."""
+        n, loop = self.n, self.loop
+        q, qm = x[:n], x[2 * n : 3 * n]
+        if loop.noise_q > 0:
+            q = q + self.rng.normal(0.0, loop.noise_q, n)
+        if loop.noise_qm > 0:
+            qm = qm + self.rng.normal(0.0, loop.noise_qm, n)
+        if self.quantum is not None:
+            q = np.round(q / self.quantum) * self.quantum
+            qm = np.round(qm / self.quantum) * self.quantum
+        self.buf.append((q, qm, x[n : 2 * n].copy(), x[3 * n :].copy()))
+        return self.buf[0]
+
+
+class _PlantStepper:
+    """The plant alone over one sample period under a held torque (a scipy solver restarted at
+    each sample, since u jumps there; its last step size seeds the next period's first)."""
+
+    def __init__(self, plant, loop: RealisticLoop) -> None:
+        self.plant, self.loop = plant, loop
+        self.dyn = plant.create_dynamics()
+        self.n = plant.n
+        self.u_hold = np.zeros(plant.n)
+        self.solver_cls = PLANT_METHODS[loop.plant_method]
+        self.nfev, self.h_first = 0, None
+
+    def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        n = self.n
+        return self.plant.plant_derivative(self.dyn, x[:n], x[n : 2 * n], x[2 * n : 3 * n],
+                                           x[3 * n :], self.u_hold)  # fmt: skip
+
+    def advance(self, t: float, t1: float, x: np.ndarray) -> np.ndarray:
+        loop = self.loop
+        first = {"first_step": min(self.h_first, t1 - t)} if self.h_first else {}
+        solver = self.solver_cls(self.rhs, t, x, t1, rtol=loop.plant_rtol, atol=loop.plant_atol,
+                                 **first)  # fmt: skip
+        while solver.status == "running":
+            msg = solver.step()
+            if solver.status == "failed":
+                raise SimulationError(
+                    f"The plant integrator ({loop.plant_method}) failed at t = "
+                    f"{solver.t:.6g} s: {msg} Try plant_method='Radau' or looser tolerances."
+                )
+        self.nfev += solver.nfev
+        self.h_first = solver.step_size if loop.plant_method != "LSODA" else None
+        return solver.y.copy()
+
+
+class _Recorder:
+    """One row per sample of everything a :class:`SampledResult` holds."""
+
+    def __init__(self, rows: int, n: int) -> None:
+        self.rows, self.n = rows, n
+        self.X = np.empty((rows, 4 * n))
+        self.U, self.UC, self.QM, self.QMM = (np.empty((rows, n)) for _ in range(4))
+        self.VH, self.VMH = np.empty((rows, n)), np.empty((rows, n))
+        self.Z, self.XF = np.empty((rows, 4 * n)), np.empty((rows, 3 * n))
+        self.EST: dict[str, np.ndarray] = {}
+        self.sat_time = np.zeros(n)
+        self.rows_done = 0
+
+    def record(self, k: int, x, u_app, u_cmd, q_m, qm_m, ctrl: RealTimeController) -> None:
+        self.X[k], self.U[k], self.UC[k], self.QM[k], self.QMM[k] = x, u_app, u_cmd, q_m, qm_m
+        self.VH[k], self.VMH[k] = ctrl.estimates()
+        self.Z[k], self.XF[k] = ctrl.internal_state()
+        for name, val in ctrl.parameter_estimates().items():
+            self.EST.setdefault(name, np.empty((self.rows, np.size(val))))[k] = val
+        self.rows_done = k + 1
+
+
+def _run(setup: _Setup, rec: _Recorder, sensor: _Sensor, plant: _PlantStepper,
+         report: Callable[[float], None]) -> SimulationError | None:  # fmt: skip
+    """The sampled loop itself: measure, step the controller, limit, record, hold, integrate.
+    Returns the failure that ended it early (divergence, a failed plant solver), or None."""
+    n, N, dt = setup.n, setup.N, setup.loop.dt
+    limited = setup.limit is not None or setup.rate_limit is not None
+    x = np.concatenate((setup.init["q"], setup.init["v"], setup.init["qm"], setup.init["vm"]))
+    try:
+        for k in range(N + 1):
+            t = float(setup.t_grid[k])
+            setup.monitor.check_state(t, x, lambda i: f"{('q', 'v', 'qm', 'vm')[i // n]}[{i % n}]")
+            q_m, qm_m, v_true, vm_true = sensor.measure(x)
+            if k == 0:
+                setup.start(t, q_m, qm_m, v_true, vm_true)
+            ctrl = setup.ctrl
             if ctrl.uses_true_velocity:
                 u_cmd = ctrl.step(t, q_m, qm_m, v=v_true, vm=vm_true)
             else:
                 u_cmd = ctrl.step(t, q_m, qm_m)
-            if not np.all(np.isfinite(u_cmd)):
-                i = int(np.argmin(np.isfinite(u_cmd)))
-                raise SimulationDivergedError(
-                    f"The controller returned a non-finite torque u[{i}] = {u_cmd[i]} at "
-                    f"t = {t:.6g} s. Check the gains, the rate and the discretisation.",
-                    t=t, variable=f"u[{i}]", value=float(u_cmd[i]),
-                )  # fmt: skip
-            u_app = u_cmd
-            if rate_limit is not None and k > 0:
-                u_app = np.clip(u_app, u_hold - rate_limit * dt, u_hold + rate_limit * dt)
-            if limit is not None:
-                u_app = np.clip(u_app, -limit, limit)
+            _check_command(u_cmd, t)
+            u_app = setup.limited(u_cmd, plant.u_hold, first=k == 0)
             ctrl.applied(u_app)  # what the actuators do: an observer may integrate it
-            X[k], U[k], UC[k], QM[k], QMM[k] = x, u_app, u_cmd, q_m, qm_m
-            VH[k], VMH[k] = ctrl.estimates()
-            Z[k], XF[k] = ctrl.internal_state()
-            for name, val in ctrl.parameter_estimates().items():
-                EST.setdefault(name, np.empty((rows, np.size(val))))[k] = val
-            k_done = k + 1
-            monitor.check_error(t, x[:n], q_d_grid[k])  # after recording: row k shows it
+            rec.record(k, x, u_app, u_cmd, q_m, qm_m, ctrl)
+            setup.monitor.check_error(t, x[:n], setup.q_d_grid[k])  # after recording: row k
             if k == N:
                 break
-            if limit is not None or rate_limit is not None:
-                sat_time += dt * (u_app != u_cmd)
-            u_hold[:] = u_app
-            t1 = float(t_grid[k + 1])
-            solver = solver_cls(plant_rhs, t, x, t1, rtol=loop.plant_rtol, atol=loop.plant_atol,
-                                **({"first_step": min(h_first, t1 - t)} if h_first else {}))  # fmt: skip
-            while solver.status == "running":
-                msg = solver.step()
-                if solver.status == "failed":
-                    raise SimulationError(
-                        f"The plant integrator ({loop.plant_method}) failed at t = "
-                        f"{solver.t:.6g} s: {msg} Try plant_method='Radau' or looser tolerances."
-                    )
-            nfev += solver.nfev
-            h_first = solver.step_size if loop.plant_method != "LSODA" else None
-            x = solver.y.copy()
+            if limited:
+                rec.sat_time += dt * (u_app != u_cmd)
+            plant.u_hold[:] = u_app
+            t1 = float(setup.t_grid[k + 1])
+            x = plant.advance(t, t1, x)
             report(t1)
     except SimulationError as e:
-        failure = e
-    finally:
-        close()
-    wall = time.perf_counter() - wall0
-    k = k_done
-    ts = t_grid[:k]
-    ref = tracked.reference.sample(ts)
-    if failure is None:
-        failure = monitor.check_growth(ts, X[:k, :n] - q_d_grid[:k])
-    if failure is not None and throw:
-        raise failure
+        return e
+    return None
+
+
+def _check_command(u_cmd: np.ndarray, t: float) -> None:
+    if not np.all(np.isfinite(u_cmd)):
+        i = int(np.argmin(np.isfinite(u_cmd)))
+        raise SimulationDivergedError(
+            f"The controller returned a non-finite torque u[{i}] = {u_cmd[i]} at "
+            f"t = {t:.6g} s. Check the gains, the rate and the discretisation.",
+            t=t, variable=f"u[{i}]", value=float(u_cmd[i]),
+        )  # fmt: skip
+
+
+def _loop_metadata(setup: _Setup) -> dict:
+    loop, limit, rate_limit = setup.loop, setup.limit, setup.rate_limit
+    return {
+        "rate": loop.rate,
+        "noise_q": loop.noise_q,
+        "noise_qm": loop.noise_qm,
+        "counts_per_rev": loop.counts_per_rev,
+        "delay": loop.delay,
+        "torque_limit": None if limit is None else limit.tolist(),
+        "limit_known": loop.limit_known,
+        "torque_rate_limit": None if rate_limit is None else rate_limit.tolist(),
+        "soft_start": loop.soft_start,
+        "seed": loop.seed,
+        "discretisation": loop.discretisation,
+        "substeps": loop.substeps,
+        "mismatch": {
+            "payload": loop.mismatch.payload,
+            "mass_scale": loop.mismatch.mass_scale,
+            "J_scale": loop.mismatch.J_scale,
+            "B_scale": loop.mismatch.B_scale,
+            "Km_scale": loop.mismatch.Km_scale,
+        },
+    }
+
+
+def _result(setup: _Setup, rec: _Recorder, ts: np.ndarray, failure, *, nfev: int,
+            wall: float) -> SampledResult:  # fmt: skip
+    scenario, loop, ctrl, n = setup.scenario, setup.loop, setup.ctrl, setup.n
+    k = ts.size
+    ref = setup.tracked.reference.sample(ts)
     meta = run_metadata(scenario)
     meta.update(
         controller=ctrl.name,
         sampled=True,
-        loop={
-            "rate": loop.rate,
-            "noise_q": loop.noise_q,
-            "noise_qm": loop.noise_qm,
-            "counts_per_rev": loop.counts_per_rev,
-            "delay": loop.delay,
-            "torque_limit": None if limit is None else limit.tolist(),
-            "limit_known": loop.limit_known,
-            "torque_rate_limit": None if rate_limit is None else rate_limit.tolist(),
-            "soft_start": loop.soft_start,
-            "seed": loop.seed,
-            "discretisation": loop.discretisation,
-            "substeps": loop.substeps,
-            "mismatch": {
-                "payload": loop.mismatch.payload,
-                "mass_scale": loop.mismatch.mass_scale,
-                "J_scale": loop.mismatch.J_scale,
-                "B_scale": loop.mismatch.B_scale,
-                "Km_scale": loop.mismatch.Km_scale,
-            },
-        },
+        loop=_loop_metadata(setup),
         nominal_model_differs=scenario.model is not None or not loop.mismatch.is_identity,
     )
     stats = {
@@ -453,33 +562,34 @@ def simulate_sampled(
         "method": f"sampled {loop.rate:g} Hz + {loop.plant_method}",
         "rtol": loop.plant_rtol,
         "atol": loop.plant_atol,
-        "time_saturated": sat_time.tolist(),
+        "time_saturated": rec.sat_time.tolist(),
     }
+    X = rec.X
     return SampledResult(
         t=ts,
         q=X[:k, :n],
         v=X[:k, n : 2 * n],
         qm=X[:k, 2 * n : 3 * n],
         vm=X[:k, 3 * n :],
-        v_hat=VH[:k],
-        vm_hat=VMH[:k],
+        v_hat=rec.VH[:k],
+        vm_hat=rec.VMH[:k],
         q_d=np.asarray(ref.q).reshape(k, n),
         v_d=np.asarray(ref.v).reshape(k, n),
-        u=U[:k],
-        z=Z[:k],
-        xf=XF[:k],
+        u=rec.U[:k],
+        z=rec.Z[:k],
+        xf=rec.XF[:k],
         **run_outcome(failure),
         stats=stats,
         metadata=meta,
         task=task_space_series(scenario.reference, ts, X[:k, :n]),
         robot=scenario.robot,
-        u_command=UC[:k],
-        q_meas=QM[:k],
-        qm_meas=QMM[:k],
-        torque_limit=limit,
-        time_saturated=sat_time,
+        u_command=rec.UC[:k],
+        q_meas=rec.QM[:k],
+        qm_meas=rec.QMM[:k],
+        torque_limit=setup.limit,
+        time_saturated=rec.sat_time,
         controller=ctrl.name,
-        estimates={name: a[:k] for name, a in EST.items()} or None,
+        estimates={name: a[:k] for name, a in rec.EST.items()} or None,
     )
 
 
