@@ -261,8 +261,8 @@ def simulate_sampled(
             (the divergence checks); it and the output spacings are otherwise unused: the
             plant solver is ``loop.plant_method`` and one row is recorded per sample.
         loop: Sampling, sensor, limit and mismatch options; default :meth:`RealisticLoop.paper`.
-        controller: A name from :data:`fjrobots.simulation.controllers.CONTROLLERS` (built on the nominal
-            model with the scenario's gains and reference, at ``loop.rate``) or a ready
+        controller: A name from :data:`fjrobots.simulation.controllers.CONTROLLERS` (built on
+            the nominal model with the scenario's gains and reference, at ``loop.rate``) or a ready
             :class:`~fjrobots.control.realtime.RealTimeController`.
         progress: ``True`` for a tqdm bar on stderr, or a callable ``progress(t, t_final)``.
         throw: If False, a diverging run returns the samples so far with ``success=False``
