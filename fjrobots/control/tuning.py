@@ -277,27 +277,28 @@ def modal_frequencies(robot: FlexibleJointRobot) -> np.ndarray:
     return np.sqrt(np.maximum(lam, 0.0))
 
 
-def default_gains(robot: FlexibleJointRobot) -> Gains:
-    """Practical gains for a new robot.
+def default_gains(
+    robot: FlexibleJointRobot, *, reference=None, rate: float | None = None
+) -> Gains:
+    """Practical gains for a new robot: the robot-derived rule of
+    :func:`fjrobots.control.design.design_gains` with its default scale parameters
+    (k1 = 10, k2 = 200, k3 = 20, k4 = 120 1/s, τ2 = 10 ms; τ3 from the stiffest spring,
+    τ4 from the link friction, every τ >= 1/rate; ``docs/gain_design.md``).
 
-    A template tuned on UR5, Panda and a 12-link chain with the default flexible joints
-    (``benchmarks/default_gains_study.py``), adapted to the robot's stiffest locked-rotor
-    mode ω (:func:`modal_frequencies`):
-
-    - k1 = 10, k2 = 200, k3 = 20, k4 = 120; τ2 = τ4 = 10 ms; l1 = 25, l2 = 20, D1 = D3 = 5,
-      D2 = D4 = 1 (the paper's observer).
-    - τ3 = 1 ms × (30 rad/s / ω)^2, within [0.05, 5] ms: the lag of the x3f filter turns
-      into spring torque, about ω^2 τ3 |q̇| / (k1 k2), so τ3 shrinks as the springs stiffen.
-      With τ3 so chosen, the remaining steady error on the Panda is set mostly by
-      τ2 = τ4 and by k1 (error ∝ 1/k1; halving τ2 = τ4 removes 43 %, halving τ3 only 5 %:
-      the Theorem 1 study in ``benchmarks/README.md``).
+    It replaces a hand-tuned template (``benchmarks/default_gains_study.py``) whose τ3
+    followed the stiffest locked-rotor mode but which ignored the link friction F (the
+    7-joint arm of issue 10 diverged) and the control rate.
 
     Why not the paper's gains: on a robot started at rest on a moving reference, their
     k1 = 130 and 1 ms filters demand a start-up torque hundreds of times the UR5's effort
-    limits (the spike grows like J k1 / τ^2). The template trades k1 for k2, which the error
-    needs but the spike barely feels, and keeps k2 τ2 = 2, below the k2 τ2 ≈ 4 where the loop
-    was seen to diverge.
+    limits (the spike grows like J k1 / τ^2). The rule trades k1 for k2, which the error
+    needs but the spike barely feels.
+
+    Args:
+        robot: The robot.
+        reference: The reference the gains are for (default: the robot's default one).
+        rate: Control rate of a sampled loop [Hz], or ``None`` for the ideal loop.
     """
-    w = float(np.max(modal_frequencies(robot)))
-    tau3 = _TEMPLATE["tau3"] * (_TEMPLATE_MODAL_FREQUENCY / max(w, 1e-9)) ** 2
-    return Gains(**{**_TEMPLATE, "tau3": float(np.clip(tau3, 5e-5, 5e-3))})
+    from fjrobots.control.design import design_gains
+
+    return design_gains(robot, reference=reference, rate=rate).gains

@@ -69,7 +69,7 @@ def default_scenario(
         initial = equilibrium_initial_state(robot, np.asarray(reference.sample(0.0).q))
     return Scenario(
         robot=robot,
-        gains=default_gains(robot) if gains is None else gains,
+        gains=default_gains(robot, reference=reference) if gains is None else gains,
         reference=reference,
         initial=initial,
         t_final=t_final,

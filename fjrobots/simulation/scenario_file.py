@@ -245,6 +245,7 @@ def _build(path: Path, data: dict) -> ScenarioFile:
     )
     from fjrobots.simulation.defaults import default_scenario, equilibrium_initial_state
     from fjrobots.simulation.scenario import InitialState, IntegratorOptions
+    from fjrobots.control.gains import Gains
 
     rt = data.get("robot", {})
     source = rt["source"]
@@ -258,10 +259,6 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         lock=rt.get("lock"), root=rt.get("root"), tip=rt.get("tip"),
     )  # fmt: skip
     rigid, n = robot.rigid, robot.n
-
-    gains = default_gains(robot)
-    if data.get("gains"):
-        gains = gains.replace(**{k: float(v) for k, v in data["gains"].items()})
 
     ref_t = dict(data.get("reference", {}))
     kind = ref_t.pop("kind", "default")
@@ -332,6 +329,12 @@ def _build(path: Path, data: dict) -> ScenarioFile:
             f"{path}: the reference has {reference.n} joint column(s) but the robot has {n} "
             f"controlled joints ({', '.join(robot.joint_names)})."
         )
+
+    given = {k: float(v) for k, v in data.get("gains", {}).items()}
+    if set(given) == set(_GAINS):  # a full [gains] table (what `fjrobots tune` writes)
+        gains = Gains(**given)
+    else:
+        gains = default_gains(robot, reference=reference).replace(**given)
 
     it = data.get("integrator", {})
     integrator = IntegratorOptions(**{k: _integrator_value(k, v) for k, v in it.items()})

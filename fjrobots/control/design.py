@@ -1,0 +1,291 @@
+"""Gains derived from the robot: a few scale parameters and the robot's own time scales.
+
+The rule (written out with its reasons in ``docs/gain_design.md``): with λ = ``bandwidth``,
+ρ = ``ratio``, c = ``filter`` the only free numbers,
+
+    k1 = λ,  k2 = ρ λ,  k3 = 2 λ,  k4 = 12 λ                       (the cascade's rates)
+    τ2 = c / k2                                                      (k2 τ2 = c < 4)
+    τ3 = min(θ3 k1 / ω_max^2,  0.2 / k2,  τ2)                        (spring, filter chain)
+    τ4 = min(c / k2,  c_F k2 / (k1 φ_max))                           (friction)
+    τ_i >= h = 1 / rate  (sampled loop)                              (forward-Euler filters)
+    l1 = 25, l2 = 20, D1 = D3 = 5, D4 = 1,  D2 = min(1, l1 m_min)   (observer)
+
+where, per joint j and along the reference q_d(t): m_j = min_t 1 / (M(q_d)^-1)_jj is the
+inertia joint j moves (its articulated inertia, <= M_jj), ω_j the locked-rotor modal frequency
+carried most by joint j (max over the reference), φ_j = F_j / m_j the rate at which the link's
+own friction stops it. ω_max, φ_max are the largest over the joints, and the joint that sets a
+filter is reported. J and B do not appear: the law (31)-(32) cancels them exactly (u = J(...)
++ B v̂m + Km (qm - q)), so the motor loop's rates k3, k4 are the same on any motor; J sets the
+torque (the start-up spike grows like J k1 / τ^2), not the stability.
+
+Two robots cannot be designed for and get one clear error instead:
+- a joint whose spring is too soft to hold the robot up: carrying the weight needs a
+  deflection |G_j(q)| / Km_j > π/2 rad somewhere on the reference (:func:`check_holds_itself`);
+- a control rate too slow for the filters of any link loop that can follow the reference.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from fjrobots._validation import positive_scalar
+from fjrobots.control.gains import Gains
+from fjrobots.exceptions import InvalidParameterError
+from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.reference.joint import Reference, default_reference
+
+__all__ = [
+    "DesignParameters",
+    "GainDesign",
+    "JointScales",
+    "check_holds_itself",
+    "design_gains",
+    "joint_scales",
+]
+
+#: Observer gains of the rule (the paper's, Section 4).
+_OBSERVER = {"l1": 25.0, "l2": 20.0, "D1": 5.0, "D3": 5.0, "D4": 1.0}
+
+
+@dataclass(frozen=True, kw_only=True)
+class DesignParameters:
+    """The few numbers of the rule (see the module docstring and ``docs/gain_design.md``).
+
+    Attributes:
+        bandwidth: λ = k1, the link position loop's rate [1/s], > 0.
+        ratio: ρ = k2 / k1, how much faster the link velocity loop is, > 1.
+        filter: c = k2 τ2, the x2f filter's lag against the velocity loop, in (0, 4).
+        spring: θ3 in τ3 = θ3 k1 / ω_max^2 (the x3f filter against the spring), > 0.
+        friction: c_F in τ4 <= c_F k2 / (k1 φ_max), > 0 (measured boundary: 1.3).
+    """
+
+    bandwidth: float = 10.0
+    ratio: float = 20.0
+    filter: float = 2.0
+    spring: float = 0.09
+    friction: float = 0.5
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, positive_scalar(getattr(self, f.name), f.name))
+        if not self.ratio > 1.0:
+            raise InvalidParameterError(
+                f"ratio (k2/k1) is {self.ratio:g}; it must be > 1 (the velocity loop must be "
+                "faster than the position loop).")  # fmt: skip
+        if not self.filter < 4.0:
+            raise InvalidParameterError(
+                f"filter (k2 τ2) is {self.filter:g}; it must be < 4 (the loop was seen to "
+                "diverge from k2 τ2 ≈ 4).")  # fmt: skip
+
+    def replace(self, **changes: float) -> DesignParameters:
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class JointScales:
+    """The robot's own time scales, per joint, along a reference (all arrays (n,)).
+
+    Attributes:
+        joint_names: Joint names.
+        inertia: m_j = min over the reference of 1 / (M^-1)_jj [kg m^2].
+        mass_diagonal: (min, max) over the reference of M_jj [kg m^2], each (n,).
+        spring_frequency: ω_j [rad/s]: the largest locked-rotor modal frequency (eigenvalues
+            of M^-1 Km) whose mode joint j carries most, max over the reference (0 if none).
+        friction_rate: φ_j = F_j / m_j [1/s].
+        J, B, Km, F: The robot's flexible-joint parameters.
+    """
+
+    joint_names: tuple[str, ...]
+    inertia: np.ndarray
+    mass_diagonal: tuple[np.ndarray, np.ndarray]
+    spring_frequency: np.ndarray
+    friction_rate: np.ndarray
+    J: np.ndarray
+    B: np.ndarray
+    Km: np.ndarray
+    F: np.ndarray
+
+    def as_dict(self) -> dict:
+        return {"joint_names": list(self.joint_names), "inertia": self.inertia.tolist(),
+                "mass_diagonal_min": self.mass_diagonal[0].tolist(),
+                "mass_diagonal_max": self.mass_diagonal[1].tolist(),
+                "spring_frequency": self.spring_frequency.tolist(),
+                "friction_rate": self.friction_rate.tolist(), "J": self.J.tolist(),
+                "B": self.B.tolist(), "Km": self.Km.tolist(), "F": self.F.tolist()}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class GainDesign:
+    """The gains of the rule and where each robot-dependent one came from.
+
+    Attributes:
+        gains: The gain set.
+        parameters: The scale parameters used.
+        scales: The robot's time scales (:func:`joint_scales`).
+        rate: The control rate designed for [Hz], or ``None`` (ideal loop).
+        limits: For τ3 and τ4: ``(term, joint name or "")``: which term of the rule set it
+            (``"spring"``, ``"friction"``, ``"k2"``, ``"tau2"``, ``"rate"``) and which joint.
+    """
+
+    gains: Gains
+    parameters: DesignParameters
+    scales: JointScales
+    rate: float | None
+    limits: dict
+
+    def as_dict(self) -> dict:
+        return {"gains": self.gains.as_dict(), "parameters": self.parameters.as_dict(),
+                "rate": self.rate, "limits": {k: list(v) for k, v in self.limits.items()},
+                "scales": self.scales.as_dict()}  # fmt: skip
+
+
+def _reference_poses(robot: FlexibleJointRobot, reference: Reference | None, points: int):
+    ref = default_reference(robot.rigid) if reference is None else reference
+    omega = np.asarray(getattr(ref, "omega", [1.0]), float)
+    omega = omega[omega > 0]
+    span = 2 * np.pi / omega.min() if omega.size else getattr(ref, "t1", 1.0)
+    ts = np.linspace(0.0, float(span), points, endpoint=False)
+    return [np.asarray(ref.sample(float(t)).q, float) for t in ts]
+
+
+def joint_scales(
+    robot: FlexibleJointRobot, reference: Reference | None = None, *, points: int = 16
+) -> JointScales:
+    """m_j, M_jj, ω_j, φ_j of every joint at ``points`` poses along ``reference`` (default:
+    the robot's default reference), over one period of a sinusoid."""
+    from scipy.linalg import eigh
+
+    dyn = robot.create_dynamics()
+    n = robot.n
+    Km = np.asarray(robot.Km, float)
+    m = np.full(n, np.inf)
+    dmin, dmax, w = np.full(n, np.inf), np.zeros(n), np.zeros(n)
+    for q in _reference_poses(robot, reference, points):
+        M = dyn.mass_matrix(q)
+        Minv = np.linalg.inv(M)
+        m = np.minimum(m, 1.0 / np.diag(Minv))
+        dmin, dmax = np.minimum(dmin, np.diag(M)), np.maximum(dmax, np.diag(M))
+        lam, vec = eigh(np.diag(Km), M)  # Km φ = λ M φ, modes φ
+        energy = vec * (M @ vec)  # each mode's kinetic share per joint (columns sum to 1)
+        owner = np.argmax(np.abs(energy), axis=0)
+        for k, j in enumerate(owner):
+            w[j] = max(w[j], float(np.sqrt(max(lam[k], 0.0))))
+    if not np.all(np.isfinite(m) & (m > 0)):
+        j = int(np.argmin(np.where(np.isfinite(m), m, -1.0)))
+        raise InvalidParameterError(
+            f"Joint {robot.joint_names[j]!r} moves no inertia along the reference; check the "
+            "URDF's <inertial> of the links it carries.")  # fmt: skip
+    F = np.asarray(robot.F, float)
+    return JointScales(tuple(robot.joint_names), m, (dmin, dmax), w, F / m,
+                       np.asarray(robot.J, float), np.asarray(robot.B, float), Km, F)  # fmt: skip
+
+
+#: Largest spring deflection |qm - q| = |G(q)| / Km that holding the robot up may need [rad].
+MAX_DEFLECTION = np.pi / 2
+
+
+def check_holds_itself(robot: FlexibleJointRobot, reference: Reference | None = None,
+                       *, points: int = 16, max_deflection: float = MAX_DEFLECTION) -> None:  # fmt: skip
+    """Refuse springs too soft to hold the robot up: at every pose of the reference the
+    static deflection |G_j(q)| / Km_j that carries the links' weight must stay below
+    ``max_deflection`` (π/2 rad: a joint spring wound a quarter turn to carry the arm is not
+    a joint; real elastic joints deflect a few degrees). The linear spring model would
+    accept any deflection, so without this check a Km a thousand times too small runs, with
+    motors spinning turns ahead of their links.
+
+    Raises:
+        InvalidParameterError: naming the joint, its Km, the deflection, and a Km that would do.
+    """
+    dyn = robot.create_dynamics()
+    Km = np.asarray(robot.Km, float)
+    worst, jw, qw = 0.0, 0, None
+    for q in _reference_poses(robot, reference, points):
+        d = np.abs(dyn.gravity(q)) / Km
+        j = int(np.argmax(d))
+        if d[j] > worst:
+            worst, jw, qw = float(d[j]), j, q
+    if worst > max_deflection:
+        G = worst * Km[jw]
+        raise InvalidParameterError(
+            f"Joint {robot.joint_names[jw]!r}: its spring Km = {Km[jw]:.3g} N m/rad is too "
+            f"soft for the robot to hold itself up: carrying the gravity torque {G:.3g} N m at "
+            f"q = {np.array2string(qw, precision=2)} needs a deflection of {worst:.3g} rad "
+            f"(more than {max_deflection:.3g}). Give it a stiffer Km, e.g. {G / 0.1:.3g} N m/rad "
+            "for 0.1 rad (--Km, or [robot] Km).")  # fmt: skip
+
+
+def design_gains(
+    robot: FlexibleJointRobot,
+    *,
+    reference: Reference | None = None,
+    rate: float | None = None,
+    parameters: DesignParameters | None = None,
+) -> GainDesign:
+    """The gains of the rule for ``robot`` along ``reference`` (default: its default one).
+
+    Args:
+        robot: The robot (its M(q), J, B, Km, F).
+        reference: The reference the design is for; default
+            :func:`~fjrobots.reference.joint.default_reference`.
+        rate: Control rate [Hz] of a sampled loop (every τ >= 1/rate); ``None``: ideal loop.
+        parameters: The scale parameters (default :class:`DesignParameters`).
+
+    Raises:
+        InvalidParameterError: the robot cannot hold itself up (:func:`check_holds_itself`),
+            or the rate is too slow for any design.
+    """
+    p = DesignParameters() if parameters is None else parameters
+    check_holds_itself(robot, reference)
+    s = joint_scales(robot, reference)
+    h = 0.0 if rate is None else 1.0 / positive_scalar(rate, "rate")
+    if h > 0:
+        _check_rate(p, h, reference, robot)
+    k1 = p.bandwidth
+    k2 = p.ratio * k1
+    tau2 = max(p.filter / k2, h)
+    names = s.joint_names
+    jw = int(np.argmax(s.spring_frequency))
+    w_max = float(s.spring_frequency[jw])
+    cands3 = [(p.spring * k1 / w_max**2 if w_max > 0 else np.inf, "spring", names[jw]),
+              (0.2 / k2, "k2", ""), (tau2, "tau2", "")]  # fmt: skip
+    tau3, why3, j3 = min(cands3, key=lambda c: c[0])
+    jf = int(np.argmax(s.friction_rate))
+    phi = float(s.friction_rate[jf])
+    cands4 = [(p.filter / k2, "k2", ""),
+              (p.friction * k2 / (k1 * phi) if phi > 0 else np.inf, "friction", names[jf])]
+    tau4, why4, j4 = min(cands4, key=lambda c: c[0])
+    limits = {"tau3": (why3, j3), "tau4": (why4, j4)}
+    if tau3 < h:
+        tau3, limits["tau3"] = h, ("rate", j3)
+    if tau4 < h:
+        tau4, limits["tau4"] = h, ("rate", j4)
+    D2 = min(1.0, _OBSERVER["l1"] * float(s.inertia.min()))
+    gains = Gains(**_OBSERVER, D2=D2, k1=k1, k2=k2, k3=2.0 * k1, k4=12.0 * k1,
+                  tau2=tau2, tau3=tau3, tau4=tau4)  # fmt: skip
+    return GainDesign(gains, p, s, None if rate is None else float(rate), limits)
+
+
+#: The link loop must be at least this many times faster than the reference it follows.
+_MIN_BANDWIDTH_OVER_REFERENCE = 2.0
+
+
+def _check_rate(p: DesignParameters, h: float, reference, robot) -> None:
+    """Refuse a rate at which even the slowest usable link loop's τ2 = c / (ρ k1) < h."""
+    ref = default_reference(robot.rigid) if reference is None else reference
+    om = np.asarray(getattr(ref, "omega", [1.0]), float)
+    w_ref = float(om.max()) if om.size else 1.0
+    k1_min = _MIN_BANDWIDTH_OVER_REFERENCE * max(w_ref, 1e-9)
+    k1_max = p.filter / (p.ratio * h)
+    if k1_max < k1_min:
+        need = p.ratio * k1_min / p.filter
+        raise InvalidParameterError(
+            f"A control rate of {1 / h:g} Hz is too slow for any design: its filters need "
+            f"τ >= 1/rate = {h:.3g} s, so k2 <= {p.filter:g}/τ2 and k1 <= {k1_max:.3g} 1/s, "
+            f"below the {k1_min:.3g} 1/s a link loop needs to follow the reference "
+            f"({w_ref:g} rad/s). Use a rate of at least {need:.3g} Hz.")  # fmt: skip

@@ -1,0 +1,321 @@
+"""The check before the run: the closed loop linearised at points along the reference.
+
+At each of a few times t_i of the reference the loop (plant + observer + DSC, state y of
+:class:`~fjrobots.simulation.closed_loop.StateLayout`) is linearised about the state it would
+have if it tracked exactly (:func:`tracking_state`): q = q_d, v = q̇_d, the springs carrying
+the model's torque, the observer on the true state, the filters on their inputs.
+
+- Ideal (continuous) loop: A = ∂ẏ/∂y, the exact Jacobian of
+  :class:`~fjrobots.simulation.fused.FusedClosedLoop`; eigenvalues λ of A.
+- Sampled loop at ``rate`` (:class:`~fjrobots.control.realtime.RealTimeDSC`, forward Euler,
+  zero-order hold, no delay): the one-period map (x, w) -> (x+, w+) of plant state x and
+  controller state w, linearised exactly: u_k = U_x x_k + U_w w_k,
+  x_{k+1} = Φ x_k + Γ u_k (Φ, Γ from the plant's Jacobian with u held, by ``expm``),
+  w_{k+1} = w_k + h (A_wx x_k + A_ww w_k + b_w u_k). Its eigenvalues μ are reported as
+  λ = ln(μ) / h, so both loops read the same way (Re λ < 0 decays).
+
+Reported: the slowest eigenvalue's real part max Re λ [1/s] and the least damping ratio
+ζ = -Re λ / |λ| over all times, each attributed to the joint whose states carry most of the
+mode (participation factors |ψ_k φ_k| of left and right eigenvectors, summed over the 11
+states of each joint). A design passes if every frozen-time eigenvalue has
+Re λ <= -``min_decay`` and ζ >= ``min_damping``.
+
+Frozen-time eigenvalues are **not a proof**: the loop is time-varying (M(q(t)), C(q, q̇)),
+a loop whose every frozen linearisation is stable can still diverge, and the linearisation
+says nothing about the start-up transient far from the reference. It is a necessary-looking
+screen, measured against simulation in ``benchmarks/check_vs_simulation.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import eig, expm
+
+from fjrobots._validation import positive_scalar
+from fjrobots.exceptions import InvalidParameterError
+from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
+from fjrobots.simulation.scenario import Scenario
+
+__all__ = ["LoopCheck", "ModeReport", "check_design", "tracking_state"]
+
+#: Default decay every mode must have [1/s]: slower than this is a loop that does not settle
+#: within a 10 s run (e^-0.5 s^-1 * 10 s = 0.7 % of the start).
+DEFAULT_MIN_DECAY = 0.5
+#: Default least damping ratio of any mode.
+DEFAULT_MIN_DAMPING = 0.02
+_BLOCKS = ("q", "v", "qm", "vm", "z1", "z2", "z3", "z4", "x2f", "x3f", "x4f")
+
+
+@dataclass(frozen=True)
+class ModeReport:
+    """One eigenvalue of a frozen-time linearisation.
+
+    Attributes:
+        t: Time on the reference [s].
+        eigenvalue: λ [1/s] (for the sampled loop ln(μ)/h).
+        damping: ζ = -Re λ / |λ| (1 for a real negative λ).
+        joint: Index of the joint that carries most of the mode.
+        joint_name: Its name.
+        share: The fraction of the mode's participation on that joint, in (0, 1].
+        block: The state block (``"x3f"``, ``"v"``...) with the largest participation.
+    """
+
+    t: float
+    eigenvalue: complex
+    damping: float
+    joint: int
+    joint_name: str
+    share: float
+    block: str
+
+    def as_dict(self) -> dict:
+        return {"t": self.t, "real": self.eigenvalue.real, "imag": self.eigenvalue.imag,
+                "damping": self.damping, "joint": self.joint, "joint_name": self.joint_name,
+                "share": self.share, "block": self.block}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class LoopCheck:
+    """Result of :func:`check_design`.
+
+    Attributes:
+        slowest: The mode with the largest Re λ over all times.
+        least_damped: The mode with the smallest ζ over all times.
+        min_decay: The decay required [1/s].
+        min_damping: The damping ratio required.
+        rate: Control rate [Hz] of the sampled loop checked, or ``None`` (ideal loop).
+        times: The reference times linearised at [s].
+        per_joint_decay: For each joint, the largest Re λ of the modes attributed to it [1/s]
+            (-inf for a joint no mode is attributed to).
+    """
+
+    slowest: ModeReport
+    least_damped: ModeReport
+    min_decay: float
+    min_damping: float
+    rate: float | None
+    times: tuple[float, ...]
+    per_joint_decay: tuple[float, ...]
+    friction_rate: tuple[float, ...] = ()
+
+    @property
+    def margin(self) -> float:
+        """-max Re λ [1/s]: how fast the slowest mode decays (< 0: it grows)."""
+        return -self.slowest.eigenvalue.real
+
+    @property
+    def passed(self) -> bool:
+        return self.margin >= self.min_decay and self.least_damped.damping >= self.min_damping
+
+    def reason(self) -> str:
+        """One sentence: why the design fails (or ``""``), naming the joint and the fix."""
+        if self.margin < self.min_decay:
+            m = self.slowest
+            grow = "grows" if m.eigenvalue.real > 0 else "decays too slowly"
+            return (f"the linearised loop{self._where()} has a mode that {grow} "
+                    f"(Re λ = {m.eigenvalue.real:.3g} 1/s at t = {m.t:.3g} s, need <= "
+                    f"{-self.min_decay:.3g}), carried by joint {m.joint_name!r} "
+                    f"({100 * m.share:.0f} %, mostly its {m.block}); {self._advice(m)}")  # fmt: skip
+        if self.least_damped.damping < self.min_damping:
+            m = self.least_damped
+            return (f"the linearised loop{self._where()} has a mode with damping ratio "
+                    f"{m.damping:.3g} < {self.min_damping:.3g} (λ = {m.eigenvalue:.3g} at "
+                    f"t = {m.t:.3g} s) on joint {m.joint_name!r} (mostly its {m.block}); "
+                    f"{self._advice(m)}")  # fmt: skip
+        return ""
+
+    def _advice(self, m: ModeReport) -> str:
+        phi = self.friction_rate[m.joint] if self.friction_rate else 0.0
+        if self.rate is not None and phi > self.rate:
+            return (f"its link friction F/m = {phi:.3g} 1/s is too fast for the forward-Euler "
+                    f"observer and filters at {self.rate:g} Hz (they need F/m well below "
+                    f"2 x rate): raise the rate to >= {phi:.3g} Hz, or check the URDF's "
+                    "<dynamics damping> / give a smaller --F")
+        if phi > 0 and m.block in ("x3f", "x4f", "vm", "qm") and phi > 100.0:
+            return (f"its link friction F/m = {phi:.3g} 1/s needs a faster motor loop than "
+                    "this design has: shorten τ4, raise k2 (fjrobots tune), or check F")
+        return _advice(m.block)
+
+    def _where(self) -> str:
+        return "" if self.rate is None else f" sampled at {self.rate:g} Hz"
+
+    def as_dict(self) -> dict:
+        return {"passed": self.passed, "margin": self.margin, "min_decay": self.min_decay,
+                "min_damping": self.min_damping, "rate": self.rate, "times": list(self.times),
+                "slowest": self.slowest.as_dict(), "least_damped": self.least_damped.as_dict(),
+                "per_joint_decay": list(self.per_joint_decay),
+                "friction_rate": list(self.friction_rate), "reason": self.reason()}  # fmt: skip
+
+
+def _advice(block: str) -> str:
+    if block in ("x2f", "x3f", "x4f"):
+        return (f"shorten the filter τ{block[1]} (or raise --rate), or lower the gains it feeds "
+                "(fjrobots tune searches this)")
+    if block in ("z1", "z2", "z3", "z4"):
+        return "change the observer gains (l1, l2, D1..D4)"
+    if block in ("qm", "vm"):
+        return "the motor loop is too slow for this joint: raise k3/k4, or give a stiffer Km"
+    return "the link loop is too slow or too fast for this joint's spring: lower k1/k2 or raise Km"
+
+
+def tracking_state(scenario: Scenario, t: float, *, dt: float = 1e-4) -> np.ndarray:
+    """The closed-loop state y (11n,) of exact tracking at time t.
+
+    q = q_d, v = q̇_d; the springs carry the nominal torque, Km (qm - q) = M q̈_d + C q̇_d +
+    G + F q̇_d (q̈_d and vm = q̇m by central differences over ``dt``); the observer on the
+    true state; the filters on what they filter at exact tracking (x2f = q̇_d, x3f = qm,
+    x4f = vm).
+    """
+    robot = scenario.robot
+    dyn = robot.create_dynamics()
+
+    def qm_at(s: float):
+        r = scenario.reference.sample(s)
+        r2 = scenario.reference.sample(s + dt)
+        r0 = scenario.reference.sample(s - dt)
+        qdd = (np.asarray(r2.v) - np.asarray(r0.v)) / (2 * dt)
+        q, v = np.asarray(r.q, float), np.asarray(r.v, float)
+        tau = dyn.inverse_dynamics(q, v, qdd) + robot.F * v
+        return q, v, q + tau / robot.Km
+
+    q, v, qm = qm_at(t)
+    vm = (qm_at(t + dt)[2] - qm_at(t - dt)[2]) / (2 * dt)
+    return np.concatenate([q, v, qm, vm, q, v, qm, vm, v, qm, vm])
+
+
+def _participation(A: np.ndarray, n: int):
+    """Eigenvalues w and participation P (11n, k) normalised per mode."""
+    w, vl, vr = eig(A, left=True, right=True)
+    P = np.abs(vl.conj() * vr)
+    P /= np.maximum(P.sum(axis=0, keepdims=True), 1e-300)
+    return w, P
+
+
+def _sampled_matrix(fused: FusedClosedLoop, t: float, y: np.ndarray, h: float, robot, nominal):
+    """The linearised one-period map of the Euler-discretised sampled loop (see module doc)."""
+    n = fused.n
+    A = fused.jac(t, y)
+    Uy = _torque_jacobian(fused, t, y)
+    bm = np.zeros((11 * n, n))
+    bm[3 * n : 4 * n] = np.diag(1.0 / robot.J)  # plant v̇m
+    bm[7 * n : 8 * n] = np.diag(1.0 / nominal.J)  # observer ż4
+    A_held = A - bm @ Uy
+    x, w = slice(0, 4 * n), slice(4 * n, 11 * n)
+    aug = np.zeros((5 * n, 5 * n))
+    aug[: 4 * n, : 4 * n] = A_held[x, x]
+    aug[: 4 * n, 4 * n :] = bm[x]
+    E = expm(aug * h)
+    Phi, Gam = E[: 4 * n, : 4 * n], E[: 4 * n, 4 * n :]
+    Ux, Uw = Uy[:, x], Uy[:, w]
+    top = np.hstack([Phi + Gam @ Ux, Gam @ Uw])
+    bw = bm[w]
+    bottom = np.hstack([h * (A_held[w, x] + bw @ Ux),
+                        np.eye(7 * n) + h * (A_held[w, w] + bw @ Uw)])  # fmt: skip
+    return np.vstack([top, bottom])
+
+
+def _torque_jacobian(fused: FusedClosedLoop, t: float, y: np.ndarray) -> np.ndarray:
+    """∂u/∂y (n, 11n) by central differences (u is smooth; a check needs ~1e-6 relative)."""
+    n = fused.n
+    out = np.empty((n, y.size))
+    for i in range(y.size):
+        s = 1e-6 * max(1.0, abs(y[i]))
+        yp, ym = y.copy(), y.copy()
+        yp[i] += s
+        ym[i] -= s
+        out[:, i] = (fused.torque(t, yp) - fused.torque(t, ym)) / (2 * s)
+    return out
+
+
+def check_design(
+    scenario: Scenario,
+    *,
+    rate: float | None = None,
+    points: int = 8,
+    min_decay: float = DEFAULT_MIN_DECAY,
+    min_damping: float = DEFAULT_MIN_DAMPING,
+    period: float | None = None,
+) -> LoopCheck:
+    """Linearise the scenario's closed loop at ``points`` times along its reference.
+
+    Args:
+        scenario: Plant, nominal model, gains and reference (Pinocchio models).
+        rate: Control rate [Hz] for the sampled loop; ``None``: the ideal continuous loop.
+        points: Number of times, spread evenly over one period of the reference (or over
+            [0, t_final] if it has none).
+        min_decay: Required decay of the slowest mode [1/s], >= 0.
+        min_damping: Required least damping ratio, in [0, 1).
+        period: Time span sampled [s]; default 2π/min ω of a sinusoid, else t_final.
+
+    Raises:
+        InvalidParameterError: the models are not Pinocchio models, or a bad option.
+    """
+    from fjrobots.simulation.simulate import build_closed_loop
+
+    positive_scalar(min_decay, "min_decay", allow_zero=True)
+    if not 0.0 <= min_damping < 1.0:
+        raise InvalidParameterError(f"min_damping is {min_damping}; it must be in [0, 1).")
+    if int(points) != points or points < 1:
+        raise InvalidParameterError(f"points is {points!r}; give an integer >= 1.")
+    h = None if rate is None else 1.0 / positive_scalar(rate, "rate")
+    loop = build_closed_loop(scenario)
+    if not supports_fused(loop):
+        raise InvalidParameterError("The linearised check needs Pinocchio models "
+                                    "(backend 'pinocchio').")  # fmt: skip
+    fused = FusedClosedLoop(loop)
+    n = fused.n
+    names = list(scenario.robot.joint_names)
+    span = _span(scenario) if period is None else positive_scalar(period, "period")
+    times = tuple(float(x) for x in np.linspace(0.0, span, int(points), endpoint=False))
+    modes: list[ModeReport] = []
+    for t in times:
+        y = tracking_state(scenario, t)
+        if h is None:
+            lam, P = _participation(fused.jac(t, y), n)
+        else:
+            mu, P = _participation(_sampled_matrix(fused, t, y, h, scenario.robot,
+                                                   scenario.nominal), n)  # fmt: skip
+            lam = np.log(np.where(mu == 0, 1e-300, mu).astype(complex)) / h
+        modes.extend(_modes(t, lam, P, n, names, sampled=h is not None))
+    slowest = max(modes, key=lambda m: m.eigenvalue.real)
+    least = min(modes, key=lambda m: m.damping)
+    per_joint = [max((m.eigenvalue.real for m in modes if m.joint == j), default=-np.inf)
+                 for j in range(n)]  # fmt: skip
+    m = _effective_inertias(scenario)
+    phi = tuple(float(x) for x in np.asarray(scenario.robot.F, float) / m)
+    return LoopCheck(slowest, least, float(min_decay), float(min_damping),
+                     None if rate is None else float(rate), times, tuple(per_joint), phi)  # fmt: skip
+
+
+def _effective_inertias(scenario: Scenario) -> np.ndarray:
+    dyn = scenario.robot.create_dynamics()
+    q = np.asarray(scenario.reference.sample(0.0).q, float)
+    return 1.0 / np.diag(np.linalg.inv(dyn.mass_matrix(q)))
+
+
+def _span(scenario: Scenario) -> float:
+    omega = getattr(scenario.reference, "omega", None)
+    if omega is not None:
+        om = np.asarray(omega, float)
+        om = om[om > 0]
+        if om.size:
+            return float(2 * np.pi / om.min())
+    return float(scenario.t_final)
+
+
+def _modes(t, lam, P, n, names, *, sampled: bool) -> list[ModeReport]:
+    out = []
+    nb = P.shape[0] // n
+    for k in range(lam.size):
+        lk = complex(lam[k])
+        by_joint = P[:, k].reshape(nb, n)
+        shares = by_joint.sum(axis=0)
+        j = int(np.argmax(shares))
+        blocks = _BLOCKS if nb == 11 else _BLOCKS
+        block = blocks[int(np.argmax(by_joint[:, j]))]
+        mag = abs(lk)
+        zeta = 1.0 if mag == 0 else float(np.clip(-lk.real / mag, -1.0, 1.0))
+        out.append(ModeReport(t, lk, zeta, j, names[j], float(shares[j]), block))
+    return out
