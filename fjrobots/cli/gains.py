@@ -16,7 +16,8 @@ from fjrobots.cli import write_json
 from fjrobots.cli.options import add_chain_options
 from fjrobots.exceptions import InvalidParameterError
 
-__all__ = ["format_report", "gains_report", "load_robot", "register"]
+__all__ = ["design_report", "format_design", "format_report", "gains_report", "load_robot",
+           "register"]
 
 
 def register(sub) -> None:
@@ -40,6 +41,8 @@ def register(sub) -> None:
     p.add_argument("--gamma", type=float, default=1.0, help="proof margin γ_j (1)")
     p.add_argument("--omega2", type=float, default=1.0,
                    help="bound ω2 on the observer's link-velocity error [rad/s] (1)")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="also design for and check the sampled loop at this control rate")
     p.add_argument("--json", metavar="PATH", default=None, help="also write the numbers here")
     p.set_defaults(func=run)
 
@@ -96,6 +99,53 @@ def gains_report(robot, *, samples=2000, seed=0, velocity_bound=None, k_star=1.0
         k: proof.as_dict()[k] / v for k, v in default.as_dict().items()
     }
     return out
+
+
+def design_report(robot, *, rate=None) -> dict:
+    """The robot-derived design (ideal loop, and at ``rate`` if given) and its linearised
+    check along the default reference, JSON-ready."""
+    from fjrobots.control.design import design_gains
+    from fjrobots.simulation.defaults import default_scenario
+    from fjrobots.simulation.linear_check import check_design
+
+    out: dict = {}
+    for key, r in (("ideal", None), ("sampled", rate)):
+        if key == "sampled" and rate is None:
+            continue
+        d = design_gains(robot, rate=r)
+        sc = default_scenario(robot, gains=d.gains, warn_limits=False)
+        out[key] = {"design": d.as_dict(), "check": check_design(sc, rate=r).as_dict()}
+    return out
+
+
+def format_design(r: dict) -> str:
+    """The design and check part of the report."""
+    first = r["ideal"]["design"]
+    sc = first["scales"]
+    lines = ["", "robot-derived design (docs/gain_design.md) along the default reference:",
+             f"  {'joint':<24} {'m_j kg m^2':>11} {'M_jj min..max':>19} {'ω_j rad/s':>10} "
+             f"{'F/m 1/s':>9} {'J':>9} {'Km':>9}"]  # fmt: skip
+    for j, name in enumerate(sc["joint_names"]):
+        lines.append(f"  {name:<24} {sc['inertia'][j]:>11.3g} {sc['mass_diagonal_min'][j]:>9.3g}.."
+                     f"{sc['mass_diagonal_max'][j]:<9.3g} {sc['spring_frequency'][j]:>10.3g} "
+                     f"{sc['friction_rate'][j]:>9.3g} {sc['J'][j]:>9.3g} {sc['Km'][j]:>9.3g}")  # fmt: skip
+    for key, part in r.items():
+        d, c = part["design"], part["check"]
+        where = "ideal loop" if key == "ideal" else f"sampled at {d['rate']:g} Hz"
+        g = d["gains"]
+        lims = ", ".join(f"{k} by {why}" + (f" ({j})" if j else "")
+                         for k, (why, j) in d["limits"].items())  # fmt: skip
+        lines.append(f"  {where}: k1..k4 = {g['k1']:.4g}, {g['k2']:.4g}, {g['k3']:.4g}, "
+                     f"{g['k4']:.4g} 1/s; τ2, τ3, τ4 = {g['tau2']:.3g}, {g['tau3']:.3g}, "
+                     f"{g['tau4']:.3g} s; D2 = {g['D2']:.3g} ({lims})")  # fmt: skip
+        s, z = c["slowest"], c["least_damped"]
+        lines.append(f"    check ({len(c['times'])} frozen times): slowest Re λ = {s['real']:.4g} "
+                     f"1/s (joint {s['joint_name']}, {s['block']}), least damping ζ = "
+                     f"{z['damping']:.3g} (joint {z['joint_name']}, {z['block']}): "
+                     + ("passes" if c["passed"] else "FAILS: " + c["reason"]))  # fmt: skip
+    lines.append("  (frozen-time eigenvalues are a screen, not a proof, for this time-varying "
+                 "loop: benchmarks/check_vs_simulation.py)")  # fmt: skip
+    return "\n".join(lines)
 
 
 def format_report(r: dict) -> str:
@@ -164,7 +214,11 @@ def run(args: argparse.Namespace) -> int:
         robot, samples=args.samples, seed=args.seed, velocity_bound=args.velocity_bound,
         k_star=args.k_star, d=args.d, gamma=args.gamma, omega2=args.omega2,
     )  # fmt: skip
+    if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
+        raise InvalidParameterError(f"--rate is {args.rate}; it must be > 0 [Hz].")
+    report["design"] = design_report(robot, rate=args.rate)
     print(format_report(report))
+    print(format_design(report["design"]))
     if args.json:
         write_json(args.json, report)
         print(f"wrote {args.json}")

@@ -62,6 +62,8 @@ def register(sub) -> None:
                    help="where package://NAME/... meshes are, for playback.html (repeat the "
                    "option); meshes are read only from the URDF's folder and these")
     add_loop_options(p)
+    p.add_argument("--force", action="store_true",
+                   help="run even if the gains fail the pre-run linearised check")
     p.set_defaults(func=run)
 
 
@@ -110,6 +112,8 @@ def run(args: argparse.Namespace) -> int:
 
         check_meshes(spec["urdf"], dict(args.package_dir))
     loop, controller = _sampled_loop(args, loop, controller)
+    if controller == "dsc":
+        _check_before_run(scenario, args.force, None if loop is None else loop.rate)
     with phase(args, "simulation"):
         if loop is None:
             result = _ideal(scenario, progress=progress_wanted(args))
@@ -144,6 +148,19 @@ def _ideal(scenario, *, progress: bool):
     for line in effort_limit_excess(result, getattr(scenario.robot.rigid, "effort_limits", None)):
         print(f"fjrobots: warning: {line}", file=sys.stderr)
     return result
+
+
+def _check_before_run(scenario, force: bool, rate: float | None = None) -> None:
+    """Refuse gains whose linearised loop fails :func:`~fjrobots.simulation.linear_check.
+    check_design` (one line naming the joint and the fix), unless ``--force``."""
+    from fjrobots.simulation.linear_check import require_passing
+
+    try:
+        require_passing(scenario, rate=rate)
+    except InvalidParameterError as e:
+        if not force:
+            raise
+        print(f"fjrobots: warning: {e} (running anyway: --force)", file=sys.stderr)
 
 
 def _from_file(args):

@@ -38,7 +38,7 @@ from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
 from fjrobots.simulation.scenario import Scenario
 
-__all__ = ["LoopCheck", "ModeReport", "check_design", "tracking_state"]
+__all__ = ["LoopCheck", "ModeReport", "check_design", "require_passing", "tracking_state"]
 
 #: Default decay every mode must have [1/s]: slower than this is a loop that does not settle
 #: within a 10 s run (e^-0.5 s^-1 * 10 s = 0.7 % of the start).
@@ -319,3 +319,22 @@ def _modes(t, lam, P, n, names, *, sampled: bool) -> list[ModeReport]:
         zeta = 1.0 if mag == 0 else float(np.clip(-lk.real / mag, -1.0, 1.0))
         out.append(ModeReport(t, lk, zeta, j, names[j], float(shares[j]), block))
     return out
+
+
+def require_passing(scenario: Scenario, *, rate: float | None = None) -> LoopCheck | None:
+    """Run :func:`check_design` and raise if the design fails it.
+
+    Returns the check, or ``None`` where it cannot run (models that are not Pinocchio's).
+
+    Raises:
+        InvalidParameterError: one sentence naming the joint, the mode and what to change.
+    """
+    from fjrobots.simulation.simulate import build_closed_loop
+
+    if not supports_fused(build_closed_loop(scenario)):
+        return None
+    check = check_design(scenario, rate=rate)
+    if not check.passed:
+        raise InvalidParameterError(f"the gains fail the pre-run check: {check.reason()}. "
+                                    "Run anyway with --force.")  # fmt: skip
+    return check
