@@ -36,6 +36,7 @@ _COMMAND_MODULES = (
     "fjrobots.cli.compare",
     "fjrobots.cli.sweep",
     "fjrobots.cli.gains",
+    "fjrobots.cli.tune",
 )
 
 

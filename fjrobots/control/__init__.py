@@ -29,6 +29,9 @@ _EXPORTS = {
     "default_flexible_joint_parameters": "fjrobots.control.tuning",
     "default_gains": "fjrobots.control.tuning",
     "proof_gains": "fjrobots.control.tuning",
+    "DesignParameters": "fjrobots.control.design",
+    "GainDesign": "fjrobots.control.design",
+    "design_gains": "fjrobots.control.design",
 }
 
 __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
@@ -39,8 +42,10 @@ __all__ = [
     "AntiWindupDSC",
     "AntiWindupLaw",
     "BoundEstimate",
+    "DesignParameters",
     "DynamicSurfaceController",
     "FullStateDSC",
+    "GainDesign",
     "Gains",
     "InertialProjection",
     "ModelBounds",
@@ -53,6 +58,7 @@ __all__ = [
     "check_proof_conditions",
     "default_flexible_joint_parameters",
     "default_gains",
+    "design_gains",
     "dynamic_parameters",
     "estimate_bounds",
     "is_physically_consistent",

@@ -27,6 +27,8 @@ _EXPORTS = {
     "load_scenario_file": "fjrobots.simulation.scenario_file",
     "build_closed_loop": "fjrobots.simulation.simulate",
     "simulate": "fjrobots.simulation.simulate",
+    "LoopCheck": "fjrobots.simulation.linear_check",
+    "check_design": "fjrobots.simulation.linear_check",
 }
 
 __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
@@ -37,6 +39,7 @@ __all__ = [
     "ClosedLoop",
     "InitialState",
     "IntegratorOptions",
+    "LoopCheck",
     "RealisticLoop",
     "SampledResult",
     "Scenario",
@@ -44,6 +47,7 @@ __all__ = [
     "SimulationResult",
     "StateLayout",
     "build_closed_loop",
+    "check_design",
     "compute_metrics",
     "default_scenario",
     "equilibrium_initial_state",

@@ -9,6 +9,8 @@ _EXPORTS = {
     "compare_controllers": "fjrobots.studies.compare_controllers",
     "SweepSpec": "fjrobots.studies.sweep",
     "run_sweep": "fjrobots.studies.sweep",
+    "TuneResult": "fjrobots.studies.tune",
+    "tune": "fjrobots.studies.tune",
 }
 
 __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
@@ -16,7 +18,9 @@ __getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
 __all__ = [
     "RunDifference",
     "SweepSpec",
+    "TuneResult",
     "compare_controllers",
     "compare_runs",
     "run_sweep",
+    "tune",
 ]

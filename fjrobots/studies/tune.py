@@ -1,0 +1,226 @@
+"""Search the design's scale parameters for the smallest steady tracking error that passes
+the check (``fjrobots tune``).
+
+The search space is the three numbers of :class:`~fjrobots.control.design.DesignParameters`
+that set the loop's speed, λ = ``bandwidth`` (k1), ρ = ``ratio`` (k2/k1) and c = ``filter``
+(k2 τ2), not the thirteen gains: every candidate is a design of the rule, so τ3, τ4, D2 keep
+following the robot's springs, friction and inertia. A pattern search in log space: from the
+start, try each parameter times and divided by a step (6 candidates, run in parallel worker
+processes), move to the best candidate that passes the linearised check
+(:func:`~fjrobots.simulation.linear_check.check_design`) and improves the objective, halve the
+step when none does. Objective: the largest per-joint RMS tracking error over the second half
+of the horizon (ideal loop, or the sampled loop at ``rate``). A candidate that fails the check
+is not simulated; one that diverges counts as infinitely bad.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from fjrobots.control.design import DesignParameters, design_gains
+from fjrobots.control.gains import Gains
+from fjrobots.exceptions import FJRobotsError, InvalidParameterError
+from fjrobots.simulation.scenario import Scenario
+
+__all__ = ["SEARCHED", "Trial", "TuneResult", "default_workers", "evaluate", "tune"]
+
+#: The scale parameters searched, with their bounds.
+SEARCHED = {"bandwidth": (0.5, 300.0), "ratio": (1.5, 200.0), "filter": (0.05, 3.5)}
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One evaluated design.
+
+    Attributes:
+        parameters: The scale parameters.
+        gains: Their gains (``None`` if the rule refused them).
+        passed: Whether the linearised check passed.
+        margin: The check's margin [1/s] (nan if not checked).
+        rms: Largest per-joint RMS error over the second half [rad or m]; inf if not run,
+            refused or diverged.
+        note: Why a trial was not simulated or failed ("" if it ran).
+        peak_torque: Largest |u_i| / limit_i over the run (|u| itself without a limit).
+    """
+
+    parameters: DesignParameters
+    gains: Gains | None
+    passed: bool
+    margin: float
+    rms: float
+    note: str = ""
+    peak_torque: float = math.nan
+
+    def as_dict(self) -> dict:
+        return {"parameters": self.parameters.as_dict(), "passed": self.passed,
+                "margin": self.margin, "rms": self.rms, "note": self.note,
+                "peak_torque": self.peak_torque,
+                "gains": None if self.gains is None else self.gains.as_dict()}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """Result of :func:`tune`: the start, the best passing trial and every trial."""
+
+    start: Trial
+    best: Trial
+    trials: tuple[Trial, ...]
+    rate: float | None
+    t_final: float
+
+    @property
+    def improved(self) -> bool:
+        return self.best.rms < self.start.rms
+
+
+def evaluate(scenario: Scenario, parameters: DesignParameters, rate: float | None,
+             torque_limit: np.ndarray | None = None) -> Trial:  # fmt: skip
+    """Design, check and (if it passes) simulate one candidate (runs in a worker); its peak
+    torque is given relative to ``torque_limit`` [N m] if one is given."""
+    import warnings
+
+    from fjrobots.simulation.linear_check import check_design
+    from fjrobots.simulation.metrics import rms_over
+    from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
+    from fjrobots.simulation.simulate import simulate
+
+    try:
+        g = design_gains(scenario.robot, reference=scenario.reference, rate=rate,
+                         parameters=parameters).gains  # fmt: skip
+    except FJRobotsError as e:
+        return Trial(parameters, None, False, math.nan, math.inf, f"design refused: {e}")
+    s = scenario.replace(gains=g)
+    c = check_design(s, rate=rate)
+    if not c.passed:
+        return Trial(parameters, g, False, c.margin, math.inf, c.reason())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = (simulate(s, throw=False) if rate is None
+             else simulate_sampled(s, RealisticLoop(rate=rate), throw=False))  # fmt: skip
+    T = s.t_final
+    if not r.success or r.t[-1] < T - 1e-9:
+        return Trial(parameters, g, True, c.margin, math.inf, "diverged in simulation")
+    rms = float(np.max(rms_over(r.t, r.q - r.q_d, T / 2, T)))
+    u = np.abs(r.u).max(axis=0)
+    peak = float(np.max(u if torque_limit is None else u / torque_limit))
+    return Trial(parameters, g, True, c.margin, rms if math.isfinite(rms) else math.inf,
+                 "", peak)  # fmt: skip
+
+
+def _neighbours(p: DesignParameters, step: float) -> list[DesignParameters]:
+    out = []
+    for name, (lo, hi) in SEARCHED.items():
+        for f in (step, 1.0 / step):
+            v = float(np.clip(getattr(p, name) * f, lo, hi))
+            if v != getattr(p, name):
+                out.append(p.replace(**{name: v}))
+    return out
+
+
+def tune(
+    scenario: Scenario,
+    *,
+    rate: float | None = None,
+    start: DesignParameters | None = None,
+    iterations: int = 6,
+    step: float = 2.0,
+    workers: int = 2,
+    torque_limit=None,
+    progress: bool | Callable[[int, int], None] = False,
+) -> TuneResult:
+    """Pattern search of the design's scale parameters (see the module docstring).
+
+    Args:
+        scenario: Robot, reference, initial state and horizon (its gains are ignored).
+        rate: Control rate [Hz] of the sampled loop to tune for; ``None``: the ideal loop.
+        start: Where to start (default :class:`DesignParameters`).
+        iterations: Rounds of 6 candidates, >= 1.
+        step: Initial multiplicative step, > 1 (halved in log when a round finds nothing).
+        workers: Worker processes (1: run in this process).
+        torque_limit: ``None`` (no limit), a number or one per joint [N m]: designs whose
+            run needs more than the limit, or than the start design if that already needs
+            more, are rejected (the start-up spike grows like J k1 / τ^2).
+        progress: ``True`` for a tqdm bar on stderr; a callable gets (done, total).
+
+    Raises:
+        InvalidParameterError: bad options, or no design passes (not even the start).
+    """
+    if int(iterations) != iterations or iterations < 1:
+        raise InvalidParameterError(f"iterations is {iterations!r}; give an integer >= 1.")
+    if not step > 1.0:
+        raise InvalidParameterError(f"step is {step!r}; it must be > 1.")
+    if int(workers) != workers or workers < 1:
+        raise InvalidParameterError(f"workers is {workers!r}; give an integer >= 1.")
+    p0 = DesignParameters() if start is None else start
+    if torque_limit is not None:
+        torque_limit = np.broadcast_to(np.asarray(torque_limit, float), (scenario.robot.n,))
+        if not np.all(torque_limit > 0):
+            raise InvalidParameterError("torque_limit must be > 0 [N m].")
+    total = 1 + 6 * int(iterations)
+    bar, tick = _bar(progress, total)
+    pool = ProcessPoolExecutor(max_workers=int(workers)) if workers > 1 else None
+    try:
+        run = _runner(pool, scenario, rate, torque_limit)
+        first = run([p0])[0]
+        tick(1)
+        trials, best = [first], first
+        allowed = math.inf if torque_limit is None else max(1.0, first.peak_torque)
+        for _ in range(int(iterations)):
+            cands = _neighbours(best.parameters, step)
+            got = run(cands)
+            tick(len(cands))
+            trials.extend(got)
+            ok = [t for t in got if t.passed and t.peak_torque <= allowed * (1 + 1e-9)]
+            better = min(ok, key=lambda t: t.rms, default=None)
+            if better is not None and better.rms < best.rms:
+                best = better
+            else:
+                step = math.sqrt(step)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+        if bar is not None:
+            bar.close()
+    if not math.isfinite(best.rms):
+        raise InvalidParameterError(
+            f"No design passed the check and tracked: the start was refused ({first.note}); "
+            "give other start parameters or change the robot's Km/F/rate.")  # fmt: skip
+    return TuneResult(first, best, tuple(trials), rate, scenario.t_final)
+
+
+def _runner(pool, scenario, rate, limit):
+    def run(cands: list[DesignParameters]) -> list[Trial]:
+        if pool is None:
+            return [evaluate(scenario, c, rate, limit) for c in cands]
+        futs = [pool.submit(evaluate, scenario, c, rate, limit) for c in cands]
+        return [f.result() for f in futs]
+
+    return run
+
+
+def _bar(progress, total: int):
+    if callable(progress):
+        done = [0]
+
+        def tick(k: int) -> None:
+            done[0] += k
+            progress(done[0], total)
+
+        return None, tick
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="design", disable=None)  # disable=None: only on a tty
+        return bar, bar.update
+    return None, lambda k: None
+
+
+def default_workers() -> int:
+    """2, or 1 on a one-core machine."""
+    return max(1, min(2, os.cpu_count() or 1))
