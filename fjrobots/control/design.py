@@ -19,8 +19,9 @@ filter is reported. J and B do not appear: the law (31)-(32) cancels them exactl
 torque (the start-up spike grows like J k1 / τ^2), not the stability.
 
 Two robots cannot be designed for and get one clear error instead:
-- a joint whose spring is too soft to hold the robot up: carrying the weight needs a
-  deflection |G_j(q)| / Km_j > π/2 rad somewhere on the reference (:func:`check_holds_itself`);
+- a joint whose spring is far too soft to hold the robot up: Km_j < (1/20) (-∂G_j/∂q_j), the
+  stiffness with which gravity pulls the link over, somewhere on the reference
+  (:func:`check_holds_itself`);
 - a control rate too slow for the filters of any link loop that can follow the reference.
 """
 
@@ -186,38 +187,48 @@ def joint_scales(
                        np.asarray(robot.J, float), np.asarray(robot.B, float), Km, F)  # fmt: skip
 
 
-#: Largest spring deflection |qm - q| = |G(q)| / Km that holding the robot up may need [rad].
-MAX_DEFLECTION = np.pi / 2
+#: Smallest ratio Km_j / (-∂G_j/∂q_j) accepted: the spring must give at least this fraction of
+#: the stiffness gravity takes away. The default flexible joints go down to 0.16 (a 12-link
+#: chain, which tracks); a Km 1000 times too small on the UR5 gives 5e-5.
+MIN_STIFFNESS_RATIO = 0.05
 
 
 def check_holds_itself(robot: FlexibleJointRobot, reference: Reference | None = None,
-                       *, points: int = 16, max_deflection: float = MAX_DEFLECTION) -> None:  # fmt: skip
-    """Refuse springs too soft to hold the robot up: at every pose of the reference the
-    static deflection |G_j(q)| / Km_j that carries the links' weight must stay below
-    ``max_deflection`` (π/2 rad: a joint spring wound a quarter turn to carry the arm is not
-    a joint; real elastic joints deflect a few degrees). The linear spring model would
-    accept any deflection, so without this check a Km a thousand times too small runs, with
-    motors spinning turns ahead of their links.
+                       *, points: int = 16, min_ratio: float = MIN_STIFFNESS_RATIO) -> None:  # fmt: skip
+    """Refuse springs far too soft to hold the robot up against gravity.
+
+    Gravity pulls a link over with the stiffness -∂G_j/∂q_j [N m/rad]; a spring Km_j below
+    it cannot hold the link with its motor held, and the loop must then hold it by winding
+    the motor ahead (a static deflection |G_j| / Km_j). Some default robots sit below 1 and
+    track; a spring ``min_ratio`` (1/20) times weaker than gravity's pull anywhere on the
+    reference is refused (the linear spring model would run it, with motors turns ahead
+    of their links).
 
     Raises:
-        InvalidParameterError: naming the joint, its Km, the deflection, and a Km that would do.
+        InvalidParameterError: naming the joint, its Km, gravity's stiffness, the deflection
+            and a Km that would do.
     """
     dyn = robot.create_dynamics()
     Km = np.asarray(robot.Km, float)
-    worst, jw, qw = 0.0, 0, None
+    n = robot.n
     for q in _reference_poses(robot, reference, points):
-        d = np.abs(dyn.gravity(q)) / Km
-        j = int(np.argmax(d))
-        if d[j] > worst:
-            worst, jw, qw = float(d[j]), j, q
-    if worst > max_deflection:
-        G = worst * Km[jw]
+        pull = np.empty(n)
+        for i in range(n):  # -∂G_i/∂q_i by central differences (G is smooth)
+            e = np.zeros(n)
+            e[i] = 1e-6
+            pull[i] = -(dyn.gravity(q + e)[i] - dyn.gravity(q - e)[i]) / 2e-6
+        bad = Km < min_ratio * pull
+        if not bad.any():
+            continue
+        j = int(np.argmax(np.where(bad, pull / Km, -np.inf)))
+        defl = abs(dyn.gravity(q)[j]) / Km[j]
         raise InvalidParameterError(
-            f"Joint {robot.joint_names[jw]!r}: its spring Km = {Km[jw]:.3g} N m/rad is too "
-            f"soft for the robot to hold itself up: carrying the gravity torque {G:.3g} N m at "
-            f"q = {np.array2string(qw, precision=2)} needs a deflection of {worst:.3g} rad "
-            f"(more than {max_deflection:.3g}). Give it a stiffer Km, e.g. {G / 0.1:.3g} N m/rad "
-            "for 0.1 rad (--Km, or [robot] Km).")  # fmt: skip
+            f"Joint {robot.joint_names[j]!r}: its spring Km = {Km[j]:.3g} N m/rad is too soft "
+            f"for the robot to hold itself up: gravity pulls the link over with "
+            f"{pull[j]:.3g} N m/rad at q = {np.array2string(q, precision=2)}, "
+            f"{pull[j] / Km[j]:.3g} times the spring, and carrying its weight would wind the "
+            f"spring {defl:.3g} rad. Give a stiffer Km, at least {pull[j]:.3g} N m/rad for "
+            "this joint (--Km, or [robot] Km).")  # fmt: skip
 
 
 def design_gains(

@@ -107,7 +107,8 @@ class LoopCheck:
 
     @property
     def passed(self) -> bool:
-        return self.margin >= self.min_decay and self.least_damped.damping >= self.min_damping
+        return bool(self.margin >= self.min_decay
+                    and self.least_damped.damping >= self.min_damping)
 
     def reason(self) -> str:
         """One sentence: why the design fails (or ``""``), naming the joint and the fix."""

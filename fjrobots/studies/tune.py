@@ -19,6 +19,7 @@ import math
 import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,7 +165,10 @@ def tune(
             raise InvalidParameterError("torque_limit must be > 0 [N m].")
     total = 1 + 6 * int(iterations)
     bar, tick = _bar(progress, total)
-    pool = ProcessPoolExecutor(max_workers=int(workers)) if workers > 1 else None
+    # spawn, not fork: a forked child of a process that already runs Pinocchio's or numba's
+    # threads can deadlock (seen under pytest).
+    pool = (ProcessPoolExecutor(max_workers=int(workers), mp_context=get_context("spawn"))
+            if workers > 1 else None)  # fmt: skip
     try:
         run = _runner(pool, scenario, rate, torque_limit)
         first = run([p0])[0]

@@ -1,0 +1,187 @@
+"""The robot-derived gain design, the pre-run linearised check and `fjrobots tune` (issue 10).
+
+Independent answers used: the plant's own equations (exact tracking state), the forward-Euler
+filter's stability boundary h < 2τ (realtime.py), the small-h limit of the sampled map, the
+articulated inertia's bound 1/(M^-1)_jj <= M_jj, the rule's scaling laws (τ3 ∝ m/Km, τ4 ∝ m/F)
+checked by changing the robot, and short simulations of designs the check refuses.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import _robots
+import fjrobots as fj
+from fjrobots.cli import main
+from fjrobots.control.design import DesignParameters, design_gains, joint_scales
+from fjrobots.exceptions import InvalidParameterError
+from fjrobots.simulation.fused import FusedClosedLoop
+from fjrobots.simulation.linear_check import check_design, tracking_state
+from fjrobots.simulation.metrics import rms_over
+from fjrobots.simulation.simulate import build_closed_loop
+from fjrobots.studies.tune import tune
+
+
+def _robot(rigid, **kw):
+    p = fj.control.default_flexible_joint_parameters(rigid)
+    return fj.FlexibleJointRobot(rigid, **{**p, **kw})
+
+
+def _chain(n, **kw):
+    import tempfile
+    from pathlib import Path
+
+    path = Path(tempfile.mkdtemp(prefix="fjrobots-design-")) / f"c{n}.urdf"
+    return fj.model.load_rigid_model(fj.model.write_serial_chain_urdf(path, n, **kw))
+
+
+SIX = {
+    "double_pendulum": lambda: fj.model.load_rigid_model("double_pendulum"),
+    "paper": lambda: fj.paper_robot().rigid,
+    "ur5": _robots.ur5,
+    "kinova": _robots.kinova,
+    "panda": _robots.panda_arm,
+    "chain12": lambda: _robots.chain(12),
+}
+
+
+@pytest.mark.parametrize("name", list(SIX))
+def test_rule_passes_its_check_on_robots_of_every_size(name):
+    rigid = SIX[name]()
+    robot = _robot(rigid)
+    d = design_gains(robot)
+    s = d.scales
+    dyn = robot.create_dynamics()
+    q0 = np.asarray(fj.reference.default_reference(rigid).sample(0.0).q)
+    # The articulated inertia never exceeds the diagonal of M (Schur complement).
+    assert np.all(s.inertia <= s.mass_diagonal[0] * (1 + 1e-12))
+    assert np.all(s.inertia <= np.diag(dyn.mass_matrix(q0)) * (1 + 1e-12))
+    g = d.gains
+    assert g.k2 * g.tau2 == pytest.approx(2.0) and g.tau3 <= g.tau2
+    sc = fj.default_scenario(robot, gains=g, warn_limits=False)
+    c = check_design(sc, points=3)
+    assert c.passed, c.reason()
+    assert c.margin > 0.5 and c.least_damped.damping > 0.02
+
+
+def test_tau3_follows_the_spring_and_tau4_the_friction_per_joint():
+    rigid = _chain(4, base_mass=4.0, tip_mass=0.4)
+    stiff = _robot(rigid)
+    stiff = stiff.replace(Km=stiff.Km * 100.0)  # spring-limited τ3 (far below 0.2/k2)
+    d1 = design_gains(stiff)
+    assert d1.limits["tau3"][0] == "spring"
+    d4 = design_gains(stiff.replace(Km=stiff.Km * 4.0))
+    assert d4.gains.tau3 == pytest.approx(d1.gains.tau3 / 4.0, rel=1e-9)  # τ3 ∝ 1/ω^2
+    # Friction: τ4 = c_F k2 / (k1 F_j / m_j) for the joint with the largest F/m.
+    m = joint_scales(stiff).inertia
+    F = np.zeros(4)
+    F[2] = 4000.0 * m[2]  # F/m = 4000 1/s on joint 3
+    d = design_gains(stiff.replace(F=F))
+    assert d.limits["tau4"] == ("friction", rigid.joint_names[2])
+    assert d.gains.tau4 == pytest.approx(0.5 * 200.0 / (10.0 * 4000.0), rel=1e-9)
+    d2 = design_gains(stiff.replace(F=2 * F))
+    assert d2.gains.tau4 == pytest.approx(d.gains.tau4 / 2, rel=1e-9)
+
+
+def test_paper_preset_keeps_the_paper_gains():
+    assert fj.paper_scenario().gains == fj.Gains.paper()
+
+
+def test_tracking_state_is_exact_tracking():
+    """At the state of exact tracking the plant moves like the reference: q̇ = q̇_d and
+    v̇ = q̈_d (the springs carry M q̈_d + C q̇_d + G + F q̇_d)."""
+    robot = _robot(_robots.ur5(), F=0.3)
+    sc = fj.default_scenario(robot, warn_limits=False)
+    fused = FusedClosedLoop(build_closed_loop(sc))
+    n, t, h = robot.n, 0.7, 1e-5
+    ydot = fused(t, tracking_state(sc, t))
+    r, rp, rm = (sc.reference.sample(x) for x in (t, t + h, t - h))
+    assert np.allclose(ydot[:n], r.v, atol=1e-12)
+    qdd = (np.asarray(rp.v) - np.asarray(rm.v)) / (2 * h)
+    assert np.allclose(ydot[n : 2 * n], qdd, atol=1e-5)
+
+
+def test_sampled_check_matches_euler_filter_boundary_and_the_ideal_limit():
+    """The paper's τ = 1 ms filters under forward Euler need h < 2τ (realtime.py): the sampled
+    check refuses 400 Hz, accepts 1 kHz; at 50 kHz its slowest mode is the ideal loop's."""
+    sc = fj.paper_scenario()
+    assert not check_design(sc, rate=400.0, points=2).passed
+    ok = check_design(sc, rate=1000.0, points=2)
+    assert ok.passed
+    ideal = check_design(sc, points=2)
+    fast = check_design(sc, rate=50_000.0, points=2)
+    assert fast.margin == pytest.approx(ideal.margin, rel=2e-2)
+
+
+def test_check_refuses_a_diverging_design_and_names_the_joint():
+    """A light last joint with URDF-like damping 2 N m s/rad (issue 10) under the old
+    template's τ4 = 10 ms: the check fails on that joint, and the simulation does diverge."""
+    rigid = _chain(7, base_mass=4.0, tip_mass=0.17)
+    robot = _robot(rigid, F=[0.0] * 6 + [2.0])
+    bad = design_gains(robot).gains.replace(tau4=1e-2)
+    sc = fj.default_scenario(robot, gains=bad, t_final=3.0, warn_limits=False)
+    c = check_design(sc, points=3)
+    assert not c.passed and c.slowest.joint_name == "joint7"
+    assert "joint7" in c.reason()
+    grow = c.slowest.eigenvalue.real
+    assert grow > 0
+    # Independent: the simulation's error on joint 7 grows, at about the predicted rate.
+    r = fj.simulate(sc, throw=False)
+    e = np.abs(r.q[:, 6] - r.q_d[:, 6])
+    rate = np.log(e[r.t > 2.5].max() / e[(r.t > 1.0) & (r.t < 1.5)].max()) / 1.5
+    assert 0.3 * grow < rate < 3.0 * grow, (rate, grow)
+    good = fj.simulate(sc.replace(gains=design_gains(robot).gains))
+    assert np.abs(good.q[:, 6] - good.q_d[:, 6])[good.t > 2.5].max() < 0.1 * e[r.t > 2.5].max()
+
+
+def test_cli_simulate_refuses_unless_forced(tmp_path, capsys):
+    urdf = fj.model.write_serial_chain_urdf(tmp_path / "c7.urdf", 7, tip_mass=0.17)
+    args = ["simulate", str(urdf), "--F", "0,0,0,0,0,0,2", "--t-final", "0.05",
+            "--no-figures", "--no-html", "--quiet", "--out", str(tmp_path / "o")]  # fmt: skip
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "joint7" in err and "--force" in err
+    assert not (tmp_path / "o").exists()
+    assert main([*args, "--force"]) == 0
+
+
+def test_bad_input_rate_too_slow(capsys):
+    robot = _robot(_robots.ur5())
+    with pytest.raises(InvalidParameterError, match="too slow for any design"):
+        design_gains(robot, rate=10.0)
+    assert main(["gains", "ur5", "--samples", "20", "--rate", "10"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("fjrobots: error:") and "at least 20 Hz" in err and "\n" not in err
+
+
+def test_bad_input_spring_too_soft_to_hold_the_robot_up(tmp_path, capsys):
+    robot = _robot(_robots.ur5(), Km=1e-3)
+    with pytest.raises(InvalidParameterError, match="hold itself up"):
+        fj.default_scenario(robot, warn_limits=False)
+    assert main(["simulate", "ur5", "--Km", "0.001", "--quiet", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "hold itself up" in err and "\n" not in err and not (tmp_path / "o").exists()
+
+
+def test_tune_improves_on_a_poor_start_on_the_paper_arm():
+    sc = fj.default_scenario(fj.paper_robot(), t_final=1.0, warn_limits=False)
+    poor = DesignParameters(bandwidth=1.0)
+    res = tune(sc, start=poor, iterations=2, workers=1)
+    assert res.improved and res.best.passed
+    assert res.best.rms < 0.5 * res.start.rms
+    # Independent: simulate the returned gains again.
+    r = fj.simulate(sc.replace(gains=res.best.gains))
+    assert np.max(rms_over(r.t, r.q - r.q_d, 0.5, 1.0)) == pytest.approx(res.best.rms, rel=1e-6)
+
+
+def test_cli_tune_writes_a_scenario_simulate_runs(tmp_path, capsys):
+    out = tmp_path / "t.toml"
+    assert main(["tune", "paper", "--t-final", "0.5", "--iterations", "1", "--workers", "2",
+                 "--torque-limit", "none", "--out", str(out)]) == 0  # fmt: skip
+    text = out.read_text()
+    assert "[gains]" in text and "tau4" in text
+    sf = fj.simulation.load_scenario_file(out)
+    assert sf.scenario.gains.k1 > 0 and sf.scenario.robot.n == 3
+    assert main(["simulate", str(out), "--t-final", "0.05", "--no-figures", "--no-html",
+                 "--quiet", "--out", str(tmp_path / "run")]) == 0  # fmt: skip
