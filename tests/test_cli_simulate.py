@@ -35,7 +35,10 @@ def test_simulate_robot_writes_paper_outputs(tmp_path, capsys):
     urdf = write_serial_chain_urdf(tmp_path / "c4.urdf", 4)
     out = tmp_path / "run"
     code, _, err = run(["simulate", str(urdf), "--t-final", "0.2", "--out", str(out),
-                        "--J", "0.05", "--B", "1", "--Km", "2000", *FAST], capsys)  # fmt: skip
+                        "--J", "0.05", "--B", "1", "--Km", "2000", "--force", *FAST],
+                       capsys)  # fmt: skip
+    # --force: this stiff chain fails the pre-run check (a slow mode on joint3, whose axis is
+    # collinear with joint1's near q = 0), and indeed tracks to 0.6 rad RMS over 10 s.
     assert code == 0, err
     m = json.loads((out / "metrics.json").read_text())
     assert m["joint_names"] == ["joint1", "joint2", "joint3", "joint4"] and m["success"]

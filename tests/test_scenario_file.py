@@ -94,7 +94,7 @@ dt = 0.002
     s = sf.scenario
     assert s.name == "all" and s.t_final == 1.5
     np.testing.assert_array_equal(s.robot.F, [0.1, 0.2, 0.3])
-    default = default_gains(s.robot)
+    default = default_gains(s.robot, reference=s.reference)  # the design follows the reference
     assert s.gains == default.replace(k1=100.0, tau2=2e-3)
     assert isinstance(s.reference, SinusoidReference)
     np.testing.assert_array_equal(s.reference.offset, home_pose(s.robot.rigid))

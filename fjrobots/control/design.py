@@ -3,7 +3,7 @@
 The rule (written out with its reasons in ``docs/gain_design.md``): with λ = ``bandwidth``,
 ρ = ``ratio``, c = ``filter`` the only free numbers,
 
-    k1 = λ,  k2 = ρ λ,  k3 = 2 λ,  k4 = 12 λ                       (the cascade's rates)
+    k1 = λ,  k2 = max(ρ λ, sqrt(σ_F φ_max / 2.2)),  k3 = 2 λ,  k4 = 12 λ    (the cascade)
     τ2 = c / k2                                                      (k2 τ2 = c < 4)
     τ3 = min(θ3 k1 / ω_max^2,  0.2 / k2,  τ2)                        (spring, filter chain)
     τ4 = min(c / k2,  c_F k2 / (k1 φ_max))                           (friction)
@@ -61,6 +61,9 @@ class DesignParameters:
         filter: c = k2 τ2, the x2f filter's lag against the velocity loop, in (0, 4).
         spring: θ3 in τ3 = θ3 k1 / ω_max^2 (the x3f filter against the spring), > 0.
         friction: c_F in τ4 <= c_F k2 / (k1 φ_max), > 0 (measured boundary: 1.3).
+        friction_decay: σ_F [1/s] in k2 >= sqrt(σ_F φ_max / 2.2): a joint whose friction
+            dominates its inertia has a slow mode of about 2.2 k2^2 / φ (measured), which k2
+            must make decay at least this fast, > 0.
     """
 
     bandwidth: float = 10.0
@@ -68,6 +71,7 @@ class DesignParameters:
     filter: float = 2.0
     spring: float = 0.09
     friction: float = 0.5
+    friction_decay: float = 2.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -130,8 +134,9 @@ class GainDesign:
         parameters: The scale parameters used.
         scales: The robot's time scales (:func:`joint_scales`).
         rate: The control rate designed for [Hz], or ``None`` (ideal loop).
-        limits: For τ3 and τ4: ``(term, joint name or "")``: which term of the rule set it
-            (``"spring"``, ``"friction"``, ``"k2"``, ``"tau2"``, ``"rate"``) and which joint.
+        limits: For k2, τ3 and τ4: ``(term, joint name or "")``: which term of the rule set
+            it (``"ratio"``, ``"spring"``, ``"friction"``, ``"k2"``, ``"tau2"``, ``"rate"``)
+            and which joint.
     """
 
     gains: Gains
@@ -257,21 +262,23 @@ def design_gains(
     h = 0.0 if rate is None else 1.0 / positive_scalar(rate, "rate")
     if h > 0:
         _check_rate(p, h, reference, robot)
-    k1 = p.bandwidth
-    k2 = p.ratio * k1
-    tau2 = max(p.filter / k2, h)
     names = s.joint_names
+    jf = int(np.argmax(s.friction_rate))
+    phi = float(s.friction_rate[jf])
+    k1 = p.bandwidth
+    k2_friction = float(np.sqrt(p.friction_decay * phi / _SLOW_FRICTION_MODE))
+    k2 = max(p.ratio * k1, k2_friction)
+    why2 = ("friction", names[jf]) if k2_friction > p.ratio * k1 else ("ratio", "")
+    tau2 = max(p.filter / k2, h)
     jw = int(np.argmax(s.spring_frequency))
     w_max = float(s.spring_frequency[jw])
     cands3 = [(p.spring * k1 / w_max**2 if w_max > 0 else np.inf, "spring", names[jw]),
               (0.2 / k2, "k2", ""), (tau2, "tau2", "")]  # fmt: skip
     tau3, why3, j3 = min(cands3, key=lambda c: c[0])
-    jf = int(np.argmax(s.friction_rate))
-    phi = float(s.friction_rate[jf])
     cands4 = [(p.filter / k2, "k2", ""),
               (p.friction * k2 / (k1 * phi) if phi > 0 else np.inf, "friction", names[jf])]
     tau4, why4, j4 = min(cands4, key=lambda c: c[0])
-    limits = {"tau3": (why3, j3), "tau4": (why4, j4)}
+    limits = {"k2": why2, "tau3": (why3, j3), "tau4": (why4, j4)}
     if tau3 < h:
         tau3, limits["tau3"] = h, ("rate", j3)
     if tau4 < h:
@@ -281,6 +288,11 @@ def design_gains(
                   tau2=tau2, tau3=tau3, tau4=tau4)  # fmt: skip
     return GainDesign(gains, p, s, None if rate is None else float(rate), limits)
 
+
+#: A joint with friction rate φ = F/m >> k2 has a slow mode of about -2.2 k2^2 / φ [1/s]
+#: (measured with the check: a 2-joint chain at φ = 1e5, 1e6 and the 7-joint chain of issue
+#: 10 at φ = 2.25e5, k2 = 200-800; prediction within 10 %).
+_SLOW_FRICTION_MODE = 2.2
 
 #: The link loop must be at least this many times faster than the reference it follows.
 _MIN_BANDWIDTH_OVER_REFERENCE = 2.0

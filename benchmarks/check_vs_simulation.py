@@ -1,0 +1,98 @@
+"""How well the pre-run linearised check predicts the simulation, on designs near the edge.
+
+Frozen-time eigenvalues are no proof for the time-varying loop; this measures how often the
+check's verdict matches what the loop then does. Three families, each swept across an edge:
+
+A. the paper's arm and gains, sampled loop (forward Euler) at rates around 2/τ = 500 Hz;
+B. the UR5 with the default design, the x2f filter's k2 τ2 from 1 to 50 (ideal loop);
+C. a 7-joint chain with a light last link and URDF-like damping 2 N m s/rad on it (issue 10),
+   τ4 around the friction limit (ideal loop).
+
+Simulation verdict over ``--t-final`` s (default 4): "diverged" (stopped), "grows" (the largest
+tracking error over the last 0.5 s is over twice that over [T/2 - 0.5, T/2]) or the RMS error
+over the second half. The check passes when every frozen mode decays faster than 0.5 1/s with
+damping >= 0.02; "agree" means: the check passes exactly when the run tracks to RMS < 1e-3
+(rad or m) without growing. Writes benchmarks/results/check_vs_simulation.md::
+
+    nice python benchmarks/check_vs_simulation.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import fjrobots as fj
+from fjrobots.control.design import design_gains
+from fjrobots.simulation.linear_check import check_design
+from fjrobots.simulation.metrics import rms_over
+
+HERE = Path(__file__).resolve().parent
+
+
+def verdict(r, T: float) -> tuple[str, bool]:
+    if not r.success or r.t[-1] < T - 1e-9:
+        return "diverged", False
+    e = np.abs(r.q - r.q_d).max(axis=1)
+    late = e[r.t > T - 0.5].max()
+    mid = e[(r.t > T / 2 - 0.5) & (r.t <= T / 2)].max()
+    if not np.isfinite(late) or late > 2 * mid:
+        return f"grows ({mid:.2g} -> {late:.2g})", False
+    rms = float(np.max(rms_over(r.t, r.q - r.q_d, T / 2, T)))
+    return f"RMS {rms:.2e}", rms < 1e-3
+
+
+def cases(T: float):
+    paper = fj.paper_scenario(t_final=T)
+    for rate in (400, 450, 480, 500, 520, 600, 1000):
+        yield "A paper gains", f"{rate} Hz", paper, float(rate)
+    ur5 = fj.load_robot("ur5")
+    base = fj.default_scenario(ur5, t_final=T, warn_limits=False)
+    for c in (1.0, 2.0, 4.0, 6.0, 10.0, 15.0, 20.0, 30.0, 50.0):
+        g = base.gains
+        yield "B UR5", f"k2 τ2 = {c:g}", base.replace(gains=g.replace(tau2=c / g.k2)), None
+    p = fj.model.write_serial_chain_urdf(Path(tempfile.mkdtemp()) / "c7.urdf", 7,
+                                         tip_mass=0.17)  # fmt: skip
+    robot = fj.load_robot(str(p), F=[0.0] * 6 + [2.0])
+    sc = fj.default_scenario(robot, t_final=T, warn_limits=False)
+    t4 = design_gains(robot).gains.tau4
+    for f in (0.5, 1.0, 2.0, 3.0, 4.0, 8.0, 30.0, 240.0):
+        yield "C chain7 F=2", f"τ4 = {f:g} x rule ({f * t4:.2g} s)", \
+            sc.replace(gains=sc.gains.replace(tau4=f * t4)), None
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--t-final", type=float, default=4.0)
+    args = ap.parse_args(argv)
+    T = args.t_final
+    warnings.simplefilter("ignore")
+    lines = ["| family | design | check margin 1/s | least ζ | check | simulation | agree |",
+             "|---|---|---|---|---|---|---|"]
+    agree = total = 0
+    for fam, label, sc, rate in cases(T):
+        c = check_design(sc, rate=rate)
+        r = (fj.simulate(sc, throw=False) if rate is None
+             else fj.simulate_sampled(sc, fj.RealisticLoop(rate=rate), throw=False))  # fmt: skip
+        text, ok = verdict(r, T)
+        same = ok == c.passed
+        agree += same
+        total += 1
+        row = (f"| {fam} | {label} | {c.margin:.3g} | {c.least_damped.damping:.3g} | "
+               f"{'pass' if c.passed else 'refuse'} | {text} | {'yes' if same else 'NO'} |")
+        print(row, flush=True)
+        lines.append(row)
+    lines.append(f"\n{agree} of {total} verdicts agree (horizon {T:g} s).")
+    (HERE / "results").mkdir(exist_ok=True)
+    (HERE / "results" / "check_vs_simulation.md").write_text("\n".join(lines) + "\n")
+    print(lines[-1])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
