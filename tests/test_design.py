@@ -82,6 +82,18 @@ def test_tau3_follows_the_spring_and_tau4_the_friction_per_joint():
     assert d.gains.tau4 == pytest.approx(0.5 * 200.0 / (10.0 * 4000.0), rel=1e-9)
     d2 = design_gains(stiff.replace(F=2 * F))
     assert d2.gains.tau4 == pytest.approx(d.gains.tau4 / 2, rel=1e-9)
+    # Friction-dominated (φ = 1e6 1/s): k2 = sqrt(σ_F φ / 2.2) makes the slow mode
+    # 2.2 k2^2 / φ = σ_F = 2 1/s (measured on soft springs; these are stiff, where the mode
+    # is faster): the design's slowest mode decays faster than with k2 = 200.
+    F[2] = 1e6 * m[2]
+    heavy = stiff.replace(F=F)
+    d3 = design_gains(heavy)
+    assert d3.limits["k2"] == ("friction", rigid.joint_names[2])
+    assert d3.gains.k2 == pytest.approx(np.sqrt(2.0 * 1e6 / 2.2), rel=1e-9)
+    sc = fj.default_scenario(heavy, gains=d3.gains, warn_limits=False)
+    assert check_design(sc, points=2).margin >= 1.5
+    slow = check_design(sc.replace(gains=d3.gains.replace(k2=200.0, tau2=0.01)), points=2)
+    assert slow.slowest.joint == 2 and slow.margin < 1.0
 
 
 def test_paper_preset_keeps_the_paper_gains():
