@@ -34,13 +34,13 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 FINGER = re.compile(r"finger|gripper|jaw|thumb|index|pinky|ring|middle|palm|grip|hand_j|"
-                    r"_hand|knuckle", re.I)  # fmt: skip
+                    r"_hand|knuckle", re.IGNORECASE)  # fmt: skip
 MOVING = ("revolute", "prismatic", "continuous")
 #: Robots that are hands: their chains are fingers (locked, like every gripper).
 HAND_ROBOT = re.compile(r"allegro")
-LEG = re.compile(r"leg|hip|knee|ankle|calf|thigh|HFE|KFE|shank|foot", re.I)
+LEG = re.compile(r"leg|hip|knee|ankle|calf|thigh|HFE|KFE|shank|foot", re.IGNORECASE)
 #: Chains that are not arms or legs: wheels, casters, heads, eyes, hands' virtual joints.
-NOT_A_LIMB = re.compile(r"caster|wheel|suspension|virtual|head|neck|eye|hand", re.I)
+NOT_A_LIMB = re.compile(r"caster|wheel|suspension|virtual|head|neck|eye|hand", re.IGNORECASE)
 
 
 def _chains_of(name: str) -> list[dict]:

@@ -8,10 +8,10 @@ checked by changing the robot, and short simulations of designs the check refuse
 
 from __future__ import annotations
 
+import _robots
 import numpy as np
 import pytest
 
-import _robots
 import fjrobots as fj
 from fjrobots.cli import main
 from fjrobots.control.design import DesignParameters, design_gains, joint_scales

@@ -279,7 +279,7 @@ def check_design(
             mu, P = _participation(_sampled_matrix(fused, t, y, h, scenario.robot,
                                                    scenario.nominal), n)  # fmt: skip
             lam = np.log(np.where(mu == 0, 1e-300, mu).astype(complex)) / h
-        modes.extend(_modes(t, lam, P, n, names, sampled=h is not None))
+        modes.extend(_modes(t, lam, P, n, names))
     slowest = max(modes, key=lambda m: m.eigenvalue.real)
     least = min(modes, key=lambda m: m.damping)
     per_joint = [max((m.eigenvalue.real for m in modes if m.joint == j), default=-np.inf)
@@ -306,16 +306,15 @@ def _span(scenario: Scenario) -> float:
     return float(scenario.t_final)
 
 
-def _modes(t, lam, P, n, names, *, sampled: bool) -> list[ModeReport]:
+def _modes(t, lam, P, n, names) -> list[ModeReport]:
     out = []
-    nb = P.shape[0] // n
+    nb = len(_BLOCKS)
     for k in range(lam.size):
         lk = complex(lam[k])
         by_joint = P[:, k].reshape(nb, n)
         shares = by_joint.sum(axis=0)
         j = int(np.argmax(shares))
-        blocks = _BLOCKS if nb == 11 else _BLOCKS
-        block = blocks[int(np.argmax(by_joint[:, j]))]
+        block = _BLOCKS[int(np.argmax(by_joint[:, j]))]
         mag = abs(lk)
         zeta = 1.0 if mag == 0 else float(np.clip(-lk.real / mag, -1.0, 1.0))
         out.append(ModeReport(t, lk, zeta, j, names[j], float(shares[j]), block))
