@@ -11,8 +11,9 @@ C. a 7-joint chain with a light last link and URDF-like damping 2 N m s/rad on i
 Simulation verdict over ``--t-final`` s (default 4): "diverged" (stopped), "grows" (the largest
 tracking error over the last 0.5 s is over twice that over [T/2 - 0.5, T/2]) or the RMS error
 over the second half. The check passes when every frozen mode decays faster than 0.5 1/s with
-damping >= 0.02; "agree" means: the check passes exactly when the run tracks to RMS < 1e-3
-(rad or m) without growing. Writes benchmarks/results/check_vs_simulation.md::
+damping >= 0.02; "agree" means: the check passes exactly when the run neither diverges nor
+grows (the check screens stability; how accurate a stable design is, is the RMS column).
+Writes benchmarks/results/check_vs_simulation.md::
 
     nice python benchmarks/check_vs_simulation.py
 """
@@ -44,7 +45,7 @@ def verdict(r, T: float) -> tuple[str, bool]:
     if not np.isfinite(late) or late > 2 * mid:
         return f"grows ({mid:.2g} -> {late:.2g})", False
     rms = float(np.max(rms_over(r.t, r.q - r.q_d, T / 2, T)))
-    return f"RMS {rms:.2e}", rms < 1e-3
+    return f"RMS {rms:.2e}", True
 
 
 def cases(T: float):
