@@ -114,7 +114,7 @@ def extra_robots(tmp: Path) -> list[dict]:
     specs = {
         "chain3 long heavy": dict(n_links=3, link_length=0.6, base_mass=12.0, tip_mass=6.0),
         "chain5 odd": dict(n_links=5, link_length=0.13, base_mass=2.7, tip_mass=0.05),
-        "chain7 light tip, damping 2": dict(n_links=7, base_mass=4.0, tip_mass=0.17),
+        "chain7 light tip F=2": dict(n_links=7, base_mass=4.0, tip_mass=0.17),
         "chain9 tiny": dict(n_links=9, link_length=0.05, base_mass=0.3, tip_mass=0.02,
                             base_radius=0.01),
     }
@@ -211,9 +211,13 @@ def main(argv=None) -> int:
     ap.add_argument("--t-final", type=float, default=10.0)
     ap.add_argument("--only", default=None, help="comma-separated robot names")
     ap.add_argument("--list", action="store_true", help="only list the chains")
+    ap.add_argument("--merge", default=None, metavar="LOG",
+                    help="take the rows --only leaves out from an earlier run's output (its "
+                    "JSON lines), to rerun only the robots a change affects")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp())
     rows = discover() + extra_robots(tmp)
+    every = rows
     if args.only:
         keep = set(args.only.split(","))
         rows = [r for r in rows if r["robot"] in keep]
@@ -234,6 +238,12 @@ def main(argv=None) -> int:
                            "refused": f"crashed: {type(e).__name__}: {e}"[:200]}  # fmt: skip
             print(json.dumps(done[i]), flush=True)
     out_rows = [done.get(i, r) for i, r in enumerate(rows)]
+    if args.merge:
+        old = {(o["robot"], o.get("tip")): o for o in map(json.loads, (
+            line for line in Path(args.merge).read_text().splitlines() if line.startswith("{")))}
+        new = {(o["robot"], o.get("tip")): o for o in out_rows}
+        out_rows = [new.get((r["robot"], r.get("tip"))) or old.get((r["robot"], r.get("tip")), r)
+                    for r in every]  # fmt: skip
     res = HERE / "results"
     res.mkdir(exist_ok=True)
     (res / "all_robots.json").write_text(json.dumps(out_rows, indent=1) + "\n")
