@@ -148,10 +148,13 @@ def test_check_refuses_a_diverging_design_and_names_the_joint():
 
 
 def test_cli_simulate_refuses_unless_forced(tmp_path, capsys):
-    """The issue-10 arm with the old template's k2 = 200, τ4 = 10 ms, as a scenario file."""
+    """The issue-10 arm (Km from the inertia alone) with the old template's k2 = 200,
+    τ4 = 10 ms, as a scenario file."""
     urdf = fj.model.write_serial_chain_urdf(tmp_path / "c7.urdf", 7, tip_mass=0.17)
+    Km = fj.control.default_flexible_joint_parameters(fj.model.load_rigid_model(urdf))["Km"]
     toml = tmp_path / "bad.toml"
     toml.write_text(f'[robot]\nsource = "{urdf}"\nF = [0, 0, 0, 0, 0, 0, 2.0]\n'
+                    f"Km = {list(map(float, Km))}\n"
                     "[gains]\nk2 = 200.0\ntau2 = 0.01\ntau3 = 0.001\ntau4 = 0.01\n")
     args = ["simulate", str(toml), "--t-final", "0.05", "--no-figures", "--no-html", "--quiet",
             "--out", str(tmp_path / "o")]  # fmt: skip
