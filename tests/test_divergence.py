@@ -38,6 +38,18 @@ def inertia_only_parameters(path):
     return {"Km": Km, "J": J, "B": 2 * 0.01 * np.sqrt(Km * J)}
 
 
+def template_gains(robot) -> fj.Gains:
+    """The hand-tuned default gains from before the robot-derived design (issue 10): τ4 = 10 ms
+    whatever the friction, which is what makes the light damped joint drift away. (The
+    derived design tracks this arm; the pre-run check refuses these gains.)"""
+    from fjrobots.control.tuning import modal_frequencies
+
+    w = float(np.max(modal_frequencies(robot)))
+    tau3 = float(np.clip(1e-3 * (30.0 / w) ** 2, 5e-5, 5e-3))
+    return fj.Gains(l1=25.0, l2=20.0, D1=5.0, D2=1.0, D3=5.0, D4=1.0, k1=10.0, k2=200.0,
+                    k3=20.0, k4=120.0, tau2=1e-2, tau3=tau3, tau4=1e-2)  # fmt: skip
+
+
 # ---------------------------------------------------------------- the growth test, closed form
 
 
@@ -74,7 +86,8 @@ def test_default_error_bound_is_twice_the_range_or_pi(tmp_path):
 
 def test_slowly_diverging_run_is_reported_and_a_good_one_is_not(tmp_path):
     path = light_damped_arm(tmp_path)
-    bad = fj.default_scenario(fj.load_robot(path, **inertia_only_parameters(path)), t_final=10.0)
+    robot = fj.load_robot(path, **inertia_only_parameters(path))
+    bad = fj.default_scenario(robot, gains=template_gains(robot), t_final=10.0)
     r = fj.simulate(bad, throw=False)
     assert r.status == "diverged" and not r.success and r.diverged
     assert r.divergence["joint"] == "j2" and r.divergence["reason"] == "growing error"
@@ -96,7 +109,7 @@ def test_slowly_diverging_run_is_reported_and_a_good_one_is_not(tmp_path):
 def test_error_bound_stops_the_run_where_the_error_crosses_it(tmp_path):
     path = light_damped_arm(tmp_path)
     robot = fj.load_robot(path, **inertia_only_parameters(path))
-    s = fj.default_scenario(robot, t_final=10.0,
+    s = fj.default_scenario(robot, t_final=10.0, gains=template_gains(robot),
                             integrator=fj.IntegratorOptions(error_bound=0.05))  # fmt: skip
     r = fj.simulate(s, throw=False)
     assert r.status == "diverged" and r.divergence["reason"] == "error bound"
@@ -138,13 +151,21 @@ def test_sampled_loop_uses_the_same_check():
 def test_cli_exits_2_with_one_line_for_a_slowly_diverging_run(tmp_path, capsys):
     path = light_damped_arm(tmp_path)
     p = inertia_only_parameters(path)
-    vec = {k: ",".join(f"{x:.6g}" for x in v) for k, v in p.items()}
+    robot = fj.load_robot(path, **p)
+    gains = "\n".join(f"{k} = {v!r}" for k, v in template_gains(robot).as_dict().items())
+    vec = {k: "[" + ", ".join(f"{x:.17g}" for x in v) + "]" for k, v in p.items()}
+    toml = tmp_path / "bad.toml"
+    toml.write_text(f'[robot]\nsource = "{path.name}"\nKm = {vec["Km"]}\nJ = {vec["J"]}\n'
+                    f'B = {vec["B"]}\n[gains]\n{gains}\n')  # fmt: skip
     out = tmp_path / "bad"
-    code = main(["simulate", str(path), "--t-final", "10", "--out", str(out), "--no-figures",
-                 "--no-html", "--quiet", "--Km", vec["Km"], "--J", vec["J"], "--B", vec["B"]])
+    # --force: the pre-run check refuses these gains (one warning line), the run diverges.
+    code = main(["simulate", str(toml), "--t-final", "10", "--out", str(out), "--no-figures",
+                 "--no-html", "--quiet", "--force"])  # fmt: skip
     _, err = capsys.readouterr()
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert code == 2 and len(lines) == 1 and lines[0].startswith("fjrobots: error: "), err
+    assert len(lines) == 2 and "pre-run check" in lines[0] and "'j2'" in lines[0], err
+    lines = lines[1:]
+    assert code == 2 and lines[0].startswith("fjrobots: error: "), err
     assert "'j2'" in lines[0] and "kept growing" in lines[0] and "for diagnosis" in lines[0]
     m = json.loads((out / "metrics.json").read_text())
     assert m["status"] == "diverged" and m["divergence"]["joint"] == "j2"
