@@ -68,11 +68,12 @@ def test_rule_passes_its_check_on_robots_of_every_size(name):
 def test_tau3_follows_the_spring_and_tau4_the_friction_per_joint():
     rigid = _chain(4, base_mass=4.0, tip_mass=0.4)
     stiff = _robot(rigid)
-    stiff = stiff.replace(Km=stiff.Km * 100.0)  # spring-limited τ3 (far below 0.2/k2)
+    stiff = stiff.replace(Km=stiff.Km * 10.0)  # spring-limited τ3 (below 0.2/k2, above 50 µs)
     d1 = design_gains(stiff)
     assert d1.limits["tau3"][0] == "spring"
-    d4 = design_gains(stiff.replace(Km=stiff.Km * 4.0))
-    assert d4.gains.tau3 == pytest.approx(d1.gains.tau3 / 4.0, rel=1e-9)  # τ3 ∝ 1/ω^2
+    d4 = design_gains(stiff.replace(Km=stiff.Km / 4.0))
+    assert d4.limits["tau3"][0] == "spring"
+    assert d4.gains.tau3 == pytest.approx(d1.gains.tau3 * 4.0, rel=1e-9)  # τ3 ∝ 1/ω^2
     # Friction: τ4 = c_F k2 / (k1 F_j / m_j) for the joint with the largest F/m.
     m = joint_scales(stiff).inertia
     F = np.zeros(4)

@@ -64,6 +64,10 @@ class DesignParameters:
         friction_decay: σ_F [1/s] in k2 >= sqrt(σ_F φ_max / 2.2): a joint whose friction
             dominates its inertia has a slow mode of about 2.2 k2^2 / φ (measured), which k2
             must make decay at least this fast, > 0.
+        min_filter: Floor on every τ [s], > 0 (the old template's 50 µs): faster filters
+            make the loop too stiff to integrate (a 25-link chain with Km = 2000 N m/rad
+            asked for τ3 ~ 1e-8 s), for an accuracy gain that only friction-dominated joints
+            see.
     """
 
     bandwidth: float = 10.0
@@ -72,6 +76,7 @@ class DesignParameters:
     spring: float = 0.09
     friction: float = 0.5
     friction_decay: float = 2.0
+    min_filter: float = 5e-5
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -279,6 +284,10 @@ def design_gains(
               (p.friction * k2 / (k1 * phi) if phi > 0 else np.inf, "friction", names[jf])]
     tau4, why4, j4 = min(cands4, key=lambda c: c[0])
     limits = {"k2": why2, "tau3": (why3, j3), "tau4": (why4, j4)}
+    if tau3 < p.min_filter:
+        tau3, limits["tau3"] = p.min_filter, ("floor", j3)
+    if tau4 < p.min_filter:
+        tau4, limits["tau4"] = p.min_filter, ("floor", j4)
     if tau3 < h:
         tau3, limits["tau3"] = h, ("rate", j3)
     if tau4 < h:
