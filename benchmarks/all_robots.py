@@ -161,7 +161,7 @@ def study(row: dict, t_final: float) -> dict:
         c = check_design(s, rate=rate)
         res = (fj.simulate(s, throw=False) if rate is None
                else fj.simulate_sampled(s, fj.RealisticLoop(rate=rate), throw=False))  # fmt: skip
-        done = res.t[-1] >= t_final - 1e-9 and bool(res.success)
+        done = bool(res.t[-1] >= t_final - 1e-9) and bool(res.success)
         rms = rms_over(res.t, res.q - res.q_d, t_final / 2, t_final) if done else None
         u = np.abs(res.u).max(axis=0)
         out[key] = {"margin": c.margin, "passed": c.passed, "reason": c.reason(),
@@ -236,7 +236,7 @@ def main(argv=None) -> int:
             except Exception as e:  # noqa: BLE001 - a crash is a row, not the end
                 done[i] = {"robot": rows[i]["robot"], "tip": rows[i].get("tip"),
                            "refused": f"crashed: {type(e).__name__}: {e}"[:200]}  # fmt: skip
-            print(json.dumps(done[i]), flush=True)
+            print(json.dumps(done[i], default=float), flush=True)
     out_rows = [done.get(i, r) for i, r in enumerate(rows)]
     if args.merge:
         old = {(o["robot"], o.get("tip")): o for o in map(json.loads, (
@@ -246,7 +246,7 @@ def main(argv=None) -> int:
                     for r in every]  # fmt: skip
     res = HERE / "results"
     res.mkdir(exist_ok=True)
-    (res / "all_robots.json").write_text(json.dumps(out_rows, indent=1) + "\n")
+    (res / "all_robots.json").write_text(json.dumps(out_rows, indent=1, default=float) + "\n")
     (res / "all_robots.md").write_text(table(out_rows) + "\n")
     print(table(out_rows))
     return 0
