@@ -123,7 +123,7 @@ def extra_robots(tmp: Path) -> list[dict]:
         n = kw.pop("n_links")
         p = write_serial_chain_urdf(tmp / f"{label.split()[0]}.urdf", n, **kw)
         row = {"robot": label, "source": str(p), "tip": None}
-        if "damping" in label:
+        if "F=2" in label:
             row["F"] = [0.0] * (n - 1) + [2.0]
         out.append(row)
     return out
