@@ -233,21 +233,43 @@ def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
 
 
 def _build(path: Path, data: dict) -> ScenarioFile:
-    from fjrobots.control.tuning import default_gains
-    from fjrobots.model.loading import load_robot, resolve_source
-    from fjrobots.reference.cartesian import CartesianReference
-    from fjrobots.reference.joint import (
-        QuinticReference,
-        SinusoidReference,
-        SplineReference,
-        default_reference,
-        home_pose,
-    )
-    from fjrobots.simulation.defaults import default_scenario, equilibrium_initial_state
-    from fjrobots.simulation.scenario import InitialState, IntegratorOptions
-    from fjrobots.control.gains import Gains
+    from fjrobots.simulation.defaults import default_scenario
+    from fjrobots.simulation.scenario import IntegratorOptions
 
-    rt = data.get("robot", {})
+    robot = _robot(path, data.get("robot", {}))
+    reference = _reference(path, data.get("reference", {}), robot)
+    gains = _gains(data.get("gains", {}), robot, reference)
+    it = data.get("integrator", {})
+    integrator = IntegratorOptions(**{k: _integrator_value(k, v) for k, v in it.items()})
+    initial = _initial(path, data.get("initial", {}), robot, reference)
+    t_final = float(data.get("t_final", 10.0))
+    scenario = default_scenario(
+        robot,
+        reference=reference,
+        gains=gains,
+        initial=initial,
+        t_final=t_final,
+        integrator=integrator,
+        name=data.get("name", path.stem),
+    )
+    out = data.get("output", {})
+    if "dt" in out:
+        scenario = scenario.replace(output_dt=float(out["dt"]))
+    loop, controller = _loop(path, data.get("loop"))
+    return ScenarioFile(
+        scenario=scenario,
+        out_dir=Path(out.get("dir", f"runs/{path.stem}")),
+        figures=bool(out.get("figures", True)),
+        path=path,
+        loop=loop,
+        controller=controller,
+    )
+
+
+def _robot(path: Path, rt: dict):
+    """The ``[robot]`` table: the robot, its source relative to the scenario file."""
+    from fjrobots.model.loading import load_robot, resolve_source
+
     source = rt["source"]
     candidate = _relative(path, source)
     if candidate.is_file() or Path(source).suffix.lower() in (".urdf", ".xml"):
@@ -258,9 +280,23 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         J=rt.get("J"), B=rt.get("B"), Km=rt.get("Km"), F=rt.get("F"),
         lock=rt.get("lock"), root=rt.get("root"), tip=rt.get("tip"),
     )  # fmt: skip
-    rigid, n = robot.rigid, robot.n
+    return robot
 
-    ref_t = dict(data.get("reference", {}))
+
+def _reference(path: Path, table: dict, robot):
+    """The ``[reference]`` table: a reference of ``kind`` (default, sinusoid, quintic, spline
+    from a CSV file, cartesian) for the robot's controlled joints."""
+    from fjrobots.reference.cartesian import CartesianReference
+    from fjrobots.reference.joint import (
+        QuinticReference,
+        SinusoidReference,
+        SplineReference,
+        default_reference,
+        home_pose,
+    )
+
+    rigid, n = robot.rigid, robot.n
+    ref_t = dict(table)
     kind = ref_t.pop("kind", "default")
     if kind not in _KINDS:
         raise ScenarioError(
@@ -329,17 +365,29 @@ def _build(path: Path, data: dict) -> ScenarioFile:
             f"{path}: the reference has {reference.n} joint column(s) but the robot has {n} "
             f"controlled joints ({', '.join(robot.joint_names)})."
         )
+    return reference
 
-    given = {k: float(v) for k, v in data.get("gains", {}).items()}
+
+def _gains(table: dict, robot, reference):
+    """The ``[gains]`` table: all thirteen gains (what ``fjrobots tune`` writes), or changes to
+    the design derived from the robot along the reference."""
+    from fjrobots.control.gains import Gains
+    from fjrobots.control.tuning import default_gains
+
+    given = {k: float(v) for k, v in table.items()}
     if set(given) == set(_GAINS):  # a full [gains] table (what `fjrobots tune` writes)
         gains = Gains(**given)
     else:
         gains = default_gains(robot, reference=reference).replace(**given)
+    return gains
 
-    it = data.get("integrator", {})
-    integrator = IntegratorOptions(**{k: _integrator_value(k, v) for k, v in it.items()})
 
-    ini = data.get("initial", {})
+def _initial(path: Path, ini: dict, robot, reference):
+    """The ``[initial]`` table: the start (default: at rest on the reference's first point,
+    springs holding the links, the observer started from the measurement)."""
+    from fjrobots.simulation.defaults import equilibrium_initial_state
+    from fjrobots.simulation.scenario import InitialState
+
     observer = ini.get("observer", "measured")
     if observer not in ("zero", "measured", "exact"):
         raise ScenarioError(
@@ -354,29 +402,7 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         vm=ini.get("vm", 0.0),
         observer=observer,
     )
-
-    t_final = float(data.get("t_final", 10.0))
-    scenario = default_scenario(
-        robot,
-        reference=reference,
-        gains=gains,
-        initial=initial,
-        t_final=t_final,
-        integrator=integrator,
-        name=data.get("name", path.stem),
-    )
-    out = data.get("output", {})
-    if "dt" in out:
-        scenario = scenario.replace(output_dt=float(out["dt"]))
-    loop, controller = _loop(path, data.get("loop"))
-    return ScenarioFile(
-        scenario=scenario,
-        out_dir=Path(out.get("dir", f"runs/{path.stem}")),
-        figures=bool(out.get("figures", True)),
-        path=path,
-        loop=loop,
-        controller=controller,
-    )
+    return initial
 
 
 def _loop(path: Path, table: dict | None) -> tuple[RealisticLoop | None, str]:
