@@ -130,3 +130,20 @@ def test_the_checks_find_planted_violations(tmp_path):
         ["fjrobots.control.b", "fjrobots.model.a", "fjrobots.control.b"],
         ["fjrobots.model.a", "fjrobots.control.b", "fjrobots.model.a"],
     )
+
+
+def test_the_readme_layout_names_every_module():
+    """README's Layout table lists, for each folder, exactly the modules in it."""
+    import re
+
+    text = (PKG.parent / "README.md").read_text()
+    section = text[text.index("## Layout"):]
+    rows = dict(re.findall(r"^\| `(\w+)/` \| ([^|]+) \|", section, flags=re.M))
+    folders = sorted(p.name for p in PKG.iterdir() if (p / "__init__.py").is_file())
+    assert sorted(rows) == folders
+    for folder in folders:
+        if folder == "cli":
+            continue  # "one module per subcommand"
+        listed = set(re.findall(r"`(\w+)`", rows[folder]))
+        actual = {p.stem for p in (PKG / folder).glob("*.py") if p.stem != "__init__"}
+        assert listed == actual, f"{folder}/: README lists {sorted(listed)}, tree has {sorted(actual)}"
