@@ -42,7 +42,7 @@ def read(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def column(rows: list[dict], x: str, y: str = "rms_error", where: dict | None = None):
+def column(rows: list[dict], x: str, y: str = "rms_tracking_error", where: dict | None = None):
     """(x values, y values, success flags), sorted by x, rows filtered by ``where``."""
     sel = [r for r in rows if all(r[k] == str(v) for k, v in (where or {}).items())]
     sel.sort(key=lambda r: float(r[x]))

@@ -44,7 +44,8 @@ def gravity_gradient_bound(robot, samples: int = 2000) -> float:
 
 def panda() -> int:
     from fjrobots.control.baselines import MotorPD, RigidComputedTorque, motor_pd_gains
-    from fjrobots.simulation.sampled import realistic_metrics, simulate_sampled
+    from fjrobots.simulation.metrics import summary_metrics
+    from fjrobots.simulation.sampled import simulate_sampled
 
     robot = fjrobots.load_robot("panda", lock={"panda_finger_joint1": 0.0})
     sc6 = fjrobots.default_scenario(robot, t_final=6.0)
@@ -58,8 +59,8 @@ def panda() -> int:
 
     def rms(ctrl) -> str:
         r = simulate_sampled(sc6, loop, controller=ctrl, throw=False)
-        m = realistic_metrics(r, settle=3.0)
-        return f"{m['rms_error']:.3e}" if m["success"] else f"div. {r.t[-1]:.3g} s"
+        m = summary_metrics(r, settle=3.0)
+        return f"{m['rms_tracking_error']:.3e}" if m["success"] else f"div. {r.t[-1]:.3g} s"
 
     ratios, zetas = (0.5, 2, 8, 16, 32, 64), (0.3, 0.7, 1.0)
     print("\nmotor-pd, Kp = a Km, Kd = 2 zeta sqrt((Kp + Km) J): RMS err 3-6 s [rad]\n")

@@ -153,7 +153,7 @@ def panda(w: int) -> None:
             f"Euler filters need rate > 1/(2 tau3) = {0.5 / g.tau3:.0f} Hz.", ""]  # fmt: skip
     for r in lim:
         line = (f"URDF effort limits (87 / 12 N m), 1 kHz:\nsuccess {r['success']}, RMS "
-                f"{float(r['rms_error']):.3e} rad,\npeak |u| {float(r['peak_torque']):.1f} N m, "
+                f"{float(r['rms_tracking_error']):.3e} rad,\npeak |u| {float(r['peak_abs_torque']):.1f} N m, "
                 f"saturated {float(r['time_saturated_max']):.3f} s")  # fmt: skip
         print("panda " + line.replace("\n", " "))
         note.append(line)
@@ -202,7 +202,7 @@ def main(argv=None) -> int:
     for r in grid:
         i, j = rates.index(float(r["loop.rate"])), noises.index(float(r["loop.noise"]))
         if r["success"] == "True":
-            Z[i, j] = float(r["rms_error"])
+            Z[i, j] = float(r["rms_tracking_error"])
     a = ax[0, 0]
     im = a.imshow(np.log10(Z), origin="lower", aspect="auto", cmap="viridis")
     a.set_xticks(range(len(noises)), [f"{x:g}" for x in noises])

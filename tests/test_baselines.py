@@ -93,7 +93,7 @@ def test_cli_compare_controllers_writes_table_and_figure(tmp_path, capsys):
     assert (out / "compare.png").stat().st_size > 10_000
     data = json.loads((out / "compare.json").read_text())
     assert set(data["metrics"]) == {"dsc", "motor-pd"}
-    assert data["metrics"]["dsc"]["peak_torque"] <= 30.0
+    assert data["metrics"]["dsc"]["peak_abs_torque"] <= 30.0
     assert data["metrics"]["dsc"]["time_saturated_max"] > 0
 
 
@@ -139,17 +139,17 @@ def test_comparison_table_shows_no_steady_error_for_a_diverged_run():
 
     base = {
         "settle": 2.0,
-        "rms_error": 1e-3,
-        "max_error": 2e-3,
-        "max_error_all": 0.1,
-        "peak_torque": 10.0,
+        "rms_tracking_error": 1e-3,
+        "max_abs_tracking_error": 2e-3,
+        "max_abs_tracking_error_all": 0.1,
+        "peak_abs_torque": 10.0,
         "rms_torque": 1.0,
         "time_saturated_max": 0.0,
         "t_end": 10.0,
     }
     table = format_comparison_table({
         "a": {**base, "success": True},
-        "b": {**base, "rms_error": 7e-9, "success": False, "t_end": 0.03},
+        "b": {**base, "rms_tracking_error": 7e-9, "success": False, "t_end": 0.03},
     }, markdown=True)  # fmt: skip
     row_a, row_b = table.splitlines()[2:]
     assert "1.000e-03" in row_a
@@ -165,7 +165,7 @@ def test_cli_compare_controllers_runs_a_robot_with_a_locked_chain(tmp_path, caps
                "--out", str(out), "--quiet"])  # fmt: skip
     assert rc == 0
     data = json.loads((out / "compare.json").read_text())
-    assert all(len(m["rms_error_joint"]) == 7 and m["success"] for m in data["metrics"].values())
+    assert all(len(m["rms_tracking_error_joint"]) == 7 and m["success"] for m in data["metrics"].values())
     capsys.readouterr()
     rc = main(["compare-controllers", "panda", "--t-final", "0.02", "--out", str(out), "--quiet"])
     err = capsys.readouterr().err

@@ -141,7 +141,7 @@ def test_sampled_loop_uses_the_same_check():
     r = fj.simulate_sampled(s, fj.RealisticLoop(rate=1000.0), throw=False)
     assert r.status == "diverged" and r.divergence["reason"] == "error bound"
     assert r.t[-1] == 0.0 and r.divergence["joint"] == "joint3"  # 0.82 rad at t = 0
-    m = fj.simulation.realistic_metrics(r)
+    m = fj.simulation.summary_metrics(r)
     assert m["status"] == "diverged" and m["success"] is False
 
 

@@ -13,7 +13,7 @@ import pytest
 import fjrobots as fj
 from fjrobots.cli.paper import format_metrics_table
 from fjrobots.simulation.metrics import metric_windows
-from fjrobots.simulation.sampled import realistic_metrics
+from fjrobots.simulation.metrics import summary_metrics
 
 
 def result_with_known_error(T: float, N: int = 20001, kinds=None) -> fj.SimulationResult:
@@ -77,9 +77,9 @@ def test_windows_and_their_values_match_the_closed_form(T, settle, windows):
     assert "n/a" not in table and f"{a:g}-{b:g} s" in table
     assert f"{settle:g}-{settle:g} s" not in table
     # the sampled-loop metrics judge the same steady window
-    rm = realistic_metrics(result_with_known_error(T), settle=settle)
+    rm = summary_metrics(result_with_known_error(T), settle=settle)
     assert rm["settle"] == pytest.approx(a)
-    assert rm["rms_error_joint"] == pytest.approx(rms, rel=1e-4)
+    assert rm["rms_tracking_error_joint"] == pytest.approx(rms, rel=1e-4)
 
 
 def test_bad_settle_is_refused():

@@ -75,7 +75,7 @@ def test_saturated_run_never_exceeds_limit_and_plant_gets_the_clipped_torque(rob
     assert over.any()  # the paper's spike saturates: the test could fail
     np.testing.assert_allclose(res.time_saturated, 1e-3 * over.sum(axis=0))
     np.testing.assert_allclose(
-        fjrobots.simulation.realistic_metrics(res)["time_saturated"], res.time_saturated
+        fjrobots.simulation.summary_metrics(res)["time_saturated"], res.time_saturated
     )
     # independent check: integrate the plant alone under the recorded piecewise-constant u
     dyn, n = robot.create_dynamics(), 3

@@ -84,7 +84,7 @@ def test_sweep_writes_one_row_per_run_and_resumes(tmp_path):
     assert len(got) == 4 == len({r["key"] for r in got})
     assert {(float(r["gains.k1"]), float(r["loop.rate"])) for r in got} == {
         (100, 1000), (100, 2000), (130, 1000), (130, 2000)}  # fmt: skip
-    assert all(r["success"] == "True" and float(r["rms_error"]) > 0 for r in got)
+    assert all(r["success"] == "True" and float(r["rms_tracking_error"]) > 0 for r in got)
     # a bigger grid over the same file only runs the new points
     spec2 = SweepSpec(t_final=0.05, settle=0.02, axes=(
         parse_parameter("gains.k1=100,130,160"), parse_parameter("loop.rate=1000,2000")))  # fmt: skip
@@ -101,8 +101,8 @@ def test_ideal_controller_is_the_continuous_loop(tmp_path):
     spec = SweepSpec(t_final=0.05, settle=0.02, axes=(parse_parameter("controller=ideal"),))
     run_sweep(spec, out, workers=0, progress=False)
     ideal = fjrobots.simulate(fjrobots.paper_scenario(t_final=0.05))
-    m = fjrobots.simulation.realistic_metrics(ideal, settle=0.02)
-    assert float(rows(out)[0]["rms_error"]) == pytest.approx(m["rms_error"], rel=1e-12)
+    m = fjrobots.simulation.summary_metrics(ideal, settle=0.02)
+    assert float(rows(out)[0]["rms_tracking_error"]) == pytest.approx(m["rms_tracking_error"], rel=1e-12)
     spec = SweepSpec(t_final=0.05, axes=(parse_parameter("controller=ideal"),),
                      fixed={"loop.rate": 2000.0})  # fmt: skip
     run_sweep(spec, tmp_path / "j.csv", workers=0, progress=False)
@@ -171,12 +171,12 @@ def test_sweep_on_a_dask_cluster_writes_rows_and_resumes(tmp_path):
         assert c == {"total": 2, "skipped": 0, "ran": 2, "diverged": 0}
         got = rows(out)
         assert {float(r["gains.k1"]) for r in got} == {100.0, 130.0}
-        assert all(r["success"] == "True" and float(r["rms_error"]) > 0 for r in got)
+        assert all(r["success"] == "True" and float(r["rms_tracking_error"]) > 0 for r in got)
         # the same rows as in this process
         local = tmp_path / "l.csv"
         run_sweep(spec, local, workers=0, progress=False)
-        by_key = {r["key"]: r["rms_error"] for r in rows(local)}
-        assert {r["key"]: r["rms_error"] for r in got} == by_key
+        by_key = {r["key"]: r["rms_tracking_error"] for r in rows(local)}
+        assert {r["key"]: r["rms_tracking_error"] for r in got} == by_key
         # resume through the CLI with the scheduler's address: only the new point runs
         assert main(["sweep", "-p", "gains.k1=100,130,160", "--t-final", "0.05", "--settle",
                      "0.02", "--dask", cluster.scheduler_address, "--quiet",

@@ -20,7 +20,7 @@ from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.result import SimulationResult
 
 __all__ = ["DEFAULT_SETTLE", "compute_metrics", "effort_limit_excess", "max_abs_over",
-           "metric_windows", "rms_over", "task_space_metrics", "window_label"]  # fmt: skip
+           "metric_windows", "rms_over", "summary_metrics", "task_space_metrics", "window_label"]  # fmt: skip
 
 #: Default settling time [s]: errors are judged after it (the paper's figures: 2 s).
 DEFAULT_SETTLE = 2.0
@@ -125,6 +125,44 @@ def compute_metrics(result: SimulationResult, *, settle: float = DEFAULT_SETTLE)
         "wall_time": float(result.stats.get("wall_time", float("nan"))),
         "method": result.stats.get("method"),
         "nfev": result.stats.get("nfev"),
+    }
+
+
+def summary_metrics(result: SimulationResult, *, settle: float = DEFAULT_SETTLE) -> dict:
+    """The run in a few numbers over all joints, for tables, comparisons and sweep rows; the
+    same quantities and names as :func:`compute_metrics`, aggregated over the joints, judged on
+    its steady window (:func:`metric_windows`: [settle, T], or the second half of a run no
+    longer than ``settle``). JSON-ready.
+
+    Keys: ``rms_tracking_error`` (RMS of q - q_d over all joints, steady window) [rad or m],
+    ``max_abs_tracking_error`` (max over joints, steady window), ``max_abs_tracking_error_all``
+    (from t = 0), ``peak_abs_torque`` (max |u| over joints and time) [N m or N],
+    ``rms_torque`` (RMS of u over all joints, whole run), ``time_saturated`` (per joint [s],
+    a sampled run's) and ``time_saturated_max`` [s], per joint ``rms_tracking_error_joint``
+    and ``peak_abs_torque_joint``, ``settle`` (the window's start), ``success``, ``status``.
+    """
+    t, e, u = result.t, result.tracking_error, result.u
+    T = float(t[-1])
+    t0 = metric_windows(T, settle)["steady"][0] if T > 0 else 0.0
+    m = t >= t0
+    rms_j = rms_over(t, e, t0, T)
+    rms_u = rms_over(t, u, 0.0, T)
+    sat = getattr(result, "time_saturated", None)
+    sat = np.zeros(result.n) if sat is None else np.asarray(sat)
+    return {
+        "settle": t0,
+        "rms_tracking_error": (float(np.sqrt(np.mean(rms_j**2))) if rms_j is not None
+                               else float("nan")),  # fmt: skip
+        "max_abs_tracking_error": float(np.abs(e[m]).max()),
+        "max_abs_tracking_error_all": float(np.abs(e).max()),
+        "peak_abs_torque": float(np.abs(u).max()),
+        "rms_torque": float(np.sqrt(np.mean(rms_u**2))) if rms_u is not None else float("nan"),
+        "time_saturated_max": float(sat.max()),
+        "time_saturated": [float(x) for x in sat],
+        "rms_tracking_error_joint": None if rms_j is None else [float(x) for x in rms_j],
+        "peak_abs_torque_joint": [float(x) for x in np.abs(u).max(axis=0)],
+        "success": bool(result.success),
+        "status": result.status,
     }
 
 

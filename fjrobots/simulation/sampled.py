@@ -41,8 +41,7 @@ from fjrobots.reference.cartesian import task_space_series
 from fjrobots.reference.joint import SoftStartReference
 from fjrobots.simulation.controllers import build_controller, resolve_torque_limit
 from fjrobots.simulation.divergence import DivergenceMonitor
-from fjrobots.simulation.metrics import metric_windows, rms_over
-from fjrobots.simulation.result import SampledResult, SimulationResult
+from fjrobots.simulation.result import SampledResult
 from fjrobots.simulation.scenario import Scenario
 from fjrobots.simulation.simulate import progress_reporter, run_metadata, run_outcome
 
@@ -51,7 +50,6 @@ __all__ = [
     "RealisticLoop",
     "SampledResult",
     "check_start_torque",
-    "realistic_metrics",
     "simulate_sampled",
 ]
 
@@ -611,41 +609,3 @@ def check_start_torque(limit: np.ndarray | None, plant, q0: np.ndarray) -> None:
             f"{abs(G[i]):.4g} N m that gravity needs at the start pose (|G(q0)|); raise the "
             "limit or start from a pose the actuators can hold."
         )
-
-
-
-def realistic_metrics(result: SimulationResult, *, settle: float = 2.0) -> dict:
-    """Summary numbers for comparisons and sweeps, JSON-ready.
-
-    Keys: ``rms_error`` (RMS of |q - q_d| over all joints after ``settle`` s) [rad],
-    ``max_error`` (max over joints and time after ``settle``) [rad], ``max_error_all``
-    (from t = 0), ``peak_torque`` (max |u| over joints and time) [N m], ``rms_torque`` (RMS of
-    u over all joints, whole run) [N m], ``time_saturated`` (per joint [s]) and
-    ``time_saturated_max`` [s], per-joint ``rms_error_joint`` and ``peak_torque_joint``,
-    ``success``, ``status``. The window after settling is the steady window of
-    :func:`fjrobots.simulation.metrics.metric_windows` (the one ``compute_metrics`` uses):
-    [settle, T], or the second half of a run no longer than ``settle``.
-    """
-    t, e, u = result.t, result.tracking_error, result.u
-    T = float(t[-1])
-    t0 = metric_windows(T, settle)["steady"][0] if T > 0 else 0.0
-    m = t >= t0
-    rms_j = rms_over(t, e, t0, T)
-    rms_u = rms_over(t, u, 0.0, T)
-    sat = getattr(result, "time_saturated", None)
-    sat = np.zeros(result.n) if sat is None else np.asarray(sat)
-    return {
-        "settle": t0,
-        "rms_error": float(np.sqrt(np.mean(rms_j**2))) if rms_j is not None else float("nan"),
-        "max_error": float(np.abs(e[m]).max()),
-        "max_error_all": float(np.abs(e).max()),
-        "peak_torque": float(np.abs(u).max()),
-        "rms_torque": float(np.sqrt(np.mean(rms_u**2))) if rms_u is not None else float("nan"),
-        "time_saturated_max": float(sat.max()),
-        "time_saturated": [float(x) for x in sat],
-        "rms_error_joint": None if rms_j is None else [float(x) for x in rms_j],
-        "peak_torque_joint": [float(x) for x in np.abs(u).max(axis=0)],
-        "success": bool(result.success),
-        "status": result.status,
-    }
-

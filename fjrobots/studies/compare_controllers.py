@@ -4,12 +4,8 @@ from __future__ import annotations
 
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.controllers import CONTROLLERS
-from fjrobots.simulation.sampled import (
-    RealisticLoop,
-    SampledResult,
-    realistic_metrics,
-    simulate_sampled,
-)
+from fjrobots.simulation.metrics import summary_metrics
+from fjrobots.simulation.sampled import RealisticLoop, SampledResult, simulate_sampled
 from fjrobots.simulation.scenario import Scenario
 
 __all__ = ["compare_controllers", "format_comparison_table"]
@@ -38,7 +34,7 @@ def compare_controllers(
     for c in names:
         r = simulate_sampled(scenario, loop, controller=c, throw=False, progress=progress)
         results[c] = r
-        metrics[c] = realistic_metrics(r, settle=settle)
+        metrics[c] = summary_metrics(r, settle=settle)
         metrics[c]["message"] = r.message
         metrics[c]["t_end"] = float(r.t[-1])
     return results, metrics
@@ -63,11 +59,11 @@ def format_comparison_table(metrics: dict[str, dict], *, markdown: bool = False)
     for name, m in metrics.items():
         note = "" if m["success"] else f"diverged at {m['t_end']:.3g} s"
         # a diverged run has no steady state: its window errors would be of its last moments
-        rms, mx = ((f"{m['rms_error']:.3e}", f"{m['max_error']:.3e}") if m["success"]
+        rms, mx = ((f"{m['rms_tracking_error']:.3e}", f"{m['max_abs_tracking_error']:.3e}") if m["success"]
                    else ("-", "-"))  # fmt: skip
         rows.append((
-            name, rms, mx, f"{m['max_error_all']:.3e}",
-            f"{m['peak_torque']:.3e}", f"{m['rms_torque']:.3e}",
+            name, rms, mx, f"{m['max_abs_tracking_error_all']:.3e}",
+            f"{m['peak_abs_torque']:.3e}", f"{m['rms_torque']:.3e}",
             f"{m['time_saturated_max']:.3f}", note,
         ))  # fmt: skip
     if markdown:

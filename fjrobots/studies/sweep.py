@@ -73,8 +73,8 @@ __all__ = [
 
 #: Metric columns of the CSV, after ``key`` and the parameters.
 METRIC_COLUMNS = (
-    "success", "status", "rms_error", "max_error", "max_error_all", "peak_torque", "rms_torque",
-    "time_saturated_max", "rms_error_joint", "wall_time", "message",
+    "success", "status", "rms_tracking_error", "max_abs_tracking_error", "max_abs_tracking_error_all", "peak_abs_torque", "rms_torque",
+    "time_saturated_max", "rms_tracking_error_joint", "wall_time", "message",
 )  # fmt: skip
 
 _INT_FIELDS = {"loop.counts_per_rev", "loop.delay", "loop.seed", "loop.substeps"}
@@ -307,7 +307,8 @@ def run_one(spec_scenario, t_final: float, settle: float, params: dict) -> dict:
     import time
 
     from fjrobots.simulation.presets import scenario_by_name
-    from fjrobots.simulation.sampled import realistic_metrics, simulate_sampled
+    from fjrobots.simulation.metrics import summary_metrics
+    from fjrobots.simulation.sampled import simulate_sampled
 
     t0 = time.perf_counter()
     row: dict[str, object] = {"key": run_key(params), **params}
@@ -329,9 +330,9 @@ def run_one(spec_scenario, t_final: float, settle: float, params: dict) -> dict:
             res = simulate(sc, throw=False)
         else:
             res = simulate_sampled(sc, loop, controller=controller, throw=False)
-        m = realistic_metrics(res, settle=settle)
+        m = summary_metrics(res, settle=settle)
         row.update({k: m[k] for k in METRIC_COLUMNS if k in m})
-        row["rms_error_joint"] = ";".join(f"{x:.6g}" for x in (m["rms_error_joint"] or []))
+        row["rms_tracking_error_joint"] = ";".join(f"{x:.6g}" for x in (m["rms_tracking_error_joint"] or []))
         row["message"] = res.message
     except FJRobotsError as e:
         row.update(success=False, status="error", message=f"error: {e}")
