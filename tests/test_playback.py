@@ -8,11 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import re
-import selectors
 import signal
 import socket
-import subprocess
-import sys
 import tempfile
 import time
 import warnings
@@ -20,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from playback_support import T_SHORT
+from playback_support import T_SHORT, start_play
 
 pytest.importorskip("meshcat", reason='playback needs meshcat: pip install "fjrobots[viz]"')
 psutil = pytest.importorskip("psutil")
@@ -210,25 +207,6 @@ def _port_is_free(port: int) -> bool:
     return True
 
 
-def _start_play(path, *extra):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "fjrobots", "play", str(path), *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
-    )  # fmt: skip
-    sel = selectors.DefaultSelector()
-    sel.register(proc.stdout, selectors.EVENT_READ)
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline:
-        if sel.select(timeout=1.0):
-            line = proc.stdout.readline()
-            if line.startswith("meshcat viewer: http://"):
-                return proc, line.split(": ", 1)[1].strip()
-            if not line and proc.poll() is not None:
-                break
-    proc.kill()
-    pytest.fail(f"`fjrobots play` printed no URL: {proc.communicate()[1][-2000:]}")
-
-
 def _servers_of(proc) -> list[psutil.Process]:
     kids = psutil.Process(proc.pid).children(recursive=True)
     servers = [k for k in kids if "meshcat_bridge" in " ".join(k.cmdline())]
@@ -238,7 +216,7 @@ def _servers_of(proc) -> list[psutil.Process]:
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupted_playback_leaves_no_server(short_result_path, sig):
-    proc, url = _start_play(short_result_path, "--loop")
+    proc, url = start_play(short_result_path, "--loop")
     try:
         servers = _servers_of(proc)
         ports = set().union(*(_listening_ports(s) for s in servers))
@@ -259,7 +237,7 @@ def test_interrupted_playback_leaves_no_server(short_result_path, sig):
 
 
 def test_server_dies_with_a_killed_parent(short_result_path):
-    proc, _ = _start_play(short_result_path, "--loop")
+    proc, _ = start_play(short_result_path, "--loop")
     servers = _servers_of(proc)
     proc.kill()  # SIGKILL: no Python cleanup runs; the kernel's parent-death signal must
     proc.wait(timeout=30)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import ipaddress
-import selectors
 import subprocess
 import sys
 import time
@@ -18,32 +17,14 @@ from pathlib import Path
 
 import pytest
 
+from playback_support import start_play
+
 from fjrobots.cli import main
 
 REPO = Path(__file__).resolve().parent.parent
 
 
 # ------------------------------------------------------------------ 1. the viewer on loopback
-
-
-def _start_play(path, *extra):
-    """`fjrobots play PATH --loop ...` as a subprocess; (process, URL, stderr lines so far)."""
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "fjrobots", "play", str(path), "--loop", *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
-    )  # fmt: skip
-    sel = selectors.DefaultSelector()
-    sel.register(proc.stdout, selectors.EVENT_READ)
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline:
-        if sel.select(timeout=1.0):
-            line = proc.stdout.readline()
-            if line.startswith("meshcat viewer: http://"):
-                return proc, line.split(": ", 1)[1].strip()
-            if not line and proc.poll() is not None:
-                break
-    proc.kill()
-    pytest.fail(f"`fjrobots play` printed no URL: {proc.communicate()[1][-2000:]}")
 
 
 def _listening_addresses(proc) -> set[tuple[str, int]]:
@@ -68,7 +49,7 @@ def _stop(proc) -> str:
 
 def test_the_live_viewer_listens_on_loopback_only(short_result_path):
     pytest.importorskip("meshcat")
-    proc, url = _start_play(short_result_path)
+    proc, url = start_play(short_result_path, "--loop")
     try:
         addrs = _listening_addresses(proc)
     finally:
@@ -82,7 +63,7 @@ def test_the_live_viewer_listens_on_loopback_only(short_result_path):
 
 def test_play_host_shares_the_viewer_with_a_warning(short_result_path):
     pytest.importorskip("meshcat")
-    proc, url = _start_play(short_result_path, "--host", "0.0.0.0")
+    proc, url = start_play(short_result_path, "--loop", "--host", "0.0.0.0")
     try:
         addrs = _listening_addresses(proc)
     finally:
