@@ -30,7 +30,7 @@ def main() -> None:
 
     rng = np.random.default_rng(0)
     rows = []
-    model = fj.model.load_urdf(fj.model.paper_urdf_path()).model
+    model = fj.model.load_rigid_model(fj.model.paper_urdf_path()).model
     data = model.createData()
     q, v, tau = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
     floor = (2 * per_call_us(lambda: pin.aba(model, data, q, v, tau))

@@ -71,7 +71,7 @@ def test_analytic_run_is_drawn_with_the_bundled_arm(short_result):
 
 
 def test_a_vanished_urdf_falls_back_with_a_warning(short_result):
-    meta = {**short_result.metadata, "source": "/nonexistent/arm.urdf"}
+    meta = {**short_result.metadata, "source": "/nonexistent/arm.urdf", "robot_spec": None}
     with pytest.warns(UserWarning, match="is gone"):
         g = robot_geometry(dataclasses.replace(short_result, metadata=meta))
     assert g.source == str(paper_urdf_path())
@@ -88,10 +88,11 @@ def test_a_urdf_of_another_robot_is_refused(short_result, tmp_path):
 
 
 def test_a_run_of_unknown_robot_asks_for_its_urdf(short_result):
-    meta = {**short_result.metadata, "source": "", "n": 2}
-    two = dataclasses.replace(short_result, q=short_result.q[:, :2], metadata=meta)
-    with pytest.raises(ModelLoadError, match="--urdf"):
-        robot_geometry(two)
+    for spec in (None, short_result.metadata["robot_spec"]):  # no record; a record of 3 joints
+        meta = {**short_result.metadata, "source": "", "n": 2, "robot_spec": spec}
+        two = dataclasses.replace(short_result, q=short_result.q[:, :2], metadata=meta)
+        with pytest.raises(ModelLoadError, match="--urdf"):
+            robot_geometry(two)
 
 
 def test_missing_mesh_warns_and_keeps_the_primitives(short_result, tmp_path):

@@ -17,13 +17,13 @@ def random_states(rng, k=20):
 
 @pytest.fixture(scope="module")
 def dyns():
-    p = fj.model.load_urdf(fj.model.paper_urdf_path()).create_dynamics()
+    p = fj.model.load_rigid_model(fj.model.paper_urdf_path()).create_dynamics()
     a = fj.model.ThreeLinkArmModel().create_dynamics()
     return p, a
 
 
 def test_urdf_holds_table_1():
-    m = fj.model.load_urdf(fj.model.paper_urdf_path()).model
+    m = fj.model.load_rigid_model(fj.model.paper_urdf_path()).model
     for i in range(3):
         I = m.inertias[i + 1]
         assert I.mass == pytest.approx(PAPER_MASSES[i])
@@ -52,7 +52,7 @@ def test_pinocchio_equals_appendix_ii(dyns, rng):
 
 def test_gravity_is_gradient_of_potential_energy(dyns, rng):
     """G = dV/dq with V from Pinocchio's own potential energy (independent of RNEA)."""
-    model = fj.model.load_urdf(fj.model.paper_urdf_path()).model
+    model = fj.model.load_rigid_model(fj.model.paper_urdf_path()).model
     data = model.createData()
     p, _ = dyns
     h = 1e-6
@@ -89,7 +89,7 @@ def test_property_2_christoffel_symmetry(dyns, rng, backend):
 
 def test_mass_matrix_is_hessian_of_kinetic_energy(dyns, rng):
     """M from CRBA against the Hessian (in v) of Pinocchio's kinetic energy: independent paths."""
-    model = fj.model.load_urdf(fj.model.paper_urdf_path()).model
+    model = fj.model.load_rigid_model(fj.model.paper_urdf_path()).model
     data = model.createData()
     p, _ = dyns
     for q, _, _ in random_states(rng, 5):

@@ -273,13 +273,17 @@ def test_a_result_cannot_point_play_at_any_urdf(tmp_path, short_result, capsys):
     elsewhere.mkdir()
     _secret_mesh(elsewhere)
     urdf = _mesh_urdf(elsewhere, "secret.obj")
-    meta = {**short_result.metadata, "source": str(urdf)}
-    res = dataclasses.replace(short_result, metadata=meta).save(tmp_path / "run" / "result.npz")
     page = tmp_path / "page.html"
-    assert main(["play", str(res), "--html", str(page), *RAW]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"--urdf {urdf}" in err, err
-    assert not page.exists()
+    spec = {"source": str(urdf), "urdf": str(urdf), "lock": {}, "root": None, "tip": None}
+    for i, changes in enumerate(({"source": str(urdf), "robot_spec": None},  # the URDF named
+                                 {"robot_spec": spec})):  # the loader's record  # fmt: skip
+        meta = {**short_result.metadata, **changes}
+        res = dataclasses.replace(short_result, metadata=meta).save(
+            tmp_path / f"run{i}" / "result.npz")  # fmt: skip
+        assert main(["play", str(res), "--html", str(page), *RAW]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"--urdf {urdf}" in err, err
+        assert not page.exists()
     assert main(["play", str(res), "--html", str(page), "--urdf", str(urdf), *RAW]) == 0
     assert SECRET in _embedded_bytes(page.read_text())
 

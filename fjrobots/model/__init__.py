@@ -19,7 +19,6 @@ _EXPORTS = {
     "PinocchioModel": "fjrobots.model.rigid_body",
     "RigidBodyDynamics": "fjrobots.model.rigid_body",
     "RigidBodyModel": "fjrobots.model.rigid_body",
-    "load_urdf": "fjrobots.model.urdf",
     "paper_urdf_path": "fjrobots.model.urdf",
 }
 
@@ -39,7 +38,6 @@ __all__ = [
     "joint_units",
     "load_rigid_model",
     "load_robot",
-    "load_urdf",
     "paper_urdf_path",
     "serial_chain_urdf",
     "write_serial_chain_urdf",

@@ -33,7 +33,6 @@ __all__ = [
     "check_inertia",
     "check_urdf_tree",
     "check_urdf_values",
-    "load_urdf",
     "paper_urdf_path",
     "parse_xml",
     "quiet_stderr",
@@ -331,24 +330,6 @@ def _check_inertial(link: ET.Element, joint: str, source: str) -> None:
         raise ModelLoadError(
             f"{source}: link {name!r} has mass {mass:g} kg; every moving link needs a mass > 0."
         )
-
-
-def load_urdf(path: str | os.PathLike) -> PinocchioModel:
-    """Load and check a URDF of a serial chain with a fixed base.
-
-    Args:
-        path: URDF file. Meshes it names are never opened.
-
-    Raises:
-        ModelLoadError: the file is missing, not XML, not a URDF, or structurally broken.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise ModelLoadError(f"URDF file not found: {str(p)!r}. Check the path.")
-    root = parse_xml(p)
-    check_urdf_tree(root, str(p))
-    xml = ET.tostring(root, encoding="unicode")
-    return build_pinocchio_model(xml, source=str(p))
 
 
 def build_pinocchio_model(xml: str, *, source: str, notes: tuple[str, ...] = ()) -> PinocchioModel:

@@ -255,9 +255,10 @@ def paper_robot(
             )
         rigid = ThreeLinkArmModel()
     elif backend == "pinocchio":
-        from fjrobots.model.urdf import load_urdf, paper_urdf_path
+        from fjrobots.model.loading import load_rigid_model
+        from fjrobots.model.urdf import paper_urdf_path
 
-        rigid = load_urdf(paper_urdf_path() if urdf is None else urdf)
+        rigid = load_rigid_model(paper_urdf_path() if urdf is None else urdf)
     else:
         raise InvalidParameterError(
             f"backend {backend!r} is unknown; choose 'pinocchio' or 'analytic'."

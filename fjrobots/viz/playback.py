@@ -130,7 +130,8 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
         ModelLoadError: no usable URDF, a URDF of a different robot than the result's, a
             metadata URDF outside those folders, a mesh outside the URDF's roots.
     """
-    from fjrobots.model.urdf import load_urdf, paper_urdf_path
+    from fjrobots.model.loading import load_rigid_model
+    from fjrobots.model.urdf import paper_urdf_path
 
     meta = result.metadata
     n = result.n
@@ -160,7 +161,7 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
                 )
             path = paper_urdf_path()
         check_metadata_urdf(path, trusted_dirs)
-    rigid = load_urdf(path)
+    rigid = load_rigid_model(path)
     names = list(rigid.joint_names)
     want = result.joint_names
     if len(names) != n or (meta.get("joint_names") and names != list(want)):
@@ -220,7 +221,7 @@ def _geometry_from_record(result: SimulationResult, record: dict,
 
     model, geom, dropped = model_from_record(record)
     names = list(model.names[1:])
-    if names != result.joint_names:
+    if names != result.joint_names or len(names) != result.n:
         raise ModelLoadError(f"the result's Pinocchio model has joints {names}, its series "
                              f"{result.joint_names}; the file is inconsistent.")  # fmt: skip
     if dropped:
@@ -292,7 +293,7 @@ def _geometry_from_spec(result: SimulationResult, spec: dict, package_dirs=None,
     else:
         model = full
     names = list(model.names[1:])
-    if names != result.joint_names:
+    if names != result.joint_names or len(names) != result.n:
         raise ModelLoadError(
             f"{spec.get('source')!r} now loads with joints {names}, but the result's are "
             f"{result.joint_names}; the robot description changed since the run. Pass the "
