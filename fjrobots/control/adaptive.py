@@ -46,7 +46,12 @@ from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.gains import Gains
 from fjrobots.control.inertial import InertialProjection, pseudo_inertia
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
-from fjrobots.control.realtime import check_step_time
+from fjrobots.control.realtime import (
+    check_reference_joints,
+    check_step_time,
+    control_period,
+    measured_positions,
+)
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioDynamics, PinocchioModel
@@ -203,16 +208,13 @@ class AdaptiveDSC:
                 "dsc-adaptive needs a Pinocchio model (it uses Pinocchio's joint-torque "
                 f"regressor); this robot's backend is {robot.backend!r}. Use backend 'pinocchio'."
             )
-        if reference.n != robot.n:
-            raise InvalidParameterError(
-                f"The reference has {reference.n} joints but the robot has {robot.n}."
-            )
+        check_reference_joints(robot, reference)
         a = AdaptationGains() if adaptation is None else adaptation
         if not isinstance(a, AdaptationGains):
             raise InvalidParameterError("adaptation must be a fjrobots.control.AdaptationGains.")
         self.robot, self.gains, self.reference, self.adaptation = robot, gains, reference, a
         self.n = n = robot.n
-        self.dt = 1.0 / positive_scalar(rate, "rate")
+        self.dt = control_period(rate)
         self.p = 10 + n
         self.observe_applied = bool(observe_applied)
         self.est_robot = _EstimatedRobot(robot)
@@ -341,12 +343,7 @@ class AdaptiveDSC:
     def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
         """Advance to ``t`` [s] (forward Euler, inputs held) and return u [N m] (n,)."""
         t = check_step_time(self._t, t)
-        q = np.asarray(q_meas, dtype=float)
-        qm = np.asarray(qm_meas, dtype=float)
-        if q.shape != (self.n,) or qm.shape != (self.n,):
-            raise InvalidParameterError(
-                f"q_meas and qm_meas must have shape ({self.n},); got {q.shape} and {qm.shape}."
-            )
+        q, qm = measured_positions(self.n, q_meas, qm_meas)
         if t > self._t:
             m = max(1, math.ceil((t - self._t) / self.dt - 1e-9))
             h = (t - self._t) / m

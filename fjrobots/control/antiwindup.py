@@ -40,7 +40,12 @@ from fjrobots._validation import ArrayLike, per_joint, vector
 from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.gains import Gains
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
-from fjrobots.control.realtime import check_step_time
+from fjrobots.control.realtime import (
+    check_reference_joints,
+    check_step_time,
+    control_period,
+    measured_positions,
+)
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.reference.joint import Reference, ReferenceSample
 
@@ -172,16 +177,10 @@ class AntiWindupDSC:
         rate_limit: ArrayLike | None = None,
         aw_ratio: float = DEFAULT_AW_RATIO,
     ) -> None:
-        if reference.n != robot.n:
-            raise InvalidParameterError(
-                f"The reference has {reference.n} joints but the robot has {robot.n}."
-            )
-        r = float(rate)
-        if not (math.isfinite(r) and r > 0):
-            raise InvalidParameterError(f"rate is {rate!r}; the control rate must be > 0 Hz.")
+        check_reference_joints(robot, reference)
         self.robot, self.gains, self.reference = robot, gains, reference
         self.n = n = robot.n
-        self.dt = 1.0 / r
+        self.dt = control_period(rate)
         self.observer = VelocityObserver(robot, gains)
         self.law = AntiWindupLaw(robot, gains, aw_ratio=aw_ratio)
         self.torque_limit = _limits(torque_limit, n, "torque_limit", "N m")
@@ -257,12 +256,7 @@ class AntiWindupDSC:
         """Advance to ``t`` [s] and return the command u_c [N m] (n,) for the new
         measurement (:attr:`limited` is the same within the limits)."""
         t = check_step_time(self._t, t)
-        q = np.array(q_meas, dtype=float)
-        qm = np.array(qm_meas, dtype=float)
-        if q.shape != (self.n,) or qm.shape != (self.n,):
-            raise InvalidParameterError(
-                f"q_meas and qm_meas must have shape ({self.n},); got {q.shape} and {qm.shape}."
-            )
+        q, qm = measured_positions(self.n, q_meas, qm_meas)
         if t > self._t:
             self._advance(self._t, t)
             self._u_prev = self._u

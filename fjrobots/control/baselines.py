@@ -36,8 +36,7 @@ import numpy as np
 
 from fjrobots._validation import ArrayLike, per_joint, positive_scalar, vector
 from fjrobots.control.observer import ObserverEstimate
-from fjrobots.control.realtime import RealTimeDSC, check_step_time
-from fjrobots.exceptions import InvalidParameterError
+from fjrobots.control.realtime import RealTimeDSC, check_reference_joints, check_step_time
 from fjrobots.reference.joint import Reference
 
 if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
@@ -135,10 +134,7 @@ class _MotorSideBase:
     uses_true_velocity = False
 
     def __init__(self, robot: FlexibleJointRobot, reference: Reference, *, tau_v: float) -> None:
-        if reference.n != robot.n:
-            raise InvalidParameterError(
-                f"The reference has {reference.n} joints but the robot has {robot.n}."
-            )
+        check_reference_joints(robot, reference)
         self.robot, self.reference, self.n = robot, reference, robot.n
         self._dyn = robot.create_dynamics()
         self._filt = _MotorVelocityFilter(self.n, tau_v)

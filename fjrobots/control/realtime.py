@@ -82,7 +82,10 @@ __all__ = [
     "FAST_COLUMNS",
     "RealTimeController",
     "RealTimeDSC",
+    "check_reference_joints",
     "check_step_time",
+    "control_period",
+    "measured_positions",
     "fast_path_maps",
 ]
 
@@ -141,7 +144,27 @@ class RealTimeController(Protocol):
         records them as time series); ``{}`` for a controller with a fixed model."""
 
 
-def _period(rate: float) -> float:
+def check_reference_joints(robot, reference) -> None:
+    """Refuse a reference whose joint count is not the robot's."""
+    if reference.n != robot.n:
+        raise InvalidParameterError(
+            f"The reference has {reference.n} joints but the robot has {robot.n}."
+        )
+
+
+def measured_positions(n: int, q_meas, qm_meas) -> tuple[np.ndarray, np.ndarray]:
+    """The measured link and motor positions [rad] as float arrays of shape (n,) each."""
+    q = np.array(q_meas, dtype=float)
+    qm = np.array(qm_meas, dtype=float)
+    if q.shape != (n,) or qm.shape != (n,):
+        raise InvalidParameterError(
+            f"q_meas and qm_meas must have shape ({n},); got {q.shape} and {qm.shape}."
+        )
+    return q, qm
+
+
+def control_period(rate: float) -> float:
+    """The control period 1/rate [s] of a rate [Hz] > 0."""
     try:
         r = float(rate)
     except (TypeError, ValueError) as e:
@@ -195,13 +218,10 @@ class RealTimeDSC:
             )
         if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
             raise InvalidParameterError(f"substeps is {substeps!r}; it must be an integer >= 1.")
-        if reference.n != robot.n:
-            raise InvalidParameterError(
-                f"The reference has {reference.n} joints but the robot has {robot.n}."
-            )
+        check_reference_joints(robot, reference)
         self.robot, self.gains, self.reference = robot, gains, reference
         self.n = robot.n
-        self.dt = _period(rate)
+        self.dt = control_period(rate)
         self.discretisation = discretisation
         self.substeps = int(substeps)
         self.observer = VelocityObserver(robot, gains)
@@ -306,12 +326,7 @@ class RealTimeDSC:
     def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
         """Advance to ``t`` [s] and return the torque u [N m] (n,) for the new measurement."""
         t = check_step_time(self._t, t)
-        q = np.asarray(q_meas, dtype=float)
-        qm = np.asarray(qm_meas, dtype=float)
-        if q.shape != (self.n,) or qm.shape != (self.n,):
-            raise InvalidParameterError(
-                f"q_meas and qm_meas must have shape ({self.n},); got {q.shape} and {qm.shape}."
-            )
+        q, qm = measured_positions(self.n, q_meas, qm_meas)
         if self._live == "fast":
             u = self._fp.step(self._t, t, q, qm, self.dt, self.substeps)
             self._t = t

@@ -349,19 +349,23 @@ def _user_locks(tree: _Tree, lock: Mapping[str, float] | None, label: str) -> di
                 f"{label}: joint {name!r} is {tree.jtype(name)}; only one-coordinate joints "
                 "can be locked at a value. Choose root below it instead."
             )
-        try:
-            v = float(value)
-        except (TypeError, ValueError) as e:
-            raise InvalidParameterError(
-                f"lock value of joint {name!r} is {value!r}; it must be a number [rad or m]."
-            ) from e
-        lo, hi = tree.limits(name)
-        if not np.isfinite(v) or not lo - 1e-12 <= v <= hi + 1e-12:
-            raise InvalidParameterError(
-                f"lock value {v:g} of joint {name!r} is outside its limits [{lo:g}, {hi:g}]."
-            )
-        locks[name] = v
+        locks[name] = _lock_value(name, value, *tree.limits(name))
     return locks
+
+
+def _lock_value(name: str, value, lo: float, hi: float) -> float:
+    """The value [rad or m] a joint is locked at, checked: a finite number in [lo, hi]."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as e:
+        raise InvalidParameterError(
+            f"lock value of joint {name!r} is {value!r}; it must be a number [rad or m]."
+        ) from e
+    if not np.isfinite(v) or not lo - 1e-12 <= v <= hi + 1e-12:
+        raise InvalidParameterError(
+            f"lock value {v:g} of joint {name!r} is outside its limits [{lo:g}, {hi:g}]."
+        )
+    return v
 
 
 def _choose_root(tree: _Tree, src: RobotSource, root, tip, locks: dict, notes: list):
@@ -723,18 +727,8 @@ def _from_pinocchio(source, visual_model, lock, root, tip) -> PinocchioModel:
             raise ModelLoadError(f"{label}: joint {name!r} has {model.nqs[jid]} coordinates; "
                                  "only 1-coordinate joints can be locked at a value.")  # fmt: skip
         i = model.idx_qs[jid]
-        try:
-            v = float(value)
-        except (TypeError, ValueError) as e:
-            raise InvalidParameterError(
-                f"lock value of joint {name!r} is {value!r}; it must be a number [rad or m]."
-            ) from e
-        lo, hi = model.lowerPositionLimit[i], model.upperPositionLimit[i]
-        if not np.isfinite(v) or not lo - 1e-12 <= v <= hi + 1e-12:
-            raise InvalidParameterError(
-                f"lock value {v:g} of joint {name!r} is outside its limits [{lo:g}, {hi:g}]."
-            )
-        q_ref[i] = v
+        q_ref[i] = _lock_value(name, value, model.lowerPositionLimit[i],
+                              model.upperPositionLimit[i])  # fmt: skip
         ids.append(jid)
     if ids:
         asked = ", ".join(f"{k}={float(v):g}" for k, v in lock.items())
