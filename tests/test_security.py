@@ -619,3 +619,87 @@ def test_simulate_refuses_an_outside_mesh_before_the_run(tmp_path, monkeypatch, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "../secret.obj" in err and "outside" in err, err
     assert not out.exists()
+
+
+def _saved_pinocchio_run(tmp_path):
+    """A saved result of the paper arm given as Pinocchio objects, and its npz contents."""
+    import json
+
+    import numpy as np
+    import pinocchio as pin
+
+    from fjrobots.model import load_robot, paper_urdf_path
+    from fjrobots.simulation.defaults import default_scenario
+    from fjrobots.simulation.simulate import simulate
+
+    robot = load_robot(pin.RobotWrapper.BuildFromURDF(str(paper_urdf_path())))
+    saved = simulate(default_scenario(robot, t_final=0.01)).save(tmp_path / "run" / "r.npz")
+    with np.load(saved, allow_pickle=False) as data:
+        contents = {k: data[k] for k in data.files}
+    return saved, contents, json.loads(str(contents["metadata"]))
+
+
+@pytest.mark.parametrize("tamper", ["old archive", "free-flyer joint", "parent ahead",
+                                    "bad rotation", "frame index"])  # fmt: skip
+def test_a_saved_pinocchio_record_is_plain_data_checked_before_use(tmp_path, capsys, tamper):
+    """The record of a Pinocchio-object robot is plain numbers and names (no Boost archive
+    deserialised from a file); a tampered record ends in one line, exit 2, no page."""
+    pytest.importorskip("meshcat")
+    import json
+
+    import numpy as np
+
+    saved, contents, meta = _saved_pinocchio_run(tmp_path)
+    rec = meta["metadata"]["pinocchio_robot"]
+    kin = rec["kinematics"]
+    if tamper == "old archive":
+        rec.pop("kinematics")
+        rec["model"] = "22 serialization::archive 19 0 0 ..."
+    elif tamper == "free-flyer joint":
+        kin["joints"][0]["type"] = "JointModelFreeFlyer"
+    elif tamper == "parent ahead":
+        kin["joints"][1]["parent"] = 3
+    elif tamper == "bad rotation":
+        kin["joints"][0]["placement"][0][0] = 2.0
+    else:
+        rec["visuals"][0]["frame"] = 10_000
+    contents["metadata"] = np.array(json.dumps(meta))
+    np.savez(saved, **contents)
+    page = tmp_path / "page.html"
+    rc = main(["play", str(saved), "--html", str(page), *RAW])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert "record" in err and ("--urdf" in err or "robot=" in err), err
+    assert not page.exists()
+
+
+def test_the_kinematic_record_rebuilds_the_same_model():
+    """Round trip through JSON: same joints, frames, forward kinematics and inverse dynamics,
+    unaligned axes included."""
+    import json
+
+    import numpy as np
+    import pinocchio as pin
+
+    from fjrobots.model.loading import kinematic_record, model_from_record
+
+    m = pin.Model()
+    axis = np.array([0.0, 0.6, 0.8])
+    j1 = m.addJoint(0, pin.JointModelRevoluteUnaligned(axis), pin.SE3.Random(), "a")
+    j2 = m.addJoint(j1, pin.JointModelPY(), pin.SE3.Random(), "b")
+    j3 = m.addJoint(j2, pin.JointModelRZ(), pin.SE3.Random(), "c")
+    for j in (j1, j2, j3):
+        m.appendBodyToJoint(j, pin.Inertia.Random(), pin.SE3.Identity())
+        m.addFrame(pin.Frame(f"body{j}", j, 0, pin.SE3.Random(), pin.FrameType.BODY))
+    rec = json.loads(json.dumps({"kinematics": kinematic_record(m), "visuals": []}))
+    m2, _, dropped = model_from_record(rec)
+    assert dropped == [] and list(m2.names) == list(m.names)
+    assert [f.name for f in m2.frames] == [f.name for f in m.frames]
+    rng = np.random.default_rng(0)
+    q, v, a = (rng.normal(size=3) for _ in range(3))
+    d, d2 = m.createData(), m2.createData()
+    assert np.allclose(pin.rnea(m, d, q, v, a), pin.rnea(m2, d2, q, v, a), atol=1e-12)
+    pin.framesForwardKinematics(m, d, q)
+    pin.framesForwardKinematics(m2, d2, q)
+    for f in range(m.nframes):
+        assert np.allclose(d.oMf[f].homogeneous, d2.oMf[f].homogeneous, atol=1e-12)

@@ -52,6 +52,7 @@ __all__ = [
     "example_robot_names",
     "load_rigid_model",
     "load_robot",
+    "kinematic_record",
     "model_from_record",
     "pinocchio_record",
     "plan_model",
@@ -798,7 +799,7 @@ def _shape(rec: dict):
 
 def pinocchio_record(rigid) -> dict | None:
     """A JSON-ready record of a model given as Pinocchio objects (``rigid.visual_model`` set):
-    the kinematic model (Pinocchio's text serialisation) and each visual object's frame,
+    the kinematic model (:func:`kinematic_record`) and each visual object's frame,
     placement, primitive shape or mesh file, scale and colour, so that a saved result can be
     played back without the objects. ``None`` for a model without a visual model."""
     visual = getattr(rigid, "visual_model", None)
@@ -814,7 +815,76 @@ def pinocchio_record(rigid) -> dict | None:
                      "placement": g.placement.homogeneous.tolist(), "shape": shape,
                      "mesh": mesh, "scale": g.meshScale.tolist(), "color": g.meshColor.tolist(),
                      "override_material": bool(g.overrideMaterial)})  # fmt: skip
-    return {"model": rigid.model.saveToString(), "visuals": objs}
+    return {"kinematics": kinematic_record(rigid.model), "visuals": objs}
+
+
+#: The one-coordinate joints a record may name, and how to rebuild each from its axis.
+_RECORD_JOINTS = {
+    **{f"JointModel{k}{a}": getattr(pin, f"JointModel{k}{a}") for k in ("R", "P") for a in "XYZ"},
+    "JointModelRevoluteUnaligned": pin.JointModelRevoluteUnaligned,
+    "JointModelPrismaticUnaligned": pin.JointModelPrismaticUnaligned,
+}
+_FRAME_TYPES = dict(pin.FrameType.names)
+#: A record describes at most this many joints and frames (a tampered file cannot ask more).
+_RECORD_MAX = 10_000
+
+
+def kinematic_record(model: pin.Model) -> dict:
+    """The kinematic tree and inertias of ``model`` as plain numbers and names, read back by
+    :func:`model_from_record`. It replaces Pinocchio's own serialisation (a Boost archive,
+    which is not meant to be read from files a user did not write: a result file may come from
+    anyone)."""
+    joints = []
+    for jid in range(1, model.njoints):
+        j, Y = model.joints[jid], model.inertias[jid]
+        kind = j.shortname()
+        joints.append({"name": model.names[jid], "parent": int(model.parents[jid]), "type": kind,
+                       "axis": np.asarray(j.extract().axis, float).tolist()
+                       if "Unaligned" in kind else None,
+                       "placement": model.jointPlacements[jid].homogeneous.tolist(),
+                       "inertia": [float(Y.mass), Y.lever.tolist(), Y.inertia.tolist()]})
+    frames = [{"name": f.name, "joint": int(f.parentJoint), "frame": int(f.parentFrame),
+               "type": str(f.type).rsplit(".", 1)[-1], "placement": f.placement.homogeneous.tolist()}
+              for f in list(model.frames)[1:]]  # fmt: skip
+    return {"name": model.name, "joints": joints, "frames": frames}
+
+
+def _se3(value) -> pin.SE3:
+    """An SE3 from a 4 x 4 homogeneous list whose rotation is orthonormal."""
+    H = np.asarray(value, float)
+    if H.shape != (4, 4) or not np.all(np.isfinite(H)):
+        raise ValueError("a placement is not a finite 4 x 4 matrix")
+    R = H[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise ValueError("a placement's rotation is not a rotation")
+    return pin.SE3(R, H[:3, 3])
+
+
+def _model_from_kinematics(rec: Mapping) -> pin.Model:
+    """Rebuild a :func:`kinematic_record`, checking every name, index and number."""
+    joints, frames = list(rec["joints"]), list(rec["frames"])
+    if len(joints) > _RECORD_MAX or len(frames) > _RECORD_MAX:
+        raise ValueError("too many joints or frames")
+    model = pin.Model()
+    model.name = str(rec.get("name", ""))
+    for jid, r in enumerate(joints, start=1):
+        make, parent = _RECORD_JOINTS.get(str(r["type"])), int(r["parent"])
+        if make is None or not 0 <= parent < jid:
+            raise ValueError(f"joint {jid} has type {r['type']!r} or parent {parent}")
+        jm = make(np.asarray(r["axis"], float)) if r["axis"] is not None else make()
+        model.addJoint(parent, jm, _se3(r["placement"]), str(r["name"]))
+        mass, lever, inertia = float(r["inertia"][0]), *(np.asarray(x, float) for x in r["inertia"][1:])
+        if not (np.isfinite(mass) and mass >= 0 and lever.shape == (3,) and inertia.shape == (3, 3)
+                and np.all(np.isfinite(lever)) and np.all(np.isfinite(inertia))):  # fmt: skip
+            raise ValueError(f"joint {jid} has an invalid inertia")
+        model.appendBodyToJoint(jid, pin.Inertia(mass, lever, inertia), pin.SE3.Identity())
+    for fid, r in enumerate(frames, start=1):
+        joint, parent, kind = int(r["joint"]), int(r["frame"]), _FRAME_TYPES.get(str(r["type"]))
+        if kind is None or not 0 <= joint < model.njoints or not 0 <= parent < fid:
+            raise ValueError(f"frame {fid} has type {r['type']!r}, joint {joint}, parent {parent}")
+        model.addFrame(pin.Frame(str(r["name"]), joint, parent, _se3(r["placement"]), kind),
+                       False)  # fmt: skip
+    return model
 
 
 def model_from_record(record: Mapping) -> tuple[pin.Model, pin.GeometryModel, list[str]]:
@@ -822,25 +892,35 @@ def model_from_record(record: Mapping) -> tuple[pin.Model, pin.GeometryModel, li
     not found (their objects are left out).
 
     Raises:
-        ModelLoadError: the record is not one this Pinocchio can read.
+        ModelLoadError: the record is not one this version reads (a result saved before
+            :func:`kinematic_record` holds a Boost archive, which is not read) or it is
+            malformed.
     """
     import coal
 
+    if "kinematics" not in record:
+        raise ModelLoadError(
+            "the result's record of its Pinocchio model is in an older format that fjrobots no "
+            "longer reads (a serialised archive, unsafe to load from a file); pass the robot "
+            "(robot=...) or its URDF (--urdf PATH)."
+        )
     try:
-        model = pin.Model()
-        model.loadFromString(str(record["model"]))
+        model = _model_from_kinematics(record["kinematics"])
         geom, dropped = pin.GeometryModel(), []
         for r in record["visuals"]:
             if r["shape"] is None and not Path(r["mesh"]).is_file():
                 dropped.append(r["mesh"])
                 continue
+            joint, frame = int(r["joint"]), int(r["frame"])
+            if not (0 <= joint < model.njoints and 0 <= frame < model.nframes):
+                raise ValueError(f"visual {r['name']!r} names joint {joint}, frame {frame}")
             shape = coal.BVHModelOBBRSS() if r["shape"] is None else _shape(r["shape"])
-            go = pin.GeometryObject(r["name"], int(r["joint"]), int(r["frame"]),
-                                    pin.SE3(np.asarray(r["placement"], float)), shape, r["mesh"],
-                                    np.asarray(r["scale"], float), bool(r["override_material"]),
+            go = pin.GeometryObject(str(r["name"]), joint, frame, _se3(r["placement"]), shape,
+                                    str(r["mesh"]), np.asarray(r["scale"], float),
+                                    bool(r["override_material"]),
                                     np.asarray(r["color"], float))  # fmt: skip
             geom.addGeometryObject(go)
-    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+    except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as e:
         raise ModelLoadError(
             f"the result's record of its Pinocchio model cannot be read ({e}); pass the robot "
             "(robot=...) or its URDF (--urdf PATH)."
