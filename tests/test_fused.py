@@ -25,6 +25,10 @@ def loops():
     yield "chain7", fj.Scenario(robot=chain, gains=GAINS,
                                 reference=fj.reference.default_reference(chain.rigid),
                                 initial=fj.InitialState(q=0.1))  # fmt: skip
+    one = fj.load_robot(fj.model.write_serial_chain_urdf(_tmp_chain(), 1), J=0.2, B=0.05, Km=400.0)
+    yield "one joint", fj.Scenario(robot=one, gains=GAINS,  # Pinocchio's batches are 1-D then
+                                   reference=fj.reference.default_reference(one.rigid),
+                                   initial=fj.InitialState(q=0.1))  # fmt: skip
     yield "quintic", fj.Scenario(robot=paper, gains=GAINS,
                                  reference=fj.QuinticReference(q0=[0.5] * 3, q1=[1.0, -0.2, 0.3],
                                                                t0=0.5, t1=3.0),

@@ -243,9 +243,10 @@ class FusedClosedLoop:
                 pools = self._pools[threads] = (
                     pin.ModelPool(self._pm, threads), pin.ModelPool(self._nm, threads))
             pp, pn = pools
-            wp = pin.abaInParallel(threads, pp, q, v, tau_p)
-            wo = pin.abaInParallel(threads, pn, q, vh, tau_o)
-            wc = pin.rneaInParallel(threads, pn, q, vh, a_c)
+            # (n, b); Pinocchio returns a 1-joint robot's batch as a vector
+            wp = pin.abaInParallel(threads, pp, q, v, tau_p).reshape(n, b)
+            wo = pin.abaInParallel(threads, pn, q, vh, tau_o).reshape(n, b)
+            wc = pin.rneaInParallel(threads, pn, q, vh, a_c).reshape(n, b)
         out = np.empty((b, C_out.shape[0] * n))
         K.loop_outputs(X, self._wb, wp, wo, wc, C_out, out)
         return out
