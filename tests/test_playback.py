@@ -105,6 +105,21 @@ def test_missing_mesh_warns_and_keeps_the_primitives(short_result, tmp_path):
     assert g.dropped_meshes == ("package://arm/meshes/link2.stl",)
 
 
+def test_missing_meshes_warn_in_one_short_line(short_result, tmp_path):
+    """Every link's mesh missing (a URDF copied without its package): the warning counts them
+    and names their files, not every full package path."""
+    subs = {f'<cylinder radius="{r}" length="{L}"/>':
+            f'<mesh filename="package://some_long_package_name_description/meshes/visual/'
+            f'link{i}_with_a_long_name.dae"/>'
+            for i, (r, L) in enumerate((("0.02", "0.5"), ("0.018", "0.4"), ("0.016", "0.3")))}
+    p = _urdf_variant(tmp_path, "meshes.urdf", **subs)
+    with pytest.warns(UserWarning) as caught:
+        robot_geometry(short_result, urdf=p)
+    text = str(caught[0].message)
+    assert "3 mesh file(s) (link0_with_a_long_name.dae, link1_with" in text
+    assert "package://some_long" not in text and "\n" not in text
+
+
 def test_meshes_are_found_through_package_urls(short_result, tmp_path):
     pkg = tmp_path / "arm_description"
     (pkg / "meshes").mkdir(parents=True)

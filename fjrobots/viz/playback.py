@@ -225,8 +225,8 @@ def _geometry_from_record(result: SimulationResult, record: dict,
         raise ModelLoadError(f"the result's Pinocchio model has joints {names}, its series "
                              f"{result.joint_names}; the file is inconsistent.")  # fmt: skip
     if dropped:
-        warnings.warn(f"mesh file(s) not found, those visuals are not drawn: "
-                      f"{sorted(set(dropped))}.", stacklevel=3)  # fmt: skip
+        warnings.warn(f"{_missing_meshes(dropped)} not found, those visuals are not drawn.",
+                      stacklevel=3)  # fmt: skip
     return RobotGeometry(model, geom, str(result.metadata.get("source", "")), tuple(dropped))
 
 
@@ -302,6 +302,14 @@ def _geometry_from_spec(result: SimulationResult, spec: dict, package_dirs=None,
     return RobotGeometry(model, geom, str(path), tuple(dropped))
 
 
+def _missing_meshes(dropped, shown: int = 3) -> str:
+    """``"N mesh file(s) (a, b, c and k more)"``: a warning stays one readable line however
+    many meshes a URDF names."""
+    names = sorted({os.path.basename(str(m)) or str(m) for m in dropped})
+    more = f" and {len(names) - shown} more" if len(names) > shown else ""
+    return f"{len(set(dropped))} mesh file(s) ({', '.join(names[:shown])}{more})"
+
+
 def _visual_geometry(model, path: Path, *, root: ET.Element | None = None,
                      package_dirs: Mapping[str, str | os.PathLike] | None = None):  # fmt: skip
     """Visual GeometryModel of ``path`` (or of the URDF tree ``root``, whose meshes are looked
@@ -323,8 +331,7 @@ def _visual_geometry(model, path: Path, *, root: ET.Element | None = None,
         raise ModelLoadError(f"Pinocchio could not read the visuals of {path}: {e}") from e
     if dropped:
         warnings.warn(
-            f"{path}: mesh file(s) not found, those visuals are not drawn: "
-            f"{sorted(set(dropped))}. Primitive shapes are still drawn; put the meshes where the "
+            f"{path}: {_missing_meshes(dropped)} not found, those visuals are not drawn. Primitive shapes are still drawn; put the meshes where the "
             "URDF says (package://NAME is looked up in NAME beside the URDF, or where "
             "--package-dir NAME=FOLDER says).",
             stacklevel=3,
