@@ -8,7 +8,11 @@ Reports the best wall time per call [µs] (the minimum over 7 repeats of the mea
 and a few vector operations per discretisation stage, plus the Python overhead). For "euler"
 it times both the fast path (the default, ``fast=True``) and the plain code (``fast=False``)
 in the same process. The 3-joint robot is the paper's arm; the 7- and 25-joint ones are
-synthetic chains (benchmarks/_chains.py).
+synthetic chains (benchmarks/_chains.py). These robots have F = 0, where the default
+"semi-implicit" runs Euler's very code; a second table gives the fast path's cost with link
+friction (F = 1e-3 N m s/rad on every joint: the value does not change the work), euler and
+semi-implicit alternating repeat by repeat in one process (the semi-implicit step adds one
+``crba`` and an n x n Cholesky solve).
 """
 
 from __future__ import annotations
@@ -64,7 +68,39 @@ def main(argv=None) -> int:
                 f"{step / rnea:.0f} | {speedup} |",
                 flush=True,
             )
+    print()
+    print("| robot | n | euler fast, F > 0 [µs] | semi-implicit fast, F > 0 [µs] | one crba [µs] "
+          "| semi-implicit / euler |")
+    print("|---|---|---|---|---|---|")
+    for name, robot, ref in robots:
+        rf = robot.replace(F=1e-3)
+        best = bench_alternating(rf, ref, args.calls, ("euler", "semi-implicit"))
+        model = robot.rigid.model
+        data = model.createData()
+        q0 = np.asarray(ref.sample(0.0).q)
+        crba = time_calls(lambda k: pin.crba(model, data, q0), args.calls)
+        e, si = best["euler"], best["semi-implicit"]
+        print(f"| {name} | {robot.n} | {e * 1e6:.1f} | {si * 1e6:.1f} | {crba * 1e6:.2f} | "
+              f"{si / e:.2f} |", flush=True)  # fmt: skip
     return 0
+
+
+def bench_alternating(robot, ref, calls, discs, repeats=7):
+    """Best mean time per step [s] of each fast-path discretisation, the discretisations
+    alternating repeat by repeat (so load drifts hit both alike)."""
+    gains = fjrobots.Gains.paper()
+    q0 = np.asarray(ref.sample(0.0).q)
+    noise = 1e-4 * np.random.default_rng(0).standard_normal((calls, 2, robot.n))
+    out = {d: [] for d in discs}
+    for _ in range(repeats):
+        for d in discs:
+            c = fjrobots.RealTimeDSC(robot, gains, ref, rate=1000, discretisation=d)
+            c.reset(q0, q0)
+            t0 = time.perf_counter()
+            for k in range(calls):
+                c.step((k + 1) * 1e-3, q0 + noise[k, 0], q0 + noise[k, 1])
+            out[d].append((time.perf_counter() - t0) / calls)
+    return {d: min(v) for d, v in out.items()}
 
 
 def bench_fresh(robot, ref, calls, disc, fast=True):

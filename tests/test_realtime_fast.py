@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import fjrobots as fj
+from fjrobots.control.design import design_gains
 from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
 
 
@@ -85,6 +86,20 @@ def test_fast_step_matches_plain_step(which, chain7):
     assert np.array_equal(fast["u"], fast["cmd"])  # no limit: command = applied torque
 
 
+@pytest.mark.parametrize("discretisation", ["semi-implicit", "euler"])
+def test_fast_step_matches_plain_step_with_link_friction(discretisation, tmp_path):
+    """Link friction on every joint, F/m up to 1.1e3 1/s on the third joint (the
+    semi-implicit z2 step through (M + hF)^-1 M is active: compiled Cholesky against
+    numpy's solve)."""
+    path = fj.model.write_serial_chain_urdf(tmp_path / "c4.urdf", 4, tip_mass=0.2)
+    robot = fj.load_robot(path, F=[0.5, 0.3, 0.2, 0.1])
+    sc = fj.default_scenario(robot, t_final=0.3, warn_limits=False)
+    sc = sc.replace(gains=design_gains(robot, reference=sc.reference, rate=1000.0).gains)
+    c = fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference, discretisation=discretisation)
+    assert c.fast and (c._fp.F_implicit is not None) == (discretisation == "semi-implicit")
+    _check(sc, _measurements(sc), discretisation=discretisation, tol=3e-12)  # two solvers
+
+
 def test_fast_step_block_wise_maps(tmp_path):
     """16 joints (the maps as block-diagonal kernels, (7, 17, 16) coefficients for E): same
     answers."""
@@ -122,9 +137,10 @@ def test_fast_step_on_the_analytic_backend():
     _check(sc, _measurements(sc))
 
 
-def test_fast_is_euler_only_and_restarts_cleanly(chain7):
+def test_fast_is_euler_and_semi_implicit_only_and_restarts_cleanly(chain7):
     sc = fj.default_scenario(chain7, t_final=0.3)
     assert not fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference, discretisation="rk4").fast
+    assert fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference, discretisation="euler").fast
     c = fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference)
     q0 = np.asarray(sc.reference.sample(0.0).q)
     c.reset(q0, q0)

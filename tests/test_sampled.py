@@ -291,7 +291,7 @@ def test_rate_that_does_not_divide_the_horizon():
         ({"delay": -1}, "delay is -1"),
         ({"delay": 1.5}, "whole number of samples"),
         ({"counts_per_rev": 0}, "counts_per_rev is 0"),
-        ({"discretisation": "rk2"}, "discretisation 'rk2' is unknown; choose one of euler"),
+        ({"discretisation": "rk2"}, "'rk2' is unknown; choose one of semi-implicit, euler"),
         ({"plant_method": "Euler"}, "plant_method 'Euler' is unknown"),
     ],
 )

@@ -25,8 +25,9 @@ system driven by Δu alone: with ξ(0) = 0 and no saturation, ξ stays 0 and the
 paper's ``dsc`` torque, sample by sample. Since -k_i S̄_i - c_i ξ_i = -k_i S_i + (k_i - c_i) ξ_i,
 the law's gain on the part of S_i that ξ_i holds is c_i instead of k_i.
 
-:class:`AntiWindupDSC` is the real-time stepper (forward Euler per period, the same
-discretisation as :class:`~fjrobots.control.realtime.RealTimeDSC`'s default).
+:class:`AntiWindupDSC` is the real-time stepper (forward Euler per period, as
+:class:`~fjrobots.control.realtime.RealTimeDSC`'s ``"euler"``; its default ``"semi-implicit"``
+differs from that only where the link friction F is not zero).
 """
 
 from __future__ import annotations

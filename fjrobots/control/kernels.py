@@ -24,6 +24,7 @@ __all__ = [
     "loop_output",
     "loop_outputs",
     "rt_euler",
+    "rt_semi_implicit",
     "rt_rates",
     "rt_sinusoid",
     "rt_stage",
@@ -145,6 +146,53 @@ def rt_euler(X, CE, h, dw):  # pragma: no cover - compiled
     for i in range(rows):
         for k in range(n):
             dw[i * n + k] = _row(CE, X, 0, i, k) * h
+    for i in range(rows):
+        for k in range(n):
+            X[0, i, k] = X[0, i, k] + dw[i * n + k]
+
+
+@njit(cache=True)
+def rt_semi_implicit(X, CE, h, dw, M, F, S, b):  # pragma: no cover - compiled
+    """:func:`rt_euler` with the observer's link friction implicit: the increment of block 1
+    (z2), d = h ż2, becomes (M + h diag(F))^-1 M d. M (n, n): the mass matrix, only its upper
+    triangle read; S (n, n), b (n,): workspaces. Solved by Cholesky (M + h F is symmetric
+    positive definite)."""
+    n = X.shape[2]
+    rows = CE.shape[0]
+    for i in range(rows):
+        for k in range(n):
+            dw[i * n + k] = _row(CE, X, 0, i, k) * h
+    for i in range(n):  # b = M d, S = M + h F (full, from the upper triangle)
+        acc = 0.0
+        for j in range(n):
+            mij = M[i, j] if i <= j else M[j, i]
+            acc += mij * dw[n + j]
+            S[i, j] = mij
+        b[i] = acc
+        S[i, i] += h * F[i]
+    for j in range(n):  # Cholesky S = L L^T, L in the lower triangle of S
+        d = S[j, j]
+        for k in range(j):
+            d -= S[j, k] * S[j, k]
+        d = np.sqrt(d)
+        S[j, j] = d
+        for i in range(j + 1, n):
+            acc = S[i, j]
+            for k in range(j):
+                acc -= S[i, k] * S[j, k]
+            S[i, j] = acc / d
+    for i in range(n):  # L y = b
+        acc = b[i]
+        for k in range(i):
+            acc -= S[i, k] * b[k]
+        b[i] = acc / S[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        acc = b[i]
+        for k in range(i + 1, n):
+            acc -= S[k, i] * b[k]
+        b[i] = acc / S[i, i]
+    for k in range(n):
+        dw[n + k] = b[k]
     for i in range(rows):
         for k in range(n):
             X[0, i, k] = X[0, i, k] + dw[i * n + k]

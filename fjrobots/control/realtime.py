@@ -20,13 +20,42 @@ previous torque held, then evaluates the law with the new measurement. How ``w``
 (``discretisation``), measured on the paper's arm against the ideal continuous loop
 (``benchmarks/README.md``, "Discretising the controller"):
 
-``"euler"`` (default)
+``"semi-implicit"`` (default)
+    ``"euler"`` below, except that the observer's link friction is taken at the end of the
+    step. Why: eq (12) reads z2' = M(q)^-1 [-F v̂ + ...] with v̂ = z2 + l1 x̃1, so over a
+    period (q held) ∂z2'/∂z2 = -M^-1 F - M^-1 ∂(C(q, v̂) v̂)/∂v̂; the first term dominates
+    where a URDF's ``<dynamics damping>`` sits on a light link. For one joint of inertia m
+    it is the eigenvalue -F/m (several joints: the eigenvalues of -M^-1 F, real and <= 0
+    since M is symmetric positive definite and F >= 0 diagonal). Forward Euler multiplies
+    that mode by 1 - hF/m per step: stable only for h < 2m/F, i.e. a rate above F/(2m),
+    and oscillating (multiplier below 0) already for h > m/F. Measured F/m on URDF arms
+    (``benchmarks/results/all_robots.md``, issue 10): 1.45e4 1/s on xarm7's last joint,
+    9.3e3 on the hextilt arm's, 3.8e3 on the iCub arm, 1.3e3 on the z1: beyond 1 kHz. The
+    rest of w is not stiff in this way (the filter constants are designed for the rate,
+    :mod:`fjrobots.control.design`), so only this term is implicit. With a = z2' + M^-1 F v̂
+    (the other terms, explicit) and Δz2 = z2(t_k) - z2(t_k-1)::
+
+        Δz2 = h [a - M^-1 F (v̂ + Δz2)]   <=>   (M + h F) Δz2 = M h z2'(t_k-1)
+        Δz2 = (M + h F)^-1 M · h z2'(t_k-1) = (I + h M^-1 F)^-1 · h z2'(t_k-1)
+
+    (v̂ moves with z2 one for one; z1, x̃1 and the rest of w are advanced by forward Euler
+    with the held inputs, as before). The friction mode's multiplier becomes
+    1 / (1 + hF/m), in (0, 1) for every h > 0 (backward Euler on that mode), so the rate
+    no longer has to outrun F/m. Cost: M(q) at the held q (one ``crba``) and one n x n
+    Cholesky solve of the symmetric positive definite M + hF per step. As h -> 0,
+    (I + h M^-1 F)^-1 = I - h M^-1 F + O(h^2), so Δz2 = h z2' + O(h^2): the same
+    first-order method as forward Euler with the same limit, the ideal loop; with F = 0
+    it is forward Euler exactly (the same code runs, bit for bit: the paper's arm has
+    F = 0). The motor side's B/J in z4' is the analogous term and stays explicit: the
+    default B = 2 ζ sqrt(Km J), ζ = 0.01, makes B/J = 0.02 sqrt(Km/J), far below the rate.
+``"euler"``
     one forward-Euler step of the continuous observer and filter laws per period,
     w <- w + h dw/dt(t_k-1). The filter update x_f <- x_f + (h/tau)(x̄ - x_f) has its pole at
     1 - h/tau: at 1 kHz with the paper's tau = 1 ms it is dead-beat (x_f takes the previous
     x̄, and x_f' becomes the backward difference of x̄), and it is unstable for h > 2 tau
     (below 500 Hz). Measured: the sampled loop converges to the ideal one at first order in
     h (max |q - q_ideal| over 1 s: 3.6e-3 rad at 2 kHz, 3.6e-4 at 20 kHz) and runs at 1 kHz.
+    The default before the semi-implicit step (the same on robots with F = 0).
 ``"rk4"``
     the classic Runge-Kutta 4 of the same laws, ``substeps`` per period. More accurate for
     the frozen-input ODE, but that ODE is not the continuous loop: with q, qm held, the
@@ -39,19 +68,21 @@ previous torque held, then evaluates the law with the new measurement. How ``w``
     observer by forward Euler; stable for any h on its own. Measured: first-order
     convergence too, but 60 times further from the ideal loop than Euler (0.2 rad at 2 kHz).
 
-More ``substeps`` (rk4, euler) integrate the frozen-input ODE more exactly and so, by the same
-argument, make the loop worse (Euler with 4 substeps diverges at 1 kHz).
+More ``substeps`` (rk4, euler, semi-implicit) integrate the frozen-input ODE more exactly
+and so, by the same argument, make the loop worse (Euler with 4 substeps diverges at 1 kHz).
 
-Fast path (``fast=True``, the default, for ``"euler"``): the observer and filter rates and the
-law are affine in X = [w, q, qm, q_d, q̇_d, x2f', w_c, x3f', x4f', u_applied, w_o] with two
-rigid-body terms, the observer's w_o = aba(q, v̂, τ_o) (eq 12) and the law's
-w_c = rnea(q, v̂, a_c) (eq 24). The maps come from the one description of the law,
-:func:`fjrobots.control.law.law_forms` (which also builds
-:class:`~fjrobots.simulation.fused.FusedClosedLoop`), over the layout :data:`FAST_COLUMNS`. A
-call is then: one ``aba`` (the rate at the previous sample), ẇ = E X, w += h ẇ, the new
-measurement and reference into X, the law's stages, one ``rnea``, u = U X; all in
-preallocated buffers. It computes the same numbers as the plain code (``fast=False``) up to
-rounding (tests: 1e-12 relative over hundreds of steps).
+Fast path (``fast=True``, the default, for ``"semi-implicit"`` and ``"euler"``): the observer
+and filter rates and the law are affine in
+X = [w, q, qm, q_d, q̇_d, x2f', w_c, x3f', x4f', u_applied, w_o] with two rigid-body terms,
+the observer's w_o = aba(q, v̂, τ_o) (eq 12) and the law's w_c = rnea(q, v̂, a_c) (eq 24).
+The maps come from the one description of the law, :func:`fjrobots.control.law.law_forms`
+(which also builds :class:`~fjrobots.simulation.fused.FusedClosedLoop`), over the layout
+:data:`FAST_COLUMNS`. A call is then: one ``aba`` (the rate at the previous sample),
+ẇ = E X, w += h ẇ (semi-implicit: the z2 part through (M + hF)^-1 M, one ``crba`` and a
+compiled Cholesky solve), the new measurement and reference into X, the law's stages, one
+``rnea``, u = U X; all in preallocated buffers. It computes the same numbers as the plain
+code (``fast=False``) up to rounding (tests: 1e-12 relative over hundreds of steps; 3e-12
+with friction, where a Cholesky solve meets numpy's LU).
 
 The loop tells the controller what torque the actuators really applied after each step
 (:meth:`RealTimeDSC.applied`, part of the :class:`RealTimeController` protocol); the observer
@@ -80,6 +111,7 @@ if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
 __all__ = [
     "DISCRETISATIONS",
     "FAST_COLUMNS",
+    "FAST_DISCRETISATIONS",
     "RealTimeController",
     "RealTimeDSC",
     "check_reference_joints",
@@ -87,10 +119,30 @@ __all__ = [
     "control_period",
     "measured_positions",
     "fast_path_maps",
+    "implicit_friction_step",
 ]
 
-#: Ways :class:`RealTimeDSC` advances its observer and filters over one period.
-DISCRETISATIONS = ("euler", "rk4", "zoh")
+#: Ways :class:`RealTimeDSC` advances its observer and filters over one period (the first
+#: is the default).
+DISCRETISATIONS = ("semi-implicit", "euler", "rk4", "zoh")
+#: The discretisations that run on the fast path.
+FAST_DISCRETISATIONS = ("semi-implicit", "euler")
+
+
+def implicit_friction_step(M: np.ndarray, F: np.ndarray, h: float, dz2: np.ndarray) -> np.ndarray:
+    """The semi-implicit observer step from the explicit one: (M + h F)^-1 M dz2.
+
+    Args:
+        M: Nominal M(q) at the held measurement [kg m^2], (n, n), symmetric positive definite.
+        F: Link friction [N m s/rad], (n,) (a diagonal), >= 0.
+        h: Step [s].
+        dz2: The forward-Euler increment h ż2 of the observer's z2 [rad/s], (n,) (or (n, k):
+            k increments, e.g. the identity for the step's matrix).
+
+    Returns:
+        The increment with the friction -M^-1 F v̂ taken at the end of the step (module doc).
+    """
+    return np.linalg.solve(M + np.diag(h * np.asarray(F, dtype=float)), M @ dz2)
 
 
 def check_step_time(previous: float | None, t: float) -> float:
@@ -182,15 +234,17 @@ class RealTimeDSC:
         gains: Observer and controller gains.
         reference: q_d(t) with q̇_d(t) (q̈_d is not used by the law).
         rate: Nominal call rate [Hz]; sets the substep length (h = 1/rate / substeps).
-        discretisation: ``"rk4"``, ``"zoh"`` or ``"euler"`` (module docstring).
-        substeps: Integration steps per nominal period (rk4, euler), >= 1.
+        discretisation: ``"semi-implicit"`` (default), ``"euler"``, ``"rk4"`` or ``"zoh"``
+            (module docstring).
+        substeps: Integration steps per nominal period (rk4, euler, semi-implicit), >= 1.
         observe_applied: Whether the observer integrates the torque reported by
             :meth:`applied` (True: a controller told what the actuators did, e.g. after
             saturation) or always its own command, ignoring :meth:`applied` (False: the
             paper's controller, which knows nothing of limits).
-        fast: Run ``"euler"`` on the preallocated affine fast path (module docstring); False
-            runs the plain observer/controller code (the reference the fast path is tested
-            against). ``"rk4"`` and ``"zoh"`` always run the plain code.
+        fast: Run ``"semi-implicit"`` and ``"euler"`` on the preallocated affine fast path
+            (module docstring); False runs the plain observer/controller code (the reference
+            the fast path is tested against). ``"rk4"`` and ``"zoh"`` always run the plain
+            code.
 
     ``step`` accepts any increasing times; a longer gap than 1/rate is covered with
     proportionally more substeps, so the cost per call is fixed at the nominal rate.
@@ -206,7 +260,7 @@ class RealTimeDSC:
         reference: Reference,
         *,
         rate: float = 1000.0,
-        discretisation: Literal["rk4", "zoh", "euler"] = "euler",
+        discretisation: Literal["semi-implicit", "euler", "rk4", "zoh"] = "semi-implicit",
         substeps: int = 1,
         observe_applied: bool = True,
         fast: bool = True,
@@ -232,7 +286,11 @@ class RealTimeDSC:
         self.observe_applied = bool(observe_applied)
         self._nz = 4 * self.n  # observer part of the internal state w
         self._t: float | None = None
-        self.fast = bool(fast) and discretisation == "euler"
+        F = np.broadcast_to(np.asarray(robot.F, dtype=float), (self.n,))
+        #: The link friction the semi-implicit step takes implicitly (None: none, or "euler").
+        self._F_implicit = F.copy() if discretisation == "semi-implicit" and F.any() else None
+        self._mass = robot.create_dynamics().mass_matrix if self._F_implicit is not None else None
+        self.fast = bool(fast) and discretisation in FAST_DISCRETISATIONS
         self._fp = _FastPath(self) if self.fast else None
         self._live: str | None = None  # which code holds the state: "fast", "plain" (reset)
 
@@ -244,6 +302,7 @@ class RealTimeDSC:
         t: float = 0.0,
         *,
         z: np.ndarray | None = None,
+        xf: np.ndarray | None = None,
     ) -> None:
         """Start at time ``t`` from the measured positions.
 
@@ -252,6 +311,8 @@ class RealTimeDSC:
             t: Start time [s].
             z: Observer start (4n,); default ``[q_meas, 0, qm_meas, 0]`` (positions from the
                 sensors, velocities assumed zero: what a real robot at rest gives).
+            xf: Filter start [x2f, x3f, x4f] (3n,) (e.g. from :meth:`internal_state`);
+                default: each filter on its input (the law's own start).
         """
         n = self.n
         q = np.array(vector(q_meas, n, "q_meas"))
@@ -262,7 +323,11 @@ class RealTimeDSC:
         if z.shape != (4 * n,):
             raise InvalidParameterError(f"z has shape {z.shape}; it must be (4n,) = ({4 * n},).")
         est = self.observer.estimate(z, q, qm)
-        xf = self.controller.initial_state(q, qm, est, self.reference.sample(float(t)))
+        if xf is None:
+            xf = self.controller.initial_state(q, qm, est, self.reference.sample(float(t)))
+        xf = np.array(xf, dtype=float)
+        if xf.shape != (3 * n,):
+            raise InvalidParameterError(f"xf has shape {xf.shape}; it must be (3n,) = ({3 * n},).")
         self._w = np.concatenate((z, xf))
         self._t = float(t)
         self._q, self._qm = q, qm
@@ -309,8 +374,13 @@ class RealTimeDSC:
                 k3 = self._rhs(t + h / 2, w + h / 2 * k2, q, qm, u)
                 k4 = self._rhs(t + h, w + h * k3, q, qm, u)
                 w = w + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            elif self.discretisation == "euler":
-                w = w + h * k1
+            elif self.discretisation in FAST_DISCRETISATIONS:  # euler, semi-implicit
+                dw = h * k1
+                if self._F_implicit is not None and self._nz:
+                    n = self.n
+                    dw[n : 2 * n] = implicit_friction_step(self._mass(q), self._F_implicit, h,
+                                                           dw[n : 2 * n])  # fmt: skip
+                w = w + dw
             else:  # zoh: exact low-pass for held x̄, Euler for the observer
                 d = k1
                 n4 = self._nz
@@ -406,7 +476,8 @@ def fast_path_maps(gains: Gains, robot: FlexibleJointRobot) -> dict[str, np.ndar
 
 
 class _FastPath:
-    """Preallocated buffers and affine maps of one :class:`RealTimeDSC` ("euler").
+    """Preallocated buffers and affine maps of one :class:`RealTimeDSC` ("euler" or
+    "semi-implicit").
 
     X (17n) holds the blocks :data:`FAST_COLUMNS`; each stage below is one compiled kernel
     over X (:mod:`fjrobots.control.kernels`, ``rt_*``) between the two Pinocchio calls. The law
@@ -437,6 +508,10 @@ class _FastPath:
         self._buffers()
         self.aba, self.rnea = _rigid_body_calls(c.robot)
         self._reference(c.reference)
+        self.F_implicit = c._F_implicit  # None: forward Euler
+        if self.F_implicit is not None:
+            self.mass = _mass_matrix_call(c.robot)
+            self.S, self.b = np.zeros((n, n)), np.zeros(n)
 
     def _buffers(self) -> None:
         n = self.n
@@ -492,12 +567,17 @@ class _FastPath:
         self.law(t)
 
     def euler(self, h: float) -> None:
-        """w += h ẇ, with ẇ at X (p and the stages must be those of X)."""
+        """w += h ẇ, with ẇ at X (p and the stages must be those of X); semi-implicit: the
+        z2 increment through (M + h F)^-1 M (:func:`implicit_friction_step`)."""
         self.w_o[:] = self.aba(self.q, self.v_hat, self.tau_o)
-        self.K.rt_euler(self.X3, self.C["E"], h, self.dw)
+        if self.F_implicit is None:
+            self.K.rt_euler(self.X3, self.C["E"], h, self.dw)
+            return
+        self.K.rt_semi_implicit(self.X3, self.C["E"], h, self.dw, self.mass(self.q),
+                                self.F_implicit, self.S, self.b)  # fmt: skip
 
     def step(self, t0: float, t1: float, q, qm, dt: float, substeps: int) -> np.ndarray:
-        """RealTimeDSC.step for 'euler': advance w from t0 to t1 with the held inputs, then
+        """RealTimeDSC.step for 'euler' and 'semi-implicit': advance w from t0 to t1 with the held inputs, then
         the law at t1 with the new measurement. Returns a copy of the command."""
         if t1 > t0:
             h_total = t1 - t0
@@ -514,6 +594,22 @@ class _FastPath:
         self.qm[:] = qm
         self.law(t1)
         return self.u_cmd.copy()
+
+
+def _mass_matrix_call(robot: FlexibleJointRobot):
+    """M(q) of the nominal model: Pinocchio's crba on its own data when it is a Pinocchio
+    model (its upper triangle is all :func:`~fjrobots.control.kernels.rt_semi_implicit`
+    reads), else the backend's."""
+    from fjrobots.model.rigid_body import PinocchioModel
+
+    if isinstance(robot.rigid, PinocchioModel):
+        import functools
+
+        import pinocchio as pin
+
+        model = robot.rigid.model
+        return functools.partial(pin.crba, model, model.createData())
+    return robot.create_dynamics().mass_matrix
 
 
 def _rigid_body_calls(robot: FlexibleJointRobot):

@@ -7,12 +7,15 @@ the model's torque, the observer on the true state, the filters on their inputs.
 
 - Ideal (continuous) loop: A = ∂ẏ/∂y, the exact Jacobian of
   :class:`~fjrobots.simulation.fused.FusedClosedLoop`; eigenvalues λ of A.
-- Sampled loop at ``rate`` (:class:`~fjrobots.control.realtime.RealTimeDSC`, forward Euler,
-  zero-order hold, no delay): the one-period map (x, w) -> (x+, w+) of plant state x and
-  controller state w, linearised exactly: u_k = U_x x_k + U_w w_k,
-  x_{k+1} = Φ x_k + Γ u_k (Φ, Γ from the plant's Jacobian with u held, by ``expm``),
-  w_{k+1} = w_k + h (A_wx x_k + A_ww w_k + b_w u_k). Its eigenvalues μ are reported as
-  λ = ln(μ) / h, so both loops read the same way (Re λ < 0 decays).
+- Sampled loop at ``rate`` (:class:`~fjrobots.control.realtime.RealTimeDSC`, zero-order
+  hold, no delay, its default "semi-implicit" discretisation or "euler"): the one-period map
+  (x, w) -> (x+, w+) of plant state x and controller state w, linearised exactly:
+  u_k = U_x x_k + U_w w_k, x_{k+1} = Φ x_k + Γ u_k (Φ, Γ from the plant's Jacobian with u
+  held, by ``expm``), w_{k+1} = w_k + h S(q_k) ẇ_k with ẇ_k = A_wx x_k + A_ww w_k + b_w u_k
+  to first order, S = I for forward Euler and, semi-implicit, I except (M(q) + h F)^-1 M(q)
+  on the z2 rows; S's own dependence on the held q adds h ∂(S ẇ)/∂q (central differences)
+  to the q columns. Its eigenvalues μ are reported as λ = ln(μ) / h, so both loops read the
+  same way (Re λ < 0 decays).
 
 Reported: the slowest eigenvalue's real part max Re λ [1/s] and the least damping ratio
 ζ = -Re λ / |λ| over all times, each attributed to the joint whose states carry most of the
@@ -34,11 +37,13 @@ import numpy as np
 from scipy.linalg import eig, expm
 
 from fjrobots._validation import positive_scalar
+from fjrobots.control.realtime import implicit_friction_step
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
 from fjrobots.simulation.scenario import Scenario
 
-__all__ = ["LoopCheck", "ModeReport", "check_design", "require_passing", "tracking_state"]
+__all__ = ["LoopCheck", "ModeReport", "check_design", "require_passing", "sampled_map",
+           "tracking_state"]
 
 #: Default decay every mode must have [1/s]: slower than this is a loop that does not settle
 #: within a 10 s run (e^-0.5 s^-1 * 10 s = 0.7 % of the start).
@@ -89,6 +94,9 @@ class LoopCheck:
         times: The reference times linearised at [s].
         per_joint_decay: For each joint, the largest Re λ of the modes attributed to it [1/s]
             (-inf for a joint no mode is attributed to).
+        friction_rate: Each joint's link friction rate F/m [1/s] (m its effective inertia).
+        discretisation: How the sampled controller was taken to advance its state
+            (``"semi-implicit"`` or ``"euler"``), or ``None`` (ideal loop).
     """
 
     slowest: ModeReport
@@ -99,6 +107,7 @@ class LoopCheck:
     times: tuple[float, ...]
     per_joint_decay: tuple[float, ...]
     friction_rate: tuple[float, ...] = ()
+    discretisation: str | None = None
 
     @property
     def margin(self) -> float:
@@ -129,25 +138,28 @@ class LoopCheck:
 
     def _advice(self, m: ModeReport) -> str:
         phi = self.friction_rate[m.joint] if self.friction_rate else 0.0
-        if self.rate is not None and phi > self.rate:
+        if self.discretisation == "euler" and phi > self.rate:
             return (f"its link friction F/m = {phi:.3g} 1/s is too fast for the forward-Euler "
                     f"observer and filters at {self.rate:g} Hz (they need F/m well below "
                     f"2 x rate): raise the rate to >= {phi:.3g} Hz, or check the URDF's "
-                    "<dynamics damping> / give a smaller --F")
+                    "<dynamics damping> / give a smaller --F (or use the default "
+                    "'semi-implicit' discretisation)")
         if phi > 0 and m.block in ("x3f", "x4f", "vm", "qm") and phi > 100.0:
             return (f"its link friction F/m = {phi:.3g} 1/s needs a faster motor loop than "
                     "this design has: shorten τ4, raise k2 (fjrobots tune), or check F")
         return _advice(m.block)
 
     def _where(self) -> str:
-        return "" if self.rate is None else f" sampled at {self.rate:g} Hz"
+        return "" if self.rate is None else (f" sampled at {self.rate:g} Hz "
+                                             f"({self.discretisation})")
 
     def as_dict(self) -> dict:
         return {"passed": self.passed, "margin": self.margin, "min_decay": self.min_decay,
                 "min_damping": self.min_damping, "rate": self.rate, "times": list(self.times),
                 "slowest": self.slowest.as_dict(), "least_damped": self.least_damped.as_dict(),
                 "per_joint_decay": list(self.per_joint_decay),
-                "friction_rate": list(self.friction_rate), "reason": self.reason()}  # fmt: skip
+                "friction_rate": list(self.friction_rate), "reason": self.reason(),
+                "discretisation": self.discretisation}  # fmt: skip
 
 
 def _advice(block: str) -> str:
@@ -194,8 +206,14 @@ def _participation(A: np.ndarray, n: int):
     return w, P
 
 
-def _sampled_matrix(fused: FusedClosedLoop, t: float, y: np.ndarray, h: float, robot, nominal):
-    """The linearised one-period map of the Euler-discretised sampled loop (see module doc)."""
+#: The discretisations of RealTimeDSC the sampled check linearises.
+_LINEARISED = ("semi-implicit", "euler")
+
+
+def _sampled_matrix(fused: FusedClosedLoop, t: float, y: np.ndarray, h: float, robot, nominal,
+                    discretisation: str = "semi-implicit"):
+    """The linearised one-period map of the sampled loop, the controller advanced by
+    ``discretisation`` ("semi-implicit" or "euler"; see the module doc)."""
     n = fused.n
     A = fused.jac(t, y)
     Uy = _torque_jacobian(fused, t, y)
@@ -212,8 +230,25 @@ def _sampled_matrix(fused: FusedClosedLoop, t: float, y: np.ndarray, h: float, r
     Ux, Uw = Uy[:, x], Uy[:, w]
     top = np.hstack([Phi + Gam @ Ux, Gam @ Uw])
     bw = bm[w]
-    bottom = np.hstack([h * (A_held[w, x] + bw @ Ux),
-                        np.eye(7 * n) + h * (A_held[w, w] + bw @ Uw)])  # fmt: skip
+    rates = np.hstack([A_held[w, x] + bw @ Ux, A_held[w, w] + bw @ Uw])  # ∂ẇ/∂(x, w)
+    step = np.eye(7 * n)  # w+ - w = h S(q) ẇ: S = I (euler) or I but (M + hF)^-1 M on z2
+    F = np.broadcast_to(np.asarray(nominal.F, float), (n,))
+    if discretisation == "semi-implicit" and F.any():
+        mass = nominal.create_dynamics().mass_matrix
+        q = y[:n]
+        step[n : 2 * n, n : 2 * n] = implicit_friction_step(mass(q), F, h, np.eye(n))
+        z2_rate = fused(t, y)[5 * n : 6 * n]
+        dq = np.empty((n, n))  # ∂(S z2_rate)/∂q, S's own dependence on the held q
+        for i in range(n):
+            s = 1e-6 * max(1.0, abs(q[i]))
+            qp, qm = q.copy(), q.copy()
+            qp[i] += s
+            qm[i] -= s
+            dq[:, i] = (implicit_friction_step(mass(qp), F, h, z2_rate)
+                        - implicit_friction_step(mass(qm), F, h, z2_rate)) / (2 * s)
+        rates = step @ rates
+        rates[n : 2 * n, :n] += dq
+    bottom = np.eye(7 * n, 11 * n, 4 * n) + h * rates
     return np.vstack([top, bottom])
 
 
@@ -238,6 +273,7 @@ def check_design(
     min_decay: float = DEFAULT_MIN_DECAY,
     min_damping: float = DEFAULT_MIN_DAMPING,
     period: float | None = None,
+    discretisation: str = "semi-implicit",
 ) -> LoopCheck:
     """Linearise the scenario's closed loop at ``points`` times along its reference.
 
@@ -249,23 +285,20 @@ def check_design(
         min_decay: Required decay of the slowest mode [1/s], >= 0.
         min_damping: Required least damping ratio, in [0, 1).
         period: Time span sampled [s]; default 2π/min ω of a sinusoid, else t_final.
+        discretisation: How the sampled controller advances its state (``rate`` only):
+            ``"semi-implicit"`` (the default of :class:`~fjrobots.control.realtime.RealTimeDSC`)
+            or ``"euler"``.
 
     Raises:
         InvalidParameterError: the models are not Pinocchio models, or a bad option.
     """
-    from fjrobots.simulation.simulate import build_closed_loop
-
     positive_scalar(min_decay, "min_decay", allow_zero=True)
     if not 0.0 <= min_damping < 1.0:
         raise InvalidParameterError(f"min_damping is {min_damping}; it must be in [0, 1).")
     if int(points) != points or points < 1:
         raise InvalidParameterError(f"points is {points!r}; give an integer >= 1.")
     h = None if rate is None else 1.0 / positive_scalar(rate, "rate")
-    loop = build_closed_loop(scenario)
-    if not supports_fused(loop):
-        raise InvalidParameterError("The linearised check needs Pinocchio models "
-                                    "(backend 'pinocchio').")  # fmt: skip
-    fused = FusedClosedLoop(loop)
+    fused = _fused(scenario, discretisation)
     n = fused.n
     names = list(scenario.robot.joint_names)
     span = _span(scenario) if period is None else positive_scalar(period, "period")
@@ -276,8 +309,9 @@ def check_design(
         if h is None:
             lam, P = _participation(fused.jac(t, y), n)
         else:
-            mu, P = _participation(_sampled_matrix(fused, t, y, h, scenario.robot,
-                                                   scenario.nominal), n)  # fmt: skip
+            A = _sampled_matrix(fused, t, y, h, scenario.robot, scenario.nominal,
+                                discretisation)  # fmt: skip
+            mu, P = _participation(A, n)
             lam = np.log(np.where(mu == 0, 1e-300, mu).astype(complex)) / h
         modes.extend(_modes(t, lam, P, n, names))
     slowest = max(modes, key=lambda m: m.eigenvalue.real)
@@ -287,7 +321,48 @@ def check_design(
     m = _effective_inertias(scenario)
     phi = tuple(float(x) for x in np.asarray(scenario.robot.F, float) / m)
     return LoopCheck(slowest, least, float(min_decay), float(min_damping),
-                     None if rate is None else float(rate), times, tuple(per_joint), phi)  # fmt: skip
+                     None if rate is None else float(rate), times, tuple(per_joint), phi,
+                     None if rate is None else discretisation)  # fmt: skip
+
+
+def _fused(scenario: Scenario, discretisation: str) -> FusedClosedLoop:
+    from fjrobots.simulation.simulate import build_closed_loop
+
+    if discretisation not in _LINEARISED:
+        raise InvalidParameterError(f"the check linearises the 'semi-implicit' and 'euler' "
+                                    f"discretisations, not {discretisation!r}.")  # fmt: skip
+    loop = build_closed_loop(scenario)
+    if not supports_fused(loop):
+        raise InvalidParameterError("The linearised check needs Pinocchio models "
+                                    "(backend 'pinocchio').")  # fmt: skip
+    return FusedClosedLoop(loop)
+
+
+def sampled_map(scenario: Scenario, t: float, y: np.ndarray, *, rate: float,
+                discretisation: str = "semi-implicit") -> np.ndarray:
+    """The linearised one-period map of the sampled loop at (t, y) (module doc), (11n, 11n).
+
+    Args:
+        scenario: Plant, nominal model, gains and reference (Pinocchio models).
+        t: Sample time [s].
+        y: Closed-loop state [q, v, qm, vm, z1..z4, x2f, x3f, x4f] (11n,), e.g.
+            :func:`tracking_state`.
+        rate: Control rate [Hz].
+        discretisation: ``"semi-implicit"`` or ``"euler"`` (as :func:`check_design`).
+
+    Returns:
+        ∂(x_{k+1}, w_{k+1}) / ∂(x_k, w_k): the plant state x = [q, v, qm, vm] and the
+        controller state w = [z, xf] one period on, as RealTimeDSC and a zero-order hold
+        advance them.
+    """
+    fused = _fused(scenario, discretisation)
+    y = np.asarray(y, dtype=float)
+    if y.shape != (11 * fused.n,):
+        raise InvalidParameterError(f"y has shape {y.shape}; it must be (11n,) = "
+                                    f"({11 * fused.n},).")  # fmt: skip
+    h = 1.0 / positive_scalar(rate, "rate")
+    return _sampled_matrix(fused, float(t), y, h, scenario.robot, scenario.nominal,
+                           discretisation)  # fmt: skip
 
 
 def _effective_inertias(scenario: Scenario) -> np.ndarray:
@@ -321,8 +396,9 @@ def _modes(t, lam, P, n, names) -> list[ModeReport]:
     return out
 
 
-def require_passing(scenario: Scenario, *, rate: float | None = None) -> LoopCheck | None:
-    """Run :func:`check_design` and raise if the design fails it.
+def require_passing(scenario: Scenario, *, rate: float | None = None,
+                    discretisation: str = "semi-implicit") -> LoopCheck | None:
+    """Run :func:`check_design` (``rate``, ``discretisation``) and raise if the design fails.
 
     Returns the check, or ``None`` where it cannot run (models that are not Pinocchio's).
 
@@ -333,7 +409,7 @@ def require_passing(scenario: Scenario, *, rate: float | None = None) -> LoopChe
 
     if not supports_fused(build_closed_loop(scenario)):
         return None
-    check = check_design(scenario, rate=rate)
+    check = check_design(scenario, rate=rate, discretisation=discretisation)
     if not check.passed:
         raise InvalidParameterError(f"the gains fail the pre-run check: {check.reason()}. "
                                     "Run anyway with --force.")  # fmt: skip

@@ -107,8 +107,9 @@ class RealisticLoop:
         seed: Seed of the noise generator (``numpy.random.default_rng``): the same seed gives
             the same run bit for bit.
         discretisation: How the DSC's observer and filters are advanced over a period:
-            ``"euler"`` (default), ``"rk4"`` or ``"zoh"`` (see :mod:`fjrobots.realtime`, which
-            says why the default is Euler).
+            ``"semi-implicit"`` (default: forward Euler with the observer's link friction
+            implicit), ``"euler"``, ``"rk4"`` or ``"zoh"`` (see
+            :mod:`fjrobots.control.realtime`, which says why).
         substeps: Integration steps per period for the DSC internal state, >= 1.
         plant_method: Solver for the plant between samples (RK45, DOP853, LSODA, Radau).
         plant_rtol, plant_atol: Its tolerances.
@@ -126,7 +127,7 @@ class RealisticLoop:
     soft_start: float = 0.0
     mismatch: ModelMismatch = field(default_factory=ModelMismatch)
     seed: int = 0
-    discretisation: Literal["rk4", "zoh", "euler"] = "euler"
+    discretisation: Literal["semi-implicit", "euler", "rk4", "zoh"] = "semi-implicit"
     substeps: int = 1
     plant_method: str = "RK45"
     plant_rtol: float = 1e-8
