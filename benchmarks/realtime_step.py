@@ -1,6 +1,6 @@
 """Cost of one real-time DSC call, ``RealTimeDSC.step``, for 3, 7 and 25 joints.
 
-    python benchmarks/realtime_step.py [--calls 2000]
+    python benchmarks/realtime_step.py [--calls 2000] [--only-friction] [--repeats 7]
 
 Reports the best wall time per call [µs] (the minimum over 7 repeats of the mean over
 ``--calls`` calls: the one least disturbed by other load) and its ratio to one
@@ -45,6 +45,9 @@ def time_calls(fn, calls: int, repeats: int = 7) -> float:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--calls", type=int, default=2000)
+    p.add_argument("--only-friction", action="store_true",
+                   help="only the second table (euler vs semi-implicit with F > 0)")
+    p.add_argument("--repeats", type=int, default=7, help="repeats of the second table")
     args = p.parse_args(argv)
     robots = [
         ("paper arm", fjrobots.paper_robot(), fjrobots.SinusoidReference.paper()),
@@ -54,7 +57,9 @@ def main(argv=None) -> int:
     print("| robot | n | discretisation | step [µs] | one rnea [µs] | step / rnea | plain / fast |")
     print("|---|---|---|---|---|---|---|")
     fast_times = {}
-    for disc, fast in (("euler", True), ("euler", False), ("zoh", False), ("rk4", False)):
+    first = () if args.only_friction else (("euler", True), ("euler", False), ("zoh", False),
+                                           ("rk4", False))  # fmt: skip
+    for disc, fast in first:
         for name, robot, ref in robots:
             step, rnea = bench_fresh(robot, ref, args.calls, disc, fast)
             speedup = ""
@@ -74,7 +79,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|---|")
     for name, robot, ref in robots:
         rf = robot.replace(F=1e-3)
-        best = bench_alternating(rf, ref, args.calls, ("euler", "semi-implicit"))
+        best = bench_alternating(rf, ref, args.calls, ("euler", "semi-implicit"), args.repeats)
         model = robot.rigid.model
         data = model.createData()
         q0 = np.asarray(ref.sample(0.0).q)

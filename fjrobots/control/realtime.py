@@ -41,8 +41,11 @@ previous torque held, then evaluates the law with the new measurement. How ``w``
     (v̂ moves with z2 one for one; z1, x̃1 and the rest of w are advanced by forward Euler
     with the held inputs, as before). The friction mode's multiplier becomes
     1 / (1 + hF/m), in (0, 1) for every h > 0 (backward Euler on that mode), so the rate
-    no longer has to outrun F/m. Cost: M(q) at the held q (one ``crba``) and one n x n
-    Cholesky solve of the symmetric positive definite M + hF per step. As h -> 0,
+    no longer has to outrun F/m for the observer to be stable. (That alone does not make
+    such a joint track at the rate: the sampled loop keeps a slow motor-side mode there
+    that the gains must outrun; ``benchmarks/README.md``, section 14.) Cost: M(q) at the
+    held q (one ``crba``) and one n x n Cholesky solve of the symmetric positive definite
+    M + hF per step. As h -> 0,
     (I + h M^-1 F)^-1 = I - h M^-1 F + O(h^2), so Δz2 = h z2' + O(h^2): the same
     first-order method as forward Euler with the same limit, the ideal loop; with F = 0
     it is forward Euler exactly (the same code runs, bit for bit: the paper's arm has
@@ -577,8 +580,9 @@ class _FastPath:
                                 self.F_implicit, self.S, self.b)  # fmt: skip
 
     def step(self, t0: float, t1: float, q, qm, dt: float, substeps: int) -> np.ndarray:
-        """RealTimeDSC.step for 'euler' and 'semi-implicit': advance w from t0 to t1 with the held inputs, then
-        the law at t1 with the new measurement. Returns a copy of the command."""
+        """RealTimeDSC.step for 'euler' and 'semi-implicit': advance w from t0 to t1 with
+        the held inputs, then the law at t1 with the new measurement. Returns a copy of the
+        command."""
         if t1 > t0:
             h_total = t1 - t0
             m = max(1, math.ceil(h_total / dt * substeps - 1e-9))
