@@ -186,4 +186,3 @@ def test_check_refuses_an_unknown_discretisation():
         check_design(sc, rate=1000.0, discretisation="rk4")
     with pytest.raises(fj.InvalidParameterError, match=r"y has shape \(3,\)"):
         sampled_map(sc, 0.0, np.zeros(3), rate=1000.0)
-
