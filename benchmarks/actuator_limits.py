@@ -12,22 +12,32 @@ paper: the paper's arm at 1 kHz (sampled loop), |u| <= 30, 50, 100, 300, 1000 N 
     from a realisable rest (springs holding the links, qm = q + G/Km, observer from the
     first measurement) with the soft start (2 s quintic blend from the measured q).
   RMS error over [3, 10] s, peak applied |u|, max |u| - limit (must be <= 0), status.
-robots: Panda (fingers locked), UR5, Kinova at 1 kHz with their URDF effort limits, default
-  scenario: dsc unlimited; dsc-aw with the limits, with and without the soft start; the peak
-  applied torque over the first second against that over the rest.
-rates: the torque rate limit (a second saturation) on both starts.
-Writes benchmarks/results/actuator_limits_{paper,robots}.csv and prints Markdown tables.
+robots [--workers N] [--only a,b] [--redo] [--table-only]: every chain of the all-robots table
+  (benchmarks/all_robots.py's discover + extra_robots) at 1 kHz with its URDF effort limits,
+  default scenario, the 1 kHz design: what the reference itself needs against the effort
+  (feasible when max |u_ref_i| <= effort_i on every joint), dsc unlimited, dsc-aw limited,
+  dsc-aw limited + soft start. Goals per feasible row: applied |u| never above the limit, RMS
+  <= 2x the unlimited run, soft start's peak |u| over the first second <= that of the rest.
+  An infeasible row is classified "infeasible: the reference needs X x the effort of joint J"
+  (only the limit itself is checked). One JSON line per row in
+  results/actuator_limits_robots.jsonl, appended as rows finish: a rerun skips the rows done
+  (resumable); the table goes to results/actuator_limits_robots.md.
+rates: the torque rate limit (a second saturation) for dsc-aw from three starts, and the rate
+  the reference itself needs (max |du_ref/dt|).
+Writes benchmarks/results/actuator_limits_paper.csv and the robots files; prints Markdown.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
 import fjrobots
+from fjrobots.reference.joint import SoftStartReference
 from fjrobots.simulation.defaults import equilibrium_initial_state
 from fjrobots.simulation.metrics import rms_over
 from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
@@ -38,11 +48,15 @@ LIMITS = (30.0, 50.0, 100.0, 300.0, 1000.0)
 SOFT = 2.0
 
 
-def reference_torque(scenario, t_final: float, dt: float = 1e-4) -> np.ndarray:
-    """u_ref(t) (N, n): the torque that makes the flexible-joint robot follow q_d exactly."""
+def reference_torque(scenario, t_final: float, dt: float = 1e-4, *, rate: bool = False):
+    """u_ref(t) on [0, t_final] every dt (N, n): the torque that makes the flexible-joint robot
+    follow q_d exactly; with ``rate``, also du_ref/dt. The derivatives of the link torque are
+    central differences on a grid padded by 3 samples each side (one-sided differences at the
+    ends would put O(1) errors into the second derivative and O(1/dt) into the rate)."""
     r = scenario.robot
     dyn = r.create_dynamics()
-    t = np.arange(0.0, t_final + dt / 2, dt)
+    pad = 3
+    t = np.arange(-pad, round(t_final / dt) + pad + 1) * dt
     s = scenario.reference.sample(t)
     tau = np.array([dyn.inverse_dynamics(q, v, a) for q, v, a in zip(s.q, s.v, s.a)])
     tau = tau + r.F * s.v
@@ -50,7 +64,9 @@ def reference_torque(scenario, t_final: float, dt: float = 1e-4) -> np.ndarray:
     d2 = np.gradient(d1, dt, axis=0)
     vm = s.v + d1 / r.Km  # q̇m_d
     am = s.a + d2 / r.Km  # q̈m_d
-    return r.J * am + r.B * vm + tau
+    u = r.J * am + r.B * vm + tau
+    keep = slice(pad, -pad)
+    return (u[keep], np.gradient(u, dt, axis=0)[keep]) if rate else u[keep]
 
 
 def run(sc, loop, ctrl):
@@ -59,12 +75,14 @@ def run(sc, loop, ctrl):
     e = rms_over(t, res.tracking_error, 3.0, t[-1]) if res.success else None
     lim = res.torque_limit
     over = float(np.max(np.abs(res.u) - lim)) if lim is not None else float("nan")
+    ratio = float(np.max(np.abs(res.u) / lim)) if lim is not None else float("nan")
     early = np.abs(res.u[t < 1.0]).max()
     late = np.abs(res.u[t >= 1.0]).max() if res.success else float("nan")
     return {
         "rms": float(np.sqrt(np.mean(e**2))) if e is not None else float("nan"),
         "peak": float(np.abs(res.u).max()),
         "over": over,
+        "u_over_limit": ratio,
         "early": float(early),
         "late": float(late),
         "sat": float(np.max(res.time_saturated)),
@@ -97,43 +115,42 @@ def paper() -> None:
     _table("paper", rows, base["rms"])
 
 
+#: The rate-limit grid: (start, magnitude limit [N m], rate limits [N m/s]).
+RATE_GRID = (
+    ("paper", 100.0, (1e4, 5e3, 3e3, 2e3)),
+    ("paper+soft", 100.0, (2e3, 500.0, 100.0, 50.0)),
+    ("rest+soft", 30.0, (50.0, 30.0, 20.0, 10.0)),
+)
+
+
 def rates() -> None:
-    """The rate limit as a second saturation: paper start at 100 N m with 1e4 and 2e3 N m/s
-    (the tracking itself moves the torque by at most ~25 N m/s), rest + soft start at 30 N m
-    with 50 N m/s."""
+    """The rate limit as a second saturation, dsc-aw (which knows both limits) from three
+    starts: the paper's; the paper's state with the soft start (observer from the measurement,
+    reference blended from the measured q); a rest the springs hold, with the soft start. Also
+    the rate the reference itself needs, max |du_ref/dt| (the soft start's blend included)."""
     sc = paper_scenario(t_final=10.0)
     rest = sc.replace(initial=equilibrium_initial_state(sc.robot, 0.5))
+    q0 = np.full(sc.robot.n, 0.5)
+    dt = 1e-4
+    soft = sc.replace(reference=SoftStartReference(sc.reference, q0, SOFT))
+    for label, s in (("q_d", sc), ("soft start from q = 0.5 rad", soft)):
+        du = np.abs(reference_torque(s, 10.0, dt, rate=True)[1]).max(axis=0)
+        print(f"max |du_ref/dt| along {label}: {np.round(du, 1).tolist()} N m/s")
     rows = []
-    for start, s, L, R, soft in (("paper", sc, 100.0, 1e4, 0.0), ("paper", sc, 100.0, 2e3, 0.0),
-                                 ("rest+soft", rest, 30.0, 50.0, SOFT)):  # fmt: skip
-        for ctrl in ("dsc", "dsc-aw"):
-            loop = RealisticLoop(torque_limit=L, torque_rate_limit=R, soft_start=soft)
-            m = run(s, loop, ctrl)
-            rate = m["max_rate"]
-            rows.append((f"{L:g}", f"{R:g}", ctrl, start, m, rate))
-            print(f"  {L:g} N m, {R:g} N m/s, {ctrl} {start}: {m} max rate {rate:.6g}", flush=True)
-    print("\n| limit [N m] | rate limit [N m/s] | controller | start | RMS [3,10] s [rad] | "
-          "max \\|du/dt\\| [N m/s] | status |")
-    print("|---|---|---|---|---|---|---|")
+    for start, L, rate_limits in RATE_GRID:
+        s = rest if start == "rest+soft" else sc
+        for R in rate_limits:
+            loop = RealisticLoop(torque_limit=L, torque_rate_limit=R,
+                                 soft_start=SOFT if "soft" in start else 0.0)  # fmt: skip
+            m = run(s, loop, "dsc-aw")
+            rows.append((f"{L:g}", f"{R:g}", "dsc-aw", start, m, m["max_rate"]))
+            print(f"  {L:g} N m, {R:g} N m/s, dsc-aw {start}: {m}", flush=True)
+    print("\n| start | limit [N m] | rate limit [N m/s] | controller | RMS [3,10] s [rad] | "
+          "max \\|du/dt\\| [N m/s] | time saturated [s] | status |")
+    print("|---|---|---|---|---|---|---|---|")
     for L, R, c, st, m, rate in rows:
-        print(f"| {L} | {R} | {c} | {st} | {m['rms']:.3e} | {rate:.6g} | {m['status']} |")
-
-
-def robots() -> None:
-    rows = []
-    for name, lock in (("panda", {"panda_finger_joint1": 0.0}), ("ur5", None),
-                       ("kinova", None)):  # fmt: skip
-        robot = fjrobots.load_robot(name, lock=lock)
-        sc = fjrobots.default_scenario(robot, t_final=10.0)
-        eff = np.asarray(robot.rigid.effort_limits)
-        base = run(sc, RealisticLoop(), "dsc")
-        rows.append((name, "none", "dsc", "default", base))
-        print(f"{name}: effort limits {eff.round(1).tolist()}; dsc unlimited {base}", flush=True)
-        for ctrl, soft in (("dsc", 0.0), ("dsc-aw", 0.0), ("dsc", SOFT), ("dsc-aw", SOFT)):
-            m = run(sc, RealisticLoop(torque_limit="urdf", soft_start=soft), ctrl)
-            rows.append((name, "urdf", ctrl, "soft" if soft else "default", m))
-            print(f"  {name} {ctrl} soft={soft:g}: {m}", flush=True)
-    _robot_table(rows)
+        print(f"| {st} | {L} | {R} | {c} | {m['rms']:.3e} | {rate:.4g} | {m['sat']:.3g} | "
+              f"{m['status']} |")  # fmt: skip
 
 
 def _table(tag, rows, rms0) -> None:
@@ -151,27 +168,230 @@ def _table(tag, rows, rms0) -> None:
               f"{m['over']:.3g} | {m['sat']:.3g} | {m['status']} |")  # fmt: skip
 
 
-def _robot_table(rows) -> None:
+#: Control rate of the robots study [Hz] and the window of its RMS error [s].
+RATE = 1000.0
+RMS_FROM = 3.0
+#: Stand-in limit for a joint whose URDF effort is 0 or missing (no limit: never binds) [N m].
+NO_LIMIT = 1e12
+ROBOTS_JSONL = OUT / "actuator_limits_robots.jsonl"
+
+
+def robot_row(row: dict, t_final: float) -> dict:
+    """One robot of the all-robots table at 1 kHz with its URDF effort limits (a worker's job):
+    the 1 kHz design and its check (refused rows stop there), what the reference needs
+    against the effort, then dsc unlimited, dsc-aw limited, dsc-aw limited + soft start."""
+    import time
+    import warnings
+
+    from fjrobots.control.design import design_gains
+    from fjrobots.simulation.linear_check import check_design
+
+    warnings.simplefilter("ignore")
+    out = {"robot": row["robot"], "tip": row.get("tip"), "t_final": t_final}
+    t0 = time.perf_counter()
+    try:
+        robot = fjrobots.load_robot(row.get("source", row["robot"]), tip=row.get("tip"),
+                                    F=row.get("F"))  # fmt: skip
+        sc = fjrobots.default_scenario(robot, t_final=t_final, warn_limits=False)
+        sc = sc.replace(gains=design_gains(robot, reference=sc.reference, rate=RATE).gains)
+    except fjrobots.FJRobotsError as e:
+        return {**out, "status": "refused", "why": f"design: {e}"}
+    out["n"] = robot.n
+    eff = np.asarray(getattr(robot.rigid, "effort_limits", np.full(robot.n, np.nan)), float)
+    has = np.isfinite(eff) & (eff > 0)
+    out["unlimited_joints"] = [robot.joint_names[i] for i in np.flatnonzero(~has)]
+    need = np.abs(reference_torque(sc, t_final, dt=5e-4)).max(axis=0)
+    if has.any():
+        r = np.where(has, need / np.where(has, eff, 1.0), 0.0)
+        i = int(np.argmax(r))
+        out.update(need_over_effort=float(r[i]), worst_joint=robot.joint_names[i],
+                   feasible=bool(r[i] <= 1.0))  # fmt: skip
+    check = check_design(sc, rate=RATE)
+    if not check.passed:
+        return {**out, "status": "refused", "why": f"1 kHz check: {check.reason()}",
+                "wall_s": time.perf_counter() - t0}  # fmt: skip
+    if not has.any():
+        return {**out, "status": "no limit in URDF", "wall_s": time.perf_counter() - t0}
+    lim = np.where(has, eff, NO_LIMIT)
+    limited = RealisticLoop(rate=RATE, torque_limit=lim.tolist())
+    out["dsc"] = run(sc, RealisticLoop(rate=RATE), "dsc")
+    for key, loop in (("aw", limited), ("aw_soft", limited.replace(soft_start=SOFT))):
+        try:
+            m = run(sc, loop, "dsc-aw")
+        except fjrobots.InvalidParameterError as e:  # below gravity at the start pose
+            return {**out, "status": "refused", "why": f"limit: {e}",
+                    "wall_s": time.perf_counter() - t0}  # fmt: skip
+        out[key] = m
+    out["wall_s"] = time.perf_counter() - t0
+    out["status"] = row_status(out)
+    return out
+
+
+def _bounded(status: str) -> str:
+    return "bounded to t_final" if status == "ok" else status
+
+
+def row_status(r: dict) -> str:
+    """The row's outcome from its stored numbers (recomputed when the table is written, so the
+    classification can change without rerunning): "refused" (the 1 kHz design or its check
+    refused the chain, as in the all-robots table), "infeasible: ..." (the reference itself
+    needs more than the URDF effort on some joint: no controller can track it within the
+    limit, so the RMS, soft-start and divergence goals do not apply; the applied torque must
+    still stay within the limit), "ok" (every goal met) or "FAIL: " and the goals it misses."""
+    if r["status"] in ("refused", "no limit in URDF", "crashed", "skipped") and not (
+        r["status"] == "refused" and str(r.get("why", "")).startswith("limit:")
+    ):
+        return r["status"]
+    fails = []
+    for key, label in (("aw", "dsc-aw"), ("aw_soft", "dsc-aw+soft")):
+        m = r.get(key)
+        if m is not None and not m["u_over_limit"] <= 1.0:
+            fails.append(f"{label} applied {m['u_over_limit']:.4g}x the limit")
+    if not r.get("feasible", True):
+        why = (f"infeasible: the reference needs {r['need_over_effort']:.2f}x the effort of "
+               f"joint {r['worst_joint']}")  # fmt: skip
+        if r["status"] == "refused":  # below gravity at the start pose
+            return f"{why}; {r['why']}"
+        if fails:
+            return "FAIL: " + "; ".join(fails) + f" ({why})"
+        outcome = "; ".join(f"{label} {_bounded(r[k]['status'])}" for k, label in
+                            (("aw", "dsc-aw"), ("aw_soft", "dsc-aw+soft")))  # fmt: skip
+        return f"{why} ({outcome})"
+    if r["status"] == "refused":
+        return "FAIL: " + str(r.get("why"))  # feasible, yet the limit was refused
+    base = r["dsc"]
+    if base["status"] != "ok":
+        fails.append(f"unlimited dsc {base['status']}")
+    for key, label in (("aw", "dsc-aw"), ("aw_soft", "dsc-aw+soft")):
+        m = r[key]
+        if m["status"] != "ok":
+            fails.append(f"{label} {m['status']}")
+        if base["status"] == "ok" and not m["rms"] <= 2.0 * base["rms"]:
+            fails.append(f"{label} RMS {m['rms'] / base['rms']:.3g}x unlimited")
+    s = r["aw_soft"]
+    if not s["early"] <= s["late"]:
+        fails.append(f"soft start peak {s['early']:.3g} > {s['late']:.3g} N m after 1 s")
+    return "ok" if not fails else "FAIL: " + "; ".join(fails)
+
+
+def _done_rows(path: Path, t_final: float) -> dict:
+    """Rows of an earlier (perhaps interrupted) run with this horizon, by (robot, tip); a torn
+    last line is dropped, a later row replaces an earlier one."""
+    done = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                o = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if o.get("t_final") == t_final:
+                done[(o["robot"], o.get("tip"))] = o
+    return done
+
+
+def robots(argv: list[str]) -> int:
+    """The all-robots table (benchmarks/all_robots.py's chains) under the URDF effort limits."""
+    import argparse
+    import tempfile
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from all_robots import discover, extra_robots
+
+    ap = argparse.ArgumentParser(prog="actuator_limits.py robots")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--t-final", type=float, default=10.0)
+    ap.add_argument("--only", default=None, help="comma-separated robot names")
+    ap.add_argument("--redo", action="store_true",
+                    help="rerun the selected rows even if the results file holds them")
+    ap.add_argument("--table-only", action="store_true",
+                    help="run nothing: write the table from the results file")
+    args = ap.parse_args(argv)
+    rows = discover() + extra_robots(Path(tempfile.mkdtemp()))
+    if args.only:
+        keep = set(args.only.split(","))
+        unknown = keep - {r["robot"] for r in rows}
+        if unknown:
+            print(f"actuator_limits.py: unknown robot(s) {sorted(unknown)}; see "
+                  "`python benchmarks/all_robots.py --list`", file=sys.stderr)  # fmt: skip
+            return 2
+    sel = [r for r in rows if not args.only or r["robot"] in keep]
     OUT.mkdir(exist_ok=True)
-    with open(OUT / "actuator_limits_robots.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["robot", "limit", "controller", "start", *rows[0][4]])
-        for r in rows:
-            w.writerow([*r[:4], *r[4].values()])
-    base = {r[0]: r[4]["rms"] for r in rows if r[1] == "none"}
-    print("\n| robot | limit | controller | start | RMS [3,10] s [rad] | / unlimited | "
-          "max(\\|u\\| - limit) | peak \\|u\\| 0-1 s | peak \\|u\\| 1-10 s | status |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for name, L, c, s, m in rows:
-        print(f"| {name} | {L} | {c} | {s} | {m['rms']:.3e} | {m['rms'] / base[name]:.2f} | "
-              f"{m['over']:.3g} | {m['early']:.3g} | {m['late']:.3g} | {m['status']} |")  # fmt: skip
+    done = _done_rows(ROBOTS_JSONL, args.t_final)
+    key = lambda r: (r["robot"], r.get("tip"))  # noqa: E731
+    todo = [r for r in sel if "skip" not in r and (args.redo or key(r) not in done)
+            and not args.table_only]
+    print(f"{len(todo)} rows to run, {len(sel) - len(todo)} from {ROBOTS_JSONL.name}",
+          flush=True)  # fmt: skip
+    with open(ROBOTS_JSONL, "a") as f, ProcessPoolExecutor(args.workers) as ex:
+        futs = {ex.submit(robot_row, r, args.t_final): r for r in todo}
+        for fut in as_completed(futs):
+            r = futs[fut]
+            try:
+                o = fut.result()
+            except Exception as e:  # noqa: BLE001 - a crash is a row, not the end
+                o = {**dict(zip(("robot", "tip"), key(r))), "t_final": args.t_final,
+                     "status": "crashed",
+                     "why": f"{type(e).__name__}: {e}"[:300]}  # fmt: skip
+            done[key(r)] = o
+            f.write(json.dumps(o, default=float) + "\n")
+            f.flush()
+            print(f"{o['robot']} {o.get('tip')}: {o['status']} "
+                  f"({o.get('wall_s', 0):.0f} s)", flush=True)  # fmt: skip
+    table = robots_table([done.get(key(r), {**r, "status": "skipped", "why": r.get("skip")})
+                          for r in sel if key(r) in done or "skip" in r])  # fmt: skip
+    (OUT / "actuator_limits_robots.md").write_text(table + "\n")
+    print(table)
+    return 1 if any(row_status(o) == "crashed" or row_status(o).startswith("FAIL")
+                    for o in done.values()) else 0  # fmt: skip
+
+
+def _cell(x, fmt="{:.3g}") -> str:
+    return "" if x is None or (isinstance(x, float) and not np.isfinite(x)) else fmt.format(x)
+
+
+def robots_table(rows: list[dict]) -> str:
+    """The Markdown table of the robots study (one line per chain)."""
+    head = ("| robot | tip | joints | reference needs / effort (worst joint) | dsc unlimited "
+            "RMS [rad] | dsc-aw limited RMS (× unlimited) | dsc-aw + soft start RMS "
+            "(× unlimited) | max \\|u\\|/limit | soft start: peak \\|u\\| 0-1 s / after [N m] "
+            "| status |")
+    lines = [head, "|" + "---|" * 10]
+    for r in rows:
+        need = ""
+        if "need_over_effort" in r:
+            feas = "feasible" if r["feasible"] else "**infeasible**"
+            need = f"{r['need_over_effort']:.3g} ({r['worst_joint']}): {feas}"
+        if r.get("unlimited_joints"):
+            need += f"; no limit in URDF on {', '.join(r['unlimited_joints'])}"
+        base = (r.get("dsc") or {}).get("rms")
+        cells = [r["robot"], r.get("tip") or "", str(r.get("n", "")), need, _cell(base, "{:.2e}")]
+        for k in ("aw", "aw_soft"):
+            m = r.get(k)
+            cells.append("" if m is None else f"{_cell(m['rms'], '{:.2e}')} "
+                         f"({_cell(m['rms'] / base if base else None, '{:.2f}')})")  # fmt: skip
+        aw, soft = r.get("aw"), r.get("aw_soft")
+        cells.append("" if aw is None else
+                     f"{max(aw['u_over_limit'], soft['u_over_limit']):.6g}")  # fmt: skip
+        cells.append("" if soft is None else f"{soft['early']:.3g} / {soft['late']:.3g}")
+        status = row_status(r)
+        if status in ("refused", "crashed", "skipped") and r.get("why"):
+            status += f": {r['why']}"
+        cells.append(status[:220].replace("|", "/"))
+        lines.append("| " + " | ".join(cells) + " |")
+    kinds = [row_status(r).split(":")[0].split(" (")[0] for r in rows]
+    count = ", ".join(f"{kinds.count(k)} {k}" for k in dict.fromkeys(kinds))
+    return "\n".join(lines) + f"\n\n{len(rows)} rows: {count}."
 
 
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "all"
+    if what not in ("paper", "robots", "rates", "all"):
+        print(f"actuator_limits.py: unknown mode {what!r}; choose paper, robots, rates or all",
+              file=sys.stderr)  # fmt: skip
+        sys.exit(2)
     if what in ("paper", "all"):
         paper()
-    if what in ("robots", "all"):
-        robots()
     if what in ("rates", "all"):
         rates()
+    if what in ("robots", "all"):
+        sys.exit(robots(sys.argv[2:]))

@@ -211,3 +211,23 @@ def test_compensated_error_dynamics_hold_on_a_sampled_run_to_first_order():
     assert sat4 == 1.0 and sat8 == 1.0  # Δu != 0 at every sample
     assert np.all(e8 < 0.65 * e4)
     assert np.all(e8[[0, 1, 3]] < 0.03) and e8[2] < 0.3
+
+
+def test_a_divergence_under_a_binding_rate_limit_says_so():
+    """The paper's start asks 7e6 N m at once; under 100 N m and 200 N m/s the actuators cannot
+    follow and the arm is lost. The run must fail loudly naming the rate limit, and its
+    time_rate_limited must be the time the command was further than R dt from the torque held
+    (recomputed from the recorded commanded and applied torques)."""
+    sc = fj.paper_scenario(t_final=1.0)
+    R, loop = 200.0, RealisticLoop(torque_limit=100.0, torque_rate_limit=200.0)
+    with pytest.raises(fj.SimulationDivergedError, match=r"rate limit \(200 N m/s"):
+        simulate_sampled(sc, loop, controller="dsc-aw")
+    r = simulate_sampled(sc, loop, controller="dsc-aw", throw=False)
+    assert r.status == "diverged" and "--soft-start" in r.message
+    ask = np.abs(r.u_command[1:] - r.u[:-1])  # command at sample k + 1 against the held u
+    at_rate = ask > R * loop.dt * (1 + 1e-12)
+    assert np.all(np.abs(np.diff(r.u, axis=0)) <= R * loop.dt * (1 + 1e-12))
+    # the last recorded row's clip is not counted (the run stops before holding it)
+    np.testing.assert_allclose(r.stats["time_rate_limited"], loop.dt * at_rate[:-1].sum(axis=0))
+    free = simulate_sampled(sc, RealisticLoop(torque_limit=100.0), controller="dsc-aw")
+    assert free.success and free.stats["time_rate_limited"] == [0.0, 0.0, 0.0]

@@ -293,6 +293,7 @@ def simulate_sampled(
     ts = setup.t_grid[:k]
     if failure is None:
         failure = setup.monitor.check_growth(ts, rec.X[:k, : setup.n] - setup.q_d_grid[:k])
+    failure = _explain_rate_limit(setup, rec, failure)
     if failure is not None and throw:
         raise failure
     return _result(setup, rec, ts, failure, nfev=plant.nfev, wall=wall)
@@ -315,6 +316,7 @@ class _Setup:
     t_grid: np.ndarray
     q_d_grid: np.ndarray
     monitor: DivergenceMonitor
+    rate_bound: np.ndarray | bool = False
 
     @property
     def n(self) -> int:
@@ -378,11 +380,13 @@ class _Setup:
 
     def limited(self, u_cmd: np.ndarray, u_hold: np.ndarray, first: bool) -> np.ndarray:
         """The torque the actuators apply for the command ``u_cmd``: the rate limit (against
-        the torque held so far, not at the first sample), then the magnitude limit."""
+        the torque held so far, not at the first sample), then the magnitude limit.
+        :attr:`rate_bound` (n,) says where the rate limit changed the command."""
         u = u_cmd
         if self.rate_limit is not None and not first:
             du = self.rate_limit * self.loop.dt
             u = np.clip(u, u_hold - du, u_hold + du)
+            self.rate_bound = u != u_cmd
         if self.limit is not None:
             u = np.clip(u, -self.limit, self.limit)
         return u
@@ -459,6 +463,7 @@ class _Recorder:
         self.Z, self.XF = np.empty((rows, 4 * n)), np.empty((rows, 3 * n))
         self.EST: dict[str, np.ndarray] = {}
         self.sat_time = np.zeros(n)
+        self.rate_time = np.zeros(n)  # time the rate limit bound [s]
         self.rows_done = 0
 
     def record(self, k: int, x, u_app, u_cmd, q_m, qm_m, ctrl: RealTimeController) -> None:
@@ -498,6 +503,7 @@ def _run(setup: _Setup, rec: _Recorder, sensor: _Sensor, plant: _PlantStepper,
                 break
             if limited:
                 rec.sat_time += dt * (u_app != u_cmd)
+                rec.rate_time += dt * setup.rate_bound
             plant.u_hold[:] = u_app
             t1 = float(setup.t_grid[k + 1])
             x = plant.advance(t, t1, x)
@@ -562,6 +568,7 @@ def _result(setup: _Setup, rec: _Recorder, ts: np.ndarray, failure, *, nfev: int
         "rtol": loop.plant_rtol,
         "atol": loop.plant_atol,
         "time_saturated": rec.sat_time.tolist(),
+        "time_rate_limited": rec.rate_time.tolist(),
     }
     X = rec.X
     return SampledResult(
@@ -590,6 +597,28 @@ def _result(setup: _Setup, rec: _Recorder, ts: np.ndarray, failure, *, nfev: int
         controller=ctrl.name,
         estimates={name: a[:k] for name, a in rec.EST.items()} or None,
     )
+
+
+def _explain_rate_limit(setup: _Setup, rec: _Recorder, failure):
+    """A divergence under a torque rate limit that bound: the same error, its message saying
+    so and what to do (a start the actuators cannot follow is the usual cause: the paper's
+    start asks 7e6 N m in its first millisecond). Anything else is returned as it is."""
+    if not isinstance(failure, SimulationDivergedError) or setup.rate_limit is None:
+        return failure
+    j = int(np.argmax(rec.rate_time))
+    if rec.rate_time[j] <= 0:
+        return failure
+    names = setup.scenario.robot.joint_names
+    start = ("" if setup.soft else " start from the measured state with the soft start "
+             "(RealisticLoop(soft_start=...), --soft-start SECONDS),")  # fmt: skip
+    msg = (f"{failure} The torque rate limit ({setup.rate_limit[j]:g} N m/s on joint "
+           f"'{names[j]}') bound for {rec.rate_time[j]:.3g} s of the {failure.t:.3g} s: the "
+           "actuators could not change the torque as fast as the controller needed (likely: "
+           f"from this start the reference is not feasible under that rate limit);{start} "
+           "raise the rate limit, or lower the gains.")  # fmt: skip
+    return SimulationDivergedError(msg, t=failure.t, variable=failure.variable,
+                                   value=failure.value, joint=failure.joint,
+                                   reason=failure.reason, bound=failure.bound)  # fmt: skip
 
 
 #: Advice appended to a divergence message of the sampled loop.
