@@ -268,6 +268,7 @@ def robot_row(row: dict, t_final: float) -> dict:
             if out["aw_soft_longer"][f"{T:g}"]["early"] <= out["aw_soft_longer"][f"{T:g}"]["late"]:
                 break
     out["wall_s"] = time.perf_counter() - t0
+    out["status"] = "run"
     out["status"] = row_status(out)
     return out
 
@@ -346,7 +347,8 @@ def row_status(r: dict) -> str:
 
 def _done_rows(path: Path, t_final: float) -> dict:
     """Rows of an earlier (perhaps interrupted) run with this horizon, by (robot, tip); a torn
-    last line is dropped, a later row replaces an earlier one."""
+    last line is dropped, a later row replaces an earlier one unless it is a crash (a crashed
+    row alone is rerun on the next call)."""
     done = {}
     if path.exists():
         for line in path.read_text().splitlines():
@@ -354,8 +356,9 @@ def _done_rows(path: Path, t_final: float) -> dict:
                 o = json.loads(line)
             except json.JSONDecodeError:
                 continue
-            if o.get("t_final") == t_final:
-                done[(o["robot"], o.get("tip"))] = o
+            k = (o["robot"], o.get("tip"))
+            if o.get("t_final") == t_final and (o["status"] != "crashed" or k not in done):
+                done[k] = o  # a crash does not hide a finished run of the same row
     return done
 
 
@@ -388,8 +391,8 @@ def robots(argv: list[str]) -> int:
     OUT.mkdir(exist_ok=True)
     done = _done_rows(ROBOTS_JSONL, args.t_final)
     key = lambda r: (r["robot"], r.get("tip"))  # noqa: E731
-    todo = [r for r in sel if "skip" not in r and (args.redo or key(r) not in done)
-            and not args.table_only]
+    todo = [r for r in sel if "skip" not in r and not args.table_only
+            and (args.redo or key(r) not in done or done[key(r)]["status"] == "crashed")]
     print(f"{len(todo)} rows to run, {len(sel) - len(todo)} from {ROBOTS_JSONL.name}",
           flush=True)  # fmt: skip
     with open(ROBOTS_JSONL, "a") as f, ProcessPoolExecutor(args.workers) as ex:
@@ -427,12 +430,13 @@ def robots_table(rows: list[dict]) -> str:
             "| status |")
     lines = [head, "|" + "---|" * 10]
     for r in rows:
-        need = ""
+        need = []
         if "need_over_effort" in r:
             feas = "feasible" if r["feasible"] else "**infeasible**"
-            need = f"{r['need_over_effort']:.3g} ({r['worst_joint']}): {feas}"
+            need.append(f"{r['need_over_effort']:.3g} ({r['worst_joint']}): {feas}")
         if r.get("unlimited_joints"):
-            need += f"; no limit in URDF on {', '.join(r['unlimited_joints'])}"
+            need.append(f"no limit in URDF on {', '.join(r['unlimited_joints'])}")
+        need = "; ".join(need)
         base = (r.get("dsc") or {}).get("rms")
         cells = [r["robot"], r.get("tip") or "", str(r.get("n", "")), need, _cell(base, "{:.2e}")]
         for k in ("aw", "aw_soft"):
