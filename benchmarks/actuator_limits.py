@@ -393,8 +393,9 @@ def robots(argv: list[str]) -> int:
     key = lambda r: (r["robot"], r.get("tip"))  # noqa: E731
     todo = [r for r in sel if "skip" not in r and not args.table_only
             and (args.redo or key(r) not in done or done[key(r)]["status"] == "crashed")]
-    print(f"{len(todo)} rows to run, {len(sel) - len(todo)} from {ROBOTS_JSONL.name}",
-          flush=True)  # fmt: skip
+    if not args.table_only:
+        print(f"{len(todo)} rows to run, {len(sel) - len(todo)} from {ROBOTS_JSONL.name}",
+              flush=True)  # fmt: skip
     with open(ROBOTS_JSONL, "a") as f, ProcessPoolExecutor(args.workers) as ex:
         futs = {ex.submit(robot_row, r, args.t_final): r for r in todo}
         for fut in as_completed(futs):
