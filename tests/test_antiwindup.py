@@ -35,6 +35,24 @@ def test_without_saturation_it_is_the_papers_dsc_sample_by_sample(paper_short):
     np.testing.assert_allclose(r_aw.u, fast.u, rtol=0, atol=1e-11 * np.abs(fast.u).max())
 
 
+@pytest.mark.parametrize("discretisation", ["semi-implicit", "euler"])
+def test_with_link_friction_it_is_the_dsc_of_its_discretisation(paper_short, discretisation):
+    """F/m far above the rate's 2/h on one joint (where forward Euler's observer is unstable):
+    without saturation dsc-aw is, sample by sample, the plain dsc of the same discretisation,
+    and the two discretisations really differ there."""
+    sc = paper_short.replace(t_final=0.05)
+    sc = sc.replace(robot=sc.robot.replace(F=[0.0, 0.0, 4.0]))
+    plain = RealTimeDSC(sc.nominal, sc.gains, sc.reference, fast=False,
+                        discretisation=discretisation)  # fmt: skip
+    aw = AntiWindupDSC(sc.nominal, sc.gains, sc.reference, discretisation=discretisation)
+    r_dsc, r_aw = simulate_sampled(sc, controller=plain), simulate_sampled(sc, controller=aw)
+    np.testing.assert_allclose(r_aw.u, r_dsc.u, rtol=0, atol=1e-12 * np.abs(r_dsc.u).max())
+    other = "euler" if discretisation == "semi-implicit" else "semi-implicit"
+    r_other = simulate_sampled(sc, controller=AntiWindupDSC(sc.nominal, sc.gains, sc.reference,
+                                                            discretisation=other))  # fmt: skip
+    assert np.abs(r_other.u - r_aw.u).max() > 1e-6 * np.abs(r_aw.u).max()
+
+
 def test_applied_torque_never_exceeds_the_magnitude_and_rate_limits(paper_short):
     L, R = np.array([100.0, 60.0, 40.0]), 2.0e4
     loop = RealisticLoop(torque_limit=L.tolist(), torque_rate_limit=R)
@@ -156,6 +174,9 @@ def test_soft_start_asks_no_more_than_tracking_and_far_less_than_the_paper_start
 
 
 def test_bad_limits_one_clear_message_each(paper_short):
+    with pytest.raises(InvalidParameterError, match="'semi-implicit' or 'euler', not 'rk4'"):
+        AntiWindupDSC(paper_short.nominal, paper_short.gains, paper_short.reference,
+                      discretisation="rk4")  # fmt: skip
     with pytest.raises(InvalidParameterError, match="finite number > 0"):
         RealisticLoop(torque_limit=0.0)
     with pytest.raises(InvalidParameterError, match="rate limit must be a finite number > 0"):

@@ -25,9 +25,11 @@ system driven by Δu alone: with ξ(0) = 0 and no saturation, ξ stays 0 and the
 paper's ``dsc`` torque, sample by sample. Since -k_i S̄_i - c_i ξ_i = -k_i S_i + (k_i - c_i) ξ_i,
 the law's gain on the part of S_i that ξ_i holds is c_i instead of k_i.
 
-:class:`AntiWindupDSC` is the real-time stepper (forward Euler per period, as
-:class:`~fjrobots.control.realtime.RealTimeDSC`'s ``"euler"``; its default ``"semi-implicit"``
-differs from that only where the link friction F is not zero).
+:class:`AntiWindupDSC` is the real-time stepper, advanced per period as
+:class:`~fjrobots.control.realtime.RealTimeDSC` is: ``"semi-implicit"`` (default; the observer's
+link friction taken at the end of the step, :func:`~fjrobots.control.realtime.implicit_friction_step`)
+or ``"euler"``; the two differ only where the link friction F is not zero. Without saturation
+it is then the paper's ``dsc`` of the same discretisation, sample by sample.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from fjrobots.control.realtime import (
     check_reference_joints,
     check_step_time,
     control_period,
+    implicit_friction_step,
     measured_positions,
 )
 from fjrobots.exceptions import InvalidParameterError
@@ -146,10 +149,11 @@ def _limits(value, n: int, name: str, unit: str) -> np.ndarray | None:
 class AntiWindupDSC:
     """The anti-windup DSC as a real-time stepper: ``reset`` once, then ``step`` each period.
 
-    Its state is w = [z (4n), xf (3n), ξ (4n)], advanced by one forward-Euler step of the
-    continuous laws per period with the previous measurement and the previous *applied* torque
-    held, then the law is evaluated at the new measurement. ``step`` returns the command u_c
-    (the :class:`~fjrobots.control.realtime.RealTimeController` protocol); the torque it
+    Its state is w = [z (4n), xf (3n), ξ (4n)], advanced by one step of the continuous laws per
+    period (forward Euler, the observer's friction implicit unless ``discretisation="euler"``)
+    with the previous measurement and the previous *applied* torque held, then the law is
+    evaluated at the new measurement. ``step`` returns the command u_c (the
+    :class:`~fjrobots.control.realtime.RealTimeController` protocol); the torque it
     integrates is the one the loop reports through :meth:`applied`, by default its own
     saturated u = sat_L(sat_R(u_c)) (never above the limits, :attr:`limited`).
 
@@ -162,6 +166,8 @@ class AntiWindupDSC:
         rate_limit: |du_i/dt| <= R_i [N m/s], scalar or (n,); None: no rate limit. The first
             torque after ``reset`` has no previous one and is limited in magnitude only.
         aw_ratio: ρ of c_i = max(ρ k_i, min_j k_j) (:class:`AntiWindupLaw`).
+        discretisation: ``"semi-implicit"`` (default) or ``"euler"``, as for
+            :class:`~fjrobots.control.realtime.RealTimeDSC`.
     """
 
     name = "dsc-aw"
@@ -177,8 +183,18 @@ class AntiWindupDSC:
         torque_limit: ArrayLike | None = None,
         rate_limit: ArrayLike | None = None,
         aw_ratio: float = DEFAULT_AW_RATIO,
+        discretisation: str = "semi-implicit",
     ) -> None:
         check_reference_joints(robot, reference)
+        if discretisation not in ("semi-implicit", "euler"):
+            raise InvalidParameterError(
+                f"dsc-aw steps its observer and filters 'semi-implicit' or 'euler', not "
+                f"{discretisation!r}; choose one of those.")  # fmt: skip
+        self.discretisation = discretisation
+        F = np.broadcast_to(np.asarray(robot.F, dtype=float), (robot.n,))
+        #: The link friction taken implicitly (None: none, or "euler": plain forward Euler).
+        self._F_implicit = F.copy() if discretisation == "semi-implicit" and F.any() else None
+        self._mass = robot.create_dynamics().mass_matrix if self._F_implicit is not None else None
         self.robot, self.gains, self.reference = robot, gains, reference
         self.n = n = robot.n
         self.dt = control_period(rate)
@@ -248,7 +264,12 @@ class AntiWindupDSC:
                 self._terms = self.law.terms(self._q, self._qm, self._est, self._xf, self._xi,
                                              self.reference.sample(t))  # fmt: skip
             zdot, xfdot, xidot = self._rates(self._terms, self._est, u)
-            self._z = self._z + h * zdot
+            dz = h * zdot
+            if self._F_implicit is not None:  # z2's increment with the friction implicit
+                n = self.n
+                dz[n : 2 * n] = implicit_friction_step(self._mass(self._q), self._F_implicit, h,
+                                                       dz[n : 2 * n])  # fmt: skip
+            self._z = self._z + dz
             self._xf = self._xf + h * xfdot
             self._xi = self._xi + h * xidot
 

@@ -51,7 +51,8 @@ def build_controller(name: str, scenario, loop) -> RealTimeController:
     if name == "dsc-aw":
         return AntiWindupDSC(robot, gains, ref, rate=loop.rate,
                              torque_limit=resolve_torque_limit(loop, robot),
-                             rate_limit=loop.torque_rate_limit)  # fmt: skip
+                             rate_limit=loop.torque_rate_limit,
+                             discretisation=loop.discretisation)  # fmt: skip
     if name == "dsc-adaptive":
         from fjrobots.control.adaptive import AdaptiveDSC  # Pinocchio: not at CLI start-up
 
