@@ -84,11 +84,14 @@ def test_batched_rhs_and_torques_equal_the_single_calls(pair, rng, b):
             fused_mod._HAS_PARALLEL = saved
 
 
-def test_jacobian_against_central_differences(pair, rng):
+@pytest.mark.parametrize("which", ["jac", "jac_reference"])
+def test_jacobian_against_central_differences(pair, rng, which):
+    """The compiled Jacobian and its NumPy form, each against central differences of the
+    right-hand side (an independent answer: no derivative code involved)."""
     _, fused = pair
     m = fused.layout.size
     y, t = 0.3 * rng.normal(size=m), 1.3
-    J = fused.jac(t, y)
+    J = getattr(fused, which)(t, y)
     h = 1e-6
     Jn = np.empty_like(J)
     for i in range(m):
@@ -96,6 +99,42 @@ def test_jacobian_against_central_differences(pair, rng):
         e[i] = h
         Jn[:, i] = (fused(t, y + e) - fused(t, y - e)) / (2 * h)
     np.testing.assert_allclose(J, Jn, rtol=1e-5, atol=1e-6 * np.abs(Jn).max())
+
+
+def test_compiled_jacobian_equals_its_numpy_form(pair, rng):
+    """kernels.loop_jacobian (the chain rule in one compiled loop) against jac_reference (the
+    same chain rule in NumPy matrix products), to rounding, at states of several scales; and a
+    fresh array per call (the solvers keep the Jacobian they are given)."""
+    _, fused = pair
+    m = fused.layout.size
+    for scale in (0.01, 0.3, 2.0):
+        y, t = scale * rng.normal(size=m), rng.uniform(0, 10)
+        J, R = fused.jac(t, y), fused.jac_reference(t, y)
+        assert J.shape == R.shape == (m, m)
+        np.testing.assert_allclose(J, R, rtol=1e-12, atol=1e-12 * np.abs(R).max())
+    assert fused.jac(t, y) is not fused.jac(t, y)
+
+
+def test_loop_jacobian_kernel_reads_the_upper_triangles_only(rng):
+    """The kernel on random maps against the chain rule written here, where M^-1 and M are
+    given as their upper triangles with garbage below (as some Pinocchio versions leave
+    them): the garbage must not matter."""
+    from fjrobots.control.kernels import loop_jacobian
+
+    n, m = 4, 44
+    E_y, E_w = rng.normal(size=(m, m)), rng.normal(size=(m, 3 * n))
+    P_y = rng.normal(size=(6 * n, m))
+    d = [rng.normal(size=(n, n)) for _ in range(9)]
+    sym = [a + a.T for a in (d[2], d[5], d[8])]
+    R = [P_y[k * n : (k + 1) * n] for k in range(6)]
+    want = E_y + E_w[:, :n] @ (d[0] @ R[0] + d[1] @ R[1] + sym[0] @ R[2])
+    want += E_w[:, n : 2 * n] @ (d[3] @ R[0] + d[4] @ R[3] + sym[1] @ R[4])
+    want += E_w[:, 2 * n :] @ (d[6] @ R[0] + d[7] @ R[3] + sym[2] @ R[5])
+    upper = [np.triu(a) + np.tril(rng.normal(size=(n, n)), -1) * 1e3 for a in sym]
+    out = np.empty((m, m))
+    loop_jacobian(E_y, E_w, P_y, d[0], d[1], upper[0], d[3], d[4], upper[1], d[6], d[7],
+                  upper[2], out)  # fmt: skip
+    np.testing.assert_allclose(out, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
 
 
 def test_fused_and_plain_runs_agree():

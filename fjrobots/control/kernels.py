@@ -21,6 +21,7 @@ from numba import njit
 __all__ = [
     "block_diagonal",
     "loop_inputs",
+    "loop_jacobian",
     "loop_output",
     "loop_outputs",
     "rt_euler",
@@ -109,6 +110,53 @@ def loop_output(X, wb, wp, wo, wc, CE, out):  # pragma: no cover - compiled
     for i in range(CE.shape[0]):
         for k in range(n):
             out[i * n + k] = _row(CE, X, 0, i, k)
+
+
+@njit(cache=True, inline="always")
+def _sym(A, i, j):  # pragma: no cover - compiled
+    """A[i, j] of a symmetric matrix of which only the upper triangle is filled."""
+    return A[i, j] if i <= j else A[j, i]
+
+
+@njit(cache=True)
+def loop_jacobian(E_y, E_w, P_y, dq_p, dv_p, dtau_p, dq_o, dv_o, dtau_o, dq_c, dv_c, da_c,
+                  out):  # pragma: no cover - compiled
+    """The fused loop's exact Jacobian by the chain rule, into out (m, m):
+
+    out = E_y + E_w[:, :n] dW_p + E_w[:, n:2n] dW_o + E_w[:, 2n:] dW_c, where, with P_y's
+    row blocks R_0..R_5 (the inputs q, v, τ_p, v̂, τ_o, a_c over y),
+    dW_p = dq_p R_0 + dv_p R_1 + sym(dtau_p) R_2, dW_o = dq_o R_0 + dv_o R_3 + sym(dtau_o) R_4,
+    dW_c = dq_c R_0 + dv_c R_3 + sym(da_c) R_5; sym() reads only the upper triangle (as
+    Pinocchio fills M and M^-1 in its derivative routines). All derivatives are (n, n).
+    """
+    n = dq_p.shape[0]
+    m = E_y.shape[0]
+    dW = np.empty((3, n, m))
+    for i in range(n):
+        for c in range(m):
+            ap = 0.0
+            ao = 0.0
+            ac = 0.0
+            for j in range(n):
+                r0 = P_y[j, c]
+                ap += dq_p[i, j] * r0 + dv_p[i, j] * P_y[n + j, c]
+                ap += _sym(dtau_p, i, j) * P_y[2 * n + j, c]
+                ao += dq_o[i, j] * r0 + dv_o[i, j] * P_y[3 * n + j, c]
+                ao += _sym(dtau_o, i, j) * P_y[4 * n + j, c]
+                ac += dq_c[i, j] * r0 + dv_c[i, j] * P_y[3 * n + j, c]
+                ac += _sym(da_c, i, j) * P_y[5 * n + j, c]
+            dW[0, i, c] = ap
+            dW[1, i, c] = ao
+            dW[2, i, c] = ac
+    for r in range(m):
+        for c in range(m):
+            acc = E_y[r, c]
+            for w in range(3):
+                for j in range(n):
+                    e = E_w[r, w * n + j]
+                    if e != 0.0:
+                        acc += e * dW[w, j, c]
+            out[r, c] = acc
 
 
 # --- the real-time controller's fast path (fjrobots.control.realtime) ------------------------

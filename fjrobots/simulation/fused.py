@@ -120,7 +120,8 @@ class FusedClosedLoop:
         # Load the compiled kernels now (~0.1 s on the first loop of a process), not mid-run.
         self(0.0, np.zeros(11 * self.n))
         self.stages(np.zeros(3), np.zeros((3, 11 * self.n)))
-        self.nfev = 0
+        self.jac(0.0, np.zeros(11 * self.n))
+        self.nfev = self.njev = 0
 
     def _jacobian_maps(self, P: np.ndarray, E: np.ndarray) -> None:
         """The maps' parts the exact Jacobian uses: P on y, E on [y, r] and on w."""
@@ -128,7 +129,7 @@ class FusedClosedLoop:
         m = 13 * n  # P only reads [y, r]
         assert not P[:, m:].any()
         self._P_y = np.ascontiguousarray(P[:, : 11 * n])
-        self._E_yr = np.ascontiguousarray(E[:, :m])
+        self._E_y = np.ascontiguousarray(E[:, : 11 * n])
         self._E_w = np.ascontiguousarray(E[:, m:])
 
     def _compile(self, P: np.ndarray, E: np.ndarray, U: np.ndarray) -> None:
@@ -271,22 +272,34 @@ class FusedClosedLoop:
 
     # --- jac(t, y) -----------------------------------------------------------------------
     def jac(self, t: float, y: np.ndarray) -> np.ndarray:
-        """Exact ∂ẏ/∂y (11n, 11n) from Pinocchio's analytic derivatives."""
+        """Exact ∂ẏ/∂y (11n, 11n) from Pinocchio's analytic derivatives (the chain rule in
+        one compiled kernel, :func:`fjrobots.control.kernels.loop_jacobian`)."""
         self.njev += 1
+        q, v, tau_p, vh, tau_o, a_c = self._inputs(t, y)
+        dq_p, dv_p, dtau_p = pin.computeABADerivatives(self._pm, self._pd, q, v, tau_p)
+        dq_o, dv_o, dtau_o = pin.computeABADerivatives(self._nm, self._nd, q, vh, tau_o)
+        dq_c, dv_c, da_c = pin.computeRNEADerivatives(self._nm, self._nd, q, vh, a_c)
+        out = np.empty((11 * self.n, 11 * self.n))  # new: solvers keep the Jacobian given
+        K.loop_jacobian(self._E_y, self._E_w, self._P_y, dq_p, dv_p, dtau_p, dq_o, dv_o,
+                        dtau_o, dq_c, dv_c, da_c, out)  # fmt: skip
+        return out
+
+    def jac_reference(self, t: float, y: np.ndarray) -> np.ndarray:
+        """:meth:`jac` written out in NumPy (the chain rule term by term; the tests hold the
+        compiled kernel to it)."""
         n = self.n
         q, v, tau_p, vh, tau_o, a_c = self._inputs(t, y)
         Py = self._P_y
         rows_q, rows_v, rows_tp = Py[:n], Py[n : 2 * n], Py[2 * n : 3 * n]
         rows_vh, rows_to, rows_a = Py[3 * n : 4 * n], Py[4 * n : 5 * n], Py[5 * n :]
         dq_p, dv_p, dtau_p = pin.computeABADerivatives(self._pm, self._pd, q, v, tau_p)
-        Minv_p = _sym_upper(dtau_p)
-        dWp = dq_p @ rows_q + dv_p @ rows_v + Minv_p @ rows_tp
+        dWp = dq_p @ rows_q + dv_p @ rows_v + _sym_upper(dtau_p) @ rows_tp
         dq_o, dv_o, dtau_o = pin.computeABADerivatives(self._nm, self._nd, q, vh, tau_o)
         dWo = dq_o @ rows_q + dv_o @ rows_vh + _sym_upper(dtau_o) @ rows_to
         dq_c, dv_c, da_c = pin.computeRNEADerivatives(self._nm, self._nd, q, vh, a_c)
         dWc = dq_c @ rows_q + dv_c @ rows_vh + _sym_upper(da_c) @ rows_a
         Ew = self._E_w
-        return (self._E_yr[:, : 11 * n] + Ew[:, :n] @ dWp + Ew[:, n : 2 * n] @ dWo
+        return (self._E_y + Ew[:, :n] @ dWp + Ew[:, n : 2 * n] @ dWo
                 + Ew[:, 2 * n :] @ dWc)  # fmt: skip
 
 

@@ -19,7 +19,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from scipy import integrate
 
 from fjrobots import __version__
 from fjrobots.control.controller import DynamicSurfaceController
@@ -39,47 +38,63 @@ __all__ = ["build_closed_loop", "progress_reporter", "run_metadata", "run_outcom
 
 _log = logging.getLogger("fjrobots")
 
-class _Radau(integrate.Radau):
-    """scipy's Radau with LU factorisations and solves going straight to LAPACK.
 
-    ``scipy.linalg.lu_factor``/``lu_solve`` check their inputs on every call, which for a
-    33x33 system costs several times the solve itself (a third of the paper run's time). The
-    method and its step control are scipy's, unchanged; only these two calls are leaner.
-    """
+def _lapack_radau() -> type:
+    """scipy's Radau with its LU going straight to LAPACK (the class is built on first use:
+    scipy.integrate, with the scipy.optimize it pulls in, costs ~0.3 s to import and the
+    default fused path never needs it)."""
+    from scipy import integrate
 
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
-        if not isinstance(self.J, np.ndarray):  # sparse Jacobians keep scipy's path
-            return
-        from scipy.linalg import lapack
+    class _Radau(integrate.Radau):
+        """scipy's Radau with LU factorisations and solves going straight to LAPACK.
 
-        getrf = {np.dtype(float): lapack.dgetrf, np.dtype(complex): lapack.zgetrf}
-        getrs = {np.dtype(float): lapack.dgetrs, np.dtype(complex): lapack.zgetrs}
+        ``scipy.linalg.lu_factor``/``lu_solve`` check their inputs on every call, which for
+        a 33x33 system costs several times the solve itself (a third of the paper run's
+        time). The method and its step control are scipy's, unchanged; only these two calls
+        are leaner.
+        """
 
-        def lu(A):
-            self.nlu += 1
-            lu_, piv, info = getrf[A.dtype](A, overwrite_a=True)
-            if info < 0:
-                raise ValueError(f"illegal value in argument {-info} of getrf")
-            return lu_, piv, getrs[A.dtype]
+        def __init__(self, *args, **kwargs) -> None:
+            super().__init__(*args, **kwargs)
+            if not isinstance(self.J, np.ndarray):  # sparse Jacobians keep scipy's path
+                return
+            from scipy.linalg import lapack
 
-        def solve_lu(LU, b):
-            lu_, piv, rs = LU
-            x, info = rs(lu_, piv, b, overwrite_b=True)
-            return x
+            getrf = {np.dtype(float): lapack.dgetrf, np.dtype(complex): lapack.zgetrf}
+            getrs = {np.dtype(float): lapack.dgetrs, np.dtype(complex): lapack.zgetrs}
 
-        self.lu = lu
-        self.solve_lu = solve_lu
+            def lu(A):
+                self.nlu += 1
+                lu_, piv, info = getrf[A.dtype](A, overwrite_a=True)
+                if info < 0:
+                    raise ValueError(f"illegal value in argument {-info} of getrf")
+                return lu_, piv, getrs[A.dtype]
+
+            def solve_lu(LU, b):
+                lu_, piv, rs = LU
+                x, info = rs(lu_, piv, b, overwrite_b=True)
+                return x
+
+            self.lu = lu
+            self.solve_lu = solve_lu
+
+    return _Radau
 
 
-_SOLVERS = {
-    "Radau": _Radau,
-    "BDF": integrate.BDF,
-    "LSODA": integrate.LSODA,
-    "RK45": integrate.RK45,
-    "DOP853": integrate.DOP853,
-    "RK23": integrate.RK23,
-}
+#: The scipy.integrate solvers by ``IntegratorOptions.method``, filled on first use
+#: (:func:`_solver`); an entry set beforehand (a test's stand-in) is kept.
+_SOLVERS: dict[str, type] = {}
+
+
+def _solver(method: str) -> type:
+    """The scipy.integrate solver class of ``method`` (scipy imported here, on first use)."""
+    if len(_SOLVERS) < 6:
+        from scipy import integrate
+
+        _SOLVERS.setdefault("Radau", _lapack_radau())
+        for name in ("BDF", "LSODA", "RK45", "DOP853", "RK23"):
+            _SOLVERS.setdefault(name, getattr(integrate, name))
+    return _SOLVERS[method]
 
 
 def build_closed_loop(scenario: Scenario) -> ClosedLoop:
@@ -294,7 +309,7 @@ def _integrate_scipy(fun, jac, y0, t_out, opts, report, check):
     Returns (ys (k, m), stats, failure or None); ys holds the samples reached."""
     extra = {} if jac is None else {"jac": jac}
     T = float(t_out[-1])
-    solver = _SOLVERS[opts.method](
+    solver = _solver(opts.method)(
         fun, 0.0, y0, T, rtol=opts.rtol, atol=opts.atol, max_step=opts.max_step, **extra
     )
     ys = np.empty((t_out.size, y0.size))

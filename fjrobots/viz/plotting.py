@@ -59,6 +59,31 @@ def _fixed_layout(fig, *, left=0.85, right=0.2, top=0.7, bottom=0.55, hgap=0.55,
                         wspace=wgap / aw, hspace=hgap / ah)  # fmt: skip
 
 
+def _has_offset_text(ax) -> bool:
+    """Whether the y-axis will carry an offset or scale text (e.g. "1e6") over its top."""
+    fmt = ax.yaxis.get_major_formatter()
+    if not hasattr(fmt, "set_locs"):
+        return False
+    fmt.set_locs(ax.yaxis.get_major_locator()())
+    return bool(fmt.get_offset())
+
+
+def _pin_titles(fig, *, fontsize: float = 9) -> None:
+    """Fix each Axes title (all drawn at ``fontsize``) at its default height, y = 1, unless
+    a y-axis offset text (e.g. "1e6") will sit under it.
+
+    Matplotlib otherwise places every title at draw time by measuring its Axes' tick labels
+    once more (a fifth of a figure's drawing time) only to leave it where it is: ticks at the
+    bottom never push a title up; an offset text does, so those Axes keep the automatic
+    placement. The pixels are the same either way (benchmarks/figures_speed.py checks)."""
+    for ax in fig.axes:
+        if _has_offset_text(ax):
+            continue
+        for loc in ("left", "center", "right"):
+            if text := ax.get_title(loc):
+                ax.set_title(text, loc=loc, y=1.0, fontsize=fontsize)
+
+
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
@@ -80,33 +105,55 @@ def _colors(n):
     return [f"C{i % 10}" for i in range(n)]
 
 
-def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str):
+def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str, into=None):
     """Per joint: (left) the whole run, its y-range set by t >= 0.2 s so the start-up spike
-    does not flatten the rest; (right) the first 0.5 s, unclipped, where the estimate converges."""
-    plt = pyplot()
+    does not flatten the rest; (right) the first 0.5 s, unclipped, where the estimate converges.
+
+    ``into``: a figure this function drew before for the same run, redrawn with the new
+    series (its Axes, ticks and texts kept: Figs 1 and 2 share the grid, and building it is
+    half the cost of a figure)."""
     n = r.n
-    fig, axes = plt.subplots(n, 2, figsize=(11, 2.2 * n + 0.6), squeeze=False,
-                             gridspec_kw={"width_ratios": [2, 1]})  # fmt: skip
     late = r.t >= min(0.2, 0.5 * r.t[-1])
     early = r.t <= min(0.5, r.t[-1])
+    labels = (f"{symbol} (true)", f"{symbol} estimate")
+    if into is None:
+        fig, axes = pyplot().subplots(n, 2, figsize=(11, 2.2 * n + 0.6), squeeze=False,
+                                      gridspec_kw={"width_ratios": [2, 1]})  # fmt: skip
+    else:
+        fig, axes = into, np.reshape(into.axes, (n, 2))
     for j in range(n):
-        for col, (ax, m) in enumerate(((axes[j, 0], slice(None)), (axes[j, 1], early))):
-            ax.plot(r.t[m], true[m, j], color="k", lw=1.4, label=f"{symbol} (true)")
-            ax.plot(r.t[m], est[m, j], color="C3", lw=1.0, ls="--", label=f"{symbol} estimate")
-            ax.grid(alpha=0.3)
+        for ax, m in ((axes[j, 0], slice(None)), (axes[j, 1], early)):
+            if into is None:
+                ax.plot(r.t[m], true[m, j], color="k", lw=1.4, label=labels[0])
+                ax.plot(r.t[m], est[m, j], color="C3", lw=1.0, ls="--", label=labels[1])
+                ax.grid(alpha=0.3)
+            else:
+                for line, y, label in zip(ax.get_lines(), (true, est), labels):
+                    line.set_data(r.t[m], y[m, j])
+                    line.set_label(label)
+                ax.relim()
+                ax.autoscale_view()
         lo, hi = true[late, j].min(), true[late, j].max()
         lo, hi = min(lo, est[late, j].min()), max(hi, est[late, j].max())
         pad = 0.15 * (hi - lo) + 1e-3
         axes[j, 0].set_ylim(lo - pad, hi + pad)
-        axes[j, 0].set_ylabel(f"joint {j + 1} [{r.units('velocity')[j]}]")
-        axes[j, 0].set_title(f"({chr(97 + j)}) {r.joint_names[j]}: whole run "
-                             "(y-range from t ≥ 0.2 s)", fontsize=9, loc="left")  # fmt: skip
-        axes[j, 1].set_title(f"({chr(97 + j)}) first 0.5 s", fontsize=9, loc="left")
-    axes[0, 0].legend(loc="upper right", fontsize=8)
-    axes[-1, 0].set_xlabel("time [s]")
-    axes[-1, 1].set_xlabel("time [s]")
+        if into is None:
+            axes[j, 0].set_ylabel(f"joint {j + 1} [{r.units('velocity')[j]}]")
+            axes[j, 0].set_title(f"({chr(97 + j)}) {r.joint_names[j]}: whole run "
+                                 "(y-range from t ≥ 0.2 s)", fontsize=9, loc="left")  # fmt: skip
+            axes[j, 1].set_title(f"({chr(97 + j)}) first 0.5 s", fontsize=9, loc="left")
+    if into is None:
+        axes[0, 0].legend(loc="upper right", fontsize=8)
+        axes[-1, 0].set_xlabel("time [s]")
+        axes[-1, 1].set_xlabel("time [s]")
+    else:
+        if any(_has_offset_text(ax) for ax in fig.axes):  # its titles were pinned: start over
+            return _true_vs_estimate(r, true, est, symbol=symbol, title=title)
+        for text, label in zip(axes[0, 0].get_legend().get_texts(), labels):
+            text.set_text(label)
     fig.suptitle(title)
     _fixed_layout(fig)
+    _pin_titles(fig)
     return fig
 
 
@@ -130,6 +177,7 @@ def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
         axes[row, 0].legend(fontsize=8)
     fig.suptitle(title)
     _fixed_layout(fig, hgap=0.75)
+    _pin_titles(fig)
     return fig
 
 
@@ -147,6 +195,7 @@ def _tracking(r: SimulationResult):
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle("Fig. 4: tracking")
     _fixed_layout(fig, hgap=0.35)
+    _pin_titles(fig)
     return fig
 
 
@@ -169,6 +218,7 @@ def _torque(r: SimulationResult):
         ax.legend(fontsize=8)
     fig.suptitle("Torque (not shown in the paper)")
     _fixed_layout(fig)
+    _pin_titles(fig)
     return fig
 
 
@@ -185,12 +235,14 @@ def paper_figures(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     r = result
+    fig = None  # the figure last written (Fig 2 redraws Fig 1's)
     figs = {  # drawn one at a time: each is written before the next is built
         "fig1_link_velocity.png": lambda: _true_vs_estimate(
             r, r.v, r.v_hat, symbol="x2", title="Fig. 1: link velocity x2 and its estimate"
         ),
-        "fig2_motor_velocity.png": lambda: _true_vs_estimate(
-            r, r.vm, r.vm_hat, symbol="x4", title="Fig. 2: motor velocity x4 and its estimate"
+        "fig2_motor_velocity.png": lambda: _true_vs_estimate(  # Fig 1's grid, redrawn
+            r, r.vm, r.vm_hat, symbol="x4", title="Fig. 2: motor velocity x4 and its estimate",
+            into=fig,
         ),
         "fig3_observation_errors.png": lambda: _errors(
             r,
@@ -213,7 +265,7 @@ def paper_figures(
     for name, draw in figs.items():
         p = out / name
         fig = draw()
-        fig.savefig(p, dpi=110)
+        fig.savefig(p, dpi=110, pil_kwargs={"compress_level": 1})  # 8 % larger, 2x faster
         plt.close(fig)
         paths.append(p)
         if progress is not None:
