@@ -10,7 +10,7 @@ import numpy as np
 
 from fjrobots.simulation.result import SimulationResult
 from fjrobots.studies.compare import COMPARED, RunDifference
-from fjrobots.viz.plotting import pyplot
+from fjrobots.viz.plotting import PNG_OPTIONS, pyplot
 
 __all__ = ["compare_figures", "comparison_figure"]
 
@@ -58,7 +58,7 @@ def compare_figures(d: RunDifference, out_dir: str | os.PathLike) -> list[Path]:
         fig.suptitle(f"{what} {sym}: {la} vs {lb}")
         fig.tight_layout()
         p = out / f"compare_{key}.png"
-        fig.savefig(p, dpi=110)
+        fig.savefig(p, dpi=110, pil_kwargs=PNG_OPTIONS)
         plt.close(fig)
         paths.append(p)
     return paths
@@ -97,7 +97,7 @@ def comparison_figure(results: dict[str, SimulationResult], path: str | os.PathL
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)
+        fig.savefig(tmp, dpi=110, pil_kwargs=PNG_OPTIONS)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -24,8 +24,8 @@ import numpy as np
 
 from fjrobots.simulation.result import SimulationResult
 
-__all__ = ["ESTIMATES_FIGURE", "FIGURES", "TASK_FIGURE", "estimates_figure", "estimates_figures",
-           "paper_figures", "pyplot", "task_space_figures"]  # fmt: skip
+__all__ = ["ESTIMATES_FIGURE", "FIGURES", "PNG_OPTIONS", "TASK_FIGURE", "estimates_figure",
+           "estimates_figures", "paper_figures", "pyplot", "task_space_figures"]  # fmt: skip
 
 FIGURES = {
     "fig1_link_velocity.png": "x2 = q̇ and its estimate x̂2",
@@ -35,6 +35,10 @@ FIGURES = {
     "fig5_tracking_errors.png": "q - q_d",
     "fig6_torque.png": "torque u",
 }
+
+#: ``savefig(..., pil_kwargs=PNG_OPTIONS)`` for every figure: zlib level 1 instead of PIL's
+#: default 6, the same pixels in files 8-10 % larger, written in half the time.
+PNG_OPTIONS = {"compress_level": 1}
 
 
 def pyplot():
@@ -265,7 +269,7 @@ def paper_figures(
     for name, draw in figs.items():
         p = out / name
         fig = draw()
-        fig.savefig(p, dpi=110, pil_kwargs={"compress_level": 1})  # 8 % larger, 2x faster
+        fig.savefig(p, dpi=110, pil_kwargs=PNG_OPTIONS)
         plt.close(fig)
         paths.append(p)
         if progress is not None:
@@ -341,7 +345,7 @@ def task_space_figures(result: SimulationResult, out_dir: str | os.PathLike) -> 
     out.mkdir(parents=True, exist_ok=True)
     fig = _task_space(result)
     path = out / TASK_FIGURE
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, pil_kwargs=PNG_OPTIONS)
     plt.close(fig)
     return [path]
 
@@ -405,6 +409,6 @@ def estimates_figure(result, path: str | os.PathLike, *,
                  f"{getattr(result, 'controller', '')})")  # fmt: skip
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=100, pil_kwargs=PNG_OPTIONS)
     plt.close(fig)
     return path
