@@ -77,7 +77,7 @@ def _pin_titles(fig, *, fontsize: float = 9) -> None:
     a y-axis offset text (e.g. "1e6") will sit under it.
 
     Matplotlib otherwise places every title at draw time by measuring its Axes' tick labels
-    once more (a fifth of a figure's drawing time) only to leave it where it is: ticks at the
+    once more (a fifth of the drawing time under cProfile) only to leave it where it is: ticks at the
     bottom never push a title up; an offset text does, so those Axes keep the automatic
     placement. The pixels are the same either way (benchmarks/figures_speed.py checks)."""
     for ax in fig.axes:
@@ -114,8 +114,8 @@ def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str
     does not flatten the rest; (right) the first 0.5 s, unclipped, where the estimate converges.
 
     ``into``: a figure this function drew before for the same run, redrawn with the new
-    series (its Axes, ticks and texts kept: Figs 1 and 2 share the grid, and building it is
-    half the cost of a figure)."""
+    series (its Axes, ticks and texts kept: Figs 1 and 2 share the grid, and building it and
+    its ticks is about a third of a figure's cost)."""
     n = r.n
     late = r.t >= min(0.2, 0.5 * r.t[-1])
     early = r.t <= min(0.5, r.t[-1])
@@ -151,7 +151,7 @@ def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str
         axes[-1, 0].set_xlabel("time [s]")
         axes[-1, 1].set_xlabel("time [s]")
     else:
-        if any(_has_offset_text(ax) for ax in fig.axes):  # its titles were pinned: start over
+        if any(_has_offset_text(ax) for ax in fig.axes):  # a pinned title might sit on it: start over
             return _true_vs_estimate(r, true, est, symbol=symbol, title=title)
         for text, label in zip(axes[0, 0].get_legend().get_texts(), labels):
             text.set_text(label)
