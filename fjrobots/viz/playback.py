@@ -522,9 +522,31 @@ def _simplified_mesh(path: str, max_faces: int) -> tuple[np.ndarray, np.ndarray]
             np.ascontiguousarray(mesh.faces, dtype=np.uint32))  # fmt: skip
 
 
+def _meshcat_visualizer():
+    """Pinocchio's ``MeshcatVisualizer`` class.
+
+    ``pinocchio.visualize`` also imports its viser visualizer, which imports trimesh (and with
+    it much of scipy: most of a second) before it finds that viser is not installed. Where
+    viser is not installed, that import can come to nothing, so trimesh is made to fail at
+    once for it: Pinocchio then marks its viser visualizer unavailable, as it would anyway, and
+    trimesh is imported normally later where a mesh is simplified."""
+    import importlib.util
+
+    skip = ("pinocchio.visualize" not in sys.modules and "trimesh" not in sys.modules
+            and importlib.util.find_spec("viser") is None)  # fmt: skip
+    if skip:
+        sys.modules["trimesh"] = None  # type: ignore[assignment]  # `import trimesh` fails
+    try:
+        from pinocchio.visualize import MeshcatVisualizer
+    finally:
+        if skip and sys.modules.get("trimesh", 0) is None:
+            del sys.modules["trimesh"]
+    return MeshcatVisualizer
+
+
 def _visualizer_class(max_faces: int | None):
     """Pinocchio's MeshcatVisualizer, or one that draws each mesh file simplified."""
-    from pinocchio.visualize import MeshcatVisualizer
+    MeshcatVisualizer = _meshcat_visualizer()
 
     if max_faces is None:
         return MeshcatVisualizer
