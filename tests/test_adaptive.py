@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import fjrobots as fj
-from fjrobots.control.adaptive import AdaptationGains, AdaptiveDSC
+from fjrobots.control.adaptive import AdaptationGains, AdaptiveDSC, central_differences
 from fjrobots.control.inertial import (
     InertialProjection,
     dynamic_parameters,
@@ -132,16 +132,16 @@ def test_projection_contains_nominal_plus_payload(projection, pin_robot):
 
 
 # -- the closed loop -----------------------------------------------------------------------------
-def test_exact_model_adaptive_error_close_to_dsc(paper_sc):
-    """Exact model: the adaptation (started at 1 s) must not spoil the tracking. Its estimates
-    move only on the regression residual (sampling, Coriolis terms of the observer error), so
-    the error may grow by that residual: allowed 3x dsc's over [1.5, 2] s, and the estimates
-    stay within 1 % of the truth."""
+def test_exact_model_adaptive_error_no_worse_than_dsc(paper_sc):
+    """Exact model: the adaptation must not spoil the tracking. Its estimates move only on the
+    regression's differencing residual (O(h²)), so the error over [1, 2] s is that of dsc
+    (allowed 1.1x: measured 0.9x over 5-10 s, benchmarks/README.md section 13), and the
+    estimates stay within 1 % of the truth."""
     loop = RealisticLoop(rate=1000.0)
     r_d = simulate_sampled(paper_sc, loop, controller="dsc")
     r_a = simulate_sampled(paper_sc, loop, controller="dsc-adaptive")
     assert r_a.success
-    assert _rms(r_a, 1.5) <= 3.0 * _rms(r_d, 1.5)
+    assert _rms(r_a, 1.0) <= 1.1 * _rms(r_d, 1.0)
     est = r_a.estimates
     th0 = est["inertial"][0]
     assert abs(est["inertial"][-1, 0] / th0[0] - 1) < 0.01
@@ -168,6 +168,32 @@ def test_payload_mass_estimate_converges(paper_sc):
     assert mass[-1] == pytest.approx(2.4, rel=0.10)
     assert r.estimates["inertial"].shape == (r.t.size, 10)
     assert r.estimates["Km"].shape == (r.t.size, 3)
+
+
+def test_consistent_estimate_keeps_the_identified_parameters(paper_sc):
+    """2 kg on the paper's planar arm: the least-squares estimate of I_yy, I_zz (unexcited) is
+    inconsistent; the applied estimate, the information-metric nearest consistent point, keeps
+    the identified mass, m c_y and I_xx (within 1 %), and every recorded estimate is
+    consistent. (The pseudo-inertia-nearest point of the least-squares one is 6 % off in mass.)"""
+    sc = paper_sc.replace(t_final=1.5)
+    mis = ModelMismatch(payload=2.0)
+    r = simulate_sampled(sc, RealisticLoop(rate=1000.0, mismatch=mis), controller="dsc-adaptive")
+    m = mis.apply(sc.robot).rigid.model
+    truth = m.inertias[m.njoints - 1].toDynamicParameters()
+    th = r.estimates["inertial"]
+    np.testing.assert_allclose(th[-1, [0, 2, 4]], truth[[0, 2, 4]], rtol=0.01)
+    ctrl = AdaptiveDSC(sc.nominal, sc.gains, sc.reference)
+    assert all(ctrl.projection.contains(x) for x in th[::50])
+
+
+def test_central_differences_exact_for_a_parabola(rng):
+    """(ẏ, ÿ) at the middle sample are exact for a parabola, on an uneven grid too."""
+    t = np.array([0.3, 0.3011, 0.3019])
+    a, b, c = rng.normal(size=(3, 4))
+    y = a + b * t[:, None] + c * t[:, None] ** 2
+    v, acc = central_differences(t, y)
+    np.testing.assert_allclose(v, b + 2 * c * t[1], rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(acc, 2 * c, rtol=1e-6)
 
 
 def test_estimates_round_trip(tmp_path, paper_sc):
@@ -202,7 +228,8 @@ def test_estimates_figure(tmp_path, paper_sc):
         ({"gamma_km": -0.5}, "gamma_km is -0.5; an adaptation gain must be"),
         ({"km_min": 20.0, "km_max": 10.0}, "inverted"),
         ({"km_min": 10.0, "km_max": 10.0}, "empty"),
-        ({"max_rate": 0.0}, "max_rate"),
+        ({"filter_bandwidth": 0.0}, "filter_bandwidth"),
+        ({"estimate_bandwidth": -1.0}, "estimate_bandwidth"),
     ],
 )
 def test_bad_adaptation_options(kw, match):
@@ -235,6 +262,24 @@ def test_cli_bad_input_one_line(capsys):
     assert len(err) == 1 and err[0].startswith("fjrobots: error:") and "Pinocchio" in err[0]
 
 
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--controllers", "dsc", "--gamma-payload", "1"], "apply to dsc-adaptive"),
+        (["--controllers", "dsc-adaptive", "--gamma-km", "-1"], "gamma_km is -1.0"),
+        (["--controllers", "dsc-adaptive", "--km-min", "30", "--km-max", "20"], "inverted"),
+    ],
+)
+def test_cli_bad_adaptation_flags_one_line(capsys, argv, match):
+    from fjrobots.cli import main
+
+    code = main(["compare-controllers", "paper", "--t-final", "0.01", "--quiet",
+                 "--out", "/tmp/fjrobots-adaptive-cli", *argv])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith("fjrobots: error:") and match in err[0]
+
+
 def test_cli_simulate_dsc_adaptive_writes_the_estimates(tmp_path):
     """`simulate --controller dsc-adaptive`: the result holds the estimates and the run's
     figures include them; `plot` draws them again from the saved result."""
@@ -252,3 +297,21 @@ def test_cli_simulate_dsc_adaptive_writes_the_estimates(tmp_path):
     (out / ESTIMATES_FIGURE).unlink()
     assert main(["plot", str(out / "result.npz"), "--out", str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / ESTIMATES_FIGURE).is_file()
+
+
+@pytest.mark.parametrize("gamma_km", ["0", "1e4"])
+def test_cli_adaptation_flags_reach_the_controller(tmp_path, gamma_km):
+    """`--gamma-km 0` keeps Km at the nominal under a 20 % stiffness error; the default gain
+    moves it (the flags, with `--adapt-start 0`, are those the controller runs with)."""
+    from fjrobots.cli import main
+    from fjrobots.model.urdf import paper_urdf_path
+
+    out = tmp_path / "run"
+    code = main(["simulate", str(paper_urdf_path()), "--controller", "dsc-adaptive",
+                 "--t-final", "0.05", "--km-scale", "0.8", "--gamma-km", gamma_km,
+                 "--adapt-start", "0", "--out", str(out), "--quiet", "--no-html",
+                 "--no-figures"])  # fmt: skip
+    assert code == 0
+    km = SimulationResult.load(out / "result.npz").estimates["Km"]
+    moved = np.abs(km[-1] / km[0] - 1).max()
+    assert (moved == 0.0) if gamma_km == "0" else (moved > 1e-3)

@@ -9,6 +9,8 @@ import sys
 
 from fjrobots.cli import progress_wanted, write_json
 from fjrobots.cli.options import (
+    adaptation_from_args,
+    add_adaptation_options,
     add_chain_options,
     add_loop_options,
     loop_from_args,
@@ -59,6 +61,7 @@ def register(sub) -> None:
         help="DSC observer start (default zero, the paper preset)",
     )
     add_loop_options(p)
+    add_adaptation_options(p)
     p.add_argument("--out", default="runs/compare", help="output directory (runs/compare)")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     p.set_defaults(func=run)
@@ -89,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     metric_windows(args.t_final, args.settle)  # a bad --settle fails before the runs
     loop = loop_from_args(args)
     results, metrics = compare_controllers(sc, loop, names, settle=args.settle,
-                                           progress=progress_wanted(args))  # fmt: skip
+                                           progress=progress_wanted(args),
+                                           adaptation=adaptation_from_args(args))  # fmt: skip
     title = (f"{args.scenario}: {loop.rate:g} Hz, noise {loop.noise_q:g}/{loop.noise_qm:g} rad, "
              f"limit {loop.torque_limit}, payload {loop.mismatch.payload:g} kg")  # fmt: skip
     loop_meta = json.loads(json.dumps(results[names[0]].metadata["loop"], default=str))

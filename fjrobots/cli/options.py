@@ -7,8 +7,8 @@ import argparse
 
 from fjrobots.cli import floats
 
-__all__ = ["add_chain_options", "add_loop_options", "lock_pairs", "loop_from_args",
-           "loop_options_given"]  # fmt: skip
+__all__ = ["adaptation_from_args", "add_adaptation_options", "add_chain_options",
+           "add_loop_options", "lock_pairs", "loop_from_args", "loop_options_given"]  # fmt: skip
 
 
 #: The loop flags and their defaults (those of RealisticLoop, the paper's assumptions). The
@@ -123,3 +123,40 @@ def loop_from_args(args: argparse.Namespace, base=None):
         ),
         seed=get("seed", base.seed),
     )
+
+
+#: The dsc-adaptive flags: (flag, AdaptationGains field, type, help).
+_ADAPTATION_FLAGS = (
+    ("--gamma-payload", "gamma_payload", float,
+     "prior covariance of the payload parameters [1/(N m)^2], >= 0, 0 turns it off (1e4)"),
+    ("--gamma-km", "gamma_km", float,
+     "prior covariance of Km, relative to Km^2 [1/(N m)^2], >= 0, 0 keeps Km fixed (1e4)"),
+    ("--km-min", "km_min", floats, "lower end of the Km interval [N m/rad], one value or one "
+     "per joint (0.5 x nominal)"),
+    ("--km-max", "km_max", floats, "upper end of the Km interval [N m/rad] (2 x nominal)"),
+    ("--adapt-filter", "filter_bandwidth", float,
+     "low-pass pole of the identifier's regression [1/s] (50)"),
+    ("--adapt-bandwidth", "estimate_bandwidth", float,
+     "pole of the low-pass from the identified to the applied estimate [1/s] (20)"),
+    ("--adapt-start", "start_time", float, "the identifier starts this long after the start "
+     "[s] (0.2)"),
+)
+
+
+def add_adaptation_options(p: argparse.ArgumentParser) -> None:
+    """The :class:`~fjrobots.control.adaptive.AdaptationGains` of ``dsc-adaptive`` as flags."""
+    g = p.add_argument_group("dsc-adaptive (docs/adaptive.md; only with that controller)")
+    for flag, field, kind, text in _ADAPTATION_FLAGS:
+        g.add_argument(flag, dest=f"adapt_{field}", type=kind, default=None, help=text)
+
+
+def adaptation_from_args(args: argparse.Namespace):
+    """The :class:`~fjrobots.control.adaptive.AdaptationGains` of the flags given (the others
+    at their defaults), or None if none is given."""
+    given = {f: getattr(args, f"adapt_{f}") for _, f, _, _ in _ADAPTATION_FLAGS
+             if getattr(args, f"adapt_{f}", None) is not None}  # fmt: skip
+    if not given:
+        return None
+    from fjrobots.control.adaptive import AdaptationGains
+
+    return AdaptationGains(**given)

@@ -10,6 +10,8 @@ from pathlib import Path
 
 from fjrobots.cli import floats, phase, progress_wanted
 from fjrobots.cli.options import (
+    adaptation_from_args,
+    add_adaptation_options,
     add_chain_options,
     add_loop_options,
     lock_pairs,
@@ -62,6 +64,7 @@ def register(sub) -> None:
                    help="where package://NAME/... meshes are, for playback.html (repeat the "
                    "option); meshes are read only from the URDF's folder and these")
     add_loop_options(p)
+    add_adaptation_options(p)
     p.add_argument("--force", action="store_true",
                    help="run even if the gains fail the pre-run linearised check")
     p.set_defaults(func=run)
@@ -112,6 +115,12 @@ def run(args: argparse.Namespace) -> int:
 
         check_meshes(spec["urdf"], dict(args.package_dir))
     loop, controller = _sampled_loop(args, loop, controller)
+    adaptation = adaptation_from_args(args)
+    if adaptation is not None and controller != "dsc-adaptive":
+        raise InvalidParameterError(
+            f"the adaptation flags apply to --controller dsc-adaptive, not to {controller!r}; "
+            "add --controller dsc-adaptive or drop them."
+        )
     if controller == "dsc":
         _check_before_run(scenario, args.force, None if loop is None else loop.rate)
     with phase(args, "simulation"):
@@ -121,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
             from fjrobots.simulation.sampled import simulate_sampled
 
             result = simulate_sampled(scenario, loop, controller=controller,
-                                      progress=progress_wanted(args), throw=False)  # fmt: skip
+                                      progress=progress_wanted(args), throw=False,
+                                      adaptation=adaptation)  # fmt: skip
     return finish_run(result, out, figures=figures and not args.no_figures,
                       html=not args.no_html, quiet=args.quiet, settle=args.settle,
                       args=args, package_dirs=dict(args.package_dir))  # fmt: skip

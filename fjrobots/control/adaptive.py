@@ -2,40 +2,47 @@
 last body's 10 inertial parameters (a payload) and of the joint stiffness Km.
 
 The derivation, and what its stability argument covers, are in ``docs/adaptive.md``. In short,
-with phi = [theta (10), km (n)] and phi~ = phi - phî:
+with phi = [theta (10), km (n)]:
 
 * **Certainty equivalence.** The observer (7)-(14) and the DSC (20)-(32) run unchanged on the
-  *estimated* model: Pinocchio's model with the last body's inertia set to thetâ (the observer's
+  *estimated* model: Pinocchio's model with the last body's inertia set to thetâ (the observer's
   M̂, Ĉ, Ĝ in (12), the RNEA of x̄3 in (24)) and K̂m in (12), (14), x̄3 (24) and u (32).
-* **Where the error goes.** The surfaces S2, S4 are defined on the observer's states, whose
-  dynamics use the estimates, so phi~ does not appear in the surface dynamics (45)-(48): it
-  enters only the observation-error dynamics, as a known regressor times phi~::
+* **Identifier (an exact linear regression of the measured positions).** The plant (1)-(6) is
+  linear in phi, and at a sample t_k its velocities and accelerations are given, to O(h²), by
+  central differences of the measured positions at t_{k-1}, t_k, t_{k+1} (one sample of
+  delay): with q̇ ≈ δq, q̈ ≈ δ²q (and the same for qm),
 
-      M x̃2' = (34) - Phi_l phi~,   Phi_l = [Y_p(q, x̂2, â), diag(q - qm)]
-      J x̃4' = J (36) - Phi_m phi~,   Phi_m = [0, diag(qm - q)]
+      link:   Y_p(q, δq, δ²q) theta - diag(qm - q) km = -Y_o(q, δq, δ²q) theta_o - F δq
+      motor:  diag(qm - q) km = ū - J δ²qm - B δqm
 
-  where Y_p is the last body's 10 columns of ``pin.computeJointTorqueRegressor`` and â the
-  observer's model acceleration. Only x̃1 and x̃3 of that error are measured. (The filter's
-  link input adds Y_M(q, l1 D1 x̃1_lp), the regressor of M(q) w: M - M̂ acting on the
-  quasi-steady acceleration error, which makes the regression exact at rest.)
-* **Identifier (swapping).** A matrix filter Upsilon = [U1..U4] (each n x p) copies the
-  linear part of the error dynamics (33)-(36) (Coriolis difference to first order, (37)) with
-  Phi as input, so that x̃1 ≈ U1 phi~ and x̃3 ≈ U3 phi~ once the observer's own start error has decayed. The update is normalised
-  least squares on that prediction error, as a cascade (K̂m from the motor side, where theta
-  does not enter; thetâ from the link side), projected after every step::
+  Y_p, Y_o the last body's and the other bodies' columns of ``pin.computeJointTorqueRegressor``
+  (theta_o known), ū the held torque averaged with the weights of the second difference. No
+  observer state enters: the regression is exact up to the differencing error, whatever the
+  estimates. Both sides are low-passed row by row (the same filter on W and y keeps W phi = y),
+  and a recursive least-squares update with prior P(0) = Gamma follows, projected after every
+  sample::
 
-      phî' = P Uᵀ e / m²,  P' = -P Uᵀ U P / m²,  m² = 1 + tr(U P Uᵀ) / rho,  P(0) = Gamma
+      S = I + W P Wᵀ,  K = P Wᵀ S⁻¹,  phî_ls ← phî_ls + K (y - W phî_ls),  P ← (I - K W) P
 
-  thetâ stays in a compact set of physically consistent parameters
+* **Consistency in the information metric.** The least-squares estimate is not projected
+  itself: directions the motion does not excite (on a planar arm, I_yy and I_zz) keep their
+  prior coupling and can make it inconsistent. The applied estimate is the point of the
+  consistent set nearest to phî_ls in the metric P⁻¹ (a few warm-started ADMM iterations per
+  sample, each through the exact pseudo-inertia projection), so the projection moves what the
+  data leave free and keeps what they fix; the pseudo-inertia-nearest point instead moved the
+  identified mass by 6 % (paper's arm, 2 kg). Low-passed (``estimate_bandwidth``) it drives
+  the observer and the law. thetâ stays in a compact set of physically consistent parameters
   (:class:`~fjrobots.control.inertial.InertialProjection`), each K̂m_i in [km_min_i, km_max_i].
 
-The stepper advances everything by forward Euler over each period with the measurement and the
-applied torque held (as :class:`~fjrobots.control.realtime.RealTimeDSC` does, ``"euler"``).
+The stepper advances the observer and the DSC filters by forward Euler over each period with
+the measurement and the applied torque held (as :class:`~fjrobots.control.realtime.RealTimeDSC`
+does, ``"euler"``), then updates the estimates with the new sample.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,18 +85,23 @@ class AdaptationGains:
     """Options of the adaptation in :class:`AdaptiveDSC` (docs/adaptive.md).
 
     Attributes:
-        gamma_payload: Initial gain of the inertial-parameter update, >= 0 (0: no payload
-            adaptation) [1/(rad² s)]: P(0) = gamma_payload · (1 kg)² Q⁻¹, Q the Frobenius
-            metric of the scaled pseudo-inertia.
-        gamma_km: Initial gain of the stiffness update, >= 0 (0: Km fixed) [1/(rad² s)]:
-            P(0) = gamma_km · diag(Km_nominal²).
-        max_rate: rho [1/s], > 0: the normalisation m² = 1 + tr(U P Uᵀ) / rho bounds the
-            update's rate by rho, whatever the signal size. Default min(D1, D3) (5/s with the
-            paper's gains), the observer's slowest error mode, so that the estimates do not
-            chase the observer's transients (measured on the paper's arm with a 1 kg payload
-            on a constant reference: rho = 10/s and 20/s diverge, 5/s does not).
-        start_time: Adaptation starts this long after ``reset`` [s], >= 0: the observer's own
-            transient (its start error) is not a parameter error.
+        gamma_payload: Prior covariance of the inertial parameters, >= 0 (0: no payload
+            adaptation) [1/(N m)²]: P(0) = gamma_payload · (1 kg)² Q⁻¹, Q the Frobenius metric of
+            the scaled pseudo-inertia; the residual of one sample's regression counts with unit
+            weight in N m, so gamma_payload = (prior spread [kg] / residual [N m])². Default
+            1e4: a payload of the order of 1 kg, a residual of the order of 0.01 N m.
+        gamma_km: Prior covariance of the stiffness, >= 0 (0: Km fixed) [1/(N m)²]:
+            P(0) = gamma_km · diag(Km_nominal²); default 1e4 (a spread of the order of the
+            nominal, a residual of the order of 0.01 N m).
+        filter_bandwidth: Pole [1/s] of the first-order low-pass applied to each regression
+            row and its right-hand side, > 0: averages measurement noise out of the
+            differenced positions; it does not bias the regression (the same filter on both
+            sides of W phi = y).
+        estimate_bandwidth: Pole [1/s] of the first-order low-pass from the consistent
+            identified estimate to the one the observer and the law use, > 0: smooths the
+            estimate's first jumps (a convex combination: it stays consistent).
+        start_time: The update starts this long after ``reset`` [s], >= 0: the first samples
+            carry the start-up torque spike, whose differences are the least accurate.
         km_min, km_max: The interval each K̂m_i is kept in [N m/rad], scalar or (n,), with
             0 < km_min < km_max; default 0.5 and 2 times the nominal Km. The nominal must lie
             inside.
@@ -101,10 +113,11 @@ class AdaptationGains:
             gyration (:class:`~fjrobots.control.inertial.InertialProjection`).
     """
 
-    gamma_payload: float = 2e8
-    gamma_km: float = 2e6
-    max_rate: float | None = None
-    start_time: float = 1.0
+    gamma_payload: float = 1e4
+    gamma_km: float = 1e4
+    filter_bandwidth: float = 50.0
+    estimate_bandwidth: float = 20.0
+    start_time: float = 0.2
     km_min: ArrayLike | None = None
     km_max: ArrayLike | None = None
     mass_max: float = 10.0
@@ -114,8 +127,10 @@ class AdaptationGains:
     def __post_init__(self) -> None:
         for name in ("gamma_payload", "gamma_km"):
             object.__setattr__(self, name, _nonnegative(getattr(self, name), name))
-        if self.max_rate is not None:
-            object.__setattr__(self, "max_rate", positive_scalar(self.max_rate, "max_rate"))
+        object.__setattr__(self, "filter_bandwidth",
+                           positive_scalar(self.filter_bandwidth, "filter_bandwidth"))  # fmt: skip
+        object.__setattr__(self, "estimate_bandwidth",
+                           positive_scalar(self.estimate_bandwidth, "estimate_bandwidth"))  # fmt: skip
         object.__setattr__(self, "start_time",
                            positive_scalar(self.start_time, "start_time", allow_zero=True))  # fmt: skip
         object.__setattr__(self, "mass_max", positive_scalar(self.mass_max, "mass_max"))
@@ -164,7 +179,7 @@ def _check_interval(lo: np.ndarray, hi: np.ndarray) -> None:
 class _EstimatedRobot:
     """The model the observer and controller use, with the current estimates: the attributes
     :class:`VelocityObserver` and :class:`DynamicSurfaceController` read (n, J, B, F, Km and
-    ``create_dynamics``), over a private ``pin.Model`` whose last body holds thetâ."""
+    ``create_dynamics``), over a private ``pin.Model`` whose last body holds thetâ."""
 
     def __init__(self, robot: FlexibleJointRobot) -> None:
         self.n, self.J, self.B, self.F = robot.n, robot.J, robot.B, robot.F
@@ -173,11 +188,78 @@ class _EstimatedRobot:
         self.body = self.model.njoints - 1
 
     def create_dynamics(self) -> PinocchioDynamics:
-        return PinocchioDynamics(self.model)  # holds the model by reference: sees thetâ
+        return PinocchioDynamics(self.model)  # holds the model by reference: sees thetâ
 
     def set(self, theta: np.ndarray, km: np.ndarray) -> None:
         self.model.inertias[self.body] = pin.Inertia.FromDynamicParameters(theta)
         self.Km[:] = km
+
+
+def central_differences(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(ẏ, ÿ) at t[1] from three samples ``y`` (3, n) at times ``t`` (3,) (any spacing):
+    the derivatives of the parabola through them, exact for a parabola, O(h²) for a smooth
+    signal on an even grid. ÿ is the second divided difference, the average of the true ÿ
+    with the hat weights of :func:`hat_weights`."""
+    h1, h2 = t[1] - t[0], t[2] - t[1]
+    y0, y1, y2 = y
+    v = (-h2 / (h1 * (h1 + h2))) * y0 + ((h2 - h1) / (h1 * h2)) * y1 + (h1 / (h2 * (h1 + h2))) * y2
+    a = 2.0 * (y0 / (h1 * (h1 + h2)) - y1 / (h1 * h2) + y2 / (h2 * (h1 + h2)))
+    return v, a
+
+
+def hat_weights(t: np.ndarray) -> tuple[float, float]:
+    """The weights (w0, w1) of [t0, t1] and [t1, t2] in the second divided difference: a
+    signal held at u0 then u1 enters it as w0 u0 + w1 u1 (the hat's areas, summing to 1)."""
+    h1, h2 = t[1] - t[0], t[2] - t[1]
+    return h1 / (h1 + h2), h2 / (h1 + h2)
+
+
+class _Regression:
+    """The plant's equations as a linear regression W phi = y (2n rows: link, then motor), at
+    the middle of the last three measurements, low-passed row by row (docs/adaptive.md)."""
+
+    def __init__(self, robot: FlexibleJointRobot, bandwidth: float) -> None:
+        m = robot.rigid.model
+        self.model, self.data = m, m.createData()
+        self.theta_other = np.concatenate(
+            [m.inertias[i].toDynamicParameters() for i in range(1, m.njoints - 1)]
+        )
+        self.robot, self.n, self.bandwidth = robot, robot.n, bandwidth
+        self.W = np.zeros((2 * robot.n, 10 + robot.n))
+        self.y = np.zeros(2 * robot.n)
+
+    def rows(self, t, q, qm, u_held) -> tuple[np.ndarray, np.ndarray]:
+        """(W (2n, p), y (2n,)) at t[1] from positions ``q``, ``qm`` (3, n) at ``t`` (3,) and the
+        torques ``u_held`` (2, n) held over [t0, t1) and [t1, t2)."""
+        n, r = self.n, self.robot
+        v, a = central_differences(t, q)
+        vm, am = central_differences(t, qm)
+        w0, w1 = hat_weights(t)
+        Y = pin.computeJointTorqueRegressor(self.model, self.data, q[1], v, a)
+        stretch = np.diag(qm[1] - q[1])
+        W = np.zeros((2 * n, 10 + n))
+        W[:n, :10], W[:n, 10:], W[n:, 10:] = Y[:, -10:], -stretch, stretch
+        y = np.concatenate((-Y[:, :-10] @ self.theta_other - r.F * v,
+                            w0 * u_held[0] + w1 * u_held[1] - r.J * am - r.B * vm))  # fmt: skip
+        return W, y
+
+    def update(self, t, q, qm, u_held) -> tuple[np.ndarray, np.ndarray]:
+        """Low-pass the new rows into the filtered regression (step t[2] - t[1]) and return it."""
+        W, y = self.rows(t, q, qm, u_held)
+        alpha = -math.expm1(-self.bandwidth * (t[2] - t[1]))
+        self.W += alpha * (W - self.W)
+        self.y += alpha * (y - self.y)
+        return self.W, self.y
+
+
+def least_squares_step(phi, P, W, y) -> tuple[np.ndarray, np.ndarray]:
+    """One recursive least-squares step on W phi = y (unit residual weight): the new (phi, P),
+    P updated in Joseph form (stays symmetric positive semidefinite)."""
+    PW = P @ W.T
+    S = W @ PW + np.eye(W.shape[0])
+    K = np.linalg.solve(S, PW.T).T
+    IKW = np.eye(P.shape[0]) - K @ W
+    return phi + K @ (y - W @ phi), IKW @ P @ IKW.T + K @ K.T
 
 
 class AdaptiveDSC:
@@ -220,11 +302,6 @@ class AdaptiveDSC:
         self.est_robot = _EstimatedRobot(robot)
         self.observer = VelocityObserver(self.est_robot, gains)
         self.controller = DynamicSurfaceController(self.est_robot, gains)
-        self._data = self.est_robot.model.createData()
-        # a zero-gravity copy for the regressor of M(q) w (a regressor reads only kinematics)
-        self._model0g = pin.Model(self.est_robot.model)
-        self._model0g.gravity.linear[:] = 0.0
-        self._data0g = self._model0g.createData()
         m = robot.rigid.model
         self.theta0 = m.inertias[m.njoints - 1].toDynamicParameters().copy()
         self.km_min, self.km_max = a.km_interval(robot)
@@ -240,7 +317,16 @@ class AdaptiveDSC:
         self._gamma = np.zeros((self.p, self.p))  # blockdiag(gamma_p Q^-1, gamma_k Km^2)
         self._gamma[:10, :10] = a.gamma_payload * self.projection.metric_inverse
         self._gamma[10:, 10:] = np.diag(a.gamma_km * np.asarray(robot.Km) ** 2)
-        self.max_rate = a.max_rate if a.max_rate is not None else min(gains.D1, gains.D3)
+        # G: the metric the projection is nearest in (Q for theta, any diagonal for the box)
+        self._G = np.zeros((self.p, self.p))
+        self._G[:10, :10] = self.projection.metric
+        self._G[10:, 10:] = np.diag(1.0 / np.asarray(robot.Km, dtype=float) ** 2)
+        self._active = act = np.concatenate((np.full(10, a.gamma_payload > 0.0),
+                                             np.full(n, a.gamma_km > 0.0)))  # fmt: skip
+        self._G_act = self._G[np.ix_(act, act)]
+        ev, V = np.linalg.eigh(self._G_act) if act.any() else (np.ones(0), np.zeros((0, 0)))
+        self._G_act_inv_sqrt = (V / np.sqrt(ev)) @ V.T
+        self.regression = _Regression(robot, a.filter_bandwidth)
         self._t: float | None = None
 
     # -- the estimates -----------------------------------------------------------------------
@@ -267,12 +353,15 @@ class AdaptiveDSC:
     # -- state -------------------------------------------------------------------------------
     def reset(self, q_meas, qm_meas, t: float = 0.0, *, z: np.ndarray | None = None) -> None:
         """Start at ``t`` from the measured positions: estimates at the nominal, P = Gamma, the
-        swapping filter at zero, the DSC filters at their virtual controls. ``z``: observer
+        filtered regression at zero, the DSC filters at their virtual controls. ``z``: observer
         start (4n,), default [q_meas, 0, qm_meas, 0]."""
         n = self.n
         q = np.array(vector(q_meas, n, "q_meas"))
         qm = np.array(vector(qm_meas, n, "qm_meas"))
         self._phi = np.concatenate((self.theta0, self.robot.Km))
+        self._phi_ls = self._phi.copy()  # the least-squares estimate (not projected)
+        self._phi_c = self._phi.copy()  # its consistent counterpart (information metric)
+        self._admm_w, self._admm_rho = np.zeros(int(self._active.sum())), 0.0
         self.est_robot.set(self._phi[:10], self._phi[10:])
         z = self.observer.initial_state(q, qm) if z is None else np.array(z, dtype=float)
         if z.shape != (4 * n,):
@@ -280,12 +369,20 @@ class AdaptiveDSC:
         est = self.observer.estimate(z, q, qm)
         xf = self.controller.initial_state(q, qm, est, self.reference.sample(float(t)))
         self._w = np.concatenate((z, xf))
-        self._ups = np.zeros((4, n, self.p))
         self._P = self._gamma.copy()
-        self._x1f = np.zeros(n)
+        # the information matrix P^-1 on the adapted parameters: R(0) = Gamma^-1
+        act = self._active
+        self._R = np.zeros((self.p, self.p))
+        gam = np.where(act, np.concatenate((np.full(10, self.adaptation.gamma_payload),
+                                            np.full(n, self.adaptation.gamma_km))), 1.0)  # fmt: skip
+        self._R[np.ix_(act, act)] = (self._G / np.sqrt(np.outer(gam, gam)))[np.ix_(act, act)]
+        self.regression = _Regression(self.robot, self.adaptation.filter_bandwidth)
         self._t0 = self._t = float(t)
         self._q, self._qm = q, qm
+        self._samples = deque([(self._t, q, qm)], maxlen=3)  # (t, q, qm) of the last samples
+        self._torques: deque = deque(maxlen=2)  # the torques held since the sample before
         self._law(self._t)
+        self._u_held = self._u.copy()
 
     def _law(self, t: float) -> None:
         n = self.n
@@ -294,54 +391,71 @@ class AdaptiveDSC:
                                                   self.reference.sample(t))  # fmt: skip
         self._u = u  # the torque the observer integrates until applied() says otherwise
 
-    def _rates(self, t: float):
-        """(dw/dt, dUpsilon/dt, dphi/dt) at the last call's values, inputs held."""
-        n, g, r = self.n, self.gains, self.est_robot
-        q, qm, e = self._q, self._qm, self._est
-        zdot = self.observer.derivative(self._w[: 4 * n], q, qm, self._u, e)
-        a_hat = zdot[n : 2 * n] - g.l1 * g.D1 * e.q_err  # the observer's model acceleration
-        model, data = r.model, self._data
-        phi_l = self._link_regressor(q, qm, e, a_hat)
-        Minv = pin.computeMinverse(model, data, q)
-        Minv = np.triu(Minv) + np.triu(Minv, 1).T
-        # (37): C(x2) x2 - C(x̂2) x̂2 ≈ 2 C(x̂2) x̃2 to first order
-        Cm = pin.computeCoriolisMatrix(model, data, q, e.v_hat)
-        U1, U2, U3, U4 = self._ups
-        dU = np.empty_like(self._ups)
-        dU[0] = U2 - g.D1 * U1
-        dU[1] = -g.l1 * U2 - Minv @ (r.F[:, None] * U2 + 2.0 * Cm @ U2 + g.D2 * U1 + phi_l)
-        dU[2] = U4 - g.D3 * U3
-        dU[3] = -(g.l2 + (r.B / r.J)[:, None]) * U4 - g.D4 * U3
-        dU[3][:, 10:] -= np.diag((qm - q) / r.J)
-        dphi, dP = np.zeros(self.p), np.zeros((self.p, self.p))
-        if t - self._t0 >= self.adaptation.start_time:
-            # the cascade: K̂m from the motor side (no theta there), thetâ from the link side
-            dphi[:10], dP[:10, :10] = self._rls(U1[:, :10], e.q_err, self._P[:10, :10])
-            dphi[10:], dP[10:, 10:] = self._rls(U3[:, 10:], e.qm_err, self._P[10:, 10:])
-        return np.concatenate((zdot, self._xf_dot)), dU, dphi, dP
+    def _rates(self) -> np.ndarray:
+        """dw/dt (observer, DSC filters) at the last call's values, inputs held."""
+        n = self.n
+        zdot = self.observer.derivative(self._w[: 4 * n], self._q, self._qm, self._u, self._est)
+        return np.concatenate((zdot, self._xf_dot))
 
-    def _link_regressor(self, q, qm, e: ObserverEstimate, a_hat) -> np.ndarray:
-        """Phi_l' (n, p): [Y_p(q, x̂2, â) + Y_M(q, l1 D1 x̃1_lp), diag(q - qm)].
+    def _identify(self, t: float, q: np.ndarray, qm: np.ndarray) -> None:
+        """Take the sample (t, q, qm): a new regression row at the previous sample, then (after
+        ``start_time``) one least-squares step, projected (module docstring)."""
+        self._samples.append((t, q, qm))
+        self._torques.append(self._u_held)
+        if len(self._samples) < 3:
+            return
+        ts = np.array([s[0] for s in self._samples])
+        W, y = self.regression.update(ts, np.array([s[1] for s in self._samples]),
+                                      np.array([s[2] for s in self._samples]),
+                                      np.array(self._torques))  # fmt: skip
+        if t - self._t0 < self.adaptation.start_time:
+            return
+        self._phi_ls, self._P = least_squares_step(self._phi_ls, self._P, W, y)
+        self._P = 0.5 * (self._P + self._P.T)
+        act = self._active
+        self._R[np.ix_(act, act)] += (W.T @ W)[np.ix_(act, act)]
+        self._phi_c = self._consistent()
+        # the applied estimate: a low-pass of the consistent one; a convex combination of two
+        # points of the convex set, so it stays consistent
+        alpha = -math.expm1(-self.adaptation.estimate_bandwidth * (ts[2] - ts[1]))
+        self._phi = self._phi + alpha * (self._phi_c - self._phi)
+        self.est_robot.set(self._phi[:10], self._phi[10:])
 
-        Y_M is the regressor of M(q) w (zero gravity): M - M̂ = M(theta~) acting on the
-        quasi-steady acceleration error l1 D1 x̃1, with x̃1 low-passed (pole rho/5) so that it
-        is exact at rest while the fast part of x̃1 is not fed back (docs/adaptive.md)."""
-        g = self.gains
-        Y = pin.computeJointTorqueRegressor(self.est_robot.model, self._data, q, e.v_hat, a_hat)
-        Y_M = pin.computeJointTorqueRegressor(
-            self._model0g, self._data0g, q, 0.0 * q, g.l1 * g.D1 * self._x1f
-        )
-        self._dx1f = 0.2 * self.max_rate * (e.q_err - self._x1f)
-        return np.hstack((Y[:, -10:] + Y_M[:, -10:], np.diag(q - qm)))
+    def _consistent(self, iterations: int = 3) -> np.ndarray:
+        """The consistent estimate: a few ADMM iterations, warm-started from the last sample's,
+        towards the point of the consistent set nearest to the least-squares estimate in the
+        information metric R = P⁻¹::
 
-    def _rls(self, U: np.ndarray, err: np.ndarray, P: np.ndarray):
-        """Normalised least squares: (P Uᵀ err / m², -P Uᵀ U P / m²), m² = 1 + tr(U P Uᵀ)/rho."""
-        PU = P @ U.T
-        m2 = 1.0 + np.einsum("ij,ji->", U, PU) / self.max_rate
-        return PU @ err / m2, -(PU @ PU.T) / m2
+            argmin ½ (phi - phî_ls)ᵀ R (phi - phî_ls)  over phi in K x [km_min, km_max]
+
+        (splitting phi = z: x ← (R + ρG)⁻¹ (R phî_ls + ρ G (z - w)), z ← Proj(x + w),
+        w ← w + x - z, with the projection nearest in G, the pseudo-inertia's Frobenius metric,
+        and ρ the geometric mean of the extreme eigenvalues of G⁻¹R). Unlike the G-nearest
+        point of phî_ls, it moves the parameters the data fix the least (on the paper's planar
+        arm: I_yy, I_zz) and keeps the identified ones (mass, first moments, I_xx) where the
+        data put them. Returns z, which is in the set."""
+        act = self._active
+        if not act.any():
+            return self._phi_c
+        R, G, Gh = self._R[np.ix_(act, act)], self._G_act, self._G_act_inv_sqrt
+        lam = np.linalg.eigvalsh(Gh @ R @ Gh)
+        rho = math.sqrt(max(lam[0], 1e-12 * lam[-1]) * lam[-1])
+        w = self._admm_w * (self._admm_rho / rho if self._admm_rho else 0.0)  # scaled dual
+        z = self._phi_c.copy()
+        A = R + rho * G
+        b0 = R @ self._phi_ls[act]
+        for _ in range(iterations):
+            x = np.linalg.solve(A, b0 + rho * G @ (z[act] - w))
+            v = z.copy()
+            v[act] = x + w
+            z = self._project(v)
+            w = w + x - z[act]
+        self._admm_w, self._admm_rho = w, rho
+        return z
 
     def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
-        """Advance to ``t`` [s] (forward Euler, inputs held) and return u [N m] (n,)."""
+        """Advance to ``t`` [s] (forward Euler, inputs held), take the new sample into the
+        estimates and return u [N m] (n,)."""
         t = check_step_time(self._t, t)
         q, qm = measured_positions(self.n, q_meas, qm_meas)
         if t > self._t:
@@ -350,18 +464,13 @@ class AdaptiveDSC:
             for i in range(m):
                 if i > 0:
                     self._law(self._t)
-                dw, dU, dphi, dP = self._rates(self._t)
-                self._P = self._P + h * dP
-                self._x1f = self._x1f + h * self._dx1f
-                self._P = 0.5 * (self._P + self._P.T)
-                self._w = self._w + h * dw
-                self._ups = self._ups + h * dU
-                self._phi = self._project(self._phi + h * dphi)
-                self.est_robot.set(self._phi[:10], self._phi[10:])
+                self._w = self._w + h * self._rates()
                 self._t += h
             self._t = t
+            self._identify(t, q.copy(), qm.copy())
         self._q, self._qm = q.copy(), qm.copy()
         self._law(t)
+        self._u_held = self._u.copy()
         return self._u.copy()
 
     def applied(self, u) -> None:
@@ -374,6 +483,7 @@ class AdaptiveDSC:
             raise InvalidParameterError(
                 f"applied torque must have shape ({self.n},); got {u.shape}."
             )
+        self._u_held = u.copy()  # what the identifier's motor equation sees
         if self.observe_applied:
             self._u = u.copy()
 

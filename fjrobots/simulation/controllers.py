@@ -34,14 +34,21 @@ CONTROLLERS = {
 }
 
 
-def build_controller(name: str, scenario, loop) -> RealTimeController:
+def build_controller(name: str, scenario, loop, *, adaptation=None) -> RealTimeController:
     """The controller ``name`` for ``scenario`` (nominal model, gains, reference) and ``loop``
     (rate, discretisation; ``loop.limit_known``: the DSC's observer integrates the applied,
     clipped torque the loop reports through ``applied``, else its own command). ``dsc-aw``
-    always knows the loop's torque limit and torque rate limit: that is its design."""
+    always knows the loop's torque limit and torque rate limit: that is its design.
+    ``adaptation``: :class:`~fjrobots.control.adaptive.AdaptationGains` of ``dsc-adaptive``
+    (default its defaults); given with another controller it is refused."""
     if name not in CONTROLLERS:
         raise InvalidParameterError(
             f"controller {name!r} is unknown; choose one of {', '.join(CONTROLLERS)}."
+        )
+    if adaptation is not None and name != "dsc-adaptive":
+        raise InvalidParameterError(
+            f"adaptation gains apply to dsc-adaptive only, not to {name!r}; drop them or "
+            "choose dsc-adaptive."
         )
     robot, gains, ref = scenario.nominal, scenario.gains, scenario.reference
     if name in ("dsc", "dsc-full-state"):
@@ -56,7 +63,8 @@ def build_controller(name: str, scenario, loop) -> RealTimeController:
     if name == "dsc-adaptive":
         from fjrobots.control.adaptive import AdaptiveDSC  # Pinocchio: not at CLI start-up
 
-        return AdaptiveDSC(robot, gains, ref, rate=loop.rate, observe_applied=loop.limit_known)
+        return AdaptiveDSC(robot, gains, ref, adaptation=adaptation, rate=loop.rate,
+                           observe_applied=loop.limit_known)  # fmt: skip
     if name == "motor-pd":
         return MotorPD(robot, ref)
     return RigidComputedTorque(robot, ref)

@@ -251,6 +251,7 @@ def simulate_sampled(
     controller: str | RealTimeController = "dsc",
     progress: bool | Callable[[float, float], None] = False,
     throw: bool = True,
+    adaptation=None,
 ) -> SampledResult:
     """Run ``scenario`` as a sampled-data loop.
 
@@ -266,6 +267,8 @@ def simulate_sampled(
         progress: ``True`` for a tqdm bar on stderr, or a callable ``progress(t, t_final)``.
         throw: If False, a diverging run returns the samples so far with ``success=False``
             and ``status="diverged"``.
+        adaptation: :class:`~fjrobots.control.adaptive.AdaptationGains` for the controller
+            named ``dsc-adaptive`` (default: its defaults); refused with another controller.
 
     Raises:
         ScenarioError: the horizon is not a whole number of control periods.
@@ -278,7 +281,7 @@ def simulate_sampled(
     loop = RealisticLoop.paper() if loop is None else loop
     if not isinstance(loop, RealisticLoop):
         raise InvalidParameterError("loop must be a fjrobots.RealisticLoop.")
-    setup = _Setup.build(scenario, loop, controller)
+    setup = _Setup.build(scenario, loop, controller, adaptation)
     rec = _Recorder(setup.N + 1, setup.n)
     sensor = _Sensor(loop, setup.n)
     plant = _PlantStepper(setup.plant, loop)
@@ -308,6 +311,7 @@ class _Setup:
     tracked: Scenario
     loop: RealisticLoop
     controller: str | RealTimeController
+    adaptation: object
     ctrl: RealTimeController
     plant: object
     limit: np.ndarray | None
@@ -331,7 +335,8 @@ class _Setup:
         return self.loop.soft_start > 0
 
     @classmethod
-    def build(cls, scenario: Scenario, loop: RealisticLoop, controller) -> _Setup:
+    def build(cls, scenario: Scenario, loop: RealisticLoop, controller,
+              adaptation=None) -> _Setup:  # fmt: skip
         N = loop.periods(scenario.t_final)
         n = scenario.robot.n
         check_recorded_size(N + 1, n, f"t_final = {scenario.t_final:g} s at {loop.rate:g} Hz")
@@ -341,8 +346,13 @@ class _Setup:
                 "soft_start builds the controller on the first measurement; give the "
                 "controller by name, or wrap your reference in SoftStartReference yourself."
             )
-        ctrl = (build_controller(controller, scenario, loop) if isinstance(controller, str)
-                else controller)  # fmt: skip
+        if adaptation is not None and not isinstance(controller, str):
+            raise InvalidParameterError(
+                "adaptation gains go with a controller given by name (dsc-adaptive); a ready "
+                "controller object holds its own."
+            )
+        ctrl = (build_controller(controller, scenario, loop, adaptation=adaptation)
+                if isinstance(controller, str) else controller)  # fmt: skip
         if ctrl.n != n:
             raise InvalidParameterError(
                 f"The controller has {ctrl.n} joints but the robot has {n}."
@@ -361,6 +371,7 @@ class _Setup:
         monitor = DivergenceMonitor.for_scenario(scenario, state_bound=loop.divergence_bound,
                                                  hint=_HINT)  # fmt: skip
         return cls(scenario=scenario, tracked=scenario, loop=loop, controller=controller,
+                   adaptation=adaptation,
                    ctrl=ctrl, plant=plant, limit=limit, rate_limit=rate_limit, init=init,
                    t_grid=t_grid, q_d_grid=q_d, monitor=monitor)  # fmt: skip
 
@@ -370,7 +381,8 @@ class _Setup:
         if self.soft:
             ref = SoftStartReference(self.scenario.reference, q_m, self.loop.soft_start)
             self.tracked = self.scenario.replace(reference=ref)
-            self.ctrl = build_controller(self.controller, self.tracked, self.loop)
+            self.ctrl = build_controller(self.controller, self.tracked, self.loop,
+                                         adaptation=self.adaptation)  # fmt: skip
             self.q_d_grid = np.asarray(ref.sample(self.t_grid).q, dtype=float).reshape(
                 self.N + 1, self.n)  # fmt: skip
         if self.ctrl.uses_true_velocity:

@@ -18,8 +18,11 @@ def compare_controllers(
     *,
     settle: float = 2.0,
     progress: bool = False,
+    adaptation=None,
 ) -> tuple[dict[str, SampledResult], dict[str, dict]]:
     """Simulate each controller on ``scenario`` with ``loop``; return (results, metrics).
+    ``adaptation``: :class:`~fjrobots.control.adaptive.AdaptationGains` of ``dsc-adaptive``
+    (it must be among the controllers).
 
     A controller whose run diverges is reported with ``success=False`` and its metrics up to
     the failure (its row says so); it does not stop the others.
@@ -30,9 +33,16 @@ def compare_controllers(
             raise InvalidParameterError(
                 f"controller {c!r} is unknown; choose among {', '.join(CONTROLLERS)}."
             )
+    if adaptation is not None and "dsc-adaptive" not in names:
+        raise InvalidParameterError(
+            "adaptation gains apply to dsc-adaptive, which is not among the controllers "
+            f"({', '.join(names)}); add it or drop the gains."
+        )
     results, metrics = {}, {}
     for c in names:
-        r = simulate_sampled(scenario, loop, controller=c, throw=False, progress=progress)
+        a = adaptation if c == "dsc-adaptive" else None
+        r = simulate_sampled(scenario, loop, controller=c, throw=False, progress=progress,
+                             adaptation=a)  # fmt: skip
         results[c] = r
         metrics[c] = summary_metrics(r, settle=settle)
         metrics[c]["message"] = r.message
