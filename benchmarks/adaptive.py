@@ -1,13 +1,15 @@
 """dsc-adaptive against dsc on the paper's arm and the Panda (fingers locked), sampled at 1 kHz.
 
-    python benchmarks/adaptive.py [--robot paper|panda|both] [--t-final 10]
+    python benchmarks/adaptive.py [--robot paper|panda|both] [--t-final 10] [--noise 1e-6,1e-5]
 
 For each robot: an unknown payload of 0, 0.5, 1, 2 kg (at the tool frame, Km exact) and a true
 Km of 0.8 and 1.2 times the nominal (no payload); `dsc` and `dsc-adaptive` on the default
 reference; RMS of |q - q_d| over the second half of the run, peak |u|, and for dsc-adaptive the
 final payload-mass estimate and Km / Km_true. Then a constant reference (q_d = q_d(0), 1 kg
 payload) for the boundedness of the estimates. Table (markdown) on stdout; the estimates figure
-of the 1 kg run into benchmarks/figures/adaptive_estimates_<robot>.png.
+of the 1 kg run into benchmarks/figures/adaptive_estimates_<robot>.png. ``--noise``: instead,
+the 1 kg case with Gaussian encoder noise of those standard deviations on q and qm (the
+identifier differences the positions twice: its weak point).
 """
 
 from __future__ import annotations
@@ -99,11 +101,40 @@ def run(robot: str, t_final: float) -> None:
         print(f"\nconstant reference, 1 kg: {r.message}")
 
 
+def noise_rows(robot: str, t_final: float, levels: list[float]) -> None:
+    sc = scenario(robot, t_final)
+    mis = ModelMismatch(payload=1.0)
+    print(f"\n### {robot}, 1 kg, encoder noise on q and qm, {t_final:g} s at 1 kHz\n")
+    print("| noise std [rad] | exact dsc RMS [rad] | dsc RMS [rad] | dsc-adaptive RMS [rad] | "
+          "ratio to exact dsc | mass est./true | Km est./true |")
+    print("|---|---|---|---|---|---|---|")
+    for noise in levels:
+        runs = {}
+        for name, mm, ctrl in (("exact", ModelMismatch(), "dsc"), ("dsc", mis, "dsc"),
+                               ("adaptive", mis, "dsc-adaptive")):
+            loop = RealisticLoop(rate=1000.0, noise_q=noise, noise_qm=noise, mismatch=mm)
+            runs[name] = simulate_sampled(sc, loop, controller=ctrl, throw=False)
+        e = {k: second_half_rms(r, t_final) for k, r in runs.items()}
+        r_a = runs["adaptive"]
+        tr = truth(sc, mis)
+        mass = r_a.estimates["inertial"][-1, 0] / tr["inertial"][0] if r_a.success else np.nan
+        km = r_a.estimates["Km"][-1] / tr["Km"] if r_a.success else np.full(sc.robot.n, np.nan)
+        print(f"| {noise:g} | {e['exact']:.2e} | {e['dsc']:.2e} | {e['adaptive']:.2e} | "
+              f"{e['adaptive'] / e['exact']:.2f} | {mass:.3f} | "
+              f"{np.nanmin(km):.3f}-{np.nanmax(km):.3f} |", flush=True)  # fmt: skip
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--robot", choices=("paper", "panda", "both"), default="both")
     p.add_argument("--t-final", type=float, default=10.0)
+    p.add_argument("--noise", default=None, help="comma-separated encoder noise levels [rad]")
     a = p.parse_args(argv)
+    if a.noise:
+        levels = [float(x) for x in a.noise.split(",")]
+        for robot in ("paper", "panda") if a.robot == "both" else (a.robot,):
+            noise_rows(robot, a.t_final, levels)
+        return 0
     for robot in ("paper", "panda") if a.robot == "both" else (a.robot,):
         run(robot, a.t_final)
     return 0

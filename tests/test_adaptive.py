@@ -149,23 +149,22 @@ def test_exact_model_adaptive_error_no_worse_than_dsc(paper_sc):
 
 
 def test_km_estimate_converges_on_an_exciting_reference(paper_sc):
-    """True Km 20 % below the nominal: the motor-side identifier finds it (within 2 %) in 4 s."""
+    """True Km 20 % below the nominal: the identifier finds it (within 0.5 %) in 1.5 s."""
     loop = RealisticLoop(rate=1000.0, mismatch=ModelMismatch(Km_scale=0.8))
-    r = simulate_sampled(paper_sc.replace(t_final=4.0), loop, controller="dsc-adaptive")
-    np.testing.assert_allclose(r.estimates["Km"][-1], 0.8 * paper_sc.robot.Km, rtol=0.02)
+    r = simulate_sampled(paper_sc.replace(t_final=1.5), loop, controller="dsc-adaptive")
+    np.testing.assert_allclose(r.estimates["Km"][-1], 0.8 * paper_sc.robot.Km, rtol=0.005)
     np.testing.assert_array_equal(r.estimates["Km"][0], paper_sc.robot.Km)  # starts nominal
 
 
 def test_payload_mass_estimate_converges(paper_sc):
     """An unknown 1 kg payload on the paper's arm (true last-body mass 2.4 kg): the estimate
-    moves from 1.4 kg to within 10 % of the truth in 4 s, and the estimates are recorded,
-    saved and loaded back."""
-    sc = paper_sc.replace(t_final=4.0)
+    moves from 1.4 kg to within 1 % of the truth in 1.5 s (the issue asks 10 % at 10 s)."""
+    sc = paper_sc.replace(t_final=1.5)
     loop = RealisticLoop(rate=1000.0, mismatch=ModelMismatch(payload=1.0))
     r = simulate_sampled(sc, loop, controller="dsc-adaptive")
     mass = r.estimates["inertial"][:, 0]
     assert mass[0] == pytest.approx(1.4)
-    assert mass[-1] == pytest.approx(2.4, rel=0.10)
+    assert mass[-1] == pytest.approx(2.4, rel=0.01)
     assert r.estimates["inertial"].shape == (r.t.size, 10)
     assert r.estimates["Km"].shape == (r.t.size, 3)
 
@@ -288,7 +287,8 @@ def test_cli_simulate_dsc_adaptive_writes_the_estimates(tmp_path):
     from fjrobots.viz.plotting import ESTIMATES_FIGURE
 
     out = tmp_path / "run"
-    code = main(["simulate", str(paper_urdf_path()), "--controller", "dsc-adaptive", "--t-final", "0.02",
+    code = main(["simulate", str(paper_urdf_path()), "--controller", "dsc-adaptive",
+                 "--t-final", "0.02",
                  "--out", str(out), "--quiet", "--no-html"])  # fmt: skip
     assert code == 0
     r = SimulationResult.load(out / "result.npz")

@@ -22,7 +22,8 @@ with phi = [theta (10), km (n)]:
   and a recursive least-squares update with prior P(0) = Gamma follows, projected after every
   sample::
 
-      S = I + W P Wᵀ,  K = P Wᵀ S⁻¹,  phî_ls ← phî_ls + K (y - W phî_ls),  P ← (I - K W) P
+      S = I + W P Wᵀ,  K = P Wᵀ S⁻¹,  phî_ls ← phî_ls + K (y - W phî_ls),
+      P ← (I - K W) P
 
 * **Consistency in the information metric.** The least-squares estimate is not projected
   itself: directions the motion does not excite (on a planar arm, I_yy and I_zz) keep their
@@ -86,8 +87,8 @@ class AdaptationGains:
 
     Attributes:
         gamma_payload: Prior covariance of the inertial parameters, >= 0 (0: no payload
-            adaptation) [1/(N m)²]: P(0) = gamma_payload · (1 kg)² Q⁻¹, Q the Frobenius metric of
-            the scaled pseudo-inertia; the residual of one sample's regression counts with unit
+            adaptation) [1/(N m)²]: P(0) = gamma_payload · (1 kg)² Q⁻¹, Q the Frobenius
+            metric of the scaled pseudo-inertia; the residual of one sample's regression counts with unit
             weight in N m, so gamma_payload = (prior spread [kg] / residual [N m])². Default
             1e4: a payload of the order of 1 kg, a residual of the order of 0.01 N m.
         gamma_km: Prior covariance of the stiffness, >= 0 (0: Km fixed) [1/(N m)²]:
@@ -127,12 +128,10 @@ class AdaptationGains:
     def __post_init__(self) -> None:
         for name in ("gamma_payload", "gamma_km"):
             object.__setattr__(self, name, _nonnegative(getattr(self, name), name))
-        object.__setattr__(self, "filter_bandwidth",
-                           positive_scalar(self.filter_bandwidth, "filter_bandwidth"))  # fmt: skip
-        object.__setattr__(self, "estimate_bandwidth",
-                           positive_scalar(self.estimate_bandwidth, "estimate_bandwidth"))  # fmt: skip
-        object.__setattr__(self, "start_time",
-                           positive_scalar(self.start_time, "start_time", allow_zero=True))  # fmt: skip
+        for name in ("filter_bandwidth", "estimate_bandwidth"):
+            object.__setattr__(self, name, positive_scalar(getattr(self, name), name))
+        start = positive_scalar(self.start_time, "start_time", allow_zero=True)
+        object.__setattr__(self, "start_time", start)
         object.__setattr__(self, "mass_max", positive_scalar(self.mass_max, "mass_max"))
         for name in ("reach", "length_scale"):
             if getattr(self, name) is not None:
@@ -373,8 +372,9 @@ class AdaptiveDSC:
         # the information matrix P^-1 on the adapted parameters: R(0) = Gamma^-1
         act = self._active
         self._R = np.zeros((self.p, self.p))
-        gam = np.where(act, np.concatenate((np.full(10, self.adaptation.gamma_payload),
-                                            np.full(n, self.adaptation.gamma_km))), 1.0)  # fmt: skip
+        a = self.adaptation
+        gam = np.where(act, np.concatenate((np.full(10, a.gamma_payload),
+                                            np.full(n, a.gamma_km))), 1.0)  # fmt: skip
         self._R[np.ix_(act, act)] = (self._G / np.sqrt(np.outer(gam, gam)))[np.ix_(act, act)]
         self.regression = _Regression(self.robot, self.adaptation.filter_bandwidth)
         self._t0 = self._t = float(t)
