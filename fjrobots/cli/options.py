@@ -135,7 +135,7 @@ _ADAPTATION_FLAGS = (
      "per joint (0.5 x nominal)"),
     ("--km-max", "km_max", floats, "upper end of the Km interval [N m/rad] (2 x nominal)"),
     ("--adapt-filter", "filter_bandwidth", float,
-     "low-pass pole of the identifier's regression [1/s] (50)"),
+     "low-pass pole of the identifier's regression [1/s] (5)"),
     ("--adapt-bandwidth", "estimate_bandwidth", float,
      "pole of the low-pass from the identified to the applied estimate [1/s] (20)"),
     ("--adapt-start", "start_time", float, "the identifier starts this long after the start "

@@ -95,9 +95,13 @@ class AdaptationGains:
             P(0) = gamma_km · diag(Km_nominal²); default 1e4 (a spread of the order of the
             nominal, a residual of the order of 0.01 N m).
         filter_bandwidth: Pole [1/s] of the first-order low-pass applied to each regression
-            row and its right-hand side, > 0: averages measurement noise out of the
-            differenced positions; it does not bias the regression (the same filter on both
-            sides of W phi = y).
+            row and its right-hand side, > 0: it does not bias the regression (the same filter
+            on both sides of W phi = y), and it averages measurement noise out of the
+            differenced positions. Noise in a sample enters both W (the stretch qm - q) and y
+            (its second difference); after the filter their correlation, hence the bias of
+            least squares, grows like the square of the filter's pole times the sample
+            period. Default 5/s (measured on the Panda with 1 kg and 1e-6 rad of encoder
+            noise: 50/s gives 33x the exact model's error, 5/s 1.1x).
         estimate_bandwidth: Pole [1/s] of the first-order low-pass from the consistent
             identified estimate to the one the observer and the law use, > 0: smooths the
             estimate's first jumps (a convex combination: it stays consistent).
@@ -116,7 +120,7 @@ class AdaptationGains:
 
     gamma_payload: float = 1e4
     gamma_km: float = 1e4
-    filter_bandwidth: float = 50.0
+    filter_bandwidth: float = 5.0
     estimate_bandwidth: float = 20.0
     start_time: float = 0.2
     km_min: ArrayLike | None = None
