@@ -101,10 +101,12 @@ def run(robot: str, t_final: float) -> None:
         print(f"\nconstant reference, 1 kg: {r.message}")
 
 
-def noise_rows(robot: str, t_final: float, levels: list[float]) -> None:
+def noise_rows(robot: str, t_final: float, levels: list[float], adaptation=None) -> None:
     sc = scenario(robot, t_final)
     mis = ModelMismatch(payload=1.0)
-    print(f"\n### {robot}, 1 kg, encoder noise on q and qm, {t_final:g} s at 1 kHz\n")
+    opts = "" if adaptation is None else " (" + ", ".join(
+        f"{k} {getattr(adaptation, k):g}" for k in ("filter_bandwidth", "gamma_km")) + ")"
+    print(f"\n### {robot}, 1 kg, encoder noise on q and qm, {t_final:g} s at 1 kHz{opts}\n")
     print("| noise std [rad] | exact dsc RMS [rad] | dsc RMS [rad] | dsc-adaptive RMS [rad] | "
           "ratio to exact dsc | mass est./true | Km est./true |")
     print("|---|---|---|---|---|---|---|")
@@ -113,7 +115,8 @@ def noise_rows(robot: str, t_final: float, levels: list[float]) -> None:
         for name, mm, ctrl in (("exact", ModelMismatch(), "dsc"), ("dsc", mis, "dsc"),
                                ("adaptive", mis, "dsc-adaptive")):
             loop = RealisticLoop(rate=1000.0, noise_q=noise, noise_qm=noise, mismatch=mm)
-            runs[name] = simulate_sampled(sc, loop, controller=ctrl, throw=False)
+            runs[name] = simulate_sampled(sc, loop, controller=ctrl, throw=False,
+                                          adaptation=adaptation if name == "adaptive" else None)
         e = {k: second_half_rms(r, t_final) for k, r in runs.items()}
         r_a = runs["adaptive"]
         tr = truth(sc, mis)
@@ -129,11 +132,19 @@ def main(argv=None) -> int:
     p.add_argument("--robot", choices=("paper", "panda", "both"), default="both")
     p.add_argument("--t-final", type=float, default=10.0)
     p.add_argument("--noise", default=None, help="comma-separated encoder noise levels [rad]")
+    p.add_argument("--adapt-filter", type=float, default=None,
+                   help="with --noise: the identifier's filter_bandwidth [1/s]")
+    p.add_argument("--gamma-km", type=float, default=None, help="with --noise: gamma_km")
     a = p.parse_args(argv)
     if a.noise:
+        from fjrobots.control.adaptive import AdaptationGains
+
         levels = [float(x) for x in a.noise.split(",")]
+        kw = {k: v for k, v in (("filter_bandwidth", a.adapt_filter), ("gamma_km", a.gamma_km))
+              if v is not None}  # fmt: skip
+        adaptation = AdaptationGains(**kw) if kw else None
         for robot in ("paper", "panda") if a.robot == "both" else (a.robot,):
-            noise_rows(robot, a.t_final, levels)
+            noise_rows(robot, a.t_final, levels, adaptation)
         return 0
     for robot in ("paper", "panda") if a.robot == "both" else (a.robot,):
         run(robot, a.t_final)
