@@ -19,8 +19,8 @@ with phi = [theta (10), km (n)]:
   (theta_o known), ū the held torque averaged with the weights of the second difference. No
   observer state enters: the regression is exact up to the differencing error, whatever the
   estimates. Both sides are low-passed row by row (the same filter on W and y keeps W phi = y),
-  and a recursive least-squares update with prior P(0) = Gamma follows, projected after every
-  sample::
+  and a recursive least-squares update with prior P(0) = Gamma follows at every sample
+  (the least-squares estimate itself is not projected; next item)::
 
       S = I + W P Wᵀ,  K = P Wᵀ S⁻¹,  phî_ls ← phî_ls + K (y - W phî_ls),
       P ← (I - K W) P
