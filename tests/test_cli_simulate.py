@@ -68,6 +68,21 @@ def test_simulate_scenario_file_with_overrides(tmp_path, capsys, monkeypatch):
     assert not list((tmp_path / "from_file").glob("*.png"))
 
 
+def test_simulate_paper_runs_the_papers_scenario_in_the_sampled_loop(tmp_path, capsys):
+    """``simulate paper`` is the paper's scenario (its gains, reference, start), here on the
+    1 kHz loop under a 300 N m limit with dsc-aw: the limit holds on every sample."""
+    out = tmp_path / "p"
+    code, _, err = run(["simulate", "paper", "--t-final", "0.2", "--out", str(out),
+                        "--controller", "dsc-aw", "--torque-limit", "300", "--no-html",
+                        "--no-figures", "--quiet"], capsys)  # fmt: skip
+    assert code == 0, err
+    r = SimulationResult.load(out / "result.npz")
+    assert r.metadata["gains"]["k1"] == 130.0 and r.metadata["loop"]["rate"] == 1000.0
+    assert np.abs(r.u).max() <= 300.0 and np.abs(r.u_command).max() > 300.0
+    code, _, err = run(["simulate", "paper", "--Km", "10", "--out", str(tmp_path / "q")], capsys)
+    assert_user_error(code, err, "--Km apply to a robot, not to the paper scenario")
+
+
 def test_inspect_lists_joints_and_changes(capsys):
     code, out, _ = run(["inspect", "kinova"], capsys)
     assert code == 0

@@ -30,11 +30,13 @@ def register(sub) -> None:
         help="simulate any robot (URDF path, example-robot-data name) or a TOML scenario",
         description="Simulate a flexible-joint version of ROBOT (a URDF file or an "
         "example-robot-data name such as ur5, panda, kinova) under output-feedback DSC, "
-        "tracking the default reference; or run a TOML scenario file. Writes metrics.json, "
-        "result.npz and PNG figures into --out.",
+        "tracking the default reference; or run a TOML scenario file, or the paper's arm "
+        "(paper, paper-analytic: the paper's scenario, e.g. with the sampled loop's options). "
+        "Writes metrics.json, result.npz and PNG figures into --out.",
     )
     p.add_argument("robot", metavar="ROBOT|SCENARIO.toml",
-                   help="URDF path, example-robot-data name, or scenario file (.toml)")
+                   help="URDF path, example-robot-data name, scenario file (.toml), or paper / "
+                   "paper-analytic (the paper's scenario)")
     p.add_argument("--t-final", type=float, default=None, help="horizon [s] (default 10)")
     p.add_argument("--out", default=None, help="output directory (default runs/<name>)")
     p.add_argument("--J", type=floats, default=None,
@@ -103,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
         warnings.simplefilter("always")
         if args.robot.lower().endswith(".toml"):
             scenario, out, figures, loop, controller = _from_file(args)
+        elif args.robot in PRESETS and not Path(args.robot).exists():
+            scenario, out, figures = _from_preset(args)
+            loop, controller = None, "dsc"
         else:
             scenario, out, figures = _from_robot(args)
             loop, controller = None, "dsc"
@@ -173,16 +178,32 @@ def _check_before_run(scenario, force: bool, rate: float | None = None) -> None:
         print(f"fjrobots: warning: {e} (running anyway: --force)", file=sys.stderr)
 
 
-def _from_file(args):
-    from fjrobots.simulation.scenario_file import load_scenario_file
+#: Scenario names ``simulate`` takes besides robots and files (as ``compare-controllers``).
+PRESETS = ("paper", "paper-analytic")
 
+
+def _robot_flags_refused(args, where: str) -> None:
     given = [f"--{k.replace('_', '-')}" for k in ("J", "B", "Km", "F", "lock", "root", "tip")
              if getattr(args, k) is not None]  # fmt: skip
     if given:
-        raise InvalidParameterError(
-            f"{', '.join(given)} apply to a robot, not to a scenario file; set them in the "
-            f"[robot] table of {args.robot}."
-        )
+        raise InvalidParameterError(f"{', '.join(given)} apply to a robot, not to {where}.")
+
+
+def _from_preset(args):
+    """The paper's scenario (its arm, gains, reference and start), for the sampled loop's
+    options and the other controllers; ``fjrobots paper`` is its ideal-loop reproduction."""
+    from fjrobots.simulation.presets import scenario_by_name
+
+    _robot_flags_refused(args, f"the {args.robot} scenario (fjrobots paper --friction sets F)")
+    s = scenario_by_name(args.robot, t_final=10.0 if args.t_final is None else args.t_final)
+    s = s.replace(integrator=_integrator(args, s.integrator))
+    return s, Path(args.out) if args.out else Path("runs") / args.robot, True
+
+
+def _from_file(args):
+    from fjrobots.simulation.scenario_file import load_scenario_file
+
+    _robot_flags_refused(args, f"a scenario file; set them in the [robot] table of {args.robot}")
     sf = load_scenario_file(args.robot)
     s = sf.scenario
     changes = {"integrator": _integrator(args, s.integrator)}
