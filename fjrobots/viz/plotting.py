@@ -396,11 +396,12 @@ def estimates_figure(result, path: str | os.PathLike, *,
             a1.axhline(tt[1 + i] / tt[0], color=f"C{i}", ls="--", lw=0.8)
         for j, c in enumerate(_colors(km.shape[1])):
             a2.axhline(np.asarray(truth["Km"])[j] / km0[j], color=c, ls="--", lw=0.8)
+    dashed = " (dashed: true)" if truth is not None else ""  # the truth only where given
     a0.set_title("(a) mass of the last body (with payload)", fontsize=9, loc="left")
     a0.set_ylabel("[kg]")
-    a1.set_title("(b) its centre of mass (dashed: true)", fontsize=9, loc="left")
+    a1.set_title(f"(b) its centre of mass{dashed}", fontsize=9, loc="left")
     a1.set_ylabel("[m]")
-    a2.set_title("(c) K̂m / nominal Km (dashed: true)", fontsize=9, loc="left")
+    a2.set_title(f"(c) K̂m / nominal Km{dashed}", fontsize=9, loc="left")
     for ax in (a0, a1, a2):
         ax.grid(alpha=0.3)
         ax.set_xlabel("time [s]")
