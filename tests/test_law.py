@@ -80,6 +80,47 @@ def test_both_fast_paths_follow_the_plain_law_when_one_gain_changes(name, rng):
     assert (np.abs(fast - base) / scale).max() > 100 * max(rt_gap, 1e-16)
 
 
+@pytest.mark.parametrize("name", GAIN_NAMES)
+def test_per_joint_gains_follow_the_plain_law_joint_by_joint(name, rng):
+    """One gain given per joint (three different values): both fast paths still follow the
+    plain law, and each joint's value acts (moving one joint's entry moves the outputs)."""
+    value = getattr(BASE, name) * np.array([1.0, 1.3, 0.8])
+    changed = BASE.replace(**{name: value})
+    gap, out = _fused_vs_plain(changed, np.random.default_rng(1))
+    assert gap < 1e-10
+    moved = BASE.replace(**{name: value * np.array([1.0, 1.0, 1.2])})
+    _, out_moved = _fused_vs_plain(moved, np.random.default_rng(1))
+    assert np.abs(out - out_moved).max() > 100 * max(gap, 1e-16) * np.abs(out).max()
+    fast, plain = _realtime(changed, True), _realtime(changed, False)
+    assert (np.abs(fast - plain) / (np.abs(plain).max(axis=0) + 1e-300)).max() < 1e-9
+
+
+def test_equal_per_joint_gains_are_the_scalar_gains_exactly(rng):
+    """Every gain as a list of three equal entries gives bit for bit the scalar gains' fused
+    rhs, plain rhs and real-time torques (fast and plain)."""
+    lists = fj.Gains(**{k: [v] * 3 for k, v in BASE.as_dict().items()})
+    assert lists.is_per_joint and not BASE.is_per_joint
+    for a, b in zip(_fused_vs_plain(lists, np.random.default_rng(2)),
+                    _fused_vs_plain(BASE, np.random.default_rng(2))):  # fmt: skip
+        np.testing.assert_array_equal(a, b)
+    for fast in (True, False):
+        np.testing.assert_array_equal(_realtime(lists, fast), _realtime(BASE, fast))
+
+
+def test_per_joint_gains_are_validated():
+    with pytest.raises(fj.InvalidParameterError, match=r"k2\[1\].*> 0"):
+        BASE.replace(k2=[1.0, -2.0, 3.0])
+    with pytest.raises(fj.InvalidParameterError, match="different lengths"):
+        BASE.replace(k2=[1.0, 2.0, 3.0], tau3=[1e-3, 1e-3])
+    with pytest.raises(fj.InvalidParameterError, match="gains.k2 has shape .4,.*3 controlled"):
+        _scenario(BASE.replace(k2=[1.0, 2.0, 3.0, 4.0])).nominal and fj.RealTimeDSC(
+            fj.paper_robot(), BASE.replace(k2=[1.0, 2.0, 3.0, 4.0]),
+            fj.SinusoidReference.paper())
+    g = BASE.replace(k2=[1.0, 2.0, 3.0])
+    assert g.as_dict()["k2"] == [1.0, 2.0, 3.0] and g.as_dict()["k1"] == BASE.k1
+    assert g == BASE.replace(k2=np.array([1.0, 2.0, 3.0])) and g != BASE
+
+
 def test_an_edit_of_the_law_reaches_both_fast_paths(monkeypatch, rng):
     """Add 0.5 x̃3 to the torque u in ``law_forms`` only: the fused loop's torque and the
     real-time fast path's command both move by exactly that (the plain code does not)."""
@@ -124,7 +165,8 @@ def test_the_elementwise_x2_stage_is_the_laws_x2f_rate(rng):
     C = {k: kernels.block_diagonal(M, n) for k, M in fast_path_maps(BASE, robot).items()}
     idx = tuple(FAST_COLUMNS.index(k) for k in ("q", "q_d", "v_d", "x2f", "x2f_dot"))
     want = forms.expr["x2f_dot"] @ X.reshape(-1)
-    kernels.rt_rates(X, C["P"], C["A"], -BASE.k1, BASE.tau2, *idx, np.zeros((3, n)))
+    kernels.rt_rates(X, C["P"], C["A"], np.full(n, -BASE.k1), np.full(n, BASE.tau2), *idx,
+                     np.zeros((3, n)))  # fmt: skip
     np.testing.assert_allclose(X[0, idx[-1]], want, rtol=1e-12, atol=1e-9)
 
 

@@ -464,3 +464,76 @@ def test_a_robot_name_that_loads_another_robot_is_reported():
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # ur5 loads its own file: no warning
         assert not any("loads" in n for n in load_rigid_model("ur5").notes)
+
+
+# --------------------------------------------------------------------------------------
+# Loader fixes of issue 10 (so100's joint named like a link; a 3-DoF hip's massless links)
+# --------------------------------------------------------------------------------------
+
+
+def _with_gripper_named_like_its_link() -> str:
+    """so100's layout: the jaw's joint is named 'gripper' like its parent link."""
+    return U.robot(
+        '<link name="base"/>', U.link("l1"), U.link("gripper"), U.link("jaw", U.inertial(0.3)),
+        U.joint("j1", "base", "l1", z=0.0), U.joint("j2", "l1", "gripper"),
+        U.joint("gripper", "gripper", "jaw", axis="1 0 0"),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("kw", [{"tip": "gripper"}, {"lock": {"gripper": 0.4}}])
+def test_a_locked_joint_named_like_a_link_loads_exactly(tmp_path, kw):
+    """Pinocchio's reduction used to stop on two frames named 'gripper'; now the locked joint
+    is renamed inside the loader only, and the arm's M and G are the full model's rows and
+    columns with the gripper at its lock value (the full model built from the untouched file)."""
+    path = U.write(tmp_path, _with_gripper_named_like_its_link())
+    m = load_rigid_model(path, **kw)
+    assert list(m.joint_names) == ["j1", "j2"]
+    full = pin.buildModelFromUrdf(str(path))
+    data, rng = full.createData(), np.random.default_rng(3)
+    g = kw.get("lock", {}).get("gripper", 0.0)
+    dyn = m.create_dynamics()
+    for q in random_q(m, rng):
+        qf = np.concatenate([q, [g]])
+        Mf = pin.crba(full, data, qf)
+        Mf = np.triu(Mf) + np.triu(Mf, 1).T
+        np.testing.assert_allclose(dyn.mass_matrix(q), Mf[:2, :2], atol=1e-12)
+        np.testing.assert_allclose(dyn.gravity(q), pin.computeGeneralizedGravity(full, data, qf)[:2],
+                                   atol=1e-10)  # fmt: skip
+
+
+def _hip(thigh: str | None = None) -> str:
+    """A 3-DoF hip (Z, X, Y revolute joints) with two massless links between them, then a
+    thigh, a knee and a shank (the 'human' robot of example-robot-data has this layout)."""
+    return U.robot(
+        '<link name="pelvis"/>', '<link name="hip_z_link"/>', '<link name="hip_x_link"/>',
+        U.link("thigh", thigh), U.link("shank"),
+        U.joint("hip_Z", "pelvis", "hip_z_link", axis="0 0 1", z=0.0),
+        U.joint("hip_X", "hip_z_link", "hip_x_link", axis="1 0 0", z=0.0),
+        U.joint("hip_Y", "hip_x_link", "thigh", axis="0 1 0", z=0.0),
+        U.joint("knee", "thigh", "shank", axis="0 1 0", z=-0.4),
+    )  # fmt: skip
+
+
+def test_a_hip_with_massless_links_between_its_joints_loads(tmp_path):
+    """The massless links carry the thigh and shank: every joint moves inertia, M is positive
+    definite and is the full model's (nothing locked)."""
+    path = U.write(tmp_path, _hip())
+    m = load_rigid_model(path)
+    assert list(m.joint_names) == ["hip_Z", "hip_X", "hip_Y", "knee"]
+    full = pin.buildModelFromUrdf(str(path))
+    data, dyn = full.createData(), m.create_dynamics()
+    for q in random_q(m, np.random.default_rng(4)):
+        M = dyn.mass_matrix(q)
+        assert np.linalg.eigvalsh(M).min() > 1e-6
+        Mf = pin.crba(full, data, q)
+        np.testing.assert_allclose(M, np.triu(Mf) + np.triu(Mf, 1).T, atol=1e-12)
+
+
+def test_a_joint_whose_whole_subtree_is_massless_is_still_refused(tmp_path):
+    """The knee moves nothing with mass (the shank has none; the hip's massless links still
+    pass, they carry the thigh): refused, naming the joint, its link and that nothing beyond
+    it has mass."""
+    text = _hip().replace(U.link("shank"), '<link name="shank"/>')
+    with pytest.raises(ModelLoadError, match=r"link 'shank', moved by joint 'knee', has no "
+                       r"<inertial>.*nothing beyond it has mass"):  # fmt: skip
+        load_rigid_model(U.write(tmp_path, text))

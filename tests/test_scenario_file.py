@@ -197,3 +197,16 @@ def test_reference_outside_limits_warns(tmp_path):
 def test_missing_file():
     with pytest.raises(ScenarioError, match="scenario file not found"):
         load_scenario("/nonexistent/x.toml")
+
+
+def test_per_joint_gains_in_a_file_and_their_errors(tmp_path):
+    """[gains] takes one number or a list of one per joint; a list of the wrong length names
+    the gain and the robot's joints."""
+    gains = "[gains]\ntau3 = [1e-3, 2e-3, 3e-3]\nk2 = 20.0\n"
+    sf = load_scenario_file(write(tmp_path, paper_robot_table() + gains))
+    g = sf.scenario.gains
+    np.testing.assert_array_equal(g.tau3, [1e-3, 2e-3, 3e-3])
+    assert g.k2 == 20.0 and g.as_dict()["tau3"] == [1e-3, 2e-3, 3e-3]
+    with pytest.raises(InvalidParameterError, match=r"gains\.tau3.*3"):
+        load_scenario_file(write(tmp_path, paper_robot_table() + "[gains]\ntau3 = [1e-3, 2e-3]\n",
+                                 name="bad.toml"))

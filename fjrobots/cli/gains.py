@@ -12,6 +12,8 @@ import argparse
 import math
 import sys
 
+import numpy as np
+
 from fjrobots.cli import write_json
 from fjrobots.cli.options import add_chain_options
 from fjrobots.exceptions import InvalidParameterError
@@ -95,8 +97,8 @@ def gains_report(robot, *, samples=2000, seed=0, velocity_bound=None, k_star=1.0
         b, default, omega2=omega2, young_weight=eps).as_dict()  # fmt: skip
     out["paper_gains_proof_check"] = check_proof_conditions(
         b, Gains.paper(), omega2=omega2, young_weight=eps).as_dict()  # fmt: skip
-    out["proof_over_default"] = {
-        k: proof.as_dict()[k] / v for k, v in default.as_dict().items()
+    out["proof_over_default"] = {  # against the default's largest entry if per joint
+        k: proof.as_dict()[k] / float(np.max(v)) for k, v in default.as_dict().items()
     }
     return out
 
@@ -133,11 +135,15 @@ def format_design(r: dict) -> str:
         d, c = part["design"], part["check"]
         where = "ideal loop" if key == "ideal" else f"sampled at {d['rate']:g} Hz"
         g = d["gains"]
-        lims = ", ".join(f"{k} by {why}" + (f" ({j})" if j else "")
-                         for k, (why, j) in d["limits"].items())  # fmt: skip
-        lines.append(f"  {where}: k1..k4 = {g['k1']:.4g}, {g['k2']:.4g}, {g['k3']:.4g}, "
-                     f"{g['k4']:.4g} 1/s; τ2, τ3, τ4 = {g['tau2']:.3g}, {g['tau3']:.3g}, "
-                     f"{g['tau4']:.3g} s; D2 = {g['D2']:.3g} ({lims})")  # fmt: skip
+        lims = "; ".join(f"{k} set by " + ", ".join(
+            f"{why} ({whys.count(why)} joint{'s' if whys.count(why) > 1 else ''})"
+            for why in dict.fromkeys(whys)) for k, whys in d["limits"].items())  # fmt: skip
+        lines.append(f"  {where}: k1..k4 = {_gain_text(g['k1'])}, {_gain_text(g['k2'])}, "
+                     f"{_gain_text(g['k3'])}, {_gain_text(g['k4'])} 1/s; τ2, τ3, τ4 = "
+                     f"{_gain_text(g['tau2'], '.3g')}, {_gain_text(g['tau3'], '.3g')}, "
+                     f"{_gain_text(g['tau4'], '.3g')} s; D2 = {_gain_text(g['D2'], '.3g')} "
+                     f"({lims})")  # fmt: skip
+        lines += _per_joint_lines(g, sc["joint_names"], d["limits"])
         s, z = c["slowest"], c["least_damped"]
         lines.append(f"    check ({len(c['times'])} frozen times): slowest Re λ = {s['real']:.4g} "
                      f"1/s (joint {s['joint_name']}, {s['block']}), least damping ζ = "
@@ -146,6 +152,29 @@ def format_design(r: dict) -> str:
     lines.append("  (frozen-time eigenvalues are a screen, not a proof, for this time-varying "
                  "loop: benchmarks/check_vs_simulation.py)")  # fmt: skip
     return "\n".join(lines)
+
+
+def _gain_text(value, spec: str = ".4g") -> str:
+    """A gain for a line of text: its number, or ``min..max`` if it is per joint (a list)."""
+    if np.ndim(value) == 0:
+        return format(value, spec)
+    lo, hi = float(np.min(value)), float(np.max(value))
+    return format(lo, spec) if lo == hi else f"{lo:{spec}}..{hi:{spec}}"
+
+
+def _per_joint_lines(g: dict, joint_names, limits: dict) -> list[str]:
+    """The per-joint gains (those given as lists with unequal entries), one line per joint,
+    with the term of the rule that set k2, τ3 and τ4 on that joint."""
+    keys = [k for k, v in g.items() if np.ndim(v) == 1 and np.ptp(v) > 0]
+    if not keys:
+        return []
+    lines = ["    per joint: " + f"{'joint':<24}" + "".join(f"{k:>10}" for k in keys)
+             + "  set by (" + ", ".join(limits) + ")"]  # fmt: skip
+    for j, name in enumerate(joint_names):
+        lines.append("               " + f"{name:<24}"
+                     + "".join(f"{g[k][j]:>10.3g}" for k in keys)
+                     + "  " + ", ".join(w[j] for w in limits.values()))  # fmt: skip
+    return lines
 
 
 def format_report(r: dict) -> str:
@@ -173,7 +202,8 @@ def format_report(r: dict) -> str:
     w = max(len(k) for k in keys)
     lines.append(f"  {'gain':<{w}}  {'proof':>12}  {'default':>12}  {'proof/default':>13}")
     for k in keys:
-        lines.append(f"  {k:<{w}}  {r['proof_gains'][k]:>12.5g}  {r['default_gains'][k]:>12.5g}"
+        lines.append(f"  {k:<{w}}  {r['proof_gains'][k]:>12.5g}  "
+                     f"{_gain_text(r['default_gains'][k], '.5g'):>12}"
                      f"  {r['proof_over_default'][k]:>13.4g}")  # fmt: skip
     for label, key in (("default", "default_gains_proof_check"),
                        ("paper's", "paper_gains_proof_check")):  # fmt: skip

@@ -16,6 +16,8 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from fjrobots.cli import floats
 from fjrobots.cli.simulate import add_chain_options
 from fjrobots.exceptions import InvalidParameterError
@@ -106,7 +108,8 @@ def scenario_toml(robot, source: str | None, args, gains, note: str) -> str:
             lines.append(f"{k} = {_vec(getattr(robot, k))}")
         lines.append("")
     lines.append("[gains]")
-    lines += [f"{k} = {v:.17g}" for k, v in gains.as_dict().items()]
+    lines += [f"{k} = {_vec(v) if np.ndim(v) else f'{v:.17g}'}"  # a list if per joint
+              for k, v in gains.as_dict().items()]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

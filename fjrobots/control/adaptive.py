@@ -182,11 +182,12 @@ def _check_interval(lo: np.ndarray, hi: np.ndarray) -> None:
 
 class _EstimatedRobot:
     """The model the observer and controller use, with the current estimates: the attributes
-    :class:`VelocityObserver` and :class:`DynamicSurfaceController` read (n, J, B, F, Km and
-    ``create_dynamics``), over a private ``pin.Model`` whose last body holds thetâ."""
+    :class:`VelocityObserver` and :class:`DynamicSurfaceController` read (n, joint_names, J,
+    B, F, Km and ``create_dynamics``), over a private ``pin.Model`` whose last body holds thetâ."""
 
     def __init__(self, robot: FlexibleJointRobot) -> None:
         self.n, self.J, self.B, self.F = robot.n, robot.J, robot.B, robot.F
+        self.joint_names = robot.joint_names
         self.Km = np.array(robot.Km, dtype=float)
         self.model = pin.Model(robot.rigid.model)
         self.body = self.model.njoints - 1

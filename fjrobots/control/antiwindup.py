@@ -93,9 +93,9 @@ class AntiWindupLaw(DynamicSurfaceController):
                 "min k))."
             )
         self.aw_ratio = r
-        g = gains
-        self.k = np.array([g.k1, g.k2, g.k3, g.k4])
-        self.c = np.minimum(self.k, np.maximum(r * self.k, self.k.min()))
+        g = gains.for_joints(self.n)
+        self.k = np.array([g.k1, g.k2, g.k3, g.k4])  # (4, n)
+        self.c = np.minimum(self.k, np.maximum(r * self.k, self.k.min(axis=0)))
 
     def terms(self, q, qm, est: ObserverEstimate, xf, xi, ref: ReferenceSample) -> AntiWindupTerms:
         """u_c, the filter rates, the virtual controls and the S̄_i at one instant."""

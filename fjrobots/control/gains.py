@@ -5,16 +5,36 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from fjrobots._validation import positive_scalar
+import numpy as np
+
+from fjrobots._validation import per_joint, positive_scalar
+from fjrobots.exceptions import InvalidParameterError
 
 __all__ = ["Gains"]
+
+#: A gain: one number for every joint, or one per joint (a read-only array (n,)).
+Gain = float | np.ndarray
+
+
+def _gain(value, name: str) -> Gain:
+    """A scalar gain as a float; a list or array as a read-only positive (n,) array."""
+    if np.ndim(value) == 0:
+        return positive_scalar(value, name)
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != 1 or arr.size == 0:
+        raise InvalidParameterError(
+            f"{name} has shape {arr.shape}; give one number or a list of one number per joint.")
+    return per_joint(arr, arr.size, name, positive=True)
 
 
 @dataclass(frozen=True, kw_only=True)
 class Gains:
     """Gains of the observer (7)-(14) and of the dynamic surface controller (20)-(32).
 
-    The matrix gains are multiples of the identity, as in the paper (``D1 = D1 * I``...).
+    The matrix gains are diagonal: each field is one number (a multiple of the identity, as
+    in the paper: ``D1 = D1 * I``...) or one number per joint (a read-only array (n,), given
+    as a list or array); both act elementwise in the law. An array's length is checked against
+    the robot where the gains are used (:meth:`for_joints`).
     D2 and D4 are the paper's *new* observer gains: the observer uses
     D̄2 = D2 + l1 M(q) D1 and D̄4 = D4 + l2 D3 (see ``docs/paper_notes.md``).
 
@@ -34,23 +54,55 @@ class Gains:
         tau4: Time constant of the x4f filter, > 0 [s].
     """
 
-    l1: float
-    l2: float
-    D1: float
-    D2: float
-    D3: float
-    D4: float
-    k1: float
-    k2: float
-    k3: float
-    k4: float
-    tau2: float
-    tau3: float
-    tau4: float
+    l1: Gain
+    l2: Gain
+    D1: Gain
+    D2: Gain
+    D3: Gain
+    D4: Gain
+    k1: Gain
+    k2: Gain
+    k3: Gain
+    k4: Gain
+    tau2: Gain
+    tau3: Gain
+    tau4: Gain
 
     def __post_init__(self) -> None:
+        sizes = set()
         for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, positive_scalar(getattr(self, f.name), f.name))
+            value = _gain(getattr(self, f.name), f.name)
+            object.__setattr__(self, f.name, value)
+            if isinstance(value, np.ndarray):
+                sizes.add(value.size)
+        if len(sizes) > 1:
+            raise InvalidParameterError(
+                f"the per-joint gains have different lengths {sorted(sizes)}; give each one "
+                "number or a list of one number per joint.")  # fmt: skip
+
+    @property
+    def is_per_joint(self) -> bool:
+        """Whether some gain has one value per joint."""
+        return any(isinstance(getattr(self, f.name), np.ndarray) for f in dataclasses.fields(self))
+
+    def check_joints(self, n: int, joint_names=None) -> Gains:
+        """``self``, after checking that every per-joint gain has ``n`` entries.
+
+        Raises:
+            InvalidParameterError: naming the gain, its length and the robot's joints.
+        """
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                per_joint(value, n, f"gains.{f.name}", joint_names=joint_names)
+        return self
+
+    def for_joints(self, n: int, joint_names=None) -> Gains:
+        """The same gains with every field an array (n,) (checked, see :meth:`check_joints`)."""
+        self.check_joints(n, joint_names)
+        return dataclasses.replace(self, **{
+            f.name: np.full(n, getattr(self, f.name), dtype=float)
+            for f in dataclasses.fields(self)})  # fmt: skip
 
     @classmethod
     def paper(cls) -> Gains:
@@ -65,5 +117,15 @@ class Gains:
         """A copy with some gains changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
-    def as_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
+    def as_dict(self) -> dict[str, float | list[float]]:
+        """Every gain as a number, or a list for a per-joint one (JSON- and TOML-ready)."""
+        return {f.name: (v.tolist() if isinstance(v := getattr(self, f.name), np.ndarray)
+                         else v) for f in dataclasses.fields(self)}  # fmt: skip
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Gains):
+            return NotImplemented
+        return all(np.array_equal(getattr(self, f.name), getattr(other, f.name))
+                   for f in dataclasses.fields(self))  # fmt: skip
+
+    __hash__ = None  # type: ignore[assignment]  # arrays are not hashable

@@ -163,15 +163,16 @@ def loop_jacobian(E_y, E_w, P_y, dq_p, dv_p, dtau_p, dq_o, dv_o, dtau_o, dq_c, d
 @njit(cache=True)
 def rt_rates(X, CP, CA, neg_k1, tau2, iq, iqd, ivd, ix2f, ix2fd, p):  # pragma: no cover
     """The law's first stages on X (1, blocks, n): p[:2] = [v̂; τ_o] = CP X; then
-    x̄2 = -k1 (q - q_d) + q̇_d and ẋ2f = (x̄2 - x2f) / tau2 (the plain law's very operations,
+    x̄2 = -k1 (q - q_d) + q̇_d and ẋ2f = (x̄2 - x2f) / tau2 (neg_k1, tau2: (n,) per joint;
+    the plain law's very operations,
     blocks iq, iqd, ivd, ix2f) into block ix2fd; then a_c = CA X into p[2]."""
     n = X.shape[2]
     for i in range(2):
         for k in range(n):
             p[i, k] = _row(CP, X, 0, i, k)
     for k in range(n):
-        x2_bar = neg_k1 * (X[0, iq, k] - X[0, iqd, k]) + X[0, ivd, k]
-        X[0, ix2fd, k] = (x2_bar - X[0, ix2f, k]) / tau2
+        x2_bar = neg_k1[k] * (X[0, iq, k] - X[0, iqd, k]) + X[0, ivd, k]
+        X[0, ix2fd, k] = (x2_bar - X[0, ix2f, k]) / tau2[k]
     for k in range(n):
         p[2, k] = _row(CA, X, 0, 0, k)
 

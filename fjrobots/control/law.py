@@ -170,7 +170,10 @@ def law_forms(layout: ColumnLayout, gains: Gains, robot: FlexibleJointRobot) -> 
     missing = [c for c in INPUTS if c not in layout.cols]
     if missing:
         raise ValueError(f"the layout lacks the law's input columns {missing}")
-    g, r, d, V = gains, robot, layout.diag, layout.var
+    g, r, d, V = gains.check_joints(robot.n, robot.joint_names), robot, layout.diag, layout.var
+    def over(form: np.ndarray, tau) -> np.ndarray:  # form / tau, per joint
+        return form / np.asarray(tau, dtype=float).reshape(-1, 1)
+
     expr: dict[str, np.ndarray] = {}
     value: dict[str, np.ndarray] = {}
 
@@ -182,23 +185,23 @@ def law_forms(layout: ColumnLayout, gains: Gains, robot: FlexibleJointRobot) -> 
     q, qm = V("q"), V("qm")
     x1t = let("x1t", q - V("z1"))
     x3t = let("x3t", qm - V("z3"))
-    v_hat = let("v_hat", V("z2") + g.l1 * x1t)
-    vm_hat = let("vm_hat", V("z4") + g.l2 * x3t)
-    x2_bar = let("x2_bar", -g.k1 * (q - V("q_d")) + V("v_d"))
-    x2f_dot = let("x2f_dot", (x2_bar - V("x2f")) / g.tau2)
-    let("a_c", -g.k2 * (v_hat - V("x2f")) + x2f_dot)
-    let("tau_o", -d(r.F, v_hat) - d(r.Km, q - qm) + g.D2 * x1t)
-    x3_bar = let("x3_bar", q + d(1.0 / r.Km, V("w_c") + d(r.F, v_hat) - g.D2 * x1t))
-    x3f_dot = let("x3f_dot", (x3_bar - V("x3f")) / g.tau3)
-    x4_bar = let("x4_bar", -g.k3 * (qm - V("x3f")) + x3f_dot)
-    x4f_dot = let("x4f_dot", (x4_bar - V("x4f")) / g.tau4)
+    v_hat = let("v_hat", V("z2") + d(g.l1, x1t))
+    vm_hat = let("vm_hat", V("z4") + d(g.l2, x3t))
+    x2_bar = let("x2_bar", -d(g.k1, q - V("q_d")) + V("v_d"))
+    x2f_dot = let("x2f_dot", over(x2_bar - V("x2f"), g.tau2))
+    let("a_c", -d(g.k2, v_hat - V("x2f")) + x2f_dot)
+    let("tau_o", -d(r.F, v_hat) - d(r.Km, q - qm) + d(g.D2, x1t))
+    x3_bar = let("x3_bar", q + d(1.0 / r.Km, V("w_c") + d(r.F, v_hat) - d(g.D2, x1t)))
+    x3f_dot = let("x3f_dot", over(x3_bar - V("x3f"), g.tau3))
+    x4_bar = let("x4_bar", -d(g.k3, qm - V("x3f")) + x3f_dot)
+    x4f_dot = let("x4f_dot", over(x4_bar - V("x4f"), g.tau4))
     u = let("u", d(r.B, vm_hat) + d(r.Km, qm - q)
-            + d(r.J, -g.k4 * (vm_hat - V("x4f")) - g.D4 * x3t + x4f_dot))  # fmt: skip
+            + d(r.J, -d(g.k4, vm_hat - V("x4f")) - d(g.D4, x3t) + x4f_dot))  # fmt: skip
     u_applied = let("u_applied", u)
-    let("z1_dot", v_hat + g.D1 * x1t)
-    let("z2_dot", V("w_o") + g.l1 * g.D1 * x1t)
-    let("z3_dot", vm_hat + g.D3 * x3t)
+    let("z1_dot", v_hat + d(g.D1, x1t))
+    let("z2_dot", V("w_o") + d(g.l1 * g.D1, x1t))
+    let("z3_dot", vm_hat + d(g.D3, x3t))
     let("z4_dot", d(1.0 / r.J, u_applied - d(r.B, vm_hat) - d(r.Km, qm - q))
-            + (g.D4 + g.l2 * g.D3) * x3t)  # fmt: skip
+            + d(g.D4 + g.l2 * g.D3, x3t))  # fmt: skip
     assert tuple(expr) == SIGNALS
     return LawForms(layout=layout, expr=expr, value=value)

@@ -59,7 +59,7 @@ class VelocityObserver:
 
     def __init__(self, robot: FlexibleJointRobot, gains: Gains) -> None:
         self.robot = robot
-        self.gains = gains
+        self.gains = gains.check_joints(robot.n, getattr(robot, "joint_names", None))
         self.n = robot.n
         self._dyn = robot.create_dynamics()
 

@@ -505,7 +505,8 @@ class _FastPath:
         # The stages as compiled kernels over X's blocks (every block of the maps is
         # diagonal: gains and flexible-joint parameters act joint by joint).
         self.C = {k: kernels.block_diagonal(M, n) for k, M in fast_path_maps(g, c.robot).items()}
-        self.neg_k1, self.tau2 = -g.k1, g.tau2
+        gj = g.for_joints(n)  # per joint (n,), a scalar gain broadcast
+        self.neg_k1, self.tau2 = -gj.k1, gj.tau2
         self.idx = tuple(FAST_COLUMNS.index(k) for k in ("q", "q_d", "v_d", "x2f", "x2f_dot"))
         self.first_s, self.first_u = (FAST_COLUMNS.index(k) for k in ("x3f_dot", "u_applied"))
         self._buffers()

@@ -242,15 +242,17 @@ def check_proof_conditions(
         ("d3", "D3 > 0", g.D3),
         ("d4", "(3/4)(l2 - 5/3) > 0", d4),
     ]
-    conds = [ProofCondition(n, r, float(v), bool(v > 0.0)) for n, r, v in rows]
+    # per-joint gains: each margin on its worst joint (the proof needs it on every joint)
+    conds = [ProofCondition(n, r, float(np.min(v)), bool(np.min(v) > 0.0)) for n, r, v in rows]
     for name, val in (("D2", g.D2), ("D4", g.D4)):
+        far = float(np.asarray(val).flat[np.argmax(np.abs(np.asarray(val, float) - 1.0))])
         conds.append(ProofCondition(f"{name} = 1", f"{name} = 1 (cancels a cross term of V_o')",
-                                    float(val), bool(np.isclose(val, 1.0))))  # fmt: skip
+                                    far, bool(np.all(np.isclose(val, 1.0)))))  # fmt: skip
     # Some ε works iff l1 M_m - A0 > l1/(4ε) and ε l1 < k2 - 2 H_M - 1/4 for one ε > 0:
     # i.e. the interval (l1 / (4 (l1 M_m - A0)), (k2 - 2 H_M - 1/4) / l1) is non-empty.
     slack = g.l1 * b.M_m - A0
     top = (g.k2 - 2.0 * H - 0.25) / g.l1
-    any_eps = bool(slack > 0.0 and top > 0.0 and g.l1 / (4.0 * slack) < top)
+    any_eps = bool(np.all((slack > 0.0) & (top > 0.0) & (g.l1 / (4.0 * slack) < top)))
     return ProofCheck(tuple(conds), eps, any_eps)
 
 

@@ -277,6 +277,9 @@ class LoadPlan:
         locked_multi: Floating or planar joints locked at their neutral placement.
         original_types: Each kept joint's type in the file.
         notes: What was converted, locked or dropped (one sentence each).
+        pinocchio_names: Locked joints renamed in ``xml``, ``{file name: name in xml}``: a
+            locked joint named like a link (so100's joint and link ``gripper``) makes
+            Pinocchio's model reduction find two frames of that name and stop.
     """
 
     xml: str
@@ -286,6 +289,7 @@ class LoadPlan:
     locked_multi: list[str]  # floating/planar joints locked at their neutral placement
     original_types: dict[str, str]
     notes: list[str] = field(default_factory=list)
+    pinocchio_names: dict[str, str] = field(default_factory=dict)
 
 
 def plan_model(
@@ -323,15 +327,46 @@ def plan_model(
     active.sort(key=lambda j: depth[_child(tree.joints[j])])
     _refuse_unsupported(tree, base, kept, kept_links, active, locks)
     original_types = {j: tree.jtype(j) for j in kept}
+    xml_text = _pinocchio_xml(tree, base, kept, kept_links, active, notes)
+    renamed = _rename_locked_clashes(tree, kept, active)
+    if renamed:
+        xml_text = ET.tostring(tree.xml, encoding="unicode")
     return LoadPlan(
-        xml=_pinocchio_xml(tree, base, kept, kept_links, active, notes),
+        xml=xml_text,
         source=label,
         controlled=active,
         locks={k: v for k, v in locks.items() if k in kept},
         locked_multi=locked_multi,
         original_types=original_types,
         notes=notes,
+        pinocchio_names=renamed,
     )
+
+
+def _rename_locked_clashes(tree: _Tree, kept: list[str], active: list[str]) -> dict[str, str]:
+    """Rename, in ``tree.xml``, every kept locked joint whose name is also a link's (and the
+    mimic tags that name it); returns ``{old: new}``. The controlled joints and every link
+    keep their names (``tip=``, frames and reports use them)."""
+    used = {el.get("name") for el in tree.xml if el.tag in ("link", "joint")}
+    links = {el.get("name") for el in tree.xml if el.tag == "link"}
+    renamed: dict[str, str] = {}
+    for name in kept:
+        if name in active or name not in links or tree.jtype(name) == "fixed":
+            continue
+        new = f"{name}__joint"
+        while new in used:
+            new += "_"
+        used.add(new)
+        renamed[name] = new
+    for el in tree.xml:
+        if el.tag != "joint":
+            continue
+        if el.get("name") in renamed:
+            el.set("name", renamed[el.get("name")])
+        mimic = el.find("mimic")
+        if mimic is not None and mimic.get("joint") in renamed:
+            mimic.set("joint", renamed[mimic.get("joint")])
+    return renamed
 
 
 def _user_locks(tree: _Tree, lock: Mapping[str, float] | None, label: str) -> dict[str, float]:
@@ -593,8 +628,15 @@ def _check_no_negative_mass(link: ET.Element, source: str) -> None:
 
 
 def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) -> None:
-    """The body a controlled joint moves (its child link and what is rigidly attached to it,
-    through fixed or locked joints) must have a mass > 0 and physically possible inertias."""
+    """What a controlled joint moves must have mass, and its parts physically possible
+    inertias.
+
+    The body rigidly attached to the joint (its child link and what hangs on it through fixed
+    or locked joints) may be massless when the joint moves massive links further out: a
+    3-DoF hip made of three revolute joints has two massless links between them. What matters
+    physically is that M(q) is positive definite (the subtree each joint moves has inertia
+    about its axis), which :func:`_check_mass_matrix` checks on the built model. Refused here:
+    a joint whose whole subtree has no mass."""
     child = _child(tree.joints[joint])
     total, stack, active_set, body = 0.0, [child], set(active), {}
     while stack:
@@ -612,19 +654,30 @@ def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) ->
     for lk, m in body.items():
         if lk == child or m >= 0.01 * total:
             check_inertia(tree.links[lk], source, shipped=tree.shipped)
-    if total > 0.0:
+    if total > 0.0 or _subtree_mass(tree, child, source) > 0.0:
         return
     m = _link_mass(tree.links[child], source)
     if m is None:
         raise ModelLoadError(
             f"{source}: link {child!r}, moved by joint {joint!r}, has no <inertial> with a "
-            "<mass> (and nothing rigidly attached to it has mass). Add its mass, centre of "
-            "mass and inertia, or lock or fix the joint."
+            "<mass>, and nothing beyond it has mass. Add its mass, centre of mass and inertia, "
+            "or lock or fix the joint."
         )
     raise ModelLoadError(
-        f"{source}: link {child!r}, moved by joint {joint!r}, has mass {m:g} kg; the body a "
-        "controlled joint moves needs a mass > 0. Fix its <mass value>, or lock the joint."
+        f"{source}: link {child!r}, moved by joint {joint!r}, has mass {m:g} kg and nothing "
+        "beyond it has mass; what a controlled joint moves needs a mass > 0. Fix its "
+        "<mass value>, or lock the joint."
     )
+
+
+def _subtree_mass(tree: _Tree, link: str, source: str) -> float:
+    """Total mass [kg] of ``link`` and every link beyond it (through any joint)."""
+    total, stack = 0.0, [link]
+    while stack:
+        lk = stack.pop()
+        total += _link_mass(tree.links[lk], source) or 0.0
+        stack.extend(_child(tree.joints[j]) for j in tree.child_joints[lk])
+    return total
 
 
 # ----------------------------------------------------------------------------------------
@@ -643,9 +696,12 @@ def _full_model(plan: LoadPlan) -> pin.Model:
 def _locking(plan: LoadPlan, full: pin.Model) -> tuple[list[int], np.ndarray]:
     """Joint ids to lock and the configuration they are locked at."""
     q_ref = pin.neutral(full)
+    def jid(name: str) -> int:
+        return full.getJointId(plan.pinocchio_names.get(name, name))
+
     for name, value in plan.locks.items():
-        q_ref[full.idx_qs[full.getJointId(name)]] = value
-    return [full.getJointId(name) for name in (*plan.locks, *plan.locked_multi)], q_ref
+        q_ref[full.idx_qs[jid(name)]] = value
+    return [jid(name) for name in (*plan.locks, *plan.locked_multi)], q_ref
 
 
 def build_model(plan: LoadPlan, spec: dict | None = None) -> PinocchioModel:
@@ -690,9 +746,10 @@ def _check_mass_matrix(model: pin.Model, source: str) -> None:
     if not w[0] > 1e-12 * max(w[-1], 1e-300):
         i = int(np.argmax(np.abs(V[:, 0])))
         raise ModelLoadError(
-            f"{source}: the mass matrix is singular (smallest eigenvalue {w[0]:.3g}); the body "
-            f"moved by joint {model.names[i + 1]!r} has no inertia about its axis. Give it an "
-            "inertia, or lock the joint."
+            f"{source}: the mass matrix is singular at q = {np.array2string(q, precision=3)} "
+            f"(smallest eigenvalue {w[0]:.3g} kg m^2): what joint {model.names[i + 1]!r} moves "
+            "(its link and everything beyond it) has no inertia about its axis. Give those "
+            "links an inertia, or lock the joint."
         )
 
 

@@ -201,6 +201,7 @@ class Scenario:
                 f"The nominal model has {self.model.n} joints but the plant has {n}."
             )
         self.initial.resolve(n)  # validate now, not mid-run
+        self.gains.check_joints(n, self.robot.joint_names)
 
     @property
     def nominal(self) -> FlexibleJointRobot:

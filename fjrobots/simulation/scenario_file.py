@@ -21,6 +21,7 @@ An unknown key anywhere is an error that names it and lists the allowed ones::
 
     [gains]                           # any of l1 l2 D1 D2 D3 D4 k1 k2 k3 k4 tau2 tau3 tau4
     # k1 = 130.0                      # the others keep the default gains
+    # tau3 = [5e-5, 5e-5, 1e-5]       # a number, or one per joint
 
     [reference]
     kind = "default"                  # "default" | "sinusoid" | "quintic" | "csv" | "cartesian"
@@ -90,7 +91,7 @@ _SCHEMA: dict[str, Any] = {
         "source": str, "root": str, "tip": str, "lock": dict,
         "J": "vec", "B": "vec", "Km": "vec", "F": "vec",
     },
-    "gains": {g: float for g in _GAINS},
+    "gains": {g: "vec" for g in _GAINS},  # one number, or one per joint
     "reference": {
         "kind": str, "offset": "vec", "amplitude": "vec", "omega": "vec", "phase": "vec",
         "q0": "vec", "q1": "vec", "t0": float, "t1": float, "file": str, "bc": str,
@@ -374,7 +375,8 @@ def _gains(table: dict, robot, reference):
     from fjrobots.control.gains import Gains
     from fjrobots.control.tuning import default_gains
 
-    given = {k: float(v) for k, v in table.items()}
+    given = {k: float(v) if np.ndim(v) == 0 else [float(x) for x in v]
+             for k, v in table.items()}  # one number, or a list of one per joint
     if set(given) == set(_GAINS):  # a full [gains] table (what `fjrobots tune` writes)
         gains = Gains(**given)
     else:
