@@ -47,7 +47,7 @@ from fjrobots.control.realtime import (
     check_reference_joints,
     check_step_time,
     control_period,
-    implicit_friction_step,
+    implicit_friction,
     measured_positions,
 )
 from fjrobots.exceptions import InvalidParameterError
@@ -191,10 +191,7 @@ class AntiWindupDSC:
                 f"dsc-aw steps its observer and filters 'semi-implicit' or 'euler', not "
                 f"{discretisation!r}; choose one of those.")  # fmt: skip
         self.discretisation = discretisation
-        F = np.broadcast_to(np.asarray(robot.F, dtype=float), (robot.n,))
-        #: The link friction taken implicitly (None: none, or "euler": plain forward Euler).
-        self._F_implicit = F.copy() if discretisation == "semi-implicit" and F.any() else None
-        self._mass = robot.create_dynamics().mass_matrix if self._F_implicit is not None else None
+        self._friction = implicit_friction(robot, discretisation)  # None: plain forward Euler
         self.robot, self.gains, self.reference = robot, gains, reference
         self.n = n = robot.n
         self.dt = control_period(rate)
@@ -265,10 +262,9 @@ class AntiWindupDSC:
                                              self.reference.sample(t))  # fmt: skip
             zdot, xfdot, xidot = self._rates(self._terms, self._est, u)
             dz = h * zdot
-            if self._F_implicit is not None:  # z2's increment with the friction implicit
+            if self._friction is not None:  # z2's increment with the friction implicit
                 n = self.n
-                dz[n : 2 * n] = implicit_friction_step(self._mass(self._q), self._F_implicit, h,
-                                                       dz[n : 2 * n])  # fmt: skip
+                dz[n : 2 * n] = self._friction.step(self._q, h, dz[n : 2 * n])
             self._z = self._z + dz
             self._xf = self._xf + h * xfdot
             self._xi = self._xi + h * xidot

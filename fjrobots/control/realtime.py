@@ -96,7 +96,8 @@ command).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Literal, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -122,6 +123,8 @@ __all__ = [
     "control_period",
     "measured_positions",
     "fast_path_maps",
+    "ImplicitFriction",
+    "implicit_friction",
     "implicit_friction_step",
 ]
 
@@ -146,6 +149,28 @@ def implicit_friction_step(M: np.ndarray, F: np.ndarray, h: float, dz2: np.ndarr
         The increment with the friction -M^-1 F v̂ taken at the end of the step (module doc).
     """
     return np.linalg.solve(M + np.diag(h * np.asarray(F, dtype=float)), M @ dz2)
+
+
+class ImplicitFriction(NamedTuple):
+    """The link friction a stepper's semi-implicit step takes implicitly, and the nominal
+    M(q) it needs (:func:`implicit_friction`)."""
+
+    F: np.ndarray  # (n,) [N m s/rad]
+    mass_matrix: Callable[[np.ndarray], np.ndarray]
+
+    def step(self, q: np.ndarray, h: float, dz2: np.ndarray) -> np.ndarray:
+        """:func:`implicit_friction_step` at the held measurement q."""
+        return implicit_friction_step(self.mass_matrix(q), self.F, h, dz2)
+
+
+def implicit_friction(robot: FlexibleJointRobot, discretisation: str) -> ImplicitFriction | None:
+    """What ``discretisation`` takes implicitly on ``robot``: its link friction for
+    ``"semi-implicit"``; None where the step is plain forward Euler (``"euler"``, or no link
+    friction, where the two are the same step)."""
+    F = np.broadcast_to(np.asarray(robot.F, dtype=float), (robot.n,))
+    if discretisation != "semi-implicit" or not F.any():
+        return None
+    return ImplicitFriction(F.copy(), robot.create_dynamics().mass_matrix)
 
 
 def check_step_time(previous: float | None, t: float) -> float:
@@ -289,10 +314,7 @@ class RealTimeDSC:
         self.observe_applied = bool(observe_applied)
         self._nz = 4 * self.n  # observer part of the internal state w
         self._t: float | None = None
-        F = np.broadcast_to(np.asarray(robot.F, dtype=float), (self.n,))
-        #: The link friction the semi-implicit step takes implicitly (None: none, or "euler").
-        self._F_implicit = F.copy() if discretisation == "semi-implicit" and F.any() else None
-        self._mass = robot.create_dynamics().mass_matrix if self._F_implicit is not None else None
+        self._friction = implicit_friction(robot, discretisation)  # None: plain Euler
         self.fast = bool(fast) and discretisation in FAST_DISCRETISATIONS
         self._fp = _FastPath(self) if self.fast else None
         self._live: str | None = None  # which code holds the state: "fast", "plain" (reset)
@@ -379,10 +401,9 @@ class RealTimeDSC:
                 w = w + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             elif self.discretisation in FAST_DISCRETISATIONS:  # euler, semi-implicit
                 dw = h * k1
-                if self._F_implicit is not None and self._nz:
+                if self._friction is not None and self._nz:
                     n = self.n
-                    dw[n : 2 * n] = implicit_friction_step(self._mass(q), self._F_implicit, h,
-                                                           dw[n : 2 * n])  # fmt: skip
+                    dw[n : 2 * n] = self._friction.step(q, h, dw[n : 2 * n])
                 w = w + dw
             else:  # zoh: exact low-pass for held x̄, Euler for the observer
                 d = k1
@@ -512,7 +533,7 @@ class _FastPath:
         self._buffers()
         self.aba, self.rnea = _rigid_body_calls(c.robot)
         self._reference(c.reference)
-        self.F_implicit = c._F_implicit  # None: forward Euler
+        self.F_implicit = None if c._friction is None else c._friction.F  # None: forward Euler
         if self.F_implicit is not None:
             self.mass = _mass_matrix_call(c.robot)
             self.S, self.b = np.zeros((n, n)), np.zeros(n)
