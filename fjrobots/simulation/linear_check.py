@@ -37,7 +37,7 @@ import numpy as np
 from scipy.linalg import eig, expm
 
 from fjrobots._validation import positive_scalar
-from fjrobots.control.realtime import implicit_friction_step
+from fjrobots.control.realtime import implicit_friction
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
 from fjrobots.simulation.scenario import Scenario
@@ -232,11 +232,10 @@ def _sampled_matrix(fused: FusedClosedLoop, t: float, y: np.ndarray, h: float, r
     bw = bm[w]
     rates = np.hstack([A_held[w, x] + bw @ Ux, A_held[w, w] + bw @ Uw])  # ∂ẇ/∂(x, w)
     step = np.eye(7 * n)  # w+ - w = h S(q) ẇ: S = I (euler) or I but (M + hF)^-1 M on z2
-    F = np.broadcast_to(np.asarray(nominal.F, float), (n,))
-    if discretisation == "semi-implicit" and F.any():
-        mass = nominal.create_dynamics().mass_matrix
+    friction = implicit_friction(nominal, discretisation)  # None: forward Euler
+    if friction is not None:
         q = y[:n]
-        step[n : 2 * n, n : 2 * n] = implicit_friction_step(mass(q), F, h, np.eye(n))
+        step[n : 2 * n, n : 2 * n] = friction.step(q, h, np.eye(n))
         z2_rate = fused(t, y)[5 * n : 6 * n]
         dq = np.empty((n, n))  # ∂(S z2_rate)/∂q, S's own dependence on the held q
         for i in range(n):
@@ -244,8 +243,7 @@ def _sampled_matrix(fused: FusedClosedLoop, t: float, y: np.ndarray, h: float, r
             qp, qm = q.copy(), q.copy()
             qp[i] += s
             qm[i] -= s
-            dq[:, i] = (implicit_friction_step(mass(qp), F, h, z2_rate)
-                        - implicit_friction_step(mass(qm), F, h, z2_rate)) / (2 * s)
+            dq[:, i] = (friction.step(qp, h, z2_rate) - friction.step(qm, h, z2_rate)) / (2 * s)
         rates = step @ rates
         rates[n : 2 * n, :n] += dq
     bottom = np.eye(7 * n, 11 * n, 4 * n) + h * rates
