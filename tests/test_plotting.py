@@ -35,3 +35,16 @@ def test_shortcuts_leave_every_pixel_unchanged(short_result, tmp_path, monkeypat
 def _pixels_of(result, folder):
     plotting.paper_figures(result, folder)
     return _pixels(folder)
+
+
+def test_only_writes_the_figures_named(short_result, tmp_path):
+    import pytest
+
+    from fjrobots.exceptions import InvalidParameterError
+
+    names = ("fig2_motor_velocity.png", "fig5_tracking_errors.png")
+    paths = plotting.paper_figures(short_result, tmp_path, only=names)
+    assert [p.name for p in paths] == list(names)
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == sorted(names)
+    with pytest.raises(InvalidParameterError, match="no such figure: fig9.png"):
+        plotting.paper_figures(short_result, tmp_path, only=["fig9.png"])

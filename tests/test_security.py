@@ -703,3 +703,36 @@ def test_the_kinematic_record_rebuilds_the_same_model():
     pin.framesForwardKinematics(m2, d2, q)
     for f in range(m.nframes):
         assert np.allclose(d.oMf[f].homogeneous, d2.oMf[f].homogeneous, atol=1e-12)
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
+def test_no_figure_worker_outlives_its_command(how, tmp_path):
+    """`fjrobots paper` starts its figure workers before the run: stopped during the run,
+    it leaves no worker behind and (SIGTERM) nothing in --out."""
+    import signal
+
+    psutil = pytest.importorskip("psutil")
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "fjrobots", "paper", "--t-final", "30", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)  # fmt: skip
+    try:
+        deadline, kids = time.monotonic() + 60, []
+        while time.monotonic() < deadline and len(kids) < 2 and proc.poll() is None:
+            time.sleep(0.05)
+            kids = _descendants(proc)
+        assert len(kids) == 2, [k.cmdline() for k in kids]
+        assert all("fjrobots.viz.figure_pool" in k.cmdline() for k in kids)
+        proc.send_signal(getattr(signal, how))  # the command alone, not its process group
+        rc = proc.wait(timeout=60)
+        _, alive = psutil.wait_procs(kids, timeout=15)
+    finally:
+        _kill_group(proc)
+        for k in kids:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                k.kill()
+    assert alive == [], [k.cmdline() for k in alive]
+    if how == "SIGTERM":
+        err = proc.stderr.read().decode()
+        assert rc == 130 and "Traceback" not in err, err
+        assert not out.exists() or not any(out.iterdir())

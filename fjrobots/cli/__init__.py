@@ -83,6 +83,23 @@ def phase(args: argparse.Namespace, name: str) -> Iterator[None]:
               f"(cpu {time.process_time() - c0:.2f} s)", file=sys.stderr)
 
 
+@contextlib.contextmanager
+def figure_pool(wanted: bool):
+    """A :class:`~fjrobots.viz.figure_pool.FigurePool` started now (its workers import
+    matplotlib while the command simulates), stopped at the end; ``None`` when no figures
+    are wanted or this process has a single core (the figures are then drawn in-process)."""
+    if not wanted:
+        yield None
+        return
+    from fjrobots.viz.figure_pool import FigurePool, available_cores
+
+    if available_cores() < 2:
+        yield None
+        return
+    with FigurePool(min(2, available_cores())) as pool:
+        yield pool
+
+
 def step_bar(args: argparse.Namespace, total: int, desc: str):
     """A progress bar over ``total`` steps (figures, the page, runs), or a silent stand-in
     when progress is not wanted (see :func:`progress_wanted`). ``bar.set_description`` names
@@ -140,6 +157,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds() -> Iterator[None]:
+    """SIGTERM unwinds a command like Ctrl-C: its workers are stopped, its half-written
+    outputs removed, and it exits 130. (Only the main thread may set a handler; elsewhere,
+    e.g. ``main`` called from a thread, SIGTERM keeps its default.)"""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
@@ -150,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = lambda msg, *a, **k: f"fjrobots: warning: {msg}\n"
     func: Callable[[argparse.Namespace], int] = args.func
     try:
-        return int(func(args) or 0)
+        with _sigterm_unwinds():
+            return int(func(args) or 0)
     except FJRobotsError as e:
         if args.debug:
             raise

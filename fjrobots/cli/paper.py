@@ -7,7 +7,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from fjrobots.cli import floats, phase, progress_wanted, step_bar, write_json
+from fjrobots.cli import figure_pool, floats, phase, progress_wanted, step_bar, write_json
 
 __all__ = ["finish_run", "format_metrics_table", "format_task_space", "register", "write_outputs"]
 
@@ -77,7 +77,6 @@ def run(args: argparse.Namespace) -> int:
     from fjrobots._io import check_output_dir
     from fjrobots.simulation.metrics import metric_windows
     from fjrobots.simulation.scenario import paper_scenario
-    from fjrobots.simulation.simulate import simulate
 
     metric_windows(args.t_final, args.settle)  # a bad --settle fails before the run
     check_output_dir(args.out)  # so does a --out that cannot be written
@@ -90,16 +89,19 @@ def run(args: argparse.Namespace) -> int:
         observer=args.observer_start,
         integrator=integrator_from_args(args),
     )
-    with phase(args, "simulation"):
-        result = simulate(scenario, progress=progress_wanted(args), throw=False)
-    return finish_run(result, Path(args.out), figures=not args.no_figures,
-                      html=not args.no_html, quiet=args.quiet, settle=args.settle,
-                      args=args)  # fmt: skip
+    with figure_pool(not args.no_figures) as pool:  # its workers start while this imports
+        from fjrobots.simulation.simulate import simulate
+
+        with phase(args, "simulation"):
+            result = simulate(scenario, progress=progress_wanted(args), throw=False)
+        return finish_run(result, Path(args.out), figures=not args.no_figures,
+                          html=not args.no_html, quiet=args.quiet, settle=args.settle,
+                          args=args, pool=pool)  # fmt: skip
 
 
 def finish_run(result, out: Path, *, figures: bool, html: bool, quiet: bool,
                settle: float = 2.0, args: argparse.Namespace | None = None,
-               package_dirs: dict | None = None) -> int:  # fmt: skip
+               package_dirs: dict | None = None, pool=None) -> int:  # fmt: skip
     """Write the outputs of a run and report it; return the exit code.
 
     A successful run prints the metrics table and "wrote ..." (unless ``quiet``); exit 0.
@@ -110,7 +112,7 @@ def finish_run(result, out: Path, *, figures: bool, html: bool, quiet: bool,
     :func:`write_outputs`.
     """
     kw = {"figures": figures, "html": html, "settle": settle, "args": args,
-          "package_dirs": package_dirs}  # fmt: skip
+          "package_dirs": package_dirs, "pool": pool}  # fmt: skip
     if result.success:
         write_outputs(result, out, quiet=quiet, **kw)
         return 0
@@ -126,7 +128,7 @@ def finish_run(result, out: Path, *, figures: bool, html: bool, quiet: bool,
 def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False,
                   settle: float = 2.0, quiet: bool = True,
                   args: argparse.Namespace | None = None,
-                  package_dirs: dict | None = None) -> dict:  # fmt: skip
+                  package_dirs: dict | None = None, pool=None) -> dict:  # fmt: skip
     """result.npz, metrics.json and (optionally) the figures and playback.html into ``out``:
     all of them, or (on any error) none (written beside ``out``, moved in at the end);
     unless ``quiet``, print the metrics table and what was written.
@@ -142,7 +144,7 @@ def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False
     args = argparse.Namespace(quiet=quiet) if args is None else args
     with staged_dir(out) as tmp:
         metrics = _write_outputs(result, tmp, figures=figures, html=html, settle=settle,
-                                 args=args, package_dirs=package_dirs)  # fmt: skip
+                                 args=args, package_dirs=package_dirs, pool=pool)  # fmt: skip
     if not quiet:
         print(format_metrics_table(metrics))
         if "task_space" in metrics:
@@ -153,7 +155,7 @@ def write_outputs(result, out: Path, *, figures: bool = True, html: bool = False
 
 
 def _write_outputs(result, out: Path, *, figures: bool, html: bool, settle: float,
-                   args: argparse.Namespace, package_dirs) -> dict:  # fmt: skip
+                   args: argparse.Namespace, package_dirs, pool) -> dict:  # fmt: skip
     from fjrobots.simulation.metrics import compute_metrics
     from fjrobots.viz.plotting import FIGURES
 
@@ -165,7 +167,8 @@ def _write_outputs(result, out: Path, *, figures: bool, html: bool, settle: floa
             result.save(out / "result.npz")
             write_json(out / "metrics.json", metrics)
             bar.update(2)
-        if figures:
+        pending = pool.submit(result, out) if figures and pool is not None else None
+        if figures and pool is None:
             from fjrobots.viz.plotting import (
                 estimates_figures,
                 paper_figures,
@@ -182,6 +185,11 @@ def _write_outputs(result, out: Path, *, figures: bool, html: bool, settle: floa
                 bar.set_description("playback.html")
                 _write_html(result, out, package_dirs)
                 bar.update()
+        if pending is not None:
+            with phase(args, "figures (worker processes, after the page)" if html else
+                       "figures (worker processes)"):  # fmt: skip
+                bar.set_description("figures")
+                pending.wait(progress=lambda _name: bar.update())
     return metrics
 
 

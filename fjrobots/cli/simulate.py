@@ -8,7 +8,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from fjrobots.cli import floats, phase, progress_wanted
+from fjrobots.cli import figure_pool, floats, phase, progress_wanted
 from fjrobots.cli.options import (
     adaptation_from_args,
     add_adaptation_options,
@@ -128,18 +128,20 @@ def run(args: argparse.Namespace) -> int:
         )
     if controller == "dsc":
         _check_before_run(scenario, args.force, None if loop is None else loop.rate)
-    with phase(args, "simulation"):
-        if loop is None:
-            result = _ideal(scenario, progress=progress_wanted(args))
-        else:
-            from fjrobots.simulation.sampled import simulate_sampled
+    figures = figures and not args.no_figures
+    with figure_pool(figures) as pool:
+        with phase(args, "simulation"):
+            if loop is None:
+                result = _ideal(scenario, progress=progress_wanted(args))
+            else:
+                from fjrobots.simulation.sampled import simulate_sampled
 
-            result = simulate_sampled(scenario, loop, controller=controller,
-                                      progress=progress_wanted(args), throw=False,
-                                      adaptation=adaptation)  # fmt: skip
-    return finish_run(result, out, figures=figures and not args.no_figures,
-                      html=not args.no_html, quiet=args.quiet, settle=args.settle,
-                      args=args, package_dirs=dict(args.package_dir))  # fmt: skip
+                result = simulate_sampled(scenario, loop, controller=controller,
+                                          progress=progress_wanted(args), throw=False,
+                                          adaptation=adaptation)  # fmt: skip
+        return finish_run(result, out, figures=figures, html=not args.no_html,
+                          quiet=args.quiet, settle=args.settle, args=args,
+                          package_dirs=dict(args.package_dir), pool=pool)  # fmt: skip
 
 
 def _sampled_loop(args, loop, controller):

@@ -65,10 +65,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _terminate(signum, frame):
-    raise KeyboardInterrupt
-
-
 def run(args: argparse.Namespace) -> int:
     from fjrobots.exceptions import InvalidParameterError
     from fjrobots.studies.sweep import SweepSpec, parse_parameter, run_sweep
@@ -93,15 +89,10 @@ def run(args: argparse.Namespace) -> int:
     from fjrobots.simulation.presets import scenario_by_name
 
     scenario_by_name(spec.scenario, t_final=spec.t_final)  # a bad name fails before any run
-    import signal
-
-    # SIGTERM unwinds like Ctrl-C: the pool is shut down and its workers terminated.
-    previous = signal.signal(signal.SIGTERM, _terminate)
-    try:
-        counts = run_sweep(spec, args.out, workers=args.workers, progress=progress_wanted(args),
-                           dask=args.dask)  # fmt: skip
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    # SIGTERM unwinds like Ctrl-C (fjrobots.cli.main): the pool is shut down, its workers
+    # terminated.
+    counts = run_sweep(spec, args.out, workers=args.workers, progress=progress_wanted(args),
+                       dask=args.dask)  # fmt: skip
     print(f"{args.out}: {counts['total']} runs, {counts['skipped']} already done, "
           f"{counts['ran']} run now, {counts['diverged']} diverged")  # fmt: skip
     if counts["diverged"]:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -231,10 +231,18 @@ def paper_figures(
     out_dir: str | os.PathLike,
     *,
     progress: Callable[[str], None] | None = None,
+    only: Iterable[str] | None = None,
 ) -> list[Path]:
     """Write the six PNG figures of :data:`FIGURES` into ``out_dir``; return their paths.
 
-    ``progress(name)`` is called after each figure is written."""
+    ``progress(name)`` is called after each figure is written. ``only``: the names (keys of
+    :data:`FIGURES`) to write, default all."""
+    wanted = set(FIGURES) if only is None else set(only)
+    if unknown := wanted - set(FIGURES):
+        from fjrobots.exceptions import InvalidParameterError
+
+        raise InvalidParameterError(f"no such figure: {', '.join(sorted(unknown))}; the "
+                                    f"figures are {', '.join(FIGURES)}.")  # fmt: skip
     plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -267,6 +275,8 @@ def paper_figures(
     }
     paths = []
     for name, draw in figs.items():
+        if name not in wanted:
+            continue
         p = out / name
         fig = draw()
         fig.savefig(p, dpi=110, pil_kwargs=PNG_OPTIONS)

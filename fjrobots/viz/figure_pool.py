@@ -1,0 +1,187 @@
+"""Figures drawn in worker processes, in parallel with the rest of a command.
+
+Drawing the six paper figures is matplotlib's Python code, one core's work, and costs several
+times the simulation. A :class:`FigurePool` starts its workers first, so each imports
+matplotlib and warms its text rendering while the caller simulates; given the result, the
+workers share the figures (each writes whole figures, the same files
+:func:`fjrobots.viz.plotting.paper_figures` writes, pixel for pixel) while the caller goes on
+with its own work (the playback page) and collects them at the end.
+
+A worker is a fresh interpreter running this module (``python -m fjrobots.viz.figure_pool``),
+not a ``multiprocessing`` child: nothing of the caller's state (Pinocchio, numba, threads)
+is copied, and the caller's ``__main__`` is not imported again (``spawn`` would run a
+script without a main guard once more per worker). Jobs and replies are pickles on the
+worker's stdin and stdout, a private pipe between the two processes.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+__all__ = ["FigurePool", "PendingFigures", "available_cores"]
+
+#: The paper figures per worker: Figs 1 and 2 share a grid (Fig 2 redraws Fig 1's), and the
+#: two groups cost about the same. The last group also draws the task-space and parameter
+#: estimates figures of runs that have them.
+GROUPS = (
+    ("fig1_link_velocity.png", "fig2_motor_velocity.png", "fig4_tracking.png"),
+    ("fig3_observation_errors.png", "fig5_tracking_errors.png", "fig6_torque.png"),
+)
+
+
+def available_cores() -> int:
+    """The CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+class FigurePool:
+    """Worker processes that write a run's figures (a context manager).
+
+    Args:
+        workers: Processes to start, one per group of :data:`GROUPS` at most (default: as
+            many as there are groups). They start at once and warm up while the caller works.
+    """
+
+    def __init__(self, workers: int | None = None) -> None:
+        import fjrobots
+
+        n = len(GROUPS) if workers is None else int(workers)
+        if not 1 <= n <= len(GROUPS):
+            from fjrobots.exceptions import InvalidParameterError
+
+            raise InvalidParameterError(f"workers must be 1 to {len(GROUPS)}, got {workers}.")
+        env = dict(os.environ)  # the workers import this very fjrobots
+        root = str(Path(fjrobots.__file__).resolve().parent.parent)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        self._procs = [subprocess.Popen([sys.executable, "-m", "fjrobots.viz.figure_pool"],
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+                       for _ in range(n)]  # fmt: skip
+
+    def submit(self, result, out_dir: str | os.PathLike) -> PendingFigures:
+        """Start writing the figures :func:`~fjrobots.viz.plotting.paper_figures`,
+        :func:`~fjrobots.viz.plotting.task_space_figures` and
+        :func:`~fjrobots.viz.plotting.estimates_figures` would write into ``out_dir``;
+        return at once (:meth:`PendingFigures.wait` collects them)."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        k = len(self._procs)
+        jobs = [tuple(name for g in GROUPS[i::k] for name in g) for i in range(k)]
+        for i, (proc, names) in enumerate(zip(self._procs, jobs)):
+            extras = i == k - 1  # the task-space and estimates figures: the last worker's
+            pickle.dump((result, str(out), names, extras), proc.stdin,
+                        protocol=pickle.HIGHEST_PROTOCOL)  # fmt: skip
+            proc.stdin.flush()
+        return PendingFigures(self._procs)
+
+    def write(self, result, out_dir: str | os.PathLike, *,
+              progress: Callable[[str], None] | None = None) -> list[Path]:  # fmt: skip
+        """:meth:`submit`, then wait for the figures; return their paths."""
+        return self.submit(result, out_dir).wait(progress)
+
+    def close(self) -> None:
+        """Stop the workers: each ends when its stdin closes; one still drawing is killed."""
+        for proc in self._procs:
+            if proc.stdin and not proc.stdin.closed:
+                proc.stdin.close()
+        for proc in self._procs:
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            proc.stdout.close()
+
+    def __enter__(self) -> FigurePool:
+        return self
+
+    def __exit__(self, exc_type, *exc) -> None:
+        if exc_type is not None:  # an error or ^C in the caller: nothing more to draw
+            for proc in self._procs:
+                proc.kill()
+        self.close()
+
+
+class PendingFigures:
+    """Figures being written by a :class:`FigurePool`'s workers."""
+
+    def __init__(self, procs: list[subprocess.Popen]) -> None:
+        self._procs = procs
+
+    def wait(self, progress: Callable[[str], None] | None = None) -> list[Path]:
+        """The figures' paths, once all are written; ``progress(name)`` is called for each as
+        its worker's job ends. A worker's error is raised here as a
+        :class:`~fjrobots.exceptions.FJRobotsError`."""
+        from fjrobots.exceptions import FJRobotsError
+
+        paths: list[Path] = []
+        for proc in self._procs:
+            try:
+                status, value = pickle.load(proc.stdout)
+            except (EOFError, pickle.UnpicklingError):
+                raise FJRobotsError(f"a figure worker ended without its figures (exit status "
+                                    f"{proc.poll()}); see its message above.") from None  # fmt: skip
+            if status != "ok":
+                raise FJRobotsError(f"writing the figures failed: {value}")
+            for p in map(Path, value):
+                paths.append(p)
+                if progress is not None:
+                    progress(p.name)
+        return paths
+
+
+def _warm_up() -> None:
+    """Import matplotlib and draw a small figure with text: the first figure of a process
+    otherwise pays for the font loading and the text layout caches."""
+    from fjrobots.viz import plotting
+
+    plt = plotting.pyplot()
+    fig, ax = plt.subplots(figsize=(2, 1))
+    ax.plot([0.0, 1.0], [0.0, 1.0])
+    ax.set_title("warm-up", fontsize=9, loc="left")
+    ax.set_xlabel("time [s]")
+    fig.canvas.draw()
+    plt.close(fig)
+
+
+def _draw(result, out_dir: str, names: tuple[str, ...], extras: bool) -> list[str]:
+    from fjrobots.viz import plotting
+
+    paths = plotting.paper_figures(result, out_dir, only=names)
+    if extras:
+        paths += plotting.task_space_figures(result, out_dir)
+        paths += plotting.estimates_figures(result, out_dir)
+    return [str(p) for p in paths]
+
+
+def _serve() -> None:
+    """A worker: draw each job read from stdin, reply on stdout, until stdin closes."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # ^C is the caller's to handle: it stops us
+    replies = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # anything printed goes to stderr, not into the replies
+    jobs = sys.stdin.buffer
+    _warm_up()
+    while True:
+        try:
+            job = pickle.load(jobs)
+        except EOFError:
+            return
+        try:
+            reply = ("ok", _draw(*job))
+        except Exception as e:  # sent to the caller, which raises it
+            reply = ("error", f"{type(e).__name__}: {e}")
+        pickle.dump(reply, replies)
+        replies.flush()
+
+
+if __name__ == "__main__":
+    _serve()

@@ -1,0 +1,79 @@
+"""Figures written by worker processes are the figures ``paper_figures`` writes in-process.
+
+The pool's workers are other interpreters: what they draw must be the same files (pixel for
+pixel, every figure once), a worker's failure must reach the caller as an error, and no
+worker may outlive the pool.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fjrobots.exceptions import FJRobotsError
+from fjrobots.viz import plotting
+from fjrobots.viz.figure_pool import GROUPS, FigurePool
+
+
+def _pixels(folder):
+    from PIL import Image
+
+    return {p.name: np.asarray(Image.open(p)) for p in sorted(folder.glob("*.png"))}
+
+
+def test_groups_cover_every_figure_once():
+    names = [name for group in GROUPS for name in group]
+    assert sorted(names) == sorted(plotting.FIGURES)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_workers_write_the_in_process_figures(short_result, tmp_path, workers):
+    seen = []
+    with FigurePool(workers) as pool:
+        procs = list(pool._procs)
+        paths = pool.write(short_result, tmp_path / "pool", progress=seen.append)
+    assert all(p.poll() is not None for p in procs)  # none outlives the pool
+    assert sorted(p.name for p in paths) == sorted(seen) == sorted(plotting.FIGURES)
+    plotting.paper_figures(short_result, tmp_path / "here")
+    pool_px, here_px = _pixels(tmp_path / "pool"), _pixels(tmp_path / "here")
+    assert set(pool_px) == set(here_px) == set(plotting.FIGURES)
+    for name in here_px:
+        assert np.array_equal(pool_px[name], here_px[name]), f"{name}: pixels differ"
+
+
+def test_a_worker_error_is_raised_and_the_pool_stops(tmp_path):
+    with pytest.raises(FJRobotsError, match="writing the figures failed: AttributeError"):
+        with FigurePool(1) as pool:
+            procs = list(pool._procs)
+            pool.write(object(), tmp_path)  # not a result: the worker cannot draw it
+    assert all(p.poll() is not None for p in procs)
+
+
+def test_workers_are_stopped_when_the_caller_fails(tmp_path):
+    with pytest.raises(RuntimeError, match="the run failed"):
+        with FigurePool(2) as pool:
+            procs = list(pool._procs)
+            raise RuntimeError("the run failed")
+    assert all(p.poll() is not None for p in procs)
+
+
+def test_bad_worker_count():
+    from fjrobots.exceptions import InvalidParameterError
+
+    with pytest.raises(InvalidParameterError, match="workers must be 1 to 2, got 3"):
+        FigurePool(3)
+
+
+def test_workers_write_the_estimates_figure_of_an_adaptive_run(short_result, tmp_path):
+    import dataclasses
+
+    from fjrobots.simulation.result import SampledResult, SimulationResult
+
+    n_rows, n = short_result.q.shape
+    fields = {f.name: getattr(short_result, f.name) for f in dataclasses.fields(SimulationResult)}
+    inertial = np.tile([1.0, 0.1, 0.0, 0.0, 0.01, 0.0, 0.01, 0.0, 0.0, 0.01], (n_rows, 1))
+    adaptive = SampledResult(**fields, controller="dsc-adaptive",
+                             estimates={"inertial": inertial, "Km": np.ones((n_rows, n))})  # fmt: skip
+    with FigurePool(2) as pool:
+        names = {p.name for p in pool.write(adaptive, tmp_path)}
+    assert names == {*plotting.FIGURES, plotting.ESTIMATES_FIGURE}
