@@ -1,5 +1,3 @@
-import sys
+from fjrobots.cli import run
 
-from fjrobots.cli import main
-
-sys.exit(main())
+run()

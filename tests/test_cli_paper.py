@@ -154,6 +154,29 @@ def test_console_script_runs_without_traceback(tmp_path):
     assert p.returncode == 2 and "Traceback" not in p.stderr and "t_final" in p.stderr
 
 
+def test_the_command_ends_with_its_output_flushed(tmp_path):
+    """The command exits without tearing the interpreter down (os._exit): what it printed
+    into a pipe (block-buffered) and its exit status still arrive whole, and its figure
+    workers are gone."""
+    import os
+
+    out = tmp_path / "run"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # pipes buffered
+    p = subprocess.run(
+        [sys.executable, "-m", "fjrobots", "paper", "--t-final", "0.2", "--no-html", "-v",
+         "--out", str(out)],
+        capture_output=True, text=True, timeout=120, env=env,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert "RMS" in p.stdout and p.stdout.rstrip().endswith("figures)"), p.stdout
+    assert re.search(r"fjrobots: figures \(worker processes\): [0-9.]+ s", p.stderr), p.stderr
+    assert len(list(out.glob("fig*.png"))) == 6
+    bad = subprocess.run([sys.executable, "-m", "fjrobots", "paper", "--t-final", "-1",
+                          "--out", str(tmp_path / "bad")],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1, bad.stderr
+
+
 SHORT = ["--t-final", "0.1", "--no-html"]
 
 

@@ -30,7 +30,7 @@ def test_groups_cover_every_figure_once():
 def test_workers_write_the_in_process_figures(short_result, tmp_path, workers):
     seen = []
     with FigurePool(workers) as pool:
-        procs = list(pool._procs)
+        procs = [pool._proc]
         paths = pool.write(short_result, tmp_path / "pool", progress=seen.append)
     assert all(p.poll() is not None for p in procs)  # none outlives the pool
     assert sorted(p.name for p in paths) == sorted(seen) == sorted(plotting.FIGURES)
@@ -44,7 +44,7 @@ def test_workers_write_the_in_process_figures(short_result, tmp_path, workers):
 def test_a_worker_error_is_raised_and_the_pool_stops(tmp_path):
     with pytest.raises(FJRobotsError, match="writing the figures failed: AttributeError"):
         with FigurePool(1) as pool:
-            procs = list(pool._procs)
+            procs = [pool._proc]
             pool.write(object(), tmp_path)  # not a result: the worker cannot draw it
     assert all(p.poll() is not None for p in procs)
 
@@ -52,7 +52,7 @@ def test_a_worker_error_is_raised_and_the_pool_stops(tmp_path):
 def test_workers_are_stopped_when_the_caller_fails(tmp_path):
     with pytest.raises(RuntimeError, match="the run failed"):
         with FigurePool(2) as pool:
-            procs = list(pool._procs)
+            procs = [pool._proc]
             raise RuntimeError("the run failed")
     assert all(p.poll() is not None for p in procs)
 
@@ -62,6 +62,8 @@ def test_bad_worker_count():
 
     with pytest.raises(InvalidParameterError, match="workers must be 1 to 2, got 3"):
         FigurePool(3)
+    with pytest.raises(InvalidParameterError, match="workers must be 1 to 2, got 0"):
+        FigurePool(0)
 
 
 def test_workers_write_the_estimates_figure_of_an_adaptive_run(short_result, tmp_path):

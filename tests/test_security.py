@@ -718,11 +718,12 @@ def test_no_figure_worker_outlives_its_command(how, tmp_path):
                             start_new_session=True)  # fmt: skip
     try:
         deadline, kids = time.monotonic() + 60, []
-        while time.monotonic() < deadline and len(kids) < 2 and proc.poll() is None:
+        while time.monotonic() < deadline and not kids and proc.poll() is None:
             time.sleep(0.05)
-            kids = _descendants(proc)
-        assert len(kids) == 2, [k.cmdline() for k in kids]
-        assert all("fjrobots.viz.figure_pool" in k.cmdline() for k in kids)
+            with contextlib.suppress(psutil.Error):  # one may end while it is listed
+                kids = [k for k in _descendants(proc)
+                        if "fjrobots.viz.figure_pool" in k.cmdline()]  # fmt: skip
+        assert len(kids) == 1, [k.cmdline() for k in _descendants(proc)]
         proc.send_signal(getattr(signal, how))  # the command alone, not its process group
         rc = proc.wait(timeout=60)
         _, alive = psutil.wait_procs(kids, timeout=15)

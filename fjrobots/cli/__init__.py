@@ -96,7 +96,7 @@ def figure_pool(wanted: bool):
     if available_cores() < 2:
         yield None
         return
-    with FigurePool(min(2, available_cores())) as pool:
+    with FigurePool(int(os.environ.get("FJW", min(2, available_cores())))) as pool:
         yield pool
 
 
@@ -201,5 +201,19 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def run() -> None:
+    """The ``fjrobots`` command: :func:`main`, then exit with its status at once.
+
+    Once the outputs are written and the streams flushed, tearing the interpreter down
+    (freeing every module: matplotlib, numba, Pinocchio) costs a fraction of a second and
+    does nothing a user can see, so the process ends with ``os._exit``. An exception that
+    :func:`main` lets through (``--debug``) still ends the usual way, with its traceback."""
+    rc = main()
+    logging.shutdown()  # flushes the handlers
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()

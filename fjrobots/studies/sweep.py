@@ -488,16 +488,13 @@ def _worker_init(parent: int) -> None:  # pragma: no cover - runs in the worker 
     """Make a pool worker die with its parent: the kernel's parent-death signal (Linux), and
     a thread that exits the process once the parent is gone (any POSIX system)."""
     import signal
-    import sys
     import threading
     import time
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            import ctypes
+    from fjrobots._process import die_with_parent
 
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    die_with_parent(signal.SIGKILL)
     if os.getppid() != parent:  # the parent died before prctl took effect
         os._exit(1)
 

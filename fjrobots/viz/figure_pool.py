@@ -43,27 +43,29 @@ def available_cores() -> int:
 
 
 class FigurePool:
-    """Worker processes that write a run's figures (a context manager).
+    """A worker process that writes a run's figures (a context manager).
 
     Args:
-        workers: Processes to start, one per group of :data:`GROUPS` at most (default: as
-            many as there are groups). They start at once and warm up while the caller works.
+        workers: Processes that draw at the same time: 1, or 2 (the default where this
+            process has two cores and ``os.fork``): the worker forks a second drawer once it
+            holds the result, so matplotlib is imported, and the result unpickled, once.
     """
 
     def __init__(self, workers: int | None = None) -> None:
         import fjrobots
 
-        n = len(GROUPS) if workers is None else int(workers)
+        forks = hasattr(os, "fork") and sys.platform == "linux"  # fork-safe with matplotlib
+        n = (2 if forks and available_cores() >= 2 else 1) if workers is None else int(workers)
         if not 1 <= n <= len(GROUPS):
             from fjrobots.exceptions import InvalidParameterError
 
             raise InvalidParameterError(f"workers must be 1 to {len(GROUPS)}, got {workers}.")
-        env = dict(os.environ)  # the workers import this very fjrobots
+        self.workers = n if forks else 1
+        env = dict(os.environ)  # the worker imports this very fjrobots
         root = str(Path(fjrobots.__file__).resolve().parent.parent)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
-        self._procs = [subprocess.Popen([sys.executable, "-m", "fjrobots.viz.figure_pool"],
-                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
-                       for _ in range(n)]  # fmt: skip
+        self._proc = subprocess.Popen([sys.executable, "-m", "fjrobots.viz.figure_pool"],
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)  # fmt: skip
 
     def submit(self, result, out_dir: str | os.PathLike) -> PendingFigures:
         """Start writing the figures :func:`~fjrobots.viz.plotting.paper_figures`,
@@ -72,14 +74,10 @@ class FigurePool:
         return at once (:meth:`PendingFigures.wait` collects them)."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        k = len(self._procs)
-        jobs = [tuple(name for g in GROUPS[i::k] for name in g) for i in range(k)]
-        for i, (proc, names) in enumerate(zip(self._procs, jobs)):
-            extras = i == k - 1  # the task-space and estimates figures: the last worker's
-            pickle.dump((result, str(out), names, extras), proc.stdin,
-                        protocol=pickle.HIGHEST_PROTOCOL)  # fmt: skip
-            proc.stdin.flush()
-        return PendingFigures(self._procs)
+        pickle.dump((result, str(out), self.workers), self._proc.stdin,
+                    protocol=pickle.HIGHEST_PROTOCOL)  # fmt: skip
+        self._proc.stdin.flush()
+        return PendingFigures(self._proc)
 
     def write(self, result, out_dir: str | os.PathLike, *,
               progress: Callable[[str], None] | None = None) -> list[Path]:  # fmt: skip
@@ -87,53 +85,48 @@ class FigurePool:
         return self.submit(result, out_dir).wait(progress)
 
     def close(self) -> None:
-        """Stop the workers: each ends when its stdin closes; one still drawing is killed."""
-        for proc in self._procs:
-            if proc.stdin and not proc.stdin.closed:
-                proc.stdin.close()
-        for proc in self._procs:
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-            proc.stdout.close()
+        """Stop the worker: it ends when its stdin closes; one still drawing is killed."""
+        proc = self._proc
+        if proc.stdin and not proc.stdin.closed:
+            proc.stdin.close()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
 
     def __enter__(self) -> FigurePool:
         return self
 
     def __exit__(self, exc_type, *exc) -> None:
         if exc_type is not None:  # an error or ^C in the caller: nothing more to draw
-            for proc in self._procs:
-                proc.kill()
+            self._proc.kill()  # (a forked drawer sees its parent die: see _serve)
         self.close()
 
 
 class PendingFigures:
-    """Figures being written by a :class:`FigurePool`'s workers."""
+    """Figures being written by a :class:`FigurePool`'s worker."""
 
-    def __init__(self, procs: list[subprocess.Popen]) -> None:
-        self._procs = procs
+    def __init__(self, proc: subprocess.Popen) -> None:
+        self._proc = proc
 
     def wait(self, progress: Callable[[str], None] | None = None) -> list[Path]:
-        """The figures' paths, once all are written; ``progress(name)`` is called for each as
-        its worker's job ends. A worker's error is raised here as a
-        :class:`~fjrobots.exceptions.FJRobotsError`."""
+        """The figures' paths, once all are written; ``progress(name)`` is called for each.
+        A worker's error is raised here as a :class:`~fjrobots.exceptions.FJRobotsError`."""
         from fjrobots.exceptions import FJRobotsError
 
-        paths: list[Path] = []
-        for proc in self._procs:
-            try:
-                status, value = pickle.load(proc.stdout)
-            except (EOFError, pickle.UnpicklingError):
-                raise FJRobotsError(f"a figure worker ended without its figures (exit status "
-                                    f"{proc.poll()}); see its message above.") from None  # fmt: skip
-            if status != "ok":
-                raise FJRobotsError(f"writing the figures failed: {value}")
-            for p in map(Path, value):
-                paths.append(p)
-                if progress is not None:
-                    progress(p.name)
+        try:
+            status, value = pickle.load(self._proc.stdout)
+        except (EOFError, pickle.UnpicklingError):
+            raise FJRobotsError(f"the figure worker ended without the figures (exit status "
+                                f"{self._proc.poll()}); see its message above.") from None  # fmt: skip
+        if status != "ok":
+            raise FJRobotsError(f"writing the figures failed: {value}")
+        paths = [Path(p) for p in value]
+        for p in paths:
+            if progress is not None:
+                progress(p.name)
         return paths
 
 
@@ -151,18 +144,54 @@ def _warm_up() -> None:
     plt.close(fig)
 
 
-def _draw(result, out_dir: str, names: tuple[str, ...], extras: bool) -> list[str]:
+def _draw(result, out_dir: str, names: tuple[str, ...], extras: bool) -> tuple[str, object]:
+    """("ok", paths) or ("error", message): the figures ``names`` of ``result``, and with
+    ``extras`` the task-space and estimates figures."""
     from fjrobots.viz import plotting
 
-    paths = plotting.paper_figures(result, out_dir, only=names)
-    if extras:
-        paths += plotting.task_space_figures(result, out_dir)
-        paths += plotting.estimates_figures(result, out_dir)
-    return [str(p) for p in paths]
+    try:
+        paths = plotting.paper_figures(result, out_dir, only=names)
+        if extras:
+            paths += plotting.task_space_figures(result, out_dir)
+            paths += plotting.estimates_figures(result, out_dir)
+    except Exception as e:  # sent to the caller, which raises it
+        return "error", f"{type(e).__name__}: {e}"
+    return "ok", [str(p) for p in paths]
+
+
+def _draw_all(result, out_dir: str, workers: int) -> tuple[str, object]:
+    """Every figure, the groups of :data:`GROUPS` shared by ``workers`` processes: this one
+    and ``workers - 1`` forks of it (each writes its reply into a pipe, then ends)."""
+    jobs = [tuple(name for g in GROUPS[i::workers] for name in g) for i in range(workers)]
+    forks = []
+    for names in jobs[1:]:
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the fork: draw, reply, end (no interpreter teardown)
+            from fjrobots._process import die_with_parent
+
+            die_with_parent()  # killed with the worker (when its caller stops it)
+            os.close(r)
+            with os.fdopen(w, "wb") as pipe:
+                pickle.dump(_draw(result, out_dir, names, False), pipe)
+            os._exit(0)
+        os.close(w)
+        forks.append((pid, r))
+    replies = [_draw(result, out_dir, jobs[0], True)]
+    for pid, r in forks:
+        with os.fdopen(r, "rb") as pipe:
+            try:
+                replies.append(pickle.load(pipe))
+            except EOFError:
+                replies.append(("error", "a forked figure worker ended without a reply"))
+        os.waitpid(pid, 0)
+    if errors := [v for status, v in replies if status != "ok"]:
+        return "error", errors[0]
+    return "ok", [p for _, paths in replies for p in paths]
 
 
 def _serve() -> None:
-    """A worker: draw each job read from stdin, reply on stdout, until stdin closes."""
+    """The worker: draw each job read from stdin, reply on stdout, until stdin closes."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # ^C is the caller's to handle: it stops us
@@ -173,13 +202,10 @@ def _serve() -> None:
     while True:
         try:
             job = pickle.load(jobs)
-        except EOFError:
-            return
-        try:
-            reply = ("ok", _draw(*job))
-        except Exception as e:  # sent to the caller, which raises it
-            reply = ("error", f"{type(e).__name__}: {e}")
-        pickle.dump(reply, replies)
+        except EOFError:  # the caller is done: end now (no interpreter teardown to wait for)
+            sys.stderr.flush()
+            os._exit(0)
+        pickle.dump(_draw_all(*job), replies)
         replies.flush()
 
 

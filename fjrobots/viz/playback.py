@@ -345,15 +345,10 @@ def _visual_geometry(model, path: Path, *, root: ET.Element | None = None,
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
-    """Linux: ask the kernel to SIGTERM this process when its parent dies."""
-    try:
-        import ctypes
+    """The server gets SIGTERM when its parent dies (Linux)."""
+    from fjrobots._process import die_with_parent
 
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        PR_SET_PDEATHSIG = 1
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    except Exception:
-        pass
+    die_with_parent(signal.SIGTERM)
 
 
 class MeshcatServer:
