@@ -434,3 +434,41 @@ def test_simplified_mesh_keeps_the_shape(mesh_arm):
     r = np.linalg.norm(v, axis=1)  # an icosphere of radius 5 cm stays one
     np.testing.assert_allclose(r, 0.05, atol=2e-3)
     assert trimesh.Trimesh(v, f).is_watertight
+
+
+def test_recorded_keyframes_are_meshcats_own_transforms(short_result):
+    """``RobotScene.record`` stores each placement as meshcat's ``set_transform`` would
+    (position, and the same rotation as a quaternion [x, y, z, w]) without its conversion."""
+    import meshcat
+    import pinocchio as pin
+
+    from fjrobots.viz.playback import RobotScene, _SceneRecorder
+
+    geometry = robot_geometry(short_result)
+    scene = RobotScene(meshcat.Visualizer(window=_SceneRecorder()), geometry, show_motor=True)
+    rng = np.random.default_rng(3)
+    frames = {name: rng.uniform(-2, 2, (4, 3)) for name in scene.copies}
+    mine = {p.lower(): c.lower() for p, c in scene.record(frames, 30.0).clips.items()}
+    ref = meshcat.animation.Animation(default_framerate=30.0)  # meshcat's way, per keyframe
+    for name, viz in scene.copies.items():
+        gm, gd = viz.visual_model, viz.visual_data
+        for k, q in enumerate(frames[name]):
+            pin.forwardKinematics(viz.model, viz.data, q)
+            pin.updateGeometryPlacements(viz.model, viz.data, gm, gd)
+            with ref.at_frame(scene.visualizer, k) as frame:
+                for g, placement in zip(gm.geometryObjects, gd.oMg):
+                    node = viz.getViewerNodeName(g, pin.GeometryType.VISUAL)
+                    frame[node].set_transform(placement.homogeneous)
+    theirs = {p.lower(): c.lower() for p, c in ref.clips.items()}
+    assert mine.keys() == theirs.keys() and len(mine) == 9  # 3 links x 3 copies
+    for path, clip in theirs.items():
+        tracks = {t["name"]: t for t in mine[path]["tracks"]}
+        for track in clip["tracks"]:
+            got = tracks[track["name"]]
+            assert got["type"] == track["type"]
+            assert [k["time"] for k in got["keys"]] == [k["time"] for k in track["keys"]]
+            a = np.array([k["value"] for k in got["keys"]])
+            b = np.array([k["value"] for k in track["keys"]])
+            if track["name"] == ".quaternion":  # q and -q are the same rotation
+                b *= np.sign(np.sum(a * b, axis=1, keepdims=True))
+            np.testing.assert_allclose(a, b, atol=1e-12, err_msg=f"{path} {track['name']}")

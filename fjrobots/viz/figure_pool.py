@@ -61,9 +61,10 @@ class FigurePool:
 
             raise InvalidParameterError(f"workers must be 1 to {len(GROUPS)}, got {workers}.")
         self.workers = n if forks else 1
-        env = dict(os.environ)  # the worker imports this very fjrobots
+        env = dict(os.environ)
         root = str(Path(fjrobots.__file__).resolve().parent.parent)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        if root not in _installed_paths():  # a checkout: the worker imports this very fjrobots
+            env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         self._proc = subprocess.Popen([sys.executable, "-m", "fjrobots.viz.figure_pool"],
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)  # fmt: skip
 
@@ -128,6 +129,15 @@ class PendingFigures:
             if progress is not None:
                 progress(p.name)
         return paths
+
+
+def _installed_paths() -> set[str]:
+    """Where installed packages live (put on PYTHONPATH, they would shadow the standard
+    library)."""
+    import sysconfig
+
+    paths = sysconfig.get_paths()
+    return {str(Path(paths[k]).resolve()) for k in ("purelib", "platlib")}
 
 
 def _warm_up() -> None:

@@ -630,13 +630,17 @@ class RobotScene:
                 continue
             gm, gd = viz.visual_model, viz.visual_data
             nodes = [viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in gm.geometryObjects]
+            clips = [anim.at_frame(self.visualizer, 0)[node].get_clip() for node in nodes]
             for k, q in enumerate(qs):
                 pin.forwardKinematics(viz.model, viz.data, np.asarray(q, dtype=float))
                 pin.updateGeometryPlacements(viz.model, viz.data, gm, gd)
-                with anim.at_frame(self.visualizer, k) as frame:
-                    for i, node in enumerate(nodes):
-                        # Unscaled placement: a mesh's scale was set once by display().
-                        frame[node].set_transform(gd.oMg[i].homogeneous)
+                for clip, placement in zip(clips, gd.oMg):
+                    # What meshcat's frame[node].set_transform(M) stores (the unscaled
+                    # placement: a mesh's scale was set once by display()), without its
+                    # pure-Python matrix-to-quaternion conversion: Pinocchio's, [x, y, z, w].
+                    clip.set_property(k, "position", "vector3", placement.translation.tolist())
+                    clip.set_property(k, "quaternion", "quaternion",
+                                      pin.Quaternion(placement.rotation).coeffs().tolist())  # fmt: skip
         return anim
 
 
