@@ -10,14 +10,13 @@ import numpy as np
 
 from fjrobots.simulation.result import SimulationResult
 from fjrobots.studies.compare import COMPARED, RunDifference
-from fjrobots.viz.plotting import PNG_OPTIONS, pyplot
+from fjrobots.viz.plotting import PNG_OPTIONS, new_figure
 
 __all__ = ["compare_figures", "comparison_figure"]
 
 
 def compare_figures(d: RunDifference, out_dir: str | os.PathLike) -> list[Path]:
     """One PNG per compared series: both runs overlaid per joint (left), |B - A| log (right)."""
-    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -25,7 +24,8 @@ def compare_figures(d: RunDifference, out_dir: str | os.PathLike) -> list[Path]:
     t_clip = min(0.1, 0.2 * float(d.t[-1]))  # [s]
     for key, sym, unit, what in COMPARED:
         n = d.a[key].shape[1]
-        fig, axes = plt.subplots(n, 2, figsize=(11, 2.3 * n + 0.8), sharex=True, squeeze=False)
+        fig = new_figure(figsize=(11, 2.3 * n + 0.8))
+        axes = fig.subplots(n, 2, sharex=True, squeeze=False)
         for j in range(n):
             a0, a1 = axes[j]
             a0.plot(d.t, d.a[key][:, j], color="k", lw=1.4, label=la)
@@ -59,7 +59,6 @@ def compare_figures(d: RunDifference, out_dir: str | os.PathLike) -> list[Path]:
         fig.tight_layout()
         p = out / f"compare_{key}.png"
         fig.savefig(p, dpi=110, pil_kwargs=PNG_OPTIONS)
-        plt.close(fig)
         paths.append(p)
     return paths
 
@@ -68,10 +67,10 @@ def comparison_figure(results: dict[str, SimulationResult], path: str | os.PathL
                       *, title: str = "") -> Path:  # fmt: skip
     """Three panels: joint-1 tracking, |q - q_d| (log) and max_j |u_j| (log), per controller.
     Written atomically to ``path`` (PNG)."""
-    plt = pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    fig = new_figure(figsize=(9, 9))
+    ax = fig.subplots(3, 1, sharex=True)
     first = next(iter(results.values()))
     ax[0].plot(first.t, first.q_d[:, 0], "k--", lw=1.2, label="q_d1")
     for name, r in results.items():
@@ -102,6 +101,4 @@ def comparison_figure(results: dict[str, SimulationResult], path: str | os.PathL
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    finally:
-        plt.close(fig)
     return path

@@ -16,6 +16,7 @@ worker's stdin and stdout, a private pipe between the two processes.
 
 from __future__ import annotations
 
+import io
 import os
 import pickle
 import subprocess
@@ -145,13 +146,12 @@ def _warm_up() -> None:
     otherwise pays for the font loading and the text layout caches."""
     from fjrobots.viz import plotting
 
-    plt = plotting.pyplot()
-    fig, ax = plt.subplots(figsize=(2, 1))
+    fig = plotting.new_figure(figsize=(2, 1))
+    ax = fig.subplots()
     ax.plot([0.0, 1.0], [0.0, 1.0])
     ax.set_title("warm-up", fontsize=9, loc="left")
     ax.set_xlabel("time [s]")
-    fig.canvas.draw()
-    plt.close(fig)
+    fig.savefig(io.BytesIO(), format="png")
 
 
 def _draw(result, out_dir: str, names: tuple[str, ...], extras: bool) -> tuple[str, object]:

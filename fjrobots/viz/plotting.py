@@ -25,7 +25,8 @@ import numpy as np
 from fjrobots.simulation.result import SimulationResult
 
 __all__ = ["ESTIMATES_FIGURE", "FIGURES", "PNG_OPTIONS", "TASK_FIGURE", "estimates_figure",
-           "estimates_figures", "paper_figures", "pyplot", "task_space_figures"]  # fmt: skip
+           "estimates_figures", "new_figure", "paper_figures", "pyplot",
+           "task_space_figures"]  # fmt: skip
 
 FIGURES = {
     "fig1_link_velocity.png": "x2 = q̇ and its estimate x̂2",
@@ -49,6 +50,15 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def new_figure(**kwargs):
+    """A ``matplotlib.figure.Figure`` of its own, for files only: no pyplot (its import and
+    its figure registry cost a fraction of a second and serve interactive use); ``savefig``
+    draws it with Agg. Nothing to close: it is freed like any object."""
+    from matplotlib.figure import Figure
+
+    return Figure(**kwargs)
 
 
 def _fixed_layout(fig, *, left=0.85, right=0.2, top=0.7, bottom=0.55, hgap=0.55, wgap=0.9):
@@ -121,8 +131,8 @@ def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str
     early = r.t <= min(0.5, r.t[-1])
     labels = (f"{symbol} (true)", f"{symbol} estimate")
     if into is None:
-        fig, axes = pyplot().subplots(n, 2, figsize=(11, 2.2 * n + 0.6), squeeze=False,
-                                      gridspec_kw={"width_ratios": [2, 1]})  # fmt: skip
+        fig = new_figure(figsize=(11, 2.2 * n + 0.6))
+        axes = fig.subplots(n, 2, squeeze=False, gridspec_kw={"width_ratios": [2, 1]})
     else:
         fig, axes = into, np.reshape(into.axes, (n, 2))
     for j in range(n):
@@ -163,8 +173,8 @@ def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str
 
 def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
     """Two panels per series: linear, and |.| on a log scale (the steady state)."""
-    plt = pyplot()
-    fig, axes = plt.subplots(len(series), 2, figsize=(11, 3.0 * len(series) + 0.6), squeeze=False)
+    fig = new_figure(figsize=(11, 3.0 * len(series) + 0.6))
+    axes = fig.subplots(len(series), 2, squeeze=False)
     for row, (x, lab, yl) in enumerate(zip(series, labels, ylabel)):
         for j, c in enumerate(_colors(r.n)):
             axes[row, 0].plot(r.t, x[:, j], color=c, lw=1.0, label=r.joint_names[j])
@@ -186,9 +196,9 @@ def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
 
 
 def _tracking(r: SimulationResult):
-    plt = pyplot()
     n = r.n
-    fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n + 0.6), sharex=True, squeeze=False)
+    fig = new_figure(figsize=(8, 2.2 * n + 0.6))
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)
     for j, ax in enumerate(axes[:, 0]):
         ax.plot(r.t, r.q_d[:, j], color="k", lw=1.4, label="q_d (reference)")
         ax.plot(r.t, r.q[:, j], color="C0", lw=1.0, ls="--", label="q (link)")
@@ -204,8 +214,8 @@ def _tracking(r: SimulationResult):
 
 
 def _torque(r: SimulationResult):
-    plt = pyplot()
-    fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig = new_figure(figsize=(11, 3.8))
+    a0, a1 = fig.subplots(1, 2)
     window = r.t <= min(0.05, r.t[-1])
     for j, c in enumerate(_colors(r.n)):
         a0.semilogy(r.t, np.abs(r.u[:, j]) + 1e-12, color=c, lw=0.8, label=r.joint_names[j])
@@ -243,7 +253,6 @@ def paper_figures(
 
         raise InvalidParameterError(f"no such figure: {', '.join(sorted(unknown))}; the "
                                     f"figures are {', '.join(FIGURES)}.")  # fmt: skip
-    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     r = result
@@ -280,7 +289,6 @@ def paper_figures(
         p = out / name
         fig = draw()
         fig.savefig(p, dpi=110, pil_kwargs=PNG_OPTIONS)
-        plt.close(fig)
         paths.append(p)
         if progress is not None:
             progress(name)
@@ -294,12 +302,11 @@ TASK_FIGURE = "fig7_task_space.png"
 def _task_space(r: SimulationResult):
     """(a) the frame's path against the desired one in 3D; (b) its top view (x-y) with the
     error magnified; (c) position error [mm] and (d) orientation error [mrad], log scale."""
-    plt = pyplot()
     task = r.task
     p, pd = 1e3 * np.asarray(task["p"]), 1e3 * np.asarray(task["p_d"])
     e_p = np.linalg.norm(p - pd, axis=1)
     e_r = 1e3 * np.asarray(task["angle_error"])
-    fig = plt.figure(figsize=(12, 7.5))
+    fig = new_figure(figsize=(12, 7.5))
     a0 = fig.add_subplot(2, 2, 1, projection="3d")
     a0.plot(*pd.T, color="k", lw=1.6, label="desired p_d")
     a0.plot(*p.T, color="C3", lw=1.0, ls="--", label="actual p")
@@ -350,13 +357,11 @@ def task_space_figures(result: SimulationResult, out_dir: str | os.PathLike) -> 
     (``result.task``); return the paths written (none otherwise)."""
     if not getattr(result, "task", None):
         return []
-    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fig = _task_space(result)
     path = out / TASK_FIGURE
     fig.savefig(path, dpi=110, pil_kwargs=PNG_OPTIONS)
-    plt.close(fig)
     return [path]
 
 
@@ -389,9 +394,9 @@ def estimates_figure(result, path: str | os.PathLike, *,
         raise InvalidParameterError(
             "This result has no parameter estimates; run it with controller='dsc-adaptive'."
         )
-    plt = pyplot()
     th, km, t = est["inertial"], est["Km"], result.t
-    fig, (a0, a1, a2) = plt.subplots(1, 3, figsize=(14, 3.8))
+    fig = new_figure(figsize=(14, 3.8))
+    a0, a1, a2 = fig.subplots(1, 3)
     a0.plot(t, th[:, 0], color="C0", label="estimate")
     com = th[:, 1:4] / th[:, :1]
     for i, c in enumerate("xyz"):
@@ -421,5 +426,4 @@ def estimates_figure(result, path: str | os.PathLike, *,
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=100, pil_kwargs=PNG_OPTIONS)
-    plt.close(fig)
     return path
