@@ -161,6 +161,11 @@ class FusedClosedLoop:
         self._CP = K.block_diagonal(P[:, :m], n)
         self._CE = K.block_diagonal(E, n)
         self._CU = K.block_diagonal(U, n)
+        # Which of w_p, w_o, w_c each output map reads: u (the law) reads w_c only (a
+        # controller never sees the plant's acceleration), so recording u skips two of the
+        # three rigid-body calls per sample.
+        self._E_reads = tuple(bool(E[:, m + i * n : m + (i + 1) * n].any()) for i in range(3))
+        self._U_reads = tuple(bool(U[:, m + i * n : m + (i + 1) * n].any()) for i in range(3))
 
     def _workspaces(self) -> None:
         n = self.n
@@ -201,7 +206,8 @@ class FusedClosedLoop:
         return self._one(t, y, self._CU)
 
     # --- batches: the three Radau stages, and the recorded samples ---------------------
-    def _batch(self, ts: np.ndarray, Y: np.ndarray, C_out: np.ndarray) -> np.ndarray:
+    def _batch(self, ts: np.ndarray, Y: np.ndarray, C_out: np.ndarray,
+               reads: tuple[bool, bool, bool]) -> np.ndarray:  # fmt: skip
         """C_out applied to X = [y_i, r(t_i), w_i] for b states at once, shape (b, rows n).
 
         The affine maps run as compiled block-diagonal kernels (:mod:`fjrobots.control.kernels`),
@@ -212,6 +218,8 @@ class FusedClosedLoop:
             ts: Times [s], shape (b,).
             Y: States, shape (b, 11n).
             C_out: Block-diagonal coefficients of the output map (E or U).
+            reads: Whether C_out reads w_p, w_o, w_c; a term it does not read is not
+                computed (zeros in its place).
         """
         n = self.n
         b = ts.shape[0]
@@ -228,15 +236,19 @@ class FusedClosedLoop:
             X[:, 11] = np.asarray(ref.q).reshape(b, n)
             X[:, 12] = np.asarray(ref.v).reshape(b, n)
         K.loop_inputs(X, Y, ts, self._omega2, self._phase2, self._sinusoid, self._CP, p)
+        read_p, read_o, read_c = reads
         if b == 1:
-            wp = pin.aba(self._pm, self._pd, q, v, tau_p)[:, None]
-            wo = pin.aba(self._nm, self._nd, q, vh, tau_o)[:, None]
-            wc = pin.rnea(self._nm, self._nd, q, vh, a_c)[:, None]
+            wp = pin.aba(self._pm, self._pd, q, v, tau_p)[:, None] if read_p else None
+            wo = pin.aba(self._nm, self._nd, q, vh, tau_o)[:, None] if read_o else None
+            wc = pin.rnea(self._nm, self._nd, q, vh, a_c)[:, None] if read_c else None
         elif not _HAS_PARALLEL:  # a Pinocchio built without its parallel module
             cols = [(p[:, :, s].copy()) for s in range(b)]
-            wp = np.column_stack([pin.aba(self._pm, self._pd, c[0], c[1], c[2]) for c in cols])
-            wo = np.column_stack([pin.aba(self._nm, self._nd, c[0], c[3], c[4]) for c in cols])
-            wc = np.column_stack([pin.rnea(self._nm, self._nd, c[0], c[3], c[5]) for c in cols])
+            wp = np.column_stack([pin.aba(self._pm, self._pd, c[0], c[1], c[2])
+                                  for c in cols]) if read_p else None  # fmt: skip
+            wo = np.column_stack([pin.aba(self._nm, self._nd, c[0], c[3], c[4])
+                                  for c in cols]) if read_o else None  # fmt: skip
+            wc = np.column_stack([pin.rnea(self._nm, self._nd, c[0], c[3], c[5])
+                                  for c in cols]) if read_c else None  # fmt: skip
         else:
             threads = _THREADS if b >= _THREADED_BATCH else 1
             pools = self._pools.get(threads)
@@ -245,9 +257,12 @@ class FusedClosedLoop:
                     pin.ModelPool(self._pm, threads), pin.ModelPool(self._nm, threads))
             pp, pn = pools
             # (n, b); Pinocchio returns a 1-joint robot's batch as a vector
-            wp = pin.abaInParallel(threads, pp, q, v, tau_p).reshape(n, b)
-            wo = pin.abaInParallel(threads, pn, q, vh, tau_o).reshape(n, b)
-            wc = pin.rneaInParallel(threads, pn, q, vh, a_c).reshape(n, b)
+            wp = pin.abaInParallel(threads, pp, q, v, tau_p).reshape(n, b) if read_p else None
+            wo = pin.abaInParallel(threads, pn, q, vh, tau_o).reshape(n, b) if read_o else None
+            wc = pin.rneaInParallel(threads, pn, q, vh, a_c).reshape(n, b) if read_c else None
+        if wp is None or wo is None or wc is None:  # terms the map does not read: zeros
+            zeros = np.zeros((n, b))
+            wp, wo, wc = (zeros if w is None else w for w in (wp, wo, wc))
         out = np.empty((b, C_out.shape[0] * n))
         K.loop_outputs(X, self._wb, wp, wo, wc, C_out, out)
         return out
@@ -263,12 +278,12 @@ class FusedClosedLoop:
             ẏ, shape (b, 11n).
         """
         self.nfev += ts.shape[0]
-        return self._batch(ts, Y, self._CE)
+        return self._batch(ts, Y, self._CE, self._E_reads)
 
     def torques(self, ts: np.ndarray, Y: np.ndarray) -> np.ndarray:
         """u at b states, shape (b, n) (row i equals ``torque(ts[i], Y[i])``)."""
         ts = np.ascontiguousarray(ts, dtype=float)
-        return self._batch(ts, np.ascontiguousarray(Y, dtype=float), self._CU)
+        return self._batch(ts, np.ascontiguousarray(Y, dtype=float), self._CU, self._U_reads)
 
     # --- jac(t, y) -----------------------------------------------------------------------
     def jac(self, t: float, y: np.ndarray) -> np.ndarray:
