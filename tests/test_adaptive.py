@@ -148,6 +148,29 @@ def test_exact_model_adaptive_error_no_worse_than_dsc(paper_sc):
     np.testing.assert_allclose(est["Km"][-1], paper_sc.robot.Km, rtol=0.01)
 
 
+@pytest.mark.parametrize("discretisation", ["semi-implicit", "euler"])
+def test_without_adaptation_it_is_the_dsc_of_the_same_discretisation(discretisation):
+    """Both adaptation gains zero: the estimates stay nominal and dsc-adaptive is the paper's
+    dsc, sample by sample, also on an arm with link friction (F = 2 N m s/rad), where the
+    semi-implicit step and forward Euler differ."""
+    sc = fj.paper_scenario(t_final=0.3, F=2.0)
+    loop = RealisticLoop(rate=1000.0, discretisation=discretisation)
+    off = AdaptationGains(gamma_payload=0.0, gamma_km=0.0)
+    r_a = simulate_sampled(sc, loop, controller="dsc-adaptive", adaptation=off)
+    r_d = simulate_sampled(sc, loop, controller="dsc")
+    assert r_a.success and r_d.success
+    np.testing.assert_allclose(r_a.u, r_d.u, rtol=1e-7, atol=1e-7 * np.abs(r_d.u).max())
+    other = "euler" if discretisation == "semi-implicit" else "semi-implicit"
+    r_o = simulate_sampled(sc, RealisticLoop(rate=1000.0, discretisation=other),
+                           controller="dsc")  # fmt: skip
+    assert np.abs(r_o.u - r_d.u).max() > 1e-4 * np.abs(r_d.u).max()  # the two steps differ
+
+
+def test_unknown_discretisation_refused(paper_sc):
+    with pytest.raises(InvalidParameterError, match="'semi-implicit' or 'euler', not 'rk4'"):
+        AdaptiveDSC(paper_sc.robot, paper_sc.gains, paper_sc.reference, discretisation="rk4")
+
+
 def test_km_estimate_converges_on_an_exciting_reference(paper_sc):
     """True Km 20 % below the nominal: the identifier finds it (within 0.5 %) in 1.5 s."""
     loop = RealisticLoop(rate=1000.0, mismatch=ModelMismatch(Km_scale=0.8))

@@ -35,9 +35,12 @@ with phi = [theta (10), km (n)]:
   the observer and the law. thetâ stays in a compact set of physically consistent parameters
   (:class:`~fjrobots.control.inertial.InertialProjection`), each K̂m_i in [km_min_i, km_max_i].
 
-The stepper advances the observer and the DSC filters by forward Euler over each period with
-the measurement and the applied torque held (as :class:`~fjrobots.control.realtime.RealTimeDSC`
-does, ``"euler"``), then updates the estimates with the new sample.
+The stepper advances the observer and the DSC filters over each period with the measurement
+and the applied torque held, as :class:`~fjrobots.control.realtime.RealTimeDSC` does:
+``"semi-implicit"`` (default: forward Euler with the observer's link friction taken at the end
+of the step, through the estimated model's M̂(q),
+:func:`~fjrobots.control.realtime.implicit_friction_step`) or ``"euler"``; the two differ only
+where F is not zero. Then it updates the estimates with the new sample.
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ from fjrobots.control.realtime import (
     check_reference_joints,
     check_step_time,
     control_period,
+    implicit_friction,
     measured_positions,
 )
 from fjrobots.exceptions import InvalidParameterError
@@ -276,9 +280,11 @@ class AdaptiveDSC:
         gains: Observer and controller gains (as for :class:`RealTimeDSC`).
         reference: q_d(t) with q̇_d(t).
         adaptation: :class:`AdaptationGains` (default: the defaults).
-        rate: Nominal call rate [Hz] (the Euler step is 1/rate).
+        rate: Nominal call rate [Hz] (the step is 1/rate).
         observe_applied: As for :class:`RealTimeDSC`: whether the observer integrates the
             torque reported by :meth:`applied` (the actuators' one) instead of the command.
+        discretisation: ``"semi-implicit"`` (default) or ``"euler"``, as for
+            :class:`~fjrobots.control.realtime.RealTimeDSC` (module docstring).
 
     ``step(t, q_meas, qm_meas) -> u`` as :class:`~fjrobots.control.realtime.RealTimeController`;
     :meth:`parameter_estimates` gives the current estimates.
@@ -289,7 +295,8 @@ class AdaptiveDSC:
 
     def __init__(self, robot: FlexibleJointRobot, gains: Gains, reference: Reference, *,
                  adaptation: AdaptationGains | None = None, rate: float = 1000.0,
-                 observe_applied: bool = True) -> None:  # fmt: skip
+                 observe_applied: bool = True,
+                 discretisation: str = "semi-implicit") -> None:  # fmt: skip
         if not isinstance(robot.rigid, PinocchioModel):
             raise InvalidParameterError(
                 "dsc-adaptive needs a Pinocchio model (it uses Pinocchio's joint-torque "
@@ -304,7 +311,14 @@ class AdaptiveDSC:
         self.dt = control_period(rate)
         self.p = 10 + n
         self.observe_applied = bool(observe_applied)
+        if discretisation not in ("semi-implicit", "euler"):
+            raise InvalidParameterError(
+                f"dsc-adaptive steps its observer and filters 'semi-implicit' or 'euler', not "
+                f"{discretisation!r}; choose one of those.")  # fmt: skip
+        self.discretisation = discretisation
         self.est_robot = _EstimatedRobot(robot)
+        # None: plain Euler; else M̂(q) of the estimated model (it sees the estimates)
+        self._friction = implicit_friction(self.est_robot, discretisation)
         self.observer = VelocityObserver(self.est_robot, gains)
         self.controller = DynamicSurfaceController(self.est_robot, gains)
         m = robot.rigid.model
@@ -460,8 +474,8 @@ class AdaptiveDSC:
         return z
 
     def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
-        """Advance to ``t`` [s] (forward Euler, inputs held), take the new sample into the
-        estimates and return u [N m] (n,)."""
+        """Advance to ``t`` [s] (inputs held; ``discretisation``), take the new sample into
+        the estimates and return u [N m] (n,)."""
         t = check_step_time(self._t, t)
         q, qm = measured_positions(self.n, q_meas, qm_meas)
         if t > self._t:
@@ -470,7 +484,11 @@ class AdaptiveDSC:
             for i in range(m):
                 if i > 0:
                     self._law(self._t)
-                self._w = self._w + h * self._rates()
+                dw = h * self._rates()
+                if self._friction is not None:  # z2's increment with the friction implicit
+                    n = self.n
+                    dw[n : 2 * n] = self._friction.step(self._q, h, dw[n : 2 * n])
+                self._w = self._w + dw
                 self._t += h
             self._t = t
             self._identify(t, q.copy(), qm.copy())

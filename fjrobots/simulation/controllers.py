@@ -64,7 +64,8 @@ def build_controller(name: str, scenario, loop, *, adaptation=None) -> RealTimeC
         from fjrobots.control.adaptive import AdaptiveDSC  # Pinocchio: not at CLI start-up
 
         return AdaptiveDSC(robot, gains, ref, adaptation=adaptation, rate=loop.rate,
-                           observe_applied=loop.limit_known)  # fmt: skip
+                           observe_applied=loop.limit_known,
+                           discretisation=loop.discretisation)  # fmt: skip
     if name == "motor-pd":
         return MotorPD(robot, ref)
     return RigidComputedTorque(robot, ref)
