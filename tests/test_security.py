@@ -556,14 +556,21 @@ def test_a_second_sweep_on_the_same_table_is_refused(tmp_path, capsys):
 
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
 def test_no_worker_outlives_its_sweep(how, tmp_path):
+    pytest.importorskip("psutil")
+    proc = _start_sweep(tmp_path / "s.csv", workers=2)
+    kids = _descendants(proc)
+    assert len(kids) >= 2 or _kill_group(proc), [k.cmdline() for k in kids]  # + the tracker
+    _signal_and_check_no_child_survives(proc, kids, how)
+
+
+def _signal_and_check_no_child_survives(proc, kids, how: str) -> None:
+    """Send ``how`` to ``proc`` alone (not its process group): none of ``kids`` may survive
+    it, and after SIGTERM it exits 130 (interrupted) without a traceback."""
     import signal
 
     psutil = pytest.importorskip("psutil")
-    proc = _start_sweep(tmp_path / "s.csv", workers=2)
-    kids = _descendants(proc)
     try:
-        assert len(kids) >= 2, [k.cmdline() for k in kids]  # the workers (and the tracker)
-        proc.send_signal(getattr(signal, how))  # the sweep alone, not its process group
+        proc.send_signal(getattr(signal, how))
         rc = proc.wait(timeout=60)
         _, alive = psutil.wait_procs(kids, timeout=15)
     finally:
@@ -709,31 +716,17 @@ def test_the_kinematic_record_rebuilds_the_same_model():
 def test_no_figure_worker_outlives_its_command(how, tmp_path):
     """`fjrobots paper` starts its figure workers before the run: stopped during the run,
     it leaves no worker behind and (SIGTERM) nothing in --out."""
-    import signal
-
     psutil = pytest.importorskip("psutil")
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "fjrobots", "paper", "--t-final", "30", "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)  # fmt: skip
-    try:
-        deadline, kids = time.monotonic() + 60, []
-        while time.monotonic() < deadline and not kids and proc.poll() is None:
-            time.sleep(0.05)
-            with contextlib.suppress(psutil.Error):  # one may end while it is listed
-                kids = [k for k in _descendants(proc)
-                        if "fjrobots.viz.figure_pool" in k.cmdline()]  # fmt: skip
-        assert len(kids) == 1, [k.cmdline() for k in _descendants(proc)]
-        proc.send_signal(getattr(signal, how))  # the command alone, not its process group
-        rc = proc.wait(timeout=60)
-        _, alive = psutil.wait_procs(kids, timeout=15)
-    finally:
-        _kill_group(proc)
-        for k in kids:
-            with contextlib.suppress(psutil.NoSuchProcess):
-                k.kill()
-    assert alive == [], [k.cmdline() for k in alive]
+    deadline, kids = time.monotonic() + 60, []
+    while time.monotonic() < deadline and not kids and proc.poll() is None:
+        time.sleep(0.05)
+        with contextlib.suppress(psutil.Error):  # one may end while it is listed
+            kids = [k for k in _descendants(proc) if "fjrobots.viz.figure_pool" in k.cmdline()]
+    assert len(kids) == 1 or _kill_group(proc), "no figure worker was started"
+    _signal_and_check_no_child_survives(proc, kids, how)
     if how == "SIGTERM":
-        err = proc.stderr.read().decode()
-        assert rc == 130 and "Traceback" not in err, err
         assert not out.exists() or not any(out.iterdir())
