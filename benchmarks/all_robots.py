@@ -8,7 +8,7 @@ with one arm and one leg each (the other limbs mirror them). Then robots from ou
 the light-last-link arm with URDF damping 2 N m s/rad of the issue.
 
 Per row: joints, min λ(M) along the default reference, the check's margin (-max Re λ, ideal
-and at 1 kHz), RMS tracking error over [5, 10] s of the ideal loop and of the sampled loop at
+and at 1 kHz) and its predicted steady RMS error (refused above GOAL = 1e-3), RMS tracking error over [5, 10] s of the ideal loop and of the sampled loop at
 1 kHz (design for 1 kHz), peak |u| over the effort limit. Rows the check refuses are still
 simulated (``throw=False``) to show what the refusal saved. Slow (tens of minutes)::
 
@@ -33,6 +33,9 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+#: Issue 10's goal [rad or m]: RMS tracking error over [5, 10] s; the check is run with it as
+#: the bound on its predicted steady error (``check_design(max_error=GOAL)``).
+GOAL = 1e-3
 FINGER = re.compile(r"finger|gripper|jaw|thumb|index|pinky|ring|middle|palm|grip|hand_j|"
                     r"_hand|knuckle", re.IGNORECASE)  # fmt: skip
 MOVING = ("revolute", "prismatic", "continuous")
@@ -158,13 +161,15 @@ def study(row: dict, t_final: float) -> dict:
             out[key] = {"refused": f"design: {e}"}
             continue
         s = sc.replace(gains=g)
-        c = check_design(s, rate=rate)
+        c = check_design(s, rate=rate, max_error=GOAL)
         res = (fj.simulate(s, throw=False) if rate is None
                else fj.simulate_sampled(s, fj.RealisticLoop(rate=rate), throw=False))  # fmt: skip
         done = bool(res.t[-1] >= t_final - 1e-9) and bool(res.success)
         rms = rms_over(res.t, res.q - res.q_d, t_final / 2, t_final) if done else None
         u = np.abs(res.u).max(axis=0)
         out[key] = {"margin": c.margin, "passed": c.passed, "reason": c.reason(),
+                    "predicted_rms": c.predicted_rms, "stable": c.margin >= c.min_decay
+                    and c.least_damped.damping >= c.min_damping,
                     "rms_max": None if rms is None else float(np.max(rms)),
                     "worst_joint": None if rms is None else robot.joint_names[int(np.argmax(rms))],
                     "peak_u_over_effort": float(np.nanmax(u / eff)) if np.isfinite(eff).any()
@@ -178,15 +183,18 @@ def _cell(part: dict | None) -> tuple[str, str]:
         return "", ""
     if "refused" in part:
         return "refused", ""
-    m = f"{part['margin']:.3g}" + ("" if part["passed"] else " ✗")
+    m = f"{part['margin']:.3g}" + ("" if part.get("stable", part["passed"]) else " ✗")
+    pred = part.get("predicted_rms")
+    if pred is not None:  # the check's predicted steady RMS error
+        m += f" / {pred:.2g}" + ("" if part["passed"] or not part.get("stable", True) else " ✗")
     if part["rms_max"] is None:
         return m, "diverged"
     return m, f"{part['rms_max']:.2e}"
 
 
 def table(rows: list[dict]) -> str:
-    head = ("| robot | tip | joints | min λ(M) kg m² | margin ideal 1/s | RMS ideal | "
-            "margin 1 kHz | RMS 1 kHz | peak |u|/effort | refused because |")
+    head = ("| robot | tip | joints | min λ(M) kg m² | check ideal: margin 1/s / predicted RMS "
+            "| RMS ideal | check 1 kHz | RMS 1 kHz | peak |u|/effort | refused because |")
     lines = [head, "|" + "---|" * 10]
     for r in rows:
         if "skip" in r:

@@ -1,20 +1,25 @@
 """Gains derived from the robot: a few scale parameters and the robot's own time scales.
 
 The rule (written out with its reasons in ``docs/gain_design.md``): with λ = ``bandwidth``,
-ρ = ``ratio``, c = ``filter`` the only free numbers,
+ρ = ``ratio``, c = ``filter`` the only free numbers, h = 1/rate (0 in the ideal loop),
+τ_min = max(``min_filter``, h), and per joint j:
 
-    k1 = λ,  k2 = max(ρ λ, sqrt(σ_F φ_max / 2.2)),  k3 = 2 λ,  k4 = 12 λ    (the cascade)
-    τ2 = c / k2                                                      (k2 τ2 = c < 4)
-    τ3 = min(θ3 k1 / ω_max^2,  0.2 / k2,  τ2)                        (spring, filter chain)
-    τ4 = min(c / k2,  c_F k2 / (k1 φ_max))                           (friction)
-    τ_i >= h = 1 / rate  (sampled loop)                              (forward-Euler filters)
-    l1 = 25, l2 = 20, D1 = D3 = 5, D4 = 1,  D2 = min(1, l1 m_min)   (observer)
+    ω̄_j² = max(ω_j², Km_j / m_j)                                      (the stiffest spring)
+    k1 = λ,  k4 = 12 λ                                                 (the cascade)
+    k2_j = max(ρ λ, sqrt(σ_F φ_j / 2.2), min(ρ ω̄_j² τ_min / θ3, k2_cap))  (friction, spring)
+    k3_j = 2 λ max(1, h φ_j / ψ_F)   (at most 1/(2h))                  (sampled friction)
+    τ2_j = max(c / k2_j, h)                                            (k2 τ2 = c < 4)
+    b_j  = θ3 λ (k2_j / (ρ λ)) / ω̄_j²                                  (the spring's budget)
+    τ3_j = max(min(b_j,  0.2 / k2_j,  τ2_j), τ_min)                     (spring, filter chain)
+    τ4_j = max(min(c / k2_j,  c_F k2_j / (λ φ_j),  20 b_j), τ_min)     (friction, spring)
+    l1 = 25, l2 = 20, D1 = D3 = 5, D4 = 1,  D2 = min(1, l1 min_j m_j)  (observer)
 
-where, per joint j and along the reference q_d(t): m_j = min_t 1 / (M(q_d)^-1)_jj is the
-inertia joint j moves (its articulated inertia, <= M_jj), ω_j the locked-rotor modal frequency
-carried most by joint j (max over the reference), φ_j = F_j / m_j the rate at which the link's
-own friction stops it. ω_max, φ_max are the largest over the joints, and the joint that sets a
-filter is reported. J and B do not appear: the law (31)-(32) cancels them exactly (u = J(...)
+with k2_cap = min(0.2 / τ_min, 2 ρ λ) (and <= c / h in a sampled loop), where, per joint j and along the
+reference q_d(t): m_j = min_t 1 / (M(q_d)^-1)_jj is the inertia joint j moves (its
+articulated inertia, <= M_jj), ω_j the locked-rotor modal frequency carried most by joint j
+(max over the reference), φ_j = F_j / m_j the rate at which the link's own friction stops it.
+Each joint's gains follow from its own scales; the term that set k2, k3, τ3 and τ4 on each
+joint is reported. J and B do not appear: the law (31)-(32) cancels them exactly (u = J(...)
 + B v̂m + Km (qm - q)), so the motor loop's rates k3, k4 are the same on any motor; J sets the
 torque (the start-up spike grows like J k1 / τ^2), not the stability.
 
@@ -45,6 +50,7 @@ __all__ = [
     "check_holds_itself",
     "design_gains",
     "joint_scales",
+    "spring_frequency_squared",
 ]
 
 #: Observer gains of the rule (the paper's, Section 4).
@@ -139,9 +145,9 @@ class GainDesign:
         parameters: The scale parameters used.
         scales: The robot's time scales (:func:`joint_scales`).
         rate: The control rate designed for [Hz], or ``None`` (ideal loop).
-        limits: For k2, τ3 and τ4: ``(term, joint name or "")``: which term of the rule set
-            it (``"ratio"``, ``"spring"``, ``"friction"``, ``"k2"``, ``"tau2"``, ``"rate"``)
-            and which joint.
+        limits: For k2, k3, τ3 and τ4: per joint (a tuple of n names), which term of the rule
+            set it (``"ratio"``, ``"spring"``, ``"friction"``, ``"sampled friction"``,
+            ``"k2"``, ``"tau2"``, ``"floor"``, ``"rate"``).
     """
 
     gains: Gains
@@ -250,6 +256,9 @@ def design_gains(
 ) -> GainDesign:
     """The gains of the rule for ``robot`` along ``reference`` (default: its default one).
 
+    k2, k3, τ2, τ3, τ4 are per joint (arrays (n,)), from each joint's own ω_j, φ_j, m_j;
+    k1, k4 and the observer gains (D2 included) are one number for every joint.
+
     Args:
         robot: The robot (its M(q), J, B, Km, F).
         reference: The reference the design is for; default
@@ -267,35 +276,94 @@ def design_gains(
     h = 0.0 if rate is None else 1.0 / positive_scalar(rate, "rate")
     if h > 0:
         _check_rate(p, h, reference, robot)
-    names = s.joint_names
-    jf = int(np.argmax(s.friction_rate))
-    phi = float(s.friction_rate[jf])
-    k1 = p.bandwidth
-    k2_friction = float(np.sqrt(p.friction_decay * phi / _SLOW_FRICTION_MODE))
-    k2 = max(p.ratio * k1, k2_friction)
-    why2 = ("friction", names[jf]) if k2_friction > p.ratio * k1 else ("ratio", "")
-    tau2 = max(p.filter / k2, h)
-    jw = int(np.argmax(s.spring_frequency))
-    w_max = float(s.spring_frequency[jw])
-    cands3 = [(p.spring * k1 / w_max**2 if w_max > 0 else np.inf, "spring", names[jw]),
-              (0.2 / k2, "k2", ""), (tau2, "tau2", "")]  # fmt: skip
-    tau3, why3, j3 = min(cands3, key=lambda c: c[0])
-    cands4 = [(p.filter / k2, "k2", ""),
-              (p.friction * k2 / (k1 * phi) if phi > 0 else np.inf, "friction", names[jf])]
-    tau4, why4, j4 = min(cands4, key=lambda c: c[0])
-    limits = {"k2": why2, "tau3": (why3, j3), "tau4": (why4, j4)}
-    if tau3 < p.min_filter:
-        tau3, limits["tau3"] = p.min_filter, ("floor", j3)
-    if tau4 < p.min_filter:
-        tau4, limits["tau4"] = p.min_filter, ("floor", j4)
-    if tau3 < h:
-        tau3, limits["tau3"] = h, ("rate", j3)
-    if tau4 < h:
-        tau4, limits["tau4"] = h, ("rate", j4)
-    D2 = min(1.0, _OBSERVER["l1"] * float(s.inertia.min()))
-    gains = Gains(**_OBSERVER, D2=D2, k1=k1, k2=k2, k3=2.0 * k1, k4=12.0 * k1,
+    k1, k3_0 = p.bandwidth, 2.0 * p.bandwidth
+    floor = max(p.min_filter, h)
+    w2 = spring_frequency_squared(s)
+    phi = s.friction_rate
+    k2, why2 = _velocity_gains(p, phi, w2, floor, h)
+    k3, why3k = _motor_gains(p, phi, h)
+    budget = p.spring * k1 * (k2 / (p.ratio * k1)) / np.where(w2 > 0, w2, np.nan)
+    budget = np.where(w2 > 0, budget, np.inf)  # θ3 k1 (k2_j / k2_0) / ω_j^2
+    tau2 = np.maximum(p.filter / k2, h)
+    tau3, why3 = _pick([(budget, "spring"), (0.2 / k2, "k2"), (tau2, "tau2")], floor, h, p)
+    fric = np.where(phi > 0, p.friction * k2 / (k1 * np.where(phi > 0, phi, 1.0)), np.inf)
+    tau4, why4 = _pick([(p.filter / k2, "k2"), (fric, "friction"),
+                        (_TAU4_SPRING * budget, "spring")], floor, h, p)  # fmt: skip
+    D2 = min(1.0, _OBSERVER["l1"] * float(s.inertia.min()))  # one number: see below
+    gains = Gains(**_OBSERVER, D2=D2, k1=k1, k2=k2, k3=k3, k4=12.0 * k1,
                   tau2=tau2, tau3=tau3, tau4=tau4)  # fmt: skip
+    limits = {"k2": why2, "k3": why3k, "tau3": why3, "tau4": why4}
     return GainDesign(gains, p, s, None if rate is None else float(rate), limits)
+
+
+def spring_frequency_squared(s: JointScales) -> np.ndarray:
+    """ω̄_j^2 = max(ω_j^2, Km_j / m_j) [1/s^2]: the stiffest spring joint j feels, as its own
+    mode's frequency or as its spring against the inertia it moves (every joint has the
+    second, a joint that owns no mode has no first)."""
+    return np.maximum(s.spring_frequency**2, s.Km / s.inertia)
+
+
+def _velocity_gains(p: DesignParameters, phi, w2, floor: float, h: float):
+    """k2_j (n,) and the term that set it: the cascade's ρ λ, the friction-dominated slow mode
+    (k2 >= sqrt(σ_F φ_j / 2.2)), or a spring too stiff for τ3 at its floor (k2 raised by the
+    factor the floor takes from τ3's accuracy term, at most to 0.2 / floor, c / h and
+    :data:`_MAX_SPRING_RAISE` ρ λ)."""
+    k2_0 = p.ratio * p.bandwidth
+    friction = np.sqrt(p.friction_decay * phi / _SLOW_FRICTION_MODE)
+    cap = 0.2 / floor if h == 0 else min(0.2 / floor, p.filter / h)
+    cap = min(cap, _MAX_SPRING_RAISE * k2_0)
+    spring = np.minimum(k2_0 * w2 * floor / (p.spring * p.bandwidth), max(cap, k2_0))
+    k2 = np.maximum.reduce([np.full_like(phi, k2_0), friction, spring])
+    why = tuple("friction" if f >= k and f > k2_0 else "spring" if k > k2_0 else "ratio"
+                for f, k in zip(friction, k2))  # fmt: skip
+    return k2, why
+
+
+def _motor_gains(p: DesignParameters, phi, h: float):
+    """k3_j (n,) and the term that set it: the cascade's 2 λ, or, in a sampled loop, the
+    sampled friction term 2 λ h φ_j / ψ_F (a joint whose friction stops its link within a few
+    periods, h φ_j > ψ_F, has a slow motor-side mode that a faster motor loop speeds up; at
+    most k3 h = 1/2)."""
+    k3_0 = 2.0 * p.bandwidth
+    if h == 0:
+        return np.full_like(phi, k3_0), ("ratio",) * len(phi)
+    want = k3_0 * h * phi / _SAMPLED_FRICTION
+    k3 = np.clip(want, k3_0, max(k3_0, 0.5 / h))
+    return k3, tuple("sampled friction" if k > k3_0 else "ratio" for k in k3)
+
+
+#: The spring term may raise k2_j to at most this many times ρ λ. Measured with the check on a
+#: 12-link chain with Km = 2000 N m/rad (light links between heavy ones, ω_j up to 4600
+#: rad/s): uncapped (k2 up to 4000) its observer goes unstable (Re λ = +3.2e3 1/s), capped at
+#: 8 ρ λ +1.1, at 4 ρ λ +0.88, at 2 ρ λ it passes (-2.7 1/s; -2.0 with no raise). At 2 ρ λ
+#: the ideal loop's RMS error over [5, 10] s is 8.1e-4 rad on the xArm7 (4.3e-4 uncapped),
+#: 5.5e-4 on hextilt (4.4e-4), 3.9e-4 on z1 (unchanged).
+_MAX_SPRING_RAISE = 2.0
+
+#: τ4_j <= this times the spring budget b_j (x4f, one loop further from the link than x3f,
+#: gets 20 times x3f's budget). Measured, ideal loop, RMS over [5, 10] s: xArm7 8.1e-4 rad
+#: with the term, 1.44e-3 without; hextilt 5.5e-4 against 1.40e-3.
+_TAU4_SPRING = 20.0
+
+#: ψ_F in k3_j = 2 λ h φ_j / ψ_F: measured with the sampled check on z1's last joint
+#: (φ = 1340 1/s): its slow motor-side mode depends on h φ alone (0.52 1/s at 1 kHz and
+#: φ = 1340, 0.94 at 2 kHz and 0.97 at 1 kHz with half the friction), falls about as
+#: 1/(h φ) and rises about as k3^0.8 (0.52, 0.88, 1.55, 2.72 at k3 = 20, 40, 80, 160):
+#: k3 = 2 λ h φ / 0.25 puts it near σ_F = 2 1/s for h φ up to about 2, where the forward-
+#: Euler observer itself fails (the check refuses that with the rate to use).
+_SAMPLED_FRICTION = 0.25
+
+
+def _pick(candidates, floor: float, h: float, p: DesignParameters):
+    """Per joint the smallest candidate (n,) and its term, raised to the floor (``"floor"``:
+    ``min_filter``; ``"rate"``: 1/rate)."""
+    values = np.vstack([np.broadcast_to(c, candidates[0][0].shape) for c, _ in candidates])
+    k = np.argmin(values, axis=0)
+    tau = values[k, np.arange(values.shape[1])]
+    why = [candidates[i][1] for i in k]
+    low = "rate" if h >= p.min_filter else "floor"
+    why = tuple(low if t < floor else w for t, w in zip(tau, why))
+    return np.maximum(tau, floor), why
 
 
 #: A joint with friction rate φ = F/m >> k2 has a slow mode of about -2.2 k2^2 / φ [1/s]

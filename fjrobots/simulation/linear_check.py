@@ -42,8 +42,8 @@ from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
 from fjrobots.simulation.scenario import Scenario
 
-__all__ = ["LoopCheck", "ModeReport", "check_design", "require_passing", "sampled_map",
-           "tracking_state"]
+__all__ = ["LoopCheck", "ModeReport", "check_design", "forced_error", "require_passing",
+           "sampled_map", "tracking_state"]
 
 #: Default decay every mode must have [1/s]: slower than this is a loop that does not settle
 #: within a 10 s run (e^-0.5 s^-1 * 10 s = 0.7 % of the start).
@@ -97,6 +97,12 @@ class LoopCheck:
         friction_rate: Each joint's link friction rate F/m [1/s] (m its effective inertia).
         discretisation: How the sampled controller was taken to advance its state
             (``"semi-implicit"`` or ``"euler"``), or ``None`` (ideal loop).
+        predicted_error: Each joint's predicted steady tracking error, RMS over the times
+            [rad or m]: the loop's forced response to the residual of exact tracking
+            (:func:`forced_error`); empty if not computed.
+        max_error: The predicted RMS error a design may have [rad or m], or ``None`` (not
+            part of :attr:`passed`).
+        names: The joint names (for the reason).
     """
 
     slowest: ModeReport
@@ -108,6 +114,9 @@ class LoopCheck:
     per_joint_decay: tuple[float, ...]
     friction_rate: tuple[float, ...] = ()
     discretisation: str | None = None
+    predicted_error: tuple[float, ...] = ()
+    max_error: float | None = None
+    names: tuple[str, ...] = ()
 
     @property
     def margin(self) -> float:
@@ -115,9 +124,19 @@ class LoopCheck:
         return -self.slowest.eigenvalue.real
 
     @property
+    def predicted_rms(self) -> float:
+        """The largest joint's predicted steady RMS error [rad or m] (nan if not computed)."""
+        return max(self.predicted_error) if self.predicted_error else float("nan")
+
+    @property
+    def accurate(self) -> bool:
+        """No joint's predicted RMS error above :attr:`max_error` (True if no bound)."""
+        return self.max_error is None or not self.predicted_rms > self.max_error
+
+    @property
     def passed(self) -> bool:
         return bool(self.margin >= self.min_decay
-                    and self.least_damped.damping >= self.min_damping)
+                    and self.least_damped.damping >= self.min_damping and self.accurate)
 
     def reason(self) -> str:
         """One sentence: why the design fails (or ``""``), naming the joint and the fix."""
@@ -134,6 +153,13 @@ class LoopCheck:
                     f"{m.damping:.3g} < {self.min_damping:.3g} (λ = {m.eigenvalue:.3g} at "
                     f"t = {m.t:.3g} s) on joint {m.joint_name!r} (mostly its {m.block}); "
                     f"{self._advice(m)}")  # fmt: skip
+        if not self.accurate:
+            j = int(np.argmax(self.predicted_error))
+            return (f"the loop{self._where()} is stable but its predicted steady tracking "
+                    f"error is {self.predicted_rms:.3g} RMS on joint "
+                    f"{self.names[j] if self.names else j!r} (allowed {self.max_error:.3g}): "
+                    "the filters' lag against this joint's spring and friction; shorten its "
+                    "τ3/τ4, raise its k2 or the rate (fjrobots tune searches this)")
         return ""
 
     def _advice(self, m: ModeReport) -> str:
@@ -159,7 +185,9 @@ class LoopCheck:
                 "slowest": self.slowest.as_dict(), "least_damped": self.least_damped.as_dict(),
                 "per_joint_decay": list(self.per_joint_decay),
                 "friction_rate": list(self.friction_rate), "reason": self.reason(),
-                "discretisation": self.discretisation}  # fmt: skip
+                "discretisation": self.discretisation,
+                "predicted_error": list(self.predicted_error),
+                "predicted_rms": self.predicted_rms, "max_error": self.max_error}  # fmt: skip
 
 
 def _advice(block: str) -> str:
@@ -250,6 +278,77 @@ def _sampled_matrix(fused: FusedClosedLoop, t: float, y: np.ndarray, h: float, r
     return np.vstack([top, bottom])
 
 
+def _residual(fused: FusedClosedLoop, scenario: Scenario, t: float, h: float | None,
+              plant_jac: np.ndarray | None, friction) -> np.ndarray:
+    """How far the loop is from exact tracking at t, as a rate [state units/s] (11n,).
+
+    Ideal loop: r = f(t, y*) - ẏ*(t). Sampled loop: (F_h(y*(t)) - y*(t + h)) / h, F_h the
+    one-period map: the controller's step w + h S ẇ (S as in :func:`_sampled_matrix`) and the
+    plant with the torque held, by the exponential-Euler step x + h φ1(h A_xx) ẋ (A_xx the
+    held-torque plant Jacobian ``plant_jac``: exact for the plant's local linear model)."""
+    n = fused.n
+    y = tracking_state(scenario, t)
+    ydot = fused(t, y)
+    if h is None:
+        dt = 1e-4
+        return ydot - (tracking_state(scenario, t + dt) - tracking_state(scenario, t - dt)) / (2 * dt)
+    nx = 4 * n
+    aug = np.zeros((nx + 1, nx + 1))
+    aug[:nx, :nx] = plant_jac * h
+    aug[:nx, nx] = ydot[:nx] * h
+    x_next = y[:nx] + expm(aug)[:nx, nx]
+    dw = h * ydot[nx:]
+    if friction is not None:
+        dw[n : 2 * n] = friction.step(y[:n], h, dw[n : 2 * n])
+    step = np.concatenate([x_next, y[nx:] + dw])
+    return (step - tracking_state(scenario, t + h)) / h
+
+
+def forced_error(scenario: Scenario, t: float, *, rate: float | None = None,
+                 discretisation: str = "semi-implicit") -> np.ndarray:
+    """The loop's predicted deviation from exact tracking at t [state units] (11n,).
+
+    The loop is linearised about exact tracking y*(t) (:func:`tracking_state`), which it
+    does not follow exactly: the filters lag (x2f, x3f, x4f on their inputs is not their
+    solution), and a sampled controller holds its torque and steps its state. That residual
+    r(t) drives δy, δẏ = A δy + r (ideal; δy_{k+1} = A_d δy_k + h r sampled). With the loop
+    faster than the reference (every |λ| above the reference's frequency), δy follows r
+    quasi-statically: δy = G^-1 r - G^-2 ṙ to first order in d/dt, G = -A (ideal) or
+    (I - A_d)/h (sampled), ṙ by central differences over 1 ms. Its first n entries are the
+    tracking errors q - q_d. Measured against the simulation (``benchmarks/README.md``,
+    section 14): within a few % where the loop is well damped.
+    """
+    h = None if rate is None else 1.0 / positive_scalar(rate, "rate")
+    fused = _fused(scenario, discretisation)
+    y = tracking_state(scenario, float(t))
+    G, plant_jac, friction = _forced_operator(fused, scenario, float(t), y, h, discretisation)
+    return _forced(fused, scenario, float(t), G, h, plant_jac, friction)
+
+
+def _forced_operator(fused, scenario, t, y, h, discretisation, A_d=None):
+    n = fused.n
+    A = fused.jac(t, y)
+    if h is None:
+        return -A, None, None
+    Uy = _torque_jacobian(fused, t, y)
+    bm = np.zeros((11 * n, n))
+    bm[3 * n : 4 * n] = np.diag(1.0 / scenario.robot.J)
+    x = slice(0, 4 * n)
+    plant_jac = (A - bm @ Uy)[x, x]
+    if A_d is None:
+        A_d = _sampled_matrix(fused, t, y, h, scenario.robot, scenario.nominal, discretisation)
+    friction = implicit_friction(scenario.nominal, discretisation)
+    return (np.eye(11 * n) - A_d) / h, plant_jac, friction
+
+
+def _forced(fused, scenario, t, G, h, plant_jac, friction, dd: float = 1e-3) -> np.ndarray:
+    r = _residual(fused, scenario, t, h, plant_jac, friction)
+    rdot = (_residual(fused, scenario, t + dd, h, plant_jac, friction)
+            - _residual(fused, scenario, t - dd, h, plant_jac, friction)) / (2 * dd)
+    x0 = np.linalg.solve(G, r)
+    return x0 - np.linalg.solve(G, np.linalg.solve(G, rdot))
+
+
 def _torque_jacobian(fused: FusedClosedLoop, t: float, y: np.ndarray) -> np.ndarray:
     """∂u/∂y (n, 11n) by central differences (u is smooth; a check needs ~1e-6 relative)."""
     n = fused.n
@@ -272,6 +371,8 @@ def check_design(
     min_damping: float = DEFAULT_MIN_DAMPING,
     period: float | None = None,
     discretisation: str = "semi-implicit",
+    max_error: float | None = None,
+    predict: bool = True,
 ) -> LoopCheck:
     """Linearise the scenario's closed loop at ``points`` times along its reference.
 
@@ -286,6 +387,10 @@ def check_design(
         discretisation: How the sampled controller advances its state (``rate`` only):
             ``"semi-implicit"`` (the default of :class:`~fjrobots.control.realtime.RealTimeDSC`)
             or ``"euler"``.
+        max_error: A bound on the predicted steady RMS tracking error of every joint [rad
+            or m] (:func:`forced_error`, RMS over the times) for the design to pass;
+            ``None`` (default): reported, not required.
+        predict: Compute the predicted error (False: skip it, and ``max_error`` with it).
 
     Raises:
         InvalidParameterError: the models are not Pinocchio models, or a bad option.
@@ -301,17 +406,29 @@ def check_design(
     names = list(scenario.robot.joint_names)
     span = _span(scenario) if period is None else positive_scalar(period, "period")
     times = tuple(float(x) for x in np.linspace(0.0, span, int(points), endpoint=False))
+    if max_error is not None:
+        max_error = positive_scalar(max_error, "max_error")
     modes: list[ModeReport] = []
+    errors = []
     for t in times:
         y = tracking_state(scenario, t)
         if h is None:
-            lam, P = _participation(fused.jac(t, y), n)
+            A = fused.jac(t, y)
+            lam, P = _participation(A, n)
         else:
             A = _sampled_matrix(fused, t, y, h, scenario.robot, scenario.nominal,
                                 discretisation)  # fmt: skip
             mu, P = _participation(A, n)
             lam = np.log(np.where(mu == 0, 1e-300, mu).astype(complex)) / h
         modes.extend(_modes(t, lam, P, n, names))
+        if predict and np.all(lam.real < 0):  # a growing mode has no steady error
+            G, pj, fr = ((-A, None, None) if h is None else
+                         _forced_operator(fused, scenario, t, y, h, discretisation, A_d=A))
+            errors.append(_forced(fused, scenario, t, G, h, pj, fr)[:n])
+    predicted = ()
+    if predict:
+        predicted = (tuple(float(x) for x in np.sqrt(np.mean(np.square(errors), axis=0)))
+                     if len(errors) == len(times) else (float("inf"),) * n)  # fmt: skip
     slowest = max(modes, key=lambda m: m.eigenvalue.real)
     least = min(modes, key=lambda m: m.damping)
     per_joint = [max((m.eigenvalue.real for m in modes if m.joint == j), default=-np.inf)
@@ -320,7 +437,8 @@ def check_design(
     phi = tuple(float(x) for x in np.asarray(scenario.robot.F, float) / m)
     return LoopCheck(slowest, least, float(min_decay), float(min_damping),
                      None if rate is None else float(rate), times, tuple(per_joint), phi,
-                     None if rate is None else discretisation)  # fmt: skip
+                     None if rate is None else discretisation, predicted,
+                     max_error if predict else None, tuple(names))  # fmt: skip
 
 
 def _fused(scenario: Scenario, discretisation: str) -> FusedClosedLoop:
