@@ -17,7 +17,7 @@ from fjrobots.cli import main
 from fjrobots.control.design import DesignParameters, design_gains, joint_scales
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.fused import FusedClosedLoop
-from fjrobots.simulation.linear_check import check_design, tracking_state
+from fjrobots.simulation.linear_check import check_design, forced_error, tracking_state
 from fjrobots.simulation.metrics import rms_over
 from fjrobots.simulation.simulate import build_closed_loop
 from fjrobots.studies.tune import tune
@@ -56,10 +56,32 @@ def _articulated_inertia(M: np.ndarray) -> np.ndarray:
     return out
 
 
+def _rule(p, s, Km, rate=None):
+    """The rule of docs/gain_design.md written out again from the robot's scales (m_j from
+    the Schur complement in the caller), to compare with design_gains."""
+    h = 0.0 if rate is None else 1.0 / rate
+    lam, k2_0, floor = p.bandwidth, p.ratio * p.bandwidth, max(p.min_filter, h)
+    w2 = np.maximum(s.spring_frequency**2, Km / s.inertia)
+    phi = s.friction_rate
+    cap = 0.2 / floor if h == 0 else min(0.2 / floor, p.filter / h)
+    spring = np.minimum(k2_0 * w2 * floor / (p.spring * lam), max(cap, k2_0))
+    k2 = np.maximum.reduce([np.full(len(phi), k2_0), np.sqrt(p.friction_decay * phi / 2.2),
+                            spring])  # fmt: skip
+    tau2 = np.maximum(p.filter / k2, h)
+    b = p.spring * lam * (k2 / k2_0) / w2
+    tau3 = max(float(np.min(np.minimum.reduce([b, 0.2 / k2, tau2]))), floor)
+    fric = np.where(phi > 0, p.friction * k2 / (lam * np.maximum(phi, 1e-300)), np.inf)
+    tau4 = max(float(np.min(np.minimum.reduce([p.filter / k2, fric, 20.0 * b]))), floor)
+    k3 = 2 * lam if h == 0 else float(np.max(np.clip(2 * lam * h * phi / 0.25, 2 * lam,
+                                                     max(2 * lam, 0.5 / h))))  # fmt: skip
+    return k2, tau2, k3, tau3, tau4
+
+
 @pytest.mark.parametrize("name", list(SIX))
 def test_rule_passes_its_check_on_robots_of_every_size(name):
-    """Per joint, the gains are the rule's equations of that joint's own m_j, ω_j, φ_j
-    (docs/gain_design.md), and the design passes its check."""
+    """The gains are the rule's equations of each joint's own m_j, ω_j, φ_j (k2, τ2) and of
+    the most demanding joint's (the motor chain k3, τ3, τ4: one number), written out again
+    here from the Schur-complement inertia; the design passes its check."""
     rigid = SIX[name]()
     robot = _robot(rigid)
     d = design_gains(robot)
@@ -72,50 +94,47 @@ def test_rule_passes_its_check_on_robots_of_every_size(name):
     np.testing.assert_allclose(s.inertia, m, rtol=1e-9)
     # The articulated inertia never exceeds the diagonal of M.
     assert np.all(s.inertia <= s.mass_diagonal[0] * (1 + 1e-12))
-    g = d.gains.for_joints(n)
-    k1, k2_0 = p.bandwidth, p.ratio * p.bandwidth
-    w2 = np.maximum(s.spring_frequency**2, robot.Km / m)
-    assert np.all(g.k2 >= k2_0) and np.all(g.k1 == k1)
-    np.testing.assert_allclose(g.k2 * g.tau2, p.filter, rtol=1e-12)
-    np.testing.assert_allclose(g.D2, min(1.0, 25.0 * m.min()), rtol=1e-9)  # one number
-    for j in range(n):
-        assert p.min_filter <= g.tau3[j] <= max(min(g.tau2[j], 0.2 / g.k2[j]), p.min_filter)
-        if d.limits["tau3"][j] == "spring":
-            want = p.spring * k1 * (g.k2[j] / k2_0) / w2[j]
-            assert g.tau3[j] == pytest.approx(want, rel=1e-9)
-        assert p.min_filter <= g.tau4[j] <= p.filter / g.k2[j] + 1e-15
+    for rate in (None, 1000.0):
+        g = design_gains(robot, rate=rate).gains
+        k2, tau2, k3, tau3, tau4 = _rule(p, s, robot.Km, rate)
+        np.testing.assert_allclose(g.k2, k2, rtol=1e-12)
+        np.testing.assert_allclose(g.tau2, tau2, rtol=1e-12)
+        assert np.ndim(g.tau3) == np.ndim(g.tau4) == np.ndim(g.k3) == 0  # one number
+        assert (g.k3, g.tau3, g.tau4) == pytest.approx((k3, tau3, tau4), rel=1e-12)
+        assert g.k1 == p.bandwidth and g.k4 == 12 * p.bandwidth
+        assert g.D2 == pytest.approx(min(1.0, 25.0 * m.min()), rel=1e-9)  # one number
+    gs = design_gains(robot, rate=1000.0).gains.for_joints(n)
+    # Sampled at 1 kHz: every filter at least one period (forward Euler needs h < 2 τ).
+    assert min(gs.tau2.min(), gs.tau3.min(), gs.tau4.min()) >= 1e-3
     sc = fj.default_scenario(robot, gains=d.gains, warn_limits=False)
     c = check_design(sc, points=3)
     assert c.passed, c.reason()
     assert c.margin > 0.5 and c.least_damped.damping > 0.02
-    # Sampled at 1 kHz: every filter at least one period (forward Euler needs h < 2 τ).
-    gs = design_gains(robot, rate=1000.0).gains.for_joints(n)
-    assert min(gs.tau2.min(), gs.tau3.min(), gs.tau4.min()) >= 1e-3
 
 
-def test_tau3_follows_the_spring_and_tau4_the_friction_per_joint():
-    """Each joint's τ3 follows its own spring (τ3 ∝ 1/ω^2), τ4 and k2 its own friction; the
-    other joints' gains do not move."""
+def test_tau3_follows_the_spring_and_tau4_the_friction():
+    """τ3 follows the stiffest spring (τ3 ∝ 1/ω^2), τ4 and k2 a joint's friction; k2 and τ2
+    of the other joints do not move, the motor chain (τ4) is the same on every joint."""
     rigid = _chain(4, base_mass=4.0, tip_mass=0.4)
     stiff = _robot(rigid)
     stiff = stiff.replace(Km=stiff.Km * 10.0)  # spring-limited τ3 (below 0.2/k2, above 50 µs)
     d1 = design_gains(stiff)
     d4 = design_gains(stiff.replace(Km=stiff.Km / 4.0))
-    both = [j for j in range(4) if d1.limits["tau3"][j] == d4.limits["tau3"][j] == "spring"]
-    assert both  # the springs set τ3 on some joints
-    np.testing.assert_allclose(d4.gains.tau3[both], 4.0 * d1.gains.tau3[both], rtol=1e-9)
-    # Friction on joint 3 only: τ4 = c_F k2 / (k1 F_j / m_j) there, the rest unchanged.
+    assert d1.limits["tau3"][0].startswith("spring") and d4.limits["tau3"] == d1.limits["tau3"]
+    assert d4.gains.tau3 == pytest.approx(4.0 * d1.gains.tau3, rel=1e-9)
+    # Friction on joint 3 only: τ4 = c_F k2 / (k1 F_j / m_j) from there, for every joint.
     m = joint_scales(stiff).inertia
     F = np.zeros(4)
     F[2] = 4000.0 * m[2]  # F/m = 4000 1/s on joint 3
     d = design_gains(stiff.replace(F=F))
-    assert d.limits["tau4"][2] == "friction"
-    assert d.gains.tau4[2] == pytest.approx(0.5 * 200.0 / (10.0 * 4000.0), rel=1e-9)
+    assert d.limits["tau4"] == (f"friction ({rigid.joint_names[2]})",) * 4
+    assert d.gains.tau4 == pytest.approx(0.5 * 200.0 / (10.0 * 4000.0), rel=1e-9)
     others = [0, 1, 3]
-    for k in ("k2", "tau2", "tau3", "tau4"):
-        np.testing.assert_array_equal(getattr(d.gains, k)[others], getattr(d1.gains, k)[others])
+    g, g1 = d.gains.for_joints(4), d1.gains.for_joints(4)
+    for k in ("k2", "tau2"):
+        np.testing.assert_array_equal(getattr(g, k)[others], getattr(g1, k)[others])
     d2 = design_gains(stiff.replace(F=2 * F))
-    assert d2.gains.tau4[2] == pytest.approx(d.gains.tau4[2] / 2, rel=1e-9)
+    assert d2.gains.tau4 == pytest.approx(d.gains.tau4 / 2, rel=1e-9)
     # Friction-dominated (φ = 1e6 1/s): k2 = sqrt(σ_F φ / 2.2) on that joint makes the slow
     # mode 2.2 k2^2 / φ = σ_F = 2 1/s (measured on soft springs; these are stiff, where the
     # mode is faster): the design's slowest mode decays faster than with k2 = 200.
@@ -124,17 +143,17 @@ def test_tau3_follows_the_spring_and_tau4_the_friction_per_joint():
     d3 = design_gains(heavy)
     assert d3.limits["k2"][2] == "friction"
     assert d3.gains.k2[2] == pytest.approx(np.sqrt(2.0 * 1e6 / 2.2), rel=1e-9)
-    np.testing.assert_array_equal(d3.gains.k2[others], d1.gains.k2[others])
+    np.testing.assert_array_equal(d3.gains.k2[others], g1.k2[others])
     sc = fj.default_scenario(heavy, gains=d3.gains, warn_limits=False)
     assert check_design(sc, points=2).margin >= 1.5
     slow = check_design(sc.replace(gains=d3.gains.replace(k2=200.0, tau2=0.01)), points=2)
     assert slow.slowest.joint == 2 and slow.margin < 1.0
 
 
-def test_sampled_friction_raises_k3_on_that_joint_only():
-    """At 1 kHz a joint with h φ = 1.3 gets k3 = 2 λ h φ / 0.25 (the ideal loop keeps 2 λ);
-    with springs stiff enough for the mode to show (ω ≈ 63 rad/s), the sampled check's
-    slowest mode, on that joint, is faster than with k3 = 2 λ."""
+def test_sampled_friction_raises_k3():
+    """At 1 kHz a joint with h φ = 1.3 sets k3 = 2 λ h φ / 0.25 (for the whole motor chain;
+    the ideal loop keeps 2 λ); with springs stiff enough for the mode to show (ω ≈ 63
+    rad/s), the sampled check's slowest mode, on that joint, is faster than with k3 = 2 λ."""
     rigid = _chain(4, base_mass=4.0, tip_mass=0.4)
     robot = _robot(rigid)
     robot = robot.replace(Km=robot.Km * 10.0)
@@ -143,15 +162,89 @@ def test_sampled_friction_raises_k3_on_that_joint_only():
     F[3] = 1300.0 * m[3]
     robot = robot.replace(F=F)
     d = design_gains(robot, rate=1000.0)
-    assert d.gains.k3[3] == pytest.approx(20.0 * 1.3 / 0.25, rel=1e-9)
-    np.testing.assert_array_equal(d.gains.k3[:3], 20.0)
-    assert d.limits["k3"] == ("ratio", "ratio", "ratio", "sampled friction")
-    np.testing.assert_array_equal(design_gains(robot).gains.k3, 20.0)
+    assert d.gains.k3 == pytest.approx(20.0 * 1.3 / 0.25, rel=1e-9)
+    assert d.limits["k3"] == (f"sampled friction ({rigid.joint_names[3]})",) * 4
+    assert design_gains(robot).gains.k3 == 20.0
     sc = fj.default_scenario(robot, gains=d.gains, warn_limits=False)
     fast = check_design(sc, rate=1000.0, points=3)
     slow = check_design(sc.replace(gains=d.gains.replace(k3=20.0)), rate=1000.0, points=3)
     assert fast.passed and slow.slowest.joint == 3
     assert fast.margin > 2.0 * slow.margin
+
+
+def test_one_motor_chain_for_every_joint_keeps_a_coupled_chain_stable(tmp_path):
+    """Why the motor chain is one number: a 12-link chain with stiff springs (Km = 2000
+    N m/rad, light links between heavy ones, k2 raised up to 4000 on the light ones) under
+    the rule passes its check; the same gains with each joint's own τ4 (the minimum of that
+    joint's terms, as a per-joint rule would give) have a mode growing at ~3e3 1/s: the
+    joints' motor chains lag differently, and M^-1 diag(H_j) M couples them."""
+    urdf = fj.model.write_serial_chain_urdf(tmp_path / "c.urdf", 12)
+    robot = fj.load_robot(urdf, J=0.05, B=1.0, Km=2000.0)
+    sc = fj.default_scenario(robot, t_final=0.2, warn_limits=False)
+    d = design_gains(robot)
+    s, p, g = d.scales, d.parameters, d.gains
+    w2 = np.maximum(s.spring_frequency**2, robot.Km / s.inertia)
+    b = p.spring * p.bandwidth * (g.k2 / (p.ratio * p.bandwidth)) / w2
+    own = np.maximum(np.minimum(p.filter / g.k2, 20.0 * b), p.min_filter)
+    assert np.ptp(own) > 0 and np.min(own) == g.tau4
+    ok = check_design(sc.replace(gains=g), points=3)
+    mixed = check_design(sc.replace(gains=g.replace(tau4=own)), points=3)
+    assert ok.passed, ok.reason()
+    assert mixed.margin < -100.0
+
+
+def _light_tip_arm(tmp_path):
+    """Issue 10's 7-joint arm (0.17 kg tip) with URDF-like damping F = 2 N m s/rad on its
+    last joint and the F-aware default J, B, Km (as benchmarks/all_robots.py loads it)."""
+    urdf = fj.model.write_serial_chain_urdf(tmp_path / "c7.urdf", 7, base_mass=4.0,
+                                            tip_mass=0.17)  # fmt: skip
+    return fj.load_robot(urdf, F=[0.0] * 6 + [2.0])
+
+
+def _rms(x):
+    return np.sqrt(np.mean(np.square(x), axis=0))
+
+
+@pytest.mark.parametrize("case", ["ideal", "1 kHz"])
+def test_forced_error_predicts_the_simulated_steady_error(case, tmp_path):
+    """The check's predicted steady error (the loop's forced response to the residual of
+    exact tracking) against the simulation, past the start-up transient (t in [2, 3] s;
+    the slowest mode decays at 5 1/s): the issue's light-tip arm with F = 2 N m s/rad on
+    its last joint in the ideal loop (its error is that joint's friction through the motor
+    chain's lag), a chain of tiny links at 1 kHz (the filters at one period and the held
+    torque). Dropping the sampled residual's plant step or its held torque fails it."""
+    if case == "ideal":
+        robot, rate, tol = _light_tip_arm(tmp_path), None, 0.05
+    else:
+        rigid = _chain(9, link_length=0.05, base_mass=0.3, tip_mass=0.02, base_radius=0.01)
+        robot, rate, tol = _robot(rigid), 1000.0, 0.2
+    sc = fj.default_scenario(robot, t_final=3.0, warn_limits=False)
+    sc = sc.replace(gains=design_gains(robot, reference=sc.reference, rate=rate).gains)
+    r = fj.simulate(sc) if rate is None else fj.simulate_sampled(sc, fj.RealisticLoop(rate=rate))
+    ts = np.arange(2.0, 3.0001, 0.125)
+    k = [int(np.argmin(np.abs(r.t - t))) for t in ts]
+    sim = (r.q - r.q_d)[k]
+    pred = np.array([forced_error(sc, t, rate=rate)[: robot.n] for t in ts])
+    j = int(np.argmax(_rms(sim)))
+    assert _rms(sim)[j] > 5e-4  # an error worth predicting
+    assert _rms(pred - sim)[j] < tol * _rms(sim)[j], (_rms(pred)[j], _rms(sim)[j])
+    assert np.all(_rms(pred - sim) < 0.3 * _rms(sim)[j])
+
+
+def test_check_refuses_a_design_predicted_to_track_badly(tmp_path):
+    """The light-tip arm with F = 2 on its last joint: stable (margin 5 1/s) but it tracks
+    to ~1.3e-3 rad RMS under the rule (1e-2 under the old one-number rule): the check passes
+    it on stability, and refuses it, naming the worst joint, with max_error = 1e-3."""
+    robot = _light_tip_arm(tmp_path)
+    sc = fj.default_scenario(robot, warn_limits=False)
+    c = check_design(sc, points=8)
+    assert c.passed and c.margin > 4.0
+    assert 1e-3 < c.predicted_rms < 3e-3
+    worst = robot.joint_names[int(np.argmax(c.predicted_error))]
+    bad = check_design(sc, points=8, max_error=1e-3)
+    assert not bad.passed and repr(worst) in bad.reason() and "predicted" in bad.reason()
+    assert check_design(sc, points=8, max_error=1e-2).passed
+    assert bad.as_dict()["predicted_rms"] == pytest.approx(c.predicted_rms)
 
 
 def test_paper_preset_keeps_the_paper_gains():

@@ -403,19 +403,31 @@ def test_paper_urdf_generic_and_paper_path_simulate_identically():
 
 @pytest.mark.parametrize("n", [12, 25])
 def test_synthetic_chain_simulates_briefly(tmp_path, n):
-    """Loads and runs 0.2 s with the paper's gains (tracking them is not the point here;
-    the flexible-joint parameters are stiff enough for those gains to stay bounded)."""
+    """Loads and runs 0.2 s with the default design (tracking is not the point here).
+
+    12 links: bounded. 25 links with these stiff springs (Km = 2000 N m/rad on links down to
+    4e-5 kg m^2, ω_j up to 7450 rad/s): the design's start-up transient (the observer
+    starting at zero velocity while the reference moves, with k2 raised on the light links)
+    grows, which the frozen-time check cannot see; the run must then end as "diverged", not
+    silently, and the check with the issue's accuracy bound refuses the design (its
+    predicted steady error is ~2e-2 rad)."""
     from fjrobots import IntegratorOptions, simulate
     from fjrobots.simulation.defaults import default_scenario
+    from fjrobots.simulation.linear_check import check_design
 
     robot = load_robot(write_serial_chain_urdf(tmp_path / "c.urdf", n), J=0.05, B=1.0, Km=2000.0)
     s = default_scenario(robot, t_final=0.2,
                          integrator=IntegratorOptions(method="RK45", rtol=1e-4, atol=1e-6))
-    r = simulate(s)
-    assert r.success and r.t[-1] == pytest.approx(0.2)
+    r = simulate(s, throw=False)
     assert r.q.shape == (r.t.size, n)
-    assert all(np.all(np.isfinite(getattr(r, k))) for k in ("q", "v", "qm", "vm", "u"))
-    assert np.abs(r.q - r.q_d).max() < 0.5  # bounded, not diverged
+    if n == 12:
+        assert r.success and r.t[-1] == pytest.approx(0.2)
+        assert all(np.all(np.isfinite(getattr(r, k))) for k in ("q", "v", "qm", "vm", "u"))
+        assert np.abs(r.q - r.q_d).max() < 0.5  # bounded, not diverged
+        return
+    assert r.success or (r.status == "diverged" and r.divergence["variable"])
+    c = check_design(s, points=3, max_error=1e-3)
+    assert not c.passed and "predicted steady tracking error" in c.reason()
 
 
 @pytest.mark.parametrize(

@@ -135,9 +135,9 @@ def format_design(r: dict) -> str:
         d, c = part["design"], part["check"]
         where = "ideal loop" if key == "ideal" else f"sampled at {d['rate']:g} Hz"
         g = d["gains"]
-        lims = "; ".join(f"{k} set by " + ", ".join(
+        lims = "; ".join(f"{k} set by " + (whys[0] if len(set(whys)) == 1 else ", ".join(
             f"{why} ({whys.count(why)} joint{'s' if whys.count(why) > 1 else ''})"
-            for why in dict.fromkeys(whys)) for k, whys in d["limits"].items())  # fmt: skip
+            for why in dict.fromkeys(whys))) for k, whys in d["limits"].items())  # fmt: skip
         lines.append(f"  {where}: k1..k4 = {_gain_text(g['k1'])}, {_gain_text(g['k2'])}, "
                      f"{_gain_text(g['k3'])}, {_gain_text(g['k4'])} 1/s; τ2, τ3, τ4 = "
                      f"{_gain_text(g['tau2'], '.3g')}, {_gain_text(g['tau3'], '.3g')}, "
@@ -149,6 +149,11 @@ def format_design(r: dict) -> str:
                      f"1/s (joint {s['joint_name']}, {s['block']}), least damping ζ = "
                      f"{z['damping']:.3g} (joint {z['joint_name']}, {z['block']}): "
                      + ("passes" if c["passed"] else "FAILS: " + c["reason"]))  # fmt: skip
+        if c.get("predicted_error"):
+            e = c["predicted_error"]
+            j = int(np.argmax(e))
+            lines.append(f"    predicted steady tracking error (forced response, RMS over the "
+                         f"frozen times): largest {e[j]:.3g} on {sc['joint_names'][j]}")  # fmt: skip
     lines.append("  (frozen-time eigenvalues are a screen, not a proof, for this time-varying "
                  "loop: benchmarks/check_vs_simulation.py)")  # fmt: skip
     return "\n".join(lines)
@@ -168,6 +173,7 @@ def _per_joint_lines(g: dict, joint_names, limits: dict) -> list[str]:
     keys = [k for k, v in g.items() if np.ndim(v) == 1 and np.ptp(v) > 0]
     if not keys:
         return []
+    limits = {k: w for k, w in limits.items() if len(set(w)) > 1}  # the per-joint ones
     lines = ["    per joint: " + f"{'joint':<24}" + "".join(f"{k:>10}" for k in keys)
              + "  set by (" + ", ".join(limits) + ")"]  # fmt: skip
     for j, name in enumerate(joint_names):

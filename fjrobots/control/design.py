@@ -7,19 +7,26 @@ The rule (written out with its reasons in ``docs/gain_design.md``): with λ = ``
     ω̄_j² = max(ω_j², Km_j / m_j)                                      (the stiffest spring)
     k1 = λ,  k4 = 12 λ                                                 (the cascade)
     k2_j = max(ρ λ, sqrt(σ_F φ_j / 2.2), min(ρ ω̄_j² τ_min / θ3, k2_cap))  (friction, spring)
-    k3_j = 2 λ max(1, h φ_j / ψ_F)   (at most 1/(2h))                  (sampled friction)
     τ2_j = max(c / k2_j, h)                                            (k2 τ2 = c < 4)
     b_j  = θ3 λ (k2_j / (ρ λ)) / ω̄_j²                                  (the spring's budget)
-    τ3_j = max(min(b_j,  0.2 / k2_j,  τ2_j), τ_min)                     (spring, filter chain)
-    τ4_j = max(min(c / k2_j,  c_F k2_j / (λ φ_j),  20 b_j), τ_min)     (friction, spring)
+
+and for the motor chain, one number for every joint (the most demanding joint's):
+
+    k3 = max_j 2 λ max(1, h φ_j / ψ_F)   (at most 1/(2h))              (sampled friction)
+    τ3 = max(min_j min(b_j,  0.2 / k2_j,  τ2_j), τ_min)                 (spring, filter chain)
+    τ4 = max(min_j min(c / k2_j,  c_F k2_j / (λ φ_j),  20 b_j), τ_min) (friction, spring)
     l1 = 25, l2 = 20, D1 = D3 = 5, D4 = 1,  D2 = min(1, l1 min_j m_j)  (observer)
 
-with k2_cap = min(0.2 / τ_min, 2 ρ λ) (and <= c / h in a sampled loop), where, per joint j and along the
-reference q_d(t): m_j = min_t 1 / (M(q_d)^-1)_jj is the inertia joint j moves (its
-articulated inertia, <= M_jj), ω_j the locked-rotor modal frequency carried most by joint j
-(max over the reference), φ_j = F_j / m_j the rate at which the link's own friction stops it.
-Each joint's gains follow from its own scales; the term that set k2, k3, τ3 and τ4 on each
-joint is reported. J and B do not appear: the law (31)-(32) cancels them exactly (u = J(...)
+with k2_cap = 0.2 / τ_min (so that τ3 <= 0.2 / k2 holds at the floor; and <= c / h in a
+sampled loop), where, per joint j and along the reference q_d(t): m_j = min_t 1 / (M(q_d)^-1)_jj
+is the inertia joint j moves (its articulated inertia, <= M_jj), ω_j the locked-rotor modal
+frequency carried most by joint j (max over the reference), φ_j = F_j / m_j the rate at which
+the link's own friction stops it. k2 and τ2 act before the mass matrix (the law's
+acceleration demand a_c, multiplied by M), so each joint's may follow its own scales; the
+motor chain delivers the torque M a_c through the springs, joint by joint, and a different
+lag per joint would turn into M^-1 diag(H_j) M a_c, coupled through M (docs). The term (and,
+for the motor chain, the joint) that set k2, k3, τ3 and τ4 is reported. J and B do not
+appear: the law (31)-(32) cancels them exactly (u = J(...)
 + B v̂m + Km (qm - q)), so the motor loop's rates k3, k4 are the same on any motor; J sets the
 torque (the start-up spike grows like J k1 / τ^2), not the stability.
 
@@ -285,15 +292,32 @@ def design_gains(
     budget = p.spring * k1 * (k2 / (p.ratio * k1)) / np.where(w2 > 0, w2, np.nan)
     budget = np.where(w2 > 0, budget, np.inf)  # θ3 k1 (k2_j / k2_0) / ω_j^2
     tau2 = np.maximum(p.filter / k2, h)
-    tau3, why3 = _pick([(budget, "spring"), (0.2 / k2, "k2"), (tau2, "tau2")], floor, h, p)
+    tau3, why3 = _pick([(budget, "spring"), (_K2_TAU3 / k2, "k2"), (tau2, "tau2")], floor, h, p)
     fric = np.where(phi > 0, p.friction * k2 / (k1 * np.where(phi > 0, phi, 1.0)), np.inf)
     tau4, why4 = _pick([(p.filter / k2, "k2"), (fric, "friction"),
                         (_TAU4_SPRING * budget, "spring")], floor, h, p)  # fmt: skip
+    # The motor chain (k3, τ3, τ4) is one number for every joint, the most demanding joint's:
+    # it delivers the torque demand M a_c through the springs with a transfer function H_j
+    # per joint, and the links then accelerate by M^-1 diag(H_j) M a_c, which is a_c
+    # filtered joint by joint only if every H_j is the same (docs/gain_design.md).
+    k3, why3k = _uniform(k3, why3k, s.joint_names, np.argmax)
+    tau3, why3 = _uniform(tau3, why3, s.joint_names, np.argmin)
+    tau4, why4 = _uniform(tau4, why4, s.joint_names, np.argmin)
+    if np.ptp(k2) == 0:  # one number where every joint's is the same
+        k2, tau2 = float(k2[0]), float(tau2[0])
     D2 = min(1.0, _OBSERVER["l1"] * float(s.inertia.min()))  # one number: see below
     gains = Gains(**_OBSERVER, D2=D2, k1=k1, k2=k2, k3=k3, k4=12.0 * k1,
                   tau2=tau2, tau3=tau3, tau4=tau4)  # fmt: skip
     limits = {"k2": why2, "k3": why3k, "tau3": why3, "tau4": why4}
     return GainDesign(gains, p, s, None if rate is None else float(rate), limits)
+
+
+def _uniform(values, why, names, pick):
+    """One number for every joint: the entry ``pick`` (argmax/argmin) chooses, and, for each
+    joint, the term that set it with the joint it came from (``"spring (joint7)"``)."""
+    j = int(pick(values))
+    term = why[j] if why[j] == "ratio" else f"{why[j]} ({names[j]})"
+    return float(values[j]), (term,) * len(names)
 
 
 def spring_frequency_squared(s: JointScales) -> np.ndarray:
@@ -306,12 +330,10 @@ def spring_frequency_squared(s: JointScales) -> np.ndarray:
 def _velocity_gains(p: DesignParameters, phi, w2, floor: float, h: float):
     """k2_j (n,) and the term that set it: the cascade's ρ λ, the friction-dominated slow mode
     (k2 >= sqrt(σ_F φ_j / 2.2)), or a spring too stiff for τ3 at its floor (k2 raised by the
-    factor the floor takes from τ3's accuracy term, at most to 0.2 / floor, c / h and
-    :data:`_MAX_SPRING_RAISE` ρ λ)."""
+    factor the floor takes from τ3's accuracy term, at most to 0.2 / floor and c / h)."""
     k2_0 = p.ratio * p.bandwidth
     friction = np.sqrt(p.friction_decay * phi / _SLOW_FRICTION_MODE)
-    cap = 0.2 / floor if h == 0 else min(0.2 / floor, p.filter / h)
-    cap = min(cap, _MAX_SPRING_RAISE * k2_0)
+    cap = _K2_TAU3 / floor if h == 0 else min(_K2_TAU3 / floor, p.filter / h)
     spring = np.minimum(k2_0 * w2 * floor / (p.spring * p.bandwidth), max(cap, k2_0))
     k2 = np.maximum.reduce([np.full_like(phi, k2_0), friction, spring])
     why = tuple("friction" if f >= k and f > k2_0 else "spring" if k > k2_0 else "ratio"
@@ -332,17 +354,13 @@ def _motor_gains(p: DesignParameters, phi, h: float):
     return k3, tuple("sampled friction" if k > k3_0 else "ratio" for k in k3)
 
 
-#: The spring term may raise k2_j to at most this many times ρ λ. Measured with the check on a
-#: 12-link chain with Km = 2000 N m/rad (light links between heavy ones, ω_j up to 4600
-#: rad/s): uncapped (k2 up to 4000) its observer goes unstable (Re λ = +3.2e3 1/s), capped at
-#: 8 ρ λ +1.1, at 4 ρ λ +0.88, at 2 ρ λ it passes (-2.7 1/s; -2.0 with no raise). At 2 ρ λ
-#: the ideal loop's RMS error over [5, 10] s is 8.1e-4 rad on the xArm7 (4.3e-4 uncapped),
-#: 5.5e-4 on hextilt (4.4e-4), 3.9e-4 on z1 (unchanged).
-_MAX_SPRING_RAISE = 2.0
+#: τ3 <= this / k2_j: a slower x3f inside the k2 loop loses stability (k2 = 400 and τ3 = 4 ms
+#: fail the check at any ω); it also caps the spring term's raise of k2 at 0.2 / τ_min.
+_K2_TAU3 = 0.2
 
-#: τ4_j <= this times the spring budget b_j (x4f, one loop further from the link than x3f,
-#: gets 20 times x3f's budget). Measured, ideal loop, RMS over [5, 10] s: xArm7 8.1e-4 rad
-#: with the term, 1.44e-3 without; hextilt 5.5e-4 against 1.40e-3.
+#: τ4 <= this times the spring budget b_j (x4f, one loop further from the link than x3f,
+#: gets 20 times x3f's budget). Predicted by the check, ideal loop (steady RMS): z1 2.6e-4
+#: rad with the term, 7.9e-4 without; xArm7 2.7e-4 against 3.0e-4.
 _TAU4_SPRING = 20.0
 
 #: ψ_F in k3_j = 2 λ h φ_j / ψ_F: measured with the sampled check on z1's last joint

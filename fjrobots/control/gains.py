@@ -69,15 +69,16 @@ class Gains:
     tau4: Gain
 
     def __post_init__(self) -> None:
-        sizes = set()
+        sizes: dict[int, list[str]] = {}
         for f in dataclasses.fields(self):
             value = _gain(getattr(self, f.name), f.name)
             object.__setattr__(self, f.name, value)
             if isinstance(value, np.ndarray):
-                sizes.add(value.size)
+                sizes.setdefault(value.size, []).append(f.name)
         if len(sizes) > 1:
+            which = ", ".join(f"{'/'.join(v)}: {k}" for k, v in sorted(sizes.items()))
             raise InvalidParameterError(
-                f"the per-joint gains have different lengths {sorted(sizes)}; give each one "
+                f"the per-joint gains have different lengths ({which}); give each one "
                 "number or a list of one number per joint.")  # fmt: skip
 
     @property
