@@ -8,9 +8,9 @@ B. the UR5 with the default design, the x2f filter's k2 τ2 from 1 to 50 (ideal 
 C. a 7-joint chain with a light last link and URDF-like damping 2 N m s/rad on it (issue 10),
    τ4 around the friction limit (ideal loop).
 
-Simulation verdict over ``--t-final`` s (default 4): "diverged" (stopped), "grows" (the largest
-tracking error over the last 0.5 s is over twice that over [T/2 - 0.5, T/2]) or the RMS error
-over the second half. The check passes when every frozen mode decays faster than 0.5 1/s with
+Simulation verdict over ``--t-final`` s (default 15): "diverged" (stopped), "grows" (the
+largest tracking error over the last period of the reference is over twice that over the
+period before) or the RMS error over the second half. The check passes when every frozen mode decays faster than 0.5 1/s with
 damping >= 0.02; "agree" means: the check passes exactly when the run neither diverges nor
 grows (the check screens stability; how accurate a stable design is, is the RMS column).
 Writes benchmarks/results/check_vs_simulation.md::
@@ -21,6 +21,7 @@ Writes benchmarks/results/check_vs_simulation.md::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import tempfile
 import warnings
@@ -36,12 +37,17 @@ from fjrobots.simulation.metrics import rms_over
 HERE = Path(__file__).resolve().parent
 
 
+#: The default reference's period [s] (ω = 1 rad/s): growth is judged period against period,
+#: so that a periodic error is not called growing for rising within one period.
+PERIOD = 2 * np.pi
+
+
 def verdict(r, T: float) -> tuple[str, bool]:
     if not r.success or r.t[-1] < T - 1e-9:
         return "diverged", False
     e = np.abs(r.q - r.q_d).max(axis=1)
-    late = e[r.t > T - 0.5].max()
-    mid = e[(r.t > T / 2 - 0.5) & (r.t <= T / 2)].max()
+    late = e[r.t > T - PERIOD].max()
+    mid = e[(r.t > T - 2 * PERIOD) & (r.t <= T - PERIOD)].max()
     if not np.isfinite(late) or late > 2 * mid:
         return f"grows ({mid:.2g} -> {late:.2g})", False
     rms = float(np.max(rms_over(r.t, r.q - r.q_d, T / 2, T)))
@@ -69,15 +75,21 @@ def cases(T: float):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--t-final", type=float, default=4.0)
+    ap.add_argument("--t-final", type=float, default=15.0,
+                    help="horizon [s], at least 2 periods of the reference past the start")
     args = ap.parse_args(argv)
     T = args.t_final
+    if T < 2 * PERIOD + 1.0:
+        ap.error(f"--t-final must be at least {2 * PERIOD + 1:.3g} s (two periods and the start)")
     warnings.simplefilter("ignore")
-    lines = ["| family | design | check margin 1/s | least ζ | check | simulation | agree |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| family | design | check margin 1/s | least ζ | check | predicted RMS | simulation "
+             "| agree |", "|---|---|---|---|---|---|---|---|"]
     agree = total = 0
     for fam, label, sc, rate in cases(T):
         c = check_design(sc, rate=rate)
+        # the verdict's own growth test below; the run's (4 segments of [T/2, T]) would call a
+        # periodic error rising over a quarter of the reference's period growing
+        sc = sc.replace(integrator=dataclasses.replace(sc.integrator, growth_check=False))
         r = (fj.simulate(sc, throw=False) if rate is None
              else fj.simulate_sampled(sc, fj.RealisticLoop(rate=rate), throw=False))  # fmt: skip
         text, ok = verdict(r, T)
@@ -85,7 +97,8 @@ def main(argv=None) -> int:
         agree += same
         total += 1
         row = (f"| {fam} | {label} | {c.margin:.3g} | {c.least_damped.damping:.3g} | "
-               f"{'pass' if c.passed else 'refuse'} | {text} | {'yes' if same else 'NO'} |")
+               f"{'pass' if c.passed else 'refuse'} | {c.predicted_rms:.2e} | {text} | "
+               f"{'yes' if same else 'NO'} |")
         print(row, flush=True)
         lines.append(row)
     lines.append(f"\n{agree} of {total} verdicts agree (horizon {T:g} s).")

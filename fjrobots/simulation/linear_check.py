@@ -23,6 +23,12 @@ mode (participation factors |ψ_k φ_k| of left and right eigenvectors, summed o
 states of each joint). A design passes if every frozen-time eigenvalue has
 Re λ <= -``min_decay`` and ζ >= ``min_damping``.
 
+Also reported: each joint's predicted steady tracking error (:func:`forced_error`), the
+loop's forced response to the residual of exact tracking (the filters' lag, the held torque),
+RMS over the times. A stable loop can track badly (the issue's light-tip arm with F = 2 on its
+last joint: margin 5 1/s, 1e-2 rad); ``max_error`` makes the prediction part of passing.
+:func:`require_passing` (what ``fjrobots simulate`` runs) refuses on stability only.
+
 Frozen-time eigenvalues are **not a proof**: the loop is time-varying (M(q(t)), C(q, q̇)),
 a loop whose every frozen linearisation is stable can still diverge, and the linearisation
 says nothing about the start-up transient far from the reference. It is a necessary-looking
@@ -525,7 +531,8 @@ def require_passing(scenario: Scenario, *, rate: float | None = None,
 
     if not supports_fused(build_closed_loop(scenario)):
         return None
-    check = check_design(scenario, rate=rate, discretisation=discretisation)
+    check = check_design(scenario, rate=rate, discretisation=discretisation,
+                         predict=False)  # refuses on stability only (module doc)
     if not check.passed:
         raise InvalidParameterError(f"the gains fail the pre-run check: {check.reason()}. "
                                     "Run anyway with --force.")  # fmt: skip

@@ -97,7 +97,7 @@ def evaluate(scenario: Scenario, parameters: DesignParameters, rate: float | Non
     except FJRobotsError as e:
         return Trial(parameters, None, False, math.nan, math.inf, f"design refused: {e}")
     s = scenario.replace(gains=g)
-    c = check_design(s, rate=rate)
+    c = check_design(s, rate=rate, predict=False)  # the simulation measures the error
     if not c.passed:
         return Trial(parameters, g, False, c.margin, math.inf, c.reason())
     with warnings.catch_warnings():
