@@ -82,8 +82,9 @@ def main(argv=None) -> int:
     if T < 2 * PERIOD + 1.0:
         ap.error(f"--t-final must be at least {2 * PERIOD + 1:.3g} s (two periods and the start)")
     warnings.simplefilter("ignore")
-    lines = ["| family | design | check margin 1/s | least ζ | check | predicted RMS | simulation "
-             "| agree |", "|---|---|---|---|---|---|---|---|"]
+    head = ("| family | design | check margin 1/s | least ζ | check | predicted RMS | simulation "
+            "| agree |")
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
     agree = total = 0
     for fam, label, sc, rate in cases(T):
         c = check_design(sc, rate=rate)

@@ -283,7 +283,7 @@ def design_gains(
     h = 0.0 if rate is None else 1.0 / positive_scalar(rate, "rate")
     if h > 0:
         _check_rate(p, h, reference, robot)
-    k1, k3_0 = p.bandwidth, 2.0 * p.bandwidth
+    k1 = p.bandwidth
     floor = max(p.min_filter, h)
     w2 = spring_frequency_squared(s)
     phi = s.friction_rate
