@@ -316,6 +316,25 @@ def test_cli_simulate_refuses_unless_forced(tmp_path, capsys):
     assert main([*args, "--force"]) == 0
 
 
+def test_cli_simulate_max_error_refuses_a_design_predicted_to_track_badly(tmp_path, capsys):
+    """--max-error makes the predicted steady error part of the pre-run check: the light-tip
+    arm with F = 2 (stable; predicted ~1.5e-3 rad) is refused at 1e-3 in one line naming the
+    joint, runs at 1e-2 and without the option; a bound <= 0 is bad input."""
+    urdf = fj.model.write_serial_chain_urdf(tmp_path / "c7.urdf", 7, base_mass=4.0,
+                                            tip_mass=0.17)  # fmt: skip
+    toml = tmp_path / "arm.toml"
+    toml.write_text(f'[robot]\nsource = "{urdf}"\nF = [0, 0, 0, 0, 0, 0, 2.0]\n')
+    args = ["simulate", str(toml), "--t-final", "0.05", "--no-figures", "--no-html", "--quiet"]
+    assert main([*args, "--max-error", "1e-3", "--out", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "predicted steady tracking error" in err and "joint" in err
+    assert not (tmp_path / "a").exists()
+    assert main([*args, "--max-error", "1e-2", "--out", str(tmp_path / "b")]) == 0
+    assert main([*args, "--out", str(tmp_path / "c")]) == 0
+    assert main([*args, "--max-error", "0", "--out", str(tmp_path / "d")]) == 2
+    assert "max_error" in capsys.readouterr().err
+
+
 def test_bad_input_rate_too_slow(capsys):
     robot = _robot(_robots.ur5())
     with pytest.raises(InvalidParameterError, match="too slow for any design"):

@@ -69,6 +69,9 @@ def register(sub) -> None:
     add_adaptation_options(p)
     p.add_argument("--force", action="store_true",
                    help="run even if the gains fail the pre-run linearised check")
+    p.add_argument("--max-error", type=float, default=None, metavar="RAD",
+                   help="also refuse (before the run) gains whose predicted steady tracking "
+                   "error exceeds this RMS on some joint [rad or m] (default: stability only)")
     p.set_defaults(func=run)
 
 
@@ -127,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
             "add --controller dsc-adaptive or drop them."
         )
     if controller == "dsc":
-        _check_before_run(scenario, args.force, None if loop is None else loop.rate)
+        _check_before_run(scenario, args.force, None if loop is None else loop.rate,
+                          max_error=args.max_error)
     figures = figures and not args.no_figures
     with figure_pool(figures) as pool:
         with phase(args, "simulation"):
@@ -167,13 +171,15 @@ def _ideal(scenario, *, progress: bool):
     return result
 
 
-def _check_before_run(scenario, force: bool, rate: float | None = None) -> None:
+def _check_before_run(scenario, force: bool, rate: float | None = None, *,
+                      max_error: float | None = None) -> None:
     """Refuse gains whose linearised loop fails :func:`~fjrobots.simulation.linear_check.
-    check_design` (one line naming the joint and the fix), unless ``--force``."""
+    check_design` (one line naming the joint and the fix; with ``max_error`` also a predicted
+    steady error above it), unless ``--force``."""
     from fjrobots.simulation.linear_check import require_passing
 
     try:
-        require_passing(scenario, rate=rate)
+        require_passing(scenario, rate=rate, max_error=max_error)
     except InvalidParameterError as e:
         if not force:
             raise

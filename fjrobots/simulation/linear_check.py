@@ -27,7 +27,8 @@ Also reported: each joint's predicted steady tracking error (:func:`forced_error
 loop's forced response to the residual of exact tracking (the filters' lag, the held torque),
 RMS over the times. A stable loop can track badly (the issue's light-tip arm with F = 2 on its
 last joint: margin 5 1/s, 1e-2 rad); ``max_error`` makes the prediction part of passing.
-:func:`require_passing` (what ``fjrobots simulate`` runs) refuses on stability only.
+:func:`require_passing` (what ``fjrobots simulate`` runs) refuses on stability only unless
+given ``max_error`` (``--max-error``).
 
 Frozen-time eigenvalues are **not a proof**: the loop is time-varying (M(q(t)), C(q, q̇)),
 a loop whose every frozen linearisation is stable can still diverge, and the linearisation
@@ -519,20 +520,25 @@ def _modes(t, lam, P, n, names) -> list[ModeReport]:
 
 
 def require_passing(scenario: Scenario, *, rate: float | None = None,
-                    discretisation: str = "semi-implicit") -> LoopCheck | None:
+                    discretisation: str = "semi-implicit",
+                    max_error: float | None = None) -> LoopCheck | None:
     """Run :func:`check_design` (``rate``, ``discretisation``) and raise if the design fails.
+
+    ``max_error`` [rad or m]: also refuse a predicted steady RMS error above it on some joint
+    (default ``None``: stability only, and the prediction is not computed).
 
     Returns the check, or ``None`` where it cannot run (models that are not Pinocchio's).
 
     Raises:
-        InvalidParameterError: one sentence naming the joint, the mode and what to change.
+        InvalidParameterError: one sentence naming the joint, the mode (or the predicted
+            error) and what to change.
     """
     from fjrobots.simulation.simulate import build_closed_loop
 
     if not supports_fused(build_closed_loop(scenario)):
         return None
     check = check_design(scenario, rate=rate, discretisation=discretisation,
-                         predict=False)  # refuses on stability only (module doc)
+                         max_error=max_error, predict=max_error is not None)  # fmt: skip
     if not check.passed:
         raise InvalidParameterError(f"the gains fail the pre-run check: {check.reason()}. "
                                     "Run anyway with --force.")  # fmt: skip
