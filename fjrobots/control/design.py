@@ -154,7 +154,9 @@ class GainDesign:
         rate: The control rate designed for [Hz], or ``None`` (ideal loop).
         limits: For k2, k3, τ3 and τ4: per joint (a tuple of n names), which term of the rule
             set it (``"ratio"``, ``"spring"``, ``"friction"``, ``"sampled friction"``,
-            ``"k2"``, ``"tau2"``, ``"floor"``, ``"rate"``).
+            ``"k2"``, ``"tau2"``, ``"floor"``, ``"rate"``); for the motor chain (k3, τ3, τ4,
+            one number) the same entry on every joint, with the joint it came from
+            (``"spring (joint7)"``).
     """
 
     gains: Gains
@@ -263,7 +265,8 @@ def design_gains(
 ) -> GainDesign:
     """The gains of the rule for ``robot`` along ``reference`` (default: its default one).
 
-    k2, k3, τ2, τ3, τ4 are per joint (arrays (n,)), from each joint's own ω_j, φ_j, m_j;
+    k2 and τ2 are per joint (arrays (n,), from each joint's own ω_j, φ_j, m_j; one number
+    where they come out equal); the motor chain k3, τ3, τ4 is the most demanding joint's, and
     k1, k4 and the observer gains (D2 included) are one number for every joint.
 
     Args:
@@ -367,8 +370,9 @@ _TAU4_SPRING = 20.0
 #: (φ = 1340 1/s): its slow motor-side mode depends on h φ alone (0.52 1/s at 1 kHz and
 #: φ = 1340, 0.94 at 2 kHz and 0.97 at 1 kHz with half the friction), falls about as
 #: 1/(h φ) and rises about as k3^0.8 (0.52, 0.88, 1.55, 2.72 at k3 = 20, 40, 80, 160):
-#: k3 = 2 λ h φ / 0.25 puts it near σ_F = 2 1/s for h φ up to about 2, where the forward-
-#: Euler observer itself fails (the check refuses that with the rate to use).
+#: k3 = 2 λ h φ / 0.25 puts it near σ_F = 2 1/s. Measured with forward Euler; re-measured
+#: with the default semi-implicit step: the mode remains (z1 at 1 kHz, -0.52 1/s at k3 = 20,
+#: -1.93 with the term; simulated RMS over [5, 10] s 4.6e-2 and 8.7e-3 rad).
 _SAMPLED_FRICTION = 0.25
 
 
