@@ -8,9 +8,10 @@ B. the UR5 with the default design, the x2f filter's k2 τ2 from 1 to 50 (ideal 
 C. a 7-joint chain with a light last link and URDF-like damping 2 N m s/rad on it (issue 10),
    τ4 around the friction limit (ideal loop).
 
-Simulation verdict over ``--t-final`` s (default 15): "diverged" (stopped), "grows" (the
-largest tracking error over the last period of the reference is over twice that over the
-period before) or the RMS error over the second half. The check passes when every frozen mode decays faster than 0.5 1/s with
+Simulation verdict over ``--t-final`` s (default 15): the run's own status
+(``fjrobots.simulation.divergence``): "diverged" (a bound left, the run stopped), "grows" (the
+tracking error kept growing, judged period against period of the reference) or the RMS error
+over the second half. The check passes when every frozen mode decays faster than 0.5 1/s with
 damping >= 0.02; "agree" means: the check passes exactly when the run neither diverges nor
 grows (the check screens stability; how accurate a stable design is, is the RMS column).
 Writes benchmarks/results/check_vs_simulation.md::
@@ -21,7 +22,6 @@ Writes benchmarks/results/check_vs_simulation.md::
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import tempfile
 import warnings
@@ -37,21 +37,19 @@ from fjrobots.simulation.metrics import rms_over
 HERE = Path(__file__).resolve().parent
 
 
-#: The default reference's period [s] (ω = 1 rad/s): growth is judged period against period,
-#: so that a periodic error is not called growing for rising within one period.
+#: The default reference's period [s] (ω = 1 rad/s): the horizon holds two past the start, so
+#: that the run's growth test compares whole periods.
 PERIOD = 2 * np.pi
 
 
 def verdict(r, T: float) -> tuple[str, bool]:
-    if not r.success or r.t[-1] < T - 1e-9:
-        return "diverged", False
-    e = np.abs(r.q - r.q_d).max(axis=1)
-    late = e[r.t > T - PERIOD].max()
-    mid = e[(r.t > T - 2 * PERIOD) & (r.t <= T - PERIOD)].max()
-    if not np.isfinite(late) or late > 2 * mid:
-        return f"grows ({mid:.2g} -> {late:.2g})", False
-    rms = float(np.max(rms_over(r.t, r.q - r.q_d, T / 2, T)))
-    return f"RMS {rms:.2e}", True
+    if r.success and r.t[-1] >= T - 1e-9:
+        rms = float(np.max(rms_over(r.t, r.q - r.q_d, T / 2, T)))
+        return f"RMS {rms:.2e}", True
+    d = r.divergence or {}
+    if d.get("reason") == "growing error":
+        return f"grows ({d['joint']}, to {d['value']:.2g})", False
+    return "diverged", False
 
 
 def cases(T: float):
@@ -88,9 +86,6 @@ def main(argv=None) -> int:
     agree = total = 0
     for fam, label, sc, rate in cases(T):
         c = check_design(sc, rate=rate)
-        # the verdict's own growth test below; the run's (4 segments of [T/2, T]) would call a
-        # periodic error rising over a quarter of the reference's period growing
-        sc = sc.replace(integrator=dataclasses.replace(sc.integrator, growth_check=False))
         r = (fj.simulate(sc, throw=False) if rate is None
              else fj.simulate_sampled(sc, fj.RealisticLoop(rate=rate), throw=False))  # fmt: skip
         text, ok = verdict(r, T)

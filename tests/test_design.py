@@ -330,9 +330,43 @@ def test_cli_simulate_max_error_refuses_a_design_predicted_to_track_badly(tmp_pa
     assert err.count("\n") == 0 and "predicted steady tracking error" in err and "joint" in err
     assert not (tmp_path / "a").exists()
     assert main([*args, "--max-error", "1e-2", "--out", str(tmp_path / "b")]) == 0
-    assert main([*args, "--out", str(tmp_path / "c")]) == 0
+    assert "predicts" not in capsys.readouterr().err  # the bound given: refused or passed
+    assert main([*args, "--out", str(tmp_path / "c")]) == 0  # without it: run, with a warning
+    err = [line for line in capsys.readouterr().err.splitlines() if "predicts" in line]
+    assert len(err) == 1 and "a steady tracking error of" in err[0]
+    err = err[0]
+    assert "'joint" in err and "rad RMS" in err and "--max-error" in err
     assert main([*args, "--max-error", "0", "--out", str(tmp_path / "d")]) == 2
     assert "max_error" in capsys.readouterr().err
+
+
+def test_cli_simulate_designs_the_gains_for_the_control_rate(tmp_path, capsys):
+    """At 500 Hz the 7-link chain's ideal-loop design fails the sampled check (its filters
+    are too fast for the rate) and the design for 500 Hz passes it: ``simulate ROBOT --rate``
+    and a scenario file's [loop] rate use the design for the rate, under the file's [gains]
+    entries."""
+    from fjrobots.simulation.scenario_file import load_scenario_file
+
+    urdf = fj.model.write_serial_chain_urdf(tmp_path / "c7.urdf", 7, base_mass=4.0,
+                                            tip_mass=0.17)  # fmt: skip
+    robot = fj.load_robot(str(urdf))
+    sc = fj.default_scenario(robot, warn_limits=False)
+    ideal = design_gains(robot, reference=sc.reference).gains
+    at500 = design_gains(robot, reference=sc.reference, rate=500.0).gains
+    assert not check_design(sc.replace(gains=ideal), rate=500.0, points=4).passed
+    assert check_design(sc.replace(gains=at500), rate=500.0, points=4).passed
+    quick = ["--t-final", "0.05", "--no-figures", "--no-html", "--quiet"]
+    assert main(["simulate", str(urdf), "--rate", "500", *quick, "--out", str(tmp_path / "a")]) == 0
+    toml = tmp_path / "s.toml"
+    toml.write_text(f'[robot]\nsource = "{urdf}"\n[gains]\nk1 = 12.0\n[loop]\nrate = 500\n')
+    sf = load_scenario_file(toml)
+    assert sf.scenario.gains == at500.replace(k1=12.0) and sf.gains_overrides == {"k1": 12.0}
+    assert main(["simulate", str(toml), *quick, "--out", str(tmp_path / "b")]) == 0
+    # a file without [loop] designs for the ideal loop; --rate 500 redesigns under its k1
+    toml.write_text(f'[robot]\nsource = "{urdf}"\n[gains]\nk1 = 12.0\n')
+    assert load_scenario_file(toml).scenario.gains == ideal.replace(k1=12.0)
+    assert main(["simulate", str(toml), "--rate", "500", *quick, "--out", str(tmp_path / "c")]) == 0
+    assert "fail the pre-run check" not in capsys.readouterr().err
 
 
 def test_bad_input_rate_too_slow(capsys):

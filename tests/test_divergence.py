@@ -66,6 +66,75 @@ def test_growth_test_flags_a_growing_error_and_nothing_else():
     assert growth_divergence(t[t <= 1.2], e[t <= 1.2, 3:]) is None
 
 
+def sawtooth(t, period=2 * np.pi, start=4.0, peak=1.2e-3):
+    """A bounded P-periodic error that rises through the whole of [5, 10] s (P > 5 s): it
+    sets a new record in every quarter of the last half, as the Z1 arm's error did at 1 kHz."""
+    return peak * np.mod(t - start, period) / period
+
+
+def test_growth_is_judged_period_against_period_where_the_reference_repeats():
+    t = np.linspace(0.0, 10.0, 4001)
+    P = 2 * np.pi
+    steady = sawtooth(t)[:, None]
+    # the records form alone calls it growing: a window shorter than the period cannot tell
+    assert growth_divergence(t, steady) is not None
+    assert growth_divergence(t, steady, periodicity=(P, 0.0)) is None
+    # a growing error is still found, period against period
+    grow = (1e-3 * np.exp(0.5 * t) * (1.5 + np.sin(3 * t)))[:, None]
+    j, peak = growth_divergence(t, grow, periodicity=(P, 0.0))
+    assert j == 0 and peak == pytest.approx(np.abs(grow[t >= 10 - (10 - P - 1)]).max())
+    # a run too short for one period past its start falls back to the records
+    short, rising = t <= 6.0, (1e-3 * np.exp(0.5 * t))[:, None]
+    assert growth_divergence(t[short], rising[short], periodicity=(P, 0.0)) is not None
+    # growth must show in every segment, not once: quarter peaks 1, 3, 1.5, 2.5 (x 1e-3) over
+    # [5, 10] s end 2.5 times the first, but set no record in the third quarter
+    steps = 1e-3 * np.select([t < 6.25, t < 7.5, t < 8.75], [1.0, 3.0, 1.5], 2.5)[:, None]
+    assert growth_divergence(t, steps) is None
+    assert growth_divergence(t, 3 * steps * (t[:, None] >= 5) + 1e-4) is None  # idem, x3
+    # period against period: one quarter below its twin a period earlier spoils it
+    twin = np.where(t < 10 - P, 1e-3, np.where((t > 7.9) & (t < 8.7), 0.5e-3, 4e-3))[:, None]
+    assert growth_divergence(t, twin, periodicity=(P, 0.0)) is None
+    assert growth_divergence(t, np.maximum(twin, 2.5e-3 * (t >= 10 - P)[:, None]),
+                             periodicity=(P, 0.0)) is not None  # fmt: skip
+    # the reference's own start counts: from 3 s, 10 s holds no period past it plus 0.5 s
+    assert growth_divergence(t, steady, periodicity=(P, 3.5)) is not None
+
+
+def test_references_say_their_period():
+    from fjrobots.reference.joint import SoftStartReference, periodicity_of
+
+    ref = fj.SinusoidReference(offset=[0.0, 1.0], amplitude=[0.3, 0.2], omega=1.5)
+    assert periodicity_of(ref) == (pytest.approx(2 * np.pi / 1.5), 0.0)
+    assert ref.sample(0.7 + 2 * np.pi / 1.5).q == pytest.approx(ref.sample(0.7).q)
+    # a joint that does not move does not spoil it; two frequencies do
+    still = fj.SinusoidReference(offset=[0.0, 1.0], amplitude=[0.3, 0.0], omega=[1.5, 7.0])
+    assert periodicity_of(still)[0] == pytest.approx(2 * np.pi / 1.5)
+    two = fj.SinusoidReference(offset=[0, 0], amplitude=0.1, omega=[1, 2**0.5])
+    assert periodicity_of(two) is None
+    assert periodicity_of(fj.SinusoidReference(offset=[0, 0], amplitude=0.0, omega=1.0)) is None
+    soft = SoftStartReference(ref, [0.1, 0.9], settle=2.5)
+    assert periodicity_of(soft) == (pytest.approx(2 * np.pi / 1.5), 2.5)
+    assert periodicity_of(object()) is None
+
+
+def test_monitor_judges_a_periodic_reference_period_against_period():
+    from fjrobots.reference.joint import QuinticReference
+    from fjrobots.simulation.divergence import DivergenceMonitor
+
+    t = np.linspace(0.0, 10.0, 4001)
+    e = sawtooth(t)[:, None]
+
+    def monitor(reference):
+        return DivergenceMonitor(joint_names=["j"], units=["rad"], reference=reference,
+                                 error_bound=np.array([1.0]), state_bound=1e8)  # fmt: skip
+
+    periodic = fj.SinusoidReference(offset=[0.0], amplitude=[0.3], omega=1.0)
+    assert monitor(periodic).check_growth(t, e) is None
+    once = QuinticReference(q0=[0.0], q1=[0.3], t1=2.0)
+    err = monitor(once).check_growth(t, e)
+    assert err is not None and err.joint == "j" and "each quarter a new peak" in str(err)
+
+
 def test_default_error_bound_is_twice_the_range_or_pi(tmp_path):
     rigid = fj.model.load_rigid_model(light_damped_arm(tmp_path))  # limits [-2, 2]
     assert default_error_bounds(rigid) == pytest.approx([ERROR_BOUND_FACTOR * 4.0] * 2)

@@ -106,14 +106,15 @@ def run(args: argparse.Namespace) -> int:
         check_output_dir(args.out)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
+        # overrides: what is laid over the robot-derived gains (None: the gains are fixed)
         if args.robot.lower().endswith(".toml"):
-            scenario, out, figures, loop, controller = _from_file(args)
+            scenario, out, figures, loop, controller, overrides = _from_file(args)
         elif args.robot in PRESETS and not Path(args.robot).exists():
             scenario, out, figures = _from_preset(args)
-            loop, controller = None, "dsc"
+            loop, controller, overrides = None, "dsc", None
         else:
             scenario, out, figures = _from_robot(args)
-            loop, controller = None, "dsc"
+            loop, controller, overrides = None, "dsc", {}
     report_warnings(caught)
     metric_windows(scenario.t_final, args.settle)  # a bad --settle fails before the run
     check_output_dir(out)
@@ -123,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
 
         check_meshes(spec["urdf"], dict(args.package_dir))
     loop, controller = _sampled_loop(args, loop, controller)
+    if overrides is not None and loop is not None:  # the derived gains are for its rate
+        scenario = _designed_for(scenario, overrides, loop.rate)
     adaptation = adaptation_from_args(args)
     if adaptation is not None and controller != "dsc-adaptive":
         raise InvalidParameterError(
@@ -148,6 +151,15 @@ def run(args: argparse.Namespace) -> int:
                           package_dirs=dict(args.package_dir), pool=pool)  # fmt: skip
 
 
+def _designed_for(scenario, overrides: dict, rate: float):
+    """``scenario`` with the robot-derived gains for the control ``rate`` [Hz] (the design
+    keeps its filter constants inside what the rate allows), ``overrides`` laid over them."""
+    from fjrobots.control.tuning import default_gains
+
+    gains = default_gains(scenario.robot, reference=scenario.reference, rate=rate)
+    return scenario.replace(gains=gains.replace(**overrides))
+
+
 def _sampled_loop(args, loop, controller):
     """(RealisticLoop or None, controller): the sampled loop when the file has a [loop] table,
     a loop flag is given or a controller other than dsc; else None (the ideal loop)."""
@@ -171,19 +183,38 @@ def _ideal(scenario, *, progress: bool):
     return result
 
 
+#: Predicted steady RMS tracking error [rad or m] above which ``simulate`` warns (without
+#: ``--max-error``, which refuses instead): issue 10's accuracy goal for the default design.
+WARN_PREDICTED_ERROR = 1e-3
+
+
 def _check_before_run(scenario, force: bool, rate: float | None = None, *,
                       max_error: float | None = None) -> None:
     """Refuse gains whose linearised loop fails :func:`~fjrobots.simulation.linear_check.
     check_design` (one line naming the joint and the fix; with ``max_error`` also a predicted
-    steady error above it), unless ``--force``."""
+    steady error above it), unless ``--force``. A stable design whose predicted error is above
+    :data:`WARN_PREDICTED_ERROR` runs with a one-line warning saying so."""
+    import numpy as np
+
+    from fjrobots.model.actuators import joint_units
     from fjrobots.simulation.linear_check import require_passing
 
     try:
-        require_passing(scenario, rate=rate, max_error=max_error)
+        check = require_passing(scenario, rate=rate, max_error=max_error, predict=True)
     except InvalidParameterError as e:
         if not force:
             raise
         print(f"fjrobots: warning: {e} (running anyway: --force)", file=sys.stderr)
+        return
+    if check is not None and max_error is None and check.predicted_rms > WARN_PREDICTED_ERROR:
+        j = int(np.argmax(check.predicted_error))
+        unit = joint_units(scenario.robot.rigid)[j].position
+        at = "" if rate is None else f" at {rate:g} Hz"
+        tune = "fjrobots tune (same robot options" + (f", --rate {rate:g})" if rate else ")")
+        print(f"fjrobots: warning: the pre-run check predicts a steady tracking error of "
+              f"{check.predicted_rms:.3g} {unit} RMS on joint {check.names[j]!r}{at}; "
+              f"--max-error {WARN_PREDICTED_ERROR:g} refuses such gains, {tune} searches for "
+              "better ones", file=sys.stderr)  # fmt: skip
 
 
 #: Scenario names ``simulate`` takes besides robots and files (as ``compare-controllers``).
@@ -219,7 +250,7 @@ def _from_file(args):
         changes["t_final"] = args.t_final
     s = s.replace(**changes)
     out = Path(args.out) if args.out else sf.out_dir
-    return s, out, sf.figures, sf.loop, sf.controller
+    return s, out, sf.figures, sf.loop, sf.controller, sf.gains_overrides
 
 
 def _from_robot(args):

@@ -30,6 +30,7 @@ __all__ = [
     "check_reference_limits",
     "default_reference",
     "home_pose",
+    "periodicity_of",
 ]
 
 
@@ -47,6 +48,21 @@ class Reference(Protocol):
     def n(self) -> int: ...
 
     def sample(self, t: float | np.ndarray) -> ReferenceSample: ...
+
+
+def periodicity_of(reference) -> tuple[float, float] | None:
+    """(period [s], from [s]) of a reference that repeats itself after ``from``, or None.
+
+    A reference may say so with a ``periodicity`` property (the sinusoid does, and the soft
+    start passes its reference's on); one that does not is taken as not periodic. Used by the
+    growth test of a run (``simulation.divergence``), which compares the error period against
+    period where it can.
+    """
+    p = getattr(reference, "periodicity", None)
+    if p is None:
+        return None
+    period, start = float(p[0]), float(p[1])
+    return (period, start) if np.isfinite(period) and period > 0 else None
 
 
 @dataclass(frozen=True, init=False)
@@ -95,6 +111,16 @@ class SinusoidReference:
     @property
     def n(self) -> int:
         return self.offset.shape[0]
+
+    @property
+    def periodicity(self) -> tuple[float, float] | None:
+        """(period [s], from [s]): q_d(t + period) = q_d(t) for t >= from, when every moving
+        joint (amplitude and omega > 0) has the same omega; else None (no common period is
+        claimed, e.g. for incommensurate frequencies, or nothing moves)."""
+        w = self.omega[(self.amplitude > 0) & (self.omega > 0)]
+        if w.size == 0 or not np.allclose(w, w[0], rtol=1e-12, atol=0.0):
+            return None
+        return 2 * np.pi / float(w[0]), 0.0
 
     def sample(self, t: float | np.ndarray) -> ReferenceSample:
         t = np.asarray(t, dtype=float)
@@ -242,6 +268,12 @@ class SoftStartReference:
     @property
     def n(self) -> int:
         return self.reference.n
+
+    @property
+    def periodicity(self) -> tuple[float, float] | None:
+        """The blended reference's (period, from), from no earlier than the end of the blend."""
+        p = periodicity_of(self.reference)
+        return None if p is None else (p[0], max(p[1], self.settle))
 
     def sample(self, t: float | np.ndarray) -> ReferenceSample:
         t = np.asarray(t, dtype=float)

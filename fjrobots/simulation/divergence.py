@@ -11,16 +11,25 @@ A run ends with status ``"diverged"`` (and ``success`` False) when any of these 
    joint, the analytic arm) and 1 m for a prismatic one without limits: a link that is
    further from its reference than twice its whole range has left any sensible motion.
    ``IntegratorOptions.error_bound`` sets b (one number or one per joint, [rad or m]).
-3. **The tracking error keeps growing** over the last half of the run (checked once the run
-   reached t_final): split [t_a, t_final], t_a = max(t_final/2, :data:`GROWTH_START` = 1 s,
-   past the start-up transient), into :data:`GROWTH_SEGMENTS` (4) equal segments (skipped
-   if that span is shorter than :data:`GROWTH_MIN_SPAN` = 0.5 s); a joint whose peak
-   |q_i - q_d,i| sets a new record in every segment, whose last record is at least
-   :data:`GROWTH_FACTOR` (2) times the first segment's peak and at least
-   :data:`GROWTH_FLOOR` (1e-3 rad or m), is diverging. A converging or steadily periodic
-   error does not set four records in a row; one that doubles over the last half does. The
-   time reported is t_final (the run was not stopped). ``IntegratorOptions.growth_check``
-   False disables it.
+3. **The tracking error keeps growing** (checked once the run reached t_final; the time
+   reported is t_final, the run was not stopped; ``IntegratorOptions.growth_check`` False
+   disables it). Two forms, both judging :data:`GROWTH_SEGMENTS` (4) equal segments of a
+   late window, no earlier than :data:`GROWTH_START` = 1 s (the start-up transient), and
+   calling a joint diverging when its peak |q_i - q_d,i| grows in every segment, by at least
+   :data:`GROWTH_FACTOR` (2) overall, to at least :data:`GROWTH_FLOOR` (1e-3 rad or m):
+
+   - **Period against period**, where the reference repeats itself with period P
+     (:func:`~fjrobots.reference.joint.periodicity_of`) and the run holds one period past
+     the start and the reference's own start (``from``) plus :data:`GROWTH_MIN_SPAN`: the
+     last span s = min(P, what the run holds) against the same span one period earlier,
+     segment against its twin. A stable loop driven by a P-periodic reference settles to a
+     P-periodic error, whose twins are equal, whatever its shape within a period.
+   - **Records over the last half** otherwise: split [max(t_final/2, 1 s), t_final] (at
+     least :data:`GROWTH_MIN_SPAN` = 0.5 s) into the segments; each segment's peak must set
+     a new record, the last at least twice the first's. A converging error does not set four
+     records in a row; one that doubles over the last half does. A periodic error whose
+     period is longer than the window can rise through it: hence the first form where the
+     period is known.
 
 The result records ``status``, ``success``, ``message`` and ``divergence`` (``t``, ``joint``,
 ``variable``, ``value``, ``bound``, ``reason``), as ``solve_ivp``'s ``status``/``success``/
@@ -36,6 +45,7 @@ import numpy as np
 from fjrobots._validation import per_joint
 from fjrobots.exceptions import SimulationDivergedError
 from fjrobots.model.actuators import joint_kinds, joint_limits, joint_units
+from fjrobots.reference.joint import periodicity_of
 
 __all__ = [
     "ERROR_BOUND_FACTOR",
@@ -74,33 +84,71 @@ def default_error_bounds(rigid) -> np.ndarray:
     return ERROR_BOUND_FACTOR * span
 
 
-def growth_divergence(t: np.ndarray, e: np.ndarray, *, floor: float = GROWTH_FLOOR):
-    """The joint whose |e| keeps growing over the last half of the run (see module doc).
+def growth_divergence(t: np.ndarray, e: np.ndarray, *, floor: float = GROWTH_FLOOR,
+                      periodicity: tuple[float, float] | None = None):
+    """The joint whose |e| keeps growing (see module doc), or None.
 
     Args:
         t: Sample times [s], (N,). e: Tracking errors, (N, n).
+        floor: Smallest last peak that counts [rad or m].
+        periodicity: (period, from) [s] of the reference, or None (not periodic).
 
     Returns:
-        (joint index, its last record) of the joint with the largest growth, or None.
+        (joint index, its last peak) of the joint with the largest growth, or None.
     """
     T = float(t[-1])
+    span = _period_span(T, periodicity)
+    if span is not None:
+        period = periodicity[0]
+        late = _segment_peaks(t, e, T - span, T)
+        early = _segment_peaks(t, e, T - span - period, T - period)
+        if late is None or early is None:
+            return None
+        return _growing(early, late, floor)
     mid = max(0.5 * T, GROWTH_START)
-    m = t >= mid
-    if T - mid < GROWTH_MIN_SPAN or m.sum() < GROWTH_MIN_SAMPLES:
+    if T - mid < GROWTH_MIN_SPAN:
+        return None
+    peaks = _segment_peaks(t, e, mid, T)
+    if peaks is None:
+        return None
+    return _growing(peaks[:-1], peaks[1:], floor, first=peaks[0])
+
+
+def _period_span(T: float, periodicity) -> float | None:
+    """The span [s] the period-against-period form compares for a run ending at T, or None
+    where it does not apply (no period, or the run too short for it)."""
+    if periodicity is None:
+        return None
+    period, start = periodicity
+    span = min(period, T - period - max(start, GROWTH_START))
+    return span if span >= GROWTH_MIN_SPAN else None
+
+
+def _segment_peaks(t, e, a: float, b: float) -> np.ndarray | None:
+    """Peak |e| over each of the GROWTH_SEGMENTS equal segments of [a, b], (S, n); None when
+    the window holds too few samples or a segment none."""
+    m = (t >= a) & (t <= b)
+    if m.sum() < GROWTH_MIN_SAMPLES:
         return None
     tt, ee = t[m], np.abs(e[m])
-    edges = np.linspace(mid, T, GROWTH_SEGMENTS + 1)
+    edges = np.linspace(a, b, GROWTH_SEGMENTS + 1)
     seg = np.clip(np.searchsorted(edges, tt, side="right") - 1, 0, GROWTH_SEGMENTS - 1)
     if np.unique(seg).size < GROWTH_SEGMENTS:
         return None
-    peaks = np.array([ee[seg == k].max(axis=0) for k in range(GROWTH_SEGMENTS)])  # (S, n)
-    records = np.all(np.diff(peaks, axis=0) > 0.0, axis=0)
-    growth = peaks[-1] / np.maximum(peaks[0], 1e-300)
-    hit = records & (growth >= GROWTH_FACTOR) & (peaks[-1] >= floor)
+    return np.array([ee[seg == k].max(axis=0) for k in range(GROWTH_SEGMENTS)])
+
+
+def _growing(before: np.ndarray, after: np.ndarray, floor: float, first=None):
+    """The joint whose every ``after`` peak exceeds its ``before`` twin, growing by
+    GROWTH_FACTOR from ``first`` (default: the largest ``before``) to the last ``after``."""
+    base = np.max(before, axis=0) if first is None else first
+    last = np.max(after, axis=0) if first is None else after[-1]
+    growth = last / np.maximum(base, 1e-300)
+    hit = np.all(after > before, axis=0) & (growth >= GROWTH_FACTOR) & (last >= floor)
     if not hit.any():
         return None
     j = int(np.argmax(np.where(hit, growth, -np.inf)))
-    return j, float(peaks[-1, j])
+    return j, float(last[j])
 
 
 class DivergenceMonitor:
@@ -177,15 +225,19 @@ class DivergenceMonitor:
         """The error (not raised) for an error that keeps growing (module doc), or None."""
         if not self.growth_check:
             return None
-        g = growth_divergence(t, e)
+        periodicity = periodicity_of(self.reference)
+        g = growth_divergence(t, e, periodicity=periodicity)
         if g is None:
             return None
         j, peak = g
         u = self.units[j]
+        how = (f"period against period (P = {periodicity[0]:.3g} s): each quarter above its twin "
+               "one period earlier" if _period_span(float(t[-1]), periodicity) is not None
+               else "over the last half of the run (after 1 s): each quarter a new peak")
         return self._error(
-            float(t[-1]), f"joint {self.joint_names[j]!r}: |q - q_d| kept growing over the "
-            f"last half of the run (after 1 s), to {peak:.3g} {u} (each quarter a new peak, at least "
-            f"{GROWTH_FACTOR:g} times the first)", variable=f"q[{j}] - q_d[{j}]", value=peak,
+            float(t[-1]), f"joint {self.joint_names[j]!r}: |q - q_d| kept growing {how}, to "
+            f"{peak:.3g} {u}, at least {GROWTH_FACTOR:g} times the earlier peak",
+            variable=f"q[{j}] - q_d[{j}]", value=peak,
             bound=float(self.error_bound[j]), reason="growing error", joint=self.joint_names[j],
             verb="was diverging by",
         )  # fmt: skip

@@ -521,11 +521,13 @@ def _modes(t, lam, P, n, names) -> list[ModeReport]:
 
 def require_passing(scenario: Scenario, *, rate: float | None = None,
                     discretisation: str = "semi-implicit",
-                    max_error: float | None = None) -> LoopCheck | None:
+                    max_error: float | None = None,
+                    predict: bool | None = None) -> LoopCheck | None:
     """Run :func:`check_design` (``rate``, ``discretisation``) and raise if the design fails.
 
     ``max_error`` [rad or m]: also refuse a predicted steady RMS error above it on some joint
-    (default ``None``: stability only, and the prediction is not computed).
+    (default ``None``: stability only). ``predict``: compute the predicted error (default:
+    only where ``max_error`` needs it), e.g. to report it without refusing on it.
 
     Returns the check, or ``None`` where it cannot run (models that are not Pinocchio's).
 
@@ -538,7 +540,8 @@ def require_passing(scenario: Scenario, *, rate: float | None = None,
     if not supports_fused(build_closed_loop(scenario)):
         return None
     check = check_design(scenario, rate=rate, discretisation=discretisation,
-                         max_error=max_error, predict=max_error is not None)  # fmt: skip
+                         max_error=max_error,
+                         predict=max_error is not None if predict is None else predict)  # fmt: skip
     if not check.passed:
         raise InvalidParameterError(f"the gains fail the pre-run check: {check.reason()}. "
                                     "Run anyway with --force.")  # fmt: skip

@@ -385,6 +385,7 @@ class _Setup:
                                          adaptation=self.adaptation)  # fmt: skip
             self.q_d_grid = np.asarray(ref.sample(self.t_grid).q, dtype=float).reshape(
                 self.N + 1, self.n)  # fmt: skip
+            self.monitor.reference = ref  # its errors, and its periodicity, are against ref
         if self.ctrl.uses_true_velocity:
             self.ctrl.reset(q_m, qm_m, t, v=v_true, vm=vm_true)
         else:

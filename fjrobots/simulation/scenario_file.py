@@ -134,6 +134,9 @@ class ScenarioFile:
             soft start, payload, seed), or None (no table: the ideal continuous loop).
         controller: ``[loop] controller`` (a name of
             :data:`~fjrobots.simulation.controllers.CONTROLLERS`), default ``"dsc"``.
+        gains_overrides: The ``[gains]`` entries laid over the robot-derived design (which
+            is for the ``[loop]`` rate, or the ideal loop), so that a caller changing the
+            rate can redesign under them; None where the table gives all thirteen gains.
     """
 
     scenario: Scenario
@@ -142,6 +145,7 @@ class ScenarioFile:
     path: Path
     loop: RealisticLoop | None = None
     controller: str = "dsc"
+    gains_overrides: dict | None = None
 
 
 def _check_keys(table: dict, schema: dict, where: str, path: Path) -> None:
@@ -239,7 +243,9 @@ def _build(path: Path, data: dict) -> ScenarioFile:
 
     robot = _robot(path, data.get("robot", {}))
     reference = _reference(path, data.get("reference", {}), robot)
-    gains = _gains(data.get("gains", {}), robot, reference)
+    loop, controller = _loop(path, data.get("loop"))
+    overrides = _gains_overrides(data.get("gains", {}))
+    gains = _gains(overrides, robot, reference, None if loop is None else loop.rate)
     it = data.get("integrator", {})
     integrator = IntegratorOptions(**{k: _integrator_value(k, v) for k, v in it.items()})
     initial = _initial(path, data.get("initial", {}), robot, reference)
@@ -256,7 +262,6 @@ def _build(path: Path, data: dict) -> ScenarioFile:
     out = data.get("output", {})
     if "dt" in out:
         scenario = scenario.replace(output_dt=float(out["dt"]))
-    loop, controller = _loop(path, data.get("loop"))
     return ScenarioFile(
         scenario=scenario,
         out_dir=Path(out.get("dir", f"runs/{path.stem}")),
@@ -264,6 +269,7 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         path=path,
         loop=loop,
         controller=controller,
+        gains_overrides=None if set(overrides) == set(_GAINS) else overrides,
     )
 
 
@@ -369,19 +375,20 @@ def _reference(path: Path, table: dict, robot):
     return reference
 
 
-def _gains(table: dict, robot, reference):
-    """The ``[gains]`` table: all thirteen gains (what ``fjrobots tune`` writes), or changes to
-    the design derived from the robot along the reference."""
+def _gains_overrides(table: dict) -> dict:
+    """The ``[gains]`` table's entries: one number, or a list of one per joint."""
+    return {k: float(v) if np.ndim(v) == 0 else [float(x) for x in v] for k, v in table.items()}
+
+
+def _gains(given: dict, robot, reference, rate: float | None):
+    """All thirteen gains (what ``fjrobots tune`` writes), or changes to the design derived
+    from the robot along the reference for the control rate (None: the ideal loop)."""
     from fjrobots.control.gains import Gains
     from fjrobots.control.tuning import default_gains
 
-    given = {k: float(v) if np.ndim(v) == 0 else [float(x) for x in v]
-             for k, v in table.items()}  # one number, or a list of one per joint
-    if set(given) == set(_GAINS):  # a full [gains] table (what `fjrobots tune` writes)
-        gains = Gains(**given)
-    else:
-        gains = default_gains(robot, reference=reference).replace(**given)
-    return gains
+    if set(given) == set(_GAINS):  # a full [gains] table
+        return Gains(**given)
+    return default_gains(robot, reference=reference, rate=rate).replace(**given)
 
 
 def _initial(path: Path, ini: dict, robot, reference):
