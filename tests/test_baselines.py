@@ -97,6 +97,23 @@ def test_cli_compare_controllers_writes_table_and_figure(tmp_path, capsys):
     assert data["metrics"]["dsc"]["time_saturated_max"] > 0
 
 
+def test_cli_compare_controllers_default_leaves_out_only_the_slow_adaptive_one(tmp_path):
+    """By default every registered controller but dsc-adaptive (several times slower); it is
+    in with an adaptation flag or ``all``."""
+    from fjrobots.cli.compare import _controller_names
+
+    assert _controller_names(None, adaptive=False) == tuple(
+        c for c in CONTROLLERS if c != "dsc-adaptive")  # fmt: skip
+    assert _controller_names(None, adaptive=True)[-1] == "dsc-adaptive"
+    assert _controller_names("all", adaptive=False) == tuple(CONTROLLERS)
+    assert _controller_names("dsc, motor-pd", adaptive=True) == ("dsc", "motor-pd")
+    out = tmp_path / "cmp"
+    assert main(["compare-controllers", "--t-final", "0.01", "--settle", "0.005",
+                 "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    data = json.loads((out / "compare.json").read_text())
+    assert set(data["metrics"]) == set(CONTROLLERS) - {"dsc-adaptive"}
+
+
 @pytest.mark.parametrize(
     ("argv", "match"),
     [

@@ -72,31 +72,32 @@ def sawtooth(t, period=2 * np.pi, start=4.0, peak=1.2e-3):
     return peak * np.mod(t - start, period) / period
 
 
-def test_growth_is_judged_period_against_period_where_the_reference_repeats():
+def test_growth_is_confirmed_period_against_period_where_the_reference_repeats():
     t = np.linspace(0.0, 10.0, 4001)
     P = 2 * np.pi
     steady = sawtooth(t)[:, None]
-    # the records form alone calls it growing: a window shorter than the period cannot tell
+    # the records alone call it growing: a window shorter than the period cannot tell
     assert growth_divergence(t, steady) is not None
     assert growth_divergence(t, steady, periodicity=(P, 0.0)) is None
-    # a growing error is still found, period against period
+    # a growing error is still found, and confirmed period against period
     grow = (1e-3 * np.exp(0.5 * t) * (1.5 + np.sin(3 * t)))[:, None]
     j, peak = growth_divergence(t, grow, periodicity=(P, 0.0))
-    assert j == 0 and peak == pytest.approx(np.abs(grow[t >= 10 - (10 - P - 1)]).max())
-    # a run too short for one period past its start falls back to the records
-    short, rising = t <= 6.0, (1e-3 * np.exp(0.5 * t))[:, None]
-    assert growth_divergence(t[short], rising[short], periodicity=(P, 0.0)) is not None
-    # growth must show in every segment, not once: quarter peaks 1, 3, 1.5, 2.5 (x 1e-3) over
-    # [5, 10] s end 2.5 times the first, but set no record in the third quarter
+    assert j == 0 and peak == pytest.approx(np.abs(grow[t >= 5]).max())
+    # records need growth in every quarter, not once: quarter peaks 1, 3, 1.5, 2.5 (x 1e-3)
+    # over [5, 10] s end 2.5 times the first but set no record in the third quarter
     steps = 1e-3 * np.select([t < 6.25, t < 7.5, t < 8.75], [1.0, 3.0, 1.5], 2.5)[:, None]
     assert growth_divergence(t, steps) is None
-    assert growth_divergence(t, 3 * steps * (t[:, None] >= 5) + 1e-4) is None  # idem, x3
-    # period against period: one quarter below its twin a period earlier spoils it
-    twin = np.where(t < 10 - P, 1e-3, np.where((t > 7.9) & (t < 8.7), 0.5e-3, 4e-3))[:, None]
-    assert growth_divergence(t, twin, periodicity=(P, 0.0)) is None
-    assert growth_divergence(t, np.maximum(twin, 2.5e-3 * (t >= 10 - P)[:, None]),
-                             periodicity=(P, 0.0)) is not None  # fmt: skip
-    # the reference's own start counts: from 3 s, 10 s holds no period past it plus 0.5 s
+    # and so does the period form: e^(t/2) with a spike one period before the second quarter
+    # of the last span ([7.28, 10] s against [1, 3.72] s) is not confirmed; without it it is
+    rising = (1e-3 * np.exp(0.5 * t))[:, None]
+    spike = rising + 1.0 * ((t > 7.96 - P) & (t < 8.64 - P))[:, None]
+    assert growth_divergence(t, spike) is not None  # the records see no spike (before 5 s)
+    assert growth_divergence(t, spike, periodicity=(P, 0.0)) is None
+    assert growth_divergence(t, rising, periodicity=(P, 0.0)) is not None
+    # a run too short for one period past its start is judged by the records alone, and so
+    # is one whose reference starts repeating too late (from 3.5 s: 10 s holds no period more)
+    short = t <= 6.0
+    assert growth_divergence(t[short], rising[short], periodicity=(P, 0.0)) is not None
     assert growth_divergence(t, steady, periodicity=(P, 3.5)) is not None
 
 

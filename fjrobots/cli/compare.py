@@ -20,6 +20,9 @@ __all__ = ["register"]
 
 #: Scenario names accepted on the command line.
 SCENARIOS = ("paper", "paper-analytic")
+#: The controllers compared by default: every registered one but dsc-adaptive, whose on-line
+#: identification makes its run several times longer than the others' (benchmarks/).
+QUICK = ("dsc", "dsc-aw", "dsc-full-state", "motor-pd", "rigid-ct")
 
 
 def register(sub) -> None:
@@ -51,8 +54,10 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--controllers",
-        default=",".join(CONTROLLERS),
-        help=f"comma-separated subset of {','.join(CONTROLLERS)}",
+        default=None,
+        help=f"comma-separated subset of {','.join(CONTROLLERS)}, or all (default: "
+        f"{','.join(QUICK)}, and dsc-adaptive too when an adaptation flag is given: its "
+        "on-line identification makes its run several times longer)",
     )
     p.add_argument(
         "--observer-start",
@@ -67,13 +72,25 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _controller_names(arg: str | None, *, adaptive: bool) -> tuple[str, ...]:
+    """The controllers of ``--controllers`` (None: :data:`QUICK`, plus dsc-adaptive when its
+    adaptation flags are given; ``all``: every registered one)."""
+    from fjrobots.simulation.controllers import CONTROLLERS
+
+    if arg is None:
+        return QUICK + (("dsc-adaptive",) if adaptive else ())
+    if arg.strip() == "all":
+        return tuple(CONTROLLERS)
+    return tuple(c for c in arg.replace(" ", "").split(",") if c)
+
+
 def run(args: argparse.Namespace) -> int:
     from fjrobots._io import check_output_dir, staged_dir
     from fjrobots.simulation.presets import scenario_by_name  # loads Pinocchio, SciPy
     from fjrobots.studies.compare_controllers import compare_controllers, format_comparison_table
     from fjrobots.viz.comparisons import comparison_figure
 
-    names = tuple(c for c in args.controllers.replace(" ", "").split(",") if c)
+    names = _controller_names(args.controllers, adaptive=adaptation_from_args(args) is not None)
     out = check_output_dir(args.out)
     from fjrobots.exceptions import ModelLoadError
 

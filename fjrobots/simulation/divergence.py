@@ -13,23 +13,20 @@ A run ends with status ``"diverged"`` (and ``success`` False) when any of these 
    ``IntegratorOptions.error_bound`` sets b (one number or one per joint, [rad or m]).
 3. **The tracking error keeps growing** (checked once the run reached t_final; the time
    reported is t_final, the run was not stopped; ``IntegratorOptions.growth_check`` False
-   disables it). Two forms, both judging :data:`GROWTH_SEGMENTS` (4) equal segments of a
-   late window, no earlier than :data:`GROWTH_START` = 1 s (the start-up transient), and
-   calling a joint diverging when its peak |q_i - q_d,i| grows in every segment, by at least
-   :data:`GROWTH_FACTOR` (2) overall, to at least :data:`GROWTH_FLOOR` (1e-3 rad or m):
-
-   - **Period against period**, where the reference repeats itself with period P
-     (:func:`~fjrobots.reference.joint.periodicity_of`) and the run holds one period past
-     the start and the reference's own start (``from``) plus :data:`GROWTH_MIN_SPAN`: the
-     last span s = min(P, what the run holds) against the same span one period earlier,
-     segment against its twin. A stable loop driven by a P-periodic reference settles to a
-     P-periodic error, whose twins are equal, whatever its shape within a period.
-   - **Records over the last half** otherwise: split [max(t_final/2, 1 s), t_final] (at
-     least :data:`GROWTH_MIN_SPAN` = 0.5 s) into the segments; each segment's peak must set
-     a new record, the last at least twice the first's. A converging error does not set four
-     records in a row; one that doubles over the last half does. A periodic error whose
-     period is longer than the window can rise through it: hence the first form where the
-     period is known.
+   disables it): split [t_a, t_final], t_a = max(t_final/2, :data:`GROWTH_START` = 1 s, past
+   the start-up transient), into :data:`GROWTH_SEGMENTS` (4) equal segments (skipped if that
+   span is shorter than :data:`GROWTH_MIN_SPAN` = 0.5 s); a joint whose peak |q_i - q_d,i|
+   sets a new record in every segment, whose last record is at least :data:`GROWTH_FACTOR`
+   (2) times the first segment's peak and at least :data:`GROWTH_FLOOR` (1e-3 rad or m), is
+   diverging. A converging error does not set four records in a row; one that doubles over
+   the last half does. But a bounded periodic error whose period is longer than that window
+   can rise through it (the Z1 arm at 1 kHz did). So where the reference repeats itself with
+   period P (:func:`~fjrobots.reference.joint.periodicity_of`) and the run holds one period
+   past its first second and the reference's own start plus GROWTH_MIN_SPAN, the growth
+   must also show **period against period**: over the last span s = min(P, what the run
+   holds), split in four, each quarter's peak above its twin's one period earlier, the
+   span's peak at least twice the earlier span's. A stable loop driven by a P-periodic
+   reference settles to a P-periodic error, whose twins are equal whatever its shape.
 
 The result records ``status``, ``success``, ``message`` and ``divergence`` (``t``, ``joint``,
 ``variable``, ``value``, ``bound``, ``reason``), as ``solve_ivp``'s ``status``/``success``/
@@ -97,21 +94,24 @@ def growth_divergence(t: np.ndarray, e: np.ndarray, *, floor: float = GROWTH_FLO
         (joint index, its last peak) of the joint with the largest growth, or None.
     """
     T = float(t[-1])
-    span = _period_span(T, periodicity)
-    if span is not None:
-        period = periodicity[0]
-        late = _segment_peaks(t, e, T - span, T)
-        early = _segment_peaks(t, e, T - span - period, T - period)
-        if late is None or early is None:
-            return None
-        return _growing(early, late, floor)
     mid = max(0.5 * T, GROWTH_START)
     if T - mid < GROWTH_MIN_SPAN:
         return None
     peaks = _segment_peaks(t, e, mid, T)
     if peaks is None:
         return None
-    return _growing(peaks[:-1], peaks[1:], floor, first=peaks[0])
+    hit, growth = _growing(peaks[:-1], peaks[1:], peaks[0], peaks[-1], floor)
+    span = _period_span(T, periodicity)
+    if span is not None and hit.any():  # confirmed period against period
+        period = periodicity[0]
+        late = _segment_peaks(t, e, T - span, T)
+        early = _segment_peaks(t, e, T - span - period, T - period)
+        if late is not None and early is not None:
+            hit &= _growing(early, late, early.max(axis=0), late.max(axis=0), floor)[0]
+    if not hit.any():
+        return None
+    j = int(np.argmax(np.where(hit, growth, -np.inf)))
+    return j, float(peaks[-1, j])
 
 
 def _period_span(T: float, periodicity) -> float | None:
@@ -138,17 +138,12 @@ def _segment_peaks(t, e, a: float, b: float) -> np.ndarray | None:
     return np.array([ee[seg == k].max(axis=0) for k in range(GROWTH_SEGMENTS)])
 
 
-def _growing(before: np.ndarray, after: np.ndarray, floor: float, first=None):
-    """The joint whose every ``after`` peak exceeds its ``before`` twin, growing by
-    GROWTH_FACTOR from ``first`` (default: the largest ``before``) to the last ``after``."""
-    base = np.max(before, axis=0) if first is None else first
-    last = np.max(after, axis=0) if first is None else after[-1]
-    growth = last / np.maximum(base, 1e-300)
+def _growing(before, after, first, last, floor: float):
+    """(hit, growth) per joint: every ``after`` peak above its ``before`` twin, and
+    ``last`` at least GROWTH_FACTOR times ``first`` and at least ``floor``."""
+    growth = last / np.maximum(first, 1e-300)
     hit = np.all(after > before, axis=0) & (growth >= GROWTH_FACTOR) & (last >= floor)
-    if not hit.any():
-        return None
-    j = int(np.argmax(np.where(hit, growth, -np.inf)))
-    return j, float(last[j])
+    return hit, growth
 
 
 class DivergenceMonitor:
@@ -231,12 +226,13 @@ class DivergenceMonitor:
             return None
         j, peak = g
         u = self.units[j]
-        how = (f"period against period (P = {periodicity[0]:.3g} s): each quarter above its twin "
-               "one period earlier" if _period_span(float(t[-1]), periodicity) is not None
-               else "over the last half of the run (after 1 s): each quarter a new peak")
+        also = ("; and period against period (P = {:.3g} s), each quarter above its twin one "
+                "period earlier".format(periodicity[0])
+                if _period_span(float(t[-1]), periodicity) is not None else "")
         return self._error(
-            float(t[-1]), f"joint {self.joint_names[j]!r}: |q - q_d| kept growing {how}, to "
-            f"{peak:.3g} {u}, at least {GROWTH_FACTOR:g} times the earlier peak",
+            float(t[-1]), f"joint {self.joint_names[j]!r}: |q - q_d| kept growing over the "
+            f"last half of the run (after 1 s), to {peak:.3g} {u} (each quarter a new peak, at "
+            f"least {GROWTH_FACTOR:g} times the first{also})",
             variable=f"q[{j}] - q_d[{j}]", value=peak,
             bound=float(self.error_bound[j]), reason="growing error", joint=self.joint_names[j],
             verb="was diverging by",
