@@ -8,6 +8,8 @@ checked by changing the robot, and short simulations of designs the check refuse
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import _robots
 import numpy as np
 import pytest
@@ -410,3 +412,51 @@ def test_cli_tune_writes_a_scenario_simulate_runs(tmp_path, capsys):
     assert sf.scenario.gains.k1 > 0 and sf.scenario.robot.n == 3
     assert main(["simulate", str(out), "--t-final", "0.05", "--no-figures", "--no-html",
                  "--quiet", "--out", str(tmp_path / "run")]) == 0  # fmt: skip
+
+
+# ------------------------------------------------ κ_F: k2 of friction-dominated joints (tune)
+
+SCARA = Path(__file__).parent / "data" / "scara.urdf"  # not from example-robot-data
+
+
+def test_friction_gain_raises_k2_where_friction_is_faster_than_it():
+    """A SCARA (revolute, revolute, prismatic quill, light revolute tool with damping 0.05
+    N m s/rad: φ ≈ 500 1/s) at 1 kHz. κ_F = 0 (the rule's default) is the rule; κ_F = 2
+    sets k2_j = max(k2_j, min(2 φ_j, c/h)), which raises the tool joint only, and the check's predicted steady error of the tool joint falls from 3.5e-3 to under 1e-3,
+    still stable."""
+    robot = fj.load_robot(str(SCARA))
+    sc = fj.default_scenario(robot, warn_limits=False)
+    base = design_gains(robot, reference=sc.reference, rate=1000.0)
+    assert design_gains(robot, reference=sc.reference, rate=1000.0,
+                        parameters=DesignParameters(friction_gain=0.0)).gains == base.gains
+    raised = design_gains(robot, reference=sc.reference, rate=1000.0,
+                          parameters=DesignParameters(friction_gain=2.0))  # fmt: skip
+    phi = np.asarray(base.scales.friction_rate)
+    k2 = np.broadcast_to(base.gains.k2, phi.shape)
+    want = np.maximum(k2, np.minimum(2.0 * phi, 2.0 / 1e-3))
+    assert (want > k2).tolist() == [False, False, False, True]
+    assert np.allclose(raised.gains.k2, want, rtol=1e-12)
+    assert np.allclose(raised.gains.tau2, np.maximum(2.0 / want, 1e-3), rtol=1e-12)
+    assert raised.limits["k2"][3] == "friction gain"
+    before = check_design(sc.replace(gains=base.gains), rate=1000.0, points=8)
+    after = check_design(sc.replace(gains=raised.gains), rate=1000.0, points=8)
+    assert before.passed and after.passed
+    assert before.predicted_error[3] > 3e-3 and after.predicted_error[3] < 1e-3
+    assert np.allclose(after.predicted_error[:3], before.predicted_error[:3], rtol=0.2)
+    with pytest.raises(InvalidParameterError, match="friction_gain"):
+        DesignParameters(friction_gain=-1.0)
+
+
+def test_tune_searches_the_friction_gain_from_off(tmp_path):
+    """From κ_F = 0 the first round tries κ_F = 1 and 2 (the other parameters times and
+    divided by the step), and a tuned sampled-loop file runs in the sampled loop."""
+    robot = fj.load_robot(str(SCARA))
+    sc = fj.default_scenario(robot, t_final=0.2, warn_limits=False)
+    res = tune(sc, rate=1000.0, iterations=1, workers=1)
+    tried = sorted(t.parameters.friction_gain for t in res.trials)
+    assert tried == [0.0] * 7 + [1.0, 2.0]
+    out = tmp_path / "t.toml"
+    assert main(["tune", str(SCARA), "--rate", "1000", "--t-final", "0.2", "--iterations",
+                 "1", "--workers", "1", "--torque-limit", "none", "--out", str(out)]) == 0
+    sf = fj.simulation.load_scenario_file(out)
+    assert sf.loop is not None and sf.loop.rate == 1000.0 and sf.gains_overrides is None

@@ -125,7 +125,9 @@ def format_design(r: dict) -> str:
     first = r["ideal"]["design"]
     sc = first["scales"]
     lines = ["", "robot-derived design (docs/gain_design.md) along the default reference:",
-             (f"  {'joint':<24} {'m_j kg m^2':>11} {'M_jj min..max':>19} {'ω_j rad/s':>10} "
+             "  (m_j, M_jj, J in kg m^2 and Km in N m/rad on a revolute joint; kg and N/m on a "
+             "prismatic one)",
+             (f"  {'joint':<24} {'m_j':>11} {'M_jj min..max':>19} {'ω_j rad/s':>10} "
               f"{'F/m 1/s':>9} {'J':>9} {'Km':>9}")]  # fmt: skip
     for j, name in enumerate(sc["joint_names"]):
         lines.append(f"  {name:<24} {sc['inertia'][j]:>11.3g} {sc['mass_diagonal_min'][j]:>9.3g}.."

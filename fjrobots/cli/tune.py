@@ -29,7 +29,8 @@ def register(sub) -> None:
     p = sub.add_parser(
         "tune",
         help="search the gain design's scale parameters for the smallest tracking error",
-        description="Search the robot-derived design's scale parameters (k1, k2/k1, k2 τ2) "
+        description="Search the robot-derived design's scale parameters (k1, k2/k1, k2 τ2, "
+        "and κ_F, the k2 of joints whose link friction is faster than it) "
         "for the smallest steady tracking error among designs that pass the linearised "
         "check, and write a scenario TOML that `fjrobots simulate` runs as it is.",
     )
@@ -110,6 +111,8 @@ def scenario_toml(robot, source: str | None, args, gains, note: str) -> str:
     lines.append("[gains]")
     lines += [f"{k} = {_vec(v) if np.ndim(v) else f'{v:.17g}'}"  # a list if per joint
               for k, v in gains.as_dict().items()]  # fmt: skip
+    if args.rate is not None and not args.gains_only:  # run as tuned: the sampled loop
+        lines += ["", "[loop]", f"rate = {args.rate:.17g}"]
     return "\n".join(lines) + "\n"
 
 
@@ -145,7 +148,8 @@ def run(args: argparse.Namespace) -> int:
     p = b.parameters
     note = (f"{where}, RMS over [{t_final / 2:g}, {t_final:g}] s {b.rms:.3g} (start "
             f"{s.rms:.3g}), k1 = {p.bandwidth:.4g}, k2/k1 = {p.ratio:.4g}, k2 τ2 = "
-            f"{p.filter:.4g}, check margin {b.margin:.3g} 1/s, peak |u| "
+            f"{p.filter:.4g}" + (f", κ_F = {p.friction_gain:.3g}" if p.friction_gain else "")
+            + f", check margin {b.margin:.3g} 1/s, peak |u| "
             f"{b.peak_torque:.3g}" + (" x the limit" if args.torque_limit != "none" else
                                        " N m"))  # fmt: skip
     atomic_write_text(out, scenario_toml(robot, source, args, b.gains, note))

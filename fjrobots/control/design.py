@@ -7,6 +7,7 @@ The rule (written out with its reasons in ``docs/gain_design.md``): with λ = ``
     ω̄_j² = max(ω_j², Km_j / m_j)                                      (the stiffest spring)
     k1 = λ,  k4 = 12 λ                                                 (the cascade)
     k2_j = max(ρ λ, sqrt(σ_F φ_j / 2.2), min(ρ ω̄_j² τ_min / θ3, k2_cap))  (friction, spring)
+    k2_j = max(k2_j, min(κ_F φ_j, k2_cap_F))                    (κ_F = 0 by default: off)
     τ2_j = max(c / k2_j, h)                                            (k2 τ2 = c < 4)
     b_j  = θ3 λ (k2_j / (ρ λ)) / ω̄_j²                                  (the spring's budget)
 
@@ -18,7 +19,7 @@ and for the motor chain, one number for every joint (the most demanding joint's)
     l1 = 25, l2 = 20, D1 = D3 = 5, D4 = 1,  D2 = min(1, l1 min_j m_j)  (observer)
 
 with k2_cap = 0.2 / τ_min (so that τ3 <= 0.2 / k2 holds at the floor; and <= c / h in a
-sampled loop), where, per joint j and along the reference q_d(t): m_j = min_t 1 / (M(q_d)^-1)_jj
+sampled loop) and k2_cap_F = k2_cap in the ideal loop, c / h in a sampled one, where, per joint j and along the reference q_d(t): m_j = min_t 1 / (M(q_d)^-1)_jj
 is the inertia joint j moves (its articulated inertia, <= M_jj), ω_j the locked-rotor modal
 frequency carried most by joint j (max over the reference), φ_j = F_j / m_j the rate at which
 the link's own friction stops it. k2 and τ2 act before the mass matrix (the law's
@@ -81,6 +82,11 @@ class DesignParameters:
             make the loop too stiff to integrate (a 25-link chain with Km = 2000 N m/rad
             asked for τ3 ~ 1e-8 s), for an accuracy gain that only friction-dominated joints
             see.
+        friction_gain: κ_F >= 0 in k2_j >= κ_F φ_j (at most c / h in a sampled loop);
+            0 (default): off. In a sampled loop a joint whose friction rate φ_j is above its
+            k2_j has a link loop that lags its friction; raising its k2 helps some arms
+            and destabilises others (measured with the check: benchmarks/README.md), so
+            the rule leaves it off and ``fjrobots tune`` searches it, the check deciding.
     """
 
     bandwidth: float = 10.0
@@ -90,10 +96,12 @@ class DesignParameters:
     friction: float = 0.5
     friction_decay: float = 2.0
     min_filter: float = 5e-5
+    friction_gain: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, positive_scalar(getattr(self, f.name), f.name))
+            object.__setattr__(self, f.name, positive_scalar(
+                getattr(self, f.name), f.name, allow_zero=f.name == "friction_gain"))
         if not self.ratio > 1.0:
             raise InvalidParameterError(
                 f"ratio (k2/k1) is {self.ratio:g}; it must be > 1 (the velocity loop must be "
@@ -333,15 +341,22 @@ def spring_frequency_squared(s: JointScales) -> np.ndarray:
 def _velocity_gains(p: DesignParameters, phi, w2, floor: float, h: float):
     """k2_j (n,) and the term that set it: the cascade's ρ λ, the friction-dominated slow mode
     (k2 >= sqrt(σ_F φ_j / 2.2)), or a spring too stiff for τ3 at its floor (k2 raised by the
-    factor the floor takes from τ3's accuracy term, at most to 0.2 / floor and c / h)."""
+    factor the floor takes from τ3's accuracy term, at most to 0.2 / floor and c / h); then,
+    with ``friction_gain`` κ_F > 0, k2_j >= κ_F φ_j (at most 0.2 / floor in the ideal loop,
+    c / h in a sampled one)."""
     k2_0 = p.ratio * p.bandwidth
     friction = np.sqrt(p.friction_decay * phi / _SLOW_FRICTION_MODE)
-    cap = _K2_TAU3 / floor if h == 0 else min(_K2_TAU3 / floor, p.filter / h)
-    spring = np.minimum(k2_0 * w2 * floor / (p.spring * p.bandwidth), max(cap, k2_0))
+    cap = max(_K2_TAU3 / floor if h == 0 else min(_K2_TAU3 / floor, p.filter / h), k2_0)
+    spring = np.minimum(k2_0 * w2 * floor / (p.spring * p.bandwidth), cap)
     k2 = np.maximum.reduce([np.full_like(phi, k2_0), friction, spring])
-    why = tuple("friction" if f >= k and f > k2_0 else "spring" if k > k2_0 else "ratio"
-                for f, k in zip(friction, k2))  # fmt: skip
-    return k2, why
+    why = ["friction" if f >= k and f > k2_0 else "spring" if k > k2_0 else "ratio"
+           for f, k in zip(friction, k2)]  # fmt: skip
+    # at most c / h in a sampled loop (τ2 >= h), above the spring's 0.2 / τ_min: k2 τ3 > 0.2
+    # then, which the check refuses on some arms and passes on others (hence off by default)
+    cap_f = cap if h == 0 else max(p.filter / h, k2_0)
+    raised = np.minimum(p.friction_gain * phi, cap_f)
+    why = tuple("friction gain" if r > k else w for r, k, w in zip(raised, k2, why))
+    return np.maximum(k2, raised), why
 
 
 def _motor_gains(p: DesignParameters, phi, h: float):

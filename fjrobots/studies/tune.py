@@ -1,12 +1,13 @@
 """Search the design's scale parameters for the smallest steady tracking error that passes
 the check (``fjrobots tune``).
 
-The search space is the three numbers of :class:`~fjrobots.control.design.DesignParameters`
-that set the loop's speed, λ = ``bandwidth`` (k1), ρ = ``ratio`` (k2/k1) and c = ``filter``
-(k2 τ2), not the thirteen gains: every candidate is a design of the rule, so τ3, τ4, D2 keep
-following the robot's springs, friction and inertia. A pattern search in log space: from the
-start, try each parameter times and divided by a step (6 candidates, run in parallel worker
-processes), move to the best candidate that passes the linearised check
+The search space is the four numbers of :class:`~fjrobots.control.design.DesignParameters`
+that set the loop's speed, λ = ``bandwidth`` (k1), ρ = ``ratio`` (k2/k1), c = ``filter``
+(k2 τ2) and κ_F = ``friction_gain`` (k2 of a joint whose friction rate is above it, off in
+the rule), not the thirteen gains: every candidate is a design of the rule, so τ3, τ4, D2
+keep following the robot's springs, friction and inertia. A pattern search in log space:
+from the start, try each parameter times and divided by a step (κ_F from 0: 1 and 2; below
+its range: back to 0), 8 candidates run in parallel worker processes, move to the best candidate that passes the linearised check
 (:func:`~fjrobots.simulation.linear_check.check_design`) and improves the objective, halve the
 step when none does. Objective: the largest per-joint RMS tracking error over the second half
 of the horizon (ideal loop, or the sampled loop at ``rate``). A candidate that fails the check
@@ -31,8 +32,11 @@ from fjrobots.simulation.scenario import Scenario
 
 __all__ = ["SEARCHED", "Trial", "TuneResult", "default_workers", "evaluate", "tune"]
 
-#: The scale parameters searched, with their bounds.
-SEARCHED = {"bandwidth": (0.5, 300.0), "ratio": (1.5, 200.0), "filter": (0.05, 3.5)}
+#: The scale parameters searched, with their bounds (``friction_gain`` may also be 0: off).
+SEARCHED = {"bandwidth": (0.5, 300.0), "ratio": (1.5, 200.0), "filter": (0.05, 3.5),
+            "friction_gain": (0.25, 16.0)}  # fmt: skip
+#: Parameters that may be 0 (off), and the values tried from 0.
+FROM_ZERO = {"friction_gain": (1.0, 2.0)}
 
 
 @dataclass(frozen=True)
@@ -115,12 +119,19 @@ def evaluate(scenario: Scenario, parameters: DesignParameters, rate: float | Non
 
 
 def _neighbours(p: DesignParameters, step: float) -> list[DesignParameters]:
+    """Each parameter times and divided by ``step`` within its bounds (:data:`SEARCHED`); one
+    that may be off (:data:`FROM_ZERO`) goes from 0 to its first values, and below its range
+    back to 0."""
     out = []
     for name, (lo, hi) in SEARCHED.items():
-        for f in (step, 1.0 / step):
-            v = float(np.clip(getattr(p, name) * f, lo, hi))
-            if v != getattr(p, name):
-                out.append(p.replace(**{name: v}))
+        now = getattr(p, name)
+        if now == 0.0 and name in FROM_ZERO:
+            values = FROM_ZERO[name]
+        else:
+            values = [float(np.clip(now * f, lo, hi)) for f in (step, 1.0 / step)]
+            if name in FROM_ZERO and now / step < lo:
+                values[1] = 0.0
+        out += [p.replace(**{name: v}) for v in values if v != now]
     return out
 
 
@@ -141,7 +152,7 @@ def tune(
         scenario: Robot, reference, initial state and horizon (its gains are ignored).
         rate: Control rate [Hz] of the sampled loop to tune for; ``None``: the ideal loop.
         start: Where to start (default :class:`DesignParameters`).
-        iterations: Rounds of 6 candidates, >= 1.
+        iterations: Rounds of (up to) 8 candidates, >= 1.
         step: Initial multiplicative step, > 1 (halved in log when a round finds nothing).
         workers: Worker processes (1: run in this process).
         torque_limit: ``None`` (no limit), a number or one per joint [N m]: designs whose
@@ -163,7 +174,7 @@ def tune(
         torque_limit = np.broadcast_to(np.asarray(torque_limit, float), (scenario.robot.n,))
         if not np.all(torque_limit > 0):
             raise InvalidParameterError("torque_limit must be > 0 [N m].")
-    total = 1 + 6 * int(iterations)
+    total = 1 + 2 * len(SEARCHED) * int(iterations)
     bar, tick = _bar(progress, total)
     # spawn, not fork: a forked child of a process that already runs Pinocchio's or numba's
     # threads can deadlock (seen under pytest).
