@@ -3,8 +3,10 @@
 At each sample time t_k = k / rate the positions are measured (optionally with Gaussian noise,
 encoder quantisation and a delay of whole samples), the controller's ``step`` returns a torque,
 the torque is clipped to the joint limits and held (zero-order hold) while the plant alone is
-integrated in continuous time over [t_k, t_k+1] with a ``scipy.integrate`` solver (restarted
-at every sample, since u jumps there). Everything is optional; :meth:`RealisticLoop.paper`
+integrated in continuous time over [t_k, t_k+1] (restarted at every sample, since u jumps
+there) with scipy's RK45 method compiled around one ``pin.aba`` per evaluation
+(:mod:`fjrobots.simulation.plant_rk`: the same steps as ``scipy.integrate.RK45``) or another
+``scipy.integrate`` solver. Everything is optional; :meth:`RealisticLoop.paper`
 (the defaults) has no noise, no quantisation, no delay, no limit and no mismatch.
 
 The controller sees only what a real one would: the (corrupted) measured positions; only the
@@ -41,6 +43,7 @@ from fjrobots.reference.cartesian import task_space_series
 from fjrobots.reference.joint import SoftStartReference
 from fjrobots.simulation.controllers import build_controller, resolve_torque_limit
 from fjrobots.simulation.divergence import DivergenceMonitor
+from fjrobots.simulation.plant_rk import LeanRK45, lean_rk45_supports
 from fjrobots.simulation.result import SampledResult
 from fjrobots.simulation.scenario import Scenario
 from fjrobots.simulation.simulate import progress_reporter, run_metadata, run_outcome
@@ -60,6 +63,11 @@ PLANT_METHODS = {
     "LSODA": integrate.LSODA,
     "Radau": integrate.Radau,
 }
+
+#: Whether plant_method "RK45" runs the lean stepper (:class:`~fjrobots.simulation.plant_rk.LeanRK45`,
+#: the same steps as scipy's RK45 to round-off) rather than scipy's ``RK45`` itself. A switch
+#: for the tests and benchmarks that hold the one against the other.
+USE_LEAN_RK45 = True
 
 #: Relative slack allowed when checking that the rate divides the horizon.
 _DIVIDE_TOL = 1e-9
@@ -432,16 +440,26 @@ class _Sensor:
 
 
 class _PlantStepper:
-    """The plant alone over one sample period under a held torque (a scipy solver restarted at
-    each sample, since u jumps there; its last step size seeds the next period's first)."""
+    """The plant alone over one sample period under a held torque (an integrator restarted at
+    each sample, since u jumps there; its last step size seeds the next period's first).
+
+    RK45 (the default) is :class:`~fjrobots.simulation.plant_rk.LeanRK45`: scipy's method and
+    steps, compiled, around one ``pin.aba`` per evaluation; the other methods, and RK45 when
+    :data:`USE_LEAN_RK45` is False, are the scipy solvers.
+    """
 
     def __init__(self, plant, loop: RealisticLoop) -> None:
         self.plant, self.loop = plant, loop
         self.dyn = plant.create_dynamics()
         self.n = plant.n
-        self.u_hold = np.zeros(plant.n)
         self.solver_cls = PLANT_METHODS[loop.plant_method]
         self.nfev, self.h_first = 0, None
+        self.lean = None
+        if (USE_LEAN_RK45 and loop.plant_method == "RK45"
+                and lean_rk45_supports(loop.plant_rtol, loop.plant_atol)):  # fmt: skip
+            self.lean = LeanRK45(plant, loop.plant_rtol, loop.plant_atol)
+        # the held torque: the lean stepper's own buffer, written in place by the loop
+        self.u_hold = np.zeros(plant.n) if self.lean is None else self.lean.u
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         n = self.n
@@ -449,6 +467,9 @@ class _PlantStepper:
                                            x[3 * n :], self.u_hold)  # fmt: skip
 
     def advance(self, t: float, t1: float, x: np.ndarray) -> np.ndarray:
+        """The plant state at t1 from x at t under :attr:`u_hold`."""
+        if self.lean is not None:
+            return self._advance_lean(t, t1, x)
         loop = self.loop
         first = {"first_step": min(self.h_first, t1 - t)} if self.h_first else {}
         solver = self.solver_cls(self.rhs, t, x, t1, rtol=loop.plant_rtol, atol=loop.plant_atol,
@@ -456,13 +477,26 @@ class _PlantStepper:
         while solver.status == "running":
             msg = solver.step()
             if solver.status == "failed":
-                raise SimulationError(
-                    f"The plant integrator ({loop.plant_method}) failed at t = "
-                    f"{solver.t:.6g} s: {msg} Try plant_method='Radau' or looser tolerances."
-                )
+                raise self._failure(solver.t, msg)
         self.nfev += solver.nfev
         self.h_first = solver.step_size if loop.plant_method != "LSODA" else None
         return solver.y.copy()
+
+    def _advance_lean(self, t: float, t1: float, x: np.ndarray) -> np.ndarray:
+        """:meth:`advance` with the lean RK45 (the same first step as scipy would be given)."""
+        lean = self.lean
+        ok = lean.advance(t, t1, x, min(self.h_first, t1 - t) if self.h_first else None)
+        if not ok:
+            raise self._failure(lean.t, lean.message)
+        self.nfev += lean.nfev
+        self.h_first = lean.step_size
+        return lean.y.copy()
+
+    def _failure(self, t: float, msg: str | None) -> SimulationError:
+        return SimulationError(
+            f"The plant integrator ({self.loop.plant_method}) failed at t = "
+            f"{t:.6g} s: {msg} Try plant_method='Radau' or looser tolerances."
+        )
 
 
 class _Recorder:
