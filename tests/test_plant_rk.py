@@ -180,3 +180,24 @@ def test_sampled_run_equals_the_scipy_path(monkeypatch, backend):
     assert lean.stats["method"] == ref.stats["method"] == "sampled 1000 Hz + RK45"
     np.testing.assert_allclose(lean.q, ref.q, rtol=0, atol=1e-10)
     np.testing.assert_allclose(lean.u, ref.u, rtol=0, atol=1e-10 * np.abs(ref.u).max())
+
+
+def test_first_compilation_of_the_plant_kernel_is_announced(monkeypatch, caplog):
+    """Like the ideal loop's kernels: where numba's cache holds none (the first sampled run
+    after installing), one log line says the kernel is being compiled and how long it took;
+    with it cached, nothing is said."""
+    import importlib
+    import logging
+
+    sim = importlib.import_module("fjrobots.simulation.simulate")  # the module, not the function
+
+    sc = fj.paper_scenario(t_final=0.002)
+    with caplog.at_level(logging.INFO, logger="fjrobots"):
+        fj.simulate_sampled(sc, fj.RealisticLoop(rate=1000.0))
+    assert not [r for r in caplog.records if "plant kernel" in r.getMessage()]
+    monkeypatch.setattr(sim, "_has_cache", lambda d: False)
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="fjrobots"):
+        fj.simulate_sampled(sc, fj.RealisticLoop(rate=1000.0))
+    said = [r.getMessage() for r in caplog.records if "plant kernel" in r.getMessage()]
+    assert said == ["compiling the sampled loop's plant kernel (once after installing) ..."]

@@ -46,7 +46,12 @@ from fjrobots.simulation.divergence import DivergenceMonitor
 from fjrobots.simulation.plant_rk import LeanRK45, lean_rk45_supports
 from fjrobots.simulation.result import SampledResult
 from fjrobots.simulation.scenario import Scenario
-from fjrobots.simulation.simulate import progress_reporter, run_metadata, run_outcome
+from fjrobots.simulation.simulate import (
+    load_compiled,
+    progress_reporter,
+    run_metadata,
+    run_outcome,
+)
 
 __all__ = [
     "PLANT_METHODS",
@@ -458,6 +463,9 @@ class _PlantStepper:
         if (USE_LEAN_RK45 and loop.plant_method == "RK45"
                 and lean_rk45_supports(loop.plant_rtol, loop.plant_atol)):  # fmt: skip
             self.lean = LeanRK45(plant, loop.plant_rtol, loop.plant_atol)
+            load_compiled(("fjrobots.simulation.plant_rk_kernels",),
+                          lambda: self.lean.derivative(np.zeros(4 * plant.n)),
+                          "sampled loop's plant kernel")  # fmt: skip
         # the held torque: the lean stepper's own buffer, written in place by the loop
         self.u_hold = np.zeros(plant.n) if self.lean is None else self.lean.u
 

@@ -33,7 +33,14 @@ from fjrobots.simulation.radau import load_kernels, radau_integrate
 from fjrobots.simulation.result import SimulationResult
 from fjrobots.simulation.scenario import Scenario
 
-__all__ = ["build_closed_loop", "progress_reporter", "run_metadata", "run_outcome", "simulate"]
+__all__ = [
+    "build_closed_loop",
+    "load_compiled",
+    "progress_reporter",
+    "run_metadata",
+    "run_outcome",
+    "simulate",
+]
 
 
 _log = logging.getLogger("fjrobots")
@@ -227,15 +234,33 @@ _KERNEL_MODULES = (
 
 def _fused_loop(loop: ClosedLoop, y0: np.ndarray, s: int, *, radau: bool) -> FusedClosedLoop:
     """The fused loop with its compiled kernels loaded, or compiled (once after installing:
-    ~10 s, which the ``fjrobots`` logger says in one line, "compiling ... done in 9.8 s"),
-    before the run's clock starts: ~0.2 s in a new process when they are cached."""
+    ~10 s, said in one line, :func:`load_compiled`), before the run's clock starts: ~0.2 s in
+    a new process when they are cached."""
+    fun = FusedClosedLoop(loop)
+
+    def warm() -> None:
+        if radau:
+            load_kernels(s)
+        fun(0.0, y0)  # the one-state kernels
+
+    load_compiled(_KERNEL_MODULES, warm)
+    fun.nfev = 0
+    return fun
+
+
+def load_compiled(modules, warm: Callable[[], object], what: str = "simulation kernels") -> float:
+    """Run ``warm`` (the first calls of the numba kernels of ``modules``) and return its
+    seconds. Where numba's disk cache holds none of them (the first run after installing,
+    ~10 s of compilation), the ``fjrobots`` logger says so in one line, "compiling the WHAT
+    (once after installing) ... done in 9.8 s"; where it compiled some anyway (a stale
+    cache), one line after the fact; else nothing above debug."""
     import importlib
     import importlib.util
 
     import numba
 
     dispatchers = []
-    for name in _KERNEL_MODULES:
+    for name in modules:
         if importlib.util.find_spec(name) is not None:
             mod = importlib.import_module(name)
             dispatchers += [d for d in vars(mod).values()
@@ -247,21 +272,17 @@ def _fused_loop(loop: ClosedLoop, y0: np.ndarray, s: int, *, radau: bool) -> Fus
 
     misses_before = misses()
     if not cached:
-        _log.info("compiling the simulation kernels (once after installing) ...", extra={"end": ""})
+        _log.info("compiling the %s (once after installing) ...", what, extra={"end": ""})
     t0 = time.perf_counter()
-    fun = FusedClosedLoop(loop)
-    if radau:
-        load_kernels(s)
-    fun(0.0, y0)  # the one-state kernels
-    fun.nfev = 0
+    warm()
     dt = time.perf_counter() - t0
     if not cached:
         _log.info(" done in %.1f s", dt, extra={"continued": True})
     elif misses() > misses_before:
-        _log.info("compiled the simulation kernels in %.1f s (once after installing)", dt)
+        _log.info("compiled the %s in %.1f s (once after installing)", what, dt)
     else:
-        _log.debug("compiled kernels loaded: %.2f s", dt)
-    return fun
+        _log.debug("compiled %s loaded: %.2f s", what, dt)
+    return dt
 
 
 def _has_cache(dispatcher) -> bool:
