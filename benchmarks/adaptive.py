@@ -94,7 +94,8 @@ def run(robot: str, t_final: float) -> None:
         km = r.estimates["Km"] / np.asarray(sc.robot.Km)
         print(f"\nconstant reference, 1 kg: success {r.success}; mass estimate in "
               f"[{th[:, 0].min():.3f}, {th[:, 0].max():.3f}] kg (true "
-              f"{truth(sc, mis)['inertial'][0]:.3f}); max |theta| {np.abs(th).max():.3g}; Km/nominal in "
+              f"{truth(sc, mis)['inertial'][0]:.3f}); max |theta| {np.abs(th).max():.3g}; "
+              "Km/nominal in "
               f"[{km.min():.3f}, {km.max():.3f}]; RMS error 2nd half "
               f"{second_half_rms(r, t_final):.2e} rad")  # fmt: skip
     else:

@@ -3,14 +3,16 @@
 Chains are found from the URDFs: every path from the root link to a leaf link through the
 moving joints (revolute, prismatic, continuous; mimic joints excluded), with trailing finger
 or gripper joints cut off (they are locked by ``--tip``); chains of fewer than two joints,
-and hands (every chain a finger) are dropped; a robot's variants (``_limited``, ``_box``, ``_collision``, ``_gripper``) count once,
-with one arm and one leg each (the other limbs mirror them). Then robots from outside that set: generated chains with odd masses and lengths and
-the light-last-link arm with URDF damping 2 N m s/rad of the issue.
+and hands (every chain a finger) are dropped; a robot's variants (``_limited``, ``_box``,
+``_collision``, ``_gripper``) count once, with one arm and one leg each (the other limbs mirror
+them). Then robots from outside that set: generated chains with odd masses and lengths and the
+light-last-link arm with URDF damping 2 N m s/rad of the issue.
 
 Per row: joints, min λ(M) along the default reference, the check's margin (-max Re λ, ideal
-and at 1 kHz) and its predicted steady RMS error (refused above GOAL = 1e-3), RMS tracking error over [5, 10] s of the ideal loop and of the sampled loop at
-1 kHz (design for 1 kHz), peak |u| over the effort limit. Rows the check refuses are still
-simulated (``throw=False``) to show what the refusal saved. Slow (tens of minutes)::
+and at 1 kHz) and its predicted steady RMS error (refused above GOAL = 1e-3), RMS tracking error
+over [5, 10] s of the ideal loop and of the sampled loop at 1 kHz (design for 1 kHz), peak |u| over
+the effort limit. Rows the check refuses are still simulated (``throw=False``) to show what the
+refusal saved. Slow (tens of minutes)::
 
     nice python benchmarks/all_robots.py [--workers 2] [--t-final 10] [--only ur5,panda]
 

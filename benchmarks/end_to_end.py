@@ -8,9 +8,9 @@ simulation wall (integration and recording, ``metrics.json``'s ``wall_time``), t
 ``simulate()`` call around it (closed loop built, compiled kernels loaded), result.npz and
 metrics.json, the six figures (drawn by worker processes while the page is written: the
 phase is the wait for them after the page), playback.html; what is left of the command's
-wall time is the interpreter and the imports. Also ``import fjrobots`` and ``fjrobots --help``. Best of
-``--repeat`` (the least disturbed run on this shared machine) and the median; every ratio is
-against the simulation wall of the same run.
+wall time is the interpreter and the imports. Also ``import fjrobots`` and ``fjrobots --help``.
+Best of ``--repeat`` (the least disturbed run on this shared machine) and the median; every ratio
+is against the simulation wall of the same run.
 """
 
 from __future__ import annotations
@@ -85,7 +85,8 @@ def main() -> None:
     for k in best:
         med = statistics.median(r[k] for r in rows)
         print(f"| {k} | {best[k]:.3f} | {best[k] / sim:.1f} | {med:.3f} |")
-    print(f"| `python -c 'import fjrobots'` | {min(imports):.3f} | | {statistics.median(imports):.3f} |")
+    print(f"| `python -c 'import fjrobots'` | {min(imports):.3f} | | "
+          f"{statistics.median(imports):.3f} |")
     print(f"| `fjrobots --help` | {min(helps):.3f} | | {statistics.median(helps):.3f} |")
 
 

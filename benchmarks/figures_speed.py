@@ -66,7 +66,8 @@ def pixels(folder: Path) -> dict[str, np.ndarray]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--robot", default=None, help="an example-robot-data name (default: the paper arm)")
+    ap.add_argument("--robot", default=None,
+                    help="an example-robot-data name (default: the paper arm)")
     ap.add_argument("--tip", default=None, help="the chain's tip link (e.g. panda_hand)")
     ap.add_argument("--t-final", type=float, default=10.0)
     args = ap.parse_args()

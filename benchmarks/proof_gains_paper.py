@@ -31,7 +31,8 @@ def run(gains: fj.Gains, t_final: float) -> str:
     e = r.q - r.q_d
     rms = " ".join(f"{x:.2e}" for x in rms_over(r.t, e, t_final / 2, t_final))
     return (f"RMS[{t_final / 2:g},{t_final:g}] = [{rms}] rad, "
-            f"peak |u| = {np.abs(r.u).max():.3g} N m, after 0.5 s {np.abs(r.u[r.t > 0.5]).max():.3g}"
+            f"peak |u| = {np.abs(r.u).max():.3g} N m, after 0.5 s "
+            f"{np.abs(r.u[r.t > 0.5]).max():.3g}"
             f" N m, wall {time.perf_counter() - t0:.1f} s")  # fmt: skip
 
 

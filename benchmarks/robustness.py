@@ -128,7 +128,8 @@ def panda(w: int) -> None:
     sc = panda_scenario()
     g = sc.gains
     print(f"panda: tau2 = {g.tau2 * 1e3:g} ms, tau3 = {g.tau3 * 1e3:.4g} ms, tau4 = "
-          f"{g.tau4 * 1e3:g} ms; Euler filter limit h < 2 tau3: rate > {0.5 / g.tau3:.1f} Hz")  # fmt: skip
+          f"{g.tau4 * 1e3:g} ms; Euler filter limit h < 2 tau3: "
+          f"rate > {0.5 / g.tau3:.1f} Hz")  # fmt: skip
     one_k = {"loop.rate": 1000.0}
     runs = {
         "rate": ("loop.rate", "control rate [Hz]",
@@ -153,7 +154,8 @@ def panda(w: int) -> None:
             f"Euler filters need rate > 1/(2 tau3) = {0.5 / g.tau3:.0f} Hz.", ""]  # fmt: skip
     for r in lim:
         line = (f"URDF effort limits (87 / 12 N m), 1 kHz:\nsuccess {r['success']}, RMS "
-                f"{float(r['rms_tracking_error']):.3e} rad,\npeak |u| {float(r['peak_abs_torque']):.1f} N m, "
+                f"{float(r['rms_tracking_error']):.3e} rad,\npeak |u| "
+                f"{float(r['peak_abs_torque']):.1f} N m, "
                 f"saturated {float(r['time_saturated_max']):.3f} s")  # fmt: skip
         print("panda " + line.replace("\n", " "))
         note.append(line)

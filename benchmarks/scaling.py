@@ -5,8 +5,9 @@
 For synthetic chains of n joints (``fjrobots.model.write_serial_chain_urdf``) it times, in one
 process, the best-of-9 mean of:
 
-* the fused right-hand side (:class:`fjrobots.simulation.fused.FusedClosedLoop`, what ``simulate`` uses),
-  for one state and per state of the batch of three Radau stages (``FusedClosedLoop.stages``),
+* the fused right-hand side (:class:`fjrobots.simulation.fused.FusedClosedLoop`, what
+  ``simulate`` uses), for one state and per state of the batch of three Radau stages
+  (``FusedClosedLoop.stages``),
 * the plain :class:`fjrobots.simulation.ClosedLoop` (one concept per module, for reference),
 * the Pinocchio floor of one evaluation: 2 ``aba`` + 1 ``rnea`` (the three rigid-body terms
   the fused loop needs), and ``aba`` + ``crba`` + ``nonLinearEffects`` (the plain loop's calls),

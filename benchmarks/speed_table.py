@@ -14,9 +14,9 @@ Rows:
 * **One right-hand side** of the closed loop (plant + observer + DSC, 11n states) for the
   paper's arm (n = 3) and synthetic 7- and 25-joint chains: the *Pinocchio floor* (the three
   rigid-body calls it cannot avoid, 2 ``aba`` + 1 ``rnea``, called from Python), the *naive
-  numpy baseline* (:class:`fjrobots.simulation.ClosedLoop`, one concept per module), and the fused path
-  (:class:`fjrobots.simulation.fused.FusedClosedLoop`) for one state and per state in the batch of three
-  Radau stages.
+  numpy baseline* (:class:`fjrobots.simulation.ClosedLoop`, one concept per module), and the fused
+  path (:class:`fjrobots.simulation.fused.FusedClosedLoop`) for one state and per state in the batch
+  of three Radau stages.
 * **The 10 s paper run**: ``fjrobots.simulate`` (the fused loop under fjrobots' own Radau;
   and with ``method="Radau9"``, its 5-stage order-9 Radau IIA, at rtol 1e-7),
   scipy's Radau on the same fused loop and exact Jacobian, and the naive baseline (plain loop,

@@ -2,13 +2,14 @@
 
     python benchmarks/sweep_throughput.py [--runs 8] [--t-final 2]
 
-For the paper's arm (paper scenario) and a 7-joint chain (``fjrobots.model.write_serial_chain_urdf``,
-the toolkit's default scenario), a grid of ``--runs`` values of ``gains.k1`` (±10 % around the
-scenario's) is swept with
+For the paper's arm (paper scenario) and a 7-joint chain
+(``fjrobots.model.write_serial_chain_urdf``, the toolkit's default scenario), a grid of ``--runs``
+values of ``gains.k1`` (±10 % around the scenario's) is swept with
 :func:`fjrobots.studies.sweep.run_sweep` in the sampled loop (1 kHz DSC) and in the ideal loop
 (``controller=ideal``: ``fjrobots.simulate``), with 1 and 2 worker processes, each into a
 fresh CSV. Reports runs x horizon / wall time (worker start-up included: what a user waits
-for), and the 2-worker speed-up measured in the same process. The machine is shared: the speed-up is bounded by what the other users leave free.
+for), and the 2-worker speed-up measured in the same process. The machine is shared: the speed-up is
+bounded by what the other users leave free.
 """
 
 from __future__ import annotations

@@ -278,7 +278,8 @@ def test_cli_bad_input_one_line(capsys):
     from fjrobots.cli import main
 
     code = main(["compare-controllers", "paper-analytic", "--controllers", "dsc-adaptive",
-                 "--t-final", "0.01", "--quiet", "--out", "/tmp/fjrobots-adaptive-cli"])  # fmt: skip
+                 "--t-final", "0.01", "--quiet", "--out",
+                 "/tmp/fjrobots-adaptive-cli"])  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert len(err) == 1 and err[0].startswith("fjrobots: error:") and "Pinocchio" in err[0]

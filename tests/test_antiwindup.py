@@ -216,7 +216,8 @@ def _sampled_fd_error(rate: float) -> tuple[np.ndarray, float]:
         s, y = tm.s_bar.reshape(4, n), (xf - tm.x_bar).reshape(3, n)
         x2t, x4t = r.v[k] - est.v_hat, r.vm[k] - est.vm_hat
         mk = np.linalg.solve(dyn.mass_matrix(q), np.diag(rob.Km))
-        rhs.append([-g.k1 * s[0] + s[1] + y[0] + x2t, -g.k2 * s[1] + mk @ (s[2] + y[1]) + g.l1 * x2t,
+        rhs.append([-g.k1 * s[0] + s[1] + y[0] + x2t,
+                    -g.k2 * s[1] + mk @ (s[2] + y[1]) + g.l1 * x2t,
                     -g.k3 * s[2] + s[3] + y[2] + x4t, -g.k4 * s[3] + g.l2 * x4t])  # fmt: skip
     rhs = np.array(rhs)
     sat = float(np.mean(np.any(r.u != r.u_command, axis=1)))

@@ -1,5 +1,6 @@
 """The package's layering, read from its source: layers import only downward, nothing in the
-library imports the command line, no private name crosses a module boundary, no import cycle."""
+library imports the command line, no private name crosses a module boundary, no import cycle; and
+no line of its source is longer than the project's line length."""
 
 from __future__ import annotations
 
@@ -10,6 +11,9 @@ PKG = Path(__file__).resolve().parent.parent / "fjrobots"
 
 #: Lowest first; a module may import from its own layer and the layers before it.
 LAYERS = ("base", "model", "reference", "control", "simulation", "studies", "viz", "cli")
+
+#: pyproject's ``[tool.ruff] line-length``.
+LINE_LENGTH = 100
 
 
 def module_name(path: Path, pkg: Path) -> str:
@@ -95,6 +99,17 @@ def import_cycle(mods: dict[str, Path]) -> list[str]:
     return []
 
 
+def long_lines(pkg: Path = PKG, limit: int = LINE_LENGTH) -> list[str]:
+    """``file:line (length)`` for each line of a ``.py`` file under ``pkg`` longer than ``limit``
+    characters."""
+    return [
+        f"{p.relative_to(pkg.parent)}:{i} ({len(line)} characters)"
+        for p in sorted(pkg.rglob("*.py"))
+        for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+        if len(line) > limit
+    ]
+
+
 def test_layers_import_only_downward():
     bad = upward_imports(modules())
     assert not bad, "imports that go up a layer:\n" + "\n".join(bad)
@@ -107,6 +122,20 @@ def test_no_private_name_crosses_a_module():
 
 def test_no_import_cycle():
     assert import_cycle(modules()) == []
+
+
+def test_no_line_is_longer_than_the_line_length():
+    bad = long_lines()
+    assert not bad, f"lines longer than {LINE_LENGTH} characters:\n" + "\n".join(bad)
+
+
+def test_long_lines_finds_a_planted_line(tmp_path):
+    pkg = tmp_path / "fjrobots"
+    (pkg / "model").mkdir(parents=True)
+    # 100 characters (200 bytes) is fine; 101 is not
+    text = "x = 1\n" + "# " + "é" * 98 + "\n" + "y = 2  # " + "." * 92 + "\n"
+    (pkg / "model" / "a.py").write_text(text, encoding="utf-8")
+    assert long_lines(pkg) == ["fjrobots/model/a.py:3 (101 characters)"]
 
 
 def test_the_checks_find_planted_violations(tmp_path):
@@ -124,7 +153,8 @@ def test_the_checks_find_planted_violations(tmp_path):
         (pkg / name).parent.mkdir(parents=True, exist_ok=True)
         (pkg / name).write_text(text)
     mods = modules(pkg)
-    assert upward_imports(mods) == ["fjrobots.model.a:1 (model) imports fjrobots.control.b (control)"]
+    assert upward_imports(mods) == [
+        "fjrobots.model.a:1 (model) imports fjrobots.control.b (control)"]
     assert private_crossings(mods) == ["fjrobots.control.b:1 imports _hidden from fjrobots.model.a"]
     assert import_cycle(mods) in (
         ["fjrobots.control.b", "fjrobots.model.a", "fjrobots.control.b"],
@@ -146,4 +176,5 @@ def test_the_readme_layout_names_every_module():
             continue  # "one module per subcommand"
         listed = set(re.findall(r"`(\w+)`", rows[folder]))
         actual = {p.stem for p in (PKG / folder).glob("*.py") if p.stem != "__init__"}
-        assert listed == actual, f"{folder}/: README lists {sorted(listed)}, tree has {sorted(actual)}"
+        assert listed == actual, (f"{folder}/: README lists {sorted(listed)}, "
+                                  f"tree has {sorted(actual)}")

@@ -182,7 +182,8 @@ def test_cli_compare_controllers_runs_a_robot_with_a_locked_chain(tmp_path, caps
                "--out", str(out), "--quiet"])  # fmt: skip
     assert rc == 0
     data = json.loads((out / "compare.json").read_text())
-    assert all(len(m["rms_tracking_error_joint"]) == 7 and m["success"] for m in data["metrics"].values())
+    assert all(len(m["rms_tracking_error_joint"]) == 7 and m["success"]
+               for m in data["metrics"].values())
     capsys.readouterr()
     rc = main(["compare-controllers", "panda", "--t-final", "0.02", "--out", str(out), "--quiet"])
     err = capsys.readouterr().err

@@ -28,7 +28,8 @@ def test_simulate_with_limits_runs_the_sampled_loop_and_keeps_both_torques(tmp_p
 
 def test_ideal_loop_warns_one_line_per_joint_above_the_urdf_effort(tmp_path, capsys):
     code, _, err = run(["simulate", "ur5", "--t-final", "0.05", "--out", str(tmp_path / "u"),
-                        "--method", "RK45", "--rtol", "1e-4", "--atol", "1e-6", *QUIET], capsys)  # fmt: skip
+                        "--method", "RK45", "--rtol", "1e-4", "--atol", "1e-6", *QUIET],
+                       capsys)  # fmt: skip
     assert code == 0, err
     lines = [ln for ln in err.splitlines() if "effort limit" in ln]
     assert len(lines) == 1 and "shoulder_pan_joint" in lines[0] and "150 N m" in lines[0]

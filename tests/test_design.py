@@ -422,8 +422,8 @@ SCARA = Path(__file__).parent / "data" / "scara.urdf"  # not from example-robot-
 def test_friction_gain_raises_k2_where_friction_is_faster_than_it():
     """A SCARA (revolute, revolute, prismatic quill, light revolute tool with damping 0.05
     N m s/rad: φ ≈ 500 1/s) at 1 kHz. κ_F = 0 (the rule's default) is the rule; κ_F = 2
-    sets k2_j = max(k2_j, min(2 φ_j, c/h)), which raises the tool joint only, and the check's predicted steady error of the tool joint falls from 3.5e-3 to under 1e-3,
-    still stable."""
+    sets k2_j = max(k2_j, min(2 φ_j, c/h)), which raises the tool joint only, and the check's
+    predicted steady error of the tool joint falls from 3.5e-3 to under 1e-3, still stable."""
     robot = fj.load_robot(str(SCARA))
     sc = fj.default_scenario(robot, warn_limits=False)
     base = design_gains(robot, reference=sc.reference, rate=1000.0)

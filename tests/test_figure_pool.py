@@ -75,7 +75,8 @@ def test_workers_write_the_estimates_figure_of_an_adaptive_run(short_result, tmp
     fields = {f.name: getattr(short_result, f.name) for f in dataclasses.fields(SimulationResult)}
     inertial = np.tile([1.0, 0.1, 0.0, 0.0, 0.01, 0.0, 0.01, 0.0, 0.0, 0.01], (n_rows, 1))
     adaptive = SampledResult(**fields, controller="dsc-adaptive",
-                             estimates={"inertial": inertial, "Km": np.ones((n_rows, n))})  # fmt: skip
+                             estimates={"inertial": inertial,
+                                        "Km": np.ones((n_rows, n))})  # fmt: skip
     with FigurePool(2) as pool:
         names = {p.name for p in pool.write(adaptive, tmp_path)}
     assert names == {*plotting.FIGURES, plotting.ESTIMATES_FIGURE}

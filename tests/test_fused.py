@@ -16,7 +16,8 @@ GAINS = fj.Gains(l1=25.0, l2=20.0, D1=5.0, D2=1.5, D3=4.0, D4=0.7, k1=130.0, k2=
 def loops():
     paper = fj.paper_robot(F=[0.3, 0.2, 0.1])
     mismatched = paper.replace(Km=[14.0, 15.5, 16.0], J=0.45, B=0.03, F=0.0)
-    chain = fj.load_robot(fj.model.write_serial_chain_urdf(_tmp_chain(), 7), J=0.2, B=0.05, Km=400.0)
+    chain = fj.load_robot(fj.model.write_serial_chain_urdf(_tmp_chain(), 7),
+                          J=0.2, B=0.05, Km=400.0)
     yield "paper", fj.Scenario(robot=paper, gains=GAINS, reference=fj.SinusoidReference.paper(),
                                initial=fj.InitialState(q=0.5))  # fmt: skip
     yield "mismatch", fj.Scenario(robot=mismatched, model=paper, gains=GAINS,
@@ -79,7 +80,8 @@ def test_batched_rhs_and_torques_equal_the_single_calls(pair, rng, b):
         saved = fused_mod._HAS_PARALLEL
         fused_mod._HAS_PARALLEL = False
         try:
-            np.testing.assert_allclose(fused.stages(ts, Y), F, rtol=1e-13, atol=1e-12 * np.abs(F).max())
+            np.testing.assert_allclose(fused.stages(ts, Y), F, rtol=1e-13,
+                                       atol=1e-12 * np.abs(F).max())
         finally:
             fused_mod._HAS_PARALLEL = saved
 

@@ -222,7 +222,8 @@ def test_paper_urdf_through_generic_loader_equals_paper_path():
     assert generic.joint_names == paper.joint_names
     for k in ("J", "B", "Km", "F"):
         np.testing.assert_array_equal(getattr(generic, k), getattr(paper, k))
-    dg, dp, da = generic.create_dynamics(), paper.create_dynamics(), ThreeLinkArmModel().create_dynamics()
+    dg, dp, da = (generic.create_dynamics(), paper.create_dynamics(),
+                  ThreeLinkArmModel().create_dynamics())
     rng = np.random.default_rng(3)
     for _ in range(5):
         q, v, a = rng.uniform(-3, 3, 3), rng.normal(size=3), rng.normal(size=3)
@@ -509,7 +510,8 @@ def test_a_locked_joint_named_like_a_link_loads_exactly(tmp_path, kw):
         Mf = pin.crba(full, data, qf)
         Mf = np.triu(Mf) + np.triu(Mf, 1).T
         np.testing.assert_allclose(dyn.mass_matrix(q), Mf[:2, :2], atol=1e-12)
-        np.testing.assert_allclose(dyn.gravity(q), pin.computeGeneralizedGravity(full, data, qf)[:2],
+        np.testing.assert_allclose(dyn.gravity(q),
+                                   pin.computeGeneralizedGravity(full, data, qf)[:2],
                                    atol=1e-10)  # fmt: skip
 
 

@@ -156,7 +156,8 @@ def test_a_page_of_primitives_does_not_import_trimesh_and_meshes_still_simplify(
         f"page = playback_html(SimulationResult.load({str(short_result_path)!r}))\n"
         "assert '<canvas' in page or 'meshcat' in page.lower()\n"
         "viser = importlib.util.find_spec('viser') is not None\n"
-        "assert viser or 'trimesh' not in sys.modules, 'trimesh imported for a page of primitives'\n"
+        "assert viser or 'trimesh' not in sys.modules, "
+        "'trimesh imported for a page of primitives'\n"
         f"v, f = simplified_mesh({str(stl)!r}, 10)\n"
         "assert f.shape == (1, 3) and 'trimesh' in sys.modules\n"
     )

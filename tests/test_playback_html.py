@@ -28,7 +28,8 @@ HOW = ("install it with `apt-get update && apt-get install -y chromium` and `pip
        "playwright` (do not run `playwright install`; the test uses the system chromium, or the "
        "one named by FJROBOTS_CHROMIUM)")  # fmt: skip
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync"]  # fmt: skip
+        "--disable-background-networking", "--disable-component-update",
+        "--disable-sync"]  # fmt: skip
 VIEWPORT = {"width": 640, "height": 480}
 FPS = 30.0
 LOCAL_SCHEMES = ("file:", "data:", "blob:")

@@ -209,7 +209,8 @@ def test_radau9_order_beats_radau5_on_a_smooth_problem(rng):
     r5 = radau_integrate(lambda t, y: A @ y, lambda t, y: A, y0, t_out, rtol=1e-8, atol=1e-10,
                          s=5)  # fmt: skip
     assert r5.stats["nsteps"] * 2 < r3.stats["nsteps"]
-    assert np.abs(r5.y[-1] - exact).max() <= np.abs(r3.y[-1] - exact).max() + 1e-8 * np.abs(y0).max()
+    assert (np.abs(r5.y[-1] - exact).max()
+            <= np.abs(r3.y[-1] - exact).max() + 1e-8 * np.abs(y0).max())
 
 
 def test_paper_run_radau9_against_a_tighter_run():
@@ -217,7 +218,8 @@ def test_paper_run_radau9_against_a_tighter_run():
     opts = fj.IntegratorOptions(method="Radau9", rtol=1e-7, atol=1e-9)
     a = fj.simulate(fj.paper_scenario(t_final=1.3, integrator=opts))
     assert a.stats["integrator"] == "fjrobots.radau (5 stages)"
-    b = fj.simulate(fj.paper_scenario(t_final=1.3, integrator=fj.IntegratorOptions(rtol=1e-8, atol=1e-10)))
+    b = fj.simulate(fj.paper_scenario(t_final=1.3,
+                                      integrator=fj.IntegratorOptions(rtol=1e-8, atol=1e-10)))
     late = a.t >= 1.0
     assert np.abs(a.q[late] - b.q[late]).max() < 1e-6
     assert np.abs(a.u[late] - b.u[late]).max() < 0.01

@@ -134,7 +134,8 @@ BAD_VALUES = {
     "triangle": (LINK2_INERTIA, LINK2_INERTIA.replace('iyy="1e-4"', 'iyy="0.2"'),
                  ["link 'link2'", "triangle inequality"]),
     "lower > upper": (JOINT2_LIMIT, JOINT2_LIMIT.replace('lower="-3.14159265" upper="3.14159265"',
-                      'lower="1" upper="-1"'), ["joint 'joint2'", "lower limit 1 > upper limit -1"]),
+                                                         'lower="1" upper="-1"'),
+                      ["joint 'joint2'", "lower limit 1 > upper limit -1"]),
     "mass 1e308": (LINK2_MASS, '<mass value="1e308"/>', ["link 'link2'", "absurdly large"]),
     "origin 1e308": ('<origin xyz="0 0.5 0" rpy="0 0 0"/>', '<origin xyz="0 1e308 0" rpy="0 0 0"/>',
                      ["joint 'joint2'", "absurdly large"]),
@@ -249,7 +250,8 @@ def test_a_mesh_inside_the_folder_or_a_named_package_is_drawn(tmp_path, short_re
     _secret_mesh(robot)
     page = tmp_path / "page.html"
     urdf = _mesh_urdf(robot, "secret.obj")
-    assert main(["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page), *RAW]) == 0
+    assert main(["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page),
+                 *RAW]) == 0
     assert SECRET in _embedded_bytes(page.read_text())
     pkg = tmp_path / "elsewhere" / "arm_pkg"
     pkg.mkdir(parents=True)

@@ -87,8 +87,10 @@ def test_sweep_writes_one_row_per_run_and_resumes(tmp_path):
     assert all(r["success"] == "True" and float(r["rms_tracking_error"]) > 0 for r in got)
     # a bigger grid over the same file only runs the new points
     spec2 = SweepSpec(t_final=0.05, settle=0.02, axes=(
-        parse_parameter("gains.k1=100,130,160"), parse_parameter("loop.rate=1000,2000")))  # fmt: skip
-    assert run_sweep(spec2, out, workers=0, progress=False) == {"total": 6, "skipped": 4, "ran": 2, "diverged": 0}
+        parse_parameter("gains.k1=100,130,160"),
+        parse_parameter("loop.rate=1000,2000")))  # fmt: skip
+    assert run_sweep(spec2, out, workers=0, progress=False) == {"total": 6, "skipped": 4,
+                                                                "ran": 2, "diverged": 0}
     assert rows(out)[:4] == got
     # another set of columns is refused
     spec3 = SweepSpec(t_final=0.05, axes=(parse_parameter("gains.k2=10"),))
@@ -102,7 +104,8 @@ def test_ideal_controller_is_the_continuous_loop(tmp_path):
     run_sweep(spec, out, workers=0, progress=False)
     ideal = fjrobots.simulate(fjrobots.paper_scenario(t_final=0.05))
     m = fjrobots.simulation.summary_metrics(ideal, settle=0.02)
-    assert float(rows(out)[0]["rms_tracking_error"]) == pytest.approx(m["rms_tracking_error"], rel=1e-12)
+    assert float(rows(out)[0]["rms_tracking_error"]) == pytest.approx(m["rms_tracking_error"],
+                                                                      rel=1e-12)
     spec = SweepSpec(t_final=0.05, axes=(parse_parameter("controller=ideal"),),
                      fixed={"loop.rate": 2000.0})  # fmt: skip
     run_sweep(spec, tmp_path / "j.csv", workers=0, progress=False)

@@ -65,7 +65,8 @@ def add_common_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("-q", "--quiet", action="store_true",
                    help="no progress and no tables: only warnings and errors")
     g.add_argument("-v", "--verbose", action="store_true",
-                   help="also print each phase's time (simulation, figures, page) on stderr")  # fmt: skip
+                   help="also print each phase's time (simulation, figures, page) "
+                        "on stderr")  # fmt: skip
 
 
 def progress_wanted(args: argparse.Namespace) -> bool:

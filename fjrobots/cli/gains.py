@@ -132,7 +132,8 @@ def format_design(r: dict) -> str:
     for j, name in enumerate(sc["joint_names"]):
         lines.append(f"  {name:<24} {sc['inertia'][j]:>11.3g} {sc['mass_diagonal_min'][j]:>9.3g}.."
                      f"{sc['mass_diagonal_max'][j]:<9.3g} {sc['spring_frequency'][j]:>10.3g} "
-                     f"{sc['friction_rate'][j]:>9.3g} {sc['J'][j]:>9.3g} {sc['Km'][j]:>9.3g}")  # fmt: skip
+                     f"{sc['friction_rate'][j]:>9.3g} {sc['J'][j]:>9.3g} "
+                     f"{sc['Km'][j]:>9.3g}")  # fmt: skip
     for key, part in r.items():
         d, c = part["design"], part["check"]
         where = "ideal loop" if key == "ideal" else f"sampled at {d['rate']:g} Hz"
@@ -155,7 +156,8 @@ def format_design(r: dict) -> str:
             e = c["predicted_error"]
             j = int(np.argmax(e))
             lines.append(f"    predicted steady tracking error (forced response, RMS over the "
-                         f"frozen times): largest {e[j]:.3g} on {sc['joint_names'][j]}")  # fmt: skip
+                         f"frozen times): largest {e[j]:.3g} on "
+                         f"{sc['joint_names'][j]}")  # fmt: skip
     lines.append("  (frozen-time eigenvalues are a screen, not a proof, for this time-varying "
                  "loop: benchmarks/check_vs_simulation.py)")  # fmt: skip
     return "\n".join(lines)
@@ -196,7 +198,8 @@ def format_report(r: dict) -> str:
     for k in ("M_m", "M_M", "C_M", "H_M"):
         e = b["estimates"][k]
         lines.append(f"  {k} = {b[k]:<11.5g} {units[k]:<7} {labels[k]:<17} sampled "
-                     f"{e['sampled']:.5g}, refinement moved it {100 * e['refinement_change']:.2f}%")  # fmt: skip
+                     f"{e['sampled']:.5g}, refinement moved it "
+                     f"{100 * e['refinement_change']:.2f}%")  # fmt: skip
     lines.append(f"  f_m = {b['f_m']:<11.5g} N m s/rad  min F")
     lines.append(f"  ω1  = {b['omega1']:<11.5g} rad/s   ({b['omega1_source']})")
     lines.append("")
@@ -220,7 +223,8 @@ def format_report(r: dict) -> str:
         text = ", ".join(f"{c['name']} = {c['value']:.4g}" for c in bad) or "none"
         lines.append(f"{label} gains: proof inequalities violated (ε = {chk['young_weight']:.4g})"
                      f": {text}" + ("" if chk["any_young_weight_works"] else
-                                    "; no split weight ε satisfies both d2 > 0 and k2* > 0"))  # fmt: skip
+                                    "; no split weight ε satisfies both d2 > 0 and "
+                                    "k2* > 0"))  # fmt: skip
     ratio = r["proof_over_default"]
     big = max(("k2", "l1", "k3"), key=lambda k: ratio[k])
     lines.append(

@@ -239,7 +239,8 @@ def format_metrics_table(m: dict) -> str:
     for key, label in (("transient", "max|q-q_d|"), ("settling", "max|q-q_d|"),
                        ("steady", "max|q-q_d|")):  # fmt: skip
         a, b = m["windows"][key]
-        rows.append((f"{label} {a:g}-{b:g} s [{pos}]", m["max_abs_tracking_error"][f"{a:g}-{b:g}s"]))
+        rows.append((f"{label} {a:g}-{b:g} s [{pos}]",
+                     m["max_abs_tracking_error"][f"{a:g}-{b:g}s"]))
     a, b = m["windows"]["steady"]
     rows.append((f"RMS q-q_d {a:g}-{b:g} s [{pos}]", m["rms_tracking_error"][f"{a:g}-{b:g}s"]))
     (after, v2), = m["max_abs_observation_error_v"].items()
@@ -253,7 +254,8 @@ def format_metrics_table(m: dict) -> str:
     lines = [head]
     if len(set(units.get("position", ["rad"]))) > 1:
         lines.append(f"{'unit (q; u)':<{w}}  " + "  ".join(
-            f"{p + '; ' + u:>{cols}}" for p, u in zip(units["position"], units["effort"])))  # fmt: skip
+            f"{p + '; ' + u:>{cols}}"
+            for p, u in zip(units["position"], units["effort"])))  # fmt: skip
     for label, val in rows:
         cells = ["n/a".rjust(cols)] * len(names) if val is None else [
             f"{x:>{cols}.3e}" for x in val]  # fmt: skip

@@ -1,4 +1,5 @@
-"""The observer (7)-(14), the dynamic surface controller (20)-(32), real-time steppers, baselines and gain design."""
+"""The observer (7)-(14), the dynamic surface controller (20)-(32), real-time steppers, baselines
+and gain design."""
 
 from fjrobots._lazy import lazy_exports
 

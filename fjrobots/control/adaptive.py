@@ -92,8 +92,8 @@ class AdaptationGains:
     Attributes:
         gamma_payload: Prior covariance of the inertial parameters, >= 0 (0: no payload
             adaptation) [1/(N m)²]: P(0) = gamma_payload · (1 kg)² Q⁻¹, Q the Frobenius
-            metric of the scaled pseudo-inertia; the residual of one sample's regression counts with unit
-            weight in N m, so gamma_payload = (prior spread [kg] / residual [N m])². Default
+            metric of the scaled pseudo-inertia; the residual of one sample's regression counts with
+            unit weight in N m, so gamma_payload = (prior spread [kg] / residual [N m])². Default
             1e4: a payload of the order of 1 kg, a residual of the order of 0.01 N m.
         gamma_km: Prior covariance of the stiffness, >= 0 (0: Km fixed) [1/(N m)²]:
             P(0) = gamma_km · diag(Km_nominal²); default 1e4 (a spread of the order of the

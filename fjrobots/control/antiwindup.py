@@ -27,9 +27,10 @@ the law's gain on the part of S_i that ξ_i holds is c_i instead of k_i.
 
 :class:`AntiWindupDSC` is the real-time stepper, advanced per period as
 :class:`~fjrobots.control.realtime.RealTimeDSC` is: ``"semi-implicit"`` (default; the observer's
-link friction taken at the end of the step, :func:`~fjrobots.control.realtime.implicit_friction_step`)
-or ``"euler"``; the two differ only where the link friction F is not zero. Without saturation
-it is then the paper's ``dsc`` of the same discretisation, sample by sample.
+link friction taken at the end of the step,
+:func:`~fjrobots.control.realtime.implicit_friction_step`) or ``"euler"``; the two differ only where
+the link friction F is not zero. Without saturation it is then the paper's ``dsc`` of the same
+discretisation, sample by sample.
 """
 
 from __future__ import annotations
@@ -241,7 +242,9 @@ class AntiWindupDSC:
         and ξ integrate it over the next period (default: the controller's own saturated u)."""
         u = np.asarray(u, dtype=float)
         if u.shape != (self.n,):
-            raise InvalidParameterError(f"applied torque must have shape ({self.n},); got {u.shape}.")
+            raise InvalidParameterError(
+                f"applied torque must have shape ({self.n},); got {u.shape}."
+            )
         self._u = u.copy()
 
     def _rates(self, terms: AntiWindupTerms, est: ObserverEstimate, u: np.ndarray):

@@ -1,6 +1,7 @@
 """Baseline controllers, as real-time steppers, to judge the paper's controller against.
 
-All follow :class:`fjrobots.control.realtime.RealTimeController` and are built on the *nominal* model:
+All follow :class:`fjrobots.control.realtime.RealTimeController` and are built on the *nominal*
+model:
 
 ``dsc``
     the paper's output-feedback DSC (:class:`~fjrobots.control.realtime.RealTimeDSC`).
@@ -178,7 +179,8 @@ MOTOR_PD_DAMPING_RATIO = 5.0 / (2.0 * math.sqrt(135.0 * 0.5))
 
 def motor_pd_gains(robot: FlexibleJointRobot, *, Kp: ArrayLike | None = None,
                    stiffness_ratio: float = MOTOR_PD_STIFFNESS_RATIO,
-                   damping_ratio: float = MOTOR_PD_DAMPING_RATIO) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+                   damping_ratio: float = MOTOR_PD_DAMPING_RATIO
+                   ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Default (Kp, Kd) of :class:`MotorPD` for ``robot``, per joint, each (n,).
 
     Kp_i = stiffness_ratio · Km_i [N m/rad] and Kd_i = 2 ζ sqrt((Kp_i + Km_i) J_i) [N m s/rad]:

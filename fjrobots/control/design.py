@@ -19,15 +19,15 @@ and for the motor chain, one number for every joint (the most demanding joint's)
     l1 = 25, l2 = 20, D1 = D3 = 5, D4 = 1,  D2 = min(1, l1 min_j m_j)  (observer)
 
 with k2_cap = 0.2 / τ_min (so that τ3 <= 0.2 / k2 holds at the floor; and <= c / h in a
-sampled loop) and k2_cap_F = k2_cap in the ideal loop, c / h in a sampled one, where, per joint j and along the reference q_d(t): m_j = min_t 1 / (M(q_d)^-1)_jj
-is the inertia joint j moves (its articulated inertia, <= M_jj), ω_j the locked-rotor modal
-frequency carried most by joint j (max over the reference), φ_j = F_j / m_j the rate at which
-the link's own friction stops it. k2 and τ2 act before the mass matrix (the law's
-acceleration demand a_c, multiplied by M), so each joint's may follow its own scales; the
-motor chain delivers the torque M a_c through the springs, joint by joint, and a different
-lag per joint would turn into M^-1 diag(H_j) M a_c, coupled through M (docs). The term (and,
-for the motor chain, the joint) that set k2, k3, τ3 and τ4 is reported. J and B do not
-appear: the law (31)-(32) cancels them exactly (u = J(...)
+sampled loop) and k2_cap_F = k2_cap in the ideal loop, c / h in a sampled one, where, per joint j
+and along the reference q_d(t): m_j = min_t 1 / (M(q_d)^-1)_jj is the inertia joint j moves (its
+articulated inertia, <= M_jj), ω_j the locked-rotor modal frequency carried most by joint j (max
+over the reference), φ_j = F_j / m_j the rate at which the link's own friction stops it. k2 and τ2
+act before the mass matrix (the law's acceleration demand a_c, multiplied by M), so each joint's may
+follow its own scales; the motor chain delivers the torque M a_c through the springs, joint by
+joint, and a different lag per joint would turn into M^-1 diag(H_j) M a_c, coupled through M (docs).
+The term (and, for the motor chain, the joint) that set k2, k3, τ3 and τ4 is reported. J and B do
+not appear: the law (31)-(32) cancels them exactly (u = J(...)
 + B v̂m + Km (qm - q)), so the motor loop's rates k3, k4 are the same on any motor; J sets the
 torque (the start-up spike grows like J k1 / τ^2), not the stability.
 
@@ -227,7 +227,8 @@ MIN_STIFFNESS_RATIO = 0.05
 
 
 def check_holds_itself(robot: FlexibleJointRobot, reference: Reference | None = None,
-                       *, points: int = 16, min_ratio: float = MIN_STIFFNESS_RATIO) -> None:  # fmt: skip
+                       *, points: int = 16,
+                       min_ratio: float = MIN_STIFFNESS_RATIO) -> None:  # fmt: skip
     """Refuse springs far too soft to hold the robot up against gravity.
 
     Gravity pulls a link over with the stiffness -∂G_j/∂q_j [N m/rad]; a spring Km_j below

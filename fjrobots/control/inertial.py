@@ -18,7 +18,8 @@ one-to-one in theta, and J = ∫ [r; 1][r; 1]ᵀ dm, so tr J = ∫ (1 + |r|²) d
 
 :class:`InertialProjection` keeps an estimate inside the compact convex set
 
-    K = { theta : J_s(theta) ⪰ eps I,  tr J_s(theta) <= T },   J_s = S J S,  S = diag(1/L, 1/L, 1/L, 1)
+    K = { theta : J_s(theta) ⪰ eps I,  tr J_s(theta) <= T },
+    J_s = S J S,  S = diag(1/L, 1/L, 1/L, 1)
 
 (L a length scale, so that every entry of J_s is in kg). Both conditions depend on the
 eigenvalues of J_s only, so the projection in the Frobenius norm of J_s is exact and cheap:

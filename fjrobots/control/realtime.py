@@ -440,7 +440,9 @@ class RealTimeDSC:
             raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before applied().")
         u = np.asarray(u, dtype=float)
         if u.shape != (self.n,):
-            raise InvalidParameterError(f"applied torque must have shape ({self.n},); got {u.shape}.")
+            raise InvalidParameterError(
+                f"applied torque must have shape ({self.n},); got {u.shape}."
+            )
         if not self.observe_applied:
             return
         if self._live == "fast":

@@ -34,9 +34,9 @@ gains; the proof never closes that loop. On the paper's arm (ω1 = 2 rad/s given
 the set for k* = d = γ = 1 has k2 ≈ 3.1e4 with τ2 = 0.44 s and diverges within 0.07 s; γ = 1000
 (τ ≈ 1 ms) diverges too; only γ = 3e4 (τ ≈ 33 µs) stays bounded, converging slowly
 (k1 = 4: RMS error 1.5-2.9e-3 rad over [1.5, 3] s against 0.7-2.1e-4 for the paper's gains)
-with a start-up torque of 7.5e7 N m (the paper's: 1.6e6). The paper's own gains violate the proof's k2, k3 and d2 (l1) inequalities by
-orders of magnitude, and track far better: the proof's conditions are sufficient on paper,
-neither necessary nor, as printed, sufficient in simulation.
+with a start-up torque of 7.5e7 N m (the paper's: 1.6e6). The paper's own gains violate the proof's
+k2, k3 and d2 (l1) inequalities by orders of magnitude, and track far better: the proof's conditions
+are sufficient on paper, neither necessary nor, as printed, sufficient in simulation.
 """
 
 from __future__ import annotations

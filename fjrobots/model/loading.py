@@ -167,7 +167,8 @@ def _alias_of(name: str, cls, robots: Mapping) -> tuple[str, ...]:
     if name.replace("_", "").lower() in Path(cls.urdf_filename).stem.replace("_", "").lower():
         return ()
     return tuple(sorted(k for k, c in robots.items() if k != name and
-                        (c.path, c.urdf_subpath, getattr(c, "urdf_filename", "")) == key))  # fmt: skip
+                        (c.path, c.urdf_subpath, getattr(c, "urdf_filename", ""))
+                        == key))  # fmt: skip
 
 
 # ----------------------------------------------------------------------------------------
@@ -901,7 +902,8 @@ def kinematic_record(model: pin.Model) -> dict:
                        "placement": model.jointPlacements[jid].homogeneous.tolist(),
                        "inertia": [float(Y.mass), Y.lever.tolist(), Y.inertia.tolist()]})
     frames = [{"name": f.name, "joint": int(f.parentJoint), "frame": int(f.parentFrame),
-               "type": str(f.type).rsplit(".", 1)[-1], "placement": f.placement.homogeneous.tolist()}
+               "type": str(f.type).rsplit(".", 1)[-1],
+               "placement": f.placement.homogeneous.tolist()}
               for f in list(model.frames)[1:]]  # fmt: skip
     return {"name": model.name, "joints": joints, "frames": frames}
 
@@ -930,7 +932,8 @@ def _model_from_kinematics(rec: Mapping) -> pin.Model:
             raise ValueError(f"joint {jid} has type {r['type']!r} or parent {parent}")
         jm = make(np.asarray(r["axis"], float)) if r["axis"] is not None else make()
         model.addJoint(parent, jm, _se3(r["placement"]), str(r["name"]))
-        mass, lever, inertia = float(r["inertia"][0]), *(np.asarray(x, float) for x in r["inertia"][1:])
+        mass, lever, inertia = (float(r["inertia"][0]),
+                                *(np.asarray(x, float) for x in r["inertia"][1:]))
         if not (np.isfinite(mass) and mass >= 0 and lever.shape == (3,) and inertia.shape == (3, 3)
                 and np.all(np.isfinite(lever)) and np.all(np.isfinite(inertia))):  # fmt: skip
             raise ValueError(f"joint {jid} has an invalid inertia")

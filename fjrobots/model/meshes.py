@@ -48,7 +48,8 @@ class MeshRoots:
 
     @classmethod
     def for_urdf(cls, urdf: str | os.PathLike,
-                 package_dirs: Mapping[str, str | os.PathLike] | None = None) -> MeshRoots:  # fmt: skip
+                 package_dirs: Mapping[str, str | os.PathLike] | None = None
+                 ) -> MeshRoots:  # fmt: skip
         """The roots of the URDF file ``urdf``, with the user's ``package_dirs``."""
         here = Path(urdf).resolve().parent
         packages: dict[str, Path] = {}
@@ -58,8 +59,9 @@ class MeshRoots:
         for name, path in dict(package_dirs or {}).items():
             p = Path(path).expanduser().resolve()
             if not p.is_dir():
-                raise ModelLoadError(f"package folder {name}={path} is not a folder; give "
-                                     "--package-dir NAME=FOLDER of an existing folder.")  # fmt: skip
+                raise ModelLoadError(
+                    f"package folder {name}={path} is not a folder; give "
+                    "--package-dir NAME=FOLDER of an existing folder.")  # fmt: skip
             packages[str(name)] = p
         return cls(urdf_dir=here, packages=packages)
 

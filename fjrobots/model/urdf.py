@@ -3,11 +3,11 @@
 Pinocchio's parser reports broken files with terse C++ errors and accepts some broken models,
 so every file is checked here before Pinocchio sees it: XML syntax (with the line), the
 ``<robot>`` root, links and joints that refer to each other, an ``<inertial>`` with a positive
-mass on every link moved by a joint, and every number Pinocchio would read (:func:`check_urdf_values`):
-finite, of a plausible size, a physically possible inertia, joint limits in order. Pinocchio's
-parser drops an inertial it cannot read (``inf``, ``nan``) with a C++ message and goes on, so
-without these checks a different robot than the file's would be simulated without a word.
-Mesh files are never opened: dynamics need none.
+mass on every link moved by a joint, and every number Pinocchio would read
+(:func:`check_urdf_values`): finite, of a plausible size, a physically possible inertia, joint
+limits in order. Pinocchio's parser drops an inertial it cannot read (``inf``, ``nan``) with a C++
+message and goes on, so without these checks a different robot than the file's would be simulated
+without a word. Mesh files are never opened: dynamics need none.
 """
 
 from __future__ import annotations
@@ -325,7 +325,9 @@ def _check_inertial(link: ET.Element, joint: str, source: str) -> None:
     try:
         mass = float(inertial.find("mass").get("value"))
     except (TypeError, ValueError) as e:
-        raise ModelLoadError(f"{source}: link {name!r} has a <mass> without a numeric value.") from e
+        raise ModelLoadError(
+            f"{source}: link {name!r} has a <mass> without a numeric value."
+        ) from e
     if not mass > 0.0:
         raise ModelLoadError(
             f"{source}: link {name!r} has mass {mass:g} kg; every moving link needs a mass > 0."

@@ -193,7 +193,8 @@ class DivergenceMonitor:
         finite = np.isfinite(y)
         i = int(np.argmin(finite)) if not finite.all() else int(np.argmax(np.abs(y)))
         name = label(i)
-        what = "is not finite" if not np.isfinite(y[i]) else f"exceeds the bound {self.state_bound:g}"
+        what = ("is not finite" if not np.isfinite(y[i])
+                else f"exceeds the bound {self.state_bound:g}")
         raise self._error(
             t, f"state {name} = {y[i]:.3g} {what}", variable=name, value=float(y[i]),
             bound=self.state_bound, reason="state bound", joint=None,
@@ -239,7 +240,8 @@ class DivergenceMonitor:
         )  # fmt: skip
 
     def _error(self, t, what, *, variable, value, bound, reason, joint, verb="diverged at"):
-        msg = f"The closed loop {verb} t = {t:.6g} s: {what}." + (f" {self.hint}" if self.hint else "")
+        msg = (f"The closed loop {verb} t = {t:.6g} s: {what}."
+               + (f" {self.hint}" if self.hint else ""))
         return SimulationDivergedError(msg, t=float(t), variable=variable, value=value,
                                        joint=joint, reason=reason, bound=bound)  # fmt: skip
 

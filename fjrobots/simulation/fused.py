@@ -22,8 +22,8 @@ call each. The exact Jacobian follows from Pinocchio's analytic derivatives
 (``computeABADerivatives``, ``computeRNEADerivatives``) by the chain rule.
 
 :class:`FusedClosedLoop` is checked against the plain, one-concept-per-module
-:class:`~fjrobots.simulation.closed_loop.ClosedLoop` in the tests (same ẏ, same u, Jacobian against finite
-differences). It needs Pinocchio models (both backends' models are Pinocchio); the analytic
+:class:`~fjrobots.simulation.closed_loop.ClosedLoop` in the tests (same ẏ, same u, Jacobian against
+finite differences). It needs Pinocchio models (both backends' models are Pinocchio); the analytic
 backend uses the plain loop.
 """
 

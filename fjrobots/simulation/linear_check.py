@@ -153,7 +153,8 @@ class LoopCheck:
             return (f"the linearised loop{self._where()} has a mode that {grow} "
                     f"(Re λ = {m.eigenvalue.real:.3g} 1/s at t = {m.t:.3g} s, need <= "
                     f"{-self.min_decay:.3g}), carried by joint {m.joint_name!r} "
-                    f"({100 * m.share:.0f} %, mostly its {m.block}); {self._advice(m)}")  # fmt: skip
+                    f"({100 * m.share:.0f} %, mostly its {m.block}); "
+                    f"{self._advice(m)}")  # fmt: skip
         if self.least_damped.damping < self.min_damping:
             m = self.least_damped
             return (f"the linearised loop{self._where()} has a mode with damping ratio "
@@ -298,7 +299,8 @@ def _residual(fused: FusedClosedLoop, scenario: Scenario, t: float, h: float | N
     ydot = fused(t, y)
     if h is None:
         dt = 1e-4
-        return ydot - (tracking_state(scenario, t + dt) - tracking_state(scenario, t - dt)) / (2 * dt)
+        return ydot - (tracking_state(scenario, t + dt)
+                       - tracking_state(scenario, t - dt)) / (2 * dt)
     nx = 4 * n
     aug = np.zeros((nx + 1, nx + 1))
     aug[:nx, :nx] = plant_jac * h

@@ -20,7 +20,8 @@ from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.result import SimulationResult
 
 __all__ = ["DEFAULT_SETTLE", "compute_metrics", "effort_limit_excess", "max_abs_over",
-           "metric_windows", "rms_over", "summary_metrics", "task_space_metrics", "window_label"]  # fmt: skip
+           "metric_windows", "rms_over", "summary_metrics", "task_space_metrics",
+           "window_label"]  # fmt: skip
 
 #: Default settling time [s]: errors are judged after it (the paper's figures: 2 s).
 DEFAULT_SETTLE = 2.0
@@ -48,7 +49,8 @@ def rms_over(t: np.ndarray, x: np.ndarray, t0: float, t1: float | None = None):
     return np.sqrt(np.trapezoid(xx**2, tt, axis=0) / (tt[-1] - tt[0]))
 
 
-def metric_windows(t_final: float, settle: float = DEFAULT_SETTLE) -> dict[str, tuple[float, float]]:
+def metric_windows(t_final: float,
+                   settle: float = DEFAULT_SETTLE) -> dict[str, tuple[float, float]]:
     """The transient, settling and steady windows [s] of a run ending at ``t_final``
     (module doc): ``{"transient": (0, t1), "settling": (t1, s), "steady": (s, t_final)}``.
 

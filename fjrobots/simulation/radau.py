@@ -168,7 +168,8 @@ def load_kernels(s: int = 3) -> None:
     y = np.ones(m)
     W, Y, dW = np.zeros((s, m)), np.zeros((s, m)), np.zeros((s, m))
     lr, pr = np.ones((m, m)), np.zeros(m, dtype=np.int32)
-    lcs, pcs = np.ones((len(tab.mu_pairs), m, m), dtype=complex), np.zeros((len(tab.mu_pairs), m), dtype=np.int32)
+    lcs, pcs = (np.ones((len(tab.mu_pairs), m, m), dtype=complex),
+                np.zeros((len(tab.mu_pairs), m), dtype=np.int32))
     K.radau_begin(np.empty((0, s)), y, y, 0.0, 1.0, 0.0, 1.0, 1e-6, 1e-6, tab.C, tab.TI, tab.MU,
                   np.empty(s), np.empty(m), np.empty((s, s)), W, Y)  # fmt: skip
     K.radau_newton(np.zeros((s, m)), W, tab.MU, tab.TI, tab.T, lr, pr, lcs, pcs, y, y, dW, Y,

@@ -38,7 +38,8 @@ def lu_solve(lu, piv, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def radau_newton(F, W, mh, TI, T, lr, pr, lcs, pcs, inv_scale, y, dW, Y, znorm):  # noqa: E501, RUF100  # pragma: no cover
+def radau_newton(F, W, mh, TI, T, lr, pr, lcs, pcs, inv_scale, y, dW, Y,  # pragma: no cover
+                 znorm):
     """One simplified-Newton update of the s-stage collocation system in W = TI Z.
 
     R = TI F - mh W (s, m); dW[0] = Ar^-1 R[0]; per complex pair p,
@@ -90,7 +91,8 @@ def radau_newton(F, W, mh, TI, T, lr, pr, lcs, pcs, inv_scale, y, dW, Y, znorm):
 
 
 @njit(cache=True)
-def radau_begin(Q, y_old, y, t, h, t_old, h_last, atol, rtol, C, TI, mu, ts, inv_scale, mh, W, Y):  # noqa: E501, RUF100  # pragma: no cover
+def radau_begin(Q, y_old, y, t, h, t_old, h_last, atol, rtol, C, TI, mu,  # pragma: no cover
+                ts, inv_scale, mh, W, Y):
     """Set up a step of size h from (t, y).
 
     ts = t + h C (the stage times); inv_scale = 1 / (atol + rtol |y|); mh = mu / h; and

@@ -2,8 +2,8 @@
 
 Time is on the first axis: ``t`` has shape (N,), every per-joint series (N, n).
 The file is a plain ``numpy.savez`` archive (uncompressed: float samples barely compress,
-and deflating them cost the paper command a tenth of its time) (load it with ``np.load`` anywhere) with
-one extra entry, ``metadata``: a JSON string (robot, gains, parameters, stats).
+and deflating them cost the paper command a tenth of its time) (load it with ``np.load`` anywhere)
+with one extra entry, ``metadata``: a JSON string (robot, gains, parameters, stats).
 """
 
 from __future__ import annotations
@@ -393,7 +393,8 @@ def robot_spec_ok(spec: Any) -> bool:
     return (isinstance(spec, dict) and isinstance(spec.get("source"), str)
             and all(text_or_none(spec.get(k)) for k in ("urdf", "root", "tip"))
             and (lock is None or (isinstance(lock, dict) and all(
-                isinstance(v, int | float) and not isinstance(v, bool) for v in lock.values()))))  # fmt: skip
+                isinstance(v, int | float) and not isinstance(v, bool)
+                for v in lock.values()))))  # fmt: skip
 
 
 def _check_metadata(path: Path, meta: Any, n: int) -> None:

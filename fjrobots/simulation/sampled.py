@@ -69,9 +69,10 @@ PLANT_METHODS = {
     "Radau": integrate.Radau,
 }
 
-#: Whether plant_method "RK45" runs the lean stepper (:class:`~fjrobots.simulation.plant_rk.LeanRK45`,
-#: the same steps as scipy's RK45 to round-off) rather than scipy's ``RK45`` itself. A switch
-#: for the tests and benchmarks that hold the one against the other.
+#: Whether plant_method "RK45" runs the lean stepper
+#: (:class:`~fjrobots.simulation.plant_rk.LeanRK45`, the same steps as scipy's RK45 to round-off)
+#: rather than scipy's ``RK45`` itself. A switch for the tests and benchmarks that hold the one
+#: against the other.
 USE_LEAN_RK45 = True
 
 #: Relative slack allowed when checking that the rate divides the horizon.

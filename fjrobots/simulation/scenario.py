@@ -71,8 +71,8 @@ class InitialState:
                 z = np.concatenate((q, np.zeros(n), qm, np.zeros(n)))
             else:
                 raise ScenarioError(
-                    f"observer start {self.observer!r} is not 'zero', 'measured', 'exact' or an array of "
-                    f"{4 * n} numbers."
+                    f"observer start {self.observer!r} is not 'zero', 'measured', 'exact' or an "
+                    f"array of {4 * n} numbers."
                 )
         else:
             z = np.asarray(self.observer, dtype=float)
@@ -137,9 +137,12 @@ class IntegratorOptions:
                     f"error_bound is {b!r}; give a number > 0 [rad or m], one per joint, or "
                     "None for twice each joint's range."
                 )
-            object.__setattr__(self, "error_bound", float(arr[0]) if np.ndim(b) == 0 else tuple(arr))
+            object.__setattr__(self, "error_bound",
+                               float(arr[0]) if np.ndim(b) == 0 else tuple(arr))
         if not isinstance(self.growth_check, bool | np.bool_):
-            raise InvalidParameterError(f"growth_check is {self.growth_check!r}; give True or False.")
+            raise InvalidParameterError(
+                f"growth_check is {self.growth_check!r}; give True or False."
+            )
 
 
 def _numeric(b) -> bool:

@@ -1,13 +1,14 @@
 """The one entry point that runs a scenario: :func:`simulate`.
 
-The driver owns the loop: it steps the closed loop (:class:`~fjrobots.simulation.closed_loop.ClosedLoop`,
-or its fused fast form :class:`~fjrobots.simulation.fused.FusedClosedLoop`) with fjrobots' own Radau IIA
-(:mod:`fjrobots.radau`, on the fused path) or a ``scipy.integrate`` solver, records the
-samples from the solver's dense output, computes the applied torque and the estimates from the
-same state as each sample, shows progress, and stops with :class:`~fjrobots.exceptions.SimulationDivergedError` when a
-state leaves its bound or turns NaN, or a tracking error leaves its bound; a tracking error
-that keeps growing to t_final also makes the run "diverged" (:mod:`fjrobots.simulation.divergence`).
-It never returns NaN arrays as results.
+The driver owns the loop: it steps the closed loop
+(:class:`~fjrobots.simulation.closed_loop.ClosedLoop`, or its fused fast form
+:class:`~fjrobots.simulation.fused.FusedClosedLoop`) with fjrobots' own Radau IIA
+(:mod:`fjrobots.radau`, on the fused path) or a ``scipy.integrate`` solver, records the samples from
+the solver's dense output, computes the applied torque and the estimates from the same state as each
+sample, shows progress, and stops with :class:`~fjrobots.exceptions.SimulationDivergedError` when a
+state leaves its bound or turns NaN, or a tracking error leaves its bound; a tracking error that
+keeps growing to t_final also makes the run "diverged" (:mod:`fjrobots.simulation.divergence`). It
+never returns NaN arrays as results.
 """
 
 from __future__ import annotations
@@ -198,7 +199,8 @@ def simulate(
 
 #: Advice appended to a divergence message of the ideal loop.
 _HINT = ("Check the gains and flexible-joint parameters for this robot (see `fjrobots gains`), "
-         "or set IntegratorOptions.error_bound / divergence_bound if such values are expected.")  # fmt: skip
+         "or set IntegratorOptions.error_bound / divergence_bound if such values are "
+         "expected.")  # fmt: skip
 
 
 def run_outcome(failure: Exception | None) -> dict:
@@ -213,7 +215,8 @@ def run_outcome(failure: Exception | None) -> dict:
     return {"success": False, "status": "failed", "message": str(failure), "divergence": None}
 
 
-def _step_check(monitor: DivergenceMonitor, loop: ClosedLoop) -> Callable[[float, np.ndarray], None]:
+def _step_check(monitor: DivergenceMonitor,
+                loop: ClosedLoop) -> Callable[[float, np.ndarray], None]:
     """check(t, y): the state bound, then the tracking-error bound, at an accepted step."""
     L = loop.layout
     q = L["q"]

@@ -1,8 +1,8 @@
 """Comparing two runs (e.g. the Pinocchio and the analytic backend): differences and figures.
 
-Both runs are read from :class:`~fjrobots.simulation.result.SimulationResult` objects, never recomputed.
-Run B is interpolated linearly onto run A's sample times where the two grids differ (over
-the time span both cover).
+Both runs are read from :class:`~fjrobots.simulation.result.SimulationResult` objects, never
+recomputed. Run B is interpolated linearly onto run A's sample times where the two grids differ
+(over the time span both cover).
 """
 
 from __future__ import annotations

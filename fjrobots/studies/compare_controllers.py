@@ -69,8 +69,8 @@ def format_comparison_table(metrics: dict[str, dict], *, markdown: bool = False)
     for name, m in metrics.items():
         note = "" if m["success"] else f"diverged at {m['t_end']:.3g} s"
         # a diverged run has no steady state: its window errors would be of its last moments
-        rms, mx = ((f"{m['rms_tracking_error']:.3e}", f"{m['max_abs_tracking_error']:.3e}") if m["success"]
-                   else ("-", "-"))  # fmt: skip
+        rms, mx = ((f"{m['rms_tracking_error']:.3e}", f"{m['max_abs_tracking_error']:.3e}")
+                   if m["success"] else ("-", "-"))  # fmt: skip
         rows.append((
             name, rms, mx, f"{m['max_abs_tracking_error_all']:.3e}",
             f"{m['peak_abs_torque']:.3e}", f"{m['rms_torque']:.3e}",

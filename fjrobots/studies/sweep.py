@@ -4,8 +4,8 @@ row per run written as results arrive, resumable.
 A parameter is named ``namespace.field``:
 
 ``gains.<field>``
-    a :class:`~fjrobots.control.gains.Gains` field (``gains.k1``...); ``gains.tau`` sets tau2 = tau3 =
-    tau4.
+    a :class:`~fjrobots.control.gains.Gains` field (``gains.k1``...); ``gains.tau`` sets tau2 =
+    tau3 = tau4.
 ``loop.<field>``
     a :class:`~fjrobots.simulation.sampled.RealisticLoop` field (``loop.rate``, ``loop.noise_q``,
     ``loop.noise``: both noise_q and noise_qm, ``loop.torque_limit``, ``loop.delay``...).
@@ -73,7 +73,8 @@ __all__ = [
 
 #: Metric columns of the CSV, after ``key`` and the parameters.
 METRIC_COLUMNS = (
-    "success", "status", "rms_tracking_error", "max_abs_tracking_error", "max_abs_tracking_error_all", "peak_abs_torque", "rms_torque",
+    "success", "status", "rms_tracking_error", "max_abs_tracking_error",
+    "max_abs_tracking_error_all", "peak_abs_torque", "rms_torque",
     "time_saturated_max", "rms_tracking_error_joint", "wall_time", "message",
 )  # fmt: skip
 
@@ -332,7 +333,8 @@ def run_one(spec_scenario, t_final: float, settle: float, params: dict) -> dict:
             res = simulate_sampled(sc, loop, controller=controller, throw=False)
         m = summary_metrics(res, settle=settle)
         row.update({k: m[k] for k in METRIC_COLUMNS if k in m})
-        row["rms_tracking_error_joint"] = ";".join(f"{x:.6g}" for x in (m["rms_tracking_error_joint"] or []))
+        row["rms_tracking_error_joint"] = ";".join(
+            f"{x:.6g}" for x in (m["rms_tracking_error_joint"] or []))
         row["message"] = res.message
     except FJRobotsError as e:
         row.update(success=False, status="error", message=f"error: {e}")
@@ -357,7 +359,8 @@ def _read_done(path: Path, columns: list[str]) -> set[str]:
         return set()
     if header != columns:
         raise InvalidParameterError(
-            f"{path} holds a sweep with other columns ({', '.join(header[1 : -len(METRIC_COLUMNS)])}"
+            f"{path} holds a sweep with other columns "
+            f"({', '.join(header[1 : -len(METRIC_COLUMNS)])}"
             f"); this one has {', '.join(columns[1 : -len(METRIC_COLUMNS)])}. Use another --out, "
             "or delete the file to start again."
         )
@@ -443,7 +446,8 @@ def _sweep_locked(spec, out: Path, runs, workers, progress, on_row, client, dask
 def _count_status(path: Path, status: str, keys: set[str]) -> int:
     """Rows of ``path`` among ``keys`` whose ``status`` column is ``status``."""
     with open(path, newline="") as f:
-        return sum(1 for r in csv.DictReader(f) if r.get("key") in keys and r.get("status") == status)
+        return sum(1 for r in csv.DictReader(f)
+                   if r.get("key") in keys and r.get("status") == status)
 
 
 @contextlib.contextmanager

@@ -7,11 +7,11 @@ that set the loop's speed, λ = ``bandwidth`` (k1), ρ = ``ratio`` (k2/k1), c = 
 the rule), not the thirteen gains: every candidate is a design of the rule, so τ3, τ4, D2
 keep following the robot's springs, friction and inertia. A pattern search in log space:
 from the start, try each parameter times and divided by a step (κ_F from 0: 1 and 2; below
-its range: back to 0), 8 candidates run in parallel worker processes, move to the best candidate that passes the linearised check
-(:func:`~fjrobots.simulation.linear_check.check_design`) and improves the objective, halve the
-step when none does. Objective: the largest per-joint RMS tracking error over the second half
-of the horizon (ideal loop, or the sampled loop at ``rate``). A candidate that fails the check
-is not simulated; one that diverges counts as infinitely bad.
+its range: back to 0), 8 candidates run in parallel worker processes, move to the best candidate
+that passes the linearised check (:func:`~fjrobots.simulation.linear_check.check_design`) and
+improves the objective, halve the step when none does. Objective: the largest per-joint RMS tracking
+error over the second half of the horizon (ideal loop, or the sampled loop at ``rate``). A candidate
+that fails the check is not simulated; one that diverges counts as infinitely bad.
 """
 
 from __future__ import annotations

@@ -67,7 +67,8 @@ class FigurePool:
         if root not in _installed_paths():  # a checkout: the worker imports this very fjrobots
             env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         self._proc = subprocess.Popen([sys.executable, "-m", "fjrobots.viz.figure_pool"],
-                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)  # fmt: skip
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                      env=env)  # fmt: skip
 
     def submit(self, result, out_dir: str | os.PathLike) -> PendingFigures:
         """Start writing the figures :func:`~fjrobots.viz.plotting.paper_figures`,
@@ -121,8 +122,9 @@ class PendingFigures:
         try:
             status, value = pickle.load(self._proc.stdout)
         except (EOFError, pickle.UnpicklingError):
-            raise FJRobotsError(f"the figure worker ended without the figures (exit status "
-                                f"{self._proc.poll()}); see its message above.") from None  # fmt: skip
+            raise FJRobotsError(
+                f"the figure worker ended without the figures (exit status "
+                f"{self._proc.poll()}); see its message above.") from None  # fmt: skip
         if status != "ok":
             raise FJRobotsError(f"writing the figures failed: {value}")
         paths = [Path(p) for p in value]

@@ -331,7 +331,8 @@ def _visual_geometry(model, path: Path, *, root: ET.Element | None = None,
         raise ModelLoadError(f"Pinocchio could not read the visuals of {path}: {e}") from e
     if dropped:
         warnings.warn(
-            f"{path}: {_missing_meshes(dropped)} not found, those visuals are not drawn. Primitive shapes are still drawn; put the meshes where the "
+            f"{path}: {_missing_meshes(dropped)} not found, those visuals are not drawn. "
+            "Primitive shapes are still drawn; put the meshes where the "
             "URDF says (package://NAME is looked up in NAME beside the URDF, or where "
             "--package-dir NAME=FOLDER says).",
             stacklevel=3,
@@ -418,7 +419,8 @@ class MeshcatServer:
             left = deadline - time.monotonic()
             if left <= 0 or self.process.poll() is not None:
                 why = ("exited with code " + str(self.process.returncode)
-                       if self.process.poll() is not None else f"did not start in {self.timeout:g} s")
+                       if self.process.poll() is not None
+                       else f"did not start in {self.timeout:g} s")
                 raise PlaybackError(f"The meshcat server {why} (output: {lines[-3:]}). Check that "
                                     f"meshcat is installed ({INSTALL_HINT}).")  # fmt: skip
             if not sel.select(timeout=min(left, 0.2)):
@@ -639,8 +641,9 @@ class RobotScene:
                     # placement: a mesh's scale was set once by display()), without its
                     # pure-Python matrix-to-quaternion conversion: Pinocchio's, [x, y, z, w].
                     clip.set_property(k, "position", "vector3", placement.translation.tolist())
-                    clip.set_property(k, "quaternion", "quaternion",
-                                      pin.Quaternion(placement.rotation).coeffs().tolist())  # fmt: skip
+                    clip.set_property(
+                        k, "quaternion", "quaternion",
+                        pin.Quaternion(placement.rotation).coeffs().tolist())  # fmt: skip
         return anim
 
 
@@ -870,7 +873,8 @@ _PAGE_SCRIPT = """
     if (x === null || typeof x !== "object" || ArrayBuffer.isView(x)) return;
     for (const k of Object.keys(x)) {
       const v = x[k];
-      if (v !== null && typeof v === "object" && v.fjrobots_blob !== undefined) x[k] = blobs[v.fjrobots_blob];
+      if (v !== null && typeof v === "object" && v.fjrobots_blob !== undefined) \
+x[k] = blobs[v.fjrobots_blob];
       else resolve(v);
     }
   };

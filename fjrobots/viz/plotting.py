@@ -1,4 +1,5 @@
-"""Figures of a run, read from a :class:`~fjrobots.simulation.result.SimulationResult` (never recomputed).
+"""Figures of a run, read from a :class:`~fjrobots.simulation.result.SimulationResult` (never
+recomputed).
 
 :func:`paper_figures` draws what the paper's Figs 1-5 show, plus the torque (Fig 6 here):
 
@@ -87,8 +88,8 @@ def _pin_titles(fig, *, fontsize: float = 9) -> None:
     a y-axis offset text (e.g. "1e6") will sit under it.
 
     Matplotlib otherwise places every title at draw time by measuring its Axes' tick labels
-    once more (a fifth of the drawing time under cProfile) only to leave it where it is: ticks at the
-    bottom never push a title up; an offset text does, so those Axes keep the automatic
+    once more (a fifth of the drawing time under cProfile) only to leave it where it is: ticks at
+    the bottom never push a title up; an offset text does, so those Axes keep the automatic
     placement. The pixels are the same either way (benchmarks/figures_speed.py checks)."""
     for ax in fig.axes:
         if _has_offset_text(ax):
@@ -161,7 +162,8 @@ def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str
         axes[-1, 0].set_xlabel("time [s]")
         axes[-1, 1].set_xlabel("time [s]")
     else:
-        if any(_has_offset_text(ax) for ax in fig.axes):  # a pinned title might sit on it: start over
+        # a pinned title might sit on it: start over
+        if any(_has_offset_text(ax) for ax in fig.axes):
             return _true_vs_estimate(r, true, est, symbol=symbol, title=title)
         for text, label in zip(axes[0, 0].get_legend().get_texts(), labels):
             text.set_text(label)
