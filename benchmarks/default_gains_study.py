@@ -1,5 +1,4 @@
-"""Default flexible joints + default gains on UR5, Panda (fingers locked), Kinova and a 12-link
-chain.
+"""Default flexible joints and gains on UR5, Panda (fingers locked), Kinova, a 12-link chain.
 
 The acceptance study of issue 3: a 10 s run of the default reference from rest on q_d(0),
 springs pre-loaded, observer started on the measured positions; RMS tracking error over

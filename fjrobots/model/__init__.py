@@ -1,4 +1,4 @@
-"""Robot models: rigid-body backends (Pinocchio, the paper"s Appendix II), URDF loading, the
+"""Robot models: rigid-body backends (Pinocchio, the paper's Appendix II), URDF loading, the
 flexible-joint plant."""
 
 from fjrobots._lazy import lazy_exports
