@@ -1,6 +1,7 @@
 """The whole ``fjrobots paper --out X`` command against its simulation (issue 14).
 
-    python benchmarks/end_to_end.py [--repeat 5]
+    python benchmarks/end_to_end.py [--repeat 5] [--cpu]
+    python benchmarks/end_to_end.py --baseline CHECKOUT [--repeat 20]
 
 Runs the command as a user would, in a fresh interpreter each time (``python -m fjrobots
 paper --out TMP --verbose``), and reads its phases from ``--verbose``: the run's own
@@ -10,13 +11,21 @@ metrics.json, the six figures (drawn by worker processes while the page is writt
 phase is the wait for them after the page), playback.html; what is left of the command's
 wall time is the interpreter and the imports. Also ``import fjrobots`` and ``fjrobots --help``.
 Best of ``--repeat`` (the least disturbed run on this shared machine) and the median; every ratio
-is against the simulation wall of the same run.
+is against the simulation wall of the same run. The commands run with Python's bytecode cache
+on, as an installed package has it (``PYTHONDONTWRITEBYTECODE`` is dropped from their
+environment: set, every module of a checkout is compiled from source each time, ~0.2 s).
+
+``--baseline CHECKOUT`` (e.g. a ``git worktree`` of an earlier commit) times the whole command
+of that checkout and of this one, alternately, ``--repeat`` pairs, each from an empty working
+directory with the checkout first on ``PYTHONPATH``; it prints both series and the median of
+the pairwise ratios, which survives a machine whose speed drifts from one minute to the next.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import resource
 import statistics
@@ -27,13 +36,14 @@ import time
 from pathlib import Path
 
 PHASE = re.compile(r"^fjrobots: (.+?): ([0-9.]+) s \(cpu ([0-9.]+) s\)$")
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 
 def timed(cmd: list[str]) -> tuple[float, float, str]:
     """Wall and CPU time (user + system) of a command, and its stderr."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=ENV)
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), out.stderr
@@ -59,17 +69,61 @@ def one_run(tmp: Path, cpu: bool) -> dict[str, float]:
     return row
 
 
+def whole_command(checkout: Path, out: Path) -> tuple[float, float]:
+    """Wall and CPU seconds of ``fjrobots paper`` imported from ``checkout``."""
+    env = dict(ENV, PYTHONPATH=str(checkout))
+    cmd = [sys.executable, "-m", "fjrobots", "paper", "--out", str(out), "-q"]
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, capture_output=True, check=True, env=env, cwd=out.parent)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
+def against(baseline: Path, repeat: int) -> None:
+    """This checkout's command against ``baseline``'s, interleaved (see the module's doc)."""
+    here = Path(__file__).resolve().parent.parent
+    runs: dict[str, list[tuple[float, float]]] = {"baseline": [], "this checkout": []}
+    with tempfile.TemporaryDirectory() as d:
+        for name, root in (("baseline", baseline), ("this checkout", here)):  # warm
+            whole_command(root, Path(d) / name)
+        for _ in range(repeat):
+            for name, root in (("baseline", baseline), ("this checkout", here)):
+                runs[name].append(whole_command(root, Path(d) / name))
+    print(f"`fjrobots paper --out X`: {baseline} and {here}, {repeat} interleaved pairs\n")
+    print("| checkout | wall best [s] | wall median [s] | CPU best [s] | CPU median [s] |")
+    print("|---|---:|---:|---:|---:|")
+    for name, rs in runs.items():
+        w, c = [r[0] for r in rs], [r[1] for r in rs]
+        print(f"| {name} | {min(w):.2f} | {statistics.median(w):.2f} | {min(c):.2f} | "
+              f"{statistics.median(c):.2f} |")
+    for k, what in ((0, "wall"), (1, "CPU")):
+        ratios = [b[k] / a[k] for a, b in zip(runs["baseline"], runs["this checkout"])]
+        faster = sum(x < 1 for x in ratios)
+        print(f"\n{what}: this / baseline, median of the pairs {statistics.median(ratios):.2f} "
+              f"(range {min(ratios):.2f}-{max(ratios):.2f}; lower in {faster} of {repeat})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--baseline", type=Path, default=None, metavar="CHECKOUT",
+                    help="time the whole command against this checkout's, interleaved")
     ap.add_argument("--cpu", action="store_true",
                     help="CPU seconds (user + system) per phase instead of wall seconds: "
                     "steadier on a loaded machine (the simulation row stays its wall time)")
     args = ap.parse_args()
+    if args.baseline is not None:
+        if not (args.baseline / "fjrobots" / "__init__.py").is_file():
+            ap.error(f"--baseline: no fjrobots package in {args.baseline}; give a checkout")
+        against(args.baseline.resolve(), args.repeat)
+        return
     rows: list[dict[str, float]] = []
     imports, helps = [], []
     with tempfile.TemporaryDirectory() as d:
-        subprocess.run([sys.executable, "-m", "fjrobots", "paper", "--out", d, "-q"], check=True)
+        subprocess.run([sys.executable, "-m", "fjrobots", "paper", "--out", d, "-q"], check=True,
+                       env=ENV)  # fmt: skip
         for _ in range(args.repeat):
             rows.append(one_run(Path(d), args.cpu))
             k = 1 if args.cpu else 0

@@ -80,3 +80,43 @@ def test_workers_write_the_estimates_figure_of_an_adaptive_run(short_result, tmp
     with FigurePool(2) as pool:
         names = {p.name for p in pool.write(adaptive, tmp_path)}
     assert names == {*plotting.FIGURES, plotting.ESTIMATES_FIGURE}
+
+
+def test_the_worker_does_not_import_from_the_current_directory(short_result, tmp_path,
+                                                             monkeypatch):
+    """A ``fjrobots`` folder where the command runs is not what the worker imports (``python
+    -m`` would put the current directory first on its path)."""
+    fake = tmp_path / "cwd" / "fjrobots"
+    fake.mkdir(parents=True)
+    marker = tmp_path / "imported"
+    (fake / "__init__.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
+    monkeypatch.chdir(fake.parent)
+    with FigurePool(1) as pool:
+        paths = pool.write(short_result, tmp_path / "out")
+    assert sorted(p.name for p in paths) == sorted(plotting.FIGURES)
+    assert not marker.exists()
+
+
+def test_frames_built_beforehand_give_the_same_figures(short_result, tmp_path):
+    """Told the robot first (``prepare``), the worker builds the frames while it waits: the
+    figures are the in-process ones, pixel for pixel; frames for other joints are not used."""
+    from fjrobots.viz.plotting import FigureFrames, RunLabels
+
+    lab = RunLabels.of(short_result)
+    with FigurePool(2) as pool:
+        pool._send(("frames", lab))
+        pool.write(short_result, tmp_path / "pool")
+    frames = FigureFrames(lab)
+    frames.build(plotting.FIGURES)
+    plotting.paper_figures(short_result, tmp_path / "framed", frames=frames)
+    assert not frames._figs or set(frames._figs) == {"fig2_motor_velocity.png"}  # all taken
+    other = FigureFrames(RunLabels(tuple(f"j{i}" for i in range(lab.n)), lab.joint_kinds))
+    other.build(["fig4_tracking.png"])
+    assert other.take("fig4_tracking.png", short_result) is None  # built for other names
+    plotting.paper_figures(short_result, tmp_path / "here")
+    here = _pixels(tmp_path / "here")
+    for folder in ("pool", "framed"):
+        px = _pixels(tmp_path / folder)
+        assert set(px) == set(here) == set(plotting.FIGURES)
+        for name in here:
+            assert np.array_equal(px[name], here[name]), f"{folder}/{name}: pixels differ"

@@ -727,7 +727,8 @@ def test_no_figure_worker_outlives_its_command(how, tmp_path):
     while time.monotonic() < deadline and not kids and proc.poll() is None:
         time.sleep(0.05)
         with contextlib.suppress(psutil.Error):  # one may end while it is listed
-            kids = [k for k in _descendants(proc) if "fjrobots.viz.figure_pool" in k.cmdline()]
+            kids = [k for k in _descendants(proc)
+                    if any("fjrobots.viz.figure_pool" in a for a in k.cmdline())]
     assert len(kids) == 1 or _kill_group(proc), "no figure worker was started"
     _signal_and_check_no_child_survives(proc, kids, how)
     if how == "SIGTERM":

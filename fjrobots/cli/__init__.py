@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import json
 import logging
 import os
@@ -38,6 +39,10 @@ _COMMAND_MODULES = (
     "fjrobots.cli.gains",
     "fjrobots.cli.tune",
 )
+
+#: Commands that run for as long as their user wants (a live viewer, sweeps, searches): they
+#: keep Python's cyclic garbage collector on (see :func:`run`).
+LONG_COMMANDS = frozenset({"play", "sweep", "tune"})
 
 
 def floats(text: str) -> list[float] | float:
@@ -185,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command in LONG_COMMANDS:
+        gc.enable()  # (off only if run() turned it off)
     configure_logging(args)
     # A warning is one line too, like an error (no file and line of the library's code).
     warnings.formatwarning = lambda msg, *a, **k: f"fjrobots: warning: {msg}\n"
@@ -208,7 +215,14 @@ def run() -> None:
     Once the outputs are written and the streams flushed, tearing the interpreter down
     (freeing every module: matplotlib, numba, Pinocchio) costs a fraction of a second and
     does nothing a user can see, so the process ends with ``os._exit``. An exception that
-    :func:`main` lets through (``--debug``) still ends the usual way, with its traceback."""
+    :func:`main` lets through (``--debug``) still ends the usual way, with its traceback.
+
+    Python's cyclic garbage collector is off in a command of bounded work: its start-up
+    creates about a million objects (numba, SciPy, Pinocchio, meshcat), and the collector's
+    passes over them cost a tenth of the whole command's CPU (``fjrobots paper``) and free
+    next to nothing; what the command drops is still freed by reference counting, and the
+    process ends soon after. The :data:`LONG_COMMANDS` turn it back on."""
+    gc.disable()
     rc = main()
     logging.shutdown()  # flushes the handlers
     sys.stdout.flush()

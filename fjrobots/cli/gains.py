@@ -12,8 +12,6 @@ import argparse
 import math
 import sys
 
-import numpy as np
-
 from fjrobots.cli import write_json
 from fjrobots.cli.options import add_chain_options
 from fjrobots.exceptions import InvalidParameterError
@@ -62,6 +60,8 @@ def load_robot(spec: str, *, lock=None, root=None, tip=None):
 def gains_report(robot, *, samples=2000, seed=0, velocity_bound=None, k_star=1.0, d=1.0,
                  gamma=1.0, omega2=1.0) -> dict:  # fmt: skip
     """Bounds, the proof's gain sets, the default gains and the comparison, JSON-ready."""
+    import numpy as np
+
     from fjrobots.control.bounds import estimate_bounds
     from fjrobots.control.gains import Gains
     from fjrobots.control.tuning import (
@@ -122,6 +122,8 @@ def design_report(robot, *, rate=None) -> dict:
 
 def format_design(r: dict) -> str:
     """The design and check part of the report."""
+    import numpy as np
+
     first = r["ideal"]["design"]
     sc = first["scales"]
     lines = ["", "robot-derived design (docs/gain_design.md) along the default reference:",
@@ -165,6 +167,8 @@ def format_design(r: dict) -> str:
 
 def _gain_text(value, spec: str = ".4g") -> str:
     """A gain for a line of text: its number, or ``min..max`` if it is per joint (a list)."""
+    import numpy as np
+
     if np.ndim(value) == 0:
         return format(value, spec)
     lo, hi = float(np.min(value)), float(np.max(value))
@@ -174,6 +178,8 @@ def _gain_text(value, spec: str = ".4g") -> str:
 def _per_joint_lines(g: dict, joint_names, limits: dict) -> list[str]:
     """The per-joint gains (those given as lists with unequal entries), one line per joint,
     with the term of the rule that set k2, τ3 and τ4 on that joint."""
+    import numpy as np
+
     keys = [k for k, v in g.items() if np.ndim(v) == 1 and np.ptp(v) > 0]
     if not keys:
         return []

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 __all__ = ["describe", "register"]
 
 
@@ -26,6 +24,8 @@ def register(sub) -> None:
 
 def describe(source, *, lock=None, root=None, tip=None) -> str:
     """The text ``fjrobots inspect`` prints."""
+    import numpy as np
+
     from fjrobots.model.actuators import joint_units
     from fjrobots.model.loading import build_model, plan_model, resolve_source
 

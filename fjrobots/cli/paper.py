@@ -42,13 +42,14 @@ def register(sub) -> None:
 
 
 def add_integrator_options(p: argparse.ArgumentParser) -> None:
-    from fjrobots.simulation.scenario import METHODS, IntegratorOptions
+    from fjrobots.simulation.methods import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, METHODS
 
-    d = IntegratorOptions()
-    p.add_argument("--method", choices=METHODS, default=d.method,
-                   help=f"integrator (default {d.method})")
-    p.add_argument("--rtol", type=float, default=d.rtol, help=f"relative tolerance ({d.rtol:g})")
-    p.add_argument("--atol", type=float, default=d.atol, help=f"absolute tolerance ({d.atol:g})")
+    p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+                   help=f"integrator (default {DEFAULT_METHOD})")
+    p.add_argument("--rtol", type=float, default=DEFAULT_RTOL,
+                   help=f"relative tolerance ({DEFAULT_RTOL:g})")
+    p.add_argument("--atol", type=float, default=DEFAULT_ATOL,
+                   help=f"absolute tolerance ({DEFAULT_ATOL:g})")
 
 
 def add_outcome_options(p: argparse.ArgumentParser) -> None:
@@ -80,16 +81,20 @@ def run(args: argparse.Namespace) -> int:
 
     metric_windows(args.t_final, args.settle)  # a bad --settle fails before the run
     check_output_dir(args.out)  # so does a --out that cannot be written
-    scenario = paper_scenario(
-        backend=args.backend,
-        urdf=args.urdf,
-        t_final=args.t_final,
-        q0=args.q0,
-        F=args.friction,
-        observer=args.observer_start,
-        integrator=integrator_from_args(args),
-    )
-    with figure_pool(not args.no_figures) as pool:  # its workers start while this imports
+    # The figure worker starts first: it imports matplotlib while this process loads the arm
+    # and the compiled kernels (a bad --urdf stops it again, before it has written anything).
+    with figure_pool(not args.no_figures) as pool:
+        scenario = paper_scenario(
+            backend=args.backend,
+            urdf=args.urdf,
+            t_final=args.t_final,
+            q0=args.q0,
+            F=args.friction,
+            observer=args.observer_start,
+            integrator=integrator_from_args(args),
+        )
+        if pool is not None:  # it builds the figures' frames while this runs
+            pool.prepare(scenario.robot)
         from fjrobots.simulation.simulate import simulate
 
         with phase(args, "simulation"):

@@ -16,8 +16,6 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from fjrobots.cli import floats
 from fjrobots.cli.simulate import add_chain_options
 from fjrobots.exceptions import InvalidParameterError
@@ -90,6 +88,8 @@ def _vec(x) -> str:
 
 def scenario_toml(robot, source: str | None, args, gains, note: str) -> str:
     """TOML text of a scenario that `fjrobots simulate` runs as it is."""
+    import numpy as np
+
     from fjrobots.model.urdf import paper_urdf_path
 
     lines = [f"# written by fjrobots tune: {note}"]

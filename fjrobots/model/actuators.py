@@ -31,6 +31,7 @@ __all__ = [
     "joint_kinds",
     "joint_limits",
     "joint_units",
+    "units_of_kind",
 ]
 
 #: Locked-rotor corner frequency ω_j of each default flexible joint [rad/s] (≈ 3.2 Hz).
@@ -73,7 +74,12 @@ def joint_kinds(rigid) -> tuple[str, ...]:
 
 def joint_units(rigid) -> tuple[JointUnits, ...]:
     """The :class:`JointUnits` of each controlled joint (rad and N m, or m and N)."""
-    return tuple(_PRISMATIC if k == "prismatic" else _REVOLUTE for k in joint_kinds(rigid))
+    return tuple(units_of_kind(k) for k in joint_kinds(rigid))
+
+
+def units_of_kind(kind: str) -> JointUnits:
+    """The :class:`JointUnits` of a ``"prismatic"`` joint (m, N) or of any other (rad, N m)."""
+    return _PRISMATIC if kind == "prismatic" else _REVOLUTE
 
 
 #: Limits at or beyond this magnitude mean "no limit": the loader gives continuous joints

@@ -3,21 +3,20 @@
 Each name maps to a one-line summary; :func:`build_controller` makes the real-time stepper for
 a scenario (its nominal model, gains and reference) and a sampled loop (rate, discretisation,
 torque limit). Studies and the command line list and pick controllers through this module.
+The controllers themselves (and NumPy) are imported when one is built: the command line's
+help lists the names without them.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from fjrobots._validation import per_joint
-from fjrobots.control.antiwindup import AntiWindupDSC
-from fjrobots.control.baselines import FullStateDSC, MotorPD, RigidComputedTorque
-from fjrobots.control.realtime import RealTimeController, RealTimeDSC
 from fjrobots.exceptions import InvalidParameterError
 
 if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
+    import numpy as np
+
+    from fjrobots.control.realtime import RealTimeController
     from fjrobots.model.plant import FlexibleJointRobot
 
 __all__ = ["CONTROLLERS", "build_controller", "resolve_torque_limit"]
@@ -50,6 +49,10 @@ def build_controller(name: str, scenario, loop, *, adaptation=None) -> RealTimeC
             f"adaptation gains apply to dsc-adaptive only, not to {name!r}; drop them or "
             "choose dsc-adaptive."
         )
+    from fjrobots.control.antiwindup import AntiWindupDSC
+    from fjrobots.control.baselines import FullStateDSC, MotorPD, RigidComputedTorque
+    from fjrobots.control.realtime import RealTimeDSC
+
     robot, gains, ref = scenario.nominal, scenario.gains, scenario.reference
     if name in ("dsc", "dsc-full-state"):
         cls = RealTimeDSC if name == "dsc" else FullStateDSC
@@ -74,6 +77,10 @@ def build_controller(name: str, scenario, loop, *, adaptation=None) -> RealTimeC
 def resolve_torque_limit(loop, plant: FlexibleJointRobot) -> np.ndarray | None:
     """The per-joint torque limits [N m] (n,) of ``loop`` (its ``torque_limit``: None, a number,
     one per joint, or ``"urdf"``) for ``plant``, or None."""
+    import numpy as np
+
+    from fjrobots._validation import per_joint
+
     lim = loop.torque_limit
     if lim is None:
         return None

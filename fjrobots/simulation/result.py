@@ -19,6 +19,7 @@ import numpy as np
 
 from fjrobots._io import atomic_open
 from fjrobots.exceptions import ResultFileError
+from fjrobots.model.actuators import units_of_kind
 
 __all__ = ["SampledResult", "SimulationResult"]
 
@@ -130,9 +131,7 @@ class SimulationResult:
     def units(self, quantity: str) -> list[str]:
         """Per-joint unit of ``quantity``: "position" (rad/m), "velocity" (rad/s, m/s) or
         "effort" (N m/N)."""
-        table = {"position": ("rad", "m"), "velocity": ("rad/s", "m/s"), "effort": ("N m", "N")}
-        rev, pri = table[quantity]
-        return [pri if k == "prismatic" else rev for k in self.joint_kinds]
+        return [getattr(units_of_kind(k), quantity) for k in self.joint_kinds]
 
     def unit_label(self, quantity: str) -> str:
         """The unit of ``quantity`` for a label shared by all joints: "rad", or "rad or m"

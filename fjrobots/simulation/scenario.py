@@ -14,6 +14,7 @@ from fjrobots._validation import ArrayLike, check_recorded_size, positive_scalar
 from fjrobots.control.gains import Gains
 from fjrobots.exceptions import InvalidParameterError, ScenarioError
 from fjrobots.reference.joint import Reference, SinusoidReference
+from fjrobots.simulation.methods import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, METHODS
 
 if TYPE_CHECKING:  # the plant pulls in Pinocchio: imported where a robot is built
     from fjrobots.model.plant import FlexibleJointRobot
@@ -26,8 +27,6 @@ __all__ = [
     "paper_scenario",
 ]
 
-#: Methods of ``scipy.integrate`` that the simulation accepts.
-METHODS = ("Radau", "Radau9", "BDF", "LSODA", "RK45", "DOP853", "RK23")
 
 #: Smallest spacing of recorded samples [s] (:meth:`Scenario.output_times`).
 MIN_SAMPLE_GAP = 1e-9
@@ -111,9 +110,9 @@ class IntegratorOptions:
             run marks it as diverged (default True; see :mod:`fjrobots.simulation.divergence`).
     """
 
-    method: str = "Radau9"
-    rtol: float = 2e-7
-    atol: float = 1e-8
+    method: str = DEFAULT_METHOD
+    rtol: float = DEFAULT_RTOL
+    atol: float = DEFAULT_ATOL
     max_step: float = np.inf
     divergence_bound: float = 1e8
     error_bound: float | tuple[float, ...] | None = None

@@ -7,18 +7,29 @@ workers share the figures (each writes whole figures, the same files
 :func:`fjrobots.viz.plotting.paper_figures` writes, pixel for pixel) while the caller goes on
 with its own work (the playback page) and collects them at the end.
 
-A worker is a fresh interpreter running this module (``python -m fjrobots.viz.figure_pool``),
-not a ``multiprocessing`` child: nothing of the caller's state (Pinocchio, numba, threads)
-is copied, and the caller's ``__main__`` is not imported again (``spawn`` would run a
-script without a main guard once more per worker). Jobs and replies are pickles on the
-worker's stdin and stdout, a private pipe between the two processes.
+Told the run's joints beforehand (:meth:`FigurePool.prepare`, from the robot, before the run
+starts), the worker also builds the figures' frames (Axes, ticks, texts, legends:
+:class:`~fjrobots.viz.plotting.FigureFrames`) while it waits, so that what is left once the
+result arrives is the data and the drawing. It stops building as soon as the result comes:
+a frame not yet built is built with its figure.
+
+A worker is a fresh interpreter running this module (as ``python -m fjrobots.viz.figure_pool``
+would, but without the current directory on its path), not a ``multiprocessing`` child:
+nothing of the caller's state (Pinocchio, numba, threads) is copied, and the caller's
+``__main__`` is not imported again (``spawn`` would run a script without a main guard once
+more per worker). Messages and replies are pickles on the
+worker's stdin and stdout, a private pipe between the two processes; a message is preceded
+by its length, so that the worker can tell, without reading it, that one is waiting.
 """
 
 from __future__ import annotations
 
+import gc
 import io
 import os
 import pickle
+import select
+import struct
 import subprocess
 import sys
 from collections.abc import Callable
@@ -33,6 +44,22 @@ GROUPS = (
     ("fig1_link_velocity.png", "fig2_motor_velocity.png", "fig4_tracking.png"),
     ("fig3_observation_errors.png", "fig5_tracking_errors.png", "fig6_torque.png"),
 )
+
+#: The frames a worker builds while it waits, in this order (the groups' figures taken in
+#: turn, so that both drawers gain if the result comes early; Fig 2 redraws Fig 1's frame).
+FRAME_ORDER = ("fig1_link_velocity.png", "fig3_observation_errors.png", "fig4_tracking.png",
+               "fig5_tracking_errors.png", "fig6_torque.png")  # fmt: skip
+
+_HEADER = struct.Struct("<Q")  # a message's length in bytes, before it
+
+#: The worker's command line: this module as ``__main__``, without the current directory on
+#: ``sys.path`` (``python -m`` would put it first, so a ``fjrobots`` folder, or any module,
+#: where the command is run would be imported instead of the caller's own; Python 3.11's
+#: ``-P`` does the same).
+_WORKER_MAIN = ("import sys\n"
+                "if not getattr(sys.flags, 'safe_path', False): del sys.path[0]\n"
+                "import runpy\n"
+                "runpy.run_module('fjrobots.viz.figure_pool', run_name='__main__')")  # fmt: skip
 
 
 def available_cores() -> int:
@@ -66,9 +93,16 @@ class FigurePool:
         root = str(Path(fjrobots.__file__).resolve().parent.parent)
         if root not in _installed_paths():  # a checkout: the worker imports this very fjrobots
             env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
-        self._proc = subprocess.Popen([sys.executable, "-m", "fjrobots.viz.figure_pool"],
+        self._proc = subprocess.Popen([sys.executable, "-c", _WORKER_MAIN],
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                       env=env)  # fmt: skip
+
+    def prepare(self, robot) -> None:
+        """Say which robot the run is of (a :class:`~fjrobots.model.plant.FJRobot`): the
+        worker builds the figures' frames for its joints while it waits for the result."""
+        from fjrobots.viz.plotting import RunLabels
+
+        self._send(("frames", RunLabels.of_robot(robot)))
 
     def submit(self, result, out_dir: str | os.PathLike) -> PendingFigures:
         """Start writing the figures :func:`~fjrobots.viz.plotting.paper_figures`,
@@ -77,10 +111,13 @@ class FigurePool:
         return at once (:meth:`PendingFigures.wait` collects them)."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        pickle.dump((result, str(out), self.workers), self._proc.stdin,
-                    protocol=pickle.HIGHEST_PROTOCOL)  # fmt: skip
-        self._proc.stdin.flush()
+        self._send(("draw", result, str(out), self.workers))
         return PendingFigures(self._proc)
+
+    def _send(self, message) -> None:
+        data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+        self._proc.stdin.write(_HEADER.pack(len(data)) + data)
+        self._proc.stdin.flush()
 
     def write(self, result, out_dir: str | os.PathLike, *,
               progress: Callable[[str], None] | None = None) -> list[Path]:  # fmt: skip
@@ -156,13 +193,15 @@ def _warm_up() -> None:
     fig.savefig(io.BytesIO(), format="png")
 
 
-def _draw(result, out_dir: str, names: tuple[str, ...], extras: bool) -> tuple[str, object]:
-    """("ok", paths) or ("error", message): the figures ``names`` of ``result``, and with
-    ``extras`` the task-space and estimates figures."""
+def _draw(result, out_dir: str, names: tuple[str, ...], extras: bool,
+          frames=None) -> tuple[str, object]:  # fmt: skip
+    """("ok", paths) or ("error", message): the figures ``names`` of ``result`` (from
+    ``frames``, the :class:`~fjrobots.viz.plotting.FigureFrames` built so far, if any), and
+    with ``extras`` the task-space and estimates figures."""
     from fjrobots.viz import plotting
 
     try:
-        paths = plotting.paper_figures(result, out_dir, only=names)
+        paths = plotting.paper_figures(result, out_dir, only=names, frames=frames)
         if extras:
             paths += plotting.task_space_figures(result, out_dir)
             paths += plotting.estimates_figures(result, out_dir)
@@ -171,9 +210,10 @@ def _draw(result, out_dir: str, names: tuple[str, ...], extras: bool) -> tuple[s
     return "ok", [str(p) for p in paths]
 
 
-def _draw_all(result, out_dir: str, workers: int) -> tuple[str, object]:
+def _draw_all(result, out_dir: str, workers: int, frames=None) -> tuple[str, object]:
     """Every figure, the groups of :data:`GROUPS` shared by ``workers`` processes: this one
-    and ``workers - 1`` forks of it (each writes its reply into a pipe, then ends)."""
+    and ``workers - 1`` forks of it (each writes its reply into a pipe, then ends), each from
+    the ``frames`` built so far."""
     jobs = [tuple(name for g in GROUPS[i::workers] for name in g) for i in range(workers)]
     forks = []
     for names in jobs[1:]:
@@ -185,11 +225,11 @@ def _draw_all(result, out_dir: str, workers: int) -> tuple[str, object]:
             die_with_parent()  # killed with the worker (when its caller stops it)
             os.close(r)
             with os.fdopen(w, "wb") as pipe:
-                pickle.dump(_draw(result, out_dir, names, False), pipe)
+                pickle.dump(_draw(result, out_dir, names, False, frames), pipe)
             os._exit(0)
         os.close(w)
         forks.append((pid, r))
-    replies = [_draw(result, out_dir, jobs[0], True)]
+    replies = [_draw(result, out_dir, jobs[0], True, frames)]
     for pid, r in forks:
         with os.fdopen(r, "rb") as pipe:
             try:
@@ -202,23 +242,67 @@ def _draw_all(result, out_dir: str, workers: int) -> tuple[str, object]:
     return "ok", [p for _, paths in replies for p in paths]
 
 
+class _Inbox:
+    """The caller's messages on a file descriptor, each a length and a pickle, read with
+    ``os.read`` (no buffer in this process: :meth:`waiting` sees what the pipe holds)."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+
+    def waiting(self) -> bool:
+        """Whether a message (or the end of the stream) can be read without waiting."""
+        return bool(select.select([self.fd], [], [], 0)[0])
+
+    def get(self):
+        """The next message; EOFError when the caller has closed the pipe."""
+        (size,) = _HEADER.unpack(self._read(_HEADER.size))
+        return pickle.loads(self._read(size))
+
+    def _read(self, size: int) -> bytes:
+        parts, left = [], size
+        while left:
+            chunk = os.read(self.fd, min(left, 1 << 20))
+            if not chunk:
+                raise EOFError
+            parts.append(chunk)
+            left -= len(chunk)
+        return b"".join(parts)
+
+
 def _serve() -> None:
-    """The worker: draw each job read from stdin, reply on stdout, until stdin closes."""
+    """The worker: build frames and draw jobs as the caller's messages ask, reply on stdout,
+    until stdin closes."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # ^C is the caller's to handle: it stops us
+    # No cyclic garbage collection while importing and drawing (its passes over matplotlib's
+    # many objects cost ~10 % of the figures): each job's garbage is collected after its
+    # reply, when nobody waits, and a forked drawer's goes with it.
+    gc.disable()
     replies = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # anything printed goes to stderr, not into the replies
-    jobs = sys.stdin.buffer
-    _warm_up()
+    inbox = _Inbox(sys.stdin.fileno())
+    from fjrobots.viz import plotting  # matplotlib itself is imported with the first figure
+
+    if not inbox.waiting():  # no frames to build yet: warm the text rendering instead
+        _warm_up()
+    frames = None
     while True:
         try:
-            job = pickle.load(jobs)
+            message = inbox.get()
         except EOFError:  # the caller is done: end now (no interpreter teardown to wait for)
             sys.stderr.flush()
             os._exit(0)
-        pickle.dump(_draw_all(*job), replies)
+        if message[0] == "frames":
+            frames = plotting.FigureFrames(message[1])
+            frames.build(FRAME_ORDER, stop=inbox.waiting)
+            continue
+        _, result, out_dir, workers = message
+        pickle.dump(_draw_all(result, out_dir, workers, frames), replies)
         replies.flush()
+        del result, frames, message
+        frames = None
+        gc.collect()
 
 
 if __name__ == "__main__":

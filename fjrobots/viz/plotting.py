@@ -19,15 +19,17 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from fjrobots.model.actuators import units_of_kind
 from fjrobots.simulation.result import SimulationResult
 
-__all__ = ["ESTIMATES_FIGURE", "FIGURES", "PNG_OPTIONS", "TASK_FIGURE", "estimates_figure",
-           "estimates_figures", "new_figure", "paper_figures", "pyplot",
-           "task_space_figures"]  # fmt: skip
+__all__ = ["ESTIMATES_FIGURE", "FIGURES", "PNG_OPTIONS", "TASK_FIGURE", "FigureFrames",
+           "RunLabels", "estimates_figure", "estimates_figures", "new_figure", "paper_figures",
+           "pyplot", "task_space_figures"]  # fmt: skip
 
 FIGURES = {
     "fig1_link_velocity.png": "x2 = q̇ and its estimate x̂2",
@@ -120,72 +122,127 @@ def _colors(n):
     return [f"C{i % 10}" for i in range(n)]
 
 
-def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str, into=None):
+@dataclass(frozen=True)
+class RunLabels:
+    """What a run's figures say before they show any data: its joints' names and kinds (the
+    units in the axis labels). Known before the run, from the scenario (:meth:`of_robot`),
+    so a figure worker can build the figures' frames while the run computes."""
+
+    joint_names: tuple[str, ...]
+    joint_kinds: tuple[str, ...]
+
+    @classmethod
+    def of(cls, result: SimulationResult) -> RunLabels:
+        return cls(tuple(result.joint_names), tuple(result.joint_kinds))
+
+    @classmethod
+    def of_robot(cls, robot) -> RunLabels:
+        """The labels of a run of ``robot`` (a :class:`~fjrobots.model.plant.FJRobot`): what
+        :meth:`of` gives for its result."""
+        from fjrobots.model.actuators import joint_kinds
+
+        return cls(tuple(robot.joint_names), tuple(joint_kinds(robot.rigid)))
+
+    @property
+    def n(self) -> int:
+        return len(self.joint_names)
+
+    def units(self, quantity: str) -> list[str]:
+        """Per-joint unit of ``quantity`` (:meth:`SimulationResult.units`)."""
+        return [getattr(units_of_kind(k), quantity) for k in self.joint_kinds]
+
+    def unit_label(self, quantity: str) -> str:
+        """:meth:`SimulationResult.unit_label`."""
+        return " or ".join(dict.fromkeys(self.units(quantity)))
+
+
+def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str, into=None,
+                      frame=None):
     """Per joint: (left) the whole run, its y-range set by t >= 0.2 s so the start-up spike
     does not flatten the rest; (right) the first 0.5 s, unclipped, where the estimate converges.
 
     ``into``: a figure this function drew before for the same run, redrawn with the new
     series (its Axes, ticks and texts kept: Figs 1 and 2 share the grid, and building it and
-    its ticks is about a third of a figure's cost)."""
+    its ticks is about a third of a figure's cost). ``frame``: this figure's frame built
+    beforehand (:class:`FigureFrames`)."""
+    if into is not None and any(_has_offset_text(ax) for ax in into.axes):
+        into = None  # a title pinned for the last series might sit on an offset text
+    fig = into if into is not None else frame
+    if fig is None:
+        fig = _frame_true_vs_estimate(RunLabels.of(r), symbol=symbol, title=title)
     n = r.n
     late = r.t >= min(0.2, 0.5 * r.t[-1])
     early = r.t <= min(0.5, r.t[-1])
     labels = (f"{symbol} (true)", f"{symbol} estimate")
-    if into is None:
-        fig = new_figure(figsize=(11, 2.2 * n + 0.6))
-        axes = fig.subplots(n, 2, squeeze=False, gridspec_kw={"width_ratios": [2, 1]})
-    else:
-        fig, axes = into, np.reshape(into.axes, (n, 2))
+    axes = np.reshape(fig.axes, (n, 2))
     for j in range(n):
         for ax, m in ((axes[j, 0], slice(None)), (axes[j, 1], early)):
-            if into is None:
-                ax.plot(r.t[m], true[m, j], color="k", lw=1.4, label=labels[0])
-                ax.plot(r.t[m], est[m, j], color="C3", lw=1.0, ls="--", label=labels[1])
-                ax.grid(alpha=0.3)
-            else:
-                for line, y, label in zip(ax.get_lines(), (true, est), labels):
-                    line.set_data(r.t[m], y[m, j])
-                    line.set_label(label)
-                ax.relim()
-                ax.autoscale_view()
+            for line, y, label in zip(ax.get_lines(), (true, est), labels):
+                line.set_data(r.t[m], y[m, j])
+                line.set_label(label)
+            ax.relim()
+            ax.autoscale_view()
         lo, hi = true[late, j].min(), true[late, j].max()
         lo, hi = min(lo, est[late, j].min()), max(hi, est[late, j].max())
         pad = 0.15 * (hi - lo) + 1e-3
         axes[j, 0].set_ylim(lo - pad, hi + pad)
-        if into is None:
-            axes[j, 0].set_ylabel(f"joint {j + 1} [{r.units('velocity')[j]}]")
-            axes[j, 0].set_title(f"({chr(97 + j)}) {r.joint_names[j]}: whole run "
-                                 "(y-range from t ≥ 0.2 s)", fontsize=9, loc="left")  # fmt: skip
-            axes[j, 1].set_title(f"({chr(97 + j)}) first 0.5 s", fontsize=9, loc="left")
-    if into is None:
-        axes[0, 0].legend(loc="upper right", fontsize=8)
-        axes[-1, 0].set_xlabel("time [s]")
-        axes[-1, 1].set_xlabel("time [s]")
-    else:
-        # a pinned title might sit on it: start over
-        if any(_has_offset_text(ax) for ax in fig.axes):
-            return _true_vs_estimate(r, true, est, symbol=symbol, title=title)
-        for text, label in zip(axes[0, 0].get_legend().get_texts(), labels):
-            text.set_text(label)
+    for text, label in zip(axes[0, 0].get_legend().get_texts(), labels):
+        text.set_text(label)
     fig.suptitle(title)
-    _fixed_layout(fig)
     _pin_titles(fig)
     return fig
 
 
-def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
+def _frame_true_vs_estimate(lab: RunLabels, *, symbol: str, title: str):
+    n = lab.n
+    labels = (f"{symbol} (true)", f"{symbol} estimate")
+    fig = new_figure(figsize=(11, 2.2 * n + 0.6))
+    axes = fig.subplots(n, 2, squeeze=False, gridspec_kw={"width_ratios": [2, 1]})
+    for j in range(n):
+        for ax in axes[j]:
+            ax.plot([], [], color="k", lw=1.4, label=labels[0])
+            ax.plot([], [], color="C3", lw=1.0, ls="--", label=labels[1])
+            ax.grid(alpha=0.3)
+        axes[j, 0].set_ylabel(f"joint {j + 1} [{lab.units('velocity')[j]}]")
+        axes[j, 0].set_title(f"({chr(97 + j)}) {lab.joint_names[j]}: whole run "
+                             "(y-range from t ≥ 0.2 s)", fontsize=9, loc="left")  # fmt: skip
+        axes[j, 1].set_title(f"({chr(97 + j)}) first 0.5 s", fontsize=9, loc="left")
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[-1, 1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    _fixed_layout(fig)
+    return fig
+
+
+def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels, frame=None):
     """Two panels per series: linear, and |.| on a log scale (the steady state)."""
-    fig = new_figure(figsize=(11, 3.0 * len(series) + 0.6))
-    axes = fig.subplots(len(series), 2, squeeze=False)
-    for row, (x, lab, yl) in enumerate(zip(series, labels, ylabel)):
-        for j, c in enumerate(_colors(r.n)):
-            axes[row, 0].plot(r.t, x[:, j], color=c, lw=1.0, label=r.joint_names[j])
-            axes[row, 1].semilogy(r.t, np.abs(x[:, j]) + 1e-16, color=c, lw=0.8)
+    fig = frame if frame is not None else _frame_errors(RunLabels.of(r), ylabel=ylabel,
+                                                        title=title, labels=labels)  # fmt: skip
+    axes = np.reshape(fig.axes, (len(series), 2))
+    for row, x in enumerate(series):
+        for j, (lin, log) in enumerate(zip(axes[row, 0].get_lines(), axes[row, 1].get_lines())):
+            lin.set_data(r.t, x[:, j])
+            log.set_data(r.t, np.abs(x[:, j]) + 1e-16)
+        for ax in axes[row]:
+            ax.relim()
+            ax.autoscale_view()
+    _pin_titles(fig)
+    return fig
+
+
+def _frame_errors(lab: RunLabels, *, ylabel, title: str, labels):
+    fig = new_figure(figsize=(11, 3.0 * len(labels) + 0.6))
+    axes = fig.subplots(len(labels), 2, squeeze=False)
+    for row, (lab_, yl) in enumerate(zip(labels, ylabel)):
+        for j, c in enumerate(_colors(lab.n)):
+            axes[row, 0].plot([], [], color=c, lw=1.0, label=lab.joint_names[j])
+            axes[row, 1].semilogy([], [], color=c, lw=0.8)
         _plain_log_ticks(axes[row, 1])
         axes[row, 0].set_ylabel(yl)
         axes[row, 1].set_ylabel("|" + yl.split(" [")[0] + "| [" + yl.split(" [")[1])
-        axes[row, 0].set_title(f"({chr(97 + 2 * row)}) {lab}", fontsize=9, loc="left")
-        axes[row, 1].set_title(f"({chr(98 + 2 * row)}) |{lab}|, log scale", fontsize=9,
+        axes[row, 0].set_title(f"({chr(97 + 2 * row)}) {lab_}", fontsize=9, loc="left")
+        axes[row, 1].set_title(f"({chr(98 + 2 * row)}) |{lab_}|, log scale", fontsize=9,
                                loc="left")
         for ax in axes[row]:
             ax.grid(alpha=0.3)
@@ -193,49 +250,132 @@ def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
         axes[row, 0].legend(fontsize=8)
     fig.suptitle(title)
     _fixed_layout(fig, hgap=0.75)
+    return fig
+
+
+def _tracking(r: SimulationResult, frame=None):
+    fig = frame if frame is not None else _frame_tracking(RunLabels.of(r))
+    for j, ax in enumerate(fig.axes):
+        ref, link = ax.get_lines()
+        ref.set_data(r.t, r.q_d[:, j])
+        link.set_data(r.t, r.q[:, j])
+        ax.relim()
+        ax.autoscale_view()
     _pin_titles(fig)
     return fig
 
 
-def _tracking(r: SimulationResult):
-    n = r.n
+def _frame_tracking(lab: RunLabels):
+    n = lab.n
     fig = new_figure(figsize=(8, 2.2 * n + 0.6))
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)
     for j, ax in enumerate(axes[:, 0]):
-        ax.plot(r.t, r.q_d[:, j], color="k", lw=1.4, label="q_d (reference)")
-        ax.plot(r.t, r.q[:, j], color="C0", lw=1.0, ls="--", label="q (link)")
-        ax.set_ylabel(f"joint {j + 1} [{r.units('position')[j]}]")
-        ax.set_title(f"({chr(97 + j)}) {r.joint_names[j]}", fontsize=9, loc="left")
+        ax.plot([], [], color="k", lw=1.4, label="q_d (reference)")
+        ax.plot([], [], color="C0", lw=1.0, ls="--", label="q (link)")
+        ax.set_ylabel(f"joint {j + 1} [{lab.units('position')[j]}]")
+        ax.set_title(f"({chr(97 + j)}) {lab.joint_names[j]}", fontsize=9, loc="left")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle("Fig. 4: tracking")
     _fixed_layout(fig, hgap=0.35)
+    return fig
+
+
+def _torque(r: SimulationResult, frame=None):
+    fig = frame if frame is not None else _frame_torque(RunLabels.of(r))
+    a0, a1 = fig.axes
+    window = r.t <= min(0.05, r.t[-1])
+    for j, (log, lin) in enumerate(zip(a0.get_lines(), a1.get_lines())):
+        log.set_data(r.t, np.abs(r.u[:, j]) + 1e-12)
+        lin.set_data(1e3 * r.t[window], r.u[window, j])
+    for ax in (a0, a1):
+        ax.relim()
+        ax.autoscale_view()
     _pin_titles(fig)
     return fig
 
 
-def _torque(r: SimulationResult):
+def _frame_torque(lab: RunLabels):
     fig = new_figure(figsize=(11, 3.8))
     a0, a1 = fig.subplots(1, 2)
-    window = r.t <= min(0.05, r.t[-1])
-    for j, c in enumerate(_colors(r.n)):
-        a0.semilogy(r.t, np.abs(r.u[:, j]) + 1e-12, color=c, lw=0.8, label=r.joint_names[j])
-        a1.plot(1e3 * r.t[window], r.u[window, j], color=c, lw=1.0, label=r.joint_names[j])
+    for j, c in enumerate(_colors(lab.n)):
+        a0.semilogy([], [], color=c, lw=0.8, label=lab.joint_names[j])
+        a1.plot([], [], color=c, lw=1.0, label=lab.joint_names[j])
     _plain_log_ticks(a0)
     a0.set_title("(a) |u| over the run, log scale", fontsize=9, loc="left")
-    a0.set_ylabel(f"|u| [{r.unit_label('effort')}]")
+    a0.set_ylabel(f"|u| [{lab.unit_label('effort')}]")
     a0.set_xlabel("time [s]")
     a1.set_title("(b) u over the first 50 ms", fontsize=9, loc="left")
-    a1.set_ylabel(f"u [{r.unit_label('effort')}]")
+    a1.set_ylabel(f"u [{lab.unit_label('effort')}]")
     a1.set_xlabel("time [ms]")
     for ax in (a0, a1):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle("Torque (not shown in the paper)")
     _fixed_layout(fig)
-    _pin_titles(fig)
     return fig
+
+
+#: Per figure of :data:`FIGURES`: its frame (Axes, texts, legends, empty lines: what the
+#: figure shows before it shows data, built from a :class:`RunLabels`) and how it is filled
+#: from a run (the frame given, or None to build it).
+_FIG1 = ("x2", "Fig. 1: link velocity x2 and its estimate")
+_FIG2 = ("x4", "Fig. 2: motor velocity x4 and its estimate")
+
+
+def _obs_texts(lab):
+    unit = lab.unit_label("velocity")
+    return {"ylabel": [f"x̃2 [{unit}]", f"x̃4 [{unit}]"],
+            "labels": ["x̃2 = x2 - x̂2", "x̃4 = x4 - x̂4"], "title": "Fig. 3: observation errors"}
+
+
+def _err_texts(lab):
+    return {"ylabel": [f"q - q_d [{lab.unit_label('position')}]"],
+            "labels": ["tracking error q - q_d"], "title": "Fig. 5: tracking errors"}
+
+
+_FRAMES = {
+    "fig1_link_velocity.png": lambda lab: _frame_true_vs_estimate(lab, symbol=_FIG1[0],
+                                                                  title=_FIG1[1]),
+    "fig2_motor_velocity.png": lambda lab: _frame_true_vs_estimate(lab, symbol=_FIG2[0],
+                                                                   title=_FIG2[1]),
+    "fig3_observation_errors.png": lambda lab: _frame_errors(lab, **_obs_texts(lab)),
+    "fig4_tracking.png": _frame_tracking,
+    "fig5_tracking_errors.png": lambda lab: _frame_errors(lab, **_err_texts(lab)),
+    "fig6_torque.png": _frame_torque,
+}
+
+
+class FigureFrames:
+    """The frames of the paper figures (Axes, ticks, texts, legends, empty lines) built
+    before their run ends, for :func:`paper_figures` to fill.
+
+    A frame is what a figure shows before it shows data: built from the run's
+    :class:`RunLabels` alone, it costs about a third of the figure and can be made while
+    the run computes (a figure worker does, :mod:`fjrobots.viz.figure_pool`). The figures
+    filled from frames are the figures drawn from scratch, pixel for pixel (tested).
+    """
+
+    def __init__(self, labels: RunLabels) -> None:
+        self.labels = labels
+        self._figs: dict[str, object] = {}
+
+    def build(self, names: Iterable[str], *, stop: Callable[[], bool] | None = None) -> None:
+        """Build the frames of ``names`` in turn, each drawn once without rendering (so its
+        ticks and text layouts exist); before each, return if ``stop()`` is true."""
+        for name in names:
+            if stop is not None and stop():
+                return
+            if name not in self._figs:
+                self._figs[name] = _FRAMES[name](self.labels)
+
+    def take(self, name: str, result: SimulationResult):
+        """The frame of ``name`` for ``result`` (removed from these), or None if it was not
+        built or was built for other labels."""
+        if self.labels != RunLabels.of(result):
+            return None
+        return self._figs.pop(name, None)
 
 
 def paper_figures(
@@ -244,11 +384,13 @@ def paper_figures(
     *,
     progress: Callable[[str], None] | None = None,
     only: Iterable[str] | None = None,
+    frames: FigureFrames | None = None,
 ) -> list[Path]:
     """Write the six PNG figures of :data:`FIGURES` into ``out_dir``; return their paths.
 
     ``progress(name)`` is called after each figure is written. ``only``: the names (keys of
-    :data:`FIGURES`) to write, default all."""
+    :data:`FIGURES`) to write, default all. ``frames``: frames built beforehand (the
+    figures are the same without them)."""
     wanted = set(FIGURES) if only is None else set(only)
     if unknown := wanted - set(FIGURES):
         from fjrobots.exceptions import InvalidParameterError
@@ -258,38 +400,26 @@ def paper_figures(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     r = result
+    lab = RunLabels.of(r)
     fig = None  # the figure last written (Fig 2 redraws Fig 1's)
     figs = {  # drawn one at a time: each is written before the next is built
-        "fig1_link_velocity.png": lambda: _true_vs_estimate(
-            r, r.v, r.v_hat, symbol="x2", title="Fig. 1: link velocity x2 and its estimate"
-        ),
-        "fig2_motor_velocity.png": lambda: _true_vs_estimate(  # Fig 1's grid, redrawn
-            r, r.vm, r.vm_hat, symbol="x4", title="Fig. 2: motor velocity x4 and its estimate",
-            into=fig,
-        ),
-        "fig3_observation_errors.png": lambda: _errors(
-            r,
-            [r.observation_error_v, r.observation_error_vm],
-            ylabel=[f"x̃2 [{r.unit_label('velocity')}]", f"x̃4 [{r.unit_label('velocity')}]"],
-            labels=["x̃2 = x2 - x̂2", "x̃4 = x4 - x̂4"],
-            title="Fig. 3: observation errors",
-        ),
-        "fig4_tracking.png": lambda: _tracking(r),
-        "fig5_tracking_errors.png": lambda: _errors(
-            r,
-            [r.tracking_error],
-            ylabel=[f"q - q_d [{r.unit_label('position')}]"],
-            labels=["tracking error q - q_d"],
-            title="Fig. 5: tracking errors",
-        ),
-        "fig6_torque.png": lambda: _torque(r),
+        "fig1_link_velocity.png": lambda f: _true_vs_estimate(
+            r, r.v, r.v_hat, symbol=_FIG1[0], title=_FIG1[1], frame=f),
+        "fig2_motor_velocity.png": lambda f: _true_vs_estimate(  # Fig 1's grid, redrawn
+            r, r.vm, r.vm_hat, symbol=_FIG2[0], title=_FIG2[1], into=fig, frame=f),
+        "fig3_observation_errors.png": lambda f: _errors(
+            r, [r.observation_error_v, r.observation_error_vm], frame=f, **_obs_texts(lab)),
+        "fig4_tracking.png": lambda f: _tracking(r, frame=f),
+        "fig5_tracking_errors.png": lambda f: _errors(r, [r.tracking_error], frame=f,
+                                                      **_err_texts(lab)),
+        "fig6_torque.png": lambda f: _torque(r, frame=f),
     }
     paths = []
     for name, draw in figs.items():
         if name not in wanted:
             continue
         p = out / name
-        fig = draw()
+        fig = draw(None if frames is None else frames.take(name, r))
         fig.savefig(p, dpi=110, pil_kwargs=PNG_OPTIONS)
         paths.append(p)
         if progress is not None:
