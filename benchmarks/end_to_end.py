@@ -72,7 +72,7 @@ def one_run(tmp: Path, cpu: bool) -> dict[str, float]:
 def whole_command(checkout: Path, out: Path) -> tuple[float, float]:
     """Wall and CPU seconds of ``fjrobots paper`` imported from ``checkout``."""
     env = dict(ENV, PYTHONPATH=str(checkout))
-    cmd = [sys.executable, "-m", "fjrobots", "paper", "--out", str(out), "-q"]
+    cmd = [sys.executable, "-m", "fjrobots", "paper", "--out", str(out)]  # (older: no -q)
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, capture_output=True, check=True, env=env, cwd=out.parent)
