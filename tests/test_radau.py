@@ -236,3 +236,26 @@ def test_radau9_off_the_fused_path_runs_scipys_radau():
     fused = fj.simulate(s)
     assert fused.stats["integrator"] == "fjrobots.radau (5 stages)"
     assert np.abs(plain.q - fused.q).max() < 1e-7
+
+
+def test_a_run_loads_each_kernel_once():
+    """The kernels' warm-up (``load_kernels``) calls them with a run's argument types: a fresh
+    process running the paper's arm loads one machine-code signature per kernel, not two
+    (each load from numba's cache costs milliseconds)."""
+    import subprocess
+    import sys
+
+    code = ("import fjrobots as fj\n"
+            "from numba.core.dispatcher import Dispatcher\n"
+            "from fjrobots.control import kernels as A\n"
+            "from fjrobots.simulation import radau_kernels as B\n"
+            "fj.simulate(fj.paper_scenario(t_final=0.2))\n"
+            "for m in (A, B):\n"
+            "    for name, d in vars(m).items():\n"
+            "        if isinstance(d, Dispatcher) and d.signatures:\n"
+            "            print(name, len(d.signatures))\n")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True).stdout.split()  # fmt: skip
+    counts = dict(zip(out[::2], map(int, out[1::2])))
+    assert {"radau_newton", "radau_error", "lu_solve", "loop_inputs"} <= set(counts), counts
+    assert all(c == 1 for c in counts.values()), counts

@@ -160,14 +160,15 @@ class RadauResult:
 
 def load_kernels(s: int = 3) -> None:
     """Load (or, once per installation, compile) the compiled kernels the s-stage integrator
-    uses, by calling each on a one-state system: ~0.2 s on the first call in a process."""
+    uses, by calling each on a two-state system with the argument types of a run (one
+    signature each): ~0.2 s on the first call in a process."""
     from fjrobots.simulation import radau_kernels as K
 
     tab = tableau(s)
-    m = 1
+    m = 2  # (a 1x1 array is C- and F-contiguous: numba would type getrf's factor as C)
     y = np.ones(m)
     W, Y, dW = np.zeros((s, m)), np.zeros((s, m)), np.zeros((s, m))
-    lr, pr = np.ones((m, m)), np.zeros(m, dtype=np.int32)
+    lr, pr = np.eye(m, order="F"), np.zeros(m, dtype=np.int32)  # as getrf gives them
     lcs, pcs = (np.ones((len(tab.mu_pairs), m, m), dtype=complex),
                 np.zeros((len(tab.mu_pairs), m), dtype=np.int32))
     K.radau_begin(np.empty((0, s)), y, y, 0.0, 1.0, 0.0, 1.0, 1e-6, 1e-6, tab.C, tab.TI, tab.MU,
