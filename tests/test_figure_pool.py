@@ -120,3 +120,33 @@ def test_frames_built_beforehand_give_the_same_figures(short_result, tmp_path):
         assert set(px) == set(here) == set(plotting.FIGURES)
         for name in here:
             assert np.array_equal(px[name], here[name]), f"{folder}/{name}: pixels differ"
+
+
+def test_the_inbox_reads_whole_messages_and_sees_one_waiting():
+    """The worker's inbox: nothing waiting on an empty pipe; a message (length, then pickle,
+    written in pieces) is seen waiting and read whole; the closed pipe ends it (EOFError)."""
+    import os
+    import threading
+
+    from fjrobots.viz.figure_pool import _HEADER, _Inbox
+
+    r, w = os.pipe()
+    inbox = _Inbox(r)
+    assert not inbox.waiting()
+    import pickle
+
+    big = ("draw", np.arange(300_000.0))  # larger than a pipe's buffer: read in pieces
+    data = pickle.dumps(big)
+    writer = threading.Thread(target=lambda: (os.write(w, _HEADER.pack(len(data))),
+                                              [os.write(w, data[i:i + 4096])
+                                               for i in range(0, len(data), 4096)]))
+    writer.start()
+    got = inbox.get()
+    writer.join()
+    assert got[0] == "draw" and np.array_equal(got[1], big[1])
+    os.write(w, _HEADER.pack(10) + pickle.dumps(7)[:3])  # a torn message, then the end
+    assert inbox.waiting()
+    os.close(w)
+    with pytest.raises(EOFError):
+        inbox.get()
+    os.close(r)

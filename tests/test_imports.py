@@ -40,7 +40,7 @@ def test_a_bounded_command_runs_without_the_cycle_collector_and_a_long_one_with_
     seen = {}
     for name in build_parser()._subparsers._group_actions[0].choices:
         out = subprocess.run([sys.executable, "-c", code, name], capture_output=True,
-                             text=True, timeout=120)  # fmt: skip
+                             text=True, timeout=120, check=True)  # fmt: skip
         seen[name] = out.stdout.split()
     assert all(v[1] == "False" for v in seen.values()), seen  # off before the command's parse
     import gc

@@ -250,8 +250,12 @@ class _Inbox:
         self.fd = fd
 
     def waiting(self) -> bool:
-        """Whether a message (or the end of the stream) can be read without waiting."""
-        return bool(select.select([self.fd], [], [], 0)[0])
+        """Whether a message (or the end of the stream) can be read without waiting; False
+        where pipes cannot be polled (Windows: the frames are then all built first)."""
+        try:
+            return bool(select.select([self.fd], [], [], 0)[0])
+        except (OSError, ValueError):
+            return False
 
     def get(self):
         """The next message; EOFError when the caller has closed the pipe."""
