@@ -17,9 +17,9 @@ A worker is a fresh interpreter running this module (as ``python -m fjrobots.viz
 would, but without the current directory on its path), not a ``multiprocessing`` child:
 nothing of the caller's state (Pinocchio, numba, threads) is copied, and the caller's
 ``__main__`` is not imported again (``spawn`` would run a script without a main guard once
-more per worker). Messages and replies are pickles on the
-worker's stdin and stdout, a private pipe between the two processes; a message is preceded
-by its length, so that the worker can tell, without reading it, that one is waiting.
+more per worker). Messages and replies are pickles on the worker's stdin and stdout, a
+private pipe between the two processes; a message is preceded by its length, so that the
+worker can tell, without reading it, that one is waiting.
 """
 
 from __future__ import annotations
@@ -98,7 +98,8 @@ class FigurePool:
                                       env=env)  # fmt: skip
 
     def prepare(self, robot) -> None:
-        """Say which robot the run is of (a :class:`~fjrobots.model.plant.FJRobot`): the
+        """Say which robot the run is of (a
+        :class:`~fjrobots.model.plant.FlexibleJointRobot`): the
         worker builds the figures' frames for its joints while it waits for the result."""
         from fjrobots.viz.plotting import RunLabels
 

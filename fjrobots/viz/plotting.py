@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fjrobots.model.actuators import units_of_kind
+from fjrobots.model.actuators import joint_kinds, units_of_kind
 from fjrobots.simulation.result import SimulationResult
 
 __all__ = ["ESTIMATES_FIGURE", "FIGURES", "PNG_OPTIONS", "TASK_FIGURE", "FigureFrames",
@@ -137,10 +137,9 @@ class RunLabels:
 
     @classmethod
     def of_robot(cls, robot) -> RunLabels:
-        """The labels of a run of ``robot`` (a :class:`~fjrobots.model.plant.FJRobot`): what
-        :meth:`of` gives for its result."""
-        from fjrobots.model.actuators import joint_kinds
-
+        """The labels of a run of ``robot`` (a
+        :class:`~fjrobots.model.plant.FlexibleJointRobot`): what :meth:`of` gives for its
+        result."""
         return cls(tuple(robot.joint_names), tuple(joint_kinds(robot.rigid)))
 
     @property
@@ -317,24 +316,26 @@ def _frame_torque(lab: RunLabels):
     return fig
 
 
-#: Per figure of :data:`FIGURES`: its frame (Axes, texts, legends, empty lines: what the
-#: figure shows before it shows data, built from a :class:`RunLabels`) and how it is filled
-#: from a run (the frame given, or None to build it).
+#: Figs 1 and 2: the symbol and the title.
 _FIG1 = ("x2", "Fig. 1: link velocity x2 and its estimate")
 _FIG2 = ("x4", "Fig. 2: motor velocity x4 and its estimate")
 
 
 def _obs_texts(lab):
+    """Fig 3's texts (its frame's and its filling's arguments)."""
     unit = lab.unit_label("velocity")
     return {"ylabel": [f"x̃2 [{unit}]", f"x̃4 [{unit}]"],
             "labels": ["x̃2 = x2 - x̂2", "x̃4 = x4 - x̂4"], "title": "Fig. 3: observation errors"}
 
 
 def _err_texts(lab):
+    """Fig 5's texts."""
     return {"ylabel": [f"q - q_d [{lab.unit_label('position')}]"],
             "labels": ["tracking error q - q_d"], "title": "Fig. 5: tracking errors"}
 
 
+#: Per figure of :data:`FIGURES`, its frame (Axes, texts, legends, empty lines: what the
+#: figure shows before it shows data) from a :class:`RunLabels`.
 _FRAMES = {
     "fig1_link_velocity.png": lambda lab: _frame_true_vs_estimate(lab, symbol=_FIG1[0],
                                                                   title=_FIG1[1]),
