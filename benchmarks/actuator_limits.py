@@ -40,7 +40,7 @@ import fjrobots
 from fjrobots.reference.joint import SoftStartReference
 from fjrobots.simulation.defaults import equilibrium_initial_state
 from fjrobots.simulation.metrics import rms_over
-from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
+from fjrobots.simulation import RealisticLoop, simulate_sampled
 from fjrobots.simulation.scenario import paper_scenario
 
 OUT = Path(__file__).resolve().parent / "results"

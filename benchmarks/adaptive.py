@@ -23,7 +23,7 @@ import numpy as np
 import fjrobots
 from fjrobots.model.mismatch import ModelMismatch
 from fjrobots.reference.joint import SinusoidReference
-from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
+from fjrobots.simulation import RealisticLoop, simulate_sampled
 from fjrobots.viz.plotting import estimates_figure
 
 FIGURES = Path(__file__).resolve().parent / "figures"

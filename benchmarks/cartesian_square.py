@@ -18,9 +18,9 @@ import time
 from pathlib import Path
 
 from fjrobots.cli.paper import write_outputs
-from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
+from fjrobots.simulation import RealisticLoop, simulate_sampled
 from fjrobots.simulation.scenario_file import load_scenario_file
-from fjrobots.simulation.simulate import simulate
+from fjrobots.simulation.runner import simulate
 
 HERE = Path(__file__).resolve().parent
 SCENARIOS = {"panda": HERE.parent / "examples/panda_square.toml",

@@ -45,7 +45,7 @@ def gravity_gradient_bound(robot, samples: int = 2000) -> float:
 def panda() -> int:
     from fjrobots.control.baselines import MotorPD, RigidComputedTorque, motor_pd_gains
     from fjrobots.simulation.metrics import summary_metrics
-    from fjrobots.simulation.sampled import simulate_sampled
+    from fjrobots.simulation import simulate_sampled
 
     robot = fjrobots.load_robot("panda", lock={"panda_finger_joint1": 0.0})
     sc6 = fjrobots.default_scenario(robot, t_final=6.0)

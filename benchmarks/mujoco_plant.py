@@ -230,7 +230,7 @@ def speed(mujoco, t_final: float, h: float = 1e-4, rate: float = 1000.0) -> dict
     for _ in range(2):
         r = fj.simulate(fj.paper_scenario(t_final=t_final))
         t_fj.append(r.stats["wall_time"])
-    from fjrobots.simulation.sampled import simulate_sampled
+    from fjrobots.simulation import simulate_sampled
 
     t0 = time.perf_counter()
     sampled = simulate_sampled(fj.paper_scenario(t_final=t_final), controller="motor-pd")

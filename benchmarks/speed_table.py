@@ -48,7 +48,7 @@ from scaling import chain_loop, per_call_us  # noqa: E402
 import fjrobots as fj  # noqa: E402
 from fjrobots.simulation.fused import FusedClosedLoop  # noqa: E402
 
-sim = importlib.import_module("fjrobots.simulation.simulate")
+sim = importlib.import_module("fjrobots.simulation.ideal")
 
 
 def rhs_rows(repeat: int) -> list[tuple]:

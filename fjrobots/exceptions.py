@@ -8,6 +8,7 @@ callers that do not know this package. Messages name the bad value and say how t
 from __future__ import annotations
 
 __all__ = [
+    "RunWarning",
     "FJRobotsError",
     "InvalidParameterError",
     "ModelLoadError",
@@ -75,3 +76,8 @@ class OptionalDependencyError(FJRobotsError, ImportError):
 
 class PlaybackError(FJRobotsError, RuntimeError):
     """The meshcat viewer could not be started or stopped answering."""
+
+
+class RunWarning(UserWarning):
+    """A run's one-line warning (effort limits, the check's prediction, what it cannot see);
+    every one is also kept in ``result.warnings``."""

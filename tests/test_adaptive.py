@@ -19,7 +19,7 @@ from fjrobots.control.inertial import (
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.mismatch import ModelMismatch
 from fjrobots.simulation.result import SimulationResult
-from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
+from fjrobots.simulation import RealisticLoop, simulate_sampled
 
 
 @pytest.fixture(scope="module")

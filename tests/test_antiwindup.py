@@ -13,7 +13,7 @@ from fjrobots.control.realtime import RealTimeDSC
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.reference.joint import SinusoidReference, SoftStartReference
 from fjrobots.simulation.defaults import equilibrium_initial_state
-from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
+from fjrobots.simulation import RealisticLoop, simulate_sampled
 
 
 @pytest.fixture(scope="module")

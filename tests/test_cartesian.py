@@ -304,7 +304,7 @@ def test_robot_wrapper_round_trips_through_simulate_and_playback(wrapper, tmp_pa
     pytest.importorskip("meshcat")
     from fjrobots.simulation.defaults import default_scenario
     from fjrobots.simulation.result import SimulationResult
-    from fjrobots.simulation.simulate import simulate
+    from fjrobots.simulation.runner import simulate
     from fjrobots.viz.playback import TASK_PATH_NODE, playback_html
 
     robot = load_robot(wrapper)
@@ -337,7 +337,7 @@ def test_robot_wrapper_round_trips_through_simulate_and_playback(wrapper, tmp_pa
 def test_sampled_result_keeps_the_task_space_series(arm, tmp_path):
     from fjrobots.simulation.defaults import default_scenario
     from fjrobots.simulation.result import SampledResult, SimulationResult
-    from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
+    from fjrobots.simulation import RealisticLoop, simulate_sampled
 
     robot = load_robot(paper_urdf_path())
     ref = line(robot, to=[0.0, 0.01, 0.0], duration=0.05, position_only=True, q0=ARM_Q0)

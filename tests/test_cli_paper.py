@@ -217,7 +217,7 @@ def test_kernel_compilation_is_announced_once_in_one_line(tmp_path, capsys, monk
     with the kernels cached says nothing about them."""
     import importlib
 
-    sim = importlib.import_module("fjrobots.simulation.simulate")
+    sim = importlib.import_module("fjrobots.simulation.ideal")
     code, _, err = run_cli(["paper", "--out", str(tmp_path / "a"), *SHORT, "--no-figures"],
                            capsys)  # fmt: skip
     assert code == 0 and "kernels" not in err

@@ -21,7 +21,7 @@ from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.fused import FusedClosedLoop
 from fjrobots.simulation.linear_check import check_design, forced_error, tracking_state
 from fjrobots.simulation.metrics import rms_over
-from fjrobots.simulation.simulate import build_closed_loop
+from fjrobots.simulation.ideal import build_closed_loop
 from fjrobots.studies.tune import tune
 
 

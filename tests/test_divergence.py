@@ -94,11 +94,13 @@ def test_growth_is_confirmed_period_against_period_where_the_reference_repeats()
     assert growth_divergence(t, spike) is not None  # the records see no spike (before 5 s)
     assert growth_divergence(t, spike, periodicity=(P, 0.0)) is None
     assert growth_divergence(t, rising, periodicity=(P, 0.0)) is not None
-    # a run too short for one period past its start is judged by the records alone, and so
+    # a run too short for one period past its start is not judged on growth (the records
+    # alone cannot tell a bounded periodic error from a growing one; the verdict warns), nor
     # is one whose reference starts repeating too late (from 3.5 s: 10 s holds no period more)
     short = t <= 6.0
-    assert growth_divergence(t[short], rising[short], periodicity=(P, 0.0)) is not None
-    assert growth_divergence(t, steady, periodicity=(P, 3.5)) is not None
+    assert growth_divergence(t[short], rising[short]) is not None  # what the records say
+    assert growth_divergence(t[short], rising[short], periodicity=(P, 0.0)) is None
+    assert growth_divergence(t, steady, periodicity=(P, 3.5)) is None
 
 
 def test_references_say_their_period():
@@ -158,22 +160,24 @@ def test_slowly_diverging_run_is_reported_and_a_good_one_is_not(tmp_path):
     path = light_damped_arm(tmp_path)
     robot = fj.load_robot(path, **inertia_only_parameters(path))
     bad = fj.default_scenario(robot, gains=template_gains(robot), t_final=10.0)
-    r = fj.simulate(bad, throw=False)
-    assert r.status == "diverged" and not r.success and r.diverged
-    assert r.divergence["joint"] == "j2" and r.divergence["reason"] == "growing error"
-    assert r.divergence["t"] == pytest.approx(10.0) and r.t[-1] == pytest.approx(10.0)
+    with pytest.raises(fj.InvalidParameterError, match="pre-run check.*'j2'"):
+        fj.simulate(bad)  # the check predicts it: refused before the run
+    r = fj.simulate(bad, throw=False, force=True)
+    # bounded so far (it left no bound), but growing: not a success, and not "diverged"
+    assert r.status == "inaccurate" and not r.success and not r.diverged and r.finished
+    assert "j2" in r.message and "kept growing" in r.message and r.divergence is None
+    assert r.t[-1] == pytest.approx(10.0)
+    assert any("pre-run check" in w and "forced" in w for w in r.warnings)
     e = np.abs(r.tracking_error[:, 1])
     assert e[r.t >= 9].max() > 2 * e[(r.t >= 5) & (r.t < 6)].max()  # it does grow
-    with pytest.raises(fj.SimulationDivergedError, match="kept growing") as info:
-        fj.simulate(bad)
-    assert info.value.joint == "j2"
     # with the defaults (Km accounts for F) the same arm tracks
     good = fj.simulate(fj.default_scenario(fj.load_robot(path), t_final=10.0), throw=False)
     assert good.status == "success" and good.divergence is None
     # saved and loaded back
     r.save(tmp_path / "r.npz")
     back = fj.SimulationResult.load(tmp_path / "r.npz")
-    assert back.status == "diverged" and back.divergence == r.divergence
+    assert back.status == "inaccurate" and back.message == r.message
+    assert back.warnings == r.warnings
 
 
 def test_error_bound_stops_the_run_where_the_error_crosses_it(tmp_path):
@@ -181,14 +185,15 @@ def test_error_bound_stops_the_run_where_the_error_crosses_it(tmp_path):
     robot = fj.load_robot(path, **inertia_only_parameters(path))
     s = fj.default_scenario(robot, t_final=10.0, gains=template_gains(robot),
                             integrator=fj.IntegratorOptions(error_bound=0.05))  # fmt: skip
-    r = fj.simulate(s, throw=False)
+    r = fj.simulate(s, throw=False, force=True)
     assert r.status == "diverged" and r.divergence["reason"] == "error bound"
     assert r.divergence["joint"] == "j2" and r.divergence["value"] > 0.05
     e = np.abs(r.tracking_error[:, 1])
     assert e.max() <= 0.05 + 1e-12 or r.t[-1] < 10.0  # recorded samples end at the crossing
     # the error first reaches 0.05 rad just before the reported time
     full = fj.simulate(s.replace(integrator=fj.IntegratorOptions(growth_check=False,
-                                                                 error_bound=10.0)))  # fmt: skip
+                                                                 error_bound=10.0)),
+                       force=True)  # fmt: skip
     cross = full.t[np.argmax(np.abs(full.tracking_error[:, 1]) > 0.05)]
     assert r.divergence["t"] == pytest.approx(cross, abs=0.05)
 
@@ -218,7 +223,7 @@ def test_sampled_loop_uses_the_same_check():
 # ------------------------------------------------------------------------------------ the CLI
 
 
-def test_cli_exits_2_with_one_line_for_a_slowly_diverging_run(tmp_path, capsys):
+def test_cli_says_a_slowly_growing_run_is_inaccurate(tmp_path, capsys):
     path = light_damped_arm(tmp_path)
     p = inertia_only_parameters(path)
     robot = fj.load_robot(path, **p)
@@ -228,17 +233,22 @@ def test_cli_exits_2_with_one_line_for_a_slowly_diverging_run(tmp_path, capsys):
     toml.write_text(f'[robot]\nsource = "{path.name}"\nKm = {vec["Km"]}\nJ = {vec["J"]}\n'
                     f'B = {vec["B"]}\n[gains]\n{gains}\n')  # fmt: skip
     out = tmp_path / "bad"
-    # --force: the pre-run check refuses these gains (one warning line), the run diverges.
+    code = main(["simulate", str(toml), "--t-final", "10", "--out", str(out), "--no-figures",
+                 "--no-html", "--quiet"])  # fmt: skip
+    _, err = capsys.readouterr()
+    assert code == 2 and err.startswith("fjrobots: error: the gains fail the pre-run check")
+    assert len(err.splitlines()) == 1 and not out.exists()
+    # --force: the check's refusal becomes a warning line; the run grows without leaving its
+    # bounds: it ran (exit 0), and says it tracked poorly
     code = main(["simulate", str(toml), "--t-final", "10", "--out", str(out), "--no-figures",
                  "--no-html", "--quiet", "--force"])  # fmt: skip
     _, err = capsys.readouterr()
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 2 and "pre-run check" in lines[0] and "'j2'" in lines[0], err
-    lines = lines[1:]
-    assert code == 2 and lines[0].startswith("fjrobots: error: "), err
-    assert "'j2'" in lines[0] and "kept growing" in lines[0] and "for diagnosis" in lines[0]
+    assert code == 0 and lines[1].startswith("fjrobots: warning: inaccurate: "), err
+    assert "'j2'" in lines[1] and "kept growing" in lines[1]
     m = json.loads((out / "metrics.json").read_text())
-    assert m["status"] == "diverged" and m["divergence"]["joint"] == "j2"
+    assert m["status"] == "inaccurate" and m["divergence"] is None
     out = tmp_path / "good"
     code = main(["simulate", str(path), "--t-final", "10", "--out", str(out), "--no-figures",
                  "--no-html", "--quiet"])
@@ -254,13 +264,14 @@ def test_cli_error_bound_option(tmp_path, capsys):
     assert not out.exists()  # stopped at its first sample: nothing to diagnose
 
 
-def test_sweep_and_compare_controllers_exit_2_when_a_run_diverged(tmp_path, monkeypatch, capsys):
+def test_sweep_and_compare_controllers_report_a_diverged_run_as_a_result(tmp_path, monkeypatch,
+                                                                        capsys):  # fmt: skip
     out = tmp_path / "s.csv"
     code = main(["sweep", "paper", "-p", "gains.k1=130,5000", "--t-final", "0.3", "--settle",
-                 "0.1", "--workers", "0", "--quiet", "--out", str(out)])  # fmt: skip
+                 "0.1", "--workers", "0", "--quiet", "--out", str(out), "--force"])  # fmt: skip
     stdout, err = capsys.readouterr()
-    assert code == 2 and "1 diverged" in stdout
-    assert err.startswith("fjrobots: error: 1 of 2 runs diverged") and len(err.splitlines()) == 1
+    assert code == 0 and "1 diverged" in stdout
+    assert "1 of 2 runs diverged" in err and len(err.splitlines()) == 1
     import csv
 
     rows = list(csv.DictReader(out.open()))
@@ -270,11 +281,13 @@ def test_sweep_and_compare_controllers_exit_2_when_a_run_diverged(tmp_path, monk
     real = sc.Gains.paper
     monkeypatch.setattr(sc.Gains, "paper", classmethod(lambda cls: real().replace(k1=5000.0)))
     code = main(["compare-controllers", "paper", "--controllers", "dsc", "--t-final", "0.3",
-                 "--quiet", "--out", str(tmp_path / "cc")])  # fmt: skip
+                 "--quiet", "--out", str(tmp_path / "cc"), "--force"])  # fmt: skip
     stdout, err = capsys.readouterr()
-    assert code == 2 and "diverged at" in stdout  # the table's note
-    assert err.startswith("fjrobots: error: 1 of 1 controllers did not finish: dsc diverged")
-    assert (tmp_path / "cc" / "compare.json").exists()
+    assert code == 0 and "diverged at" in stdout  # the table's status and note
+    row = next(ln for ln in stdout.splitlines() if ln.startswith("dsc "))
+    assert row.split()[1] == "diverged"
+    assert json.loads((tmp_path / "cc" / "compare.json").read_text())["metrics"]["dsc"][
+        "status"] == "diverged"
 
 
 def test_scenario_file_sets_the_error_bound_and_growth_check(tmp_path):

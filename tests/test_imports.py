@@ -69,11 +69,11 @@ def test_a_bounded_command_runs_without_the_cycle_collector_and_a_long_one_with_
 
 def test_lazy_names_resolve_to_the_defining_objects():
     import fjrobots
-    import fjrobots.simulation.simulate  # the module import must not hide the function
-    from fjrobots import simulate
-    from fjrobots.simulation.simulate import simulate as defined
+    import fjrobots.simulation.runner  # the module import must not hide the function
+    from fjrobots import run, simulate
+    from fjrobots.simulation.runner import run as defined
 
-    assert simulate is defined and fjrobots.simulation.simulate is defined
+    assert simulate is defined and run is defined and fjrobots.simulation.run is defined
     assert set(fjrobots.__all__) <= set(dir(fjrobots))
     for name in fjrobots.__all__:
         assert getattr(fjrobots, name) is not None

@@ -189,7 +189,7 @@ def test_first_compilation_of_the_plant_kernel_is_announced(monkeypatch, caplog)
     import importlib
     import logging
 
-    sim = importlib.import_module("fjrobots.simulation.simulate")  # the module, not the function
+    sim = importlib.import_module("fjrobots.simulation.ideal")  # the module, not the function
 
     sc = fj.paper_scenario(t_final=0.002)
     with caplog.at_level(logging.INFO, logger="fjrobots"):

@@ -16,7 +16,7 @@ import pytest
 
 import fjrobots as fj
 from fjrobots.control.design import design_gains
-from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
+from fjrobots.simulation import RealisticLoop, simulate_sampled
 
 
 @pytest.fixture(scope="module")

@@ -18,6 +18,7 @@ from fjrobots.reference.joint import (
     default_reference,
     home_pose,
 )
+from fjrobots.simulation.scenario import IntegratorOptions
 from fjrobots.simulation.scenario_file import load_scenario, load_scenario_file
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -38,7 +39,7 @@ def test_example_ur5_loads_with_defaults():
     sf = load_scenario_file(ROOT / "examples" / "ur5.toml")
     s = sf.scenario
     assert s.robot.n == 6 and s.t_final == 10.0 and s.name == "UR5, default reference"
-    assert sf.out_dir == Path("runs/ur5") and sf.figures
+    assert sf.out_dir == Path("runs/ur5") and sf.figures  # default: runs/<stem>
     ref = default_reference(s.robot.rigid)
     np.testing.assert_array_equal(s.reference.sample(1.3).q, ref.sample(1.3).q)
     init = s.initial.resolve(6)
@@ -50,7 +51,7 @@ def test_example_ur5_loads_with_defaults():
     qdd = s.robot.link_acceleration(dyn, init["q"], init["v"], init["qm"])
     np.testing.assert_allclose(qdd, 0.0, atol=1e-9)
     assert s.initial.observer == "measured"
-    assert s.integrator.method == "Radau" and s.integrator.rtol == 1e-6
+    assert s.integrator == IntegratorOptions()  # the file leaves the defaults
     assert s.gains == default_gains(s.robot)
 
 

@@ -312,7 +312,7 @@ def _no_work(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("the work started before the output was checked")
 
-    for module, name in (("fjrobots.simulation.simulate", "simulate"),
+    for module, name in (("fjrobots.simulation.ideal", "simulate"),
                          ("fjrobots.cli.gains", "load_robot"),
                          ("fjrobots.studies.compare_controllers", "compare_controllers"),
                          ("fjrobots.studies.sweep", "run_one")):  # fmt: skip
@@ -597,7 +597,7 @@ def test_a_saved_pinocchio_record_cannot_name_an_outside_mesh(tmp_path, capsys):
 
     from fjrobots.model import load_robot, paper_urdf_path
     from fjrobots.simulation.defaults import default_scenario
-    from fjrobots.simulation.simulate import simulate
+    from fjrobots.simulation.runner import simulate
 
     robot = load_robot(pin.RobotWrapper.BuildFromURDF(str(paper_urdf_path())))
     saved = simulate(default_scenario(robot, t_final=0.01)).save(tmp_path / "run" / "r.npz")
@@ -639,7 +639,7 @@ def _saved_pinocchio_run(tmp_path):
 
     from fjrobots.model import load_robot, paper_urdf_path
     from fjrobots.simulation.defaults import default_scenario
-    from fjrobots.simulation.simulate import simulate
+    from fjrobots.simulation.runner import simulate
 
     robot = load_robot(pin.RobotWrapper.BuildFromURDF(str(paper_urdf_path())))
     saved = simulate(default_scenario(robot, t_final=0.01)).save(tmp_path / "run" / "r.npz")

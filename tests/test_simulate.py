@@ -148,9 +148,11 @@ def test_a_genuinely_unstable_loop_is_reported_not_returned_as_nan():
     """A surface gain far too high for 1 ms filters (k1 = 2000) destabilises the loop: the run
     must stop and say so, not return NaN."""
     s = fj.paper_scenario(t_final=2.0).replace(gains=fj.Gains.paper().replace(k1=2000.0))
+    with pytest.raises(fj.InvalidParameterError, match="pre-run check"):
+        fj.simulate(s)  # the linearised check sees it before the run
     with pytest.raises(fj.SimulationDivergedError, match="diverged at t = "):
-        fj.simulate(s)
-    r = fj.simulate(s, throw=False)
+        fj.simulate(s, force=True)
+    r = fj.simulate(s, throw=False, force=True)
     assert not r.success and r.t[-1] < 2.0
     assert np.all(np.isfinite(r.q)) and np.all(np.isfinite(r.u))
 
@@ -195,7 +197,7 @@ def test_lapack_direct_radau_is_scipys_radau(monkeypatch):
 
     from scipy import integrate
 
-    sim = importlib.import_module("fjrobots.simulation.simulate")
+    sim = importlib.import_module("fjrobots.simulation.ideal")
     s = fj.paper_scenario(t_final=0.05)
     lean = fj.simulate(s, fast=False)
     monkeypatch.setitem(sim._SOLVERS, "Radau", integrate.Radau)
@@ -216,7 +218,7 @@ def test_fused_radau_run_matches_scipys_radau_on_the_same_loop():
     assert own.stats["integrator"] == "fjrobots.radau (3 stages)"
     import importlib
 
-    sim = importlib.import_module("fjrobots.simulation.simulate")
+    sim = importlib.import_module("fjrobots.simulation.ideal")
     loop = sim.build_closed_loop(s)
     fused = sim.FusedClosedLoop(loop)
     y0 = loop.initial_state(**s.initial.resolve(3))

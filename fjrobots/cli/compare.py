@@ -20,9 +20,6 @@ __all__ = ["register"]
 
 #: Scenario names accepted on the command line.
 SCENARIOS = ("paper", "paper-analytic")
-#: The controllers compared by default: every registered one but dsc-adaptive, whose on-line
-#: identification makes its run several times longer than the others' (benchmarks/).
-QUICK = ("dsc", "dsc-aw", "dsc-full-state", "motor-pd", "rigid-ct")
 
 
 def register(sub) -> None:
@@ -46,18 +43,14 @@ def register(sub) -> None:
 
     add_chain_options(p)
     p.add_argument("--t-final", type=float, default=10.0, help="horizon [s] (default 10)")
-    p.add_argument(
-        "--settle",
-        type=float,
-        default=2.0,
-        help="errors are measured after this time [s] (default 2)",
-    )
+    from fjrobots.cli.paper import add_outcome_options
+
+    add_outcome_options(p)
     p.add_argument(
         "--controllers",
         default=None,
-        help=f"comma-separated subset of {','.join(CONTROLLERS)}, or all (default: "
-        f"{','.join(QUICK)}, and dsc-adaptive too when an adaptation flag is given: its "
-        "on-line identification makes its run several times longer)",
+        help=f"comma-separated subset of {','.join(CONTROLLERS)}, or all (default: all but "
+        "the slow ones, dsc-adaptive, which an adaptation flag adds)",
     )
     p.add_argument(
         "--observer-start",
@@ -65,7 +58,7 @@ def register(sub) -> None:
         default="zero",
         help="DSC observer start (default zero, the paper preset)",
     )
-    add_loop_options(p)
+    add_loop_options(p, controller=False)
     add_adaptation_options(p)
     p.add_argument("--out", default="runs/compare", help="output directory (runs/compare)")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
@@ -73,12 +66,13 @@ def register(sub) -> None:
 
 
 def _controller_names(arg: str | None, *, adaptive: bool) -> tuple[str, ...]:
-    """The controllers of ``--controllers`` (None: :data:`QUICK`, plus dsc-adaptive when its
-    adaptation flags are given; ``all``: every registered one)."""
-    from fjrobots.simulation.controllers import CONTROLLERS
+    """The controllers of ``--controllers`` (None: every registered one but the slow ones,
+    plus dsc-adaptive when its adaptation flags are given; ``all``: every one)."""
+    from fjrobots.simulation.controllers import CONTROLLERS, controller_info
 
     if arg is None:
-        return QUICK + (("dsc-adaptive",) if adaptive else ())
+        return tuple(c for c in CONTROLLERS if not controller_info(c).slow
+                     or (adaptive and c == "dsc-adaptive"))  # fmt: skip
     if arg.strip() == "all":
         return tuple(CONTROLLERS)
     return tuple(c for c in arg.replace(" ", "").split(",") if c)
@@ -86,17 +80,42 @@ def _controller_names(arg: str | None, *, adaptive: bool) -> tuple[str, ...]:
 
 def run(args: argparse.Namespace) -> int:
     from fjrobots._io import check_output_dir, staged_dir
-    from fjrobots.simulation.presets import scenario_by_name  # loads Pinocchio, SciPy
+    from fjrobots.cli.paper import run_options
+    from fjrobots.simulation.metrics import metric_windows
     from fjrobots.studies.compare_controllers import compare_controllers, format_comparison_table
     from fjrobots.viz.comparisons import comparison_figure
 
     names = _controller_names(args.controllers, adaptive=adaptation_from_args(args) is not None)
     out = check_output_dir(args.out)
+    sc = _scenario(args)
+    opts = run_options(args)
+    metric_windows(args.t_final, opts["settle"])  # a bad --settle fails before the runs
+    loop = loop_from_args(args, sc.loop)
+    results, metrics = compare_controllers(sc, loop, names, progress=progress_wanted(args),
+                                           **opts)  # fmt: skip
+    title = (f"{args.scenario}: {loop.rate:g} Hz, noise {loop.noise_q:g}/{loop.noise_qm:g} rad, "
+             f"limit {loop.torque_limit}, payload {loop.mismatch.payload:g} kg")  # fmt: skip
+    from fjrobots.options import as_record
+
+    with staged_dir(out) as tmp:  # both files, or neither
+        if results:
+            comparison_figure(results, tmp / "compare.png", title=title)
+        write_json(tmp / "compare.json", {"scenario": args.scenario, "metrics": metrics,
+                                          "loop": json.loads(json.dumps(as_record(loop),
+                                                                        default=str))})  # fmt: skip
+    print(format_comparison_table(metrics, markdown=args.markdown, settle=opts["settle"]))
+    print(f"wrote {out / 'compare.json'}" + (f" and {out / 'compare.png'}" if results else ""))
+    return 0
+
+
+def _scenario(args):
     from fjrobots.exceptions import ModelLoadError
+    from fjrobots.simulation.presets import scenario_by_name  # loads Pinocchio, SciPy
 
     try:
-        sc = scenario_by_name(args.scenario, t_final=args.t_final, observer=args.observer_start,
-                              lock=args.lock, root=args.root, tip=args.tip)  # fmt: skip
+        return scenario_by_name(args.scenario, t_final=args.t_final,
+                                observer=args.observer_start, lock=args.lock, root=args.root,
+                                tip=args.tip)  # fmt: skip
     except ModelLoadError as e:
         if "lock=" not in str(e) and "tip=" not in str(e):
             raise
@@ -104,31 +123,3 @@ def run(args: argparse.Namespace) -> int:
             f"{e} On the command line: --lock NAME=VALUE[,...], --tip LINK, --root LINK "
             "(e.g. fjrobots compare-controllers panda --lock panda_finger_joint1=0)."
         ) from None
-    from fjrobots.simulation.metrics import metric_windows
-
-    metric_windows(args.t_final, args.settle)  # a bad --settle fails before the runs
-    loop = loop_from_args(args)
-    results, metrics = compare_controllers(sc, loop, names, settle=args.settle,
-                                           progress=progress_wanted(args),
-                                           adaptation=adaptation_from_args(args))  # fmt: skip
-    title = (f"{args.scenario}: {loop.rate:g} Hz, noise {loop.noise_q:g}/{loop.noise_qm:g} rad, "
-             f"limit {loop.torque_limit}, payload {loop.mismatch.payload:g} kg")  # fmt: skip
-    loop_meta = json.loads(json.dumps(results[names[0]].metadata["loop"], default=str))
-    with staged_dir(out) as tmp:  # both files, or neither
-        comparison_figure(results, tmp / "compare.png", title=title)
-        write_json(
-            tmp / "compare.json", {"scenario": args.scenario, "metrics": metrics, "loop": loop_meta}
-        )
-    print(format_comparison_table(metrics, markdown=args.markdown))
-    print(f"wrote {out / 'compare.png'} and {out / 'compare.json'}")
-    bad = {c: r for c, r in results.items() if not r.success}
-    if bad:
-        what = "; ".join(f"{c} {r.status} at t = {r.t[-1]:.4g} s"
-                         + (f" (joint {r.divergence['joint']!r})"
-                            if r.divergence and r.divergence.get("joint") else "")
-                         for c, r in bad.items())  # fmt: skip
-        print(f"fjrobots: error: {len(bad)} of {len(results)} controllers did not finish: "
-              f"{what}. Their rows and compare.json say so (written for diagnosis).",
-              file=sys.stderr)  # fmt: skip
-        return 2
-    return 0

@@ -11,13 +11,6 @@ __all__ = ["adaptation_from_args", "add_adaptation_options", "add_chain_options"
            "add_loop_options", "lock_pairs", "loop_from_args", "loop_options_given"]  # fmt: skip
 
 
-#: The loop flags and their defaults (those of RealisticLoop, the paper's assumptions). The
-#: parser's defaults are None so that :func:`loop_options_given` can tell a given flag.
-_LOOP_DEFAULTS = {"rate": 1000.0, "noise_q": 0.0, "noise_qm": 0.0, "counts": None, "delay": 0,
-                  "torque_limit": None, "torque_rate_limit": None, "soft_start": 0.0,
-                  "payload": 0.0, "mass_scale": 1.0, "km_scale": 1.0, "seed": 0}  # fmt: skip
-
-
 def lock_pairs(text: str) -> dict[str, float]:
     """Parse ``name=value,name2=value2`` (for ``--lock``)."""
     out: dict[str, float] = {}
@@ -47,82 +40,33 @@ def add_chain_options(p: argparse.ArgumentParser) -> None:
                    help="last link of the chain to control; other moving joints are locked")
 
 
-def add_loop_options(p: argparse.ArgumentParser) -> None:
-    """The :class:`~fjrobots.simulation.sampled.RealisticLoop` options as command-line flags."""
-    g = p.add_argument_group("sampled loop (all off by default, as in the paper)")
-    g.add_argument("--rate", type=float, default=None, help="control rate [Hz] (1000)")
-    g.add_argument("--noise-q", type=float, default=None, help="link encoder noise std [rad]")
-    g.add_argument("--noise-qm", type=float, default=None, help="motor encoder noise std [rad]")
-    g.add_argument("--counts", type=int, default=None, help="encoder counts per revolution")
-    g.add_argument("--delay", type=int, default=None, help="measurement delay [samples]")
-    g.add_argument(
-        "--torque-limit",
-        default=None,
-        help="torque limit [N m]: one value, one per joint (a,b,c) or 'urdf'",
-    )
-    g.add_argument("--torque-rate-limit", type=floats, default=None,
-                   help="torque rate limit [N m/s], one value or one per joint")  # fmt: skip
-    g.add_argument("--soft-start", type=float, default=None, metavar="SECONDS",
-                   help="start from the first measurement and blend into q_d over SECONDS "
-                   "(0: the scenario's start)")  # fmt: skip
-    g.add_argument(
-        "--payload",
-        type=float,
-        default=None,
-        help="payload at the tip that the controller does not know [kg]",
-    )
-    g.add_argument(
-        "--mass-scale",
-        type=floats,
-        default=None,
-        help="true/nominal link mass factor, one value or one per joint",
-    )
-    g.add_argument("--km-scale", type=floats, default=None, help="true/nominal Km factor")
-    g.add_argument("--seed", type=int, default=None, help="noise seed (0)")
+def add_loop_options(p: argparse.ArgumentParser, *, controller: bool = True) -> None:
+    """The :class:`~fjrobots.simulation.loop.RealisticLoop` options as flags, one per declared
+    option (:mod:`fjrobots.options`); ``controller`` False leaves out ``--controller``."""
+    from fjrobots.options import add_flags
+    from fjrobots.simulation.loop import RealisticLoop
+
+    g = p.add_argument_group("sampled loop (a flag given runs it; every effect off by default)")
+    add_flags(g, RealisticLoop, skip=() if controller else ("controller",))
 
 
 def loop_options_given(args: argparse.Namespace) -> list[str]:
     """The loop flags given on the command line, as ``--name``."""
-    return [f"--{k.replace('_', '-')}" for k in _LOOP_DEFAULTS if getattr(args, k) is not None]
+    from fjrobots.options import given_flags
+    from fjrobots.simulation.loop import RealisticLoop
+
+    return given_flags(args, RealisticLoop)
 
 
 def loop_from_args(args: argparse.Namespace, base=None):
-    """The :class:`~fjrobots.simulation.sampled.RealisticLoop` of the flags; a flag not given
-    keeps ``base``'s value (default: the paper's loop)."""
-    import dataclasses
+    """The :class:`~fjrobots.simulation.loop.RealisticLoop` of the flags (and the adaptation
+    flags); a flag not given keeps ``base``'s value (default: the paper's loop)."""
+    from fjrobots.options import from_flags
+    from fjrobots.simulation.loop import RealisticLoop
 
-    from fjrobots.simulation.sampled import RealisticLoop
-
-    base = RealisticLoop() if base is None else base
-    mm = base.mismatch
-
-    def get(key, current):
-        v = getattr(args, key)
-        return current if v is None else v
-
-    lim = args.torque_limit
-    if lim is not None and lim != "urdf":
-        try:
-            lim = floats(lim)
-        except argparse.ArgumentTypeError as e:
-            from fjrobots.exceptions import InvalidParameterError
-
-            raise InvalidParameterError(f"--torque-limit: {e}; or give 'urdf'.") from None
-    return base.replace(
-        rate=get("rate", base.rate),
-        noise_q=get("noise_q", base.noise_q),
-        noise_qm=get("noise_qm", base.noise_qm),
-        counts_per_rev=get("counts", base.counts_per_rev),
-        delay=get("delay", base.delay),
-        torque_limit=base.torque_limit if lim is None else lim,
-        torque_rate_limit=get("torque_rate_limit", base.torque_rate_limit),
-        soft_start=get("soft_start", base.soft_start),
-        mismatch=dataclasses.replace(
-            mm, payload=get("payload", mm.payload), mass_scale=get("mass_scale", mm.mass_scale),
-            Km_scale=get("km_scale", mm.Km_scale),
-        ),
-        seed=get("seed", base.seed),
-    )
+    loop = from_flags(args, RealisticLoop() if base is None else base)
+    adaptation = adaptation_from_args(args)
+    return loop if adaptation is None else loop.replace(adaptation=adaptation)
 
 
 #: The dsc-adaptive flags: (flag, AdaptationGains field, type, help).

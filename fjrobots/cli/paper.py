@@ -9,7 +9,8 @@ from pathlib import Path
 
 from fjrobots.cli import figure_pool, floats, phase, progress_wanted, step_bar, write_json
 
-__all__ = ["finish_run", "format_metrics_table", "format_task_space", "register", "write_outputs"]
+__all__ = ["finish_run", "format_metrics_table", "format_task_space", "register", "run_options",
+           "write_outputs"]
 
 
 def register(sub) -> None:
@@ -42,36 +43,70 @@ def register(sub) -> None:
 
 
 def add_integrator_options(p: argparse.ArgumentParser) -> None:
+    """The ideal loop's integrator flags (not given: the scenario's own)."""
     from fjrobots.simulation.methods import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, METHODS
 
-    p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
-                   help=f"integrator (default {DEFAULT_METHOD})")
-    p.add_argument("--rtol", type=float, default=DEFAULT_RTOL,
-                   help=f"relative tolerance ({DEFAULT_RTOL:g})")
-    p.add_argument("--atol", type=float, default=DEFAULT_ATOL,
-                   help=f"absolute tolerance ({DEFAULT_ATOL:g})")
+    p.add_argument("--method", choices=METHODS, default=None,
+                   help=f"integrator of the ideal loop (default {DEFAULT_METHOD})")
+    p.add_argument("--rtol", type=float, default=None,
+                   help=f"relative tolerance (default {DEFAULT_RTOL:g})")
+    p.add_argument("--atol", type=float, default=None,
+                   help=f"absolute tolerance (default {DEFAULT_ATOL:g})")
 
 
 def add_outcome_options(p: argparse.ArgumentParser) -> None:
-    """--settle and --error-bound (``paper`` and ``simulate``)."""
-    p.add_argument("--settle", type=float, default=2.0,
+    """What :func:`fjrobots.run` judges a run by: --settle, --error-bound, --force,
+    --max-error (``paper``, ``simulate``, ``compare-controllers``)."""
+    p.add_argument("--settle", type=float, default=None,
                    help="errors are judged after this time [s]; the metric windows are 0-t1, "
                    "t1-settle, settle-t_final with t1 = min(1, settle/2), or the second half of "
                    "a run no longer than settle (default 2)")
     p.add_argument("--error-bound", type=floats, default=None, metavar="B",
                    help="|q - q_d| [rad or m] that ends the run as diverged, one value or one "
                    "per joint (default: twice each joint's range, π rad / 1 m without limits)")
+    add_check_options(p)
 
 
-def integrator_from_args(args):
+def add_check_options(p: argparse.ArgumentParser) -> None:
+    """--force and --max-error: what the pre-run check and the verdict ask of a run."""
+    p.add_argument("--force", action="store_true", default=None,
+                   help="run even if the gains fail the pre-run linearised check")
+    p.add_argument("--max-error", type=float, default=None, metavar="RAD",
+                   help="the accuracy asked for [rad or m]: refuse (before the run) gains whose "
+                   "predicted steady RMS tracking error exceeds it on some joint, and call a run "
+                   "above it inaccurate (default: stability only before the run, "
+                   f"{_default_accuracy():g} after it)")
+
+
+def _default_accuracy() -> float:
+    from fjrobots.simulation.methods import DEFAULT_ACCURACY
+
+    return DEFAULT_ACCURACY
+
+
+def run_options(args: argparse.Namespace, given: dict | None = None) -> dict:
+    """The keyword arguments of :func:`fjrobots.run` from the flags, over ``given`` (a
+    scenario file's ``[check]`` table)."""
+    opts = dict(given or {})
+    for key in ("force", "max_error", "settle"):
+        if getattr(args, key, None) is not None:
+            opts[key] = getattr(args, key)
+    opts.setdefault("settle", 2.0)
+    return opts
+
+
+def integrator_from_args(args, base=None):
+    """``base``'s :class:`IntegratorOptions` (default: the defaults) with the flags given."""
+    import dataclasses
+
     from fjrobots.simulation.scenario import IntegratorOptions
 
-    return IntegratorOptions(method=args.method, rtol=args.rtol, atol=args.atol,
-                             error_bound=_bound(args.error_bound))  # fmt: skip
-
-
-def _bound(b):
-    return tuple(b) if isinstance(b, list) else b
+    base = IntegratorOptions() if base is None else base
+    given = {k: getattr(args, k) for k in ("method", "rtol", "atol", "error_bound")
+             if getattr(args, k, None) is not None}  # fmt: skip
+    if isinstance(given.get("error_bound"), list):
+        given["error_bound"] = tuple(given["error_bound"])
+    return dataclasses.replace(base, **given)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -79,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
     from fjrobots.simulation.metrics import metric_windows
     from fjrobots.simulation.scenario import paper_scenario
 
-    metric_windows(args.t_final, args.settle)  # a bad --settle fails before the run
+    opts = run_options(args)
+    metric_windows(args.t_final, opts["settle"])  # a bad --settle fails before the run
     check_output_dir(args.out)  # so does a --out that cannot be written
     # The figure worker starts first: it imports matplotlib while this process loads the arm
     # and the compiled kernels (a bad --urdf stops it again, before it has written anything).
@@ -95,12 +131,12 @@ def run(args: argparse.Namespace) -> int:
         )
         if pool is not None:  # it builds the figures' frames while this runs
             pool.prepare(scenario.robot)
-        from fjrobots.simulation.simulate import simulate
+        from fjrobots.simulation.runner import run as run_scenario
 
         with phase(args, "simulation"):
-            result = simulate(scenario, progress=progress_wanted(args), throw=False)
+            result = run_scenario(scenario, progress=progress_wanted(args), throw=False, **opts)
         return finish_run(result, Path(args.out), figures=not args.no_figures,
-                          html=not args.no_html, quiet=args.quiet, settle=args.settle,
+                          html=not args.no_html, quiet=args.quiet, settle=opts["settle"],
                           args=args, pool=pool)  # fmt: skip
 
 
@@ -110,7 +146,9 @@ def finish_run(result, out: Path, *, figures: bool, html: bool, quiet: bool,
     """Write the outputs of a run and report it; return the exit code.
 
     A successful run prints the metrics table and "wrote ..." (unless ``quiet``); exit 0.
-    A run that diverged or failed prints one line ``fjrobots: error: ...`` (what happened,
+    An inaccurate one does too, after a line ``fjrobots: warning: inaccurate: ...``; exit 0
+    (the command did its job; metrics.json says ``status``). A run that diverged or failed
+    prints one line ``fjrobots: error: ...`` (what happened,
     when, which joint) and exits 2; its outputs are still written, for diagnosis (metrics.json
     and result.npz say ``status``; the arrays end where the run stopped), unless it stopped
     before a second sample, when nothing is written. ``args``, ``package_dirs``: see
@@ -118,7 +156,9 @@ def finish_run(result, out: Path, *, figures: bool, html: bool, quiet: bool,
     """
     kw = {"figures": figures, "html": html, "settle": settle, "args": args,
           "package_dirs": package_dirs, "pool": pool}  # fmt: skip
-    if result.success:
+    if result.finished:
+        if not result.success:
+            print(f"fjrobots: warning: {result.status}: {result.message}", file=sys.stderr)
         write_outputs(result, out, quiet=quiet, **kw)
         return 0
     if result.t.size >= 2:

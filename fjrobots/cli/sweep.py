@@ -17,9 +17,10 @@ def register(sub) -> None:
         description="Run a grid (default) or a random sample (--random N) of scenarios through "
         "the sampled-data loop in worker processes, writing one CSV row of metrics per run as "
         "it finishes. Run the same command again to resume: finished rows are kept and not "
-        "redone. Parameters: gains.FIELD (gains.tau = tau2 = tau3 = tau4), loop.FIELD "
-        "(loop.noise = both noise std), mismatch.FIELD, robot.J|B|Km|F, scenario.t_final, "
-        "scenario.observer, controller. Values: 1,2,3 or LO:HI:N or LO:HI:Nlog; with --random "
+        "redone. Parameters: gains.FIELD (gains.tau = tau2 = tau3 = tau4), loop.OPTION "
+        "(the sampled loop's options by the names of their flags: loop.rate, loop.controller, "
+        "loop.payload...; loop.noise = both noise std), loop (sampled or ideal), "
+        "robot.J|B|Km|F, scenario.t_final, scenario.observer. Values: 1,2,3 or LO:HI:N or LO:HI:Nlog; with --random "
         "also LO:HI or LO:HI:log.",
     )
     p.add_argument("scenario", nargs="?", default="paper", help="scenario (default paper)")
@@ -53,6 +54,9 @@ def register(sub) -> None:
         default=2.0,
         help="errors are measured after this time [s] (default 2)",
     )
+    from fjrobots.cli.paper import add_check_options
+
+    add_check_options(p)
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument(
         "--dask",
@@ -85,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
         fixed=fixed,
         random=args.random,
         seed=args.seed,
+        options={k: v for k in ("force", "max_error") if (v := getattr(args, k)) is not None},
     )
     from fjrobots.simulation.presets import scenario_by_name
 
@@ -95,9 +100,7 @@ def run(args: argparse.Namespace) -> int:
                        dask=args.dask)  # fmt: skip
     print(f"{args.out}: {counts['total']} runs, {counts['skipped']} already done, "
           f"{counts['ran']} run now, {counts['diverged']} diverged")  # fmt: skip
-    if counts["diverged"]:
-        print(f"fjrobots: error: {counts['diverged']} of {counts['total']} runs diverged (their "
-              f"rows in {args.out} have status 'diverged' and say when and which joint).",
-              file=sys.stderr)  # fmt: skip
-        return 2
+    if counts["diverged"]:  # results, not errors: the rows say when and which joint
+        print(f"fjrobots: note: {counts['diverged']} of {counts['total']} runs diverged (status "
+              f"'diverged' in {args.out}).", file=sys.stderr)  # fmt: skip
     return 0

@@ -14,27 +14,18 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-import pinocchio as pin
+from typing import TYPE_CHECKING
 
-from fjrobots._validation import ArrayLike, per_joint, positive_scalar
 from fjrobots.exceptions import InvalidParameterError
-from fjrobots.model.plant import FlexibleJointRobot
+from fjrobots.options import option, validate
+
+if TYPE_CHECKING:  # the declarations are read by the command line's parser: no NumPy there
+    import numpy as np
+    import pinocchio as pin
+
+    from fjrobots.model.plant import FlexibleJointRobot
 
 __all__ = ["ModelMismatch"]
-
-
-def _scale(value: ArrayLike, name: str) -> float | tuple[float, ...]:
-    """A positive scale factor: scalar or per joint (length checked when applied)."""
-    if np.ndim(value) == 0:
-        return positive_scalar(value, name)
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise InvalidParameterError(f"{name} must be a number or a list, got {value!r}.") from e
-    if arr.ndim != 1 or arr.size == 0:
-        raise InvalidParameterError(f"{name} must be one number or a list of per-joint numbers.")
-    return tuple(positive_scalar(x, f"{name}[{i}]") for i, x in enumerate(arr))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,34 +43,40 @@ class ModelMismatch:
         Km_scale: Factor on the joint stiffness Km, > 0; scalar or (n,).
     """
 
-    payload: float = 0.0
+    payload: float = option(0.0, "payload at the tip that the controller does not know",
+                            unit="kg", low=0.0)  # fmt: skip
     payload_frame: str | None = None
-    mass_scale: float | Sequence[float] = 1.0
-    J_scale: float | Sequence[float] = 1.0
-    B_scale: float | Sequence[float] = 1.0
-    Km_scale: float | Sequence[float] = 1.0
+    mass_scale: float | Sequence[float] = option(
+        1.0, "true/nominal link mass factor", kind="per_joint", low=0.0, strict=True)
+    J_scale: float | Sequence[float] = option(
+        1.0, "true/nominal motor inertia factor", kind="per_joint", low=0.0, strict=True)
+    B_scale: float | Sequence[float] = option(
+        1.0, "true/nominal motor damping factor", kind="per_joint", low=0.0, strict=True)
+    Km_scale: float | Sequence[float] = option(
+        1.0, "true/nominal joint stiffness factor", kind="per_joint", low=0.0, strict=True)
 
     def __post_init__(self) -> None:
-        object.__setattr__(
-            self, "payload", positive_scalar(self.payload, "payload", allow_zero=True)
-        )
-        for name in ("mass_scale", "J_scale", "B_scale", "Km_scale"):
-            object.__setattr__(self, name, _scale(getattr(self, name), name))
+        validate(self)
+        if self.payload_frame is not None and not isinstance(self.payload_frame, str):
+            raise InvalidParameterError("payload_frame must be a frame name or None.")
 
     @property
     def is_identity(self) -> bool:
         """True if the plant equals the nominal model."""
         return self.payload == 0.0 and all(
-            np.all(np.asarray(getattr(self, k)) == 1.0)
+            _all_one(getattr(self, k))
             for k in ("mass_scale", "J_scale", "B_scale", "Km_scale")
         )
 
     @property
     def changes_links(self) -> bool:
-        return self.payload != 0.0 or not np.all(np.asarray(self.mass_scale) == 1.0)
+        return self.payload != 0.0 or not _all_one(self.mass_scale)
 
     def apply(self, robot: FlexibleJointRobot) -> FlexibleJointRobot:
         """The true plant: ``robot`` with this mismatch. ``robot`` itself is unchanged."""
+        from fjrobots._validation import per_joint
+        from fjrobots.model.plant import FlexibleJointRobot
+
         if self.is_identity:
             return robot
         n, names = robot.n, robot.joint_names
@@ -99,7 +96,14 @@ class ModelMismatch:
         )
 
 
+def _all_one(v) -> bool:
+    return all(x == 1.0 for x in (v if isinstance(v, tuple) else (v,)))
+
+
 def _perturbed_rigid(rigid, mass_scale: np.ndarray, payload: float, frame: str | None):
+    import numpy as np
+    import pinocchio as pin
+
     from fjrobots.model.analytic import ThreeLinkArmModel
     from fjrobots.model.rigid_body import PinocchioModel
 

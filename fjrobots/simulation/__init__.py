@@ -1,4 +1,4 @@
-"""Scenarios, the closed loop (plain and fused), integrators, the drivers, results and metrics."""
+"""Scenarios and their loops, the one entry point :func:`run`, the drivers, results, metrics."""
 
 from fjrobots._lazy import lazy_exports
 
@@ -13,10 +13,12 @@ _EXPORTS = {
     "compute_metrics": "fjrobots.simulation.metrics",
     "task_space_metrics": "fjrobots.simulation.metrics",
     "SimulationResult": "fjrobots.simulation.result",
-    "RealisticLoop": "fjrobots.simulation.sampled",
-    "SampledResult": "fjrobots.simulation.sampled",
+    "RealisticLoop": "fjrobots.simulation.loop",
+    "SampledResult": "fjrobots.simulation.result",
+    "run": "fjrobots.simulation.runner",
+    "GainRule": "fjrobots.simulation.scenario",
     "summary_metrics": "fjrobots.simulation.metrics",
-    "simulate_sampled": "fjrobots.simulation.sampled",
+    "simulate_sampled": "fjrobots.simulation.runner",
     "InitialState": "fjrobots.simulation.scenario",
     "IntegratorOptions": "fjrobots.simulation.scenario",
     "Scenario": "fjrobots.simulation.scenario",
@@ -25,8 +27,8 @@ _EXPORTS = {
     "ScenarioFile": "fjrobots.simulation.scenario_file",
     "load_scenario": "fjrobots.simulation.scenario_file",
     "load_scenario_file": "fjrobots.simulation.scenario_file",
-    "build_closed_loop": "fjrobots.simulation.simulate",
-    "simulate": "fjrobots.simulation.simulate",
+    "build_closed_loop": "fjrobots.simulation.ideal",
+    "simulate": "fjrobots.simulation.runner",
     "LoopCheck": "fjrobots.simulation.linear_check",
     "check_design": "fjrobots.simulation.linear_check",
 }
@@ -37,6 +39,7 @@ __all__ = [
     "CONTROLLERS",
     "build_controller",
     "ClosedLoop",
+    "GainRule",
     "InitialState",
     "IntegratorOptions",
     "LoopCheck",
@@ -55,6 +58,7 @@ __all__ = [
     "load_scenario_file",
     "paper_robot",
     "paper_scenario",
+    "run",
     "summary_metrics",
     "simulate",
     "simulate_sampled",

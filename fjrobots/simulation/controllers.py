@@ -9,7 +9,7 @@ help lists the names without them.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 from fjrobots.exceptions import InvalidParameterError
 
@@ -19,7 +19,7 @@ if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
     from fjrobots.control.realtime import RealTimeController
     from fjrobots.model.plant import FlexibleJointRobot
 
-__all__ = ["CONTROLLERS", "build_controller", "resolve_torque_limit"]
+__all__ = ["CONTROLLERS", "build_controller", "controller_info", "resolve_torque_limit"]
 
 
 #: Controller names accepted by :func:`build_controller` and the CLI, with one-line summaries.
@@ -31,6 +31,26 @@ CONTROLLERS = {
     "motor-pd": "motor-side PD + gravity compensation, filtered motor-encoder velocity",
     "rigid-ct": "rigid-joint computed torque on the motor position (ignores flexibility)",
 }
+
+
+class ControllerInfo(NamedTuple):
+    """A registered controller: its name, summary, whether the pre-run check linearises it,
+    and whether its run is slow (left out of compare-controllers' default set)."""
+
+    name: str
+    summary: str
+    checked: bool
+    slow: bool
+
+
+def controller_info(name: str) -> ControllerInfo:
+    """The registry's entry for ``name``."""
+    if name not in CONTROLLERS:
+        raise InvalidParameterError(
+            f"controller {name!r} is unknown; choose one of {', '.join(CONTROLLERS)}."
+        )
+    return ControllerInfo(name, CONTROLLERS[name], name in ("dsc", "dsc-aw", "dsc-adaptive"),
+                          name == "dsc-adaptive")  # fmt: skip
 
 
 def build_controller(name: str, scenario, loop, *, adaptation=None) -> RealTimeController:

@@ -12,10 +12,9 @@ import numpy as np
 
 from fjrobots._validation import ArrayLike, vector
 from fjrobots.control.gains import Gains
-from fjrobots.control.tuning import default_gains
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.reference.joint import Reference, check_reference_limits, default_reference
-from fjrobots.simulation.scenario import InitialState, IntegratorOptions, Scenario
+from fjrobots.simulation.scenario import GainRule, InitialState, IntegratorOptions, Scenario
 
 __all__ = ["default_scenario", "equilibrium_initial_state"]
 
@@ -53,7 +52,8 @@ def default_scenario(
     Args:
         robot: The plant (also the nominal model).
         reference: Default :func:`~fjrobots.reference.joint.default_reference` of the robot.
-        gains: Default: the toolkit's default gains for this robot.
+        gains: Default: a :class:`~fjrobots.simulation.scenario.GainRule`, the toolkit's
+            design for this robot and the scenario's loop, made when the run starts.
         initial: Default :func:`equilibrium_initial_state` at q_d(0).
         t_final: Horizon [s].
         integrator: Default :class:`~fjrobots.simulation.scenario.IntegratorOptions`.
@@ -69,7 +69,7 @@ def default_scenario(
         initial = equilibrium_initial_state(robot, np.asarray(reference.sample(0.0).q))
     return Scenario(
         robot=robot,
-        gains=default_gains(robot, reference=reference) if gains is None else gains,
+        gains=GainRule() if gains is None else gains,
         reference=reference,
         initial=initial,
         t_final=t_final,

@@ -26,7 +26,9 @@ A run ends with status ``"diverged"`` (and ``success`` False) when any of these 
    must also show **period against period**: over the last span s = min(P, what the run
    holds), split in four, each quarter's peak above its twin's one period earlier, the
    span's peak at least twice the earlier span's. A stable loop driven by a P-periodic
-   reference settles to a P-periodic error, whose twins are equal whatever its shape.
+   reference settles to a P-periodic error, whose twins are equal whatever its shape. A run
+   too short for that comparison is not called diverging on growth alone (the verdict,
+   :mod:`fjrobots.simulation.verdict`, warns instead).
 
 The result records ``status``, ``success``, ``message`` and ``divergence`` (``t``, ``joint``,
 ``variable``, ``value``, ``bound``, ``reason``), as ``solve_ivp``'s ``status``/``success``/
@@ -52,6 +54,7 @@ __all__ = [
     "DivergenceMonitor",
     "default_error_bounds",
     "growth_divergence",
+    "period_span",
 ]
 
 #: Default tracking-error bound as a multiple of the joint's range.
@@ -101,7 +104,9 @@ def growth_divergence(t: np.ndarray, e: np.ndarray, *, floor: float = GROWTH_FLO
     if peaks is None:
         return None
     hit, growth = _growing(peaks[:-1], peaks[1:], peaks[0], peaks[-1], floor)
-    span = _period_span(T, periodicity)
+    span = period_span(T, periodicity)
+    if periodicity is not None and span is None:
+        return None  # a periodic error can rise through a window shorter than its period
     if span is not None and hit.any():  # confirmed period against period
         period = periodicity[0]
         late = _segment_peaks(t, e, T - span, T)
@@ -114,7 +119,7 @@ def growth_divergence(t: np.ndarray, e: np.ndarray, *, floor: float = GROWTH_FLO
     return j, float(peaks[-1, j])
 
 
-def _period_span(T: float, periodicity) -> float | None:
+def period_span(T: float, periodicity) -> float | None:
     """The span [s] the period-against-period form compares for a run ending at T, or None
     where it does not apply (no period, or the run too short for it)."""
     if periodicity is None:
@@ -229,7 +234,7 @@ class DivergenceMonitor:
         u = self.units[j]
         also = ("; and period against period (P = {:.3g} s), each quarter above its twin one "
                 "period earlier".format(periodicity[0])
-                if _period_span(float(t[-1]), periodicity) is not None else "")
+                if period_span(float(t[-1]), periodicity) is not None else "")
         return self._error(
             float(t[-1]), f"joint {self.joint_names[j]!r}: |q - q_d| kept growing over the "
             f"last half of the run (after 1 s), to {peak:.3g} {u} (each quarter a new peak, at "

@@ -243,7 +243,8 @@ def _participation(A: np.ndarray, n: int):
 
 
 #: The discretisations of RealTimeDSC the sampled check linearises.
-_LINEARISED = ("semi-implicit", "euler")
+#: The discretisations the check linearises.
+LINEARISED = ("semi-implicit", "euler")
 
 
 def _sampled_matrix(fused: FusedClosedLoop, t: float, y: np.ndarray, h: float, robot, nominal,
@@ -451,9 +452,9 @@ def check_design(
 
 
 def _fused(scenario: Scenario, discretisation: str) -> FusedClosedLoop:
-    from fjrobots.simulation.simulate import build_closed_loop
+    from fjrobots.simulation.ideal import build_closed_loop
 
-    if discretisation not in _LINEARISED:
+    if discretisation not in LINEARISED:
         raise InvalidParameterError(f"the check linearises the 'semi-implicit' and 'euler' "
                                     f"discretisations, not {discretisation!r}.")  # fmt: skip
     loop = build_closed_loop(scenario)
@@ -537,7 +538,7 @@ def require_passing(scenario: Scenario, *, rate: float | None = None,
         InvalidParameterError: one sentence naming the joint, the mode (or the predicted
             error) and what to change.
     """
-    from fjrobots.simulation.simulate import build_closed_loop
+    from fjrobots.simulation.ideal import build_closed_loop
 
     if not supports_fused(build_closed_loop(scenario)):
         return None

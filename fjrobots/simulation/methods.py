@@ -15,3 +15,7 @@ METHODS = ("Radau", "Radau9", "BDF", "LSODA", "RK45", "DOP853", "RK23")
 DEFAULT_METHOD = "Radau9"
 DEFAULT_RTOL = 2e-7
 DEFAULT_ATOL = 1e-8
+
+#: Steady RMS tracking error [rad or m] above which a run is "inaccurate" by default
+#: (:mod:`fjrobots.simulation.verdict`).
+DEFAULT_ACCURACY = 1e-2

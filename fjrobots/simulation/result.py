@@ -39,7 +39,7 @@ TASK_SERIES = {"p": 3, "p_d": 3, "angle_error": 0}
 FORMAT_VERSION = 1
 
 #: Values of :attr:`SimulationResult.status`.
-STATUSES = ("success", "diverged", "failed")
+STATUSES = ("success", "inaccurate", "diverged", "failed")
 
 #: Most joints a result file may have (as many as a URDF: fjrobots.model.urdf.MAX_JOINTS).
 MAX_RESULT_JOINTS = 200
@@ -56,13 +56,13 @@ class SimulationResult:
         q_d, v_d: Reference and its derivative, (N, n).
         u: Applied torque [N m], (N, n), computed from the same state as the row it is on.
         z: Observer state, (N, 4n). xf: DSC filter state, (N, 3n).
-        success: True only if the run reached t_final without diverging (``status`` is
-            ``"success"``).
+        success: True only if ``status`` is ``"success"``.
         message: What happened, in one sentence.
-        status: ``"success"``; ``"diverged"`` (a state or tracking error left its bound, or
-            the error kept growing: :mod:`fjrobots.simulation.divergence`; the arrays end
-            where the run stopped, at t_final for a growing error); or ``"failed"`` (the
-            integrator failed; the arrays end there). Like ``solve_ivp``'s status/success/
+        status: ``"success"``; ``"inaccurate"`` (it reached t_final but tracked poorly, or
+            its error kept growing: :mod:`fjrobots.simulation.verdict`); ``"diverged"`` (a
+            state or tracking error left its bound: :mod:`fjrobots.simulation.divergence`;
+            the arrays end where the run stopped); or ``"failed"`` (the integrator failed;
+            the arrays end there). Like ``solve_ivp``'s status/success/
             message.
         divergence: For a diverged run: ``t`` [s], ``joint`` (name, or None), ``variable``,
             ``value``, ``bound``, ``reason`` ("state bound", "error bound", "growing
@@ -110,6 +110,16 @@ class SimulationResult:
     @property
     def diverged(self) -> bool:
         return self.status == "diverged"
+
+    @property
+    def finished(self) -> bool:
+        """Whether the run reached t_final (``success`` or ``inaccurate``)."""
+        return self.status in ("success", "inaccurate")
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """The run's one-line warnings (:func:`fjrobots.run`), in the order they were said."""
+        return tuple(self.metadata.get("warnings") or ())
 
     #: What the file's ``kind`` entry says; :meth:`load` returns the class of that kind.
     KIND: ClassVar[str] = "ideal"

@@ -38,15 +38,16 @@ from fjrobots.exceptions import (
     SimulationDivergedError,
     SimulationError,
 )
-from fjrobots.model.mismatch import ModelMismatch
+from fjrobots.options import as_record
 from fjrobots.reference.cartesian import task_space_series
 from fjrobots.reference.joint import SoftStartReference
 from fjrobots.simulation.controllers import build_controller, resolve_torque_limit
 from fjrobots.simulation.divergence import DivergenceMonitor
 from fjrobots.simulation.plant_rk import LeanRK45, lean_rk45_supports
 from fjrobots.simulation.result import SampledResult
+from fjrobots.simulation.loop import PLANT_METHODS, RealisticLoop
 from fjrobots.simulation.scenario import Scenario
-from fjrobots.simulation.simulate import (
+from fjrobots.simulation.ideal import (
     load_compiled,
     progress_reporter,
     run_metadata,
@@ -54,15 +55,14 @@ from fjrobots.simulation.simulate import (
 )
 
 __all__ = [
-    "PLANT_METHODS",
-    "RealisticLoop",
+    "PLANT_SOLVERS",
     "SampledResult",
     "check_start_torque",
-    "simulate_sampled",
+    "run_sampled",
 ]
 
-#: Solvers accepted for the plant between samples.
-PLANT_METHODS = {
+#: The scipy solvers of the plant between samples, by ``RealisticLoop.plant_method``.
+PLANT_SOLVERS = {
     "RK45": integrate.RK45,
     "DOP853": integrate.DOP853,
     "LSODA": integrate.LSODA,
@@ -75,227 +75,20 @@ PLANT_METHODS = {
 #: against the other.
 USE_LEAN_RK45 = True
 
-#: Relative slack allowed when checking that the rate divides the horizon.
-_DIVIDE_TOL = 1e-9
 
+def run_sampled(scenario: Scenario, *, controller: RealTimeController | None = None,
+                progress: bool | Callable[[float, float], None] = False) -> SampledResult:
+    """Run ``scenario`` (whose ``loop`` is a :class:`RealisticLoop`, gains designed) as a
+    sampled-data loop and return its result; a run that diverged or whose plant solver failed
+    returns the samples so far with that status. :func:`fjrobots.run` is the entry point that
+    designs, checks and judges; this is its sampled driver.
 
-@dataclass(frozen=True, kw_only=True)
-class RealisticLoop:
-    """Options of the sampled-data loop. The defaults are the paper preset: all effects off.
-
-    Attributes:
-        rate: Control rate [Hz]: the observer and controller run every 1/rate s; the horizon
-            must be a whole number of periods.
-        noise_q: Standard deviation of the Gaussian noise on the measured link positions
-            [rad], >= 0.
-        noise_qm: Same for the motor positions [rad], >= 0.
-        counts_per_rev: Encoder resolution [counts per revolution]; the measured positions
-            are rounded to multiples of 2 pi / counts_per_rev (after the noise is added).
-            ``None``: no quantisation.
-        delay: Measurement delay in whole samples, >= 0: the controller at t_k receives the
-            measurement taken at t_{k-delay} (the one at t = 0 before that).
-        torque_limit: |u_i| <= limit_i applied to the plant [N m]: ``None`` (no limit), a
-            positive number, a list of n positive numbers, or ``"urdf"`` (the URDF's
-            ``effort`` limits, Pinocchio backend).
-        limit_known: Whether the DSC (built by name) listens to the applied torque. The
-            loop clips the command to the limit and reports the result to every controller
-            (``applied``). False (default, the paper's controller, which knows nothing of
-            limits): the DSC's observer integrates its unclipped command. True: it integrates
-            the clipped torque (the true one). A ready controller object keeps its own
-            setting (``RealTimeDSC(observe_applied=...)``). Measured on the paper's arm
-            (benchmarks/README.md), True is *less* robust: with a correct motor-velocity
-            estimate the saturated law winds up (its filters and surfaces keep demanding) and
-            diverges for limits of 300-1000 N m, where the unaware one, whose observer
-            believes the motor obeyed, recovers.
-        torque_rate_limit: |du_i/dt| <= R_i applied to the plant [N m/s]: ``None`` (no limit),
-            a positive number or n of them. The actuator moves the held torque by at most
-            R_i / rate per sample (the first sample is limited in magnitude only).
-            ``dsc-aw`` knows it (and the magnitude limit); the other controllers do not.
-        soft_start: Settle time of the soft start [s]; 0 (default, the paper's start): off.
-            > 0: the controller is built on a reference that leaves the first measured
-            position at rest and blends into q_d over this time
-            (:class:`~fjrobots.reference.joint.SoftStartReference`), and its observer starts
-            from the first measurement (z = [q, 0, qm, 0]) instead of the scenario's start.
-        mismatch: How the plant differs from the nominal model, applied to
-            ``scenario.robot`` (the nominal model stays ``scenario.nominal``).
-        seed: Seed of the noise generator (``numpy.random.default_rng``): the same seed gives
-            the same run bit for bit.
-        discretisation: How the DSC's observer and filters are advanced over a period:
-            ``"semi-implicit"`` (default: forward Euler with the observer's link friction
-            implicit), ``"euler"``, ``"rk4"`` or ``"zoh"`` (see
-            :mod:`fjrobots.control.realtime`, which says why).
-        substeps: Integration steps per period for the DSC internal state, >= 1.
-        plant_method: Solver for the plant between samples (RK45, DOP853, LSODA, Radau).
-        plant_rtol, plant_atol: Its tolerances.
-        divergence_bound: A plant state beyond this magnitude stops the run as diverged.
+    ``controller``: a ready real-time controller instead of the one the loop names;
+    ``progress``: as for :func:`fjrobots.run`.
     """
-
-    rate: float = 1000.0
-    noise_q: float = 0.0
-    noise_qm: float = 0.0
-    counts_per_rev: int | None = None
-    delay: int = 0
-    torque_limit: float | Sequence[float] | Literal["urdf"] | None = None
-    limit_known: bool = False
-    torque_rate_limit: float | Sequence[float] | None = None
-    soft_start: float = 0.0
-    mismatch: ModelMismatch = field(default_factory=ModelMismatch)
-    seed: int = 0
-    discretisation: Literal["semi-implicit", "euler", "rk4", "zoh"] = "semi-implicit"
-    substeps: int = 1
-    plant_method: str = "RK45"
-    plant_rtol: float = 1e-8
-    plant_atol: float = 1e-10
-    divergence_bound: float = 1e8
-
-    def __post_init__(self) -> None:
-        rate = positive_scalar(self.rate, "rate")
-        object.__setattr__(self, "rate", rate)
-        for name in ("noise_q", "noise_qm"):
-            v = getattr(self, name)
-            try:
-                x = float(v)
-            except (TypeError, ValueError) as e:
-                raise InvalidParameterError(f"{name} must be a number [rad], got {v!r}.") from e
-            if not math.isfinite(x) or x < 0:
-                raise InvalidParameterError(
-                    f"{name} is {v!r}; a noise standard deviation must be >= 0 [rad] "
-                    "(0 for no noise)."
-                )
-            object.__setattr__(self, name, x)
-        c = self.counts_per_rev
-        if c is not None and (isinstance(c, bool) or not isinstance(c, int | np.integer) or c < 1):
-            raise InvalidParameterError(
-                f"counts_per_rev is {c!r}; it must be a whole number of encoder counts per "
-                "revolution >= 1, or None for no quantisation."
-            )
-        d = self.delay
-        if isinstance(d, bool) or not isinstance(d, int | np.integer) or d < 0:
-            raise InvalidParameterError(
-                f"delay is {d!r}; it must be a whole number of samples >= 0."
-            )
-        lim = self.torque_limit
-        if lim is not None and not (isinstance(lim, str) and lim == "urdf"):
-            if isinstance(lim, str):
-                raise InvalidParameterError(
-                    f"torque_limit {lim!r} is unknown; give a number, a list, 'urdf' or None."
-                )
-            arr = np.atleast_1d(np.asarray(lim, dtype=float))
-            if arr.ndim != 1 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-                raise InvalidParameterError(
-                    f"torque_limit is {lim!r}; every limit must be a finite number > 0 [N m] "
-                    "(use None for no limit)."
-                )
-            object.__setattr__(
-                self, "torque_limit", float(arr[0]) if np.ndim(lim) == 0 else tuple(arr)
-            )
-        rl = self.torque_rate_limit
-        if rl is not None:
-            arr = np.atleast_1d(np.asarray(rl, dtype=float)) if not isinstance(rl, str) else None
-            if arr is None or arr.ndim != 1 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-                raise InvalidParameterError(
-                    f"torque_rate_limit is {rl!r}; every rate limit must be a finite number > 0 "
-                    "[N m/s] (leave it out for no rate limit)."
-                )
-            object.__setattr__(
-                self, "torque_rate_limit", float(arr[0]) if np.ndim(rl) == 0 else tuple(arr)
-            )
-        object.__setattr__(
-            self, "soft_start", positive_scalar(self.soft_start, "soft_start", allow_zero=True)
-        )
-        if not isinstance(self.limit_known, bool | np.bool_):
-            raise InvalidParameterError(f"limit_known is {self.limit_known!r}; give True or False.")
-        if not isinstance(self.mismatch, ModelMismatch):
-            raise InvalidParameterError("mismatch must be a fjrobots.ModelMismatch.")
-        if self.discretisation not in DISCRETISATIONS:
-            raise InvalidParameterError(
-                f"discretisation {self.discretisation!r} is unknown; choose one of "
-                f"{', '.join(DISCRETISATIONS)}."
-            )
-        s = self.substeps
-        if isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 1:
-            raise InvalidParameterError(f"substeps is {s!r}; it must be an integer >= 1.")
-        if self.plant_method not in PLANT_METHODS:
-            raise InvalidParameterError(
-                f"plant_method {self.plant_method!r} is unknown; choose one of "
-                f"{', '.join(PLANT_METHODS)}."
-            )
-        positive_scalar(self.plant_rtol, "plant_rtol")
-        positive_scalar(self.plant_atol, "plant_atol")
-        positive_scalar(self.divergence_bound, "divergence_bound")
-
-    @classmethod
-    def paper(cls, *, rate: float = 1000.0) -> RealisticLoop:
-        """The paper's assumptions at a sampled rate: no noise, limit, delay or mismatch."""
-        return cls(rate=rate)
-
-    @property
-    def dt(self) -> float:
-        """Control period [s]."""
-        return 1.0 / self.rate
-
-    @property
-    def quantum(self) -> float | None:
-        """Encoder step [rad], or None."""
-        return None if self.counts_per_rev is None else 2.0 * math.pi / self.counts_per_rev
-
-    def replace(self, **changes) -> RealisticLoop:
-        import dataclasses
-
-        return dataclasses.replace(self, **changes)
-
-    def periods(self, t_final: float) -> int:
-        """Number of control periods in ``t_final``; raises if it is not a whole number."""
-        x = t_final * self.rate
-        k = round(x)
-        if k < 1 or abs(x - k) > _DIVIDE_TOL * max(1.0, x):
-            lo, hi = math.floor(x), math.ceil(x)
-            raise ScenarioError(
-                f"t_final = {t_final:g} s is {x:.6g} control periods at {self.rate:g} Hz, not a "
-                f"whole number: choose t_final = {max(lo, 1) / self.rate:g} or "
-                f"{max(hi, 1) / self.rate:g} s, or a rate that divides the horizon."
-            )
-        return k
-
-
-def simulate_sampled(
-    scenario: Scenario,
-    loop: RealisticLoop | None = None,
-    *,
-    controller: str | RealTimeController = "dsc",
-    progress: bool | Callable[[float, float], None] = False,
-    throw: bool = True,
-    adaptation=None,
-) -> SampledResult:
-    """Run ``scenario`` as a sampled-data loop.
-
-    Args:
-        scenario: Plant (``scenario.robot``), nominal model, gains, reference, initial state,
-            horizon. Of ``scenario.integrator`` only ``error_bound`` and ``growth_check`` are used
-            (the divergence checks); it and the output spacings are otherwise unused: the
-            plant solver is ``loop.plant_method`` and one row is recorded per sample.
-        loop: Sampling, sensor, limit and mismatch options; default :meth:`RealisticLoop.paper`.
-        controller: A name from :data:`fjrobots.simulation.controllers.CONTROLLERS` (built on
-            the nominal model with the scenario's gains and reference, at ``loop.rate``) or a ready
-            :class:`~fjrobots.control.realtime.RealTimeController`.
-        progress: ``True`` for a tqdm bar on stderr, or a callable ``progress(t, t_final)``.
-        throw: If False, a diverging run returns the samples so far with ``success=False``
-            and ``status="diverged"``.
-        adaptation: :class:`~fjrobots.control.adaptive.AdaptationGains` for the controller
-            named ``dsc-adaptive`` (default: its defaults); refused with another controller.
-
-    Raises:
-        ScenarioError: the horizon is not a whole number of control periods.
-        InvalidParameterError: an unknown controller name or a bad option.
-        SimulationDivergedError: the plant state left ``loop.divergence_bound`` or became
-            NaN, a tracking error left ``scenario.integrator.error_bound`` or kept growing
-            (the checks of :mod:`fjrobots.simulation.divergence`, shared with the ideal loop).
-    """
-
-    loop = RealisticLoop.paper() if loop is None else loop
-    if not isinstance(loop, RealisticLoop):
-        raise InvalidParameterError("loop must be a fjrobots.RealisticLoop.")
-    setup = _Setup.build(scenario, loop, controller, adaptation)
+    loop = scenario.loop
+    setup = _Setup.build(scenario, loop, loop.controller if controller is None else controller,
+                         loop.adaptation)  # fmt: skip
     rec = _Recorder(setup.N + 1, setup.n)
     sensor = _Sensor(loop, setup.n)
     plant = _PlantStepper(setup.plant, loop)
@@ -311,8 +104,6 @@ def simulate_sampled(
     if failure is None:
         failure = setup.monitor.check_growth(ts, rec.X[:k, : setup.n] - setup.q_d_grid[:k])
     failure = _explain_rate_limit(setup, rec, failure)
-    if failure is not None and throw:
-        raise failure
     return _result(setup, rec, ts, failure, nfev=plant.nfev, wall=wall)
 
 
@@ -458,7 +249,7 @@ class _PlantStepper:
         self.plant, self.loop = plant, loop
         self.dyn = plant.create_dynamics()
         self.n = plant.n
-        self.solver_cls = PLANT_METHODS[loop.plant_method]
+        self.solver_cls = PLANT_SOLVERS[loop.plant_method]
         self.nfev, self.h_first = 0, None
         self.lean = None
         if (USE_LEAN_RK45 and loop.plant_method == "RK45"
@@ -580,28 +371,11 @@ def _check_command(u_cmd: np.ndarray, t: float) -> None:
 
 
 def _loop_metadata(setup: _Setup) -> dict:
-    loop, limit, rate_limit = setup.loop, setup.limit, setup.rate_limit
-    return {
-        "rate": loop.rate,
-        "noise_q": loop.noise_q,
-        "noise_qm": loop.noise_qm,
-        "counts_per_rev": loop.counts_per_rev,
-        "delay": loop.delay,
-        "torque_limit": None if limit is None else limit.tolist(),
-        "limit_known": loop.limit_known,
-        "torque_rate_limit": None if rate_limit is None else rate_limit.tolist(),
-        "soft_start": loop.soft_start,
-        "seed": loop.seed,
-        "discretisation": loop.discretisation,
-        "substeps": loop.substeps,
-        "mismatch": {
-            "payload": loop.mismatch.payload,
-            "mass_scale": loop.mismatch.mass_scale,
-            "J_scale": loop.mismatch.J_scale,
-            "B_scale": loop.mismatch.B_scale,
-            "Km_scale": loop.mismatch.Km_scale,
-        },
-    }
+    """The loop's declared options, with the limits as the run resolved them (per joint)."""
+    limit, rate_limit = setup.limit, setup.rate_limit
+    return {**as_record(setup.loop),
+            "torque_limit": None if limit is None else limit.tolist(),
+            "torque_rate_limit": None if rate_limit is None else rate_limit.tolist()}
 
 
 def _result(setup: _Setup, rec: _Recorder, ts: np.ndarray, failure, *, nfev: int,

@@ -20,6 +20,7 @@ if TYPE_CHECKING:  # the plant pulls in Pinocchio: imported where a robot is bui
     from fjrobots.model.plant import FlexibleJointRobot
 
 __all__ = [
+    "GainRule",
     "InitialState",
     "IntegratorOptions",
     "Scenario",
@@ -153,12 +154,43 @@ def _numeric(b) -> bool:
 
 
 @dataclass(frozen=True, kw_only=True)
+class GainRule:
+    """Gains designed when the run starts, for the scenario's robot, reference and loop
+    (:func:`fjrobots.control.design.design_gains`: every filter inside what the control rate
+    allows), with ``overrides`` (gain name -> value) laid over them.
+
+    Attributes:
+        parameters: The rule's scale parameters
+            (:class:`~fjrobots.control.design.DesignParameters`); None: its defaults.
+        overrides: Gains set by hand, as ``((name, value), ...)`` or a mapping.
+    """
+
+    parameters: object = None
+    overrides: tuple[tuple[str, object], ...] = ()
+
+    def __post_init__(self) -> None:
+        items = self.overrides.items() if isinstance(self.overrides, dict) else self.overrides
+        object.__setattr__(self, "overrides", tuple((str(k), v) for k, v in items))
+        if self.overrides:
+            Gains.paper().replace(**dict(self.overrides))  # a bad name or value: refused now
+
+    def design(self, robot: FlexibleJointRobot, reference: Reference,
+               rate: float | None) -> Gains:  # fmt: skip
+        """The gains for ``robot`` along ``reference`` at ``rate`` [Hz] (None: ideal loop)."""
+        from fjrobots.control.design import design_gains
+
+        g = design_gains(robot, reference=reference, rate=rate, parameters=self.parameters).gains
+        return g.replace(**dict(self.overrides)) if self.overrides else g
+
+
+@dataclass(frozen=True, kw_only=True)
 class Scenario:
     """One closed-loop run.
 
     Attributes:
         robot: The plant, integrated as the truth.
-        gains: Observer and controller gains.
+        gains: Observer and controller gains, or a :class:`GainRule` (default): designed for
+            the robot, the reference and the loop when the run starts.
         reference: q_d(t); its ``n`` must equal the robot's.
         initial: Initial state and observer start.
         t_final: Horizon [s], > 0.
@@ -168,19 +200,23 @@ class Scenario:
         fine_output_dt: Finer spacing used over the first ``fine_output_window`` seconds,
             where the torque spikes [s].
         fine_output_window: Length of that finer window [s]; 0 to disable.
+        loop: ``None`` (default): the ideal continuous loop (the paper's DSC, integrated with
+            ``integrator``); a :class:`~fjrobots.simulation.loop.RealisticLoop`: the sampled
+            loop (its rate, sensors, actuators, mismatch and controller).
         name: A label for reports.
     """
 
     robot: FlexibleJointRobot
-    gains: Gains
     reference: Reference
     initial: InitialState
+    gains: Gains | GainRule = field(default_factory=GainRule)
     t_final: float = 10.0
     model: FlexibleJointRobot | None = None
     integrator: IntegratorOptions = field(default_factory=IntegratorOptions)
     output_dt: float = 1e-3
     fine_output_dt: float = 1e-5
     fine_output_window: float = 0.05
+    loop: object = None
     name: str = ""
 
     def __post_init__(self) -> None:
@@ -203,7 +239,34 @@ class Scenario:
                 f"The nominal model has {self.model.n} joints but the plant has {n}."
             )
         self.initial.resolve(n)  # validate now, not mid-run
-        self.gains.check_joints(n, self.robot.joint_names)
+        if isinstance(self.gains, Gains):
+            self.gains.check_joints(n, self.robot.joint_names)
+        elif not isinstance(self.gains, GainRule):
+            raise ScenarioError("gains must be a fjrobots Gains or a GainRule.")
+        if self.loop is not None:
+            from fjrobots.simulation.loop import RealisticLoop
+
+            if not isinstance(self.loop, RealisticLoop):
+                raise ScenarioError(
+                    "loop must be None (the ideal loop) or a fjrobots RealisticLoop."
+                )
+            self.loop.periods(self.t_final)  # the rate must divide the horizon
+
+    @property
+    def rate(self) -> float | None:
+        """The control rate [Hz] of the sampled loop, or None for the ideal loop."""
+        return None if self.loop is None else self.loop.rate
+
+    @property
+    def controller(self) -> str:
+        """The controller's name (the ideal loop runs the paper's DSC)."""
+        return "dsc" if self.loop is None else self.loop.controller
+
+    def designed(self) -> Scenario:
+        """``self`` with concrete gains: a :class:`GainRule` designed for the loop's rate."""
+        if isinstance(self.gains, Gains):
+            return self
+        return self.replace(gains=self.gains.design(self.nominal, self.reference, self.rate))
 
     @property
     def nominal(self) -> FlexibleJointRobot:

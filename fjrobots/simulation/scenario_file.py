@@ -2,8 +2,8 @@
 horizon, integrator and outputs.
 
 Every table and key is optional except ``[robot] source``; what is left out takes the
-toolkit's default for a new robot (see :mod:`fjrobots.defaults`). Paths in the file (URDF,
-CSV) are relative to the file; the output directory is relative to the working directory.
+toolkit's default for a new robot (see :mod:`fjrobots.defaults`). Every path in the file
+(URDF, CSV, the output directory) is relative to the file.
 An unknown key anywhere is an error that names it and lists the allowed ones::
 
     name = "UR5, default reference"   # a label for reports
@@ -48,18 +48,25 @@ An unknown key anywhere is an error that names it and lists the allowed ones::
     # method = "Radau"
 
     [output]
-    # dir = "runs/ur5"                # default: runs/<file stem>
+    # dir = "runs/ur5"                # default: runs/<file stem> (relative to this file)
     # figures = true
+    # html = true                     # the playback page
     # dt = 1e-3                       # sample spacing [s]
+
+    [check]                           # what fjrobots.run's keywords of these names do
+    # force = false                   # run even if the design fails the pre-run check
+    # max_error = 1e-3                # the accuracy asked for [rad or m]
+    # settle = 2.0                    # errors are judged after this time [s]
 
     [loop]                            # present: run the sampled ("realistic") loop
     # controller = "dsc-aw"           # any name of fjrobots.simulation.CONTROLLERS
     # rate = 1000.0                   # [Hz]
     # torque_limit = "urdf"           # a number, one per joint, or "urdf" [N m]
-    # torque_rate_limit = 5e4         # [N m/s], a number or one per joint
-    # soft_start = 2.0                # [s]: blend from the first measurement into q_d
-    # noise_q = 0.0                   # also noise_qm [rad], counts_per_rev, delay [samples],
-    # payload = 0.0                   # payload [kg], mass_scale, km_scale, seed
+    # any option of fjrobots.RealisticLoop, by the name of its command-line flag
+    # (noise_q, counts_per_rev, delay, soft_start, payload, Km_scale, ...)
+
+    [adaptation]                      # dsc-adaptive's AdaptationGains (with that controller)
+    # gamma_payload = 1e4
 """
 
 from __future__ import annotations
@@ -73,7 +80,7 @@ from typing import Any
 import numpy as np
 
 from fjrobots.exceptions import FJRobotsError, InvalidParameterError, ScenarioError
-from fjrobots.simulation.sampled import RealisticLoop
+from fjrobots.simulation.loop import RealisticLoop
 from fjrobots.simulation.scenario import Scenario
 
 if sys.version_info >= (3, 11):
@@ -103,13 +110,10 @@ _SCHEMA: dict[str, Any] = {
         "method": str, "rtol": float, "atol": float, "max_step": float,
         "divergence_bound": float, "error_bound": "vec", "growth_check": bool,
     },
-    "output": {"dir": str, "figures": bool, "dt": float},
-    "loop": {
-        "controller": str, "rate": float, "noise_q": float, "noise_qm": float,
-        "counts_per_rev": int, "delay": int, "torque_limit": "limit",
-        "torque_rate_limit": "vec", "soft_start": float, "payload": float,
-        "mass_scale": "vec", "km_scale": "vec", "seed": int,
-    },
+    "output": {"dir": str, "figures": bool, "html": bool, "dt": float},
+    "check": {"force": bool, "max_error": float, "settle": float},
+    "loop": "options",  # RealisticLoop's declared options (fjrobots.options.from_table)
+    "adaptation": "options",  # AdaptationGains' fields
 }  # fmt: skip
 _KINDS = {
     "default": set(),
@@ -130,22 +134,17 @@ class ScenarioFile:
         out_dir: Where outputs go (``[output] dir``, default ``runs/<file stem>``).
         figures: Whether to draw figures.
         path: The TOML file.
-        loop: The sampled loop of the ``[loop]`` table (rate, noise, counts, delay, limits,
-            soft start, payload, seed), or None (no table: the ideal continuous loop).
-        controller: ``[loop] controller`` (a name of
-            :data:`~fjrobots.simulation.controllers.CONTROLLERS`), default ``"dsc"``.
-        gains_overrides: The ``[gains]`` entries laid over the robot-derived design (which
-            is for the ``[loop]`` rate, or the ideal loop), so that a caller changing the
-            rate can redesign under them; None where the table gives all thirteen gains.
+        html: Whether to write the playback page (``[output] html``).
+        check: The ``[check]`` table: ``force``, ``max_error``, ``settle`` (the keyword
+            arguments of :func:`fjrobots.run` of the same names).
     """
 
     scenario: Scenario
     out_dir: Path
     figures: bool
     path: Path
-    loop: RealisticLoop | None = None
-    controller: str = "dsc"
-    gains_overrides: dict | None = None
+    html: bool = True
+    check: dict | None = None
 
 
 def _check_keys(table: dict, schema: dict, where: str, path: Path) -> None:
@@ -157,7 +156,10 @@ def _check_keys(table: dict, schema: dict, where: str, path: Path) -> None:
             )
         kind = schema[key]
         label = f"{where}.{key}" if where != "the top level" else key
-        if isinstance(kind, dict):
+        if kind == "options":
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{path}: {label} must be a table [{key}].")
+        elif isinstance(kind, dict):
             if not isinstance(value, dict):
                 raise ScenarioError(f"{path}: {label} must be a table [{key}].")
             _check_keys(value, kind, f"[{key}]", path)
@@ -243,9 +245,8 @@ def _build(path: Path, data: dict) -> ScenarioFile:
 
     robot = _robot(path, data.get("robot", {}))
     reference = _reference(path, data.get("reference", {}), robot)
-    loop, controller = _loop(path, data.get("loop"))
-    overrides = _gains_overrides(data.get("gains", {}))
-    gains = _gains(overrides, robot, reference, None if loop is None else loop.rate)
+    loop = _loop(path, data.get("loop"), data.get("adaptation"))
+    gains = _gains(_gains_overrides(data.get("gains", {})))
     it = data.get("integrator", {})
     integrator = IntegratorOptions(**{k: _integrator_value(k, v) for k, v in it.items()})
     initial = _initial(path, data.get("initial", {}), robot, reference)
@@ -258,18 +259,17 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         t_final=t_final,
         integrator=integrator,
         name=data.get("name", path.stem),
-    )
+    ).replace(loop=loop)
     out = data.get("output", {})
     if "dt" in out:
         scenario = scenario.replace(output_dt=float(out["dt"]))
     return ScenarioFile(
         scenario=scenario,
-        out_dir=Path(out.get("dir", f"runs/{path.stem}")),
+        out_dir=_relative(path, out["dir"]) if "dir" in out else Path("runs") / path.stem,
         figures=bool(out.get("figures", True)),
+        html=bool(out.get("html", True)),
         path=path,
-        loop=loop,
-        controller=controller,
-        gains_overrides=None if set(overrides) == set(_GAINS) else overrides,
+        check=dict(data.get("check", {})),
     )
 
 
@@ -380,15 +380,15 @@ def _gains_overrides(table: dict) -> dict:
     return {k: float(v) if np.ndim(v) == 0 else [float(x) for x in v] for k, v in table.items()}
 
 
-def _gains(given: dict, robot, reference, rate: float | None):
-    """All thirteen gains (what ``fjrobots tune`` writes), or changes to the design derived
-    from the robot along the reference for the control rate (None: the ideal loop)."""
+def _gains(given: dict):
+    """All thirteen gains (what ``fjrobots tune`` writes), or changes to the design the run
+    makes for the robot, the reference and the loop's rate."""
     from fjrobots.control.gains import Gains
-    from fjrobots.control.tuning import default_gains
+    from fjrobots.simulation.scenario import GainRule
 
     if set(given) == set(_GAINS):  # a full [gains] table
         return Gains(**given)
-    return default_gains(robot, reference=reference, rate=rate).replace(**given)
+    return GainRule(overrides=given)
 
 
 def _initial(path: Path, ini: dict, robot, reference):
@@ -414,27 +414,26 @@ def _initial(path: Path, ini: dict, robot, reference):
     return initial
 
 
-def _loop(path: Path, table: dict | None) -> tuple[RealisticLoop | None, str]:
-    """The ``[loop]`` table as a RealisticLoop (keys as the command line's flags)."""
-    if table is None:
-        return None, "dsc"
-    from fjrobots.model.mismatch import ModelMismatch
-    from fjrobots.simulation.controllers import CONTROLLERS
+def _loop(path: Path, table: dict | None, adaptation: dict | None) -> RealisticLoop | None:
+    """The ``[loop]`` table (keys: the options of
+    :class:`~fjrobots.simulation.loop.RealisticLoop`, as the command line's flags) and the
+    ``[adaptation]`` table of ``dsc-adaptive``; no ``[loop]``: the ideal continuous loop."""
+    from fjrobots.options import from_table
 
-    t = dict(table)
-    controller = t.pop("controller", "dsc")
-    if controller not in CONTROLLERS:
-        raise ScenarioError(
-            f"{path}: [loop] controller = {controller!r} is unknown; choose one of "
-            f"{', '.join(CONTROLLERS)}."
-        )
-    mm = {k: t.pop(k) for k in ("payload", "mass_scale") if k in t}
-    if "km_scale" in t:
-        mm["Km_scale"] = t.pop("km_scale")
+    if table is None:
+        if adaptation is not None:
+            raise ScenarioError(f"{path}: [adaptation] needs a [loop] table with "
+                                'controller = "dsc-adaptive".')  # fmt: skip
+        return None
     try:
-        return RealisticLoop(mismatch=ModelMismatch(**mm), **t), controller
-    except InvalidParameterError as e:
-        raise ScenarioError(f"{path}: [loop] {e}") from e
+        loop = from_table(table, RealisticLoop, f"{path}: [loop]")
+        if adaptation is not None:
+            from fjrobots.control.adaptive import AdaptationGains
+
+            loop = loop.replace(adaptation=AdaptationGains(**adaptation))
+    except (InvalidParameterError, TypeError) as e:
+        raise ScenarioError(str(e) if str(e).startswith(str(path)) else f"{path}: {e}") from e
+    return loop
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:

@@ -6,19 +6,20 @@ A parameter is named ``namespace.field``:
 ``gains.<field>``
     a :class:`~fjrobots.control.gains.Gains` field (``gains.k1``...); ``gains.tau`` sets tau2 =
     tau3 = tau4.
-``loop.<field>``
-    a :class:`~fjrobots.simulation.sampled.RealisticLoop` field (``loop.rate``, ``loop.noise_q``,
-    ``loop.noise``: both noise_q and noise_qm, ``loop.torque_limit``, ``loop.delay``...).
-``mismatch.<field>``
-    a :class:`~fjrobots.model.mismatch.ModelMismatch` field (``mismatch.payload``...).
+``loop.<option>``
+    an option of :class:`~fjrobots.simulation.loop.RealisticLoop`, by its declared name
+    (``loop.rate``, ``loop.controller``, ``loop.noise_q``, ``loop.torque_limit``,
+    ``loop.payload``, ``loop.Km_scale``...; ``loop.noise`` sets noise_q and noise_qm).
+``loop``
+    ``sampled`` (default) or ``ideal``: the paper's continuous-time loop, which takes no
+    ``loop.*`` parameter.
 ``robot.<J|B|Km|F>``
     the plant's and the nominal model's flexible-joint parameter (both: no mismatch).
 ``scenario.t_final``, ``scenario.observer``
     the horizon [s] and the observer start.
-``controller``
-    a name from :data:`fjrobots.simulation.controllers.CONTROLLERS`, or ``ideal``: the paper's ideal
-    continuous-time loop (:func:`fjrobots.simulate`, no sampling; ``loop.*`` and
-    ``mismatch.*`` must then be left at their defaults).
+
+Each run goes through :func:`fjrobots.run`: the design for its loop, the pre-run check, the
+warnings (in the row's message) and the verdict (its ``status``) are those of a single run.
 
 Values (text, as on the command line): a comma list ``100,130,160``; ``lo:hi:N`` for N values
 evenly spaced; ``lo:hi:Nlog`` for N values evenly spaced in log. For a random sample,
@@ -48,11 +49,13 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import functools
 import io
 import itertools
 import json
 import math
 import os
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -78,37 +81,45 @@ METRIC_COLUMNS = (
     "time_saturated_max", "rms_tracking_error_joint", "wall_time", "message",
 )  # fmt: skip
 
-_INT_FIELDS = {"loop.counts_per_rev", "loop.delay", "loop.seed", "loop.substeps"}
-_STR_FIELDS = {"loop.discretisation", "loop.plant_method", "scenario.observer", "controller"}
-_BOOL_FIELDS = {"loop.limit_known"}
+#: The parameter ``loop``: which loop a run is in.
+LOOP_KINDS = ("sampled", "ideal")
+
+
+def _loop_option(name: str):
+    """The declared :class:`~fjrobots.simulation.loop.RealisticLoop` option of ``loop.NAME``."""
+    from fjrobots.options import declared
+    from fjrobots.simulation.loop import RealisticLoop
+
+    options = {n: o for n, o, _ in declared(RealisticLoop)}
+    field_name = name.partition(".")[2]
+    return options.get("noise_q" if field_name == "noise" else field_name), sorted(options)
 
 
 def _kind(name: str) -> type:
-    if name in _BOOL_FIELDS:
-        return bool
-    return int if name in _INT_FIELDS else str if name in _STR_FIELDS else float
+    if name == "loop" or name == "scenario.observer":
+        return str
+    if name.startswith("loop."):
+        opt = _loop_option(name)[0]
+        return {"int": int, "bool": bool, "str": str}.get(opt.kind, float)
+    return float
 
 
 def _check_name(name: str) -> None:
     from fjrobots.control.gains import Gains
-    from fjrobots.model.mismatch import ModelMismatch
-    from fjrobots.simulation.sampled import RealisticLoop
 
-    if name == "controller":
+    if name == "loop":
         return
     ns, _, f = name.partition(".")
     allowed = {
         "gains": [x.name for x in dataclasses.fields(Gains)] + ["tau"],
-        "loop": [x.name for x in dataclasses.fields(RealisticLoop) if x.name != "mismatch"]
-        + ["noise"],
-        "mismatch": [x.name for x in dataclasses.fields(ModelMismatch)],
+        "loop": _loop_option(name)[1] + ["noise"],
         "robot": ["J", "B", "Km", "F"],
         "scenario": ["t_final", "observer"],
     }
     if ns not in allowed:
         raise InvalidParameterError(
-            f"parameter {name!r}: unknown namespace {ns!r}; use gains., loop., mismatch., "
-            "robot., scenario. or controller (e.g. gains.k1=100,130)."
+            f"parameter {name!r}: unknown namespace {ns!r}; use gains., loop., robot., "
+            "scenario. or loop (ideal or sampled), e.g. gains.k1=100,130."
         )
     if f not in allowed[ns]:
         raise InvalidParameterError(
@@ -117,22 +128,22 @@ def _check_name(name: str) -> None:
 
 
 def _convert(name: str, text: str):
-    kind = _kind(name)
-    if kind is str:
+    if name == "loop":
+        if text not in LOOP_KINDS:
+            raise InvalidParameterError(
+                f"parameter loop: {text!r} is not one of {', '.join(LOOP_KINDS)}."
+            )
         return text
-    if kind is bool:
-        if text.lower() not in ("true", "false", "1", "0"):
-            raise InvalidParameterError(f"parameter {name!r}: {text!r} is not true or false.")
-        return text.lower() in ("true", "1")
+    if name.startswith("loop."):
+        from fjrobots.options import parse_text
+
+        return parse_text(name, _loop_option(name)[0], text)
+    if _kind(name) is str:
+        return text
     try:
-        x = float(text)
+        return float(text)
     except ValueError:
         raise InvalidParameterError(f"parameter {name!r}: {text!r} is not a number.") from None
-    if kind is int:
-        if not x.is_integer():
-            raise InvalidParameterError(f"parameter {name!r}: {text!r} is not a whole number.")
-        return int(x)
-    return x
 
 
 @dataclass(frozen=True)
@@ -195,15 +206,6 @@ def parse_parameter(text: str) -> Axis:
     vals = tuple(_convert(name, v.strip()) for v in spec.split(",") if v.strip())
     if not vals:
         raise InvalidParameterError(f"parameter {name!r} has no values.")
-    if name == "controller":
-        from fjrobots.simulation.controllers import CONTROLLERS
-
-        for v in vals:
-            if v not in (*CONTROLLERS, "ideal"):
-                raise InvalidParameterError(
-                    f"controller {v!r} is unknown; choose one of {', '.join(CONTROLLERS)} or "
-                    "ideal (the continuous-time loop)."
-                )
     return Axis(name, values=vals)
 
 
@@ -221,6 +223,8 @@ class SweepSpec:
         fixed: Parameters held at one value for every run, ``{name: value}``.
         random: Number of random runs (0: the full grid).
         seed: Seed of the random sample.
+        options: Keyword arguments of :func:`fjrobots.run` for every run (``force``,
+            ``max_error``).
     """
 
     scenario: object = "paper"
@@ -230,6 +234,7 @@ class SweepSpec:
     fixed: Mapping[str, object] = field(default_factory=dict)
     random: int = 0
     seed: int = 0
+    options: Mapping[str, object] = field(default_factory=dict)
 
     def runs(self) -> list[dict]:
         """The parameter sets, in order (grid: last axis fastest)."""
@@ -261,55 +266,58 @@ def run_key(params: Mapping[str, object]) -> str:
 
 
 def apply_parameters(scenario, params: Mapping[str, object]):
-    """(scenario, loop, controller name) with ``params`` applied to the defaults."""
-    from fjrobots.model.mismatch import ModelMismatch
-    from fjrobots.simulation.sampled import RealisticLoop
+    """``scenario`` with ``params`` applied: its gains, robot, horizon, observer start and
+    loop (``loop`` = ``ideal`` runs the continuous loop, which takes no ``loop.*``)."""
+    from fjrobots.options import replace_flat
+    from fjrobots.simulation.loop import RealisticLoop
 
-    g, lp, mm, rb, sc = {}, {}, {}, {}, {}
-    controller = "dsc"
+    g, lp, rb, sc = {}, {}, {}, {}
+    kind = str(params.get("loop", "sampled"))
     for name, value in params.items():
-        if name == "controller":
-            controller = str(value)
-            continue
         ns, _, f = name.partition(".")
-        if ns == "gains" and f == "tau":
-            g.update(tau2=value, tau3=value, tau4=value)
-        elif ns == "gains":
-            g[f] = value
-        elif ns == "loop" and f == "noise":
-            lp.update(noise_q=value, noise_qm=value)
+        if name == "loop":
+            continue
+        if ns == "gains":
+            g.update(dict.fromkeys(("tau2", "tau3", "tau4"), value) if f == "tau" else {f: value})
         elif ns == "loop":
-            lp[f] = value
-        elif ns == "mismatch":
-            mm[f] = value
+            lp.update({"noise_q": value, "noise_qm": value} if f == "noise" else {f: value})
         elif ns == "robot":
             rb[f] = value
         elif ns == "scenario":
             sc[f] = value
         else:
             raise InvalidParameterError(f"parameter {name!r} is unknown.")
+    if kind == "ideal" and lp:
+        raise InvalidParameterError(
+            "loop = ideal is the continuous-time loop: it takes no loop.* parameter "
+            f"(given: {', '.join(sorted(lp))})."
+        )
     if g:
-        scenario = scenario.replace(gains=scenario.gains.replace(**g))
+        gains = scenario.gains
+        scenario = scenario.replace(gains=gains.replace(**g) if hasattr(gains, "k1")
+                                    else dataclasses.replace(gains, overrides={
+                                        **dict(gains.overrides), **g}))  # fmt: skip
     if rb:
         scenario = scenario.replace(robot=scenario.robot.replace(**rb))
-    if "t_final" in sc:
-        scenario = scenario.replace(t_final=float(sc["t_final"]))
     if "observer" in sc:
         scenario = scenario.replace(
             initial=dataclasses.replace(scenario.initial, observer=sc["observer"])
         )
-    loop = RealisticLoop(**lp, mismatch=ModelMismatch(**mm))
-    return scenario, loop, controller
+    loop = None if kind == "ideal" else replace_flat(scenario.loop or RealisticLoop(), lp)
+    t_final = float(sc.get("t_final", scenario.t_final))
+    return dataclasses.replace(scenario, t_final=t_final, loop=loop)
 
 
-def run_one(spec_scenario, t_final: float, settle: float, params: dict) -> dict:
-    """Run one parameter set on a scenario name or object; returns its CSV row (never raises
-    for a user-level failure)."""
+def run_one(spec_scenario, t_final: float, settle: float, params: dict,
+            options: Mapping[str, object] | None = None) -> dict:  # fmt: skip
+    """Run one parameter set on a scenario name or object through :func:`fjrobots.run`;
+    returns its CSV row (never raises for a user-level failure: a refused or failed run is a
+    row with that status)."""
     import time
 
-    from fjrobots.simulation.presets import scenario_by_name
     from fjrobots.simulation.metrics import summary_metrics
-    from fjrobots.simulation.sampled import simulate_sampled
+    from fjrobots.simulation.presets import scenario_by_name
+    from fjrobots.simulation.runner import run
 
     t0 = time.perf_counter()
     row: dict[str, object] = {"key": run_key(params), **params}
@@ -318,24 +326,15 @@ def run_one(spec_scenario, t_final: float, settle: float, params: dict) -> dict:
             sc = scenario_by_name(spec_scenario, t_final=t_final)
         else:
             sc = spec_scenario.replace(t_final=t_final)
-        sc, loop, controller = apply_parameters(sc, params)
-        if controller == "ideal":
-            from fjrobots.simulation.sampled import RealisticLoop
-            from fjrobots.simulation.simulate import simulate
-
-            if loop != RealisticLoop():
-                raise InvalidParameterError(
-                    "controller 'ideal' is the continuous-time loop: it takes no loop.* or "
-                    "mismatch.* parameter."
-                )
-            res = simulate(sc, throw=False)
-        else:
-            res = simulate_sampled(sc, loop, controller=controller, throw=False)
+        with warnings.catch_warnings():  # kept in the result; a row has no room for them
+            warnings.simplefilter("ignore")
+            res = run(apply_parameters(sc, params), throw=False, settle=settle,
+                      **dict(options or {}))  # fmt: skip
         m = summary_metrics(res, settle=settle)
         row.update({k: m[k] for k in METRIC_COLUMNS if k in m})
         row["rms_tracking_error_joint"] = ";".join(
             f"{x:.6g}" for x in (m["rms_tracking_error_joint"] or []))
-        row["message"] = res.message
+        row["message"] = " | ".join((res.message, *res.warnings))
     except FJRobotsError as e:
         row.update(success=False, status="error", message=f"error: {e}")
     row["wall_time"] = time.perf_counter() - t0
@@ -426,15 +425,16 @@ def _sweep_locked(spec, out: Path, runs, workers, progress, on_row, client, dask
             if on_row is not None:
                 on_row(row)
 
-        args = (spec.scenario, spec.t_final, spec.settle)
+        job = functools.partial(run_one, spec.scenario, spec.t_final, spec.settle,
+                                options=dict(spec.options))  # fmt: skip
         try:
             if client is not None:
-                _run_dask(client, args, todo, write)
+                _run_dask(client, job, todo, write)
             elif workers == 0:
                 for p in todo:
-                    write(run_one(*args, p))
+                    write(job(p))
             else:
-                _run_pool(args, todo, workers, write)
+                _run_pool(job, todo, workers, write)
         finally:
             bar.close()
             if client is not None and client is not dask:
@@ -510,14 +510,14 @@ def _worker_init(parent: int) -> None:  # pragma: no cover - runs in the worker 
     threading.Thread(target=watch, name="fjrobots-parent-watch", daemon=True).start()
 
 
-def _run_pool(args, todo: Iterable[dict], workers: int, write) -> None:
+def _run_pool(job, todo: Iterable[dict], workers: int, write) -> None:
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
                                initargs=(os.getpid(),))  # fmt: skip
     try:
-        pending = {pool.submit(run_one, *args, p) for p in todo}
+        pending = {pool.submit(job, p) for p in todo}
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:
@@ -572,11 +572,11 @@ def _dask_client(dask):
         ) from None
 
 
-def _run_dask(client, args, todo: list[dict], write) -> None:
+def _run_dask(client, job, todo: list[dict], write) -> None:
     """Submit every run to the cluster; write each row as its run finishes."""
     from distributed import as_completed
 
-    futures = [client.submit(run_one, *args, p, pure=False) for p in todo]
+    futures = [client.submit(job, p, pure=False) for p in todo]
     try:
         for fut in as_completed(futures):
             write(fut.result())

@@ -86,35 +86,34 @@ class TuneResult:
 
 def evaluate(scenario: Scenario, parameters: DesignParameters, rate: float | None,
              torque_limit: np.ndarray | None = None) -> Trial:  # fmt: skip
-    """Design, check and (if it passes) simulate one candidate (runs in a worker); its peak
-    torque is given relative to ``torque_limit`` [N m] if one is given."""
+    """Design, check and (if it passes) simulate one candidate through :func:`fjrobots.run`
+    (runs in a worker); its peak torque is given relative to ``torque_limit`` [N m] if one
+    is given."""
     import warnings
 
-    from fjrobots.simulation.linear_check import check_design
+    from fjrobots.control.gains import Gains
+    from fjrobots.simulation.loop import RealisticLoop
     from fjrobots.simulation.metrics import rms_over
-    from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
-    from fjrobots.simulation.simulate import simulate
+    from fjrobots.simulation.runner import run
+    from fjrobots.simulation.scenario import GainRule
 
+    s = scenario.replace(gains=GainRule(parameters=parameters),
+                         loop=None if rate is None else RealisticLoop(rate=rate))  # fmt: skip
     try:
-        g = design_gains(scenario.robot, reference=scenario.reference, rate=rate,
-                         parameters=parameters).gains  # fmt: skip
-    except FJRobotsError as e:
-        return Trial(parameters, None, False, math.nan, math.inf, f"design refused: {e}")
-    s = scenario.replace(gains=g)
-    c = check_design(s, rate=rate, predict=False)  # the simulation measures the error
-    if not c.passed:
-        return Trial(parameters, g, False, c.margin, math.inf, c.reason())
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        r = (simulate(s, throw=False) if rate is None
-             else simulate_sampled(s, RealisticLoop(rate=rate), throw=False))  # fmt: skip
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            r = run(s, throw=False)
+    except FJRobotsError as e:  # the design, or the pre-run check, refused it
+        return Trial(parameters, None, False, math.nan, math.inf, f"refused: {e}")
+    g = Gains(**r.metadata["gains"])
+    margin = (r.metadata.get("check") or {}).get("margin", math.nan)
     T = s.t_final
-    if not r.success or r.t[-1] < T - 1e-9:
-        return Trial(parameters, g, True, c.margin, math.inf, "diverged in simulation")
+    if not r.finished:
+        return Trial(parameters, g, True, margin, math.inf, "diverged in simulation")
     rms = float(np.max(rms_over(r.t, r.q - r.q_d, T / 2, T)))
-    u = np.abs(r.u).max(axis=0)
+    u = np.abs(getattr(r, "u_command", r.u)).max(axis=0)
     peak = float(np.max(u if torque_limit is None else u / torque_limit))
-    return Trial(parameters, g, True, c.margin, rms if math.isfinite(rms) else math.inf,
+    return Trial(parameters, g, True, margin, rms if math.isfinite(rms) else math.inf,
                  "", peak)  # fmt: skip
 
 

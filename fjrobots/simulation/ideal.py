@@ -1,4 +1,5 @@
-"""The one entry point that runs a scenario: :func:`simulate`.
+"""The ideal loop's driver: :func:`simulate_ideal` (:func:`fjrobots.run` is the entry point that
+designs, checks and judges; it calls this for a scenario without a sampled loop).
 
 The driver owns the loop: it steps the closed loop
 (:class:`~fjrobots.simulation.closed_loop.ClosedLoop`, or its fused fast form
@@ -40,7 +41,7 @@ __all__ = [
     "progress_reporter",
     "run_metadata",
     "run_outcome",
-    "simulate",
+    "simulate_ideal",
 ]
 
 
@@ -117,14 +118,15 @@ def build_closed_loop(scenario: Scenario) -> ClosedLoop:
     )
 
 
-def simulate(
+def simulate_ideal(
     scenario: Scenario,
     *,
     progress: bool | Callable[[float, float], None] = False,
     throw: bool = True,
     fast: bool = True,
 ) -> SimulationResult:
-    """Simulate the closed loop of ``scenario`` from t = 0 to ``scenario.t_final``.
+    """Integrate the ideal closed loop of ``scenario`` (gains designed) from t = 0 to
+    ``scenario.t_final``.
 
     Args:
         scenario: What to simulate.
@@ -148,6 +150,7 @@ def simulate(
             run (:mod:`fjrobots.simulation.divergence`); says when, which joint or state.
         SimulationError: the integrator itself failed (e.g. step size too small).
     """
+    scenario = scenario.designed()
     loop = build_closed_loop(scenario)
     init = scenario.initial.resolve(scenario.robot.n)
     y0 = loop.initial_state(**init)

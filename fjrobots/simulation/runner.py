@@ -1,0 +1,204 @@
+"""The one entry point: :func:`run` runs any scenario, in the ideal or the sampled loop.
+
+Every door (the command line's ``paper``, ``simulate``, ``compare-controllers``, ``sweep`` and
+``tune``, the notebook, the Python API) calls it, so what a run needs happens here once:
+
+1. **The design for the loop**: a :class:`~fjrobots.simulation.scenario.GainRule` is designed
+   for the scenario's robot, reference and control rate (None for the ideal loop).
+2. **The pre-run check** (:func:`~fjrobots.simulation.linear_check.require_passing`) for
+   every controller it can linearise (the DSC family, :func:`covered_by_check`); a failing
+   design is refused in one line unless ``force``; a controller it cannot linearise is named
+   in a warning.
+3. **The run**: the ideal driver (:mod:`fjrobots.simulation.ideal`) or the sampled one
+   (:mod:`fjrobots.simulation.sampled`).
+4. **Limit warnings**: a command above the URDF's effort limits, in either loop.
+5. **The verdict** (:mod:`fjrobots.simulation.verdict`): ``success``, ``inaccurate``,
+   ``diverged`` or ``failed``, with the message saying why.
+
+Warnings are issued as :class:`~fjrobots.exceptions.RunWarning` (one line each, as they
+happen) and kept in ``result.warnings``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+
+from fjrobots.exceptions import (
+    InvalidParameterError,
+    RunWarning,
+    SimulationDivergedError,
+    SimulationError,
+)
+from fjrobots.simulation.metrics import DEFAULT_SETTLE, effort_limit_excess, metric_windows
+from fjrobots.simulation.result import SimulationResult
+from fjrobots.simulation.scenario import Scenario
+from fjrobots.simulation.verdict import judge
+
+__all__ = ["WARN_PREDICTED_ERROR", "covered_by_check", "pre_run_check", "run", "simulate",
+           "simulate_sampled"]
+
+#: Predicted steady RMS tracking error [rad or m] above which a run warns (``max_error``
+#: refuses instead): the default design's accuracy goal.
+WARN_PREDICTED_ERROR = 1e-3
+
+
+def run(
+    scenario: Scenario,
+    *,
+    controller=None,
+    progress: bool | Callable[[float, float], None] = False,
+    force: bool = False,
+    max_error: float | None = None,
+    settle: float = DEFAULT_SETTLE,
+    throw: bool = True,
+    fast: bool = True,
+) -> SimulationResult:
+    """Run ``scenario`` from t = 0 to ``scenario.t_final`` in its loop (module doc).
+
+    Args:
+        scenario: What to run; ``scenario.loop`` None is the ideal continuous loop, a
+            :class:`~fjrobots.simulation.loop.RealisticLoop` the sampled one.
+        controller: A ready real-time controller (sampled loop only) instead of the one the
+            loop names; the pre-run check does not cover it.
+        progress: ``True`` for a progress bar on stderr (a terminal only), or a callable
+            ``progress(t, t_final)``.
+        force: Run even if the design fails the pre-run check (a warning says so).
+        max_error: The accuracy asked for [rad or m]: refuse before the run a design whose
+            predicted steady RMS error is above it, and judge the run's steady RMS error
+            against it (default: :data:`~fjrobots.simulation.verdict.DEFAULT_ACCURACY`).
+        settle: Errors are judged after this time [s] (the metrics' steady window).
+        throw: A run that diverged or failed raises (default); False returns it with its
+            status.
+        fast: The ideal loop's fused fast path where the models allow it (False: the plain
+            reference loop; the same right-hand side).
+
+    Raises:
+        InvalidParameterError: bad options, or a design that fails the pre-run check.
+        SimulationDivergedError, SimulationError: with ``throw``, a run that diverged/failed.
+    """
+    metric_windows(scenario.t_final, settle)  # a bad settle fails before the run
+    if controller is not None and scenario.loop is None:
+        raise InvalidParameterError(
+            "a ready controller runs in the sampled loop: give the scenario a RealisticLoop."
+        )
+    said: list[str] = []
+
+    def warn(line: str) -> None:
+        said.append(line)
+        warnings.warn(line, RunWarning, stacklevel=3)
+
+    designed = scenario.designed()
+    check = pre_run_check(designed, force=force, max_error=max_error, warn=warn,
+                          custom=controller is not None)  # fmt: skip
+    result = _drive(designed, controller, progress, fast)
+    for line in effort_warnings(result, designed):
+        warn(line)
+    result = judge(result, designed, check=check, max_error=max_error, settle=settle, warn=warn)
+    meta = {**result.metadata, "warnings": said,
+            "check": None if check is None else check.as_dict()}
+    result = dataclasses.replace(result, metadata=meta)
+    if throw and result.status in ("diverged", "failed"):
+        raise _failure(result)
+    return result
+
+
+def _drive(scenario: Scenario, controller, progress, fast: bool) -> SimulationResult:
+    if scenario.loop is None:
+        from fjrobots.simulation.ideal import simulate_ideal
+
+        return simulate_ideal(scenario, progress=progress, throw=False, fast=fast)
+    from fjrobots.simulation.sampled import run_sampled
+
+    return run_sampled(scenario, controller=controller, progress=progress)
+
+
+def covered_by_check(name: str) -> bool:
+    """Whether the pre-run check linearises the controller ``name`` (the DSC family)."""
+    from fjrobots.simulation.controllers import controller_info
+
+    return controller_info(name).checked
+
+
+def pre_run_check(scenario: Scenario, *, force: bool = False, max_error: float | None = None,
+                  warn: Callable[[str], None] = print, custom: bool = False):  # fmt: skip
+    """The pre-run check of a designed scenario: the :class:`LoopCheck`, or None where it does
+    not apply (a controller it cannot linearise, a non-Pinocchio model); a failing design
+    raises :class:`InvalidParameterError` unless ``force`` (then a warning)."""
+    from fjrobots.simulation.linear_check import LINEARISED, require_passing
+
+    loop, name = scenario.loop, scenario.controller
+    if custom or not covered_by_check(name):
+        what = "a ready controller object" if custom else f"the controller {name!r}"
+        warn(f"the pre-run check does not cover {what} (it linearises the DSC family: "
+             f"dsc, dsc-aw, dsc-adaptive); the run is judged by its records only")  # fmt: skip
+        return None
+    if loop is not None and loop.discretisation not in LINEARISED:
+        warn(f"the pre-run check linearises the {', '.join(LINEARISED)} discretisations, not "
+             f"{loop.discretisation!r}; the run is judged by its records only")  # fmt: skip
+        return None
+    try:
+        check = require_passing(scenario, rate=scenario.rate, max_error=max_error, predict=True,
+                                discretisation="semi-implicit" if loop is None
+                                else loop.discretisation)  # fmt: skip
+    except InvalidParameterError as e:
+        if not force:
+            raise
+        warn(f"{e} (running anyway: forced)")
+        return None
+    if check is not None and max_error is None and check.predicted_rms > WARN_PREDICTED_ERROR:
+        warn(_predicted_error_line(scenario, check))
+    return check
+
+
+def _predicted_error_line(scenario: Scenario, check) -> str:
+    from fjrobots.model.actuators import joint_units
+
+    j = int(np.argmax(check.predicted_error))
+    unit = joint_units(scenario.robot.rigid)[j].position
+    rate = scenario.rate
+    at = "" if rate is None else f" at {rate:g} Hz"
+    tune = "fjrobots tune (same robot options" + (f", --rate {rate:g})" if rate else ")")
+    return (f"the pre-run check predicts a steady tracking error of {check.predicted_rms:.3g} "
+            f"{unit} RMS on joint {check.names[j]!r}{at}; --max-error "
+            f"{WARN_PREDICTED_ERROR:g} refuses such gains, {tune} searches for better ones")
+
+
+def effort_warnings(result: SimulationResult, scenario: Scenario) -> list[str]:
+    """One line per joint whose commanded torque exceeds the URDF's effort limit, in either
+    loop (the sampled loop's command before the actuators clip it)."""
+    limits = getattr(scenario.robot.rigid, "effort_limits", None)
+    command = getattr(result, "u_command", None)
+    view = result if command is None else dataclasses.replace(result, u=command)
+    return effort_limit_excess(view, limits)
+
+
+def _failure(result: SimulationResult) -> SimulationError:
+    if result.status == "diverged" and result.divergence:
+        return SimulationDivergedError(result.message, **result.divergence)
+    return SimulationError(result.message)
+
+
+#: The entry point under its other name.
+simulate = run
+
+
+def simulate_sampled(scenario: Scenario, loop=None, *, controller="dsc", adaptation=None,
+                     **options) -> SimulationResult:  # fmt: skip
+    """:func:`run` of ``scenario`` in the sampled ``loop`` (default
+    :meth:`RealisticLoop.paper`), with ``controller`` by name or a ready real-time stepper and
+    ``adaptation`` the gains of ``dsc-adaptive``; ``options`` as for :func:`run`."""
+    from fjrobots.simulation.loop import RealisticLoop
+
+    loop = RealisticLoop() if loop is None else loop
+    if not isinstance(loop, RealisticLoop):
+        raise InvalidParameterError("loop must be a fjrobots.RealisticLoop.")
+    by_name = isinstance(controller, str)
+    changes = {"controller": controller} if by_name else {}
+    if adaptation is not None:
+        changes["adaptation"] = adaptation
+    return run(scenario.replace(loop=loop.replace(**changes)),
+               controller=None if by_name else controller, **options)  # fmt: skip
