@@ -244,7 +244,7 @@ def test_a_divergence_under_a_binding_rate_limit_says_so():
     R, loop = 200.0, RealisticLoop(torque_limit=100.0, torque_rate_limit=200.0)
     with pytest.raises(fj.SimulationDivergedError, match=r"rate limit \(200 N m/s"):
         simulate_sampled(sc, loop, controller="dsc-aw")
-    r = simulate_sampled(sc, loop, controller="dsc-aw", throw=False)
+    r = simulate_sampled(sc, loop, controller="dsc-aw", throw=False, force=True)
     assert r.status == "diverged" and "--soft-start" in r.message
     ask = np.abs(r.u_command[1:] - r.u[:-1])  # command at sample k + 1 against the held u
     at_rate = ask > R * loop.dt * (1 + 1e-12)

@@ -292,7 +292,7 @@ def test_check_refuses_a_diverging_design_and_names_the_joint():
     grow = c.slowest.eigenvalue.real
     assert grow > 0
     # Independent: the simulation's error on joint 7 grows, at about the predicted rate.
-    r = fj.simulate(sc, throw=False)
+    r = fj.simulate(sc, throw=False, force=True)
     e = np.abs(r.q[:, 6] - r.q_d[:, 6])
     rate = np.log(e[r.t > 2.5].max() / e[(r.t > 1.0) & (r.t < 1.5)].max()) / 1.5
     assert 0.3 * grow < rate < 3.0 * grow, (rate, grow)

@@ -14,6 +14,7 @@ import pinocchio as pin
 import pytest
 import urdf_snippets as U
 
+import fjrobots as fj
 from fjrobots import InvalidParameterError, ModelLoadError, paper_robot
 from fjrobots.model import paper_urdf_path
 from fjrobots.model.analytic import ThreeLinkArmModel
@@ -551,3 +552,26 @@ def test_a_joint_whose_whole_subtree_is_massless_is_still_refused(tmp_path):
     with pytest.raises(ModelLoadError, match=r"link 'shank', moved by joint 'knee', has no "
                        r"<inertial>.*nothing beyond it has mass"):  # fmt: skip
         load_rigid_model(U.write(tmp_path, text))
+
+
+def test_an_impossible_inertia_is_refused_on_every_load_path(tmp_path):
+    """The triangle inequality of principal moments holds for a URDF path and a pin.Model of
+    the same arm alike: one rule, one message naming the body."""
+    text = paper_urdf_path().read_text()
+    model = pin.buildModelFromUrdf(str(paper_urdf_path()))
+    assert fj.load_robot(model).n == 3  # the good arm loads either way
+    model.inertias[2] = pin.Inertia(1.0, np.zeros(3), np.diag([0.1, 0.1, 0.5]))
+    with pytest.raises(fj.ModelLoadError, match="joint2.*triangle inequality"):
+        fj.load_robot(model)
+    import re
+
+    bad = re.sub(r'(<link name="link2">.*?<inertia )[^/]*/>',
+                 r'\1ixx="0.1" iyy="0.1" izz="0.5" ixy="0" ixz="0" iyz="0"/>', text, count=1,
+                 flags=re.S)  # fmt: skip
+    assert bad != text
+    path = tmp_path / "bad.urdf"
+    path.write_text(bad)
+    with pytest.raises(fj.ModelLoadError, match="link2.*triangle inequality"):
+        fj.load_robot(str(path))
+    with pytest.raises(fj.ModelLoadError, match="joint2.*triangle inequality"):
+        fj.load_robot(pin.buildModelFromUrdf(str(path)))

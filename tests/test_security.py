@@ -312,7 +312,7 @@ def _no_work(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("the work started before the output was checked")
 
-    for module, name in (("fjrobots.simulation.ideal", "simulate"),
+    for module, name in (("fjrobots.simulation.ideal", "simulate_ideal"),
                          ("fjrobots.cli.gains", "load_robot"),
                          ("fjrobots.studies.compare_controllers", "compare_controllers"),
                          ("fjrobots.studies.sweep", "run_one")):  # fmt: skip

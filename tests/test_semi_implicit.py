@@ -173,7 +173,7 @@ def test_friction_faster_than_the_rate_euler_diverges_semi_implicit_tracks(tmp_p
     semi = check_design(sc, rate=1.0 / H, points=2)
     assert semi.passed, semi.reason()
     bad = fj.simulate_sampled(sc, fj.RealisticLoop(rate=1.0 / H, discretisation="euler"),
-                              throw=False)  # fmt: skip
+                              throw=False, force=True)  # fmt: skip
     assert not bad.success and "diverged" in bad.message
     good = fj.simulate_sampled(sc, fj.RealisticLoop(rate=1.0 / H))
     assert good.success and good.t[-1] == pytest.approx(2.0)

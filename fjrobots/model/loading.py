@@ -41,7 +41,13 @@ from fjrobots.exceptions import InvalidParameterError, ModelLoadError
 from fjrobots.model.actuators import default_flexible_joint_parameters
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioModel
-from fjrobots.model.urdf import check_inertia, check_urdf_tree, parse_xml, quiet_stderr
+from fjrobots.model.urdf import (
+    check_inertia,
+    check_moments,
+    check_urdf_tree,
+    parse_xml,
+    quiet_stderr,
+)
 
 __all__ = [
     "UNBOUNDED_LIMIT",
@@ -797,6 +803,11 @@ def _from_pinocchio(source, visual_model, lock, root, tip) -> PinocchioModel:
         else:
             model = pin.buildReducedModel(model, ids, q_ref)
     _check_pinocchio_chain(model, label)
+    for j in range(1, model.njoints):  # the rule the URDF path applies to its links
+        body = model.inertias[j]
+        if body.mass > 0:
+            check_moments(np.linalg.eigvalsh(body.inertia), f"{label}: the body moved by "
+                          f"joint {model.names[j]!r}")  # fmt: skip
     _check_mass_matrix(model, label)
     return PinocchioModel(model, source=label, notes=tuple(notes), spec=None,
                           visual_model=visual_model)  # fmt: skip

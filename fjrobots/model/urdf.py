@@ -31,6 +31,7 @@ __all__ = [
     "MAX_LIMIT",
     "MAX_MAGNITUDE",
     "check_inertia",
+    "check_moments",
     "check_urdf_tree",
     "check_urdf_values",
     "paper_urdf_path",
@@ -292,11 +293,16 @@ def check_inertia(link: ET.Element, source: str, *, shipped: bool = False) -> No
     triangle-inequality error into a warning; an indefinite matrix is refused all the same.
     """
     p = principal_moments(link)
-    if p is None:
-        return
+    if p is not None:
+        check_moments(p, f"{source}: link {link.get('name')!r}", shipped=shipped)
+
+
+def check_moments(p: np.ndarray, what: str, *, shipped: bool = False) -> None:
+    """:func:`check_inertia`'s rule on principal moments ``p`` [kg m^2] (ascending, (3,)) of
+    the body ``what`` names: the same rule whether the robot came from a URDF or from a
+    ``pin.Model``."""
     tol = 1e-6 * max(float(np.abs(p).max()), 0.0) + 1e-12
     moments = ", ".join(f"{x:.3g}" for x in p)
-    what = f"{source}: link {link.get('name')!r}"
     if p[0] < -tol:
         raise ModelLoadError(
             f"{what} has an indefinite inertia matrix (principal moments {moments} kg m^2, one "

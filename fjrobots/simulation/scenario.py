@@ -189,8 +189,11 @@ class Scenario:
 
     Attributes:
         robot: The plant, integrated as the truth.
-        gains: Observer and controller gains, or a :class:`GainRule` (default): designed for
-            the robot, the reference and the loop when the run starts.
+        gains: Observer and controller gains, or a :class:`GainRule` (default): gains
+            designed for the nominal model, the reference and the loop's rate. After
+            construction ``gains`` always holds concrete :class:`Gains`; the rule is kept in
+            :attr:`rule`, and a scenario made from this one with another loop, reference or
+            robot (:meth:`replace`) is designed again for them.
         reference: q_d(t); its ``n`` must equal the robot's.
         initial: Initial state and observer start.
         t_final: Horizon [s], > 0.
@@ -210,6 +213,8 @@ class Scenario:
     reference: Reference
     initial: InitialState
     gains: Gains | GainRule = field(default_factory=GainRule)
+    rule: GainRule | None = None
+    designed_for: tuple = field(default=(), repr=False, compare=False)
     t_final: float = 10.0
     model: FlexibleJointRobot | None = None
     integrator: IntegratorOptions = field(default_factory=IntegratorOptions)
@@ -239,10 +244,6 @@ class Scenario:
                 f"The nominal model has {self.model.n} joints but the plant has {n}."
             )
         self.initial.resolve(n)  # validate now, not mid-run
-        if isinstance(self.gains, Gains):
-            self.gains.check_joints(n, self.robot.joint_names)
-        elif not isinstance(self.gains, GainRule):
-            raise ScenarioError("gains must be a fjrobots Gains or a GainRule.")
         if self.loop is not None:
             from fjrobots.simulation.loop import RealisticLoop
 
@@ -251,6 +252,24 @@ class Scenario:
                     "loop must be None (the ideal loop) or a fjrobots RealisticLoop."
                 )
             self.loop.periods(self.t_final)  # the rate must divide the horizon
+        self._design()
+
+    def _design(self) -> None:
+        """Concrete gains: a :class:`GainRule` designed (again, where the nominal model, the
+        reference or the rate changed since) for this scenario."""
+        if isinstance(self.gains, GainRule):
+            object.__setattr__(self, "rule", self.gains)
+        elif not isinstance(self.gains, Gains):
+            raise ScenarioError("gains must be a fjrobots Gains or a GainRule.")
+        key = (self.nominal, self.reference, self.rate)
+        done = self.designed_for
+        if self.rule is not None and not (
+            isinstance(self.gains, Gains) and len(done) == 3 and done[0] is key[0]
+            and done[1] is key[1] and done[2] == key[2]
+        ):  # fmt: skip
+            object.__setattr__(self, "gains", self.rule.design(*key))
+            object.__setattr__(self, "designed_for", key)
+        self.gains.check_joints(self.robot.n, self.robot.joint_names)
 
     @property
     def rate(self) -> float | None:
@@ -263,10 +282,9 @@ class Scenario:
         return "dsc" if self.loop is None else self.loop.controller
 
     def designed(self) -> Scenario:
-        """``self`` with concrete gains: a :class:`GainRule` designed for the loop's rate."""
-        if isinstance(self.gains, Gains):
-            return self
-        return self.replace(gains=self.gains.design(self.nominal, self.reference, self.rate))
+        """``self``: its gains are concrete from construction on (kept for the callers that
+        say what they need)."""
+        return self
 
     @property
     def nominal(self) -> FlexibleJointRobot:
@@ -274,6 +292,10 @@ class Scenario:
         return self.robot if self.model is None else self.model
 
     def replace(self, **changes) -> Scenario:
+        """A copy with ``changes``; gains given as :class:`Gains` replace the rule (they are
+        kept as given), a :class:`GainRule` replaces it."""
+        if "gains" in changes and "rule" not in changes:
+            changes["rule"] = None
         return dataclasses.replace(self, **changes)
 
     def output_times(self) -> np.ndarray:

@@ -292,11 +292,11 @@ def apply_parameters(scenario, params: Mapping[str, object]):
             "loop = ideal is the continuous-time loop: it takes no loop.* parameter "
             f"(given: {', '.join(sorted(lp))})."
         )
-    if g:
-        gains = scenario.gains
-        scenario = scenario.replace(gains=gains.replace(**g) if hasattr(gains, "k1")
-                                    else dataclasses.replace(gains, overrides={
-                                        **dict(gains.overrides), **g}))  # fmt: skip
+    if g:  # over the rule (designed for the run's loop), or over fixed gains
+        rule = scenario.rule
+        scenario = scenario.replace(gains=scenario.gains.replace(**g) if rule is None else
+                                    dataclasses.replace(rule, overrides={**dict(rule.overrides),
+                                                                         **g}))  # fmt: skip
     if rb:
         scenario = scenario.replace(robot=scenario.robot.replace(**rb))
     if "observer" in sc:
