@@ -8,6 +8,7 @@ callers that do not know this package. Messages name the bad value and say how t
 from __future__ import annotations
 
 __all__ = [
+    "CheckFailedError",
     "RunWarning",
     "FJRobotsError",
     "InvalidParameterError",
@@ -27,6 +28,10 @@ class FJRobotsError(Exception):
 
 class InvalidParameterError(FJRobotsError, ValueError):
     """A parameter has the wrong shape, sign or type (wrong length, non-positive stiffness...)."""
+
+
+class CheckFailedError(InvalidParameterError):
+    """The design fails the pre-run linearised check (``force`` runs it anyway)."""
 
 
 class ModelLoadError(FJRobotsError, ValueError):

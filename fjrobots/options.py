@@ -37,6 +37,7 @@ __all__ = [
     "from_flags",
     "from_table",
     "given_flags",
+    "markdown_table",
     "nested",
     "option",
     "parse_text",
@@ -210,6 +211,11 @@ def _float_text(name: str, opt: Option, t: str) -> float:
         raise InvalidParameterError(f"{name} is {t!r}; {_expected(opt)}.") from None
 
 
+def _shown(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value).lower() if isinstance(
+        value, bool) else str(value)
+
+
 def flag(name: str) -> str:
     """The command-line flag of option ``name``."""
     return "--" + name.replace("_", "-")
@@ -221,7 +227,7 @@ def add_flags(parser: argparse.ArgumentParser | Any, cls: type, skip: Sequence[s
     for name, opt, default in declared(cls):
         if name in skip:
             continue
-        shown = "off" if default is None else default
+        shown = "off" if default is None else _shown(default)
         unit = f" [{opt.unit}]" if opt.unit else ""
         choices = opt.allowed() if opt.kind == "str" else ()
         extra = f"; one of {', '.join(choices)}" if choices else ""
@@ -282,3 +288,23 @@ def as_record(obj) -> dict[str, Any]:
         elif "option" in f.metadata:
             out[f.name] = list(value) if isinstance(value, tuple) else value
     return out
+
+
+def markdown_table(cls: type) -> str:
+    """The declared options of ``cls`` as a Markdown table: flag, scenario-file key, meaning
+    with its unit and bounds, default (``docs/sampled_loop.md`` holds this table)."""
+    rows = ["| flag | file key | meaning | default |", "|---|---|---|---|"]
+    for name, opt, default in declared(cls):
+        unit = f" [{opt.unit}]" if opt.unit else ""
+        bounds = opt.describe_bounds()
+        extra = []
+        if bounds:
+            extra.append(bounds)
+        if opt.kind == "str" and opt.allowed():
+            extra.append("one of " + ", ".join(f"`{c}`" for c in opt.allowed()))
+        if opt.words:
+            extra.append("or " + ", ".join(f"`{w}`" for w in opt.words))
+        shown = "off" if default is None else f"`{_shown(default)}`"
+        what = opt.help.replace("|", "\\|") + unit + (f"; {'; '.join(extra)}" if extra else "")
+        rows.append(f"| `{flag(name)}` | `{name}` | {what} | {shown} |")
+    return "\n".join(rows)

@@ -332,7 +332,7 @@ def test_cli_adaptation_flags_reach_the_controller(tmp_path, gamma_km):
 
     out = tmp_path / "run"
     code = main(["simulate", str(paper_urdf_path()), "--controller", "dsc-adaptive",
-                 "--t-final", "0.05", "--km-scale", "0.8", "--gamma-km", gamma_km,
+                 "--t-final", "0.05", "--Km-scale", "0.8", "--gamma-km", gamma_km,
                  "--adapt-start", "0", "--out", str(out), "--quiet", "--no-html",
                  "--no-figures"])  # fmt: skip
     assert code == 0

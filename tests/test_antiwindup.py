@@ -177,11 +177,11 @@ def test_bad_limits_one_clear_message_each(paper_short):
     with pytest.raises(InvalidParameterError, match="'semi-implicit' or 'euler', not 'rk4'"):
         AntiWindupDSC(paper_short.nominal, paper_short.gains, paper_short.reference,
                       discretisation="rk4")  # fmt: skip
-    with pytest.raises(InvalidParameterError, match="finite number > 0"):
+    with pytest.raises(InvalidParameterError, match="torque_limit is 0.0; .* > 0 .N m"):
         RealisticLoop(torque_limit=0.0)
-    with pytest.raises(InvalidParameterError, match="rate limit must be a finite number > 0"):
+    with pytest.raises(InvalidParameterError, match="torque_rate_limit is 0.0; .* > 0 .N m/s"):
         RealisticLoop(torque_rate_limit=0.0)
-    with pytest.raises(InvalidParameterError, match="rate limit must be a finite number > 0"):
+    with pytest.raises(InvalidParameterError, match="torque_rate_limit is -5.0; .* > 0"):
         RealisticLoop(torque_rate_limit=-5.0)
     with pytest.raises(InvalidParameterError, match="gravity needs at the start pose"):
         simulate_sampled(paper_short, RealisticLoop(torque_limit=5.0), controller="dsc-aw")

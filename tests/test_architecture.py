@@ -162,11 +162,11 @@ def test_the_checks_find_planted_violations(tmp_path):
     )
 
 
-def test_the_readme_layout_names_every_module():
-    """README's Layout table lists, for each folder, exactly the modules in it."""
+def test_the_layout_page_names_every_module():
+    """docs/layout.md's Layout table lists, for each folder, exactly the modules in it."""
     import re
 
-    text = (PKG.parent / "README.md").read_text()
+    text = (PKG.parent / "docs" / "layout.md").read_text()
     section = text[text.index("## Layout"):]
     rows = dict(re.findall(r"^\| `(\w+)/` \| ([^|]+) \|", section, flags=re.M))
     folders = sorted(p.name for p in PKG.iterdir() if (p / "__init__.py").is_file())
@@ -176,5 +176,15 @@ def test_the_readme_layout_names_every_module():
             continue  # "one module per subcommand"
         listed = set(re.findall(r"`(\w+)`", rows[folder]))
         actual = {p.stem for p in (PKG / folder).glob("*.py") if p.stem != "__init__"}
-        assert listed == actual, (f"{folder}/: README lists {sorted(listed)}, "
+        assert listed == actual, (f"{folder}/: docs/layout.md lists {sorted(listed)}, "
                                   f"tree has {sorted(actual)}")
+
+
+def test_the_loop_options_table_is_the_declarations():
+    """docs/sampled_loop.md's options table is generated from RealisticLoop's declarations."""
+    from fjrobots.options import markdown_table
+    from fjrobots.simulation.loop import RealisticLoop
+
+    text = (PKG.parent / "docs" / "sampled_loop.md").read_text()
+    table = text.split("<!-- loop-options -->\n")[1].split("\n<!-- /loop-options -->")[0]
+    assert table == markdown_table(RealisticLoop)

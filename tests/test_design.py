@@ -362,7 +362,8 @@ def test_cli_simulate_designs_the_gains_for_the_control_rate(tmp_path, capsys):
     toml = tmp_path / "s.toml"
     toml.write_text(f'[robot]\nsource = "{urdf}"\n[gains]\nk1 = 12.0\n[loop]\nrate = 500\n')
     sf = load_scenario_file(toml)
-    assert sf.scenario.gains == at500.replace(k1=12.0) and sf.gains_overrides == {"k1": 12.0}
+    assert sf.scenario.gains == at500.replace(k1=12.0)
+    assert sf.scenario.rule == fj.GainRule(overrides={"k1": 12.0})
     assert main(["simulate", str(toml), *quick, "--out", str(tmp_path / "b")]) == 0
     # a file without [loop] designs for the ideal loop; --rate 500 redesigns under its k1
     toml.write_text(f'[robot]\nsource = "{urdf}"\n[gains]\nk1 = 12.0\n')
@@ -459,4 +460,5 @@ def test_tune_searches_the_friction_gain_from_off(tmp_path):
     assert main(["tune", str(SCARA), "--rate", "1000", "--t-final", "0.2", "--iterations",
                  "1", "--workers", "1", "--torque-limit", "none", "--out", str(out)]) == 0
     sf = fj.simulation.load_scenario_file(out)
-    assert sf.loop is not None and sf.loop.rate == 1000.0 and sf.gains_overrides is None
+    assert sf.scenario.loop is not None and sf.scenario.loop.rate == 1000.0
+    assert sf.scenario.rule is None  # all thirteen gains, as tuned

@@ -275,7 +275,8 @@ def test_sweep_and_compare_controllers_report_a_diverged_run_as_a_result(tmp_pat
     import csv
 
     rows = list(csv.DictReader(out.open()))
-    assert sorted(r["status"] for r in rows) == ["diverged", "success"]
+    # the other run is bounded, but judged on [0.1, 0.3] s, inside the paper's transient
+    assert sorted(r["status"] for r in rows) == ["diverged", "inaccurate"]
     import fjrobots.simulation.scenario as sc
 
     real = sc.Gains.paper

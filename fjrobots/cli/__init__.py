@@ -151,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="fjrobots",
         description="Output-feedback dynamic surface control of flexible-joint robots.",
+        allow_abbrev=False,
     )
     parser.add_argument("--version", action="version", version=f"fjrobots {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -160,6 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
         import_module(name).register(sub)
     for p in sub.choices.values():  # once here, for every subcommand
         add_common_options(p)
+        p.allow_abbrev = False  # --rat is not --rate
     return parser
 
 

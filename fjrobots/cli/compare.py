@@ -70,9 +70,9 @@ def _controller_names(arg: str | None, *, adaptive: bool) -> tuple[str, ...]:
     plus dsc-adaptive when its adaptation flags are given; ``all``: every one)."""
     from fjrobots.simulation.controllers import CONTROLLERS, controller_info
 
-    if arg is None:
-        return tuple(c for c in CONTROLLERS if not controller_info(c).slow
-                     or (adaptive and c == "dsc-adaptive"))  # fmt: skip
+    if arg is None:  # the quick ones, then dsc-adaptive if its flags are given
+        quick = tuple(c for c in CONTROLLERS if not controller_info(c).slow)
+        return quick + (("dsc-adaptive",) if adaptive else ())
     if arg.strip() == "all":
         return tuple(CONTROLLERS)
     return tuple(c for c in arg.replace(" ", "").split(",") if c)
@@ -91,8 +91,10 @@ def run(args: argparse.Namespace) -> int:
     opts = run_options(args)
     metric_windows(args.t_final, opts["settle"])  # a bad --settle fails before the runs
     loop = loop_from_args(args, sc.loop)
+    from fjrobots.cli.paper import say_warning
+
     results, metrics = compare_controllers(sc, loop, names, progress=progress_wanted(args),
-                                           **opts)  # fmt: skip
+                                           report=say_warning, **opts)  # fmt: skip
     title = (f"{args.scenario}: {loop.rate:g} Hz, noise {loop.noise_q:g}/{loop.noise_qm:g} rad, "
              f"limit {loop.torque_limit}, payload {loop.mismatch.payload:g} kg")  # fmt: skip
     from fjrobots.options import as_record

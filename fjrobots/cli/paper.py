@@ -10,6 +10,7 @@ from pathlib import Path
 from fjrobots.cli import figure_pool, floats, phase, progress_wanted, step_bar, write_json
 
 __all__ = ["finish_run", "format_metrics_table", "format_task_space", "register", "run_options",
+           "say_warning",
            "write_outputs"]
 
 
@@ -84,6 +85,11 @@ def _default_accuracy() -> float:
     return DEFAULT_ACCURACY
 
 
+def say_warning(line: str) -> None:
+    """A run's warning, one line on stderr."""
+    print(f"fjrobots: warning: {line}", file=sys.stderr)
+
+
 def run_options(args: argparse.Namespace, given: dict | None = None) -> dict:
     """The keyword arguments of :func:`fjrobots.run` from the flags, over ``given`` (a
     scenario file's ``[check]`` table)."""
@@ -134,7 +140,8 @@ def run(args: argparse.Namespace) -> int:
         from fjrobots.simulation.runner import run as run_scenario
 
         with phase(args, "simulation"):
-            result = run_scenario(scenario, progress=progress_wanted(args), throw=False, **opts)
+            result = run_scenario(scenario, progress=progress_wanted(args), throw=False,
+                                  report=say_warning, **opts)  # fmt: skip
         return finish_run(result, Path(args.out), figures=not args.no_figures,
                           html=not args.no_html, quiet=args.quiet, settle=opts["settle"],
                           args=args, pool=pool)  # fmt: skip

@@ -66,7 +66,7 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from fjrobots._io import check_output_dir
-    from fjrobots.cli.paper import finish_run, run_options
+    from fjrobots.cli.paper import finish_run, run_options, say_warning
     from fjrobots.simulation.metrics import metric_windows
     from fjrobots.simulation.runner import run as run_scenario
 
@@ -87,7 +87,8 @@ def run(args: argparse.Namespace) -> int:
         if pool is not None:  # it builds the figures' frames while this runs
             pool.prepare(scenario.robot)
         with phase(args, "simulation"):
-            result = run_scenario(scenario, progress=progress_wanted(args), throw=False, **opts)
+            result = run_scenario(scenario, progress=progress_wanted(args), throw=False,
+                                  report=say_warning, **opts)  # fmt: skip
         return finish_run(result, out, figures=figures, html=html, quiet=args.quiet,
                           settle=opts["settle"], args=args,
                           package_dirs=dict(args.package_dir), pool=pool)  # fmt: skip

@@ -45,7 +45,7 @@ from scipy.linalg import eig, expm
 
 from fjrobots._validation import positive_scalar
 from fjrobots.control.realtime import implicit_friction
-from fjrobots.exceptions import InvalidParameterError
+from fjrobots.exceptions import CheckFailedError, InvalidParameterError
 from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
 from fjrobots.simulation.scenario import Scenario
 
@@ -546,6 +546,6 @@ def require_passing(scenario: Scenario, *, rate: float | None = None,
                          max_error=max_error,
                          predict=max_error is not None if predict is None else predict)  # fmt: skip
     if not check.passed:
-        raise InvalidParameterError(f"the gains fail the pre-run check: {check.reason()}. "
+        raise CheckFailedError(f"the gains fail the pre-run check: {check.reason()}. "
                                     "Run anyway with --force.")  # fmt: skip
     return check

@@ -93,7 +93,7 @@ class RealisticLoop:
                 raise InvalidParameterError("adaptation must be a fjrobots AdaptationGains.")
             if self.controller != "dsc-adaptive":
                 raise InvalidParameterError(
-                    f"adaptation gains apply to the controller dsc-adaptive, not to "
+                    f"adaptation gains apply to dsc-adaptive only, not to "
                     f"{self.controller!r}; choose dsc-adaptive or drop them."
                 )
 

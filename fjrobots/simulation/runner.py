@@ -15,8 +15,8 @@ Every door (the command line's ``paper``, ``simulate``, ``compare-controllers``,
 5. **The verdict** (:mod:`fjrobots.simulation.verdict`): ``success``, ``inaccurate``,
    ``diverged`` or ``failed``, with the message saying why.
 
-Warnings are issued as :class:`~fjrobots.exceptions.RunWarning` (one line each, as they
-happen) and kept in ``result.warnings``.
+Warnings are issued as :class:`~fjrobots.exceptions.RunWarning` (or handed to ``report``), one
+line each, as they happen, and kept in ``result.warnings``.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from collections.abc import Callable
 import numpy as np
 
 from fjrobots.exceptions import (
+    CheckFailedError,
     InvalidParameterError,
     RunWarning,
     SimulationDivergedError,
@@ -56,6 +57,7 @@ def run(
     settle: float = DEFAULT_SETTLE,
     throw: bool = True,
     fast: bool = True,
+    report: Callable[[str], None] | None = None,
 ) -> SimulationResult:
     """Run ``scenario`` from t = 0 to ``scenario.t_final`` in its loop (module doc).
 
@@ -75,9 +77,12 @@ def run(
             status.
         fast: The ideal loop's fused fast path where the models allow it (False: the plain
             reference loop; the same right-hand side).
+        report: Called with each warning line as it happens, instead of issuing it as a
+            :class:`~fjrobots.exceptions.RunWarning` (the command line prints them).
 
     Raises:
-        InvalidParameterError: bad options, or a design that fails the pre-run check.
+        InvalidParameterError: bad options; :class:`~fjrobots.exceptions.CheckFailedError`,
+            a design that fails the pre-run check (unless ``force``).
         SimulationDivergedError, SimulationError: with ``throw``, a run that diverged/failed.
     """
     metric_windows(scenario.t_final, settle)  # a bad settle fails before the run
@@ -89,7 +94,10 @@ def run(
 
     def warn(line: str) -> None:
         said.append(line)
-        warnings.warn(line, RunWarning, stacklevel=3)
+        if report is not None:
+            report(line)
+        else:
+            warnings.warn(line, RunWarning, stacklevel=3)
 
     designed = scenario.designed()
     check = pre_run_check(designed, force=force, max_error=max_error, warn=warn,
@@ -144,7 +152,7 @@ def pre_run_check(scenario: Scenario, *, force: bool = False, max_error: float |
         check = require_passing(scenario, rate=scenario.rate, max_error=max_error, predict=True,
                                 discretisation="semi-implicit" if loop is None
                                 else loop.discretisation)  # fmt: skip
-    except InvalidParameterError as e:
+    except CheckFailedError as e:
         if not force:
             raise
         warn(f"{e} (running anyway: forced)")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fjrobots.exceptions import InvalidParameterError
+from fjrobots.exceptions import CheckFailedError, InvalidParameterError
 from fjrobots.simulation.controllers import CONTROLLERS, controller_info
 from fjrobots.simulation.loop import RealisticLoop
 from fjrobots.simulation.metrics import summary_metrics
@@ -39,19 +39,24 @@ def compare_controllers(
             f"({', '.join(names)}); add it or drop the gains."
         )
     results, metrics = {}, {}
+    report = options.pop("report", None)
     for c in names:
         each = loop.replace(controller=c, adaptation=loop.adaptation if c == "dsc-adaptive"
                             else None)  # fmt: skip
         try:
             r = run(scenario.replace(loop=each), throw=False, progress=progress, settle=settle,
-                    **options)  # fmt: skip
-        except InvalidParameterError as e:  # refused by its pre-run check
+                    report=None if report is None else _named(report, c), **options)  # fmt: skip
+        except CheckFailedError as e:  # refused by its pre-run check
             metrics[c] = {"status": "refused", "message": str(e), "success": False}
             continue
         results[c] = r
         metrics[c] = summary_metrics(r, settle=settle)
         metrics[c].update(message=r.message, t_end=float(r.t[-1]), warnings=list(r.warnings))
     return results, metrics
+
+
+def _named(report, name: str):
+    return lambda line: report(f"{name}: {line}")
 
 
 def format_comparison_table(metrics: dict[str, dict], *, markdown: bool = False,
@@ -62,7 +67,7 @@ def format_comparison_table(metrics: dict[str, dict], *, markdown: bool = False,
     other numbers up to where it stopped; a refused one only its status."""
     head = ("controller", "status", f"RMS err >{settle:g}s", f"max err >{settle:g}s",
             "max err all", "peak |u| [N m]", "RMS u [N m]", "saturated [s]", "note")  # fmt: skip
-    rows = [(name, m["status"], *_numbers(m), _note(m)) for name, m in metrics.items()]
+    rows = [(name, _status(m), *_numbers(m), _note(m)) for name, m in metrics.items()]
     if markdown:
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(r) + " |" for r in rows]
@@ -73,10 +78,14 @@ def format_comparison_table(metrics: dict[str, dict], *, markdown: bool = False,
     return "\n".join([fmt(head), *(fmt(r) for r in rows)])
 
 
+def _status(m: dict) -> str:
+    return m.get("status") or ("success" if m.get("success") else "diverged")
+
+
 def _numbers(m: dict) -> tuple[str, ...]:
-    if m["status"] == "refused":
+    if _status(m) == "refused":
         return ("-",) * 6
-    steady = m["status"] in ("success", "inaccurate")
+    steady = _status(m) in ("success", "inaccurate")
     rms, mx = ((f"{m['rms_tracking_error']:.3e}", f"{m['max_abs_tracking_error']:.3e}")
                if steady else ("-", "-"))  # fmt: skip
     return (rms, mx, f"{m['max_abs_tracking_error_all']:.3e}", f"{m['peak_abs_torque']:.3e}",
@@ -84,8 +93,8 @@ def _numbers(m: dict) -> tuple[str, ...]:
 
 
 def _note(m: dict) -> str:
-    if m["status"] == "refused":
+    if _status(m) == "refused":
         return "refused by the pre-run check (--force runs it)"
-    if m["status"] in ("diverged", "failed"):
-        return f"{m['status']} at {m['t_end']:.3g} s"
+    if _status(m) in ("diverged", "failed"):
+        return f"{_status(m)} at {m['t_end']:.3g} s"
     return ""

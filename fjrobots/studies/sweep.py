@@ -63,7 +63,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fjrobots.exceptions import FJRobotsError, InvalidParameterError
+from fjrobots.exceptions import CheckFailedError, FJRobotsError, InvalidParameterError
 
 __all__ = [
     "METRIC_COLUMNS",
@@ -335,6 +335,8 @@ def run_one(spec_scenario, t_final: float, settle: float, params: dict,
         row["rms_tracking_error_joint"] = ";".join(
             f"{x:.6g}" for x in (m["rms_tracking_error_joint"] or []))
         row["message"] = " | ".join((res.message, *res.warnings))
+    except CheckFailedError as e:
+        row.update(success=False, status="refused", message=str(e))
     except FJRobotsError as e:
         row.update(success=False, status="error", message=f"error: {e}")
     row["wall_time"] = time.perf_counter() - t0
