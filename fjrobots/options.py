@@ -106,11 +106,12 @@ def validate(obj) -> None:
         opt = f.metadata.get("option")
         if opt is not None:
             object.__setattr__(obj, f.name, _coerce(f.name, opt, getattr(obj, f.name)))
-        elif "options" in f.metadata and not isinstance(getattr(obj, f.name), f.metadata["options"]):
-            raise InvalidParameterError(
-                f"{f.name} must be a {f.metadata['options'].__name__}, got "
-                f"{type(getattr(obj, f.name)).__name__}."
-            )
+        elif "options" in f.metadata:
+            kind, value = f.metadata["options"], getattr(obj, f.name)
+            if not isinstance(value, kind):
+                raise InvalidParameterError(
+                    f"{f.name} must be a {kind.__name__}, got {type(value).__name__}."
+                )
 
 
 def _coerce(name: str, opt: Option, value: Any) -> Any:
@@ -243,8 +244,9 @@ def given_flags(args: argparse.Namespace, cls: type) -> list[str]:
 
 def from_flags(args: argparse.Namespace, base):
     """``base`` (an options dataclass instance) with the flags given laid over it."""
-    changes = {n: parse_text(flag(n), o, getattr(args, f"opt_{n}"))
-               for n, o, _ in declared(type(base)) if getattr(args, f"opt_{n}", None) is not None}  # fmt: skip
+    given = {n: (o, getattr(args, f"opt_{n}", None)) for n, o, _ in declared(type(base))}
+    changes = {n: parse_text(flag(n), o, text) for n, (o, text) in given.items()
+               if text is not None}  # fmt: skip
     return replace_flat(base, changes)
 
 

@@ -121,7 +121,7 @@ def test_cli_compare_controllers_default_leaves_out_only_the_slow_adaptive_one(t
         (["nosuch"], "'nosuch' is neither a URDF file nor an example-robot-data robot"),
         (["--t-final", "0.0105", "--rate", "1000"], "not a whole number"),
         (["--noise-q", "-1"], "--noise-q is -1.0; it must be a number >= 0"),
-        (["--torque-limit", "0"], "--torque-limit is 0.0; it must be a number or one per joint > 0"),
+        (["--torque-limit", "0"], "--torque-limit is 0.0; it must be a number or one per joint"),
         (["--torque-limit", "lots"], "--torque-limit"),
     ],
 )

@@ -20,7 +20,8 @@ def register(sub) -> None:
         "redone. Parameters: gains.FIELD (gains.tau = tau2 = tau3 = tau4), loop.OPTION "
         "(the sampled loop's options by the names of their flags: loop.rate, loop.controller, "
         "loop.payload...; loop.noise = both noise std), loop (sampled or ideal), "
-        "robot.J|B|Km|F, scenario.t_final, scenario.observer. Values: 1,2,3 or LO:HI:N or LO:HI:Nlog; with --random "
+        "robot.J|B|Km|F, scenario.t_final, scenario.observer. Values: 1,2,3 or LO:HI:N or "
+        "LO:HI:Nlog; with --random "
         "also LO:HI or LO:HI:log.",
     )
     p.add_argument("scenario", nargs="?", default="paper", help="scenario (default paper)")

@@ -10,7 +10,6 @@ are smaller; radii shrink with the square root of the mass ratio.
 from __future__ import annotations
 
 import os
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +33,7 @@ def serial_chain_urdf(
     damping: float = 0.0,
     name: str | None = None,
 ) -> str:
-    """URDF text of an n-link serial chain with revolute joints.
+    """URDF text of an n-link serial chain with revolute joints (written by yourdfpy).
 
     Args:
         n_links: Number of links = number of revolute joints, >= 1.
@@ -48,6 +47,8 @@ def serial_chain_urdf(
         damping: ``<dynamics damping>`` [N m s/rad] of every joint.
         name: Robot name (default ``chain<n_links>``).
     """
+    import yourdfpy as ud
+
     if int(n_links) != n_links or n_links < 1:
         raise InvalidParameterError(f"n_links is {n_links!r}; it must be an integer >= 1.")
     for label, x in (("link_length", link_length), ("base_mass", base_mass),
@@ -55,46 +56,45 @@ def serial_chain_urdf(
                      ("joint_range", joint_range)):  # fmt: skip
         if not (np.isfinite(x) and x > 0):
             raise InvalidParameterError(f"{label} is {x!r}; it must be a finite number > 0.")
-    n = int(n_links)
-    ratio = (tip_mass / base_mass) ** (1.0 / max(n - 1, 1))
-    masses = base_mass * ratio ** np.arange(n)
+    n, L = int(n_links), float(link_length)
+    masses = base_mass * ((tip_mass / base_mass) ** (1.0 / max(n - 1, 1))) ** np.arange(n)
     radii = base_radius * np.sqrt(masses / base_mass)
     beyond = np.cumsum(masses[::-1])[::-1]  # mass carried by each joint
-
-    robot = ET.Element("robot", name=name or f"chain{n}")
-    ET.SubElement(robot, "link", name="base_link")
-    parent = "base_link"
+    links, joints = [ud.Link(name="base_link")], []
     for i in range(n):
-        link = f"link{i + 1}"
-        j = ET.SubElement(robot, "joint", name=f"joint{i + 1}", type="revolute")
-        ET.SubElement(j, "parent", link=parent)
-        ET.SubElement(j, "child", link=link)
-        z = 0.0 if i == 0 else link_length
-        ET.SubElement(j, "origin", xyz=f"0 0 {z:.17g}", rpy="0 0 0")
-        ET.SubElement(j, "axis", xyz="0 0 1" if i % 2 == 0 else "0 1 0")
-        ET.SubElement(
-            j, "limit", lower=f"{-joint_range:.17g}", upper=f"{joint_range:.17g}",
-            effort=f"{effort * beyond[i] / beyond[0]:.6g}", velocity=f"{velocity:.6g}",
-        )  # fmt: skip
-        ET.SubElement(j, "dynamics", damping=f"{damping:.6g}", friction="0")
-        m, r, L = masses[i], radii[i], link_length
-        ixx = m * (3 * r**2 + L**2) / 12
-        izz = m * r**2 / 2
-        lk = ET.SubElement(robot, "link", name=link)
-        inertial = ET.SubElement(lk, "inertial")
-        ET.SubElement(inertial, "origin", xyz=f"0 0 {L / 2:.17g}", rpy="0 0 0")
-        ET.SubElement(inertial, "mass", value=f"{m:.17g}")
-        ET.SubElement(
-            inertial, "inertia", ixx=f"{ixx:.17g}", ixy="0", ixz="0", iyy=f"{ixx:.17g}",
-            iyz="0", izz=f"{izz:.17g}",
-        )  # fmt: skip
-        visual = ET.SubElement(lk, "visual")
-        ET.SubElement(visual, "origin", xyz=f"0 0 {L / 2:.17g}", rpy="0 0 0")
-        geom = ET.SubElement(visual, "geometry")
-        ET.SubElement(geom, "cylinder", radius=f"{r:.6g}", length=f"{L:.17g}")
-        parent = link
-    ET.indent(robot)
-    return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
+        parent = links[-1].name
+        links.append(_cylinder_link(ud, f"link{i + 1}", float(masses[i]), float(radii[i]), L))
+        joints.append(ud.Joint(
+            name=f"joint{i + 1}", type="revolute", parent=parent, child=f"link{i + 1}",
+            origin=_translation(0.0 if i == 0 else L), axis=np.array([0.0, 0, 1] if i % 2 == 0
+                                                                     else [0.0, 1, 0]),
+            limit=ud.Limit(effort=float(effort * beyond[i] / beyond[0]), velocity=velocity,
+                           lower=-joint_range, upper=joint_range),
+            dynamics=ud.Dynamics(damping=damping, friction=0.0)))  # fmt: skip
+    robot = ud.Robot(name=name or f"chain{n}", links=links, joints=joints)
+    from lxml import etree
+
+    tree = ud.URDF(robot=robot, build_scene_graph=False, load_meshes=False).write_xml()
+    return etree.tostring(tree, pretty_print=True, xml_declaration=True,
+                          encoding="UTF-8").decode()  # fmt: skip
+
+
+def _translation(z: float) -> np.ndarray:
+    T = np.eye(4)
+    T[2, 3] = z
+    return T
+
+
+def _cylinder_link(ud, name: str, m: float, r: float, L: float):
+    """A solid cylinder of mass m [kg], radius r and length L [m] along z from the joint."""
+    ixx, izz = m * (3 * r**2 + L**2) / 12, m * r**2 / 2
+    return ud.Link(
+        name=name,
+        inertial=ud.Inertial(origin=_translation(L / 2), mass=m,
+                             inertia=np.diag([ixx, ixx, izz])),
+        visuals=[ud.Visual(origin=_translation(L / 2),
+                           geometry=ud.Geometry(cylinder=ud.Cylinder(radius=r, length=L)))],
+    )  # fmt: skip
 
 
 def write_serial_chain_urdf(path: str | os.PathLike, n_links: int, **kwargs) -> Path:

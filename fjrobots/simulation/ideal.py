@@ -118,59 +118,25 @@ def build_closed_loop(scenario: Scenario) -> ClosedLoop:
     )
 
 
-def simulate_ideal(
-    scenario: Scenario,
-    *,
-    progress: bool | Callable[[float, float], None] = False,
-    throw: bool = True,
-    fast: bool = True,
-) -> SimulationResult:
-    """Integrate the ideal closed loop of ``scenario`` (gains designed) from t = 0 to
-    ``scenario.t_final``.
+def simulate_ideal(scenario: Scenario, *,
+                   progress: bool | Callable[[float, float], None] = False,
+                   fast: bool = True) -> SimulationResult:  # fmt: skip
+    """Integrate the ideal closed loop of ``scenario`` from t = 0 to ``scenario.t_final``; a
+    run that diverged or whose integrator failed returns the samples so far with that status
+    (:func:`fjrobots.run` is the entry point; ``progress`` and ``fast`` are its options).
 
-    Args:
-        scenario: What to simulate.
-        progress: ``True`` shows a progress bar on stderr (tqdm) when stderr is a terminal
-            (nothing in a log); a callable is called as
-            ``progress(t, t_final)`` after every accepted step.
-        throw: If True (default), a diverging or failing run raises; if False it returns a
-            result with ``success=False`` and ``status`` "diverged" or "failed" holding the
-            samples up to the failure (all of them for an error that kept growing).
-        fast: Integrate the fused fast path
-            (:class:`~fjrobots.simulation.fused.FusedClosedLoop`, with its exact Jacobian for
-            the implicit methods) where the models allow it; False integrates the plain
-            :class:`~fjrobots.simulation.closed_loop.ClosedLoop` (finite-difference
-            Jacobians). Both compute the same right-hand side. (The same switch as
-            ``RealTimeDSC(fast=...)``.)
-
-    Raises:
-        SimulationDivergedError: a state became non-finite or exceeded
-            ``scenario.integrator.divergence_bound``, a tracking error left
-            ``scenario.integrator.error_bound``, or it kept growing over the last half of the
-            run (:mod:`fjrobots.simulation.divergence`); says when, which joint or state.
-        SimulationError: the integrator itself failed (e.g. step size too small).
+    ``fast``: the fused loop (:class:`~fjrobots.simulation.fused.FusedClosedLoop`, with its
+    exact Jacobian) where the models allow it; False: the plain
+    :class:`~fjrobots.simulation.closed_loop.ClosedLoop` (the same right-hand side).
     """
-    scenario = scenario.designed()
     loop = build_closed_loop(scenario)
-    init = scenario.initial.resolve(scenario.robot.n)
-    y0 = loop.initial_state(**init)
-    opts = scenario.integrator
-    t_out = scenario.output_times()
-    T = float(scenario.t_final)
-
-    fun, jac = loop, None
-    if fast and supports_fused(loop):
-        fun = _fused_loop(loop, y0, 5 if opts.method == "Radau9" else 3,
-                          radau=opts.method in ("Radau", "Radau9"))  # fmt: skip
-        jac = fun.jac if opts.method in ("Radau", "BDF", "LSODA") else None
-    elif opts.method == "Radau9":  # the 5-stage method needs the fused loop's Jacobian
-        opts = dataclasses.replace(opts, method="Radau")
-        _log.debug("Radau9 needs the fused path; this run uses scipy's Radau")
-
+    y0 = loop.initial_state(**scenario.initial.resolve(scenario.robot.n))
+    fun, jac, opts = _right_hand_side(loop, y0, scenario.integrator, fast)
     monitor = DivergenceMonitor.for_scenario(scenario, state_bound=opts.divergence_bound,
                                              hint=_HINT)  # fmt: skip
     check = _step_check(monitor, loop)
-    report, close = progress_reporter(progress, T)
+    t_out = scenario.output_times()
+    report, close = progress_reporter(progress, float(scenario.t_final))
     wall0 = time.perf_counter()
     try:
         if isinstance(fun, FusedClosedLoop) and opts.method in ("Radau", "Radau9"):
@@ -184,20 +150,24 @@ def simulate_ideal(
     result = _record(scenario, loop, t_out[:k], ys[:k], fun)
     if failure is None:
         failure = monitor.check_growth(result["t"], result["q"] - result["q_d"])
-    outcome = run_outcome(failure)
-    if failure is not None and throw:
-        raise failure
-    wall = time.perf_counter() - wall0  # integration and recording
-    stats = {
-        "nfev": int(fun.nfev),
-        "fast": fun is not loop,
-        **solver_stats,
-        "wall_time": wall,
-        "method": opts.method,
-        "rtol": opts.rtol,
-        "atol": opts.atol,
-    }
-    return SimulationResult(**result, **outcome, stats=stats, metadata=run_metadata(scenario))
+    stats = {"nfev": int(fun.nfev), "fast": fun is not loop, **solver_stats,
+             "wall_time": time.perf_counter() - wall0,  # integration and recording
+             "method": opts.method, "rtol": opts.rtol, "atol": opts.atol}  # fmt: skip
+    return SimulationResult(**result, **run_outcome(failure), stats=stats,
+                            metadata=run_metadata(scenario))  # fmt: skip
+
+
+def _right_hand_side(loop: ClosedLoop, y0: np.ndarray, opts, fast: bool):
+    """(fun, jac, opts) of the integration: the fused loop and its Jacobian where it applies
+    (Radau9 needs it: without it the run uses the 3-stage Radau)."""
+    if fast and supports_fused(loop):
+        fun = _fused_loop(loop, y0, 5 if opts.method == "Radau9" else 3,
+                          radau=opts.method in ("Radau", "Radau9"))  # fmt: skip
+        return fun, fun.jac if opts.method in ("Radau", "BDF", "LSODA") else None, opts
+    if opts.method == "Radau9":
+        _log.debug("Radau9 needs the fused path; this run uses the 3-stage Radau")
+        opts = dataclasses.replace(opts, method="Radau")
+    return loop, None, opts
 
 
 #: Advice appended to a divergence message of the ideal loop.

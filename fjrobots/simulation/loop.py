@@ -22,9 +22,11 @@ from fjrobots.options import nested, option, validate
 
 __all__ = ["DISCRETISATIONS", "PLANT_METHODS", "RealisticLoop"]
 
-#: How the DSC's observer and filters are advanced over a period (:mod:`fjrobots.control.realtime`).
+#: How the DSC's observer and filters are advanced over a period
+#: (:mod:`fjrobots.control.realtime`).
 DISCRETISATIONS = ("semi-implicit", "euler", "rk4", "zoh")
-#: Solvers for the plant between samples (RK45: the compiled one, :mod:`~fjrobots.simulation.plant_rk`).
+#: Solvers for the plant between samples (RK45: the compiled one,
+#: :mod:`~fjrobots.simulation.plant_rk`).
 PLANT_METHODS = ("RK45", "DOP853", "LSODA", "Radau")
 
 #: Relative slack allowed when checking that the rate divides the horizon.

@@ -66,8 +66,7 @@ def run(
             :class:`~fjrobots.simulation.loop.RealisticLoop` the sampled one.
         controller: A ready real-time controller (sampled loop only) instead of the one the
             loop names; the pre-run check does not cover it.
-        progress: ``True`` for a progress bar on stderr (a terminal only), or a callable
-            ``progress(t, t_final)``.
+        progress: ``True`` for a progress bar on stderr, or ``progress(t, t_final)``.
         force: Run even if the design fails the pre-run check (a warning says so).
         max_error: The accuracy asked for [rad or m]: refuse before the run a design whose
             predicted steady RMS error is above it, and judge the run's steady RMS error
@@ -76,9 +75,8 @@ def run(
         throw: A run that diverged or failed raises (default); False returns it with its
             status.
         fast: The ideal loop's fused fast path where the models allow it (False: the plain
-            reference loop; the same right-hand side).
-        report: Called with each warning line as it happens, instead of issuing it as a
-            :class:`~fjrobots.exceptions.RunWarning` (the command line prints them).
+            loop, the same right-hand side).
+        report: Called with each warning line instead of a RunWarning (the CLI prints them).
 
     Raises:
         InvalidParameterError: bad options; :class:`~fjrobots.exceptions.CheckFailedError`,
@@ -87,9 +85,8 @@ def run(
     """
     metric_windows(scenario.t_final, settle)  # a bad settle fails before the run
     if controller is not None and scenario.loop is None:
-        raise InvalidParameterError(
-            "a ready controller runs in the sampled loop: give the scenario a RealisticLoop."
-        )
+        raise InvalidParameterError("a ready controller runs in the sampled loop: give the "
+                                    "scenario a RealisticLoop.")  # fmt: skip
     said: list[str] = []
 
     def warn(line: str) -> None:
@@ -118,7 +115,7 @@ def _drive(scenario: Scenario, controller, progress, fast: bool) -> SimulationRe
     if scenario.loop is None:
         from fjrobots.simulation.ideal import simulate_ideal
 
-        return simulate_ideal(scenario, progress=progress, throw=False, fast=fast)
+        return simulate_ideal(scenario, progress=progress, fast=fast)
     from fjrobots.simulation.sampled import run_sampled
 
     return run_sampled(scenario, controller=controller, progress=progress)

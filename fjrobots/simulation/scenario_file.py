@@ -293,86 +293,86 @@ def _robot(path: Path, rt: dict):
 def _reference(path: Path, table: dict, robot):
     """The ``[reference]`` table: a reference of ``kind`` (default, sinusoid, quintic, spline
     from a CSV file, cartesian) for the robot's controlled joints."""
-    from fjrobots.reference.cartesian import CartesianReference
-    from fjrobots.reference.joint import (
-        QuinticReference,
-        SinusoidReference,
-        SplineReference,
-        default_reference,
-        home_pose,
-    )
-
-    rigid, n = robot.rigid, robot.n
-    ref_t = dict(table)
-    kind = ref_t.pop("kind", "default")
-    if kind not in _KINDS:
+    t = _ReferenceTable(path, dict(table), robot)
+    try:
+        reference = t.build()
+    except InvalidParameterError as e:
+        raise ScenarioError(f"{path}: [reference] {e}") from e
+    if reference.n != robot.n:
         raise ScenarioError(
-            f"{path}: [reference] kind = {kind!r} is unknown; choose one of "
-            f"{', '.join(repr(k) for k in _KINDS)}."
+            f"{path}: the reference has {reference.n} joint column(s) but the robot has "
+            f"{robot.n} controlled joints ({', '.join(robot.joint_names)})."
         )
-    extra = set(ref_t) - _KINDS[kind]
-    if extra:
-        raise ScenarioError(
-            f"{path}: [reference] key(s) {', '.join(sorted(extra))} do not apply to kind = "
-            f"{kind!r}; it takes: {', '.join(sorted(_KINDS[kind])) or 'no other key'}."
-        )
+    return reference
 
-    def need(key: str):
-        if key not in ref_t:
-            raise ScenarioError(f"{path}: [reference] kind = {kind!r} needs {key!r}.")
-        return ref_t[key]
 
-    def per_joint(value, key):
-        arr = np.array(value, dtype=float)
+class _ReferenceTable:
+    """The ``[reference]`` table's keys, checked against its ``kind``."""
+
+    def __init__(self, path: Path, table: dict, robot) -> None:
+        self.path, self.robot = path, robot
+        self.kind = table.pop("kind", "default")
+        self.t = table
+        if self.kind not in _KINDS:
+            raise ScenarioError(
+                f"{path}: [reference] kind = {self.kind!r} is unknown; choose one of "
+                f"{', '.join(repr(k) for k in _KINDS)}."
+            )
+        extra = set(table) - _KINDS[self.kind]
+        if extra:
+            raise ScenarioError(
+                f"{path}: [reference] key(s) {', '.join(sorted(extra))} do not apply to kind = "
+                f"{self.kind!r}; it takes: "
+                f"{', '.join(sorted(_KINDS[self.kind])) or 'no other key'}."
+            )
+
+    def need(self, key: str):
+        if key not in self.t:
+            raise ScenarioError(f"{self.path}: [reference] kind = {self.kind!r} needs {key!r}.")
+        return self.t[key]
+
+    def joints(self, key: str, default=None) -> np.ndarray:
+        """One value per controlled joint (one number for all of them)."""
+        n = self.robot.n
+        arr = np.array(self.t.get(key, default) if default is not None else self.need(key),
+                       dtype=float)  # fmt: skip
         if arr.ndim == 0:
             return np.full(n, float(arr))
         if arr.shape != (n,):
             raise ScenarioError(
-                f"{path}: [reference] {key} has {arr.size} values but the robot has {n} "
-                f"controlled joints ({', '.join(robot.joint_names)})."
+                f"{self.path}: [reference] {key} has {arr.size} values but the robot has {n} "
+                f"controlled joints ({', '.join(self.robot.joint_names)})."
             )
         return arr
 
-    try:
-        if kind == "default":
-            reference = default_reference(rigid)
-        elif kind == "sinusoid":
-            reference = SinusoidReference(
-                offset=per_joint(ref_t.get("offset", home_pose(rigid)), "offset"),
-                amplitude=per_joint(need("amplitude"), "amplitude"),
-                omega=per_joint(need("omega"), "omega"),
-                phase=per_joint(ref_t.get("phase", 0.0), "phase"),
-            )
-        elif kind == "quintic":
-            reference = QuinticReference(
-                q0=per_joint(ref_t.get("q0", home_pose(rigid)), "q0"),
-                q1=per_joint(need("q1"), "q1"),
-                t0=ref_t.get("t0", 0.0),
-                t1=need("t1"),
-            )
-        elif kind == "cartesian":
-            reference = CartesianReference(
-                robot,
-                waypoints=need("waypoints"),
-                times=need("times"),
-                frame=ref_t.get("frame"),
-                orientations=ref_t.get("orientations"),
-                position_only=ref_t.get("position_only", False),
-                relative=ref_t.get("relative", False),
-                q0=per_joint(ref_t["q0"], "q0") if "q0" in ref_t else None,
-            )
-        else:
-            reference = SplineReference.from_csv(
-                _relative(path, need("file")), bc_type=ref_t.get("bc", "clamped")
-            )
-    except InvalidParameterError as e:
-        raise ScenarioError(f"{path}: [reference] {e}") from e
-    if reference.n != n:
-        raise ScenarioError(
-            f"{path}: the reference has {reference.n} joint column(s) but the robot has {n} "
-            f"controlled joints ({', '.join(robot.joint_names)})."
+    def build(self):
+        from fjrobots.reference.cartesian import CartesianReference
+        from fjrobots.reference.joint import (
+            QuinticReference,
+            SinusoidReference,
+            SplineReference,
+            default_reference,
+            home_pose,
         )
-    return reference
+
+        rigid, t, kind = self.robot.rigid, self.t, self.kind
+        if kind == "default":
+            return default_reference(rigid)
+        if kind == "sinusoid":
+            return SinusoidReference(
+                offset=self.joints("offset", home_pose(rigid)), amplitude=self.joints("amplitude"),
+                omega=self.joints("omega"), phase=self.joints("phase", 0.0))  # fmt: skip
+        if kind == "quintic":
+            return QuinticReference(q0=self.joints("q0", home_pose(rigid)), q1=self.joints("q1"),
+                                    t0=t.get("t0", 0.0), t1=self.need("t1"))  # fmt: skip
+        if kind == "cartesian":
+            return CartesianReference(
+                self.robot, waypoints=self.need("waypoints"), times=self.need("times"),
+                frame=t.get("frame"), orientations=t.get("orientations"),
+                position_only=t.get("position_only", False), relative=t.get("relative", False),
+                q0=self.joints("q0") if "q0" in t else None)  # fmt: skip
+        return SplineReference.from_csv(_relative(self.path, self.need("file")),
+                                        bc_type=t.get("bc", "clamped"))  # fmt: skip
 
 
 def _gains_overrides(table: dict) -> dict:

@@ -6,12 +6,12 @@ drivers stop it there. A run that reached t_final is judged on its records:
 
 - **inaccurate** if its tracking error kept growing over the last half (the divergence
   module's growth test): bounded so far, but not tracking;
-
 - **inaccurate** if, over the steady window (after ``settle``, the metrics' window; a run no
-  longer than ``settle`` has none), some joint's RMS tracking error there is above the accuracy asked for
-  (``max_error``, default :data:`DEFAULT_ACCURACY`), or if its peak error bursts far above
-  what the pre-run check predicted (:data:`BURST_FACTOR` times the predicted peak, and above
-  the accuracy): a bounded run that tracks badly is not a success, and not a divergence;
+  longer than ``settle`` has none), some joint's RMS tracking error is above the accuracy
+  asked for (``max_error``, default :data:`DEFAULT_ACCURACY`), or if its peak error bursts
+  far above what the pre-run check predicted (:data:`BURST_FACTOR` times the predicted peak,
+  and above the accuracy): a bounded run that tracks badly is not a success, and not a
+  divergence;
 - **success** otherwise.
 
 What the verdict cannot see: anything between the records (one per sample or output step),
@@ -28,7 +28,12 @@ from collections.abc import Callable
 import numpy as np
 
 from fjrobots.reference.joint import periodicity_of
-from fjrobots.simulation.divergence import GROWTH_MIN_SPAN, GROWTH_START, growth_divergence, period_span
+from fjrobots.simulation.divergence import (
+    GROWTH_MIN_SPAN,
+    GROWTH_START,
+    growth_divergence,
+    period_span,
+)
 from fjrobots.simulation.methods import DEFAULT_ACCURACY
 from fjrobots.simulation.metrics import max_abs_over, metric_windows, rms_over
 

@@ -162,19 +162,13 @@ def tune(
     Raises:
         InvalidParameterError: bad options, or no design passes (not even the start).
     """
-    if int(iterations) != iterations or iterations < 1:
-        raise InvalidParameterError(f"iterations is {iterations!r}; give an integer >= 1.")
-    if not step > 1.0:
-        raise InvalidParameterError(f"step is {step!r}; it must be > 1.")
-    if int(workers) != workers or workers < 1:
-        raise InvalidParameterError(f"workers is {workers!r}; give an integer >= 1.")
+    _check_options(iterations, step, workers)
     p0 = DesignParameters() if start is None else start
     if torque_limit is not None:
         torque_limit = np.broadcast_to(np.asarray(torque_limit, float), (scenario.robot.n,))
         if not np.all(torque_limit > 0):
             raise InvalidParameterError("torque_limit must be > 0 [N m].")
-    total = 1 + 2 * len(SEARCHED) * int(iterations)
-    bar, tick = _bar(progress, total)
+    bar, tick = _bar(progress, 1 + 2 * len(SEARCHED) * int(iterations))
     # spawn, not fork: a forked child of a process that already runs Pinocchio's or numba's
     # threads can deadlock (seen under pytest).
     pool = (ProcessPoolExecutor(max_workers=int(workers), mp_context=get_context("spawn"))
@@ -183,19 +177,7 @@ def tune(
         run = _runner(pool, scenario, rate, torque_limit)
         first = run([p0])[0]
         tick(1)
-        trials, best = [first], first
-        allowed = math.inf if torque_limit is None else max(1.0, first.peak_torque)
-        for _ in range(int(iterations)):
-            cands = _neighbours(best.parameters, step)
-            got = run(cands)
-            tick(len(cands))
-            trials.extend(got)
-            ok = [t for t in got if t.passed and t.peak_torque <= allowed * (1 + 1e-9)]
-            better = min(ok, key=lambda t: t.rms, default=None)
-            if better is not None and better.rms < best.rms:
-                best = better
-            else:
-                step = math.sqrt(step)
+        trials, best = _search(run, first, int(iterations), step, torque_limit, tick)
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
@@ -206,6 +188,33 @@ def tune(
             f"No design passed the check and tracked: the start was refused ({first.note}); "
             "give other start parameters or change the robot's Km/F/rate.")  # fmt: skip
     return TuneResult(first, best, tuple(trials), rate, scenario.t_final)
+
+
+def _check_options(iterations, step, workers) -> None:
+    if int(iterations) != iterations or iterations < 1:
+        raise InvalidParameterError(f"iterations is {iterations!r}; give an integer >= 1.")
+    if not step > 1.0:
+        raise InvalidParameterError(f"step is {step!r}; it must be > 1.")
+    if int(workers) != workers or workers < 1:
+        raise InvalidParameterError(f"workers is {workers!r}; give an integer >= 1.")
+
+
+def _search(run, first: Trial, iterations: int, step: float, torque_limit, tick):
+    """The rounds of the pattern search from ``first``: (every trial, the best)."""
+    trials, best = [first], first
+    allowed = math.inf if torque_limit is None else max(1.0, first.peak_torque)
+    for _ in range(iterations):
+        cands = _neighbours(best.parameters, step)
+        got = run(cands)
+        tick(len(cands))
+        trials.extend(got)
+        ok = [t for t in got if t.passed and t.peak_torque <= allowed * (1 + 1e-9)]
+        better = min(ok, key=lambda t: t.rms, default=None)
+        if better is not None and better.rms < best.rms:
+            best = better
+        else:
+            step = math.sqrt(step)
+    return trials, best
 
 
 def _runner(pool, scenario, rate, limit):
