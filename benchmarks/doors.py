@@ -46,29 +46,68 @@ def _iiwa(path: str | None) -> str | None:
     return str(p) if p.is_file() else None
 
 
-def _cli(argv: list[str]) -> tuple[int, list[str]]:
+def _cli(argv: list[str]) -> tuple[int, list[str], str]:
+    """(exit status, warning lines, error line) of a command."""
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         rc = main(argv)
-    lines = [ln.removeprefix("fjrobots: warning: ") for ln in err.getvalue().splitlines()
-             if ln.startswith("fjrobots: warning: ")]  # fmt: skip
-    return rc, lines
+    lines = err.getvalue().splitlines()
+    said = [ln.removeprefix("fjrobots: warning: ") for ln in lines
+            if ln.startswith("fjrobots: warning: ")]  # fmt: skip
+    error = next((ln for ln in lines if ln.startswith("fjrobots: error: ")), "")
+    return rc, said, error
+
+
+REFUSED = ("refused", float("nan"), [])
+
+
+#: Chain options of the robots that need one (the Panda's hand branches: its fingers locked).
+LOCKS = {"panda": "panda_finger_joint1=0"}
+
+
+def _lock_flags(robot):
+    return ["--lock", LOCKS[robot]] if robot in LOCKS else []
+
+
+def _lock_dict(robot):
+    if robot not in LOCKS:
+        return None
+    name, value = LOCKS[robot].split("=")
+    return {name: float(value)}
+
+
+def _toml(robot, T, rate, tmp) -> Path:
+    f = tmp / "scenario.toml"
+    text = f't_final = {T}\n[robot]\nsource = "{robot}"\n'
+    if robot in LOCKS:
+        name, value = LOCKS[robot].split("=")
+        text += f"lock = {{ {name} = {value} }}\n"
+    if rate:
+        text += f"[loop]\nrate = {rate}\n"
+    f.write_text(text)
+    return f
 
 
 def door_python(robot, T, rate, tmp):
-    sc = scenario_by_name(robot, t_final=T)
+    sc = scenario_by_name(robot, t_final=T, lock=_lock_dict(robot))
     if rate:
         sc = sc.replace(loop=fj.RealisticLoop(rate=rate))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r = fj.run(sc, throw=False)
+        try:
+            r = fj.run(sc, throw=False)
+        except fj.CheckFailedError:
+            return REFUSED
     return r.status, summary_metrics(r)["rms_tracking_error"], list(r.warnings)
 
 
 def door_simulate(robot, T, rate, tmp):
     out = tmp / "sim"
-    rc, said = _cli(["simulate", robot, "--t-final", str(T), "--out", str(out), "--no-figures",
-                     "--no-html", "--quiet", *(["--rate", str(rate)] if rate else [])])
+    rc, said, error = _cli(["simulate", robot, "--t-final", str(T), "--out", str(out), "--no-figures",
+                     "--no-html", "--quiet", *(["--rate", str(rate)] if rate else []),
+                     *_lock_flags(robot)])
+    if "pre-run check" in error:
+        return REFUSED
     r = fj.SimulationResult.load(out / "result.npz")
     return r.status, summary_metrics(r)["rms_tracking_error"], said
 
@@ -77,8 +116,8 @@ def door_compare(robot, T, rate, tmp):
     if not rate:
         return None
     out = tmp / "cmp"
-    rc, said = _cli(["compare-controllers", robot, "--controllers", "dsc", "--t-final", str(T),
-                     "--rate", str(rate), "--out", str(out), "--quiet"])
+    rc, said, error = _cli(["compare-controllers", robot, "--controllers", "dsc", "--t-final", str(T),
+                     "--rate", str(rate), "--out", str(out), "--quiet", *_lock_flags(robot)])
     m = json.loads((out / "compare.json").read_text())["metrics"]["dsc"]
     return m["status"], m.get("rms_tracking_error"), said
 
@@ -86,24 +125,22 @@ def door_compare(robot, T, rate, tmp):
 def door_sweep(robot, T, rate, tmp):
     out = tmp / "sweep.csv"
     p = f"loop.rate={rate}" if rate else "loop=ideal"
-    rc, said = _cli(["sweep", robot, "-p", p, "--t-final", str(T), "--workers", "1",
+    source = robot if robot not in LOCKS else str(_toml(robot, T, None, tmp))
+    rc, said, error = _cli(["sweep", source, "-p", p, "--t-final", str(T), "--workers", "1",
                      "--out", str(out), "--quiet"])
     row = next(csv.DictReader(out.open()))
-    return row["status"], float(row["rms_tracking_error"] or "nan"), row["message"]
+    said = [w for w in row["warnings"].split(" | ") if w]
+    return row["status"], float(row["rms_tracking_error"] or "nan"), said
 
 
 def door_file(robot, T, rate, tmp):
-    f = tmp / "scenario.toml"
-    src = robot if robot != "paper" else None
-    if src is None:  # the paper's scenario has no file form of its own gains: skip
+    if robot == "paper":  # the paper's scenario is a preset, not a robot file
         return None
-    text = f't_final = {T}\n[robot]\nsource = "{src}"\n'
-    if rate:
-        text += f"[loop]\nrate = {rate}\n"
-    f.write_text(text)
     out = tmp / "file"
-    rc, said = _cli(["simulate", str(f), "--out", str(out), "--no-figures", "--no-html",
-                     "--quiet"])  # fmt: skip
+    rc, said, error = _cli(["simulate", str(_toml(robot, T, rate, tmp)), "--out", str(out),
+                            "--no-figures", "--no-html", "--quiet"])  # fmt: skip
+    if "pre-run check" in error:
+        return REFUSED
     r = fj.SimulationResult.load(out / "result.npz")
     return r.status, summary_metrics(r)["rms_tracking_error"], said
 
@@ -134,9 +171,10 @@ def main_(argv=None) -> None:
                 if got is None:
                     continue
                 status, rms, said = got
+                rms = float("nan") if rms is None else float(rms)
                 base = rms if door == "python" else base
                 rel = abs(rms - base) / abs(base) if base else float("nan")
-                n_warn = len(said) if isinstance(said, list) else said.count(" | ")
+                n_warn = len(said)
                 label = Path(robot).parent.name + "/" + Path(robot).name if "/" in robot else robot
                 lines.append(f"| {label} | {'ideal' if rate is None else f'{rate:g} Hz'} | "
                              f"{door} | {status} | {rms:.4e} | {rel:.1e} | {n_warn} |")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -35,14 +36,19 @@ def test_simulate_robot_writes_paper_outputs(tmp_path, capsys):
     urdf = write_serial_chain_urdf(tmp_path / "c4.urdf", 4)
     out = tmp_path / "run"
     code, _, err = run(["simulate", str(urdf), "--t-final", "0.2", "--out", str(out),
-                        "--J", "0.05", "--B", "1", "--Km", "2000", "--force", *FAST],
+                        "--J", "0.05", "--B", "1", "--Km", "2000", *FAST],
                        capsys)  # fmt: skip
-    # --force: this stiff chain fails the pre-run check (a slow mode on joint3, whose axis is
-    # collinear with joint1's near q = 0), and indeed tracks to 0.6 rad RMS over 10 s.
     assert code == 0, err
+    # the design passes the pre-run check, which predicts a steady error above 1e-3 on joint3
+    # (its axis collinear with joint1's near q = 0): a warning, one line, not a refusal
+    (line,) = [ln for ln in err.splitlines() if "pre-run check" in ln]
+    assert re.match(r"fjrobots: warning: the pre-run check predicts a steady tracking error "
+                    r"of .* rad RMS on joint 'joint3'", line), line  # fmt: skip
     m = json.loads((out / "metrics.json").read_text())
     assert m["joint_names"] == ["joint1", "joint2", "joint3", "joint4"] and m["success"]
     r = SimulationResult.load(out / "result.npz")
+    assert r.metadata["check"]["passed"] and r.status == "success"
+    assert any("predicts a steady tracking error" in w for w in r.warnings)
     assert r.t[-1] == pytest.approx(0.2) and r.n == 4
     assert r.metadata["Km"] == [2000.0] * 4 and r.metadata["F"] == [0.0] * 4
     assert sorted(p.name for p in out.glob("*.png")) == [
@@ -52,20 +58,31 @@ def test_simulate_robot_writes_paper_outputs(tmp_path, capsys):
 
 
 def test_simulate_scenario_file_with_overrides(tmp_path, capsys, monkeypatch):
-    monkeypatch.chdir(tmp_path)
+    """The file's paths, the output folder too, are relative to the file, wherever the command
+    runs; [output] figures/html and [check] settle reach the run; flags override the file."""
+    (tmp_path / "cwd").mkdir()
+    monkeypatch.chdir(tmp_path / "cwd")
     (tmp_path / "wp.csv").write_text("t,a,b,c\n0,0.5,0.5,0.5\n1,0.6,0.4,0.5\n")
     (tmp_path / "s.toml").write_text(
         f'name = "csv"\nt_final = 5.0\n[robot]\nsource = "{paper_urdf_path()}"\n'
         'J = 0.5\nB = 0.02\nKm = 15.0\n[reference]\nkind = "csv"\nfile = "wp.csv"\n'
-        '[output]\ndir = "from_file"\nfigures = false\n'
+        '[output]\ndir = "from_file"\nfigures = false\nhtml = false\n[check]\nsettle = 0.2\n'
     )
-    code, out, err = run(["simulate", "s.toml", "--t-final", "0.3", "--method", "Radau"], capsys)
+    code, out, err = run(["simulate", "../s.toml", "--t-final", "0.3", "--method", "Radau"],
+                         capsys)  # fmt: skip
     assert code == 0, err
-    assert "RMS" in out and "wrote from_file/" in out  # the metrics table
-    r = SimulationResult.load(tmp_path / "from_file" / "result.npz")
+    assert "RMS" in out and "from_file" in out  # the metrics table, and where it wrote
+    assert not (tmp_path / "cwd" / "from_file").exists()
+    folder = tmp_path / "from_file"
+    r = SimulationResult.load(folder / "result.npz")
     assert r.t[-1] == pytest.approx(0.3) and r.metadata["reference"] == "SplineReference"
     np.testing.assert_allclose(r.q_d[-1], [0.53, 0.47, 0.5], atol=0.01)
-    assert not list((tmp_path / "from_file").glob("*.png"))
+    assert not list(folder.glob("*.png")) and not (folder / "playback.html").exists()
+    assert json.loads((folder / "metrics.json").read_text())["settle"] == 0.2  # [check]
+    code, _, err = run(["simulate", "../s.toml", "--t-final", "0.3", "--settle", "0.1",
+                        "--out", str(tmp_path / "flags"), "--quiet"], capsys)  # fmt: skip
+    assert code == 0, err
+    assert json.loads((tmp_path / "flags" / "metrics.json").read_text())["settle"] == 0.1
 
 
 def test_simulate_paper_runs_the_papers_scenario_in_the_sampled_loop(tmp_path, capsys):

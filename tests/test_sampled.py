@@ -21,6 +21,7 @@ from fjrobots import (
     simulate_sampled,
 )
 from fjrobots.control import FullStateDSC
+from fjrobots.exceptions import RunWarning
 from fjrobots.model import ModelMismatch
 
 
@@ -282,15 +283,19 @@ def test_rate_that_does_not_divide_the_horizon():
 @pytest.mark.parametrize(
     ("kw", "match"),
     [
-        ({"noise_q": -1e-3}, "noise_q is -0.001; a noise standard deviation must be >= 0"),
-        ({"noise_qm": float("nan")}, "noise_qm"),
-        ({"torque_limit": 0.0}, "every limit must be a finite number > 0"),
-        ({"torque_limit": [10.0, 0.0, 5.0]}, "every limit must be a finite number > 0"),
-        ({"torque_limit": "effort"}, "torque_limit 'effort' is unknown"),
-        ({"rate": 0.0}, "rate is 0.0"),
-        ({"delay": -1}, "delay is -1"),
-        ({"delay": 1.5}, "whole number of samples"),
-        ({"counts_per_rev": 0}, "counts_per_rev is 0"),
+        ({"noise_q": -1e-3}, r"^noise_q is -0.001; it must be a number >= 0 \[rad\]\.$"),
+        ({"noise_qm": float("nan")}, r"noise_qm is nan; it must be a number >= 0 \[rad\]"),
+        ({"torque_limit": 0.0}, r"^torque_limit is 0.0; it must be a number or one per joint "
+         r"> 0 \[N m\], or 'urdf', or left out \(off\)\.$"),
+        ({"torque_limit": [10.0, 0.0, 5.0]}, r"torque_limit\[1\] is 0.0; it must be a number"),
+        ({"torque_limit": "effort"}, r"torque_limit is 'effort'; .*, or 'urdf', or left out"),
+        ({"torque_rate_limit": -1.0}, r"torque_rate_limit is -1.0; .* > 0 \[N m/s\]"),
+        ({"rate": 0.0}, r"rate is 0.0; it must be a number > 0 \[Hz\]"),
+        ({"delay": -1}, r"delay is -1; it must be a whole number >= 0 \[samples\]"),
+        ({"delay": 1.5}, r"^delay is 1.5; it must be a whole number >= 0 \[samples\]\.$"),
+        ({"counts_per_rev": 0}, "counts_per_rev is 0; it must be a whole number >= 1"),
+        ({"limit_known": 1}, "limit_known is 1; give true or false"),
+        ({"controller": "pid"}, "controller 'pid' is unknown; choose one of dsc, dsc-aw"),
         ({"discretisation": "rk2"}, "'rk2' is unknown; choose one of semi-implicit, euler"),
         ({"plant_method": "Euler"}, "plant_method 'Euler' is unknown"),
     ],
@@ -298,6 +303,19 @@ def test_rate_that_does_not_divide_the_horizon():
 def test_bad_loop_options(kw, match):
     with pytest.raises(InvalidParameterError, match=match):
         RealisticLoop(**kw)
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"payload": -1.0}, r"payload is -1.0; it must be a number >= 0 \[kg\]"),
+        ({"mass_scale": 0.0}, "mass_scale is 0.0; it must be a number or one per joint > 0"),
+        ({"Km_scale": [1.0, "a"]}, r"Km_scale\[1\] is 'a'; it must be a number"),
+    ],
+)
+def test_bad_mismatch_options(kw, match):
+    with pytest.raises(InvalidParameterError, match=match):
+        ModelMismatch(**kw)
 
 
 def test_unknown_controller_name():
@@ -322,12 +340,20 @@ def test_bad_mismatch():
 
 
 def test_divergence_is_reported_not_returned_as_nan():
-    """Below 500 Hz the Euler filter pole 1 - h/tau leaves the unit circle (module doc)."""
+    """Below 500 Hz the Euler filter pole 1 - h/tau leaves the unit circle (module doc): the
+    pre-run check refuses the design, and a forced run diverges and says so."""
     sc = scenario(0.2)
-    with pytest.raises(fjrobots.SimulationDivergedError, match="diverged at t ="):
+    with pytest.raises(fjrobots.CheckFailedError, match="the gains fail the pre-run check.*"
+                       "sampled at 250 Hz.*Run anyway with --force"):  # fmt: skip
         simulate_sampled(sc, RealisticLoop(rate=250))
-    res = simulate_sampled(sc, RealisticLoop(rate=250), throw=False)
-    assert not res.success and "diverged" in res.message
+    with pytest.warns(RunWarning, match="running anyway: forced"):
+        with pytest.raises(fjrobots.SimulationDivergedError, match="diverged at t ="):
+            simulate_sampled(sc, RealisticLoop(rate=250), force=True)
+    with pytest.warns(RunWarning):
+        res = simulate_sampled(sc, RealisticLoop(rate=250), throw=False, force=True)
+    assert res.status == "diverged" and not res.success and not res.finished
+    assert "diverged" in res.message and res.divergence["reason"] == "state bound"
+    assert any("running anyway: forced" in w for w in res.warnings)
     assert np.all(np.isfinite(res.q)) and res.t[-1] < 0.2
 
 

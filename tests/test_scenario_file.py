@@ -7,9 +7,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fjrobots import InvalidParameterError, ModelLoadError, ScenarioError
+from fjrobots import (
+    GainRule,
+    Gains,
+    InvalidParameterError,
+    ModelLoadError,
+    RealisticLoop,
+    ScenarioError,
+)
+from fjrobots.control.adaptive import AdaptationGains
 from fjrobots.control.tuning import default_gains
-from fjrobots.model import paper_urdf_path
+from fjrobots.model import ModelMismatch, paper_urdf_path
 from fjrobots.reference.joint import (
     QuinticReference,
     ReferenceLimitWarning,
@@ -52,7 +60,10 @@ def test_example_ur5_loads_with_defaults():
     np.testing.assert_allclose(qdd, 0.0, atol=1e-9)
     assert s.initial.observer == "measured"
     assert s.integrator == IntegratorOptions()  # the file leaves the defaults
-    assert s.gains == default_gains(s.robot)
+    assert s.loop is None and sf.check == {} and sf.html  # no [loop]: the ideal loop
+    # an empty [gains]: the rule, designed for the scenario's loop (the ideal one here)
+    assert s.rule == GainRule()
+    assert s.gains == default_gains(s.robot, reference=s.reference)
 
 
 def test_example_panda_quintic_loads():
@@ -95,7 +106,9 @@ dt = 0.002
     s = sf.scenario
     assert s.name == "all" and s.t_final == 1.5
     np.testing.assert_array_equal(s.robot.F, [0.1, 0.2, 0.3])
-    default = default_gains(s.robot, reference=s.reference)  # the design follows the reference
+    # partial [gains]: overrides of the design (which follows the reference)
+    assert s.rule == GainRule(overrides={"k1": 100.0, "tau2": 2e-3})
+    default = default_gains(s.robot, reference=s.reference)
     assert s.gains == default.replace(k1=100.0, tau2=2e-3)
     assert isinstance(s.reference, SinusoidReference)
     np.testing.assert_array_equal(s.reference.offset, home_pose(s.robot.rigid))
@@ -105,7 +118,56 @@ dt = 0.002
     np.testing.assert_array_equal(init["qm"], [0.5] * 3)
     np.testing.assert_array_equal(init["z"], 0.0)
     assert (s.integrator.method, s.integrator.rtol, s.integrator.max_step) == ("BDF", 1e-5, 0.01)
-    assert sf.out_dir == Path("out/here") and not sf.figures and s.output_dt == 0.002
+    # a given [output] dir is relative to the file, as every path in it
+    assert sf.out_dir == tmp_path / "out" / "here" and not sf.figures and s.output_dt == 0.002
+    assert sf.html and sf.check == {} and s.loop is None
+
+
+def test_loop_check_and_adaptation_tables(tmp_path):
+    """[loop] keys are RealisticLoop's option names (the mismatch's among them) and make the
+    run sampled; [check] holds fjrobots.run's force, max_error and settle; [adaptation] the
+    AdaptationGains of dsc-adaptive; [output] html turns the playback page off."""
+    text = paper_robot_table() + """
+[loop]
+controller = "dsc-adaptive"
+rate = 2000.0
+counts_per_rev = 4096
+delay = 1
+torque_limit = [300.0, 200.0, 100.0]
+noise_q = 1e-5
+payload = 0.5
+Km_scale = 1.1
+mass_scale = [1.0, 1.2, 1.0]
+
+[adaptation]
+gamma_payload = 5e3
+
+[check]
+force = true
+max_error = 1e-3
+settle = 1.0
+
+[output]
+html = false
+"""
+    sf = load_scenario_file(write(tmp_path, text))
+    loop = sf.scenario.loop
+    assert loop == RealisticLoop(
+        controller="dsc-adaptive", rate=2000.0, counts_per_rev=4096, delay=1,
+        torque_limit=(300.0, 200.0, 100.0), noise_q=1e-5,
+        mismatch=ModelMismatch(payload=0.5, Km_scale=1.1, mass_scale=(1.0, 1.2, 1.0)),
+        adaptation=AdaptationGains(gamma_payload=5e3),
+    )  # fmt: skip
+    assert sf.scenario.controller == "dsc-adaptive" and sf.scenario.rate == 2000.0
+    assert sf.check == {"force": True, "max_error": 1e-3, "settle": 1.0} and not sf.html
+    # the rule is designed for the loop's rate: its filters fit in a 2 kHz period
+    s = sf.scenario
+    assert s.rule == GainRule() and s.gains == default_gains(s.robot, reference=s.reference,
+                                                             rate=2000.0)  # fmt: skip
+    # all thirteen gains given: the gains themselves, not a rule
+    full = "[gains]\n" + "".join(f"{k} = {v}\n" for k, v in Gains.paper().as_dict().items())
+    s2 = load_scenario(write(tmp_path, paper_robot_table() + full, name="full.toml"))
+    assert s2.gains == Gains.paper() and s2.rule is None
 
 
 def test_initial_q_given_keeps_springs_preloaded(tmp_path):
@@ -151,7 +213,12 @@ def test_malformed_toml_names_the_line(tmp_path):
         (paper_robot_table() + "[gains]\nk5 = 1.0\n",
          r"unknown key 'k5' in \[gains\]; allowed keys: l1, l2, D1"),
         (paper_robot_table() + "[output]\nformat = 'png'\n",
-         r"unknown key 'format' in \[output\]; allowed keys: dir, figures, dt"),
+         r"unknown key 'format' in \[output\]; allowed keys: dir, figures, html, dt"),
+        (paper_robot_table() + "[check]\nforced = true\n",
+         r"unknown key 'forced' in \[check\]; allowed keys: force, max_error, settle"),
+        # [loop] keys are the option names (km_scale and counts were the old flags' names)
+        (paper_robot_table() + "[loop]\nkm_scale = 1.1\ncounts = 4096\n",
+         r"\[loop\]: unknown key\(s\) counts, km_scale; allowed: controller, rate, .*Km_scale"),
     ],
 )
 def test_unknown_key_is_named(tmp_path, text, match):
@@ -172,6 +239,24 @@ def test_unknown_key_is_named(tmp_path, text, match):
          r"amplitude has 2 values but the robot has 3 controlled joints \(joint1, joint2"),
         (paper_robot_table() + '[initial]\nobserver = "perfect"\n', r"observer = 'perfect'"),
         (paper_robot_table() + '[reference]\nkind = "csv"\nfile = "none.csv"\n', r"not found"),
+        # [loop] values: the options' own messages, after the file and the table
+        (paper_robot_table() + "[loop]\nnoise_q = -1e-3\n",
+         r"s\.toml: \[loop\]: noise_q is -0.001; it must be a number >= 0 \[rad\]\.$"),
+        (paper_robot_table() + "[loop]\ndelay = 1.5\n",
+         r"\[loop\]: delay is 1.5; it must be a whole number >= 0 \[samples\]\.$"),
+        (paper_robot_table() + '[loop]\ntorque_limit = "effort"\n',
+         r"\[loop\]: torque_limit is 'effort'; .*, or 'urdf', or left out \(off\)"),
+        (paper_robot_table() + '[loop]\ncontroller = "pid"\n', r"controller 'pid' is unknown"),
+        ("t_final = 1.0005\n" + paper_robot_table() + "[loop]\nrate = 1000.0\n",
+         r"t_final = 1.0005 s is 1000.5 control periods at 1000 Hz, not a whole number"),
+        (paper_robot_table() + "[adaptation]\ngamma_payload = 1.0\n",
+         r"\[adaptation\] needs a \[loop\] table with controller = \"dsc-adaptive\""),
+        (paper_robot_table() + '[loop]\ncontroller = "dsc"\n[adaptation]\ngamma_payload = 1.0\n',
+         r"adaptation gains apply to dsc-adaptive only, not to 'dsc'"),
+        (paper_robot_table() + '[loop]\ncontroller = "dsc-adaptive"\n[adaptation]\ngama = 1\n',
+         r"s\.toml: \[adaptation\]: unknown key\(s\) gama; allowed: gamma_payload"),
+        (paper_robot_table() + "[check]\nforce = 1\n", r"\[check\]\.force = 1 must be a bool"),
+        (paper_robot_table() + "[output]\nhtml = 1\n", r"\[output\]\.html = 1 must be a bool"),
     ],
 )
 def test_bad_values(tmp_path, text, match):
@@ -208,6 +293,6 @@ def test_per_joint_gains_in_a_file_and_their_errors(tmp_path):
     g = sf.scenario.gains
     np.testing.assert_array_equal(g.tau3, [1e-3, 2e-3, 3e-3])
     assert g.k2 == 20.0 and g.as_dict()["tau3"] == [1e-3, 2e-3, 3e-3]
-    with pytest.raises(InvalidParameterError, match=r"gains\.tau3.*3"):
-        load_scenario_file(write(tmp_path, paper_robot_table() + "[gains]\ntau3 = [1e-3, 2e-3]\n",
-                                 name="bad.toml"))
+    bad = paper_robot_table() + "[gains]\ntau3 = [1e-3, 2e-3]\n"
+    with pytest.raises(InvalidParameterError, match=r"gains\.tau3 has shape \(2,\).*3 controlled"):
+        load_scenario_file(write(tmp_path, bad, name="bad.toml"))

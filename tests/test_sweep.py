@@ -29,8 +29,12 @@ def test_parse_parameter_forms():
     np.testing.assert_allclose(parse_parameter("loop.noise=1e-6:1e-4:3log").values,
                                [1e-6, 1e-5, 1e-4])  # fmt: skip
     assert parse_parameter("loop.delay=0,1,2").values == (0, 1, 2)
-    assert parse_parameter("controller=dsc,motor-pd").values == ("dsc", "motor-pd")
-    a = parse_parameter("mismatch.payload=0:2")
+    assert parse_parameter("loop.controller=dsc,motor-pd").values == ("dsc", "motor-pd")
+    assert parse_parameter("loop=ideal,sampled").values == ("ideal", "sampled")
+    assert parse_parameter("loop.torque_limit=urdf,50").values == ("urdf", 50.0)
+    assert parse_parameter("loop.limit_known=true,false").values == (True, False)
+    assert parse_parameter("loop.Km_scale=0.9,1.1").values == (0.9, 1.1)
+    a = parse_parameter("loop.payload=0:2")
     assert a.values is None and (a.low, a.high) == (0.0, 2.0)
 
 
@@ -40,10 +44,16 @@ def test_parse_parameter_forms():
         ("gains.k1", "is not NAME=VALUES"),
         ("gain.k1=1", "unknown namespace 'gain'"),
         ("gains.k9=1", "gains has no field 'k9'; choose one of l1"),
-        ("loop.rate=fast", "'fast' is not a number"),
-        ("loop.delay=0.5", "not a whole number"),
+        ("loop.rate=fast", "loop.rate is 'fast'; it must be a number > 0 \\[Hz\\]"),
+        ("loop.delay=0.5", "loop.delay is 0.5; it must be a whole number >= 0 \\[samples\\]"),
+        ("loop.noise_q=-1", "loop.noise_q is -1.0; it must be a number >= 0"),
         ("loop.noise=0:1:3log", "bad range"),
-        ("controller=dsc,pid", "controller 'pid' is unknown"),
+        ("loop.controller=dsc,pid", "loop.controller 'pid' is unknown; choose one of dsc"),
+        ("loop.km_scale=1", "loop has no field 'km_scale'; choose one of .*Km_scale"),
+        ("loop=ideal,fast", "'fast' is not one of sampled, ideal"),
+        # the old namespaces are gone: their options are loop.* now
+        ("controller=dsc,pid", "unknown namespace 'controller'"),
+        ("mismatch.payload=0:2", "unknown namespace 'mismatch'"),
     ],
 )
 def test_parse_parameter_errors(text, match):
@@ -52,25 +62,37 @@ def test_parse_parameter_errors(text, match):
 
 
 def test_grid_needs_discrete_values_and_random_is_seeded():
-    spec = SweepSpec(axes=(parse_parameter("mismatch.payload=0:2"),))
+    spec = SweepSpec(axes=(parse_parameter("loop.payload=0:2"),))
     with pytest.raises(InvalidParameterError, match="needs --random N"):
         spec.runs()
-    axes = (parse_parameter("mismatch.payload=0:2"), parse_parameter("loop.rate=1000,2000"))
+    axes = (parse_parameter("loop.payload=0:2"), parse_parameter("loop.rate=1000,2000"))
     r1 = SweepSpec(axes=axes, random=20, seed=3).runs()
     assert r1 == SweepSpec(axes=axes, random=20, seed=3).runs()
     assert r1 != SweepSpec(axes=axes, random=20, seed=4).runs()
-    assert all(0 <= p["mismatch.payload"] <= 2 and p["loop.rate"] in (1000, 2000) for p in r1)
+    assert all(0 <= p["loop.payload"] <= 2 and p["loop.rate"] in (1000, 2000) for p in r1)
 
 
 def test_apply_parameters_aliases():
     sc = fjrobots.paper_scenario(t_final=1.0)
-    sc2, loop, ctrl = apply_parameters(sc, {"gains.tau": 2e-3, "loop.noise": 1e-5,
-                                            "robot.Km": 30.0, "controller": "motor-pd",
-                                            "scenario.t_final": 0.5})  # fmt: skip
-    g = sc2.gains
+    sc2 = apply_parameters(sc, {"gains.tau": 2e-3, "loop.noise": 1e-5, "robot.Km": 30.0,
+                                "loop.controller": "motor-pd", "loop.payload": 0.5,
+                                "loop.Km_scale": 1.1, "scenario.t_final": 0.5})  # fmt: skip
+    g, loop = sc2.gains, sc2.loop
     assert (g.tau2, g.tau3, g.tau4) == (2e-3, 2e-3, 2e-3)
     assert (loop.noise_q, loop.noise_qm) == (1e-5, 1e-5)
-    assert np.all(sc2.robot.Km == 30.0) and ctrl == "motor-pd" and sc2.t_final == 0.5
+    assert (loop.mismatch.payload, loop.mismatch.Km_scale) == (0.5, 1.1)
+    assert np.all(sc2.robot.Km == 30.0) and loop.controller == "motor-pd" and sc2.t_final == 0.5
+    # gains.* over a design rule are overrides: the rest is designed for the run's loop
+    rule = sc.replace(gains=fjrobots.GainRule())
+    d = apply_parameters(rule, {"gains.k1": 123.0, "loop.rate": 2000.0})
+    assert d.rule == fjrobots.GainRule(overrides={"k1": 123.0}) and d.loop.rate == 2000.0
+    at_2k = fjrobots.default_gains(sc.robot, reference=sc.reference, rate=2000.0)
+    assert d.gains == at_2k.replace(k1=123.0)
+    # loop = ideal is the continuous loop, which takes no loop.* parameter
+    assert apply_parameters(sc, {"loop": "ideal"}).loop is None
+    assert apply_parameters(sc, {"loop": "sampled"}).loop == fjrobots.RealisticLoop()
+    with pytest.raises(InvalidParameterError, match="takes no loop"):
+        apply_parameters(sc, {"loop": "ideal", "loop.rate": 2000.0})
 
 
 def test_sweep_writes_one_row_per_run_and_resumes(tmp_path):
@@ -84,7 +106,9 @@ def test_sweep_writes_one_row_per_run_and_resumes(tmp_path):
     assert len(got) == 4 == len({r["key"] for r in got})
     assert {(float(r["gains.k1"]), float(r["loop.rate"])) for r in got} == {
         (100, 1000), (100, 2000), (130, 1000), (130, 2000)}  # fmt: skip
-    assert all(r["success"] == "True" and float(r["rms_tracking_error"]) > 0 for r in got)
+    # 0.05 s runs end in their transient: they reach t_final ("inaccurate", not a success)
+    assert all(r["status"] in ("success", "inaccurate") and float(r["rms_tracking_error"]) > 0
+               for r in got)  # fmt: skip
     # a bigger grid over the same file only runs the new points
     spec2 = SweepSpec(t_final=0.05, settle=0.02, axes=(
         parse_parameter("gains.k1=100,130,160"),
@@ -98,27 +122,38 @@ def test_sweep_writes_one_row_per_run_and_resumes(tmp_path):
         run_sweep(spec3, out, workers=0, progress=False)
 
 
-def test_ideal_controller_is_the_continuous_loop(tmp_path):
+def test_ideal_loop_is_the_continuous_loop(tmp_path):
     out = tmp_path / "i.csv"
-    spec = SweepSpec(t_final=0.05, settle=0.02, axes=(parse_parameter("controller=ideal"),))
+    spec = SweepSpec(t_final=0.05, settle=0.02, axes=(parse_parameter("loop=ideal"),))
     run_sweep(spec, out, workers=0, progress=False)
     ideal = fjrobots.simulate(fjrobots.paper_scenario(t_final=0.05))
     m = fjrobots.simulation.summary_metrics(ideal, settle=0.02)
     assert float(rows(out)[0]["rms_tracking_error"]) == pytest.approx(m["rms_tracking_error"],
                                                                       rel=1e-12)
-    spec = SweepSpec(t_final=0.05, axes=(parse_parameter("controller=ideal"),),
+    spec = SweepSpec(t_final=0.05, axes=(parse_parameter("loop=ideal"),),
                      fixed={"loop.rate": 2000.0})  # fmt: skip
     run_sweep(spec, tmp_path / "j.csv", workers=0, progress=False)
     assert "takes no loop" in rows(tmp_path / "j.csv")[0]["message"]
 
 
-def test_failed_run_is_a_row_not_a_crash(tmp_path):
+def test_refused_and_diverged_runs_are_rows_not_crashes(tmp_path):
+    """A design its pre-run check refuses (dsc at 250 Hz) and a run that diverges (the
+    unchecked dsc-full-state at 250 Hz) are rows with their status; the others run on."""
     out = tmp_path / "f.csv"
-    spec = SweepSpec(t_final=0.2, axes=(parse_parameter("loop.rate=250,1000"),))
-    run_sweep(spec, out, workers=0, progress=False)
+    spec = SweepSpec(t_final=2.5, settle=2.0, axes=(parse_parameter("loop.rate=250,1000"),))
+    assert run_sweep(spec, out, workers=0, progress=False)["diverged"] == 0
     r = {float(x["loop.rate"]): x for x in rows(out)}
-    assert r[250.0]["success"] == "False" and "diverged" in r[250.0]["message"]
-    assert r[1000.0]["success"] == "True"
+    assert r[250.0]["success"] == "False" and r[250.0]["status"] == "refused"
+    assert r[250.0]["message"].startswith("the gains fail the pre-run check")
+    assert r[1000.0]["success"] == "True" and r[1000.0]["status"] == "success"
+    spec = SweepSpec(t_final=0.2, settle=0.1, axes=(parse_parameter("loop.rate=250"),),
+                     fixed={"loop.controller": "dsc-full-state"})  # fmt: skip
+    c = run_sweep(spec, tmp_path / "g.csv", workers=0, progress=False)
+    assert c == {"total": 1, "skipped": 0, "ran": 1, "diverged": 1}
+    (row,) = rows(tmp_path / "g.csv")
+    assert row["success"] == "False" and row["status"] == "diverged"
+    assert "diverged at t =" in row["message"]
+    assert "the pre-run check does not cover the controller 'dsc-full-state'" in row["warnings"]
 
 
 def test_killed_sweep_loses_no_finished_row_and_resumes(tmp_path):
@@ -174,7 +209,8 @@ def test_sweep_on_a_dask_cluster_writes_rows_and_resumes(tmp_path):
         assert c == {"total": 2, "skipped": 0, "ran": 2, "diverged": 0}
         got = rows(out)
         assert {float(r["gains.k1"]) for r in got} == {100.0, 130.0}
-        assert all(r["success"] == "True" and float(r["rms_tracking_error"]) > 0 for r in got)
+        assert all(r["status"] in ("success", "inaccurate")  # reached t_final (0.05 s)
+                   and float(r["rms_tracking_error"]) > 0 for r in got)  # fmt: skip
         # the same rows as in this process
         local = tmp_path / "l.csv"
         run_sweep(spec, local, workers=0, progress=False)

@@ -120,6 +120,7 @@ def test_default_gains_track_a_12_link_chain():
 def _tracks(rigid, t_final=4.0, t_from=None):
     sc = _robots.default_scenario(rigid, t_final)
     r = fj.simulate(sc)
+    assert r.status == "success", r.message  # the run's own verdict agrees
     rms = rms_over(r.t, r.q - r.q_d, t_final / 2 if t_from is None else t_from, t_final)
     return r, rms
 
@@ -145,6 +146,10 @@ def test_paper_gains_spike_where_the_default_does_not():
     r2 = fj.simulate(sc2)
     ratio2 = (np.abs(r2.u).max(axis=0) / rigid.effort_limits).max()
     assert ratio > 30 and ratio2 < 2
+    # the run itself says so, one warning per joint above its limit, kept in the result
+    over = [w for w in r.warnings if "effort limit" in w]
+    assert len(over) == int(np.sum(np.abs(r.u).max(axis=0) > rigid.effort_limits)) > 0
+    assert all("a real drive would clip it" in w for w in over)
 
 
 def test_cli_gains_paper(tmp_path, capsys):

@@ -173,12 +173,9 @@ def _predicted_error_line(scenario: Scenario, check) -> str:
 
 
 def effort_warnings(result: SimulationResult, scenario: Scenario) -> list[str]:
-    """One line per joint whose commanded torque exceeds the URDF's effort limit, in either
-    loop (the sampled loop's command before the actuators clip it)."""
-    limits = getattr(scenario.robot.rigid, "effort_limits", None)
-    command = getattr(result, "u_command", None)
-    view = result if command is None else dataclasses.replace(result, u=command)
-    return effort_limit_excess(view, limits)
+    """One line per joint whose torque exceeds the URDF's effort limit, in either loop: the
+    torque applied to the plant (in the sampled loop, after the loop's own limit, if any)."""
+    return effort_limit_excess(result, getattr(scenario.robot.rigid, "effort_limits", None))
 
 
 def _failure(result: SimulationResult) -> SimulationError:

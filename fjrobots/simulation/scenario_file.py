@@ -428,10 +428,17 @@ def _loop(path: Path, table: dict | None, adaptation: dict | None) -> RealisticL
     try:
         loop = from_table(table, RealisticLoop, f"{path}: [loop]")
         if adaptation is not None:
+            import dataclasses
+
             from fjrobots.control.adaptive import AdaptationGains
 
+            names = [f.name for f in dataclasses.fields(AdaptationGains)]
+            extra = sorted(set(adaptation) - set(names))
+            if extra:
+                raise ScenarioError(f"{path}: [adaptation]: unknown key(s) {', '.join(extra)}; "
+                                    f"allowed: {', '.join(names)}.")  # fmt: skip
             loop = loop.replace(adaptation=AdaptationGains(**adaptation))
-    except (InvalidParameterError, TypeError) as e:
+    except InvalidParameterError as e:
         raise ScenarioError(str(e) if str(e).startswith(str(path)) else f"{path}: {e}") from e
     return loop
 

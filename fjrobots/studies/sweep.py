@@ -78,7 +78,7 @@ __all__ = [
 METRIC_COLUMNS = (
     "success", "status", "rms_tracking_error", "max_abs_tracking_error",
     "max_abs_tracking_error_all", "peak_abs_torque", "rms_torque",
-    "time_saturated_max", "rms_tracking_error_joint", "wall_time", "message",
+    "time_saturated_max", "rms_tracking_error_joint", "wall_time", "message", "warnings",
 )  # fmt: skip
 
 #: The parameter ``loop``: which loop a run is in.
@@ -184,6 +184,8 @@ def parse_parameter(text: str) -> Axis:
             raise InvalidParameterError(
                 f"parameter {name!r}: range {spec!r} is not LO:HI[:N]."
             ) from None
+        for end in (parts[0], parts[1]):  # the option's own bounds, before any run
+            _convert(name, end.strip())
         if len(parts) == 2:
             return Axis(name, low=lo, high=hi)
         tail = parts[2]
@@ -334,7 +336,8 @@ def run_one(spec_scenario, t_final: float, settle: float, params: dict,
         row.update({k: m[k] for k in METRIC_COLUMNS if k in m})
         row["rms_tracking_error_joint"] = ";".join(
             f"{x:.6g}" for x in (m["rms_tracking_error_joint"] or []))
-        row["message"] = " | ".join((res.message, *res.warnings))
+        row["message"] = res.message
+        row["warnings"] = " | ".join(res.warnings)  # the run's one-line warnings, all of them
     except CheckFailedError as e:
         row.update(success=False, status="refused", message=str(e))
     except FJRobotsError as e:
