@@ -112,6 +112,7 @@ def compute_metrics(result: SimulationResult, *, settle: float = DEFAULT_SETTLE)
         "success": bool(result.success),
         "message": result.message,
         "divergence": result.divergence,
+        "warnings": list(result.warnings),
         "max_abs_tracking_error": {
             window_label(v): _lst(max_abs_over(t, e, *v)) for v in w.values()
         },
