@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import urdf_snippets as U
 
+import fjrobots as fj
 from fjrobots import SimulationResult
 from fjrobots.cli import main
 from fjrobots.model import paper_urdf_path
@@ -197,3 +198,32 @@ def test_prismatic_joint_in_m_and_n_in_inspect_table_and_figures(tmp_path, capsy
     assert [a.get_ylabel() for a in fig.axes] == ["joint 1 [rad]", "joint 2 [m]"]
     fig = plotting._torque(r)
     assert fig.axes[0].get_ylabel() == "|u| [N m or N]"
+
+
+def test_a_scenario_file_says_what_the_flags_say(tmp_path):
+    """The same run from flags and from a file that says the same: the same gains, loop and
+    outputs (--gains / [gains], the loop's options / [loop], --settle / [check],
+    --package-dir / [output] package_dirs)."""
+    urdf = fj.model.paper_urdf_path()
+    flags = ["simulate", str(urdf), "--J", "0.5", "--B", "0.02", "--Km", "15", "--t-final",
+             "0.4", "--rate", "1000", "--noise-q", "1e-5", "--gains", "k1=12", "--settle", "0.2",
+             "--no-figures", "--no-html", "--quiet"]  # fmt: skip
+    assert main([*flags, "--out", str(tmp_path / "a")]) == 0
+    (tmp_path / "meshes").mkdir()
+    toml = tmp_path / "s.toml"
+    toml.write_text(f't_final = 0.4\n[robot]\nsource = "{urdf}"\nJ = 0.5\nB = 0.02\nKm = 15.0\n'
+                    "[gains]\nk1 = 12.0\n[loop]\nrate = 1000\nnoise_q = 1e-5\n"
+                    "[check]\nsettle = 0.2\n"
+                    '[output]\nfigures = false\nhtml = false\npackage_dirs = { arm = "meshes" }\n')
+    from fjrobots.cli import build_parser
+    from fjrobots.cli.simulate import scenario_from_args
+
+    c = scenario_from_args(build_parser().parse_args(["simulate", str(toml)]))
+    assert c.package_dirs == {"arm": str(tmp_path / "meshes")} and not c.figures and not c.html
+    assert c.check == {"settle": 0.2} and c.scenario.gains.k1 == 12.0
+    assert main(["simulate", str(toml), "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    a = fj.SimulationResult.load(tmp_path / "a" / "result.npz")
+    b = fj.SimulationResult.load(tmp_path / "b" / "result.npz")
+    assert a.metadata["loop"] == b.metadata["loop"] and a.metadata["gains"]["k1"] == 12.0
+    assert a.metadata["gains"] == b.metadata["gains"]  # the design at 1 kHz, k1 laid over it
+    np.testing.assert_array_equal(a.q, b.q)

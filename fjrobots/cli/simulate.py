@@ -4,9 +4,11 @@ file, with the same outputs as ``fjrobots paper`` (metrics.json, result.npz, fig
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import warnings
 from pathlib import Path
+from typing import NamedTuple
 
 from fjrobots.cli import figure_pool, floats, phase, progress_wanted
 from fjrobots.cli.options import (
@@ -21,7 +23,7 @@ from fjrobots.cli.options import (
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.meshes import parse_package_dir
 
-__all__ = ["lock_pairs", "register", "scenario_from_args"]
+__all__ = ["Command", "lock_pairs", "register", "scenario_from_args"]
 
 
 def register(sub) -> None:
@@ -59,6 +61,9 @@ def register(sub) -> None:
                    type=parse_package_dir,
                    help="where package://NAME/... meshes are, for playback.html (repeat the "
                    "option); meshes are read only from the URDF's folder and these")
+    p.add_argument("--gains", type=lock_pairs, default=None, metavar="NAME=VALUE,...",
+                   help="gains laid over the design (or over the scenario's own gains), e.g. "
+                   "k1=12,tau3=1e-3 (a scenario file's [gains] table)")
     add_loop_options(p)
     add_adaptation_options(p)
     p.set_defaults(func=run)
@@ -72,8 +77,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.out is not None:
         check_output_dir(args.out)
-    scenario, out, figures, html, given = scenario_from_args(args)
-    opts = run_options(args, given)
+    c = scenario_from_args(args)
+    scenario, out, figures, html = c.scenario, c.out, c.figures, c.html
+    packages = {**c.package_dirs, **dict(args.package_dir)}
+    opts = run_options(args, c.check)
     metric_windows(scenario.t_final, opts["settle"])  # a bad --settle fails before the run
     check_output_dir(out)
     html = html and not args.no_html
@@ -81,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     if html and spec.get("urdf"):  # a mesh the page would refuse: refused now
         from fjrobots.model.meshes import check_meshes
 
-        check_meshes(spec["urdf"], dict(args.package_dir))
+        check_meshes(spec["urdf"], packages)
     figures = figures and not args.no_figures
     with figure_pool(figures) as pool:
         if pool is not None:  # it builds the figures' frames while this runs
@@ -91,25 +98,41 @@ def run(args: argparse.Namespace) -> int:
                                   report=say_warning, **opts)  # fmt: skip
         return finish_run(result, out, figures=figures, html=html, quiet=args.quiet,
                           settle=opts["settle"], args=args,
-                          package_dirs=dict(args.package_dir), pool=pool)  # fmt: skip
+                          package_dirs=packages, pool=pool)  # fmt: skip
 
 
-def scenario_from_args(args: argparse.Namespace):
-    """(scenario, output folder, figures, html, the file's [check] table) of the command line:
-    a robot with the defaults, a preset or a scenario file, with the flags laid over it (a
-    loop flag, or ``--controller``, runs the sampled loop)."""
+class Command(NamedTuple):
+    """What ``simulate`` runs and writes: the scenario, the output folder, whether figures
+    and the page are drawn, the ``[check]`` options, the ``package://`` folders."""
+
+    scenario: object
+    out: Path
+    figures: bool = True
+    html: bool = True
+    check: dict | None = None
+    package_dirs: dict = {}
+
+
+def scenario_from_args(args: argparse.Namespace) -> Command:
+    """The command line's run: a robot with the defaults, a preset or a scenario file, with
+    the flags laid over it (a loop flag, or ``--controller``, runs the sampled loop)."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         if args.robot.lower().endswith(".toml"):
-            scenario, out, figures, html, given = _from_file(args)
+            c = _from_file(args)
         elif args.robot in PRESETS and not Path(args.robot).exists():
-            scenario, out, figures, html, given = *_from_preset(args), True, {}
+            c = Command(*_from_preset(args))
         else:
-            scenario, out, figures, html, given = *_from_robot(args), True, {}
+            c = Command(*_from_robot(args))
     report_warnings(caught)
-    if scenario.loop is not None or loop_options_given(args) or adaptation_from_args(args):
-        scenario = scenario.replace(loop=loop_from_args(args, scenario.loop))
-    return scenario, out, figures, html, given
+    s = c.scenario
+    if s.loop is not None or loop_options_given(args) or adaptation_from_args(args):
+        s = s.replace(loop=loop_from_args(args, s.loop))
+    if args.gains:
+        rule = s.rule
+        s = s.replace(gains=s.gains.replace(**args.gains) if rule is None else
+                      dataclasses.replace(rule, overrides={**dict(rule.overrides), **args.gains}))
+    return c._replace(scenario=s)
 
 
 def report_warnings(caught) -> None:
@@ -143,7 +166,7 @@ def _from_preset(args):
     _robot_flags_refused(args, f"the {args.robot} scenario (fjrobots paper --friction sets F)")
     s = scenario_by_name(args.robot, t_final=10.0 if args.t_final is None else args.t_final)
     s = s.replace(integrator=_integrator(args, s.integrator))
-    return s, Path(args.out) if args.out else Path("runs") / args.robot, True
+    return s, Path(args.out) if args.out else Path("runs") / args.robot
 
 
 def _from_file(args):
@@ -157,7 +180,7 @@ def _from_file(args):
         changes["t_final"] = args.t_final
     s = s.replace(**changes)
     out = Path(args.out) if args.out else sf.out_dir
-    return s, out, sf.figures, sf.html, sf.check
+    return Command(s, out, sf.figures, sf.html, sf.check, sf.package_dirs or {})
 
 
 def _from_robot(args):
@@ -172,5 +195,4 @@ def _from_robot(args):
         integrator=_integrator(args),
         name=f"{robot.name} (default reference)",
     )
-    out = Path(args.out) if args.out else Path("runs") / Path(args.robot).stem
-    return s, out, True
+    return s, Path(args.out) if args.out else Path("runs") / Path(args.robot).stem

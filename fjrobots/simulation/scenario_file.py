@@ -51,6 +51,7 @@ An unknown key anywhere is an error that names it and lists the allowed ones::
     # dir = "runs/ur5"                # default: runs/<file stem> (relative to this file)
     # figures = true
     # html = true                     # the playback page
+    # package_dirs = { ur_description = "meshes/ur" }   # package://NAME/ meshes, for the page
     # dt = 1e-3                       # sample spacing [s]
 
     [check]                           # what fjrobots.run's keywords of these names do
@@ -110,7 +111,7 @@ _SCHEMA: dict[str, Any] = {
         "method": str, "rtol": float, "atol": float, "max_step": float,
         "divergence_bound": float, "error_bound": "vec", "growth_check": bool,
     },
-    "output": {"dir": str, "figures": bool, "html": bool, "dt": float},
+    "output": {"dir": str, "figures": bool, "html": bool, "dt": float, "package_dirs": dict},
     "check": {"force": bool, "max_error": float, "settle": float},
     "loop": "options",  # RealisticLoop's declared options (fjrobots.options.from_table)
     "adaptation": "options",  # AdaptationGains' fields
@@ -137,6 +138,8 @@ class ScenarioFile:
         html: Whether to write the playback page (``[output] html``).
         check: The ``[check]`` table: ``force``, ``max_error``, ``settle`` (the keyword
             arguments of :func:`fjrobots.run` of the same names).
+        package_dirs: ``[output] package_dirs``: where ``package://NAME/...`` meshes are, for
+            the page (``NAME -> folder``, relative to the file).
     """
 
     scenario: Scenario
@@ -145,6 +148,7 @@ class ScenarioFile:
     path: Path
     html: bool = True
     check: dict | None = None
+    package_dirs: dict | None = None
 
 
 def _check_keys(table: dict, schema: dict, where: str, path: Path) -> None:
@@ -270,6 +274,8 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         html=bool(out.get("html", True)),
         path=path,
         check=dict(data.get("check", {})),
+        package_dirs={str(k): str(_relative(path, str(v)))
+                      for k, v in out.get("package_dirs", {}).items()},  # fmt: skip
     )
 
 
