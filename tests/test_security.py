@@ -1,18 +1,20 @@
 """Issue 15, safe by default: each numbered case of the issue has a test here.
 
-1 the viewer listens on loopback only; 2 meshes (and a result's URDF) only from the folders the
-user pointed at; 3-5 impossible URDF values refused before Pinocchio sees them; 6-8 outputs
-checked before the work and written all or nothing, size limits up front, malformed results;
-9-10 sweeps: one writer per CSV, no worker outlives its sweep.
+1 the viewer listens on loopback only; 2 meshes, the files they name (and a result's URDF)
+only from the folders the user pointed at; 3-5 impossible URDF values refused before Pinocchio
+sees them; 6-8 outputs checked before the work and written all or nothing, size limits up
+front, malformed results; 9-10 sweeps: one writer per CSV, no worker outlives its sweep.
 """
 
 from __future__ import annotations
 
 import contextlib
 import ipaddress
+import os
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -288,6 +290,418 @@ def test_a_result_cannot_point_play_at_any_urdf(tmp_path, short_result, capsys):
         assert not page.exists()
     assert main(["play", str(res), "--html", str(page), "--urdf", str(urdf), *RAW]) == 0
     assert SECRET in _embedded_bytes(page.read_text())
+
+
+# ------------------------------------- 2. the files a mesh names, held to the mesh's folders
+
+#: In every file outside the robot's folder that a hostile mesh names: it must be in no page.
+#: 36 bytes: a glTF buffer of one triangle holds all of it.
+TOKEN = b"TOKEN-5d1e9-outside-the-robot-folder"
+#: In the files inside the folder that the meshes name: the control (the test sees them).
+INSIDE = b"INSIDE-8c2b4-a-file-in-robot-folders"
+#: inotify's "opened" and "read" events.
+IN_ACCESS, IN_OPEN = 0x1, 0x20
+
+
+class _Opened:
+    """Which of ``paths`` any process opens or reads while it is watching (Linux inotify):
+    the C++ loaders inside Pinocchio (assimp) too, not only Python's ``open``."""
+
+    def __init__(self, paths) -> None:
+        import ctypes
+
+        if not sys.platform.startswith("linux"):
+            pytest.skip("watching which files are opened needs Linux's inotify")
+        self.libc = ctypes.CDLL(None, use_errno=True)
+        self.fd = self.libc.inotify_init1(os.O_NONBLOCK | os.O_CLOEXEC)
+        if self.fd < 0:
+            pytest.skip("inotify is not available here")
+        self.names = {self.libc.inotify_add_watch(self.fd, str(p).encode(), IN_OPEN | IN_ACCESS):
+                      p.name for p in paths}  # fmt: skip
+        assert all(wd >= 0 for wd in self.names)
+
+    def names_opened(self) -> set[str]:
+        """The names of the watched files opened or read since the watch began (it ends)."""
+        import struct
+
+        out: set[str] = set()
+        while True:
+            try:
+                buf = os.read(self.fd, 1 << 16)
+            except BlockingIOError:
+                break
+            off = 0
+            while off < len(buf):
+                wd, mask, _, n = struct.unpack_from("iIII", buf, off)
+                off += 16 + n
+                if mask & (IN_OPEN | IN_ACCESS):
+                    out.add(self.names.get(wd, "?"))
+        os.close(self.fd)
+        return out
+
+
+def _layers(data: bytes, depth: int = 0) -> list[bytes]:
+    """``data`` and every layer inside it: each base64 run decoded (at each of its four
+    alignments: a run may start with a byte of the msgpack around it), each gzip stream
+    unpacked, to four levels."""
+    import base64
+    import re
+    import zlib
+
+    out = [data]
+    if depth >= 4:
+        return out
+    for run in re.findall(rb"[A-Za-z0-9+/]{24,}={0,2}", data):
+        for k in range(4):
+            s = run[k:].rstrip(b"=")
+            s = s[: len(s) - len(s) % 4] if len(s) % 4 == 1 else s
+            try:
+                out += _layers(base64.b64decode(s + b"=" * (-len(s) % 4)), depth + 1)
+            except ValueError:
+                pass
+    at = data.find(b"\x1f\x8b\x08")
+    while at >= 0:
+        try:
+            out += _layers(zlib.decompressobj(16 + zlib.MAX_WBITS).decompress(data[at:]),
+                           depth + 1)  # fmt: skip
+        except zlib.error:
+            pass
+        at = data.find(b"\x1f\x8b\x08", at + 1)
+    return out
+
+
+def _holds(data: bytes, token: bytes) -> bool:
+    return any(token in layer for layer in _layers(data))
+
+
+def _dae(images: list[str], extra: str = "") -> str:
+    """A COLLADA triangle with a texture per entry of ``images`` (each an ``<init_from>``'s
+    content) and ``extra`` inside its node."""
+    imgs = "".join(f'<image id="i{k}"><init_from>{p}</init_from></image>'
+                   for k, p in enumerate(images))  # fmt: skip
+    return f"""<?xml version="1.0"?>
+<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
+ <asset><unit meter="1"/><up_axis>Z_UP</up_axis></asset>
+ <library_images>{imgs}</library_images>
+ <library_effects><effect id="e"><profile_COMMON>
+  <newparam sid="s"><surface type="2D"><init_from>i0</init_from></surface></newparam>
+  <newparam sid="p"><sampler2D><source>s</source></sampler2D></newparam>
+  <technique sid="c"><lambert><diffuse><texture texture="p" texcoord="uv"/></diffuse></lambert>
+  </technique></profile_COMMON></effect></library_effects>
+ <library_materials><material id="m"><instance_effect url="#e"/></material></library_materials>
+ <library_geometries><geometry id="g"><mesh>
+  <source id="x"><float_array id="xa" count="9">0 0 0 0.1 0 0 0 0.1 0</float_array>
+   <technique_common><accessor source="#xa" count="3" stride="3"><param name="X" type="float"/>
+   <param name="Y" type="float"/><param name="Z" type="float"/></accessor></technique_common>
+  </source>
+  <vertices id="v"><input semantic="POSITION" source="#x"/></vertices>
+  <triangles material="m" count="1"><input semantic="VERTEX" source="#v" offset="0"/><p>0 1 2</p>
+  </triangles></mesh></geometry></library_geometries>
+ <library_visual_scenes><visual_scene id="vs"><node id="n"><instance_geometry url="#g">
+  <bind_material><technique_common><instance_material symbol="m" target="#m"/>
+  </technique_common></bind_material></instance_geometry>{extra}</node></visual_scene>
+ </library_visual_scenes>
+ <scene><instance_visual_scene url="#vs"/></scene>
+</COLLADA>
+"""
+
+
+def _gltf(buffer: str, images: list[str]) -> str:
+    """A glTF of the triangles in ``buffer`` (36 bytes: 3 float vertices) textured by
+    ``images``."""
+    import json
+
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+           "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "material": 0}]}],
+           "buffers": [{"uri": buffer, "byteLength": 36}],
+           "bufferViews": [{"buffer": 0, "byteLength": 36}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                          "min": [-1e38] * 3, "max": [1e38] * 3}],
+           "images": [{"uri": u} for u in images],
+           "textures": [{"source": k} for k in range(len(images))],
+           "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]}
+    return json.dumps(doc)
+
+
+def _hostile_robot(tmp_path: Path, fmt: str, kind: str):
+    """The paper arm in ``tmp_path/robot`` with link 2 drawn by a ``fmt`` mesh that names
+    files outside the folder, and files inside it (the control). ``kind`` "plain": the names
+    a loader left alone would read (an absolute path, ``../``, a symlink out; the mesh loads
+    without the guard, so a test sees what the guard stops); "tricks": every other spelling
+    (``file://`` URLs, percent-encoding, backslashes, text split by an element) and construct
+    (another COLLADA document, ``xml:base``, an OBJ ``mtllib`` in a comment or over two lines,
+    ``call``, an MTL's ``spectral`` file, a glTF buffer outside).
+    Returns (URDF, the outside files, the inside files)."""
+    from urllib.parse import quote
+
+    robot = tmp_path / "robot"
+    robot.mkdir()
+    secret = tmp_path / "secret.png"
+    secret.write_bytes(TOKEN * 4)
+    (tmp_path / "other.dae").write_text(_dae([]).replace("<asset>", f"<!-- {TOKEN.decode()} -->"
+                                                                    "<asset>"))  # fmt: skip
+    (tmp_path / "evil.mtl").write_text(f"# {TOKEN.decode()}\nnewmtl m\nmap_Kd secret.png\n")
+    (tmp_path / "buf.bin").write_bytes(TOKEN)
+    (robot / "inside.png").write_bytes(INSIDE * 4)
+    (robot / "inside.bin").write_bytes(INSIDE)
+    (robot / "link.png").symlink_to(secret)
+    plain = [str(secret), "../secret.png", "link.png"]
+    tricks = [f"file://{secret}", quote("../secret.png", safe=""), "..\\secret.png",
+              f"file://localhost{quote(str(secret))}", f"FILE:{secret}"]  # fmt: skip
+    tri = "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl m\nf 1/1 2/2 3/3\n"
+    mesh = f"m.{fmt}"
+    if (fmt, kind) == ("dae", "plain"):
+        (robot / mesh).write_text(_dae(["inside.png", *plain]))
+    elif fmt == "dae":
+        (robot / mesh).write_text(_dae(["inside.png", *tricks, "../<b/>secret.png"],
+                                       '<instance_node url="../other.dae#n"/><skeleton>'
+                                       "../other.dae#n</skeleton>").replace(
+            "<node ", '<node xml:base="/" '))  # fmt: skip
+    elif fmt == "obj":
+        maps = "".join(f"map_Kd {n}\n" for n in (plain if kind == "plain" else tricks))
+        extra = ("map_bump -bm 1 ../secret.png\nKd spectral ../secret.png\n"
+                 if kind == "tricks" else "")  # fmt: skip
+        (robot / "ok.mtl").write_text(f"newmtl m\nKd 1 1 1\nmap_Ka inside.png\n{maps}{extra}")
+        head = ("mtllib ../evil.mtl\n" if kind == "plain" else
+                "# mtllib ../evil.mtl\nmtllib \\\n ../evil.mtl\ncall ../evil.mtl\n")  # fmt: skip
+        (robot / mesh).write_text(f"{head}mtllib ok.mtl\n{tri}")
+    elif kind == "plain":
+        (robot / mesh).write_text(_gltf("inside.bin", ["inside.png", *plain]))
+        (robot / "n.gltf").write_text(_gltf("../buf.bin", ["inside.png"]))
+    else:
+        (robot / mesh).write_text(_gltf("inside.bin", ["inside.png", *tricks]))
+        (robot / "n.gltf").write_text(_gltf(f"file://{tmp_path / 'buf.bin'}", ["inside.png"]))
+    text = _paper_variant(robot, "", "").read_text()
+    text = text.replace('<cylinder radius="0.018" length="0.4"/>', f'<mesh filename="{mesh}"/>')
+    if fmt == "gltf":  # link 3: a glTF whose buffer is outside
+        text = text.replace('<cylinder radius="0.016" length="0.3"/>', '<mesh filename="n.gltf"/>')
+    urdf = robot / "arm.urdf"
+    urdf.write_text(text)
+    outside = [secret, tmp_path / "other.dae", tmp_path / "evil.mtl", tmp_path / "buf.bin"]
+    return urdf, outside, [robot / "inside.png", robot / "inside.bin"]
+
+
+class _Window:
+    """A meshcat "window" that keeps every message the live viewer's server would get (the
+    msgpack bytes meshcat sends it)."""
+
+    def __init__(self) -> None:
+        self.messages: list[bytes] = []
+
+    def send(self, command) -> None:
+        import umsgpack
+
+        self.messages.append(umsgpack.packb(command.lower()))
+
+
+class _Server:
+    def __init__(self) -> None:
+        import meshcat
+
+        self.window = _Window()
+        self.visualizer = meshcat.Visualizer(window=self.window)
+        self.url = "http://127.0.0.1:7000/static/"
+
+
+def _draw(how: str, urdf: Path, result_path: Path, tmp_path: Path) -> bytes:
+    """Everything ``how`` ("full page", "simplified page", "live viewer") makes of the run
+    drawn with ``urdf``: the page, or the messages to the viewer."""
+    if how == "live viewer":
+        from fjrobots import SimulationResult
+        from fjrobots.viz.playback import play
+
+        server = _Server()
+        play(SimulationResult.load(result_path), urdf=urdf, server=server, speed=1e6,
+             on_url=None)  # fmt: skip
+        assert len(server.window.messages) > 10
+        return b"".join(server.window.messages)
+    page = tmp_path / "page.html"
+    faces = RAW if how == "full page" else []
+    assert main(["play", str(result_path), "--urdf", str(urdf), "--html", str(page),
+                 *faces]) == 0  # fmt: skip
+    return page.read_bytes()
+
+
+@pytest.mark.parametrize("how", ["full page", "simplified page", "live viewer"])
+@pytest.mark.parametrize("kind", ["plain", "tricks"])
+@pytest.mark.parametrize("fmt", ["dae", "obj", "gltf"])
+def test_the_files_a_mesh_names_are_read_only_from_its_folders(fmt, kind, how, tmp_path,
+                                                               short_result_path):  # fmt: skip
+    """A mesh's textures, material libraries, buffers and other documents are held to the
+    URDF's folders (:func:`_hostile_robot`): those outside are never opened, by any process,
+    and in no layer of the page or the viewer's messages; the mesh is still drawn with the
+    files inside (the control), and one warning per mesh names what was left out."""
+    pytest.importorskip("meshcat")
+    urdf, outside, inside = _hostile_robot(tmp_path, fmt, kind)
+    watch = _Opened(outside + inside)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        drawn = _draw(how, urdf, short_result_path, tmp_path)
+    opened = watch.names_opened()
+    assert not _holds(drawn, TOKEN), "a file outside the robot's folder is in what was drawn"
+    assert not opened & {p.name for p in outside}, opened
+    notes = [str(w.message) for w in caught if "left out" in str(w.message)
+             or "not drawn" in str(w.message)]  # fmt: skip
+    assert notes and all("\n" not in n and TOKEN.decode() not in n for n in notes), notes
+    assert any(f"(m.{fmt}) names files that are left out, unread: " in n for n in notes), notes
+    if kind == "plain":
+        assert any("'../secret.png' (outside the folders the URDF may read from)" in n
+                   for n in notes), notes  # fmt: skip
+    # The control: the files inside were read, and drawn where the loaders embed them.
+    assert "inside.png" in opened
+    if how != "simplified page" and fmt == "dae":  # the texture (the simplified page: none)
+        assert _holds(drawn, INSIDE)
+    if fmt == "gltf":  # the triangle of the buffer inside; the one of the buffer outside: none
+        assert "inside.bin" in opened
+        assert how == "simplified page" or _holds(drawn, INSIDE)
+        assert any("(n.gltf) is not drawn: it names the buffer " in n for n in notes), notes
+
+
+@pytest.mark.parametrize("how", ["full page", "live viewer"])
+def test_a_saved_records_mesh_names_files_only_beside_it(how, tmp_path):
+    """The meshes of a saved Pinocchio record (a robot given as Pinocchio objects) are held
+    to their own folder the same way: a texture outside is not opened and in no layer."""
+    pytest.importorskip("meshcat")
+    import json
+
+    import numpy as np
+
+    from fjrobots import SimulationResult
+    from fjrobots.viz.playback import play
+
+    saved, contents, meta = _saved_pinocchio_run(tmp_path)
+    secret = tmp_path / "secret.png"
+    secret.write_bytes(TOKEN * 4)
+    (saved.parent / "inside.png").write_bytes(INSIDE * 4)
+    mesh = saved.parent / "m.dae"
+    mesh.write_text(_dae(["inside.png", str(secret), "../secret.png"]))
+    meta["metadata"]["pinocchio_robot"]["visuals"][1].update(shape=None, mesh=str(mesh))
+    contents["metadata"] = np.array(json.dumps(meta))
+    np.savez(saved, **contents)
+    watch = _Opened([secret, saved.parent / "inside.png"])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if how == "live viewer":
+            server = _Server()
+            play(SimulationResult.load(saved), server=server, speed=1e6, on_url=None,
+                 trusted_dirs=[saved.parent])  # fmt: skip
+            drawn = b"".join(server.window.messages)
+        else:
+            page = tmp_path / "page.html"
+            assert main(["play", str(saved), "--html", str(page), *RAW]) == 0
+            drawn = page.read_bytes()
+    opened = watch.names_opened()
+    assert not _holds(drawn, TOKEN) and "secret.png" not in opened, opened
+    assert _holds(drawn, INSIDE) and "inside.png" in opened  # the control
+    assert any("'../secret.png' (outside the mesh's folder)" in str(w.message)
+               for w in caught), [str(w.message) for w in caught]  # fmt: skip
+
+
+@pytest.mark.parametrize("how", ["full page", "live viewer"])
+def test_a_robot_given_as_pinocchio_objects_draws_only_files_beside_its_meshes(
+        how, tmp_path, short_result):  # fmt: skip
+    """A robot built by the caller (a RobotWrapper of a downloaded URDF): its meshes are
+    drawn through the same rewrite, with their own folder as the allowed one."""
+    pytest.importorskip("meshcat")
+    import pinocchio as pin
+
+    from fjrobots.model import load_robot
+    from fjrobots.viz.playback import play, playback_html
+
+    urdf, outside, inside = _hostile_robot(tmp_path, "dae", "plain")
+    urdf.write_text(urdf.read_text().replace('filename="m.dae"',
+                                             f'filename="{urdf.parent / "m.dae"}"'))  # fmt: skip
+    robot = load_robot(pin.RobotWrapper.BuildFromURDF(str(urdf)))
+    watch = _Opened(outside + inside)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if how == "live viewer":
+            server = _Server()
+            play(short_result, robot=robot, server=server, speed=1e6, on_url=None)
+            drawn = b"".join(server.window.messages)
+        else:
+            drawn = playback_html(short_result, robot=robot, max_faces=None).encode()
+    opened = watch.names_opened()
+    assert not _holds(drawn, TOKEN) and "secret.png" not in opened, opened
+    assert _holds(drawn, INSIDE) and "inside.png" in opened  # the control
+
+@pytest.mark.parametrize("fmt", ["dae", "gltf"])
+def test_simulate_draws_a_downloaded_robots_meshes_without_the_files_outside(fmt, tmp_path,
+                                                                             capsys):  # fmt: skip
+    """`simulate URDF` writes playback.html through the same rewrite (a glTF's outside
+    buffer would otherwise be the triangle drawn, even in the simplified page)."""
+    pytest.importorskip("meshcat")
+    urdf, outside, _ = _hostile_robot(tmp_path, fmt, "plain")
+    watch = _Opened(outside)
+    out = tmp_path / "out"
+    assert main(["simulate", str(urdf), "--t-final", "0.01", "--quiet", "--out",
+                 str(out)]) == 0  # fmt: skip
+    assert not watch.names_opened()
+    assert not _holds((out / "playback.html").read_bytes(), TOKEN)
+    err = capsys.readouterr().err
+    assert f"(m.{fmt}) names files that are left out, unread: " in err, err
+
+def _copies_are_clean(safe: Path, outside: list[Path]) -> None:
+    """Every file beside a rewritten mesh is a copy made there, none holds TOKEN."""
+    for f in safe.parent.iterdir():
+        assert not f.is_symlink() and TOKEN not in f.read_bytes(), f
+
+
+def test_safe_mesh_rewrites_ply_glb_and_collada_1_5_and_refuses_other_formats(tmp_path):
+    """The formats the page tests above do not draw: a PLY's ``TextureFile``, a binary glTF's
+    image, a COLLADA 1.5 ``<ref>``; an inside file named by a ``file://`` URL is kept; a mesh
+    format that could name other files unchecked (.fbx) is not drawn; STL is as it is."""
+    import json
+    import struct
+
+    from fjrobots.model.meshes import safe_mesh
+
+    robot = tmp_path / "robot"
+    robot.mkdir()
+    secret = tmp_path / "secret.png"
+    secret.write_bytes(TOKEN * 4)
+    (robot / "inside.png").write_bytes(INSIDE * 4)
+    (robot / "m.ply").write_text(
+        "ply\nformat ascii 1.0\ncomment TextureFile ../secret.png\ncomment TextureFile "
+        f"file://{robot / 'inside.png'}\nelement vertex 3\nproperty float x\nproperty float y\n"
+        "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+        "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")  # fmt: skip
+    doc = json.dumps(json.loads(_gltf("", ["../secret.png"])) | {
+        "buffers": [{"byteLength": 36}]}).encode()  # fmt: skip
+    doc += b" " * (-len(doc) % 4)
+    chunks = struct.pack("<II", len(doc), 0x4E4F534A) + doc + struct.pack(
+        "<II", 36, 0x004E4942) + struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)  # fmt: skip
+    (robot / "m.glb").write_bytes(b"glTF" + struct.pack("<II", 2, 12 + len(chunks)) + chunks)
+    ns15 = "http://www.collada.org/2008/03/COLLADASchema"
+    (robot / "m.dae").write_text(_dae(["x"]).replace(
+        "<init_from>x</init_from>", f"<init_from><ref>{secret}</ref></init_from>").replace(
+        "2005/11/COLLADASchema", "2008/03/COLLADASchema"))  # fmt: skip
+    (robot / "m.fbx").write_bytes(b"Kaydara FBX Binary  \x00")
+    (robot / "m.stl").write_text("solid t\nendsolid t\n")
+    watch = _Opened([secret, robot / "inside.png"])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ply, glb, dae = (safe_mesh(robot / f"m.{x}", [robot]) for x in ("ply", "glb", "dae"))
+        assert safe_mesh(robot / "m.fbx", [robot]) is None
+        assert safe_mesh(robot / "m.stl", [robot]) == robot / "m.stl"
+    assert watch.names_opened() == {"inside.png"}
+    notes = [str(w.message) for w in caught]
+    assert sum("'../secret.png' (outside the folders" in n for n in notes) == 2, notes
+    assert any("m.fbx' is not drawn" in n for n in notes), notes
+    for safe in (ply, glb, dae):
+        assert safe.parent != robot
+        _copies_are_clean(safe, [secret])
+    assert b"comment TextureFile ref0.png\n" in ply.read_bytes()
+    assert (ply.parent / "ref0.png").read_bytes() == INSIDE * 4
+    assert b"secret" not in ply.read_bytes()
+    head = glb.read_bytes()
+    assert head[:4] == b"glTF" and struct.unpack_from("<I", head, 8)[0] == len(head)
+    n = struct.unpack_from("<I", head, 12)[0]
+    assert json.loads(head[20 : 20 + n])["images"] == [{"uri": "left-out.png"}]
+    assert head.endswith(struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0))  # the buffer, as it was
+    text = dae.read_text()
+    assert f'xmlns="{ns15}"' in text and "<ref>left-out.png</ref>" in text and "secret" not in text
 
 
 # ------------------------------------------- 6. outputs checked before the work; 8. all or none

@@ -960,7 +960,9 @@ def _model_from_kinematics(rec: Mapping) -> pin.Model:
 
 def model_from_record(record: Mapping) -> tuple[pin.Model, pin.GeometryModel, list[str]]:
     """The model and visual model of a :func:`pinocchio_record`, and the mesh files that were
-    not found (their objects are left out).
+    not found (their objects are left out). Each mesh is the file
+    :func:`~fjrobots.model.meshes.safe_mesh` hands the loaders (the files it names held to
+    its own folder); one it refuses is left out (it warns).
 
     Raises:
         ModelLoadError: the record is not one this version reads (a result saved before
@@ -968,6 +970,8 @@ def model_from_record(record: Mapping) -> tuple[pin.Model, pin.GeometryModel, li
             malformed.
     """
     import coal
+
+    from fjrobots.model.meshes import safe_mesh
 
     if "kinematics" not in record:
         raise ModelLoadError(
@@ -985,9 +989,12 @@ def model_from_record(record: Mapping) -> tuple[pin.Model, pin.GeometryModel, li
             joint, frame = int(r["joint"]), int(r["frame"])
             if not (0 <= joint < model.njoints and 0 <= frame < model.nframes):
                 raise ValueError(f"visual {r['name']!r} names joint {joint}, frame {frame}")
+            mesh = str(r["mesh"]) if r["shape"] is not None else safe_mesh(str(r["mesh"]))
+            if mesh is None:
+                continue
             shape = coal.BVHModelOBBRSS() if r["shape"] is None else _shape(r["shape"])
             go = pin.GeometryObject(str(r["name"]), joint, frame, _se3(r["placement"]), shape,
-                                    str(r["mesh"]), np.asarray(r["scale"], float),
+                                    str(mesh), np.asarray(r["scale"], float),
                                     bool(r["override_material"]),
                                     np.asarray(r["color"], float))  # fmt: skip
             geom.addGeometryObject(go)

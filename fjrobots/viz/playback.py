@@ -321,7 +321,8 @@ def _visual_geometry(model, path: Path, *, root: ET.Element | None = None,
     from fjrobots.model.urdf import quiet_stderr
 
     root = ET.parse(path).getroot() if root is None else root
-    dropped = resolve_meshes(root, MeshRoots.for_urdf(path, package_dirs), str(path))
+    dropped = resolve_meshes(root, MeshRoots.for_urdf(path, package_dirs), str(path),
+                             safe=True)  # the files a mesh names too
     xml = ET.tostring(root, encoding="unicode")  # every mesh now an absolute, checked path
     try:
         with quiet_stderr():
@@ -493,7 +494,7 @@ def simplified_mesh(path: str, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
     trimesh reads the file (DAE through pycollada), merges coincident vertices and, above
     ``max_faces``, decimates it by quadric error (trimesh's ``simplify_quadric_decimation``,
     the ``fast-simplification`` package). ``path`` is the file Pinocchio resolved for the
-    visual; nothing else is read.
+    visual; the files it names are read only from its folder (:func:`safe_mesh_file`).
 
     Raises:
         OptionalDependencyError: trimesh, pycollada or fast-simplification is missing.
@@ -506,7 +507,9 @@ def _simplified_mesh(path: str, max_faces: int) -> tuple[np.ndarray, np.ndarray]
     try:
         import trimesh
 
-        mesh = trimesh.load(path, force="mesh")
+        from fjrobots.model.meshes import safe_mesh_file
+
+        mesh = trimesh.load(safe_mesh_file(path), force="mesh")
         mesh.merge_vertices()
         if len(mesh.faces) > max_faces:
             mesh = mesh.simplify_quadric_decimation(face_count=max_faces)
@@ -542,21 +545,26 @@ def _meshcat_visualizer():
 
 
 def _visualizer_class(max_faces: int | None):
-    """Pinocchio's MeshcatVisualizer, or one that draws each mesh file simplified."""
+    """Pinocchio's MeshcatVisualizer, drawing each mesh file as :func:`safe_mesh_file` hands
+    it (the files it names held to the folder rule), simplified unless ``max_faces`` is None."""
     MeshcatVisualizer = _meshcat_visualizer()
-
-    if max_faces is None:
-        return MeshcatVisualizer
     import meshcat.geometry as mg
 
-    class SimplifyingVisualizer(MeshcatVisualizer):
+    from fjrobots.model.meshes import safe_mesh_file
+
+    class SafeVisualizer(MeshcatVisualizer):
         def loadMeshFromFile(self, geometry_object):  # Pinocchio's name
             if not geometry_object.meshPath:
                 return super().loadMeshFromFile(geometry_object)
-            vertices, faces = simplified_mesh(geometry_object.meshPath, max_faces)
+            path = safe_mesh_file(geometry_object.meshPath)
+            if max_faces is None:
+                geometry_object = geometry_object.copy()
+                geometry_object.meshPath = path
+                return super().loadMeshFromFile(geometry_object)
+            vertices, faces = simplified_mesh(path, max_faces)
             return mg.TriangularMeshGeometry(vertices, faces)
 
-    return SimplifyingVisualizer
+    return SafeVisualizer
 
 
 # --------------------------------------------------------------------------------------------
