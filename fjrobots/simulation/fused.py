@@ -3,7 +3,7 @@
 Everything in the plant (3)-(6), the observer (11)-(14) and the DSC law (20)-(32) is affine in
 the state y, the reference sample r = [q_d, q̇_d] and three rigid-body terms:
 
-    w_p = aba_plant(q, v, -F v - Km (q - qm))                      (link acceleration)
+    w_p = aba_plant(q, v, Km (qm - q) - F v)                        (link acceleration)
     w_o = aba_nominal(q, v̂, -F v̂ - Km (q - qm) + D2 x̃1)           (observer, eq 12)
     w_c = rnea_nominal(q, v̂, -k2 S2 + ẋ2f)                         (controller, eq 24)
 
@@ -13,9 +13,10 @@ whose inputs are themselves affine in [y, r]. So with X = [y, r, w_p, w_o, w_c]:
 
 P, E, U are built once (:func:`loop_maps`): the observer and law rows from the one description
 of the law, :func:`fjrobots.control.law.law_forms` (shared with the real-time fast path), the
-plant rows here. Every (n, n) block of them is diagonal (gains and parameters act joint by
-joint, the coupling is inside Pinocchio), so they are applied as compiled block-diagonal
-kernels (:mod:`fjrobots.control.kernels`), O(blocks n).
+plant rows from the one description of the plant, :mod:`fjrobots.model.plant` (shared with the
+sampled loop's compiled RK45 and the linearised check). Every (n, n) block of them is
+diagonal (gains and parameters act joint by joint, the coupling is inside Pinocchio), so they
+are applied as compiled block-diagonal kernels (:mod:`fjrobots.control.kernels`), O(blocks n).
 One evaluation is two such kernels and three Pinocchio calls; a batch of states (the Radau
 stages, the recorded samples) goes to Pinocchio's ``abaInParallel``/``rneaInParallel`` in one
 call each. The exact Jacobian follows from Pinocchio's analytic derivatives
@@ -74,8 +75,9 @@ def loop_maps(loop: ClosedLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The closed loop's maps (P, E, U) over X = [y, q_d, q̇_d, w_p, w_o, w_c] (16n).
 
     The observer and the law come from :func:`fjrobots.control.law.law_forms` (no signal cut:
-    everything expanded down to X); the plant (3)-(6) adds w_p = aba_plant(q, v, τ_p) with
-    τ_p = -F v - Km (q - qm) and J vm' = u - B vm - Km (qm - q).
+    everything expanded down to X); the plant (3)-(6) from its one description,
+    :meth:`~fjrobots.model.plant.FlexibleJointRobot.forms`: w_p = aba_plant(q, v, τ_p) with
+    τ_p its link torque, under the law's torque.
 
     Returns:
         P (6n, 16n): the Pinocchio inputs [q, v, τ_p, v̂, τ_o, a_c]; E (11n, 16n): ẏ;
@@ -83,12 +85,10 @@ def loop_maps(loop: ClosedLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     layout = law.ColumnLayout(loop.layout.n, _COLS)
     forms = law.law_forms(layout, loop.observer.gains, loop.observer.robot)
-    plant, V, d = loop.plant, layout.var, layout.diag
+    V = layout.var
     u = forms.value["u_applied"]  # = u: the ideal loop applies the law's torque
-    tau_p = -d(plant.F, V("v")) - d(plant.Km, V("q") - V("qm"))
-    vm_dot = d(1.0 / plant.J, u - d(plant.B, V("vm")) - d(plant.Km, V("qm") - V("q")))
-    E = np.vstack([V("v"), V("w_p"), V("vm"), vm_dot,  # plant
-                   forms.stack(law.OBSERVER_RATES), forms.stack(law.FILTER_RATES)])  # fmt: skip
+    tau_p, plant_rates = loop.plant.forms(V("q"), V("v"), V("qm"), V("vm"), u, V("w_p"))
+    E = np.vstack([plant_rates, forms.stack(law.OBSERVER_RATES), forms.stack(law.FILTER_RATES)])
     P = np.vstack([V("q"), V("v"), tau_p, forms.value["v_hat"], forms.value["tau_o"],
                    forms.value["a_c"]])  # fmt: skip
     return P, E, forms.value["u"]

@@ -10,9 +10,11 @@ the model's torque, the observer on the true state, the filters on their inputs.
 - Sampled loop at ``rate`` (:class:`~fjrobots.control.realtime.RealTimeDSC`, zero-order
   hold, no delay, its default "semi-implicit" discretisation or "euler"): the one-period map
   (x, w) -> (x+, w+) of plant state x and controller state w, linearised exactly:
-  u_k = U_x x_k + U_w w_k, x_{k+1} = Φ x_k + Γ u_k (Φ, Γ from the plant's Jacobian with u
-  held, by ``expm``), w_{k+1} = w_k + h S(q_k) ẇ_k with ẇ_k = A_wx x_k + A_ww w_k + b_w u_k
-  to first order, S = I for forward Euler and, semi-implicit, I except (M(q) + h F)^-1 M(q)
+  u_k = U_x x_k + U_w w_k, x_{k+1} = Φ x_k + Γ u_k (Φ, Γ by ``expm`` from the plant's
+  Jacobians with u held, :func:`plant_jacobian`: the plant's one description,
+  :mod:`fjrobots.model.plant`, by the chain rule), w_{k+1} = w_k + h S(q_k) ẇ_k with ẇ_k the
+  controller's rates at the sample (the ideal loop's rows of A: u_k is computed from the same
+  sample) to first order, S = I for forward Euler and, semi-implicit, I except (M(q) + h F)^-1 M(q)
   on the z2 rows; S's own dependence on the held q adds h ∂(S ẇ)/∂q (central differences)
   to the q columns. Its eigenvalues μ are reported as λ = ln(μ) / h, so both loops read the
   same way (Re λ < 0 decays).
@@ -41,16 +43,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 from scipy.linalg import eig, expm
 
 from fjrobots._validation import positive_scalar
 from fjrobots.control.realtime import implicit_friction
 from fjrobots.exceptions import InvalidParameterError
+from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
+from fjrobots.simulation.plant_rk import plant_maps
 from fjrobots.simulation.scenario import Scenario
 
-__all__ = ["LoopCheck", "ModeReport", "check_design", "forced_error", "require_passing",
-           "sampled_map", "tracking_state"]
+__all__ = ["LoopCheck", "ModeReport", "check_design", "forced_error", "plant_jacobian",
+           "require_passing", "sampled_map", "tracking_state"]
 
 #: Default decay every mode must have [1/s]: slower than this is a loop that does not settle
 #: within a 10 s run (e^-0.5 s^-1 * 10 s = 0.7 % of the start).
@@ -213,7 +218,8 @@ def tracking_state(scenario: Scenario, t: float, *, dt: float = 1e-4) -> np.ndar
     """The closed-loop state y (11n,) of exact tracking at time t.
 
     q = q_d, v = q̇_d; the springs carry the nominal torque, Km (qm - q) = M q̈_d + C q̇_d +
-    G + F q̇_d (q̈_d and vm = q̇m by central differences over ``dt``); the observer on the
+    G + F q̇_d (the plant's :meth:`~fjrobots.model.plant.FlexibleJointRobot.motor_position`;
+    q̈_d and vm = q̇m by central differences over ``dt``); the observer on the
     true state; the filters on what they filter at exact tracking (x2f = q̇_d, x3f = qm,
     x4f = vm).
     """
@@ -226,8 +232,7 @@ def tracking_state(scenario: Scenario, t: float, *, dt: float = 1e-4) -> np.ndar
         r0 = scenario.reference.sample(s - dt)
         qdd = (np.asarray(r2.v) - np.asarray(r0.v)) / (2 * dt)
         q, v = np.asarray(r.q, float), np.asarray(r.v, float)
-        tau = dyn.inverse_dynamics(q, v, qdd) + robot.F * v
-        return q, v, q + tau / robot.Km
+        return q, v, robot.motor_position(dyn, q, v, qdd)
 
     q, v, qm = qm_at(t)
     vm = (qm_at(t + dt)[2] - qm_at(t - dt)[2]) / (2 * dt)
@@ -246,27 +251,50 @@ def _participation(A: np.ndarray, n: int):
 _LINEARISED = ("semi-implicit", "euler")
 
 
-def _sampled_matrix(fused: FusedClosedLoop, t: float, y: np.ndarray, h: float, robot, nominal,
+def plant_jacobian(plant: FlexibleJointRobot, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's Jacobians at x = [q, v, qm, vm] with its torque held: ∂ẋ/∂x (4n, 4n) and
+    ∂ẋ/∂u (4n, n) (neither depends on u: the plant is affine in it).
+
+    From the one description's affine maps (:func:`~fjrobots.simulation.plant_rk.plant_maps`:
+    the link torque τ and the rates over [x, u, a]) and Pinocchio's analytic derivatives of the
+    link acceleration a = aba(q, v, τ), by the chain rule: da = ∂a/∂q dq + ∂a/∂v dv + M^-1 dτ.
+    Needs a Pinocchio model.
+    """
+    layout, tau, rates = plant_maps(plant)
+    n = plant.n
+    x = np.asarray(x, dtype=float)
+    model = plant.rigid.model
+    data = model.createData()  # alive while its derivatives are read
+    da_dq, da_dv, m_inv = pin.computeABADerivatives(model, data, x[:n], x[n : 2 * n],
+                                                    tau[:, : 4 * n] @ x)  # fmt: skip
+    m_inv = np.triu(m_inv) + np.triu(m_inv, 1).T  # Pinocchio fills its upper triangle only
+    da = da_dq @ layout.var("q") + da_dv @ layout.var("v") + m_inv @ tau  # ∂a over the columns
+    a = layout.index("a") * n
+    jac = rates + rates[:, a : a + n] @ da
+    return jac[:, : 4 * n], jac[:, 4 * n : 5 * n]
+
+
+def _held_torque_step(plant: FlexibleJointRobot, x: np.ndarray, h: float):
+    """Φ, Γ of the plant's linearisation at x over h with the torque held: x+ = Φ x + Γ u."""
+    A, B = plant_jacobian(plant, x)
+    m, n = B.shape
+    aug = np.zeros((m + n, m + n))
+    aug[:m, :m], aug[:m, m:] = A, B
+    E = expm(aug * h)
+    return E[:m, :m], E[:m, m:]
+
+
+def _sampled_matrix(fused: FusedClosedLoop, t: float, y: np.ndarray, h: float, plant, nominal,
                     discretisation: str = "semi-implicit"):
     """The linearised one-period map of the sampled loop, the controller advanced by
     ``discretisation`` ("semi-implicit" or "euler"; see the module doc)."""
     n = fused.n
-    A = fused.jac(t, y)
-    Uy = _torque_jacobian(fused, t, y)
-    bm = np.zeros((11 * n, n))
-    bm[3 * n : 4 * n] = np.diag(1.0 / robot.J)  # plant v̇m
-    bm[7 * n : 8 * n] = np.diag(1.0 / nominal.J)  # observer ż4
-    A_held = A - bm @ Uy
     x, w = slice(0, 4 * n), slice(4 * n, 11 * n)
-    aug = np.zeros((5 * n, 5 * n))
-    aug[: 4 * n, : 4 * n] = A_held[x, x]
-    aug[: 4 * n, 4 * n :] = bm[x]
-    E = expm(aug * h)
-    Phi, Gam = E[: 4 * n, : 4 * n], E[: 4 * n, 4 * n :]
+    Phi, Gam = _held_torque_step(plant, y[x], h)
+    Uy = _torque_jacobian(fused, t, y)
     Ux, Uw = Uy[:, x], Uy[:, w]
     top = np.hstack([Phi + Gam @ Ux, Gam @ Uw])
-    bw = bm[w]
-    rates = np.hstack([A_held[w, x] + bw @ Ux, A_held[w, w] + bw @ Uw])  # ∂ẇ/∂(x, w)
+    rates = fused.jac(t, y)[w]  # ∂ẇ/∂(x, w), u_k computed from the same sample
     step = np.eye(7 * n)  # w+ - w = h S(q) ẇ: S = I (euler) or I but (M + hF)^-1 M on z2
     friction = implicit_friction(nominal, discretisation)  # None: forward Euler
     if friction is not None:
@@ -335,19 +363,13 @@ def forced_error(scenario: Scenario, t: float, *, rate: float | None = None,
 
 
 def _forced_operator(fused, scenario, t, y, h, discretisation, A_d=None):
-    n = fused.n
-    A = fused.jac(t, y)
     if h is None:
-        return -A, None, None
-    Uy = _torque_jacobian(fused, t, y)
-    bm = np.zeros((11 * n, n))
-    bm[3 * n : 4 * n] = np.diag(1.0 / scenario.robot.J)
-    x = slice(0, 4 * n)
-    plant_jac = (A - bm @ Uy)[x, x]
+        return -fused.jac(t, y), None, None
+    plant_jac = plant_jacobian(scenario.robot, y[: 4 * fused.n])[0]
     if A_d is None:
         A_d = _sampled_matrix(fused, t, y, h, scenario.robot, scenario.nominal, discretisation)
     friction = implicit_friction(scenario.nominal, discretisation)
-    return (np.eye(11 * n) - A_d) / h, plant_jac, friction
+    return (np.eye(11 * fused.n) - A_d) / h, plant_jac, friction
 
 
 def _forced(fused, scenario, t, G, h, plant_jac, friction, dd: float = 1e-3) -> np.ndarray:
@@ -404,50 +426,77 @@ def check_design(
     Raises:
         InvalidParameterError: the models are not Pinocchio models, or a bad option.
     """
+    _check_bounds(min_decay, min_damping, points)
+    h = None if rate is None else 1.0 / positive_scalar(rate, "rate")
+    fused = _fused(scenario, discretisation)
+    span = _span(scenario) if period is None else positive_scalar(period, "period")
+    times = tuple(float(x) for x in np.linspace(0.0, span, int(points), endpoint=False))
+    if max_error is not None:
+        max_error = positive_scalar(max_error, "max_error")
+    names = tuple(scenario.robot.joint_names)
+    modes: list[ModeReport] = []
+    errors = []
+    for t in times:
+        y = tracking_state(scenario, t)
+        A, lam, P = _linearised(fused, scenario, t, y, h, discretisation)
+        modes.extend(_modes(t, lam, P, fused.n, names))
+        if predict and np.all(lam.real < 0):  # a growing mode has no steady error
+            errors.append(_steady_error(fused, scenario, t, y, h, discretisation, A))
+    predicted = ()
+    if predict:
+        predicted = (tuple(float(x) for x in np.sqrt(np.mean(np.square(errors), axis=0)))
+                     if len(errors) == len(times) else (float("inf"),) * fused.n)  # fmt: skip
+    return _loop_check(scenario, modes, times, predicted, min_decay=min_decay,
+                       min_damping=min_damping, rate=rate, discretisation=discretisation,
+                       max_error=max_error if predict else None)  # fmt: skip
+
+
+def _check_bounds(min_decay: float, min_damping: float, points: int) -> None:
     positive_scalar(min_decay, "min_decay", allow_zero=True)
     if not 0.0 <= min_damping < 1.0:
         raise InvalidParameterError(f"min_damping is {min_damping}; it must be in [0, 1).")
     if int(points) != points or points < 1:
         raise InvalidParameterError(f"points is {points!r}; give an integer >= 1.")
-    h = None if rate is None else 1.0 / positive_scalar(rate, "rate")
-    fused = _fused(scenario, discretisation)
-    n = fused.n
-    names = list(scenario.robot.joint_names)
-    span = _span(scenario) if period is None else positive_scalar(period, "period")
-    times = tuple(float(x) for x in np.linspace(0.0, span, int(points), endpoint=False))
-    if max_error is not None:
-        max_error = positive_scalar(max_error, "max_error")
-    modes: list[ModeReport] = []
-    errors = []
-    for t in times:
-        y = tracking_state(scenario, t)
-        if h is None:
-            A = fused.jac(t, y)
-            lam, P = _participation(A, n)
-        else:
-            A = _sampled_matrix(fused, t, y, h, scenario.robot, scenario.nominal,
-                                discretisation)  # fmt: skip
-            mu, P = _participation(A, n)
-            lam = np.log(np.where(mu == 0, 1e-300, mu).astype(complex)) / h
-        modes.extend(_modes(t, lam, P, n, names))
-        if predict and np.all(lam.real < 0):  # a growing mode has no steady error
-            G, pj, fr = ((-A, None, None) if h is None else
-                         _forced_operator(fused, scenario, t, y, h, discretisation, A_d=A))
-            errors.append(_forced(fused, scenario, t, G, h, pj, fr)[:n])
-    predicted = ()
-    if predict:
-        predicted = (tuple(float(x) for x in np.sqrt(np.mean(np.square(errors), axis=0)))
-                     if len(errors) == len(times) else (float("inf"),) * n)  # fmt: skip
+
+
+def _linearised(fused: FusedClosedLoop, scenario: Scenario, t: float, y: np.ndarray,
+                h: float | None, discretisation: str):
+    """The loop's linearisation at (t, y): (A, λ, participation); A = ∂ẏ/∂y for the ideal
+    loop (h None), else the one-period map, its eigenvalues μ read as λ = ln(μ) / h."""
+    if h is None:
+        A = fused.jac(t, y)
+        lam, P = _participation(A, fused.n)
+        return A, lam, P
+    A = _sampled_matrix(fused, t, y, h, scenario.robot, scenario.nominal, discretisation)
+    mu, P = _participation(A, fused.n)
+    return A, np.log(np.where(mu == 0, 1e-300, mu).astype(complex)) / h, P
+
+
+def _steady_error(fused: FusedClosedLoop, scenario: Scenario, t: float, y: np.ndarray,
+                  h: float | None, discretisation: str, A: np.ndarray) -> np.ndarray:
+    """The predicted tracking error at t (n,) (:func:`forced_error`), the linearisation A
+    given."""
+    G, pj, fr = ((-A, None, None) if h is None else
+                 _forced_operator(fused, scenario, t, y, h, discretisation, A_d=A))  # fmt: skip
+    return _forced(fused, scenario, t, G, h, pj, fr)[: fused.n]
+
+
+def _loop_check(scenario: Scenario, modes: list[ModeReport], times: tuple[float, ...],
+                predicted: tuple[float, ...], *, min_decay: float, min_damping: float,
+                rate: float | None, discretisation: str,
+                max_error: float | None) -> LoopCheck:  # fmt: skip
+    """The modes of every time summed up: the slowest, the least damped, each joint's."""
+    names = tuple(scenario.robot.joint_names)
     slowest = max(modes, key=lambda m: m.eigenvalue.real)
     least = min(modes, key=lambda m: m.damping)
     per_joint = [max((m.eigenvalue.real for m in modes if m.joint == j), default=-np.inf)
-                 for j in range(n)]  # fmt: skip
+                 for j in range(len(names))]  # fmt: skip
     m = _effective_inertias(scenario)
     phi = tuple(float(x) for x in np.asarray(scenario.robot.F, float) / m)
     return LoopCheck(slowest, least, float(min_decay), float(min_damping),
                      None if rate is None else float(rate), times, tuple(per_joint), phi,
-                     None if rate is None else discretisation, predicted,
-                     max_error if predict else None, tuple(names))  # fmt: skip
+                     None if rate is None else discretisation, predicted, max_error,
+                     names)  # fmt: skip
 
 
 def _fused(scenario: Scenario, discretisation: str) -> FusedClosedLoop:

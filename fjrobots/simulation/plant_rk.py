@@ -6,7 +6,9 @@ rigid-body call. scipy's ``RK45`` spends most of that time in Python: its steppi
 error norm and four layers of plant methods per evaluation. :class:`LeanRK45` is the same
 method with the same step control (:mod:`fjrobots.simulation.plant_rk_kernels`, compiled), so
 that it takes the same steps and returns the same states to round-off, and its right-hand side
-is the plant's derivative formed in the kernel around one ``pin.aba`` call.
+is the plant's derivative formed in the kernel around one ``pin.aba`` call: the kernel applies
+the plant's affine maps (:func:`plant_maps`, from the one description
+:meth:`~fjrobots.model.plant.FlexibleJointRobot.forms`) as coefficients.
 
 Plants whose derivative is not :class:`~fjrobots.model.plant.FlexibleJointRobot`'s own over a
 Pinocchio model (the analytic backend) keep the generic right-hand side,
@@ -20,16 +22,33 @@ from functools import partial
 import numpy as np
 import pinocchio as pin
 
+from fjrobots.control.law import ColumnLayout
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioModel
 
-__all__ = ["LeanRK45", "lean_rk45_supports", "plant_uses_aba"]
+__all__ = ["PLANT_COLUMNS", "LeanRK45", "lean_rk45_supports", "plant_maps", "plant_uses_aba"]
 
 #: scipy clips rtol to this from below, with a warning; the lean stepper leaves such runs to it.
 _SMALLEST_RTOL = 100 * np.finfo(float).eps
 
-#: FlexibleJointRobot's methods the acceleration path re-forms in the kernel.
-_PLANT_METHODS = ("plant_derivative", "link_acceleration", "motor_acceleration")
+#: FlexibleJointRobot's methods the acceleration path takes the maps of (in the kernel).
+_PLANT_METHODS = ("plant_derivative", "link_acceleration", "forms")
+
+#: The columns of the plant's maps: its state, the torque and the link acceleration a (what the
+#: rigid-body model returns for the link torque).
+PLANT_COLUMNS = ("q", "v", "qm", "vm", "u", "a")
+
+
+def plant_maps(plant: FlexibleJointRobot) -> tuple[ColumnLayout, np.ndarray, np.ndarray]:
+    """The plant's one description as affine maps over :data:`PLANT_COLUMNS`.
+
+    Returns:
+        The layout, the link torque (n, 6n) (reads no a) and d/dt [q, v, qm, vm] (4n, 6n).
+    """
+    layout = ColumnLayout(plant.n, PLANT_COLUMNS)
+    tau, rates = plant.forms(*(layout.var(c) for c in PLANT_COLUMNS))
+    layout.reads_only(tau, "a")  # raises if the torque read the acceleration it yields
+    return layout, tau, rates
 
 
 def lean_rk45_supports(rtol: float, atol: float) -> bool:
@@ -40,7 +59,7 @@ def lean_rk45_supports(rtol: float, atol: float) -> bool:
 
 def plant_uses_aba(plant) -> bool:
     """True if the plant's derivative is FlexibleJointRobot's own over a Pinocchio model: its
-    link acceleration is then exactly one ``pin.aba`` of the link torque -F v - Km (q - qm)."""
+    link acceleration is then exactly one ``pin.aba`` of its link torque."""
     cls = type(plant)
     own = isinstance(plant, FlexibleJointRobot) and all(
         getattr(cls, name) is getattr(FlexibleJointRobot, name) for name in _PLANT_METHODS
@@ -77,11 +96,16 @@ class LeanRK45:
         n = plant.n
         self.K, self.n = K, n
         self.W = np.zeros((K.ROWS, 4 * n))
-        self.W[K.R_PAR] = np.concatenate((plant.F, plant.Km, plant.B, plant.J))
         self.S = np.zeros(K.SCALARS)
         self.S[K.S_RTOL], self.S[K.S_ATOL] = float(rtol), float(atol)
         self.u = self.W[K.R_U, :n]
         self.uses_aba = plant_uses_aba(plant)
+        self.C = np.zeros((K.C_ROWS, len(PLANT_COLUMNS), n))  # unread on the generic path
+        if self.uses_aba:
+            from fjrobots.control.kernels import block_diagonal
+
+            _, tau, rates = plant_maps(plant)
+            self.C = block_diagonal(np.vstack((tau, rates)), n)
         self.S[K.S_MODE] = K.MODE_ACCELERATION if self.uses_aba else K.MODE_DERIVATIVE
         self._plant_at = self._evaluation(plant)
         self._nothing = np.zeros(0)
@@ -104,12 +128,12 @@ class LeanRK45:
 
     def _run(self, phase: float) -> int:
         """Resume the kernel from ``phase`` until it is done or fails; returns its last code."""
-        K, W, S, plant_at = self.K, self.W, self.S, self._plant_at
+        K, W, S, C, plant_at = self.K, self.W, self.S, self.C, self._plant_at
         resume = K.plant_rk_resume
         S[K.S_PHASE], S[K.S_NFEV] = phase, 0.0
-        code = resume(W, S, self._nothing)
+        code = resume(W, S, C, self._nothing)
         while code == K.EVALUATE:
-            code = resume(W, S, plant_at())
+            code = resume(W, S, C, plant_at())
         return code
 
     def advance(self, t: float, t1: float, x: np.ndarray, first_step: float | None = None) -> bool:
