@@ -6,7 +6,7 @@ The 10 s run of the paper's arm (preset "paper") and of the Panda (7 links to pa
 default flexible joints and scenario, gains designed for 1 kHz) under
 ``RealisticLoop(rate=1000.0)``, controller "dsc", with the plant between samples integrated by
 :class:`fjrobots.simulation.plant_rk.LeanRK45` (the default for ``plant_method="RK45"``) and by
-scipy's ``RK45`` itself (``fjrobots.simulation.sampled.USE_LEAN_RK45 = False``), alternating
+scipy's ``RK45`` itself (``plant_method="scipy-RK45"``), alternating
 run by run in one process; best of ``--repeats`` each. Prints the wall times, their ratio,
 the plant evaluations of each and the largest differences of q and u between the two.
 A second table times the plant integration alone: each period of the scipy run replayed
@@ -28,7 +28,6 @@ import numpy as np
 from scipy import integrate
 
 import fjrobots as fj
-from fjrobots.simulation import sampled
 from fjrobots.simulation.plant_rk import LeanRK45
 from fjrobots.simulation.presets import scenario_by_name
 
@@ -46,13 +45,10 @@ def panda(t_final: float) -> fj.Scenario:
 
 def timed(sc: fj.Scenario, lean: bool) -> tuple[float, fj.SimulationResult]:
     """One sampled run with the lean stepper or scipy's RK45: (wall [s], result)."""
-    sampled.USE_LEAN_RK45 = lean
-    try:
-        t0 = time.perf_counter()
-        res = fj.simulate_sampled(sc, fj.RealisticLoop(rate=1000.0))
-        return time.perf_counter() - t0, res
-    finally:
-        sampled.USE_LEAN_RK45 = True
+    loop = fj.RealisticLoop(rate=1000.0, plant_method="RK45" if lean else "scipy-RK45")
+    t0 = time.perf_counter()
+    res = fj.simulate_sampled(sc, loop)
+    return time.perf_counter() - t0, res
 
 
 def replay(sc: fj.Scenario, res: fj.SimulationResult, lean: bool) -> tuple[float, np.ndarray]:

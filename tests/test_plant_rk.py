@@ -10,7 +10,7 @@ import urdf_snippets as U
 from scipy import integrate
 
 import fjrobots as fj
-from fjrobots.simulation import plant_rk_kernels, sampled
+from fjrobots.simulation import plant_rk_kernels
 from fjrobots.simulation.plant_rk import LeanRK45, lean_rk45_supports, plant_uses_aba
 
 
@@ -162,22 +162,22 @@ def test_tolerances_the_lean_stepper_takes():
     assert not lean_rk45_supports(1e-8, [1e-10] * 12)
 
 
-def sampled_pair(monkeypatch, sc, **kw):
-    """The same sampled run with the lean stepper and with scipy's RK45."""
+def sampled_pair(sc, **kw):
+    """The same sampled run with the lean stepper (plant_method "RK45") and with scipy's RK45
+    ("scipy-RK45")."""
     lean = fj.simulate_sampled(sc, fj.RealisticLoop(rate=1000.0), **kw)
-    monkeypatch.setattr(sampled, "USE_LEAN_RK45", False)
-    ref = fj.simulate_sampled(sc, fj.RealisticLoop(rate=1000.0), **kw)
-    monkeypatch.setattr(sampled, "USE_LEAN_RK45", True)
+    ref = fj.simulate_sampled(sc, fj.RealisticLoop(rate=1000.0, plant_method="scipy-RK45"), **kw)
     return lean, ref
 
 
 @pytest.mark.parametrize("backend", ["pinocchio", "analytic"])
-def test_sampled_run_equals_the_scipy_path(monkeypatch, backend):
+def test_sampled_run_equals_the_scipy_path(backend):
     t_final = 0.3 if backend == "pinocchio" else 0.05
     sc = fj.paper_scenario(t_final=t_final, backend=backend)
-    lean, ref = sampled_pair(monkeypatch, sc)
+    lean, ref = sampled_pair(sc)
     assert lean.stats["nfev"] == ref.stats["nfev"]
-    assert lean.stats["method"] == ref.stats["method"] == "sampled 1000 Hz + RK45"
+    assert lean.stats["method"] == "sampled 1000 Hz + RK45"
+    assert ref.stats["method"] == "sampled 1000 Hz + scipy-RK45"
     np.testing.assert_allclose(lean.q, ref.q, rtol=0, atol=1e-10)
     np.testing.assert_allclose(lean.u, ref.u, rtol=0, atol=1e-10 * np.abs(ref.u).max())
 

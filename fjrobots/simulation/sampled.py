@@ -61,19 +61,18 @@ __all__ = [
     "simulate_sampled",
 ]
 
-#: Solvers accepted for the plant between samples.
+#: Solvers accepted for the plant between samples, by name: the scipy solver each runs.
+#: "RK45" is scipy's method run by the lean compiled stepper
+#: (:class:`~fjrobots.simulation.plant_rk.LeanRK45`: the same steps to round-off; scipy's own
+#: where the tolerances are ones it does not take); "scipy-RK45" is scipy's ``RK45`` itself
+#: (what the tests and benchmarks hold the lean one to).
 PLANT_METHODS = {
     "RK45": integrate.RK45,
+    "scipy-RK45": integrate.RK45,
     "DOP853": integrate.DOP853,
     "LSODA": integrate.LSODA,
     "Radau": integrate.Radau,
 }
-
-#: Whether plant_method "RK45" runs the lean stepper
-#: (:class:`~fjrobots.simulation.plant_rk.LeanRK45`, the same steps as scipy's RK45 to round-off)
-#: rather than scipy's ``RK45`` itself. A switch for the tests and benchmarks that hold the one
-#: against the other.
-USE_LEAN_RK45 = True
 
 #: Relative slack allowed when checking that the rate divides the horizon.
 _DIVIDE_TOL = 1e-9
@@ -125,7 +124,8 @@ class RealisticLoop:
             implicit), ``"euler"``, ``"rk4"`` or ``"zoh"`` (see
             :mod:`fjrobots.control.realtime`, which says why).
         substeps: Integration steps per period for the DSC internal state, >= 1.
-        plant_method: Solver for the plant between samples (RK45, DOP853, LSODA, Radau).
+        plant_method: Solver for the plant between samples (:data:`PLANT_METHODS`: RK45, the
+            lean compiled one, scipy-RK45, DOP853, LSODA, Radau).
         plant_rtol, plant_atol: Its tolerances.
         divergence_bound: A plant state beyond this magnitude stops the run as diverged.
     """
@@ -450,8 +450,8 @@ class _PlantStepper:
     each sample, since u jumps there; its last step size seeds the next period's first).
 
     RK45 (the default) is :class:`~fjrobots.simulation.plant_rk.LeanRK45`: scipy's method and
-    steps, compiled, around one ``pin.aba`` per evaluation; the other methods, and RK45 when
-    :data:`USE_LEAN_RK45` is False, are the scipy solvers.
+    steps, compiled, around one ``pin.aba`` per evaluation; the other methods (scipy-RK45
+    among them) are the scipy solvers of :data:`PLANT_METHODS`.
     """
 
     def __init__(self, plant, loop: RealisticLoop) -> None:
@@ -461,8 +461,7 @@ class _PlantStepper:
         self.solver_cls = PLANT_METHODS[loop.plant_method]
         self.nfev, self.h_first = 0, None
         self.lean = None
-        if (USE_LEAN_RK45 and loop.plant_method == "RK45"
-                and lean_rk45_supports(loop.plant_rtol, loop.plant_atol)):  # fmt: skip
+        if loop.plant_method == "RK45" and lean_rk45_supports(loop.plant_rtol, loop.plant_atol):
             self.lean = LeanRK45(plant, loop.plant_rtol, loop.plant_atol)
             load_compiled(("fjrobots.simulation.plant_rk_kernels",),
                           lambda: self.lean.derivative(np.zeros(4 * plant.n)),
