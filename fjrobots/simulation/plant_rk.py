@@ -100,17 +100,22 @@ class LeanRK45:
         self.S[K.S_RTOL], self.S[K.S_ATOL] = float(rtol), float(atol)
         self.u = self.W[K.R_U, :n]
         self.uses_aba = plant_uses_aba(plant)
-        self.C = np.zeros((K.C_ROWS, len(PLANT_COLUMNS), n))  # unread on the generic path
         if self.uses_aba:
-            from fjrobots.control.kernels import block_diagonal
-
-            _, tau, rates = plant_maps(plant)
-            self.C = block_diagonal(np.vstack((tau, rates)), n)
+            self._coefficients(plant)
         self.S[K.S_MODE] = K.MODE_ACCELERATION if self.uses_aba else K.MODE_DERIVATIVE
         self._plant_at = self._evaluation(plant)
         self._nothing = np.zeros(0)
         self.t, self.y = 0.0, self.W[K.R_Y]
         self.nfev, self.step_size, self.message = 0, None, None
+
+    def _coefficients(self, plant) -> None:
+        """The plant's maps as the kernel's coefficients (rows ``R_C`` on of the workspace)."""
+        from fjrobots.control.kernels import block_diagonal
+
+        K, n = self.K, self.n
+        _, tau, rates = plant_maps(plant)
+        c = block_diagonal(np.vstack((tau, rates)), n)  # (C_ROWS, C_COLS, n)
+        self.W[K.R_C :, :n] = c.reshape(K.C_ROWS * K.C_COLS, n)
 
     def _evaluation(self, plant):
         """The call that returns what the kernel asks for at the state ``W[R_XS]``: the link
@@ -128,12 +133,12 @@ class LeanRK45:
 
     def _run(self, phase: float) -> int:
         """Resume the kernel from ``phase`` until it is done or fails; returns its last code."""
-        K, W, S, C, plant_at = self.K, self.W, self.S, self.C, self._plant_at
+        K, W, S, plant_at = self.K, self.W, self.S, self._plant_at
         resume = K.plant_rk_resume
         S[K.S_PHASE], S[K.S_NFEV] = phase, 0.0
-        code = resume(W, S, C, self._nothing)
+        code = resume(W, S, self._nothing)
         while code == K.EVALUATE:
-            code = resume(W, S, C, plant_at())
+            code = resume(W, S, plant_at())
         return code
 
     def advance(self, t: float, t1: float, x: np.ndarray, first_step: float | None = None) -> bool:
@@ -142,15 +147,15 @@ class LeanRK45:
         of floats (:attr:`message` says so, :attr:`t` where); the state is :attr:`y`.
 
         Raises:
-            ValueError: x is not finite (scipy's check and words).
+            ValueError: x is not finite (scipy's check and words; :attr:`y` is then x).
         """
-        if not np.isfinite(x).all():
-            raise ValueError("All components of the initial state `y0` must be finite.")  # scipy's
         K, S = self.K, self.S
         self.W[K.R_Y] = x
         S[K.S_T], S[K.S_TB] = t, t1
         S[K.S_HABS] = 0.0 if first_step is None else first_step
         code = self._run(K.PHASE_START)
+        if code == K.NOT_FINITE:
+            raise ValueError("All components of the initial state `y0` must be finite.")  # scipy's
         self.t, self.nfev = float(S[K.S_T]), int(S[K.S_NFEV])
         self.step_size = float(S[K.S_LAST])
         self.message = self.TOO_SMALL_STEP if code == K.FAILED else None
