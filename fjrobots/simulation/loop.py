@@ -25,9 +25,10 @@ __all__ = ["DISCRETISATIONS", "PLANT_METHODS", "RealisticLoop"]
 #: How the DSC's observer and filters are advanced over a period
 #: (:mod:`fjrobots.control.realtime`).
 DISCRETISATIONS = ("semi-implicit", "euler", "rk4", "zoh")
-#: Solvers for the plant between samples (RK45: the compiled one,
-#: :mod:`~fjrobots.simulation.plant_rk`).
-PLANT_METHODS = ("RK45", "DOP853", "LSODA", "Radau")
+#: Solvers for the plant between samples: RK45, scipy's method run by the compiled stepper of
+#: :mod:`~fjrobots.simulation.plant_rk` (the same steps to round-off); scipy-RK45, scipy's own
+#: (what the tests hold the compiled one to); DOP853, LSODA, Radau: scipy's.
+PLANT_METHODS = ("RK45", "scipy-RK45", "DOP853", "LSODA", "Radau")
 
 #: Relative slack allowed when checking that the rate divides the horizon.
 _DIVIDE_TOL = 1e-9

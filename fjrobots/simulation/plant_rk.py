@@ -6,7 +6,9 @@ rigid-body call. scipy's ``RK45`` spends most of that time in Python: its steppi
 error norm and four layers of plant methods per evaluation. :class:`LeanRK45` is the same
 method with the same step control (:mod:`fjrobots.simulation.plant_rk_kernels`, compiled), so
 that it takes the same steps and returns the same states to round-off, and its right-hand side
-is the plant's derivative formed in the kernel around one ``pin.aba`` call.
+is the plant's derivative formed in the kernel around one ``pin.aba`` call: the kernel applies
+the plant's affine maps (:func:`plant_maps`, from the one description
+:meth:`~fjrobots.model.plant.FlexibleJointRobot.forms`) as coefficients.
 
 Plants whose derivative is not :class:`~fjrobots.model.plant.FlexibleJointRobot`'s own over a
 Pinocchio model (the analytic backend) keep the generic right-hand side,
@@ -20,16 +22,33 @@ from functools import partial
 import numpy as np
 import pinocchio as pin
 
+from fjrobots.control.law import ColumnLayout
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioModel
 
-__all__ = ["LeanRK45", "lean_rk45_supports", "plant_uses_aba"]
+__all__ = ["PLANT_COLUMNS", "LeanRK45", "lean_rk45_supports", "plant_maps", "plant_uses_aba"]
 
 #: scipy clips rtol to this from below, with a warning; the lean stepper leaves such runs to it.
 _SMALLEST_RTOL = 100 * np.finfo(float).eps
 
-#: FlexibleJointRobot's methods the acceleration path re-forms in the kernel.
-_PLANT_METHODS = ("plant_derivative", "link_acceleration", "motor_acceleration")
+#: FlexibleJointRobot's methods the acceleration path takes the maps of (in the kernel).
+_PLANT_METHODS = ("plant_derivative", "link_acceleration", "forms")
+
+#: The columns of the plant's maps: its state, the torque and the link acceleration a (what the
+#: rigid-body model returns for the link torque).
+PLANT_COLUMNS = ("q", "v", "qm", "vm", "u", "a")
+
+
+def plant_maps(plant: FlexibleJointRobot) -> tuple[ColumnLayout, np.ndarray, np.ndarray]:
+    """The plant's one description as affine maps over :data:`PLANT_COLUMNS`.
+
+    Returns:
+        The layout, the link torque (n, 6n) (reads no a) and d/dt [q, v, qm, vm] (4n, 6n).
+    """
+    layout = ColumnLayout(plant.n, PLANT_COLUMNS)
+    tau, rates = plant.forms(*(layout.var(c) for c in PLANT_COLUMNS))
+    layout.reads_only(tau, "a")  # raises if the torque read the acceleration it yields
+    return layout, tau, rates
 
 
 def lean_rk45_supports(rtol: float, atol: float) -> bool:
@@ -40,7 +59,7 @@ def lean_rk45_supports(rtol: float, atol: float) -> bool:
 
 def plant_uses_aba(plant) -> bool:
     """True if the plant's derivative is FlexibleJointRobot's own over a Pinocchio model: its
-    link acceleration is then exactly one ``pin.aba`` of the link torque -F v - Km (q - qm)."""
+    link acceleration is then exactly one ``pin.aba`` of its link torque."""
     cls = type(plant)
     own = isinstance(plant, FlexibleJointRobot) and all(
         getattr(cls, name) is getattr(FlexibleJointRobot, name) for name in _PLANT_METHODS
@@ -77,16 +96,26 @@ class LeanRK45:
         n = plant.n
         self.K, self.n = K, n
         self.W = np.zeros((K.ROWS, 4 * n))
-        self.W[K.R_PAR] = np.concatenate((plant.F, plant.Km, plant.B, plant.J))
         self.S = np.zeros(K.SCALARS)
         self.S[K.S_RTOL], self.S[K.S_ATOL] = float(rtol), float(atol)
         self.u = self.W[K.R_U, :n]
         self.uses_aba = plant_uses_aba(plant)
+        if self.uses_aba:
+            self._coefficients(plant)
         self.S[K.S_MODE] = K.MODE_ACCELERATION if self.uses_aba else K.MODE_DERIVATIVE
         self._plant_at = self._evaluation(plant)
         self._nothing = np.zeros(0)
         self.t, self.y = 0.0, self.W[K.R_Y]
         self.nfev, self.step_size, self.message = 0, None, None
+
+    def _coefficients(self, plant) -> None:
+        """The plant's maps as the kernel's coefficients (rows ``R_C`` on of the workspace)."""
+        from fjrobots.control.kernels import block_diagonal
+
+        K, n = self.K, self.n
+        _, tau, rates = plant_maps(plant)
+        c = block_diagonal(np.vstack((tau, rates)), n)  # (C_ROWS, C_COLS, n)
+        self.W[K.R_C :, :n] = c.reshape(K.C_ROWS * K.C_COLS, n)
 
     def _evaluation(self, plant):
         """The call that returns what the kernel asks for at the state ``W[R_XS]``: the link
@@ -118,15 +147,15 @@ class LeanRK45:
         of floats (:attr:`message` says so, :attr:`t` where); the state is :attr:`y`.
 
         Raises:
-            ValueError: x is not finite (scipy's check and words).
+            ValueError: x is not finite (scipy's check and words; :attr:`y` is then x).
         """
-        if not np.isfinite(x).all():
-            raise ValueError("All components of the initial state `y0` must be finite.")  # scipy's
         K, S = self.K, self.S
         self.W[K.R_Y] = x
         S[K.S_T], S[K.S_TB] = t, t1
         S[K.S_HABS] = 0.0 if first_step is None else first_step
         code = self._run(K.PHASE_START)
+        if code == K.NOT_FINITE:
+            raise ValueError("All components of the initial state `y0` must be finite.")  # scipy's
         self.t, self.nfev = float(S[K.S_T]), int(S[K.S_NFEV])
         self.step_size = float(S[K.S_LAST])
         self.message = self.TOO_SMALL_STEP if code == K.FAILED else None

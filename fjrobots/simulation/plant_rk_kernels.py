@@ -8,6 +8,17 @@ machine, :func:`plant_rk_resume`, that stops each time it needs the plant's link
 acceleration (or, on the generic path, the whole plant derivative) and is resumed with it:
 one kernel call and one rigid-body call per right-hand-side evaluation.
 
+The kernel knows no plant equation: it applies the plant's affine maps, derived from the one
+description (:meth:`fjrobots.model.plant.FlexibleJointRobot.forms`), as block-diagonal
+coefficients: out_i = sum_j c_ij x_j joint by joint, over the blocks x = [q, v, qm, vm, u, a]
+(a the link acceleration), out_0 the link torque handed to the rigid-body call and out_1..4
+d/dt [q, v, qm, vm]. Data, not compiled code: an edit of the description reaches the kernel
+without a stale numba cache. The coefficients ride in the workspace (one more argument would
+cost each call ~0.4 µs of numba's argument unboxing); every block is applied, zero or not
+(skipping the zeros costs more than it saves; where a stage state is infinite a zero
+coefficient makes a NaN of the plain form's inf: the step is rejected either way), but the
+torque row never reads a (which still holds the last evaluation's).
+
 The method, tableau and step control are scipy's (``scipy/integrate/_ivp/rk.py`` and
 ``common.py``: ``select_initial_step``, the RMS error norm, SAFETY, MIN_FACTOR, MAX_FACTOR), in
 the same order of operations where it matters, so that it takes the same steps to round-off.
@@ -16,9 +27,9 @@ only (numba takes ~0.2 s to import).
 
 Workspace ``W`` (ROWS, 4n), one row each: the seven stages ``K`` (rows 0-6, ``K[0]`` = f(t, y)),
 the state ``y``, the candidate ``y_new``, the state being evaluated ``xs``, the link torque
-``tau`` handed to the rigid-body call (first n entries), the plant parameters
-``[F, Km, B, J]``, the held torque ``u`` (first n entries) and a scratch row. Scalars in
-``S`` (the ``S_*`` indices).
+``tau`` handed to the rigid-body call, the link acceleration ``a`` it returned, the held
+torque ``u`` (first n entries each), a scratch row, then the plant's coefficients, c_ij in
+the first n entries of row ``R_C + C_COLS i + j``. Scalars in ``S`` (the ``S_*`` indices).
 """
 
 from __future__ import annotations
@@ -29,9 +40,12 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "C_COLS",
+    "C_ROWS",
     "DONE",
     "EVALUATE",
     "FAILED",
+    "NOT_FINITE",
     "MAX_FACTOR",
     "MIN_FACTOR",
     "MODE_ACCELERATION",
@@ -71,8 +85,11 @@ MAX_FACTOR = 10.0  # the largest increase of a step
 ERROR_EXPONENT = -1.0 / 5.0  # -1 / (error estimator order 4 + 1)
 
 # --- workspace layout ------------------------------------------------------------------------
-R_Y, R_YNEW, R_XS, R_TAU, R_PAR, R_U, R_SCRATCH = 7, 8, 9, 10, 11, 12, 13
-ROWS = 14
+R_Y, R_YNEW, R_XS, R_TAU, R_A, R_U, R_SCRATCH, R_C = 7, 8, 9, 10, 11, 12, 13, 14
+#: Row blocks of the plant's maps (the link torque, then d/dt [q, v, qm, vm]) and their column
+#: blocks (q, v, qm, vm, u, a).
+C_ROWS, C_COLS = 5, 6
+ROWS = R_C + C_ROWS * C_COLS
 #: Scalars: t, t_bound, |h| proposed, h of the attempt, t + h, rtol, atol, phase, stage,
 #: step rejected, evaluations, last step taken, min step, h0 (initial step), mode.
 (S_T, S_TB, S_HABS, S_H, S_TNEW, S_RTOL, S_ATOL, S_PHASE, S_STAGE, S_REJECTED, S_NFEV,
@@ -80,7 +97,8 @@ ROWS = 14
 SCALARS = 15
 
 #: What :func:`plant_rk_resume` returns.
-EVALUATE, DONE, FAILED = 0, 1, 2
+#: (NOT_FINITE: PHASE_START's y is not finite; scipy refuses such a start.)
+EVALUATE, DONE, FAILED, NOT_FINITE = 0, 1, 2, 3
 #: Phases (S[S_PHASE]): set PHASE_START (a period) or PHASE_RATES (one derivative) to begin.
 PHASE_START, PHASE_F0, PHASE_H0, PHASE_STAGE, PHASE_FNEW, PHASE_RATES, PHASE_RATES_DONE = range(7)
 #: Modes (S[S_MODE]): the caller returns the link acceleration aba(q, v, tau) (n,), or the
@@ -88,36 +106,46 @@ PHASE_START, PHASE_F0, PHASE_H0, PHASE_STAGE, PHASE_FNEW, PHASE_RATES, PHASE_RAT
 MODE_ACCELERATION, MODE_DERIVATIVE = 0, 1
 
 
+@njit(cache=True, inline="always")
+def _apply(W, first, last, row, reads_a):  # pragma: no cover - compiled
+    """The plant's map rows first..last over [xs, u, a] (``W[R_XS]``, ``W[R_U]``, and
+    ``W[R_A]`` if ``reads_a``) into ``W[row]``, row block i - first at column block i - first."""
+    n = W.shape[1] // 4
+    for i in range(first, last + 1):
+        c0 = R_C + C_COLS * i
+        out = (i - first) * n
+        for k in range(n):
+            acc = W[c0, k] * W[R_XS, k]
+            acc += W[c0 + 1, k] * W[R_XS, n + k]
+            acc += W[c0 + 2, k] * W[R_XS, 2 * n + k]
+            acc += W[c0 + 3, k] * W[R_XS, 3 * n + k]
+            acc += W[c0 + 4, k] * W[R_U, k]
+            if reads_a:
+                acc += W[c0 + 5, k] * W[R_A, k]
+            W[row, out + k] = acc
+
+
 @njit(cache=True)
 def _request(W, S):  # pragma: no cover - compiled
-    """Ask for the plant at ``xs``: in acceleration mode, first the link torque
-    tau = -F v - Km (q - qm) (as ``FlexibleJointRobot.link_acceleration`` forms it)."""
+    """Ask for the plant at ``xs``: in acceleration mode, first the link torque (map row 0,
+    which reads no a: ``W[R_A]`` still holds the last one) into ``W[R_TAU]``."""
     if S[S_MODE] == MODE_ACCELERATION:
-        n = W.shape[1] // 4
-        for i in range(n):
-            W[R_TAU, i] = (-W[R_PAR, i]) * W[R_XS, n + i] - W[R_PAR, n + i] * (
-                W[R_XS, i] - W[R_XS, 2 * n + i]
-            )
+        _apply(W, 0, 0, R_TAU, False)
     return EVALUATE
 
 
 @njit(cache=True)
 def _store(W, S, res, row):  # pragma: no cover - compiled
-    """Write d/dt [q, v, qm, vm] at ``xs`` into ``W[row]``: [v, a, vm, (u - B vm - Km (qm - q))
-    / J] with the link acceleration a = ``res`` (eqs 3-6, as ``plant_derivative`` forms them),
-    or ``res`` itself in derivative mode. Counts the evaluation."""
+    """Write d/dt [q, v, qm, vm] at ``xs`` into ``W[row]``: map rows 1-4 with the link
+    acceleration a = ``res``, or ``res`` itself in derivative mode. Counts the evaluation."""
     S[S_NFEV] += 1
     if S[S_MODE] == MODE_DERIVATIVE:
         W[row, :] = res
         return
     n = W.shape[1] // 4
-    for i in range(n):
-        q, v, qm, vm = W[R_XS, i], W[R_XS, n + i], W[R_XS, 2 * n + i], W[R_XS, 3 * n + i]
-        Km, B_, J = W[R_PAR, n + i], W[R_PAR, 2 * n + i], W[R_PAR, 3 * n + i]
-        W[row, i] = v
-        W[row, n + i] = res[i]
-        W[row, 2 * n + i] = vm
-        W[row, 3 * n + i] = (W[R_U, i] - B_ * vm - Km * (qm - q)) / J
+    for k in range(n):
+        W[R_A, k] = res[k]
+    _apply(W, 1, 4, row, True)
 
 
 @njit(cache=True)
@@ -281,7 +309,8 @@ def plant_rk_resume(W, S, res):  # pragma: no cover - compiled
 
     Returns EVALUATE (call the plant at ``W[R_XS]``, with ``W[R_TAU]`` in acceleration mode,
     and resume with the result), DONE (y = W[R_Y] at t = t_bound; PHASE_RATES: the one
-    derivative in W[R_SCRATCH]) or FAILED (the step fell below the spacing of floats at t).
+    derivative in W[R_SCRATCH]), FAILED (the step fell below the spacing of floats at t) or
+    NOT_FINITE (PHASE_START: y is not finite).
     """
     phase = S[S_PHASE]
     if phase == PHASE_STAGE:
@@ -289,6 +318,9 @@ def plant_rk_resume(W, S, res):  # pragma: no cover - compiled
     if phase == PHASE_FNEW:
         return _accept_or_reject(W, S, res)
     if phase == PHASE_START:
+        for i in range(W.shape[1]):  # scipy's check of y0 (here, not ~1 µs of NumPy a period)
+            if not math.isfinite(W[R_Y, i]):
+                return NOT_FINITE
         W[R_XS, :] = W[R_Y, :]
         S[S_PHASE] = PHASE_F0
         return _request(W, S)

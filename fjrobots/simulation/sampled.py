@@ -45,7 +45,7 @@ from fjrobots.simulation.controllers import build_controller, resolve_torque_lim
 from fjrobots.simulation.divergence import DivergenceMonitor
 from fjrobots.simulation.plant_rk import LeanRK45, lean_rk45_supports
 from fjrobots.simulation.result import SampledResult
-from fjrobots.simulation.loop import PLANT_METHODS, RealisticLoop
+from fjrobots.simulation.loop import RealisticLoop
 from fjrobots.simulation.scenario import Scenario
 from fjrobots.simulation.ideal import (
     load_compiled,
@@ -64,17 +64,11 @@ __all__ = [
 #: The scipy solvers of the plant between samples, by ``RealisticLoop.plant_method``.
 PLANT_SOLVERS = {
     "RK45": integrate.RK45,
+    "scipy-RK45": integrate.RK45,
     "DOP853": integrate.DOP853,
     "LSODA": integrate.LSODA,
     "Radau": integrate.Radau,
 }
-
-#: Whether plant_method "RK45" runs the lean stepper
-#: (:class:`~fjrobots.simulation.plant_rk.LeanRK45`, the same steps as scipy's RK45 to round-off)
-#: rather than scipy's ``RK45`` itself. A switch for the tests and benchmarks that hold the one
-#: against the other.
-USE_LEAN_RK45 = True
-
 
 def run_sampled(scenario: Scenario, *, controller: RealTimeController | None = None,
                 progress: bool | Callable[[float, float], None] = False) -> SampledResult:
@@ -241,8 +235,8 @@ class _PlantStepper:
     each sample, since u jumps there; its last step size seeds the next period's first).
 
     RK45 (the default) is :class:`~fjrobots.simulation.plant_rk.LeanRK45`: scipy's method and
-    steps, compiled, around one ``pin.aba`` per evaluation; the other methods, and RK45 when
-    :data:`USE_LEAN_RK45` is False, are the scipy solvers.
+    steps, compiled, around one ``pin.aba`` per evaluation; the other methods (scipy-RK45
+    among them) are the scipy solvers of :data:`PLANT_SOLVERS`.
     """
 
     def __init__(self, plant, loop: RealisticLoop) -> None:
@@ -252,8 +246,7 @@ class _PlantStepper:
         self.solver_cls = PLANT_SOLVERS[loop.plant_method]
         self.nfev, self.h_first = 0, None
         self.lean = None
-        if (USE_LEAN_RK45 and loop.plant_method == "RK45"
-                and lean_rk45_supports(loop.plant_rtol, loop.plant_atol)):  # fmt: skip
+        if loop.plant_method == "RK45" and lean_rk45_supports(loop.plant_rtol, loop.plant_atol):
             self.lean = LeanRK45(plant, loop.plant_rtol, loop.plant_atol)
             load_compiled(("fjrobots.simulation.plant_rk_kernels",),
                           lambda: self.lean.derivative(np.zeros(4 * plant.n)),
