@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 import fjrobots as fj
-from fjrobots.control.antiwindup import AntiWindupDSC, AntiWindupLaw
+from fjrobots.control.antiwindup import AntiWindupDSC
+from fjrobots.control.controller import DynamicSurfaceController
+from fjrobots.control.law import compensation_gains
 from fjrobots.control.observer import VelocityObserver
 from fjrobots.control.realtime import RealTimeDSC
 from fjrobots.exceptions import InvalidParameterError
@@ -21,35 +23,60 @@ def paper_short():
     return fj.paper_scenario(t_final=0.3)
 
 
-def test_without_saturation_it_is_the_papers_dsc_sample_by_sample(paper_short):
+def _aw(sc, **kw):
+    return AntiWindupDSC(sc.nominal, sc.gains, sc.reference, **kw)
+
+
+def _law(robot, gains, ratio=0.25):
+    return DynamicSurfaceController(robot, gains,
+                                    compensation=compensation_gains(gains, robot.n, ratio))
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_without_saturation_it_is_the_papers_dsc_sample_by_sample(paper_short, fast):
+    """ξ = 0 (no limit): dsc-aw's step is the DSC's step, bit for bit against the same code
+    path (plain against plain, compiled against compiled), and to round-off against the
+    other one."""
     sc = paper_short
-    plain = RealTimeDSC(sc.nominal, sc.gains, sc.reference, fast=False)
-    aw = AntiWindupDSC(sc.nominal, sc.gains, sc.reference)
-    r_dsc = simulate_sampled(sc, controller=plain)
+    r_dsc = simulate_sampled(sc, controller=RealTimeDSC(sc.nominal, sc.gains, sc.reference,
+                                                        fast=fast))  # fmt: skip
+    aw = _aw(sc, fast=fast)
     r_aw = simulate_sampled(sc, controller=aw)
     assert np.abs(r_dsc.u).max() > 1e6  # the paper's start: far from trivial torques
     np.testing.assert_array_equal(r_aw.u, r_dsc.u)  # bit for bit
     np.testing.assert_array_equal(r_aw.q, r_dsc.q)
+    np.testing.assert_array_equal(r_aw.z, r_dsc.z)
     np.testing.assert_array_equal(aw.aux_state(), 0.0)
-    fast = simulate_sampled(sc, controller="dsc")  # the fast path, equal up to rounding
-    np.testing.assert_allclose(r_aw.u, fast.u, rtol=0, atol=1e-11 * np.abs(fast.u).max())
+    other = simulate_sampled(sc, controller=RealTimeDSC(sc.nominal, sc.gains, sc.reference,
+                                                        fast=not fast))  # fmt: skip
+    np.testing.assert_allclose(r_aw.u, other.u, rtol=0, atol=1e-11 * np.abs(other.u).max())
 
 
+def test_dsc_aw_runs_on_the_dscs_compiled_path(paper_short):
+    """By name (the loop's options), dsc-aw is built on the fast path, as dsc is."""
+    from fjrobots.simulation.controllers import build_controller
+
+    aw = build_controller("dsc-aw", paper_short, RealisticLoop(torque_limit=100.0))
+    assert isinstance(aw, AntiWindupDSC) and aw.fast and aw.compensated
+    assert aw._fp.C["E"].shape == (11, 25, 3)  # [z, xf, ξ] rates over X's 25 blocks
+
+
+@pytest.mark.parametrize("fast", [True, False])
 @pytest.mark.parametrize("discretisation", ["semi-implicit", "euler"])
-def test_with_link_friction_it_is_the_dsc_of_its_discretisation(paper_short, discretisation):
+def test_with_link_friction_it_is_the_dsc_of_its_discretisation(paper_short, discretisation,
+                                                                fast):  # fmt: skip
     """F/m far above the rate's 2/h on one joint (where forward Euler's observer is unstable):
-    without saturation dsc-aw is, sample by sample, the plain dsc of the same discretisation,
-    and the two discretisations really differ there."""
+    without saturation dsc-aw is, sample by sample, the dsc of the same discretisation (and
+    code path), and the two discretisations really differ there."""
     sc = paper_short.replace(t_final=0.05)
     sc = sc.replace(robot=sc.robot.replace(F=[0.0, 0.0, 4.0]))
-    plain = RealTimeDSC(sc.nominal, sc.gains, sc.reference, fast=False,
-                        discretisation=discretisation)  # fmt: skip
-    aw = AntiWindupDSC(sc.nominal, sc.gains, sc.reference, discretisation=discretisation)
-    r_dsc, r_aw = simulate_sampled(sc, controller=plain), simulate_sampled(sc, controller=aw)
+    dsc = RealTimeDSC(sc.nominal, sc.gains, sc.reference, fast=fast,
+                      discretisation=discretisation)  # fmt: skip
+    aw = _aw(sc, discretisation=discretisation, fast=fast)
+    r_dsc, r_aw = simulate_sampled(sc, controller=dsc), simulate_sampled(sc, controller=aw)
     np.testing.assert_allclose(r_aw.u, r_dsc.u, rtol=0, atol=1e-12 * np.abs(r_dsc.u).max())
     other = "euler" if discretisation == "semi-implicit" else "semi-implicit"
-    r_other = simulate_sampled(sc, controller=AntiWindupDSC(sc.nominal, sc.gains, sc.reference,
-                                                            discretisation=other))  # fmt: skip
+    r_other = simulate_sampled(sc, controller=_aw(sc, discretisation=other, fast=fast))
     assert np.abs(r_other.u - r_aw.u).max() > 1e-6 * np.abs(r_aw.u).max()
 
 
@@ -92,22 +119,22 @@ def test_compensated_surfaces_obey_the_unsaturated_error_dynamics(analytic_robot
     differences, against the derived right-hand sides (docs/antiwindup.md)."""
     rob, g = analytic_robot, fj.Gains.paper()
     n, ref = rob.n, SinusoidReference.paper()
-    law, obs, dyn = AntiWindupLaw(rob, g), VelocityObserver(rob, g), rob.create_dynamics()
+    law, obs, dyn = _law(rob, g), VelocityObserver(rob, g), rob.create_dynamics()
     L = 40.0
     s0, t0 = _random_state(np.random.default_rng(seed), n), 0.7
 
     def at(s, t):
         est = obs.estimate(s["z"], s["q"], s["qm"])
-        tm = law.terms(s["q"], s["qm"], est, s["xf"], s["xi"], ref.sample(t))
+        tm = law.terms(s["q"], s["qm"], est, s["xf"], ref.sample(t), s["xi"])
         return est, tm
 
     est, tm = at(s0, t0)
-    u = np.clip(tm.u_c, -L, L)
-    assert np.any(u != tm.u_c)  # saturated: Δu != 0 drives ξ
+    u = np.clip(tm.u, -L, L)
+    assert np.any(u != tm.u)  # saturated: Δu != 0 drives ξ
     x = rob.plant_derivative(dyn, s0["q"], s0["v"], s0["qm"], s0["vm"], u)
     rate = {"q": x[:n], "v": x[n : 2 * n], "qm": x[2 * n : 3 * n], "vm": x[3 * n :],
             "z": obs.derivative(s0["z"], s0["q"], s0["qm"], u), "xf": tm.xf_dot,
-            "xi": law.xi_derivative(s0["q"], s0["xi"], u - tm.u_c)}  # fmt: skip
+            "xi": law.xi_derivative(s0["q"], s0["xi"], u - tm.u)}  # fmt: skip
     eps = 1e-6
     plus = at({k: s0[k] + eps * rate[k] for k in s0}, t0 + eps)[1].s_bar
     minus = at({k: s0[k] - eps * rate[k] for k in s0}, t0 - eps)[1].s_bar
@@ -127,7 +154,7 @@ def test_compensated_surfaces_obey_the_unsaturated_error_dynamics(analytic_robot
 
 
 def test_aux_states_are_zero_without_saturation_and_decay_after(analytic_robot):
-    law = AntiWindupLaw(analytic_robot, fj.Gains.paper())
+    law = _law(analytic_robot, fj.Gains.paper())
     q = np.full(3, 0.3)
     assert np.all(law.xi_derivative(q, np.zeros(12), np.zeros(3)) == 0)
     xi = np.random.default_rng(0).normal(size=12)
@@ -196,8 +223,9 @@ class _Recorder(AntiWindupDSC):
     """dsc-aw that keeps its terms, estimate, filters and measurement at every evaluation."""
 
     def _evaluate(self, t, q, qm):
-        super()._evaluate(t, q, qm)
-        self.log.append((self.terms, self.estimate, self._xf.copy(), q.copy()))
+        u = super()._evaluate(t, q, qm)
+        self.log.append((self.terms, self.estimate, self.internal_state()[1], q.copy()))
+        return u
 
 
 def _sampled_fd_error(rate: float) -> tuple[np.ndarray, float]:

@@ -13,7 +13,7 @@ import pytest
 
 import fjrobots as fj
 from fjrobots.control import law
-from fjrobots.control.realtime import FAST_COLUMNS, fast_path_maps
+from fjrobots.control.realtime import FAST_COLUMNS, fast_columns, fast_path_program
 from fjrobots.simulation.fused import FusedClosedLoop
 
 BASE = fj.Gains(l1=25.0, l2=20.0, D1=5.0, D2=1.5, D3=4.0, D4=0.7, k1=130.0, k2=15.0,
@@ -132,9 +132,9 @@ def test_an_edit_of_the_law_reaches_both_fast_paths(monkeypatch, rng):
     rt_before.reset(q, qm, z=np.concatenate((q, np.zeros(3), qm - 0.01, np.zeros(3))))
     original = law.law_forms
 
-    def edited(layout, gains, robot):
-        f = original(layout, gains, robot)
-        f.expr["u"] = f.expr["u"] + 0.5 * f.value["x3t"]
+    def edited(layout, gains, robot, compensation=None):
+        f = original(layout, gains, robot, compensation)
+        f.expr["u"] = f.num["u"] = f.expr["u"] + 0.5 * f.value["x3t"]  # u has no divisor
         f.value["u"] = f.expr["u"] if "u" not in layout.cols else f.value["u"]
         return f
 
@@ -152,27 +152,67 @@ def test_an_edit_of_the_law_reaches_both_fast_paths(monkeypatch, rng):
                                np.full(3, 0.5 * 0.01), rtol=1e-9, atol=1e-9)  # fmt: skip
 
 
-def test_the_elementwise_x2_stage_is_the_laws_x2f_rate(rng):
-    """The real-time kernel computes x̄2, x2f' elementwise (for rounding); it must be the
-    law's affine x2f_dot."""
+def test_the_first_stage_is_the_laws_x2f_rate_in_the_plain_order(rng):
+    """The real-time path's first stage fills S1, x̄2 and x2f' from the law's own forms (no
+    stage is written by hand), in the plain code's order of operations (S1 = q - q_d, then
+    x̄2, then the difference divided by tau2): the plain arithmetic bit for bit, so a filter
+    started on the plain x̄2 has a rate of exactly 0."""
     from fjrobots.control import kernels
 
-    n = 3
-    robot = fj.paper_robot()
-    layout = law.ColumnLayout(n, FAST_COLUMNS)
-    forms = law.law_forms(layout, BASE, robot)
+    n, robot = 3, fj.paper_robot()
+    prog = fast_path_program(BASE, robot)
+    st = prog.stages[0]
+    assert st.names == ("s1", "x2_bar", "x2f_dot") and st.terms == ("w_c",)
     X = rng.normal(size=(1, len(FAST_COLUMNS), n))
-    C = {k: kernels.block_diagonal(M, n) for k, M in fast_path_maps(BASE, robot).items()}
-    idx = tuple(FAST_COLUMNS.index(k) for k in ("q", "q_d", "v_d", "x2f", "x2f_dot"))
-    want = forms.expr["x2f_dot"] @ X.reshape(-1)
-    kernels.rt_rates(X, C["P"], C["A"], np.full(n, -BASE.k1), np.full(n, BASE.tau2), *idx,
-                     np.zeros((3, n)))  # fmt: skip
-    np.testing.assert_allclose(X[0, idx[-1]], want, rtol=1e-12, atol=1e-9)
+    i = {k: FAST_COLUMNS.index(k) for k in ("q", "q_d", "v_d", "x2f", "x2f_dot")}
+    x2_bar = -BASE.k1 * (X[0, i["q"]] - X[0, i["q_d"]]) + X[0, i["v_d"]]  # the plain code's
+
+    def run():
+        kernels.rt_stage(X, kernels.block_diagonal(st.rows, n), st.first,
+                         np.ascontiguousarray(st.div), kernels.block_diagonal(st.inputs, n),
+                         np.zeros((2, n)))  # fmt: skip
+        return X[0, i["x2f_dot"]].copy()
+
+    np.testing.assert_array_equal(run(), (x2_bar - X[0, i["x2f"]]) / BASE.tau2)
+    X[0, i["x2f"]] = x2_bar
+    np.testing.assert_array_equal(run(), 0.0)
+
+
+def test_zero_xi_the_compensated_forms_are_the_dscs_exactly():
+    """The compensation adds columns (ξ, w_x) and nothing else: on the DSC's columns every
+    signal's form is the DSC's, bit for bit. On the ξ columns the terms are the docs' algebra
+    (docs/antiwindup.md: -k S̄ - c ξ = -k S + (k - c) ξ)."""
+    robot = fj.paper_robot(F=[0.3, 0.2, 0.1])
+    n, c = 3, law.compensation_gains(BASE, 3, 0.25)
+    plain = law.law_forms(law.ColumnLayout(n, FAST_COLUMNS), BASE, robot)
+    cols = fast_columns(True)
+    comp = law.law_forms(law.ColumnLayout(n, cols), BASE, robot, c)
+    keep = np.concatenate([np.arange(n) + cols.index(k) * n for k in FAST_COLUMNS])
+    for name in law.SIGNALS:
+        if name in ("km_xi3", *law.COMPENSATION_RATES):
+            continue
+        np.testing.assert_array_equal(comp.expr[name][:, keep], plain.expr[name], err_msg=name)
+    blk = lambda form, col, cols=cols: np.diag(
+        form[:, cols.index(col) * n : (cols.index(col) + 1) * n])  # fmt: skip
+    np.testing.assert_allclose(blk(comp.expr["xi4_dot"], "u_applied"), 1 / robot.J)
+    np.testing.assert_allclose(blk(comp.expr["xi4_dot"], "u"), -1 / robot.J)
+    np.testing.assert_allclose(blk(comp.expr["xi2_dot"], "w_x"), 1.0)
+    np.testing.assert_allclose(blk(comp.expr["km_xi3"], "xi3"), robot.Km)
+    flat = (*law.INPUTS, *law.COMPENSATION)  # nothing cut: each signal down to the inputs
+    ex = law.law_forms(law.ColumnLayout(n, flat), BASE, robot, c).expr
+    for name, col, want in (("x2_bar", "xi1", BASE.k1 - c[0]), ("a_c", "xi2", BASE.k2 - c[1]),
+                            ("x4_bar", "xi3", BASE.k3 - c[2]),
+                            ("u", "xi4", robot.J * (BASE.k4 - c[3]))):  # fmt: skip
+        np.testing.assert_allclose(blk(ex[name], col, flat), want, rtol=1e-15, err_msg=name)
+    with pytest.raises(ValueError, match="go together"):
+        law.law_forms(law.ColumnLayout(n, cols), BASE, robot)
 
 
 def test_layout_checks():
     with pytest.raises(ValueError, match="input columns"):
         law.law_forms(law.ColumnLayout(2, ("q", "qm")), BASE, fj.paper_robot())
+    with pytest.raises(ValueError, match="all of the compensation's columns"):
+        law.law_forms(law.ColumnLayout(3, (*FAST_COLUMNS, "xi1")), BASE, fj.paper_robot())
     with pytest.raises(ValueError, match="repeat"):
         law.ColumnLayout(2, ("q", "q"))
     lay = law.ColumnLayout(2, ("a", "b", "c"))

@@ -32,14 +32,17 @@ def _measurements(sc, noise=1e-6):
     return res.t, res.q_meas, res.qm_meas, sc.initial.resolve(sc.robot.n)["z"]
 
 
-def _drive(sc, meas, *, fast, times=None, nudge=False, torque_limit=None, **kw):
+def _drive(sc, meas, *, fast, times=None, nudge=False, torque_limit=None, cls=fj.RealTimeDSC,
+           **kw):  # fmt: skip
     """Drive the controller as the sampled loop does: step, then report the applied torque
     (the command clipped to ``torque_limit``, if given)."""
     t, q, qm, z0 = meas
-    c = fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference, fast=fast, **kw)
+    c = cls(sc.nominal, sc.gains, sc.reference, fast=fast, **kw)
     assert c.fast == fast
     c.reset(q[0], qm[0], 0.0, z=z0)
     out = {k: [] for k in ("u", "cmd", "v_hat", "vm_hat", "z", "xf")}
+    if hasattr(c, "aux_state"):
+        out["xi"] = []
     for k in range(len(t)) if times is None else times:
         qk = np.nextafter(q[k], np.inf) if nudge and k == 1 else q[k]
         cmd = c.step(t[k], qk, qm[k])
@@ -53,6 +56,8 @@ def _drive(sc, meas, *, fast, times=None, nudge=False, torque_limit=None, **kw):
         z, xf = c.internal_state()
         out["z"].append(z)
         out["xf"].append(xf)
+        if "xi" in out:
+            out["xi"].append(c.aux_state())
     return {k: np.array(v) for k, v in out.items()}
 
 
@@ -101,11 +106,11 @@ def test_fast_step_matches_plain_step_with_link_friction(discretisation, tmp_pat
 
 
 def test_fast_step_block_wise_maps(tmp_path):
-    """16 joints (the maps as block-diagonal kernels, (7, 17, 16) coefficients for E): same
-    answers."""
+    """16 joints (the maps as block-diagonal kernels, (7, 20, 16) coefficients for E: the 7
+    state blocks' rates over the 20 blocks of X): same answers."""
     robot = fj.load_robot(fj.model.write_serial_chain_urdf(tmp_path / "c.urdf", 16))
     sc = fj.default_scenario(robot, t_final=0.3)
-    assert fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference)._fp.C["E"].shape == (7, 17, 16)
+    assert fj.RealTimeDSC(sc.nominal, sc.gains, sc.reference)._fp.C["E"].shape == (7, 20, 16)
     _check(sc, _measurements(sc))
 
 
@@ -118,6 +123,29 @@ def test_fast_step_with_torque_limit():
     fast, _ = _check(sc, _measurements(sc), torque_limit=200.0, tol=5e-12, ulp_factor=None)
     assert np.abs(fast["u"]).max() == 200.0
     assert (np.abs(fast["cmd"]) > 200.0).mean() > 0.2
+
+
+@pytest.mark.parametrize(("which", "limit"), [("paper", 200.0), ("chain7", 2.0)])
+def test_fast_anti_windup_step_matches_its_plain_step_when_saturated(which, limit, chain7):
+    """dsc-aw under a torque limit that binds (ξ != 0 then drives every stage): the compiled
+    path (the ξ terms from law_forms, w_x = M^-1 Km ξ3 by crba and a compiled Cholesky solve)
+    against the plain code (the ξ terms of DynamicSurfaceController, numpy's solve)."""
+    import functools
+
+    from fjrobots.control.antiwindup import AntiWindupDSC
+
+    robot = fj.paper_robot() if which == "paper" else chain7
+    sc = fj.default_scenario(robot, t_final=0.3)
+    cls = functools.partial(AntiWindupDSC, torque_limit=limit)
+    meas = _measurements(sc)
+    fast, _ = _check(sc, meas, torque_limit=limit, cls=cls, tol=5e-12, ulp_factor=None)
+    assert np.abs(fast["u"]).max() == limit
+    assert (np.abs(fast["cmd"]) > limit).mean() > 0.2
+    c = cls(sc.nominal, sc.gains, sc.reference)
+    c.reset(meas[1][0], meas[2][0], 0.0, z=meas[3])
+    for k in range(1, 50):
+        c.applied(np.clip(c.step(meas[0][k], meas[1][k], meas[2][k]), -limit, limit))
+    assert np.abs(c.aux_state()).max() > 1e-3  # ξ really moved
 
 
 def test_fast_step_generic_reference_gaps_and_substeps():

@@ -186,3 +186,33 @@ def test_check_refuses_an_unknown_discretisation():
         check_design(sc, rate=1000.0, discretisation="rk4")
     with pytest.raises(fj.InvalidParameterError, match=r"y has shape \(3,\)"):
         sampled_map(sc, 0.0, np.zeros(3), rate=1000.0)
+
+
+def test_the_sampled_step_function_is_backward_euler_on_the_friction_modes(tmp_path):
+    """:func:`fjrobots.control.stepper.sampled_step` (what the steppers take, and what the
+    sampled check linearises): its z2 block has the eigenvalues 1 / (1 + h λ), λ those of
+    M^-1 F (the friction modes, backward Euler), the identity elsewhere; ``increment`` is
+    h S ẇ; with ``"euler"`` or F = 0 it is forward Euler, S = I exactly."""
+    from scipy.linalg import eigh
+
+    from fjrobots.control.stepper import sampled_step
+
+    robot = _chain(tmp_path, 3, [0.5, 0.3, 0.2], tip_mass=0.2)
+    n, q = 3, np.array([0.3, -0.4, 0.2])
+    step = sampled_step(robot, "semi-implicit")
+    S = step.matrix(q, H, 7 * n)
+    M = robot.create_dynamics().mass_matrix(q)
+    lam = eigh(np.diag(robot.F), M, eigvals_only=True)  # F x = λ M x
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(S[n : 2 * n, n : 2 * n]).real),
+                               np.sort(1.0 / (1.0 + H * lam)), rtol=1e-12)  # fmt: skip
+    off = S.copy()
+    off[n : 2 * n, n : 2 * n] = np.eye(n)
+    np.testing.assert_array_equal(off, np.eye(7 * n))
+    rate = np.random.default_rng(3).standard_normal(7 * n)
+    np.testing.assert_allclose(step.increment(q, H, rate), H * S @ rate, rtol=1e-12)
+    assert step.implicit
+    for explicit in (sampled_step(robot, "euler"), sampled_step(robot.replace(F=0.0),
+                                                                "semi-implicit")):  # fmt: skip
+        assert not explicit.implicit
+        np.testing.assert_array_equal(explicit.increment(q, H, rate), H * rate)
+        np.testing.assert_array_equal(explicit.matrix(q, H, 7 * n), np.eye(7 * n))

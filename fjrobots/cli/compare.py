@@ -20,20 +20,40 @@ __all__ = ["register"]
 
 #: Scenario names accepted on the command line.
 SCENARIOS = ("paper", "paper-analytic")
-#: The controllers compared by default: every registered one but dsc-adaptive, whose on-line
-#: identification makes its run several times longer than the others' (benchmarks/).
-QUICK = ("dsc", "dsc-aw", "dsc-full-state", "motor-pd", "rigid-ct")
+
+
+class _ControllersOption(argparse.Action):
+    """``--controllers``, stored as given. Its help lists the registered controllers
+    (:mod:`fjrobots.control.registry`) when it is printed: reading the registry imports them,
+    and NumPy, which building the parser must not."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        setattr(namespace, self.dest, values)
+
+    @property
+    def help(self) -> str:
+        from fjrobots.control.registry import controllers
+
+        entries = controllers()
+        quick = ",".join(k for k, e in entries.items() if not e.slow)
+        slow = ",".join(k for k, e in entries.items() if e.slow)
+        text = (f"comma-separated subset of {','.join(entries)}, or all (default: {quick}"
+                + (f"; {slow} too when an adaptation flag is given: slow, several times "
+                   "longer runs" if slow else "") + "). "
+                + "; ".join(f"{k}: {e.summary}" for k, e in entries.items()))  # fmt: skip
+        return text.replace("%", "%%")
+
+    @help.setter
+    def help(self, value) -> None:  # argparse sets it; the text is made when read
+        pass
 
 
 def register(sub) -> None:
-    from fjrobots.simulation.controllers import CONTROLLERS
-
     p = sub.add_parser(
         "compare-controllers",
         help="run the DSC and the baseline controllers on one scenario (sampled loop)",
-        description="Run the output-feedback DSC and its baselines ("
-        + "; ".join(f"{k}: {v}" for k, v in CONTROLLERS.items())
-        + ") on the same scenario through the sampled-data loop. Prints one table and writes "
+        description="Run the output-feedback DSC and its baselines (see --controllers) on the "
+        "same scenario through the sampled-data loop. Prints one table and writes "
         "compare.png and compare.json into --out.",
     )
     p.add_argument(
@@ -52,13 +72,7 @@ def register(sub) -> None:
         default=2.0,
         help="errors are measured after this time [s] (default 2)",
     )
-    p.add_argument(
-        "--controllers",
-        default=None,
-        help=f"comma-separated subset of {','.join(CONTROLLERS)}, or all (default: "
-        f"{','.join(QUICK)}, and dsc-adaptive too when an adaptation flag is given: its "
-        "on-line identification makes its run several times longer)",
-    )
+    p.add_argument("--controllers", default=None, action=_ControllersOption)
     p.add_argument(
         "--observer-start",
         choices=("zero", "measured", "exact"),
@@ -73,14 +87,16 @@ def register(sub) -> None:
 
 
 def _controller_names(arg: str | None, *, adaptive: bool) -> tuple[str, ...]:
-    """The controllers of ``--controllers`` (None: :data:`QUICK`, plus dsc-adaptive when its
-    adaptation flags are given; ``all``: every registered one)."""
-    from fjrobots.simulation.controllers import CONTROLLERS
+    """The controllers of ``--controllers`` (None: every registered one that is not slow, plus
+    those that take the adaptation flags when they are given; ``all``: every registered one)."""
+    from fjrobots.control.registry import controller_names, controllers
 
     if arg is None:
-        return QUICK + (("dsc-adaptive",) if adaptive else ())
+        quick = controller_names(slow=False)
+        return quick + (tuple(k for k, e in controllers().items()
+                              if adaptive and "adaptation" in e.options and k not in quick))
     if arg.strip() == "all":
-        return tuple(CONTROLLERS)
+        return controller_names()
     return tuple(c for c in arg.replace(" ", "").split(",") if c)
 
 

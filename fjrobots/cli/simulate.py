@@ -57,10 +57,11 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-html", action="store_true",
                    help="skip playback.html (the standalone meshcat animation)")
-    from fjrobots.simulation.controllers import CONTROLLERS
+    from fjrobots.simulation.controllers import CONTROLLERS  # read when parsing, not here
 
-    p.add_argument("--controller", choices=tuple(CONTROLLERS), default=None,
-                   help="controller (default dsc; any other runs the sampled loop)")  # fmt: skip
+    p.add_argument("--controller", choices=CONTROLLERS, metavar="NAME", default=None,
+                   help="controller: %(choices)s (default dsc; any other runs the sampled "
+                   "loop)")  # fmt: skip
     p.add_argument("--package-dir", action="append", default=[], metavar="NAME=FOLDER",
                    type=parse_package_dir,
                    help="where package://NAME/... meshes are, for playback.html (repeat the "

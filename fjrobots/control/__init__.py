@@ -1,5 +1,5 @@
-"""The observer (7)-(14), the dynamic surface controller (20)-(32), real-time steppers, baselines
-and gain design."""
+"""The observer (7)-(14), the dynamic surface controller (20)-(32), real-time steppers (their base
+class and registry), baselines and gain design."""
 
 from fjrobots._lazy import lazy_exports
 
@@ -8,7 +8,7 @@ _EXPORTS = {
     "AdaptationGains": "fjrobots.control.adaptive",
     "AdaptiveDSC": "fjrobots.control.adaptive",
     "AntiWindupDSC": "fjrobots.control.antiwindup",
-    "AntiWindupLaw": "fjrobots.control.antiwindup",
+    "LawTerms": "fjrobots.control.controller",
     "FullStateDSC": "fjrobots.control.baselines",
     "MotorPD": "fjrobots.control.baselines",
     "RigidComputedTorque": "fjrobots.control.baselines",
@@ -24,8 +24,13 @@ _EXPORTS = {
     "pseudo_inertia": "fjrobots.control.inertial",
     "ObserverEstimate": "fjrobots.control.observer",
     "VelocityObserver": "fjrobots.control.observer",
-    "RealTimeController": "fjrobots.control.realtime",
+    "RealTimeController": "fjrobots.control.stepper",
     "RealTimeDSC": "fjrobots.control.realtime",
+    "SampledController": "fjrobots.control.stepper",
+    "ControllerInfo": "fjrobots.control.registry",
+    "controller_info": "fjrobots.control.registry",
+    "controllers_table": "fjrobots.control.registry",
+    "register_controller": "fjrobots.control.registry",
     "check_proof_conditions": "fjrobots.control.tuning",
     "default_flexible_joint_parameters": "fjrobots.control.tuning",
     "default_gains": "fjrobots.control.tuning",
@@ -41,22 +46,26 @@ __all__ = [
     "AdaptationGains",
     "AdaptiveDSC",
     "AntiWindupDSC",
-    "AntiWindupLaw",
     "BoundEstimate",
+    "ControllerInfo",
     "DesignParameters",
     "DynamicSurfaceController",
     "FullStateDSC",
     "GainDesign",
     "Gains",
     "InertialProjection",
+    "LawTerms",
     "ModelBounds",
     "MotorPD",
     "ObserverEstimate",
     "RealTimeController",
     "RealTimeDSC",
     "RigidComputedTorque",
+    "SampledController",
     "VelocityObserver",
     "check_proof_conditions",
+    "controller_info",
+    "controllers_table",
     "default_flexible_joint_parameters",
     "default_gains",
     "design_gains",
@@ -66,4 +75,5 @@ __all__ = [
     "motor_pd_gains",
     "proof_gains",
     "pseudo_inertia",
+    "register_controller",
 ]

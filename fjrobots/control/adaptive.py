@@ -39,8 +39,10 @@ The stepper advances the observer and the DSC filters over each period with the 
 and the applied torque held, as :class:`~fjrobots.control.realtime.RealTimeDSC` does:
 ``"semi-implicit"`` (default: forward Euler with the observer's link friction taken at the end
 of the step, through the estimated model's M̂(q),
-:func:`~fjrobots.control.realtime.implicit_friction_step`) or ``"euler"``; the two differ only
-where F is not zero. Then it updates the estimates with the new sample.
+:class:`~fjrobots.control.stepper.SampledStep`) or ``"euler"``; the two differ only where F is
+not zero (the checks, the substeps and ``applied`` come from
+:class:`~fjrobots.control.stepper.SampledController`). Then it updates the estimates with the
+new sample.
 """
 
 from __future__ import annotations
@@ -52,18 +54,13 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from fjrobots._validation import ArrayLike, per_joint, positive_scalar, vector
+from fjrobots._validation import ArrayLike, per_joint, positive_scalar
 from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.gains import Gains
 from fjrobots.control.inertial import InertialProjection, pseudo_inertia
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
-from fjrobots.control.realtime import (
-    check_reference_joints,
-    check_step_time,
-    control_period,
-    implicit_friction,
-    measured_positions,
-)
+from fjrobots.control.registry import register_controller
+from fjrobots.control.stepper import SampledController, sampled_step
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioDynamics, PinocchioModel
@@ -271,7 +268,10 @@ def least_squares_step(phi, P, W, y) -> tuple[np.ndarray, np.ndarray]:
     return phi + K @ (y - W @ phi), IKW @ P @ IKW.T + K @ K.T
 
 
-class AdaptiveDSC:
+@register_controller(
+    "dsc-adaptive", checked=True, slow=True, options=("adaptation",),  # checked: at its nominal
+    summary="the DSC with on-line payload (last body) and joint-stiffness estimates")
+class AdaptiveDSC(SampledController):
     """The output-feedback DSC with payload and stiffness adaptation, as a real-time stepper.
 
     Args:
@@ -285,68 +285,67 @@ class AdaptiveDSC:
             torque reported by :meth:`applied` (the actuators' one) instead of the command.
         discretisation: ``"semi-implicit"`` (default) or ``"euler"``, as for
             :class:`~fjrobots.control.realtime.RealTimeDSC` (module docstring).
+        substeps: Steps of the observer and filters per period, >= 1 (the estimates are
+            updated once per call).
 
     ``step(t, q_meas, qm_meas) -> u`` as :class:`~fjrobots.control.realtime.RealTimeController`;
     :meth:`parameter_estimates` gives the current estimates.
     """
 
-    name = "dsc-adaptive"
-    uses_true_velocity = False
-
     def __init__(self, robot: FlexibleJointRobot, gains: Gains, reference: Reference, *,
                  adaptation: AdaptationGains | None = None, rate: float = 1000.0,
-                 observe_applied: bool = True,
-                 discretisation: str = "semi-implicit") -> None:  # fmt: skip
+                 observe_applied: bool = True, discretisation: str = "semi-implicit",
+                 substeps: int = 1) -> None:  # fmt: skip
         if not isinstance(robot.rigid, PinocchioModel):
             raise InvalidParameterError(
                 "dsc-adaptive needs a Pinocchio model (it uses Pinocchio's joint-torque "
                 f"regressor); this robot's backend is {robot.backend!r}. Use backend 'pinocchio'."
             )
-        check_reference_joints(robot, reference)
+        super().__init__(robot, reference, rate=rate, discretisation=discretisation,
+                         substeps=substeps, observe_applied=observe_applied)  # fmt: skip
         a = AdaptationGains() if adaptation is None else adaptation
         if not isinstance(a, AdaptationGains):
             raise InvalidParameterError("adaptation must be a fjrobots.control.AdaptationGains.")
-        self.robot, self.gains, self.reference, self.adaptation = robot, gains, reference, a
-        self.n = n = robot.n
-        self.dt = control_period(rate)
-        self.p = 10 + n
-        self.observe_applied = bool(observe_applied)
-        if discretisation not in ("semi-implicit", "euler"):
-            raise InvalidParameterError(
-                f"dsc-adaptive steps its observer and filters 'semi-implicit' or 'euler', not "
-                f"{discretisation!r}; choose one of those.")  # fmt: skip
-        self.discretisation = discretisation
+        self.gains, self.adaptation, self.p = gains, a, 10 + self.n
         self.est_robot = _EstimatedRobot(robot)
-        # None: plain Euler; else M̂(q) of the estimated model (it sees the estimates)
-        self._friction = implicit_friction(self.est_robot, discretisation)
+        # the observer's step takes M̂(q) of the estimated model (it sees the estimates)
+        self._sampled = sampled_step(self.est_robot, self.discretisation)
         self.observer = VelocityObserver(self.est_robot, gains)
         self.controller = DynamicSurfaceController(self.est_robot, gains)
         m = robot.rigid.model
         self.theta0 = m.inertias[m.njoints - 1].toDynamicParameters().copy()
         self.km_min, self.km_max = a.km_interval(robot)
-        reach = a.reach
-        if reach is None:
-            tip = [f for f in m.frames if f.parentJoint == m.njoints - 1][-1]
-            r_g = math.sqrt(
-                max(np.trace(pseudo_inertia(self.theta0)[:3, :3]) / self.theta0[0], 0.0)
-            )
-            reach = float(np.linalg.norm(tip.placement.translation)) + r_g
-        self.projection = InertialProjection(self.theta0, mass_max=a.mass_max, reach=reach,
+        self.projection = InertialProjection(self.theta0, mass_max=a.mass_max,
+                                             reach=self._reach(a.reach),
                                              length_scale=a.length_scale)  # fmt: skip
+        self._metrics()
+        self.regression = _Regression(robot, a.filter_bandwidth)
+
+    def _reach(self, reach: float | None) -> float:
+        """How far the payload may sit [m]: given, or the tool frame's distance from the last
+        joint plus the nominal body's radius of gyration."""
+        if reach is not None:
+            return reach
+        m = self.robot.rigid.model
+        tip = [f for f in m.frames if f.parentJoint == m.njoints - 1][-1]
+        r_g = math.sqrt(max(np.trace(pseudo_inertia(self.theta0)[:3, :3]) / self.theta0[0], 0.0))
+        return float(np.linalg.norm(tip.placement.translation)) + r_g
+
+    def _metrics(self) -> None:
+        """The prior covariance Gamma, the projection's metric G and its active part."""
+        a, n, Km = self.adaptation, self.n, np.asarray(self.robot.Km, dtype=float)
         self._gamma = np.zeros((self.p, self.p))  # blockdiag(gamma_p Q^-1, gamma_k Km^2)
         self._gamma[:10, :10] = a.gamma_payload * self.projection.metric_inverse
-        self._gamma[10:, 10:] = np.diag(a.gamma_km * np.asarray(robot.Km) ** 2)
+        self._gamma[10:, 10:] = np.diag(a.gamma_km * Km**2)
         # G: the metric the projection is nearest in (Q for theta, any diagonal for the box)
         self._G = np.zeros((self.p, self.p))
         self._G[:10, :10] = self.projection.metric
-        self._G[10:, 10:] = np.diag(1.0 / np.asarray(robot.Km, dtype=float) ** 2)
+        self._G[10:, 10:] = np.diag(1.0 / Km**2)
         self._active = act = np.concatenate((np.full(10, a.gamma_payload > 0.0),
                                              np.full(n, a.gamma_km > 0.0)))  # fmt: skip
         self._G_act = self._G[np.ix_(act, act)]
         ev, V = np.linalg.eigh(self._G_act) if act.any() else (np.ones(0), np.zeros((0, 0)))
         self._G_act_inv_sqrt = (V / np.sqrt(ev)) @ V.T
-        self.regression = _Regression(robot, a.filter_bandwidth)
-        self._t: float | None = None
 
     # -- the estimates -----------------------------------------------------------------------
     @property
@@ -370,13 +369,11 @@ class AdaptiveDSC:
         return out
 
     # -- state -------------------------------------------------------------------------------
-    def reset(self, q_meas, qm_meas, t: float = 0.0, *, z: np.ndarray | None = None) -> None:
-        """Start at ``t`` from the measured positions: estimates at the nominal, P = Gamma, the
-        filtered regression at zero, the DSC filters at their virtual controls. ``z``: observer
-        start (4n,), default [q_meas, 0, qm_meas, 0]."""
+    def _start(self, t: float, q, qm, *, z: np.ndarray | None = None) -> None:
+        """``reset(q_meas, qm_meas, t, *, z=None)``: start at ``t`` from the measured positions:
+        estimates at the nominal, P = Gamma, the filtered regression at zero, the DSC filters
+        at their virtual controls. ``z``: observer start (4n,), default [q_meas, 0, qm_meas, 0]."""
         n = self.n
-        q = np.array(vector(q_meas, n, "q_meas"))
-        qm = np.array(vector(qm_meas, n, "qm_meas"))
         self._phi = np.concatenate((self.theta0, self.robot.Km))
         self._phi_ls = self._phi.copy()  # the least-squares estimate (not projected)
         self._phi_c = self._phi.copy()  # its consistent counterpart (information metric)
@@ -386,23 +383,26 @@ class AdaptiveDSC:
         if z.shape != (4 * n,):
             raise InvalidParameterError(f"z has shape {z.shape}; it must be (4n,) = ({4 * n},).")
         est = self.observer.estimate(z, q, qm)
-        xf = self.controller.initial_state(q, qm, est, self.reference.sample(float(t)))
+        xf = self.controller.initial_state(q, qm, est, self.reference.sample(t))
         self._w = np.concatenate((z, xf))
         self._P = self._gamma.copy()
-        # the information matrix P^-1 on the adapted parameters: R(0) = Gamma^-1
-        act = self._active
-        self._R = np.zeros((self.p, self.p))
-        a = self.adaptation
+        self._R = self._information()
+        self.regression = _Regression(self.robot, self.adaptation.filter_bandwidth)
+        self._t0 = t
+        self._q, self._qm = q, qm
+        self._samples = deque([(t, q, qm)], maxlen=3)  # (t, q, qm) of the last samples
+        self._torques: deque = deque(maxlen=2)  # the torques held since the sample before
+        self._law(t)
+        self._u_held = self._u.copy()
+
+    def _information(self) -> np.ndarray:
+        """The information matrix P^-1 on the adapted parameters at the start: Gamma^-1."""
+        act, a, n = self._active, self.adaptation, self.n
+        R = np.zeros((self.p, self.p))
         gam = np.where(act, np.concatenate((np.full(10, a.gamma_payload),
                                             np.full(n, a.gamma_km))), 1.0)  # fmt: skip
-        self._R[np.ix_(act, act)] = (self._G / np.sqrt(np.outer(gam, gam)))[np.ix_(act, act)]
-        self.regression = _Regression(self.robot, self.adaptation.filter_bandwidth)
-        self._t0 = self._t = float(t)
-        self._q, self._qm = q, qm
-        self._samples = deque([(self._t, q, qm)], maxlen=3)  # (t, q, qm) of the last samples
-        self._torques: deque = deque(maxlen=2)  # the torques held since the sample before
-        self._law(self._t)
-        self._u_held = self._u.copy()
+        R[np.ix_(act, act)] = (self._G / np.sqrt(np.outer(gam, gam)))[np.ix_(act, act)]
+        return R
 
     def _law(self, t: float) -> None:
         n = self.n
@@ -473,41 +473,24 @@ class AdaptiveDSC:
         self._admm_w, self._admm_rho = w, rho
         return z
 
-    def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
-        """Advance to ``t`` [s] (inputs held; ``discretisation``), take the new sample into
-        the estimates and return u [N m] (n,)."""
-        t = check_step_time(self._t, t)
-        q, qm = measured_positions(self.n, q_meas, qm_meas)
-        if t > self._t:
-            m = max(1, math.ceil((t - self._t) / self.dt - 1e-9))
-            h = (t - self._t) / m
-            for i in range(m):
-                if i > 0:
-                    self._law(self._t)
-                dw = h * self._rates()
-                if self._friction is not None:  # z2's increment with the friction implicit
-                    n = self.n
-                    dw[n : 2 * n] = self._friction.step(self._q, h, dw[n : 2 * n])
-                self._w = self._w + dw
-                self._t += h
-            self._t = t
+    def _substep(self, t: float, h: float, i: int) -> None:
+        if i > 0:  # the law again at the held inputs
+            self._law(t)
+        self._w = self._w + self._sampled.increment(self._q, h, self._rates())
+
+    def _evaluate(self, t: float, q: np.ndarray, qm: np.ndarray) -> np.ndarray:
+        """Take the new sample into the estimates (if time moved on), then the law at it."""
+        if t > self._samples[-1][0]:
             self._identify(t, q.copy(), qm.copy())
-        self._q, self._qm = q.copy(), qm.copy()
+        self._q, self._qm = q, qm
         self._law(t)
         self._u_held = self._u.copy()
         return self._u.copy()
 
-    def applied(self, u) -> None:
-        """The torque the actuators apply from the last call on [N m], (n,): the observer
-        integrates it over the next period instead of the command (if ``observe_applied``)."""
-        if self._t is None:
-            raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before applied().")
-        u = np.asarray(u, dtype=float)
-        if u.shape != (self.n,):
-            raise InvalidParameterError(
-                f"applied torque must have shape ({self.n},); got {u.shape}."
-            )
-        self._u_held = u.copy()  # what the identifier's motor equation sees
+    def _hold(self, u: np.ndarray) -> None:
+        """The applied torque: what the identifier's motor equation sees; the observer
+        integrates it too if ``observe_applied``."""
+        self._u_held = u.copy()
         if self.observe_applied:
             self._u = u.copy()
 

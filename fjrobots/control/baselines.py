@@ -37,7 +37,9 @@ import numpy as np
 
 from fjrobots._validation import ArrayLike, per_joint, positive_scalar, vector
 from fjrobots.control.observer import ObserverEstimate
-from fjrobots.control.realtime import RealTimeDSC, check_reference_joints, check_step_time
+from fjrobots.control.realtime import RealTimeDSC
+from fjrobots.control.registry import register_controller
+from fjrobots.control.stepper import SampledController, sampled_step
 from fjrobots.reference.joint import Reference
 
 if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
@@ -51,59 +53,45 @@ __all__ = [
 ]
 
 
+@register_controller("dsc-full-state",
+                     summary="the same DSC with the true velocities (full-state feedback)")
 class FullStateDSC(RealTimeDSC):
     """The DSC law (20)-(32) with the true velocities instead of the observer's estimates.
 
-    Same arguments as :class:`RealTimeDSC`; ``step(t, q_meas, qm_meas, *, v, vm)`` needs the
-    true link and motor velocities [rad/s]. The filters are advanced exactly as in
-    :class:`RealTimeDSC`, with q, qm, v, vm held over the period.
+    Same arguments as :class:`RealTimeDSC` (it runs the plain code: ``fast`` is ignored);
+    ``step(t, q_meas, qm_meas, *, v, vm)`` needs the true link and motor velocities [rad/s].
+    The filters are advanced exactly as in :class:`RealTimeDSC`, with q, qm, v, vm held over
+    the period (forward Euler: there is no observer whose friction to take implicitly).
     """
 
-    name = "dsc-full-state"
     uses_true_velocity = True
 
     def __init__(self, robot, gains, reference, **kw) -> None:
-        super().__init__(robot, gains, reference, **kw)
-        self._nz = 0
+        super().__init__(robot, gains, reference, **{**kw, "fast": False})
+        self._nz = 0  # the state is the filters only
+        self._sampled = sampled_step(robot, "euler")
 
-    def _true_est(self, v, vm) -> ObserverEstimate:
+    def _estimate_of(self, w, q, qm) -> ObserverEstimate:
         zero = np.zeros(self.n)
-        return ObserverEstimate(q_err=zero, v_hat=v, qm_err=zero, vm_hat=vm)
+        return ObserverEstimate(q_err=zero, v_hat=self._v, qm_err=zero, vm_hat=self._vm)
 
-    def reset(self, q_meas, qm_meas, t: float = 0.0, *, v: ArrayLike = 0.0,
-              vm: ArrayLike = 0.0, z=None) -> None:  # fmt: skip
-        """Start at ``t``; ``v``, ``vm``: true velocities at t (``z`` is ignored)."""
+    def _start(self, t, q, qm, *, v: ArrayLike = 0.0, vm: ArrayLike = 0.0, z=None) -> None:
+        """``reset(q_meas, qm_meas, t, *, v=0, vm=0)``: ``v``, ``vm`` the true velocities at
+        t (``z`` is ignored)."""
         n = self.n
-        q = np.array(vector(q_meas, n, "q_meas"))
-        qm = np.array(vector(qm_meas, n, "qm_meas"))
         self._v, self._vm = np.array(vector(v, n, "v")), np.array(vector(vm, n, "vm"))
-        est = self._true_est(self._v, self._vm)
-        self._w = self.controller.initial_state(q, qm, est, self.reference.sample(float(t)))
-        self._t, self._q, self._qm = float(t), q, qm
-        self._u, self._est = self._law(self._t, self._w, q, qm)
+        est = self._estimate_of(None, q, qm)
+        self._begin(t, self.controller.initial_state(q, qm, est, self.reference.sample(t)),
+                    q, qm)  # fmt: skip
 
-    def _law(self, t, w, q, qm):
-        est = self._true_est(self._v, self._vm)
-        u, self._xf_dot = self.controller.control(q, qm, est, w, self.reference.sample(t))
-        return u, est
-
-    def _rhs_now(self) -> np.ndarray:
-        return self._xf_dot
-
-    def _rhs(self, t, w, q, qm, u):
-        est = self._true_est(self._v, self._vm)
-        return self.controller.control(q, qm, est, w, self.reference.sample(t))[1]
+    def _evaluate(self, t, q, qm, *, v=None, vm=None) -> np.ndarray:  # type: ignore[override]
+        if v is not None:  # (reset evaluates with the velocities it was given)
+            self._v, self._vm = np.array(v, dtype=float), np.array(vm, dtype=float)
+        return super()._evaluate(t, q, qm)
 
     def step(self, t: float, q_meas, qm_meas, *, v, vm) -> np.ndarray:  # type: ignore[override]
-        t = check_step_time(self._t, t)
-        if t > self._t:
-            self._advance(self._t, t)  # with the previous q, qm, v, vm held
-            self._t = t
-        self._q = np.array(q_meas, dtype=float)
-        self._qm = np.array(qm_meas, dtype=float)
-        self._v, self._vm = np.array(v, dtype=float), np.array(vm, dtype=float)
-        self._u, self._est = self._law(t, self._w, self._q, self._qm)
-        return self._u.copy()
+        """As :meth:`RealTimeDSC.step`, with the true velocities ``v``, ``vm`` [rad/s] (n,)."""
+        return super().step(t, q_meas, qm_meas, v=v, vm=vm)
 
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
         return self._v.copy(), self._vm.copy()
@@ -131,43 +119,34 @@ class _MotorVelocityFilter:
         return self.vm
 
 
-class _MotorSideBase:
-    uses_true_velocity = False
+class _MotorSideBase(SampledController):
+    """A motor-side law u = law(t, qm, vm_f) with the filtered motor velocity: no state to
+    advance between calls but the filter's, nothing that listens to the applied torque."""
 
     def __init__(self, robot: FlexibleJointRobot, reference: Reference, *, tau_v: float) -> None:
-        check_reference_joints(robot, reference)
-        self.robot, self.reference, self.n = robot, reference, robot.n
+        super().__init__(robot, reference, observe_applied=False)
         self._dyn = robot.create_dynamics()
         self._filt = _MotorVelocityFilter(self.n, tau_v)
-        self._t: float | None = None
 
-    def reset(self, q_meas, qm_meas, t: float = 0.0, **_ignored) -> None:
-        qm = np.array(vector(qm_meas, self.n, "qm_meas"))
-        self._filt.reset(qm, float(t))
-        self._t = float(t)
-        self._u = self._law(float(t), qm, self._filt.vm)
+    @classmethod
+    def from_loop(cls, model, gains, reference, loop, **options):
+        """Built on the nominal model and the reference only (its own gains; any rate)."""
+        return cls(model, reference, **options)
 
-    def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
-        t = check_step_time(self._t, t)
-        qm = np.asarray(qm_meas, dtype=float)
-        vm = self._filt.update(t, qm)
-        self._t = t
-        self._u = self._law(t, qm, vm)
+    def _start(self, t, q, qm, **_ignored) -> None:
+        self._filt.reset(qm, t)
+        self._u = self._law(t, qm, self._filt.vm)
+
+    def _advance(self, t0: float, t1: float) -> None:
+        """Nothing to advance: the velocity filter takes the new sample in :meth:`_evaluate`."""
+
+    def _evaluate(self, t, q, qm) -> np.ndarray:
+        self._u = self._law(t, qm, self._filt.update(t, qm))
         return self._u.copy()
-
-    def applied(self, u) -> None:
-        """Nothing here depends on the torque applied (no observer): the report is ignored."""
 
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
         """Both are the filtered motor velocity (these controllers have no link estimate)."""
         return self._filt.vm.copy(), self._filt.vm.copy()
-
-    def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
-        return np.zeros(4 * self.n), np.zeros(3 * self.n)
-
-    def parameter_estimates(self) -> dict[str, np.ndarray]:
-        """No model parameter is estimated on line: ``{}``."""
-        return {}
 
 
 #: Default motor-PD stiffness ratio Kp_i / Km_i (the paper arm's tuned Kp = 120 at Km = 15).
@@ -199,6 +178,8 @@ def motor_pd_gains(robot: FlexibleJointRobot, *, Kp: ArrayLike | None = None,
     return Kp, 2.0 * z * np.sqrt((Kp + Km) * J)
 
 
+@register_controller(
+    "motor-pd", summary="motor-side PD + gravity compensation, filtered motor-encoder velocity")
 class MotorPD(_MotorSideBase):
     """Motor-side PD with gravity compensation at the reference (module docstring).
 
@@ -211,8 +192,6 @@ class MotorPD(_MotorSideBase):
             :func:`motor_pd_gains`.
         tau_v: Time constant of the velocity filter [s].
     """
-
-    name = "motor-pd"
 
     def __init__(self, robot, reference, *, Kp: ArrayLike | None = None,
                  Kd: ArrayLike | None = None, tau_v: float = 2e-3) -> None:  # fmt: skip
@@ -231,6 +210,8 @@ class MotorPD(_MotorSideBase):
         return self.Kp * (qm_d - qm) - self.Kd * vm + g
 
 
+@register_controller(
+    "rigid-ct", summary="rigid-joint computed torque on the motor position (ignores flexibility)")
 class RigidComputedTorque(_MotorSideBase):
     """Rigid-joint computed torque on the motor position (module docstring).
 
@@ -249,8 +230,6 @@ class RigidComputedTorque(_MotorSideBase):
     articulated inertia), where it diverges for every omega from 0.05 to 5 rad/s
     (benchmarks/README.md).
     """
-
-    name = "rigid-ct"
 
     def __init__(self, robot, reference, *, omega: float = 5.0, zeta: float = 1.0,
                  tau_v: float = 2e-3) -> None:  # fmt: skip

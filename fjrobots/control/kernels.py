@@ -2,7 +2,8 @@
 
 Plain array arithmetic with no model knowledge: the fused closed loop
 (:mod:`fjrobots.simulation.fused`) and the real-time fast path
-(:mod:`fjrobots.control.realtime`) keep the meaning of their maps. A Python call into NumPy
+(:mod:`fjrobots.control.realtime`) keep the meaning of their maps (built from the one
+description of the law, :mod:`fjrobots.control.law`). A Python call into NumPy
 costs about 1 µs whatever the size of a 33-element array; one of these kernels replaces ten to
 twenty such calls. ``cache=True`` keeps the machine code on disk after the first run (a few
 seconds of compilation, once per installation). Import this module on first use only (numba
@@ -25,8 +26,8 @@ __all__ = [
     "loop_output",
     "loop_outputs",
     "rt_euler",
+    "rt_minv",
     "rt_semi_implicit",
-    "rt_rates",
     "rt_sinusoid",
     "rt_stage",
 ]
@@ -159,32 +160,19 @@ def loop_jacobian(E_y, E_w, P_y, dq_p, dv_p, dtau_p, dq_o, dv_o, dtau_o, dq_c, d
             out[r, c] = acc
 
 
-# --- the real-time controller's fast path (fjrobots.control.realtime) ------------------------
+# --- the real-time controllers' fast path (fjrobots.control.realtime) ------------------------
 @njit(cache=True)
-def rt_rates(X, CP, CA, neg_k1, tau2, iq, iqd, ivd, ix2f, ix2fd, p):  # pragma: no cover
-    """The law's first stages on X (1, blocks, n): p[:2] = [v̂; τ_o] = CP X; then
-    x̄2 = -k1 (q - q_d) + q̇_d and ẋ2f = (x̄2 - x2f) / tau2 (neg_k1, tau2: (n,) per joint;
-    the plain law's very operations,
-    blocks iq, iqd, ivd, ix2f) into block ix2fd; then a_c = CA X into p[2]."""
-    n = X.shape[2]
-    for i in range(2):
-        for k in range(n):
-            p[i, k] = _row(CP, X, 0, i, k)
-    for k in range(n):
-        x2_bar = neg_k1[k] * (X[0, iq, k] - X[0, iqd, k]) + X[0, ivd, k]
-        X[0, ix2fd, k] = (x2_bar - X[0, ix2f, k]) / tau2[k]
-    for k in range(n):
-        p[2, k] = _row(CA, X, 0, 0, k)
-
-
-@njit(cache=True)
-def rt_stage(X, C, first):  # pragma: no cover - compiled
-    """Row block i of C X into X's block first + i, row after row (a row may read the blocks
-    the rows before it filled)."""
+def rt_stage(X, C, first, div, CP, p):  # pragma: no cover - compiled
+    """One stage of the law on X (1, blocks, n): row block i of C X, divided by div[i] (n,),
+    into X's block first + i, row after row (a row may read the blocks the rows before it
+    filled); then p[i] = (CP X)[i]: the rigid-body inputs that read the stage."""
     n = X.shape[2]
     for i in range(C.shape[0]):
         for k in range(n):
-            X[0, first + i, k] = _row(C, X, 0, i, k)
+            X[0, first + i, k] = _row(C, X, 0, i, k) / div[i, k]
+    for i in range(CP.shape[0]):
+        for k in range(n):
+            p[i, k] = _row(CP, X, 0, i, k)
 
 
 @njit(cache=True)
@@ -200,25 +188,15 @@ def rt_euler(X, CE, h, dw):  # pragma: no cover - compiled
             X[0, i, k] = X[0, i, k] + dw[i * n + k]
 
 
-@njit(cache=True)
-def rt_semi_implicit(X, CE, h, dw, M, F, S, b):  # pragma: no cover - compiled
-    """:func:`rt_euler` with the observer's link friction implicit: the increment of block 1
-    (z2), d = h ż2, becomes (M + h diag(F))^-1 M d. M (n, n): the mass matrix, only its upper
-    triangle read; S (n, n), b (n,): workspaces. Solved by Cholesky (M + h F is symmetric
-    positive definite)."""
-    n = X.shape[2]
-    rows = CE.shape[0]
-    for i in range(rows):
-        for k in range(n):
-            dw[i * n + k] = _row(CE, X, 0, i, k) * h
-    for i in range(n):  # b = M d, S = M + h F (full, from the upper triangle)
-        acc = 0.0
+@njit(cache=True, inline="always")
+def _spd_solve(M, hF, b, S):  # pragma: no cover - compiled
+    """b <- (M + diag(hF))^-1 b by Cholesky, only M's upper triangle read (M + diag(hF)
+    symmetric positive definite); S (n, n): workspace."""
+    n = b.shape[0]
+    for i in range(n):  # S = M + h F (full, from the upper triangle)
         for j in range(n):
-            mij = M[i, j] if i <= j else M[j, i]
-            acc += mij * dw[n + j]
-            S[i, j] = mij
-        b[i] = acc
-        S[i, i] += h * F[i]
+            S[i, j] = M[i, j] if i <= j else M[j, i]
+        S[i, i] += hF[i]
     for j in range(n):  # Cholesky S = L L^T, L in the lower triangle of S
         d = S[j, j]
         for k in range(j):
@@ -240,6 +218,35 @@ def rt_semi_implicit(X, CE, h, dw, M, F, S, b):  # pragma: no cover - compiled
         for k in range(i + 1, n):
             acc -= S[k, i] * b[k]
         b[i] = acc / S[i, i]
+
+
+@njit(cache=True)
+def rt_minv(M, rhs, S, out):  # pragma: no cover - compiled
+    """out = M^-1 rhs (M (n, n) the mass matrix, only its upper triangle read; S workspace)."""
+    n = rhs.shape[0]
+    zero = np.zeros(n)
+    for i in range(n):
+        out[i] = rhs[i]
+    _spd_solve(M, zero, out, S)
+
+
+@njit(cache=True)
+def rt_semi_implicit(X, CE, h, dw, M, F, S, b):  # pragma: no cover - compiled
+    """:func:`rt_euler` with the observer's link friction implicit: the increment of block 1
+    (z2), d = h ż2, becomes (M + h diag(F))^-1 M d. M (n, n): the mass matrix, only its upper
+    triangle read; S (n, n), b (n,): workspaces. Solved by Cholesky (M + h F is symmetric
+    positive definite)."""
+    n = X.shape[2]
+    rows = CE.shape[0]
+    for i in range(rows):
+        for k in range(n):
+            dw[i * n + k] = _row(CE, X, 0, i, k) * h
+    for i in range(n):  # b = M d
+        acc = 0.0
+        for j in range(n):
+            acc += (M[i, j] if i <= j else M[j, i]) * dw[n + j]
+        b[i] = acc
+    _spd_solve(M, h * F, b, S)
     for k in range(n):
         dw[n + k] = b[k]
     for i in range(rows):

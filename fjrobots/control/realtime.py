@@ -75,37 +75,58 @@ More ``substeps`` (rk4, euler, semi-implicit) integrate the frozen-input ODE mor
 and so, by the same argument, make the loop worse (Euler with 4 substeps diverges at 1 kHz).
 
 Fast path (``fast=True``, the default, for ``"semi-implicit"`` and ``"euler"``): the observer
-and filter rates and the law are affine in
-X = [w, q, qm, q_d, q̇_d, x2f', w_c, x3f', x4f', u_applied, w_o] with two rigid-body terms,
-the observer's w_o = aba(q, v̂, τ_o) (eq 12) and the law's w_c = rnea(q, v̂, a_c) (eq 24).
-The maps come from the one description of the law, :func:`fjrobots.control.law.law_forms`
-(which also builds :class:`~fjrobots.simulation.fused.FusedClosedLoop`), over the layout
-:data:`FAST_COLUMNS`. A call is then: one ``aba`` (the rate at the previous sample),
+and filter rates and the law are affine in X = [w, q, qm, q_d, q̇_d, the law's cut signals]
+with a few rigid-body terms, the observer's w_o = aba(q, v̂, τ_o) (eq 12) and the law's
+w_c = rnea(q, v̂, a_c) (eq 24) (and, compensated, w_x = M(q)^-1 Km ξ3). The program comes from
+the one description of the law, :func:`fjrobots.control.law.law_forms` (which also builds
+:class:`~fjrobots.simulation.fused.FusedClosedLoop`), over the layout :func:`fast_columns`:
+each run of cut signals in it is one compiled stage, each rigid-body term one Pinocchio call
+(:func:`fast_path_program`). A call is then: one ``aba`` (the rate at the previous sample),
 ẇ = E X, w += h ẇ (semi-implicit: the z2 part through (M + hF)^-1 M, one ``crba`` and a
-compiled Cholesky solve), the new measurement and reference into X, the law's stages, one
-``rnea``, u = U X; all in preallocated buffers. It computes the same numbers as the plain
-code (``fast=False``) up to rounding (tests: 1e-12 relative over hundreds of steps; 3e-12
-with friction, where a Cholesky solve meets numpy's LU).
+compiled Cholesky solve), the new measurement and reference into X, the first stage
+(S1, x̄2, x2f'), one ``rnea``, the second stage (x3f', x4f', u); all in preallocated buffers.
+A stage computes each quotient as the plain code does (the sum, then the division), so a
+filter started on its input has a zero rate exactly. It computes the same numbers as the
+plain code (``fast=False``) up to rounding (tests: 1e-12 relative over hundreds of steps;
+3e-12 with friction, where a Cholesky solve meets numpy's LU).
+
+The anti-windup DSC (:class:`~fjrobots.control.antiwindup.AntiWindupDSC`) is this stepper
+with the compensation on: ξ joins the state w, the law's ξ terms and rates join the forms, and
+the same program runs; with ξ = 0 it is this controller's step, number for number.
 
 The loop tells the controller what torque the actuators really applied after each step
 (:meth:`RealTimeDSC.applied`, part of the :class:`RealTimeController` protocol); the observer
 integrates that torque over the next period (or, with ``observe_applied=False``, its own
-command).
+command). Checks, substeps and ``applied`` come from
+:class:`~fjrobots.control.stepper.SampledController`.
 """
+
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
-from typing import TYPE_CHECKING, Literal, NamedTuple, Protocol, runtime_checkable
+import functools
+from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
 
-from fjrobots._validation import vector
 from fjrobots.control import law
-from fjrobots.control.controller import DynamicSurfaceController
+from fjrobots.control.controller import DynamicSurfaceController, LawTerms
 from fjrobots.control.gains import Gains
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
+from fjrobots.control.registry import register_controller
+from fjrobots.control.stepper import (
+    DISCRETISATIONS,
+    ImplicitFriction,
+    RealTimeController,
+    SampledController,
+    check_reference_joints,
+    check_step_time,
+    control_period,
+    implicit_friction,
+    implicit_friction_step,
+    measured_positions,
+    sampled_step,
+)
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.reference.joint import Reference, SinusoidReference
 
@@ -116,145 +137,29 @@ __all__ = [
     "DISCRETISATIONS",
     "FAST_COLUMNS",
     "FAST_DISCRETISATIONS",
+    "FastProgram",
+    "ImplicitFriction",
     "RealTimeController",
     "RealTimeDSC",
+    "Stage",
     "check_reference_joints",
     "check_step_time",
     "control_period",
-    "measured_positions",
-    "fast_path_maps",
-    "ImplicitFriction",
+    "fast_columns",
+    "fast_path_program",
     "implicit_friction",
     "implicit_friction_step",
+    "measured_positions",
+    "sampled_step",
 ]
 
-#: Ways :class:`RealTimeDSC` advances its observer and filters over one period (the first
-#: is the default).
-DISCRETISATIONS = ("semi-implicit", "euler", "rk4", "zoh")
 #: The discretisations that run on the fast path.
 FAST_DISCRETISATIONS = ("semi-implicit", "euler")
 
 
-def implicit_friction_step(M: np.ndarray, F: np.ndarray, h: float, dz2: np.ndarray) -> np.ndarray:
-    """The semi-implicit observer step from the explicit one: (M + h F)^-1 M dz2.
-
-    Args:
-        M: Nominal M(q) at the held measurement [kg m^2], (n, n), symmetric positive definite.
-        F: Link friction [N m s/rad], (n,) (a diagonal), >= 0.
-        h: Step [s].
-        dz2: The forward-Euler increment h ż2 of the observer's z2 [rad/s], (n,) (or (n, k):
-            k increments, e.g. the identity for the step's matrix).
-
-    Returns:
-        The increment with the friction -M^-1 F v̂ taken at the end of the step (module doc).
-    """
-    return np.linalg.solve(M + np.diag(h * np.asarray(F, dtype=float)), M @ dz2)
-
-
-class ImplicitFriction(NamedTuple):
-    """The link friction a stepper's semi-implicit step takes implicitly, and the nominal
-    M(q) it needs (:func:`implicit_friction`)."""
-
-    F: np.ndarray  # (n,) [N m s/rad]
-    mass_matrix: Callable[[np.ndarray], np.ndarray]
-
-    def step(self, q: np.ndarray, h: float, dz2: np.ndarray) -> np.ndarray:
-        """:func:`implicit_friction_step` at the held measurement q."""
-        return implicit_friction_step(self.mass_matrix(q), self.F, h, dz2)
-
-
-def implicit_friction(robot: FlexibleJointRobot, discretisation: str) -> ImplicitFriction | None:
-    """What ``discretisation`` takes implicitly on ``robot``: its link friction for
-    ``"semi-implicit"``; None where the step is plain forward Euler (``"euler"``, or no link
-    friction, where the two are the same step)."""
-    F = np.broadcast_to(np.asarray(robot.F, dtype=float), (robot.n,))
-    if discretisation != "semi-implicit" or not F.any():
-        return None
-    return ImplicitFriction(F.copy(), robot.create_dynamics().mass_matrix)
-
-
-def check_step_time(previous: float | None, t: float) -> float:
-    """``t`` as a float, or a clear error if the stepper was not reset or time went back."""
-    if previous is None:
-        raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before step().")
-    t = float(t)
-    if t < previous:
-        raise InvalidParameterError(
-            f"step() time {t:.9g} s is before the previous call ({previous:.9g} s); "
-            "times must not decrease (call reset() to restart)."
-        )
-    return t
-
-
-@runtime_checkable
-class RealTimeController(Protocol):
-    """A sampled-data controller.
-
-    Attributes:
-        name: Short name used in tables.
-        n: Number of joints.
-        uses_true_velocity: True only for the full-state baseline, which is handed the true
-            velocities (``step(..., v=, vm=)``); every other controller sees positions only.
-    """
-
-    name: str
-    n: int
-    uses_true_velocity: bool
-
-    def reset(self, q_meas, qm_meas, t: float = 0.0, **start) -> None:
-        """Start (or restart) at time ``t`` [s] from the measured positions [rad]."""
-
-    def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
-        """The torque command u [N m], shape (n,), to hold from ``t`` until the next call."""
-
-    def applied(self, u) -> None:
-        """The torque [N m], (n,), the actuators really apply from the last ``step`` on (the
-        command after saturation, say). The loop calls it after every ``step``; a controller
-        whose state depends on the torque (an observer) integrates this one, if it is built
-        to listen; without a call, the command counts as applied."""
-
-    def estimates(self) -> tuple[np.ndarray, np.ndarray]:
-        """Current link and motor velocity estimates (v_hat, vm_hat) [rad/s], (n,) each."""
-
-    def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """(z (4n,), xf (3n,)): observer and filter states; zeros where a controller has none."""
-
-    def parameter_estimates(self) -> dict[str, np.ndarray]:
-        """Model parameters the controller estimates on line, by name (each an array; the loop
-        records them as time series); ``{}`` for a controller with a fixed model."""
-
-
-def check_reference_joints(robot, reference) -> None:
-    """Refuse a reference whose joint count is not the robot's."""
-    if reference.n != robot.n:
-        raise InvalidParameterError(
-            f"The reference has {reference.n} joints but the robot has {robot.n}."
-        )
-
-
-def measured_positions(n: int, q_meas, qm_meas) -> tuple[np.ndarray, np.ndarray]:
-    """The measured link and motor positions [rad] as float arrays of shape (n,) each."""
-    q = np.array(q_meas, dtype=float)
-    qm = np.array(qm_meas, dtype=float)
-    if q.shape != (n,) or qm.shape != (n,):
-        raise InvalidParameterError(
-            f"q_meas and qm_meas must have shape ({n},); got {q.shape} and {qm.shape}."
-        )
-    return q, qm
-
-
-def control_period(rate: float) -> float:
-    """The control period 1/rate [s] of a rate [Hz] > 0."""
-    try:
-        r = float(rate)
-    except (TypeError, ValueError) as e:
-        raise InvalidParameterError(f"rate must be a number [Hz], got {rate!r}.") from e
-    if not math.isfinite(r) or r <= 0:
-        raise InvalidParameterError(f"rate is {rate!r}; the control rate must be > 0 Hz.")
-    return 1.0 / r
-
-
-class RealTimeDSC:
+@register_controller("dsc", summary="output-feedback DSC with the velocity observer (the paper)",
+                     checked=True)  # fmt: skip
+class RealTimeDSC(SampledController):
     """The output-feedback dynamic surface controller as a real-time stepper.
 
     Args:
@@ -278,8 +183,7 @@ class RealTimeDSC:
     proportionally more substeps, so the cost per call is fixed at the nominal rate.
     """
 
-    name = "dsc"
-    uses_true_velocity = False
+    discretisations = DISCRETISATIONS
 
     def __init__(
         self,
@@ -293,265 +197,349 @@ class RealTimeDSC:
         observe_applied: bool = True,
         fast: bool = True,
     ) -> None:
-        if discretisation not in DISCRETISATIONS:
-            raise InvalidParameterError(
-                f"discretisation {discretisation!r} is unknown; choose one of "
-                f"{', '.join(DISCRETISATIONS)}."
-            )
-        if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
-            raise InvalidParameterError(f"substeps is {substeps!r}; it must be an integer >= 1.")
-        check_reference_joints(robot, reference)
-        self.robot, self.gains, self.reference = robot, gains, reference
-        self.n = robot.n
-        self.dt = control_period(rate)
-        self.discretisation = discretisation
-        self.substeps = int(substeps)
+        super().__init__(robot, reference, rate=rate, discretisation=discretisation,
+                         substeps=substeps, observe_applied=observe_applied)  # fmt: skip
+        self.gains = gains
+        self.compensation = self._compensation()  # None: no anti-windup compensation
         self.observer = VelocityObserver(robot, gains)
-        self.controller = DynamicSurfaceController(robot, gains)
-        self._tau = np.concatenate(
-            [np.full(self.n, gains.tau2), np.full(self.n, gains.tau3), np.full(self.n, gains.tau4)]
-        )
-        self.observe_applied = bool(observe_applied)
-        self._nz = 4 * self.n  # observer part of the internal state w
-        self._t: float | None = None
-        self._friction = implicit_friction(robot, discretisation)  # None: plain Euler
-        self.fast = bool(fast) and discretisation in FAST_DISCRETISATIONS
+        self.controller = DynamicSurfaceController(robot, gains, compensation=self.compensation)
+        n = self.n
+        self._tau = np.concatenate([np.full(n, gains.tau2), np.full(n, gains.tau3),
+                                    np.full(n, gains.tau4)])  # fmt: skip
+        self._nz = 4 * n  # observer part of the internal state w
+        self._sampled = sampled_step(robot, self.discretisation)
+        self.fast = bool(fast) and self.discretisation in FAST_DISCRETISATIONS
         self._fp = _FastPath(self) if self.fast else None
-        self._live: str | None = None  # which code holds the state: "fast", "plain" (reset)
+
+    def _compensation(self) -> np.ndarray | None:
+        """The anti-windup gains c (4, n), or None (the paper's law)."""
+        return None
+
+    @property
+    def compensated(self) -> bool:
+        """Whether the state carries the anti-windup compensation ξ (w = [z, xf, ξ])."""
+        return self.compensation is not None
 
     # -- state -------------------------------------------------------------------------------
-    def reset(
-        self,
-        q_meas,
-        qm_meas,
-        t: float = 0.0,
-        *,
-        z: np.ndarray | None = None,
-        xf: np.ndarray | None = None,
-    ) -> None:
-        """Start at time ``t`` from the measured positions.
-
-        Args:
-            q_meas, qm_meas: Measured link and motor positions [rad], (n,).
-            t: Start time [s].
-            z: Observer start (4n,); default ``[q_meas, 0, qm_meas, 0]`` (positions from the
-                sensors, velocities assumed zero: what a real robot at rest gives).
-            xf: Filter start [x2f, x3f, x4f] (3n,) (e.g. from :meth:`internal_state`);
-                default: each filter on its input (the law's own start).
-        """
+    def _start(self, t: float, q, qm, *, z: np.ndarray | None = None,
+               xf: np.ndarray | None = None) -> None:  # fmt: skip
+        """``reset(q_meas, qm_meas, t, *, z=None, xf=None)``: start at ``t`` from the measured
+        positions; ``z`` the observer start (4n,), default ``[q_meas, 0, qm_meas, 0]`` (positions
+        from the sensors, velocities assumed zero: what a real robot at rest gives); ``xf`` the
+        filter start [x2f, x3f, x4f] (3n,) (e.g. from :meth:`internal_state`), default each
+        filter on its input (the law's own start); ξ(0) = 0."""
         n = self.n
-        q = np.array(vector(q_meas, n, "q_meas"))
-        qm = np.array(vector(qm_meas, n, "qm_meas"))
-        if z is None:
-            z = self.observer.initial_state(q, qm)
-        z = np.array(z, dtype=float)
+        z = self.observer.initial_state(q, qm) if z is None else np.array(z, dtype=float)
         if z.shape != (4 * n,):
             raise InvalidParameterError(f"z has shape {z.shape}; it must be (4n,) = ({4 * n},).")
-        est = self.observer.estimate(z, q, qm)
         if xf is None:
-            xf = self.controller.initial_state(q, qm, est, self.reference.sample(float(t)))
+            est = self.observer.estimate(z, q, qm)
+            xf = self.controller.initial_state(q, qm, est, self.reference.sample(t))
         xf = np.array(xf, dtype=float)
         if xf.shape != (3 * n,):
             raise InvalidParameterError(f"xf has shape {xf.shape}; it must be (3n,) = ({3 * n},).")
-        self._w = np.concatenate((z, xf))
-        self._t = float(t)
-        self._q, self._qm = q, qm
-        if self.fast:
-            self._live = "fast"
-            self._fp.reset(self._t, self._w, q, qm)
-            return
-        self._live = "plain"
-        self._u, self._est = self._law(self._t, self._w, q, qm)
+        self._begin(t, np.concatenate((z, xf, np.zeros(4 * n if self.compensated else 0))),
+                    q, qm)  # fmt: skip
 
-    def _law(self, t: float, w: np.ndarray, q: np.ndarray, qm: np.ndarray):
-        n = self.n
-        est = self.observer.estimate(w[: 4 * n], q, qm)
-        u, xf_dot = self.controller.control(q, qm, est, w[4 * n :], self.reference.sample(t))
-        self._xf_dot = xf_dot  # = the filters' rate at (t, w, q, qm): reused by _advance
-        return u, est
+    def _begin(self, t: float, w: np.ndarray, q: np.ndarray, qm: np.ndarray) -> None:
+        """State w at t with the measurement (q, qm); the law evaluated there."""
+        if self.fast:
+            self._fp.w[:] = w
+        else:
+            self._w = w
+        self._evaluate(t, q, qm)
+
+    def _evaluate(self, t: float, q: np.ndarray, qm: np.ndarray) -> np.ndarray:
+        if self.fast:
+            fp = self._fp
+            fp.q[:] = q
+            fp.qm[:] = qm
+            fp.law(t)
+            u = fp.u
+        else:
+            self._q, self._qm = q, qm
+            self._plain_law(t)
+            u = self._terms.u
+        self._set_applied(self._limit(t, u))
+        return u.copy()
+
+    def _limit(self, t: float, u: np.ndarray) -> np.ndarray:
+        """The torque integrated for the command ``u`` until :meth:`applied` says otherwise:
+        the command itself."""
+        return u
+
+    def _set_applied(self, u: np.ndarray) -> None:
+        if self.fast:
+            self._fp.u_applied[:] = u
+        else:
+            self._u_applied = np.array(u, dtype=float)
+
+    def _applied_torque(self) -> np.ndarray:
+        """The torque the state integrates over the next period [N m] (n,), a copy."""
+        return (self._fp.u_applied if self.fast else self._u_applied).copy()
+
+    def _hold(self, u: np.ndarray) -> None:
+        if self.observe_applied:
+            self._set_applied(u)
+
+    # -- the plain code ------------------------------------------------------------------------
+    def _split(self, w: np.ndarray):
+        """(z, xf, ξ or None) of a state w."""
+        nz, n3 = self._nz, self._nz + 3 * self.n
+        return w[:nz], w[nz:n3], (w[n3:] if self.compensated else None)
+
+    def _estimate_of(self, w, q, qm) -> ObserverEstimate:
+        return self.observer.estimate(w[: self._nz], q, qm)
+
+    def _plain_law(self, t: float) -> None:
+        """The law at (t, w, q, qm): the estimate and the terms, kept for the step."""
+        _, xf, xi = self._split(self._w)
+        self._est = self._estimate_of(self._w, self._q, self._qm)
+        self._terms = self.controller.terms(self._q, self._qm, self._est, xf,
+                                            self.reference.sample(t), xi)  # fmt: skip
+
+    def _rates(self, w, q, qm, u, est: ObserverEstimate, terms: LawTerms) -> np.ndarray:
+        """dw/dt with q, qm and the applied torque u held, from the law's terms at w."""
+        z, _, xi = self._split(w)
+        parts = [terms.xf_dot]
+        if self._nz:
+            parts.insert(0, self.observer.derivative(z, q, qm, u, est))
+        if xi is not None:
+            parts.append(self.controller.xi_derivative(q, xi, u - terms.u))
+        return np.concatenate(parts)
 
     def _rhs_now(self) -> np.ndarray:
         """dw/dt at the last call's (t, w, q, qm, u), from the values the law computed."""
-        z = self._w[: self._nz]
-        zdot = self.observer.derivative(z, self._q, self._qm, self._u, self._est)
-        return np.concatenate((zdot, self._xf_dot))
+        return self._rates(self._w, self._q, self._qm, self._u_applied, self._est, self._terms)
 
     def _rhs(self, t: float, w: np.ndarray, q, qm, u) -> np.ndarray:
-        """dw/dt of the continuous observer and filters with q, qm and u held."""
-        n = self.n
-        z = w[: 4 * n]
-        est = self.observer.estimate(z, q, qm)
-        _, xf_dot = self.controller.control(q, qm, est, w[4 * n :], self.reference.sample(t))
-        return np.concatenate((self.observer.derivative(z, q, qm, u, est), xf_dot))
+        """dw/dt of the continuous observer and filters (and ξ) with q, qm and u held."""
+        _, xf, xi = self._split(w)
+        est = self._estimate_of(w, q, qm)
+        terms = self.controller.terms(q, qm, est, xf, self.reference.sample(t), xi)
+        return self._rates(w, q, qm, u, est, terms)
 
+    # -- one (sub)step -------------------------------------------------------------------------
     def _advance(self, t0: float, t1: float) -> None:
-        h_total = t1 - t0
-        q, qm, u, w = self._q, self._qm, self._u, self._w
-        m = max(1, math.ceil(h_total / self.dt * self.substeps - 1e-9))
-        if self.discretisation == "zoh":
-            m = max(1, math.ceil(h_total / self.dt - 1e-9))
-        h = h_total / m
-        t = t0
+        m, h = self.substeps_over(t1 - t0, 1 if self.discretisation == "zoh" else None)
         for i in range(m):
-            k1 = self._rhs_now() if i == 0 else self._rhs(t, w, q, qm, u)
-            if self.discretisation == "rk4":
-                k2 = self._rhs(t + h / 2, w + h / 2 * k1, q, qm, u)
-                k3 = self._rhs(t + h / 2, w + h / 2 * k2, q, qm, u)
-                k4 = self._rhs(t + h, w + h * k3, q, qm, u)
-                w = w + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            elif self.discretisation in FAST_DISCRETISATIONS:  # euler, semi-implicit
-                dw = h * k1
-                if self._friction is not None and self._nz:
-                    n = self.n
-                    dw[n : 2 * n] = self._friction.step(q, h, dw[n : 2 * n])
-                w = w + dw
-            else:  # zoh: exact low-pass for held x̄, Euler for the observer
-                d = k1
-                n4 = self._nz
-                xf, xf_dot = w[n4:], d[n4:]
-                x_bar = xf + self._tau * xf_dot
-                w = np.concatenate(
-                    (w[:n4] + h * d[:n4], x_bar + (xf - x_bar) * np.exp(-h / self._tau))
-                )
-            t += h
-        self._w = w
+            self._substep(t0 + i * h, h, i)
 
-    # -- the real-time call ----------------------------------------------------------------
-    def step(self, t: float, q_meas, qm_meas) -> np.ndarray:
-        """Advance to ``t`` [s] and return the torque u [N m] (n,) for the new measurement."""
-        t = check_step_time(self._t, t)
-        q, qm = measured_positions(self.n, q_meas, qm_meas)
-        if self._live == "fast":
-            u = self._fp.step(self._t, t, q, qm, self.dt, self.substeps)
-            self._t = t
-            return u
-        if t > self._t:
-            self._advance(self._t, t)
-            self._t = t
-        self._q, self._qm = q.copy(), qm.copy()
-        self._u, self._est = self._law(t, self._w, self._q, self._qm)
-        return self._u.copy()
-
-    def applied(self, u) -> None:
-        """The torque the actuators apply from the last call on [N m], (n,): the observer
-        integrates it over the next period instead of the command (if ``observe_applied``).
-        """
-        if self._t is None:
-            raise InvalidParameterError("Call reset(q_meas, qm_meas, t) before applied().")
-        u = np.asarray(u, dtype=float)
-        if u.shape != (self.n,):
-            raise InvalidParameterError(
-                f"applied torque must have shape ({self.n},); got {u.shape}."
-            )
-        if not self.observe_applied:
+    def _substep(self, t: float, h: float, i: int) -> None:
+        if self.fast:
+            if i > 0:  # the rates at an intermediate time: the law again (held q, qm, u)
+                self._fp.law(t)
+            self._fp.euler(h)
             return
-        if self._live == "fast":
-            self._fp.u[:] = u
-        else:
-            self._u = u.copy()
+        w, q, qm, u = self._w, self._q, self._qm, self._u_applied
+        k1 = self._rhs_now() if i == 0 else self._rhs(t, w, q, qm, u)
+        if self.discretisation == "rk4":
+            k2 = self._rhs(t + h / 2, w + h / 2 * k1, q, qm, u)
+            k3 = self._rhs(t + h / 2, w + h / 2 * k2, q, qm, u)
+            k4 = self._rhs(t + h, w + h * k3, q, qm, u)
+            self._w = w + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        elif self.discretisation == "zoh":  # exact low-pass for held x̄, Euler for the observer
+            n4 = self._nz
+            xf, xf_dot = w[n4:], k1[n4:]
+            x_bar = xf + self._tau * xf_dot
+            self._w = np.concatenate(
+                (w[:n4] + h * k1[:n4], x_bar + (xf - x_bar) * np.exp(-h / self._tau))
+            )
+        else:  # euler, semi-implicit (the observer's friction implicit)
+            self._w = w + self._sampled.increment(q, h, k1)
 
+    # -- what the loop reads -------------------------------------------------------------------
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
         e = self.estimate
         return e.v_hat.copy(), e.vm_hat.copy()
 
     def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
         n4 = 4 * self.n
-        w = self._fp.w if self._live == "fast" else self._w
-        return w[:n4].copy(), w[n4:].copy()
-
-    def parameter_estimates(self) -> dict[str, np.ndarray]:
-        """No model parameter is estimated on line: ``{}``."""
-        return {}
+        w = self._fp.w if self.fast else self._w
+        return w[:n4].copy(), w[n4 : n4 + 3 * self.n].copy()
 
     @property
     def estimate(self) -> ObserverEstimate:
         """The observer's estimate at the last call."""
-        if self._live == "fast":
+        if self.fast:
             fp = self._fp
             return self.observer.estimate(fp.w[: 4 * self.n].copy(), fp.q.copy(), fp.qm.copy())
         return self._est
 
+    @property
+    def terms(self) -> LawTerms:
+        """The law's terms at the last call (u, filter rates, x̄_j, S̄_i), from the plain law."""
+        if not self.fast:
+            return self._terms
+        fp = self._fp
+        _, xf, xi = self._split(fp.w.copy())
+        return self.controller.terms(fp.q.copy(), fp.qm.copy(), self.estimate, xf,
+                                     self.reference.sample(self._t), xi)  # fmt: skip
 
-#: Blocks of the fast path's X, n each, in the order they are filled: controller state w,
-#: measurement, reference; the filter rates x2f', x3f', x4f' and the law's rigid-body term
-#: w_c (filled in stages, each read only by later stages); the applied torque and the
-#: observer's rigid-body term w_o. The blocks named like signals of the law cut it there
-#: (:mod:`fjrobots.control.law`).
-FAST_COLUMNS = ("z1", "z2", "z3", "z4", "x2f", "x3f", "x4f", "q", "qm", "q_d", "v_d",
-                "x2f_dot", "w_c", "x3f_dot", "x4f_dot", "u_applied", "w_o")  # fmt: skip
+
+# -- the fast path ---------------------------------------------------------------------------
+#: The fast path's state blocks (the compensated stepper adds ξ after them).
+FAST_STATE = ("z1", "z2", "z3", "z4", "x2f", "x3f", "x4f")
+#: The law's cut signals and rigid-body terms, in the order they are filled: a stage per run
+#: of signals, a Pinocchio call per term; ``u_applied`` is the loop's (set after the law),
+#: the terms after it feed the state's rates.
+FAST_FILLED = ("s1", "x2_bar", "x2f_dot", "w_c", "x3f_dot", "x4f_dot", "u", "u_applied", "w_o")
+#: Blocks of the DSC's fast path: state, measurement, reference sample, filled blocks.
+FAST_COLUMNS = (*FAST_STATE, "q", "qm", "q_d", "v_d", *FAST_FILLED)
 
 
-def fast_path_maps(gains: Gains, robot: FlexibleJointRobot) -> dict[str, np.ndarray]:
-    """The real-time fast path's stage maps over :data:`FAST_COLUMNS`, from the one
-    description of the law (:func:`fjrobots.control.law.law_forms`).
+def fast_columns(compensated: bool = False) -> tuple[str, ...]:
+    """The fast path's blocks: :data:`FAST_COLUMNS`, with ξ in the state and w_x last if
+    ``compensated``."""
+    if not compensated:
+        return FAST_COLUMNS
+    return (*FAST_STATE, "xi1", "xi2", "xi3", "xi4", *FAST_COLUMNS[len(FAST_STATE) :], "w_x")
 
-    Returns:
-        ``P`` [v̂, τ_o] and ``A`` a_c (the rigid-body inputs), ``S`` [x3f', x4f'] and ``U`` u
-        (each restricted to the blocks filled before it), ``E`` the rates of w (7n, 17n).
-    """
-    layout = law.ColumnLayout(robot.n, FAST_COLUMNS)
-    forms = law.law_forms(layout, gains, robot)
-    ro, ex = layout.reads_only, forms.expr
-    return {
-        "P": ro(np.vstack([ex["v_hat"], ex["tau_o"]]), "x2f_dot"),
-        "A": ro(ex["a_c"], "w_c"),
-        "S": ro(forms.stack(("x3f_dot", "x4f_dot"), values=False), "u_applied"),
-        "U": ro(ex["u"], "u_applied"),
-        "E": forms.stack(law.OBSERVER_RATES + law.FILTER_RATES),
-    }
+
+class Stage(NamedTuple):
+    """One compiled stage of the fast path: rows ``names`` filled into X's blocks from
+    ``first`` on (row i = rows[i] X / div[i], reading only the blocks before it), then the
+    inputs of the rigid-body ``terms`` (their velocity and third argument, in order)."""
+
+    names: tuple[str, ...]
+    first: int
+    rows: np.ndarray  # (len(names) n, (first + len(names)) n)
+    div: np.ndarray  # (len(names), n)
+    terms: tuple[str, ...]
+    inputs: np.ndarray  # (k n, (first + len(names)) n)
+
+
+class FastProgram(NamedTuple):
+    """The fast path's program (:func:`fast_path_program`)."""
+
+    layout: law.ColumnLayout
+    stages: tuple[Stage, ...]
+    E: np.ndarray  # the state's rates over the whole layout
+
+
+def _stage(forms: law.LawForms, names: list[str], terms: tuple[str, ...]) -> Stage:
+    lay = forms.layout
+    first = lay.index(names[0]) if names else lay.index(terms[0])
+    if tuple(names) != lay.cols[first : first + len(names)]:
+        raise ValueError(f"a stage's rows {names} must be consecutive blocks")
+    width = (first + len(names)) * lay.n
+    pad = lambda f: np.pad(f, ((0, 0), (0, width - f.shape[1])))  # noqa: E731
+    rows = [pad(lay.reads_only(forms.num[k], first + i)) for i, k in enumerate(names)]
+    inputs = [lay.reads_only(forms.value[a], first + len(names))
+              for t in terms for a in law.RIGID_BODY_TERMS[t][1:] if a is not None]  # fmt: skip
+    return Stage(tuple(names), first, np.vstack(rows or [np.zeros((0, width))]),
+                 np.array([forms.div[k] for k in names]).reshape(len(names), lay.n),
+                 terms, np.vstack(inputs or [np.zeros((0, width))]))  # fmt: skip
+
+
+def fast_path_program(gains: Gains, robot: FlexibleJointRobot,
+                      compensation: np.ndarray | None = None) -> FastProgram:  # fmt: skip
+    """The real-time fast path's stages over :func:`fast_columns`, from the one description of
+    the law (:func:`fjrobots.control.law.law_forms`): the law's filled blocks in order, a
+    stage per run of signals and the inputs of the rigid-body term after it; the last stage
+    also feeds the rates' terms (after ``u_applied``). ``E``: the rates of w."""
+    cols = fast_columns(compensation is not None)
+    forms = law.law_forms(law.ColumnLayout(robot.n, cols), gains, robot, compensation)
+    loop = cols.index("u_applied")
+    stages, run = [], []
+    for name in cols[cols.index("s1") : loop]:
+        if name in law.RIGID_BODY_TERMS:
+            stages.append(_stage(forms, run, (name,)))
+            run = []
+        else:
+            run.append(name)
+    stages.append(_stage(forms, run, cols[loop + 1 :]))
+    rates = law.OBSERVER_RATES + law.FILTER_RATES
+    rates += law.COMPENSATION_RATES if compensation is not None else ()
+    return FastProgram(forms.layout, tuple(stages), forms.stack(rates))
 
 
 class _FastPath:
-    """Preallocated buffers and affine maps of one :class:`RealTimeDSC` ("euler" or
+    """Preallocated buffers and compiled stages of one :class:`RealTimeDSC` ("euler" or
     "semi-implicit").
 
-    X (17n) holds the blocks :data:`FAST_COLUMNS`; each stage below is one compiled kernel
-    over X (:mod:`fjrobots.control.kernels`, ``rt_*``) between the two Pinocchio calls. The law
-    at a sample, in stages (maps from :func:`fast_path_maps`)::
+    X holds the blocks of :func:`fast_columns`; the law at a sample is the reference into X,
+    then each stage of :func:`fast_path_program` (a compiled kernel,
+    :func:`~fjrobots.control.kernels.rt_stage`) followed by its Pinocchio call::
 
-        [v̂, τ_o] = P @ X     x̄2 = -k1 (q - q_d) + q̇_d     x2f' = (x̄2 - x2f) / tau2
-        a_c = A @ X     w_c = rnea(q, v̂, a_c)  (eq 24)     x3f' then x4f' = S @ X
-        u = U @ X  (also the applied torque until ``applied`` says otherwise)
+        [S1, x̄2, x2f'] and [v̂, a_c]     w_c = rnea(q, v̂, a_c)  (eq 24)
+        [x3f', x4f', u] and [v̂, τ_o] (and Km ξ3)
 
-    x̄2 and x2f' are computed with the plain law's very operations: the law amplifies their
-    rounding most (x2f' by ~J M / (Km tau2 tau3 tau4), 3e7 on the paper's arm), and a filter
-    started at x̄2 must have x2f' = 0 exactly, as in the plain code. The rest is affine.
-
-    The rate of w with u_applied held: ``w_o = aba(q, v̂, τ_o)`` (eq 12), ẇ = E @ X.
+    The rate of w with u_applied held: ``w_o = aba(q, v̂, τ_o)`` (eq 12) (and w_x = M^-1 Km ξ3
+    by ``crba`` and a Cholesky solve, skipped while ξ3 = 0), ẇ = E X.
     """
 
     def __init__(self, c: RealTimeDSC) -> None:
         from fjrobots.control import kernels  # numba: imported on first use
 
-        n, g = c.n, c.gains
+        n = c.n
         self.n, self.K = n, kernels
-        # The stages as compiled kernels over X's blocks (every block of the maps is
-        # diagonal: gains and flexible-joint parameters act joint by joint).
-        self.C = {k: kernels.block_diagonal(M, n) for k, M in fast_path_maps(g, c.robot).items()}
-        gj = g.for_joints(n)  # per joint (n,), a scalar gain broadcast
-        self.neg_k1, self.tau2 = -gj.k1, gj.tau2
-        self.idx = tuple(FAST_COLUMNS.index(k) for k in ("q", "q_d", "v_d", "x2f", "x2f_dot"))
-        self.first_s, self.first_u = (FAST_COLUMNS.index(k) for k in ("x3f_dot", "u_applied"))
-        self._buffers()
+        prog = fast_path_program(c.gains, c.robot, c.compensation)
+        self._buffers(prog.layout.cols, 11 * n if c.compensated else 7 * n)
         self.aba, self.rnea = _rigid_body_calls(c.robot)
+        self.mass = _mass_matrix_call(c.robot)
+        self.law_ops, self.rate_ops = [], []
+        self._M = None
+        for st in prog.stages:
+            self._add_stage(st, prog.layout.cols)
+        self.C = {"E": kernels.block_diagonal(prog.E, n)}
         self._reference(c.reference)
-        self.F_implicit = None if c._friction is None else c._friction.F  # None: forward Euler
-        if self.F_implicit is not None:
-            self.mass = _mass_matrix_call(c.robot)
-            self.S, self.b = np.zeros((n, n)), np.zeros(n)
+        friction = c._sampled.friction
+        self.F_implicit = None if friction is None else friction.F  # None: forward Euler
+        self.S, self.b = np.zeros((n, n)), np.zeros(n)
 
-    def _buffers(self) -> None:
+    def _buffers(self, cols: tuple[str, ...], nw: int) -> None:
         n = self.n
-        X = self.X = np.zeros(len(FAST_COLUMNS) * n)
-        blk = {k: X[i * n : (i + 1) * n] for i, k in enumerate(FAST_COLUMNS)}
-        self.w = X[: 7 * n]
-        self.q, self.qm, self.q_d, self.v_d = blk["q"], blk["qm"], blk["q_d"], blk["v_d"]
-        self.u, self.w_o, self.w_c = blk["u_applied"], blk["w_o"], blk["w_c"]
-        self.X3 = X.reshape(1, len(FAST_COLUMNS), n)
-        self.p = np.zeros((3, n))
-        self.v_hat, self.tau_o, self.a_c = self.p
-        self.dw = np.zeros(7 * n)
-        self.u_cmd = np.zeros(n)
+        X = self.X = np.zeros(len(cols) * n)
+        self.blk = {k: X[i * n : (i + 1) * n] for i, k in enumerate(cols)}
+        self.w = X[:nw]
+        self.q, self.qm, self.q_d, self.v_d = (self.blk[k] for k in ("q", "qm", "q_d", "v_d"))
+        self.u, self.u_applied = self.blk["u"], self.blk["u_applied"]
+        self.iqd, self.ivd = cols.index("q_d"), cols.index("v_d")
+        self.X3 = X.reshape(1, len(cols), n)
+        self.dw = np.zeros(nw)
+
+    def _add_stage(self, st: Stage, cols: tuple[str, ...]) -> None:
+        """The stage's kernel, then its Pinocchio calls (the law's, or after ``u_applied``
+        the rates')."""
+        K, n = self.K, self.n
+        p = np.zeros((st.inputs.shape[0] // n, n))
+        self.law_ops.append(functools.partial(
+            K.rt_stage, self.X3, K.block_diagonal(st.rows, n), st.first, np.ascontiguousarray(
+                st.div), K.block_diagonal(st.inputs, n), p))  # fmt: skip
+        k = 0
+        for term in st.terms:
+            alg, vel, _ = law.RIGID_BODY_TERMS[term]
+            args = p[k : k + (2 if vel else 1)]
+            k += len(args)
+            op = self._call(alg, self.blk[term], args)
+            rates = cols.index(term) > cols.index("u_applied")
+            (self.rate_ops if rates else self.law_ops).append(op)
+
+    def _call(self, alg: str, out: np.ndarray, args: np.ndarray):
+        """The Pinocchio call filling ``out`` from the stage's inputs ``args``."""
+        if alg == "minv":
+            rhs = args[0]
+
+            def minv() -> None:  # M^-1 rhs; exactly 0 without computing M while rhs = 0
+                if rhs.any():
+                    self.K.rt_minv(self.mass_now(), rhs, self.S, out)
+                else:
+                    out[:] = 0.0
+
+            return minv
+        fn, (a, b) = (self.aba if alg == "aba" else self.rnea), args
+
+        def rigid() -> None:
+            out[:] = fn(self.q, a, b)
+
+        return rigid
+
+    def mass_now(self) -> np.ndarray:
+        """M(q) at the held q, computed once per step."""
+        if self._M is None:
+            self._M = self.mass(self.q)
+        return self._M
 
     def _reference(self, ref: Reference) -> None:
         n = self.n
@@ -566,73 +554,38 @@ class _FastPath:
         """q_d(t), q̇_d(t) into X (the same arithmetic as SinusoidReference.sample)."""
         if self.sinusoid:
             self.K.rt_sinusoid(self.X3, t, self.omega, self.phase, self.offset, self.amp,
-                               self.neg_amp_omega, self.idx[1], self.idx[2])  # fmt: skip
+                               self.neg_amp_omega, self.iqd, self.ivd)  # fmt: skip
         else:
             s = self.reference.sample(t)
             self.q_d[:] = s.q
             self.v_d[:] = s.v
 
-    def rates(self) -> None:
-        """The law's stages up to [x3f', x4f'] at X's (w, q, qm, q_d, v_d)."""
-        C = self.C
-        self.K.rt_rates(self.X3, C["P"], C["A"], self.neg_k1, self.tau2, *self.idx, self.p)
-        self.w_c[:] = self.rnea(self.q, self.v_hat, self.a_c)
-        self.K.rt_stage(self.X3, C["S"], self.first_s)
-
     def law(self, t: float) -> None:
-        """The law at t with w, q, qm in X: the stages and the command u_cmd (also taken as
-        the applied torque until :meth:`applied` says otherwise)."""
+        """The law at t with w, q, qm in X: the reference, then the stages (u into its block;
+        the applied torque is the controller's to set)."""
         self.sample(t)
-        self.rates()
-        self.K.rt_stage(self.X3, self.C["U"], self.first_u)
-        self.u_cmd[:] = self.u
-
-    def reset(self, t: float, w: np.ndarray, q: np.ndarray, qm: np.ndarray) -> None:
-        self.w[:] = w
-        self.q[:] = q
-        self.qm[:] = qm
-        self.law(t)
+        for op in self.law_ops:
+            op()
 
     def euler(self, h: float) -> None:
-        """w += h ẇ, with ẇ at X (p and the stages must be those of X); semi-implicit: the
-        z2 increment through (M + h F)^-1 M (:func:`implicit_friction_step`)."""
-        self.w_o[:] = self.aba(self.q, self.v_hat, self.tau_o)
+        """w += h ẇ, with ẇ at X (the stages must be those of X); semi-implicit: the z2
+        increment through (M + h F)^-1 M (:func:`implicit_friction_step`)."""
+        self._M = None
+        for op in self.rate_ops:
+            op()
         if self.F_implicit is None:
             self.K.rt_euler(self.X3, self.C["E"], h, self.dw)
             return
-        self.K.rt_semi_implicit(self.X3, self.C["E"], h, self.dw, self.mass(self.q),
+        self.K.rt_semi_implicit(self.X3, self.C["E"], h, self.dw, self.mass_now(),
                                 self.F_implicit, self.S, self.b)  # fmt: skip
-
-    def step(self, t0: float, t1: float, q, qm, dt: float, substeps: int) -> np.ndarray:
-        """RealTimeDSC.step for 'euler' and 'semi-implicit': advance w from t0 to t1 with
-        the held inputs, then the law at t1 with the new measurement. Returns a copy of the
-        command."""
-        if t1 > t0:
-            h_total = t1 - t0
-            m = max(1, math.ceil(h_total / dt * substeps - 1e-9))
-            h = h_total / m
-            t = t0
-            for i in range(m):
-                if i > 0:  # the rates at an intermediate time: the law again (held q, qm, u)
-                    self.sample(t)
-                    self.rates()
-                self.euler(h)
-                t += h
-        self.q[:] = q
-        self.qm[:] = qm
-        self.law(t1)
-        return self.u_cmd.copy()
 
 
 def _mass_matrix_call(robot: FlexibleJointRobot):
     """M(q) of the nominal model: Pinocchio's crba on its own data when it is a Pinocchio
-    model (its upper triangle is all :func:`~fjrobots.control.kernels.rt_semi_implicit`
-    reads), else the backend's."""
+    model (its upper triangle is all the kernels read), else the backend's."""
     from fjrobots.model.rigid_body import PinocchioModel
 
     if isinstance(robot.rigid, PinocchioModel):
-        import functools
-
         import pinocchio as pin
 
         model = robot.rigid.model
@@ -646,8 +599,6 @@ def _rigid_body_calls(robot: FlexibleJointRobot):
     from fjrobots.model.rigid_body import PinocchioModel
 
     if isinstance(robot.rigid, PinocchioModel):
-        import functools
-
         import pinocchio as pin
 
         model = robot.rigid.model

@@ -95,6 +95,23 @@ def optimal_young_weight(bounds: ModelBounds) -> float:
     return 1.0 / (2.0 * bounds.M_m)
 
 
+def _l1_denominator(bounds: ModelBounds, eps: float) -> float:
+    """M_m - 1/(4 ε), the denominator of the proof's l1, refused unless > 0 (proof_gains)."""
+    denom = bounds.M_m - 1.0 / (4.0 * eps)
+    if not denom > 0.0:
+        eps_min = 1.0 / (4.0 * bounds.M_m)
+        raise InvalidParameterError(
+            f"The proof's l1 = [d2 + f_m + C_M(ω1+ω2) + 5/4] / [M_m - 1/(4ε)] has "
+            f"M_m = {bounds.M_m:.4g} kg m^2 <= 1/(4ε) = {1 / (4 * eps):.4g} (ε = {eps:g}): l1 "
+            "would be negative or infinite, so no observer gain satisfies the proof's "
+            "inequality for x̃2. With the paper's split (ε = 1) the proof assumes M_m > 1/4 in "
+            f"SI units, which this robot does not meet. Use a weighted split, young_weight > "
+            f"{eps_min:.4g} (e.g. {optimal_young_weight(bounds):.4g} = 1/(2 M_m), which needs "
+            "the smallest k2)."
+        )
+    return denom
+
+
 def proof_gains(
     bounds: ModelBounds,
     *,
@@ -129,18 +146,7 @@ def proof_gains(
     gs = _tuple(gamma, 3, "gamma")
     w2 = positive_scalar(omega2, "omega2")
     eps = positive_scalar(young_weight, "young_weight")
-    denom = bounds.M_m - 1.0 / (4.0 * eps)
-    if not denom > 0.0:
-        eps_min = 1.0 / (4.0 * bounds.M_m)
-        raise InvalidParameterError(
-            f"The proof's l1 = [d2 + f_m + C_M(ω1+ω2) + 5/4] / [M_m - 1/(4ε)] has "
-            f"M_m = {bounds.M_m:.4g} kg m^2 <= 1/(4ε) = {1 / (4 * eps):.4g} (ε = {eps:g}): l1 "
-            "would be negative or infinite, so no observer gain satisfies the proof's "
-            "inequality for x̃2. With the paper's split (ε = 1) the proof assumes M_m > 1/4 in "
-            f"SI units, which this robot does not meet. Use a weighted split, young_weight > "
-            f"{eps_min:.4g} (e.g. {optimal_young_weight(bounds):.4g} = 1/(2 M_m), which needs "
-            "the smallest k2)."
-        )
+    denom = _l1_denominator(bounds, eps)
     A = ds[1] + bounds.f_m + bounds.C_M * (bounds.omega1 + w2) + 1.25
     l1 = A / denom
     l2 = (4.0 / 3.0) * ds[3] + 5.0 / 3.0
