@@ -208,3 +208,20 @@ def test_every_registered_controller_follows_the_protocol():
         assert not missing, f"{name} lacks {missing}"
         ctrl.reset(np.full(3, 0.5), np.full(3, 0.5), 0.0)
         assert isinstance(ctrl.parameter_estimates(), dict)
+
+
+@pytest.mark.parametrize(("rate", "substeps"), [(1000, 1), (4000, 3)])
+def test_full_state_baseline_compiled_and_plain_agree(rate, substeps):
+    """dsc-full-state runs the DSC's compiled path with an exact observer (z set to the true
+    [q, v, qm, vm] at each sample and held): against its plain code, sample by sample, also
+    when a period has several substeps (the law again at the held true velocities)."""
+    from fjrobots.control import FullStateDSC
+
+    sc, loop = fjrobots.paper_scenario(t_final=0.1), RealisticLoop(rate=rate)
+    fast, plain = (fjrobots.simulate_sampled(sc, loop, controller=FullStateDSC(
+        sc.nominal, sc.gains, sc.reference, rate=rate, substeps=substeps, fast=f))
+        for f in (True, False))  # fmt: skip
+    assert np.abs(plain.u).max() > 1e5  # the paper's start
+    np.testing.assert_allclose(fast.u, plain.u, rtol=0, atol=1e-11 * np.abs(plain.u).max())
+    np.testing.assert_allclose(fast.xf, plain.xf, rtol=0, atol=1e-11 * np.abs(plain.xf).max())
+    np.testing.assert_array_equal(fast.v_hat, fast.v)  # the exact observer: the truth

@@ -36,7 +36,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fjrobots._validation import ArrayLike, per_joint, positive_scalar, vector
-from fjrobots.control.observer import ObserverEstimate
 from fjrobots.control.realtime import RealTimeDSC
 from fjrobots.control.registry import register_controller
 from fjrobots.control.stepper import SampledController, sampled_step
@@ -58,47 +57,38 @@ __all__ = [
 class FullStateDSC(RealTimeDSC):
     """The DSC law (20)-(32) with the true velocities instead of the observer's estimates.
 
-    Same arguments as :class:`RealTimeDSC` (it runs the plain code: ``fast`` is ignored);
-    ``step(t, q_meas, qm_meas, *, v, vm)`` needs the true link and motor velocities [rad/s].
-    The filters are advanced exactly as in :class:`RealTimeDSC`, with q, qm, v, vm held over
-    the period (forward Euler: there is no observer whose friction to take implicitly).
+    Same arguments as :class:`RealTimeDSC`; ``step(t, q_meas, qm_meas, *, v, vm)`` needs the
+    true link and motor velocities [rad/s]. It is the DSC's stepper with an exact observer:
+    z = [q, v, qm, vm] at every sample, held over the period (so x̂2 = v, x̂4 = vm and
+    x̃1 = x̃3 = 0 exactly); the filters are advanced as in :class:`RealTimeDSC`, with q, qm,
+    v, vm held (forward Euler: no observer friction to take implicitly).
     """
 
     uses_true_velocity = True
+    exact_observer = True
 
     def __init__(self, robot, gains, reference, **kw) -> None:
-        super().__init__(robot, gains, reference, **{**kw, "fast": False})
-        self._nz = 0  # the state is the filters only
+        super().__init__(robot, gains, reference, **kw)
         self._sampled = sampled_step(robot, "euler")
-
-    def _estimate_of(self, w, q, qm) -> ObserverEstimate:
-        zero = np.zeros(self.n)
-        return ObserverEstimate(q_err=zero, v_hat=self._v, qm_err=zero, vm_hat=self._vm)
+        if self.fast:
+            self._fp.F_implicit = None
 
     def _start(self, t, q, qm, *, v: ArrayLike = 0.0, vm: ArrayLike = 0.0, z=None) -> None:
         """``reset(q_meas, qm_meas, t, *, v=0, vm=0)``: ``v``, ``vm`` the true velocities at
-        t (``z`` is ignored)."""
+        t (``z`` is ignored: the observer is exact)."""
         n = self.n
-        self._v, self._vm = np.array(vector(v, n, "v")), np.array(vector(vm, n, "vm"))
-        est = self._estimate_of(None, q, qm)
-        self._begin(t, self.controller.initial_state(q, qm, est, self.reference.sample(t)),
-                    q, qm)  # fmt: skip
+        truth = (q, vector(v, n, "v"), qm, vector(vm, n, "vm"))
+        super()._start(t, q, qm, z=np.concatenate(truth))
 
     def _evaluate(self, t, q, qm, *, v=None, vm=None) -> np.ndarray:  # type: ignore[override]
-        if v is not None:  # (reset evaluates with the velocities it was given)
-            self._v, self._vm = np.array(v, dtype=float), np.array(vm, dtype=float)
+        if v is not None:  # the exact observer's state at the new sample
+            w = self._fp.w if self.fast else self._w
+            w[: 4 * self.n] = np.concatenate((q, v, qm, vm))
         return super()._evaluate(t, q, qm)
 
     def step(self, t: float, q_meas, qm_meas, *, v, vm) -> np.ndarray:  # type: ignore[override]
         """As :meth:`RealTimeDSC.step`, with the true velocities ``v``, ``vm`` [rad/s] (n,)."""
         return super().step(t, q_meas, qm_meas, v=v, vm=vm)
-
-    def estimates(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._v.copy(), self._vm.copy()
-
-    def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """z is reported as an exact observer would hold it: [q, v, qm, vm]."""
-        return np.concatenate((self._q, self._v, self._qm, self._vm)), self._w.copy()
 
 
 class _MotorVelocityFilter:

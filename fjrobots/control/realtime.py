@@ -184,6 +184,9 @@ class RealTimeDSC(SampledController):
     """
 
     discretisations = DISCRETISATIONS
+    #: Whether the observer is exact (its state set to the true [q, v, qm, vm] at every
+    #: sample and held, not integrated: the full-state baseline).
+    exact_observer = False
 
     def __init__(
         self,
@@ -206,7 +209,6 @@ class RealTimeDSC(SampledController):
         n = self.n
         self._tau = np.concatenate([np.full(n, gains.tau2), np.full(n, gains.tau3),
                                     np.full(n, gains.tau4)])  # fmt: skip
-        self._nz = 4 * n  # observer part of the internal state w
         self._sampled = sampled_step(robot, self.discretisation)
         self.fast = bool(fast) and self.discretisation in FAST_DISCRETISATIONS
         self._fp = _FastPath(self) if self.fast else None
@@ -285,25 +287,22 @@ class RealTimeDSC(SampledController):
     # -- the plain code ------------------------------------------------------------------------
     def _split(self, w: np.ndarray):
         """(z, xf, ξ or None) of a state w."""
-        nz, n3 = self._nz, self._nz + 3 * self.n
-        return w[:nz], w[nz:n3], (w[n3:] if self.compensated else None)
-
-    def _estimate_of(self, w, q, qm) -> ObserverEstimate:
-        return self.observer.estimate(w[: self._nz], q, qm)
+        n = self.n
+        return w[: 4 * n], w[4 * n : 7 * n], (w[7 * n :] if self.compensated else None)
 
     def _plain_law(self, t: float) -> None:
         """The law at (t, w, q, qm): the estimate and the terms, kept for the step."""
-        _, xf, xi = self._split(self._w)
-        self._est = self._estimate_of(self._w, self._q, self._qm)
+        z, xf, xi = self._split(self._w)
+        self._est = self.observer.estimate(z, self._q, self._qm)
         self._terms = self.controller.terms(self._q, self._qm, self._est, xf,
                                             self.reference.sample(t), xi)  # fmt: skip
 
     def _rates(self, w, q, qm, u, est: ObserverEstimate, terms: LawTerms) -> np.ndarray:
         """dw/dt with q, qm and the applied torque u held, from the law's terms at w."""
         z, _, xi = self._split(w)
-        parts = [terms.xf_dot]
-        if self._nz:
-            parts.insert(0, self.observer.derivative(z, q, qm, u, est))
+        zdot = (np.zeros(4 * self.n) if self.exact_observer
+                else self.observer.derivative(z, q, qm, u, est))  # fmt: skip
+        parts = [zdot, terms.xf_dot]
         if xi is not None:
             parts.append(self.controller.xi_derivative(q, xi, u - terms.u))
         return np.concatenate(parts)
@@ -314,8 +313,8 @@ class RealTimeDSC(SampledController):
 
     def _rhs(self, t: float, w: np.ndarray, q, qm, u) -> np.ndarray:
         """dw/dt of the continuous observer and filters (and ξ) with q, qm and u held."""
-        _, xf, xi = self._split(w)
-        est = self._estimate_of(w, q, qm)
+        z, xf, xi = self._split(w)
+        est = self.observer.estimate(z, q, qm)
         terms = self.controller.terms(q, qm, est, xf, self.reference.sample(t), xi)
         return self._rates(w, q, qm, u, est, terms)
 
@@ -339,7 +338,7 @@ class RealTimeDSC(SampledController):
             k4 = self._rhs(t + h, w + h * k3, q, qm, u)
             self._w = w + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         elif self.discretisation == "zoh":  # exact low-pass for held x̄, Euler for the observer
-            n4 = self._nz
+            n4 = 4 * self.n
             xf, xf_dot = w[n4:], k1[n4:]
             x_bar = xf + self._tau * xf_dot
             self._w = np.concatenate(
@@ -482,7 +481,10 @@ class _FastPath:
         self._M = None
         for st in prog.stages:
             self._add_stage(st, prog.layout.cols)
-        self.C = {"E": kernels.block_diagonal(prog.E, n)}
+        E = prog.E.copy()
+        if c.exact_observer:  # z is held (set to the truth at each sample): no rate, no w_o
+            E[: 4 * n], self.rate_ops = 0.0, []
+        self.C = {"E": kernels.block_diagonal(E, n)}
         self._reference(c.reference)
         friction = c._sampled.friction
         self.F_implicit = None if friction is None else friction.F  # None: forward Euler
