@@ -240,11 +240,7 @@ class RealTimeDSC(SampledController):
         xf = np.array(xf, dtype=float)
         if xf.shape != (3 * n,):
             raise InvalidParameterError(f"xf has shape {xf.shape}; it must be (3n,) = ({3 * n},).")
-        self._begin(t, np.concatenate((z, xf, np.zeros(4 * n if self.compensated else 0))),
-                    q, qm)  # fmt: skip
-
-    def _begin(self, t: float, w: np.ndarray, q: np.ndarray, qm: np.ndarray) -> None:
-        """State w at t with the measurement (q, qm); the law evaluated there."""
+        w = np.concatenate((z, xf, np.zeros(4 * n if self.compensated else 0)))
         if self.fast:
             self._fp.w[:] = w
         else:
@@ -257,13 +253,12 @@ class RealTimeDSC(SampledController):
             fp.q[:] = q
             fp.qm[:] = qm
             fp.law(t)
-            u = fp.u
-        else:
-            self._q, self._qm = q, qm
-            self._plain_law(t)
-            u = self._terms.u
-        self._set_applied(self._limit(t, u))
-        return u.copy()
+            fp.u_applied[:] = self._limit(t, fp.u)
+            return fp.u.copy()
+        self._q, self._qm = q, qm
+        self._plain_law(t)
+        self._set_applied(self._limit(t, self._terms.u))
+        return self._terms.u.copy()
 
     def _limit(self, t: float, u: np.ndarray) -> np.ndarray:
         """The torque integrated for the command ``u`` until :meth:`applied` says otherwise:
@@ -321,6 +316,9 @@ class RealTimeDSC(SampledController):
     # -- one (sub)step -------------------------------------------------------------------------
     def _advance(self, t0: float, t1: float) -> None:
         m, h = self.substeps_over(t1 - t0, 1 if self.discretisation == "zoh" else None)
+        if m == 1 and self.fast:  # the usual call, one step: straight to the compiled step
+            self._fp.euler(h)
+            return
         for i in range(m):
             self._substep(t0 + i * h, h, i)
 
@@ -578,8 +576,9 @@ class _FastPath:
         if self.F_implicit is None:
             self.K.rt_euler(self.X3, self.C["E"], h, self.dw)
             return
-        self.K.rt_semi_implicit(self.X3, self.C["E"], h, self.dw, self.mass_now(),
-                                self.F_implicit, self.S, self.b)  # fmt: skip
+        M = self.mass(self.q) if self._M is None else self._M
+        self.K.rt_semi_implicit(self.X3, self.C["E"], h, self.dw, M, self.F_implicit, self.S,
+                                self.b)  # fmt: skip
 
 
 def _mass_matrix_call(robot: FlexibleJointRobot):
