@@ -91,6 +91,33 @@ def test_applied_torque_never_exceeds_the_magnitude_and_rate_limits(paper_short)
     assert np.any(np.abs(r.u) == L)
 
 
+def test_its_own_limited_torque_obeys_both_limits_and_is_what_it_integrates(paper_short):
+    """Driven with no report of the applied torque, dsc-aw integrates its own limited torque:
+    the rate window around the torque held, then the magnitude clip, recomputed here from
+    the commands; a twin told that very torque through applied() stays identical."""
+    sc = paper_short
+    L, R = np.array([100.0, 60.0, 40.0]), 2.0e4
+    r = simulate_sampled(sc, RealisticLoop(torque_limit=L.tolist(), torque_rate_limit=R),
+                         controller="dsc-aw")  # fmt: skip
+    alone, told = _aw(sc, torque_limit=L, rate_limit=R), _aw(sc, torque_limit=L, rate_limit=R)
+    z0 = sc.initial.resolve(3)["z"]
+    for c in (alone, told):
+        c.reset(r.q_meas[0], r.qm_meas[0], 0.0, z=z0)
+    held, bound = None, 0
+    for k in range(len(r.t)):
+        u_c = alone.step(r.t[k], r.q_meas[k], r.qm_meas[k])
+        np.testing.assert_array_equal(told.step(r.t[k], r.q_meas[k], r.qm_meas[k]), u_c)
+        h = r.t[k] - r.t[k - 1] if k else 0.0  # the sample's length
+        want = u_c if held is None else np.clip(u_c, held - R * h, held + R * h)
+        held = np.clip(want, -L, L)
+        np.testing.assert_array_equal(alone.limited, held)
+        told.applied(held)
+        bound += bool(np.any(held != u_c))
+    assert bound > 10  # the limits really were active
+    np.testing.assert_array_equal(alone.aux_state(), told.aux_state())
+    assert np.abs(alone.aux_state()).max() > 0
+
+
 def test_a_saturated_run_stays_bounded_and_recovers():
     # the paper's start (observer at z = 0, springs unloaded) asks ~1e6 N m; under 300 N m
     sc = fj.paper_scenario(t_final=3.0)

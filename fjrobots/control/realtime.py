@@ -114,17 +114,11 @@ from fjrobots.control.controller import DynamicSurfaceController, LawTerms
 from fjrobots.control.gains import Gains
 from fjrobots.control.observer import ObserverEstimate, VelocityObserver
 from fjrobots.control.registry import register_controller
-from fjrobots.control.stepper import (
+from fjrobots.control.stepper import (  # DISCRETISATIONS and the protocol: also from here
     DISCRETISATIONS,
-    ImplicitFriction,
     RealTimeController,
     SampledController,
-    check_reference_joints,
-    check_step_time,
-    control_period,
     implicit_friction,
-    implicit_friction_step,
-    measured_positions,
     sampled_step,
 )
 from fjrobots.exceptions import InvalidParameterError
@@ -138,19 +132,12 @@ __all__ = [
     "FAST_COLUMNS",
     "FAST_DISCRETISATIONS",
     "FastProgram",
-    "ImplicitFriction",
     "RealTimeController",
     "RealTimeDSC",
     "Stage",
-    "check_reference_joints",
-    "check_step_time",
-    "control_period",
     "fast_columns",
     "fast_path_program",
     "implicit_friction",
-    "implicit_friction_step",
-    "measured_positions",
-    "sampled_step",
 ]
 
 #: The discretisations that run on the fast path.
@@ -569,7 +556,7 @@ class _FastPath:
 
     def euler(self, h: float) -> None:
         """w += h ẇ, with ẇ at X (the stages must be those of X); semi-implicit: the z2
-        increment through (M + h F)^-1 M (:func:`implicit_friction_step`)."""
+        increment through (M + h F)^-1 M (:class:`~fjrobots.control.stepper.SampledStep`)."""
         self._M = None
         for op in self.rate_ops:
             op()
