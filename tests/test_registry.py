@@ -99,19 +99,13 @@ def test_a_controller_of_ones_own_registers_where_it_is_defined_and_runs_by_name
             return cls(model, reference, rate=loop.rate, **options)
 
         def _start(self, t, q, qm, **start):
-            self._vm, self._qm = np.zeros(self.n), qm
+            self._qm = qm
 
         def _evaluate(self, t, q, qm):
-            self._vm, self._qm = (qm - self._qm) / self.dt, qm
+            vm, self._qm = (qm - self._qm) / self.dt, qm
             qd = self.reference.sample(t).q
             g = self._dyn.gravity(qd)
-            return self.gain * (qd + g / self.robot.Km - qm) - 2.0 * self._vm + g
-
-        def _advance(self, t0, t1):
-            pass
-
-        def estimates(self):
-            return self._vm.copy(), self._vm.copy()
+            return self.gain * (qd + g / self.robot.Km - qm) - 2.0 * vm + g
 
     try:
         sc = fj.paper_scenario(t_final=0.2, observer="measured")

@@ -127,10 +127,7 @@ class _MotorSideBase(SampledController):
         self._filt.reset(qm, t)
         self._u = self._law(t, qm, self._filt.vm)
 
-    def _advance(self, t0: float, t1: float) -> None:
-        """Nothing to advance: the velocity filter takes the new sample in :meth:`_evaluate`."""
-
-    def _evaluate(self, t, q, qm) -> np.ndarray:
+    def _evaluate(self, t, q, qm) -> np.ndarray:  # (the filter takes the new sample here)
         self._u = self._law(t, qm, self._filt.update(t, qm))
         return self._u.copy()
 

@@ -25,10 +25,10 @@ A sampled controller is called once per period from a robot loop::
   derives S: forward Euler, S = I, except that ``"semi-implicit"`` takes the observer's link
   friction at the end of the step, (M + h F)^-1 M on z2).
 
-A subclass implements ``_start`` (what ``reset`` sets up), ``_evaluate`` (the law at a new
-measurement, returning the command), ``_substep`` (one step of length h of its state) and,
-if it listens, ``_hold`` (the applied torque), and builds itself for a sampled loop with
-:meth:`SampledController.from_loop`. :func:`~fjrobots.control.registry.register_controller`
+A subclass implements ``_evaluate`` (the law at a new measurement, returning the command) and,
+if it has state, ``_start`` (what ``reset`` sets up) and ``_substep`` (one step of length h of
+its state), if it listens ``_hold`` (the applied torque), and builds itself for a sampled loop
+with :meth:`SampledController.from_loop`. :func:`~fjrobots.control.registry.register_controller`
 names it for the sampled loop, the studies and the command line.
 """
 
@@ -353,8 +353,9 @@ class SampledController:
         """Take the reported applied torque (:meth:`applied`); default: ignore it."""
 
     def estimates(self) -> tuple[np.ndarray, np.ndarray]:
-        """Current link and motor velocity estimates (v_hat, vm_hat) [rad/s], (n,) each."""
-        raise NotImplementedError
+        """Current link and motor velocity estimates (v_hat, vm_hat) [rad/s], (n,) each;
+        zeros where a controller has none."""
+        return np.zeros(self.n), np.zeros(self.n)
 
     def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(z (4n,), xf (3n,)): observer and filter states; zeros where there are none."""
@@ -366,12 +367,14 @@ class SampledController:
 
     # -- what a subclass implements --------------------------------------------------------------
     def _start(self, t: float, q: np.ndarray, qm: np.ndarray, **start) -> None:
-        raise NotImplementedError
+        """Set the state up at ``reset`` (t, the measured positions, the start options);
+        default: nothing (a controller with no state)."""
 
     def _evaluate(self, t: float, q: np.ndarray, qm: np.ndarray, **measured) -> np.ndarray:
+        """The law at the new measurement: the command u [N m] (n,)."""
         raise NotImplementedError
 
     def _substep(self, t: float, h: float, i: int) -> None:
         """One step of length h from t with the inputs held (i: its index in the call; from
-        i = 1 on the law is evaluated again at the held inputs first)."""
-        raise NotImplementedError
+        i = 1 on the law is evaluated again at the held inputs first); default: nothing (a
+        controller with no state between calls)."""
