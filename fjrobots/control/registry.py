@@ -15,8 +15,9 @@ name, the one-line summary, the class, whether the pre-run linearised check cove
 ``compare-controllers``) and the keyword options its ``from_loop`` takes besides the loop
 (``options``). The class builds itself for a run with
 ``from_loop(model, gains, reference, loop, **options)`` (the nominal model, the gains, the
-reference, the sampled loop's options: :meth:`~fjrobots.control.stepper.SampledController.
-from_loop`); :func:`make_controller` calls it by name.
+reference, the sampled loop's options; the default is
+:meth:`fjrobots.control.stepper.SampledController.from_loop`); :func:`make_controller` calls
+it by name.
 
 The built-in controllers register in their own modules (:data:`BUILTIN_MODULES`); this module
 imports them the first time the registry is read, and nothing heavy before (the command line
