@@ -38,7 +38,7 @@ import numpy as np
 from fjrobots._validation import ArrayLike, per_joint, positive_scalar, vector
 from fjrobots.control.realtime import RealTimeDSC
 from fjrobots.control.registry import register_controller
-from fjrobots.control.stepper import SampledController, sampled_step
+from fjrobots.control.stepper import SampledController
 from fjrobots.reference.joint import Reference
 
 if TYPE_CHECKING:  # annotations only; the plant pulls in Pinocchio
@@ -66,12 +66,6 @@ class FullStateDSC(RealTimeDSC):
 
     uses_true_velocity = True
     exact_observer = True
-
-    def __init__(self, robot, gains, reference, **kw) -> None:
-        super().__init__(robot, gains, reference, **kw)
-        self._sampled = sampled_step(robot, "euler")
-        if self.fast:
-            self._fp.F_implicit = None
 
     def _start(self, t, q, qm, *, v: ArrayLike = 0.0, vm: ArrayLike = 0.0, z=None) -> None:
         """``reset(q_meas, qm_meas, t, *, v=0, vm=0)``: ``v``, ``vm`` the true velocities at

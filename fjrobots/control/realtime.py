@@ -196,7 +196,8 @@ class RealTimeDSC(SampledController):
         n = self.n
         self._tau = np.concatenate([np.full(n, gains.tau2), np.full(n, gains.tau3),
                                     np.full(n, gains.tau4)])  # fmt: skip
-        self._sampled = sampled_step(robot, self.discretisation)
+        # the observer's sampled step (an exact observer's state is held: forward Euler)
+        self._sampled = sampled_step(robot, "euler" if self.exact_observer else self.discretisation)
         self.fast = bool(fast) and self.discretisation in FAST_DISCRETISATIONS
         self._fp = _FastPath(self) if self.fast else None
 
