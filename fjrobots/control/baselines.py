@@ -121,7 +121,10 @@ class _MotorSideBase(SampledController):
         self._filt.reset(qm, t)
         self._u = self._law(t, qm, self._filt.vm)
 
-    def _evaluate(self, t, q, qm) -> np.ndarray:  # (the filter takes the new sample here)
+    def _advance(self, t0: float, t1: float) -> None:
+        """Nothing to step between calls: the filter takes the new sample in _evaluate."""
+
+    def _evaluate(self, t, q, qm) -> np.ndarray:
         self._u = self._law(t, qm, self._filt.update(t, qm))
         return self._u.copy()
 
