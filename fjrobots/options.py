@@ -230,8 +230,10 @@ def add_flags(parser: argparse.ArgumentParser | Any, cls: type, skip: Sequence[s
             continue
         shown = "off" if default is None else _shown(default)
         unit = f" [{opt.unit}]" if opt.unit else ""
-        choices = opt.allowed() if opt.kind == "str" else ()
-        extra = f"; one of {', '.join(choices)}" if choices else ""
+        # a registry's names are read when parsing, not while the parser is built
+        choices = opt.allowed() if opt.kind == "str" and not callable(opt.choices) else ()
+        extra = (f"; one of {', '.join(choices)}" if choices
+                 else "; a registered name" if opt.kind == "str" else "")  # fmt: skip
         parser.add_argument(flag(name), dest=f"opt_{name}", default=None,
                             metavar=name.upper() if not choices else "NAME",
                             help=f"{opt.help}{unit} (default {shown}{extra})")  # fmt: skip
