@@ -13,7 +13,7 @@ from fjrobots.control.registry import register_controller
 from fjrobots.control.stepper import RealTimeController, SampledController
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.simulation.controllers import CONTROLLERS, build_controller
-from fjrobots.simulation.sampled import RealisticLoop, simulate_sampled
+from fjrobots.simulation import RealisticLoop, simulate_sampled
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,7 @@ def test_the_entries_are_the_briefs():
         registry.controller_info("pid")
 
 
-def test_a_controller_of_ones_own_registers_where_it_is_defined_and_runs_by_name():
+def test_a_controller_of_ones_own_registers_where_it_is_defined_and_runs_by_name(tmp_path):
     """A user's controller: one class, here, with the decorator. It is built by
     build_controller (through its from_loop), runs a sampled run by name, and is listed
     with the others; nothing else names it."""
@@ -126,9 +126,31 @@ def test_a_controller_of_ones_own_registers_where_it_is_defined_and_runs_by_name
                                    rtol=1e-12)  # fmt: skip
         with pytest.raises(InvalidParameterError, match="applies to dsc-adaptive only, not"):
             build_controller("mine", sc, RealisticLoop(), adaptation=object())
+        _runs_through_the_command_line_and_a_sweep(tmp_path, r)
     finally:
         registry.unregister_controller("mine")
     assert "mine" not in CONTROLLERS
+
+
+def _runs_through_the_command_line_and_a_sweep(tmp_path, r) -> None:
+    """The CLI's simulate and a one-row sweep run the user's controller by name, as the
+    entry point does: the same samples, a warning that the pre-run check does not cover it."""
+    import csv
+
+    from fjrobots.cli import main
+
+    out = tmp_path / "sim"
+    assert main(["simulate", "paper", "--controller", "mine", "--t-final", "0.2", "--out",
+                 str(out), "--no-figures", "--no-html", "--quiet"]) == 0  # fmt: skip
+    cli = fj.SimulationResult.load(out / "result.npz")
+    assert cli.controller == "mine" and any("does not cover" in w for w in cli.warnings)
+    np.testing.assert_array_equal(cli.u, r.u)
+    table = tmp_path / "s.csv"
+    assert main(["sweep", "paper", "-p", "loop.controller=mine", "--t-final", "0.2",
+                 "--settle", "0.1", "--workers", "0", "--out", str(table), "--quiet"]) == 0
+    row = next(csv.DictReader(table.open()))
+    assert row["loop.controller"] == "mine" and row["status"] in ("success", "inaccurate")
+    assert "does not cover the controller 'mine'" in row["warnings"]
 
 
 def test_bad_registrations_are_refused():
