@@ -117,10 +117,15 @@ def test_diverging_run_is_one_line_and_writes_its_outputs_for_diagnosis(tmp_path
     real = sc.Gains.paper
     monkeypatch.setattr(sc.Gains, "paper", classmethod(lambda cls: real().replace(k1=2000.0)))
     out = tmp_path / "out"
-    code, stdout, err = run_cli(["paper", "--out", str(out), "--t-final", "1", "--quiet",
-                                 "--no-figures", "--no-html"], capsys)  # fmt: skip
-    assert code == 2 and "diverged at t = " in err and len(err.strip().splitlines()) == 1
-    assert "for diagnosis" in err and str(out) in err and stdout == ""
+    argv = ["paper", "--out", str(out), "--t-final", "1", "--quiet", "--no-figures", "--no-html"]
+    code, stdout, err = run_cli(argv, capsys)
+    assert code == 2 and err.startswith("fjrobots: error: the gains fail the pre-run check")
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+    code, stdout, err = run_cli([*argv, "--force"], capsys)
+    *said, last = err.strip().splitlines()
+    assert code == 2 and last.startswith("fjrobots: error: ") and "diverged at t = " in last
+    assert said and all(ln.startswith("fjrobots: warning: ") for ln in said)  # forced, effort
+    assert "for diagnosis" in last and str(out) in last and stdout == ""
     m = json.loads((out / "metrics.json").read_text())
     assert m["status"] == "diverged" and m["success"] is False
     assert m["divergence"]["reason"] in ("state bound", "error bound")

@@ -575,3 +575,11 @@ def test_an_impossible_inertia_is_refused_on_every_load_path(tmp_path):
         fj.load_robot(str(path))
     with pytest.raises(fj.ModelLoadError, match="joint2.*triangle inequality"):
         fj.load_robot(pin.buildModelFromUrdf(str(path)))
+
+
+def test_a_deeply_nested_file_is_one_line(tmp_path):
+    """200 000 nested elements: refused in one line before any recursive walk of the tree."""
+    path = tmp_path / "deep.urdf"
+    path.write_text('<robot name="x">' + "<a>" * 200_000 + "</a>" * 200_000 + "</robot>")
+    with pytest.raises(ModelLoadError, match="nests elements more than 64 deep"):
+        fj.load_robot(str(path))

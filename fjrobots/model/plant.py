@@ -23,7 +23,7 @@ them:
   (:mod:`fjrobots.simulation.fused`), the compiled RK45 of the sampled loop (its kernel
   applies the maps' coefficients, :mod:`fjrobots.simulation.plant_rk`) and the linearised
   check's plant Jacobian (:mod:`fjrobots.simulation.linear_check`) are built from them, as the
-  law's fast forms are from :func:`fjrobots.control.law.law_forms`.
+  law's fast forms are from its one description (``control/law.py``).
 
 So the functions must stay affine in state and torque (a nonlinear spring would need a column
 of its own, computed outside the maps like the rigid-body term).
@@ -132,7 +132,7 @@ class FlexibleJointRobot:
 
     def forms(self, q, v, qm, vm, u, a) -> tuple[np.ndarray, np.ndarray]:
         """The plant as affine forms, given its inputs' forms (each (n, width), e.g. a
-        :class:`~fjrobots.control.law.ColumnLayout`'s ``var``; ``a`` the link acceleration,
+        column layout's ``var`` in ``control/law.py``; ``a`` the link acceleration,
         an input since the rigid-body model computes it).
 
         The very functions of the module evaluated on the forms, each joint's row scaled by

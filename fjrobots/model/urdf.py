@@ -53,6 +53,10 @@ MAX_LIMIT = 1e18
 #: largest file, tiago_dual, has 101.
 MAX_JOINTS = 200
 
+#: Deepest nesting of elements a URDF may have (a URDF needs 5): checked before any recursive
+#: walk of the tree, so a hostile file ends in one line, not a RecursionError.
+MAX_DEPTH = 64
+
 
 def paper_urdf_path() -> Path:
     """Path of the bundled URDF of the paper's three-link arm (package data of ``fjrobots``)."""
@@ -63,7 +67,8 @@ def paper_urdf_path() -> Path:
 
 def parse_xml(path: Path) -> ET.Element:
     """The ``<robot>`` element of the URDF at ``path``; :class:`ModelLoadError` (with the line
-    and column) if it is not well-formed XML or not a URDF."""
+    and column) if it is not well-formed XML, nests deeper than :data:`MAX_DEPTH` or is not
+    a URDF."""
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
@@ -72,6 +77,8 @@ def parse_xml(path: Path) -> ET.Element:
             f"{path} is not well-formed XML (line {line}, column {col}): {e}. "
             "Fix the file, or export it again from its source."
         ) from e
+    if root.find("/".join(["*"] * MAX_DEPTH)) is not None:
+        raise ModelLoadError(f"{path} nests elements more than {MAX_DEPTH} deep; a URDF needs 5.")
     if root.tag != "robot" or not root.get("name"):
         raise ModelLoadError(
             f"{path} is not a URDF: its root element is <{root.tag}>"
