@@ -74,7 +74,7 @@ def comparison_figure(results: dict[str, SimulationResult], path: str | os.PathL
     first = next(iter(results.values()))
     ax[0].plot(first.t, first.q_d[:, 0], "k--", lw=1.2, label="q_d1")
     for name, r in results.items():
-        lab = name + ("" if r.success else " (diverged)")
+        lab = name + ("" if r.success else f" ({r.status})")
         ax[0].plot(r.t, r.q[:, 0], lw=1, label=lab)
         ax[1].semilogy(r.t, np.maximum(np.linalg.norm(r.tracking_error, axis=1), 1e-12), lw=1,
                        label=lab)  # fmt: skip
