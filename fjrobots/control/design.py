@@ -78,7 +78,7 @@ class DesignParameters:
         friction_decay: σ_F [1/s] in k2 >= sqrt(σ_F φ_max / 2.2): a joint whose friction
             dominates its inertia has a slow mode of about 2.2 k2^2 / φ (measured), which k2
             must make decay at least this fast, > 0.
-        min_filter: Floor on every τ [s], > 0 (the old template's 50 µs): faster filters
+        min_filter: Floor on every τ [s], > 0 (50 µs): faster filters
             make the loop too stiff to integrate (a 25-link chain with Km = 2000 N m/rad
             asked for τ3 ~ 1e-8 s), for an accuracy gain that only friction-dominated joints
             see.

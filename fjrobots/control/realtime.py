@@ -29,8 +29,7 @@ previous torque held, then evaluates the law with the new measurement. How ``w``
     since M is symmetric positive definite and F >= 0 diagonal). Forward Euler multiplies
     that mode by 1 - hF/m per step: stable only for h < 2m/F, i.e. a rate above F/(2m),
     and oscillating (multiplier below 0) already for h > m/F. Measured F/m on URDF arms
-    (``benchmarks/results/all_robots.md``, issue 10): 1.45e4 1/s on xarm7's last joint,
-    9.3e3 on the hextilt arm's, 3.8e3 on the iCub arm, 1.3e3 on the z1: beyond 1 kHz. The
+    (``benchmarks/results/all_robots.md``) reach 1e4 1/s on a light last joint: beyond 1 kHz. The
     rest of w is not stiff in this way (the filter constants are designed for the rate,
     :mod:`fjrobots.control.design`), so only this term is implicit. With a = z2' + M^-1 F v̂
     (the other terms, explicit) and Δz2 = z2(t_k) - z2(t_k-1)::
@@ -39,11 +38,11 @@ previous torque held, then evaluates the law with the new measurement. How ``w``
         Δz2 = (M + h F)^-1 M · h z2'(t_k-1) = (I + h M^-1 F)^-1 · h z2'(t_k-1)
 
     (v̂ moves with z2 one for one; z1, x̃1 and the rest of w are advanced by forward Euler
-    with the held inputs, as before). The friction mode's multiplier becomes
+    with the held inputs). The friction mode's multiplier becomes
     1 / (1 + hF/m), in (0, 1) for every h > 0 (backward Euler on that mode), so the rate
-    no longer has to outrun F/m for the observer to be stable. (That alone does not make
-    such a joint track at the rate: the sampled loop keeps a slow motor-side mode there
-    that the gains must outrun; ``benchmarks/README.md``, section 14.) Cost: M(q) at the
+    need not outrun F/m for the observer to be stable. (That alone does not make such a
+    joint track at the rate: the sampled loop keeps a slow motor-side mode there that the
+    gains must outrun; ``benchmarks/README.md``, ``all_robots.py``.) Cost: M(q) at the
     held q (one ``crba``) and one n x n Cholesky solve of the symmetric positive definite
     M + hF per step. As h -> 0,
     (I + h M^-1 F)^-1 = I - h M^-1 F + O(h^2), so Δz2 = h z2' + O(h^2): the same

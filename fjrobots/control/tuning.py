@@ -293,9 +293,9 @@ def default_gains(
     (k1 = 10, k2 = 200, k3 = 20, k4 = 120 1/s, τ2 = 10 ms; τ3 from the stiffest spring,
     τ4 from the link friction, every τ >= 1/rate; ``docs/gain_design.md``).
 
-    It replaces a hand-tuned template (``benchmarks/default_gains_study.py``) whose τ3
-    followed the stiffest locked-rotor mode but which ignored the link friction F (the
-    7-joint arm of issue 10 diverged) and the control rate.
+    A fixed template whose τ3 follows the stiffest locked-rotor mode but ignores the link
+    friction F and the control rate diverges on arms whose URDF damping dominates a light
+    link (``benchmarks/default_gains_study.py``).
 
     Why not the paper's gains: on a robot started at rest on a moving reference, their
     k1 = 130 and 1 ms filters demand a start-up torque hundreds of times the UR5's effort
