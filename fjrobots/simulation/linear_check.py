@@ -353,8 +353,8 @@ def forced_error(scenario: Scenario, t: float, *, rate: float | None = None,
     faster than the reference (every |λ| above the reference's frequency), δy follows r
     quasi-statically: δy = G^-1 r - G^-2 ṙ to first order in d/dt, G = -A (ideal) or
     (I - A_d)/h (sampled), ṙ by central differences over 1 ms. Its first n entries are the
-    tracking errors q - q_d. Measured against the simulation (``benchmarks/README.md``,
-    section 14): within a few % where the loop is well damped.
+    tracking errors q - q_d. How well it predicts the simulation: ``benchmarks/README.md``,
+    ``check_vs_simulation.py``.
     """
     h = None if rate is None else 1.0 / positive_scalar(rate, "rate")
     fused = _fused(scenario, discretisation)
