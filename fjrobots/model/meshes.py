@@ -361,29 +361,33 @@ def safe_mesh(path: str | os.PathLike, allowed: Iterable[str | os.PathLike] | No
         made = _made.get(key, False)
         if made is None or (made is not False and made.is_file()):
             return made
-        folder = _work_folder() / hashlib.sha256(repr(key).encode()).hexdigest()[:24]
-        shutil.rmtree(folder, ignore_errors=True)
-        outside = ("outside the folders the URDF may read from" if roots else
-                   "outside the mesh's folder")  # fmt: skip
-        names = _Names(real.parent, roots or [real.parent], folder, outside)
-        try:
-            data = _REWRITERS[ext](real.read_bytes(), names)
-        except (_Refused, OSError) as e:
-            why = e if isinstance(e, _Refused) else f"it cannot be read or copied ({e})"
-            warnings.warn(f"{what} is not drawn: {why}.", stacklevel=2)
-            _made[key] = None
-            return None
-        if names.left_out:
-            more = len(names.left_out) - 3
-            shown = names.left_out[:3] + ([f"and {more} more"] if more > 0 else [])
-            warnings.warn(f"{what} names files that are left out, unread: {', '.join(shown)}.",
-                          stacklevel=2)  # fmt: skip
-        out = real
-        if data is not None:
-            names.write(f"mesh{ext}", data)
-            out = folder / f"mesh{ext}"
-        _made[key] = out
-        return out
+        _made[key] = _rewritten(real, key, roots, what)
+        return _made[key]
+
+
+def _rewritten(real: Path, key: tuple, roots: list[Path], what: str) -> Path | None:
+    """:func:`safe_mesh`'s rewrite of the mesh ``real`` into its own folder (or None)."""
+    ext = real.suffix.lower()
+    folder = _work_folder() / hashlib.sha256(repr(key).encode()).hexdigest()[:24]
+    shutil.rmtree(folder, ignore_errors=True)
+    outside = ("outside the folders the URDF may read from" if roots else
+               "outside the mesh's folder")  # fmt: skip
+    names = _Names(real.parent, roots or [real.parent], folder, outside)
+    try:
+        data = _REWRITERS[ext](real.read_bytes(), names)
+    except (_Refused, OSError) as e:
+        why = e if isinstance(e, _Refused) else f"it cannot be read or copied ({e})"
+        warnings.warn(f"{what} is not drawn: {why}.", stacklevel=3)
+        return None
+    if names.left_out:
+        more = len(names.left_out) - 3
+        shown = names.left_out[:3] + ([f"and {more} more"] if more > 0 else [])
+        warnings.warn(f"{what} names files that are left out, unread: {', '.join(shown)}.",
+                      stacklevel=3)  # fmt: skip
+    if data is None:
+        return real
+    names.write(f"mesh{ext}", data)
+    return folder / f"mesh{ext}"
 
 
 def safe_mesh_file(path: str | os.PathLike) -> str:
@@ -428,13 +432,8 @@ def _rewrite_dae(data: bytes, names: _Names) -> bytes:
     for el in list(root.iter()):
         tag = _local(el.tag)
         el.attrib.pop(_XML_BASE, None)
-        for k, v in el.attrib.items():
-            if ((_local(k) in ("url", "source", "href")
-                 or (_local(k) == "target" and tag.startswith("instance_")))
-                    and v.strip() and not v.strip().startswith("#")):  # fmt: skip
-                names.note(v, "another document: not followed")
-                gone.append(el)
-                break
+        if _names_another_document(el, tag, names):
+            gone.append(el)
         if tag not in ("skeleton", "init_from", "ref"):
             continue
         text = "".join(el.itertext()).strip()
@@ -461,8 +460,25 @@ def _rewrite_dae(data: bytes, names: _Names) -> bytes:
             raise _Refused("its root element names another document")
         if el in parents and any(c is el for c in parents[el]):
             parents[el].remove(el)
+    return _serialised(root)
+
+
+def _names_another_document(el, tag: str, names: _Names) -> bool:
+    """Whether an attribute of ``el`` (a ``url``, ``source``, ``href``, an ``instance_*``'s
+    ``target``) refers outside this document (noted)."""
+    for k, v in el.attrib.items():
+        if ((_local(k) in ("url", "source", "href")
+             or (_local(k) == "target" and tag.startswith("instance_")))
+                and v.strip() and not v.strip().startswith("#")):  # fmt: skip
+            names.note(v, "another document: not followed")
+            return True
+    return False
+
+
+def _serialised(root) -> bytes:
+    """The document, ASCII, COLLADA's namespace as the default one (not an "ns0:" prefix)."""
     ns = root.tag[1:].split("}")[0] if root.tag.startswith("{") else ""
-    if ns:  # COLLADA's namespace as the default one, as it was (not an "ns0:" prefix)
+    if ns:
         for el in root.iter():
             el.tag = el.tag[len(ns) + 2 :] if el.tag.startswith(f"{{{ns}}}") else el.tag
         root.set("xmlns", ns)

@@ -68,12 +68,10 @@ def run(
             loop names; the pre-run check does not cover it.
         progress: ``True`` for a progress bar on stderr, or ``progress(t, t_final)``.
         force: Run even if the design fails the pre-run check (a warning says so).
-        max_error: The accuracy asked for [rad or m]: refuse before the run a design whose
-            predicted steady RMS error is above it, and judge the run's steady RMS error
-            against it (default: :data:`~fjrobots.simulation.verdict.DEFAULT_ACCURACY`).
+        max_error: The accuracy asked for [rad or m]: refuse a design whose predicted
+            steady RMS error is above it, and judge the run against it (default 1e-2).
         settle: Errors are judged after this time [s] (the metrics' steady window).
-        throw: A run that diverged or failed raises (default); False returns it with its
-            status.
+        throw: A run that diverged or failed raises (default); False returns it.
         fast: The ideal loop's fused fast path where the models allow it (False: the plain
             loop, the same right-hand side).
         report: Called with each warning line instead of a RunWarning (the CLI prints them).
