@@ -155,9 +155,8 @@ def test_console_script_runs_without_traceback(tmp_path):
 
 
 def test_the_command_ends_with_its_output_flushed(tmp_path):
-    """The command exits without tearing the interpreter down (os._exit): what it printed
-    into a pipe (block-buffered) and its exit status still arrive whole, and its figure
-    workers are gone."""
+    """What the command printed into a pipe (block-buffered) and its exit status arrive
+    whole, and its figure workers are gone."""
     import os
 
     out = tmp_path / "run"
@@ -178,6 +177,21 @@ def test_the_command_ends_with_its_output_flushed(tmp_path):
 
 
 SHORT = ["--t-final", "0.1", "--no-html"]
+
+
+def test_a_command_leaves_the_library_logger_as_it_found_it(tmp_path, capsys):
+    """`main` prints the library's log lines on the stderr of its run only: afterwards the
+    ``fjrobots`` logger has its handlers, level and propagation back (a caller's logging,
+    e.g. pytest's caplog, still sees the records)."""
+    import logging
+
+    log = logging.getLogger("fjrobots")
+    before = (list(log.handlers), log.level, log.propagate)
+    for args, code in ((["paper", "--t-final", "-1", "--out", str(tmp_path)], 2),
+                       (["inspect", str(fj.model.paper_urdf_path())], 0)):  # fmt: skip
+        assert main(args) == code
+        assert (list(log.handlers), log.level, log.propagate) == before, args
+    capsys.readouterr()
 
 
 def test_no_progress_written_when_stderr_is_not_a_terminal(tmp_path, capsys):

@@ -28,45 +28,6 @@ def test_cli_parser_loads_no_heavy_dependency():
     assert not loaded & {*HEAVY, "numpy"}, loaded & {*HEAVY, "numpy"}
 
 
-def test_a_bounded_command_runs_without_the_cycle_collector_and_a_long_one_with_it():
-    """`fjrobots CMD` (:func:`fjrobots.cli.run`) turns the cyclic garbage collector off for a
-    command of bounded work and back on for the long ones (play, sweep, tune)."""
-    code = ("import gc, sys\n"
-            "from fjrobots import cli\n"
-            "cli.main = lambda argv=None: print(sys.argv[1], gc.isenabled()) or 0\n"
-            "cli.run()")  # fmt: skip
-    from fjrobots.cli import LONG_COMMANDS, build_parser
-
-    seen = {}
-    for name in build_parser()._subparsers._group_actions[0].choices:
-        out = subprocess.run([sys.executable, "-c", code, name], capture_output=True,
-                             text=True, timeout=120, check=True)  # fmt: skip
-        seen[name] = out.stdout.split()
-    assert all(v[1] == "False" for v in seen.values()), seen  # off before the command's parse
-    import gc
-
-    from fjrobots import cli
-
-    class Parsed(Exception):
-        pass
-
-    def stop(args):
-        raise Parsed(gc.isenabled())
-
-    enabled = gc.isenabled()
-    try:
-        for argv in (["play", "x.npz"], ["sweep", "paper"], ["tune", "paper"],
-                     ["paper"]):  # fmt: skip
-            gc.disable()
-            with pytest.MonkeyPatch.context() as mp:
-                mp.setattr(cli, "configure_logging", stop)  # right after the parse
-                with pytest.raises(Parsed) as e:
-                    cli.main(argv)
-            assert e.value.args[0] == (argv[0] in LONG_COMMANDS), argv
-    finally:
-        (gc.enable if enabled else gc.disable)()
-
-
 def test_lazy_names_resolve_to_the_defining_objects():
     import fjrobots
     import fjrobots.simulation.simulate  # the module import must not hide the function

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import gc
 import json
 import logging
 import os
@@ -39,11 +38,6 @@ _COMMAND_MODULES = (
     "fjrobots.cli.gains",
     "fjrobots.cli.tune",
 )
-
-#: Commands that run for as long as their user wants (a live viewer, sweeps, searches): they
-#: keep Python's cyclic garbage collector on (see :func:`run`).
-LONG_COMMANDS = frozenset({"play", "sweep", "tune"})
-
 
 def floats(text: str) -> list[float] | float:
     """Parse ``0.5`` or ``0.5,0.4,0.3`` (for per-joint options)."""
@@ -102,7 +96,7 @@ def figure_pool(wanted: bool):
     if available_cores() < 2:
         yield None
         return
-    with FigurePool(int(os.environ.get("FJW", min(2, available_cores())))) as pool:
+    with FigurePool() as pool:
         yield pool
 
 
@@ -131,16 +125,24 @@ class _LineHandler(logging.StreamHandler):
             self.handleError(record)
 
 
-def configure_logging(args: argparse.Namespace) -> None:
+@contextlib.contextmanager
+def configure_logging(args: argparse.Namespace) -> Iterator[None]:
     """The library's ``logging.getLogger("fjrobots")`` notes (e.g. the one-time kernel
-    compilation) on stderr: info by default, none with --quiet, debug with --verbose."""
+    compilation) on stderr while the command runs: info by default, none with --quiet, debug
+    with --verbose. The logger is as it was afterwards (``main`` may be called from Python)."""
     log = logging.getLogger("fjrobots")
-    for h in [h for h in log.handlers if isinstance(h, _LineHandler)]:
-        log.removeHandler(h)
-    log.addHandler(_LineHandler(sys.stderr))
+    saved = log.level, log.propagate
+    handler = _LineHandler(sys.stderr)
+    log.addHandler(handler)
     log.propagate = False
     quiet, verbose = getattr(args, "quiet", False), getattr(args, "verbose", False)
     log.setLevel(logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO)
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(saved[0])
+        log.propagate = saved[1]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -190,14 +192,11 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command in LONG_COMMANDS:
-        gc.enable()  # (off only if run() turned it off)
-    configure_logging(args)
     # A warning is one line too, like an error (no file and line of the library's code).
     warnings.formatwarning = lambda msg, *a, **k: f"fjrobots: warning: {msg}\n"
     func: Callable[[argparse.Namespace], int] = args.func
     try:
-        with _sigterm_unwinds():
+        with configure_logging(args), _sigterm_unwinds():
             return int(func(args) or 0)
     except FJRobotsError as e:
         if args.debug:
@@ -210,24 +209,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> None:
-    """The ``fjrobots`` command: :func:`main`, then exit with its status at once.
-
-    Once the outputs are written and the streams flushed, tearing the interpreter down
-    (freeing every module: matplotlib, numba, Pinocchio) costs a fraction of a second and
-    does nothing a user can see, so the process ends with ``os._exit``. An exception that
-    :func:`main` lets through (``--debug``) still ends the usual way, with its traceback.
-
-    Python's cyclic garbage collector is off in a command of bounded work: its start-up
-    creates about a million objects (numba, SciPy, Pinocchio, meshcat), and the collector's
-    passes over them cost a tenth of the whole command's CPU (``fjrobots paper``) and free
-    next to nothing; what the command drops is still freed by reference counting, and the
-    process ends soon after. The :data:`LONG_COMMANDS` turn it back on."""
-    gc.disable()
-    rc = main()
-    logging.shutdown()  # flushes the handlers
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(rc)
+    """The ``fjrobots`` command: :func:`main`, then exit with its status."""
+    sys.exit(main())
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -24,7 +24,6 @@ worker can tell, without reading it, that one is waiting.
 
 from __future__ import annotations
 
-import gc
 import io
 import os
 import pickle
@@ -220,7 +219,7 @@ def _draw_all(result, out_dir: str, workers: int, frames=None) -> tuple[str, obj
     for names in jobs[1:]:
         r, w = os.pipe()
         pid = os.fork()
-        if pid == 0:  # the fork: draw, reply, end (no interpreter teardown)
+        if pid == 0:  # the fork: draw, reply, end (a fork ends with os._exit, not exit)
             from fjrobots._process import die_with_parent
 
             die_with_parent()  # killed with the worker (when its caller stops it)
@@ -280,10 +279,6 @@ def _serve() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # ^C is the caller's to handle: it stops us
-    # No cyclic garbage collection while importing and drawing (its passes over matplotlib's
-    # many objects cost ~10 % of the figures): each job's garbage is collected after its
-    # reply, when nobody waits, and a forked drawer's goes with it.
-    gc.disable()
     replies = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # anything printed goes to stderr, not into the replies
     inbox = _Inbox(sys.stdin.fileno())
@@ -295,9 +290,8 @@ def _serve() -> None:
     while True:
         try:
             message = inbox.get()
-        except EOFError:  # the caller is done: end now (no interpreter teardown to wait for)
-            sys.stderr.flush()
-            os._exit(0)
+        except EOFError:  # the caller is done
+            return
         if message[0] == "frames":
             frames = plotting.FigureFrames(message[1])
             frames.build(FRAME_ORDER, stop=inbox.waiting)
@@ -305,9 +299,7 @@ def _serve() -> None:
         _, result, out_dir, workers = message
         pickle.dump(_draw_all(result, out_dir, workers, frames), replies)
         replies.flush()
-        del result, frames, message
         frames = None
-        gc.collect()
 
 
 if __name__ == "__main__":
