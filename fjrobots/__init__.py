@@ -40,7 +40,7 @@ _EXPORTS = {
     "load_scenario": "fjrobots.simulation",
     "paper_robot": "fjrobots.simulation",
     "paper_scenario": "fjrobots.simulation",
-    "simulate": "fjrobots.simulation",
+    "simulate": "fjrobots.simulation.simulate",  # (fjrobots.simulation.simulate: the module)
     "simulate_sampled": "fjrobots.simulation",
     "compare_runs": "fjrobots.studies",
     "play": "fjrobots.viz",

@@ -4,13 +4,16 @@
 Pinocchio, SciPy, numba and matplotlib load when a name that needs them is first used. Every
 name stays where it was: ``fjrobots.simulate``, ``from fjrobots import simulate``,
 ``fjrobots.control``, ``__all__`` and ``dir()`` all work as with eager imports.
+
+A package does not export a name that is also one of its modules (``fjrobots.simulation``'s
+module ``simulate``): importing the module sets the package's attribute to it, so the name
+would change meaning with what was imported before; such a name is exported one level up,
+from its defining module (``fjrobots.simulate``).
 """
 
 from __future__ import annotations
 
 import importlib
-import sys
-import types
 from collections.abc import Callable, Iterable, Mapping
 
 __all__ = ["lazy_exports"]
@@ -32,7 +35,6 @@ def lazy_exports(
         submodules: Subpackage/module names (relative) reachable as attributes.
     """
     subs = frozenset(submodules)
-    _keep_exports_over_submodules(package, exports)
 
     def __getattr__(name: str) -> object:
         if name in exports:
@@ -48,21 +50,3 @@ def lazy_exports(
         return sorted(set(namespace) | set(exports) | subs)
 
     return __getattr__, __dir__
-
-
-def _keep_exports_over_submodules(package: str, exports: Mapping[str, str]) -> None:
-    """Importing ``pkg.simulate`` (the module) makes Python set ``pkg.simulate = <module>``,
-    which would hide the exported function ``simulate`` of the same name; an eager
-    ``from pkg.simulate import simulate`` in ``__init__`` used to overwrite it. The package's
-    module class drops that one assignment, so the export wins as before."""
-    clashing = frozenset(name for name, mod in exports.items() if mod == f"{package}.{name}")
-    if not clashing:
-        return
-
-    class _Package(types.ModuleType):
-        def __setattr__(self, name: str, value: object) -> None:
-            if name in clashing and isinstance(value, types.ModuleType):
-                return
-            super().__setattr__(name, value)
-
-    sys.modules[package].__class__ = _Package

@@ -30,15 +30,39 @@ def test_cli_parser_loads_no_heavy_dependency():
 
 def test_lazy_names_resolve_to_the_defining_objects():
     import fjrobots
-    import fjrobots.simulation.simulate  # the module import must not hide the function
+    import fjrobots.simulation.simulate  # the module import does not hide the function
     from fjrobots import simulate
     from fjrobots.simulation.simulate import simulate as defined
 
-    assert simulate is defined and fjrobots.simulation.simulate is defined
+    assert simulate is defined and fjrobots.simulate is defined
     assert set(fjrobots.__all__) <= set(dir(fjrobots))
     for name in fjrobots.__all__:
         assert getattr(fjrobots, name) is not None
     assert "viz" in dir(fjrobots) and fjrobots.viz.write_html is fjrobots.write_html
+
+
+def test_a_subpackage_name_means_one_thing_whatever_was_imported_before():
+    """A module's name in a subpackage is the module, imported or not: no export of a
+    subpackage is named like one of its modules (importing the module would replace it)."""
+    import importlib
+    import types
+
+    import fjrobots
+
+    code = ("import fjrobots.simulation as s, fjrobots.studies as st, types\n"
+            "assert isinstance(s.simulate, types.ModuleType), s.simulate\n"
+            "assert isinstance(st.tune, types.ModuleType), st.tune\n"
+            "assert isinstance(st.compare_controllers, types.ModuleType)")  # fmt: skip
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    for pkg in ("", ".control", ".model", ".reference", ".simulation", ".studies", ".viz"):
+        mod = importlib.import_module(f"fjrobots{pkg}")
+        for name, defining in mod._EXPORTS.items():
+            assert defining != f"{mod.__name__}.{name}", f"{mod.__name__}.{name}"
+    import fjrobots.simulation.simulate
+    import fjrobots.studies.tune
+
+    assert isinstance(fjrobots.simulation.simulate, types.ModuleType)
+    assert callable(fjrobots.simulate) and callable(fjrobots.studies.tune.tune)
 
 
 @pytest.mark.parametrize("pkg", ["control", "model", "reference", "simulation", "studies", "viz"])

@@ -2,7 +2,8 @@
 
 from fjrobots._lazy import lazy_exports
 
-#: Public name -> the module defining it; imported on first access (PEP 562).
+#: Public name -> the module defining it; imported on first access (PEP 562). The function
+#: ``simulate`` is ``fjrobots.simulate``: here the name is the module (fjrobots._lazy).
 _EXPORTS = {
     "ClosedLoop": "fjrobots.simulation.closed_loop",
     "StateLayout": "fjrobots.simulation.closed_loop",
@@ -26,12 +27,11 @@ _EXPORTS = {
     "load_scenario": "fjrobots.simulation.scenario_file",
     "load_scenario_file": "fjrobots.simulation.scenario_file",
     "build_closed_loop": "fjrobots.simulation.simulate",
-    "simulate": "fjrobots.simulation.simulate",
     "LoopCheck": "fjrobots.simulation.linear_check",
     "check_design": "fjrobots.simulation.linear_check",
 }
 
-__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _EXPORTS, ("simulate",))
 
 __all__ = [
     "CONTROLLERS",
@@ -56,7 +56,6 @@ __all__ = [
     "paper_robot",
     "paper_scenario",
     "summary_metrics",
-    "simulate",
     "simulate_sampled",
     "task_space_metrics",
 ]
