@@ -141,33 +141,6 @@ def test_meshes_are_found_through_package_urls(short_result, tmp_path):
     assert objs[1].meshPath == str(pkg / "meshes" / "link2.stl")
 
 
-def test_a_page_of_primitives_does_not_import_trimesh_and_meshes_still_simplify(
-        short_result_path, tmp_path):  # fmt: skip
-    """Writing the paper arm's page (no meshes) in a fresh interpreter leaves trimesh (and
-    the scipy it pulls in) unimported where viser is not installed; a mesh simplified after it
-    in the same process still imports and uses trimesh."""
-    stl = tmp_path / "tri.stl"
-    tri = "facet normal 0 0 1\n outer loop\n  vertex 0 0 0\n  vertex 0.1 0 0\n  vertex 0 0.1 0\n"
-    stl.write_text(f"solid t\n{tri} endloop\nendfacet\nendsolid t\n")
-    code = (
-        "import importlib.util, sys\n"
-        "from fjrobots.simulation.result import SimulationResult\n"
-        "from fjrobots.viz.playback import playback_html, simplified_mesh\n"
-        f"page = playback_html(SimulationResult.load({str(short_result_path)!r}))\n"
-        "assert '<canvas' in page or 'meshcat' in page.lower()\n"
-        "viser = importlib.util.find_spec('viser') is not None\n"
-        "assert viser or 'trimesh' not in sys.modules, "
-        "'trimesh imported for a page of primitives'\n"
-        f"v, f = simplified_mesh({str(stl)!r}, 10)\n"
-        "assert f.shape == (1, 3) and 'trimesh' in sys.modules\n"
-    )
-    import subprocess
-    import sys
-
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
-
-
 def test_frame_times_cover_the_run(short_result):
     t = frame_times(short_result, 30.0)
     assert t[0] == 0.0 and len(t) == int(T_SHORT * 30) + 1

@@ -131,7 +131,6 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
             metadata URDF outside those folders, a mesh outside the URDF's roots.
     """
     from fjrobots.model.loading import load_rigid_model
-    from fjrobots.model.urdf import paper_urdf_path
 
     meta = result.metadata
     n = result.n
@@ -141,26 +140,7 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
             return held
     if urdf is None and meta.get("robot_spec"):
         return _geometry_from_spec(result, meta["robot_spec"], package_dirs, trusted_dirs)
-    if urdf is not None:
-        path = Path(urdf)
-    else:
-        src = meta.get("source") or ""
-        src = src if isinstance(src, str) else ""
-        path = Path(src) if src and src.endswith(".urdf") else None
-        if path is not None and not path.is_file():
-            if n == 3:
-                warnings.warn(f"the run's URDF {src!r} is gone; drawing the bundled paper arm",
-                              stacklevel=2)  # fmt: skip
-            path = None
-        if path is None:
-            if n != 3:
-                raise ModelLoadError(
-                    f"The result names no URDF that exists (source {src!r}) and has {n} joints, "
-                    "so the bundled three-link arm does not fit. Pass the robot's URDF with "
-                    "--urdf PATH (urdf= in Python)."
-                )
-            path = paper_urdf_path()
-        check_metadata_urdf(path, trusted_dirs)
+    path = Path(urdf) if urdf is not None else _metadata_urdf(result, trusted_dirs)
     rigid = load_rigid_model(path)
     names = list(rigid.joint_names)
     want = result.joint_names
@@ -172,6 +152,33 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
         )
     visual_model, dropped = _visual_geometry(rigid.model, path, package_dirs=package_dirs)
     return RobotGeometry(rigid.model, visual_model, str(path), tuple(dropped))
+
+
+def _metadata_urdf(result: SimulationResult, trusted_dirs: Iterable) -> Path:
+    """The URDF a result's ``metadata["source"]`` names, if it exists, else the bundled paper
+    arm (for a 3-joint result); checked against the folders the user vouches for
+    (:func:`check_metadata_urdf`)."""
+    from fjrobots.model.urdf import paper_urdf_path
+
+    n = result.n
+    src = result.metadata.get("source") or ""
+    src = src if isinstance(src, str) else ""
+    path = Path(src) if src and src.endswith(".urdf") else None
+    if path is not None and not path.is_file():
+        if n == 3:
+            warnings.warn(f"the run's URDF {src!r} is gone; drawing the bundled paper arm",
+                          stacklevel=3)  # fmt: skip
+        path = None
+    if path is None:
+        if n != 3:
+            raise ModelLoadError(
+                f"The result names no URDF that exists (source {src!r}) and has {n} joints, "
+                "so the bundled three-link arm does not fit. Pass the robot's URDF with "
+                "--urdf PATH (urdf= in Python)."
+            )
+        path = paper_urdf_path()
+    check_metadata_urdf(path, trusted_dirs)
+    return path
 
 
 def _geometry_in_memory(result: SimulationResult, robot,
@@ -519,31 +526,9 @@ def _simplified_mesh(path: str, max_faces: int) -> tuple[np.ndarray, np.ndarray]
             np.ascontiguousarray(mesh.faces, dtype=np.uint32))  # fmt: skip
 
 
-def _meshcat_visualizer():
-    """Pinocchio's ``MeshcatVisualizer`` class.
-
-    ``pinocchio.visualize`` also imports its viser visualizer, which imports trimesh (and with
-    it much of scipy: most of a second) before it finds that viser is not installed. Where
-    viser is not installed, that import can come to nothing, so trimesh is made to fail at
-    once for it: Pinocchio then marks its viser visualizer unavailable, as it would anyway, and
-    trimesh is imported normally later where a mesh is simplified."""
-    import importlib.util
-
-    skip = ("pinocchio.visualize" not in sys.modules and "trimesh" not in sys.modules
-            and importlib.util.find_spec("viser") is None)  # fmt: skip
-    if skip:
-        sys.modules["trimesh"] = None  # type: ignore[assignment]  # `import trimesh` fails
-    try:
-        from pinocchio.visualize import MeshcatVisualizer
-    finally:
-        if skip and sys.modules.get("trimesh", 0) is None:
-            del sys.modules["trimesh"]
-    return MeshcatVisualizer
-
-
 def _visualizer_class(max_faces: int | None):
     """Pinocchio's MeshcatVisualizer, or one that draws each mesh file simplified."""
-    MeshcatVisualizer = _meshcat_visualizer()
+    from pinocchio.visualize import MeshcatVisualizer
 
     if max_faces is None:
         return MeshcatVisualizer
