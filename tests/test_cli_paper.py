@@ -22,11 +22,13 @@ def run_cli(args, capsys):
 
 
 def test_paper_writes_metrics_result_and_figures(tmp_path, capsys):
+    """The outputs; and on a stderr that is not a terminal (a log), no progress updates."""
     out = tmp_path / "run"
-    code, stdout, _ = run_cli(["paper", "--out", str(out), "--t-final", "0.3", "--no-html"],
-                              capsys)  # fmt: skip
+    code, stdout, err = run_cli(["paper", "--out", str(out), "--t-final", "0.3", "--no-html"],
+                                capsys)  # fmt: skip
     assert code == 0
     assert "RMS" in stdout and "joint1" in stdout
+    assert "\r" not in err and "%|" not in err  # no progress-bar updates in a log
     m = json.loads((out / "metrics.json").read_text())
     # a run shorter than --settle is judged on its second half: no "2-0.3s" window, no null
     assert set(m["max_abs_tracking_error"]) == {"0-0.075s", "0.075-0.15s", "0.15-0.3s"}
@@ -152,11 +154,13 @@ def test_console_script_runs_without_traceback(tmp_path):
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert p.returncode == 2 and "Traceback" not in p.stderr and "t_final" in p.stderr
+    assert p.stderr.count("\n") == 1, p.stderr  # one line
 
 
 def test_the_command_ends_with_its_output_flushed(tmp_path):
-    """What the command printed into a pipe (block-buffered) and its exit status arrive
-    whole, and its figure workers are gone."""
+    """The command in its own interpreter, its figures drawn by the worker: what it printed
+    into a pipe (block-buffered) and its exit status arrive whole; --verbose names the wait
+    for the worker."""
     import os
 
     out = tmp_path / "run"
@@ -168,12 +172,8 @@ def test_the_command_ends_with_its_output_flushed(tmp_path):
     )  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert "RMS" in p.stdout and p.stdout.rstrip().endswith("figures)"), p.stdout
-    assert re.search(r"fjrobots: figures \(worker processes\): [0-9.]+ s", p.stderr), p.stderr
+    assert re.search(r"fjrobots: figures \(worker process\): [0-9.]+ s", p.stderr), p.stderr
     assert len(list(out.glob("fig*.png"))) == 6
-    bad = subprocess.run([sys.executable, "-m", "fjrobots", "paper", "--t-final", "-1",
-                          "--out", str(tmp_path / "bad")],
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
-    assert bad.returncode == 2 and bad.stderr.count("\n") == 1, bad.stderr
 
 
 SHORT = ["--t-final", "0.1", "--no-html"]
@@ -192,12 +192,6 @@ def test_a_command_leaves_the_library_logger_as_it_found_it(tmp_path, capsys):
         assert main(args) == code
         assert (list(log.handlers), log.level, log.propagate) == before, args
     capsys.readouterr()
-
-
-def test_no_progress_written_when_stderr_is_not_a_terminal(tmp_path, capsys):
-    code, stdout, err = run_cli(["paper", "--out", str(tmp_path / "a"), *SHORT], capsys)
-    assert code == 0 and "RMS" in stdout
-    assert "\r" not in err and "%|" not in err  # no progress-bar updates in a log
 
 
 def test_progress_on_a_terminal_quiet_and_verbose(tmp_path, capsys, monkeypatch):

@@ -1,6 +1,6 @@
-"""Figures written by worker processes are the figures ``paper_figures`` writes in-process.
+"""Figures written by the worker process are the figures ``paper_figures`` writes in-process.
 
-The pool's workers are other interpreters: what they draw must be the same files (pixel for
+The pool's worker is another interpreter: what it draws must be the same files (pixel for
 pixel, every figure once), a worker's failure must reach the caller as an error, and no
 worker may outlive the pool.
 """
@@ -12,7 +12,7 @@ import pytest
 
 from fjrobots.exceptions import FJRobotsError
 from fjrobots.viz import plotting
-from fjrobots.viz.figure_pool import GROUPS, FigurePool
+from fjrobots.viz.figure_pool import FigurePool
 
 
 def _pixels(folder):
@@ -21,52 +21,68 @@ def _pixels(folder):
     return {p.name: np.asarray(Image.open(p)) for p in sorted(folder.glob("*.png"))}
 
 
-def test_groups_cover_every_figure_once():
-    names = [name for group in GROUPS for name in group]
-    assert sorted(names) == sorted(plotting.FIGURES)
-
-
-@pytest.mark.parametrize("workers", [1, 2])
-def test_workers_write_the_in_process_figures(short_result, tmp_path, workers):
+def test_the_worker_writes_the_in_process_figures(short_result, tmp_path, monkeypatch):
+    """Every figure once (and its progress), the pixels of the in-process figures, two
+    requests to one worker, none left after the pool; and a ``fjrobots`` folder where the
+    command runs is not what the worker imports (``python -m`` would put the current
+    directory first on its path)."""
+    fake = tmp_path / "cwd" / "fjrobots"
+    fake.mkdir(parents=True)
+    marker = tmp_path / "imported"
+    (fake / "__init__.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
+    monkeypatch.chdir(fake.parent)
     seen = []
-    with FigurePool(workers) as pool:
+    with FigurePool() as pool:
         procs = [pool._proc]
-        paths = pool.write(short_result, tmp_path / "pool", progress=seen.append)
+        pending = pool.submit(short_result, tmp_path / "pool")
+        plotting.paper_figures(short_result, tmp_path / "here")  # meanwhile, in this process
+        paths = pending.wait(progress=seen.append)
+        again = pool.write(short_result, tmp_path / "again")
     assert all(p.poll() is not None for p in procs)  # none outlives the pool
     assert sorted(p.name for p in paths) == sorted(seen) == sorted(plotting.FIGURES)
-    plotting.paper_figures(short_result, tmp_path / "here")
-    pool_px, here_px = _pixels(tmp_path / "pool"), _pixels(tmp_path / "here")
-    assert set(pool_px) == set(here_px) == set(plotting.FIGURES)
-    for name in here_px:
-        assert np.array_equal(pool_px[name], here_px[name]), f"{name}: pixels differ"
+    assert sorted(p.name for p in again) == sorted(plotting.FIGURES)
+    here = _pixels(tmp_path / "here")
+    assert set(here) == set(plotting.FIGURES)
+    for folder in ("pool", "again"):
+        px = _pixels(tmp_path / folder)
+        assert set(px) == set(here)
+        for name in here:
+            assert np.array_equal(px[name], here[name]), f"{folder}/{name}: pixels differ"
+    assert not marker.exists()
 
 
 def test_a_worker_error_is_raised_and_the_pool_stops(tmp_path):
     with pytest.raises(FJRobotsError, match="writing the figures failed: AttributeError"):
-        with FigurePool(1) as pool:
+        with FigurePool() as pool:
             procs = [pool._proc]
             pool.write(object(), tmp_path)  # not a result: the worker cannot draw it
     assert all(p.poll() is not None for p in procs)
 
 
-def test_workers_are_stopped_when_the_caller_fails(tmp_path):
+def test_the_worker_is_stopped_when_the_caller_fails(tmp_path):
     with pytest.raises(RuntimeError, match="the run failed"):
-        with FigurePool(2) as pool:
+        with FigurePool() as pool:
             procs = [pool._proc]
             raise RuntimeError("the run failed")
     assert all(p.poll() is not None for p in procs)
 
 
-def test_bad_worker_count():
-    from fjrobots.exceptions import InvalidParameterError
+def test_a_worker_that_ends_without_a_reply_is_an_error():
+    import subprocess
+    import sys
 
-    with pytest.raises(InvalidParameterError, match="workers must be 1 to 2, got 3"):
-        FigurePool(3)
-    with pytest.raises(InvalidParameterError, match="workers must be 1 to 2, got 0"):
-        FigurePool(0)
+    from fjrobots.viz.figure_pool import PendingFigures
+
+    proc = subprocess.Popen([sys.executable, "-c", "pass"], stdout=subprocess.PIPE)
+    try:
+        with pytest.raises(FJRobotsError, match="the figure worker ended without the figures"):
+            PendingFigures(proc).wait()
+    finally:
+        proc.wait()
+        proc.stdout.close()
 
 
-def test_workers_write_the_estimates_figure_of_an_adaptive_run(short_result, tmp_path):
+def test_the_worker_writes_the_estimates_figure_of_an_adaptive_run(short_result, tmp_path):
     import dataclasses
 
     from fjrobots.simulation.result import SampledResult, SimulationResult
@@ -77,76 +93,6 @@ def test_workers_write_the_estimates_figure_of_an_adaptive_run(short_result, tmp
     adaptive = SampledResult(**fields, controller="dsc-adaptive",
                              estimates={"inertial": inertial,
                                         "Km": np.ones((n_rows, n))})  # fmt: skip
-    with FigurePool(2) as pool:
+    with FigurePool() as pool:
         names = {p.name for p in pool.write(adaptive, tmp_path)}
     assert names == {*plotting.FIGURES, plotting.ESTIMATES_FIGURE}
-
-
-def test_the_worker_does_not_import_from_the_current_directory(short_result, tmp_path,
-                                                             monkeypatch):
-    """A ``fjrobots`` folder where the command runs is not what the worker imports (``python
-    -m`` would put the current directory first on its path)."""
-    fake = tmp_path / "cwd" / "fjrobots"
-    fake.mkdir(parents=True)
-    marker = tmp_path / "imported"
-    (fake / "__init__.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
-    monkeypatch.chdir(fake.parent)
-    with FigurePool(1) as pool:
-        paths = pool.write(short_result, tmp_path / "out")
-    assert sorted(p.name for p in paths) == sorted(plotting.FIGURES)
-    assert not marker.exists()
-
-
-def test_frames_built_beforehand_give_the_same_figures(short_result, tmp_path):
-    """Told the robot first (``prepare``), the worker builds the frames while it waits: the
-    figures are the in-process ones, pixel for pixel; frames for other joints are not used."""
-    from fjrobots.viz.plotting import FigureFrames, RunLabels
-
-    lab = RunLabels.of(short_result)
-    with FigurePool(2) as pool:
-        pool._send(("frames", lab))
-        pool.write(short_result, tmp_path / "pool")
-    frames = FigureFrames(lab)
-    frames.build(plotting.FIGURES)
-    plotting.paper_figures(short_result, tmp_path / "framed", frames=frames)
-    assert not frames._figs or set(frames._figs) == {"fig2_motor_velocity.png"}  # all taken
-    other = FigureFrames(RunLabels(tuple(f"j{i}" for i in range(lab.n)), lab.joint_kinds))
-    other.build(["fig4_tracking.png"])
-    assert other.take("fig4_tracking.png", short_result) is None  # built for other names
-    plotting.paper_figures(short_result, tmp_path / "here")
-    here = _pixels(tmp_path / "here")
-    for folder in ("pool", "framed"):
-        px = _pixels(tmp_path / folder)
-        assert set(px) == set(here) == set(plotting.FIGURES)
-        for name in here:
-            assert np.array_equal(px[name], here[name]), f"{folder}/{name}: pixels differ"
-
-
-def test_the_inbox_reads_whole_messages_and_sees_one_waiting():
-    """The worker's inbox: nothing waiting on an empty pipe; a message (length, then pickle,
-    written in pieces) is seen waiting and read whole; the closed pipe ends it (EOFError)."""
-    import os
-    import threading
-
-    from fjrobots.viz.figure_pool import _HEADER, _Inbox
-
-    r, w = os.pipe()
-    inbox = _Inbox(r)
-    assert not inbox.waiting()
-    import pickle
-
-    big = ("draw", np.arange(300_000.0))  # larger than a pipe's buffer: read in pieces
-    data = pickle.dumps(big)
-    writer = threading.Thread(target=lambda: (os.write(w, _HEADER.pack(len(data))),
-                                              [os.write(w, data[i:i + 4096])
-                                               for i in range(0, len(data), 4096)]))
-    writer.start()
-    got = inbox.get()
-    writer.join()
-    assert got[0] == "draw" and np.array_equal(got[1], big[1])
-    os.write(w, _HEADER.pack(10) + pickle.dumps(7)[:3])  # a torn message, then the end
-    assert inbox.waiting()
-    os.close(w)
-    with pytest.raises(EOFError):
-        inbox.get()
-    os.close(r)

@@ -85,7 +85,7 @@ def phase(args: argparse.Namespace, name: str) -> Iterator[None]:
 
 @contextlib.contextmanager
 def figure_pool(wanted: bool):
-    """A :class:`~fjrobots.viz.figure_pool.FigurePool` started now (its workers import
+    """A :class:`~fjrobots.viz.figure_pool.FigurePool` started now (its worker imports
     matplotlib while the command simulates), stopped at the end; ``None`` when no figures
     are wanted or this process has a single core (the figures are then drawn in-process)."""
     if not wanted:

@@ -93,8 +93,6 @@ def run(args: argparse.Namespace) -> int:
             observer=args.observer_start,
             integrator=integrator_from_args(args),
         )
-        if pool is not None:  # it builds the figures' frames while this runs
-            pool.prepare(scenario.robot)
         from fjrobots.simulation.simulate import simulate
 
         with phase(args, "simulation"):
@@ -191,8 +189,8 @@ def _write_outputs(result, out: Path, *, figures: bool, html: bool, settle: floa
                 _write_html(result, out, package_dirs)
                 bar.update()
         if pending is not None:
-            with phase(args, "figures (worker processes, after the page)" if html else
-                       "figures (worker processes)"):  # fmt: skip
+            with phase(args, "figures (worker process, after the page)" if html else
+                       "figures (worker process)"):  # fmt: skip
                 bar.set_description("figures")
                 pending.wait(progress=lambda _name: bar.update())
     return metrics

@@ -137,8 +137,6 @@ def run(args: argparse.Namespace) -> int:
                           max_error=args.max_error)
     figures = figures and not args.no_figures
     with figure_pool(figures) as pool:
-        if pool is not None:  # it builds the figures' frames while this runs
-            pool.prepare(scenario.robot)
         with phase(args, "simulation"):
             if loop is None:
                 result = _ideal(scenario, progress=progress_wanted(args))

@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fjrobots.model.actuators import joint_kinds, units_of_kind
+from fjrobots.model.actuators import units_of_kind
 from fjrobots.simulation.result import SimulationResult
 
-__all__ = ["ESTIMATES_FIGURE", "FIGURES", "PNG_OPTIONS", "TASK_FIGURE", "FigureFrames",
+__all__ = ["ESTIMATES_FIGURE", "FIGURES", "PNG_OPTIONS", "TASK_FIGURE",
            "RunLabels", "estimates_figure", "estimates_figures", "new_figure", "paper_figures",
            "pyplot", "task_space_figures"]  # fmt: skip
 
@@ -125,8 +125,7 @@ def _colors(n):
 @dataclass(frozen=True)
 class RunLabels:
     """What a run's figures say before they show any data: its joints' names and kinds (the
-    units in the axis labels). Known before the run, from the scenario (:meth:`of_robot`),
-    so a figure worker can build the figures' frames while the run computes."""
+    units in the axis labels)."""
 
     joint_names: tuple[str, ...]
     joint_kinds: tuple[str, ...]
@@ -134,13 +133,6 @@ class RunLabels:
     @classmethod
     def of(cls, result: SimulationResult) -> RunLabels:
         return cls(tuple(result.joint_names), tuple(result.joint_kinds))
-
-    @classmethod
-    def of_robot(cls, robot) -> RunLabels:
-        """The labels of a run of ``robot`` (a
-        :class:`~fjrobots.model.plant.FlexibleJointRobot`): what :meth:`of` gives for its
-        result."""
-        return cls(tuple(robot.joint_names), tuple(joint_kinds(robot.rigid)))
 
     @property
     def n(self) -> int:
@@ -155,18 +147,16 @@ class RunLabels:
         return " or ".join(dict.fromkeys(self.units(quantity)))
 
 
-def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str, into=None,
-                      frame=None):
+def _true_vs_estimate(r: SimulationResult, true, est, *, symbol: str, title: str, into=None):
     """Per joint: (left) the whole run, its y-range set by t >= 0.2 s so the start-up spike
     does not flatten the rest; (right) the first 0.5 s, unclipped, where the estimate converges.
 
     ``into``: a figure this function drew before for the same run, redrawn with the new
     series (its Axes, ticks and texts kept: Figs 1 and 2 share the grid, and building it and
-    its ticks is about a third of a figure's cost). ``frame``: this figure's frame built
-    beforehand (:class:`FigureFrames`)."""
+    its ticks is about a third of a figure's cost)."""
     if into is not None and any(_has_offset_text(ax) for ax in into.axes):
         into = None  # a title pinned for the last series might sit on an offset text
-    fig = into if into is not None else frame
+    fig = into
     if fig is None:
         fig = _frame_true_vs_estimate(RunLabels.of(r), symbol=symbol, title=title)
     n = r.n
@@ -214,10 +204,9 @@ def _frame_true_vs_estimate(lab: RunLabels, *, symbol: str, title: str):
     return fig
 
 
-def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels, frame=None):
+def _errors(r: SimulationResult, series, *, ylabel: str, title: str, labels):
     """Two panels per series: linear, and |.| on a log scale (the steady state)."""
-    fig = frame if frame is not None else _frame_errors(RunLabels.of(r), ylabel=ylabel,
-                                                        title=title, labels=labels)  # fmt: skip
+    fig = _frame_errors(RunLabels.of(r), ylabel=ylabel, title=title, labels=labels)
     axes = np.reshape(fig.axes, (len(series), 2))
     for row, x in enumerate(series):
         for j, (lin, log) in enumerate(zip(axes[row, 0].get_lines(), axes[row, 1].get_lines())):
@@ -252,8 +241,8 @@ def _frame_errors(lab: RunLabels, *, ylabel, title: str, labels):
     return fig
 
 
-def _tracking(r: SimulationResult, frame=None):
-    fig = frame if frame is not None else _frame_tracking(RunLabels.of(r))
+def _tracking(r: SimulationResult):
+    fig = _frame_tracking(RunLabels.of(r))
     for j, ax in enumerate(fig.axes):
         ref, link = ax.get_lines()
         ref.set_data(r.t, r.q_d[:, j])
@@ -281,8 +270,8 @@ def _frame_tracking(lab: RunLabels):
     return fig
 
 
-def _torque(r: SimulationResult, frame=None):
-    fig = frame if frame is not None else _frame_torque(RunLabels.of(r))
+def _torque(r: SimulationResult):
+    fig = _frame_torque(RunLabels.of(r))
     a0, a1 = fig.axes
     window = r.t <= min(0.05, r.t[-1])
     for j, (log, lin) in enumerate(zip(a0.get_lines(), a1.get_lines())):
@@ -334,64 +323,17 @@ def _err_texts(lab):
             "labels": ["tracking error q - q_d"], "title": "Fig. 5: tracking errors"}
 
 
-#: Per figure of :data:`FIGURES`, its frame (Axes, texts, legends, empty lines: what the
-#: figure shows before it shows data) from a :class:`RunLabels`.
-_FRAMES = {
-    "fig1_link_velocity.png": lambda lab: _frame_true_vs_estimate(lab, symbol=_FIG1[0],
-                                                                  title=_FIG1[1]),
-    "fig2_motor_velocity.png": lambda lab: _frame_true_vs_estimate(lab, symbol=_FIG2[0],
-                                                                   title=_FIG2[1]),
-    "fig3_observation_errors.png": lambda lab: _frame_errors(lab, **_obs_texts(lab)),
-    "fig4_tracking.png": _frame_tracking,
-    "fig5_tracking_errors.png": lambda lab: _frame_errors(lab, **_err_texts(lab)),
-    "fig6_torque.png": _frame_torque,
-}
-
-
-class FigureFrames:
-    """The frames of the paper figures (Axes, ticks, texts, legends, empty lines) built
-    before their run ends, for :func:`paper_figures` to fill.
-
-    A frame is what a figure shows before it shows data: built from the run's
-    :class:`RunLabels` alone, it costs about a third of the figure and can be made while
-    the run computes (a figure worker does, :mod:`fjrobots.viz.figure_pool`). The figures
-    filled from frames are the figures drawn from scratch, pixel for pixel (tested).
-    """
-
-    def __init__(self, labels: RunLabels) -> None:
-        self.labels = labels
-        self._figs: dict[str, object] = {}
-
-    def build(self, names: Iterable[str], *, stop: Callable[[], bool] | None = None) -> None:
-        """Build the frames of ``names`` in turn, each drawn once without rendering (so its
-        ticks and text layouts exist); before each, return if ``stop()`` is true."""
-        for name in names:
-            if stop is not None and stop():
-                return
-            if name not in self._figs:
-                self._figs[name] = _FRAMES[name](self.labels)
-
-    def take(self, name: str, result: SimulationResult):
-        """The frame of ``name`` for ``result`` (removed from these), or None if it was not
-        built or was built for other labels."""
-        if self.labels != RunLabels.of(result):
-            return None
-        return self._figs.pop(name, None)
-
-
 def paper_figures(
     result: SimulationResult,
     out_dir: str | os.PathLike,
     *,
     progress: Callable[[str], None] | None = None,
     only: Iterable[str] | None = None,
-    frames: FigureFrames | None = None,
 ) -> list[Path]:
     """Write the six PNG figures of :data:`FIGURES` into ``out_dir``; return their paths.
 
     ``progress(name)`` is called after each figure is written. ``only``: the names (keys of
-    :data:`FIGURES`) to write, default all. ``frames``: frames built beforehand (the
-    figures are the same without them)."""
+    :data:`FIGURES`) to write, default all."""
     wanted = set(FIGURES) if only is None else set(only)
     if unknown := wanted - set(FIGURES):
         from fjrobots.exceptions import InvalidParameterError
@@ -404,23 +346,22 @@ def paper_figures(
     lab = RunLabels.of(r)
     fig = None  # the figure last written (Fig 2 redraws Fig 1's)
     figs = {  # drawn one at a time: each is written before the next is built
-        "fig1_link_velocity.png": lambda f: _true_vs_estimate(
-            r, r.v, r.v_hat, symbol=_FIG1[0], title=_FIG1[1], frame=f),
-        "fig2_motor_velocity.png": lambda f: _true_vs_estimate(  # Fig 1's grid, redrawn
-            r, r.vm, r.vm_hat, symbol=_FIG2[0], title=_FIG2[1], into=fig, frame=f),
-        "fig3_observation_errors.png": lambda f: _errors(
-            r, [r.observation_error_v, r.observation_error_vm], frame=f, **_obs_texts(lab)),
-        "fig4_tracking.png": lambda f: _tracking(r, frame=f),
-        "fig5_tracking_errors.png": lambda f: _errors(r, [r.tracking_error], frame=f,
-                                                      **_err_texts(lab)),
-        "fig6_torque.png": lambda f: _torque(r, frame=f),
+        "fig1_link_velocity.png": lambda: _true_vs_estimate(
+            r, r.v, r.v_hat, symbol=_FIG1[0], title=_FIG1[1]),
+        "fig2_motor_velocity.png": lambda: _true_vs_estimate(  # Fig 1's grid, redrawn
+            r, r.vm, r.vm_hat, symbol=_FIG2[0], title=_FIG2[1], into=fig),
+        "fig3_observation_errors.png": lambda: _errors(
+            r, [r.observation_error_v, r.observation_error_vm], **_obs_texts(lab)),
+        "fig4_tracking.png": lambda: _tracking(r),
+        "fig5_tracking_errors.png": lambda: _errors(r, [r.tracking_error], **_err_texts(lab)),
+        "fig6_torque.png": lambda: _torque(r),
     }
     paths = []
     for name, draw in figs.items():
         if name not in wanted:
             continue
         p = out / name
-        fig = draw(None if frames is None else frames.take(name, r))
+        fig = draw()
         fig.savefig(p, dpi=110, pil_kwargs=PNG_OPTIONS)
         paths.append(p)
         if progress is not None:
