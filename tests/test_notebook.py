@@ -15,7 +15,8 @@ NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "paper_reprodu
 
 
 def test_notebook_runs_top_to_bottom(tmp_path, monkeypatch):
-    monkeypatch.setenv("FJROBOTS_NOTEBOOK_T_FINAL", "1.0")
+    # 0.2 s: the analytic backend's run (pure Python) costs ~10 s per simulated second
+    monkeypatch.setenv("FJROBOTS_NOTEBOOK_T_FINAL", "0.2")
     monkeypatch.setenv("FJROBOTS_NOTEBOOK_OUT", str(tmp_path / "out"))
     monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = nbformat.read(NOTEBOOK, as_version=4)

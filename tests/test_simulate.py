@@ -105,11 +105,14 @@ def test_finite_differences_of_q_match_the_recorded_velocity(short_run):
     assert np.abs(dq - r.v).max() <= 1e-3 * np.abs(r.v).max()
 
 
-def test_backends_give_the_same_closed_loop(short_run):
-    a = fj.simulate(fj.paper_scenario(t_final=1.0, backend="analytic"))
-    np.testing.assert_array_equal(a.t, short_run.t)
-    assert np.abs(a.q - short_run.q).max() < 1e-6
-    assert np.abs(a.u[a.t > 0.5] - short_run.u[a.t > 0.5]).max() < 0.05
+def test_backends_give_the_same_closed_loop():
+    """0.2 s: the analytic backend's run (pure Python) costs ~10 s per simulated second; the
+    torque is compared after the observer's transient (0.1 s: 1.4e-3 N m apart)."""
+    p = fj.simulate(fj.paper_scenario(t_final=0.2))
+    a = fj.simulate(fj.paper_scenario(t_final=0.2, backend="analytic"))
+    np.testing.assert_array_equal(a.t, p.t)
+    assert np.abs(a.q - p.q).max() < 1e-6
+    assert np.abs(a.u[a.t > 0.1] - p.u[a.t > 0.1]).max() < 0.01
 
 
 def test_halving_the_tolerance_changes_q_by_less_than_the_stated_accuracy(short_run):
