@@ -7,7 +7,7 @@ Runs the command as a user would, in a fresh interpreter each time (``python -m 
 paper --out TMP --verbose``), and reads its phases from ``--verbose``: the run's own
 simulation wall (integration and recording, ``metrics.json``'s ``wall_time``), the
 ``simulate()`` call around it (closed loop built, compiled kernels loaded), result.npz and
-metrics.json, the six figures (drawn by worker processes while the page is written: the
+metrics.json, the six figures (drawn by the worker process while the page is written: the
 phase is the wait for them after the page), playback.html; what is left of the command's
 wall time is the interpreter and the imports. Also ``import fjrobots`` and ``fjrobots --help``.
 Best of ``--repeat`` (the least disturbed run on this shared machine) and the median; every ratio
@@ -53,7 +53,7 @@ def one_run(tmp: Path, cpu: bool) -> dict[str, float]:
     wall, cpu_s, err = timed([sys.executable, "-m", "fjrobots", "paper", "--out", str(tmp), "-v"])
     col = 3 if cpu else 2
     phases = {m.group(1): float(m.group(col)) for m in map(PHASE.match, err.splitlines()) if m}
-    # Figures drawn by worker processes are waited for after the page: that wait is the phase.
+    # Figures drawn by the worker process are waited for after the page: that wait is the phase.
     phases["figures"] = sum(v for k, v in phases.items() if k.startswith("figures"))
     wall = cpu_s if cpu else wall
     sim = json.loads((tmp / "metrics.json").read_text())["wall_time"]
