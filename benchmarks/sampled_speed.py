@@ -6,9 +6,10 @@ The 10 s run of the paper's arm (preset "paper") and of the Panda (7 links to pa
 default flexible joints and scenario, gains designed for 1 kHz) under
 ``RealisticLoop(rate=1000.0)``, controller "dsc", with the plant between samples integrated by
 :class:`fjrobots.simulation.plant_rk.LeanRK45` (the default for ``plant_method="RK45"``) and by
-scipy's ``RK45`` itself (``fjrobots.simulation.sampled.USE_LEAN_RK45 = False``), alternating
-run by run in one process; best of ``--repeats`` each. Prints the wall times, their ratio,
-the plant evaluations of each and the largest differences of q and u between the two.
+scipy's ``RK45`` itself (``fjrobots.simulation.sampled.lean_rk45_supports`` patched to
+decline: the stepper's fallback), alternating run by run in one process; best of
+``--repeats`` each. Prints the wall times, their ratio, the plant evaluations of each and the
+largest differences of q and u between the two.
 A second table times the plant integration alone: each period of the scipy run replayed
 through each stepper from the run's state at its start under its held torque (as the loop
 drives it: restarted at each sample, the last step seeding the next period's first), without
@@ -46,13 +47,15 @@ def panda(t_final: float) -> fj.Scenario:
 
 def timed(sc: fj.Scenario, lean: bool) -> tuple[float, fj.SimulationResult]:
     """One sampled run with the lean stepper or scipy's RK45: (wall [s], result)."""
-    sampled.USE_LEAN_RK45 = lean
+    supports = sampled.lean_rk45_supports
+    if not lean:  # scipy's RK45: the stepper's fallback where the lean one declines
+        sampled.lean_rk45_supports = lambda rtol, atol: False
     try:
         t0 = time.perf_counter()
         res = fj.simulate_sampled(sc, fj.RealisticLoop(rate=1000.0))
         return time.perf_counter() - t0, res
     finally:
-        sampled.USE_LEAN_RK45 = True
+        sampled.lean_rk45_supports = supports
 
 
 def replay(sc: fj.Scenario, res: fj.SimulationResult, lean: bool) -> tuple[float, np.ndarray]:

@@ -163,11 +163,12 @@ def test_tolerances_the_lean_stepper_takes():
 
 
 def sampled_pair(monkeypatch, sc, **kw):
-    """The same sampled run with the lean stepper and with scipy's RK45."""
+    """The same sampled run with the lean stepper and with scipy's RK45 (the stepper's
+    fallback for tolerances the lean one does not take)."""
     lean = fj.simulate_sampled(sc, fj.RealisticLoop(rate=1000.0), **kw)
-    monkeypatch.setattr(sampled, "USE_LEAN_RK45", False)
-    ref = fj.simulate_sampled(sc, fj.RealisticLoop(rate=1000.0), **kw)
-    monkeypatch.setattr(sampled, "USE_LEAN_RK45", True)
+    with monkeypatch.context() as mp:
+        mp.setattr(sampled, "lean_rk45_supports", lambda rtol, atol: False)
+        ref = fj.simulate_sampled(sc, fj.RealisticLoop(rate=1000.0), **kw)
     return lean, ref
 
 

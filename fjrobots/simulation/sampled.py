@@ -69,12 +69,6 @@ PLANT_METHODS = {
     "Radau": integrate.Radau,
 }
 
-#: Whether plant_method "RK45" runs the lean stepper
-#: (:class:`~fjrobots.simulation.plant_rk.LeanRK45`, the same steps as scipy's RK45 to round-off)
-#: rather than scipy's ``RK45`` itself. A switch for the tests and benchmarks that hold the one
-#: against the other.
-USE_LEAN_RK45 = True
-
 #: Relative slack allowed when checking that the rate divides the horizon.
 _DIVIDE_TOL = 1e-9
 
@@ -450,8 +444,9 @@ class _PlantStepper:
     each sample, since u jumps there; its last step size seeds the next period's first).
 
     RK45 (the default) is :class:`~fjrobots.simulation.plant_rk.LeanRK45`: scipy's method and
-    steps, compiled, around one ``pin.aba`` per evaluation; the other methods, and RK45 when
-    :data:`USE_LEAN_RK45` is False, are the scipy solvers.
+    steps, compiled, around one ``pin.aba`` per evaluation, where it takes the tolerances
+    (:func:`~fjrobots.simulation.plant_rk.lean_rk45_supports`); the other methods, and RK45
+    at other tolerances, are the scipy solvers.
     """
 
     def __init__(self, plant, loop: RealisticLoop) -> None:
@@ -461,8 +456,7 @@ class _PlantStepper:
         self.solver_cls = PLANT_METHODS[loop.plant_method]
         self.nfev, self.h_first = 0, None
         self.lean = None
-        if (USE_LEAN_RK45 and loop.plant_method == "RK45"
-                and lean_rk45_supports(loop.plant_rtol, loop.plant_atol)):  # fmt: skip
+        if loop.plant_method == "RK45" and lean_rk45_supports(loop.plant_rtol, loop.plant_atol):
             self.lean = LeanRK45(plant, loop.plant_rtol, loop.plant_atol)
             load_compiled(("fjrobots.simulation.plant_rk_kernels",),
                           lambda: self.lean.derivative(np.zeros(4 * plant.n)),
