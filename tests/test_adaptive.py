@@ -308,7 +308,7 @@ def test_cli_simulate_dsc_adaptive_writes_the_estimates(tmp_path):
     figures include them; `plot` draws them again from the saved result."""
     from fjrobots.cli import main
     from fjrobots.model.urdf import paper_urdf_path
-    from fjrobots.viz.plotting import ESTIMATES_FIGURE
+    from fjrobots.viz.plotting import ESTIMATES_FIGURE, FIGURES
 
     out = tmp_path / "run"
     code = main(["simulate", str(paper_urdf_path()), "--controller", "dsc-adaptive",
@@ -320,7 +320,8 @@ def test_cli_simulate_dsc_adaptive_writes_the_estimates(tmp_path):
     assert (out / ESTIMATES_FIGURE).stat().st_size > 1000
     (out / ESTIMATES_FIGURE).unlink()
     assert main(["plot", str(out / "result.npz"), "--out", str(tmp_path / "again")]) == 0
-    assert (tmp_path / "again" / ESTIMATES_FIGURE).is_file()
+    again = {p.name for p in (tmp_path / "again").glob("*.png")}
+    assert again == {*FIGURES, ESTIMATES_FIGURE}  # the paper's figures and the estimates
 
 
 @pytest.mark.parametrize("gamma_km", ["0", "1e4"])

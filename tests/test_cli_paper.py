@@ -200,8 +200,8 @@ def test_progress_on_a_terminal_quiet_and_verbose(tmp_path, capsys, monkeypatch)
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
     code, _, err = run_cli(["paper", "--out", str(tmp_path / "b"), *SHORT], capsys)
     assert code == 0 and "\r" in err and "figures" in err  # simulation and output bars
-    code, stdout, err = run_cli(["paper", "--out", str(tmp_path / "c"), *SHORT, "--quiet"],
-                                capsys)  # fmt: skip
+    code, stdout, err = run_cli(["paper", "--out", str(tmp_path / "c"), *SHORT, "--quiet",
+                                 "--no-figures"], capsys)  # fmt: skip
     assert code == 0 and stdout == "" and "\r" not in err
     code, _, err = run_cli(["paper", "--out", str(tmp_path / "d"), *SHORT, "--no-figures", "-v"],
                            capsys)  # fmt: skip

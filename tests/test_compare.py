@@ -54,12 +54,10 @@ def test_runs_of_different_robots_are_refused():
         compare_runs(_synthetic(t, np.zeros((5, 3))), _synthetic(t, np.zeros((5, 2))))
 
 
-def test_cli_compare_and_plot(short_result_path, tmp_path, capsys):
+def test_cli_compare(short_result_path, tmp_path, capsys):
     assert main(["compare", str(short_result_path), str(short_result_path),
                  "--out", str(tmp_path / "cmp")]) == 0  # fmt: skip
     out = capsys.readouterr().out
     assert "max|Δq| [rad]" in out and "0.000e+00" in out
     names = sorted(p.name for p in (tmp_path / "cmp").glob("compare_*.png"))
     assert names == sorted(f"compare_{k}.png" for k, *_ in COMPARED)
-    assert main(["plot", str(short_result_path), "--out", str(tmp_path / "figs")]) == 0
-    assert len(list((tmp_path / "figs").glob("fig*.png"))) == 6

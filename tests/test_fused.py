@@ -140,13 +140,15 @@ def test_loop_jacobian_kernel_reads_the_upper_triangles_only(rng):
 
 
 def test_fused_and_plain_runs_agree():
-    s = fj.paper_scenario(t_final=0.5)
+    """0.2 s: the plain loop (Python) costs ~5 s per simulated second; u is compared after
+    the observer's transient (t > 0.1 s: 1.4e-3 N m apart)."""
+    s = fj.paper_scenario(t_final=0.2)
     a = fj.simulate(s, fast=True)
     b = fj.simulate(s, fast=False)
     assert a.stats["fast"] and not b.stats["fast"]
     assert np.abs(a.q - b.q).max() < 1e-8
-    late = a.t > 0.25
-    assert np.abs(a.u[late] - b.u[late]).max() < 0.05
+    late = a.t > 0.1
+    assert np.abs(a.u[late] - b.u[late]).max() < 0.01
 
 
 def test_blockwise_fused_loop_equals_plain(rng, tmp_path):
