@@ -22,11 +22,13 @@ def run_cli(args, capsys):
 
 
 def test_paper_writes_metrics_result_and_figures(tmp_path, capsys):
+    """The outputs; and on a stderr that is not a terminal (a log), no progress updates."""
     out = tmp_path / "run"
-    code, stdout, _ = run_cli(["paper", "--out", str(out), "--t-final", "0.3", "--no-html"],
-                              capsys)  # fmt: skip
+    code, stdout, err = run_cli(["paper", "--out", str(out), "--t-final", "0.3", "--no-html"],
+                                capsys)  # fmt: skip
     assert code == 0
     assert "RMS" in stdout and "joint1" in stdout
+    assert "\r" not in err and "%|" not in err  # no progress-bar updates in a log
     m = json.loads((out / "metrics.json").read_text())
     # a run shorter than --settle is judged on its second half: no "2-0.3s" window, no null
     assert set(m["max_abs_tracking_error"]) == {"0-0.075s", "0.075-0.15s", "0.15-0.3s"}
@@ -157,12 +159,13 @@ def test_console_script_runs_without_traceback(tmp_path):
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert p.returncode == 2 and "Traceback" not in p.stderr and "t_final" in p.stderr
+    assert p.stderr.count("\n") == 1, p.stderr  # one line
 
 
 def test_the_command_ends_with_its_output_flushed(tmp_path):
-    """The command exits without tearing the interpreter down (os._exit): what it printed
-    into a pipe (block-buffered) and its exit status still arrive whole, and its figure
-    workers are gone."""
+    """The command in its own interpreter, its figures drawn by the worker: what it printed
+    into a pipe (block-buffered) and its exit status arrive whole; --verbose names the wait
+    for the worker."""
     import os
 
     out = tmp_path / "run"
@@ -174,21 +177,26 @@ def test_the_command_ends_with_its_output_flushed(tmp_path):
     )  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert "RMS" in p.stdout and p.stdout.rstrip().endswith("figures)"), p.stdout
-    assert re.search(r"fjrobots: figures \(worker processes\): [0-9.]+ s", p.stderr), p.stderr
+    assert re.search(r"fjrobots: figures \(worker process\): [0-9.]+ s", p.stderr), p.stderr
     assert len(list(out.glob("fig*.png"))) == 6
-    bad = subprocess.run([sys.executable, "-m", "fjrobots", "paper", "--t-final", "-1",
-                          "--out", str(tmp_path / "bad")],
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
-    assert bad.returncode == 2 and bad.stderr.count("\n") == 1, bad.stderr
 
 
 SHORT = ["--t-final", "0.1", "--no-html"]
 
 
-def test_no_progress_written_when_stderr_is_not_a_terminal(tmp_path, capsys):
-    code, stdout, err = run_cli(["paper", "--out", str(tmp_path / "a"), *SHORT], capsys)
-    assert code == 0 and "RMS" in stdout
-    assert "\r" not in err and "%|" not in err  # no progress-bar updates in a log
+def test_a_command_leaves_the_library_logger_as_it_found_it(tmp_path, capsys):
+    """`main` prints the library's log lines on the stderr of its run only: afterwards the
+    ``fjrobots`` logger has its handlers, level and propagation back (a caller's logging,
+    e.g. pytest's caplog, still sees the records)."""
+    import logging
+
+    log = logging.getLogger("fjrobots")
+    before = (list(log.handlers), log.level, log.propagate)
+    for args, code in ((["paper", "--t-final", "-1", "--out", str(tmp_path)], 2),
+                       (["inspect", str(fj.model.paper_urdf_path())], 0)):  # fmt: skip
+        assert main(args) == code
+        assert (list(log.handlers), log.level, log.propagate) == before, args
+    capsys.readouterr()
 
 
 def test_progress_on_a_terminal_quiet_and_verbose(tmp_path, capsys, monkeypatch):
@@ -197,8 +205,8 @@ def test_progress_on_a_terminal_quiet_and_verbose(tmp_path, capsys, monkeypatch)
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
     code, _, err = run_cli(["paper", "--out", str(tmp_path / "b"), *SHORT], capsys)
     assert code == 0 and "\r" in err and "figures" in err  # simulation and output bars
-    code, stdout, err = run_cli(["paper", "--out", str(tmp_path / "c"), *SHORT, "--quiet"],
-                                capsys)  # fmt: skip
+    code, stdout, err = run_cli(["paper", "--out", str(tmp_path / "c"), *SHORT, "--quiet",
+                                 "--no-figures"], capsys)  # fmt: skip
     assert code == 0 and stdout == "" and "\r" not in err
     code, _, err = run_cli(["paper", "--out", str(tmp_path / "d"), *SHORT, "--no-figures", "-v"],
                            capsys)  # fmt: skip

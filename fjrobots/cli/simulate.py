@@ -91,8 +91,6 @@ def run(args: argparse.Namespace) -> int:
         check_meshes(spec["urdf"], packages)
     figures = figures and not args.no_figures
     with figure_pool(figures) as pool:
-        if pool is not None:  # it builds the figures' frames while this runs
-            pool.prepare(scenario.robot)
         with phase(args, "simulation"):
             result = run_scenario(scenario, progress=progress_wanted(args), throw=False,
                                   report=say_warning, **opts)  # fmt: skip

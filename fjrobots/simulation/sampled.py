@@ -235,8 +235,10 @@ class _PlantStepper:
     each sample, since u jumps there; its last step size seeds the next period's first).
 
     RK45 (the default) is :class:`~fjrobots.simulation.plant_rk.LeanRK45`: scipy's method and
-    steps, compiled, around one ``pin.aba`` per evaluation; the other methods (scipy-RK45
-    among them) are the scipy solvers of :data:`PLANT_SOLVERS`.
+    steps, compiled, around one ``pin.aba`` per evaluation, where it takes the tolerances
+    (:func:`~fjrobots.simulation.plant_rk.lean_rk45_supports`); the other methods
+    (scipy-RK45 among them), and RK45 at other tolerances, are the scipy solvers of
+    :data:`PLANT_SOLVERS`.
     """
 
     def __init__(self, plant, loop: RealisticLoop) -> None:
