@@ -50,7 +50,8 @@ def test_a_subpackage_name_means_one_thing_whatever_was_imported_before():
     import fjrobots
 
     code = ("import fjrobots.simulation as s, fjrobots.studies as st, types\n"
-            "assert isinstance(s.simulate, types.ModuleType), s.simulate\n"
+            "assert isinstance(s.runner, types.ModuleType), s.runner\n"
+            "assert callable(s.run) and s.simulate is s.run\n"
             "assert isinstance(st.tune, types.ModuleType), st.tune\n"
             "assert isinstance(st.compare_controllers, types.ModuleType)")  # fmt: skip
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
@@ -58,11 +59,11 @@ def test_a_subpackage_name_means_one_thing_whatever_was_imported_before():
         mod = importlib.import_module(f"fjrobots{pkg}")
         for name, defining in mod._EXPORTS.items():
             assert defining != f"{mod.__name__}.{name}", f"{mod.__name__}.{name}"
-    import fjrobots.simulation.simulate
+    import fjrobots.simulation.runner
     import fjrobots.studies.tune
 
-    assert isinstance(fjrobots.simulation.simulate, types.ModuleType)
-    assert callable(fjrobots.simulate) and callable(fjrobots.studies.tune.tune)
+    assert isinstance(fjrobots.simulation.runner, types.ModuleType)
+    assert fjrobots.simulate is fjrobots.run and callable(fjrobots.studies.tune.tune)
 
 
 @pytest.mark.parametrize("pkg", ["control", "model", "reference", "simulation", "studies", "viz"])
