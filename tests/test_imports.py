@@ -50,8 +50,8 @@ def test_a_subpackage_name_means_one_thing_whatever_was_imported_before():
     import fjrobots
 
     code = ("import fjrobots.simulation as s, fjrobots.studies as st, types\n"
-            "assert isinstance(s.runner, types.ModuleType), s.runner\n"
             "assert callable(s.run) and s.simulate is s.run\n"
+            "assert isinstance(s.runner, types.ModuleType), s.runner\n"
             "assert isinstance(st.tune, types.ModuleType), st.tune\n"
             "assert isinstance(st.compare_controllers, types.ModuleType)")  # fmt: skip
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
