@@ -201,19 +201,20 @@ def test_prismatic_joint_in_m_and_n_in_inspect_table_and_figures(tmp_path, capsy
 
 
 def test_a_scenario_file_says_what_the_flags_say(tmp_path):
-    """The same run from flags and from a file that says the same: the same gains, loop and
-    outputs (--gains / [gains], the loop's options / [loop], --settle / [check],
-    --package-dir / [output] package_dirs)."""
+    """The same run from flags and from a file that says the same: the same gains, loop, start
+    and outputs (--gains / [gains], the loop's options / [loop], --settle / [check], --q0 and
+    --observer-start / [initial], --package-dir / [output] package_dirs)."""
     urdf = fj.model.paper_urdf_path()
     flags = ["simulate", str(urdf), "--J", "0.5", "--B", "0.02", "--Km", "15", "--t-final",
              "0.4", "--rate", "1000", "--noise-q", "1e-5", "--gains", "k1=12", "--settle", "0.2",
-             "--no-figures", "--no-html", "--quiet"]  # fmt: skip
+             "--q0", "0.4", "--observer-start", "exact", "--no-figures", "--no-html",
+             "--quiet"]  # fmt: skip
     assert main([*flags, "--out", str(tmp_path / "a")]) == 0
     (tmp_path / "meshes").mkdir()
     toml = tmp_path / "s.toml"
     toml.write_text(f't_final = 0.4\n[robot]\nsource = "{urdf}"\nJ = 0.5\nB = 0.02\nKm = 15.0\n'
                     "[gains]\nk1 = 12.0\n[loop]\nrate = 1000\nnoise_q = 1e-5\n"
-                    "[check]\nsettle = 0.2\n"
+                    "[check]\nsettle = 0.2\n[initial]\nq = 0.4\nobserver = \"exact\"\n"
                     '[output]\nfigures = false\nhtml = false\npackage_dirs = { arm = "meshes" }\n')
     from fjrobots.cli import build_parser
     from fjrobots.cli.simulate import scenario_from_args
@@ -226,4 +227,6 @@ def test_a_scenario_file_says_what_the_flags_say(tmp_path):
     b = fj.SimulationResult.load(tmp_path / "b" / "result.npz")
     assert a.metadata["loop"] == b.metadata["loop"] and a.metadata["gains"]["k1"] == 12.0
     assert a.metadata["gains"] == b.metadata["gains"]  # the design at 1 kHz, k1 laid over it
+    assert a.metadata["initial"] == b.metadata["initial"] and a.q[0] == pytest.approx(0.4)
+    np.testing.assert_array_equal(a.z[0], np.concatenate((a.q[0], a.v[0], a.qm[0], a.vm[0])))
     np.testing.assert_array_equal(a.q, b.q)

@@ -61,6 +61,11 @@ def register(sub) -> None:
                    type=parse_package_dir,
                    help="where package://NAME/... meshes are, for playback.html (repeat the "
                    "option); meshes are read only from the URDF's folder and these")
+    p.add_argument("--q0", type=floats, default=None, metavar="Q",
+                   help="start at rest at these link positions [rad or m], one value or one per "
+                   "joint, springs holding the links (a scenario file's [initial] q)")
+    p.add_argument("--observer-start", choices=("zero", "measured", "exact"), default=None,
+                   help="observer state z(0) (a scenario file's [initial] observer)")
     p.add_argument("--gains", type=lock_pairs, default=None, metavar="NAME=VALUE,...",
                    help="gains laid over the design (or over the scenario's own gains), e.g. "
                    "k1=12,tau3=1e-3 (a scenario file's [gains] table)")
@@ -126,11 +131,25 @@ def scenario_from_args(args: argparse.Namespace) -> Command:
     s = c.scenario
     if s.loop is not None or loop_options_given(args) or adaptation_from_args(args):
         s = s.replace(loop=loop_from_args(args, s.loop))
+    s = _initial_from_args(args, s)
     if args.gains:
         rule = s.rule
         s = s.replace(gains=s.gains.replace(**args.gains) if rule is None else
                       dataclasses.replace(rule, overrides={**dict(rule.overrides), **args.gains}))
     return c._replace(scenario=s)
+
+
+def _initial_from_args(args: argparse.Namespace, s):
+    """``s`` with ``--q0`` (at rest there, springs holding the links against gravity) and
+    ``--observer-start`` laid over its start."""
+    if args.q0 is None and args.observer_start is None:
+        return s
+    from fjrobots.simulation.defaults import equilibrium_initial_state
+
+    observer = args.observer_start or s.initial.observer
+    if args.q0 is not None:
+        return s.replace(initial=equilibrium_initial_state(s.robot, args.q0, observer=observer))
+    return s.replace(initial=dataclasses.replace(s.initial, observer=observer))
 
 
 def report_warnings(caught) -> None:
