@@ -1147,3 +1147,41 @@ def test_no_figure_worker_outlives_its_command(how, tmp_path):
     _signal_and_check_no_child_survives(proc, kids, how)
     if how == "SIGTERM":
         assert not out.exists() or not any(out.iterdir())
+
+
+def test_whatever_escapes_a_command_is_one_line(tmp_path, monkeypatch, capsys):
+    """The command line's last guard: an exception no check foresaw (a TOML parser's
+    recursion, a C++ message of several lines) ends in one line naming its type, exit 2;
+    --debug shows the traceback instead."""
+    from fjrobots.cli import main
+
+    deep = tmp_path / "deep.toml"
+    deep.write_text('[robot]\nsource = "ur5"\nx = ' + "[" * 5000 + "]" * 5000 + "\n")
+    assert main(["simulate", str(deep), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("fjrobots: error: RecursionError: ") and len(err.splitlines()) == 1
+    assert "Traceback" not in err and not (tmp_path / "o").exists()
+
+    def boom(*a, **k):
+        raise RuntimeError("\n  std::runtime_error: the C++ side failed\n  at file.cpp:12\n")
+
+    import fjrobots.cli.inspect as inspect_cli
+
+    monkeypatch.setattr(inspect_cli, "run", boom)
+    monkeypatch.setattr(inspect_cli, "register", _register_with(boom, inspect_cli.register))
+    assert main(["inspect", "ur5"]) == 2
+    err = capsys.readouterr().err
+    assert err == ("fjrobots: error: RuntimeError: std::runtime_error: the C++ side failed "
+                   "(--debug shows the traceback)\n")
+    with pytest.raises(RuntimeError, match="C\\+\\+ side"):
+        main(["--debug", "inspect", "ur5"])
+
+
+def _register_with(func, register):
+    """``register`` of a subcommand, its parser calling ``func``."""
+
+    def wrapped(sub):
+        register(sub)
+        sub.choices["inspect"].set_defaults(func=func)
+
+    return wrapped

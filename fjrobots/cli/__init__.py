@@ -208,6 +208,19 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("fjrobots: interrupted", file=sys.stderr)
         return 130
+    except Exception as e:  # noqa: BLE001 - whatever escapes: one line, not a traceback
+        if args.debug:
+            raise
+        print(f"fjrobots: error: {type(e).__name__}: {_first_line(e)} (--debug shows the "
+              "traceback)", file=sys.stderr)  # fmt: skip
+        return 2
+
+
+def _first_line(e: BaseException) -> str:
+    """The first non-empty line of an exception's message, at most 300 characters (a C++
+    error or a long repr reduced to what says what went wrong)."""
+    text = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), repr(e))
+    return text if len(text) <= 300 else text[:297] + "..."
 
 
 def run() -> None:
