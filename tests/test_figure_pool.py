@@ -21,11 +21,24 @@ def _pixels(folder):
     return {p.name: np.asarray(Image.open(p)) for p in sorted(folder.glob("*.png"))}
 
 
+def _adaptive(result):
+    """``result`` as a dsc-adaptive run (made-up estimates): it has an estimates figure."""
+    import dataclasses
+
+    from fjrobots.simulation.result import SampledResult, SimulationResult
+
+    n_rows, n = result.q.shape
+    fields = {f.name: getattr(result, f.name) for f in dataclasses.fields(SimulationResult)}
+    inertial = np.tile([1.0, 0.1, 0.0, 0.0, 0.01, 0.0, 0.01, 0.0, 0.0, 0.01], (n_rows, 1))
+    return SampledResult(**fields, controller="dsc-adaptive",
+                         estimates={"inertial": inertial, "Km": np.ones((n_rows, n))})
+
+
 def test_the_worker_writes_the_in_process_figures(short_result, tmp_path, monkeypatch):
-    """Every figure once (and its progress), the pixels of the in-process figures, two
-    requests to one worker, none left after the pool; and a ``fjrobots`` folder where the
-    command runs is not what the worker imports (``python -m`` would put the current
-    directory first on its path)."""
+    """Every figure once (and its progress), the pixels of the in-process figures; a second
+    request to the same worker, an adaptive run, adds its estimates figure; none left after
+    the pool. And a ``fjrobots`` folder where the command runs is not what the worker
+    imports (``python -m`` would put the current directory first on its path)."""
     fake = tmp_path / "cwd" / "fjrobots"
     fake.mkdir(parents=True)
     marker = tmp_path / "imported"
@@ -37,17 +50,14 @@ def test_the_worker_writes_the_in_process_figures(short_result, tmp_path, monkey
         pending = pool.submit(short_result, tmp_path / "pool")
         plotting.paper_figures(short_result, tmp_path / "here")  # meanwhile, in this process
         paths = pending.wait(progress=seen.append)
-        again = pool.write(short_result, tmp_path / "again")
+        adaptive = pool.write(_adaptive(short_result), tmp_path / "adaptive")
     assert all(p.poll() is not None for p in procs)  # none outlives the pool
     assert sorted(p.name for p in paths) == sorted(seen) == sorted(plotting.FIGURES)
-    assert sorted(p.name for p in again) == sorted(plotting.FIGURES)
-    here = _pixels(tmp_path / "here")
-    assert set(here) == set(plotting.FIGURES)
-    for folder in ("pool", "again"):
-        px = _pixels(tmp_path / folder)
-        assert set(px) == set(here)
-        for name in here:
-            assert np.array_equal(px[name], here[name]), f"{folder}/{name}: pixels differ"
+    assert {p.name for p in adaptive} == {*plotting.FIGURES, plotting.ESTIMATES_FIGURE}
+    here, px = _pixels(tmp_path / "here"), _pixels(tmp_path / "pool")
+    assert set(px) == set(here) == set(plotting.FIGURES)
+    for name in here:
+        assert np.array_equal(px[name], here[name]), f"{name}: pixels differ"
     assert not marker.exists()
 
 
@@ -80,19 +90,3 @@ def test_a_worker_that_ends_without_a_reply_is_an_error():
     finally:
         proc.wait()
         proc.stdout.close()
-
-
-def test_the_worker_writes_the_estimates_figure_of_an_adaptive_run(short_result, tmp_path):
-    import dataclasses
-
-    from fjrobots.simulation.result import SampledResult, SimulationResult
-
-    n_rows, n = short_result.q.shape
-    fields = {f.name: getattr(short_result, f.name) for f in dataclasses.fields(SimulationResult)}
-    inertial = np.tile([1.0, 0.1, 0.0, 0.0, 0.01, 0.0, 0.01, 0.0, 0.0, 0.01], (n_rows, 1))
-    adaptive = SampledResult(**fields, controller="dsc-adaptive",
-                             estimates={"inertial": inertial,
-                                        "Km": np.ones((n_rows, n))})  # fmt: skip
-    with FigurePool() as pool:
-        names = {p.name for p in pool.write(adaptive, tmp_path)}
-    assert names == {*plotting.FIGURES, plotting.ESTIMATES_FIGURE}
