@@ -101,9 +101,8 @@ class AdaptationGains:
             differenced positions. Noise in a sample enters both W (the stretch qm - q) and y
             (its second difference); after the filter their correlation, hence the bias of
             least squares, grows like the square of the filter's pole times the sample
-            period. Default 1/s (measured on the Panda with 1 kg of payload and encoder noise:
-            at 1e-6 rad 50/s gives 33x the exact model's error, 5/s 1.1x; at 1e-5 rad 5/s
-            gives 251x, 1/s 4x; without noise 1/s and 5/s give the same errors).
+            period. Default 1/s: the lowest pole that keeps the noiseless error unchanged
+            (``benchmarks/README.md``, ``adaptive.py``).
         estimate_bandwidth: Pole [1/s] of the first-order low-pass from the consistent
             identified estimate to the one the observer and the law use, > 0: smooths the
             estimate's first jumps (a convex combination: it stays consistent).

@@ -28,8 +28,8 @@ previous torque held, then evaluates the law with the new measurement. How ``w``
     it is the eigenvalue -F/m (several joints: the eigenvalues of -M^-1 F, real and <= 0
     since M is symmetric positive definite and F >= 0 diagonal). Forward Euler multiplies
     that mode by 1 - hF/m per step: stable only for h < 2m/F, i.e. a rate above F/(2m),
-    and oscillating (multiplier below 0) already for h > m/F. Measured F/m on URDF arms
-    (``benchmarks/results/all_robots.md``) reach 1e4 1/s on a light last joint: beyond 1 kHz. The
+    and oscillating (multiplier below 0) already for h > m/F; F/m on URDF arms reaches
+    1e4 1/s on a light last joint (``benchmarks/results/all_robots.md``), beyond 1 kHz. The
     rest of w is not stiff in this way (the filter constants are designed for the rate,
     :mod:`fjrobots.control.design`), so only this term is implicit. With a = z2' + M^-1 F v̂
     (the other terms, explicit) and Δz2 = z2(t_k) - z2(t_k-1)::
@@ -55,23 +55,22 @@ previous torque held, then evaluates the law with the new measurement. How ``w``
     w <- w + h dw/dt(t_k-1). The filter update x_f <- x_f + (h/tau)(x̄ - x_f) has its pole at
     1 - h/tau: at 1 kHz with the paper's tau = 1 ms it is dead-beat (x_f takes the previous
     x̄, and x_f' becomes the backward difference of x̄), and it is unstable for h > 2 tau
-    (below 500 Hz). Measured: the sampled loop converges to the ideal one at first order in
-    h (max |q - q_ideal| over 1 s: 3.6e-3 rad at 2 kHz, 3.6e-4 at 20 kHz) and runs at 1 kHz.
-    The default before the semi-implicit step (the same on robots with F = 0).
+    (below 500 Hz). The sampled loop converges to the ideal one at first order in h.
 ``"rk4"``
     the classic Runge-Kutta 4 of the same laws, ``substeps`` per period. More accurate for
     the frozen-input ODE, but that ODE is not the continuous loop: with q, qm held, the
     filters catch up with a stale x̄ and lose the lag they have in the continuous loop
-    (the h^2 term f_x f is kept, its partner f_q q' is not). Measured: unstable on the
-    paper's arm below 20 kHz, and 0.65 rad off at 20 kHz. Kept for study, not for use.
+    (the h^2 term f_x f is kept, its partner f_q q' is not), and the loop is worse for it.
+    Kept for study, not for use.
 ``"zoh"``
     the filters discretised exactly for an input held over the period,
     x_f <- x̄ + (x_f - x̄) exp(-h/tau) (a first-order low-pass with pole exp(-h/tau)), the
-    observer by forward Euler; stable for any h on its own. Measured: first-order
-    convergence too, but 60 times further from the ideal loop than Euler (0.2 rad at 2 kHz).
+    observer by forward Euler; stable for any h on its own, first-order too, but further
+    from the ideal loop than Euler.
 
 More ``substeps`` (rk4, euler, semi-implicit) integrate the frozen-input ODE more exactly
-and so, by the same argument, make the loop worse (Euler with 4 substeps diverges at 1 kHz).
+and so, by the same argument, make the loop worse. The measurements of each:
+``benchmarks/README.md``, ``discretisation.py``.
 
 Fast path (``fast=True``, the default, for ``"semi-implicit"`` and ``"euler"``): the observer
 and filter rates and the law are affine in X = [w, q, qm, q_d, q̇_d, the law's cut signals]
