@@ -340,3 +340,21 @@ def test_cli_adaptation_flags_reach_the_controller(tmp_path, gamma_km):
     km = SimulationResult.load(out / "result.npz").estimates["Km"]
     moved = np.abs(km[-1] / km[0] - 1).max()
     assert (moved == 0.0) if gamma_km == "0" else (moved > 1e-3)
+
+
+def test_the_adaptation_flags_say_the_defaults_they_have():
+    """Each --adapt/--gamma flag's help ends with the AdaptationGains default it stands for
+    (the parser is built without importing the controller, so the text is written out)."""
+    import dataclasses
+    import re
+
+    from fjrobots.cli.options import ADAPTATION_FLAGS
+    from fjrobots.control.adaptive import AdaptationGains
+
+    defaults = {f.name: f.default for f in dataclasses.fields(AdaptationGains)}
+    for _, field, _, text in ADAPTATION_FLAGS:
+        said = re.search(r"\(([^()]*)\)$", text).group(1)
+        if field in ("km_min", "km_max"):
+            assert "nominal" in said and defaults[field] is None
+        else:
+            assert float(said) == defaults[field], (field, said, defaults[field])

@@ -70,7 +70,7 @@ def loop_from_args(args: argparse.Namespace, base=None):
 
 
 #: The dsc-adaptive flags: (flag, AdaptationGains field, type, help).
-_ADAPTATION_FLAGS = (
+ADAPTATION_FLAGS = (
     ("--gamma-payload", "gamma_payload", float,
      "prior covariance of the payload parameters [1/(N m)^2], >= 0, 0 turns it off (1e4)"),
     ("--gamma-km", "gamma_km", float,
@@ -79,7 +79,7 @@ _ADAPTATION_FLAGS = (
      "per joint (0.5 x nominal)"),
     ("--km-max", "km_max", floats, "upper end of the Km interval [N m/rad] (2 x nominal)"),
     ("--adapt-filter", "filter_bandwidth", float,
-     "low-pass pole of the identifier's regression [1/s] (5)"),
+     "low-pass pole of the identifier's regression [1/s] (1)"),
     ("--adapt-bandwidth", "estimate_bandwidth", float,
      "pole of the low-pass from the identified to the applied estimate [1/s] (20)"),
     ("--adapt-start", "start_time", float, "the identifier starts this long after the start "
@@ -90,14 +90,14 @@ _ADAPTATION_FLAGS = (
 def add_adaptation_options(p: argparse.ArgumentParser) -> None:
     """The :class:`~fjrobots.control.adaptive.AdaptationGains` of ``dsc-adaptive`` as flags."""
     g = p.add_argument_group("dsc-adaptive (docs/adaptive.md; only with that controller)")
-    for flag, field, kind, text in _ADAPTATION_FLAGS:
+    for flag, field, kind, text in ADAPTATION_FLAGS:
         g.add_argument(flag, dest=f"adapt_{field}", type=kind, default=None, help=text)
 
 
 def adaptation_from_args(args: argparse.Namespace):
     """The :class:`~fjrobots.control.adaptive.AdaptationGains` of the flags given (the others
     at their defaults), or None if none is given."""
-    given = {f: getattr(args, f"adapt_{f}") for _, f, _, _ in _ADAPTATION_FLAGS
+    given = {f: getattr(args, f"adapt_{f}") for _, f, _, _ in ADAPTATION_FLAGS
              if getattr(args, f"adapt_{f}", None) is not None}  # fmt: skip
     if not given:
         return None
