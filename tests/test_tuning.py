@@ -51,7 +51,7 @@ def test_check_recovers_the_margins_of_a_proof_set():
     chk = check_proof_conditions(b, g, omega2=0.7, young_weight=eps)
     got = {c.name: c.value for c in chk.conditions}
     want = {"k1*": 1, "k2*": 2, "k3*": 3, "k4*": 4, "d1": 5, "d2": 6, "d3": 7, "d4": 8,
-            "γ2": 9, "γ3": 10, "γ4": 11, "D2 = 1": 1, "D4 = 1": 1}  # fmt: skip
+            "γ2": 9, "γ3": 10, "γ4": 11, "D2": 1, "D4": 1}  # fmt: skip
     for k, v in want.items():
         assert got[k] == pytest.approx(v, rel=1e-9), k
     assert chk.satisfied and chk.any_young_weight_works

@@ -226,7 +226,9 @@ def format_report(r: dict) -> str:
                        ("paper's", "paper_gains_proof_check")):  # fmt: skip
         chk = r[key]
         bad = [c for c in chk["conditions"] if not c["satisfied"]]
-        text = ", ".join(f"{c['name']} = {c['value']:.4g}" for c in bad) or "none"
+        text = ", ".join(f"{c['name']} = {c['value']:.4g}"
+                         + (" (needs 1)" if c["name"] in ("D2", "D4") else "")
+                         for c in bad) or "none"  # fmt: skip
         lines.append(f"{label} gains: proof inequalities violated (ε = {chk['young_weight']:.4g})"
                      f": {text}" + ("" if chk["any_young_weight_works"] else
                                     "; no split weight ε satisfies both d2 > 0 and "

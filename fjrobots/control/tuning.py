@@ -173,7 +173,7 @@ class ProofCondition:
     """One of the proof's requirements, as the margin a gain set implies.
 
     Attributes:
-        name: The margin (``"k2*"``, ``"d2"``, ``"γ3"``, ``"D2 = 1"``...).
+        name: The margin (``"k2*"``, ``"d2"``, ``"γ3"``, ``"D2"``...).
         requirement: The requirement in words, e.g. ``"k2* = k2 - 2 H_M - ε l1 - 1/4 > 0"``.
         value: The implied margin (for D2/D4: the gain itself).
         satisfied: Whether the requirement holds.
@@ -252,7 +252,7 @@ def check_proof_conditions(
     conds = [ProofCondition(n, r, float(np.min(v)), bool(np.min(v) > 0.0)) for n, r, v in rows]
     for name, val in (("D2", g.D2), ("D4", g.D4)):
         far = float(np.asarray(val).flat[np.argmax(np.abs(np.asarray(val, float) - 1.0))])
-        conds.append(ProofCondition(f"{name} = 1", f"{name} = 1 (cancels a cross term of V_o')",
+        conds.append(ProofCondition(name, f"{name} = 1 (cancels a cross term of V_o')",
                                     far, bool(np.all(np.isclose(val, 1.0)))))  # fmt: skip
     # Some ε works iff l1 M_m - A0 > l1/(4ε) and ε l1 < k2 - 2 H_M - 1/4 for one ε > 0:
     # i.e. the interval (l1 / (4 (l1 M_m - A0)), (k2 - 2 H_M - 1/4) / l1) is non-empty.
