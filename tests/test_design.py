@@ -409,6 +409,8 @@ def test_cli_tune_writes_a_scenario_simulate_runs(tmp_path, capsys):
                  "--torque-limit", "none", "--out", str(out)]) == 0  # fmt: skip
     text = out.read_text()
     assert "[gains]" in text and "tau4" in text
+    source = next(ln for ln in text.splitlines() if ln.startswith("source = "))
+    assert not Path(source.split('"')[1]).is_absolute()  # relative to the file, as it reads it
     sf = fj.simulation.load_scenario_file(out)
     assert sf.scenario.gains.k1 > 0 and sf.scenario.robot.n == 3
     assert main(["simulate", str(out), "--t-final", "0.05", "--no-figures", "--no-html",

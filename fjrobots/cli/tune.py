@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -86,8 +87,10 @@ def _vec(x) -> str:
     return "[" + ", ".join(f"{float(v):.17g}" for v in x) + "]"
 
 
-def scenario_toml(robot, source: str | None, args, gains, note: str) -> str:
-    """TOML text of a scenario that `fjrobots simulate` runs as it is."""
+def scenario_toml(robot, source: str | None, args, gains, note: str,
+                  folder: Path | None = None) -> str:  # fmt: skip
+    """TOML text of a scenario that `fjrobots simulate` runs as it is; a URDF path is written
+    relative to ``folder`` (the file's own, as a scenario file reads its paths)."""
     import numpy as np
 
     from fjrobots.model.urdf import paper_urdf_path
@@ -98,6 +101,8 @@ def scenario_toml(robot, source: str | None, args, gains, note: str) -> str:
         src = str(paper_urdf_path()) if source is None else str(source)
         if Path(src).is_file():
             src = str(Path(src).resolve())
+            if folder is not None:
+                src = os.path.relpath(src, Path(folder).resolve())
         lines.append(f"source = {_q(src)}")
         for k in ("root", "tip"):
             if getattr(args, k):
@@ -152,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
             + f", check margin {b.margin:.3g} 1/s, peak |u| "
             f"{b.peak_torque:.3g}" + (" x the limit" if args.torque_limit != "none" else
                                        " N m"))  # fmt: skip
-    atomic_write_text(out, scenario_toml(robot, source, args, b.gains, note))
+    atomic_write_text(out, scenario_toml(robot, source, args, b.gains, note, out.parent))
     print(f"{len(res.trials)} designs tried; best: {note}")
     print(f"wrote {out}" + ("" if args.gains_only else f" (run it: fjrobots simulate {out})"))
     return 0
