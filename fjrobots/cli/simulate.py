@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from fjrobots.cli import figure_pool, floats, phase, progress_wanted
+from fjrobots.cli.paper import integrator_from_args
 from fjrobots.cli.options import (
     adaptation_from_args,
     add_adaptation_options,
@@ -158,12 +159,6 @@ def report_warnings(caught) -> None:
         print(f"fjrobots: warning: {w.message}", file=sys.stderr)
 
 
-def _integrator(args, base=None):
-    from fjrobots.cli.paper import integrator_from_args
-
-    return integrator_from_args(args, base)
-
-
 #: Scenario names ``simulate`` takes besides robots and files (as ``compare-controllers``).
 PRESETS = ("paper", "paper-analytic")
 
@@ -182,7 +177,7 @@ def _from_preset(args):
 
     _robot_flags_refused(args, f"the {args.robot} scenario (fjrobots paper --friction sets F)")
     s = scenario_by_name(args.robot, t_final=10.0 if args.t_final is None else args.t_final)
-    s = s.replace(integrator=_integrator(args, s.integrator))
+    s = s.replace(integrator=integrator_from_args(args, s.integrator))
     return s, Path(args.out) if args.out else Path("runs") / args.robot
 
 
@@ -192,7 +187,7 @@ def _from_file(args):
     _robot_flags_refused(args, f"a scenario file; set them in the [robot] table of {args.robot}")
     sf = load_scenario_file(args.robot)
     s = sf.scenario
-    changes = {"integrator": _integrator(args, s.integrator)}
+    changes = {"integrator": integrator_from_args(args, s.integrator)}
     if args.t_final is not None:
         changes["t_final"] = args.t_final
     s = s.replace(**changes)
@@ -209,7 +204,7 @@ def _from_robot(args):
     s = default_scenario(
         robot,
         t_final=10.0 if args.t_final is None else args.t_final,
-        integrator=_integrator(args),
+        integrator=integrator_from_args(args),
         name=f"{robot.name} (default reference)",
     )
     return s, Path(args.out) if args.out else Path("runs") / Path(args.robot).stem

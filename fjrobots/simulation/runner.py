@@ -4,7 +4,8 @@ Every door (the command line's ``paper``, ``simulate``, ``compare-controllers``,
 ``tune``, the notebook, the Python API) calls it, so what a run needs happens here once:
 
 1. **The design for the loop**: a :class:`~fjrobots.simulation.scenario.GainRule` is designed
-   for the scenario's robot, reference and control rate (None for the ideal loop).
+   for the scenario's robot, reference and control rate (None for the ideal loop) when the
+   scenario is made, and again when its loop changes.
 2. **The pre-run check** (:func:`~fjrobots.simulation.linear_check.require_passing`) for
    every controller it can linearise (the DSC family, :func:`covered_by_check`); a failing
    design is refused in one line unless ``force``; a controller it cannot linearise is named
@@ -94,13 +95,12 @@ def run(
         else:
             warnings.warn(line, RunWarning, stacklevel=3)
 
-    designed = scenario.designed()
-    check = pre_run_check(designed, force=force, max_error=max_error, warn=warn,
+    check = pre_run_check(scenario, force=force, max_error=max_error, warn=warn,
                           custom=controller is not None)  # fmt: skip
-    result = _drive(designed, controller, progress, fast)
-    for line in effort_warnings(result, designed):
+    result = _drive(scenario, controller, progress, fast)
+    for line in effort_warnings(result, scenario):
         warn(line)
-    result = judge(result, designed, check=check, max_error=max_error, settle=settle, warn=warn)
+    result = judge(result, scenario, check=check, max_error=max_error, settle=settle, warn=warn)
     meta = {**result.metadata, "warnings": said,
             "check": None if check is None else check.as_dict()}
     result = dataclasses.replace(result, metadata=meta)

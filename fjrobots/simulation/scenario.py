@@ -281,11 +281,6 @@ class Scenario:
         """The controller's name (the ideal loop runs the paper's DSC)."""
         return "dsc" if self.loop is None else self.loop.controller
 
-    def designed(self) -> Scenario:
-        """``self``: its gains are concrete from construction on (kept for the callers that
-        say what they need)."""
-        return self
-
     @property
     def nominal(self) -> FlexibleJointRobot:
         """The model the observer and controller use."""
