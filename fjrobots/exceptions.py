@@ -19,6 +19,7 @@ __all__ = [
     "ScenarioError",
     "SimulationDivergedError",
     "SimulationError",
+    "first_line",
 ]
 
 
@@ -86,3 +87,18 @@ class PlaybackError(FJRobotsError, RuntimeError):
 class RunWarning(UserWarning):
     """A run's one-line warning (effort limits, the check's prediction, what it cannot see);
     every one is also kept in ``result.warnings``."""
+
+
+def first_line(e: BaseException, limit: int = 300) -> str:
+    """What an exception's message says went wrong, on one line of at most ``limit``
+    characters: its first non-empty line, or the line of a C++ message (Pinocchio, assimp)
+    that gives the reason, or for a Boost.Python argument error the call that did not match
+    (not the dump of C++ signatures)."""
+    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+    reason = [ln for ln in lines if ln.lower().startswith(("message:", "reason:", "what:"))]
+    if reason:
+        lines = [reason[0].split(":", 1)[1].strip() or reason[0]]
+    elif lines[:1] == ["Python argument types in"] and len(lines) > 1:
+        lines = [f"wrong argument types for {lines[1]}"]
+    text = lines[0] if lines else repr(e)
+    return text if len(text) <= limit else text[: limit - 3] + "..."

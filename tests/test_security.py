@@ -1152,7 +1152,7 @@ def test_no_figure_worker_outlives_its_command(how, tmp_path):
 def test_whatever_escapes_a_command_is_one_line(tmp_path, monkeypatch, capsys):
     """The command line's last guard: an exception no check foresaw (a TOML parser's
     recursion, a C++ message of several lines) ends in one line naming its type, exit 2;
-    --debug shows the traceback instead."""
+    --traceback shows the traceback instead."""
     from fjrobots.cli import main
 
     deep = tmp_path / "deep.toml"
@@ -1172,9 +1172,9 @@ def test_whatever_escapes_a_command_is_one_line(tmp_path, monkeypatch, capsys):
     assert main(["inspect", "ur5"]) == 2
     err = capsys.readouterr().err
     assert err == ("fjrobots: error: RuntimeError: std::runtime_error: the C++ side failed "
-                   "(--debug shows the traceback)\n")
+                   "(--traceback shows the traceback)\n")
     with pytest.raises(RuntimeError, match="C\\+\\+ side"):
-        main(["--debug", "inspect", "ur5"])
+        main(["--traceback", "inspect", "ur5"])
 
 
 def _register_with(func, register):

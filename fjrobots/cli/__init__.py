@@ -1,7 +1,7 @@
 """Command line: ``fjrobots paper`` and friends.
 
 User errors (bad file, bad parameter, diverging run) print one line ``fjrobots: error: ...``
-and exit with status 2; no traceback. ``--debug`` shows the traceback.
+and exit with status 2; no traceback. ``--traceback`` shows the traceback.
 
 Every subcommand takes ``--quiet`` (no progress, no tables; warnings and errors only) and
 ``--verbose`` (each phase's time on stderr), added here once. Progress bars are drawn only
@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from fjrobots._io import atomic_write_text
-from fjrobots.exceptions import FJRobotsError
+from fjrobots.exceptions import FJRobotsError, first_line
 
 __all__ = ["main", "phase", "progress_wanted", "step_bar", "write_json"]
 
@@ -156,7 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
         allow_abbrev=False,
     )
     parser.add_argument("--version", action="version", version=f"fjrobots {__version__}")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    parser.add_argument("--traceback", action="store_true",
+                        help="show the traceback of an error instead of its one line")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in _COMMAND_MODULES:
@@ -201,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
         with configure_logging(args), _sigterm_unwinds():
             return int(func(args) or 0)
     except FJRobotsError as e:
-        if args.debug:
+        if args.traceback:
             raise
         print(f"fjrobots: error: {e}", file=sys.stderr)
         return 2
@@ -209,18 +210,11 @@ def main(argv: list[str] | None = None) -> int:
         print("fjrobots: interrupted", file=sys.stderr)
         return 130
     except Exception as e:  # noqa: BLE001 - whatever escapes: one line, not a traceback
-        if args.debug:
+        if args.traceback:
             raise
-        print(f"fjrobots: error: {type(e).__name__}: {_first_line(e)} (--debug shows the "
+        print(f"fjrobots: error: {type(e).__name__}: {first_line(e)} (--traceback shows the "
               "traceback)", file=sys.stderr)  # fmt: skip
         return 2
-
-
-def _first_line(e: BaseException) -> str:
-    """The first non-empty line of an exception's message, at most 300 characters (a C++
-    error or a long repr reduced to what says what went wrong)."""
-    text = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), repr(e))
-    return text if len(text) <= 300 else text[:297] + "..."
 
 
 def run() -> None:

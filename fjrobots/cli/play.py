@@ -76,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
     from fjrobots.viz import playback
 
     if args.html:
+        playback.frame_times(result, args.fps)  # the frame count, before the page is made
         from pathlib import Path
 
         from fjrobots._io import check_output_file

@@ -37,11 +37,12 @@ import numpy as np
 import pinocchio as pin
 
 from fjrobots._validation import ArrayLike, per_joint
-from fjrobots.exceptions import InvalidParameterError, ModelLoadError
+from fjrobots.exceptions import InvalidParameterError, ModelLoadError, first_line
 from fjrobots.model.actuators import default_flexible_joint_parameters
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioModel
 from fjrobots.model.urdf import (
+    MAX_JOINTS,
     check_inertia,
     check_moments,
     check_urdf_tree,
@@ -894,8 +895,24 @@ _RECORD_JOINTS = {
     "JointModelPrismaticUnaligned": pin.JointModelPrismaticUnaligned,
 }
 _FRAME_TYPES = dict(pin.FrameType.names)
-#: A record describes at most this many joints and frames (a tampered file cannot ask more).
-_RECORD_MAX = 10_000
+#: Most joints, frames and visual objects a record may describe (as many joints as a URDF may
+#: move; example-robot-data's largest robot has about 300 frames and 100 visuals).
+RECORD_LIMITS = {"joints": MAX_JOINTS, "frames": 5000, "visuals": 2000}
+
+
+def _record_size_problem(record) -> str | None:
+    """What makes ``record`` (a :func:`pinocchio_record`) too big or not a record of lists,
+    counted before anything is built from it; ``None`` if nothing does."""
+    if not isinstance(record.get("kinematics"), Mapping):
+        return "its 'kinematics' is not a table"
+    lists = {"joints": record["kinematics"].get("joints"),
+             "frames": record["kinematics"].get("frames"), "visuals": record.get("visuals")}
+    for what, items in lists.items():
+        if not isinstance(items, list):
+            return f"its {what} are not a list"
+        if len(items) > RECORD_LIMITS[what]:
+            return f"it has {len(items)} {what}; at most {RECORD_LIMITS[what]} are read"
+    return None
 
 
 def kinematic_record(model: pin.Model) -> dict:
@@ -930,18 +947,25 @@ def _se3(value) -> pin.SE3:
     return pin.SE3(R, H[:3, 3])
 
 
+def _unit_axis(value, jid: int) -> np.ndarray:
+    """A joint's axis: three finite numbers of norm 1 (a record writes Pinocchio's unit axis)."""
+    axis = np.asarray(value, float)
+    if axis.shape != (3,) or not np.all(np.isfinite(axis)) or abs(
+            np.linalg.norm(axis) - 1.0) > 1e-6:  # fmt: skip
+        raise ValueError(f"joint {jid} has axis {axis.tolist()}; an axis is a finite unit vector")
+    return axis
+
+
 def _model_from_kinematics(rec: Mapping) -> pin.Model:
     """Rebuild a :func:`kinematic_record`, checking every name, index and number."""
     joints, frames = list(rec["joints"]), list(rec["frames"])
-    if len(joints) > _RECORD_MAX or len(frames) > _RECORD_MAX:
-        raise ValueError("too many joints or frames")
     model = pin.Model()
     model.name = str(rec.get("name", ""))
     for jid, r in enumerate(joints, start=1):
         make, parent = _RECORD_JOINTS.get(str(r["type"])), int(r["parent"])
         if make is None or not 0 <= parent < jid:
             raise ValueError(f"joint {jid} has type {r['type']!r} or parent {parent}")
-        jm = make(np.asarray(r["axis"], float)) if r["axis"] is not None else make()
+        jm = make(_unit_axis(r["axis"], jid)) if r["axis"] is not None else make()
         model.addJoint(parent, jm, _se3(r["placement"]), str(r["name"]))
         mass, lever, inertia = (float(r["inertia"][0]),
                                 *(np.asarray(x, float) for x in r["inertia"][1:]))
@@ -973,12 +997,16 @@ def model_from_record(record: Mapping) -> tuple[pin.Model, pin.GeometryModel, li
 
     from fjrobots.model.meshes import safe_mesh
 
-    if "kinematics" not in record:
+    if not isinstance(record, Mapping) or "kinematics" not in record:
         raise ModelLoadError(
             "the result's record of its Pinocchio model is in an older format that fjrobots no "
             "longer reads (a serialised archive, unsafe to load from a file); pass the robot "
             "(robot=...) or its URDF (--urdf PATH)."
         )
+    too_big = _record_size_problem(record)
+    if too_big:
+        raise ModelLoadError(f"the result's record of its Pinocchio model is refused: {too_big}; "
+                             "pass the robot (robot=...) or its URDF (--urdf PATH).")  # fmt: skip
     try:
         model = _model_from_kinematics(record["kinematics"])
         geom, dropped = pin.GeometryModel(), []
@@ -989,6 +1017,8 @@ def model_from_record(record: Mapping) -> tuple[pin.Model, pin.GeometryModel, li
             joint, frame = int(r["joint"]), int(r["frame"])
             if not (0 <= joint < model.njoints and 0 <= frame < model.nframes):
                 raise ValueError(f"visual {r['name']!r} names joint {joint}, frame {frame}")
+            if not np.all(np.isfinite(np.asarray([*r["scale"], *r["color"]], float))):
+                raise ValueError(f"visual {r['name']!r} has a non-finite scale or colour")
             mesh = str(r["mesh"]) if r["shape"] is not None else safe_mesh(str(r["mesh"]))
             if mesh is None:
                 continue
@@ -1000,7 +1030,8 @@ def model_from_record(record: Mapping) -> tuple[pin.Model, pin.GeometryModel, li
             geom.addGeometryObject(go)
     except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as e:
         raise ModelLoadError(
-            f"the result's record of its Pinocchio model cannot be read ({e}); pass the robot "
+            f"the result's record of its Pinocchio model cannot be read ({first_line(e)}); "
+            "pass the robot "
             "(robot=...) or its URDF (--urdf PATH)."
         ) from e
     return model, geom, dropped

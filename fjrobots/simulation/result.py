@@ -9,6 +9,7 @@ with one extra entry, ``metadata``: a JSON string (robot, gains, parameters, sta
 from __future__ import annotations
 
 import json
+import math
 import os
 import zipfile
 from dataclasses import dataclass, field
@@ -18,7 +19,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from fjrobots._io import atomic_open
-from fjrobots.exceptions import ResultFileError
+from fjrobots._validation import MAX_RECORDED_BYTES
+from fjrobots.exceptions import ResultFileError, first_line
 from fjrobots.model.actuators import units_of_kind
 
 __all__ = ["SampledResult", "SimulationResult"]
@@ -43,6 +45,15 @@ STATUSES = ("success", "inaccurate", "diverged", "failed")
 
 #: Most joints a result file may have (as many as a URDF: fjrobots.model.urdf.MAX_JOINTS).
 MAX_RESULT_JOINTS = 200
+#: Most bytes one array of a result file may hold (as many as a run may record), and all of
+#: them together (a sampled run records more series); most members of the archive.
+MAX_ARRAY_BYTES = MAX_RECORDED_BYTES
+MAX_RESULT_BYTES = 2 * MAX_RECORDED_BYTES
+MAX_MEMBERS = 64
+#: Longest metadata text [characters] and its deepest nesting (a record of 200 joints and
+#: 2000 visuals is about 2 MB and 9 deep).
+MAX_METADATA_CHARS = 2**23
+MAX_METADATA_DEPTH = 32
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,26 +212,9 @@ class SimulationResult:
                 f"No result file at {str(path)!r}. Run `fjrobots paper --out DIR` (or "
                 "`fjrobots simulate`) first; it writes DIR/result.npz."
             )
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                contents = {k: data[k] for k in data.files}
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
-            raise ResultFileError(
-                f"{path} is not a readable result archive ({e}). It may be truncated or not "
-                "written by fjrobots; run the simulation again."
-            ) from e
-        missing = [k for k in ("metadata", "t", *SERIES) if k not in contents]
-        if missing:
-            raise ResultFileError(
-                f"{path} lacks the arrays {missing}; it was not written by fjrobots' "
-                "SimulationResult.save."
-            )
-        try:
-            meta = json.loads(str(contents.pop("metadata")))
-        except json.JSONDecodeError as e:
-            raise ResultFileError(f"{path}: its metadata is not valid JSON ({e}).") from e
+        contents = _read_archive(path)
+        meta = _parse_metadata(path, contents.pop("metadata"))
         t = contents.pop("t")
-        _check_arrays(path, t, contents)
         _check_metadata(path, meta, contents["q"].shape[1])
         if str(meta.get("status", "")) not in ("", *STATUSES):
             raise ResultFileError(
@@ -366,30 +360,116 @@ def _load_task(path: Path, contents: dict, meta: dict, n_rows: int) -> dict:
     return task
 
 
-def _check_arrays(path: Path, t: np.ndarray, contents: dict) -> None:
-    """Shapes, types and times of a loaded result: one clear error, before any use."""
-    for k, a in (("t", t), *contents.items()):
-        if a.dtype.kind not in "fiu":
-            raise ResultFileError(f"{path}: array {k!r} holds {a.dtype} values, not numbers; the "
-                                  "file was not written by fjrobots or was edited.")  # fmt: skip
-    if t.ndim != 1 or t.shape[0] < 1:
-        raise ResultFileError(f"{path}: the times 't' have shape {t.shape}; a result has one "
+def _read_archive(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of the result archive ``path``. Every member's ``.npy`` header is read first
+    (not its data): its type, its shape against the others' (:func:`_check_shapes`), its size
+    against the zip's declared size and the limits; only then is any array read, and the
+    values checked finite (a member cannot inflate beyond its declared size)."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            infos = z.infolist()
+            if len(infos) > MAX_MEMBERS or sum(i.file_size for i in infos) > MAX_RESULT_BYTES:
+                raise ResultFileError(
+                    f"{path} holds {len(infos)} arrays of {sum(i.file_size for i in infos):,} "
+                    f"bytes; a result holds at most {MAX_MEMBERS} arrays and "
+                    f"{MAX_RESULT_BYTES / 2**30:g} GiB.")  # fmt: skip
+            heads = {i.filename.removesuffix(".npy"): _member_header(path, z, i) for i in infos}
+            _check_shapes(path, {k: h[0] for k, h in heads.items()})
+            contents = {}
+            for info in infos:
+                with z.open(info) as f:
+                    contents[info.filename.removesuffix(".npy")] = np.lib.format.read_array(
+                        f, allow_pickle=False)  # fmt: skip
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        if isinstance(e, ResultFileError):
+            raise
+        raise ResultFileError(
+            f"{path} is not a readable result archive ({e}). It may be truncated or not "
+            "written by fjrobots; run the simulation again.") from e  # fmt: skip
+    _check_values(path, contents)
+    return contents
+
+
+def _member_header(path: Path, z: zipfile.ZipFile, info: zipfile.ZipInfo) -> tuple:
+    """(shape, dtype) of one ``.npy`` member, read from its header; the member must hold
+    exactly the bytes its header announces (as the zip declares them), numbers only (or the
+    metadata's text), within the size limits."""
+    fmt = np.lib.format
+    name = info.filename
+    with z.open(info) as f:
+        version = fmt.read_magic(f) if name.endswith(".npy") else None
+        if version not in ((1, 0), (2, 0)):
+            raise ResultFileError(f"{path}: member {name!r} is not a .npy array of the format "
+                                  "numpy.savez writes; the file is not a result.")  # fmt: skip
+        read = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+        shape, _, dtype = read(f)
+        offset = f.tell()
+    size = math.prod(shape) * dtype.itemsize
+    text = name == "metadata.npy" and dtype.kind == "U" and shape == ()
+    if not (text or (dtype.kind in "fiu" and not dtype.hasobject)):
+        raise ResultFileError(f"{path}: array {name!r} holds {dtype} values, not numbers; the "
+                              "file was not written by fjrobots or was edited.")  # fmt: skip
+    limit = 4 * MAX_METADATA_CHARS if text else MAX_ARRAY_BYTES
+    if size > limit:
+        raise ResultFileError(f"{path}: array {name!r} has shape {shape}, {size:,} bytes; an "
+                              f"array of a result holds at most {limit:,}.")  # fmt: skip
+    if offset + size != info.file_size:
+        raise ResultFileError(f"{path}: array {name!r} announces {size:,} bytes but the archive "
+                              f"holds {info.file_size - offset:,}; the file is corrupt.")  # fmt: skip
+    return shape, dtype
+
+
+def _check_shapes(path: Path, shapes: dict[str, tuple]) -> None:
+    """The arrays' shapes against each other, from their headers: one clear error, before
+    any array is read."""
+    missing = [k for k in ("metadata", "t", *SERIES) if k not in shapes]
+    if missing:
+        raise ResultFileError(f"{path} lacks the arrays {missing}; it was not written by "
+                              "fjrobots' SimulationResult.save.")  # fmt: skip
+    t = shapes["t"]
+    if len(t) != 1 or t[0] < 1:
+        raise ResultFileError(f"{path}: the times 't' have shape {t}; a result has one "
                               "row per sample, at least one.")  # fmt: skip
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
-        raise ResultFileError(f"{path}: the times 't' are not finite and increasing; the file "
-                              "is corrupt. Run the simulation again.")  # fmt: skip
-    n_rows = t.shape[0]
-    n = contents["q"].shape[1] if contents["q"].ndim == 2 else -1
-    for k, w in SERIES.items():
-        a = contents[k]
-        if a.shape != (n_rows, w * n):
-            raise ResultFileError(
-                f"{path}: array {k!r} has shape {a.shape}, expected {(n_rows, w * n)}; "
-                "the file is inconsistent."
-            )
+    n_rows, q = t[0], shapes["q"]
+    n = q[1] if len(q) == 2 else -1
     if not 1 <= n <= MAX_RESULT_JOINTS:
         raise ResultFileError(f"{path}: the result has {n} joints; a result has 1 to "
                               f"{MAX_RESULT_JOINTS}.")  # fmt: skip
+    for k, w in SERIES.items():
+        if shapes[k] != (n_rows, w * n):
+            raise ResultFileError(
+                f"{path}: array {k!r} has shape {shapes[k]}, expected {(n_rows, w * n)}; "
+                "the file is inconsistent."
+            )
+
+
+def _check_values(path: Path, contents: dict) -> None:
+    """Every number finite, the times increasing."""
+    for k, a in contents.items():
+        if k != "metadata" and not np.all(np.isfinite(a)):
+            raise ResultFileError(f"{path}: array {k!r} holds non-finite values; the file is "
+                                  "corrupt or edited. Run the simulation again.")  # fmt: skip
+    if np.any(np.diff(contents["t"]) < 0):
+        raise ResultFileError(f"{path}: the times 't' are not increasing; the file is corrupt. "
+                              "Run the simulation again.")  # fmt: skip
+
+
+def _parse_metadata(path: Path, text: np.ndarray) -> Any:
+    """The metadata JSON, its nesting at most :data:`MAX_METADATA_DEPTH` deep."""
+    try:
+        meta = json.loads(str(text))
+    except (ValueError, RecursionError) as e:  # JSONDecodeError, a 5000-digit int, nesting
+        raise ResultFileError(f"{path}: its metadata is not valid JSON of a result "
+                              f"({first_line(e)}).") from None  # fmt: skip
+    stack = [(meta, 1)]
+    while stack:
+        x, depth = stack.pop()
+        if depth > MAX_METADATA_DEPTH:
+            raise ResultFileError(f"{path}: its metadata nests more than {MAX_METADATA_DEPTH} "
+                                  "deep; a result's nests 9. The file was edited.")  # fmt: skip
+        items = x.values() if isinstance(x, dict) else x if isinstance(x, list) else ()
+        stack.extend((c, depth + 1) for c in items)
+    return meta
 
 
 def robot_spec_ok(spec: Any) -> bool:

@@ -663,12 +663,30 @@ def draw_task_path(visualizer, result: SimulationResult) -> bool:
     return True
 
 
+#: Highest frame rate of a page or the live viewer [1/s], and most frames of a page (an
+#: hour at 30 fps: its animation alone is a few MB per joint).
+MAX_FPS = 1000.0
+MAX_FRAMES = 100_000
+
+
+def _check_fps(fps: float) -> None:
+    if not 0 < fps <= MAX_FPS:
+        raise InvalidParameterError(f"fps is {fps!r}; it must be > 0 and at most {MAX_FPS:g} "
+                                    "(30-60 is sensible).")  # fmt: skip
+
+
 def frame_times(result: SimulationResult, fps: float) -> np.ndarray:
-    """Uniform times 0, 1/fps, ... up to the end of the run [s], (K,)."""
-    if not fps > 0:
-        raise InvalidParameterError(f"fps is {fps!r}; it must be > 0 (30-60 is sensible).")
+    """Uniform times 0, 1/fps, ... up to the end of the run [s], (K,); at most
+    :data:`MAX_FRAMES`, checked before they are made."""
+    _check_fps(fps)
     t0, t1 = float(result.t[0]), float(result.t[-1])
-    return t0 + np.arange(int(np.floor((t1 - t0) * fps + 1e-9)) + 1) / fps
+    count = (t1 - t0) * fps
+    if not count < MAX_FRAMES:
+        raise InvalidParameterError(
+            f"the run spans {t1 - t0:g} s: at {fps:g} fps its page would have {count:.3g} frames, "
+            f"more than {MAX_FRAMES}. Lower --fps (to {0.99 * MAX_FRAMES / (t1 - t0):.3g} or less)."
+        )
+    return t0 + np.arange(int(np.floor(count + 1e-9)) + 1) / fps
 
 
 def _interp(t: np.ndarray, ts: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -713,9 +731,9 @@ def playback_html(result: SimulationResult, *, fps: float = 30.0, show_motor: bo
     made in this process (no meshcat server; ``timeout`` is kept for compatibility).
     """
     meshcat = _require_meshcat()
+    t = frame_times(result, fps)
     geometry = robot_geometry(result, urdf, robot=robot, package_dirs=package_dirs,
                               trusted_dirs=trusted_dirs)  # fmt: skip
-    t = frame_times(result, fps)
     frames = _frames(result, t)
     visualizer = meshcat.Visualizer(window=_SceneRecorder())  # in-process: no server
     if max_faces is not None and not _can_simplify():
@@ -965,6 +983,7 @@ def play(result: SimulationResult, *, speed: float = 1.0, loop: bool = False,
     """
     if not speed > 0:
         raise InvalidParameterError(f"speed is {speed!r}; it must be > 0 (1 = real time).")
+    _check_fps(fps)
     geometry = robot_geometry(result, urdf, robot=robot, package_dirs=package_dirs,
                               trusted_dirs=trusted_dirs)  # fmt: skip
     own = server is None

@@ -1,0 +1,157 @@
+"""Hostile inputs: what a file or a flag says about its own size is checked before the work.
+
+A result file's arrays are checked from their ``.npy`` headers before any is read; its
+metadata's size and nesting, its values and a Pinocchio record's counts and axes before use.
+Every refusal is one ``fjrobots: error:`` line, exit 2, nothing written.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fjrobots.cli import main
+
+
+def _members(path: Path) -> dict[str, bytes]:
+    with zipfile.ZipFile(path) as z:
+        return {i.filename: z.read(i) for i in z.infolist()}
+
+
+def _npy(a) -> bytes:
+    b = io.BytesIO()
+    np.save(b, np.asarray(a), allow_pickle=True)
+    return b.getvalue()
+
+
+def _header(shape, descr: str = "<f8") -> bytes:
+    b = io.BytesIO()
+    np.lib.format.write_array_header_1_0(b, {"descr": descr, "fortran_order": False,
+                                             "shape": shape})  # fmt: skip
+    return b.getvalue()
+
+
+def _write(path: Path, members: dict[str, bytes]) -> Path:
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        for k, v in members.items():
+            z.writestr(k, v)
+    return path
+
+
+def _one_row(members: dict[str, bytes], n: int) -> dict[str, bytes]:
+    """The arrays of a one-sample result of ``n`` joints (zeros)."""
+    from fjrobots.simulation.result import SERIES
+
+    out = {k: v for k, v in members.items() if k.removesuffix(".npy") not in SERIES}
+    out["t.npy"] = _npy(np.zeros(1))
+    out.update({f"{k}.npy": _npy(np.zeros((1, w * n))) for k, w in SERIES.items()})
+    return out
+
+
+def _meta(members: dict[str, bytes]) -> dict:
+    return json.loads(str(np.load(io.BytesIO(members["metadata.npy"]))))
+
+
+def _with(members: dict[str, bytes], **arrays) -> dict[str, bytes]:
+    return {**members, **{f"{k}.npy": v for k, v in arrays.items()}}
+
+
+#: Each case: (members of the good file) -> members of a hostile one; True where the refusal
+#: must come from the headers alone (no array read at all).
+def _cases():
+    deep = "[" * 100_000 + "]" * 100_000
+    return {
+        "a header claiming 2 TiB": (lambda m: _with(m, t=_header((2**38,)) + bytes(64)), True),
+        "a member holding more than its header says": (
+            lambda m: _with(m, q=m["q.npy"] + bytes(2**20)), True),
+        "a member over the size limit": (lambda m: _with(m, junk=_npy(np.zeros(2**21))), True),
+        "10 000 joints": (lambda m: _one_row(m, 10_000), True),
+        "numbers as text": (lambda m: _with(m, q=_npy(np.load(io.BytesIO(m["q.npy"])).astype(
+            str))), True),
+        "pickled objects": (lambda m: _with(m, q=_npy(np.array([None] * 3, object))), True),
+        "too many members": (lambda m: {**m, **{f"x{i}.npy": _npy(0.0) for i in range(80)}},
+                             True),
+        "a NaN in a series": (lambda m: _with(m, v=_npy(np.full_like(
+            np.load(io.BytesIO(m["v.npy"])), np.nan))), False),
+        "an infinite time": (lambda m: _with(m, t=_npy(np.r_[np.load(io.BytesIO(m["t.npy"]))[
+            :-1], np.inf])), False),
+        "deeply nested metadata": (lambda m: _with(m, metadata=_npy(np.array(
+            json.dumps({**_meta(m), "x": 1})[:-1] + ', "y": ' + deep + "}"))), False),
+        "metadata nested 40 deep": (lambda m: _with(m, metadata=_npy(np.array(json.dumps(
+            {**_meta(m), "x": json.loads("[" * 40 + "]" * 40)})))), False),
+        "a 5000-digit integer": (lambda m: _with(m, metadata=_npy(np.array(
+            json.dumps(_meta(m))[:-1] + ', "x": ' + "9" * 5000 + "}"))), False),
+    }
+
+
+@pytest.mark.parametrize("case", list(_cases()))
+def test_hostile_result_files_are_refused_before_they_are_read(
+        case, tmp_path, short_result_path, capsys, monkeypatch):  # fmt: skip
+    import fjrobots.simulation.result as result_module
+
+    monkeypatch.setattr(result_module, "MAX_ARRAY_BYTES", 2**23)  # "over the limit": 16 MB
+    make, headers_only = _cases()[case]
+    bad = _write(tmp_path / "bad.npz", make(_members(short_result_path)))
+    reads = []
+    real_read = np.lib.format.read_array
+    monkeypatch.setattr(np.lib.format, "read_array",
+                        lambda *a, **k: reads.append(1) or real_read(*a, **k))  # fmt: skip
+    out = tmp_path / "out"
+    for argv in (["plot", str(bad), "--out", str(out)],
+                 ["play", str(bad), "--html", str(out / "p.html")],
+                 ["compare", str(bad), str(short_result_path), "--out", str(out)]):  # fmt: skip
+        reads.clear()
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith(f"fjrobots: error: {bad}"), err
+        assert len(err) < 400, err
+        assert not (headers_only and reads), f"{argv}: an array was read before the check"
+    assert not out.exists()
+
+
+def test_the_good_file_of_those_cases_loads(short_result_path):
+    """The control: the file the cases are made from, rewritten the same way, loads."""
+    import fjrobots as fj
+
+    back = fj.SimulationResult.load(short_result_path)
+    assert back.q.shape[1] == 3 and np.all(np.isfinite(back.q))
+
+
+def _record(n_joints: int, axis=(0.0, 0.0, 1.0), n_visuals: int = 1) -> dict:
+    import pinocchio as pin
+
+    from fjrobots.model.loading import kinematic_record
+
+    model = pin.Model()
+    for j in range(n_joints):
+        model.addJoint(j, pin.JointModelRevoluteUnaligned(np.array([0.0, 0.0, 1.0])),
+                       pin.SE3.Identity(), f"joint{j + 1}")  # fmt: skip
+        model.appendBodyToJoint(j + 1, pin.Inertia.Random(), pin.SE3.Identity())
+    rec = kinematic_record(model)
+    rec["joints"][-1]["axis"] = list(axis)
+    sphere = {"name": "s", "joint": 1, "frame": 0, "placement": np.eye(4).tolist(),
+              "shape": {"type": "sphere", "radius": 0.1}, "mesh": "", "scale": [1, 1, 1],
+              "color": [1, 1, 1, 1], "override_material": False}  # fmt: skip
+    return {"kinematics": rec, "visuals": [sphere] * n_visuals}
+
+
+@pytest.mark.parametrize(("what", "record", "message"), [
+    ("a NaN axis", lambda: _record(3, (np.nan, 0, 0)), "finite unit vector"),
+    ("a zero axis", lambda: _record(3, (0, 0, 0)), "finite unit vector"),
+    ("a long axis", lambda: _record(3, (0, 0, 2)), "finite unit vector"),
+    ("201 joints", lambda: _record(201), "201 joints; at most 200"),
+    ("2001 visuals", lambda: _record(2, n_visuals=2001), "2001 visuals; at most 2000"),
+])  # fmt: skip
+def test_a_pinocchio_record_is_counted_and_its_axes_checked(what, record, message):
+    from fjrobots.exceptions import ModelLoadError
+    from fjrobots.model.loading import model_from_record
+
+    model_from_record(_record(3))  # the control
+    with pytest.raises(ModelLoadError, match=message) as e:
+        model_from_record(record())
+    assert "\n" not in str(e.value) and len(str(e.value)) < 300
