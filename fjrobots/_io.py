@@ -9,10 +9,11 @@ checked before the work starts (:func:`check_output_dir`, :func:`check_output_fi
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
@@ -82,15 +83,26 @@ def _check_writable_folder(path: Path, option: str) -> None:
                      f"writable {option}.") from None  # fmt: skip
 
 
-def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
+def check_output_dir(path: str | os.PathLike, option: str = "--out",
+                     files: Iterable[str] = ()) -> Path:  # fmt: skip
     """Check, before any work, that ``path`` can be an output folder: not a file, inside a
-    folder that can be written. Raises :class:`~fjrobots.exceptions.InvalidParameterError`."""
+    folder that can be written, and holding nothing but regular files where the command
+    writes its ``files`` (names or glob patterns: ``"*.png"``). Raises
+    :class:`~fjrobots.exceptions.InvalidParameterError`."""
     path = Path(path)
     if os.path.lexists(path) and not path.is_dir():
         raise _error(f"{option} {path} is a file; it must be a folder (the outputs go into it). "
                      f"Choose another {option}, e.g. {path.with_suffix('')}_out.")  # fmt: skip
     _check_writable_folder(path, option)
+    for target in (t for pattern in files for t in path.glob(pattern)):
+        _check_replaceable(target, option)
     return path
+
+
+def _check_replaceable(target: Path, option: str) -> None:
+    if target.is_symlink() or not target.is_file():
+        raise _error(f"{option}: {target} is a folder or not a regular file, where a file of "
+                     f"the outputs goes; move it away or choose another {option}.")  # fmt: skip
 
 
 def check_output_file(path: str | os.PathLike, option: str) -> Path:
@@ -116,7 +128,9 @@ def staged_dir(out: str | os.PathLike) -> Iterator[Path]:
     check_output_dir(out)
     made = [p for p in (out.parent, *out.parent.parents) if not os.path.lexists(p)]
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
+    _remove_orphans(out)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.{os.getpid()}.",
+                                suffix=".tmp"))  # fmt: skip
     try:
         umask = os.umask(0)
         os.umask(umask)
@@ -135,11 +149,39 @@ def staged_dir(out: str | os.PathLike) -> Iterator[Path]:
     shutil.rmtree(tmp, ignore_errors=True)
 
 
+def _remove_orphans(out: Path) -> None:
+    """Remove the temporary folders beside ``out`` of :func:`staged_dir` calls whose process
+    is gone (killed before it could clean up: SIGKILL, a power cut)."""
+    for tmp in out.parent.glob(f".{glob.escape(out.name)}.*.*.tmp"):
+        pid = tmp.name[len(out.name) + 2:].split(".", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or not tmp.is_dir():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(tmp, ignore_errors=True)
+        except OSError:  # alive, another user's
+            pass
+
+
 def _merge(src: Path, dst: Path) -> None:
+    """Move the files of ``src`` into ``dst``: refused before any is moved if one would
+    replace a folder (or a folder a file)."""
+    for entry in src.rglob("*"):
+        target = dst / entry.relative_to(src)
+        if os.path.lexists(target) and (entry.is_dir() != (target.is_dir()
+                                                           and not target.is_symlink())):
+            _check_replaceable(target, "--out")
+            raise _error(f"--out: {target} is a file where a folder of the outputs goes; move "
+                         "it away or choose another --out.")  # fmt: skip
+    _move(src, dst)
+
+
+def _move(src: Path, dst: Path) -> None:
     dst.mkdir(exist_ok=True)
     for entry in src.iterdir():
         target = dst / entry.name
         if entry.is_dir() and not entry.is_symlink():
-            _merge(entry, target)
+            _move(entry, target)
         else:
             os.replace(entry, target)

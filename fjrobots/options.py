@@ -46,6 +46,10 @@ __all__ = [
 
 KINDS = ("float", "int", "bool", "str", "per_joint")
 
+#: Most runs of a sweep (a day of the paper scenario on two cores), ``--max-runs``' default:
+#: a grid or a sample is counted before it is made.
+MAX_RUNS = 100_000
+
 
 @dataclass(frozen=True)
 class Option:

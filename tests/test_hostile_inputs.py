@@ -155,3 +155,116 @@ def test_a_pinocchio_record_is_counted_and_its_axes_checked(what, record, messag
     with pytest.raises(ModelLoadError, match=message) as e:
         model_from_record(record())
     assert "\n" not in str(e.value) and len(str(e.value)) < 300
+
+
+# ------------------------------------------------------------------------------- outputs
+
+
+@pytest.mark.parametrize("name", ["playback.html", "fig4_tracking.png", "result.npz"])
+def test_a_folder_where_an_output_file_goes_is_refused_before_the_run(
+        name, tmp_path, capsys, monkeypatch):  # fmt: skip
+    import fjrobots.simulation.runner as runner
+
+    out = tmp_path / "out"
+    (out / name).mkdir(parents=True)
+    (out / "fig5_tracking_errors.png").write_bytes(b"old")
+    monkeypatch.setattr(runner, "run", lambda *a, **k: pytest.fail("the run started"))
+    assert main(["simulate", "paper", "--t-final", "0.01", "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{out / name} is a folder" in err, err
+    assert sorted(p.name for p in out.iterdir()) == sorted([name, "fig5_tracking_errors.png"])
+    assert (out / "fig5_tracking_errors.png").read_bytes() == b"old"
+
+
+def test_the_move_into_out_is_all_or_nothing(tmp_path):
+    from fjrobots._io import staged_dir
+    from fjrobots.exceptions import InvalidParameterError
+
+    out = tmp_path / "out"
+    (out / "b.txt").mkdir(parents=True)
+    (out / "a.txt").write_text("old")
+    with pytest.raises(InvalidParameterError, match="b.txt is a folder"):
+        with staged_dir(out) as tmp:
+            (tmp / "a.txt").write_text("new")
+            (tmp / "b.txt").write_text("new")
+    assert (out / "a.txt").read_text() == "old" and (out / "b.txt").is_dir()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no staging folder left
+
+
+def test_a_staging_folder_of_a_killed_command_is_removed_by_the_next(tmp_path):
+    """A SIGKILLed command cannot clean up its staging folder; the next one into the same
+    --out removes it (its process is gone), not one of a command still running."""
+    import os
+
+    from fjrobots._io import staged_dir
+
+    out = tmp_path / "run"
+    dead = tmp_path / ".run.999999999.abc.tmp"  # beyond any pid (Linux's pid_max is 2**22)
+    alive = tmp_path / f".run.{os.getppid()}.abc.tmp"
+    for d in (dead, alive):
+        (d / "fig1.png").parent.mkdir()
+        (d / "fig1.png").write_bytes(b"x")
+    with staged_dir(out) as tmp:
+        (tmp / "m.json").write_text("{}")
+    assert not dead.exists() and alive.exists() and (out / "m.json").exists()
+
+
+# --------------------------------------------------- limits from what the input says of itself
+
+
+def _one_line(argv, capsys, *needles) -> str:
+    assert main(argv) == 2, argv
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("fjrobots: error: "), err
+    assert all(n in err for n in needles), err
+    return err
+
+
+@pytest.mark.parametrize("params", [["-p", "gains.k1=100:200:100000000"],
+                                    ["-p", "gains.k1=100:200:1000", "-p", "gains.l1=1:2:1000"],
+                                    ["-p", "gains.k1=100:200", "--random", "1000000000"],
+                                    ["-p", "gains.k1=" + ",".join(["100"] * 100_001)]])
+def test_a_sweep_counts_its_runs_before_it_makes_them(params, tmp_path, capsys):
+    import tracemalloc
+
+    out = tmp_path / "s.csv"
+    tracemalloc.start()
+    try:
+        _one_line(["sweep", *params, "--out", str(out)], capsys, "more than 100,000",
+                  "--max-runs")  # fmt: skip
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 64 * 2**20 and not out.exists()
+
+
+@pytest.mark.parametrize("command", [["sweep", "-p", "gains.k1=100,200"], ["tune", "paper"]])
+def test_workers_are_bounded_by_the_cores(command, tmp_path, capsys):
+    import os
+
+    too_many = max(2, len(os.sched_getaffinity(0))) + 1
+    out = tmp_path / ("o.toml" if command[0] == "tune" else "o.csv")
+    _one_line([*command, "--workers", str(too_many), "--out", str(out)], capsys,
+              f"--workers is {too_many}")  # fmt: skip
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(("span", "flags", "needle"), [
+    (None, ["--fps", "inf", "--html", "p.html"], "at most 1000"),
+    (None, ["--fps", "1e7"], "at most 1000"),  # the live viewer: refused before it starts
+    (1e9, ["--html", "p.html"], "Lower --fps"),
+])  # fmt: skip
+def test_playback_frames_are_counted_before_they_are_made(
+        span, flags, needle, tmp_path, short_result_path, capsys, monkeypatch):  # fmt: skip
+    pytest.importorskip("meshcat")
+    import fjrobots.viz.playback as playback
+
+    path = short_result_path
+    if span is not None:
+        m = _members(short_result_path)
+        t = np.load(io.BytesIO(m["t.npy"]))
+        path = _write(tmp_path / "long.npz", _with(m, t=_npy(np.r_[t[:-1], span])))
+    monkeypatch.setattr(playback, "robot_geometry", lambda *a, **k: pytest.fail("drawn"))
+    monkeypatch.chdir(tmp_path)
+    _one_line(["play", str(path), *flags], capsys, needle)
+    assert not (tmp_path / "p.html").exists()

@@ -953,13 +953,20 @@ def _descendants(proc):
     return psutil.Process(proc.pid).children(recursive=True)
 
 
-def test_a_second_sweep_on_the_same_table_is_refused(tmp_path, capsys):
+@pytest.mark.parametrize("name", ["the same name", "a hard link", "a symlink"])
+def test_a_second_sweep_on_the_same_table_is_refused(name, tmp_path, capsys):
+    """The lock belongs to the file (device, inode), not to the name it is given."""
     import csv
+    import os
 
     out = tmp_path / "s.csv"
     proc = _start_sweep(out)
+    other = out if name == "the same name" else tmp_path / "elsewhere" / "t.csv"
+    if other != out:
+        other.parent.mkdir()
+        (os.link if name == "a hard link" else os.symlink)(out, other)
     try:
-        assert main(["sweep", *SWEEP, "--workers", "0", "--out", str(out)]) == 2
+        assert main(["sweep", *SWEEP, "--workers", "0", "--out", str(other)]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "being written by another sweep" in err, err
     finally:
@@ -1147,6 +1154,24 @@ def test_no_figure_worker_outlives_its_command(how, tmp_path):
     _signal_and_check_no_child_survives(proc, kids, how)
     if how == "SIGTERM":
         assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
+def test_no_worker_outlives_its_tune(how, tmp_path):
+    """`fjrobots tune` evaluates its candidates in worker processes: stopped, even by
+    SIGKILL, it leaves none behind."""
+    psutil = pytest.importorskip("psutil")
+    cmd = [sys.executable, "-m", "fjrobots", "tune", "paper", "--workers", "2", "--t-final",
+           "2", "--iterations", "6", "--out", str(tmp_path / "t.toml"), "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)  # fmt: skip
+    deadline, kids = time.monotonic() + 90, []
+    while time.monotonic() < deadline and len(kids) < 2 and proc.poll() is None:
+        time.sleep(0.1)
+        with contextlib.suppress(psutil.Error):
+            kids = [k for k in _descendants(proc) if "spawn_main" in " ".join(k.cmdline())]
+    assert len(kids) >= 2 or _kill_group(proc), "no tune worker was started"
+    _signal_and_check_no_child_survives(proc, _descendants(proc), how)
 
 
 def test_whatever_escapes_a_command_is_one_line(tmp_path, monkeypatch, capsys):

@@ -91,7 +91,8 @@ def figure_pool(wanted: bool):
     if not wanted:
         yield None
         return
-    from fjrobots.viz.figure_pool import FigurePool, available_cores
+    from fjrobots._process import available_cores
+    from fjrobots.viz.figure_pool import FigurePool
 
     if available_cores() < 2:
         yield None

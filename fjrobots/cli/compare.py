@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
     from fjrobots.viz.comparisons import comparison_figure
 
     names = _controller_names(args.controllers, adaptive=adaptation_from_args(args) is not None)
-    out = check_output_dir(args.out)
+    out = check_output_dir(args.out, files=["compare.png", "compare.json"])
     sc = _scenario(args)
     opts = run_options(args)
     metric_windows(args.t_final, opts["settle"])  # a bad --settle fails before the runs

@@ -51,7 +51,8 @@ def run_plot(args: argparse.Namespace) -> int:
     from fjrobots.simulation.result import SimulationResult
     from fjrobots.viz.plotting import estimates_figures, paper_figures, task_space_figures
 
-    out = check_output_dir(Path(args.out) if args.out else Path(args.result).parent)
+    out = check_output_dir(Path(args.out) if args.out else Path(args.result).parent,
+                           files=["*.png"])  # fmt: skip
     result = SimulationResult.load(args.result)
     paths = _writing(out, lambda r, d: [*paper_figures(r, d), *task_space_figures(r, d),
                                         *estimates_figures(r, d)], result)  # fmt: skip
@@ -76,7 +77,7 @@ def run_compare(args: argparse.Namespace) -> int:
     from fjrobots.studies.compare import compare_runs, format_differences
     from fjrobots.viz.comparisons import compare_figures
 
-    check_output_dir(args.out)
+    check_output_dir(args.out, files=["*.png"])
     a, b = SimulationResult.load(args.a), SimulationResult.load(args.b)
     la, lb = _labels(args.a, a, args.b, b)
     d = compare_runs(a, b, labels=(la, lb))

@@ -115,6 +115,10 @@ def integrator_from_args(args, base=None):
     return dataclasses.replace(base, **given)
 
 
+#: What a run writes into --out (names and patterns): each must be a file there, if anything.
+OUTPUT_FILES = ("result.npz", "metrics.json", "playback.html", "*.png")
+
+
 def run(args: argparse.Namespace) -> int:
     from fjrobots._io import check_output_dir
     from fjrobots.simulation.metrics import metric_windows
@@ -122,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
 
     opts = run_options(args)
     metric_windows(args.t_final, opts["settle"])  # a bad --settle fails before the run
-    check_output_dir(args.out)  # so does a --out that cannot be written
+    check_output_dir(args.out, files=OUTPUT_FILES)  # so does a --out that cannot be written
     # The figure worker starts first: it imports matplotlib while this process loads the arm
     # and the compiled kernels (a bad --urdf stops it again, before it has written anything).
     with figure_pool(not args.no_figures) as pool:

@@ -77,18 +77,18 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from fjrobots._io import check_output_dir
-    from fjrobots.cli.paper import finish_run, run_options, say_warning
+    from fjrobots.cli.paper import OUTPUT_FILES, finish_run, run_options, say_warning
     from fjrobots.simulation.metrics import metric_windows
     from fjrobots.simulation.runner import run as run_scenario
 
     if args.out is not None:
-        check_output_dir(args.out)
+        check_output_dir(args.out, files=OUTPUT_FILES)
     c = scenario_from_args(args)
     scenario, out, figures, html = c.scenario, c.out, c.figures, c.html
     packages = {**c.package_dirs, **dict(args.package_dir)}
     opts = run_options(args, c.check)
     metric_windows(scenario.t_final, opts["settle"])  # a bad --settle fails before the run
-    check_output_dir(out)
+    check_output_dir(out, files=OUTPUT_FILES)
     html = html and not args.no_html
     spec = getattr(scenario.robot.rigid, "spec", None) or {}
     if html and spec.get("urdf"):  # a mesh the page would refuse: refused now

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from fjrobots.cli import progress_wanted
+from fjrobots.options import MAX_RUNS
 
 __all__ = ["register"]
 
@@ -48,6 +49,8 @@ def register(sub) -> None:
         help="N random parameter sets instead of the grid",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the random sample (0)")
+    p.add_argument("--max-runs", type=int, default=MAX_RUNS, metavar="N",
+                   help=f"refuse a grid or sample of more runs (default {MAX_RUNS:,})")
     p.add_argument("--t-final", type=float, default=4.0, help="horizon [s] (default 4)")
     p.add_argument(
         "--settle",
@@ -78,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidParameterError("give at least one -p NAME=VALUES, e.g. -p gains.k1=100,130")
     fixed = {}
     for text in args.set:
-        a = parse_parameter(text)
+        a = parse_parameter(text, args.max_runs)
         if a.values is None or len(a.values) != 1:
             raise InvalidParameterError(f"--set {text!r} must give exactly one value.")
         fixed[a.name] = a.values[0]
@@ -86,10 +89,11 @@ def run(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         t_final=args.t_final,
         settle=args.settle,
-        axes=tuple(parse_parameter(t) for t in args.param),
+        axes=tuple(parse_parameter(t, args.max_runs) for t in args.param),
         fixed=fixed,
         random=args.random,
         seed=args.seed,
+        max_runs=args.max_runs,
         options={k: v for k in ("force", "max_error") if (v := getattr(args, k)) is not None},
     )
     from fjrobots.simulation.presets import scenario_by_name

@@ -414,8 +414,9 @@ def _member_header(path: Path, z: zipfile.ZipFile, info: zipfile.ZipInfo) -> tup
         raise ResultFileError(f"{path}: array {name!r} has shape {shape}, {size:,} bytes; an "
                               f"array of a result holds at most {limit:,}.")  # fmt: skip
     if offset + size != info.file_size:
-        raise ResultFileError(f"{path}: array {name!r} announces {size:,} bytes but the archive "
-                              f"holds {info.file_size - offset:,}; the file is corrupt.")  # fmt: skip
+        raise ResultFileError(f"{path}: array {name!r} announces {size:,} bytes but the "
+                              f"archive holds {info.file_size - offset:,}; the file is "
+                              "corrupt.")  # fmt: skip
     return shape, dtype
 
 

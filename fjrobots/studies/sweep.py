@@ -30,8 +30,9 @@ CSV already there skips the keys it holds and appends the rest: an interrupted s
 without redoing finished runs, and loses none (each row is flushed and fsynced when its run
 ends; a row cut short by a kill is dropped when the sweep resumes).
 
-One sweep at a time writes a table: the CSV is locked (``fcntl.flock`` on ``.NAME.lock``
-beside it) for the whole sweep, and a second sweep on the same CSV is refused with one line,
+One sweep at a time writes a table: the CSV itself is locked (``fcntl.flock``, which belongs
+to the file, not to its name: a hard link or another path to it is the same table) for the
+whole sweep, and a second sweep on the same CSV is refused with one line,
 so no key is run twice and no header or row is torn. Worker processes exit with their sweep:
 on Ctrl-C or SIGTERM the pool is shut down and its workers terminated, and each worker asks
 the kernel to kill it when its parent dies (Linux ``PR_SET_PDEATHSIG``) and also watches its
@@ -57,13 +58,14 @@ import math
 import os
 import warnings
 from collections.abc import Callable, Iterable, Mapping
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from fjrobots.exceptions import CheckFailedError, FJRobotsError, InvalidParameterError
+from fjrobots.options import MAX_RUNS
 
 __all__ = [
     "METRIC_COLUMNS",
@@ -166,8 +168,14 @@ class Axis:
         return round(x) if _kind(self.name) is int else float(x)
 
 
-def parse_parameter(text: str) -> Axis:
-    """``name=values`` (module docstring) -> :class:`Axis`."""
+def _check_run_count(count: int, what: str, max_runs: int) -> None:
+    if count > max_runs:
+        raise InvalidParameterError(f"{what} gives {count:,} runs, more than {max_runs:,}; "
+                                    "give fewer points, or raise --max-runs.")  # fmt: skip
+
+
+def parse_parameter(text: str, max_runs: int = MAX_RUNS) -> Axis:
+    """``name=values`` (module docstring) -> :class:`Axis` of at most ``max_runs`` values."""
     name, eq, spec = text.partition("=")
     name, spec = name.strip(), spec.strip()
     if not eq or not name or not spec:
@@ -202,9 +210,11 @@ def parse_parameter(text: str) -> Axis:
             ) from None
         if num < 1 or (log and (lo <= 0 or hi <= 0)):
             raise InvalidParameterError(f"parameter {name!r}: bad range {spec!r}.")
+        _check_run_count(num, f"parameter {name!r}: {spec!r}", max_runs)
         vals = np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)
         vals = [round(float(v)) if _kind(name) is int else float(v) for v in vals]
         return Axis(name, values=tuple(vals))
+    _check_run_count(spec.count(",") + 1, f"parameter {name!r}", max_runs)
     vals = tuple(_convert(name, v.strip()) for v in spec.split(",") if v.strip())
     if not vals:
         raise InvalidParameterError(f"parameter {name!r} has no values.")
@@ -227,6 +237,7 @@ class SweepSpec:
         seed: Seed of the random sample.
         options: Keyword arguments of :func:`fjrobots.run` for every run (``force``,
             ``max_error``).
+        max_runs: Most runs the grid or the sample may have (checked before they are made).
     """
 
     scenario: object = "paper"
@@ -237,12 +248,15 @@ class SweepSpec:
     random: int = 0
     seed: int = 0
     options: Mapping[str, object] = field(default_factory=dict)
+    max_runs: int = MAX_RUNS
 
     def runs(self) -> list[dict]:
         """The parameter sets, in order (grid: last axis fastest)."""
         names = [a.name for a in self.axes]
         if len(set(names)) != len(names):
             raise InvalidParameterError(f"a parameter is given twice: {names}.")
+        count = self.random or math.prod(len(a.values or ()) for a in self.axes)
+        _check_run_count(count, "--random" if self.random else "the grid", self.max_runs)
         if self.random:
             rng = np.random.default_rng(self.seed)
             sets = [{a.name: a.sample(rng) for a in self.axes} for _ in range(self.random)]
@@ -391,14 +405,16 @@ def run_sweep(
         progress: Show a tqdm bar on stderr (only when it is a terminal).
         on_row: Called with each row after it is written (for tests and front ends).
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
-        raise InvalidParameterError(f"workers is {workers!r}; it must be an integer >= 0.")
     from fjrobots._io import check_output_file
+    from fjrobots._process import check_workers
+
+    if dask is None:
+        check_workers(workers, 0)
 
     out = check_output_file(out, "--out")  # a folder, a read-only place: before any run
     runs = spec.runs()
     out.parent.mkdir(parents=True, exist_ok=True)
-    with _table_lock(Path(os.path.realpath(out))):  # one writer per table, however named
+    with _table_lock(out):  # one writer per table, however named or linked
         client = None if dask is None else _dask_client(dask)
         return _sweep_locked(spec, out, runs, workers, progress, on_row, client, dask)
 
@@ -457,70 +473,37 @@ def _count_status(path: Path, status: str, keys: set[str]) -> int:
 
 @contextlib.contextmanager
 def _table_lock(out: Path):
-    """Hold an exclusive ``flock`` on ``.NAME.lock`` beside the CSV ``out`` (refuse with one
-    line if another sweep holds it); the lock file is removed when the sweep ends."""
+    """Hold an exclusive ``flock`` on the CSV ``out`` itself (created if need be), so that the
+    lock belongs to the file (its device and inode), whatever name or hard link a sweep is
+    given; refuse with one line if another sweep holds it. A CSV created here and left empty
+    is removed at the end."""
     try:
         import fcntl
     except ImportError:  # not POSIX: no lock (documented)
         yield
         return
-    lock = out.with_name(f".{out.name}.lock")
-    while True:
-        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            holder = os.read(fd, 64).decode(errors="replace").strip() or "?"
-            os.close(fd)
-            raise InvalidParameterError(
-                f"{out} is being written by another sweep (pid {holder}, lock {lock}); wait "
-                "for it to finish (then run again to resume), or use another --out."
-            ) from None
-        try:  # the previous holder may have removed the file between our open and lock
-            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
-        except FileNotFoundError:
-            same = False
-        if same:
-            break
-        os.close(fd)
+    created = not os.path.lexists(out)
+    fd = os.open(out, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o666)
     try:
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise InvalidParameterError(
+            f"{out} is being written by another sweep (it holds the file's lock); wait for it "
+            "to finish (then run again to resume), or use another --out.") from None  # fmt: skip
+    try:
         yield
     finally:
         with contextlib.suppress(OSError):
-            os.unlink(lock)
+            if created and os.fstat(fd).st_size == 0:
+                os.unlink(out)
         os.close(fd)
 
 
-def _worker_init(parent: int) -> None:  # pragma: no cover - runs in the worker processes
-    """Make a pool worker die with its parent: the kernel's parent-death signal (Linux), and
-    a thread that exits the process once the parent is gone (any POSIX system)."""
-    import signal
-    import threading
-    import time
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    from fjrobots._process import die_with_parent
-
-    die_with_parent(signal.SIGKILL)
-    if os.getppid() != parent:  # the parent died before prctl took effect
-        os._exit(1)
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="fjrobots-parent-watch", daemon=True).start()
-
-
 def _run_pool(job, todo: Iterable[dict], workers: int, write) -> None:
-    import multiprocessing
+    from fjrobots._process import process_pool, stop_pool
 
-    ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
-                               initargs=(os.getpid(),))  # fmt: skip
+    pool = process_pool(workers)
     try:
         pending = {pool.submit(job, p) for p in todo}
         while pending:
@@ -528,26 +511,9 @@ def _run_pool(job, todo: Iterable[dict], workers: int, write) -> None:
             for fut in finished:
                 write(fut.result())
     except BaseException:
-        _stop_pool(pool)
+        stop_pool(pool)
         raise
     pool.shutdown(wait=True)
-
-
-def _stop_pool(pool: ProcessPoolExecutor) -> None:
-    """Cancel what has not started and terminate the workers (a running run is not waited
-    for: ``shutdown(wait=False)`` alone leaves them computing until their run ends)."""
-    # The executor has no public handle on its processes; ``_processes`` (pid -> Process) is
-    # there since Python 3.2 (without it, running runs finish and the workers then exit).
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in procs:
-        with contextlib.suppress(Exception):
-            proc.terminate()
-    for proc in procs:
-        with contextlib.suppress(Exception):
-            proc.join(timeout=5)
-            if proc.is_alive():
-                proc.kill()
 
 
 #: What to install for ``dask=`` / ``--dask``.

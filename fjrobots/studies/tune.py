@@ -19,12 +19,11 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from multiprocessing import get_context
 
 import numpy as np
 
+from fjrobots._process import check_workers, process_pool, stop_pool
 from fjrobots.control.design import DesignParameters, design_gains
 from fjrobots.control.gains import Gains
 from fjrobots.exceptions import FJRobotsError, InvalidParameterError
@@ -169,15 +168,16 @@ def tune(
         if not np.all(torque_limit > 0):
             raise InvalidParameterError("torque_limit must be > 0 [N m].")
     bar, tick = _bar(progress, 1 + 2 * len(SEARCHED) * int(iterations))
-    # spawn, not fork: a forked child of a process that already runs Pinocchio's or numba's
-    # threads can deadlock (seen under pytest).
-    pool = (ProcessPoolExecutor(max_workers=int(workers), mp_context=get_context("spawn"))
-            if workers > 1 else None)  # fmt: skip
+    pool = process_pool(workers) if workers > 1 else None
     try:
         run = _runner(pool, scenario, rate, torque_limit)
         first = run([p0])[0]
         tick(1)
         trials, best = _search(run, first, int(iterations), step, torque_limit, tick)
+    except BaseException:
+        if pool is not None:
+            stop_pool(pool)
+        raise
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
@@ -195,8 +195,7 @@ def _check_options(iterations, step, workers) -> None:
         raise InvalidParameterError(f"iterations is {iterations!r}; give an integer >= 1.")
     if not step > 1.0:
         raise InvalidParameterError(f"step is {step!r}; it must be > 1.")
-    if int(workers) != workers or workers < 1:
-        raise InvalidParameterError(f"workers is {workers!r}; give an integer >= 1.")
+    check_workers(workers, 1)
 
 
 def _search(run, first: Trial, iterations: int, step: float, torque_limit, tick):

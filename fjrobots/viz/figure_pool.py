@@ -27,7 +27,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["FigurePool", "PendingFigures", "available_cores"]
+__all__ = ["FigurePool", "PendingFigures"]
 
 #: The worker's command line: this module as ``__main__``, without the current directory on
 #: ``sys.path`` (``python -m`` would put it first, so a ``fjrobots`` folder, or any module,
@@ -37,14 +37,6 @@ _WORKER_MAIN = ("import sys\n"
                 "if not getattr(sys.flags, 'safe_path', False): del sys.path[0]\n"
                 "import runpy\n"
                 "runpy.run_module('fjrobots.viz.figure_pool', run_name='__main__')")  # fmt: skip
-
-
-def available_cores() -> int:
-    """The CPU cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 class FigurePool:
@@ -164,7 +156,10 @@ def _serve() -> None:
     closes (or holds a torn request)."""
     import signal
 
+    from fjrobots._process import die_with_parent
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # ^C is the caller's to handle: it stops us
+    die_with_parent(signal.SIGKILL)  # and a killed caller kills us (no reply to a dead pipe)
     replies = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # anything printed goes to stderr, not into the replies
     _warm_up()
@@ -173,8 +168,11 @@ def _serve() -> None:
             result, out_dir = pickle.load(sys.stdin.buffer)
         except (EOFError, pickle.UnpicklingError):  # the caller is done
             return
-        pickle.dump(_draw(result, out_dir), replies)
-        replies.flush()
+        try:
+            pickle.dump(_draw(result, out_dir), replies)
+            replies.flush()
+        except BrokenPipeError:  # the caller is gone: nobody to tell
+            os._exit(0)
 
 
 if __name__ == "__main__":
