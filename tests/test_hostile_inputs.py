@@ -268,3 +268,31 @@ def test_playback_frames_are_counted_before_they_are_made(
     monkeypatch.chdir(tmp_path)
     _one_line(["play", str(path), *flags], capsys, needle)
     assert not (tmp_path / "p.html").exists()
+
+
+def _binary_stl(faces_claimed: int, faces: int = 1) -> bytes:
+    import struct
+
+    tri = struct.pack("<12fH", *([0.0] * 3 + [0, 0, 0, 1, 0, 0, 0, 1, 0]), 0)
+    return b"\0" * 80 + struct.pack("<I", faces_claimed) + tri * faces
+
+
+@pytest.mark.parametrize(("name", "data"), [
+    ("big.stl", _binary_stl(2_000_000)),
+    ("big.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+                b"element face 2000000\nproperty list uchar int vertex_indices\nend_header\n"),
+    ("long.obj", b"v 0 0 0\n" * 40_000),  # over the (lowered) byte limit
+])  # fmt: skip
+def test_a_mesh_too_big_to_load_is_left_out_before_any_loader_reads_it(
+        name, data, tmp_path, monkeypatch):  # fmt: skip
+    import fjrobots.model.meshes as meshes
+
+    monkeypatch.setattr(meshes, "MAX_MESH_BYTES", 2**18)
+    small = tmp_path / "small.stl"
+    small.write_bytes(_binary_stl(1))
+    assert meshes.safe_mesh(small) == small  # the control
+    big = tmp_path / name
+    big.write_bytes(data)
+    with pytest.warns(UserWarning, match=r"is not drawn: (its header says 2,000,000 triangles|"
+                                         r"it has 320,000 bytes)"):  # fmt: skip
+        assert meshes.safe_mesh(big) is None

@@ -1175,16 +1175,16 @@ def test_no_worker_outlives_its_tune(how, tmp_path):
 
 
 def test_whatever_escapes_a_command_is_one_line(tmp_path, monkeypatch, capsys):
-    """The command line's last guard: an exception no check foresaw (a TOML parser's
-    recursion, a C++ message of several lines) ends in one line naming its type, exit 2;
-    --traceback shows the traceback instead."""
+    """The command line's last guard: an exception no check foresaw (a C++ message of
+    several lines) ends in one line naming its type, exit 2; --traceback shows the traceback
+    instead. A TOML parser's recursion is foreseen: one line that says so."""
     from fjrobots.cli import main
 
     deep = tmp_path / "deep.toml"
     deep.write_text('[robot]\nsource = "ur5"\nx = ' + "[" * 5000 + "]" * 5000 + "\n")
     assert main(["simulate", str(deep), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("fjrobots: error: RecursionError: ") and len(err.splitlines()) == 1
+    assert "nests arrays or tables too deep" in err and len(err.splitlines()) == 1, err
     assert "Traceback" not in err and not (tmp_path / "o").exists()
 
     def boom(*a, **k):

@@ -16,15 +16,26 @@ __all__ = ["Gains"]
 Gain = float | np.ndarray
 
 
+#: The range of any gain: far beyond a working design (the paper's lie in 1e-3..130), and
+#: where the law's products (k1 k2 ..., 1/τ) stay well inside floating point.
+GAIN_RANGE = (1e-9, 1e9)
+
+
 def _gain(value, name: str) -> Gain:
-    """A scalar gain as a float; a list or array as a read-only positive (n,) array."""
+    """A scalar gain as a float; a list or array as a read-only positive (n,) array; each
+    within :data:`GAIN_RANGE`."""
     if np.ndim(value) == 0:
-        return positive_scalar(value, name)
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim != 1 or arr.size == 0:
-        raise InvalidParameterError(
-            f"{name} has shape {arr.shape}; give one number or a list of one number per joint.")
-    return per_joint(arr, arr.size, name, positive=True)
+        g = positive_scalar(value, name)
+    else:
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim != 1 or arr.size == 0:
+            raise InvalidParameterError(f"{name} has shape {arr.shape}; give one number or a "
+                                        "list of one number per joint.")  # fmt: skip
+        g = per_joint(arr, arr.size, name, positive=True)
+    lo, hi = GAIN_RANGE
+    if not np.all((lo <= np.asarray(g)) & (np.asarray(g) <= hi)):
+        raise InvalidParameterError(f"{name} is {g}; a gain lies between {lo:g} and {hi:g}.")
+    return g
 
 
 @dataclass(frozen=True, kw_only=True)

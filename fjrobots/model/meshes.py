@@ -343,9 +343,14 @@ def safe_mesh(path: str | os.PathLike, allowed: Iterable[str | os.PathLike] | No
     if _work and _inside(real, _work[0]):
         return real  # a copy made here
     ext = real.suffix.lower()
+    what = what or f"the mesh {str(path)!r}"
+    too_big = _size_problem(real)
+    if too_big:
+        warnings.warn(f"{what} is not drawn: {too_big}; simplify it (e.g. with MeshLab or "
+                      "trimesh) to draw it.", stacklevel=2)  # fmt: skip
+        return None
     if ext in SELF_CONTAINED_FORMATS:
         return real
-    what = what or f"the mesh {str(path)!r}"
     if ext not in REWRITTEN_FORMATS:
         warnings.warn(f"{what} is not drawn: a {ext or 'suffix-less'} mesh file can name other "
                       "files, which fjrobots does not check; convert it to STL, COLLADA (.dae), "
@@ -363,6 +368,34 @@ def safe_mesh(path: str | os.PathLike, allowed: Iterable[str | os.PathLike] | No
             return made
         _made[key] = _rewritten(real, key, roots, what)
         return _made[key]
+
+
+#: Most triangles of a mesh that is drawn (the Panda's largest has 80 000; loading 2 million
+#: takes minutes and GBs), counted from the header where the format has one (binary STL,
+#: PLY), and most bytes of a mesh file of any format.
+MAX_MESH_FACES = 1_000_000
+MAX_MESH_BYTES = 2**27
+
+
+def _size_problem(real: Path) -> str | None:
+    """Why the mesh file ``real`` is too big to load, from its size and header; else None."""
+    try:
+        size = real.stat().st_size
+        with open(real, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return None  # missing or unreadable: the loader reports it
+    faces = None
+    if real.suffix.lower() == ".stl" and len(head) >= 84 and not head.startswith(b"solid"):
+        faces = struct.unpack_from("<I", head, 80)[0]
+    elif head.startswith(b"ply"):
+        m = re.search(rb"^element\s+face\s+(\d+)", head, re.MULTILINE)
+        faces = int(m.group(1)) if m else None
+    if faces is not None and faces > MAX_MESH_FACES:
+        return f"its header says {faces:,} triangles, more than {MAX_MESH_FACES:,}"
+    if size > MAX_MESH_BYTES:
+        return f"it has {size:,} bytes, more than {MAX_MESH_BYTES:,}"
+    return None
 
 
 def _rewritten(real: Path, key: tuple, roots: list[Path], what: str) -> Path | None:

@@ -53,6 +53,11 @@ IK_TOLERANCE = 1e-9
 REACH_TOLERANCE = 1e-6
 _MAX_ITER = 50
 
+#: Most waypoints of a path, and most steps of its IK grid (its last time / dt: 10^6 steps
+#: of 10 ms are about 3 hours), counted before any is solved.
+MAX_WAYPOINTS = 10_000
+MAX_GRID_POINTS = 1_000_000
+
 
 def _min_jerk(tau: np.ndarray) -> np.ndarray:
     tau = np.clip(tau, 0.0, 1.0)
@@ -178,6 +183,12 @@ class CartesianReference:
                 f"a Cartesian path needs K >= 1 waypoints [x, y, z] (K, 3) and K times; got "
                 f"waypoints {P.shape} and times {t.shape}."
             )
+        span = float(np.max(t, initial=0.0)) / positive_scalar(dt, "dt")
+        if P.shape[0] > MAX_WAYPOINTS or (np.isfinite(span) and span > MAX_GRID_POINTS):
+            raise InvalidParameterError(
+                f"a Cartesian path of {P.shape[0]:,} waypoints over {span:.3g} steps of dt; the "
+                f"IK solves at most {MAX_WAYPOINTS:,} waypoints and {MAX_GRID_POINTS:,} steps "
+                "(split the path, or lengthen dt).")  # fmt: skip
         rots = None
         if orientations is not None:
             if position_only:

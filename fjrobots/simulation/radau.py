@@ -299,8 +299,7 @@ class _RadauRun:
         self.J = self.jac(self.t, self.y)
         self.njev += 1
         if self.t_bound - self.t <= 0.0:
-            return RadauResult(self.ys[:1], True, "", {"nfev": 1, "njev": 1, "nlu": 0,
-                                                       "nsteps": 0})  # fmt: skip
+            return RadauResult(self.ys[:1], True, "", self._stats())
         self.h_abs = self._first_step()
         step, accept, t_bound = self._step, self._accept, self.t_bound
         while self.t < t_bound and step() and accept():

@@ -80,7 +80,7 @@ from typing import Any
 
 import numpy as np
 
-from fjrobots.exceptions import FJRobotsError, InvalidParameterError, ScenarioError
+from fjrobots.exceptions import FJRobotsError, InvalidParameterError, ScenarioError, first_line
 from fjrobots.simulation.loop import RealisticLoop
 from fjrobots.simulation.scenario import Scenario
 
@@ -91,6 +91,8 @@ else:  # pragma: no cover
 
 __all__ = ["ScenarioFile", "load_scenario", "load_scenario_file"]
 
+#: Largest scenario file [bytes]: one is a few hundred bytes; a bigger one is not read.
+MAX_FILE_BYTES = 2**20
 _GAINS = ("l1", "l2", "D1", "D2", "D3", "D4", "k1", "k2", "k3", "k4", "tau2", "tau3", "tau4")
 _SCHEMA: dict[str, Any] = {
     "name": str,
@@ -221,13 +223,21 @@ def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(f"scenario file not found: {str(path)!r}. Check the path.")
+    if path.stat().st_size > MAX_FILE_BYTES:
+        raise ScenarioError(f"{path} has {path.stat().st_size:,} bytes; a scenario file has at "
+                            f"most {MAX_FILE_BYTES:,} (waypoints go in a CSV file).")  # fmt: skip
     try:
         with open(path, "rb") as f:
             data = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path} is not valid TOML: {e}.") from e
     except UnicodeDecodeError as e:
         raise ScenarioError(f"{path} is not a UTF-8 text file: {e}.") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path} is not valid TOML: {e}.") from e
+    except RecursionError:
+        raise ScenarioError(f"{path} nests arrays or tables too deep to read; a scenario file "
+                            "nests 3 deep.") from None  # fmt: skip
+    except ValueError as e:  # an integer of more than 4300 digits
+        raise ScenarioError(f"{path} holds a value TOML cannot read ({first_line(e)}).") from None
     _check_keys(data, _SCHEMA, "the top level", path)
     robot_t = data.get("robot", {})
     if "source" not in robot_t:
