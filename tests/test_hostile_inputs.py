@@ -296,3 +296,58 @@ def test_a_mesh_too_big_to_load_is_left_out_before_any_loader_reads_it(
     with pytest.warns(UserWarning, match=r"is not drawn: (its header says 2,000,000 triangles|"
                                          r"it has 320,000 bytes)"):  # fmt: skip
         assert meshes.safe_mesh(big) is None
+
+
+# ------------------------------------------------------------------------------- the viewer
+
+
+@pytest.mark.parametrize(("web_host", "header", "allowed"), [
+    ("127.1", "evil.example:7000", False),  # 127.1 is loopback: the check stays on
+    ("2130706433", "evil.example", False),
+    ("0x7f.0.0.1", "evil.example", False),
+    ("127.0.0.1", "127.1:7000", True),
+    ("127.0.0.1", "0177.0.0.1", True),
+    ("127.0.0.1", "127.0.0.1 evil.example", False),
+    ("127.0.0.1", "128.1", False),
+    ("0.0.0.0", "evil.example", True),  # shared on purpose
+])  # fmt: skip
+def test_the_host_check_reads_addresses_as_the_c_library_does(web_host, header, allowed):
+    from fjrobots.viz.meshcat_bridge import host_allowed
+
+    assert host_allowed(header, web_host) is allowed
+
+
+@pytest.mark.parametrize(("host", "needle"), [("no-such-host.invalid", "cannot be resolved"),
+                                              ("192.0.2.1", "not an address of this machine")])
+def test_a_host_the_viewer_cannot_listen_on_is_one_line_at_once(host, needle, tmp_path,
+                                                                capsys, monkeypatch):  # fmt: skip
+    pytest.importorskip("meshcat")
+    import fjrobots.viz.playback as playback
+
+    monkeypatch.setattr(playback.subprocess, "Popen", lambda *a, **k: pytest.fail("started"))
+    monkeypatch.setattr(playback, "robot_geometry", lambda *a, **k: pytest.fail("drawn"))
+    _one_line(["play", str(tmp_path / "r.npz"), "--host", host], capsys, f"--host {host}",
+              needle)  # fmt: skip
+
+
+def test_the_command_socket_answers_only_its_token():
+    """Another local user can reach 127.0.0.1: without this viewer's token the command socket
+    does not answer (the viewer's own client, with it, does)."""
+    pytest.importorskip("meshcat")
+    import zmq
+
+    from fjrobots.viz.playback import MeshcatServer
+
+    with MeshcatServer() as server:
+        assert server.url.startswith("http://127.0.0.1:")  # asked over the socket: the control
+        ctx = zmq.Context.instance()
+        for password in (None, b"guess"):
+            sock = ctx.socket(zmq.REQ)
+            sock.linger = 0
+            if password is not None:
+                sock.plain_username, sock.plain_password = b"fjrobots", password
+            sock.connect(server.zmq_url)
+            sock.send(b"url")
+            answered = sock.poll(1500, zmq.POLLIN)
+            sock.close()
+            assert not answered, f"the command socket answered a client with {password!r}"

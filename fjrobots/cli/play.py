@@ -70,10 +70,13 @@ def run(args: argparse.Namespace) -> int:
                                     "per mesh (e.g. 4000), or 0 for the mesh files as they are.")
     import warnings
 
+    from fjrobots.viz import playback
+
+    if not args.html:
+        playback.check_host(args.host)  # a name that does not resolve: now, in a second
     # Warnings (a missing mesh, a vanished URDF) as one line each, like the errors.
     warnings.formatwarning = lambda msg, *a, **k: f"fjrobots: warning: {msg}\n"
     result = SimulationResult.load(args.result)
-    from fjrobots.viz import playback
 
     if args.html:
         playback.frame_times(result, args.fps)  # the frame count, before the page is made

@@ -28,6 +28,7 @@ import functools
 import hashlib
 import io
 import os
+import secrets
 import selectors
 import signal
 import subprocess
@@ -54,6 +55,7 @@ __all__ = [
     "MeshcatServer",
     "RobotGeometry",
     "RobotScene",
+    "check_host",
     "draw_task_path",
     "frame_times",
     "play",
@@ -360,6 +362,54 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child before e
     die_with_parent(signal.SIGTERM)
 
 
+def check_host(host: str, timeout: float = 1.0) -> None:
+    """``host`` must name an address of this machine: resolved within ``timeout`` [s] (a
+    name the resolver cannot answer for fails now, not when the server gives up) and one a
+    socket can be bound to."""
+    import socket
+    import threading
+
+    found: list = []
+
+    def resolve() -> None:
+        try:
+            found.append(socket.getaddrinfo(host.strip("[]"), None, type=socket.SOCK_STREAM)[0])
+        except OSError as e:
+            found.append(e)
+
+    worker = threading.Thread(target=resolve, daemon=True)
+    worker.start()
+    worker.join(timeout)
+    fix = "give an address of this machine, e.g. --host 127.0.0.1 (the default)"
+    if not found or isinstance(found[0], OSError):
+        why = f"({found[0].strerror or found[0]})" if found else f"in {timeout:g} s"
+        raise PlaybackError(f"--host {host}: the name cannot be resolved {why}; {fix}.")
+    family, _, _, _, address = found[0]
+    try:
+        with socket.socket(family, socket.SOCK_STREAM) as sock:
+            sock.bind((address[0], 0))
+    except OSError as e:
+        raise PlaybackError(f"--host {host} is not an address of this machine "
+                            f"({e.strerror or e}); {fix}.") from None  # fmt: skip
+
+
+def _token_window(zmq_url: str, token: str):
+    """meshcat's ``ViewerWindow`` on ``zmq_url`` whose sockets give ``token`` (PLAIN)."""
+    import zmq
+    from meshcat.visualizer import ViewerWindow
+
+    from fjrobots.viz.meshcat_bridge import TOKEN_USER
+
+    class TokenWindow(ViewerWindow):
+        def connect_zmq(self):
+            self.zmq_socket = self.context.socket(zmq.REQ)
+            self.zmq_socket.plain_username = TOKEN_USER.encode()
+            self.zmq_socket.plain_password = token.encode()
+            self.zmq_socket.connect(self.zmq_url)
+
+    return TokenWindow(zmq_url, start_server=False, server_args=[])
+
+
 class MeshcatServer:
     """A meshcat server subprocess and a connected ``meshcat.Visualizer``; a context manager.
 
@@ -380,6 +430,7 @@ class MeshcatServer:
         meshcat = _require_meshcat()
         self.timeout = float(timeout)
         self.host = str(host)
+        check_host(self.host)
         self.process: subprocess.Popen | None = None
         self.visualizer = None
         self.zmq_url = ""
@@ -389,7 +440,10 @@ class MeshcatServer:
         launch = ("import runpy, sys; sys.argv = sys.argv[1:]; "
                   "runpy.run_path(sys.argv[0], run_name='__main__')")
         cmd = [sys.executable, "-u", "-c", launch, bridge, "--host", self.host]
-        env = dict(os.environ)
+        from fjrobots.viz.meshcat_bridge import TOKEN_ENV
+
+        token = secrets.token_urlsafe(24)  # for this viewer's command socket only
+        env = {**os.environ, TOKEN_ENV: token}
         env["PYTHONPATH"] = os.pathsep.join(
             p for p in (str(Path(meshcat.__file__).resolve().parent.parent),
                         env.get("PYTHONPATH", "")) if p)  # fmt: skip
@@ -403,7 +457,7 @@ class MeshcatServer:
             import zmq
 
             with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
-                self.visualizer = meshcat.Visualizer(zmq_url=self.zmq_url)
+                self.visualizer = meshcat.Visualizer(window=_token_window(self.zmq_url, token))
             window = self.visualizer.window
             for opt, val in ((zmq.RCVTIMEO, int(1000 * self.timeout)),
                              (zmq.SNDTIMEO, int(1000 * self.timeout)), (zmq.LINGER, 0)):
