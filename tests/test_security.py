@@ -265,6 +265,12 @@ def test_a_mesh_inside_the_folder_or_a_named_package_is_drawn(tmp_path, short_re
     assert SECRET not in _embedded_bytes(page.read_text())
     assert main([*args, "--package-dir", f"arm_pkg={pkg}"]) == 0
     assert SECRET in _embedded_bytes(page.read_text())
+    page.unlink()
+    for name in (str(pkg / "secret.obj"), f"file://{pkg / 'secret.obj'}"):  # only package://
+        urdf = _mesh_urdf(robot, name)
+        argv = ["play", str(short_result_path), "--urdf", str(urdf), "--html", str(page), *RAW]
+        assert main([*argv, "--package-dir", f"arm_pkg={pkg}"]) == 2
+        assert not page.exists()
 
 
 def test_a_result_cannot_point_play_at_any_urdf(tmp_path, short_result, capsys):

@@ -6,7 +6,7 @@ file naming one) comes from anywhere; its mesh paths are therefore resolved here
 followed, and a mesh is read only if it lies inside one of these *mesh roots*:
 
 - the folder of the URDF file (and below): plain and ``file://`` paths, relative to it or
-  absolute;
+  absolute (a package folder is not reached by an absolute path, only by ``package://``);
 - ``package://NAME/...``: the folder ``NAME`` beside the URDF, the URDF's own folder if it is
   named ``NAME``, a folder the user names (``package_dirs={"NAME": PATH}``, on the command
   line ``--package-dir NAME=PATH``), and for a URDF of example-robot-data its install folder
@@ -130,12 +130,13 @@ def resolve_mesh(filename: str, roots: MeshRoots, *, what: str = "a mesh") -> Pa
     else:
         if text.startswith("file://"):
             text = unquote(text[len("file://") :])
-        p = Path(text).expanduser()
-        candidates.append((p if p.is_absolute() else roots.urdf_dir / p, None))
+        p = Path(text).expanduser()  # a plain path stays in the URDF's folder: a package
+        # folder is reached by package://NAME/ only
+        candidates.append((p if p.is_absolute() else roots.urdf_dir / p, roots.urdf_dir))
     inside, escaped = [], False
     for path, root in candidates:
         real = Path(os.path.realpath(path))
-        if any(_inside(real, r) for r in ([root] if root is not None else roots.allowed())):
+        if _inside(real, root):
             inside.append(real)
         else:
             escaped = True
