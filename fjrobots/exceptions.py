@@ -91,13 +91,14 @@ class RunWarning(UserWarning):
 
 def first_line(e: BaseException, limit: int = 300) -> str:
     """What an exception's message says went wrong, on one line of at most ``limit``
-    characters: its first non-empty line, or the line of a C++ message (Pinocchio, assimp)
-    that gives the reason, or for a Boost.Python argument error the call that did not match
+    characters: its first non-empty line, or the lines of a C++ message (Pinocchio, assimp)
+    that give the reason, or for a Boost.Python argument error the call that did not match
     (not the dump of C++ signatures)."""
     lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
-    reason = [ln for ln in lines if ln.lower().startswith(("message:", "reason:", "what:"))]
-    if reason:
-        lines = [reason[0].split(":", 1)[1].strip() or reason[0]]
+    at = [k for k, ln in enumerate(lines) if ln.lower().startswith(("message:", "reason:"))]
+    if at:  # a C++ "From file: ... in function: ... message: what [the loader's why]"
+        why = [lines[at[0]].split(":", 1)[1].strip(), *lines[at[0] + 1 :]]
+        lines = [": ".join(w.rstrip(".") for w in why if not w.startswith("Hint:")) + "."]
     elif lines[:1] == ["Python argument types in"] and len(lines) > 1:
         lines = [f"wrong argument types for {lines[1]}"]
     text = lines[0] if lines else repr(e)

@@ -351,3 +351,46 @@ def test_the_command_socket_answers_only_its_token():
             answered = sock.poll(1500, zmq.POLLIN)
             sock.close()
             assert not answered, f"the command socket answered a client with {password!r}"
+
+
+# ------------------------------------------------------------- C++ messages reduced to a line
+
+BROKEN_MESHES = {
+    "bad.dae": b'<?xml version="1.0"?><COLLADA xmlns="http://www.collada.org/2005/11/COLLADASch'
+               b'ema" version="1.4.1"><library_geometries><geometry id="g"><mesh><source id="s">'
+               b'<float_array id="a" count="9">0 0 0 1</float_array></source></mesh></geometry>'
+               b"</library_geometries></COLLADA>",
+    "bad.stl": b"solid x\nfacet normal 0 0 1\n outer loop\n vertex 0 0 0\nendsolid\n",
+}
+
+
+@pytest.mark.parametrize("name", list(BROKEN_MESHES))
+def test_a_broken_mesh_is_one_line_naming_it_and_why(name, tmp_path, short_result_path,
+                                                     capsys):  # fmt: skip
+    pytest.importorskip("meshcat")
+    from fjrobots.model import paper_urdf_path
+
+    (tmp_path / name).write_bytes(BROKEN_MESHES[name])
+    urdf = tmp_path / "arm.urdf"
+    text = paper_urdf_path().read_text()
+    urdf.write_text(text.replace("<cylinder", f'<mesh filename="{name}"/><!--', 1).replace(
+        "/></geometry>", "--></geometry>", 1))  # fmt: skip
+    assert f'<mesh filename="{name}"/>' in urdf.read_text()
+    err = _one_line(["play", str(short_result_path), "--urdf", str(urdf), "--html",
+                     str(tmp_path / "p.html"), "--mesh-faces", "0"], capsys,
+                    f"Could not load resource {tmp_path / name}: ")  # fmt: skip
+    assert "fjrobots-meshes" not in err and "in function" not in err and "Hint" not in err
+
+
+def test_first_line_keeps_what_a_cpp_message_says():
+    from fjrobots.exceptions import first_line
+
+    cpp = RuntimeError("From file: /src/assimp.cpp\nin function: void load()\nat line: 91\n"
+                       "message: Could not load resource m.dae\nBad float_array.\n"
+                       "Hint: the mesh directory may be wrong.")  # fmt: skip
+    assert first_line(cpp) == "Could not load resource m.dae: Bad float_array."
+    boost = TypeError("Python argument types in\n    Frame.__init__(Frame, str, int)\n"
+                      "did not match C++ signature:\n    __init__(_object* self, ...)")
+    assert first_line(boost) == "wrong argument types for Frame.__init__(Frame, str, int)"
+    assert first_line(ValueError("x" * 1000)).endswith("...")
+    assert len(first_line(ValueError("x" * 1000))) == 300

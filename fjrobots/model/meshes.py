@@ -41,8 +41,8 @@ from urllib.parse import unquote
 
 from fjrobots.exceptions import ModelLoadError
 
-__all__ = ["MeshRoots", "check_meshes", "parse_package_dir", "resolve_mesh", "resolve_meshes",
-           "safe_mesh", "safe_mesh_file"]
+__all__ = ["MeshRoots", "check_meshes", "original_names", "parse_package_dir", "resolve_mesh",
+           "resolve_meshes", "safe_mesh", "safe_mesh_file"]
 
 #: The package name example-robot-data's URDFs use for their meshes.
 ERD_PACKAGE = "example-robot-data"
@@ -397,6 +397,16 @@ def _size_problem(real: Path) -> str | None:
     if size > MAX_MESH_BYTES:
         return f"it has {size:,} bytes, more than {MAX_MESH_BYTES:,}"
     return None
+
+
+def original_names(text: str) -> str:
+    """``text`` (a loader's message) with the path of each copy :func:`safe_mesh` made
+    replaced by the path of the mesh it is a copy of."""
+    with _lock:
+        pairs = [(str(copy), key[0]) for key, copy in _made.items() if copy]
+    for copy, original in pairs:
+        text = text.replace(copy, original)
+    return text
 
 
 def _rewritten(real: Path, key: tuple, roots: list[Path], what: str) -> Path | None:

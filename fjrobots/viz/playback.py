@@ -326,7 +326,8 @@ def _visual_geometry(model, path: Path, *, root: ET.Element | None = None,
     from the URDF's folder and its package roots (:mod:`fjrobots.model.meshes`)."""
     import pinocchio as pin
 
-    from fjrobots.model.meshes import MeshRoots, resolve_meshes
+    from fjrobots.exceptions import first_line
+    from fjrobots.model.meshes import MeshRoots, original_names, resolve_meshes
     from fjrobots.model.urdf import quiet_stderr
 
     root = ET.parse(path).getroot() if root is None else root
@@ -338,7 +339,8 @@ def _visual_geometry(model, path: Path, *, root: ET.Element | None = None,
             geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL,
                                                package_dirs=[])  # fmt: skip
     except ValueError as e:
-        raise ModelLoadError(f"Pinocchio could not read the visuals of {path}: {e}") from e
+        raise ModelLoadError(f"Pinocchio could not read the visuals of {path}: "
+                             f"{original_names(first_line(e, 500))}") from e  # fmt: skip
     if dropped:
         warnings.warn(
             f"{path}: {_missing_meshes(dropped)} not found, those visuals are not drawn. "
