@@ -37,7 +37,13 @@ from types import SimpleNamespace
 import numpy as np
 
 from fjrobots._validation import ArrayLike, per_joint
+from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.rigid_body import RigidBodyDynamics, RigidBodyModel
+
+#: Largest motor inertia [kg m^2], damping [N m s/rad], stiffness [N m/rad] or link friction
+#: [N m s/rad] a robot may be given: far beyond any drive, far below floating-point overflow
+#: in the design and the linearised check.
+MAX_ACTUATOR_VALUE = 1e9
 
 __all__ = ["FlexibleJointRobot", "link_torque", "motor_acceleration", "plant_rates",
            "spring_torque"]
@@ -76,6 +82,11 @@ class FlexibleJointRobot:
         object.__setattr__(self, "B", per_joint(B, n, "B", nonnegative=True, joint_names=names))
         object.__setattr__(self, "Km", per_joint(Km, n, "Km", positive=True, joint_names=names))
         object.__setattr__(self, "F", per_joint(F, n, "F", nonnegative=True, joint_names=names))
+        for name in ("J", "B", "Km", "F"):
+            if np.any(getattr(self, name) > MAX_ACTUATOR_VALUE):
+                raise InvalidParameterError(
+                    f"{name} is {getattr(self, name)}; a value above {MAX_ACTUATOR_VALUE:g} "
+                    "is far beyond any drive (and beyond what the numerics hold).")  # fmt: skip
 
     @property
     def n(self) -> int:
