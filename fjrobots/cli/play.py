@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     from fjrobots.viz import playback
 
     if not args.html:
-        playback.check_host(args.host)  # a name that does not resolve: now, in a second
+        playback.check_host(args.host)  # a name that does not resolve: at once, in a second
     # Warnings (a missing mesh, a vanished URDF) as one line each, like the errors.
     warnings.formatwarning = lambda msg, *a, **k: f"fjrobots: warning: {msg}\n"
     result = SimulationResult.load(args.result)

@@ -366,7 +366,7 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child before e
 
 def check_host(host: str, timeout: float = 1.0) -> None:
     """``host`` must name an address of this machine: resolved within ``timeout`` [s] (a
-    name the resolver cannot answer for fails now, not when the server gives up) and one a
+    name the resolver cannot answer for fails at once, not when the server gives up) and one a
     socket can be bound to."""
     import socket
     import threading
