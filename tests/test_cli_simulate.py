@@ -230,3 +230,39 @@ def test_a_scenario_file_says_what_the_flags_say(tmp_path):
     assert a.metadata["initial"] == b.metadata["initial"] and a.q[0] == pytest.approx(0.4)
     np.testing.assert_array_equal(a.z[0], np.concatenate((a.q[0], a.v[0], a.qm[0], a.vm[0])))
     np.testing.assert_array_equal(a.q, b.q)
+
+
+def test_reference_flags_say_what_a_reference_table_says(tmp_path):
+    """``--reference KEY=VALUE`` builds the reference a scenario file's [reference] table
+    builds (the same sinusoid, the same start and design), and lays keys over a file's table;
+    a key that does not fit its kind is refused in one line."""
+    from fjrobots.cli import build_parser
+    from fjrobots.cli.simulate import scenario_from_args
+
+    urdf = fj.model.paper_urdf_path()
+    table = "[reference]\nkind = \"sinusoid\"\namplitude = [0.3, 0.2, 0.1]\nomega = 2.0\n"
+    toml = tmp_path / "s.toml"
+    toml.write_text(f'[robot]\nsource = "{urdf}"\n{table}')
+    parse = build_parser().parse_args
+    by_file = scenario_from_args(parse(["simulate", str(toml)])).scenario
+    by_flags = scenario_from_args(parse(
+        ["simulate", str(urdf), "--reference", "kind=sinusoid", "--reference",
+         "amplitude=[0.3, 0.2, 0.1]", "--reference", "omega=2"])).scenario
+    for t in (0.0, 0.7, 3.1):
+        np.testing.assert_array_equal(by_file.reference.sample(t).q,
+                                      by_flags.reference.sample(t).q)
+    np.testing.assert_array_equal(by_flags.initial.q, by_flags.reference.sample(0.0).q)
+    assert by_file.gains == by_flags.gains
+    faster = scenario_from_args(parse(["simulate", str(toml), "--reference", "omega=3"]))
+    np.testing.assert_allclose(faster.scenario.reference.sample(0.5).q - urdf_home(by_file),
+                               np.array([0.3, 0.2, 0.1]) * np.cos(1.5))
+    with pytest.raises(fj.exceptions.ScenarioError, match="t1 do not apply to kind = 'sinusoid'"):
+        scenario_from_args(parse(["simulate", str(toml), "--reference", "t1=2"]))
+    with pytest.raises(SystemExit):
+        parse(["simulate", str(urdf), "--reference", "omega"])
+
+
+def urdf_home(scenario) -> np.ndarray:
+    """The sinusoid's offset (the robot's home pose): q_d at a quarter period."""
+    ref = scenario.reference
+    return np.asarray(ref.sample(np.pi / 2 / np.asarray(ref.omega)[0]).q)

@@ -31,6 +31,23 @@ def lock_pairs(text: str) -> dict[str, float]:
     return out
 
 
+def table_entry(text: str) -> tuple[str, object]:
+    """Parse ``KEY=VALUE`` with a TOML value (``0.3``, ``[0.1, 0.2]``, ``true``); a value that
+    is not TOML is the text itself (``kind=sinusoid``, ``file=path.csv``)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip() or not value.strip():
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not KEY=VALUE (e.g. --reference kind=sinusoid)")
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover (Python 3.10)
+        import tomli as tomllib
+    try:
+        return key.strip(), tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        return key.strip(), value.strip()
+
+
 def add_chain_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lock", type=lock_pairs, default=None, metavar="NAME=VAL,...",
                    help="joints to freeze at a position [rad or m], e.g. the Panda's fingers")

@@ -19,6 +19,7 @@ from fjrobots.cli.options import (
     add_loop_options,
     lock_pairs,
     loop_from_args,
+    table_entry,
     loop_options_given,
 )
 from fjrobots.exceptions import InvalidParameterError
@@ -70,6 +71,11 @@ def register(sub) -> None:
     p.add_argument("--gains", type=lock_pairs, default=None, metavar="NAME=VALUE,...",
                    help="gains laid over the design (or over the scenario's own gains), e.g. "
                    "k1=12,tau3=1e-3 (a scenario file's [gains] table)")
+    p.add_argument("--reference", type=table_entry, action="append", default=[],
+                   metavar="KEY=VALUE",
+                   help="a key of a scenario file's [reference] table (repeat the option), "
+                   "e.g. --reference kind=sinusoid --reference amplitude=0.3 --reference "
+                   "omega=1; values in TOML (lists as [0.1, 0.2])")
     add_loop_options(p)
     add_adaptation_options(p)
     p.set_defaults(func=run)
@@ -176,6 +182,10 @@ def _from_preset(args):
     from fjrobots.simulation.presets import scenario_by_name
 
     _robot_flags_refused(args, f"the {args.robot} scenario (fjrobots paper --friction sets F)")
+    if args.reference:
+        raise InvalidParameterError(
+            f"--reference applies to a robot or a scenario file, not to the {args.robot} "
+            "scenario; give the paper arm's URDF (urdf/three_link_arm.urdf) as ROBOT instead.")
     s = scenario_by_name(args.robot, t_final=10.0 if args.t_final is None else args.t_final)
     s = s.replace(integrator=integrator_from_args(args, s.integrator))
     return s, Path(args.out) if args.out else Path("runs") / args.robot
@@ -185,7 +195,7 @@ def _from_file(args):
     from fjrobots.simulation.scenario_file import load_scenario_file
 
     _robot_flags_refused(args, f"a scenario file; set them in the [robot] table of {args.robot}")
-    sf = load_scenario_file(args.robot)
+    sf = load_scenario_file(args.robot, reference=dict(args.reference))
     s = sf.scenario
     changes = {"integrator": integrator_from_args(args, s.integrator)}
     if args.t_final is not None:
@@ -201,8 +211,14 @@ def _from_robot(args):
 
     robot = load_robot(args.robot, J=args.J, B=args.B, Km=args.Km, F=args.F,
                        lock=args.lock, root=args.root, tip=args.tip)  # fmt: skip
+    reference = None
+    if args.reference:
+        from fjrobots.simulation.scenario_file import reference_from_table
+
+        reference = reference_from_table(dict(args.reference), robot)
     s = default_scenario(
         robot,
+        reference=reference,
         t_final=10.0 if args.t_final is None else args.t_final,
         integrator=integrator_from_args(args),
         name=f"{robot.name} (default reference)",

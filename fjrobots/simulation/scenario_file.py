@@ -89,7 +89,10 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["ScenarioFile", "load_scenario", "load_scenario_file"]
+__all__ = [
+    "ScenarioFile", "load_scenario", "load_scenario_file", "overlay_reference",
+    "reference_from_table",
+]
 
 _GAINS = ("l1", "l2", "D1", "D2", "D3", "D4", "k1", "k2", "k3", "k4", "tau2", "tau3", "tau4")
 _SCHEMA: dict[str, Any] = {
@@ -210,8 +213,11 @@ def _relative(path: Path, text: str) -> Path:
     return p if p.is_absolute() else path.parent / p
 
 
-def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
+def load_scenario_file(path: str | os.PathLike, *, reference: dict | None = None) -> ScenarioFile:
     """Read and check a TOML scenario file (see the module docstring for its keys).
+
+    ``reference`` holds ``[reference]`` keys laid over the file's table (the command line's
+    ``--reference KEY=VALUE``): a ``kind`` other than the file's starts the table afresh.
 
     Raises:
         ScenarioError: missing file, malformed TOML (with the line), unknown key (named,
@@ -228,6 +234,8 @@ def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
         raise ScenarioError(f"{path} is not valid TOML: {e}.") from e
     except UnicodeDecodeError as e:
         raise ScenarioError(f"{path} is not a UTF-8 text file: {e}.") from e
+    if reference:
+        data["reference"] = overlay_reference(data.get("reference", {}), reference)
     _check_keys(data, _SCHEMA, "the top level", path)
     robot_t = data.get("robot", {})
     if "source" not in robot_t:
@@ -294,6 +302,21 @@ def _robot(path: Path, rt: dict):
         lock=rt.get("lock"), root=rt.get("root"), tip=rt.get("tip"),
     )  # fmt: skip
     return robot
+
+
+def overlay_reference(table: dict, given: dict) -> dict:
+    """``given`` ``[reference]`` keys laid over ``table``; a new ``kind`` starts afresh."""
+    if not isinstance(table, dict):
+        return dict(given)
+    same_kind = given.get("kind", table.get("kind", "default")) == table.get("kind", "default")
+    return {**table, **given} if same_kind else dict(given)
+
+
+def reference_from_table(table: dict, robot, where: Path = Path("--reference")):
+    """The reference a ``[reference]`` table describes, checked as a scenario file's is;
+    relative file names are relative to ``where``'s folder, messages start with ``where``."""
+    _check_keys(table, _SCHEMA["reference"], "[reference]", where)
+    return _reference(where, table, robot)
 
 
 def _reference(path: Path, table: dict, robot):
