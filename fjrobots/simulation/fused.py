@@ -42,7 +42,7 @@ from fjrobots.simulation.closed_loop import ClosedLoop, StateLayout
 
 __all__ = ["FusedClosedLoop", "loop_maps", "supports_fused"]
 
-K = None  # fjrobots.control.kernels, imported on first use: numba takes ~0.2 s to import
+K = None  # fjrobots.control.kernels, imported on first use (numba is slow to import)
 
 
 def _kernels():
@@ -56,7 +56,7 @@ def _kernels():
 
 _HAS_PARALLEL = hasattr(pin, "abaInParallel") and hasattr(pin, "rneaInParallel")
 #: Batches from this size on (the recorded samples) use both cores in Pinocchio's
-#: parallel calls: 15k samples of the paper run in 8.4 instead of 15 ms.
+#: parallel calls (the recorded samples of a run).
 _THREADED_BATCH = 512
 _THREADS = max(1, min(2, os.cpu_count() or 1))
 
@@ -117,7 +117,7 @@ class FusedClosedLoop:
         self._jacobian_maps(P, E)
         self._compile(P, E, U)
         self._workspaces()
-        # Load the compiled kernels now (~0.1 s on the first loop of a process), not mid-run.
+        # Load the compiled kernels now (on the first loop of a process), not mid-run.
         self(0.0, np.zeros(11 * self.n))
         self.stages(np.zeros(3), np.zeros((3, 11 * self.n)))
         self.jac(0.0, np.zeros(11 * self.n))

@@ -50,7 +50,7 @@ _log = logging.getLogger("fjrobots")
 
 def _lapack_radau() -> type:
     """scipy's Radau with its LU going straight to LAPACK (the class is built on first use:
-    scipy.integrate, with the scipy.optimize it pulls in, costs ~0.3 s to import and the
+    scipy.integrate, with the scipy.optimize it pulls in, is slow to import and the
     default fused path never needs it)."""
     from scipy import integrate
 
@@ -58,8 +58,7 @@ def _lapack_radau() -> type:
         """scipy's Radau with LU factorisations and solves going straight to LAPACK.
 
         ``scipy.linalg.lu_factor``/``lu_solve`` check their inputs on every call, which for
-        a 33x33 system costs several times the solve itself (a third of the paper run's
-        time). The method and its step control are scipy's, unchanged; only these two calls
+        a 33x33 system costs several times the solve itself. The method and its step control are scipy's, unchanged; only these two calls
         are leaner.
         """
 
@@ -210,8 +209,7 @@ _KERNEL_MODULES = (
 
 def _fused_loop(loop: ClosedLoop, y0: np.ndarray, s: int, *, radau: bool) -> FusedClosedLoop:
     """The fused loop with its compiled kernels loaded, or compiled (once after installing:
-    ~10 s, said in one line, :func:`load_compiled`), before the run's clock starts: ~0.2 s in
-    a new process when they are cached."""
+    said in one line, :func:`load_compiled`), before the run's clock starts."""
     fun = FusedClosedLoop(loop)
 
     def warm() -> None:
@@ -226,8 +224,8 @@ def _fused_loop(loop: ClosedLoop, y0: np.ndarray, s: int, *, radau: bool) -> Fus
 
 def load_compiled(modules, warm: Callable[[], object], what: str = "simulation kernels") -> float:
     """Run ``warm`` (the first calls of the numba kernels of ``modules``) and return its
-    seconds. Where numba's disk cache holds none of them (the first run after installing,
-    ~10 s of compilation), the ``fjrobots`` logger says so in one line, "compiling the WHAT
+    seconds. Where numba's disk cache holds none of them (the first run after installing),
+    the ``fjrobots`` logger says so in one line, "compiling the WHAT
     (once after installing) ... done in 9.8 s"; where it compiled some anyway (a stale
     cache), one line after the fact; else nothing above debug."""
     import importlib

@@ -23,7 +23,7 @@ The method, tableau and step control are scipy's (``scipy/integrate/_ivp/rk.py``
 ``common.py``: ``select_initial_step``, the RMS error norm, SAFETY, MIN_FACTOR, MAX_FACTOR), in
 the same order of operations where it matters, so that it takes the same steps to round-off.
 ``cache=True`` keeps the machine code on disk after the first run. Imported on first use
-only (numba takes ~0.2 s to import).
+only (numba is slow to import).
 
 Workspace ``W`` (ROWS, 4n), one row each: the seven stages ``K`` (rows 0-6, ``K[0]`` = f(t, y)),
 the state ``y``, the candidate ``y_new``, the state being evaluated ``xs``, the link torque

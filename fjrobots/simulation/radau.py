@@ -10,7 +10,7 @@ keeps them when it cuts a step to reach ``t_bound`` or ``max_step``). With 5 sta
 (``s=5``, the ``Radau9`` method) the same algorithm runs on the order-9 tableau, its Newton
 increments measured in the stage states' units (see :class:`RadauTableau`). What differs
 from scipy otherwise is the bookkeeping, which for the paper's 33-state loop costs scipy
-about 200 µs per step against ~30 µs of right-hand side:
+several times the right-hand side per step (benchmarks/README.md):
 
 - the s stages of a Newton iteration are evaluated in *one* batched call,
   ``stages(ts (s,), Y (s, m)) -> F (s, m)`` (the fused closed loop does it with Pinocchio's
@@ -161,7 +161,7 @@ class RadauResult:
 def load_kernels(s: int = 3) -> None:
     """Load (or, once per installation, compile) the compiled kernels the s-stage integrator
     uses, by calling each on a two-state system with the argument types of a run (one
-    signature each): ~0.2 s on the first call in a process."""
+    signature each), once per process."""
     from fjrobots.simulation import radau_kernels as K
 
     tab = tableau(s)

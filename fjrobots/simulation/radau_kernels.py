@@ -4,8 +4,8 @@ Plain array arithmetic: the Newton update with its LU solves, the error estimate
 output and the sampling of one step. The step logic stays in ``radau.py``. A Python call
 into NumPy costs about 1 µs whatever the size of a 33-element array; one of these kernels
 replaces ten to twenty such calls. ``cache=True`` keeps the machine code on disk after the
-first run (a few seconds of compilation, once per installation). Imported on first use only
-(numba takes ~0.2 s to import).
+first run (compiled once per installation). Imported on first use only (numba is slow to
+import).
 """
 
 from __future__ import annotations
