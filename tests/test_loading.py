@@ -554,27 +554,129 @@ def test_a_joint_whose_whole_subtree_is_massless_is_still_refused(tmp_path):
         load_rigid_model(U.write(tmp_path, text))
 
 
-def test_an_impossible_inertia_is_refused_on_every_load_path(tmp_path):
-    """The triangle inequality of principal moments holds for a URDF path and a pin.Model of
-    the same arm alike: one rule, one message naming the body."""
-    text = paper_urdf_path().read_text()
-    model = pin.buildModelFromUrdf(str(paper_urdf_path()))
-    assert fj.load_robot(model).n == 3  # the good arm loads either way
-    model.inertias[2] = pin.Inertia(1.0, np.zeros(3), np.diag([0.1, 0.1, 0.5]))
-    with pytest.raises(fj.ModelLoadError, match="joint2.*triangle inequality"):
-        fj.load_robot(model)
+def _broken_arm(tmp_path):
+    """The paper arm with link 2's and link 3's inertias against the triangle inequality."""
     import re
 
-    bad = re.sub(r'(<link name="link2">.*?<inertia )[^/]*/>',
-                 r'\1ixx="0.1" iyy="0.1" izz="0.5" ixy="0" ixz="0" iyz="0"/>', text, count=1,
-                 flags=re.S)  # fmt: skip
-    assert bad != text
-    path = tmp_path / "bad.urdf"
-    path.write_text(bad)
-    with pytest.raises(fj.ModelLoadError, match="link2.*triangle inequality"):
-        fj.load_robot(str(path))
-    with pytest.raises(fj.ModelLoadError, match="joint2.*triangle inequality"):
-        fj.load_robot(pin.buildModelFromUrdf(str(path)))
+    text = paper_urdf_path().read_text()
+    for name, moments in (("link2", ("0.1", "0.1", "0.5")), ("link3", ("0.2", "0.01", "0.3"))):
+        new = 'ixx="{}" iyy="{}" izz="{}" ixy="0" ixz="0" iyz="0"/>'.format(*moments)
+        text, k = re.subn(rf'(<link name="{name}">.*?<inertia )[^/]*/>', rf"\g<1>{new}", text,
+                          count=1, flags=re.S)  # fmt: skip
+        assert k == 1
+    return U.write(tmp_path, text, "bad.urdf")
+
+
+def test_an_impossible_inertia_is_refused_on_every_load_path(tmp_path):
+    """The triangle inequality of principal moments holds for a URDF path, a pin.Model and a
+    RobotWrapper of the same arm alike: one rule, one message naming every offending body and
+    the option that repairs them."""
+    model = pin.buildModelFromUrdf(str(paper_urdf_path()))
+    assert fj.load_robot(model).n == 3  # the good arm loads either way
+    path = _broken_arm(tmp_path)
+    bad = pin.buildModelFromUrdf(str(path))
+    for source in (str(path), bad, pin.RobotWrapper(bad)):
+        with pytest.raises(fj.ModelLoadError) as e:
+            fj.load_robot(source)
+        text = str(e.value)
+        assert "2 inertia(s)" in text and text.count("triangle inequality") == 2, text
+        assert "'link2'" in text and "'link3'" in text and "--repair-inertia" in text, text
+        assert "'link1'" not in text, text
+
+
+def test_the_repair_is_the_nearest_consistent_inertia():
+    """consistent_inertia against closed forms: on a broken triangle inequality
+    p3 > p1 + p2 it raises p1 and p2 by (p3 - p1 - p2)/2 each about the same axes; the result
+    is consistent; no consistent inertia is nearer in the Frobenius norm of the second
+    moments S = tr(I)/2 - I (random consistent ones, and the one-sided optimum of SciPy);
+    a consistent inertia is left as it is."""
+    from scipy.optimize import minimize
+    from scipy.spatial.transform import Rotation
+
+    from fjrobots.model.urdf import consistent_inertia, inertia_problem
+
+    def second_moments(inertia):
+        return 0.5 * np.trace(inertia) * np.eye(3) - inertia
+
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        R = Rotation.random(random_state=rng).as_matrix()
+        p1, p2 = np.sort(rng.uniform(0.01, 1.0, 2))
+        p = np.array([p1, p2, (p1 + p2) * rng.uniform(1.01, 3.0)])
+        inertia = R @ np.diag(p) @ R.T
+        assert inertia_problem(inertia) is not None
+        d = p[2] - p[0] - p[1]
+        new = consistent_inertia(inertia)
+        np.testing.assert_allclose(new, R @ np.diag(p + [d / 2, d / 2, 0]) @ R.T, atol=1e-12)
+        assert inertia_problem(new) is None
+        best = np.linalg.norm(second_moments(new - inertia))
+        assert best == pytest.approx(d / 2)
+        for _ in range(50):  # random consistent inertias: none is nearer
+            A = rng.normal(size=(3, 3))
+            S = A @ A.T * rng.uniform(0, 1) + second_moments(new)
+            other = np.trace(S) * np.eye(3) - S
+            assert np.linalg.norm(second_moments(other - inertia)) >= best - 1e-12
+        # the least raise of the moments (no moment lowered) that restores the inequality
+        opt = minimize(lambda x: x @ x, np.ones(3), bounds=[(0, None)] * 3, method="SLSQP",
+                       constraints={"type": "ineq", "fun": lambda x: x[0] + x[1] - x[2] - d})
+        assert np.linalg.norm(opt.x) == pytest.approx(d / np.sqrt(2), rel=1e-6)
+    good = np.diag([0.3, 0.4, 0.5])
+    np.testing.assert_allclose(consistent_inertia(good), good, atol=1e-15)
+
+
+def test_the_repair_option_loads_every_path_alike_and_records_each_link(tmp_path):
+    """With repair_inertia the broken arm loads on every path with the same repaired
+    inertias (the closed form's), one note per link; the caller's pin.Model is left alone;
+    the run's metadata records the notes and the spec that reloads it."""
+    from fjrobots.simulation.defaults import default_scenario
+    from fjrobots.simulation.ideal import run_metadata
+
+    path = _broken_arm(tmp_path)
+    bad = pin.buildModelFromUrdf(str(path))
+    before = bad.inertias[2].inertia.copy()
+    loaded = [fj.load_robot(s, repair_inertia=True) for s in (str(path), bad,
+                                                               pin.RobotWrapper(bad))]
+    np.testing.assert_array_equal(bad.inertias[2].inertia, before)
+    want = {2: np.diag([0.25, 0.25, 0.5]), 3: np.diag([0.245, 0.055, 0.3])}
+    for robot in loaded:
+        for j, inertia in want.items():
+            np.testing.assert_allclose(robot.rigid.model.inertias[j].inertia, inertia,
+                                       atol=1e-12)  # fmt: skip
+        notes = [n for n in robot.rigid.notes if "repaired" in n]
+        assert len(notes) == 2 and "'link2'" in notes[0] and "'link3'" in notes[1], notes
+    meta = run_metadata(default_scenario(loaded[0], t_final=0.1))
+    assert meta["robot_spec"]["repair_inertia"] is True
+    assert sum("repaired" in n for n in meta["robot_notes"]) == 2
+    assert load_rigid_model(**{k: v for k, v in meta["robot_spec"].items()
+                               if k != "urdf"}).model.inertias[3].mass > 0  # fmt: skip
+
+
+def test_the_repair_option_on_the_command_line_and_in_a_scenario_file(tmp_path, capfd):
+    from fjrobots.cli import main
+    from fjrobots.simulation.scenario_file import load_scenario_file
+
+    path = _broken_arm(tmp_path)
+    assert main(["inspect", str(path)]) == 2
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and "'link3'" in err and "--repair-inertia" in err, err
+    assert main(["inspect", str(path), "--repair-inertia"]) == 0
+    assert capfd.readouterr().out.count("repaired") == 2
+    toml = tmp_path / "s.toml"
+    toml.write_text('[robot]\nsource = "bad.urdf"\nrepair_inertia = true\n')
+    assert load_scenario_file(toml).scenario.robot.n == 3
+
+
+def test_pybullet_xarm6_loads_only_with_the_repair():
+    """pybullet's xArm6: link2 and link3 break the triangle inequality (0.7 % and 16 % of
+    the other two moments' sum); refused naming both and the option, loaded with it."""
+    pybullet_data = pytest.importorskip("pybullet_data")
+    from pathlib import Path
+
+    path = Path(pybullet_data.getDataPath(), "xarm", "xarm6_robot.urdf")
+    with pytest.raises(ModelLoadError, match=r"'link2'.*'link3'.*--repair-inertia"):
+        load_robot(str(path))
+    robot = load_robot(str(path), repair_inertia=True)
+    assert robot.n == 6 and sum("repaired" in n for n in robot.rigid.notes) == 2
 
 
 def test_a_deeply_nested_file_is_one_line(tmp_path):

@@ -13,6 +13,7 @@ from fjrobots.cli.options import (
     add_adaptation_options,
     add_chain_options,
     add_loop_options,
+    chain_from_args,
     loop_from_args,
 )
 
@@ -135,8 +136,7 @@ def _scenario(args):
 
     try:
         return scenario_by_name(args.scenario, t_final=args.t_final,
-                                observer=args.observer_start, lock=args.lock, root=args.root,
-                                tip=args.tip)  # fmt: skip
+                                observer=args.observer_start, **chain_from_args(args))
     except ModelLoadError as e:
         if "lock=" not in str(e) and "tip=" not in str(e):
             raise

@@ -13,7 +13,7 @@ import math
 import sys
 
 from fjrobots.cli import write_json
-from fjrobots.cli.options import add_chain_options
+from fjrobots.cli.options import add_chain_options, chain_from_args
 from fjrobots.exceptions import InvalidParameterError
 
 __all__ = ["design_report", "format_design", "format_report", "gains_report", "load_robot",
@@ -259,7 +259,7 @@ def run(args: argparse.Namespace) -> int:
         from fjrobots._io import check_output_file
 
         check_output_file(args.json, "--json")
-    robot = load_robot(args.robot, lock=args.lock, root=args.root, tip=args.tip)
+    robot = load_robot(args.robot, **chain_from_args(args))
     report = gains_report(
         robot, samples=args.samples, seed=args.seed, velocity_bound=args.velocity_bound,
         k_star=args.k_star, d=args.d, gamma=args.gamma, omega2=args.omega2,

@@ -22,7 +22,7 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def describe(source, *, lock=None, root=None, tip=None) -> str:
+def describe(source, *, lock=None, root=None, tip=None, repair_inertia=False) -> str:
     """The text ``fjrobots inspect`` prints."""
     import numpy as np
 
@@ -30,7 +30,7 @@ def describe(source, *, lock=None, root=None, tip=None) -> str:
     from fjrobots.model.loading import build_model, plan_model, resolve_source
 
     src = resolve_source(source)
-    plan = plan_model(src, lock, root, tip)
+    plan = plan_model(src, lock, root, tip, repair_inertia)
     rigid = build_model(plan)
     m = rigid.model
     units = joint_units(rigid)
@@ -69,5 +69,7 @@ def describe(source, *, lock=None, root=None, tip=None) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    print(describe(args.robot, lock=args.lock, root=args.root, tip=args.tip))
+    from fjrobots.cli.options import chain_from_args
+
+    print(describe(args.robot, **chain_from_args(args)))
     return 0

@@ -8,7 +8,8 @@ import argparse
 from fjrobots.cli import floats
 
 __all__ = ["adaptation_from_args", "add_adaptation_options", "add_chain_options",
-           "add_loop_options", "lock_pairs", "loop_from_args", "loop_options_given"]  # fmt: skip
+           "add_loop_options", "chain_from_args", "lock_pairs", "loop_from_args",
+           "loop_options_given"]  # fmt: skip
 
 
 def lock_pairs(text: str) -> dict[str, float]:
@@ -38,6 +39,16 @@ def add_chain_options(p: argparse.ArgumentParser) -> None:
                    help="link fixed to the world (default: the URDF's root link)")
     p.add_argument("--tip", default=None, metavar="LINK",
                    help="last link of the chain to control; other moving joints are locked")
+    p.add_argument("--repair-inertia", action="store_true",
+                   help="replace each inertia no rigid body has (a broken triangle "
+                   "inequality) with the nearest consistent one, noted, instead of refusing")
+
+
+def chain_from_args(args: argparse.Namespace) -> dict:
+    """The loader's keywords of :func:`add_chain_options`' flags (``lock``, ``root``, ``tip``,
+    ``repair_inertia``)."""
+    return {"lock": args.lock, "root": args.root, "tip": args.tip,
+            "repair_inertia": args.repair_inertia}  # fmt: skip
 
 
 def add_loop_options(p: argparse.ArgumentParser, *, controller: bool = True) -> None:

@@ -17,6 +17,7 @@ from fjrobots.cli.options import (
     add_adaptation_options,
     add_chain_options,
     add_loop_options,
+    chain_from_args,
     lock_pairs,
     loop_from_args,
     loop_options_given,
@@ -166,6 +167,7 @@ PRESETS = ("paper", "paper-analytic")
 def _robot_flags_refused(args, where: str) -> None:
     given = [f"--{k.replace('_', '-')}" for k in ("J", "B", "Km", "F", "lock", "root", "tip")
              if getattr(args, k) is not None]  # fmt: skip
+    given += ["--repair-inertia"] if args.repair_inertia else []
     if given:
         raise InvalidParameterError(f"{', '.join(given)} apply to a robot, not to {where}.")
 
@@ -200,7 +202,7 @@ def _from_robot(args):
     from fjrobots.simulation.defaults import default_scenario
 
     robot = load_robot(args.robot, J=args.J, B=args.B, Km=args.Km, F=args.F,
-                       lock=args.lock, root=args.root, tip=args.tip)  # fmt: skip
+                       **chain_from_args(args))  # fmt: skip
     s = default_scenario(
         robot,
         t_final=10.0 if args.t_final is None else args.t_final,

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from fjrobots.cli import floats
-from fjrobots.cli.simulate import add_chain_options
+from fjrobots.cli.options import add_chain_options, chain_from_args
 from fjrobots.exceptions import InvalidParameterError
 
 __all__ = ["register", "scenario_toml"]
@@ -61,7 +61,7 @@ def _robot(args):
         kw = {k: getattr(args, k) for k in ("J", "B", "Km", "F") if getattr(args, k) is not None}
         return paper_robot(**kw), None
     robot = load_robot(args.robot, J=args.J, B=args.B, Km=args.Km, F=args.F,
-                       lock=args.lock, root=args.root, tip=args.tip)  # fmt: skip
+                       **chain_from_args(args))  # fmt: skip
     return robot, args.robot
 
 
@@ -107,6 +107,8 @@ def scenario_toml(robot, source: str | None, args, gains, note: str,
         for k in ("root", "tip"):
             if getattr(args, k):
                 lines.append(f"{k} = {_q(getattr(args, k))}")
+        if args.repair_inertia:
+            lines.append("repair_inertia = true")
         if args.lock:
             lines.append("lock = { " + ", ".join(f"{_q(k)} = {v!r}" for k, v in
                                                  args.lock.items()) + " }")  # fmt: skip

@@ -42,11 +42,12 @@ from fjrobots.model.actuators import default_flexible_joint_parameters
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioModel
 from fjrobots.model.urdf import (
-    check_inertia,
-    check_moments,
+    check_inertias,
     check_urdf_tree,
+    link_inertia,
     parse_xml,
     quiet_stderr,
+    set_link_inertia,
 )
 
 __all__ = [
@@ -304,16 +305,18 @@ def plan_model(
     lock: Mapping[str, float] | None,
     root: str | None,
     tip: str | None,
+    repair_inertia: bool = False,
 ) -> LoadPlan:
     """Read and check the URDF of ``src`` and decide what to control, lock and drop (see the
     module docstring); nothing is built yet (:func:`build_model` does that).
+    ``repair_inertia``: as :func:`load_rigid_model`.
 
     Raises:
         ModelLoadError, InvalidParameterError: as :func:`load_rigid_model`.
     """
     label = src.label
     xml = parse_xml(src.path)
-    check_urdf_tree(xml, label, inertials=False)
+    check_urdf_tree(xml, label)
     tree = _Tree.parse(xml, label)
     tree.shipped = src.robot_name is not None
     notes: list[str] = []
@@ -333,6 +336,15 @@ def plan_model(
     depth = {lk: k for k, lk in enumerate(tree.subtree(base))}
     active.sort(key=lambda j: depth[_child(tree.joints[j])])
     _refuse_unsupported(tree, base, kept, kept_links, active, locks)
+    bodies = {lk: link_inertia(tree.links[lk]) for name in active
+              for lk in _body_parts(tree, name, active)}  # fmt: skip
+    repairs = check_inertias({f"link {lk!r}": v for lk, v in bodies.items() if v is not None},
+                             label, repair=repair_inertia, shipped=tree.shipped)  # fmt: skip
+    for lk in bodies:
+        if f"link {lk!r}" in repairs:
+            inertia, note = repairs[f"link {lk!r}"]
+            set_link_inertia(tree.links[lk], inertia)
+            notes.append(note)
     original_types = {j: tree.jtype(j) for j in kept}
     xml_text = _pinocchio_xml(tree, base, kept, kept_links, active, notes)
     renamed = _rename_locked_clashes(tree, kept, active)
@@ -635,8 +647,7 @@ def _check_no_negative_mass(link: ET.Element, source: str) -> None:
 
 
 def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) -> None:
-    """What a controlled joint moves must have mass, and its parts physically possible
-    inertias.
+    """What a controlled joint moves must have mass.
 
     The body rigidly attached to the joint (its child link and what hangs on it through fixed
     or locked joints) may be massless when the joint moves massive links further out: a
@@ -645,22 +656,8 @@ def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) ->
     about its axis), which :func:`_check_mass_matrix` checks on the built model. Refused here:
     a joint whose whole subtree has no mass."""
     child = _child(tree.joints[joint])
-    total, stack, active_set, body = 0.0, [child], set(active), {}
-    while stack:
-        lk = stack.pop()
-        m = _link_mass(tree.links[lk], source)
-        if m is not None:
-            _check_no_negative_mass(tree.links[lk], source)
-            total += m
-            body[lk] = m
-        stack.extend(
-            _child(tree.joints[j]) for j in tree.child_joints[lk] if j not in active_set
-        )
-    # An impossible inertia is refused on the joint's own link and on any part of the body
-    # that weighs 1 % of it or more (files put placeholders on microgram sensor frames).
-    for lk, m in body.items():
-        if lk == child or m >= 0.01 * total:
-            check_inertia(tree.links[lk], source, shipped=tree.shipped)
+    body = _body_masses(tree, joint, active)
+    total = sum(body.values())
     if total > 0.0 or _subtree_mass(tree, child, source) > 0.0:
         return
     m = _link_mass(tree.links[child], source)
@@ -675,6 +672,31 @@ def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) ->
         "beyond it has mass; what a controlled joint moves needs a mass > 0. Fix its "
         "<mass value>, or lock the joint."
     )
+
+
+def _body_masses(tree: _Tree, joint: str, active: list[str]) -> dict[str, float]:
+    """``{link: mass}`` of the body a controlled joint moves: its child link and what hangs on
+    it through fixed or locked joints (links without a mass left out)."""
+    stack, active_set, body = [_child(tree.joints[joint])], set(active), {}
+    while stack:
+        lk = stack.pop()
+        m = _link_mass(tree.links[lk], tree.source)
+        if m is not None:
+            _check_no_negative_mass(tree.links[lk], tree.source)
+            body[lk] = m
+        stack.extend(
+            _child(tree.joints[j]) for j in tree.child_joints[lk] if j not in active_set
+        )
+    return body
+
+
+def _body_parts(tree: _Tree, joint: str, active: list[str]) -> list[str]:
+    """The links of a controlled joint's body whose inertia must be possible: its own link
+    and any part weighing 1 % of the body or more (files put placeholder inertias on
+    microgram sensor frames)."""
+    body = _body_masses(tree, joint, active)
+    child, total = _child(tree.joints[joint]), sum(body.values())
+    return [lk for lk, m in body.items() if lk == child or m >= 0.01 * total]
 
 
 def _subtree_mass(tree: _Tree, link: str, source: str) -> float:
@@ -736,7 +758,8 @@ def load_model_xml(spec: Mapping) -> tuple[pin.Model, str, Path, list[int], np.n
     rewritten), the URDF file, the joint ids to lock and the configuration to lock them at.
     For playback, which needs the geometry of exactly the model that was simulated."""
     src = resolve_source(spec.get("urdf") or spec["source"])
-    plan = plan_model(src, spec.get("lock") or None, spec.get("root"), spec.get("tip"))
+    plan = plan_model(src, spec.get("lock") or None, spec.get("root"), spec.get("tip"),
+                      bool(spec.get("repair_inertia")))  # fmt: skip
     full = _full_model(plan)
     ids, q_ref = _locking(plan, full)
     return full, plan.xml, src.path, ids, q_ref
@@ -764,7 +787,7 @@ def _is_pinocchio(source) -> bool:
     return isinstance(source, pin.Model) or isinstance(getattr(source, "model", None), pin.Model)
 
 
-def _from_pinocchio(source, visual_model, lock, root, tip) -> PinocchioModel:
+def _from_pinocchio(source, visual_model, lock, root, tip, repair) -> PinocchioModel:
     """A PinocchioModel from a ``pin.Model`` or a ``RobotWrapper`` (and its visual model):
     the named joints locked (``pin.buildReducedModel``, geometry too), then checked to be a
     fixed-base serial chain of one-coordinate joints."""
@@ -803,14 +826,26 @@ def _from_pinocchio(source, visual_model, lock, root, tip) -> PinocchioModel:
         else:
             model = pin.buildReducedModel(model, ids, q_ref)
     _check_pinocchio_chain(model, label)
-    for j in range(1, model.njoints):  # the rule the URDF path applies to its links
-        body = model.inertias[j]
-        if body.mass > 0:
-            check_moments(np.linalg.eigvalsh(body.inertia), f"{label}: the body moved by "
-                          f"joint {model.names[j]!r}")  # fmt: skip
+    model = pin.Model(model)  # a repair must not change the caller's model
+    bodies = {_body_name(model, j): j for j in range(1, model.njoints)
+              if model.inertias[j].mass > 0}  # fmt: skip
+    repairs = check_inertias({k: model.inertias[j].inertia for k, j in bodies.items()}, label,
+                             repair=repair)  # fmt: skip
+    for what, (inertia, note) in repairs.items():
+        Y = model.inertias[bodies[what]]
+        model.inertias[bodies[what]] = pin.Inertia(Y.mass, Y.lever, inertia)
+        notes.append(note)
     _check_mass_matrix(model, label)
     return PinocchioModel(model, source=label, notes=tuple(notes), spec=None,
                           visual_model=visual_model)  # fmt: skip
+
+
+def _body_name(model: pin.Model, jid: int) -> str:
+    """How messages name the body joint ``jid`` moves: its link (the first body frame on the
+    joint) and the joint."""
+    links = [f.name for f in model.frames if f.parentJoint == jid and f.type == pin.BODY]
+    return (f"link {links[0]!r} (the body of joint {model.names[jid]!r})" if links
+            else f"the body of joint {model.names[jid]!r}")
 
 
 def _check_pinocchio_chain(model: pin.Model, label: str) -> None:
@@ -1013,6 +1048,7 @@ def load_rigid_model(
     root: str | None = None,
     tip: str | None = None,
     visual_model=None,
+    repair_inertia: bool = False,
 ) -> PinocchioModel:
     """Rigid-body model of a fixed-base serial chain, from a URDF, a robot name or
     Pinocchio objects.
@@ -1029,6 +1065,10 @@ def load_rigid_model(
             are dropped.
         tip: The last link of the chain to control; every other moving joint below ``root``
             is locked (at its ``lock`` value, else at 0 clipped into its limits).
+        repair_inertia: Replace every inertia no rigid body has (a negative principal
+            moment, a broken triangle inequality) with the nearest consistent one
+            (:func:`fjrobots.model.urdf.consistent_inertia`), each noted; without it such a
+            robot is refused, every offending link named.
 
     Returns:
         A :class:`PinocchioModel` whose joints are the controlled ones, base to tip; its
@@ -1041,7 +1081,7 @@ def load_rigid_model(
         InvalidParameterError: a lock value that is not a number inside the joint's limits.
     """
     if _is_pinocchio(source):
-        return _from_pinocchio(source, visual_model, lock, root, tip)
+        return _from_pinocchio(source, visual_model, lock, root, tip, repair_inertia)
     if visual_model is not None:
         raise InvalidParameterError(
             "visual_model applies to a pin.Model source; a URDF brings its own visuals."
@@ -1053,10 +1093,10 @@ def load_rigid_model(
         )
     src = resolve_source(source)
     spec = {"source": str(source), "urdf": str(src.path), "lock": dict(lock or {}),
-            "root": root, "tip": tip}  # fmt: skip
+            "root": root, "tip": tip, "repair_inertia": bool(repair_inertia)}  # fmt: skip
     if src.alias_of:
         warnings.warn(alias_note(src), RobotAliasWarning, stacklevel=2)
-    return build_model(plan_model(src, lock, root, tip), spec)
+    return build_model(plan_model(src, lock, root, tip, repair_inertia), spec)
 
 
 class RobotAliasWarning(UserWarning):
@@ -1074,12 +1114,14 @@ def load_robot(
     root: str | None = None,
     tip: str | None = None,
     visual_model=None,
+    repair_inertia: bool = False,
 ) -> FlexibleJointRobot:
     """A flexible-joint robot from a URDF, an example-robot-data name, a
     ``pinocchio.RobotWrapper`` or a ``pin.Model`` (with ``visual_model`` for playback).
 
     Args:
-        source, lock, root, tip, visual_model: As in :func:`load_rigid_model`.
+        source, lock, root, tip, visual_model, repair_inertia: As in
+            :func:`load_rigid_model`.
         J: Motor inertia [kg m^2], scalar or one per controlled joint; default: the
             toolkit's default for this robot and its F
             (:func:`fjrobots.model.actuators.default_flexible_joint_parameters`).
@@ -1092,7 +1134,8 @@ def load_robot(
         InvalidParameterError: a parameter with the wrong length (the message lists the
             joints) or sign.
     """
-    rigid = load_rigid_model(source, lock=lock, root=root, tip=tip, visual_model=visual_model)
+    rigid = load_rigid_model(source, lock=lock, root=root, tip=tip, visual_model=visual_model,
+                             repair_inertia=repair_inertia)  # fmt: skip
     F = np.array(rigid.model.damping) if F is None else F
     need = [k for k, v in (("J", J), ("B", B), ("Km", Km)) if v is None]
     if need:

@@ -30,13 +30,16 @@ __all__ = [
     "MAX_JOINTS",
     "MAX_LIMIT",
     "MAX_MAGNITUDE",
-    "check_inertia",
-    "check_moments",
+    "check_inertias",
+    "consistent_inertia",
     "check_urdf_tree",
     "check_urdf_values",
+    "inertia_problem",
+    "link_inertia",
     "paper_urdf_path",
     "parse_xml",
     "quiet_stderr",
+    "set_link_inertia",
 ]
 
 _MOVING = ("revolute", "prismatic", "continuous")
@@ -88,12 +91,10 @@ def parse_xml(path: Path) -> ET.Element:
     return root
 
 
-def check_urdf_tree(root: ET.Element, source: str, *, inertials: bool = True) -> None:
+def check_urdf_tree(root: ET.Element, source: str) -> None:
     """Structural checks that Pinocchio skips; raise :class:`ModelLoadError` on the first.
-
-    ``inertials=False`` skips the per-link mass checks (the generic loader in
-    :mod:`fjrobots.loading` checks the bodies that stay controlled after locking instead).
-    """
+    Masses and inertias are checked by the loader (:mod:`fjrobots.model.loading`) on the
+    bodies that stay controlled after locking."""
     links = {}
     for link in root.findall("link"):
         name = link.get("name")
@@ -127,8 +128,6 @@ def check_urdf_tree(root: ET.Element, source: str, *, inertials: bool = True) ->
                 f"({children[child.get('link')]!r} and {jname!r}); a URDF must be a tree."
             )
         children[child.get("link")] = jname
-        if inertials and jtype in _MOVING:
-            _check_inertial(links[child.get("link")], jname, source)
     moving = sum(j.get("type") != "fixed" for j in joints)
     if moving > MAX_JOINTS:
         raise ModelLoadError(
@@ -137,10 +136,6 @@ def check_urdf_tree(root: ET.Element, source: str, *, inertials: bool = True) ->
             "(type=\"fixed\") or choose a chain."
         )
     check_urdf_values(root, source)
-    if inertials:
-        for j in joints:
-            if j.get("type") in _MOVING:
-                check_inertia(links[j.find("child").get("link")], source)
 
 
 def _numbers(el: ET.Element | None, attr: str, source: str, what: str, count: int = 1,
@@ -208,7 +203,7 @@ def check_urdf_values(root: ET.Element, source: str) -> None:
     Inertials: mass >= 0, all six inertia moments given. Joints: a non-zero axis, limits
     lower <= upper, effort and velocity >= 0, damping and friction >= 0. Every number finite
     and within ±:data:`MAX_MAGNITUDE`. Whether an inertia is physically possible is
-    :func:`check_inertia`'s job, for the links that move (real robot files carry impossible
+    :func:`check_inertias`'s job, for the links that move (real robot files carry impossible
     placeholder inertias on sensor frames that never move, or weigh a microgram).
     """
     for link in root.findall("link"):
@@ -276,75 +271,100 @@ def _check_inertial_values(inertial: ET.Element, source: str, what: str) -> None
                                  f"{', '.join(names)} [kg m^2].")  # fmt: skip
 
 
-def principal_moments(link: ET.Element) -> np.ndarray | None:
-    """The principal moments of inertia of ``link`` [kg m^2], ascending (None if it has no
-    ``<inertia>``); its values must have passed :func:`check_urdf_values`."""
+_INERTIA = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def link_inertia(link: ET.Element) -> np.ndarray | None:
+    """The (3, 3) inertia matrix of ``link`` about its centre of mass [kg m^2] (None if it has
+    no ``<inertia>``); its values must have passed :func:`check_urdf_values`."""
     el = link.find("inertial/inertia")
     if el is None:
         return None
-    v = {a: float(el.get(a)) for a in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-    inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]],
-                        [v["ixy"], v["iyy"], v["iyz"]],
-                        [v["ixz"], v["iyz"], v["izz"]]])  # fmt: skip
-    return np.linalg.eigvalsh(inertia)
+    v = {a: float(el.get(a)) for a in _INERTIA}
+    return np.array([[v["ixx"], v["ixy"], v["ixz"]],
+                     [v["ixy"], v["iyy"], v["iyz"]],
+                     [v["ixz"], v["iyz"], v["izz"]]])  # fmt: skip
 
 
-def check_inertia(link: ET.Element, source: str, *, shipped: bool = False) -> None:
-    """Refuse an inertia no rigid body has: a negative principal moment (an indefinite
-    matrix), or principal moments that break the triangle inequality (the largest above the
-    sum of the other two). Tolerance: 1e-6 of the largest moment plus 1e-12 kg m^2, for the
-    rounding of CAD exports.
-
-    ``shipped=True`` (a file of example-robot-data, which the user cannot fix: its Allegro
-    hand, PR2 and Psyonic hands break the triangle inequality on moving links) turns the
-    triangle-inequality error into a warning; an indefinite matrix is refused all the same.
-    """
-    p = principal_moments(link)
-    if p is not None:
-        check_moments(p, f"{source}: link {link.get('name')!r}", shipped=shipped)
+def set_link_inertia(link: ET.Element, inertia: np.ndarray) -> None:
+    """Write ``inertia`` (3, 3) [kg m^2] into the ``<inertia>`` of ``link``."""
+    el = link.find("inertial/inertia")
+    for a, (i, k) in zip(_INERTIA, ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+        el.set(a, repr(float(inertia[i, k])))
 
 
-def check_moments(p: np.ndarray, what: str, *, shipped: bool = False) -> None:
-    """:func:`check_inertia`'s rule on principal moments ``p`` [kg m^2] (ascending, (3,)) of
-    the body ``what`` names: the same rule whether the robot came from a URDF or from a
-    ``pin.Model``."""
-    tol = 1e-6 * max(float(np.abs(p).max()), 0.0) + 1e-12
+def inertia_problem(inertia: np.ndarray) -> str | None:
+    """Why no rigid body has the inertia (3, 3) [kg m^2] about its centre of mass, or None: a
+    negative principal moment (an indefinite matrix), or principal moments that break the
+    triangle inequality (the largest above the sum of the other two). Tolerance: 1e-6 of the
+    largest moment plus 1e-12 kg m^2, for the rounding of CAD exports."""
+    p = np.linalg.eigvalsh(inertia)
+    tol = 1e-6 * float(np.abs(p).max()) + 1e-12
     moments = ", ".join(f"{x:.3g}" for x in p)
     if p[0] < -tol:
-        raise ModelLoadError(
-            f"{what} has an indefinite inertia matrix (principal moments {moments} kg m^2, one "
-            "negative), which no body has. Fix its <inertia> (a sign, or ixy/ixz/iyz too large)."
-        )
+        return f"principal moments {moments} kg m^2, one negative: an indefinite matrix"
     if p[2] > p[0] + p[1] + tol:
-        text = (f"{what} has principal moments of inertia {moments} kg m^2: the largest "
-                "exceeds the sum of the other two (triangle inequality), which no body's mass "
-                "distribution gives")  # fmt: skip
-        if not shipped:
-            raise ModelLoadError(f"{text}. Fix its <inertia>.")
+        excess = 100 * (p[2] - p[0] - p[1]) / max(p[0] + p[1], 1e-300)
+        return (f"principal moments {moments} kg m^2: the largest exceeds the sum of the other "
+                f"two by {excess:.3g} %, against the triangle inequality")
+    return None
+
+
+def consistent_inertia(inertia: np.ndarray) -> np.ndarray:
+    """The physically consistent inertia nearest to ``inertia`` (3, 3) [kg m^2].
+
+    A body's inertia about its centre of mass is I = tr(S) 1 - S with S = int r r^T dm its
+    second moments of mass, S = tr(I)/2 1 - I; I is some body's exactly when S is positive
+    semidefinite (the triangle inequality of I's principal moments). The repair clips S's
+    negative eigenvalues to 0 (same principal axes): the nearest consistent inertia in the
+    Frobenius norm of S over all symmetric matrices (Wensing et al., RA-L 2018, measure
+    consistency on S). On a broken triangle inequality p3 > p1 + p2 this raises the two
+    smaller moments by (p3 - p1 - p2)/2 each and keeps the largest: also the least raise of
+    the moments in the Euclidean norm that restores the inequality.
+    """
+    w, V = np.linalg.eigh(inertia)
+    s = np.maximum(0.5 * w.sum() - w, 0.0)
+    return (V * (s.sum() - s)) @ V.T
+
+
+def check_inertias(bodies: dict[str, np.ndarray], source: str, *, repair: bool = False,
+                   shipped: bool = False) -> dict[str, tuple[np.ndarray, str]]:
+    """Every inertia of ``bodies`` (``{what: (3, 3) inertia}``) checked by
+    :func:`inertia_problem`; the same rule and message on every load path.
+
+    Returns ``{what: (repaired inertia, note)}`` for the offenders when ``repair``
+    (:func:`consistent_inertia`); empty when none offends.
+
+    Raises:
+        ModelLoadError: one message naming every offender, unless ``repair``, or unless
+            ``shipped`` (a file of example-robot-data, which the user cannot fix) and every
+            offence is a broken triangle inequality: that is warned about instead.
+    """
+    bad = {what: text for what, inertia in bodies.items()
+           if (text := inertia_problem(inertia)) is not None}  # fmt: skip
+    if repair:
+        out = {}
+        for what in bad:
+            new = consistent_inertia(bodies[what])
+            moments = ", ".join(f"{x:.4g}" for x in np.linalg.eigvalsh(new))
+            out[what] = (new, f"inertia of {what} repaired ({bad[what]}): principal moments "
+                              f"now {moments} kg m^2, the nearest consistent inertia")
+        return out
+    if not bad:
+        return {}
+    listed = "; ".join(f"{what} ({text})" for what, text in bad.items())
+    text = f"{source}: {len(bad)} inertia(s) no rigid body has: {listed}"
+    if shipped and all("triangle" in t for t in bad.values()):
         import warnings
 
         warnings.warn(f"{text}; example-robot-data ships it so, simulated as given.",
-                      stacklevel=2)  # fmt: skip
-
-
-def _check_inertial(link: ET.Element, joint: str, source: str) -> None:
-    name = link.get("name")
-    inertial = link.find("inertial")
-    if inertial is None or inertial.find("mass") is None:
-        raise ModelLoadError(
-            f"{source}: link {name!r}, moved by joint {joint!r}, has no <inertial> with a <mass>. "
-            "Add its mass, centre of mass and inertia (or make the joint fixed)."
-        )
-    try:
-        mass = float(inertial.find("mass").get("value"))
-    except (TypeError, ValueError) as e:
-        raise ModelLoadError(
-            f"{source}: link {name!r} has a <mass> without a numeric value."
-        ) from e
-    if not mass > 0.0:
-        raise ModelLoadError(
-            f"{source}: link {name!r} has mass {mass:g} kg; every moving link needs a mass > 0."
-        )
+                      stacklevel=3)  # fmt: skip
+        return {}
+    raise ModelLoadError(
+        f"{text}. Fix each <inertia>, or load with --repair-inertia (repair_inertia=True; "
+        "repair_inertia = true in a scenario's [robot]), which replaces each with the nearest "
+        "consistent inertia and notes it."
+    )
 
 
 def build_pinocchio_model(xml: str, *, source: str, notes: tuple[str, ...] = ()) -> PinocchioModel:

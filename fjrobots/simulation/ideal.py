@@ -381,6 +381,7 @@ def run_metadata(s: Scenario) -> dict:
         "backend": r.backend,
         "source": getattr(rigid, "source", ""),
         "robot_spec": getattr(rigid, "spec", None),
+        "robot_notes": list(getattr(rigid, "notes", ())),
         "joint_names": list(r.joint_names),
         "joint_kinds": list(joint_kinds(rigid)),
         "n": r.n,

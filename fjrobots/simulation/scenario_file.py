@@ -97,7 +97,7 @@ _SCHEMA: dict[str, Any] = {
     "t_final": float,
     "robot": {
         "source": str, "root": str, "tip": str, "lock": dict,
-        "J": "vec", "B": "vec", "Km": "vec", "F": "vec",
+        "J": "vec", "B": "vec", "Km": "vec", "F": "vec", "repair_inertia": bool,
     },
     "gains": {g: "vec" for g in _GAINS},  # one number, or one per joint
     "reference": {
@@ -292,6 +292,7 @@ def _robot(path: Path, rt: dict):
         source,
         J=rt.get("J"), B=rt.get("B"), Km=rt.get("Km"), F=rt.get("F"),
         lock=rt.get("lock"), root=rt.get("root"), tip=rt.get("tip"),
+        repair_inertia=rt.get("repair_inertia", False),
     )  # fmt: skip
     return robot
 
