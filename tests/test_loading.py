@@ -195,7 +195,8 @@ def test_mimic_joint_left_controlled_is_refused_and_follows_a_locked_leader(tmp_
 def test_tip_selects_chain_and_locks_the_rest():
     m = load_rigid_model("panda", tip="panda_link7")
     assert m.nv == 7
-    assert any("locked 2 joint(s) off the chain" in n for n in m.notes)
+    assert any("locked 1 joint(s) off the chain: panda_finger_joint1=0" in n for n in m.notes)
+    assert any("'panda_finger_joint2' locked at 0 with its leader" in n for n in m.notes)
 
 
 def test_load_robot_defaults_friction_to_urdf_damping_and_broadcasts():
@@ -685,3 +686,52 @@ def test_a_deeply_nested_file_is_one_line(tmp_path):
     path.write_text('<robot name="x">' + "<a>" * 200_000 + "</a>" * 200_000 + "</robot>")
     with pytest.raises(ModelLoadError, match="nests elements more than 64 deep"):
         fj.load_robot(str(path))
+
+
+def _gripper(dynamics: str = "") -> str:
+    """base - j1 - palm, which carries finger a (leader ja) and finger b (jb mimics ja,
+    multiplier -2, offset 0.1)."""
+    mimic = '<mimic joint="ja" multiplier="-2" offset="0.1"/>'
+    return U.robot(
+        '<link name="base"/>', U.link("palm"), U.link("fa"), U.link("fb"),
+        U.joint("j1", "base", "palm", axis="0 0 1", z=0.0, extra=dynamics),
+        U.joint("ja", "palm", "fa", jtype="prismatic", axis="0 1 0", extra=dynamics),
+        U.joint("jb", "palm", "fb", jtype="prismatic", axis="0 -1 0", extra=mimic),
+    )  # fmt: skip
+
+
+def test_coulomb_friction_is_named_once_at_load_on_every_path(tmp_path):
+    """<dynamics friction> is not modelled: said in one warning and one note (inspect lists
+    it) on the URDF and pin.Model paths; damping is taken as F; attributes that are not URDF
+    are named as ignored; no friction, no word."""
+    from fjrobots.cli.inspect import describe
+
+    path = U.write(tmp_path, _gripper('<dynamics damping="0.3" friction="0.7" K="5"/>'))
+    lock = {"ja": 0.0, "jb": 0.1}
+    for source in (str(path), pin.buildModelFromUrdf(str(path))):
+        with pytest.warns(UserWarning, match=r"friction> \(Coulomb\) is not modelled.*j1=0\.7"):
+            robot = load_robot(source, lock=lock)
+        assert sum("Coulomb" in n for n in robot.rigid.notes) == 1
+        np.testing.assert_allclose(robot.F, [0.3])
+    text = describe(str(path), lock=lock)
+    assert "j1=0.7" in text and "not URDF, ignored: K" in text, text
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plain = load_robot(str(U.write(tmp_path, _gripper('<dynamics damping="0.3"/>'))),
+                           lock=lock)  # fmt: skip
+    assert not any("dynamics" in n for n in plain.rigid.notes)
+
+
+def test_a_mimic_joint_follows_its_leader_or_the_chain_is_refused(tmp_path):
+    """A locked leader: its mimic is locked at multiplier * value + offset. A chain that
+    controls the leader: refused (not the mimic locked at 0), naming both fixes."""
+    path = U.write(tmp_path, _gripper())
+    m = load_rigid_model(str(path), lock={"ja": 0.05})
+    assert any("'jb' locked at 0" in n for n in m.notes), m.notes  # -2 * 0.05 + 0.1 = 0
+    m = load_rigid_model(str(path), lock={"ja": 0.2})
+    assert any("'jb' locked at -0.3" in n for n in m.notes), m.notes
+    with pytest.raises(ModelLoadError, match=r"'jb' mimics 'ja', which the chain to 'fa' "
+                       r"controls.*--lock ja=VALUE.*--tip palm"):  # fmt: skip
+        load_rigid_model(str(path), tip="fa")

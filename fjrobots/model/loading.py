@@ -56,6 +56,7 @@ __all__ = [
     "RobotAliasWarning",
     "RobotSource",
     "build_model",
+    "dynamics_notes",
     "example_robot_names",
     "load_rigid_model",
     "load_robot",
@@ -288,6 +289,7 @@ class LoadPlan:
         pinocchio_names: Locked joints renamed in ``xml``, ``{file name: name in xml}``: a
             locked joint named like a link (so100's joint and link ``gripper``) makes
             Pinocchio's model reduction find two frames of that name and stop.
+        warnings: What the loader warns about once (notes too): what the plant leaves out.
     """
 
     xml: str
@@ -298,6 +300,7 @@ class LoadPlan:
     original_types: dict[str, str]
     notes: list[str] = field(default_factory=list)
     pinocchio_names: dict[str, str] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
 
 def plan_model(
@@ -346,6 +349,12 @@ def plan_model(
             set_link_inertia(tree.links[lk], inertia)
             notes.append(note)
     original_types = {j: tree.jtype(j) for j in kept}
+    friction = {j: _float_attr(tree.joints[j].find("dynamics"), "friction", 0.0, label, j)
+                for j in active}  # fmt: skip
+    other = sorted({a for j in active for a in getattr(tree.joints[j].find("dynamics"),
+                                                       "attrib", {})} - {"damping", "friction"})
+    dynamics = dynamics_notes(friction, other)
+    notes += dynamics
     xml_text = _pinocchio_xml(tree, base, kept, kept_links, active, notes)
     renamed = _rename_locked_clashes(tree, kept, active)
     if renamed:
@@ -359,6 +368,7 @@ def plan_model(
         original_types=original_types,
         notes=notes,
         pinocchio_names=renamed,
+        warnings=dynamics[:1] if any(friction.values()) else [],
     )
 
 
@@ -488,6 +498,8 @@ def _lock_off_chain(tree: _Tree, base: str, kept, tip, locks: dict, notes: list)
         if jt in _MULTI_DOF:
             locked_multi.append(name)
             auto.append(f"{name}=neutral")
+        elif tree.joints[name].find("mimic") is not None:
+            _refuse_mimic_of_chain(tree, name, chain, tip)  # else it follows its locked leader
         else:
             lo, hi = tree.limits(name)
             locks[name] = float(np.clip(0.0, lo, hi))
@@ -498,7 +510,24 @@ def _lock_off_chain(tree: _Tree, base: str, kept, tip, locks: dict, notes: list)
             + ", ".join(auto[:12])
             + (f", ... ({len(auto)} in all)" if len(auto) > 12 else "")
         )
+    _follow_mimics(tree, kept, locks, notes)
     return locked_multi
+
+
+def _refuse_mimic_of_chain(tree: _Tree, name: str, chain: set[str], tip: str) -> None:
+    """A mimic joint off the chain whose leader the chain controls moves with it: neither
+    locking it (a different robot) nor controlling it (fjrobots' dynamics, Pinocchio's ABA,
+    take no mimic joint) is right, so the chain is refused."""
+    leader = tree.joints[name].find("mimic").get("joint")
+    if leader not in chain:
+        return
+    before = _parent(tree.joints[leader])
+    raise ModelLoadError(
+        f"{tree.source}: joint {name!r} mimics {leader!r}, which the chain to {tip!r} "
+        "controls; a mimic joint moves with its leader, and fjrobots' dynamics (Pinocchio's "
+        f"ABA) take no mimic joint. Lock the leader (--lock {leader}=VALUE, lock={{...}}: the "
+        f"mimic follows) or end the chain before it (--tip {before})."
+    )
 
 
 def _refuse_unsupported(tree: _Tree, base, kept, kept_links, active, locks) -> None:
@@ -573,6 +602,20 @@ def _pinocchio_xml(tree: _Tree, base, kept, kept_links, active, notes: list) -> 
             if gone_link or gone_joint:
                 xml.remove(el)
     return ET.tostring(xml, encoding="unicode")
+
+
+def dynamics_notes(friction: Mapping[str, float], other=()) -> list[str]:
+    """What the plant takes of the controlled joints' ``<dynamics>``: ``damping`` is the link
+    viscous friction F; Coulomb ``friction`` [N m or N] is not modelled (the note says so
+    when one is > 0, first); ``other`` attributes (not URDF) are named as ignored."""
+    out = []
+    dropped = {j: f for j, f in friction.items() if f > 0}
+    if dropped:
+        out.append("<dynamics friction> (Coulomb) is not modelled, only damping (viscous, F): "
+                   + ", ".join(f"{j}={f:g}" for j, f in dropped.items()))  # fmt: skip
+    if other:
+        out.append(f"<dynamics> attributes that are not URDF, ignored: {', '.join(other)}")
+    return out
 
 
 def alias_note(src: RobotSource) -> str:
@@ -835,6 +878,10 @@ def _from_pinocchio(source, visual_model, lock, root, tip, repair) -> PinocchioM
         Y = model.inertias[bodies[what]]
         model.inertias[bodies[what]] = pin.Inertia(Y.mass, Y.lever, inertia)
         notes.append(note)
+    dropped = dynamics_notes(dict(zip(model.names[1:], model.friction)))
+    notes += dropped
+    for text in dropped:
+        warnings.warn(text, stacklevel=3)
     _check_mass_matrix(model, label)
     return PinocchioModel(model, source=label, notes=tuple(notes), spec=None,
                           visual_model=visual_model)  # fmt: skip
@@ -1096,7 +1143,10 @@ def load_rigid_model(
             "root": root, "tip": tip, "repair_inertia": bool(repair_inertia)}  # fmt: skip
     if src.alias_of:
         warnings.warn(alias_note(src), RobotAliasWarning, stacklevel=2)
-    return build_model(plan_model(src, lock, root, tip, repair_inertia), spec)
+    plan = plan_model(src, lock, root, tip, repair_inertia)
+    for text in plan.warnings:
+        warnings.warn(text, stacklevel=2)
+    return build_model(plan, spec)
 
 
 class RobotAliasWarning(UserWarning):
