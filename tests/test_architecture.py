@@ -188,3 +188,19 @@ def test_the_loop_options_table_is_the_declarations():
     text = (PKG.parent / "docs" / "sampled_loop.md").read_text()
     table = text.split("<!-- loop-options -->\n")[1].split("\n<!-- /loop-options -->")[0]
     assert table == markdown_table(RealisticLoop)
+
+
+def test_the_wheel_lists_every_package_and_the_urdf_folder():
+    """pyproject lists the packages (the mapped urdf/ folder is not discovered): the list is
+    the package's folders plus fjrobots.urdf, and that folder holds the paper's arm."""
+    import sys
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    conf = tomllib.loads((PKG.parent / "pyproject.toml").read_text())["tool"]["setuptools"]
+    folders = {module_name(p, PKG) for p in PKG.rglob("__init__.py")}
+    assert set(conf["packages"]) == folders | {"fjrobots.urdf"}
+    assert conf["package-dir"] == {"fjrobots.urdf": "urdf"}
+    assert (PKG.parent / "urdf" / "three_link_arm.urdf").is_file()

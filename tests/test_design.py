@@ -18,6 +18,7 @@ import fjrobots as fj
 from fjrobots.cli import main
 from fjrobots.control.design import DesignParameters, design_gains, joint_scales
 from fjrobots.exceptions import InvalidParameterError
+from fjrobots.model.urdf import shipped_urdf
 from fjrobots.simulation.fused import FusedClosedLoop
 from fjrobots.simulation.linear_check import check_design, forced_error, tracking_state
 from fjrobots.simulation.metrics import rms_over
@@ -419,7 +420,7 @@ def test_cli_tune_writes_a_scenario_simulate_runs(tmp_path, capsys):
 
 # ------------------------------------------------ κ_F: k2 of friction-dominated joints (tune)
 
-SCARA = Path(__file__).parent / "data" / "scara.urdf"  # not from example-robot-data
+SCARA = shipped_urdf("scara.urdf")  # not from example-robot-data
 
 
 def test_friction_gain_raises_k2_where_friction_is_faster_than_it():

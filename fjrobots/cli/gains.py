@@ -47,14 +47,15 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def load_robot(spec: str, *, lock=None, root=None, tip=None):
-    """The flexible-joint robot named by ``spec`` (see the module docstring)."""
+def load_robot(spec: str, **chain):
+    """The flexible-joint robot named by ``spec`` (see the module docstring); ``chain``: the
+    loader's ``lock``, ``root``, ``tip``, ``repair_inertia``."""
     from fjrobots.model.loading import load_robot as load
     from fjrobots.simulation.scenario import paper_robot
 
     if spec == "paper":
         return paper_robot()
-    return load(spec, lock=lock, root=root, tip=tip)
+    return load(spec, **chain)
 
 
 def gains_report(robot, *, samples=2000, seed=0, velocity_bound=None, k_star=1.0, d=1.0,

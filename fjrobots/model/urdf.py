@@ -40,6 +40,7 @@ __all__ = [
     "parse_xml",
     "quiet_stderr",
     "set_link_inertia",
+    "shipped_urdf",
 ]
 
 _MOVING = ("revolute", "prismatic", "continuous")
@@ -61,11 +62,20 @@ MAX_JOINTS = 200
 MAX_DEPTH = 64
 
 
-def paper_urdf_path() -> Path:
-    """Path of the bundled URDF of the paper's three-link arm (package data of ``fjrobots``)."""
-    from importlib import resources
+def shipped_urdf(name: str) -> Path:
+    """Path of a robot description the project ships (``three_link_arm.urdf``,
+    ``scara.urdf``): the checkout's top-level ``urdf/`` folder, which an installed wheel
+    carries as the package ``fjrobots.urdf``."""
+    package = Path(__file__).resolve().parents[1]
+    for folder in (package / "urdf", package.parent / "urdf"):  # installed, checkout
+        if (folder / name).is_file():
+            return folder / name
+    raise ModelLoadError(f"fjrobots ships no robot description {name!r}; reinstall fjrobots.")
 
-    return Path(str(resources.files("fjrobots").joinpath("data", "three_link_arm.urdf")))
+
+def paper_urdf_path() -> Path:
+    """Path of the shipped URDF of the paper's three-link arm (Table 1)."""
+    return shipped_urdf("three_link_arm.urdf")
 
 
 def parse_xml(path: Path) -> ET.Element:
