@@ -9,6 +9,8 @@ the untouched file.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -735,3 +737,61 @@ def test_a_mimic_joint_follows_its_leader_or_the_chain_is_refused(tmp_path):
     with pytest.raises(ModelLoadError, match=r"'jb' mimics 'ja', which the chain to 'fa' "
                        r"controls.*--lock ja=VALUE.*--tip palm"):  # fmt: skip
         load_rigid_model(str(path), tip="fa")
+
+
+DATA = Path(__file__).parent / "data"
+
+
+def _same_model(a, b, *, velocity: bool = True) -> None:
+    """Two rigid models alike: joints (kind, axis, placement), limits, masses, centres of
+    mass, inertias, and M(q), G(q) at random poses."""
+    ma, mb = a.model, b.model
+    assert a.joint_names == b.joint_names
+    for j in range(1, ma.njoints):
+        assert ma.joints[j].shortname() == mb.joints[j].shortname()
+        np.testing.assert_allclose(ma.jointPlacements[j].homogeneous,
+                                   mb.jointPlacements[j].homogeneous, atol=1e-12)  # fmt: skip
+        for attr in ("mass", "lever", "inertia"):
+            np.testing.assert_allclose(getattr(ma.inertias[j], attr),
+                                       getattr(mb.inertias[j], attr), atol=1e-12)  # fmt: skip
+    limits = ["lowerPositionLimit", "upperPositionLimit", "effortLimit", "damping"]
+    for attr in limits + (["velocityLimit"] if velocity else []):
+        np.testing.assert_allclose(getattr(ma, attr), getattr(mb, attr), atol=1e-12)
+    da, db = a.create_dynamics(), b.create_dynamics()
+    for q in random_q(a, np.random.default_rng(3)):
+        np.testing.assert_allclose(da.mass_matrix(q), db.mass_matrix(q), atol=1e-12)
+        np.testing.assert_allclose(da.gravity(q), db.gravity(q), atol=1e-12)
+
+
+def test_a_xacro_loads_the_model_of_its_urdf_with_find_through_package_dirs(tmp_path, capfd):
+    """tests/data/arm.urdf.xacro (a macro included through $(find fjrobots_test_arm)) is the
+    paper arm's URDF; without the package's folder it is one line naming --package-dir."""
+    from fjrobots.cli import main
+
+    xacro_file = DATA / "arm.urdf.xacro"
+    dirs = {"fjrobots_test_arm": str(DATA)}
+    _same_model(load_rigid_model(paper_urdf_path()),
+                load_rigid_model(str(xacro_file), package_dirs=dirs))  # fmt: skip
+    with pytest.raises(ModelLoadError, match=r"\$\(find fjrobots_test_arm\).*--package-dir "
+                       r"fjrobots_test_arm=FOLDER"):  # fmt: skip
+        load_rigid_model(str(xacro_file))
+    assert main(["inspect", str(xacro_file)]) == 2
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and "--package-dir fjrobots_test_arm=FOLDER" in err, err
+    assert main(["inspect", str(xacro_file), "--package-dir",
+                 f"fjrobots_test_arm={DATA}"]) == 0  # fmt: skip
+
+
+def test_an_mjcf_loads_the_model_of_its_urdf_and_sdf_is_one_line(tmp_path):
+    """tests/data/arm_mjcf.xml (Pinocchio's MJCF reader) is the paper arm's URDF, with its
+    visual geometry; MJCF has no velocity limit (inf). An SDF file is refused in one line
+    (this Pinocchio build reads none)."""
+    import pinocchio
+
+    mjcf = load_rigid_model(str(DATA / "arm_mjcf.xml"))
+    _same_model(load_rigid_model(paper_urdf_path()), mjcf, velocity=False)
+    assert np.all(np.isinf(mjcf.model.velocityLimit)) and mjcf.visual_model.ngeoms == 3
+    sdf = U.write(tmp_path, "<sdf version='1.6'><model name='m'/></sdf>", "m.sdf")
+    if not pinocchio.WITH_SDFORMAT:
+        with pytest.raises(ModelLoadError, match="reads no SDF"):
+            load_rigid_model(str(sdf))

@@ -22,14 +22,15 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def describe(source, *, lock=None, root=None, tip=None, repair_inertia=False) -> str:
+def describe(source, *, lock=None, root=None, tip=None, repair_inertia=False,
+             package_dirs=None) -> str:
     """The text ``fjrobots inspect`` prints."""
     import numpy as np
 
     from fjrobots.model.actuators import joint_units
     from fjrobots.model.loading import build_model, plan_model, resolve_source
 
-    src = resolve_source(source)
+    src = resolve_source(source, package_dirs)
     plan = plan_model(src, lock, root, tip, repair_inertia)
     rigid = build_model(plan)
     m = rigid.model

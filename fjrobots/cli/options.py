@@ -42,13 +42,20 @@ def add_chain_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repair-inertia", action="store_true",
                    help="replace each inertia no rigid body has (a broken triangle "
                    "inequality) with the nearest consistent one, noted, instead of refusing")
+    from fjrobots.model.meshes import parse_package_dir
+
+    p.add_argument("--package-dir", action="append", default=[], metavar="NAME=FOLDER",
+                   type=parse_package_dir,
+                   help="the folder of package NAME: a xacro file's $(find NAME), "
+                   "package://NAME/... meshes (repeat the option); meshes are read only from "
+                   "the robot file's folder and these")
 
 
 def chain_from_args(args: argparse.Namespace) -> dict:
     """The loader's keywords of :func:`add_chain_options`' flags (``lock``, ``root``, ``tip``,
-    ``repair_inertia``)."""
+    ``repair_inertia``, ``package_dirs``)."""
     return {"lock": args.lock, "root": args.root, "tip": args.tip,
-            "repair_inertia": args.repair_inertia}  # fmt: skip
+            "repair_inertia": args.repair_inertia, "package_dirs": dict(args.package_dir)}
 
 
 def add_loop_options(p: argparse.ArgumentParser, *, controller: bool = True) -> None:

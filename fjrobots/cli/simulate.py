@@ -23,7 +23,6 @@ from fjrobots.cli.options import (
     loop_options_given,
 )
 from fjrobots.exceptions import InvalidParameterError
-from fjrobots.model.meshes import parse_package_dir
 
 __all__ = ["Command", "lock_pairs", "register", "scenario_from_args"]
 
@@ -59,10 +58,6 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-html", action="store_true",
                    help="skip playback.html (the standalone meshcat animation)")
-    p.add_argument("--package-dir", action="append", default=[], metavar="NAME=FOLDER",
-                   type=parse_package_dir,
-                   help="where package://NAME/... meshes are, for playback.html (repeat the "
-                   "option); meshes are read only from the URDF's folder and these")
     p.add_argument("--q0", type=floats, default=None, metavar="Q",
                    help="start at rest at these link positions [rad or m], one value or one per "
                    "joint, springs holding the links (a scenario file's [initial] q)")

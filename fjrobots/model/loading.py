@@ -60,6 +60,8 @@ __all__ = [
     "example_robot_names",
     "load_rigid_model",
     "load_robot",
+    "is_mjcf",
+    "mjcf_models",
     "kinematic_record",
     "model_from_record",
     "pinocchio_record",
@@ -72,6 +74,9 @@ UNBOUNDED_LIMIT = 1e3 * np.pi
 
 _ONE_DOF = ("revolute", "prismatic", "continuous")
 _MULTI_DOF = ("floating", "planar")
+_SUFFIXES = (".urdf", ".xml", ".xacro", ".mjcf", ".sdf")
+_NO_SDF = ("this Pinocchio build reads no SDF (pin.WITH_SDFORMAT is False). Convert it to "
+           "URDF (gz sdf -p, or sdformat_urdf) or MJCF and give that file.")
 _ERD_HINT = (
     "install the example-robot-data loaders (pip install 'fjrobots[robots]', i.e. "
     "example-robot-data-loaders) or give the path of a URDF file"
@@ -96,6 +101,7 @@ class RobotSource:
         alias_of: Other example-robot-data names that load the same file, when the file is
             not named after this one (``ur3`` loads the UR5's ``ur5_robot.urdf``); the loader
             notes it and warns.
+        package_dirs: ``{NAME: folder}`` of a xacro file's ``$(find NAME)``.
     """
 
     path: Path
@@ -103,6 +109,7 @@ class RobotSource:
     robot_name: str | None = None
     floating_base: bool = False
     alias_of: tuple[str, ...] = ()
+    package_dirs: Mapping[str, str] | None = None
 
 
 def _erd_robots() -> dict:
@@ -118,8 +125,10 @@ def example_robot_names() -> tuple[str, ...]:
     return tuple(sorted(_erd_robots()))
 
 
-def resolve_source(source: str | os.PathLike) -> RobotSource:
-    """Find the URDF of ``source``: a file path, or an example-robot-data robot name.
+def resolve_source(source: str | os.PathLike,
+                   package_dirs: Mapping[str, str] | None = None) -> RobotSource:
+    """Find the URDF of ``source``: a file path (URDF, xacro or MJCF), or an
+    example-robot-data robot name. ``package_dirs``: see :class:`RobotSource`.
 
     The file is located through the example-robot-data loader classes (their ``path``,
     ``urdf_subpath``, ``urdf_filename``) without building their model.
@@ -129,9 +138,11 @@ def resolve_source(source: str | os.PathLike) -> RobotSource:
     """
     text = os.fspath(source)
     p = Path(text).expanduser()
+    if p.suffix.lower() in (".sdf", ".world") and p.is_file():
+        raise ModelLoadError(f"{text}: an SDF file; {_NO_SDF}")
     if p.is_file():
-        return RobotSource(path=p, label=str(p))
-    looks_like_path = p.suffix.lower() in (".urdf", ".xml") or os.sep in text or "/" in text
+        return RobotSource(path=p, label=str(p), package_dirs=package_dirs)
+    looks_like_path = p.suffix.lower() in _SUFFIXES or os.sep in text or "/" in text
     if looks_like_path:
         raise ModelLoadError(f"URDF file not found: {text!r}. Check the path.")
     robots = _erd_robots()
@@ -146,10 +157,8 @@ def resolve_source(source: str | os.PathLike) -> RobotSource:
             f"Known robot names: {', '.join(sorted(robots))}."
         )
     if not getattr(cls, "urdf_filename", ""):
-        raise ModelLoadError(
-            f"example-robot-data describes {text!r} with an SDF file, not a URDF; fjrobots "
-            "reads URDF only. Convert it to URDF and give the file's path."
-        )
+        raise ModelLoadError(f"example-robot-data describes {text!r} with an SDF file; "
+                             f"{_NO_SDF}")  # fmt: skip
     from example_robot_data.utils import getModelPath
 
     sub = os.path.join(cls.path, cls.urdf_subpath, cls.urdf_filename)
@@ -318,7 +327,7 @@ def plan_model(
         ModelLoadError, InvalidParameterError: as :func:`load_rigid_model`.
     """
     label = src.label
-    xml = parse_xml(src.path)
+    xml = parse_xml(src.path, src.package_dirs)
     check_urdf_tree(xml, label)
     tree = _Tree.parse(xml, label)
     tree.shipped = src.robot_name is not None
@@ -800,7 +809,7 @@ def load_model_xml(spec: Mapping) -> tuple[pin.Model, str, Path, list[int], np.n
     locking: the full Pinocchio model, the URDF text it was built from (continuous joints
     rewritten), the URDF file, the joint ids to lock and the configuration to lock them at.
     For playback, which needs the geometry of exactly the model that was simulated."""
-    src = resolve_source(spec.get("urdf") or spec["source"])
+    src = resolve_source(spec.get("urdf") or spec["source"], spec.get("package_dirs"))
     plan = plan_model(src, spec.get("lock") or None, spec.get("root"), spec.get("tip"),
                       bool(spec.get("repair_inertia")))  # fmt: skip
     full = _full_model(plan)
@@ -830,14 +839,37 @@ def _is_pinocchio(source) -> bool:
     return isinstance(source, pin.Model) or isinstance(getattr(source, "model", None), pin.Model)
 
 
-def _from_pinocchio(source, visual_model, lock, root, tip, repair) -> PinocchioModel:
+def is_mjcf(path: Path) -> bool:
+    """True if ``path`` is an MJCF file (its root element is ``<mujoco>``)."""
+    if path.suffix.lower() not in (".xml", ".mjcf"):
+        return False
+    try:
+        return next(ET.iterparse(path, events=("start",)))[1].tag == "mujoco"
+    except (ET.ParseError, StopIteration):
+        return False
+
+
+def mjcf_models(path: Path) -> tuple[pin.Model, pin.GeometryModel]:
+    """The model and visual model Pinocchio's MJCF reader builds from ``path`` (meshes read
+    by its geometry reader)."""
+    try:
+        with quiet_stderr():
+            model = pin.buildModelFromMJCF(str(path))
+            visual = pin.buildGeomFromMJCF(model, str(path), pin.GeometryType.VISUAL)
+    except (RuntimeError, ValueError) as e:
+        raise ModelLoadError(f"Pinocchio could not read the MJCF file {path}: {e}") from e
+    return model, visual
+
+
+def _from_pinocchio(source, visual_model, lock, root, tip, repair,
+                    label: str | None = None) -> PinocchioModel:  # fmt: skip
     """A PinocchioModel from a ``pin.Model`` or a ``RobotWrapper`` (and its visual model):
     the named joints locked (``pin.buildReducedModel``, geometry too), then checked to be a
     fixed-base serial chain of one-coordinate joints."""
     model = source if isinstance(source, pin.Model) else source.model
     if visual_model is None and not isinstance(source, pin.Model):
         visual_model = getattr(source, "visual_model", None)
-    label = f"Pinocchio model {model.name!r}"
+    label = label or f"Pinocchio model {model.name!r}"
     if root is not None or tip is not None:
         raise InvalidParameterError(
             f"{label}: root/tip choose a chain in a URDF; for a Pinocchio model, lock the "
@@ -1096,12 +1128,13 @@ def load_rigid_model(
     tip: str | None = None,
     visual_model=None,
     repair_inertia: bool = False,
+    package_dirs: Mapping[str, str] | None = None,
 ) -> PinocchioModel:
     """Rigid-body model of a fixed-base serial chain, from a URDF, a robot name or
     Pinocchio objects.
 
     Args:
-        source: Path of a URDF file, the name of an example-robot-data robot
+        source: Path of a URDF, xacro or MJCF file, the name of an example-robot-data robot
             (``"ur5"``, ``"panda"``, ``"kinova"``...; see :func:`example_robot_names`), a
             ``pinocchio.RobotWrapper`` (its visual model comes along) or a ``pin.Model``.
         visual_model: The visual ``pin.GeometryModel`` of a ``pin.Model`` source (for
@@ -1116,6 +1149,7 @@ def load_rigid_model(
             moment, a broken triangle inequality) with the nearest consistent one
             (:func:`fjrobots.model.urdf.consistent_inertia`), each noted; without it such a
             robot is refused, every offending link named.
+        package_dirs: ``{NAME: folder}``: where a xacro file's ``$(find NAME)`` is.
 
     Returns:
         A :class:`PinocchioModel` whose joints are the controlled ones, base to tip; its
@@ -1138,9 +1172,13 @@ def load_rigid_model(
             f"a robot source is a URDF path, an example-robot-data name, a RobotWrapper or a "
             f"pin.Model; got a {type(source).__name__}."
         )
-    src = resolve_source(source)
+    src = resolve_source(source, package_dirs)
+    if is_mjcf(src.path):
+        model, visual = mjcf_models(src.path)
+        return _from_pinocchio(model, visual, lock, root, tip, repair_inertia, str(src.path))
     spec = {"source": str(source), "urdf": str(src.path), "lock": dict(lock or {}),
-            "root": root, "tip": tip, "repair_inertia": bool(repair_inertia)}  # fmt: skip
+            "root": root, "tip": tip, "repair_inertia": bool(repair_inertia),
+            "package_dirs": {k: str(v) for k, v in (package_dirs or {}).items()}}  # fmt: skip
     if src.alias_of:
         warnings.warn(alias_note(src), RobotAliasWarning, stacklevel=2)
     plan = plan_model(src, lock, root, tip, repair_inertia)
@@ -1165,12 +1203,13 @@ def load_robot(
     tip: str | None = None,
     visual_model=None,
     repair_inertia: bool = False,
+    package_dirs: Mapping[str, str] | None = None,
 ) -> FlexibleJointRobot:
     """A flexible-joint robot from a URDF, an example-robot-data name, a
     ``pinocchio.RobotWrapper`` or a ``pin.Model`` (with ``visual_model`` for playback).
 
     Args:
-        source, lock, root, tip, visual_model, repair_inertia: As in
+        source, lock, root, tip, visual_model, repair_inertia, package_dirs: As in
             :func:`load_rigid_model`.
         J: Motor inertia [kg m^2], scalar or one per controlled joint; default: the
             toolkit's default for this robot and its F
@@ -1185,7 +1224,7 @@ def load_robot(
             joints) or sign.
     """
     rigid = load_rigid_model(source, lock=lock, root=root, tip=tip, visual_model=visual_model,
-                             repair_inertia=repair_inertia)  # fmt: skip
+                             repair_inertia=repair_inertia, package_dirs=package_dirs)
     F = np.array(rigid.model.damping) if F is None else F
     need = [k for k, v in (("J", J), ("B", B), ("Km", Km)) if v is None]
     if need:

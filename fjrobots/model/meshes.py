@@ -156,8 +156,10 @@ def resolve_mesh(filename: str, roots: MeshRoots, *, what: str = "a mesh") -> Pa
 def check_meshes(urdf: str | os.PathLike,
                  package_dirs: Mapping[str, str | os.PathLike] | None = None) -> None:  # fmt: skip
     """Refuse, before any long work, a URDF whose meshes lead outside its roots (what
-    drawing it would do later); nothing is read but the URDF."""
-    root = ET.parse(urdf).getroot()
+    drawing it would do later); nothing is read but the URDF (a xacro: expanded)."""
+    from fjrobots.model.urdf import parse_xml
+
+    root = parse_xml(Path(urdf), package_dirs)
     resolve_meshes(root, MeshRoots.for_urdf(urdf, package_dirs), str(urdf))
 
 

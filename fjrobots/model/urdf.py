@@ -17,7 +17,7 @@ import io
 import logging
 import os
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,7 @@ __all__ = [
     "MAX_MAGNITUDE",
     "check_inertias",
     "consistent_inertia",
+    "expand_xacro",
     "check_urdf_tree",
     "check_urdf_values",
     "inertia_problem",
@@ -78,12 +79,49 @@ def paper_urdf_path() -> Path:
     return shipped_urdf("three_link_arm.urdf")
 
 
-def parse_xml(path: Path) -> ET.Element:
-    """The ``<robot>`` element of the URDF at ``path``; :class:`ModelLoadError` (with the line
-    and column) if it is not well-formed XML, nests deeper than :data:`MAX_DEPTH` or is not
-    a URDF."""
+def expand_xacro(path: Path, package_dirs: Mapping[str, str] | None = None) -> str:
+    """The URDF text of the xacro file ``path`` (the ``xacro`` package), each
+    ``$(find NAME)`` the folder ``package_dirs[NAME]`` (``--package-dir NAME=FOLDER``).
+
+    A xacro file is a program (includes, ``${...}`` expressions, ``$(env ...)``): expand only
+    files you trust, as ROS does."""
+    import xacro
+    import xacro.substitution_args as subst
+
+    dirs = {k: str(Path(v).expanduser().resolve()) for k, v in (package_dirs or {}).items()}
+
+    def find(name: str) -> str:
+        if name not in dirs:
+            raise ModelLoadError(
+                f"{path}: $(find {name}) names a package whose folder is not given; pass "
+                f"--package-dir {name}=FOLDER (package_dirs={{{name!r}: FOLDER}}).")
+        return dirs[name]
+
+    saved = subst._eval_find, subst._eval_dict["find"]
+    subst._eval_find = subst._eval_dict["find"] = find
     try:
-        root = ET.parse(path).getroot()
+        with quiet_stderr():
+            return xacro.process_file(str(path)).toxml()
+    except (xacro.XacroException, OSError, ET.ParseError, ValueError) as e:
+        raise ModelLoadError(f"{path}: xacro could not expand it: {e}") from e
+    except Exception as e:  # xacro wraps a failing $(find ...) as it likes: keep ours
+        cause = e if isinstance(e, ModelLoadError) else e.__context__
+        if isinstance(cause, ModelLoadError):
+            raise cause from None
+        raise ModelLoadError(f"{path}: xacro could not expand it: {e}") from e
+    finally:
+        subst._eval_find, subst._eval_dict["find"] = saved
+
+
+def parse_xml(path: Path, package_dirs: Mapping[str, str] | None = None) -> ET.Element:
+    """The ``<robot>`` element of the URDF (or xacro, :func:`expand_xacro`) at ``path``;
+    :class:`ModelLoadError` (with the line and column) if it is not well-formed XML, nests
+    deeper than :data:`MAX_DEPTH` or is not a URDF."""
+    try:
+        if path.suffix.lower() == ".xacro":
+            root = ET.fromstring(expand_xacro(path, package_dirs))
+        else:
+            root = ET.parse(path).getroot()
     except ET.ParseError as e:
         line, col = e.position
         raise ModelLoadError(

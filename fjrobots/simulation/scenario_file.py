@@ -247,7 +247,7 @@ def _build(path: Path, data: dict) -> ScenarioFile:
     from fjrobots.simulation.defaults import default_scenario
     from fjrobots.simulation.scenario import IntegratorOptions
 
-    robot = _robot(path, data.get("robot", {}))
+    robot = _robot(path, data.get("robot", {}), data.get("output", {}).get("package_dirs", {}))
     reference = _reference(path, data.get("reference", {}), robot)
     loop = _loop(path, data.get("loop"), data.get("adaptation"))
     gains = _gains(_gains_overrides(data.get("gains", {})))
@@ -279,13 +279,14 @@ def _build(path: Path, data: dict) -> ScenarioFile:
     )
 
 
-def _robot(path: Path, rt: dict):
-    """The ``[robot]`` table: the robot, its source relative to the scenario file."""
+def _robot(path: Path, rt: dict, package_dirs: dict):
+    """The ``[robot]`` table: the robot, its source relative to the scenario file (and the
+    ``[output] package_dirs`` of a xacro's ``$(find NAME)``, relative to it too)."""
     from fjrobots.model.loading import load_robot, resolve_source
 
     source = rt["source"]
     candidate = _relative(path, source)
-    if candidate.is_file() or Path(source).suffix.lower() in (".urdf", ".xml"):
+    if candidate.is_file() or Path(source).suffix.lower() in (".urdf", ".xml", ".xacro"):
         source = str(candidate)
     resolve_source(source)
     robot = load_robot(
@@ -293,6 +294,7 @@ def _robot(path: Path, rt: dict):
         J=rt.get("J"), B=rt.get("B"), Km=rt.get("Km"), F=rt.get("F"),
         lock=rt.get("lock"), root=rt.get("root"), tip=rt.get("tip"),
         repair_inertia=rt.get("repair_inertia", False),
+        package_dirs={str(k): str(_relative(path, str(v))) for k, v in package_dirs.items()},
     )  # fmt: skip
     return robot
 
