@@ -349,3 +349,57 @@ def test_sampled_result_keeps_the_task_space_series(arm, tmp_path):
     assert isinstance(back, SampledResult) and back.task["frame"] == "tool"
     np.testing.assert_array_equal(back.task["p_d"], r.task["p_d"])
     np.testing.assert_array_equal(back.u_command, r.u_command)
+
+
+def _conditioning(model, frame, q, rows=6):
+    data = model.createData()
+    J = pin.computeFrameJacobian(model, data, np.asarray(q, float), model.getFrameId(frame),
+                                 pin.LOCAL_WORLD_ALIGNED)[:rows]  # fmt: skip
+    s = np.linalg.svd(J, compute_uv=False)
+    return s[min(rows, model.nv) - 1] / s[0]
+
+
+def test_the_default_start_pose_is_not_singular(arm):
+    """The paper arm's home pose (stretched out) is singular for its tool: the default start
+    is bent, well conditioned (the planar arm's 3 independent directions), inside the limits;
+    the Panda's home pose is not singular and stays the start."""
+    assert _conditioning(arm.model, "tool", np.zeros(3)) < 1e-12
+    ref = line(arm, to=[0.0, -0.05, 0.0], duration=1.0)
+    assert _conditioning(arm.model, "tool", ref.q0) > 0.05
+    assert np.all(ref.q0 >= arm.lower_limits) and np.all(ref.q0 <= arm.upper_limits)
+    panda = load_rigid_model("panda", lock={"panda_finger_joint1": 0.0})
+    from fjrobots.reference.joint import home_pose
+
+    home = home_pose(panda)
+    assert _conditioning(panda.model, "panda_hand_tcp", home) > 1e-3
+    ref = line(panda, to=[0.0, 0.0, -0.01], duration=1.0, frame="panda_hand_tcp")
+    np.testing.assert_array_equal(ref.q0, home)
+
+
+@pytest.mark.parametrize("robot", ["ur5", "kuka_iiwa"])
+def test_the_readme_square_from_the_default_start(robot):
+    """The README's square (20 cm, plane -xy, 8 s) from the default start on the UR5 (home:
+    stretched out) and pybullet's iiwa (home: straight up), both singular there: the path is
+    built, and the tool is at each corner at its time (Pinocchio's FK, a fresh model)."""
+    if robot == "kuka_iiwa":
+        pybullet_data = pytest.importorskip("pybullet_data")
+        from pathlib import Path
+
+        rigid = load_rigid_model(str(Path(pybullet_data.getDataPath(), "kuka_iiwa",
+                                          "model.urdf")))  # fmt: skip
+    else:
+        rigid = load_rigid_model(robot)
+    ref = square(rigid, side=0.2, duration=8.0, plane="-xy")
+    frame = ref.frame
+    p0 = _fk(rigid.model, frame, ref.q0)[0].translation
+    for t, corner in zip((2.0, 4.0, 6.0, 8.0), ([-0.2, 0, 0], [-0.2, 0.2, 0], [0, 0.2, 0],
+                                                [0, 0, 0])):  # fmt: skip
+        M = _fk(rigid.model, frame, ref.sample(t).q)[0]
+        np.testing.assert_allclose(M.translation, p0 + corner, atol=1e-6)
+
+
+def test_out_of_reach_suggests_a_start_pose(arm):
+    with pytest.raises(InvalidParameterError, match=r"out of reach.*start pose q0 = \[0\.6, "
+                       r"0\.9, 0\.7\].*start from another q0"):  # fmt: skip
+        CartesianReference(arm, waypoints=[[0.0, 1.5, 0.5]], times=[1.0], position_only=True,
+                           q0=ARM_Q0)  # fmt: skip

@@ -5,7 +5,8 @@ A :class:`CartesianReference` is a joint reference (it has ``n`` and ``sample(t)
 :class:`~fjrobots.reference.joint.SplineReference`) built from a path of a frame (the tool, by
 default the robot's last body frame):
 
-1. **The task path** starts at the frame's pose at the start configuration ``q0`` (t = 0) and
+1. **The task path** starts at the frame's pose at the start configuration ``q0`` (t = 0; by
+   default the home pose, bent where the frame is singular there) and
    goes through the waypoints at their times. Each segment (a straight line, or an arc for
    :func:`circle`) is traversed with the minimum-jerk time scaling
    s(τ) = 10τ³ - 15τ⁴ + 6τ⁵, so the frame is at rest (zero velocity *and* acceleration) at
@@ -144,7 +145,8 @@ class CartesianReference:
             world frame; default: hold the start orientation.
         position_only: Leave the orientation free (for robots with fewer than 6 joints).
         relative: ``waypoints`` are offsets from the start position [m].
-        q0: Start configuration [rad], (n,); default the home pose (limit midpoints).
+        q0: Start configuration [rad], (n,); default the home pose (limit midpoints), or,
+            where the frame is singular there, a bent pose (:meth:`_start`).
         dt: IK grid step [s]. tolerance: task residual per IK sample [m, rad].
 
     Raises:
@@ -212,7 +214,8 @@ class CartesianReference:
             )
         self._fid = self._model.getFrameId(self.frame)
         n = self._model.nv
-        q0 = home_pose(rigid) if q0 is None else np.array(q0, dtype=float).reshape(-1)
+        self.position_only = bool(position_only)
+        q0 = self._start(home_pose(rigid)) if q0 is None else np.array(q0, dtype=float).reshape(-1)
         if q0.shape != (n,) or not np.all(np.isfinite(q0)):
             raise InvalidParameterError(f"q0 must be {n} finite joint positions [rad].")
         lo, hi = self._model.lowerPositionLimit, self._model.upperPositionLimit
@@ -224,7 +227,6 @@ class CartesianReference:
                 f"[{lo[i]:g}, {hi[i]:g}]."
             )
         self.q0 = q0
-        self.position_only = bool(position_only)
         self.dt = positive_scalar(dt, "dt")
         self.tolerance = positive_scalar(tolerance, "tolerance")
 
@@ -237,6 +239,38 @@ class CartesianReference:
 
     def _start_pose(self):
         return self._fk(self.q0)
+
+    def _conditioning(self, q: np.ndarray, rank: int | None = None) -> float:
+        """sigma_rank / sigma_1 of the frame's Jacobian at ``q`` (its position rows with
+        ``position_only``); ``rank`` None: the Jacobian's rank at ``q`` instead (as a
+        float)."""
+        import pinocchio as pin
+
+        J = pin.computeFrameJacobian(self._model, self._data, q, self._fid,
+                                     pin.LOCAL_WORLD_ALIGNED)[:3 if self.position_only else 6]
+        s = np.linalg.svd(J, compute_uv=False)
+        if rank is None:
+            return float(np.sum(s > 1e-9 * s[0]))
+        return float(s[rank - 1] / s[0])
+
+    def _start(self, home: np.ndarray) -> np.ndarray:
+        """The default start pose: the home pose (limit midpoints), unless the frame is near a
+        singularity there (sigma_r < 1e-3 sigma_1 of its Jacobian, r its rank at a random
+        pose: a stretched-out or straight-up arm, where a path's first step needs an
+        unbounded joint speed); then the best-conditioned of the home pose bent by
+        ±min(a, a quarter of the range) on each joint (the first 8), a = 0.5, 1, 1.5 rad."""
+        import itertools
+
+        lo, hi = self._model.lowerPositionLimit, self._model.upperPositionLimit
+        generic = np.random.default_rng(0).uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi))
+        rank = int(self._conditioning(generic))
+        if self._conditioning(home, rank) > 1e-3:
+            return home
+        k = min(home.size, 8)
+        bends = [np.array(signs) * np.minimum(a, 0.25 * (hi - lo))[:k] for a in (0.5, 1.0, 1.5)
+                 for signs in itertools.product((-1.0, 1.0), repeat=k)]  # fmt: skip
+        poses = [np.concatenate([home[:k] + b, home[k:]]) for b in bends]
+        return max(poses, key=lambda q: self._conditioning(q, rank))
 
     def _line_segments(self, P, t, rots, p0, R0) -> list[_Segment]:
         if not np.all(np.isfinite(P)) or not np.all(np.isfinite(t)):
@@ -370,7 +404,8 @@ class CartesianReference:
             )
         raise InvalidParameterError(
             f"{sg.label} is out of reach of frame {self.frame!r}: the IK ends {miss} from the "
-            f"path at t = {t:.4g} s; move the waypoint closer"
+            f"path at t = {t:.4g} s (the start pose q0 = {np.round(self.q0, 3).tolist()}); move "
+            "the waypoint closer, start from another q0 (q0=..., a scenario's [reference] q0)"
             + (", or set position_only." if not self.position_only else ".")
         )
 
