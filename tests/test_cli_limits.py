@@ -8,6 +8,7 @@ import pytest
 from test_cli_simulate import assert_user_error, run
 
 from fjrobots import SimulationResult
+from fjrobots.cli import main
 from fjrobots.model import paper_urdf_path
 from fjrobots.simulation.result import SampledResult
 
@@ -116,3 +117,75 @@ def test_bad_limits_are_one_line_errors(tmp_path, capsys, flags, pattern):
                         str(out), *flags, *QUIET], capsys)  # fmt: skip
     assert_user_error(code, err, pattern)
     assert not out.exists()  # nothing half-written
+
+
+def _printed_defaults():
+    """(command, action, printed) for every option whose help states its default: the text
+    after "default" (or in the closing parentheses), up to a ',', ';', ':', ' =' or ')'."""
+    import re
+
+    from fjrobots.cli import build_parser
+
+    parser = build_parser()
+    commands = next(a.choices for a in parser._actions if isinstance(a.choices, dict))
+    for name, p in commands.items():
+        for a in p._actions:
+            text = (a.help or "") % {**vars(a), "prog": p.prog} if a.help else ""
+            m = re.search(r"\(default:? ([^;,:)=]*)", text) or re.search(r"\(([^()\s]*)\)$", text)
+            if m:
+                yield name, a, m[1].strip()
+
+
+def test_every_printed_default_is_the_codes_value():
+    """Each default a --help states equals the value the code uses: the action's own default,
+    or for an option whose default is resolved later (None here) the constant or declaration
+    that resolves it. A printed default with no such source fails the test."""
+    import dataclasses
+
+    from fjrobots.cli import DEFAULT_T_FINAL
+    from fjrobots.control.adaptive import AdaptationGains
+    from fjrobots.options import declared
+    from fjrobots.simulation.loop import RealisticLoop
+    from fjrobots.simulation.methods import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
+    from fjrobots.simulation.metrics import DEFAULT_SETTLE
+
+    later = {"t_final": DEFAULT_T_FINAL, "settle": DEFAULT_SETTLE, "method": DEFAULT_METHOD,
+             "rtol": DEFAULT_RTOL, "atol": DEFAULT_ATOL,
+             **{f"opt_{k}": v for k, _, v in declared(RealisticLoop)},
+             **{f"adapt_{f.name}": f.default for f in dataclasses.fields(AdaptationGains)}}
+    checked = 0
+    for command, action, printed in _printed_defaults():
+        value = action.default if action.default is not None else later.get(action.dest)
+        try:
+            number = float(printed)
+        except ValueError:
+            number = None
+        if number is not None:
+            assert isinstance(value, (int, float)) and number == pytest.approx(value), (
+                command, action.option_strings, printed, value)
+            checked += 1
+        elif isinstance(value, str) or printed in ("off", "false"):
+            assert printed == {None: "off", False: "false"}.get(value, value), (
+                command, action.option_strings, printed, value)
+            checked += 1
+    assert checked > 80
+
+
+@pytest.mark.parametrize("argv, hint", [
+    (["simulat", "paper"], "did you mean simulate?"),
+    (["simulate", "paper", "--t-finale", "1"], "did you mean --t-final?"),
+    (["simulate", "paper", "--rat", "500"], "did you mean --rate?"),  # no abbreviation
+    (["inspect", "paper", "--repair-inertie"], "did you mean --repair-inertia?"),
+    (["simulate", "paper", "--method", "Radau8"], "did you mean Radau"),
+])  # fmt: skip
+def test_a_mistyped_subcommand_option_or_choice_gets_a_suggestion(argv, hint, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and hint in err.splitlines()[-1], err
+
+
+def test_no_suggestion_for_a_word_like_nothing(capsys):
+    with pytest.raises(SystemExit):
+        main(["simulate", "paper", "--zzzz", "1"])
+    assert "did you mean" not in capsys.readouterr().err

@@ -23,7 +23,10 @@ from pathlib import Path
 from fjrobots._io import atomic_write_text
 from fjrobots.exceptions import FJRobotsError
 
-__all__ = ["main", "phase", "progress_wanted", "step_bar", "write_json"]
+__all__ = ["DEFAULT_T_FINAL", "main", "phase", "progress_wanted", "step_bar", "write_json"]
+
+#: Horizon of a run from the command line when --t-final is not given [s].
+DEFAULT_T_FINAL = 10.0
 
 #: Sub-command modules: each has ``register(subparsers)`` that adds its parser and sets
 #: ``func`` (a callable taking the parsed namespace, returning an exit code).
@@ -145,12 +148,45 @@ def configure_logging(args: argparse.Namespace) -> Iterator[None]:
         log.propagate = saved[1]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with "did you mean" on a mistyped subcommand, option or choice (difflib), for
+    the parser and every subparser (argparse makes them of the parser's class). ``argv``:
+    the command line being parsed (set by :func:`main`), where unknown options are looked
+    up against the options of its subcommand."""
+
+    argv: tuple[str, ...] = ()
+
+    def error(self, message: str):
+        import difflib
+        import re
+
+        words, pool = [], []
+        choice = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+        if choice:
+            words, pool = [choice[1]], re.findall(r"'([^']*)'", choice[2])
+        elif message.startswith("unrecognized arguments: "):
+            words = [w.split("=")[0] for w in self.argv if w.startswith("--")]
+            pool = [o for p in self._command_parsers() for a in p._actions
+                    for o in a.option_strings]  # fmt: skip
+            words = [w for w in words if w not in pool]
+        hints = [m for w in words for m in difflib.get_close_matches(w, pool, n=1, cutoff=0.6)]
+        if hints:
+            message += f"; did you mean {' or '.join(dict.fromkeys(hints))}?"
+        super().error(message)
+
+    def _command_parsers(self) -> list[argparse.ArgumentParser]:
+        """This parser and the subcommand's parser ``argv`` names."""
+        subs = [a.choices for a in self._actions if isinstance(a.choices, dict)]
+        chosen = [sub[w] for sub in subs for w in self.argv if w in sub]
+        return [self, *chosen[:1]]
+
+
 def build_parser() -> argparse.ArgumentParser:
     from importlib import import_module
 
     from fjrobots import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="fjrobots",
         description="Output-feedback dynamic surface control of flexible-joint robots.",
         allow_abbrev=False,
@@ -193,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     import warnings
 
     parser = build_parser()
+    parser.argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     # A warning is one line too, like an error (no file and line of the library's code).
     warnings.formatwarning = lambda msg, *a, **k: f"fjrobots: warning: {msg}\n"

@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from fjrobots.cli import progress_wanted, write_json
+from fjrobots.cli import DEFAULT_T_FINAL, progress_wanted, write_json
 from fjrobots.cli.options import (
     adaptation_from_args,
     add_adaptation_options,
@@ -62,11 +62,12 @@ def register(sub) -> None:
         nargs="?",
         default="paper",
         help=f"scenario: {', '.join(SCENARIOS)}, a scenario .toml file, or a robot (URDF "
-        "path or example-robot-data name) with default settings (default paper)",
+        "path or example-robot-data name) with default settings (default %(default)s)",
     )
 
     add_chain_options(p)
-    p.add_argument("--t-final", type=float, default=10.0, help="horizon [s] (default 10)")
+    p.add_argument("--t-final", type=float, default=DEFAULT_T_FINAL,
+                   help="horizon [s] (default %(default)g)")
     from fjrobots.cli.paper import add_outcome_options
 
     add_outcome_options(p)
@@ -75,7 +76,7 @@ def register(sub) -> None:
         "--observer-start",
         choices=("zero", "measured", "exact"),
         default="zero",
-        help="DSC observer start (default zero, the paper preset)",
+        help="DSC observer start (default %(default)s, the paper preset)",
     )
     add_loop_options(p, controller=False)
     add_adaptation_options(p)

@@ -32,15 +32,16 @@ def register(sub) -> None:
     p.add_argument("robot", metavar="ROBOT", help="'paper', a URDF file, or an "
                    "example-robot-data name (e.g. ur5)")  # fmt: skip
     add_chain_options(p)
-    p.add_argument("--samples", type=int, default=2000, help="random samples per bound (2000)")
-    p.add_argument("--seed", type=int, default=0, help="sampler seed (0)")
+    p.add_argument("--samples", type=int, default=2000,
+                   help="random samples per bound (%(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="sampler seed (%(default)s)")
     p.add_argument("--velocity-bound", type=float, default=None,
                    help="ω1 [rad/s] (default: from the URDF velocity limits)")
-    p.add_argument("--k-star", type=float, default=1.0, help="proof margin k_l* (1)")
-    p.add_argument("--d", type=float, default=1.0, help="proof margin d_l (1)")
-    p.add_argument("--gamma", type=float, default=1.0, help="proof margin γ_j (1)")
+    p.add_argument("--k-star", type=float, default=1.0, help="proof margin k_l* (%(default)g)")
+    p.add_argument("--d", type=float, default=1.0, help="proof margin d_l (%(default)g)")
+    p.add_argument("--gamma", type=float, default=1.0, help="proof margin γ_j (%(default)g)")
     p.add_argument("--omega2", type=float, default=1.0,
-                   help="bound ω2 on the observer's link-velocity error [rad/s] (1)")
+                   help="bound ω2 on the observer's link-velocity error [rad/s] (%(default)g)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="also design for and check the sampled loop at this control rate")
     p.add_argument("--json", metavar="PATH", default=None, help="also write the numbers here")

@@ -7,7 +7,15 @@ import sys
 import warnings
 from pathlib import Path
 
-from fjrobots.cli import figure_pool, floats, phase, progress_wanted, step_bar, write_json
+from fjrobots.cli import (
+    DEFAULT_T_FINAL,
+    figure_pool,
+    floats,
+    phase,
+    progress_wanted,
+    step_bar,
+    write_json,
+)
 
 __all__ = ["finish_run", "format_metrics_table", "format_task_space", "register", "run_options",
            "say_warning",
@@ -22,17 +30,19 @@ def register(sub) -> None:
         "tracking sinusoids under output-feedback DSC. Writes metrics.json, result.npz and "
         "PNG figures into --out.",
     )
-    p.add_argument("--out", default="runs/paper", help="output directory (default runs/paper)")
-    p.add_argument("--t-final", type=float, default=10.0, help="horizon [s] (default 10)")
+    p.add_argument("--out", default="runs/paper", help="output directory (default %(default)s)")
+    p.add_argument("--t-final", type=float, default=DEFAULT_T_FINAL,
+                   help="horizon [s] (default %(default)g)")
     p.add_argument(
         "--backend", choices=("pinocchio", "analytic"), default="pinocchio",
         help="rigid-body terms from Pinocchio (URDF) or the paper's Appendix II model",
     )  # fmt: skip
     p.add_argument("--urdf", default=None, help="URDF of the arm to use instead of the bundled")
     p.add_argument("--q0", type=floats, default=0.5,
-                   help="initial link = motor positions [rad], one value or 3 (default 0.5)")
+                   help="initial link = motor positions [rad], one value or 3 "
+                   "(default %(default)g)")
     p.add_argument("--friction", type=floats, default=0.0,
-                   help="link viscous friction F [N m s/rad], one value or 3 (default 0)")
+                   help="link viscous friction F [N m s/rad], one value or 3 (default %(default)g)")
     p.add_argument("--observer-start", choices=("zero", "exact"), default="zero",
                    help="observer state z(0): zero (paper preset) or exact (no initial error)")
     add_integrator_options(p)

@@ -23,24 +23,26 @@ def register(sub) -> None:
     )
     p.add_argument("result", metavar="RESULT.npz", help="a result written by fjrobots")
     p.add_argument("--speed", type=float, default=1.0,
-                   help="simulated seconds per second (default 1 = real time)")
+                   help="simulated seconds per second (default %(default)g = real time)")
     p.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
     p.add_argument("--show-motor", action="store_true", help="also draw the motor positions qm")
     p.add_argument("--html", metavar="OUT.html", default=None,
                    help="write a standalone HTML file instead of serving a live viewer")
     p.add_argument("--fps", type=float, default=30.0,
-                   help="frames per second of the HTML animation / live updates (default 30)")
+                   help="frames per second of the HTML animation / live updates "
+                   "(default %(default)g)")
     p.add_argument("--urdf", default=None,
                    help="URDF to draw (default: the one the run was made with)")
     p.add_argument("--mesh-faces", type=int, default=4000, metavar="N",
-                   help="HTML: draw each mesh simplified to at most N triangles (default 4000; "
+                   help="HTML: draw each mesh simplified to at most N triangles "
+                   "(default %(default)s; "
                    "0: the mesh files as they are, with their colours, a bigger page)")
     p.add_argument("--package-dir", action="append", default=[], metavar="NAME=FOLDER",
                    type=parse_package_dir,
                    help="where package://NAME/... meshes are (repeat the option); meshes are "
                    "read only from the URDF's folder and these")
     p.add_argument("--host", default="127.0.0.1",
-                   help="address the live viewer listens on (default 127.0.0.1: this machine "
+                   help="address the live viewer listens on (default %(default)s: this machine "
                    "only; 0.0.0.0 shares it with the network, with a warning)")
     p.set_defaults(func=run)
 

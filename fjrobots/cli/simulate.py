@@ -10,7 +10,7 @@ import warnings
 from pathlib import Path
 from typing import NamedTuple
 
-from fjrobots.cli import figure_pool, floats, phase, progress_wanted
+from fjrobots.cli import DEFAULT_T_FINAL, figure_pool, floats, phase, progress_wanted
 from fjrobots.cli.paper import integrator_from_args
 from fjrobots.cli.options import (
     adaptation_from_args,
@@ -40,7 +40,8 @@ def register(sub) -> None:
     p.add_argument("robot", metavar="ROBOT|SCENARIO.toml",
                    help="URDF path, example-robot-data name, scenario file (.toml), or paper / "
                    "paper-analytic (the paper's scenario)")
-    p.add_argument("--t-final", type=float, default=None, help="horizon [s] (default 10)")
+    p.add_argument("--t-final", type=float, default=None,
+                   help=f"horizon [s] (default {DEFAULT_T_FINAL:g})")
     p.add_argument("--out", default=None, help="output directory (default runs/<name>)")
     p.add_argument("--J", type=floats, default=None,
                    help="motor inertia [kg m^2], one value or one per joint")
@@ -173,7 +174,8 @@ def _from_preset(args):
     from fjrobots.simulation.presets import scenario_by_name
 
     _robot_flags_refused(args, f"the {args.robot} scenario (fjrobots paper --friction sets F)")
-    s = scenario_by_name(args.robot, t_final=10.0 if args.t_final is None else args.t_final)
+    t_final = DEFAULT_T_FINAL if args.t_final is None else args.t_final
+    s = scenario_by_name(args.robot, t_final=t_final)
     s = s.replace(integrator=integrator_from_args(args, s.integrator))
     return s, Path(args.out) if args.out else Path("runs") / args.robot
 
@@ -200,7 +202,7 @@ def _from_robot(args):
                        **chain_from_args(args))  # fmt: skip
     s = default_scenario(
         robot,
-        t_final=10.0 if args.t_final is None else args.t_final,
+        t_final=DEFAULT_T_FINAL if args.t_final is None else args.t_final,
         integrator=integrator_from_args(args),
         name=f"{robot.name} (default reference)",
     )

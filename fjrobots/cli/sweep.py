@@ -24,7 +24,7 @@ def register(sub) -> None:
         "LO:HI:Nlog; with --random "
         "also LO:HI or LO:HI:log.",
     )
-    p.add_argument("scenario", nargs="?", default="paper", help="scenario (default paper)")
+    p.add_argument("scenario", nargs="?", default="paper", help="scenario (default %(default)s)")
     p.add_argument(
         "-p",
         "--param",
@@ -47,18 +47,18 @@ def register(sub) -> None:
         metavar="N",
         help="N random parameter sets instead of the grid",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the random sample (0)")
-    p.add_argument("--t-final", type=float, default=4.0, help="horizon [s] (default 4)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random sample (%(default)s)")
+    p.add_argument("--t-final", type=float, default=4.0, help="horizon [s] (default %(default)g)")
     p.add_argument(
         "--settle",
         type=float,
         default=2.0,
-        help="errors are measured after this time [s] (default 2)",
+        help="errors are measured after this time [s] (default %(default)g)",
     )
     from fjrobots.cli.paper import add_check_options
 
     add_check_options(p)
-    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default %(default)s)")
     p.add_argument(
         "--dask",
         metavar="ADDRESS",
@@ -66,7 +66,7 @@ def register(sub) -> None:
         help="run on a Dask distributed cluster: its scheduler address, e.g. tcp://HOST:8786 "
         "(needs pip install 'fjrobots[cluster]'); the CSV is written here, resumable as usual",
     )
-    p.add_argument("--out", default="runs/sweep.csv", help="CSV file (default runs/sweep.csv)")
+    p.add_argument("--out", default="runs/sweep.csv", help="CSV file (default %(default)s)")
     p.set_defaults(func=run)
 
 

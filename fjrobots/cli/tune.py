@@ -43,8 +43,8 @@ def register(sub) -> None:
                    help="tune the sampled loop at this control rate (default: ideal loop)")
     p.add_argument("--t-final", type=float, default=4.0,
                    help="horizon of each candidate run [s] (4); RMS over its second half")
-    p.add_argument("--iterations", type=int, default=6, help="search rounds (6)")
-    p.add_argument("--workers", type=int, default=2, help="worker processes (2)")
+    p.add_argument("--iterations", type=int, default=6, help="search rounds (%(default)s)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (%(default)s)")
     p.add_argument("--torque-limit", default="urdf", metavar="urdf|none|N_M",
                    help="reject designs whose peak |u| exceeds this: 'urdf' (the URDF's "
                    "effort limits, default), 'none', or a number [N m]")
