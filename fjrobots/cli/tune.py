@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from fjrobots.cli import floats
-from fjrobots.cli.simulate import add_chain_options
+from fjrobots.cli.options import add_chain_options, chain_from_args
 from fjrobots.exceptions import InvalidParameterError
 
 __all__ = ["register", "scenario_toml"]
@@ -43,8 +43,8 @@ def register(sub) -> None:
                    help="tune the sampled loop at this control rate (default: ideal loop)")
     p.add_argument("--t-final", type=float, default=4.0,
                    help="horizon of each candidate run [s] (4); RMS over its second half")
-    p.add_argument("--iterations", type=int, default=6, help="search rounds (6)")
-    p.add_argument("--workers", type=int, default=2, help="worker processes (2)")
+    p.add_argument("--iterations", type=int, default=6, help="search rounds (%(default)s)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (%(default)s)")
     p.add_argument("--torque-limit", default="urdf", metavar="urdf|none|N_M",
                    help="reject designs whose peak |u| exceeds this: 'urdf' (the URDF's "
                    "effort limits, default), 'none', or a number [N m]")
@@ -61,7 +61,7 @@ def _robot(args):
         kw = {k: getattr(args, k) for k in ("J", "B", "Km", "F") if getattr(args, k) is not None}
         return paper_robot(**kw), None
     robot = load_robot(args.robot, J=args.J, B=args.B, Km=args.Km, F=args.F,
-                       lock=args.lock, root=args.root, tip=args.tip)  # fmt: skip
+                       **chain_from_args(args))  # fmt: skip
     return robot, args.robot
 
 
@@ -107,6 +107,8 @@ def scenario_toml(robot, source: str | None, args, gains, note: str,
         for k in ("root", "tip"):
             if getattr(args, k):
                 lines.append(f"{k} = {_q(getattr(args, k))}")
+        if args.repair_inertia:
+            lines.append("repair_inertia = true")
         if args.lock:
             lines.append("lock = { " + ", ".join(f"{_q(k)} = {v!r}" for k, v in
                                                  args.lock.items()) + " }")  # fmt: skip

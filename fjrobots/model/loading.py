@@ -42,11 +42,12 @@ from fjrobots.model.actuators import default_flexible_joint_parameters
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioModel
 from fjrobots.model.urdf import (
-    check_inertia,
-    check_moments,
+    check_inertias,
     check_urdf_tree,
+    link_inertia,
     parse_xml,
     quiet_stderr,
+    set_link_inertia,
 )
 
 __all__ = [
@@ -55,9 +56,12 @@ __all__ = [
     "RobotAliasWarning",
     "RobotSource",
     "build_model",
+    "dynamics_notes",
     "example_robot_names",
     "load_rigid_model",
     "load_robot",
+    "is_mjcf",
+    "mjcf_models",
     "kinematic_record",
     "model_from_record",
     "pinocchio_record",
@@ -70,6 +74,9 @@ UNBOUNDED_LIMIT = 1e3 * np.pi
 
 _ONE_DOF = ("revolute", "prismatic", "continuous")
 _MULTI_DOF = ("floating", "planar")
+_SUFFIXES = (".urdf", ".xml", ".xacro", ".mjcf", ".sdf")
+_NO_SDF = ("this Pinocchio build reads no SDF (pin.WITH_SDFORMAT is False). Convert it to "
+           "URDF (gz sdf -p, or sdformat_urdf) or MJCF and give that file.")
 _ERD_HINT = (
     "install the example-robot-data loaders (pip install 'fjrobots[robots]', i.e. "
     "example-robot-data-loaders) or give the path of a URDF file"
@@ -94,6 +101,7 @@ class RobotSource:
         alias_of: Other example-robot-data names that load the same file, when the file is
             not named after this one (``ur3`` loads the UR5's ``ur5_robot.urdf``); the loader
             notes it and warns.
+        package_dirs: ``{NAME: folder}`` of a xacro file's ``$(find NAME)``.
     """
 
     path: Path
@@ -101,6 +109,7 @@ class RobotSource:
     robot_name: str | None = None
     floating_base: bool = False
     alias_of: tuple[str, ...] = ()
+    package_dirs: Mapping[str, str] | None = None
 
 
 def _erd_robots() -> dict:
@@ -116,8 +125,10 @@ def example_robot_names() -> tuple[str, ...]:
     return tuple(sorted(_erd_robots()))
 
 
-def resolve_source(source: str | os.PathLike) -> RobotSource:
-    """Find the URDF of ``source``: a file path, or an example-robot-data robot name.
+def resolve_source(source: str | os.PathLike,
+                   package_dirs: Mapping[str, str] | None = None) -> RobotSource:
+    """Find the URDF of ``source``: a file path (URDF, xacro or MJCF), or an
+    example-robot-data robot name. ``package_dirs``: see :class:`RobotSource`.
 
     The file is located through the example-robot-data loader classes (their ``path``,
     ``urdf_subpath``, ``urdf_filename``) without building their model.
@@ -127,9 +138,11 @@ def resolve_source(source: str | os.PathLike) -> RobotSource:
     """
     text = os.fspath(source)
     p = Path(text).expanduser()
+    if p.suffix.lower() in (".sdf", ".world") and p.is_file():
+        raise ModelLoadError(f"{text}: an SDF file; {_NO_SDF}")
     if p.is_file():
-        return RobotSource(path=p, label=str(p))
-    looks_like_path = p.suffix.lower() in (".urdf", ".xml") or os.sep in text or "/" in text
+        return RobotSource(path=p, label=str(p), package_dirs=package_dirs)
+    looks_like_path = p.suffix.lower() in _SUFFIXES or os.sep in text or "/" in text
     if looks_like_path:
         raise ModelLoadError(f"URDF file not found: {text!r}. Check the path.")
     robots = _erd_robots()
@@ -144,10 +157,8 @@ def resolve_source(source: str | os.PathLike) -> RobotSource:
             f"Known robot names: {', '.join(sorted(robots))}."
         )
     if not getattr(cls, "urdf_filename", ""):
-        raise ModelLoadError(
-            f"example-robot-data describes {text!r} with an SDF file, not a URDF; fjrobots "
-            "reads URDF only. Convert it to URDF and give the file's path."
-        )
+        raise ModelLoadError(f"example-robot-data describes {text!r} with an SDF file; "
+                             f"{_NO_SDF}")  # fmt: skip
     from example_robot_data.utils import getModelPath
 
     sub = os.path.join(cls.path, cls.urdf_subpath, cls.urdf_filename)
@@ -287,6 +298,7 @@ class LoadPlan:
         pinocchio_names: Locked joints renamed in ``xml``, ``{file name: name in xml}``: a
             locked joint named like a link (so100's joint and link ``gripper``) makes
             Pinocchio's model reduction find two frames of that name and stop.
+        warnings: What the loader warns about once (notes too): what the plant leaves out.
     """
 
     xml: str
@@ -297,6 +309,7 @@ class LoadPlan:
     original_types: dict[str, str]
     notes: list[str] = field(default_factory=list)
     pinocchio_names: dict[str, str] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
 
 def plan_model(
@@ -304,16 +317,18 @@ def plan_model(
     lock: Mapping[str, float] | None,
     root: str | None,
     tip: str | None,
+    repair_inertia: bool = False,
 ) -> LoadPlan:
     """Read and check the URDF of ``src`` and decide what to control, lock and drop (see the
     module docstring); nothing is built yet (:func:`build_model` does that).
+    ``repair_inertia``: as :func:`load_rigid_model`.
 
     Raises:
         ModelLoadError, InvalidParameterError: as :func:`load_rigid_model`.
     """
     label = src.label
-    xml = parse_xml(src.path)
-    check_urdf_tree(xml, label, inertials=False)
+    xml = parse_xml(src.path, src.package_dirs)
+    check_urdf_tree(xml, label)
     tree = _Tree.parse(xml, label)
     tree.shipped = src.robot_name is not None
     notes: list[str] = []
@@ -333,7 +348,22 @@ def plan_model(
     depth = {lk: k for k, lk in enumerate(tree.subtree(base))}
     active.sort(key=lambda j: depth[_child(tree.joints[j])])
     _refuse_unsupported(tree, base, kept, kept_links, active, locks)
+    bodies = {lk: link_inertia(tree.links[lk]) for name in active
+              for lk in _body_parts(tree, name, active)}  # fmt: skip
+    repairs = check_inertias({f"link {lk!r}": v for lk, v in bodies.items() if v is not None},
+                             label, repair=repair_inertia, shipped=tree.shipped)  # fmt: skip
+    for lk in bodies:
+        if f"link {lk!r}" in repairs:
+            inertia, note = repairs[f"link {lk!r}"]
+            set_link_inertia(tree.links[lk], inertia)
+            notes.append(note)
     original_types = {j: tree.jtype(j) for j in kept}
+    friction = {j: _float_attr(tree.joints[j].find("dynamics"), "friction", 0.0, label, j)
+                for j in active}  # fmt: skip
+    other = sorted({a for j in active for a in getattr(tree.joints[j].find("dynamics"),
+                                                       "attrib", {})} - {"damping", "friction"})
+    dynamics = dynamics_notes(friction, other)
+    notes += dynamics
     xml_text = _pinocchio_xml(tree, base, kept, kept_links, active, notes)
     renamed = _rename_locked_clashes(tree, kept, active)
     if renamed:
@@ -347,6 +377,7 @@ def plan_model(
         original_types=original_types,
         notes=notes,
         pinocchio_names=renamed,
+        warnings=dynamics[:1] if any(friction.values()) else [],
     )
 
 
@@ -476,6 +507,8 @@ def _lock_off_chain(tree: _Tree, base: str, kept, tip, locks: dict, notes: list)
         if jt in _MULTI_DOF:
             locked_multi.append(name)
             auto.append(f"{name}=neutral")
+        elif tree.joints[name].find("mimic") is not None:
+            _refuse_mimic_of_chain(tree, name, chain, tip)  # else it follows its locked leader
         else:
             lo, hi = tree.limits(name)
             locks[name] = float(np.clip(0.0, lo, hi))
@@ -486,7 +519,24 @@ def _lock_off_chain(tree: _Tree, base: str, kept, tip, locks: dict, notes: list)
             + ", ".join(auto[:12])
             + (f", ... ({len(auto)} in all)" if len(auto) > 12 else "")
         )
+    _follow_mimics(tree, kept, locks, notes)
     return locked_multi
+
+
+def _refuse_mimic_of_chain(tree: _Tree, name: str, chain: set[str], tip: str) -> None:
+    """A mimic joint off the chain whose leader the chain controls moves with it: neither
+    locking it (a different robot) nor controlling it (fjrobots' dynamics, Pinocchio's ABA,
+    take no mimic joint) is right, so the chain is refused."""
+    leader = tree.joints[name].find("mimic").get("joint")
+    if leader not in chain:
+        return
+    before = _parent(tree.joints[leader])
+    raise ModelLoadError(
+        f"{tree.source}: joint {name!r} mimics {leader!r}, which the chain to {tip!r} "
+        "controls; a mimic joint moves with its leader, and fjrobots' dynamics (Pinocchio's "
+        f"ABA) take no mimic joint. Lock the leader (--lock {leader}=VALUE, lock={{...}}: the "
+        f"mimic follows) or end the chain before it (--tip {before})."
+    )
 
 
 def _refuse_unsupported(tree: _Tree, base, kept, kept_links, active, locks) -> None:
@@ -563,6 +613,20 @@ def _pinocchio_xml(tree: _Tree, base, kept, kept_links, active, notes: list) -> 
     return ET.tostring(xml, encoding="unicode")
 
 
+def dynamics_notes(friction: Mapping[str, float], other=()) -> list[str]:
+    """What the plant takes of the controlled joints' ``<dynamics>``: ``damping`` is the link
+    viscous friction F; Coulomb ``friction`` [N m or N] is not modelled (the note says so
+    when one is > 0, first); ``other`` attributes (not URDF) are named as ignored."""
+    out = []
+    dropped = {j: f for j, f in friction.items() if f > 0}
+    if dropped:
+        out.append("<dynamics friction> (Coulomb) is not modelled, only damping (viscous, F): "
+                   + ", ".join(f"{j}={f:g}" for j, f in dropped.items()))  # fmt: skip
+    if other:
+        out.append(f"<dynamics> attributes that are not URDF, ignored: {', '.join(other)}")
+    return out
+
+
 def alias_note(src: RobotSource) -> str:
     """The note (and warning) for a robot name that loads another robot's file."""
     return (f"robot name {src.label!r} loads {src.path.name}, the file example-robot-data "
@@ -635,8 +699,7 @@ def _check_no_negative_mass(link: ET.Element, source: str) -> None:
 
 
 def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) -> None:
-    """What a controlled joint moves must have mass, and its parts physically possible
-    inertias.
+    """What a controlled joint moves must have mass.
 
     The body rigidly attached to the joint (its child link and what hangs on it through fixed
     or locked joints) may be massless when the joint moves massive links further out: a
@@ -645,22 +708,8 @@ def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) ->
     about its axis), which :func:`_check_mass_matrix` checks on the built model. Refused here:
     a joint whose whole subtree has no mass."""
     child = _child(tree.joints[joint])
-    total, stack, active_set, body = 0.0, [child], set(active), {}
-    while stack:
-        lk = stack.pop()
-        m = _link_mass(tree.links[lk], source)
-        if m is not None:
-            _check_no_negative_mass(tree.links[lk], source)
-            total += m
-            body[lk] = m
-        stack.extend(
-            _child(tree.joints[j]) for j in tree.child_joints[lk] if j not in active_set
-        )
-    # An impossible inertia is refused on the joint's own link and on any part of the body
-    # that weighs 1 % of it or more (files put placeholders on microgram sensor frames).
-    for lk, m in body.items():
-        if lk == child or m >= 0.01 * total:
-            check_inertia(tree.links[lk], source, shipped=tree.shipped)
+    body = _body_masses(tree, joint, active)
+    total = sum(body.values())
     if total > 0.0 or _subtree_mass(tree, child, source) > 0.0:
         return
     m = _link_mass(tree.links[child], source)
@@ -675,6 +724,31 @@ def _check_body_mass(tree: _Tree, joint: str, active: list[str], source: str) ->
         "beyond it has mass; what a controlled joint moves needs a mass > 0. Fix its "
         "<mass value>, or lock the joint."
     )
+
+
+def _body_masses(tree: _Tree, joint: str, active: list[str]) -> dict[str, float]:
+    """``{link: mass}`` of the body a controlled joint moves: its child link and what hangs on
+    it through fixed or locked joints (links without a mass left out)."""
+    stack, active_set, body = [_child(tree.joints[joint])], set(active), {}
+    while stack:
+        lk = stack.pop()
+        m = _link_mass(tree.links[lk], tree.source)
+        if m is not None:
+            _check_no_negative_mass(tree.links[lk], tree.source)
+            body[lk] = m
+        stack.extend(
+            _child(tree.joints[j]) for j in tree.child_joints[lk] if j not in active_set
+        )
+    return body
+
+
+def _body_parts(tree: _Tree, joint: str, active: list[str]) -> list[str]:
+    """The links of a controlled joint's body whose inertia must be possible: its own link
+    and any part weighing 1 % of the body or more (files put placeholder inertias on
+    microgram sensor frames)."""
+    body = _body_masses(tree, joint, active)
+    child, total = _child(tree.joints[joint]), sum(body.values())
+    return [lk for lk, m in body.items() if lk == child or m >= 0.01 * total]
 
 
 def _subtree_mass(tree: _Tree, link: str, source: str) -> float:
@@ -735,8 +809,9 @@ def load_model_xml(spec: Mapping) -> tuple[pin.Model, str, Path, list[int], np.n
     locking: the full Pinocchio model, the URDF text it was built from (continuous joints
     rewritten), the URDF file, the joint ids to lock and the configuration to lock them at.
     For playback, which needs the geometry of exactly the model that was simulated."""
-    src = resolve_source(spec.get("urdf") or spec["source"])
-    plan = plan_model(src, spec.get("lock") or None, spec.get("root"), spec.get("tip"))
+    src = resolve_source(spec.get("urdf") or spec["source"], spec.get("package_dirs"))
+    plan = plan_model(src, spec.get("lock") or None, spec.get("root"), spec.get("tip"),
+                      bool(spec.get("repair_inertia")))  # fmt: skip
     full = _full_model(plan)
     ids, q_ref = _locking(plan, full)
     return full, plan.xml, src.path, ids, q_ref
@@ -764,14 +839,37 @@ def _is_pinocchio(source) -> bool:
     return isinstance(source, pin.Model) or isinstance(getattr(source, "model", None), pin.Model)
 
 
-def _from_pinocchio(source, visual_model, lock, root, tip) -> PinocchioModel:
+def is_mjcf(path: Path) -> bool:
+    """True if ``path`` is an MJCF file (its root element is ``<mujoco>``)."""
+    if path.suffix.lower() not in (".xml", ".mjcf"):
+        return False
+    try:
+        return next(ET.iterparse(path, events=("start",)))[1].tag == "mujoco"
+    except (ET.ParseError, StopIteration):
+        return False
+
+
+def mjcf_models(path: Path) -> tuple[pin.Model, pin.GeometryModel]:
+    """The model and visual model Pinocchio's MJCF reader builds from ``path`` (meshes read
+    by its geometry reader)."""
+    try:
+        with quiet_stderr():
+            model = pin.buildModelFromMJCF(str(path))
+            visual = pin.buildGeomFromMJCF(model, str(path), pin.GeometryType.VISUAL)
+    except (RuntimeError, ValueError) as e:
+        raise ModelLoadError(f"Pinocchio could not read the MJCF file {path}: {e}") from e
+    return model, visual
+
+
+def _from_pinocchio(source, visual_model, lock, root, tip, repair,
+                    label: str | None = None) -> PinocchioModel:  # fmt: skip
     """A PinocchioModel from a ``pin.Model`` or a ``RobotWrapper`` (and its visual model):
     the named joints locked (``pin.buildReducedModel``, geometry too), then checked to be a
     fixed-base serial chain of one-coordinate joints."""
     model = source if isinstance(source, pin.Model) else source.model
     if visual_model is None and not isinstance(source, pin.Model):
         visual_model = getattr(source, "visual_model", None)
-    label = f"Pinocchio model {model.name!r}"
+    label = label or f"Pinocchio model {model.name!r}"
     if root is not None or tip is not None:
         raise InvalidParameterError(
             f"{label}: root/tip choose a chain in a URDF; for a Pinocchio model, lock the "
@@ -803,14 +901,30 @@ def _from_pinocchio(source, visual_model, lock, root, tip) -> PinocchioModel:
         else:
             model = pin.buildReducedModel(model, ids, q_ref)
     _check_pinocchio_chain(model, label)
-    for j in range(1, model.njoints):  # the rule the URDF path applies to its links
-        body = model.inertias[j]
-        if body.mass > 0:
-            check_moments(np.linalg.eigvalsh(body.inertia), f"{label}: the body moved by "
-                          f"joint {model.names[j]!r}")  # fmt: skip
+    model = pin.Model(model)  # a repair must not change the caller's model
+    bodies = {_body_name(model, j): j for j in range(1, model.njoints)
+              if model.inertias[j].mass > 0}  # fmt: skip
+    repairs = check_inertias({k: model.inertias[j].inertia for k, j in bodies.items()}, label,
+                             repair=repair)  # fmt: skip
+    for what, (inertia, note) in repairs.items():
+        Y = model.inertias[bodies[what]]
+        model.inertias[bodies[what]] = pin.Inertia(Y.mass, Y.lever, inertia)
+        notes.append(note)
+    dropped = dynamics_notes(dict(zip(model.names[1:], model.friction)))
+    notes += dropped
+    for text in dropped:
+        warnings.warn(text, stacklevel=3)
     _check_mass_matrix(model, label)
     return PinocchioModel(model, source=label, notes=tuple(notes), spec=None,
                           visual_model=visual_model)  # fmt: skip
+
+
+def _body_name(model: pin.Model, jid: int) -> str:
+    """How messages name the body joint ``jid`` moves: its link (the first body frame on the
+    joint) and the joint."""
+    links = [f.name for f in model.frames if f.parentJoint == jid and f.type == pin.BODY]
+    return (f"link {links[0]!r} (the body of joint {model.names[jid]!r})" if links
+            else f"the body of joint {model.names[jid]!r}")
 
 
 def _check_pinocchio_chain(model: pin.Model, label: str) -> None:
@@ -1013,12 +1127,14 @@ def load_rigid_model(
     root: str | None = None,
     tip: str | None = None,
     visual_model=None,
+    repair_inertia: bool = False,
+    package_dirs: Mapping[str, str] | None = None,
 ) -> PinocchioModel:
     """Rigid-body model of a fixed-base serial chain, from a URDF, a robot name or
     Pinocchio objects.
 
     Args:
-        source: Path of a URDF file, the name of an example-robot-data robot
+        source: Path of a URDF, xacro or MJCF file, the name of an example-robot-data robot
             (``"ur5"``, ``"panda"``, ``"kinova"``...; see :func:`example_robot_names`), a
             ``pinocchio.RobotWrapper`` (its visual model comes along) or a ``pin.Model``.
         visual_model: The visual ``pin.GeometryModel`` of a ``pin.Model`` source (for
@@ -1029,6 +1145,11 @@ def load_rigid_model(
             are dropped.
         tip: The last link of the chain to control; every other moving joint below ``root``
             is locked (at its ``lock`` value, else at 0 clipped into its limits).
+        repair_inertia: Replace every inertia no rigid body has (a negative principal
+            moment, a broken triangle inequality) with the nearest consistent one
+            (:func:`fjrobots.model.urdf.consistent_inertia`), each noted; without it such a
+            robot is refused, every offending link named.
+        package_dirs: ``{NAME: folder}``: where a xacro file's ``$(find NAME)`` is.
 
     Returns:
         A :class:`PinocchioModel` whose joints are the controlled ones, base to tip; its
@@ -1041,7 +1162,7 @@ def load_rigid_model(
         InvalidParameterError: a lock value that is not a number inside the joint's limits.
     """
     if _is_pinocchio(source):
-        return _from_pinocchio(source, visual_model, lock, root, tip)
+        return _from_pinocchio(source, visual_model, lock, root, tip, repair_inertia)
     if visual_model is not None:
         raise InvalidParameterError(
             "visual_model applies to a pin.Model source; a URDF brings its own visuals."
@@ -1051,12 +1172,19 @@ def load_rigid_model(
             f"a robot source is a URDF path, an example-robot-data name, a RobotWrapper or a "
             f"pin.Model; got a {type(source).__name__}."
         )
-    src = resolve_source(source)
+    src = resolve_source(source, package_dirs)
+    if is_mjcf(src.path):
+        model, visual = mjcf_models(src.path)
+        return _from_pinocchio(model, visual, lock, root, tip, repair_inertia, str(src.path))
     spec = {"source": str(source), "urdf": str(src.path), "lock": dict(lock or {}),
-            "root": root, "tip": tip}  # fmt: skip
+            "root": root, "tip": tip, "repair_inertia": bool(repair_inertia),
+            "package_dirs": {k: str(v) for k, v in (package_dirs or {}).items()}}  # fmt: skip
     if src.alias_of:
         warnings.warn(alias_note(src), RobotAliasWarning, stacklevel=2)
-    return build_model(plan_model(src, lock, root, tip), spec)
+    plan = plan_model(src, lock, root, tip, repair_inertia)
+    for text in plan.warnings:
+        warnings.warn(text, stacklevel=2)
+    return build_model(plan, spec)
 
 
 class RobotAliasWarning(UserWarning):
@@ -1074,12 +1202,15 @@ def load_robot(
     root: str | None = None,
     tip: str | None = None,
     visual_model=None,
+    repair_inertia: bool = False,
+    package_dirs: Mapping[str, str] | None = None,
 ) -> FlexibleJointRobot:
     """A flexible-joint robot from a URDF, an example-robot-data name, a
     ``pinocchio.RobotWrapper`` or a ``pin.Model`` (with ``visual_model`` for playback).
 
     Args:
-        source, lock, root, tip, visual_model: As in :func:`load_rigid_model`.
+        source, lock, root, tip, visual_model, repair_inertia, package_dirs: As in
+            :func:`load_rigid_model`.
         J: Motor inertia [kg m^2], scalar or one per controlled joint; default: the
             toolkit's default for this robot and its F
             (:func:`fjrobots.model.actuators.default_flexible_joint_parameters`).
@@ -1092,7 +1223,8 @@ def load_robot(
         InvalidParameterError: a parameter with the wrong length (the message lists the
             joints) or sign.
     """
-    rigid = load_rigid_model(source, lock=lock, root=root, tip=tip, visual_model=visual_model)
+    rigid = load_rigid_model(source, lock=lock, root=root, tip=tip, visual_model=visual_model,
+                             repair_inertia=repair_inertia, package_dirs=package_dirs)
     F = np.array(rigid.model.damping) if F is None else F
     need = [k for k, v in (("J", J), ("B", B), ("Km", Km)) if v is None]
     if need:
