@@ -58,8 +58,8 @@ def _lapack_radau() -> type:
         """scipy's Radau with LU factorisations and solves going straight to LAPACK.
 
         ``scipy.linalg.lu_factor``/``lu_solve`` check their inputs on every call, which for
-        a 33x33 system costs several times the solve itself. The method and its step control are scipy's, unchanged; only these two calls
-        are leaner.
+        a 33x33 system costs several times the solve itself. The method and its step control
+        are scipy's, unchanged; only these two calls are leaner.
         """
 
         def __init__(self, *args, **kwargs) -> None:
