@@ -1185,3 +1185,43 @@ def _register_with(func, register):
         sub.choices["inspect"].set_defaults(func=func)
 
     return wrapped
+
+
+# ------------------------------------------------------- a xacro file reads only its folders
+
+_XACRO = ('<?xml version="1.0"?>\n<robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">\n'
+          '{body}\n<link name="base"/>\n</robot>\n')
+
+
+@pytest.mark.parametrize("body, match", [
+    ('<xacro:include filename="../outside/part.xacro"/>', "outside the file's folder"),
+    ('<xacro:include filename="{outside}/part.xacro"/>', "outside the file's folder"),
+    ('<xacro:include filename="linked.xacro"/>', "outside the file's folder"),  # a symlink out
+    ('<xacro:property name="p" value="${{load_yaml(\'{outside}/secret.yaml\')}}"/>'
+     '<link name="l_${{p}}"/>', "outside the file's folder"),
+    ('<link name="l_$(env FJROBOTS_TEST_SECRET)"/>', r"\$\(env ...\)"),
+    ('<link name="l_$(optenv FJROBOTS_TEST_SECRET none)"/>', r"\$\(env ...\)"),
+])  # fmt: skip
+def test_a_xacro_file_reads_no_file_outside_its_folders_and_no_environment(
+        tmp_path, monkeypatch, body, match):
+    """Includes, load_yaml and symlinks reach only the file's folder (and --package-dir
+    folders); $(env)/$(optenv) are refused; the secret never reaches the model."""
+    from fjrobots.exceptions import ModelLoadError
+    from fjrobots.model.urdf import parse_xml
+
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "part.xacro").write_text(_XACRO.format(body='<link name="secret_link"/>'))
+    (outside / "secret.yaml").write_text("top-secret\n")
+    robot = tmp_path / "robot"
+    robot.mkdir()
+    (robot / "linked.xacro").symlink_to(outside / "part.xacro")
+    monkeypatch.setenv("FJROBOTS_TEST_SECRET", "top-secret")
+    f = robot / "r.urdf.xacro"
+    f.write_text(_XACRO.format(body=body.format(outside=outside)))
+    with pytest.raises(ModelLoadError, match=match) as e:
+        parse_xml(f)
+    assert "top-secret" not in str(e.value) and "secret_link" not in str(e.value)
+    (robot / "part.xacro").write_text(_XACRO.format(body='<link name="inside_link"/>'))
+    f.write_text(_XACRO.format(body='<xacro:include filename="part.xacro"/>'))
+    assert {el.get("name") for el in parse_xml(f).iter("link")} >= {"inside_link", "base"}

@@ -83,12 +83,32 @@ def expand_xacro(path: Path, package_dirs: Mapping[str, str] | None = None) -> s
     """The URDF text of the xacro file ``path`` (the ``xacro`` package), each
     ``$(find NAME)`` the folder ``package_dirs[NAME]`` (``--package-dir NAME=FOLDER``).
 
-    A xacro file is a program (includes, ``${...}`` expressions, ``$(env ...)``): expand only
-    files you trust, as ROS does."""
+    A xacro file is a program: it may include files, load YAML and read the environment. Here
+    it reads files only inside its own folder and the ``package_dirs`` folders (the rule of
+    meshes, docs/security.md), and ``$(env ...)`` / ``$(optenv ...)`` are refused."""
+    import xacro
+
+    dirs = {k: str(Path(v).expanduser().resolve()) for k, v in (package_dirs or {}).items()}
+    try:
+        with _xacro_sandbox(path, dirs), quiet_stderr():
+            return xacro.process_file(str(path)).toxml()
+    except Exception as e:  # xacro wraps a refusal of ours as it likes: keep ours
+        cause, seen = e, 0
+        while cause is not None and seen < 8:  # down the chain xacro wraps ours in
+            if isinstance(cause, ModelLoadError):
+                raise cause from None
+            cause, seen = getattr(cause, "exc", None) or cause.__context__, seen + 1
+        raise ModelLoadError(f"{path}: xacro could not expand it: {e}") from e
+
+
+@contextlib.contextmanager
+def _xacro_sandbox(path: Path, dirs: dict[str, str]) -> Iterator[None]:
+    """xacro's ``$(find)``, file reads and environment lookups, held to ``path``'s folder and
+    ``dirs`` while it expands ``path`` (its module functions swapped, then restored)."""
     import xacro
     import xacro.substitution_args as subst
 
-    dirs = {k: str(Path(v).expanduser().resolve()) for k, v in (package_dirs or {}).items()}
+    folders = [path.resolve().parent, *(Path(d) for d in dirs.values())]
 
     def find(name: str) -> str:
         if name not in dirs:
@@ -97,20 +117,40 @@ def expand_xacro(path: Path, package_dirs: Mapping[str, str] | None = None) -> s
                 f"--package-dir {name}=FOLDER (package_dirs={{{name!r}: FOLDER}}).")
         return dirs[name]
 
-    saved = subst._eval_find, subst._eval_dict["find"]
-    subst._eval_find = subst._eval_dict["find"] = find
+    def guarded_open(name, *args, **kwargs):
+        real = Path(name).resolve()
+        if not any(real == f or real.is_relative_to(f) for f in folders):
+            raise ModelLoadError(
+                f"{path}: xacro reads {str(name)!r}, outside the file's folder and the "
+                "--package-dir folders; copy it beside the file or give its package's folder "
+                "with --package-dir NAME=FOLDER.")
+        return open(name, *args, **kwargs)
+
+    def no_env(*_args, **_kwargs):
+        raise ModelLoadError(
+            f"{path}: $(env ...) / $(optenv ...) reads the environment, which fjrobots does "
+            "not expand; write the value into the file (or a xacro:arg default).")
+
+    swaps = [(subst, "_eval_find", find), (subst, "_env", no_env), (subst, "_optenv", no_env),
+             (xacro, "open", guarded_open)]
+    entries = [(subst._eval_dict, key, fn) for key, fn in
+               (("find", find), ("env", no_env), ("optenv", no_env))]  # fmt: skip
+    saved = [(m, a, getattr(m, a, None)) for m, a, _ in swaps]
+    saved_entries = [(d, k, d.get(k)) for d, k, _ in entries]
+    for m, a, fn in swaps:
+        setattr(m, a, fn)
+    for d, k, fn in entries:
+        d[k] = fn
     try:
-        with quiet_stderr():
-            return xacro.process_file(str(path)).toxml()
-    except (xacro.XacroException, OSError, ET.ParseError, ValueError) as e:
-        raise ModelLoadError(f"{path}: xacro could not expand it: {e}") from e
-    except Exception as e:  # xacro wraps a failing $(find ...) as it likes: keep ours
-        cause = e if isinstance(e, ModelLoadError) else e.__context__
-        if isinstance(cause, ModelLoadError):
-            raise cause from None
-        raise ModelLoadError(f"{path}: xacro could not expand it: {e}") from e
+        yield
     finally:
-        subst._eval_find, subst._eval_dict["find"] = saved
+        for m, a, old in saved:
+            if old is None:
+                delattr(m, a)
+            else:
+                setattr(m, a, old)
+        for d, k, old in saved_entries:
+            d[k] = old
 
 
 def parse_xml(path: Path, package_dirs: Mapping[str, str] | None = None) -> ET.Element:
