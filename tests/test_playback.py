@@ -446,3 +446,28 @@ def test_recorded_keyframes_are_meshcats_own_transforms(short_result):
             if track["name"] == ".quaternion":  # q and -q are the same rotation
                 b *= np.sign(np.sum(a * b, axis=1, keepdims=True))
             np.testing.assert_allclose(a, b, atol=1e-12, err_msg=f"{path} {track['name']}")
+
+
+def test_the_camera_frames_the_robot_in_any_pose(tmp_path):
+    """The paper arm keeps the camera it was framed with; a 12-link chain (2.4 m) moves it
+    out along the same direction; for both, every frame's distance from the origin (FK at
+    random poses) stays within the camera distance / 1.6."""
+    import pinocchio as pin
+
+    from fjrobots.model.chains import write_serial_chain_urdf
+    from fjrobots.model.loading import load_rigid_model
+    from fjrobots.model.urdf import paper_urdf_path
+    from fjrobots.viz.playback import CAMERA_POSITION, camera_position
+
+    arm = load_rigid_model(paper_urdf_path()).model
+    np.testing.assert_allclose(camera_position(arm), CAMERA_POSITION)
+    chain = load_rigid_model(write_serial_chain_urdf(tmp_path / "c.urdf", 12)).model
+    c = camera_position(chain)
+    assert np.linalg.norm(c) > 1.4 * np.linalg.norm(CAMERA_POSITION)
+    np.testing.assert_allclose(np.cross(c, CAMERA_POSITION), 0.0, atol=1e-12)
+    rng = np.random.default_rng(5)
+    for model in (arm, chain):
+        data, far = model.createData(), np.linalg.norm(camera_position(model)) / 1.6
+        for _ in range(20):
+            pin.framesForwardKinematics(model, data, rng.uniform(-np.pi, np.pi, model.nq))
+            assert max(np.linalg.norm(M.translation) for M in data.oMf) <= far + 1e-12

@@ -68,8 +68,24 @@ INSTALL_HINT = 'install the viewer extra: pip install "fjrobots[viz]" (or pip in
 REFERENCE_COLOR = (0.55, 0.55, 0.60, 0.30)
 MOTOR_COLOR = (0.90, 0.15, 0.15, 0.30)
 
-#: Camera position in the world frame (z up) [m]; meshcat's orbit target is the origin.
+#: Camera direction in the world frame (z up); meshcat's orbit target is the origin. At this
+#: position [m] it frames the paper's arm (reach 1.2 m): :func:`camera_position` scales it to
+#: the robot's reach.
 CAMERA_POSITION = (1.9, 0.2, 0.45)
+
+
+def camera_position(model) -> np.ndarray:
+    """Where the camera frames ``model`` (a ``pin.Model``) in any pose: along
+    :data:`CAMERA_POSITION`, 1.6 times the robot's reach from the origin (no closer than
+    :data:`CAMERA_POSITION`). The reach bounds every frame's distance from the origin: the
+    lengths of the joint placements from the root to the frame, plus the frame's offset."""
+    reach = [0.0] * model.njoints
+    for j in range(1, model.njoints):
+        reach[j] = reach[model.parents[j]] + np.linalg.norm(model.jointPlacements[j].translation)
+    far = max((reach[f.parentJoint] + np.linalg.norm(f.placement.translation)
+               for f in model.frames), default=0.0)  # fmt: skip
+    c = np.asarray(CAMERA_POSITION, dtype=float)
+    return c * max(1.0, 1.6 * far / np.linalg.norm(c))
 
 #: Triangles per mesh in playback pages (:func:`playback_html`): the UR5's largest mesh has
 #: 29k, the Panda's 80k; 4000 keeps their shapes and a 10 s page near 1.5 / 2.5 MB.
@@ -594,7 +610,7 @@ class RobotScene:
                             visual_color=None if color is None else list(color))  # fmt: skip
             self.copies[name] = viz
         # Pinocchio's setCamera* fail against meshcat 0.3.2: a raw property on the camera node.
-        x, y, z = CAMERA_POSITION
+        x, y, z = camera_position(geometry.model)
         _send_guard(visualizer["/Cameras/default/rotated/<object>"].set_property,
                     "position", [x, z, -y])  # three.js is y-up: world (x, y, z) -> (x, z, -y)
 
