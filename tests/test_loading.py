@@ -788,9 +788,12 @@ def test_an_mjcf_loads_the_model_of_its_urdf_and_sdf_is_one_line(tmp_path):
     (this Pinocchio build reads none)."""
     import pinocchio
 
+    from fjrobots.cli.inspect import describe
+
     mjcf = load_rigid_model(str(DATA / "arm_mjcf.xml"))
     _same_model(load_rigid_model(paper_urdf_path()), mjcf, velocity=False)
     assert np.all(np.isinf(mjcf.model.velocityLimit)) and mjcf.visual_model.ngeoms == 3
+    assert "joint3  revolute" in describe(str(DATA / "arm_mjcf.xml"))
     sdf = U.write(tmp_path, "<sdf version='1.6'><model name='m'/></sdf>", "m.sdf")
     if not pinocchio.WITH_SDFORMAT:
         with pytest.raises(ModelLoadError, match="reads no SDF"):

@@ -28,16 +28,29 @@ def describe(source, *, lock=None, root=None, tip=None, repair_inertia=False,
     import numpy as np
 
     from fjrobots.model.actuators import joint_units
-    from fjrobots.model.loading import build_model, plan_model, resolve_source
+    from fjrobots.model.loading import (
+        build_model,
+        is_mjcf,
+        load_rigid_model,
+        plan_model,
+        resolve_source,
+    )
 
     src = resolve_source(source, package_dirs)
-    plan = plan_model(src, lock, root, tip, repair_inertia)
-    rigid = build_model(plan)
+    if is_mjcf(src.path):  # read by Pinocchio's MJCF reader: no plan, its notes
+        rigid = load_rigid_model(src.path, lock=lock, root=root, tip=tip,
+                                 repair_inertia=repair_inertia)  # fmt: skip
+        notes, types = rigid.notes, {}
+    else:
+        plan = plan_model(src, lock, root, tip, repair_inertia)
+        rigid = build_model(plan)
+        notes, types = plan.notes, plan.original_types
     m = rigid.model
     units = joint_units(rigid)
     rows = []
     for i, name in enumerate(rigid.joint_names):
-        jt = plan.original_types.get(name, "?")
+        kind = m.joints[i + 1].shortname()
+        jt = types.get(name, "prismatic" if kind.startswith("JointModelP") else "revolute")
         shown = "continuous->revolute" if jt == "continuous" else jt
         lo, hi = m.lowerPositionLimit[i], m.upperPositionLimit[i]
         if jt == "continuous":
@@ -62,10 +75,10 @@ def describe(source, *, lock=None, root=None, tip=None, repair_inertia=False,
         fmt.format(*head),
         *(fmt.format(*r) for r in rows),
     ]
-    lines.append("changes:" if plan.notes else "changes: none (every moving joint is controlled)")
-    lines += [f"  - {note}" for note in plan.notes]
+    lines.append("changes:" if notes else "changes: none (every moving joint is controlled)")
+    lines += [f"  - {note}" for note in notes]
     if not np.all(np.isfinite(m.effortLimit)) or np.any(m.effortLimit <= 0):
-        lines.append("  note: some effort limits are missing or zero in the URDF")
+        lines.append("  note: some effort limits are missing or zero in the robot file")
     return "\n".join(lines)
 
 

@@ -1,4 +1,5 @@
-"""Any serial robot, from a URDF file or an ``example-robot-data`` name, checked and reduced.
+"""Any serial robot, from a URDF, xacro or MJCF file, an ``example-robot-data`` name or
+Pinocchio objects, checked and reduced.
 
 :func:`load_rigid_model` turns a robot description into the rigid-body model of a fixed-base
 serial chain whose coordinates are one angle (or length) per controlled joint, and
@@ -14,13 +15,16 @@ What happens to each kind of joint, before Pinocchio sees the XML:
 - joints named in ``lock`` are frozen at the given position (``pin.buildReducedModel``: the
   bodies they carry stay, rigidly attached, so the dynamics keep their mass);
 - a ``mimic`` joint whose leader is locked is locked where the mimic rule puts it; a mimic
-  joint left controlled is refused (fjrobots controls independent joints);
+  joint left controlled, or one whose leader is controlled, is refused (fjrobots controls
+  independent joints);
 - ``floating`` and ``planar`` joints, floating-base robots and branching trees are refused
   unless a serial chain is chosen with ``root`` (the link fixed to the world) and ``tip``:
   everything above ``root`` is dropped, every other moving joint below ``root`` is locked
   (at the value in ``lock``, else at 0 clipped into its limits) and the notes say which.
 
-Nothing is done silently: every conversion, lock and drop is recorded in
+A xacro file is expanded to URDF first (:func:`fjrobots.model.urdf.expand_xacro`); an MJCF
+file is read by Pinocchio's MJCF reader and goes the way of a ``pin.Model``. Nothing is done
+silently: every conversion, lock, drop and inertia repair is recorded in
 :attr:`PinocchioModel.notes`. Mesh files are never opened (dynamics need none).
 """
 
@@ -820,7 +824,8 @@ def load_model_xml(spec: Mapping) -> tuple[pin.Model, str, Path, list[int], np.n
 def _check_mass_matrix(model: pin.Model, source: str) -> None:
     """M(q) must be positive definite: refuse bodies whose inertia about the axis is 0."""
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
-    q = np.where(np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 2 * np.pi), (lo + hi) / 2, 0.0)
+    with np.errstate(invalid="ignore"):  # -inf + inf of an unlimited joint: not chosen
+        q = np.where(np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 2 * np.pi), (lo + hi) / 2, 0.0)
     data = model.createData()
     M = pin.crba(model, data, q)
     M = np.triu(M) + np.triu(M, 1).T

@@ -102,11 +102,11 @@ def expand_xacro(path: Path, package_dirs: Mapping[str, str] | None = None) -> s
     try:
         with quiet_stderr():
             return xacro.process_file(str(path)).toxml()
-    except (xacro.XacroException, OSError, ET.ParseError, ValueError) as e:
-        raise ModelLoadError(f"{path}: xacro could not expand it: {e}") from e
-    except Exception as e:  # xacro wraps a failing $(find ...) as it likes: keep ours
-        cause = e if isinstance(e, ModelLoadError) else e.__context__
-        if isinstance(cause, ModelLoadError):
+    except Exception as e:  # xacro's own errors, and ours from find() wrapped by xacro
+        cause = e
+        while cause is not None and not isinstance(cause, ModelLoadError):
+            cause = cause.__cause__ or cause.__context__
+        if cause is not None:
             raise cause from None
         raise ModelLoadError(f"{path}: xacro could not expand it: {e}") from e
     finally:
