@@ -465,3 +465,27 @@ def test_tune_searches_the_friction_gain_from_off(tmp_path):
     sf = fj.simulation.load_scenario_file(out)
     assert sf.scenario.loop is not None and sf.scenario.loop.rate == 1000.0
     assert sf.scenario.rule is None  # all thirteen gains, as tuned
+
+
+def test_tune_writes_the_loader_options_a_xacro_needs(tmp_path):
+    """The scenario tune writes for a xacro robot loaded with --package-dir and
+    --repair-inertia names both (paths relative to the file), and loads back."""
+    import argparse
+
+    from fjrobots.cli.tune import scenario_toml
+    from fjrobots.simulation.scenario_file import load_scenario_file
+
+    data = Path(__file__).parent / "data"
+    robot = fj.load_robot(str(data / "arm.urdf.xacro"),
+                          package_dirs={"fjrobots_test_arm": str(data)})  # fmt: skip
+    args = argparse.Namespace(gains_only=False, root=None, tip=None, lock=None, rate=None,
+                              repair_inertia=True,
+                              package_dir=[("fjrobots_test_arm", str(data))])  # fmt: skip
+    gains = fj.default_scenario(robot, warn_limits=False).gains
+    out = tmp_path / "sub" / "t.toml"
+    out.parent.mkdir()
+    out.write_text(scenario_toml(robot, str(data / "arm.urdf.xacro"), args, gains, "test",
+                                 folder=out.parent))  # fmt: skip
+    text = out.read_text()
+    assert "repair_inertia = true" in text and '"fjrobots_test_arm" = "../' in text, text
+    assert load_scenario_file(out).scenario.robot.n == 3

@@ -120,6 +120,12 @@ def scenario_toml(robot, source: str | None, args, gains, note: str,
               for k, v in gains.as_dict().items()]  # fmt: skip
     if args.rate is not None and not args.gains_only:  # run as tuned: the sampled loop
         lines += ["", "[loop]", f"rate = {args.rate:.17g}"]
+    if args.package_dir and not args.gains_only:  # a xacro's $(find NAME), meshes
+        dirs = {k: str(Path(v).expanduser().resolve()) for k, v in args.package_dir}
+        if folder is not None:
+            dirs = {k: os.path.relpath(v, Path(folder).resolve()) for k, v in dirs.items()}
+        lines += ["", "[output]", "package_dirs = { " + ", ".join(
+            f"{_q(k)} = {_q(v)}" for k, v in dirs.items()) + " }"]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
