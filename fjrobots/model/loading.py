@@ -352,15 +352,7 @@ def plan_model(
     depth = {lk: k for k, lk in enumerate(tree.subtree(base))}
     active.sort(key=lambda j: depth[_child(tree.joints[j])])
     _refuse_unsupported(tree, base, kept, kept_links, active, locks)
-    bodies = {lk: link_inertia(tree.links[lk]) for name in active
-              for lk in _body_parts(tree, name, active)}  # fmt: skip
-    repairs = check_inertias({f"link {lk!r}": v for lk, v in bodies.items() if v is not None},
-                             label, repair=repair_inertia, shipped=tree.shipped)  # fmt: skip
-    for lk in bodies:
-        if f"link {lk!r}" in repairs:
-            inertia, note = repairs[f"link {lk!r}"]
-            set_link_inertia(tree.links[lk], inertia)
-            notes.append(note)
+    _check_inertias(tree, active, repair_inertia, notes)
     original_types = {j: tree.jtype(j) for j in kept}
     friction = {j: _float_attr(tree.joints[j].find("dynamics"), "friction", 0.0, label, j)
                 for j in active}  # fmt: skip
@@ -383,6 +375,21 @@ def plan_model(
         pinocchio_names=renamed,
         warnings=dynamics[:1] if any(friction.values()) else [],
     )
+
+
+def _check_inertias(tree: _Tree, active: list[str], repair: bool, notes: list[str]) -> None:
+    """The inertias of what the controlled joints move (:func:`_body_parts`), checked
+    (:func:`~fjrobots.model.urdf.check_inertias`); with ``repair`` each impossible one is
+    rewritten in ``tree.xml`` and noted."""
+    bodies = {lk: link_inertia(tree.links[lk]) for name in active
+              for lk in _body_parts(tree, name, active)}  # fmt: skip
+    repairs = check_inertias({f"link {lk!r}": v for lk, v in bodies.items() if v is not None},
+                             tree.source, repair=repair, shipped=tree.shipped)  # fmt: skip
+    for lk in bodies:
+        if f"link {lk!r}" in repairs:
+            inertia, note = repairs[f"link {lk!r}"]
+            set_link_inertia(tree.links[lk], inertia)
+            notes.append(note)
 
 
 def _rename_locked_clashes(tree: _Tree, kept: list[str], active: list[str]) -> dict[str, str]:
@@ -1135,8 +1142,7 @@ def load_rigid_model(
     repair_inertia: bool = False,
     package_dirs: Mapping[str, str] | None = None,
 ) -> PinocchioModel:
-    """Rigid-body model of a fixed-base serial chain, from a URDF, a robot name or
-    Pinocchio objects.
+    """Rigid-body model of a fixed-base serial chain, from a file, a name or Pinocchio objects.
 
     Args:
         source: Path of a URDF, xacro or MJCF file, the name of an example-robot-data robot
@@ -1150,37 +1156,32 @@ def load_rigid_model(
             are dropped.
         tip: The last link of the chain to control; every other moving joint below ``root``
             is locked (at its ``lock`` value, else at 0 clipped into its limits).
-        repair_inertia: Replace every inertia no rigid body has (a negative principal
-            moment, a broken triangle inequality) with the nearest consistent one
-            (:func:`fjrobots.model.urdf.consistent_inertia`), each noted; without it such a
-            robot is refused, every offending link named.
+        repair_inertia: Replace each inertia no rigid body has with the nearest consistent
+            one (:func:`fjrobots.model.urdf.consistent_inertia`), noted; else it is refused.
         package_dirs: ``{NAME: folder}``: where a xacro file's ``$(find NAME)`` is.
 
     Returns:
-        A :class:`PinocchioModel` whose joints are the controlled ones, base to tip; its
-        ``notes`` say what was converted, locked or dropped.
+        A :class:`PinocchioModel` of the controlled joints, base to tip, with its ``notes``.
 
     Raises:
-        ModelLoadError: unknown file or name, malformed URDF, a moving link without mass,
-            an unknown joint or link name, a floating-base, branching or mimic model without
-            a chosen chain (the message says what to pass).
+        ModelLoadError: unknown file or name, malformed file, a moving link without mass, an
+            unknown joint or link name, a floating-base, branching or mimic model without a
+            chosen chain (the message says what to pass).
         InvalidParameterError: a lock value that is not a number inside the joint's limits.
     """
     if _is_pinocchio(source):
         return _from_pinocchio(source, visual_model, lock, root, tip, repair_inertia)
     if visual_model is not None:
         raise InvalidParameterError(
-            "visual_model applies to a pin.Model source; a URDF brings its own visuals."
-        )
+            "visual_model applies to a pin.Model source; a file brings its own visuals.")
     if not isinstance(source, (str, os.PathLike)):
         raise InvalidParameterError(
-            f"a robot source is a URDF path, an example-robot-data name, a RobotWrapper or a "
-            f"pin.Model; got a {type(source).__name__}."
-        )
+            f"a robot source is a file path, an example-robot-data name, a RobotWrapper or a "
+            f"pin.Model; got a {type(source).__name__}.")
     src = resolve_source(source, package_dirs)
     if is_mjcf(src.path):
-        model, visual = mjcf_models(src.path)
-        return _from_pinocchio(model, visual, lock, root, tip, repair_inertia, str(src.path))
+        return _from_pinocchio(*mjcf_models(src.path), lock, root, tip, repair_inertia,
+                               str(src.path))  # fmt: skip
     spec = {"source": str(source), "urdf": str(src.path), "lock": dict(lock or {}),
             "root": root, "tip": tip, "repair_inertia": bool(repair_inertia),
             "package_dirs": {k: str(v) for k, v in (package_dirs or {}).items()}}  # fmt: skip
