@@ -157,7 +157,7 @@ def robot_geometry(result: SimulationResult, urdf: str | os.PathLike | None = No
     if urdf is None and meta.get("robot_spec"):
         return _geometry_from_spec(result, meta["robot_spec"], package_dirs, trusted_dirs)
     path = Path(urdf) if urdf is not None else _metadata_urdf(result, trusted_dirs)
-    rigid = load_rigid_model(path)
+    rigid = load_rigid_model(path, repair_inertia=True)  # drawn only: inertias unused
     names = list(rigid.joint_names)
     want = result.joint_names
     if len(names) != n or (meta.get("joint_names") and names != list(want)):
