@@ -405,8 +405,8 @@ def check_inertias(bodies: dict[str, np.ndarray], source: str, *, repair: bool =
     if shipped and all("triangle" in t for t in bad.values()):
         import warnings
 
-        warnings.warn(f"{text}; example-robot-data ships it so, simulated as given.",
-                      stacklevel=3)  # fmt: skip
+        warnings.warn(f"{text}; example-robot-data ships it so, simulated as given "
+                      "(--repair-inertia makes each consistent).", stacklevel=3)  # fmt: skip
         return {}
     raise ModelLoadError(
         f"{text}. Fix each <inertia>, or load with --repair-inertia (repair_inertia=True; "
