@@ -449,7 +449,7 @@ def test_recorded_keyframes_are_meshcats_own_transforms(short_result):
 
 
 def test_the_camera_frames_the_robot_in_any_pose(tmp_path):
-    """The paper arm keeps the camera it was framed with; a 12-link chain (2.4 m) moves it
+    """The paper arm keeps CAMERA_POSITION; a 12-link chain (2.4 m) moves the camera
     out along the same direction; for both, every frame's distance from the origin (FK at
     random poses) stays within the camera distance / 1.6."""
     import pinocchio as pin

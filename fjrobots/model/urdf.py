@@ -395,8 +395,8 @@ def check_inertias(bodies: dict[str, np.ndarray], source: str, *, repair: bool =
         for what in bad:
             new = consistent_inertia(bodies[what])
             moments = ", ".join(f"{x:.4g}" for x in np.linalg.eigvalsh(new))
-            out[what] = (new, f"inertia of {what} repaired ({bad[what]}): principal moments "
-                              f"now {moments} kg m^2, the nearest consistent inertia")
+            out[what] = (new, f"inertia of {what} repaired ({bad[what]}) to principal moments "
+                              f"{moments} kg m^2, the nearest consistent inertia")
         return out
     if not bad:
         return {}
