@@ -435,8 +435,8 @@ def check_inertias(bodies: dict[str, np.ndarray], source: str, *, repair: bool =
         for what in bad:
             new = consistent_inertia(bodies[what])
             moments = ", ".join(f"{x:.4g}" for x in np.linalg.eigvalsh(new))
-            out[what] = (new, f"inertia of {what} repaired ({bad[what]}): principal moments "
-                              f"now {moments} kg m^2, the nearest consistent inertia")
+            out[what] = (new, f"inertia of {what} repaired ({bad[what]}) to principal moments "
+                              f"{moments} kg m^2, the nearest consistent inertia")
         return out
     if not bad:
         return {}
@@ -445,8 +445,8 @@ def check_inertias(bodies: dict[str, np.ndarray], source: str, *, repair: bool =
     if shipped and all("triangle" in t for t in bad.values()):
         import warnings
 
-        warnings.warn(f"{text}; example-robot-data ships it so, simulated as given.",
-                      stacklevel=3)  # fmt: skip
+        warnings.warn(f"{text}; example-robot-data ships it so, simulated as given "
+                      "(--repair-inertia makes each consistent).", stacklevel=3)  # fmt: skip
         return {}
     raise ModelLoadError(
         f"{text}. Fix each <inertia>, or load with --repair-inertia (repair_inertia=True; "
