@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
 from fjrobots.cli import DEFAULT_T_FINAL, progress_wanted, write_json
 from fjrobots.cli.options import (
