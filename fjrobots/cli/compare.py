@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
-from fjrobots.cli import progress_wanted, write_json
+from fjrobots.cli import DEFAULT_T_FINAL, progress_wanted, write_json
 from fjrobots.cli.options import (
     adaptation_from_args,
     add_adaptation_options,
     add_chain_options,
     add_loop_options,
+    chain_from_args,
     loop_from_args,
 )
 
@@ -61,11 +61,12 @@ def register(sub) -> None:
         nargs="?",
         default="paper",
         help=f"scenario: {', '.join(SCENARIOS)}, a scenario .toml file, or a robot (URDF "
-        "path or example-robot-data name) with default settings (default paper)",
+        "path or example-robot-data name) with default settings (default %(default)s)",
     )
 
     add_chain_options(p)
-    p.add_argument("--t-final", type=float, default=10.0, help="horizon [s] (default 10)")
+    p.add_argument("--t-final", type=float, default=DEFAULT_T_FINAL,
+                   help="horizon [s] (default %(default)g)")
     from fjrobots.cli.paper import add_outcome_options
 
     add_outcome_options(p)
@@ -74,7 +75,7 @@ def register(sub) -> None:
         "--observer-start",
         choices=("zero", "measured", "exact"),
         default="zero",
-        help="DSC observer start (default zero, the paper preset)",
+        help="DSC observer start (default %(default)s, the paper preset)",
     )
     add_loop_options(p, controller=False)
     add_adaptation_options(p)
@@ -135,8 +136,7 @@ def _scenario(args):
 
     try:
         return scenario_by_name(args.scenario, t_final=args.t_final,
-                                observer=args.observer_start, lock=args.lock, root=args.root,
-                                tip=args.tip)  # fmt: skip
+                                observer=args.observer_start, **chain_from_args(args))
     except ModelLoadError as e:
         if "lock=" not in str(e) and "tip=" not in str(e):
             raise

@@ -13,7 +13,7 @@ import math
 import sys
 
 from fjrobots.cli import write_json
-from fjrobots.cli.options import add_chain_options
+from fjrobots.cli.options import add_chain_options, chain_from_args
 from fjrobots.exceptions import InvalidParameterError
 
 __all__ = ["design_report", "format_design", "format_report", "gains_report", "load_robot",
@@ -32,29 +32,31 @@ def register(sub) -> None:
     p.add_argument("robot", metavar="ROBOT", help="'paper', a URDF file, or an "
                    "example-robot-data name (e.g. ur5)")  # fmt: skip
     add_chain_options(p)
-    p.add_argument("--samples", type=int, default=2000, help="random samples per bound (2000)")
-    p.add_argument("--seed", type=int, default=0, help="sampler seed (0)")
+    p.add_argument("--samples", type=int, default=2000,
+                   help="random samples per bound (%(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="sampler seed (%(default)s)")
     p.add_argument("--velocity-bound", type=float, default=None,
                    help="ω1 [rad/s] (default: from the URDF velocity limits)")
-    p.add_argument("--k-star", type=float, default=1.0, help="proof margin k_l* (1)")
-    p.add_argument("--d", type=float, default=1.0, help="proof margin d_l (1)")
-    p.add_argument("--gamma", type=float, default=1.0, help="proof margin γ_j (1)")
+    p.add_argument("--k-star", type=float, default=1.0, help="proof margin k_l* (%(default)g)")
+    p.add_argument("--d", type=float, default=1.0, help="proof margin d_l (%(default)g)")
+    p.add_argument("--gamma", type=float, default=1.0, help="proof margin γ_j (%(default)g)")
     p.add_argument("--omega2", type=float, default=1.0,
-                   help="bound ω2 on the observer's link-velocity error [rad/s] (1)")
+                   help="bound ω2 on the observer's link-velocity error [rad/s] (%(default)g)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="also design for and check the sampled loop at this control rate")
     p.add_argument("--json", metavar="PATH", default=None, help="also write the numbers here")
     p.set_defaults(func=run)
 
 
-def load_robot(spec: str, *, lock=None, root=None, tip=None):
-    """The flexible-joint robot named by ``spec`` (see the module docstring)."""
+def load_robot(spec: str, **chain):
+    """The flexible-joint robot named by ``spec`` (see the module docstring); ``chain``: the
+    loader's ``lock``, ``root``, ``tip``, ``repair_inertia``."""
     from fjrobots.model.loading import load_robot as load
     from fjrobots.simulation.scenario import paper_robot
 
     if spec == "paper":
         return paper_robot()
-    return load(spec, lock=lock, root=root, tip=tip)
+    return load(spec, **chain)
 
 
 def gains_report(robot, *, samples=2000, seed=0, velocity_bound=None, k_star=1.0, d=1.0,
@@ -259,7 +261,7 @@ def run(args: argparse.Namespace) -> int:
         from fjrobots._io import check_output_file
 
         check_output_file(args.json, "--json")
-    robot = load_robot(args.robot, lock=args.lock, root=args.root, tip=args.tip)
+    robot = load_robot(args.robot, **chain_from_args(args))
     report = gains_report(
         robot, samples=args.samples, seed=args.seed, velocity_bound=args.velocity_bound,
         k_star=args.k_star, d=args.d, gamma=args.gamma, omega2=args.omega2,

@@ -22,21 +22,35 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def describe(source, *, lock=None, root=None, tip=None) -> str:
+def describe(source, *, lock=None, root=None, tip=None, repair_inertia=False,
+             package_dirs=None) -> str:
     """The text ``fjrobots inspect`` prints."""
     import numpy as np
 
     from fjrobots.model.actuators import joint_units
-    from fjrobots.model.loading import build_model, plan_model, resolve_source
+    from fjrobots.model.loading import (
+        build_model,
+        is_mjcf,
+        load_rigid_model,
+        plan_model,
+        resolve_source,
+    )
 
-    src = resolve_source(source)
-    plan = plan_model(src, lock, root, tip)
-    rigid = build_model(plan)
+    src = resolve_source(source, package_dirs)
+    if is_mjcf(src.path):  # read by Pinocchio's MJCF reader: no plan, its notes
+        rigid = load_rigid_model(src.path, lock=lock, root=root, tip=tip,
+                                 repair_inertia=repair_inertia)  # fmt: skip
+        notes, types = rigid.notes, {}
+    else:
+        plan = plan_model(src, lock, root, tip, repair_inertia)
+        rigid = build_model(plan)
+        notes, types = plan.notes, plan.original_types
     m = rigid.model
     units = joint_units(rigid)
     rows = []
     for i, name in enumerate(rigid.joint_names):
-        jt = plan.original_types.get(name, "?")
+        kind = m.joints[i + 1].shortname()
+        jt = types.get(name, "prismatic" if kind.startswith("JointModelP") else "revolute")
         shown = "continuous->revolute" if jt == "continuous" else jt
         lo, hi = m.lowerPositionLimit[i], m.upperPositionLimit[i]
         if jt == "continuous":
@@ -61,13 +75,15 @@ def describe(source, *, lock=None, root=None, tip=None) -> str:
         fmt.format(*head),
         *(fmt.format(*r) for r in rows),
     ]
-    lines.append("changes:" if plan.notes else "changes: none (every moving joint is controlled)")
-    lines += [f"  - {note}" for note in plan.notes]
+    lines.append("changes:" if notes else "changes: none (every moving joint is controlled)")
+    lines += [f"  - {note}" for note in notes]
     if not np.all(np.isfinite(m.effortLimit)) or np.any(m.effortLimit <= 0):
-        lines.append("  note: some effort limits are missing or zero in the URDF")
+        lines.append("  note: some effort limits are missing or zero in the robot file")
     return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
-    print(describe(args.robot, lock=args.lock, root=args.root, tip=args.tip))
+    from fjrobots.cli.options import chain_from_args
+
+    print(describe(args.robot, **chain_from_args(args)))
     return 0

@@ -8,7 +8,8 @@ import argparse
 from fjrobots.cli import floats
 
 __all__ = ["adaptation_from_args", "add_adaptation_options", "add_chain_options",
-           "add_loop_options", "lock_pairs", "loop_from_args", "loop_options_given"]  # fmt: skip
+           "add_loop_options", "chain_from_args", "lock_pairs", "loop_from_args",
+           "loop_options_given"]  # fmt: skip
 
 
 def lock_pairs(text: str) -> dict[str, float]:
@@ -31,6 +32,23 @@ def lock_pairs(text: str) -> dict[str, float]:
     return out
 
 
+def table_entry(text: str) -> tuple[str, object]:
+    """Parse ``KEY=VALUE`` with a TOML value (``0.3``, ``[0.1, 0.2]``, ``true``); a value that
+    is not TOML is the text itself (``kind=sinusoid``, ``file=path.csv``)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip() or not value.strip():
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not KEY=VALUE (e.g. --reference kind=sinusoid)")
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover (Python 3.10)
+        import tomli as tomllib
+    try:
+        return key.strip(), tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        return key.strip(), value.strip()
+
+
 def add_chain_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lock", type=lock_pairs, default=None, metavar="NAME=VAL,...",
                    help="joints to freeze at a position [rad or m], e.g. the Panda's fingers")
@@ -38,6 +56,23 @@ def add_chain_options(p: argparse.ArgumentParser) -> None:
                    help="link fixed to the world (default: the URDF's root link)")
     p.add_argument("--tip", default=None, metavar="LINK",
                    help="last link of the chain to control; other moving joints are locked")
+    p.add_argument("--repair-inertia", action="store_true",
+                   help="replace each inertia no rigid body has (a broken triangle "
+                   "inequality) with the nearest consistent one, noted, instead of refusing")
+    from fjrobots.model.meshes import parse_package_dir
+
+    p.add_argument("--package-dir", action="append", default=[], metavar="NAME=FOLDER",
+                   type=parse_package_dir,
+                   help="the folder of package NAME: a xacro file's $(find NAME), "
+                   "package://NAME/... meshes (repeat the option); meshes are read only from "
+                   "the robot file's folder and these")
+
+
+def chain_from_args(args: argparse.Namespace) -> dict:
+    """The loader's keywords of :func:`add_chain_options`' flags (``lock``, ``root``, ``tip``,
+    ``repair_inertia``, ``package_dirs``)."""
+    return {"lock": args.lock, "root": args.root, "tip": args.tip,
+            "repair_inertia": args.repair_inertia, "package_dirs": dict(args.package_dir)}
 
 
 def add_loop_options(p: argparse.ArgumentParser, *, controller: bool = True) -> None:

@@ -10,19 +10,20 @@ import warnings
 from pathlib import Path
 from typing import NamedTuple
 
-from fjrobots.cli import figure_pool, floats, phase, progress_wanted
+from fjrobots.cli import DEFAULT_T_FINAL, figure_pool, floats, phase, progress_wanted
 from fjrobots.cli.paper import integrator_from_args
 from fjrobots.cli.options import (
     adaptation_from_args,
     add_adaptation_options,
     add_chain_options,
     add_loop_options,
+    chain_from_args,
     lock_pairs,
     loop_from_args,
     loop_options_given,
+    table_entry,
 )
 from fjrobots.exceptions import InvalidParameterError
-from fjrobots.model.meshes import parse_package_dir
 
 __all__ = ["Command", "lock_pairs", "register", "scenario_from_args"]
 
@@ -40,7 +41,8 @@ def register(sub) -> None:
     p.add_argument("robot", metavar="ROBOT|SCENARIO.toml",
                    help="URDF path, example-robot-data name, scenario file (.toml), or paper / "
                    "paper-analytic (the paper's scenario)")
-    p.add_argument("--t-final", type=float, default=None, help="horizon [s] (default 10)")
+    p.add_argument("--t-final", type=float, default=None,
+                   help=f"horizon [s] (default {DEFAULT_T_FINAL:g})")
     p.add_argument("--out", default=None, help="output directory (default runs/<name>)")
     p.add_argument("--J", type=floats, default=None,
                    help="motor inertia [kg m^2], one value or one per joint")
@@ -58,10 +60,6 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-html", action="store_true",
                    help="skip playback.html (the standalone meshcat animation)")
-    p.add_argument("--package-dir", action="append", default=[], metavar="NAME=FOLDER",
-                   type=parse_package_dir,
-                   help="where package://NAME/... meshes are, for playback.html (repeat the "
-                   "option); meshes are read only from the URDF's folder and these")
     p.add_argument("--q0", type=floats, default=None, metavar="Q",
                    help="start at rest at these link positions [rad or m], one value or one per "
                    "joint, springs holding the links (a scenario file's [initial] q)")
@@ -70,6 +68,11 @@ def register(sub) -> None:
     p.add_argument("--gains", type=lock_pairs, default=None, metavar="NAME=VALUE,...",
                    help="gains laid over the design (or over the scenario's own gains), e.g. "
                    "k1=12,tau3=1e-3 (a scenario file's [gains] table)")
+    p.add_argument("--reference", type=table_entry, action="append", default=[],
+                   metavar="KEY=VALUE",
+                   help="a key of a scenario file's [reference] table (repeat the option), "
+                   "e.g. --reference kind=sinusoid --reference amplitude=0.3 --reference "
+                   "omega=1; values in TOML (lists as [0.1, 0.2])")
     add_loop_options(p)
     add_adaptation_options(p)
     p.set_defaults(func=run)
@@ -166,6 +169,7 @@ PRESETS = ("paper", "paper-analytic")
 def _robot_flags_refused(args, where: str) -> None:
     given = [f"--{k.replace('_', '-')}" for k in ("J", "B", "Km", "F", "lock", "root", "tip")
              if getattr(args, k) is not None]  # fmt: skip
+    given += ["--repair-inertia"] if args.repair_inertia else []
     if given:
         raise InvalidParameterError(f"{', '.join(given)} apply to a robot, not to {where}.")
 
@@ -176,7 +180,12 @@ def _from_preset(args):
     from fjrobots.simulation.presets import scenario_by_name
 
     _robot_flags_refused(args, f"the {args.robot} scenario (fjrobots paper --friction sets F)")
-    s = scenario_by_name(args.robot, t_final=10.0 if args.t_final is None else args.t_final)
+    if args.reference:
+        raise InvalidParameterError(
+            f"--reference applies to a robot or a scenario file, not to the {args.robot} "
+            "scenario; give the paper arm's URDF (urdf/three_link_arm.urdf) as ROBOT instead.")
+    t_final = DEFAULT_T_FINAL if args.t_final is None else args.t_final
+    s = scenario_by_name(args.robot, t_final=t_final)
     s = s.replace(integrator=integrator_from_args(args, s.integrator))
     return s, Path(args.out) if args.out else Path("runs") / args.robot
 
@@ -185,7 +194,7 @@ def _from_file(args):
     from fjrobots.simulation.scenario_file import load_scenario_file
 
     _robot_flags_refused(args, f"a scenario file; set them in the [robot] table of {args.robot}")
-    sf = load_scenario_file(args.robot)
+    sf = load_scenario_file(args.robot, reference=dict(args.reference))
     s = sf.scenario
     changes = {"integrator": integrator_from_args(args, s.integrator)}
     if args.t_final is not None:
@@ -200,10 +209,16 @@ def _from_robot(args):
     from fjrobots.simulation.defaults import default_scenario
 
     robot = load_robot(args.robot, J=args.J, B=args.B, Km=args.Km, F=args.F,
-                       lock=args.lock, root=args.root, tip=args.tip)  # fmt: skip
+                       **chain_from_args(args))  # fmt: skip
+    reference = None
+    if args.reference:
+        from fjrobots.simulation.scenario_file import reference_from_table
+
+        reference = reference_from_table(dict(args.reference), robot)
     s = default_scenario(
         robot,
-        t_final=10.0 if args.t_final is None else args.t_final,
+        reference=reference,
+        t_final=DEFAULT_T_FINAL if args.t_final is None else args.t_final,
         integrator=integrator_from_args(args),
         name=f"{robot.name} (default reference)",
     )

@@ -89,7 +89,10 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["ScenarioFile", "load_scenario", "load_scenario_file"]
+__all__ = [
+    "ScenarioFile", "load_scenario", "load_scenario_file", "overlay_reference",
+    "reference_from_table",
+]
 
 #: Largest scenario file [bytes]: one is a few hundred bytes; a bigger one is not read.
 MAX_FILE_BYTES = 2**20
@@ -99,7 +102,7 @@ _SCHEMA: dict[str, Any] = {
     "t_final": float,
     "robot": {
         "source": str, "root": str, "tip": str, "lock": dict,
-        "J": "vec", "B": "vec", "Km": "vec", "F": "vec",
+        "J": "vec", "B": "vec", "Km": "vec", "F": "vec", "repair_inertia": bool,
     },
     "gains": {g: "vec" for g in _GAINS},  # one number, or one per joint
     "reference": {
@@ -212,8 +215,11 @@ def _relative(path: Path, text: str) -> Path:
     return p if p.is_absolute() else path.parent / p
 
 
-def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
+def load_scenario_file(path: str | os.PathLike, *, reference: dict | None = None) -> ScenarioFile:
     """Read and check a TOML scenario file (see the module docstring for its keys).
+
+    ``reference`` holds ``[reference]`` keys laid over the file's table (the command line's
+    ``--reference KEY=VALUE``): a ``kind`` other than the file's starts the table afresh.
 
     Raises:
         ScenarioError: missing file, malformed TOML (with the line), unknown key (named,
@@ -238,6 +244,8 @@ def load_scenario_file(path: str | os.PathLike) -> ScenarioFile:
                             "nests 3 deep.") from None  # fmt: skip
     except ValueError as e:  # an integer of more than 4300 digits
         raise ScenarioError(f"{path} holds a value TOML cannot read ({first_line(e)}).") from None
+    if reference:
+        data["reference"] = overlay_reference(data.get("reference", {}), reference)
     _check_keys(data, _SCHEMA, "the top level", path)
     robot_t = data.get("robot", {})
     if "source" not in robot_t:
@@ -257,7 +265,7 @@ def _build(path: Path, data: dict) -> ScenarioFile:
     from fjrobots.simulation.defaults import default_scenario
     from fjrobots.simulation.scenario import IntegratorOptions
 
-    robot = _robot(path, data.get("robot", {}))
+    robot = _robot(path, data.get("robot", {}), data.get("output", {}).get("package_dirs", {}))
     reference = _reference(path, data.get("reference", {}), robot)
     loop = _loop(path, data.get("loop"), data.get("adaptation"))
     gains = _gains(_gains_overrides(data.get("gains", {})))
@@ -289,21 +297,39 @@ def _build(path: Path, data: dict) -> ScenarioFile:
     )
 
 
-def _robot(path: Path, rt: dict):
-    """The ``[robot]`` table: the robot, its source relative to the scenario file."""
+def _robot(path: Path, rt: dict, package_dirs: dict):
+    """The ``[robot]`` table: the robot, its source relative to the scenario file (and the
+    ``[output] package_dirs`` of a xacro's ``$(find NAME)``, relative to it too)."""
     from fjrobots.model.loading import load_robot, resolve_source
 
     source = rt["source"]
     candidate = _relative(path, source)
-    if candidate.is_file() or Path(source).suffix.lower() in (".urdf", ".xml"):
+    if candidate.is_file() or Path(source).suffix.lower() in (".urdf", ".xml", ".xacro"):
         source = str(candidate)
     resolve_source(source)
     robot = load_robot(
         source,
         J=rt.get("J"), B=rt.get("B"), Km=rt.get("Km"), F=rt.get("F"),
         lock=rt.get("lock"), root=rt.get("root"), tip=rt.get("tip"),
+        repair_inertia=rt.get("repair_inertia", False),
+        package_dirs={str(k): str(_relative(path, str(v))) for k, v in package_dirs.items()},
     )  # fmt: skip
     return robot
+
+
+def overlay_reference(table: dict, given: dict) -> dict:
+    """``given`` ``[reference]`` keys laid over ``table``; a new ``kind`` starts afresh."""
+    if not isinstance(table, dict):
+        return dict(given)
+    same_kind = given.get("kind", table.get("kind", "default")) == table.get("kind", "default")
+    return {**table, **given} if same_kind else dict(given)
+
+
+def reference_from_table(table: dict, robot, where: Path = Path("--reference")):
+    """The reference a ``[reference]`` table describes, checked as a scenario file's is;
+    relative file names are relative to ``where``'s folder, messages start with ``where``."""
+    _check_keys(table, _SCHEMA["reference"], "[reference]", where)
+    return _reference(where, table, robot)
 
 
 def _reference(path: Path, table: dict, robot):
