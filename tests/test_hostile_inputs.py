@@ -394,3 +394,28 @@ def test_first_line_keeps_what_a_cpp_message_says():
     assert first_line(boost) == "wrong argument types for Frame.__init__(Frame, str, int)"
     assert first_line(ValueError("x" * 1000)).endswith("...")
     assert len(first_line(ValueError("x" * 1000))) == 300
+
+
+def test_a_xacro_mesh_under_find_is_its_package_path(tmp_path):
+    """The folder rule reaches a --package-dir folder by package://NAME/ only; a xacro's
+    ``$(find NAME)/m.stl`` is written so, and so is drawn."""
+    pytest.importorskip("xacro")
+    from fjrobots.model.meshes import MeshRoots, resolve_mesh
+    from fjrobots.model.urdf import expand_xacro
+
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "m.stl").write_bytes(b"solid m\nendsolid m\n")
+    x = tmp_path / "robot" / "r.urdf.xacro"
+    x.parent.mkdir()
+    x.write_text('<robot xmlns:xacro="http://www.ros.org/wiki/xacro" name="r"><link name="a">'
+                 '<visual><geometry><mesh filename="$(find p)/m.stl"/></geometry></visual>'
+                 "</link></robot>")  # fmt: skip
+    text = expand_xacro(x, {"p": str(pkg)})
+    assert 'filename="package://p/m.stl"' in text
+    roots = MeshRoots.for_urdf(x, {"p": pkg})
+    assert resolve_mesh("package://p/m.stl", roots) == pkg / "m.stl"
+    from fjrobots.exceptions import ModelLoadError
+
+    with pytest.raises(ModelLoadError, match="outside the folders"):
+        resolve_mesh(str(pkg / "m.stl"), roots)  # the absolute path: refused

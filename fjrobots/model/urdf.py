@@ -85,20 +85,33 @@ def expand_xacro(path: Path, package_dirs: Mapping[str, str] | None = None) -> s
 
     A xacro file is a program: it may include files, load YAML and read the environment. Here
     it reads files only inside its own folder and the ``package_dirs`` folders (the rule of
-    meshes, docs/security.md), and ``$(env ...)`` / ``$(optenv ...)`` are refused."""
+    meshes, docs/security.md), and ``$(env ...)`` / ``$(optenv ...)`` are refused. A mesh
+    ``$(find NAME)/...`` is written ``package://NAME/...``: the folder rule reaches a package
+    folder that way only."""
     import xacro
 
     dirs = {k: str(Path(v).expanduser().resolve()) for k, v in (package_dirs or {}).items()}
     try:
         with _xacro_sandbox(path, dirs), quiet_stderr():
-            return xacro.process_file(str(path)).toxml()
+            doc = xacro.process_file(str(path))
     except Exception as e:  # xacro wraps a refusal of ours as it likes: keep ours
-        cause, seen = e, 0
-        while cause is not None and seen < 8:  # down the chain xacro wraps ours in
-            if isinstance(cause, ModelLoadError):
-                raise cause from None
-            cause, seen = getattr(cause, "exc", None) or cause.__context__, seen + 1
-        raise ModelLoadError(f"{path}: xacro could not expand it: {e}") from e
+        _raise_ours(path, e)
+    for mesh in doc.getElementsByTagName("mesh"):  # the folder rule reaches a package folder
+        name = mesh.getAttribute("filename")  # by package:// only: $(find NAME)/x is that
+        for pkg, folder in dirs.items():
+            if name.startswith(folder + "/"):
+                mesh.setAttribute("filename", f"package://{pkg}/{name[len(folder) + 1:]}")
+    return doc.toxml()
+
+
+def _raise_ours(path: Path, e: Exception) -> None:
+    """Raise the ModelLoadError of ours that xacro wrapped ``e`` around, else one for ``e``."""
+    cause, seen = e, 0
+    while cause is not None and seen < 8:  # down the chain xacro wraps ours in
+        if isinstance(cause, ModelLoadError):
+            raise cause from None
+        cause, seen = getattr(cause, "exc", None) or cause.__context__, seen + 1
+    raise ModelLoadError(f"{path}: xacro could not expand it: {e}") from e
 
 
 @contextlib.contextmanager
