@@ -90,3 +90,24 @@ def test_a_worker_that_ends_without_a_reply_is_an_error():
     finally:
         proc.wait()
         proc.stdout.close()
+
+
+def test_a_worker_whose_caller_is_gone_exits_without_a_word(short_result, tmp_path):
+    """The caller killed while the worker draws: its reply meets a closed pipe, and it exits
+    quietly (no BrokenPipeError traceback on the terminal they shared)."""
+    import pickle
+    import subprocess
+    import sys
+
+    from fjrobots.viz import figure_pool
+
+    proc = subprocess.Popen([sys.executable, "-c", figure_pool._WORKER_MAIN],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)  # fmt: skip
+    pickle.dump((short_result, str(tmp_path)), proc.stdin)
+    proc.stdin.close()
+    proc.stdout.close()  # the caller is gone: nobody reads the reply
+    proc.wait(timeout=120)
+    err = proc.stderr.read()
+    assert b"Traceback" not in err and b"BrokenPipe" not in err, err.decode()[-2000:]
+    assert any(tmp_path.iterdir())  # the control: it did draw
