@@ -1,4 +1,4 @@
-"""Issue 15, safe by default: each numbered case of the issue has a test here.
+"""Safe by default: each promise of docs/security.md has a test here.
 
 1 the viewer listens on loopback only; 2 meshes, the files they name (and a result's URDF)
 only from the folders the user pointed at; 3-5 impossible URDF values refused before Pinocchio
