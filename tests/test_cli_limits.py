@@ -189,3 +189,18 @@ def test_no_suggestion_for_a_word_like_nothing(capsys):
     with pytest.raises(SystemExit):
         main(["simulate", "paper", "--zzzz", "1"])
     assert "did you mean" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [
+    [], ["simulat"], ["simulate"], ["simulate", "ur5", "--reference", "amp"],
+    ["sweep", "paper", "--workers", "x"], ["gains", "ur5", "--rat", "500"],
+])  # fmt: skip
+def test_a_command_line_argparse_refuses_is_one_line(argv, capsys):
+    """A mistyped command line ends as every error does: one ``fjrobots: error:`` line
+    (no usage block), exit status 2."""
+    from fjrobots.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.startswith("fjrobots: error: ") and err.count("\n") == 1, err

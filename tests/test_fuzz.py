@@ -9,15 +9,20 @@ inputs also go through a real subprocess (``python -m fjrobots``).
 
 from __future__ import annotations
 
+import io
+import json
 import os
 import random
 import re
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from fjrobots.cli import main
 from fjrobots.model import paper_urdf_path
@@ -206,23 +211,12 @@ def test_a_few_fuzzed_inputs_in_a_real_process(tmp_path):
 # Each test below draws a few hostile inputs (derandomized: the same ones every run) for one
 # door the generator above does not reach, and holds them to the same contract (_check).
 
-import io  # noqa: E402
-import json  # noqa: E402
-import zipfile  # noqa: E402
-
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
 def _run_new(argv: list[str], capfd) -> tuple[int, str]:
-    """:func:`_run`; a value argparse itself refuses (its usage text) is not this door's."""
-    from hypothesis import assume
-
+    """:func:`_run`, with argparse's own refusals held to the same contract."""
     try:
         return _run(argv, capfd)
-    except SystemExit:
-        capfd.readouterr()
-        assume(False)
-        raise
+    except SystemExit as e:
+        return e.code, capfd.readouterr().err
 
 
 def _foreseen(rc: int, err: str, argv: list[str]) -> None:

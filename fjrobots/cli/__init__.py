@@ -173,7 +173,8 @@ class _Parser(argparse.ArgumentParser):
         hints = [m for w in words for m in difflib.get_close_matches(w, pool, n=1, cutoff=0.6)]
         if hints:
             message += f"; did you mean {' or '.join(dict.fromkeys(hints))}?"
-        super().error(message)
+        # One line, like every other error (argparse would print the whole usage first).
+        self.exit(2, f"fjrobots: error: {message} (see {self.prog} --help)\n")
 
     def _command_parsers(self) -> list[argparse.ArgumentParser]:
         """This parser and the subcommand's parser ``argv`` names."""
