@@ -1,33 +1,56 @@
 """dsc-adaptive against dsc on the paper's arm and the Panda (fingers locked), sampled at 1 kHz.
 
-    python benchmarks/adaptive.py [--robot paper|panda|both] [--t-final 10] [--noise 1e-6,1e-5]
+    python benchmarks/adaptive.py [--robot paper|panda|both] [--t-final 10]
 
-For each robot: an unknown payload of 0, 0.5, 1, 2 kg (at the tool frame, Km exact) and a true
-Km of 0.8 and 1.2 times the nominal (no payload); `dsc` and `dsc-adaptive` on the default
-reference; RMS of |q - q_d| over the second half of the run, peak |u|, and for dsc-adaptive the
-final payload-mass estimate and Km / Km_true. Then a constant reference (q_d = q_d(0), 1 kg
-payload) for the boundedness of the estimates. Table (markdown) on stdout; the estimates figure
-of the 1 kg run into benchmarks/figures/adaptive_estimates_<robot>.png. ``--noise``: instead,
-the 1 kg case with Gaussian encoder noise of those standard deviations on q and qm (the
-identifier differences the positions twice: its weak point).
+For each robot, on the default reference, 10 s at 1 kHz, RMS of |q - q_d| over [5, 10] s and
+its ratio to `dsc` on the exact model (the goal: at most 2x), for:
+
+- the exact model;
+- a 1 kg payload at the tool frame and every link's mass and inertia x 1.1;
+- the same with 1e-5 rad of Gaussian encoder noise on q and qm;
+- the same with the URDF's effort limits (the controller told of them: the identifier takes the
+  applied torque);
+- a 1 kg payload picked up at t = 5 s (RMS over [8, 10] s; the run is continued from the
+  state at 5 s on the plant with the payload, the controller kept);
+- Km x 0.8 and 1 N m s/rad of link friction the model lacks.
+
+Also the peak torque, and for dsc-adaptive how far the estimates end from the truth: the
+last body's mass, Km, the link friction, and every parameter the motion identifies (those
+whose direction lies, within 1 %, in the span of the information's excited directions,
+eigenvalues above 1e-8 of the largest, in units of each parameter's nominal size): their
+count and largest relative error. Table (markdown) on stdout; the estimates figure of the
+payload + mass run into benchmarks/figures/adaptive_estimates_<robot>.png.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 import fjrobots
+from fjrobots.control.registry import make_controller
 from fjrobots.model.mismatch import ModelMismatch
 from fjrobots.reference.joint import SinusoidReference
 from fjrobots.simulation import RealisticLoop, simulate_sampled
+from fjrobots.simulation.scenario import InitialState
 from fjrobots.viz.plotting import estimates_figure
 
 FIGURES = Path(__file__).resolve().parent / "figures"
-CASES = [(0.0, 1.0), (0.5, 1.0), (1.0, 1.0), (2.0, 1.0), (0.0, 0.8), (0.0, 1.2)]
+LOADED = {"payload": 1.0, "mass_scale": 1.1}
+CASES = [  # (label, mismatch, loop options, RMS window start [s])
+    ("exact model", {}, {}, 5.0),
+    ("1 kg + links x1.1", LOADED, {}, 5.0),
+    ("1 kg + links x1.1, noise 1e-5 rad", LOADED, {"noise_q": 1e-5, "noise_qm": 1e-5}, 5.0),
+    ("1 kg + links x1.1, URDF limits", LOADED, {"torque_limit": "urdf", "limit_known": True},
+     5.0),
+    ("1 kg picked up at 5 s", "late", {}, 8.0),
+    ("Km x0.8 + link friction 1", {"Km_scale": 0.8, "link_friction": 1.0}, {}, 5.0),
+]
 
 
 def scenario(robot: str, t_final: float):
@@ -37,116 +60,144 @@ def scenario(robot: str, t_final: float):
     return fjrobots.default_scenario(r, t_final=t_final)
 
 
-def second_half_rms(res, t_final: float) -> float:
-    if not res.success:
+class Continued:
+    """A controller carried into a second run: its reset is skipped and its time shifted."""
+
+    def __init__(self, ctrl, t_offset: float) -> None:
+        self.ctrl, self.t_offset = ctrl, t_offset
+        self.name, self.n, self.uses_true_velocity = ctrl.name, ctrl.n, False
+
+    def reset(self, *args, **kw) -> None:
+        pass
+
+    def step(self, t, q, qm):
+        return self.ctrl.step(t + self.t_offset, q, qm)
+
+    def __getattr__(self, name):
+        return getattr(self.ctrl, name)
+
+
+def shifted(ref: SinusoidReference, dt: float) -> SinusoidReference:
+    return SinusoidReference(offset=ref.offset, amplitude=ref.amplitude, omega=ref.omega,
+                             phase=ref.phase + ref.omega * dt)  # fmt: skip
+
+
+def late_payload(sc, controller: str, t_pick: float):
+    """(result of [t_pick, t_final] with t shifted by t_pick, controller): the payload picked up
+    at t_pick, the run continued with the same controller."""
+    loop = RealisticLoop(rate=1000.0)
+    ctrl = make_controller(controller, sc.nominal, sc.gains, sc.reference, loop)
+    first = simulate_sampled(sc.replace(t_final=t_pick), loop, controller=ctrl, throw=False)
+    if not first.success:
+        return first, ctrl
+    init = InitialState(q=first.q[-1], v=first.v[-1], qm=first.qm[-1], vm=first.vm[-1])
+    second = sc.replace(t_final=sc.t_final - t_pick, initial=init,
+                        reference=shifted(sc.reference, t_pick))  # fmt: skip
+    loop2 = loop.replace(mismatch=ModelMismatch(payload=1.0))
+    res = simulate_sampled(second, loop2, controller=Continued(ctrl, t_pick), throw=False)
+    return res, ctrl
+
+
+def run_case(sc, controller: str, mismatch, loop_kw: dict):
+    """(result, controller, the true plant, time offset of the result's t)."""
+    if mismatch == "late":
+        res, ctrl = late_payload(sc, controller, 5.0)
+        return res, ctrl, ModelMismatch(payload=1.0).apply(sc.robot), 5.0
+    mis = ModelMismatch(**mismatch)
+    loop = RealisticLoop(rate=1000.0, mismatch=mis, **loop_kw)
+    ctrl = make_controller(controller, sc.nominal, sc.gains, sc.reference, loop)
+    res = simulate_sampled(sc, loop, controller=ctrl, throw=False)
+    return res, ctrl, mis.apply(sc.robot), 0.0
+
+
+def rms_after(res, t0: float, offset: float, t_end: float) -> float:
+    """RMS of the tracking error from t0 on; NaN if the run ended early (diverged)."""
+    if res.t[-1] + offset < t_end - 1e-9:
         return float("nan")
-    m = res.t >= 0.5 * t_final
+    m = res.t + offset >= t0
     return float(np.sqrt(np.mean(res.tracking_error[m] ** 2)))
 
 
-def truth(sc, mismatch: ModelMismatch) -> dict[str, np.ndarray]:
-    plant = mismatch.apply(sc.robot)
+def true_parameters(plant) -> np.ndarray:
     m = plant.rigid.model
-    return {"inertial": m.inertias[m.njoints - 1].toDynamicParameters().copy(),
-            "Km": np.asarray(plant.Km, dtype=float)}  # fmt: skip
+    theta = [m.inertias[j].toDynamicParameters() for j in range(1, m.njoints)]
+    return np.concatenate([*theta, np.broadcast_to(plant.F, (plant.n,))])
+
+
+def identified(ctrl, truth: np.ndarray) -> tuple[int, float, float]:
+    """(how many parameters the motion identifies, their largest error relative to the
+    truth, the relative RMS error of the links' torque the estimate predicts along the data
+    the identifier holds: sqrt(eᵀ R e / truthᵀ R truth), e the estimate's error) (module
+    docstring)."""
+    ident = ctrl.identifier
+    R = np.triu(ident.R) + np.triu(ident.R, 1).T
+    s = np.maximum(np.abs(ident.phi0), 1e-3 * np.abs(ident.phi0).max())
+    lam, V = np.linalg.eigh(s[:, None] * R * s[None, :])
+    Vx = V[:, lam > 1e-8 * lam.max()]
+    ok = np.linalg.norm(np.eye(len(s)) - Vx @ Vx.T, axis=0) <= 0.01
+    est = np.concatenate((ctrl.parameter_estimates()["links"], ctrl.parameter_estimates()["F"]))
+    err = np.abs(est - truth) / np.maximum(np.abs(truth), s)
+    torque = float(np.sqrt((est - truth) @ R @ (est - truth) / (truth @ R @ truth)))
+    return int(ok.sum()), float(err[ok].max()) if ok.any() else float("nan"), torque
+
+
+def row(sc, label, mismatch, loop_kw, t0, exact: dict, robot: str) -> str:
+    out = {}
+    for name in ("dsc", "dsc-adaptive"):
+        wall = time.perf_counter()
+        out[name] = (*run_case(sc, name, mismatch, loop_kw), time.perf_counter() - wall)
+    r_d = out["dsc"][0]
+    r_a, ctrl, plant, off, wall = out["dsc-adaptive"]
+    t_end = sc.t_final
+    e_d, e_a = rms_after(r_d, t0, out["dsc"][3], t_end), rms_after(r_a, t0, off, t_end)
+    ref = exact[t0]
+    cells = [label, f"{e_d:.2e} ({e_d / ref:.0f}x)", f"{e_a:.2e}", f"**{e_a / ref:.2f}x**",
+             f"{np.abs(r_d.u).max():.3g}", f"{np.abs(r_a.u).max():.3g}",
+             f"{np.abs(r_a.u_command).max():.3g}"]  # fmt: skip
+    if r_a.success:
+        est = ctrl.parameter_estimates()
+        truth = true_parameters(plant)
+        nb = len(est["links"]) // 10
+        mass = est["inertial"][0] / truth[10 * (nb - 1)]
+        km = est["Km"] / plant.Km
+        count, worst, torque = identified(ctrl, truth)
+        cells += [f"{mass:.3f}", f"{km.min():.3f}-{km.max():.3f}",
+                  f"{np.abs(est['F'] - plant.F).max():.2g}", f"{count}/{len(truth)}",
+                  f"{100 * worst:.1f} %", f"{100 * torque:.2f} %"]  # fmt: skip
+    else:
+        cells += [f"diverged {r_a.t[-1] + off:.2f} s"] + [""] * 5
+    cells.append(f"{wall:.1f}")
+    if mismatch == LOADED and not loop_kw and r_a.success:
+        FIGURES.mkdir(exist_ok=True)
+        m = plant.rigid.model
+        estimates_figure(r_a, FIGURES / f"adaptive_estimates_{robot}.png",
+                         truth={"inertial": m.inertias[m.njoints - 1].toDynamicParameters(),
+                                "Km": plant.Km})  # fmt: skip
+    return "| " + " | ".join(cells) + " |"
 
 
 def run(robot: str, t_final: float) -> None:
     sc = scenario(robot, t_final)
     print(f"\n### {robot} ({sc.robot.n} joints), {t_final:g} s at 1 kHz\n")
-    print(
-        "| payload [kg] | Km true/nominal | dsc RMS [rad] | dsc-adaptive RMS [rad] | ratio to "
-        "exact dsc | dsc peak [N m] | adaptive peak [N m] | mass est./true | Km est./true |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|")
-    exact = None
-    for payload, kms in CASES:
-        mis = ModelMismatch(payload=payload, Km_scale=kms)
-        loop = RealisticLoop(rate=1000.0, mismatch=mis)
-        r_d = simulate_sampled(sc, loop, controller="dsc", throw=False)
-        r_a = simulate_sampled(sc, loop, controller="dsc-adaptive", throw=False)
-        e_d, e_a = second_half_rms(r_d, t_final), second_half_rms(r_a, t_final)
-        if payload == 0.0 and kms == 1.0:
-            exact = e_d
-        tr = truth(sc, mis)
-        est = r_a.estimates
-        mass = est["inertial"][-1, 0] / tr["inertial"][0] if r_a.success else float("nan")
-        km = est["Km"][-1] / tr["Km"] if r_a.success else np.full(sc.robot.n, np.nan)
-        note_d = "" if r_d.success else f" (diverged {r_d.t[-1]:.2f} s)"
-        note_a = "" if r_a.success else f" (diverged {r_a.t[-1]:.2f} s)"
-        print(f"| {payload:g} | {kms:g} | {e_d:.2e}{note_d} | {e_a:.2e}{note_a} | "
-              f"{e_a / exact:.2f} | {np.abs(r_d.u).max():.3g} | {np.abs(r_a.u).max():.3g} | "
-              f"{mass:.3f} | {np.nanmin(km):.3f}-{np.nanmax(km):.3f} |", flush=True)  # fmt: skip
-        if payload == 1.0 and r_a.success:
-            FIGURES.mkdir(exist_ok=True)
-            path = FIGURES / f"adaptive_estimates_{robot}.png"
-            estimates_figure(r_a, path, truth=tr)
-            print(f"<!-- wrote {path} -->")
-    # a constant reference: no excitation beyond gravity; the estimates must stay bounded
-    q0 = np.asarray(sc.reference.sample(0.0).q)
-    const = SinusoidReference(offset=q0, amplitude=0.0, omega=1.0, phase=0.0)
-    sc_c = sc.replace(reference=const)
-    mis = ModelMismatch(payload=1.0)
-    r = simulate_sampled(sc_c, RealisticLoop(rate=1000.0, mismatch=mis),
-                         controller="dsc-adaptive", throw=False)  # fmt: skip
-    if r.success:
-        th = r.estimates["inertial"]
-        km = r.estimates["Km"] / np.asarray(sc.robot.Km)
-        print(f"\nconstant reference, 1 kg: success {r.success}; mass estimate in "
-              f"[{th[:, 0].min():.3f}, {th[:, 0].max():.3f}] kg (true "
-              f"{truth(sc, mis)['inertial'][0]:.3f}); max |theta| {np.abs(th).max():.3g}; "
-              "Km/nominal in "
-              f"[{km.min():.3f}, {km.max():.3f}]; RMS error 2nd half "
-              f"{second_half_rms(r, t_final):.2e} rad")  # fmt: skip
-    else:
-        print(f"\nconstant reference, 1 kg: {r.message}")
-
-
-def noise_rows(robot: str, t_final: float, levels: list[float], adaptation=None) -> None:
-    sc = scenario(robot, t_final)
-    mis = ModelMismatch(payload=1.0)
-    opts = "" if adaptation is None else " (" + ", ".join(
-        f"{k} {getattr(adaptation, k):g}" for k in ("filter_bandwidth", "gamma_km")) + ")"
-    print(f"\n### {robot}, 1 kg, encoder noise on q and qm, {t_final:g} s at 1 kHz{opts}\n")
-    print("| noise std [rad] | exact dsc RMS [rad] | dsc RMS [rad] | dsc-adaptive RMS [rad] | "
-          "ratio to exact dsc | mass est./true | Km est./true |")
-    print("|---|---|---|---|---|---|---|")
-    for noise in levels:
-        runs = {}
-        for name, mm, ctrl in (("exact", ModelMismatch(), "dsc"), ("dsc", mis, "dsc"),
-                               ("adaptive", mis, "dsc-adaptive")):
-            loop = RealisticLoop(rate=1000.0, noise_q=noise, noise_qm=noise, mismatch=mm)
-            runs[name] = simulate_sampled(sc, loop, controller=ctrl, throw=False,
-                                          adaptation=adaptation if name == "adaptive" else None)
-        e = {k: second_half_rms(r, t_final) for k, r in runs.items()}
-        r_a = runs["adaptive"]
-        tr = truth(sc, mis)
-        mass = r_a.estimates["inertial"][-1, 0] / tr["inertial"][0] if r_a.success else np.nan
-        km = r_a.estimates["Km"][-1] / tr["Km"] if r_a.success else np.full(sc.robot.n, np.nan)
-        print(f"| {noise:g} | {e['exact']:.2e} | {e['dsc']:.2e} | {e['adaptive']:.2e} | "
-              f"{e['adaptive'] / e['exact']:.2f} | {mass:.3f} | "
-              f"{np.nanmin(km):.3f}-{np.nanmax(km):.3f} |", flush=True)  # fmt: skip
+    r_x = simulate_sampled(sc, RealisticLoop(rate=1000.0), controller="dsc", throw=False)
+    exact = {t0: rms_after(r_x, t0, 0.0, t_final) for t0 in (5.0, 8.0)}
+    print(f"exact-model dsc: RMS {exact[5.0]:.3e} rad over [5, 10] s, {exact[8.0]:.3e} over "
+          "[8, 10] s\n")  # fmt: skip
+    print("| case | dsc RMS (x exact) | dsc-adaptive RMS [rad] | ratio to exact dsc | dsc peak "
+          "[N m] | adaptive peak applied [N m] | adaptive peak command [N m] | last-body mass "
+          "est./true | Km est./true | max F error [N m s/rad] | identified | their max error "
+          "| links' torque error | adaptive run [s] |")
+    print("|---" * 14 + "|")
+    for label, mismatch, loop_kw, t0 in CASES:
+        print(row(sc, label, mismatch, loop_kw, t0, exact, robot), flush=True)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--robot", choices=("paper", "panda", "both"), default="both")
     p.add_argument("--t-final", type=float, default=10.0)
-    p.add_argument("--noise", default=None, help="comma-separated encoder noise levels [rad]")
-    p.add_argument("--adapt-filter", type=float, default=None,
-                   help="with --noise: the identifier's filter_bandwidth [1/s]")
-    p.add_argument("--gamma-km", type=float, default=None, help="with --noise: gamma_km")
     a = p.parse_args(argv)
-    if a.noise:
-        from fjrobots.control.adaptive import AdaptationGains
-
-        levels = [float(x) for x in a.noise.split(",")]
-        kw = {k: v for k, v in (("filter_bandwidth", a.adapt_filter), ("gamma_km", a.gamma_km))
-              if v is not None}  # fmt: skip
-        adaptation = AdaptationGains(**kw) if kw else None
-        for robot in ("paper", "panda") if a.robot == "both" else (a.robot,):
-            noise_rows(robot, a.t_final, levels, adaptation)
-        return 0
+    warnings.simplefilter("ignore")  # the paper arm's start-up spike warns on every run
     for robot in ("paper", "panda") if a.robot == "both" else (a.robot,):
         run(robot, a.t_final)
     return 0

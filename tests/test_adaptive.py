@@ -9,7 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import fjrobots as fj
-from fjrobots.control.adaptive import AdaptationGains, AdaptiveDSC, central_differences
+from fjrobots.control import kernels
+from fjrobots.control.adaptive import AdaptationGains, AdaptiveDSC, Regression
+from fjrobots.control.realtime import fast_path_program, program_maps
 from fjrobots.control.inertial import (
     InertialProjection,
     dynamic_parameters,
@@ -25,6 +27,16 @@ from fjrobots.simulation import RealisticLoop, simulate_sampled
 @pytest.fixture(scope="module")
 def paper_sc():
     return fj.paper_scenario(t_final=2.0)
+
+
+#: Quick identification for short runs: the filters start at 0.2 s and the least squares
+#: 10 / 40 = 0.25 s later.
+QUICK = AdaptationGains(filter_bandwidth=40.0, forgetting=0.5)
+
+
+def _truth(plant) -> np.ndarray:
+    m = plant.rigid.model
+    return np.concatenate([m.inertias[j].toDynamicParameters() for j in range(1, m.njoints)])
 
 
 def _rms(res, t0):
@@ -54,17 +66,53 @@ def test_regressor_reproduces_rnea_on_random_states(pin_robot, rng):
         np.testing.assert_allclose(tau + Y[:, -10:] @ dtheta, tau_p, rtol=1e-12, atol=1e-12)
 
 
-def test_estimated_model_follows_the_estimate(pin_robot, paper_sc):
-    """The observer's and controller's model is the nominal with the last body at thetâ."""
+def test_the_law_runs_on_the_estimates(pin_robot, paper_sc):
+    """The fast path's rigid-body terms are those of the estimated links (RNEA of a model
+    holding thetâ, plus the friction beyond the nominal), and its compiled maps at K̂m are the
+    law's own maps built for a robot with that Km (independent: fast_path_program)."""
     c = AdaptiveDSC(pin_robot, paper_sc.gains, paper_sc.reference)
-    th = c.theta0 + np.r_[1.0, 0, 0.3, 0, 0.09, 0, 0, 0, 0, 0.09]
-    c.est_robot.set(th, np.full(3, 12.0))
     m = pin_robot.rigid.model
+    phi = np.concatenate((_truth(pin_robot), [0.1, 0.2, 0.3]))
+    phi[20:30] += pin.Inertia(0.7, np.array([0.0, 0.2, 0.0]), np.zeros((3, 3))).toDynamicParameters()
+    km = np.array([12.0, 17.0, 25.0])
+    c._apply(phi, km)
+    truth = pin.Model(m)
+    truth.inertias[3] = pin.Inertia.FromDynamicParameters(phi[20:30])
     q, v, a = np.array([0.3, -0.2, 0.5]), np.array([1.0, 0.5, -0.3]), np.array([0.2, 0.1, 0.4])
-    Y = pin.computeJointTorqueRegressor(m, m.createData(), q, v, a)
-    want = pin.rnea(m, m.createData(), q, v, a) + Y[:, -10:] @ (th - c.theta0)
-    np.testing.assert_allclose(c.controller._dyn.inverse_dynamics(q, v, a), want, rtol=1e-12)
-    np.testing.assert_array_equal(c.observer.robot.Km, 12.0)
+    _, rnea, _ = c.rigid_body_calls()
+    want = pin.rnea(truth, truth.createData(), q, v, a) + phi[30:] * v
+    np.testing.assert_allclose(rnea(q, v, a), want, rtol=1e-12)
+    other = pin_robot.replace(Km=km)
+    for got, ref in zip(c._fp.maps, program_maps(fast_path_program(c.gains, other))):
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    assert c.parameter_estimates()["Km"].tolist() == km.tolist()
+
+
+def test_filtered_regressions_hold_with_the_true_parameters(paper_sc):
+    """On a recorded run with a 1 kg payload and a torque that steps at every sample, the
+    filtered link and motor regressions hold with the true plant's parameters (to 1e-4 of
+    their size), and not with the nominal's."""
+    mis = ModelMismatch(payload=1.0, Km_scale=0.8)
+    sc = paper_sc.replace(t_final=1.2)
+    r = simulate_sampled(sc, RealisticLoop(rate=1000.0, mismatch=mis), controller="dsc",
+                         throw=False)  # fmt: skip
+    plant = mis.apply(sc.robot)
+    reg = Regression(plant, 20.0)
+    phi = np.concatenate((_truth(plant), np.broadcast_to(plant.F, (3,))))
+    nominal = np.concatenate((_truth(sc.robot), np.broadcast_to(plant.F, (3,))))
+    link, motor, scale, off = [], [], [], []
+    for k in range(300, len(r.t) - 1):
+        sl = slice(k - 1, k + 2)
+        if reg.update(r.t[sl], r.q[sl], r.qm[sl], r.u[k - 1], r.u[k], kernels) and k > 900:
+            W, a, b = reg.rows(kernels)
+            link.append(W @ phi - b)
+            motor.append(a * plant.Km - b)
+            off.append(W @ nominal - b)
+            scale.append(b)
+    size = np.sqrt(np.mean(np.square(scale)))
+    assert np.sqrt(np.mean(np.square(link))) < 1e-4 * size
+    assert np.sqrt(np.mean(np.square(motor))) < 1e-4 * size
+    assert np.sqrt(np.mean(np.square(off))) > 1e-2 * size
 
 
 # -- pseudo-inertia and the projection -----------------------------------------------------------
@@ -131,20 +179,33 @@ def test_projection_contains_nominal_plus_payload(projection, pin_robot):
     np.testing.assert_array_equal(projection.project(with_payload), with_payload)
 
 
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(-10, 10), min_size=10, max_size=10))
+def test_compiled_projection_is_the_projection(projection, raw):
+    """The identifier's compiled projection (its own 4 x 4 eigen-solver) is
+    InertialProjection.project."""
+    th = np.asarray(raw)
+    got = th.copy()
+    kernels.id_project(got, projection.scale[None, :], np.array([projection.eps]),
+                       np.array([projection.trace_max]), np.zeros(0), np.zeros(0))  # fmt: skip
+    np.testing.assert_allclose(got, projection.project(th), rtol=1e-9, atol=1e-10)
+
+
 # -- the closed loop -----------------------------------------------------------------------------
+def _run(sc, adaptation=QUICK, **loop):
+    return simulate_sampled(sc, RealisticLoop(rate=1000.0, **loop), controller="dsc-adaptive",
+                            adaptation=adaptation, throw=False)  # fmt: skip
+
+
 def test_exact_model_adaptive_error_no_worse_than_dsc(paper_sc):
-    """Exact model: the adaptation must not spoil the tracking. Its estimates move only on the
-    regression's differencing residual (O(h²)), so the error over [1, 2] s is that of dsc
-    (allowed 1.1x: measured 0.9x over 5-10 s, benchmarks/README.md section 13), and the
-    estimates stay within 1 % of the truth."""
-    loop = RealisticLoop(rate=1000.0)
-    r_d = simulate_sampled(paper_sc, loop, controller="dsc")
-    r_a = simulate_sampled(paper_sc, loop, controller="dsc-adaptive")
+    """Exact model: the adaptation must not spoil the tracking (error over [1, 2] s within
+    1.1x dsc's), and the estimates stay within 1 % of the truth."""
+    r_d = simulate_sampled(paper_sc, RealisticLoop(rate=1000.0), controller="dsc")
+    r_a = _run(paper_sc)
     assert r_a.success
     assert _rms(r_a, 1.0) <= 1.1 * _rms(r_d, 1.0)
     est = r_a.estimates
-    th0 = est["inertial"][0]
-    assert abs(est["inertial"][-1, 0] / th0[0] - 1) < 0.01
+    assert abs(est["inertial"][-1, 0] / est["inertial"][0, 0] - 1) < 0.01
     np.testing.assert_allclose(est["Km"][-1], paper_sc.robot.Km, rtol=0.01)
 
 
@@ -171,58 +232,156 @@ def test_unknown_discretisation_refused(paper_sc):
         AdaptiveDSC(paper_sc.robot, paper_sc.gains, paper_sc.reference, discretisation="rk4")
 
 
-def test_km_estimate_converges_on_an_exciting_reference(paper_sc):
-    """True Km 20 % below the nominal: the identifier finds it (within 0.5 %) in 1.5 s."""
-    loop = RealisticLoop(rate=1000.0, mismatch=ModelMismatch(Km_scale=0.8))
-    r = simulate_sampled(paper_sc.replace(t_final=1.5), loop, controller="dsc-adaptive")
+def test_km_and_friction_converge(paper_sc):
+    """True Km 20 % below the nominal and 1 N m s/rad of link friction the model lacks: the
+    motor rows find Km (within 0.5 %) and the link rows the friction (within 2 %) in 1.5 s."""
+    mis = ModelMismatch(Km_scale=0.8, link_friction=1.0)
+    r = _run(paper_sc.replace(t_final=1.5), mismatch=mis)
     np.testing.assert_allclose(r.estimates["Km"][-1], 0.8 * paper_sc.robot.Km, rtol=0.005)
     np.testing.assert_array_equal(r.estimates["Km"][0], paper_sc.robot.Km)  # starts nominal
+    np.testing.assert_allclose(r.estimates["F"][-1], 1.0, rtol=0.02)
 
 
-def test_payload_mass_estimate_converges(paper_sc):
-    """An unknown 1 kg payload on the paper's arm (true last-body mass 2.4 kg): the estimate
-    moves from 1.4 kg to within 1 % of the truth in 1.5 s (the issue asks 10 % at 10 s)."""
+def _identifiable(model) -> np.ndarray:
+    """The inertial parameters the dynamics determine one by one (their direction lies in
+    the row space of the regressor at random states), as indices."""
+    rng, data = np.random.default_rng(0), model.createData()
+    Y = np.vstack([pin.computeJointTorqueRegressor(model, data, *rng.normal(size=(3, model.nv)))
+                   for _ in range(40)])  # fmt: skip
+    _, s, vt = np.linalg.svd(Y)
+    V = vt[s > 1e-9 * s[0]].T
+    return np.flatnonzero(np.linalg.norm(np.eye(len(V)) - V @ V.T, axis=0) < 1e-6)
+
+
+def test_every_link_identified(paper_sc):
+    """1 kg payload and every link's mass and inertia x 1.1 on the paper's planar arm: the
+    link torque the estimate predicts along the data matches the truth's to 0.1 %, every
+    parameter the dynamics determine alone (the last body's m c_y, m c_z, I_xx here: the
+    masses lump on a planar arm) is within 1 %, and every recorded estimate is physically
+    consistent."""
     sc = paper_sc.replace(t_final=1.5)
+    mis = ModelMismatch(payload=1.0, mass_scale=1.1)
+    loop = RealisticLoop(rate=1000.0, mismatch=mis)
+    ctrl = AdaptiveDSC(sc.nominal, sc.gains, sc.reference, adaptation=QUICK)
+    r = simulate_sampled(sc, loop, controller=ctrl)
+    plant = mis.apply(sc.robot)
+    truth = np.concatenate((_truth(plant), np.zeros(3)))
+    est = np.concatenate((r.estimates["links"][-1], r.estimates["F"][-1]))
+    R = ctrl.identifier.R
+    R = np.triu(R) + np.triu(R, 1).T
+    assert (est - truth) @ R @ (est - truth) < 1e-6 * (truth @ R @ truth)
+    ok = _identifiable(plant.rigid.model)
+    assert {22, 24} <= set(ok)
+    np.testing.assert_allclose(est[ok], truth[ok], rtol=0.01, atol=1e-3)
+    assert all(is_physically_consistent(x[10 * j : 10 * j + 10])
+               for x in r.estimates["links"][::50] for j in range(3))  # fmt: skip
+
+
+def test_identification_under_encoder_noise(paper_sc):
+    """1e-5 rad of encoder noise on q and qm: the paper's gains turn it into torques that
+    step by 1e5 N m at every sample, yet the filtered regressions keep Km within 0.1 % and the
+    last body's identifiable m c_y and I_xx within 2 %; without the filter (a pole far above
+    the motion, 1000/s) the noise biases them by tens of per cent."""
+    sc = paper_sc.replace(t_final=1.5)
+    mis = ModelMismatch(payload=1.0)
+    truth = _truth(mis.apply(sc.robot))[[22, 24]]
+    noise = {"noise_q": 1e-5, "noise_qm": 1e-5, "mismatch": mis}
+    r = _run(sc, **noise)
+    assert r.success
+    np.testing.assert_allclose(r.estimates["links"][-1, [22, 24]], truth, rtol=0.02)
+    np.testing.assert_allclose(r.estimates["Km"][-1], sc.robot.Km, rtol=0.001)
+    wide = _run(sc, AdaptationGains(filter_bandwidth=1000.0, forgetting=0.5), **noise)
+    off = np.abs(wide.estimates["links"][-1, [22, 24]] / truth - 1).max()
+    assert off > 0.1
+
+
+LIMIT = 26.0  # [N m]: the paper's arm with 1 kg needs up to about 30
+
+
+def test_identification_under_a_torque_limit(paper_sc):
+    """A torque limit the controller is told of (limit_known): the identifier takes the
+    applied (clipped) torque, and identifies the payload and Km while the drives saturate;
+    told nothing, it takes its own command."""
+    sc = fj.paper_scenario(t_final=1.5, observer="exact")
+    mis = ModelMismatch(payload=1.0, Km_scale=0.9)
+    r = _run(sc, mismatch=mis, torque_limit=LIMIT, limit_known=True)
+    late = r.t > 0.5
+    assert (r.u_command[late] != r.u[late]).mean() > 0.05  # it saturates while identifying
+    truth = _truth(mis.apply(sc.robot))[[22, 24]]
+    np.testing.assert_allclose(r.estimates["links"][-1, [22, 24]], truth, rtol=0.01)
+    np.testing.assert_allclose(r.estimates["Km"][-1], 0.9 * sc.robot.Km, rtol=0.005)
+    for listens in (True, False):
+        c = AdaptiveDSC(sc.nominal, sc.gains, sc.reference, observe_applied=listens)
+        q0 = np.asarray(sc.reference.sample(0.0).q)
+        c.reset(q0, q0)
+        u = c.step(0.001, q0, q0)
+        c.applied(np.clip(u, -1.0, 1.0))
+        held = c._fp.u_applied.copy()  # what the identifier takes at the next sample
+        np.testing.assert_array_equal(held, np.clip(u, -1.0, 1.0) if listens else u)
+
+
+def test_a_payload_picked_up_late_is_learned(paper_sc):
+    """A 1 kg payload picked up at 1.5 s (the run continued on the heavier plant with the same
+    controller): the reset rule drops the old data and the estimate finds the new last body
+    (its identifiable m c_y and I_xx within 2 %) by 3.5 s."""
+    from fjrobots.simulation.scenario import InitialState
+
+    sc = paper_sc.replace(t_final=1.5)
+    ctrl = AdaptiveDSC(sc.nominal, sc.gains, sc.reference, adaptation=QUICK)
+    first = simulate_sampled(sc, RealisticLoop(rate=1000.0), controller=ctrl)
+
+    class Later:  # the same controller, its time running on from 1.5 s
+        name, n, uses_true_velocity = ctrl.name, ctrl.n, False
+        reset = staticmethod(lambda *a, **k: None)
+        step = staticmethod(lambda t, q, qm: ctrl.step(t + 1.5, q, qm))
+        __getattr__ = staticmethod(lambda name: getattr(ctrl, name))
+
+    ref = sc.reference
+    init = InitialState(q=first.q[-1], v=first.v[-1], qm=first.qm[-1], vm=first.vm[-1])
+    second = sc.replace(t_final=2.0, initial=init, reference=fj.SinusoidReference(
+        offset=ref.offset, amplitude=ref.amplitude, omega=ref.omega,
+        phase=ref.phase + 1.5 * ref.omega))  # fmt: skip
     loop = RealisticLoop(rate=1000.0, mismatch=ModelMismatch(payload=1.0))
-    r = simulate_sampled(sc, loop, controller="dsc-adaptive")
-    mass = r.estimates["inertial"][:, 0]
-    assert mass[0] == pytest.approx(1.4)
-    assert mass[-1] == pytest.approx(2.4, rel=0.01)
-    assert r.estimates["inertial"].shape == (r.t.size, 10)
-    assert r.estimates["Km"].shape == (r.t.size, 3)
+    r = simulate_sampled(second, loop, controller=Later(), throw=False)
+    assert r.t[-1] == pytest.approx(2.0)
+    assert ctrl.identifier.resets == 1
+    truth = _truth(ModelMismatch(payload=1.0).apply(sc.robot))[[22, 24]]
+    np.testing.assert_allclose(r.estimates["links"][0, [22, 24]], _truth(sc.robot)[[22, 24]],
+                               rtol=0.01)  # fmt: skip
+    np.testing.assert_allclose(r.estimates["links"][-1, [22, 24]], truth, rtol=0.02)
 
 
-def test_consistent_estimate_keeps_the_identified_parameters(paper_sc):
-    """2 kg on the paper's planar arm: the least-squares estimate of I_yy, I_zz (unexcited) is
-    inconsistent; the applied estimate, the information-metric nearest consistent point, keeps
-    the identified mass, m c_y and I_xx (within 1 %), and every recorded estimate is
-    consistent. (The pseudo-inertia-nearest point of the least-squares one is 6 % off in mass.)"""
-    sc = paper_sc.replace(t_final=1.5)
-    mis = ModelMismatch(payload=2.0)
-    r = simulate_sampled(sc, RealisticLoop(rate=1000.0, mismatch=mis), controller="dsc-adaptive")
-    m = mis.apply(sc.robot).rigid.model
-    truth = m.inertias[m.njoints - 1].toDynamicParameters()
-    th = r.estimates["inertial"]
-    np.testing.assert_allclose(th[-1, [0, 2, 4]], truth[[0, 2, 4]], rtol=0.01)
-    ctrl = AdaptiveDSC(sc.nominal, sc.gains, sc.reference)
-    assert all(ctrl.projection.contains(x) for x in th[::50])
+def test_one_joint(tmp_path):
+    """One controlled joint: dsc-adaptive runs, alone and in a sweep."""
+    import sys
+    from pathlib import Path
 
+    from fjrobots.cli import main
+    from fjrobots.studies.sweep import SweepSpec, parse_parameter, run_sweep
 
-def test_central_differences_exact_for_a_parabola(rng):
-    """(ẏ, ÿ) at the middle sample are exact for a parabola, on an uneven grid too."""
-    t = np.array([0.3, 0.3011, 0.3019])
-    a, b, c = rng.normal(size=(3, 4))
-    y = a + b * t[:, None] + c * t[:, None] ** 2
-    v, acc = central_differences(t, y)
-    np.testing.assert_allclose(v, b + 2 * c * t[1], rtol=1e-7, atol=1e-9)
-    np.testing.assert_allclose(acc, 2 * c, rtol=1e-6)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from _chains import chain_urdf
+
+    urdf = tmp_path / "one.urdf"
+    urdf.write_text(chain_urdf(1))
+    out = tmp_path / "run"
+    assert main(["simulate", str(urdf), "--controller", "dsc-adaptive", "--t-final", "0.3",
+                 "--out", str(out), "--quiet", "--no-html", "--no-figures"]) == 0  # fmt: skip
+    r = SimulationResult.load(out / "result.npz")
+    assert r.estimates["Km"].shape == (r.t.size, 1) and np.isfinite(r.u).all()
+    sc = fj.default_scenario(fj.load_robot(str(urdf)), t_final=0.2).replace(
+        loop=RealisticLoop(rate=1000.0, controller="dsc-adaptive"))  # fmt: skip
+    spec = SweepSpec(scenario=sc, t_final=0.2, settle=0.1,
+                     axes=(parse_parameter("loop.Km_scale=0.9,1.1"),))  # fmt: skip
+    counts = run_sweep(spec, tmp_path / "s.csv", workers=0, progress=False)
+    assert counts["ran"] == 2 and counts["diverged"] == 0
 
 
 def test_estimates_round_trip(tmp_path, paper_sc):
     sc = paper_sc.replace(t_final=0.05)
     r = simulate_sampled(sc, RealisticLoop(rate=1000.0), controller="dsc-adaptive")
     back = SimulationResult.load(r.save(tmp_path / "r.npz"))
-    assert set(back.estimates) == {"inertial", "Km"}
+    assert set(back.estimates) == {"inertial", "links", "F", "Km"}
     for k, a in r.estimates.items():
         np.testing.assert_array_equal(back.estimates[k], a)
     r_d = simulate_sampled(sc, RealisticLoop(rate=1000.0), controller="dsc")
@@ -327,14 +486,16 @@ def test_cli_simulate_dsc_adaptive_writes_the_estimates(tmp_path):
 @pytest.mark.parametrize("gamma_km", ["0", "1e4"])
 def test_cli_adaptation_flags_reach_the_controller(tmp_path, gamma_km):
     """`--gamma-km 0` keeps Km at the nominal under a 20 % stiffness error; the default gain
-    moves it (the flags, with `--adapt-start 0`, are those the controller runs with)."""
+    moves it (the flags, with `--adapt-start 0 --adapt-filter 500`, are those the controller
+    runs with)."""
     from fjrobots.cli import main
     from fjrobots.model.urdf import paper_urdf_path
 
     out = tmp_path / "run"
     code = main(["simulate", str(paper_urdf_path()), "--controller", "dsc-adaptive",
-                 "--t-final", "0.05", "--Km-scale", "0.8", "--gamma-km", gamma_km,
-                 "--adapt-start", "0", "--out", str(out), "--quiet", "--no-html",
+                 "--t-final", "0.1", "--Km-scale", "0.8", "--gamma-km", gamma_km,
+                 "--adapt-start", "0", "--adapt-filter", "500", "--out", str(out), "--quiet",
+                 "--no-html",
                  "--no-figures"])  # fmt: skip
     assert code == 0
     km = SimulationResult.load(out / "result.npz").estimates["Km"]

@@ -72,18 +72,20 @@ def loop_from_args(args: argparse.Namespace, base=None):
 #: The dsc-adaptive flags: (flag, AdaptationGains field, type, help).
 ADAPTATION_FLAGS = (
     ("--gamma-payload", "gamma_payload", float,
-     "prior covariance of the payload parameters [1/(N m)^2], >= 0, 0 turns it off (1e4)"),
+     "prior covariance of the links' parameters [1/(N m)^2], >= 0, 0 keeps them fixed (1e4)"),
     ("--gamma-km", "gamma_km", float,
      "prior covariance of Km, relative to Km^2 [1/(N m)^2], >= 0, 0 keeps Km fixed (1e4)"),
     ("--km-min", "km_min", floats, "lower end of the Km interval [N m/rad], one value or one "
      "per joint (0.5 x nominal)"),
     ("--km-max", "km_max", floats, "upper end of the Km interval [N m/rad] (2 x nominal)"),
     ("--adapt-filter", "filter_bandwidth", float,
-     "low-pass pole of the identifier's regression [1/s] (1)"),
+     "pole of the identifier's filter lambda^2/(s + lambda)^2 [1/s] (10)"),
+    ("--adapt-forget", "forgetting", float,
+     "time constant of the identifier's forgetting factor [s] (1)"),
     ("--adapt-bandwidth", "estimate_bandwidth", float,
      "pole of the low-pass from the identified to the applied estimate [1/s] (20)"),
-    ("--adapt-start", "start_time", float, "the identifier starts this long after the start "
-     "[s] (0.2)"),
+    ("--adapt-start", "start_time", float, "the identifier's filters start this long after "
+     "the start [s] (0.2)"),
 )
 
 

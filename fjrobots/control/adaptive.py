@@ -1,69 +1,51 @@
-"""Adaptive output-feedback DSC (``dsc-adaptive``): the paper's law on on-line estimates of the
-last body's 10 inertial parameters (a payload) and of the joint stiffness Km.
+"""Adaptive output-feedback DSC (``dsc-adaptive``): the paper's law on on-line estimates of every
+link's 10 inertial parameters, the link friction and the joint stiffness Km.
 
-The derivation, and what its stability argument covers, are in ``docs/adaptive.md``. In short,
-with phi = [theta (10), km (n)]:
+The derivation, and what it proves, are in ``docs/adaptive.md``. In short:
 
-* **Certainty equivalence.** The observer (7)-(14) and the DSC (20)-(32) run unchanged on the
-  *estimated* model: Pinocchio's model with the last body's inertia set to thetâ (the observer's
-  M̂, Ĉ, Ĝ in (12), the RNEA of x̄3 in (24)) and K̂m in (12), (14), x̄3 (24) and u (32).
-* **Identifier (an exact linear regression of the measured positions).** The plant (1)-(6) is
-  linear in phi, and at a sample t_k its velocities and accelerations are given, to O(h²), by
-  central differences of the measured positions at t_{k-1}, t_k, t_{k+1} (one sample of
-  delay): with q̇ ≈ δq, q̈ ≈ δ²q (and the same for qm),
-
-      link:   Y_p(q, δq, δ²q) theta - diag(qm - q) km = -Y_o(q, δq, δ²q) theta_o - F δq
-      motor:  diag(qm - q) km = ū - J δ²qm - B δqm
-
-  Y_p, Y_o the last body's and the other bodies' columns of ``pin.computeJointTorqueRegressor``
-  (theta_o known), ū the held torque averaged with the weights of the second difference. No
-  observer state enters: the regression is exact up to the differencing error, whatever the
-  estimates. Both sides are low-passed row by row (the same filter on W and y keeps W phi = y),
-  and a recursive least-squares update with prior P(0) = Gamma follows at every sample
-  (the least-squares estimate itself is not projected; next item)::
-
-      S = I + W P Wᵀ,  K = P Wᵀ S⁻¹,  phî_ls ← phî_ls + K (y - W phî_ls),
-      P ← (I - K W) P
-
-* **Consistency in the information metric.** The least-squares estimate is not projected
-  itself: directions the motion does not excite (on a planar arm, I_yy and I_zz) keep their
-  prior coupling and can make it inconsistent. The applied estimate is the point of the
-  consistent set nearest to phî_ls in the metric P⁻¹ (a few warm-started ADMM iterations per
-  sample, each through the exact pseudo-inertia projection), so the projection moves what the
-  data leave free and keeps what they fix; the pseudo-inertia-nearest point instead moved the
-  identified mass by 6 % (paper's arm, 2 kg). Low-passed (``estimate_bandwidth``) it drives
-  the observer and the law. thetâ stays in a compact set of physically consistent parameters
-  (:class:`~fjrobots.control.inertial.InertialProjection`), each K̂m_i in [km_min_i, km_max_i].
-
-The stepper advances the observer and the DSC filters over each period with the measurement
-and the applied torque held, as :class:`~fjrobots.control.realtime.RealTimeDSC` does:
-``"semi-implicit"`` (default: forward Euler with the observer's link friction taken at the end
-of the step, through the estimated model's M̂(q),
-:class:`~fjrobots.control.stepper.SampledStep`) or ``"euler"``; the two differ only where F is
-not zero (the checks, the substeps and ``applied`` come from
-:class:`~fjrobots.control.stepper.SampledController`). Then it updates the estimates with the
-new sample.
+* **Certainty equivalence, on the compiled path of ``dsc``.** The law is
+  :class:`~fjrobots.control.realtime.RealTimeDSC`'s fast path (built from the one description
+  in :mod:`fjrobots.control.law`) with its rigid-body terms taken on the *estimated* model (the
+  observer's ``aba`` and the law's ``rnea`` on a Pinocchio model holding thetâ, plus the
+  estimated link friction beyond the nominal) and its compiled maps at K̂m: every coefficient
+  of the law is a + b k + c / k in the joint's Km (found from the law itself at three values of
+  Km, checked at a fourth, :class:`KmDependence`).
+* **Identifier: filtered regressions of the plant, no acceleration.** Both sides of the
+  plant's equations go through the filter H = λ² / (s + λ)² (``filter_bandwidth``): the motor
+  equation ``H[qm - q] km = H u - J s²H qm - B sH qm`` (linear: exact), and the sum of the link
+  and motor equations in momentum form, ``sH[Y_p] theta + H[Y_0 - Y_Ṁ] theta + H[q̇] f =
+  H u - J s²H qm - B sH qm``, with Y_p theta = M(q) q̇ and Y_0 theta = C q̇ + g
+  (``pin.computeJointTorqueRegressor``), q̇ a central difference (one sample of delay): no
+  acceleration is differenced, so the noise of the positions is low-passed on both sides.
+  Least squares with a forgetting factor (``forgetting``) and a prior on the nominal, the
+  physically consistent estimate the information-metric nearest point of the consistent set
+  (ADMM, warm-started, one iteration per sample, its linear system refactored every
+  ``REFRESH`` samples), compiled (:mod:`fjrobots.control.kernels`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+import scipy.linalg
 
 from fjrobots._validation import ArrayLike, per_joint, positive_scalar
-from fjrobots.control.controller import DynamicSurfaceController
 from fjrobots.control.gains import Gains
 from fjrobots.control.inertial import InertialProjection, pseudo_inertia
-from fjrobots.control.observer import ObserverEstimate, VelocityObserver
+from fjrobots.control.realtime import (
+    FAST_DISCRETISATIONS,
+    RealTimeDSC,
+    fast_path_program,
+    program_maps,
+)
 from fjrobots.control.registry import register_controller
-from fjrobots.control.stepper import SampledController, sampled_step
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.plant import FlexibleJointRobot
-from fjrobots.model.rigid_body import PinocchioDynamics, PinocchioModel
+from fjrobots.model.rigid_body import PinocchioModel
 from fjrobots.reference.joint import Reference
 
 __all__ = ["AdaptationGains", "AdaptiveDSC"]
@@ -87,41 +69,44 @@ class AdaptationGains:
     """Options of the adaptation in :class:`AdaptiveDSC` (docs/adaptive.md).
 
     Attributes:
-        gamma_payload: Prior covariance of the inertial parameters, >= 0 (0: no payload
-            adaptation) [1/(N m)²]: P(0) = gamma_payload · (1 kg)² Q⁻¹, Q the Frobenius
-            metric of the scaled pseudo-inertia; the residual of one sample's regression counts with
-            unit weight in N m, so gamma_payload = (prior spread [kg] / residual [N m])². Default
-            1e4: a payload of the order of 1 kg, a residual of the order of 0.01 N m.
+        gamma_payload: Prior covariance of the links' parameters, >= 0 (0: the links and their
+            friction fixed at the nominal) [1/(N m)²]: for each body P(0) = gamma_payload ·
+            (1 kg)² Q⁻¹, Q the Frobenius metric of its scaled pseudo-inertia, and
+            gamma_payload · (1 N m s/rad)² for each link friction; a residual counts with unit
+            weight in N m. Default 1e4 (a spread of the order of 1 kg against residuals of the
+            order of 0.01 N m).
         gamma_km: Prior covariance of the stiffness, >= 0 (0: Km fixed) [1/(N m)²]:
-            P(0) = gamma_km · diag(Km_nominal²); default 1e4 (a spread of the order of the
-            nominal, a residual of the order of 0.01 N m).
-        filter_bandwidth: Pole [1/s] of the first-order low-pass applied to each regression
-            row and its right-hand side, > 0: it does not bias the regression (the same filter
-            on both sides of W phi = y), and it averages measurement noise out of the
-            differenced positions. Noise in a sample enters both W (the stretch qm - q) and y
-            (its second difference); after the filter their correlation, hence the bias of
-            least squares, grows like the square of the filter's pole times the sample
-            period. Default 1/s: the lowest pole that keeps the noiseless error unchanged
-            (``benchmarks/README.md``, ``adaptive.py``).
+            P(0) = gamma_km · diag(Km_nominal²); default 1e4.
+        filter_bandwidth: λ [1/s] of the filter λ² / (s + λ)² applied to both sides of the
+            regressions, > 0: it does not bias them (the same linear filter on both sides of
+            an equation linear in the parameters), and it low-passes the measurement noise
+            out of every signal of the regression (no difference of order two is taken).
+        forgetting: Time constant [s] of the least squares' forgetting factor
+            exp(-h / forgetting), > 0: the data of ``forgetting`` seconds ago count e⁻¹ as much,
+            so that a payload picked up during the run is learned in a few times it. The
+            prior is not forgotten.
         estimate_bandwidth: Pole [1/s] of the first-order low-pass from the consistent
-            identified estimate to the one the observer and the law use, > 0: smooths the
-            estimate's first jumps (a convex combination: it stays consistent).
-        start_time: The update starts this long after ``reset`` [s], >= 0: the first samples
-            carry the start-up torque spike, whose differences are the least accurate.
+            identified estimate to the one the observer and the law use, > 0 (a convex
+            combination: it stays consistent).
+        start_time: The identifier's filters start this long after ``reset`` [s], >= 0 (the
+            first samples carry the start-up transient), and its least squares
+            10 / filter_bandwidth later (the filters' own start).
         km_min, km_max: The interval each K̂m_i is kept in [N m/rad], scalar or (n,), with
             0 < km_min < km_max; default 0.5 and 2 times the nominal Km. The nominal must lie
             inside.
-        mass_max: The largest payload [kg] the inertial set must allow, > 0.
+        mass_max: The largest mass [kg] each body's consistent set adds to the nominal body
+            (a payload), > 0.
         reach: How far from the last joint's frame the payload may sit [m], > 0; default the
             distance of the last frame on the last joint (the tool frame) plus the nominal
-            body's radius of gyration.
-        length_scale: L [m] of the scaled pseudo-inertia; default the nominal body's radius of
+            body's radius of gyration (each other body: its farthest child joint or frame).
+        length_scale: L [m] of the last body's scaled pseudo-inertia; default its radius of
             gyration (:class:`~fjrobots.control.inertial.InertialProjection`).
     """
 
     gamma_payload: float = 1e4
     gamma_km: float = 1e4
-    filter_bandwidth: float = 1.0
+    filter_bandwidth: float = 10.0
+    forgetting: float = 1.0
     estimate_bandwidth: float = 20.0
     start_time: float = 0.2
     km_min: ArrayLike | None = None
@@ -133,7 +118,7 @@ class AdaptationGains:
     def __post_init__(self) -> None:
         for name in ("gamma_payload", "gamma_km"):
             object.__setattr__(self, name, _nonnegative(getattr(self, name), name))
-        for name in ("filter_bandwidth", "estimate_bandwidth"):
+        for name in ("filter_bandwidth", "forgetting", "estimate_bandwidth"):
             object.__setattr__(self, name, positive_scalar(getattr(self, name), name))
         start = positive_scalar(self.start_time, "start_time", allow_zero=True)
         object.__setattr__(self, "start_time", start)
@@ -180,116 +165,341 @@ def _check_interval(lo: np.ndarray, hi: np.ndarray) -> None:
             )
 
 
-class _EstimatedRobot:
-    """The model the observer and controller use, with the current estimates: the attributes
-    :class:`VelocityObserver` and :class:`DynamicSurfaceController` read (n, joint_names, J,
-    B, F, Km and ``create_dynamics``), over a private ``pin.Model`` whose last body holds thetâ."""
 
-    def __init__(self, robot: FlexibleJointRobot) -> None:
-        self.n, self.J, self.B, self.F = robot.n, robot.J, robot.B, robot.F
-        self.joint_names = robot.joint_names
-        self.Km = np.array(robot.Km, dtype=float)
-        self.model = pin.Model(robot.rigid.model)
-        self.body = self.model.njoints - 1
-
-    def create_dynamics(self) -> PinocchioDynamics:
-        return PinocchioDynamics(self.model)  # holds the model by reference: sees thetâ
-
-    def set(self, theta: np.ndarray, km: np.ndarray) -> None:
-        self.model.inertias[self.body] = pin.Inertia.FromDynamicParameters(theta)
-        self.Km[:] = km
+#: Samples between two refreshes of the identifier's linear system and of the estimates the
+#: law uses (the rest of the work is done at every sample).
+REFRESH = 10
+#: The least squares take the filtered rows from SETTLE / filter_bandwidth after the filters
+#: start (on their inputs at ``start_time``): their start's error has decayed to
+#: (1 + SETTLE) e^-SETTLE (5e-4) of itself.
+SETTLE = 10.0
+#: The reset rule (Identifier._changed): armed once the links' filtered regression is
+#: explained to within ARM (relative residual), it drops the links' data when the residual
+#: exceeds TRIP times its running mean and TRIP_MIN.
+ARM, TRIP, TRIP_MIN = 0.02, 20.0, 0.005
+#: ADMM iterations per sample towards the consistent estimate.
+ADMM_ITERATIONS = 1
 
 
-def central_differences(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(ẏ, ÿ) at t[1] from three samples ``y`` (3, n) at times ``t`` (3,) (any spacing):
-    the derivatives of the parabola through them, exact for a parabola, O(h²) for a smooth
-    signal on an even grid. ÿ is the second divided difference, the average of the true ÿ
-    with the hat weights of :func:`hat_weights`."""
-    h1, h2 = t[1] - t[0], t[2] - t[1]
-    y0, y1, y2 = y
-    v = (-h2 / (h1 * (h1 + h2))) * y0 + ((h2 - h1) / (h1 * h2)) * y1 + (h1 / (h2 * (h1 + h2))) * y2
-    a = 2.0 * (y0 / (h1 * (h1 + h2)) - y1 / (h1 * h2) + y2 / (h2 * (h1 + h2)))
-    return v, a
+def filter_coefficients(lam: float, h: float) -> np.ndarray:
+    """The sample of λ² / (s + λ)² over a step h for :func:`~fjrobots.control.kernels.id_filter`,
+    exact for an input linear over the step. State (x1, x2) = (H u, s H u)."""
+    A = np.array([[0.0, 1.0], [-lam * lam, -2.0 * lam]])
+    M = np.zeros((4, 4))
+    M[:2, :2], M[:2, 2], M[2, 3] = A, (0.0, lam * lam), 1.0
+    E = scipy.linalg.expm(M * h)  # [x; u; u'] over the step: Φ, Γ0 (on u), Γ1 (on u')
+    phi, g0, g1 = E[:2, :2], E[:2, 2], E[:2, 3]
+    # u(t) = u_prev + (t - t_k) (u_new - u_prev) / h
+    return np.concatenate((phi.ravel(), g0 - g1 / h, g1 / h))
 
 
-def hat_weights(t: np.ndarray) -> tuple[float, float]:
-    """The weights (w0, w1) of [t0, t1] and [t1, t2] in the second divided difference: a
-    signal held at u0 then u1 enters it as w0 u0 + w1 u1 (the hat's areas, summing to 1)."""
-    h1, h2 = t[1] - t[0], t[2] - t[1]
-    return h1 / (h1 + h2), h2 / (h1 + h2)
+class Regression:
+    """The plant's equations, filtered by H = λ²/(s + λ)², at the middle t_k of the last three
+    samples (docs/adaptive.md):
 
+        links:  W theta_f = b,  W = [sH[Y_p] + H[Y_0 - Y_Ṁ], H[diag q̇]]  (n rows)
+        motors: diag(a) km = b,  a = H[qm - q]
+        b = H[ū] - J H[δ²qm] - B H[δqm]
 
-class _Regression:
-    """The plant's equations as a linear regression W phi = y (2n rows: link, then motor), at
-    the middle of the last three measurements, low-passed row by row (docs/adaptive.md)."""
+    theta_f = [every body's 10 parameters, the link friction (n)], Y_p theta = M(q) q̇,
+    Y_0 theta = C(q, q̇) q̇ + g(q), Y_Ṁ theta = Ṁ q̇ (``pin.computeJointTorqueRegressor``), q̇
+    the central difference; δqm, δ²qm the central differences of qm and ū the torques held
+    over [t_k-1, t_k+1] weighted as the second difference weighs them: the motor equation
+    J δ²qm + B δqm + Km (qm - q) = ū holds at each sample to O(h²) even where the torque
+    steps at every sample (δ²qm is exactly the hat-weighted mean of q̈m). Every input is
+    filtered alike (first-order hold, exact for λ²/(s + λ)²), so each equation holds
+    filtered. ``links=False``: the motor rows only (no regressor is computed)."""
 
-    def __init__(self, robot: FlexibleJointRobot, bandwidth: float) -> None:
+    def __init__(self, robot: FlexibleJointRobot, lam: float, links: bool = True) -> None:
         m = robot.rigid.model
         self.model, self.data = m, m.createData()
-        self.theta_other = np.concatenate(
-            [m.inertias[i].toDynamicParameters() for i in range(1, m.njoints - 1)]
-        )
-        self.robot, self.n, self.bandwidth = robot, robot.n, bandwidth
-        self.W = np.zeros((2 * robot.n, 10 + robot.n))
-        self.y = np.zeros(2 * robot.n)
+        self.still = pin.Model(m)  # no gravity: its regressor at (q, 0, v) is that of M(q) v
+        self.still.gravity = pin.Motion.Zero()
+        self.still_data = self.still.createData()
+        self.n, self.nb, self.lam, self.links = robot.n, m.njoints - 1, lam, links
+        self.J, self.B = np.asarray(robot.J, float), np.asarray(robot.B, float)
+        n, cols = self.n, 10 * self.nb if links else 0
+        self.k = n * cols
+        size = 2 * self.k + 5 * n  # inputs: [Y_p, Y_0 - Y_Ṁ, q̇, qm - q, δqm, δ²qm, ū]
+        self.x1, self.x2, self.prev, self.new = (np.zeros(size) for _ in range(4))
+        self.W = np.zeros((n, cols + n if links else n))
+        self.a, self.b = np.zeros(n), np.zeros(n)
+        self.none = np.zeros((n, 0))
+        #: the first column of each row of W that is not always zero (the bodies before a
+        #: joint do not move its torque)
+        self.first = _first_columns(m) if links else np.zeros(n, dtype=np.int64)
+        self.started, self._h, self._c = False, None, None
+        self.zero = np.zeros(n)
 
-    def rows(self, t, q, qm, u_held) -> tuple[np.ndarray, np.ndarray]:
-        """(W (2n, p), y (2n,)) at t[1] from positions ``q``, ``qm`` (3, n) at ``t`` (3,) and the
-        torques ``u_held`` (2, n) held over [t0, t1) and [t1, t2)."""
-        n, r = self.n, self.robot
-        v, a = central_differences(t, q)
-        vm, am = central_differences(t, qm)
-        w0, w1 = hat_weights(t)
-        Y = pin.computeJointTorqueRegressor(self.model, self.data, q[1], v, a)
-        stretch = np.diag(qm[1] - q[1])
-        W = np.zeros((2 * n, 10 + n))
-        W[:n, :10], W[:n, 10:], W[n:, 10:] = Y[:, -10:], -stretch, stretch
-        y = np.concatenate((-Y[:, :-10] @ self.theta_other - r.F * v,
-                            w0 * u_held[0] + w1 * u_held[1] - r.J * am - r.B * vm))  # fmt: skip
-        return W, y
+    def _coefficients(self, h: float) -> np.ndarray:
+        if self._h is None or abs(h - self._h) > 1e-9 * h:  # (the grid's rounding aside)
+            self._h, self._c = h, filter_coefficients(self.lam, h)
+        return self._c
 
-    def update(self, t, q, qm, u_held) -> tuple[np.ndarray, np.ndarray]:
-        """Low-pass the new rows into the filtered regression (step t[2] - t[1]) and return it."""
-        W, y = self.rows(t, q, qm, u_held)
-        alpha = -math.expm1(-self.bandwidth * (t[2] - t[1]))
-        self.W += alpha * (W - self.W)
-        self.y += alpha * (y - self.y)
-        return self.W, self.y
+    def _inputs(self, t, q, qm, u0, u1, kernels) -> None:
+        """The filters' new inputs at t[1] from the samples t (3,), q, qm (3, n) and the
+        torques u0, u1 held over [t0, t1), [t1, t2)."""
+        h1, h2 = t[1] - t[0], t[2] - t[1]
+        v = (-h2 / (h1 * (h1 + h2))) * q[0] + ((h2 - h1) / (h1 * h2)) * q[1] \
+            + (h1 / (h2 * (h1 + h2))) * q[2]  # fmt: skip
+        ap = am = y0 = self.none
+        if self.links:
+            still, sd, z = self.still, self.still_data, self.zero
+            shape = (self.n, 10 * self.nb)  # (one joint: Pinocchio gives a vector)
+            ap = pin.computeJointTorqueRegressor(still, sd, q[2], z, v).reshape(shape)
+            am = pin.computeJointTorqueRegressor(still, sd, q[0], z, v).reshape(shape)
+            y0 = pin.computeJointTorqueRegressor(self.model, self.data, q[1], v, z).reshape(shape)
+        kernels.id_inputs(self.new, am, ap, y0, v, q, qm, u0, u1, h1, h2)
+
+    def update(self, t, q, qm, u0, u1, kernels) -> bool:
+        """Take the samples t (3,), q, qm (3, n) and the torques u0, u1 held over [t0, t1),
+        [t1, t2): the filters to t[1]. False at the first call (the filters start on their
+        inputs)."""
+        self._inputs(t, q, qm, u0, u1, kernels)
+        if not self.started:  # at rest on the inputs: x1 = H u = u, x2 = s H u = 0
+            self.prev[:] = self.x1[:] = self.new
+            self.started = True
+            return False
+        kernels.id_filter(self.x1, self.x2, self.prev, self.new, self._coefficients(t[1] - t[0]))
+        return True
+
+    def rows(self, kernels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(W (n, 10 nb + n), a (n,), b (n,)) of the filtered regressions (class docstring)."""
+        kernels.id_rows(self.x1, self.x2, self.J, self.B, self.W, self.a, self.b)
+        return self.W, self.a, self.b
 
 
-def least_squares_step(phi, P, W, y) -> tuple[np.ndarray, np.ndarray]:
-    """One recursive least-squares step on W phi = y (unit residual weight): the new (phi, P),
-    P updated in Joseph form (stays symmetric positive semidefinite)."""
-    PW = P @ W.T
-    S = W @ PW + np.eye(W.shape[0])
-    K = np.linalg.solve(S, PW.T).T
-    IKW = np.eye(P.shape[0]) - K @ W
-    return phi + K @ (y - W @ phi), IKW @ P @ IKW.T + K @ K.T
+def _first_columns(model) -> np.ndarray:
+    """The first column of each row of the joint-torque regressor that is not zero at random
+    states (n,), ints."""
+    data, rng = model.createData(), np.random.default_rng(0)
+    Y = sum(np.abs(pin.computeJointTorqueRegressor(model, data, pin.randomConfiguration(model),
+                                                   *rng.normal(size=(2, model.nv))))
+            for _ in range(5)).reshape(model.nv, -1)  # fmt: skip
+    return np.array([int(np.flatnonzero(row)[0]) if row.any() else Y.shape[1] for row in Y],
+                    dtype=np.int64)  # fmt: skip
+
+
+def _body_reach(model, j: int, theta: np.ndarray) -> float:
+    """How far from body j's frame a payload may sit: its farthest child joint or frame plus
+    its radius of gyration [m]."""
+    pts = [model.jointPlacements[i].translation for i in range(1, model.njoints)
+           if model.parents[i] == j]  # fmt: skip
+    pts += [f.placement.translation for f in model.frames if f.parentJoint == j]
+    r_g = math.sqrt(max(np.trace(pseudo_inertia(theta)[:3, :3]) / max(theta[0], 1e-12), 0.0))
+    return max((float(np.linalg.norm(p)) for p in pts), default=0.0) + r_g
+
+
+class ConsistentSet:
+    """The set the links' estimate is kept in: each body's 10 parameters in its
+    :class:`~fjrobots.control.inertial.InertialProjection` set (a body whose nominal is not
+    consistent is held at it), each link friction >= 0; its metric G (each body's Q, then 1
+    per friction) and the compiled projection's data."""
+
+    def __init__(self, robot: FlexibleJointRobot, a: AdaptationGains) -> None:
+        m = robot.rigid.model
+        nb, n = m.njoints - 1, robot.n
+        self.theta0 = np.concatenate([m.inertias[j].toDynamicParameters()
+                                      for j in range(1, nb + 1)])  # fmt: skip
+        self.p = 10 * nb + n
+        self.G = np.eye(self.p)
+        self.scale, self.eps, self.total = np.ones((nb, 4)), np.zeros(nb), -np.ones(nb)
+        self.held = np.zeros(nb, dtype=bool)
+        self.last: InertialProjection | None = None
+        for j in range(nb):
+            th = self.theta0[10 * j : 10 * j + 10]
+            last = j == nb - 1
+            reach = a.reach if (last and a.reach is not None) else _body_reach(m, j + 1, th)
+            try:
+                pr = InertialProjection(th, mass_max=a.mass_max, reach=reach,
+                                        length_scale=a.length_scale if last else None)  # fmt: skip
+            except InvalidParameterError:
+                self.held[j] = True  # e.g. a massless body: it keeps its nominal parameters
+                continue
+            self.G[10 * j : 10 * j + 10, 10 * j : 10 * j + 10] = pr.metric
+            self.scale[j] = pr.scale
+            self.eps[j], self.total[j] = pr.eps, pr.trace_max
+            if last:
+                self.last = pr
+        self.lo = np.zeros(n)
+        self.hi = np.full(n, np.inf)
+
+
+class Identifier:
+    """The estimates from the filtered regressions (:class:`Regression`, docs/adaptive.md):
+
+    * links: theta_f minimises ½ (theta_f - theta_f0)ᵀ R0 (theta_f - theta_f0)
+      + ½ Σ_k μ^(N-k) |W_k theta_f - b_k|² over the consistent set (:class:`ConsistentSet`):
+      the information R = Σ μ^(N-k) W_kᵀ W_k and r = Σ μ^(N-k) W_kᵀ b_k at every sample, then
+      ADMM iterations on the last refreshed system (R0 + R + ρG) x = R0 theta_f0 + r + ...;
+    * each Km_i: the same scalar least squares on its motor row, clipped into its interval
+      (the exact constrained minimiser in one dimension).
+    """
+
+    def __init__(self, robot: FlexibleJointRobot, a: AdaptationGains) -> None:
+        from fjrobots.control import kernels  # numba: imported on first use
+
+        self.K, self.robot, self.a = kernels, robot, a
+        self.links, self.kms = a.gamma_payload > 0.0, a.gamma_km > 0.0
+        self.set = cs = ConsistentSet(robot, a)
+        n, p = robot.n, cs.p
+        self.phi0 = np.concatenate((cs.theta0, np.broadcast_to(robot.F, (n,))))
+        R0 = cs.G / max(a.gamma_payload, 1e-300)  # P(0) = gamma Q^-1, gamma per friction
+        for j in np.flatnonzero(cs.held):
+            R0[10 * j : 10 * j + 10, 10 * j : 10 * j + 10] = 1e12 * np.eye(10)
+        self.R0, self.c0 = R0, R0 @ self.phi0
+        self.km0 = np.asarray(robot.Km, dtype=float)
+        self.rk0 = 1.0 / (max(a.gamma_km, 1e-300) * self.km0**2)
+        self.km_lo, self.km_hi = a.km_interval(robot)
+
+    def reset(self) -> None:
+        """Estimates at the nominal, no data, the filters restarted."""
+        n, p = self.robot.n, self.set.p
+        self.regression = Regression(self.robot, self.a.filter_bandwidth, links=self.links)
+        self.R, self.r, self.c = np.zeros((p, p)), np.zeros(p), self.c0.copy()
+        self.Rk, self.rk = np.zeros(n), np.zeros(n)
+        self.z, self.w, self.L, self.rho = self.phi0.copy(), np.zeros(p), np.zeros((p, p)), 0.0
+        self.km = self.km0.copy()
+        self.count, self.resets, self.armed, self.residual = 0, 0, False, float("nan")
+        self.c0 = self.R0 @ self.phi0
+
+    def sample(self, t, q, qm, u0, u1) -> bool:
+        """Take the samples t (3,), q, qm (3, n) and the torques u0, u1 held over [t0, t1),
+        [t1, t2) and update the estimates (from SETTLE / filter_bandwidth after the filters
+        start). True when the linear system was refreshed (every
+        :data:`REFRESH` learning samples): the estimates are then worth applying."""
+        reg = self.regression
+        if not reg.started:
+            self.t_start = t[1]
+        if not reg.update(t, q, qm, u0, u1, self.K):
+            return False
+        if t[1] - self.t_start < SETTLE / self.a.filter_bandwidth:  # the filters' start
+            return False
+        W, a, b = self.regression.rows(self.K)
+        if not np.isfinite(b).all():  # a sample no equation holds for: skipped
+            return False
+        mu = math.exp(-(t[1] - t[0]) / self.a.forgetting)
+        if self.links and self._changed(W, b, mu):
+            return False
+        if self.kms:
+            self.Rk = mu * self.Rk + a * a
+            self.rk = mu * self.rk + a * b
+            k = (self.rk0 * self.km0 + self.rk) / (self.rk0 + self.Rk)
+            self.km = np.clip(k, self.km_lo, self.km_hi)
+        if self.links:
+            self.K.id_information(self.R, self.r, W, b, mu, self.regression.first)
+            if self.rho > 0.0:
+                cs = self.set
+                self.K.id_admm(self.L, self.c, cs.G, self.rho, self.z, self.w, cs.scale, cs.eps,
+                               cs.total, cs.lo, cs.hi, ADMM_ITERATIONS)  # fmt: skip
+        self.count += 1
+        if self.count % REFRESH:
+            return False
+        if self.links:
+            self._refactor()
+        return True
+
+    def _changed(self, W: np.ndarray, b: np.ndarray, mu: float) -> bool:
+        """The reset rule: once the links' estimate explains the filtered torque to within
+        ``ARM`` (relative residual e), a residual above TRIP times its running mean (and above
+        ``TRIP_MIN``) means the links changed (a payload picked up): the links' data are
+        dropped (the prior recentred on the estimate) and the filters restarted. True at a
+        reset."""
+        e = float(np.linalg.norm(W @ self.z - b) / max(np.linalg.norm(b), 1e-12))
+        if self.rho > 0.0 and e < ARM and not self.armed:
+            self.armed, self.residual = True, e
+        if not self.armed:
+            return False
+        if e <= max(TRIP * self.residual, TRIP_MIN):
+            self.residual = mu * self.residual + (1.0 - mu) * e
+            return False
+        self.armed = False
+        self.R[:], self.r[:], self.rho, self.w[:] = 0.0, 0.0, 0.0, 0.0
+        self.c0 = self.R0 @ self.z
+        self.regression.started = False
+        self.resets += 1
+        return True
+
+    def _refactor(self) -> None:
+        """L Lᵀ = R0 + R + ρG and c = R0 theta_f0 + r at the data so far; ρ the geometric mean
+        of the extreme ratios diag(R0 + R) / diag(G) (the scaled dual follows ρ)."""
+        A = self.R0 + self.R
+        d = np.diag(A) / np.diag(self.set.G)
+        rho = math.sqrt(d.min() * d.max())
+        if self.rho > 0.0:
+            self.w *= self.rho / rho
+        self.rho = rho
+        if not self.K.id_cholesky(A + rho * self.set.G, self.L):
+            raise InvalidParameterError("the identifier's information lost definiteness")
+        self.c = self.c0 + self.r
+
+    @property
+    def links_estimate(self) -> np.ndarray:
+        """The consistent estimate theta_f (10 nb + n,): every body's parameters, then the
+        link friction."""
+        return self.z
+
+
+class KmDependence:
+    """The fast path's compiled maps (:func:`~fjrobots.control.realtime.program_maps`) as
+    functions of Km: every entry of joint i is a + b s_i + c / s_i, s_i = Km_i / Km_nominal_i
+    (Km enters the law as Km and as Km⁻¹, :mod:`fjrobots.control.law`). The three coefficients
+    are solved from the law's maps at s = 1, 2, ½ and checked at s = 1.3."""
+
+    def __init__(self, ctrl: RealTimeDSC, maps: list[np.ndarray]) -> None:
+        r = ctrl.robot
+        at = {s: self._maps(ctrl, s) for s in (1.0, 2.0, 0.5, 1.3)}
+        inv = np.linalg.inv(np.array([[1.0, 1.0, 1.0], [1.0, 2.0, 0.5], [1.0, 0.5, 2.0]]))
+        self.coef = []
+        for i, m in enumerate(maps):
+            f = np.stack([at[s][i] for s in (1.0, 2.0, 0.5)])
+            abc = np.tensordot(inv, f, axes=1)
+            check = abc[0] + 1.3 * abc[1] + abc[2] / 1.3
+            if not np.allclose(check, at[1.3][i], rtol=1e-9, atol=1e-9 * np.abs(f).max()):
+                raise ValueError("the law's maps are not a + b Km + c / Km in each joint's Km")
+            self.coef.append(abc)
+        self.maps, self.km0 = maps, np.asarray(r.Km, dtype=float)
+
+    @staticmethod
+    def _maps(ctrl: RealTimeDSC, s: float) -> list[np.ndarray]:
+        r = ctrl.robot
+        robot = FlexibleJointRobot(r.rigid, J=r.J, B=r.B, Km=s * np.asarray(r.Km), F=r.F)
+        prog = fast_path_program(ctrl.gains, robot, ctrl.compensation)
+        return program_maps(prog, exact_observer=ctrl.exact_observer)
+
+    def set(self, km: np.ndarray) -> None:
+        """The maps, in place, at Km = ``km`` (n,)."""
+        s = np.asarray(km, dtype=float) / self.km0
+        for m, (a, b, c) in zip(self.maps, self.coef):
+            m[...] = a + b * s + c / s
 
 
 @register_controller(
     "dsc-adaptive", checked=True, slow=True, options=("adaptation",),  # checked: at its nominal
-    summary="the DSC with on-line payload (last body) and joint-stiffness estimates")
-class AdaptiveDSC(SampledController):
-    """The output-feedback DSC with payload and stiffness adaptation, as a real-time stepper.
+    summary="the DSC with on-line estimates of every link's inertia and friction and of Km")
+class AdaptiveDSC(RealTimeDSC):
+    """The output-feedback DSC with link and stiffness adaptation, as a real-time stepper.
 
     Args:
-        robot: The nominal model (Pinocchio backend); the estimates start at its last body's
-            inertial parameters and its Km.
+        robot: The nominal model (Pinocchio backend); the estimates start at its links'
+            inertial parameters, its link friction F and its Km.
         gains: Observer and controller gains (as for :class:`RealTimeDSC`).
         reference: q_d(t) with q̇_d(t).
         adaptation: :class:`AdaptationGains` (default: the defaults).
         rate: Nominal call rate [Hz] (the step is 1/rate).
-        observe_applied: As for :class:`RealTimeDSC`: whether the observer integrates the
-            torque reported by :meth:`applied` (the actuators' one) instead of the command.
+        observe_applied: As for :class:`RealTimeDSC`: whether the observer *and the
+            identifier* take the torque reported by :meth:`applied` (the actuators' one, a
+            controller told of the limit) instead of the command.
         discretisation: ``"semi-implicit"`` (default) or ``"euler"``, as for
-            :class:`~fjrobots.control.realtime.RealTimeDSC` (module docstring).
+            :class:`~fjrobots.control.realtime.RealTimeDSC` (its fast path).
         substeps: Steps of the observer and filters per period, >= 1 (the estimates are
             updated once per call).
 
     ``step(t, q_meas, qm_meas) -> u`` as :class:`~fjrobots.control.realtime.RealTimeController`;
     :meth:`parameter_estimates` gives the current estimates.
     """
+
+    discretisations = FAST_DISCRETISATIONS
 
     def __init__(self, robot: FlexibleJointRobot, gains: Gains, reference: Reference, *,
                  adaptation: AdaptationGains | None = None, rate: float = 1000.0,
@@ -300,207 +510,95 @@ class AdaptiveDSC(SampledController):
                 "dsc-adaptive needs a Pinocchio model (it uses Pinocchio's joint-torque "
                 f"regressor); this robot's backend is {robot.backend!r}. Use backend 'pinocchio'."
             )
-        super().__init__(robot, reference, rate=rate, discretisation=discretisation,
-                         substeps=substeps, observe_applied=observe_applied)  # fmt: skip
         a = AdaptationGains() if adaptation is None else adaptation
         if not isinstance(a, AdaptationGains):
             raise InvalidParameterError("adaptation must be a fjrobots.control.AdaptationGains.")
-        self.gains, self.adaptation, self.p = gains, a, 10 + self.n
-        self.est_robot = _EstimatedRobot(robot)
-        # the observer's step takes M̂(q) of the estimated model (it sees the estimates)
-        self._sampled = sampled_step(self.est_robot, self.discretisation)
-        self.observer = VelocityObserver(self.est_robot, gains)
-        self.controller = DynamicSurfaceController(self.est_robot, gains)
-        m = robot.rigid.model
-        self.theta0 = m.inertias[m.njoints - 1].toDynamicParameters().copy()
-        self.km_min, self.km_max = a.km_interval(robot)
-        self.projection = InertialProjection(self.theta0, mass_max=a.mass_max,
-                                             reach=self._reach(a.reach),
-                                             length_scale=a.length_scale)  # fmt: skip
-        self._metrics()
-        self.regression = _Regression(robot, a.filter_bandwidth)
+        self.adaptation = a
+        self.est_model = pin.Model(robot.rigid.model)  # the links at their estimates
+        self.dF = np.zeros(robot.n)  # the estimated link friction beyond the nominal F
+        super().__init__(robot, gains, reference, rate=rate, discretisation=discretisation,
+                         substeps=substeps, observe_applied=observe_applied)  # fmt: skip
+        self.identifier = Identifier(robot, a)
+        self.km_dependence = KmDependence(self, self._fp.maps)
+        self.nb = self.est_model.njoints - 1
 
-    def _reach(self, reach: float | None) -> float:
-        """How far the payload may sit [m]: given, or the tool frame's distance from the last
-        joint plus the nominal body's radius of gyration."""
-        if reach is not None:
-            return reach
-        m = self.robot.rigid.model
-        tip = [f for f in m.frames if f.parentJoint == m.njoints - 1][-1]
-        r_g = math.sqrt(max(np.trace(pseudo_inertia(self.theta0)[:3, :3]) / self.theta0[0], 0.0))
-        return float(np.linalg.norm(tip.placement.translation)) + r_g
+    def rigid_body_calls(self):
+        """(aba, rnea, crba) on the estimated links: the friction beyond the nominal (dF q̇)
+        joins the link's torque, as F q̇ does in the plant."""
+        m, dF = self.est_model, self.dF
+        d_o, d_c = m.createData(), m.createData()
 
-    def _metrics(self) -> None:
-        """The prior covariance Gamma, the projection's metric G and its active part."""
-        a, n, Km = self.adaptation, self.n, np.asarray(self.robot.Km, dtype=float)
-        self._gamma = np.zeros((self.p, self.p))  # blockdiag(gamma_p Q^-1, gamma_k Km^2)
-        self._gamma[:10, :10] = a.gamma_payload * self.projection.metric_inverse
-        self._gamma[10:, 10:] = np.diag(a.gamma_km * Km**2)
-        # G: the metric the projection is nearest in (Q for theta, any diagonal for the box)
-        self._G = np.zeros((self.p, self.p))
-        self._G[:10, :10] = self.projection.metric
-        self._G[10:, 10:] = np.diag(1.0 / Km**2)
-        self._active = act = np.concatenate((np.full(10, a.gamma_payload > 0.0),
-                                             np.full(n, a.gamma_km > 0.0)))  # fmt: skip
-        self._G_act = self._G[np.ix_(act, act)]
-        ev, V = np.linalg.eigh(self._G_act) if act.any() else (np.ones(0), np.zeros((0, 0)))
-        self._G_act_inv_sqrt = (V / np.sqrt(ev)) @ V.T
+        def aba(q, v, tau):
+            return pin.aba(m, d_o, q, v, tau - dF * v)
+
+        def rnea(q, v, acc):
+            return pin.rnea(m, d_c, q, v, acc) + dF * v
+
+        return aba, rnea, functools.partial(pin.crba, m, m.createData())
 
     # -- the estimates -----------------------------------------------------------------------
     @property
     def theta(self) -> np.ndarray:
-        """Current estimate of the last body's 10 inertial parameters (Pinocchio order)."""
-        return self._phi[:10].copy()
+        """The last body's 10 inertial parameters (Pinocchio order) the law uses."""
+        return self._phi[10 * (self.nb - 1) : 10 * self.nb].copy()
 
     @property
     def km(self) -> np.ndarray:
-        """Current estimate of Km [N m/rad], (n,)."""
-        return self._phi[10:].copy()
+        """The Km [N m/rad] (n,) the law uses."""
+        return self._km.copy()
 
     def parameter_estimates(self) -> dict[str, np.ndarray]:
-        """{"inertial": thetâ (10,), "Km": K̂m (n,)} at the last call."""
-        return {"inertial": self.theta, "Km": self.km}
+        """The estimates the law uses: {"inertial": the last body's 10 parameters, "links":
+        every body's (10 nb,), "F": the link friction (n,), "Km": (n,)}."""
+        nb = self.nb
+        return {"inertial": self.theta, "links": self._phi[: 10 * nb].copy(),
+                "F": self._phi[10 * nb :].copy(), "Km": self.km}  # fmt: skip
 
-    def _project(self, phi: np.ndarray) -> np.ndarray:
-        out = np.empty_like(phi)
-        out[:10] = self.projection.project(phi[:10])
-        out[10:] = np.clip(phi[10:], self.km_min, self.km_max)
-        return out
+    def _apply(self, phi: np.ndarray, km: np.ndarray) -> None:
+        """The law's model at the estimates: the links, their friction, the maps at Km."""
+        self._phi, self._km = phi, km
+        for j in range(self.nb):
+            self.est_model.inertias[j + 1] = pin.Inertia.FromDynamicParameters(
+                phi[10 * j : 10 * j + 10])  # fmt: skip
+        self.dF[:] = phi[10 * self.nb :] - self.robot.F
+        self.km_dependence.set(km)
 
     # -- state -------------------------------------------------------------------------------
-    def _start(self, t: float, q, qm, *, z: np.ndarray | None = None) -> None:
-        """``reset(q_meas, qm_meas, t, *, z=None)``: start at ``t`` from the measured positions:
-        estimates at the nominal, P = Gamma, the filtered regression at zero, the DSC filters
-        at their virtual controls. ``z``: observer start (4n,), default [q_meas, 0, qm_meas, 0]."""
-        n = self.n
-        self._phi = np.concatenate((self.theta0, self.robot.Km))
-        self._phi_ls = self._phi.copy()  # the least-squares estimate (not projected)
-        self._phi_c = self._phi.copy()  # its consistent counterpart (information metric)
-        self._admm_w, self._admm_rho = np.zeros(int(self._active.sum())), 0.0
-        self.est_robot.set(self._phi[:10], self._phi[10:])
-        z = self.observer.initial_state(q, qm) if z is None else np.array(z, dtype=float)
-        if z.shape != (4 * n,):
-            raise InvalidParameterError(f"z has shape {z.shape}; it must be (4n,) = ({4 * n},).")
-        est = self.observer.estimate(z, q, qm)
-        xf = self.controller.initial_state(q, qm, est, self.reference.sample(t))
-        self._w = np.concatenate((z, xf))
-        self._P = self._gamma.copy()
-        self._R = self._information()
-        self.regression = _Regression(self.robot, self.adaptation.filter_bandwidth)
-        self._t0 = t
-        self._q, self._qm = q, qm
-        self._samples = deque([(t, q, qm)], maxlen=3)  # (t, q, qm) of the last samples
-        self._torques: deque = deque(maxlen=2)  # the torques held since the sample before
-        self._law(t)
-        self._u_held = self._u.copy()
-
-    def _information(self) -> np.ndarray:
-        """The information matrix P^-1 on the adapted parameters at the start: Gamma^-1."""
-        act, a, n = self._active, self.adaptation, self.n
-        R = np.zeros((self.p, self.p))
-        gam = np.where(act, np.concatenate((np.full(10, a.gamma_payload),
-                                            np.full(n, a.gamma_km))), 1.0)  # fmt: skip
-        R[np.ix_(act, act)] = (self._G / np.sqrt(np.outer(gam, gam)))[np.ix_(act, act)]
-        return R
-
-    def _law(self, t: float) -> None:
-        n = self.n
-        self._est = self.observer.estimate(self._w[: 4 * n], self._q, self._qm)
-        u, self._xf_dot = self.controller.control(self._q, self._qm, self._est, self._w[4 * n :],
-                                                  self.reference.sample(t))  # fmt: skip
-        self._u = u  # the torque the observer integrates until applied() says otherwise
-
-    def _rates(self) -> np.ndarray:
-        """dw/dt (observer, DSC filters) at the last call's values, inputs held."""
-        n = self.n
-        zdot = self.observer.derivative(self._w[: 4 * n], self._q, self._qm, self._u, self._est)
-        return np.concatenate((zdot, self._xf_dot))
-
-    def _identify(self, t: float, q: np.ndarray, qm: np.ndarray) -> None:
-        """Take the sample (t, q, qm): a new regression row at the previous sample, then (after
-        ``start_time``) one least-squares step, projected (module docstring)."""
-        self._samples.append((t, q, qm))
-        self._torques.append(self._u_held)
-        if len(self._samples) < 3:
-            return
-        ts = np.array([s[0] for s in self._samples])
-        W, y = self.regression.update(ts, np.array([s[1] for s in self._samples]),
-                                      np.array([s[2] for s in self._samples]),
-                                      np.array(self._torques))  # fmt: skip
-        if t - self._t0 < self.adaptation.start_time:
-            return
-        self._phi_ls, self._P = least_squares_step(self._phi_ls, self._P, W, y)
-        self._P = 0.5 * (self._P + self._P.T)
-        act = self._active
-        self._R[np.ix_(act, act)] += (W.T @ W)[np.ix_(act, act)]
-        self._phi_c = self._consistent()
-        # the applied estimate: a low-pass of the consistent one; a convex combination of two
-        # points of the convex set, so it stays consistent
-        alpha = -math.expm1(-self.adaptation.estimate_bandwidth * (ts[2] - ts[1]))
-        self._phi = self._phi + alpha * (self._phi_c - self._phi)
-        self.est_robot.set(self._phi[:10], self._phi[10:])
-
-    def _consistent(self, iterations: int = 3) -> np.ndarray:
-        """The consistent estimate: a few ADMM iterations, warm-started from the last sample's,
-        towards the point of the consistent set nearest to the least-squares estimate in the
-        information metric R = P⁻¹::
-
-            argmin ½ (phi - phî_ls)ᵀ R (phi - phî_ls)  over phi in K x [km_min, km_max]
-
-        (splitting phi = z: x ← (R + ρG)⁻¹ (R phî_ls + ρ G (z - w)), z ← Proj(x + w),
-        w ← w + x - z, with the projection nearest in G, the pseudo-inertia's Frobenius metric,
-        and ρ the geometric mean of the extreme eigenvalues of G⁻¹R). Unlike the G-nearest
-        point of phî_ls, it moves the parameters the data fix the least (on the paper's planar
-        arm: I_yy, I_zz) and keeps the identified ones (mass, first moments, I_xx) where the
-        data put them. Returns z, which is in the set."""
-        act = self._active
-        if not act.any():
-            return self._phi_c
-        R, G, Gh = self._R[np.ix_(act, act)], self._G_act, self._G_act_inv_sqrt
-        lam = np.linalg.eigvalsh(Gh @ R @ Gh)
-        rho = math.sqrt(max(lam[0], 1e-12 * lam[-1]) * lam[-1])
-        w = self._admm_w * (self._admm_rho / rho if self._admm_rho else 0.0)  # scaled dual
-        z = self._phi_c.copy()
-        A = R + rho * G
-        b0 = R @ self._phi_ls[act]
-        for _ in range(iterations):
-            x = np.linalg.solve(A, b0 + rho * G @ (z[act] - w))
-            v = z.copy()
-            v[act] = x + w
-            z = self._project(v)
-            w = w + x - z[act]
-        self._admm_w, self._admm_rho = w, rho
-        return z
-
-    def _substep(self, t: float, h: float, i: int) -> None:
-        if i > 0:  # the law again at the held inputs
-            self._law(t)
-        self._w = self._w + self._sampled.increment(self._q, h, self._rates())
+    def _start(self, t: float, q, qm, **start) -> None:
+        """``reset(q_meas, qm_meas, t, *, z=None, xf=None)`` as :class:`RealTimeDSC`, with the
+        estimates at the nominal and the identifier restarted."""
+        ident = self.identifier
+        ident.reset()
+        self._apply(ident.phi0.copy(), ident.km0.copy())
+        self._t0, self._count = t, 0
+        self._ts, self._qs, self._qms = np.full(3, t), np.tile(q, (3, 1)), np.tile(qm, (3, 1))
+        self._u_prev = None  # the torque held over the step before the last
+        super()._start(t, q, qm, **start)
 
     def _evaluate(self, t: float, q: np.ndarray, qm: np.ndarray) -> np.ndarray:
-        """Take the new sample into the estimates (if time moved on), then the law at it."""
-        if t > self._samples[-1][0]:
-            self._identify(t, q.copy(), qm.copy())
-        self._q, self._qm = q, qm
-        self._law(t)
-        self._u_held = self._u.copy()
-        return self._u.copy()
+        """A new sample: into the identifier (the torque applied over the last step: the
+        reported one if the controller listens, else its command), then the law."""
+        if t > self._ts[2]:
+            self._identify(t, q, qm, self._fp.u_applied.copy())
+        return super()._evaluate(t, q, qm)
 
-    def _hold(self, u: np.ndarray) -> None:
-        """The applied torque: what the identifier's motor equation sees; the observer
-        integrates it too if ``observe_applied``."""
-        self._u_held = u.copy()
-        if self.observe_applied:
-            self._u = u.copy()
-
-    def estimates(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._est.v_hat.copy(), self._est.vm_hat.copy()
-
-    def internal_state(self) -> tuple[np.ndarray, np.ndarray]:
-        n4 = 4 * self.n
-        return self._w[:n4].copy(), self._w[n4:].copy()
-
-    @property
-    def estimate(self) -> ObserverEstimate:
-        """The observer's estimate at the last call."""
-        return self._est
+    def _identify(self, t: float, q: np.ndarray, qm: np.ndarray, u_last: np.ndarray) -> None:
+        """Shift the sample (t, q, qm) into the last three; the identifier takes them with the
+        torques held over the two steps between them (the regression is at the middle
+        sample)."""
+        for buf, new in ((self._ts, t), (self._qs, q), (self._qms, qm)):
+            buf[:2] = buf[1:]
+            buf[2] = new
+        u0, u1 = self._u_prev, u_last
+        self._u_prev = u_last
+        self._count += 1
+        a, age = self.adaptation, self._ts[1] - self._t0
+        if self._count < 2 or age < a.start_time:  # the filters start after the start-up
+            return
+        ident = self.identifier
+        if ident.sample(self._ts, self._qs, self._qms, u0, u1):
+            # the applied estimate: a low-pass of the identified one (convex: consistent)
+            h = self._ts[2] - self._ts[1]
+            alpha = -math.expm1(-a.estimate_bandwidth * REFRESH * h)
+            self._apply(self._phi + alpha * (ident.links_estimate - self._phi),
+                        self._km + alpha * (ident.km - self._km))  # fmt: skip

@@ -122,6 +122,7 @@ class InertialProjection:
             length_scale = max(np.sqrt(np.trace(J0[:3, :3]) / nominal[0]), 0.01)
         self.length_scale = float(length_scale)
         s = np.array([1.0 / self.length_scale] * 3 + [1.0])
+        self.scale = s  # J_s = diag(scale) J diag(scale)
         self._S = np.diag(s)
         self._S_inv = np.diag(1.0 / s)
         Js0 = self._S @ J0 @ self._S

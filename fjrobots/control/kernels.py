@@ -21,6 +21,13 @@ from numba import njit
 
 __all__ = [
     "block_diagonal",
+    "id_admm",
+    "id_cholesky",
+    "id_filter",
+    "id_information",
+    "id_inputs",
+    "id_project",
+    "id_rows",
     "loop_inputs",
     "loop_jacobian",
     "loop_output",
@@ -263,3 +270,272 @@ def rt_sinusoid(X, t, omega, phase, offset, amp, neg_amp_omega, iqd, ivd):  # pr
         arg = t * omega[k] + phase[k]
         X[0, iqd, k] = offset[k] + amp[k] * np.cos(arg)
         X[0, ivd, k] = neg_amp_omega[k] * np.sin(arg)
+
+
+# --- the adaptive controller's identifier (fjrobots.control.adaptive) -----------------------
+@njit(cache=True)
+def id_filter(x1, x2, prev, new, c):  # pragma: no cover - compiled
+    """One sample of the second-order filter λ²/(s + λ)², entry by entry: the states (x1, x2)
+    = (H u, s H u) advance as x <- Φ x + b_prev u_prev + b_new u_new, with
+    c = [Φ11, Φ12, Φ21, Φ22, b_prev1, b_prev2, b_new1, b_new2]; prev <- new."""
+    for i in range(x1.shape[0]):
+        a, b = x1[i], x2[i]
+        x1[i] = c[0] * a + c[1] * b + c[4] * prev[i] + c[6] * new[i]
+        x2[i] = c[2] * a + c[3] * b + c[5] * prev[i] + c[7] * new[i]
+        prev[i] = new[i]
+
+
+@njit(cache=True)
+def id_inputs(new, am, ap, y0, v, q, qm, u0, u1, h1, h2):  # pragma: no cover - compiled
+    """The regressions' filter inputs at the middle of the samples q, qm (3, n), h1, h2 apart
+    (adaptive.Regression): new = [M(q) v, C v + g - Ṁ v, v, qm - q, δqm, δ²qm, ū], M(q) v
+    interpolated between the regressors at the outer samples ``am``, ``ap`` (each
+    (n, 10 nb); none if 0 columns) and Ṁ v their difference quotient; δqm, δ²qm the
+    derivatives of the parabola through qm and ū = (h1 u0 + h2 u1) / (h1 + h2) the torques
+    held over the two steps with the second difference's (hat) weights."""
+    n, m = am.shape
+    k = n * m
+    for i in range(n):
+        for j in range(m):
+            new[i * m + j] = (h2 * am[i, j] + h1 * ap[i, j]) / (h1 + h2)
+            new[k + i * m + j] = y0[i, j] - (ap[i, j] - am[i, j]) / (h1 + h2)
+    c0, c2 = -h2 / (h1 * (h1 + h2)), h1 / (h2 * (h1 + h2))
+    d0, d1, d2 = 2.0 / (h1 * (h1 + h2)), -2.0 / (h1 * h2), 2.0 / (h2 * (h1 + h2))
+    for i in range(n):
+        new[2 * k + i] = v[i]
+        new[2 * k + n + i] = qm[1, i] - q[1, i]
+        new[2 * k + 2 * n + i] = c0 * qm[0, i] - (c0 + c2) * qm[1, i] + c2 * qm[2, i]
+        new[2 * k + 3 * n + i] = d0 * qm[0, i] + d1 * qm[1, i] + d2 * qm[2, i]
+        new[2 * k + 4 * n + i] = (h1 * u0[i] + h2 * u1[i]) / (h1 + h2)
+
+
+@njit(cache=True)
+def id_rows(x1, x2, J, B, W, a, b):  # pragma: no cover - compiled
+    """The filtered rows from the filters' states (adaptive.Regression.rows): W (n, 10 nb + n)
+    = [sH[M v] + H[C v + g - Ṁ v], diag H[v]] (its friction block diagonal; none if W has
+    only n columns), a = H[qm - q], b = H[ū] - J H[δ²qm] - B H[δqm]."""
+    n, p = W.shape
+    m = p - n
+    k = n * m
+    for i in range(n):
+        for j in range(m):
+            W[i, j] = x2[i * m + j] + x1[k + i * m + j]
+        if m:
+            W[i, m + i] = x1[2 * k + i]
+    for i in range(n):
+        a[i] = x1[2 * k + n + i]
+        b[i] = (x1[2 * k + 4 * n + i] - J[i] * x1[2 * k + 3 * n + i]
+                - B[i] * x1[2 * k + 2 * n + i])
+
+
+@njit(cache=True)
+def id_information(R, r, W, b, mu, first):  # pragma: no cover - compiled
+    """R <- mu R + Wᵀ W, r <- mu r + Wᵀ b (the upper triangle of R only). W (n, p) is the
+    links' regression: row i is zero before column first[i] (the bodies before joint i do not
+    move its torque) but for its own friction column m + i (m = p - n)."""
+    n, p = W.shape
+    m = p - n
+    for i in range(p):
+        acc = 0.0
+        for k in range(n):
+            acc += W[k, i] * b[k]
+        r[i] = mu * r[i] + acc
+        for j in range(i, p):
+            R[i, j] *= mu
+    for k in range(n):
+        cols = [c for c in range(first[k], m)]
+        cols.append(m + k)
+        for a in range(len(cols)):
+            ci = cols[a]
+            wi = W[k, ci]
+            if wi == 0.0:
+                continue
+            for bb in range(a, len(cols)):
+                cj = cols[bb]
+                R[ci, cj] += wi * W[k, cj]
+
+
+@njit(cache=True)
+def id_cholesky(A, L):  # pragma: no cover - compiled
+    """L (lower) with L Lᵀ = A, only A's upper triangle read; False if A is not positive
+    definite."""
+    p = A.shape[0]
+    for j in range(p):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if d <= 0.0:
+            return False
+        d = np.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, p):
+            acc = A[j, i]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / d
+    return True
+
+
+@njit(cache=True, inline="always")
+def _cho_solve(L, b):  # pragma: no cover - compiled
+    """b <- (L Lᵀ)^-1 b."""
+    p = b.shape[0]
+    for i in range(p):
+        acc = b[i]
+        for k in range(i):
+            acc -= L[i, k] * b[k]
+        b[i] = acc / L[i, i]
+    for i in range(p - 1, -1, -1):
+        acc = b[i]
+        for k in range(i + 1, p):
+            acc -= L[k, i] * b[k]
+        b[i] = acc / L[i, i]
+
+
+@njit(cache=True)
+def _pseudo_inertia(th, s, J):  # pragma: no cover - compiled
+    """J <- S J(theta) S, S = diag(s) (fjrobots.control.inertial.pseudo_inertia)."""
+    tr = 0.5 * (th[4] + th[6] + th[9])
+    J[0, 0], J[1, 1], J[2, 2] = tr - th[4], tr - th[6], tr - th[9]
+    J[0, 1] = J[1, 0] = -th[5]
+    J[0, 2] = J[2, 0] = -th[7]
+    J[1, 2] = J[2, 1] = -th[8]
+    for i in range(3):
+        J[i, 3] = J[3, i] = th[1 + i]
+    J[3, 3] = th[0]
+    for i in range(4):
+        for j in range(4):
+            J[i, j] *= s[i] * s[j]
+
+
+@njit(cache=True)
+def _above(J, eps):  # pragma: no cover - compiled
+    """Whether J - eps I (4, 4) is positive definite (a Cholesky factorisation succeeds)."""
+    L = np.zeros((4, 4))
+    for j in range(4):
+        d = J[j, j] - eps
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if d <= 0.0:
+            return False
+        d = np.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, 4):
+            acc = J[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / d
+    return True
+
+
+@njit(cache=True)
+def _eigh4(A):  # pragma: no cover - compiled
+    """(eigenvalues, eigenvectors as columns) of a symmetric 4 x 4 matrix by cyclic Jacobi
+    rotations (to rounding: the off-diagonal part below 1e-15 of the norm)."""
+    A = A.copy()
+    V = np.eye(4)
+    scale = 0.0
+    for i in range(4):
+        for j in range(4):
+            scale += A[i, j] * A[i, j]
+    for _ in range(50):
+        off = 0.0
+        for i in range(4):
+            for j in range(i + 1, 4):
+                off += A[i, j] * A[i, j]
+        if off <= 1e-30 * scale:
+            break
+        for p in range(3):
+            for q in range(p + 1, 4):
+                if A[p, q] == 0.0:
+                    continue
+                theta = (A[q, q] - A[p, p]) / (2.0 * A[p, q])
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                sn = t * c
+                for k in range(4):  # A <- Jᵀ A J, V <- V J
+                    akp, akq = A[k, p], A[k, q]
+                    A[k, p], A[k, q] = c * akp - sn * akq, sn * akp + c * akq
+                for k in range(4):
+                    apk, aqk = A[p, k], A[q, k]
+                    A[p, k], A[q, k] = c * apk - sn * aqk, sn * apk + c * aqk
+                for k in range(4):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p], V[k, q] = c * vkp - sn * vkq, sn * vkp + c * vkq
+    lam = np.empty(4)
+    for i in range(4):
+        lam[i] = A[i, i]
+    return lam, V
+
+
+@njit(cache=True)
+def _project_body(th, s, eps, total):  # pragma: no cover - compiled
+    """th (10,) <- its nearest point of {J_s ⪰ eps I, tr J_s <= total} in the Frobenius norm of
+    J_s (fjrobots.control.inertial.InertialProjection.project)."""
+    J = np.empty((4, 4))
+    _pseudo_inertia(th, s, J)
+    if J[0, 0] + J[1, 1] + J[2, 2] + J[3, 3] <= total and _above(J, eps):
+        return
+    lam, V = _eigh4(J)
+    x = np.maximum(lam, eps)
+    if x.sum() > total:  # x_i = max(lam_i - t, eps) with the t that meets the trace
+        lo, hi = 0.0, lam.max() - eps
+        for _ in range(100):
+            mid = 0.5 * (lo + hi)
+            if np.maximum(lam - mid, eps).sum() > total:
+                lo = mid
+            else:
+                hi = mid
+        x = np.maximum(lam - hi, eps)
+    Js = (V * x) @ V.T
+    for i in range(4):
+        for j in range(4):
+            Js[i, j] /= s[i] * s[j]
+    tr = Js[0, 0] + Js[1, 1] + Js[2, 2]  # Ī = tr(Σ) I - Σ
+    th[0] = Js[3, 3]
+    th[1], th[2], th[3] = Js[0, 3], Js[1, 3], Js[2, 3]
+    th[4], th[5], th[6] = tr - Js[0, 0], -Js[0, 1], tr - Js[1, 1]
+    th[7], th[8], th[9] = -Js[0, 2], -Js[1, 2], tr - Js[2, 2]
+
+
+@njit(cache=True)
+def id_project(v, scale, eps, total, lo, hi):  # pragma: no cover - compiled
+    """v (10 nb + m,) <- the consistent set: each body's 10 parameters by
+    :func:`_project_body` (scale (nb, 4), eps, total (nb,); a body with total <= 0 is held),
+    the last m entries clipped into [lo, hi]."""
+    nb = scale.shape[0]
+    for j in range(nb):
+        if total[j] > 0.0:
+            _project_body(v[10 * j : 10 * j + 10], scale[j], eps[j], total[j])
+    for i in range(lo.shape[0]):
+        k = 10 * nb + i
+        v[k] = min(max(v[k], lo[i]), hi[i])
+
+
+@njit(cache=True)
+def id_admm(L, c, G, rho, z, w, scale, eps, total, lo, hi, iterations):  # pragma: no cover
+    """``iterations`` ADMM steps towards argmin ½ φᵀ A φ - cᵀ φ + (ρ/2)‖·‖_G terms over the
+    consistent set (L Lᵀ = A + ρ G, G block-diagonal in 10 x 10 body blocks then a diagonal):
+    x = (A + ρG)^-1 (c + ρ G (z - w)), z = Proj(x + w), w <- w + x - z; z, w in place."""
+    p = z.shape[0]
+    nb = scale.shape[0]
+    x = np.empty(p)
+    for _ in range(iterations):
+        for i in range(p):
+            x[i] = 0.0
+        for j in range(nb):
+            for a in range(10):
+                acc = 0.0
+                for b in range(10):
+                    acc += G[10 * j + a, 10 * j + b] * (z[10 * j + b] - w[10 * j + b])
+                x[10 * j + a] = acc
+        for i in range(10 * nb, p):
+            x[i] = G[i, i] * (z[i] - w[i])
+        for i in range(p):
+            x[i] = c[i] + rho * x[i]
+        _cho_solve(L, x)
+        for i in range(p):
+            z[i] = x[i] + w[i]
+        id_project(z, scale, eps, total, lo, hi)
+        for i in range(p):
+            w[i] += x[i] - z[i]

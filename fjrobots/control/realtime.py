@@ -136,6 +136,7 @@ __all__ = [
     "fast_columns",
     "fast_path_program",
     "implicit_friction",
+    "program_maps",
 ]
 
 #: The discretisations that run on the fast path.
@@ -202,6 +203,11 @@ class RealTimeDSC(SampledController):
     def _compensation(self) -> np.ndarray | None:
         """The anti-windup gains c (4, n), or None (the paper's law)."""
         return None
+
+    def rigid_body_calls(self):
+        """(aba, rnea, crba) of the model the fast path's rigid-body terms come from: the
+        nominal's (Pinocchio's own functions when it is a Pinocchio model)."""
+        return (*_rigid_body_calls(self.robot), _mass_matrix_call(self.robot))
 
     @property
     def compensated(self) -> bool:
@@ -459,16 +465,16 @@ class _FastPath:
         self.n, self.K = n, kernels
         prog = fast_path_program(c.gains, c.robot, c.compensation)
         self._buffers(prog.layout.cols, 11 * n if c.compensated else 7 * n)
-        self.aba, self.rnea = _rigid_body_calls(c.robot)
-        self.mass = _mass_matrix_call(c.robot)
+        self.aba, self.rnea, self.mass = c.rigid_body_calls()
+        #: the compiled maps, in place: each stage's rows and inputs, then the rates' E
+        self.maps = program_maps(prog, exact_observer=c.exact_observer)
         self.law_ops, self.rate_ops = [], []
         self._M = None
-        for st in prog.stages:
-            self._add_stage(st, prog.layout.cols)
-        E = prog.E.copy()
+        for i, st in enumerate(prog.stages):
+            self._add_stage(st, prog.layout.cols, self.maps[2 * i], self.maps[2 * i + 1])
         if c.exact_observer:  # z is held (set to the truth at each sample): no rate, no w_o
-            E[: 4 * n], self.rate_ops = 0.0, []
-        self.C = {"E": kernels.block_diagonal(E, n)}
+            self.rate_ops = []
+        self.C = {"E": self.maps[-1]}
         self._reference(c.reference)
         friction = c._sampled.friction
         self.F_implicit = None if friction is None else friction.F  # None: forward Euler
@@ -485,14 +491,14 @@ class _FastPath:
         self.X3 = X.reshape(1, len(cols), n)
         self.dw = np.zeros(nw)
 
-    def _add_stage(self, st: Stage, cols: tuple[str, ...]) -> None:
-        """The stage's kernel, then its Pinocchio calls (the law's, or after ``u_applied``
-        the rates')."""
+    def _add_stage(self, st: Stage, cols: tuple[str, ...], rows: np.ndarray,
+                   inputs: np.ndarray) -> None:  # fmt: skip
+        """The stage's kernel (its compiled ``rows`` and ``inputs``), then its Pinocchio calls
+        (the law's, or after ``u_applied`` the rates')."""
         K, n = self.K, self.n
         p = np.zeros((st.inputs.shape[0] // n, n))
         self.law_ops.append(functools.partial(
-            K.rt_stage, self.X3, K.block_diagonal(st.rows, n), st.first, np.ascontiguousarray(
-                st.div), K.block_diagonal(st.inputs, n), p))  # fmt: skip
+            K.rt_stage, self.X3, rows, st.first, np.ascontiguousarray(st.div), inputs, p))
         k = 0
         for term in st.terms:
             alg, vel, _ = law.RIGID_BODY_TERMS[term]
@@ -565,6 +571,20 @@ class _FastPath:
         M = self.mass(self.q) if self._M is None else self._M
         self.K.rt_semi_implicit(self.X3, self.C["E"], h, self.dw, M, self.F_implicit, self.S,
                                 self.b)  # fmt: skip
+
+
+def program_maps(prog: FastProgram, *, exact_observer: bool = False) -> list[np.ndarray]:
+    """The compiled (block-diagonal, :func:`~fjrobots.control.kernels.block_diagonal`) maps
+    of ``prog``: each stage's rows and inputs, then the state's rates E (the observer's rows
+    zero for an ``exact_observer``)."""
+    from fjrobots.control.kernels import block_diagonal
+
+    n = prog.layout.n
+    maps = [block_diagonal(m, n) for st in prog.stages for m in (st.rows, st.inputs)]
+    E = prog.E.copy()
+    if exact_observer:
+        E[: 4 * n] = 0.0
+    return [*maps, block_diagonal(E, n)]
 
 
 def _mass_matrix_call(robot: FlexibleJointRobot):

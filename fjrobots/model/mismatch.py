@@ -41,6 +41,7 @@ class ModelMismatch:
         J_scale: Factor on the motor inertia J, > 0; scalar or (n,).
         B_scale: Factor on the motor damping B, > 0; scalar or (n,).
         Km_scale: Factor on the joint stiffness Km, > 0; scalar or (n,).
+        link_friction: Link viscous friction added to F [N m s/rad], >= 0; scalar or (n,).
     """
 
     payload: float = option(0.0, "payload at the tip that the controller does not know",
@@ -54,6 +55,9 @@ class ModelMismatch:
         1.0, "true/nominal motor damping factor", kind="per_joint", low=0.0, strict=True)
     Km_scale: float | Sequence[float] = option(
         1.0, "true/nominal joint stiffness factor", kind="per_joint", low=0.0, strict=True)
+    link_friction: float | Sequence[float] = option(
+        0.0, "link viscous friction the controller does not know", unit="N m s/rad",
+        kind="per_joint", low=0.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -63,7 +67,7 @@ class ModelMismatch:
     @property
     def is_identity(self) -> bool:
         """True if the plant equals the nominal model."""
-        return self.payload == 0.0 and all(
+        return self.payload == 0.0 and _all_zero(self.link_friction) and all(
             _all_one(getattr(self, k))
             for k in ("mass_scale", "J_scale", "B_scale", "Km_scale")
         )
@@ -92,12 +96,17 @@ class ModelMismatch:
             J=robot.J * per["J_scale"],
             B=robot.B * per["B_scale"],
             Km=robot.Km * per["Km_scale"],
-            F=robot.F,
+            F=robot.F + per_joint(self.link_friction, n, "link_friction", nonnegative=True,
+                                  joint_names=names),  # fmt: skip
         )
 
 
 def _all_one(v) -> bool:
     return all(x == 1.0 for x in (v if isinstance(v, tuple) else (v,)))
+
+
+def _all_zero(v) -> bool:
+    return all(x == 0.0 for x in (v if isinstance(v, tuple) else (v,)))
 
 
 def _perturbed_rigid(rigid, mass_scale: np.ndarray, payload: float, frame: str | None):
