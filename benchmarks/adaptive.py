@@ -15,10 +15,10 @@ its ratio to `dsc` on the exact model (the goal: at most 2x), for:
 - Km x 0.8 and 1 N m s/rad of link friction the model lacks.
 
 Also the peak torque, and for dsc-adaptive how far the estimates end from the truth: the
-last body's mass, Km, the link friction, and every parameter the motion identifies (those
-whose direction lies, within 1 %, in the span of the information's excited directions,
-eigenvalues above 1e-8 of the largest, in units of each parameter's nominal size): their
-count and largest relative error. Table (markdown) on stdout; the estimates figure of the
+last body's mass, Km, the link friction; the parameters the dynamics determine one by one
+(at random states: the rest enter only in combinations) and the friction: their count and
+largest relative error; and the relative RMS error of the link torque the estimate predicts
+along the data it was identified from (what the law uses). Table (markdown) on stdout; the estimates figure of the
 payload + mass run into benchmarks/figures/adaptive_estimates_<robot>.png.
 """
 
@@ -31,6 +31,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 import fjrobots
 from fjrobots.control.registry import make_controller
@@ -124,21 +125,31 @@ def true_parameters(plant) -> np.ndarray:
     return np.concatenate([*theta, np.broadcast_to(plant.F, (plant.n,))])
 
 
-def identified(ctrl, truth: np.ndarray) -> tuple[int, float, float]:
-    """(how many parameters the motion identifies, their largest error relative to the
-    truth, the relative RMS error of the links' torque the estimate predicts along the data
-    the identifier holds: sqrt(eᵀ R e / truthᵀ R truth), e the estimate's error) (module
-    docstring)."""
-    ident = ctrl.identifier
-    R = np.triu(ident.R) + np.triu(ident.R, 1).T
-    s = np.maximum(np.abs(ident.phi0), 1e-3 * np.abs(ident.phi0).max())
-    lam, V = np.linalg.eigh(s[:, None] * R * s[None, :])
-    Vx = V[:, lam > 1e-8 * lam.max()]
-    ok = np.linalg.norm(np.eye(len(s)) - Vx @ Vx.T, axis=0) <= 0.01
+def identifiable(model) -> np.ndarray:
+    """Indices of the inertial parameters the dynamics determine one by one (their direction
+    lies in the row space of the joint-torque regressor at random states)."""
+    rng, data = np.random.default_rng(0), model.createData()
+    Y = np.vstack([pin.computeJointTorqueRegressor(model, data, *rng.normal(size=(3, model.nv)))
+                   for _ in range(60)]).reshape(-1, 10 * (model.njoints - 1))  # fmt: skip
+    _, sv, vt = np.linalg.svd(Y)
+    V = vt[sv > 1e-9 * sv[0]].T
+    return np.flatnonzero(np.linalg.norm(np.eye(len(V)) - V @ V.T, axis=0) < 1e-6)
+
+
+def identified(ctrl, plant, truth: np.ndarray) -> tuple[int, float, float]:
+    """(how many parameters the dynamics determine one by one, and the link friction; their
+    largest error relative to the truth (to the body's mass or its m L², L its radius of
+    gyration, where the truth is 0); the relative RMS error of the link torque the estimate
+    predicts along the data the identifier holds, sqrt(eᵀ R e / truthᵀ R truth))."""
+    R = np.triu(ctrl.identifier.R) + np.triu(ctrl.identifier.R, 1).T
+    n = plant.n
+    ok = np.r_[identifiable(plant.rigid.model), np.arange(len(truth) - n, len(truth))]
     est = np.concatenate((ctrl.parameter_estimates()["links"], ctrl.parameter_estimates()["F"]))
-    err = np.abs(est - truth) / np.maximum(np.abs(truth), s)
+    body = np.repeat(np.abs(truth[: -n : 10]), 10)
+    scale = np.maximum(np.abs(truth), np.r_[1e-2 * body, np.full(n, 1e-2)])
+    err = np.abs(est - truth) / scale
     torque = float(np.sqrt((est - truth) @ R @ (est - truth) / (truth @ R @ truth)))
-    return int(ok.sum()), float(err[ok].max()) if ok.any() else float("nan"), torque
+    return len(ok), float(err[ok].max()), torque
 
 
 def row(sc, label, mismatch, loop_kw, t0, exact: dict, robot: str) -> str:
@@ -160,7 +171,7 @@ def row(sc, label, mismatch, loop_kw, t0, exact: dict, robot: str) -> str:
         nb = len(est["links"]) // 10
         mass = est["inertial"][0] / truth[10 * (nb - 1)]
         km = est["Km"] / plant.Km
-        count, worst, torque = identified(ctrl, truth)
+        count, worst, torque = identified(ctrl, plant, truth)
         cells += [f"{mass:.3f}", f"{km.min():.3f}-{km.max():.3f}",
                   f"{np.abs(est['F'] - plant.F).max():.2g}", f"{count}/{len(truth)}",
                   f"{100 * worst:.1f} %", f"{100 * torque:.2f} %"]  # fmt: skip

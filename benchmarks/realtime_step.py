@@ -1,7 +1,16 @@
-"""Cost of one real-time DSC call, ``RealTimeDSC.step``, for 3, 7 and 25 joints.
+"""Cost of one real-time controller call, ``step`` (and ``applied``), for 3, 7 and 25 joints.
 
-    python benchmarks/realtime_step.py [--calls 2000] [--only-friction] [--repeats 7]
+    python benchmarks/realtime_step.py [--controllers] [--calls 2000] [--only-friction]
+        [--repeats 7]
 
+``--controllers``: every registered controller on the paper's arm (3 joints), the Panda
+(fingers locked) and the synthetic chains of 7 and 25 joints, each (with its default gains but
+the paper's on the paper's arm) replaying the measurements of a 3 s closed-loop `dsc` run (so that an adaptive controller
+identifies on data a plant made, not on noise): the best over 5 repeats of the mean time per
+call over [1.5, 3] s (the identifier learns from 1.2 s), and its ratio to one
+``pinocchio.rnea`` call on the same model in the same process, at the same recorded states.
+
+Without it:
 Reports the best wall time per call [µs] (the minimum over 7 repeats of the mean over
 ``--calls`` calls: the one least disturbed by other load) and its ratio to one
 ``pinocchio.rnea`` call on the same model in the same process (the step makes one RNEA, one ABA
@@ -42,13 +51,78 @@ def time_calls(fn, calls: int, repeats: int = 7) -> float:
     return min(out)
 
 
+def replay_robots():
+    """(name, scenario) of the robots of the controllers' table."""
+    panda = fjrobots.load_robot("panda", lock={"panda_finger_joint1": 0.0})
+    return [("paper arm", fjrobots.paper_scenario(t_final=3.0)),
+            ("panda", fjrobots.default_scenario(panda, t_final=3.0)),
+            ("chain 7", fjrobots.default_scenario(chain_robot(7), t_final=3.0)),
+            ("chain 25", fjrobots.default_scenario(chain_robot(25), t_final=3.0))]  # fmt: skip
+
+
+def replay_cost(sc, res, name: str, repeats: int = 5) -> float:
+    """Best mean time per call [s] of controller ``name`` replaying the run ``res``."""
+    from fjrobots.control.registry import make_controller
+
+    loop = fjrobots.RealisticLoop(rate=1000.0)
+    out = []
+    for _ in range(repeats):
+        c = make_controller(name, sc.robot, sc.gains, sc.reference, loop)
+        full = c.uses_true_velocity
+        start = {"v": res.v[0], "vm": res.vm[0]} if full else {}
+        c.reset(res.q_meas[0], res.qm_meas[0], 0.0, **start)
+        timed = int(np.searchsorted(res.t, TIMED))
+        for k in range(1, len(res.t)):
+            if k == timed:
+                t0 = time.perf_counter()
+            if full:
+                c.step(res.t[k], res.q_meas[k], res.qm_meas[k], v=res.v[k], vm=res.vm[k])
+            else:
+                c.step(res.t[k], res.q_meas[k], res.qm_meas[k])
+            c.applied(res.u[k])
+        out.append((time.perf_counter() - t0) / (len(res.t) - timed))
+    return min(out)
+
+
+#: The calls from this time on are timed [s]: dsc-adaptive's identifier learns from 1.2 s.
+TIMED = 1.5
+
+
+def controllers_table() -> None:
+    import warnings
+
+    from fjrobots.control.registry import controller_names
+
+    warnings.simplefilter("ignore")  # the paper arm's start-up spike warns
+    print("| robot | n | controller | step [µs] | one rnea [µs] | step / rnea |")
+    print("|---|---|---|---|---|---|")
+    for label, sc in replay_robots():
+        res = fjrobots.simulate_sampled(sc, fjrobots.RealisticLoop(rate=1000.0),
+                                        controller="dsc", throw=False)  # fmt: skip
+        model = sc.robot.rigid.model
+        data = model.createData()
+        n, X = sc.robot.n, np.concatenate((res.q, res.v), axis=1)
+        rnea = min(time_calls(lambda k: pin.rnea(model, data, X[k % len(X), :n],
+                                                 X[k % len(X), n:], X[k % len(X), n:]),
+                              2000) for _ in range(3))  # fmt: skip
+        for name in controller_names():
+            step = replay_cost(sc, res, name)
+            print(f"| {label} | {sc.robot.n} | `{name}` | {step * 1e6:.1f} | {rnea * 1e6:.2f} | "
+                  f"{step / rnea:.0f} |", flush=True)  # fmt: skip
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--controllers", action="store_true",
+                   help="every registered controller, replaying a closed-loop run")
     p.add_argument("--calls", type=int, default=2000)
     p.add_argument("--only-friction", action="store_true",
                    help="only the second table (euler vs semi-implicit with F > 0)")
     p.add_argument("--repeats", type=int, default=7, help="repeats of the second table")
     args = p.parse_args(argv)
+    if args.controllers:
+        controllers_table()
+        return 0
     robots = [
         ("paper arm", fjrobots.paper_robot(), fjrobots.SinusoidReference.paper()),
         ("chain 7", chain_robot(7), chain_reference(7)),

@@ -103,12 +103,15 @@ def test_filtered_regressions_hold_with_the_true_parameters(paper_sc):
     link, motor, scale, off = [], [], [], []
     for k in range(300, len(r.t) - 1):
         sl = slice(k - 1, k + 2)
-        if reg.update(r.t[sl], r.q[sl], r.qm[sl], r.u[k - 1], r.u[k], kernels) and k > 900:
-            W, a, b = reg.rows(kernels)
-            link.append(W @ phi - b)
-            motor.append(a * plant.Km - b)
-            off.append(W @ nominal - b)
-            scale.append(b)
+        reg.motors(r.t[sl], r.q[sl], r.qm[sl], r.u[k - 1], r.u[k], kernels)
+        if k % 2 == 0:  # the link filters take every other sample, as the controller's do
+            reg.links(r.t[sl], r.q[sl], kernels)
+            if k > 900:
+                W, a, b = reg.rows(kernels)
+                link.append(W @ phi - b)
+                motor.append(a * plant.Km - b)
+                off.append(W @ nominal - b)
+                scale.append(b)
     size = np.sqrt(np.mean(np.square(scale)))
     assert np.sqrt(np.mean(np.square(link))) < 1e-4 * size
     assert np.sqrt(np.mean(np.square(motor))) < 1e-4 * size
@@ -234,9 +237,9 @@ def test_unknown_discretisation_refused(paper_sc):
 
 def test_km_and_friction_converge(paper_sc):
     """True Km 20 % below the nominal and 1 N m s/rad of link friction the model lacks: the
-    motor rows find Km (within 0.5 %) and the link rows the friction (within 2 %) in 1.5 s."""
+    motor rows find Km (within 0.5 %) and the link rows the friction (within 2 %) in 2.5 s."""
     mis = ModelMismatch(Km_scale=0.8, link_friction=1.0)
-    r = _run(paper_sc.replace(t_final=1.5), mismatch=mis)
+    r = _run(paper_sc.replace(t_final=2.5), mismatch=mis)
     np.testing.assert_allclose(r.estimates["Km"][-1], 0.8 * paper_sc.robot.Km, rtol=0.005)
     np.testing.assert_array_equal(r.estimates["Km"][0], paper_sc.robot.Km)  # starts nominal
     np.testing.assert_allclose(r.estimates["F"][-1], 1.0, rtol=0.02)

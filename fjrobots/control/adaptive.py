@@ -208,7 +208,9 @@ class Regression:
     J δ²qm + B δqm + Km (qm - q) = ū holds at each sample to O(h²) even where the torque
     steps at every sample (δ²qm is exactly the hat-weighted mean of q̈m). Every input is
     filtered alike (first-order hold, exact for λ²/(s + λ)²), so each equation holds
-    filtered. ``links=False``: the motor rows only (no regressor is computed)."""
+    filtered. The motor bank takes every sample (the noise of qm in a and in δ²qm then
+    cancels to O(λ³ h) in least squares: docs/adaptive.md); the link bank, whose inputs are
+    smooth, may take fewer (:meth:`links`), and none if ``links`` is False."""
 
     def __init__(self, robot: FlexibleJointRobot, lam: float, links: bool = True) -> None:
         m = robot.rigid.model
@@ -216,56 +218,67 @@ class Regression:
         self.still = pin.Model(m)  # no gravity: its regressor at (q, 0, v) is that of M(q) v
         self.still.gravity = pin.Motion.Zero()
         self.still_data = self.still.createData()
-        self.n, self.nb, self.lam, self.links = robot.n, m.njoints - 1, lam, links
+        self.n, self.nb, self.lam, self.links_on = robot.n, m.njoints - 1, lam, links
         self.J, self.B = np.asarray(robot.J, float), np.asarray(robot.B, float)
         n, cols = self.n, 10 * self.nb if links else 0
-        self.k = n * cols
-        size = 2 * self.k + 5 * n  # inputs: [Y_p, Y_0 - Y_Ṁ, q̇, qm - q, δqm, δ²qm, ū]
-        self.x1, self.x2, self.prev, self.new = (np.zeros(size) for _ in range(4))
+        # the link bank [Y_p, Y_0 - Y_Ṁ, q̇] and the motor bank [qm - q, δqm, δ²qm, ū]
+        self.link = [np.zeros(2 * n * cols + n) for _ in range(4)]  # x1, x2, prev, new
+        self.motor = [np.zeros(4 * n) for _ in range(4)]
         self.W = np.zeros((n, cols + n if links else n))
         self.a, self.b = np.zeros(n), np.zeros(n)
-        self.none = np.zeros((n, 0))
         #: the first column of each row of W that is not always zero (the bodies before a
         #: joint do not move its torque)
         self.first = _first_columns(m) if links else np.zeros(n, dtype=np.int64)
-        self.started, self._h, self._c = False, None, None
-        self.zero = np.zeros(n)
+        self.t_last = {"link": None, "motor": None}  # each bank's last time (None: not started)
+        self._c: dict[int, np.ndarray] = {}
+        self.zero, self.v = np.zeros(n), np.zeros(n)
 
-    def _coefficients(self, h: float) -> np.ndarray:
-        if self._h is None or abs(h - self._h) > 1e-9 * h:  # (the grid's rounding aside)
-            self._h, self._c = h, filter_coefficients(self.lam, h)
-        return self._c
+    @property
+    def started(self) -> bool:
+        return self.t_last["motor"] is not None
 
-    def _inputs(self, t, q, qm, u0, u1, kernels) -> None:
-        """The filters' new inputs at t[1] from the samples t (3,), q, qm (3, n) and the
-        torques u0, u1 held over [t0, t1), [t1, t2)."""
+    def restart(self) -> None:
+        """Both banks start again on their next inputs."""
+        self.t_last = {"link": None, "motor": None}
+
+    def _filter(self, bank: str, t: float, kernels) -> None:
+        x1, x2, prev, new = getattr(self, bank)
+        last, self.t_last[bank] = self.t_last[bank], t
+        if last is None:  # at rest on the inputs: x1 = H u = u, x2 = s H u = 0
+            prev[:] = x1[:] = new
+            x2[:] = 0.0
+            return
+        h = float(t - last)
+        key = int(h * 1e9 + 0.5)  # [ns]: the grid's rounding aside
+        if key not in self._c:
+            self._c[key] = filter_coefficients(self.lam, h)
+        kernels.id_filter(x1, x2, prev, new, self._c[key])
+
+    def motors(self, t, q, qm, u0, u1, kernels) -> None:
+        """The motor bank to t[1] from the samples t (3,), q, qm (3, n) and the torques u0, u1
+        held over [t0, t1), [t1, t2)."""
+        kernels.id_motor_inputs(self.motor[3], q, qm, u0, u1, t[1] - t[0], t[2] - t[1])
+        self._filter("motor", t[1], kernels)
+
+    def links(self, t, q, kernels) -> None:
+        """The link bank to t[1] from the samples t (3,), q (3, n) (three regressors)."""
         h1, h2 = t[1] - t[0], t[2] - t[1]
-        v = (-h2 / (h1 * (h1 + h2))) * q[0] + ((h2 - h1) / (h1 * h2)) * q[1] \
-            + (h1 / (h2 * (h1 + h2))) * q[2]  # fmt: skip
-        ap = am = y0 = self.none
-        if self.links:
+        v = self.v
+        kernels.id_velocity(q, h1, h2, v)
+        if self.links_on:
             still, sd, z = self.still, self.still_data, self.zero
             shape = (self.n, 10 * self.nb)  # (one joint: Pinocchio gives a vector)
             ap = pin.computeJointTorqueRegressor(still, sd, q[2], z, v).reshape(shape)
             am = pin.computeJointTorqueRegressor(still, sd, q[0], z, v).reshape(shape)
             y0 = pin.computeJointTorqueRegressor(self.model, self.data, q[1], v, z).reshape(shape)
-        kernels.id_inputs(self.new, am, ap, y0, v, q, qm, u0, u1, h1, h2)
-
-    def update(self, t, q, qm, u0, u1, kernels) -> bool:
-        """Take the samples t (3,), q, qm (3, n) and the torques u0, u1 held over [t0, t1),
-        [t1, t2): the filters to t[1]. False at the first call (the filters start on their
-        inputs)."""
-        self._inputs(t, q, qm, u0, u1, kernels)
-        if not self.started:  # at rest on the inputs: x1 = H u = u, x2 = s H u = 0
-            self.prev[:] = self.x1[:] = self.new
-            self.started = True
-            return False
-        kernels.id_filter(self.x1, self.x2, self.prev, self.new, self._coefficients(t[1] - t[0]))
-        return True
+            kernels.id_link_inputs(self.link[3], am, ap, y0, v, h1, h2)
+        self._filter("link", t[1], kernels)
 
     def rows(self, kernels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(W (n, 10 nb + n), a (n,), b (n,)) of the filtered regressions (class docstring)."""
-        kernels.id_rows(self.x1, self.x2, self.J, self.B, self.W, self.a, self.b)
+        """(W (n, 10 nb + n), a (n,), b (n,)) of the filtered regressions (class docstring),
+        both banks at the same time."""
+        kernels.id_rows(self.link[0], self.link[1], self.motor[0], self.J, self.B, self.W,
+                        self.a, self.b)  # fmt: skip
         return self.W, self.a, self.b
 
 
@@ -363,29 +376,35 @@ class Identifier:
         self.count, self.resets, self.armed, self.residual = 0, 0, False, float("nan")
         self.c0 = self.R0 @ self.phi0
 
-    def sample(self, t, q, qm, u0, u1) -> bool:
-        """Take the samples t (3,), q, qm (3, n) and the torques u0, u1 held over [t0, t1),
-        [t1, t2) and update the estimates (from SETTLE / filter_bandwidth after the filters
-        start). True when the linear system was refreshed (every
-        :data:`REFRESH` learning samples): the estimates are then worth applying."""
+    def regress(self, t, q, qm, u0, u1, links: bool) -> bool:
+        """The first part of a sample's work: take the samples t (3,), q, qm (3, n) and the
+        torques u0, u1 held over [t0, t1), [t1, t2) into the motor filters, and with
+        ``links`` into the link filters too and the rows out of both. True when the rows are
+        ready for :meth:`learn` (from SETTLE / filter_bandwidth after the filters start)."""
         reg = self.regression
         if not reg.started:
-            self.t_start = t[1]
-        if not reg.update(t, q, qm, u0, u1, self.K):
+            self.t_start = self.t_rows = t[1]
+        reg.motors(t, q, qm, u0, u1, self.K)
+        if not links:
             return False
+        reg.links(t, q, self.K)
+        self.h, self.t_rows = t[1] - self.t_rows, t[1]
         if t[1] - self.t_start < SETTLE / self.a.filter_bandwidth:  # the filters' start
             return False
-        W, a, b = self.regression.rows(self.K)
+        reg.rows(self.K)
+        return True
+
+    def learn(self) -> bool:
+        """The second part: the filtered rows into the least squares, one ADMM iteration, and
+        every :data:`REFRESH` of them the reset rule and the refreshed linear system. True at
+        a refresh: the estimates are then worth applying."""
+        reg = self.regression
+        W, a, b = reg.W, reg.a, reg.b
         if not np.isfinite(b).all():  # a sample no equation holds for: skipped
             return False
-        mu = math.exp(-(t[1] - t[0]) / self.a.forgetting)
-        if self.links and self._changed(W, b, mu):
-            return False
+        mu = math.exp(-self.h / self.a.forgetting)
         if self.kms:
-            self.Rk = mu * self.Rk + a * a
-            self.rk = mu * self.rk + a * b
-            k = (self.rk0 * self.km0 + self.rk) / (self.rk0 + self.Rk)
-            self.km = np.clip(k, self.km_lo, self.km_hi)
+            self.K.id_motor(self.Rk, self.rk, a, b, mu)
         if self.links:
             self.K.id_information(self.R, self.r, W, b, mu, self.regression.first)
             if self.rho > 0.0:
@@ -395,16 +414,19 @@ class Identifier:
         self.count += 1
         if self.count % REFRESH:
             return False
-        if self.links:
+        if self.kms:
+            k = (self.rk0 * self.km0 + self.rk) / (self.rk0 + self.Rk)
+            self.km = np.clip(k, self.km_lo, self.km_hi)
+        if self.links and not self._changed(W, b, mu**REFRESH):
             self._refactor()
         return True
 
     def _changed(self, W: np.ndarray, b: np.ndarray, mu: float) -> bool:
-        """The reset rule: once the links' estimate explains the filtered torque to within
-        ``ARM`` (relative residual e), a residual above TRIP times its running mean (and above
-        ``TRIP_MIN``) means the links changed (a payload picked up): the links' data are
-        dropped (the prior recentred on the estimate) and the filters restarted. True at a
-        reset."""
+        """The reset rule, at each refresh: once the links' estimate explains the filtered
+        torque to within ``ARM`` (relative residual e), a residual above TRIP times its running
+        mean (and above ``TRIP_MIN``) means the links changed (a payload picked up): the links'
+        data are dropped (the prior recentred on the estimate) and the filters restarted.
+        True at a reset."""
         e = float(np.linalg.norm(W @ self.z - b) / max(np.linalg.norm(b), 1e-12))
         if self.rho > 0.0 and e < ARM and not self.armed:
             self.armed, self.residual = True, e
@@ -416,7 +438,7 @@ class Identifier:
         self.armed = False
         self.R[:], self.r[:], self.rho, self.w[:] = 0.0, 0.0, 0.0, 0.0
         self.c0 = self.R0 @ self.z
-        self.regression.started = False
+        self.regression.restart()
         self.resets += 1
         return True
 
@@ -570,7 +592,7 @@ class AdaptiveDSC(RealTimeDSC):
         ident = self.identifier
         ident.reset()
         self._apply(ident.phi0.copy(), ident.km0.copy())
-        self._t0, self._count = t, 0
+        self._t0, self._count, self._phase, self._ready = t, 0, 0, False
         self._ts, self._qs, self._qms = np.full(3, t), np.tile(q, (3, 1)), np.tile(qm, (3, 1))
         self._u_prev = None  # the torque held over the step before the last
         super()._start(t, q, qm, **start)
@@ -584,8 +606,10 @@ class AdaptiveDSC(RealTimeDSC):
 
     def _identify(self, t: float, q: np.ndarray, qm: np.ndarray, u_last: np.ndarray) -> None:
         """Shift the sample (t, q, qm) into the last three; the identifier takes them with the
-        torques held over the two steps between them (the regression is at the middle
-        sample)."""
+        torques held over the two steps between them (its regression is at the middle
+        sample): the motor filters at every sample, the link filters and the rows at every
+        other one, and the least squares on those rows at the sample after: its work spread
+        over two periods."""
         for buf, new in ((self._ts, t), (self._qs, q), (self._qms, qm)):
             buf[:2] = buf[1:]
             buf[2] = new
@@ -596,9 +620,11 @@ class AdaptiveDSC(RealTimeDSC):
         if self._count < 2 or age < a.start_time:  # the filters start after the start-up
             return
         ident = self.identifier
-        if ident.sample(self._ts, self._qs, self._qms, u0, u1):
+        self._phase = 1 - self._phase  # the identifier's work, spread over two periods
+        rows = ident.regress(self._ts, self._qs, self._qms, u0, u1, links=self._phase == 1)
+        learn, self._ready = self._ready, rows
+        if learn and ident.learn():
             # the applied estimate: a low-pass of the identified one (convex: consistent)
-            h = self._ts[2] - self._ts[1]
-            alpha = -math.expm1(-a.estimate_bandwidth * REFRESH * h)
+            alpha = -math.expm1(-a.estimate_bandwidth * REFRESH * ident.h)
             self._apply(self._phi + alpha * (ident.links_estimate - self._phi),
                         self._km + alpha * (ident.km - self._km))  # fmt: skip

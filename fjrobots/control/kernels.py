@@ -25,9 +25,12 @@ __all__ = [
     "id_cholesky",
     "id_filter",
     "id_information",
-    "id_inputs",
+    "id_motor",
+    "id_motor_inputs",
+    "id_link_inputs",
     "id_project",
     "id_rows",
+    "id_velocity",
     "loop_inputs",
     "loop_jacobian",
     "loop_output",
@@ -286,34 +289,42 @@ def id_filter(x1, x2, prev, new, c):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def id_inputs(new, am, ap, y0, v, q, qm, u0, u1, h1, h2):  # pragma: no cover - compiled
-    """The regressions' filter inputs at the middle of the samples q, qm (3, n), h1, h2 apart
-    (adaptive.Regression): new = [M(q) v, C v + g - Ṁ v, v, qm - q, δqm, δ²qm, ū], M(q) v
-    interpolated between the regressors at the outer samples ``am``, ``ap`` (each
-    (n, 10 nb); none if 0 columns) and Ṁ v their difference quotient; δqm, δ²qm the
-    derivatives of the parabola through qm and ū = (h1 u0 + h2 u1) / (h1 + h2) the torques
-    held over the two steps with the second difference's (hat) weights."""
+def id_link_inputs(new, am, ap, y0, v, h1, h2):  # pragma: no cover - compiled
+    """The link regression's filter inputs at the middle of three samples h1, h2 apart
+    (adaptive.Regression): new = [M(q) v, C v + g - Ṁ v, v], M(q) v interpolated between
+    the regressors at the outer samples ``am``, ``ap`` (each (n, 10 nb)) and Ṁ v their
+    difference quotient."""
     n, m = am.shape
     k = n * m
     for i in range(n):
         for j in range(m):
             new[i * m + j] = (h2 * am[i, j] + h1 * ap[i, j]) / (h1 + h2)
             new[k + i * m + j] = y0[i, j] - (ap[i, j] - am[i, j]) / (h1 + h2)
-    c0, c2 = -h2 / (h1 * (h1 + h2)), h1 / (h2 * (h1 + h2))
-    d0, d1, d2 = 2.0 / (h1 * (h1 + h2)), -2.0 / (h1 * h2), 2.0 / (h2 * (h1 + h2))
-    for i in range(n):
         new[2 * k + i] = v[i]
-        new[2 * k + n + i] = qm[1, i] - q[1, i]
-        new[2 * k + 2 * n + i] = c0 * qm[0, i] - (c0 + c2) * qm[1, i] + c2 * qm[2, i]
-        new[2 * k + 3 * n + i] = d0 * qm[0, i] + d1 * qm[1, i] + d2 * qm[2, i]
-        new[2 * k + 4 * n + i] = (h1 * u0[i] + h2 * u1[i]) / (h1 + h2)
 
 
 @njit(cache=True)
-def id_rows(x1, x2, J, B, W, a, b):  # pragma: no cover - compiled
-    """The filtered rows from the filters' states (adaptive.Regression.rows): W (n, 10 nb + n)
-    = [sH[M v] + H[C v + g - Ṁ v], diag H[v]] (its friction block diagonal; none if W has
-    only n columns), a = H[qm - q], b = H[ū] - J H[δ²qm] - B H[δqm]."""
+def id_motor_inputs(new, q, qm, u0, u1, h1, h2):  # pragma: no cover - compiled
+    """The motor regression's filter inputs at the middle of the samples q, qm (3, n), h1, h2
+    apart: new = [qm - q, δqm, δ²qm, ū], δqm, δ²qm the derivatives of the parabola through qm
+    and ū = (h1 u0 + h2 u1) / (h1 + h2) the torques held over the two steps with the second
+    difference's (hat) weights."""
+    n = q.shape[1]
+    c0, c2 = -h2 / (h1 * (h1 + h2)), h1 / (h2 * (h1 + h2))
+    d0, d1, d2 = 2.0 / (h1 * (h1 + h2)), -2.0 / (h1 * h2), 2.0 / (h2 * (h1 + h2))
+    for i in range(n):
+        new[i] = qm[1, i] - q[1, i]
+        new[n + i] = c0 * qm[0, i] - (c0 + c2) * qm[1, i] + c2 * qm[2, i]
+        new[2 * n + i] = d0 * qm[0, i] + d1 * qm[1, i] + d2 * qm[2, i]
+        new[3 * n + i] = (h1 * u0[i] + h2 * u1[i]) / (h1 + h2)
+
+
+@njit(cache=True)
+def id_rows(x1, x2, y1, J, B, W, a, b):  # pragma: no cover - compiled
+    """The filtered rows from the filters' states (adaptive.Regression.rows), the link bank
+    (x1, x2) = (H, sH) of [M v, C v + g - Ṁ v, v] and the motor bank y1 = H of
+    [qm - q, δqm, δ²qm, ū]: W (n, 10 nb + n) = [sH[M v] + H[C v + g - Ṁ v], diag H[v]] (none
+    if W has only n columns), a = H[qm - q], b = H[ū] - J H[δ²qm] - B H[δqm]."""
     n, p = W.shape
     m = p - n
     k = n * m
@@ -323,36 +334,51 @@ def id_rows(x1, x2, J, B, W, a, b):  # pragma: no cover - compiled
         if m:
             W[i, m + i] = x1[2 * k + i]
     for i in range(n):
-        a[i] = x1[2 * k + n + i]
-        b[i] = (x1[2 * k + 4 * n + i] - J[i] * x1[2 * k + 3 * n + i]
-                - B[i] * x1[2 * k + 2 * n + i])
+        a[i] = y1[i]
+        b[i] = y1[3 * n + i] - J[i] * y1[2 * n + i] - B[i] * y1[n + i]
+
+
+@njit(cache=True)
+def id_velocity(q, h1, h2, v):  # pragma: no cover - compiled
+    """v <- the derivative at the middle sample of the parabola through q (3, n), h1, h2
+    apart."""
+    c0, c2 = -h2 / (h1 * (h1 + h2)), h1 / (h2 * (h1 + h2))
+    for i in range(q.shape[1]):
+        v[i] = c0 * q[0, i] - (c0 + c2) * q[1, i] + c2 * q[2, i]
+
+
+@njit(cache=True)
+def id_motor(Rk, rk, a, b, mu):  # pragma: no cover - compiled
+    """The motor rows' scalar least squares: Rk <- mu Rk + a², rk <- mu rk + a b."""
+    for i in range(a.shape[0]):
+        Rk[i] = mu * Rk[i] + a[i] * a[i]
+        rk[i] = mu * rk[i] + a[i] * b[i]
 
 
 @njit(cache=True)
 def id_information(R, r, W, b, mu, first):  # pragma: no cover - compiled
     """R <- mu R + Wᵀ W, r <- mu r + Wᵀ b (the upper triangle of R only). W (n, p) is the
-    links' regression: row i is zero before column first[i] (the bodies before joint i do not
-    move its torque) but for its own friction column m + i (m = p - n)."""
+    links' regression: row i is zero before column first[i] (the bodies before joint i do
+    not move its torque) but for its own friction column m + i (m = p - n)."""
     n, p = W.shape
     m = p - n
     for i in range(p):
-        acc = 0.0
-        for k in range(n):
-            acc += W[k, i] * b[k]
-        r[i] = mu * r[i] + acc
         for j in range(i, p):
             R[i, j] *= mu
+        r[i] *= mu
     for k in range(n):
-        cols = [c for c in range(first[k], m)]
-        cols.append(m + k)
-        for a in range(len(cols)):
-            ci = cols[a]
+        f = first[k]
+        for ci in range(f, m):
             wi = W[k, ci]
             if wi == 0.0:
                 continue
-            for bb in range(a, len(cols)):
-                cj = cols[bb]
+            r[ci] += wi * b[k]
+            for cj in range(ci, m):
                 R[ci, cj] += wi * W[k, cj]
+            R[ci, m + k] += wi * W[k, m + k]
+        wf = W[k, m + k]
+        r[m + k] += wf * b[k]
+        R[m + k, m + k] += wf * wf
 
 
 @njit(cache=True)
