@@ -9,7 +9,8 @@ its ratio to `dsc` on the exact model (the goal: at most 2x), for:
 - a 1 kg payload at the tool frame and every link's mass and inertia x 1.1;
 - the same with 1e-5 rad of Gaussian encoder noise on q and qm;
 - the same with the URDF's effort limits (the controller told of them: the identifier takes the
-  applied torque);
+  applied torque), the observer started at the measured positions (from z(0) = 0 the paper's
+  arm asks 7e6 N m at the first sample);
 - a 1 kg payload picked up at t = 5 s (RMS over [8, 10] s; the run is continued from the
   state at 5 s on the plant with the payload, the controller kept);
 - Km x 0.8 and 1 N m s/rad of link friction the model lacks.
@@ -25,6 +26,7 @@ payload + mass run into benchmarks/figures/adaptive_estimates_<robot>.png.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 import warnings
@@ -106,6 +108,8 @@ def run_case(sc, controller: str, mismatch, loop_kw: dict):
         return res, ctrl, ModelMismatch(payload=1.0).apply(sc.robot), 5.0
     mis = ModelMismatch(**mismatch)
     loop = RealisticLoop(rate=1000.0, mismatch=mis, **loop_kw)
+    if "torque_limit" in loop_kw:  # no drive gives the paper's start-up spike (z(0) = 0)
+        sc = sc.replace(initial=dataclasses.replace(sc.initial, observer="measured"))
     ctrl = make_controller(controller, sc.nominal, sc.gains, sc.reference, loop)
     res = simulate_sampled(sc, loop, controller=ctrl, throw=False)
     return res, ctrl, mis.apply(sc.robot), 0.0
@@ -136,20 +140,22 @@ def identifiable(model) -> np.ndarray:
     return np.flatnonzero(np.linalg.norm(np.eye(len(V)) - V @ V.T, axis=0) < 1e-6)
 
 
-def identified(ctrl, plant, truth: np.ndarray) -> tuple[int, float, float]:
-    """(how many parameters the dynamics determine one by one, and the link friction; their
-    largest error relative to the truth (to the body's mass or its m L², L its radius of
-    gyration, where the truth is 0); the relative RMS error of the link torque the estimate
-    predicts along the data the identifier holds, sqrt(eᵀ R e / truthᵀ R truth))."""
+def identified(ctrl, plant, truth: np.ndarray) -> tuple[str, float]:
+    """("count, max error, how many within 5 %" of the parameters the dynamics determine one
+    by one (their direction lies in the row space of the joint-torque regressor at random
+    states; the link friction with them), errors relative to the truth (to 1 % of the
+    body's mass, or 0.01 N m s/rad, where it is 0); the relative RMS error of the link torque
+    the estimate predicts along the identifier's data, sqrt(eᵀ R e / truthᵀ R truth))."""
     R = np.triu(ctrl.identifier.R) + np.triu(ctrl.identifier.R, 1).T
     n = plant.n
-    ok = np.r_[identifiable(plant.rigid.model), np.arange(len(truth) - n, len(truth))]
     est = np.concatenate((ctrl.parameter_estimates()["links"], ctrl.parameter_estimates()["F"]))
     body = np.repeat(np.abs(truth[: -n : 10]), 10)
     scale = np.maximum(np.abs(truth), np.r_[1e-2 * body, np.full(n, 1e-2)])
     err = np.abs(est - truth) / scale
-    torque = float(np.sqrt((est - truth) @ R @ (est - truth) / (truth @ R @ truth)))
-    return len(ok), float(err[ok].max()), torque
+    ok = np.r_[identifiable(plant.rigid.model), np.arange(len(truth) - n, len(truth))]
+    cell = (f"{len(ok)}/{len(truth)}, {100 * err[ok].max():.1f} %, "
+            f"{int((err[ok] <= 0.05).sum())}")  # fmt: skip
+    return cell, float(np.sqrt((est - truth) @ R @ (est - truth) / (truth @ R @ truth)))
 
 
 def row(sc, label, mismatch, loop_kw, t0, exact: dict, robot: str) -> str:
@@ -171,12 +177,11 @@ def row(sc, label, mismatch, loop_kw, t0, exact: dict, robot: str) -> str:
         nb = len(est["links"]) // 10
         mass = est["inertial"][0] / truth[10 * (nb - 1)]
         km = est["Km"] / plant.Km
-        count, worst, torque = identified(ctrl, plant, truth)
+        alone, torque = identified(ctrl, plant, truth)
         cells += [f"{mass:.3f}", f"{km.min():.3f}-{km.max():.3f}",
-                  f"{np.abs(est['F'] - plant.F).max():.2g}", f"{count}/{len(truth)}",
-                  f"{100 * worst:.1f} %", f"{100 * torque:.2f} %"]  # fmt: skip
+                  f"{np.abs(est['F'] - plant.F).max():.2g}", alone, f"{100 * torque:.3f} %"]
     else:
-        cells += [f"diverged {r_a.t[-1] + off:.2f} s"] + [""] * 5
+        cells += [f"diverged {r_a.t[-1] + off:.2f} s"] + [""] * 4
     cells.append(f"{wall:.1f}")
     if mismatch == LOADED and not loop_kw and r_a.success:
         FIGURES.mkdir(exist_ok=True)
@@ -196,9 +201,9 @@ def run(robot: str, t_final: float) -> None:
           "[8, 10] s\n")  # fmt: skip
     print("| case | dsc RMS (x exact) | dsc-adaptive RMS [rad] | ratio to exact dsc | dsc peak "
           "[N m] | adaptive peak applied [N m] | adaptive peak command [N m] | last-body mass "
-          "est./true | Km est./true | max F error [N m s/rad] | identified | their max error "
-          "| links' torque error | adaptive run [s] |")
-    print("|---" * 14 + "|")
+          "est./true | Km est./true | max F error [N m s/rad] | determined alone: count, max "
+          "error, within 5 % | links' torque error | adaptive run [s] |")
+    print("|---" * 13 + "|")
     for label, mismatch, loop_kw, t0 in CASES:
         print(row(sc, label, mismatch, loop_kw, t0, exact, robot), flush=True)
 

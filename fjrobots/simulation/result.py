@@ -279,7 +279,9 @@ class SampledResult(SimulationResult):
         controller: Name of the controller.
         estimates: The parameter estimates of an adaptive controller at each t_k, by name,
             (N, k) each (``dsc-adaptive``: ``"inertial"`` (N, 10), the last body's standard
-            parameters in Pinocchio's order, and ``"Km"`` (N, n) [N m/rad]); None otherwise.
+            parameters in Pinocchio's order, ``"links"`` (N, 10 nb) every body's, ``"F"``
+            (N, n) the link friction [N m s/rad] and ``"Km"`` (N, n) [N m/rad]); None
+            otherwise.
             Saved as arrays ``estimate__NAME``.
     """
 
