@@ -5,9 +5,10 @@
 
 ``--controllers``: every registered controller on the paper's arm (3 joints), the Panda
 (fingers locked) and the synthetic chains of 7 and 25 joints, each (with its default gains but
-the paper's on the paper's arm) replaying the measurements of a 3 s closed-loop `dsc` run (so that an adaptive controller
-identifies on data a plant made, not on noise): the best over 5 repeats of the mean time per
-call over [1.5, 3] s (the identifier learns from 1.2 s), and its ratio to one
+the paper's on the paper's arm) replaying 3 s of the plant moving along its reference exactly
+(:class:`Replay`: data a plant makes, so that an adaptive controller identifies, not noise):
+the best over 5 repeats of the mean time per call over [1.5, 3] s (the identifier learns from
+1.2 s), and its ratio to one
 ``pinocchio.rnea`` call on the same model in the same process, at the same recorded states.
 
 Without it:
@@ -30,6 +31,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -52,7 +54,8 @@ def time_calls(fn, calls: int, repeats: int = 7) -> float:
 
 
 def replay_robots():
-    """(name, scenario) of the robots of the controllers' table."""
+    """(name, scenario) of the robots of the controllers' table: the paper's arm with its
+    gains, the Panda and the chains with their default gains."""
     panda = fjrobots.load_robot("panda", lock={"panda_finger_joint1": 0.0})
     return [("paper arm", fjrobots.paper_scenario(t_final=3.0)),
             ("panda", fjrobots.default_scenario(panda, t_final=3.0)),
@@ -60,8 +63,35 @@ def replay_robots():
             ("chain 25", fjrobots.default_scenario(chain_robot(25), t_final=3.0))]  # fmt: skip
 
 
+class Replay(NamedTuple):
+    """Samples of the plant moving along the reference exactly (every 1 ms over [0, 3] s):
+    positions, velocities and the torque of the flexible-joint inverse dynamics."""
+
+    t: np.ndarray
+    q_meas: np.ndarray
+    qm_meas: np.ndarray
+    v: np.ndarray
+    vm: np.ndarray
+    u: np.ndarray
+
+    @classmethod
+    def along(cls, sc, dt: float = 1e-3, t_final: float = 3.0) -> "Replay":
+        """qm from the link side (plant.motor_position at q_d, q̇_d, q̈_d), u from the motor
+        side J q̈m + B q̇m + Km (qm - q), q̈m and q̇m by central differences of qm."""
+        r, dyn = sc.robot, sc.robot.create_dynamics()
+        t = np.arange(0.0, t_final + dt / 2, dt)
+        ref = [sc.reference.sample(tk) for tk in t]
+        q = np.array([s.q for s in ref])
+        v = np.array([s.v for s in ref])
+        qm = np.array([r.motor_position(dyn, s.q, s.v, s.a) for s in ref])
+        vm = np.gradient(qm, dt, axis=0)
+        u = r.J * np.gradient(vm, dt, axis=0) + r.B * vm + r.Km * (qm - q)
+        return cls(t, q, qm, v, vm, u)
+
+
 def replay_cost(sc, res, name: str, repeats: int = 5) -> float:
-    """Best mean time per call [s] of controller ``name`` replaying the run ``res``."""
+    """Best mean time per call [s] of controller ``name`` replaying ``res`` (a
+    :class:`Replay`)."""
     from fjrobots.control.registry import make_controller
 
     loop = fjrobots.RealisticLoop(rate=1000.0)
@@ -97,11 +127,10 @@ def controllers_table() -> None:
     print("| robot | n | controller | step [µs] | one rnea [µs] | step / rnea |")
     print("|---|---|---|---|---|---|")
     for label, sc in replay_robots():
-        res = fjrobots.simulate_sampled(sc, fjrobots.RealisticLoop(rate=1000.0),
-                                        controller="dsc", throw=False)  # fmt: skip
+        res = Replay.along(sc)
         model = sc.robot.rigid.model
         data = model.createData()
-        n, X = sc.robot.n, np.concatenate((res.q, res.v), axis=1)
+        n, X = sc.robot.n, np.concatenate((res.q_meas, res.v), axis=1)
         rnea = min(time_calls(lambda k: pin.rnea(model, data, X[k % len(X), :n],
                                                  X[k % len(X), n:], X[k % len(X), n:]),
                               2000) for _ in range(3))  # fmt: skip

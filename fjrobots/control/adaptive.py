@@ -10,17 +10,18 @@ The derivation, and what it proves, are in ``docs/adaptive.md``. In short:
   estimated link friction beyond the nominal) and its compiled maps at K̂m: every coefficient
   of the law is a + b k + c / k in the joint's Km (found from the law itself at three values of
   Km, checked at a fourth, :class:`KmDependence`).
-* **Identifier: filtered regressions of the plant, no acceleration.** Both sides of the
-  plant's equations go through the filter H = λ² / (s + λ)² (``filter_bandwidth``): the motor
-  equation ``H[qm - q] km = H u - J s²H qm - B sH qm`` (linear: exact), and the sum of the link
-  and motor equations in momentum form, ``sH[Y_p] theta + H[Y_0 - Y_Ṁ] theta + H[q̇] f =
-  H u - J s²H qm - B sH qm``, with Y_p theta = M(q) q̇ and Y_0 theta = C q̇ + g
-  (``pin.computeJointTorqueRegressor``), q̇ a central difference (one sample of delay): no
-  acceleration is differenced, so the noise of the positions is low-passed on both sides.
-  Least squares with a forgetting factor (``forgetting``) and a prior on the nominal, the
-  physically consistent estimate the information-metric nearest point of the consistent set
-  (ADMM, warm-started, one iteration per sample, its linear system refactored every
-  ``REFRESH`` samples), compiled (:mod:`fjrobots.control.kernels`).
+* **Identifier: filtered regressions of the plant, no acceleration differenced.** The motor
+  equation at each sample, J δ²qm + B δqm + Km (qm - q) = ū (exact to O(h²) with the torque
+  held, δ²qm being the hat-weighted mean of q̈m), and the sum of the link and motor equations
+  in momentum form, d/dt[M(q) q̇] + (C q̇ + g - Ṁ q̇) + F q̇ = ū - J δ²qm - B δqm, through
+  ``pin.computeJointTorqueRegressor`` (:class:`Regression`); both sides of each go through
+  the filter H = λ² / (s + λ)² (``filter_bandwidth``), which keeps them and low-passes the
+  noise of the positions out of every term. Least squares with a forgetting factor
+  (``forgetting``), a prior on the nominal and a reset rule for a payload picked up during
+  the run; the physically consistent estimate is the information-metric nearest point of the
+  consistent set (ADMM, warm-started, one iteration per row, its linear system refactored
+  every ``REFRESH`` rows) (:class:`Identifier`). Compiled (:mod:`fjrobots.control.kernels`)
+  and spread over two periods.
 """
 
 from __future__ import annotations
@@ -166,8 +167,8 @@ def _check_interval(lo: np.ndarray, hi: np.ndarray) -> None:
 
 
 
-#: Samples between two refreshes of the identifier's linear system and of the estimates the
-#: law uses (the rest of the work is done at every sample).
+#: Rows between two refreshes of the identifier's linear system and of the estimates the
+#: law uses (the rest of the work is done at every row).
 REFRESH = 10
 #: The least squares take the filtered rows from SETTLE / filter_bandwidth after the filters
 #: start (on their inputs at ``start_time``): their start's error has decayed to
@@ -177,7 +178,7 @@ SETTLE = 10.0
 #: explained to within ARM (relative residual), it drops the links' data when the residual
 #: exceeds TRIP times its running mean and TRIP_MIN.
 ARM, TRIP, TRIP_MIN = 0.02, 20.0, 0.005
-#: ADMM iterations per sample towards the consistent estimate.
+#: ADMM iterations per row towards the consistent estimate.
 ADMM_ITERATIONS = 1
 
 
@@ -318,7 +319,6 @@ class ConsistentSet:
         self.G = np.eye(self.p)
         self.scale, self.eps, self.total = np.ones((nb, 4)), np.zeros(nb), -np.ones(nb)
         self.held = np.zeros(nb, dtype=bool)
-        self.last: InertialProjection | None = None
         for j in range(nb):
             th = self.theta0[10 * j : 10 * j + 10]
             last = j == nb - 1
@@ -332,8 +332,6 @@ class ConsistentSet:
             self.G[10 * j : 10 * j + 10, 10 * j : 10 * j + 10] = pr.metric
             self.scale[j] = pr.scale
             self.eps[j], self.total[j] = pr.eps, pr.trace_max
-            if last:
-                self.last = pr
         self.lo = np.zeros(n)
         self.hi = np.full(n, np.inf)
 

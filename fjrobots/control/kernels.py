@@ -494,6 +494,15 @@ def _eigh4(A):  # pragma: no cover - compiled
     return lam, V
 
 
+@njit(cache=True, inline="always")
+def _clipped_sum(lam, t, eps):  # pragma: no cover - compiled
+    """Σ_i max(lam_i - t, eps)."""
+    acc = 0.0
+    for i in range(lam.shape[0]):
+        acc += max(lam[i] - t, eps)
+    return acc
+
+
 @njit(cache=True)
 def _project_body(th, s, eps, total):  # pragma: no cover - compiled
     """th (10,) <- its nearest point of {J_s ⪰ eps I, tr J_s <= total} in the Frobenius norm of
@@ -503,16 +512,19 @@ def _project_body(th, s, eps, total):  # pragma: no cover - compiled
     if J[0, 0] + J[1, 1] + J[2, 2] + J[3, 3] <= total and _above(J, eps):
         return
     lam, V = _eigh4(J)
-    x = np.maximum(lam, eps)
-    if x.sum() > total:  # x_i = max(lam_i - t, eps) with the t that meets the trace
+    shift = 0.0
+    if _clipped_sum(lam, 0.0, eps) > total:  # x_i = max(lam_i - t, eps), t meeting the trace
         lo, hi = 0.0, lam.max() - eps
         for _ in range(100):
             mid = 0.5 * (lo + hi)
-            if np.maximum(lam - mid, eps).sum() > total:
+            if _clipped_sum(lam, mid, eps) > total:
                 lo = mid
             else:
                 hi = mid
-        x = np.maximum(lam - hi, eps)
+        shift = hi
+    x = np.empty(4)
+    for i in range(4):
+        x[i] = max(lam[i] - shift, eps)
     Js = (V * x) @ V.T
     for i in range(4):
         for j in range(4):
