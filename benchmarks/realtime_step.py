@@ -28,6 +28,7 @@ semi-implicit alternating repeat by repeat in one process (the semi-implicit ste
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from pathlib import Path
@@ -75,7 +76,7 @@ class Replay(NamedTuple):
     u: np.ndarray
 
     @classmethod
-    def along(cls, sc, dt: float = 1e-3, t_final: float = 3.0) -> "Replay":
+    def along(cls, sc, dt: float = 1e-3, t_final: float = 3.0) -> Replay:
         """qm from the link side (plant.motor_position at q_d, q̇_d, q̈_d), u from the motor
         side J q̈m + B q̇m + Km (qm - q), q̈m and q̇m by central differences of qm."""
         r, dyn = sc.robot, sc.robot.create_dynamics()
@@ -118,6 +119,12 @@ def replay_cost(sc, res, name: str, repeats: int = 5) -> float:
 TIMED = 1.5
 
 
+def _rnea_at(model, data, X, n, k):
+    """One rnea at the k-th recorded state (cyclically), its velocity also as the acceleration."""
+    x = X[k % len(X)]
+    return pin.rnea(model, data, x[:n], x[n:], x[n:])
+
+
 def controllers_table() -> None:
     import warnings
 
@@ -131,9 +138,8 @@ def controllers_table() -> None:
         model = sc.robot.rigid.model
         data = model.createData()
         n, X = sc.robot.n, np.concatenate((res.q_meas, res.v), axis=1)
-        rnea = min(time_calls(lambda k: pin.rnea(model, data, X[k % len(X), :n],
-                                                 X[k % len(X), n:], X[k % len(X), n:]),
-                              2000) for _ in range(3))  # fmt: skip
+        rnea = min(time_calls(functools.partial(_rnea_at, model, data, X, n), 2000)
+                   for _ in range(3))  # fmt: skip
         for name in controller_names():
             step = replay_cost(sc, res, name)
             print(f"| {label} | {sc.robot.n} | `{name}` | {step * 1e6:.1f} | {rnea * 1e6:.2f} | "

@@ -11,17 +11,17 @@ from hypothesis import strategies as st
 import fjrobots as fj
 from fjrobots.control import kernels
 from fjrobots.control.adaptive import AdaptationGains, AdaptiveDSC, Regression
-from fjrobots.control.realtime import fast_path_program, program_maps
 from fjrobots.control.inertial import (
     InertialProjection,
     dynamic_parameters,
     is_physically_consistent,
     pseudo_inertia,
 )
+from fjrobots.control.realtime import fast_path_program, program_maps
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.mismatch import ModelMismatch
-from fjrobots.simulation.result import SimulationResult
 from fjrobots.simulation import RealisticLoop, simulate_sampled
+from fjrobots.simulation.result import SimulationResult
 
 
 @pytest.fixture(scope="module")

@@ -353,7 +353,7 @@ class Identifier:
         self.K, self.robot, self.a = kernels, robot, a
         self.links, self.kms = a.gamma_payload > 0.0, a.gamma_km > 0.0
         self.set = cs = ConsistentSet(robot, a)
-        n, p = robot.n, cs.p
+        n = robot.n
         self.phi0 = np.concatenate((cs.theta0, np.broadcast_to(robot.F, (n,))))
         R0 = cs.G / max(a.gamma_payload, 1e-300)  # P(0) = gamma Q^-1, gamma per friction
         for j in np.flatnonzero(cs.held):

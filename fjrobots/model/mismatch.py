@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-
 from typing import TYPE_CHECKING
 
 from fjrobots.exceptions import InvalidParameterError
@@ -88,6 +87,8 @@ class ModelMismatch:
             k: per_joint(getattr(self, k), n, k, positive=True, joint_names=names)
             for k in ("mass_scale", "J_scale", "B_scale", "Km_scale")
         }
+        per["link_friction"] = per_joint(self.link_friction, n, "link_friction",
+                                         nonnegative=True, joint_names=names)  # fmt: skip
         rigid = robot.rigid
         if self.changes_links:
             rigid = _perturbed_rigid(rigid, per["mass_scale"], self.payload, self.payload_frame)
@@ -96,8 +97,7 @@ class ModelMismatch:
             J=robot.J * per["J_scale"],
             B=robot.B * per["B_scale"],
             Km=robot.Km * per["Km_scale"],
-            F=robot.F + per_joint(self.link_friction, n, "link_friction", nonnegative=True,
-                                  joint_names=names),  # fmt: skip
+            F=robot.F + per["link_friction"],
         )
 
 
