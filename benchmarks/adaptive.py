@@ -17,9 +17,10 @@ its ratio to `dsc` on the exact model (the goal: at most 2x), for:
 
 Also the peak torque, and for dsc-adaptive how far the estimates end from the truth: the
 last body's mass, Km, the link friction; the parameters the dynamics determine one by one
-(at random states: the rest enter only in combinations) and the friction: their count and
-largest relative error; and the relative RMS error of the link torque the estimate predicts
-along the data it was identified from (what the law uses). Table (markdown) on stdout; the estimates figure of the
+(at random states: the rest enter only in combinations) and the friction: their count, largest
+relative error and how many end within 5 %; and the relative RMS error of the link torque the
+estimate predicts along the data it was identified from (what the law uses). Table (markdown)
+on stdout; the estimates figure of the
 payload + mass run into benchmarks/figures/adaptive_estimates_<robot>.png.
 """
 
