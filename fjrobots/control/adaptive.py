@@ -372,6 +372,7 @@ class Identifier:
         self.z, self.w, self.L, self.rho = self.phi0.copy(), np.zeros(p), np.zeros((p, p)), 0.0
         self.km = self.km0.copy()
         self.count, self.resets, self.armed, self.residual = 0, 0, False, float("nan")
+        self.filled = 0.0  # how much of the forgetting window the rows fill, 1 - μ^rows
         self.c0 = self.R0 @ self.phi0
 
     def regress(self, t, q, qm, u0, u1, links: bool) -> bool:
@@ -410,6 +411,7 @@ class Identifier:
                 self.K.id_admm(self.L, self.c, cs.G, self.rho, self.z, self.w, cs.scale, cs.eps,
                                cs.total, cs.lo, cs.hi, ADMM_ITERATIONS)  # fmt: skip
         self.count += 1
+        self.filled = 1.0 - mu * (1.0 - self.filled)
         if self.count % REFRESH:
             return False
         if self.kms:
@@ -437,7 +439,7 @@ class Identifier:
         self.R[:], self.r[:], self.rho, self.w[:] = 0.0, 0.0, 0.0, 0.0
         self.c0 = self.R0 @ self.z
         self.regression.restart()
-        self.resets += 1
+        self.resets, self.filled = self.resets + 1, 0.0
         return True
 
     def _refactor(self) -> None:
@@ -623,6 +625,6 @@ class AdaptiveDSC(RealTimeDSC):
         learn, self._ready = self._ready, rows
         if learn and ident.learn():
             # the applied estimate: a low-pass of the identified one (convex: consistent)
-            alpha = -math.expm1(-a.estimate_bandwidth * REFRESH * ident.h)
+            alpha = -math.expm1(-a.estimate_bandwidth * REFRESH * ident.h) * ident.filled
             self._apply(self._phi + alpha * (ident.links_estimate - self._phi),
                         self._km + alpha * (ident.km - self._km))  # fmt: skip
