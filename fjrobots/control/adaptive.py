@@ -88,7 +88,9 @@ class AdaptationGains:
             prior is not forgotten.
         estimate_bandwidth: Pole [1/s] of the first-order low-pass from the consistent
             identified estimate to the one the observer and the law use, > 0 (a convex
-            combination: it stays consistent).
+            combination: it stays consistent); its gain is scaled by the fraction of the
+            forgetting window the identifier's rows fill, so that the first estimates move
+            the law slowly.
         start_time: The identifier's filters start this long after ``reset`` [s], >= 0 (the
             first samples carry the start-up transient), and its least squares
             10 / filter_bandwidth later (the filters' own start).
