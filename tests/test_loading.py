@@ -167,22 +167,31 @@ def test_locked_fingers_give_the_full_models_submatrix():
         )
 
 
-def test_panda_without_lock_is_refused_with_what_to_do():
-    with pytest.raises(ModelLoadError, match=r"branches at link 'panda_hand' .*tip=LINK.*"
-                       r"lock=.*'panda_finger_joint2' follows 'panda_finger_joint1'"):  # fmt: skip
-        load_rigid_model("panda")
+def test_panda_loads_with_its_second_finger_following_the_first():
+    """No lock, or the chain to the left finger: the arm and finger 1 are controlled, finger 2
+    follows it (a mimic joint); the same model both ways."""
+    m = load_rigid_model("panda")
+    assert m.joint_names == (*(f"panda_joint{i}" for i in range(1, 8)), "panda_finger_joint1")
+    assert m.has_mimic and m.nv == 8
+    assert any("'panda_finger_joint2' follows 'panda_finger_joint1'" in n for n in m.notes)
+    tip = load_rigid_model("panda", tip="panda_leftfinger")
+    q = np.r_[np.zeros(7), 0.02]
+    np.testing.assert_allclose(tip.create_dynamics().mass_matrix(q),
+                               m.create_dynamics().mass_matrix(q), rtol=1e-14)  # fmt: skip
 
 
-def test_mimic_joint_left_controlled_is_refused_and_follows_a_locked_leader(tmp_path):
+def _mimic_serial() -> str:
+    """base - j1 - l1 - j2 - l2 - j3 - l3; j2 mimics j1 (multiplier 2, offset 0.1)."""
     mimic = '<mimic joint="j1" multiplier="2" offset="0.1"/>'
-    text = U.robot('<link name="base"/>', U.link("l1"), U.link("l2"), U.link("l3"),
+    return U.robot('<link name="base"/>', U.link("l1"), U.link("l2"), U.link("l3"),
                    U.joint("j1", "base", "l1", z=0.0), U.joint("j2", "l1", "l2", extra=mimic),
                    U.joint("j3", "l2", "l3", axis="1 0 0"))  # fmt: skip
-    p = U.write(tmp_path, text)
-    with pytest.raises(ModelLoadError, match=r"'j2' mimics 'j1'.*lock=\{'j1': value\}"):
-        load_rigid_model(p)
+
+
+def test_a_mimic_joint_follows_a_locked_leader_locked(tmp_path):
+    p = U.write(tmp_path, _mimic_serial())
     m = load_rigid_model(p, lock={"j1": 0.3})
-    assert m.joint_names == ("j3",)
+    assert m.joint_names == ("j3",) and not m.has_mimic
     assert any("'j2' locked at 0.7" in n for n in m.notes)  # 2 * 0.3 + 0.1
     full = pin.buildModelFromUrdf(str(p))  # mimic ignored: three independent joints
     data = full.createData()
@@ -192,6 +201,9 @@ def test_mimic_joint_left_controlled_is_refused_and_follows_a_locked_leader(tmp_
         dyn = m.create_dynamics()
         assert dyn.mass_matrix(np.array([q3]))[0, 0] == pytest.approx(Mf[2, 2], abs=1e-14)
         assert dyn.gravity(np.array([q3]))[0] == pytest.approx(g[2], abs=1e-12)
+    with pytest.raises(ModelLoadError, match=r"'j2' mimics 'j1', which is not a controlled "
+                       r"joint.*lock=\{'j2': value\}"):  # fmt: skip
+        load_rigid_model(p, root="l1")  # its leader above the chain
 
 
 def test_tip_selects_chain_and_locks_the_rest():
@@ -726,17 +738,68 @@ def test_coulomb_friction_is_named_once_at_load_on_every_path(tmp_path):
     assert not any("dynamics" in n for n in plain.rigid.notes)
 
 
-def test_a_mimic_joint_follows_its_leader_or_the_chain_is_refused(tmp_path):
-    """A locked leader: its mimic is locked at multiplier * value + offset. A chain that
-    controls the leader: refused (not the mimic locked at 0), naming both fixes."""
+def test_a_mimic_joint_is_locked_with_a_locked_leader(tmp_path):
+    """A locked leader: its mimic is locked at multiplier * value + offset."""
     path = U.write(tmp_path, _gripper())
     m = load_rigid_model(str(path), lock={"ja": 0.05})
     assert any("'jb' locked at 0" in n for n in m.notes), m.notes  # -2 * 0.05 + 0.1 = 0
     m = load_rigid_model(str(path), lock={"ja": 0.2})
     assert any("'jb' locked at -0.3" in n for n in m.notes), m.notes
-    with pytest.raises(ModelLoadError, match=r"'jb' mimics 'ja', which the chain to 'fa' "
-                       r"controls.*--lock ja=VALUE.*--tip palm"):  # fmt: skip
-        load_rigid_model(str(path), tip="fa")
+
+
+def _eliminated(path, rigid, follower: str, leader: str, mult: float, off: float):
+    """The full model of ``path`` read without its mimic tag (every joint independent) and
+    q_full(q) = G q + c: the controlled joints' coordinates, the follower's mult * q_leader +
+    off. The dynamics of the follower's dof eliminated by hand: M_r = G^T M G,
+    nle_r = G^T nle(q_full, G v)."""
+    full = pin.buildModelFromUrdf(str(path))
+    G, c = np.zeros((full.nv, rigid.nv)), np.zeros(full.nv)
+    for k, name in enumerate(rigid.joint_names):
+        G[full.idx_vs[full.getJointId(name)], k] = 1.0
+    i = full.idx_vs[full.getJointId(follower)]
+    G[i, rigid.joint_names.index(leader)], c[i] = mult, off
+    data = full.createData()
+
+    def terms(q, v):
+        M = pin.crba(full, data, G @ q + c)
+        M = np.triu(M) + np.triu(M, 1).T
+        return G.T @ M @ G, G.T @ pin.nonLinearEffects(full, data, G @ q + c, G @ v)
+
+    return terms
+
+
+@pytest.mark.parametrize("case", ["branch", "serial"])
+def test_a_mimic_joint_follows_its_controlled_leader_in_the_dynamics(tmp_path, case):
+    """A mimic joint whose leader is controlled follows it: the model's M, nle, G, inverse and
+    forward dynamics equal those of the same robot without mimic joints, the follower's dof
+    eliminated by hand (q_follower = multiplier * q_leader + offset), at random states.
+    "branch": finger b of a gripper mimics finger a (-2, 0.1), on the chain to finger a;
+    "serial": j2 mimics j1 (2, 0.1) in the middle of the chain."""
+    if case == "branch":
+        path, kw, mimic = U.write(tmp_path, _gripper()), {"tip": "fa"}, ("jb", "ja", -2, 0.1)
+        names = ("j1", "ja")
+    else:
+        path, kw, mimic = U.write(tmp_path, _mimic_serial()), {}, ("j2", "j1", 2, 0.1)
+        names = ("j1", "j3")
+    rigid = load_rigid_model(str(path), **kw)
+    assert rigid.joint_names == names and rigid.has_mimic
+    assert any(f"'{mimic[0]}' follows '{mimic[1]}'" in n for n in rigid.notes)
+    terms = _eliminated(path, rigid, *mimic)
+    dyn, rng = rigid.create_dynamics(), np.random.default_rng(3)
+    for q in random_q(rigid, rng):
+        v, a, tau = rng.normal(size=(3, rigid.nv))
+        M, nle = terms(q, v)
+        np.testing.assert_allclose(dyn.mass_matrix(q), M, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(dyn.nonlinear_effects(q, v), nle, rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(dyn.gravity(q), terms(q, 0 * v)[1], rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(dyn.inverse_dynamics(q, v, a), M @ a + nle, rtol=1e-12,
+                                   atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(dyn.forward_dynamics(q, v, tau),
+                                   np.linalg.solve(M, tau - nle), rtol=1e-10, atol=1e-12)
+        C, h = dyn.coriolis_matrix(q, v), 1e-6  # Ṁ - 2C skew, Ṁ from the eliminated M
+        M_dot = (terms(q + h * v, v)[0] - terms(q - h * v, v)[0]) / (2 * h)
+        np.testing.assert_allclose(C @ v + dyn.gravity(q), nle, rtol=1e-7, atol=1e-8)
+        np.testing.assert_allclose(M_dot - 2 * C, -(M_dot - 2 * C).T, atol=1e-7)
 
 
 DATA = Path(__file__).parent / "data"

@@ -49,7 +49,8 @@ def describe(source, *, lock=None, root=None, tip=None, repair_inertia=False,
     units = joint_units(rigid)
     rows = []
     for i, name in enumerate(rigid.joint_names):
-        kind = m.joints[i + 1].shortname()
+        jid = m.getJointId(name)
+        kind = m.joints[jid].shortname()
         jt = types.get(name, "prismatic" if kind.startswith("JointModelP") else "revolute")
         shown = "continuous->revolute" if jt == "continuous" else jt
         lo, hi = m.lowerPositionLimit[i], m.upperPositionLimit[i]
@@ -59,7 +60,7 @@ def describe(source, *, lock=None, root=None, tip=None, repair_inertia=False,
         rows.append((
             str(i + 1), name, shown, f"{lo:.4g}", f"{hi:.4g}", u.position,
             f"{m.effortLimit[i]:.4g} {u.effort}", f"{m.velocityLimit[i]:.4g} {u.velocity}",
-            f"{m.damping[i]:.4g} {u.damping}", f"{m.inertias[i + 1].mass:.4g}",
+            f"{m.damping[i]:.4g} {u.damping}", f"{m.inertias[jid].mass:.4g}",
         ))  # fmt: skip
     head = ("#", "joint", "type", "lower", "upper", "unit", "effort", "velocity", "damping",
             "body mass [kg]")  # fmt: skip

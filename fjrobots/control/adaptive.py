@@ -295,10 +295,12 @@ class AdaptiveDSC(SampledController):
                  adaptation: AdaptationGains | None = None, rate: float = 1000.0,
                  observe_applied: bool = True, discretisation: str = "semi-implicit",
                  substeps: int = 1) -> None:  # fmt: skip
-        if not isinstance(robot.rigid, PinocchioModel):
+        if not isinstance(robot.rigid, PinocchioModel) or robot.rigid.has_mimic:
             raise InvalidParameterError(
-                "dsc-adaptive needs a Pinocchio model (it uses Pinocchio's joint-torque "
-                f"regressor); this robot's backend is {robot.backend!r}. Use backend 'pinocchio'."
+                "dsc-adaptive needs a Pinocchio model without mimic joints (it uses "
+                f"Pinocchio's joint-torque regressor); this robot's backend is {robot.backend!r}"
+                + (" with mimic joints" if getattr(robot.rigid, "has_mimic", False) else "")
+                + ". Use backend 'pinocchio', or lock the mimic joint's leader."
             )
         super().__init__(robot, reference, rate=rate, discretisation=discretisation,
                          substeps=substeps, observe_applied=observe_applied)  # fmt: skip

@@ -569,10 +569,11 @@ class _FastPath:
 
 def _mass_matrix_call(robot: FlexibleJointRobot):
     """M(q) of the nominal model: Pinocchio's crba on its own data when it is a Pinocchio
-    model (its upper triangle is all the kernels read), else the backend's."""
+    model without mimic joints (its upper triangle is all the kernels read), else the
+    backend's."""
     from fjrobots.model.rigid_body import PinocchioModel
 
-    if isinstance(robot.rigid, PinocchioModel):
+    if isinstance(robot.rigid, PinocchioModel) and not robot.rigid.has_mimic:
         import pinocchio as pin
 
         model = robot.rigid.model
@@ -582,10 +583,10 @@ def _mass_matrix_call(robot: FlexibleJointRobot):
 
 def _rigid_body_calls(robot: FlexibleJointRobot):
     """(aba, rnea) of the nominal model: Pinocchio's own functions when it is a Pinocchio
-    model (no wrapper in the hot loop), else the backend's."""
+    model its ABA takes (no wrapper in the hot loop), else the backend's."""
     from fjrobots.model.rigid_body import PinocchioModel
 
-    if isinstance(robot.rigid, PinocchioModel):
+    if isinstance(robot.rigid, PinocchioModel) and not robot.rigid.has_mimic:
         import pinocchio as pin
 
         model = robot.rigid.model

@@ -67,6 +67,8 @@ def joint_kinds(rigid) -> tuple[str, ...]:
         return ("revolute",) * rigid.nv
     kinds = []
     for j in list(model.joints)[1:]:
+        if j.nv == 0:  # a mimic joint: its leader's coordinate
+            continue
         short = j.shortname()
         kinds.append("prismatic" if short.startswith("JointModelP") else "revolute")
     return tuple(kinds)

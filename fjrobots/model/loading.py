@@ -14,9 +14,9 @@ What happens to each kind of joint, before Pinocchio sees the XML:
   cos and sin);
 - joints named in ``lock`` are frozen at the given position (``pin.buildReducedModel``: the
   bodies they carry stay, rigidly attached, so the dynamics keep their mass);
-- a ``mimic`` joint whose leader is locked is locked where the mimic rule puts it; a mimic
-  joint left controlled, or one whose leader is controlled, is refused (fjrobots controls
-  independent joints);
+- a ``mimic`` joint whose leader is controlled follows it (``pin.JointModelMimic``, q_mimic =
+  multiplier * q_leader + offset: its body moves in the dynamics, it has no coordinate, motor
+  or spring of its own); one whose leader is locked is locked where the mimic rule puts it;
 - ``floating`` and ``planar`` joints, floating-base robots and branching trees are refused
   unless a serial chain is chosen with ``root`` (the link fixed to the world) and ``tip``:
   everything above ``root`` is dropped, every other moving joint below ``root`` is locked
@@ -44,7 +44,7 @@ from fjrobots._validation import ArrayLike, per_joint
 from fjrobots.exceptions import InvalidParameterError, ModelLoadError
 from fjrobots.model.actuators import default_flexible_joint_parameters
 from fjrobots.model.plant import FlexibleJointRobot
-from fjrobots.model.rigid_body import PinocchioModel
+from fjrobots.model.rigid_body import PinocchioModel, independent_joint_names
 from fjrobots.model.urdf import (
     check_inertias,
     check_urdf_tree,
@@ -303,6 +303,8 @@ class LoadPlan:
             locked joint named like a link (so100's joint and link ``gripper``) makes
             Pinocchio's model reduction find two frames of that name and stop.
         warnings: What the loader warns about once (notes too): what the plant leaves out.
+        mimics: The mimic joints that follow a controlled leader, ``{mimic: leader}``; the
+            ``<mimic>`` tag of every other joint is dropped from ``xml`` (it is locked).
     """
 
     xml: str
@@ -314,6 +316,7 @@ class LoadPlan:
     notes: list[str] = field(default_factory=list)
     pinocchio_names: dict[str, str] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    mimics: dict[str, str] = field(default_factory=dict)
 
 
 def plan_model(
@@ -348,6 +351,8 @@ def plan_model(
         notes.insert(0, f"locked as asked: {', '.join(asked)}")
     active = [j for j in kept if tree.jtype(j) != "fixed" and j not in locks]
     active = [j for j in active if j not in locked_multi]
+    mimics = _followers(tree, kept, active, notes)
+    active = [j for j in active if j not in mimics]
     # base to tip (the order Pinocchio gives a chain), whatever the order in the file
     depth = {lk: k for k, lk in enumerate(tree.subtree(base))}
     active.sort(key=lambda j: depth[_child(tree.joints[j])])
@@ -374,6 +379,7 @@ def plan_model(
         notes=notes,
         pinocchio_names=renamed,
         warnings=dynamics[:1] if any(friction.values()) else [],
+        mimics=mimics,
     )
 
 
@@ -503,6 +509,26 @@ def _follow_mimics(tree: _Tree, kept: list[str], locks: dict, notes: list) -> No
             )
 
 
+def _followers(tree: _Tree, kept: list[str], active: list[str], notes: list) -> dict[str, str]:
+    """``{mimic: leader}`` of the unlocked mimic joints whose leader is controlled (noted);
+    the ``<mimic>`` tag of a locked one is dropped from ``tree.xml``, so Pinocchio reads it as
+    an independent joint, locked where :func:`_follow_mimics` put it."""
+    out: dict[str, str] = {}
+    for name in kept:
+        m = tree.joints[name].find("mimic")
+        if m is None or m.get("joint") not in active:
+            if m is not None and name not in active:
+                tree.joints[name].remove(m)
+            continue
+        out[name] = m.get("joint")
+        mult = _float_attr(m, "multiplier", 1.0, tree.source, name)
+        off = _float_attr(m, "offset", 0.0, tree.source, name)
+        notes.append(f"mimic joint {name!r} follows {out[name]!r} (q = {mult:g} q_leader "
+                     f"{'+-'[off < 0]} {abs(off):g}): its body moves in the dynamics; it has "
+                     "no motor, spring or damping of its own")  # fmt: skip
+    return out
+
+
 def _lock_off_chain(tree: _Tree, base: str, kept, tip, locks: dict, notes: list) -> list[str]:
     """With a ``tip``, lock every moving joint off the chain base -> tip (one-coordinate ones
     at 0 clipped into their limits, added to ``locks``); return the multi-dof ones locked."""
@@ -519,7 +545,7 @@ def _lock_off_chain(tree: _Tree, base: str, kept, tip, locks: dict, notes: list)
             locked_multi.append(name)
             auto.append(f"{name}=neutral")
         elif tree.joints[name].find("mimic") is not None:
-            _refuse_mimic_of_chain(tree, name, chain, tip)  # else it follows its locked leader
+            continue  # it follows its leader, locked or on the chain
         else:
             lo, hi = tree.limits(name)
             locks[name] = float(np.clip(0.0, lo, hi))
@@ -534,26 +560,10 @@ def _lock_off_chain(tree: _Tree, base: str, kept, tip, locks: dict, notes: list)
     return locked_multi
 
 
-def _refuse_mimic_of_chain(tree: _Tree, name: str, chain: set[str], tip: str) -> None:
-    """A mimic joint off the chain whose leader the chain controls moves with it: neither
-    locking it (a different robot) nor controlling it (fjrobots' dynamics, Pinocchio's ABA,
-    take no mimic joint) is right, so the chain is refused."""
-    leader = tree.joints[name].find("mimic").get("joint")
-    if leader not in chain:
-        return
-    before = _parent(tree.joints[leader])
-    raise ModelLoadError(
-        f"{tree.source}: joint {name!r} mimics {leader!r}, which the chain to {tip!r} "
-        "controls; a mimic joint moves with its leader, and fjrobots' dynamics (Pinocchio's "
-        f"ABA) take no mimic joint. Lock the leader (--lock {leader}=VALUE, lock={{...}}: the "
-        f"mimic follows) or end the chain before it (--tip {before})."
-    )
-
-
 def _refuse_unsupported(tree: _Tree, base, kept, kept_links, active, locks) -> None:
     """Refuse what a serial chain of independent joints cannot be: a free joint left
-    controlled, a branch, a controlled mimic joint, nothing to control, a moving body without
-    mass, a revolute or prismatic joint without limits."""
+    controlled, a branch, a mimic joint whose leader is not controlled, nothing to control, a
+    moving body without mass, a revolute or prismatic joint without limits."""
     label = tree.source
     for name in active:
         jt = tree.jtype(name)
@@ -569,12 +579,12 @@ def _refuse_unsupported(tree: _Tree, base, kept, kept_links, active, locks) -> N
         for name in active
         if tree.joints[name].find("mimic") is not None
     }
-    _refuse_branches(tree, base, kept, active, label, mimics)
+    _refuse_branches(tree, base, kept, active, label)
     for name, leader in mimics.items():
         raise ModelLoadError(
-            f"{label}: joint {name!r} mimics {leader!r}; fjrobots controls independent "
-            f"joints only. Lock the leader (lock={{{leader!r}: value}}, the mimic joint "
-            "follows) or lock both, or choose a tip link before them (tip=LINK)."
+            f"{label}: joint {name!r} mimics {leader!r}, which is not a controlled joint of "
+            f"the chain, so it cannot follow it. Lock it (lock={{{name!r}: value}}) or keep "
+            "its leader in the chain (root=LINK above it)."
         )
     if not active:
         raise ModelLoadError(
@@ -660,7 +670,7 @@ def _leaves(tree: _Tree, base: str, kept: list[str]) -> list[str]:
     return out
 
 
-def _refuse_branches(tree: _Tree, base, kept, active, label, mimics: dict[str, str]) -> None:
+def _refuse_branches(tree: _Tree, base, kept, active, label) -> None:
     """A link with two child subtrees that each hold a controlled joint is a branch point."""
     active_set = set(active)
     has_active: dict[str, bool] = {}
@@ -682,14 +692,7 @@ def _refuse_branches(tree: _Tree, base, kept, active, label, mimics: dict[str, s
                 "is not one serial chain. Choose the chain with tip=LINK (and root=LINK); the "
                 "joints off it are then locked. End links: "
                 f"{_names(_leaves(tree, base, kept))}. Or lock the other branches' joints "
-                "with lock={name: value}"
-                + (
-                    " (mimic joints follow their locked leader: "
-                    + ", ".join(f"{k!r} follows {v!r}" for k, v in list(mimics.items())[:6])
-                    + ")."
-                    if mimics
-                    else "."
-                )
+                "with lock={name: value}."
             )
 
 
@@ -780,7 +783,7 @@ def _subtree_mass(tree: _Tree, link: str, source: str) -> float:
 def _full_model(plan: LoadPlan) -> pin.Model:
     try:
         with quiet_stderr():
-            return pin.buildModelFromXML(plan.xml)
+            return pin.buildModelFromXML(plan.xml, mimic=bool(plan.mimics))
     except (RuntimeError, ValueError) as e:
         raise ModelLoadError(f"Pinocchio could not build {plan.source}: {e}") from e
 
@@ -805,7 +808,7 @@ def build_model(plan: LoadPlan, spec: dict | None = None) -> PinocchioModel:
     full = _full_model(plan)
     ids, q_ref = _locking(plan, full)
     model = pin.buildReducedModel(full, ids, q_ref) if ids else full
-    names = list(model.names[1:])
+    names = independent_joint_names(model)
     if names != plan.controlled or model.nq != model.nv:
         raise ModelLoadError(  # a bug of this loader, not of the file: say so
             f"{plan.source}: internal error, the reduced model has joints {names} "
@@ -841,7 +844,8 @@ def _check_mass_matrix(model: pin.Model, source: str) -> None:
         i = int(np.argmax(np.abs(V[:, 0])))
         raise ModelLoadError(
             f"{source}: the mass matrix is singular at q = {np.array2string(q, precision=3)} "
-            f"(smallest eigenvalue {w[0]:.3g} kg m^2): what joint {model.names[i + 1]!r} moves "
+            f"(smallest eigenvalue {w[0]:.3g} kg m^2): what joint "
+            f"{independent_joint_names(model)[i]!r} moves "
             "(its link and everything beyond it) has no inertia about its axis. Give those "
             "links an inertia, or lock the joint."
         )

@@ -124,9 +124,9 @@ def _perturbed_rigid(rigid, mass_scale: np.ndarray, payload: float, frame: str |
             f"Link mismatch needs a Pinocchio or analytic model; got {type(rigid).__name__}."
         )
     model = pin.Model(rigid.model)
-    for j in range(1, model.njoints):  # joint j moves body j; scales index j - 1
-        inertia = model.inertias[j]
-        s = float(mass_scale[j - 1])
+    for j in range(1, model.njoints):  # joint j moves body j, scaled by its coordinate's
+        inertia = model.inertias[j]  # scale (a mimic joint's is its leader's)
+        s = float(mass_scale[model.idx_vs[j]])
         model.inertias[j] = pin.Inertia(s * inertia.mass, inertia.lever, s * inertia.inertia)
     if payload > 0.0:
         joint, placement = _tip(model, frame)
@@ -147,7 +147,7 @@ def _tip(model: pin.Model, frame: str | None) -> tuple[int, pin.SE3]:
             )
         f = model.frames[model.getFrameId(frame)]
         return int(f.parentJoint), f.placement
-    last = model.njoints - 1
+    last = max(j for j in range(1, model.njoints) if model.nvs[j] > 0)  # not a mimic
     on_last = [f for f in model.frames if f.parentJoint == last]
     f = on_last[-1]
     return last, f.placement

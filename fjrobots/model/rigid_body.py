@@ -14,13 +14,22 @@ Units: [rad], [rad/s], [rad/s^2], [N m] for revolute joints ([m], [N] for prisma
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import cho_factor, cho_solve
 
-__all__ = ["PinocchioDynamics", "PinocchioModel", "RigidBodyDynamics", "RigidBodyModel"]
+__all__ = ["PinocchioDynamics", "PinocchioModel", "RigidBodyDynamics", "RigidBodyModel",
+           "independent_joint_names"]
+
+
+def independent_joint_names(model: pin.Model) -> list[str]:
+    """The names of the joints that have coordinates of their own (all but the universe and
+    the mimic joints, whose coordinate is their leader's), in model order."""
+    return [model.names[j] for j in range(1, model.njoints) if model.nvs[j] > 0]
 
 
 @runtime_checkable
@@ -69,6 +78,9 @@ class RigidBodyModel(Protocol):
 class PinocchioModel:
     """A Pinocchio model of a serial chain with nq == nv (one coordinate per joint).
 
+    It may hold mimic joints (``pin.JointModelMimic``): a body on one follows a controlled
+    joint, q_mimic = multiplier * q_leader + offset, and has no coordinate of its own.
+
     Attributes:
         model: The ``pin.Model``. Treat it as read-only; fjrobots keeps its own copy.
         source: Where it came from (URDF path or robot name), for reports.
@@ -102,7 +114,7 @@ class PinocchioModel:
             # J is the motor's inertia, on the motor side of the spring: never on M's diagonal.
             m.armature = np.zeros(m.nv)
         object.__setattr__(self, "model", m)
-        object.__setattr__(self, "_joint_names", tuple(m.names[1:]))
+        object.__setattr__(self, "_joint_names", tuple(independent_joint_names(m)))
 
     def __getstate__(self) -> dict:
         # A visual model pickles its meshes' triangles (100+ MB for a UR5): a copy sent to
@@ -128,6 +140,13 @@ class PinocchioModel:
         return "pinocchio"
 
     @property
+    def has_mimic(self) -> bool:
+        """True if the model holds mimic joints: Pinocchio's ABA (``pin.aba``,
+        ``abaInParallel``) and its derivatives take none, so the fast paths that call them
+        step aside and :meth:`PinocchioDynamics.forward_dynamics` solves with M(q)."""
+        return len(self.model.mimicking_joints) > 0
+
+    @property
     def lower_limits(self) -> np.ndarray:
         return np.array(self.model.lowerPositionLimit)
 
@@ -146,14 +165,20 @@ class PinocchioModel:
 class PinocchioDynamics:
     """Workspace evaluating rigid-body terms with Pinocchio's RNEA, CRBA and ABA."""
 
-    __slots__ = ("_model", "_data")
+    __slots__ = ("_model", "_data", "_mimic", "_crba")
 
     def __init__(self, model: pin.Model) -> None:
         self._model = model
         self._data = model.createData()
+        self._mimic = len(model.mimicking_joints) > 0
+        # With mimic joints, Pinocchio 4.1's CRBA in its default (local) convention adds to
+        # the mimic rows of the M it computed last; its world-frame variant does not.
+        self._crba = functools.partial(pin.crba, model, self._data,
+                                       convention=pin.Convention.WORLD) if self._mimic \
+            else functools.partial(pin.crba, model, self._data)  # fmt: skip
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        M = pin.crba(self._model, self._data, q)  # upper triangle only
+        M = self._crba(q)  # upper triangle only
         return np.triu(M) + np.triu(M, 1).T
 
     def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -163,10 +188,32 @@ class PinocchioDynamics:
         return pin.computeGeneralizedGravity(self._model, self._data, q).copy()
 
     def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return pin.computeCoriolisMatrix(self._model, self._data, q, v).copy()
+        if not self._mimic:
+            return pin.computeCoriolisMatrix(self._model, self._data, q, v).copy()
+        return self._christoffel_coriolis(np.asarray(q, float), np.asarray(v, float))
+
+    def _christoffel_coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C from the Christoffel symbols of M, C_ij = ½ Σ_k (∂_k M_ij + ∂_j M_ik − ∂_i M_jk)
+        v_k, ∂M/∂q by central differences of CRBA: Pinocchio's Coriolis matrix is wrong on
+        a model with mimic joints (its C v + G differs from its RNEA). dM/dt − 2C = Bᵀ − B
+        is skew-symmetric by construction."""
+        n = len(q)
+        D = np.empty((n, n, n))  # D[k] = ∂M/∂q_k
+        for k in range(n):
+            dq = np.zeros(n)
+            dq[k] = 1e-6 * max(1.0, abs(q[k]))
+            D[k] = (self.mass_matrix(q + dq) - self.mass_matrix(q - dq)) / (2 * dq[k])
+        B = np.einsum("jik,k->ij", D, v)  # B_ij = Σ_k ∂_j M_ik v_k
+        return 0.5 * (np.einsum("kij,k->ij", D, v) + B - B.T)
 
     def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         return pin.rnea(self._model, self._data, q, v, a).copy()
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        return pin.aba(self._model, self._data, q, v, tau).copy()
+        """Pinocchio's ABA; with mimic joints, which its ABA does not take, the solve
+        M(q) a = tau - nle(q, v) (CRBA and RNEA take them: a mimic body's inertia moves with
+        its leader), by Cholesky: M is symmetric positive definite."""
+        if not self._mimic:
+            return pin.aba(self._model, self._data, q, v, tau).copy()
+        rhs = tau - pin.nonLinearEffects(self._model, self._data, q, v)
+        return cho_solve(cho_factor(self._crba(q), lower=False), rhs)  # upper triangle

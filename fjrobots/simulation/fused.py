@@ -65,10 +65,10 @@ _COLS = (*StateLayout.NAMES, "q_d", "v_d", "w_p", "w_o", "w_c")
 
 
 def supports_fused(loop: ClosedLoop) -> bool:
-    """True if plant and nominal models are Pinocchio models and the reference is standard."""
-    return isinstance(loop.plant.rigid, PinocchioModel) and isinstance(
-        loop.observer.robot.rigid, PinocchioModel
-    )
+    """True if plant and nominal models are Pinocchio models that Pinocchio's ABA takes (no
+    mimic joint: :attr:`~fjrobots.model.rigid_body.PinocchioModel.has_mimic`)."""
+    return all(isinstance(r, PinocchioModel) and not r.has_mimic
+               for r in (loop.plant.rigid, loop.observer.robot.rigid))  # fmt: skip
 
 
 def loop_maps(loop: ClosedLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -508,8 +508,9 @@ def _fused(scenario: Scenario, discretisation: str) -> FusedClosedLoop:
                                     f"discretisations, not {discretisation!r}.")  # fmt: skip
     loop = build_closed_loop(scenario)
     if not supports_fused(loop):
-        raise InvalidParameterError("The linearised check needs Pinocchio models "
-                                    "(backend 'pinocchio').")  # fmt: skip
+        raise InvalidParameterError("The linearised check needs Pinocchio models (backend "
+                                    "'pinocchio') without mimic joints, whose derivatives "
+                                    "Pinocchio does not compute.")  # fmt: skip
     return FusedClosedLoop(loop)
 
 

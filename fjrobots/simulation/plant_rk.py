@@ -59,12 +59,13 @@ def lean_rk45_supports(rtol: float, atol: float) -> bool:
 
 def plant_uses_aba(plant) -> bool:
     """True if the plant's derivative is FlexibleJointRobot's own over a Pinocchio model: its
-    link acceleration is then exactly one ``pin.aba`` of its link torque."""
+    link acceleration is then exactly one ``pin.aba`` of its link torque (a model without
+    mimic joints, which Pinocchio's ABA does not take)."""
     cls = type(plant)
     own = isinstance(plant, FlexibleJointRobot) and all(
         getattr(cls, name) is getattr(FlexibleJointRobot, name) for name in _PLANT_METHODS
     )
-    return own and isinstance(plant.rigid, PinocchioModel)
+    return own and isinstance(plant.rigid, PinocchioModel) and not plant.rigid.has_mimic
 
 
 class LeanRK45:

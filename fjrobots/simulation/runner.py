@@ -139,6 +139,10 @@ def pre_run_check(scenario: Scenario, *, force: bool = False, max_error: float |
         warn(f"the pre-run check does not cover {what} (it linearises the DSC family: "
              f"dsc, dsc-aw, dsc-adaptive); the run is judged by its records only")  # fmt: skip
         return None
+    if getattr(scenario.robot.rigid, "has_mimic", False):
+        warn("the pre-run check cannot linearise a robot with mimic joints (Pinocchio's ABA "
+             "derivatives take none); the run is judged by its records only")  # fmt: skip
+        return None
     if loop is not None and loop.discretisation not in LINEARISED:
         warn(f"the pre-run check linearises the {', '.join(LINEARISED)} discretisations, not "
              f"{loop.discretisation!r}; the run is judged by its records only")  # fmt: skip

@@ -234,6 +234,7 @@ def _geometry_from_record(result: SimulationResult, record: dict,
     The record's mesh paths come from the file: each must lie where a result may point
     (:func:`check_metadata_urdf`'s folders)."""
     from fjrobots.model.loading import model_from_record
+    from fjrobots.model.rigid_body import independent_joint_names
 
     visuals = record.get("visuals") if isinstance(record, dict) else None
     for r in visuals if isinstance(visuals, list) else []:
@@ -243,7 +244,7 @@ def _geometry_from_record(result: SimulationResult, record: dict,
                                    "(--urdf PATH) or pass the robot (robot=...)")  # fmt: skip
 
     model, geom, dropped = model_from_record(record)
-    names = list(model.names[1:])
+    names = independent_joint_names(model)
     if names != result.joint_names or len(names) != result.n:
         raise ModelLoadError(f"the result's Pinocchio model has joints {names}, its series "
                              f"{result.joint_names}; the file is inconsistent.")  # fmt: skip
@@ -306,6 +307,7 @@ def _geometry_from_spec(result: SimulationResult, spec: dict, package_dirs=None,
     import pinocchio as pin
 
     from fjrobots.model.loading import load_model_xml, resolve_source
+    from fjrobots.model.rigid_body import independent_joint_names
 
     check_metadata_urdf(resolve_source(_spec_source(spec)).path, trusted_dirs)
     full, xml, path, ids, q_ref = load_model_xml(spec)
@@ -315,7 +317,7 @@ def _geometry_from_spec(result: SimulationResult, spec: dict, package_dirs=None,
         model, geom = pin.buildReducedModel(full, geom, ids, q_ref)
     else:
         model = full
-    names = list(model.names[1:])
+    names = independent_joint_names(model)
     if names != result.joint_names or len(names) != result.n:
         raise ModelLoadError(
             f"{spec.get('source')!r} now loads with joints {names}, but the result's are "
