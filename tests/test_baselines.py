@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+import urdf_snippets as U
 
 import fjrobots
 from fjrobots import RealisticLoop
@@ -175,7 +176,7 @@ def test_comparison_table_shows_no_steady_error_for_a_diverged_run():
 
 def test_cli_compare_controllers_runs_a_robot_with_a_locked_chain(tmp_path, capsys):
     """A robot name with --lock: the Panda's 7 arm joints (the mimic finger follows the locked
-    one), default scenario; without --lock the branching hand is one clear error."""
+    one), default scenario; a branching tree is one clear error."""
     out = tmp_path / "cmp"
     rc = main(["compare-controllers", "panda", "--lock", "panda_finger_joint1=0",
                "--t-final", "0.02", "--settle", "0.01", "--controllers", "dsc,motor-pd",
@@ -185,9 +186,11 @@ def test_cli_compare_controllers_runs_a_robot_with_a_locked_chain(tmp_path, caps
     assert all(len(m["rms_tracking_error_joint"]) == 7 and m["success"]
                for m in data["metrics"].values())
     capsys.readouterr()
-    rc = main(["compare-controllers", "panda", "--t-final", "0.02", "--out", str(out), "--quiet"])
+    tree = U.write(tmp_path, U.branching(), "branch.urdf")
+    rc = main(["compare-controllers", str(tree), "--t-final", "0.02", "--out", str(out),
+               "--quiet"])  # fmt: skip
     err = capsys.readouterr().err
-    assert rc == 2 and "branches at link 'panda_hand'" in err and "Traceback" not in err
+    assert rc == 2 and "branches at link 'torso'" in err and "Traceback" not in err
     assert "--lock NAME=VALUE" in err and len(err.strip().splitlines()) == 1
 
 

@@ -131,7 +131,6 @@ def test_user_errors_are_one_line(tmp_path, capsys):
     cases.append((["inspect", "anymal"], ["floating-base robot", "LF_FOOT"]))
     cases.append((["inspect", "ur5", "--lock", "elbow=0"], ["'elbow'", "elbow_joint"]))
     cases.append((["simulate", "ur5", "--Km", "1,2,3"], ["Km has shape (3,)", "wrist_3_joint"]))
-    cases.append((["simulate", "panda"], ["branches", "follows 'panda_finger_joint1'"]))
     bad_toml = tmp_path / "bad.toml"
     bad_toml.write_text('[robot\nsource = "ur5"\n')
     cases.append((["simulate", str(bad_toml)], ["not valid TOML", "line 1"]))
@@ -266,3 +265,39 @@ def urdf_home(scenario) -> np.ndarray:
     """The sinusoid's offset (the robot's home pose): q_d at a quarter period."""
     ref = scenario.reference
     return np.asarray(ref.sample(np.pi / 2 / np.asarray(ref.omega)[0]).q)
+
+
+@pytest.mark.parametrize("rate", [None, "1000"])
+def test_panda_left_finger_runs_with_the_right_finger_following(tmp_path, capsys, rate):
+    """`simulate panda --tip panda_leftfinger`, ideal and sampled: the run tracks, the pre-run
+    check says it cannot linearise, and the model the page draws (forward kinematics of the
+    rebuilt model at the recorded q) opens the fingers together: both slide q_f from the
+    same origin along ±y of the hand (mimic multiplier 1, offset 0), so they are 2 q_f apart,
+    and the right finger's visual rides on the mimic joint."""
+    import pinocchio as pin
+
+    from fjrobots.viz.playback import robot_geometry
+
+    out = tmp_path / "run"
+    code, _, err = run(["simulate", "panda", "--tip", "panda_leftfinger", "--t-final", "0.5",
+                        "--out", str(out), "--no-figures", "--no-html",
+                        *(["--rate", rate, "--quiet"] if rate else FAST)], capsys)  # fmt: skip
+    assert code == 0, err
+    assert "cannot linearise a robot with mimic joints" in err
+    result = SimulationResult.load(out / "result.npz")
+    assert result.success and result.joint_names[-1] == "panda_finger_joint1"
+    late = result.t >= 0.25
+    e = np.abs(result.q - result.q_d)[late].max(axis=0)
+    assert e[:7].max() < 5e-3 and e[7] < 5e-5, e  # rad; m (q_d of the finger: 0.02 ± 2e-3)
+    geometry = robot_geometry(result)
+    model, visual = geometry.model, geometry.visual_model
+    data, gdata = model.createData(), pin.GeometryData(visual)
+    left, right = (model.getFrameId(f"panda_{s}finger") for s in ("left", "right"))
+    mimic = model.getJointId("panda_finger_joint2")
+    assert model.frames[right].parentJoint == mimic
+    assert any(o.parentJoint == mimic for o in visual.geometryObjects)
+    for q in result.q[:: len(result.t) // 5]:
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        gap = data.oMf[left].translation - data.oMf[right].translation
+        assert np.linalg.norm(gap) == pytest.approx(2 * q[7], abs=1e-12)
