@@ -301,3 +301,18 @@ def test_panda_left_finger_runs_with_the_right_finger_following(tmp_path, capsys
         pin.updateFramePlacements(model, data)
         gap = data.oMf[left].translation - data.oMf[right].translation
         assert np.linalg.norm(gap) == pytest.approx(2 * q[7], abs=1e-12)
+
+
+def test_gains_and_dsc_adaptive_say_what_a_mimic_joint_stops(tmp_path, capsys):
+    """A robot with a mimic joint: `gains` designs but does not run the linearised check,
+    `dsc-adaptive` (Pinocchio's regressor) is refused in one line."""
+    path = str(U.write(tmp_path, U.gripper()))
+    code, out, err = run(["gains", path, "--tip", "fa"], capsys)
+    assert code == 0, err
+    assert out.count("check: not run, the loop of a robot with mimic joints") == 1
+    code, _, err = run(["simulate", path, "--tip", "fa", "--controller", "dsc-adaptive",
+                        "--rate", "1000", "--t-final", "0.1", "--quiet",
+                        "--out", str(tmp_path / "a")], capsys)  # fmt: skip
+    last = err.strip().splitlines()[-1]  # after the pre-run check's warning
+    assert code == 2 and "Traceback" not in err
+    assert last.startswith("fjrobots: error: dsc-adaptive takes no mimic joint"), err

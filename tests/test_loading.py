@@ -703,15 +703,7 @@ def test_a_deeply_nested_file_is_one_line(tmp_path):
 
 
 def _gripper(dynamics: str = "") -> str:
-    """base - j1 - palm, which carries finger a (leader ja) and finger b (jb mimics ja,
-    multiplier -2, offset 0.1)."""
-    mimic = '<mimic joint="ja" multiplier="-2" offset="0.1"/>'
-    return U.robot(
-        '<link name="base"/>', U.link("palm"), U.link("fa"), U.link("fb"),
-        U.joint("j1", "base", "palm", axis="0 0 1", z=0.0, extra=dynamics),
-        U.joint("ja", "palm", "fa", jtype="prismatic", axis="0 1 0", extra=dynamics),
-        U.joint("jb", "palm", "fb", jtype="prismatic", axis="0 -1 0", extra=mimic),
-    )  # fmt: skip
+    return U.gripper(dynamics)
 
 
 def test_coulomb_friction_is_named_once_at_load_on_every_path(tmp_path):
@@ -736,6 +728,26 @@ def test_coulomb_friction_is_named_once_at_load_on_every_path(tmp_path):
         plain = load_robot(str(U.write(tmp_path, _gripper('<dynamics damping="0.3"/>'))),
                            lock=lock)  # fmt: skip
     assert not any("dynamics" in n for n in plain.rigid.notes)
+
+
+def test_a_mimic_model_survives_pickling_and_a_mismatch(tmp_path):
+    """A copy sent to a worker process has working mimic joints (Pinocchio's serialisation
+    loses their extended dimension; the loader's spec restores them), and a mismatch scales
+    the follower's body with its leader's factor, the payload on the chain's last body."""
+    import pickle
+
+    from fjrobots.model.mismatch import ModelMismatch
+
+    robot = load_robot(str(U.write(tmp_path, _gripper())), tip="fa")
+    plant = ModelMismatch(payload=0.5, mass_scale=[1.0, 3.0]).apply(robot)
+    m = plant.rigid.model
+    jb, ja = m.getJointId("jb"), m.getJointId("ja")
+    assert m.inertias[jb].mass == pytest.approx(3.0) and m.inertias[ja].mass == 3.5
+    copy = pickle.loads(pickle.dumps(plant.rigid))
+    assert [copy.model.joints[j].nvExtended for j in copy.model.mimicking_joints] == [1]
+    q, v, tau = np.random.default_rng(1).normal(size=(3, 2))
+    np.testing.assert_array_equal(copy.create_dynamics().forward_dynamics(q, v, tau),
+                                  plant.rigid.create_dynamics().forward_dynamics(q, v, tau))
 
 
 def test_a_mimic_joint_is_locked_with_a_locked_leader(tmp_path):

@@ -46,6 +46,18 @@ def branching() -> str:
     )  # fmt: skip
 
 
+def gripper(dynamics: str = "") -> str:
+    """base - j1 - palm, which carries finger a (leader ja) and finger b (jb mimics ja,
+    multiplier -2, offset 0.1)."""
+    mimic = '<mimic joint="ja" multiplier="-2" offset="0.1"/>'
+    return robot(
+        '<link name="base"/>', link("palm"), link("fa"), link("fb"),
+        joint("j1", "base", "palm", axis="0 0 1", z=0.0, extra=dynamics),
+        joint("ja", "palm", "fa", jtype="prismatic", axis="0 1 0", extra=dynamics),
+        joint("jb", "palm", "fb", jtype="prismatic", axis="0 -1 0", extra=mimic),
+    )  # fmt: skip
+
+
 def floating() -> str:
     return robot(
         '<link name="world"/>', link("body"), link("l1"),

@@ -118,7 +118,8 @@ def design_report(robot, *, rate=None) -> dict:
             continue
         d = design_gains(robot, rate=r)
         sc = default_scenario(robot, gains=d.gains, warn_limits=False)
-        out[key] = {"design": d.as_dict(), "check": check_design(sc, rate=r).as_dict()}
+        check = None if getattr(robot.rigid, "has_mimic", False) else check_design(sc, rate=r)
+        out[key] = {"design": d.as_dict(), "check": check and check.as_dict()}
     return out
 
 
@@ -151,6 +152,10 @@ def format_design(r: dict) -> str:
                      f"{_gain_text(g['tau4'], '.3g')} s; D2 = {_gain_text(g['D2'], '.3g')} "
                      f"({lims})")  # fmt: skip
         lines += _per_joint_lines(g, sc["joint_names"], d["limits"])
+        if c is None:
+            lines.append("    check: not run, the loop of a robot with mimic joints is not "
+                         "linearised (Pinocchio's ABA derivatives take none)")  # fmt: skip
+            continue
         s, z = c["slowest"], c["least_damped"]
         lines.append(f"    check ({len(c['times'])} frozen times): slowest Re λ = {s['real']:.4g} "
                      f"1/s (joint {s['joint_name']}, {s['block']}), least damping ζ = "

@@ -295,12 +295,15 @@ class AdaptiveDSC(SampledController):
                  adaptation: AdaptationGains | None = None, rate: float = 1000.0,
                  observe_applied: bool = True, discretisation: str = "semi-implicit",
                  substeps: int = 1) -> None:  # fmt: skip
-        if not isinstance(robot.rigid, PinocchioModel) or robot.rigid.has_mimic:
+        if getattr(robot.rigid, "has_mimic", False):
             raise InvalidParameterError(
-                "dsc-adaptive needs a Pinocchio model without mimic joints (it uses "
-                f"Pinocchio's joint-torque regressor); this robot's backend is {robot.backend!r}"
-                + (" with mimic joints" if getattr(robot.rigid, "has_mimic", False) else "")
-                + ". Use backend 'pinocchio', or lock the mimic joint's leader."
+                "dsc-adaptive takes no mimic joint (Pinocchio's joint-torque regressor does "
+                "not): lock the mimic joint's leader (--lock LEADER=VALUE) or choose another "
+                "controller.")  # fmt: skip
+        if not isinstance(robot.rigid, PinocchioModel):
+            raise InvalidParameterError(
+                "dsc-adaptive needs a Pinocchio model (it uses Pinocchio's joint-torque "
+                f"regressor); this robot's backend is {robot.backend!r}. Use backend 'pinocchio'."
             )
         super().__init__(robot, reference, rate=rate, discretisation=discretisation,
                          substeps=substeps, observe_applied=observe_applied)  # fmt: skip

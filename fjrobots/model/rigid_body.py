@@ -123,6 +123,11 @@ class PinocchioModel:
         state["visual_model"] = None
         return state
 
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if len(self.model.mimicking_joints) > 0:
+            _restore_mimic_joints(self.model, self.spec)
+
     @property
     def name(self) -> str:
         return self.model.name
@@ -160,6 +165,23 @@ class PinocchioModel:
 
     def create_dynamics(self) -> PinocchioDynamics:
         return PinocchioDynamics(self.model)
+
+
+def _restore_mimic_joints(model: pin.Model, spec: dict | None) -> None:
+    """Pinocchio 4.1's serialisation of a ``JointModelMimic`` loses its extended dimension
+    (``nvExtended`` -1, and the first algorithm run on it crashes the process): the mimic
+    joints of an unpickled model are taken again from the model the loader builds from
+    ``spec``; the rest (inertias, limits) is the pickled model's."""
+    import warnings
+
+    from fjrobots.model.loading import load_rigid_model  # the loader builds on this module
+
+    keys = ("lock", "root", "tip", "repair_inertia", "package_dirs")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # said when the model was loaded
+        fresh = load_rigid_model(spec["urdf"], **{k: spec.get(k) for k in keys}).model
+    for j in model.mimicking_joints:
+        model.joints[j] = fresh.joints[j]
 
 
 class PinocchioDynamics:
