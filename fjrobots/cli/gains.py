@@ -118,8 +118,9 @@ def design_report(robot, *, rate=None) -> dict:
             continue
         d = design_gains(robot, rate=r)
         sc = default_scenario(robot, gains=d.gains, warn_limits=False)
-        check = None if getattr(robot.rigid, "has_mimic", False) else check_design(sc, rate=r)
-        out[key] = {"design": d.as_dict(), "check": check and check.as_dict()}
+        mimic = getattr(robot.rigid, "has_mimic", False)  # not linearised: format_design
+        out[key] = {"design": d.as_dict(),
+                    "check": None if mimic else check_design(sc, rate=r).as_dict()}
     return out
 
 

@@ -349,10 +349,8 @@ def plan_model(
     asked = [f"{k}={v:g}" for k, v in user_locks.items() if k in locks]
     if asked:
         notes.insert(0, f"locked as asked: {', '.join(asked)}")
-    active = [j for j in kept if tree.jtype(j) != "fixed" and j not in locks]
-    active = [j for j in active if j not in locked_multi]
-    mimics = _followers(tree, kept, active, notes)
-    active = [j for j in active if j not in mimics]
+    active = [j for j in kept if tree.jtype(j) != "fixed" and j not in (*locks, *locked_multi)]
+    active, mimics = _followers(tree, kept, active, notes)
     # base to tip (the order Pinocchio gives a chain), whatever the order in the file
     depth = {lk: k for k, lk in enumerate(tree.subtree(base))}
     active.sort(key=lambda j: depth[_child(tree.joints[j])])
@@ -509,10 +507,11 @@ def _follow_mimics(tree: _Tree, kept: list[str], locks: dict, notes: list) -> No
             )
 
 
-def _followers(tree: _Tree, kept: list[str], active: list[str], notes: list) -> dict[str, str]:
-    """``{mimic: leader}`` of the unlocked mimic joints whose leader is controlled (noted);
-    the ``<mimic>`` tag of a locked one is dropped from ``tree.xml``, so Pinocchio reads it as
-    an independent joint, locked where :func:`_follow_mimics` put it."""
+def _followers(tree: _Tree, kept: list[str], active: list[str], notes: list):
+    """(the moving joints ``active`` but the followers, ``{mimic: leader}`` of the followers):
+    the unlocked mimic joints whose leader is controlled (noted). The ``<mimic>`` tag of a
+    locked one is dropped from ``tree.xml``, so Pinocchio reads it as an independent joint,
+    locked where :func:`_follow_mimics` put it."""
     out: dict[str, str] = {}
     for name in kept:
         m = tree.joints[name].find("mimic")
@@ -526,7 +525,7 @@ def _followers(tree: _Tree, kept: list[str], active: list[str], notes: list) -> 
         notes.append(f"mimic joint {name!r} follows {out[name]!r} (q = {mult:g} q_leader "
                      f"{'+-'[off < 0]} {abs(off):g}): its body moves in the dynamics; it has "
                      "no motor, spring or damping of its own")  # fmt: skip
-    return out
+    return [j for j in active if j not in out], out
 
 
 def _lock_off_chain(tree: _Tree, base: str, kept, tip, locks: dict, notes: list) -> list[str]:

@@ -125,7 +125,7 @@ class PinocchioModel:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        if len(self.model.mimicking_joints) > 0:
+        if self.has_mimic:
             _restore_mimic_joints(self.model, self.spec)
 
     @property
@@ -174,8 +174,12 @@ def _restore_mimic_joints(model: pin.Model, spec: dict | None) -> None:
     ``spec``; the rest (inertias, limits) is the pickled model's."""
     import warnings
 
+    from fjrobots.exceptions import ModelLoadError
     from fjrobots.model.loading import load_rigid_model  # the loader builds on this module
 
+    if spec is None:
+        raise ModelLoadError(f"Model {model.name!r} has mimic joints and no loader record: "
+                             "Pinocchio cannot copy it to another process.")  # fmt: skip
     keys = ("lock", "root", "tip", "repair_inertia", "package_dirs")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # said when the model was loaded
