@@ -30,6 +30,7 @@ silently: every conversion, lock, drop and inertia repair is recorded in
 
 from __future__ import annotations
 
+import copyreg
 import os
 import warnings
 import xml.etree.ElementTree as ET
@@ -71,6 +72,7 @@ __all__ = [
     "pinocchio_record",
     "plan_model",
     "resolve_source",
+    "restore_mimic_model",
 ]
 
 #: Limit given to a continuous joint rebuilt as revolute [rad] (urdfdom rejects "inf").
@@ -815,6 +817,37 @@ def build_model(plan: LoadPlan, spec: dict | None = None) -> PinocchioModel:
         )
     _check_mass_matrix(model, plan.source)
     return PinocchioModel(model, source=plan.source, notes=tuple(plan.notes), spec=spec)
+
+
+def _reduce_model(rigid: PinocchioModel):
+    """How a :class:`PinocchioModel` pickles (registered with :mod:`copyreg`): as any object,
+    but one with mimic joints as its state restored by :func:`restore_mimic_model`: Pinocchio
+    4.1's serialisation of a ``JointModelMimic`` loses its extended dimension (``nvExtended``
+    -1: the first algorithm run on the copy crashes the process)."""
+    if not rigid.has_mimic:
+        return object.__reduce_ex__(rigid, 2)
+    return restore_mimic_model, (rigid.__getstate__(),)
+
+
+def restore_mimic_model(state: dict) -> PinocchioModel:
+    """A pickled model with mimic joints (:func:`_reduce_model`): its state, the mimic joints
+    taken again from the model the loader builds from its ``spec``."""
+    rigid = object.__new__(PinocchioModel)
+    rigid.__dict__.update(state)
+    spec = rigid.spec
+    if spec is None:
+        raise ModelLoadError(f"Model {rigid.name!r} has mimic joints and no loader record "
+                             "(spec): Pinocchio cannot copy it.")  # fmt: skip
+    keys = ("lock", "root", "tip", "repair_inertia", "package_dirs")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # said when the model was loaded
+        fresh = load_rigid_model(spec["urdf"], **{k: spec.get(k) for k in keys}).model
+    for j in rigid.model.mimicking_joints:
+        rigid.model.joints[j] = fresh.joints[j]
+    return rigid
+
+
+copyreg.pickle(PinocchioModel, _reduce_model)
 
 
 def load_model_xml(spec: Mapping) -> tuple[pin.Model, str, Path, list[int], np.ndarray]:

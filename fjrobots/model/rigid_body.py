@@ -123,6 +123,70 @@ class PinocchioModel:
         state["visual_model"] = None
         return state
 
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def nv(self) -> int: ...
+
+    @property
+    def joint_names(self) -> tuple[str, ...]: ...
+
+    @property
+    def backend(self) -> str: ...
+
+    def create_dynamics(self) -> RigidBodyDynamics: ...
+
+
+@dataclass(frozen=True, eq=False)
+class PinocchioModel:
+    """A Pinocchio model of a serial chain with nq == nv (one coordinate per joint).
+
+    It may hold mimic joints (``pin.JointModelMimic``): a body on one follows a controlled
+    joint, q_mimic = multiplier * q_leader + offset, and has no coordinate of its own.
+
+    Attributes:
+        model: The ``pin.Model``. Treat it as read-only; fjrobots keeps its own copy.
+        source: Where it came from (URDF path or robot name), for reports.
+        notes: What the loader changed (locked joints, converted continuous joints...).
+        spec: How to load it again (``source``, ``urdf``, ``lock``, ``root``, ``tip``), as
+            :func:`fjrobots.load_rigid_model` takes them; recorded in results so that
+            playback can rebuild the same model with its geometry. ``None`` if unknown.
+        visual_model: The visual ``pin.GeometryModel`` of a model given as Pinocchio objects
+            (:func:`fjrobots.load_rigid_model` of a ``RobotWrapper`` or a ``pin.Model``), for
+            playback; ``None`` for a URDF (its geometry is rebuilt from ``spec``).
+    """
+
+    model: pin.Model
+    source: str = ""
+    notes: tuple[str, ...] = ()
+    spec: dict | None = None
+    visual_model: object | None = field(default=None, repr=False)
+    _joint_names: tuple[str, ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        m = pin.Model(self.model)  # our own copy: nobody else can mutate it
+        if m.nq != m.nv:
+            from fjrobots.exceptions import ModelLoadError
+
+            raise ModelLoadError(
+                f"Model {m.name!r} has nq={m.nq} != nv={m.nv} (continuous or free joints). "
+                "Load it with fjrobots.load_rigid_model, which converts continuous joints "
+                "into unbounded revolute ones and locks or refuses the others."
+            )
+        if np.any(m.armature != 0.0):
+            # J is the motor's inertia, on the motor side of the spring: never on M's diagonal.
+            m.armature = np.zeros(m.nv)
+        object.__setattr__(self, "model", m)
+        object.__setattr__(self, "_joint_names", tuple(independent_joint_names(m)))
+
+    def __getstate__(self) -> dict:
+        # A visual model pickles its meshes' triangles (100+ MB for a UR5): a copy sent to
+        # another process (a sweep's workers) leaves it behind; dynamics need none.
+        state = dict(self.__dict__)
+        state["visual_model"] = None
+        return state
+
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         if self.has_mimic:
@@ -165,27 +229,6 @@ class PinocchioModel:
 
     def create_dynamics(self) -> PinocchioDynamics:
         return PinocchioDynamics(self.model)
-
-
-def _restore_mimic_joints(model: pin.Model, spec: dict | None) -> None:
-    """Pinocchio 4.1's serialisation of a ``JointModelMimic`` loses its extended dimension
-    (``nvExtended`` -1, and the first algorithm run on it crashes the process): the mimic
-    joints of an unpickled model are taken again from the model the loader builds from
-    ``spec``; the rest (inertias, limits) is the pickled model's."""
-    import warnings
-
-    from fjrobots.exceptions import ModelLoadError
-    from fjrobots.model.loading import load_rigid_model  # the loader builds on this module
-
-    if spec is None:
-        raise ModelLoadError(f"Model {model.name!r} has mimic joints and no loader record: "
-                             "Pinocchio cannot copy it to another process.")  # fmt: skip
-    keys = ("lock", "root", "tip", "repair_inertia", "package_dirs")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # said when the model was loaded
-        fresh = load_rigid_model(spec["urdf"], **{k: spec.get(k) for k in keys}).model
-    for j in model.mimicking_joints:
-        model.joints[j] = fresh.joints[j]
 
 
 class PinocchioDynamics:
