@@ -529,6 +529,11 @@ class AdaptiveDSC(RealTimeDSC):
                  adaptation: AdaptationGains | None = None, rate: float = 1000.0,
                  observe_applied: bool = True, discretisation: str = "semi-implicit",
                  substeps: int = 1) -> None:  # fmt: skip
+        if getattr(robot.rigid, "has_mimic", False):
+            raise InvalidParameterError(
+                "dsc-adaptive takes no mimic joint (Pinocchio's joint-torque regressor does "
+                "not): lock the mimic joint's leader (--lock LEADER=VALUE) or choose another "
+                "controller.")  # fmt: skip
         if not isinstance(robot.rigid, PinocchioModel):
             raise InvalidParameterError(
                 "dsc-adaptive needs a Pinocchio model (it uses Pinocchio's joint-torque "
