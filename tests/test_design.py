@@ -74,8 +74,10 @@ def _rule(p, s, Km, rate=None):
     tau3 = max(float(np.min(np.minimum.reduce([b, 0.2 / k2, tau2]))), floor)
     fric = np.where(phi > 0, p.friction * k2 / (lam * np.maximum(phi, 1e-300)), np.inf)
     tau4 = max(float(np.min(np.minimum.reduce([p.filter / k2, fric, 20.0 * b]))), floor)
-    k3 = 2 * lam if h == 0 else float(np.max(np.clip(2 * lam * h * phi / 0.25, 2 * lam,
-                                                     max(2 * lam, 0.5 / h))))  # fmt: skip
+    if h > 0:  # the motor chain at the rate: k3 h = 1/2, x4f dead-beat
+        k3, tau4 = max(2 * lam, 0.5 / h), h
+    else:
+        k3 = 2 * lam
     return k2, tau2, k3, tau3, tau4
 
 
@@ -103,7 +105,9 @@ def test_rule_passes_its_check_on_robots_of_every_size(name):
         np.testing.assert_allclose(g.tau2, tau2, rtol=1e-12)
         assert np.ndim(g.tau3) == np.ndim(g.tau4) == np.ndim(g.k3) == 0  # one number
         assert (g.k3, g.tau3, g.tau4) == pytest.approx((k3, tau3, tau4), rel=1e-12)
-        assert g.k1 == p.bandwidth and g.k4 == 12 * p.bandwidth
+        assert g.k1 == p.bandwidth * (1 if rate is None else 2) and g.k4 == 12 * p.bandwidth
+        h_phi = 0.0 if rate is None else s.friction_rate / rate  # μ: 0 where h φ > 0.1
+        np.testing.assert_array_equal(g.mu, np.where(h_phi > 0.1, 0.0, 1.0))
         assert g.D2 == pytest.approx(min(1.0, 25.0 * m.min()), rel=1e-9)  # one number
     gs = design_gains(robot, rate=1000.0).gains.for_joints(n)
     # Sampled at 1 kHz: every filter at least one period (forward Euler needs h < 2 τ).
@@ -152,10 +156,16 @@ def test_tau3_follows_the_spring_and_tau4_the_friction():
     assert slow.slowest.joint == 2 and slow.margin < 1.0
 
 
-def test_sampled_friction_raises_k3():
-    """At 1 kHz a joint with h φ = 1.3 sets k3 = 2 λ h φ / 0.25 (for the whole motor chain;
-    the ideal loop keeps 2 λ); with springs stiff enough for the mode to show (ω ≈ 63
-    rad/s), the sampled check's slowest mode, on that joint, is faster than with k3 = 2 λ."""
+def test_sampled_design_uses_fast_friction_as_damping():
+    """At 1 kHz a joint with h φ = 1.3 (its link friction stops it within a period) gets
+    μ = 0: the law cancels its friction on the commanded velocity x2f only (x̄3 differs from
+    the paper's by exactly Km^-1 F (x2f - v̂) on that joint), and the motor chain runs at the
+    rate (k3 h = 1/2, τ4 = h, k1 = 2 λ); the ideal loop keeps μ = 1 (the paper's law). With
+    springs stiff enough for the lost cancellation to show (ω ≈ 63 rad/s), the sampled check
+    passes the design, and predicts the same gains with the friction cancelled (μ = 1) to
+    track that joint more than 3 times worse (1.2e-3 against 2.4e-4 rad)."""
+    from fjrobots.control import law
+
     rigid = _chain(4, base_mass=4.0, tip_mass=0.4)
     robot = _robot(rigid)
     robot = robot.replace(Km=robot.Km * 10.0)
@@ -164,14 +174,23 @@ def test_sampled_friction_raises_k3():
     F[3] = 1300.0 * m[3]
     robot = robot.replace(F=F)
     d = design_gains(robot, rate=1000.0)
-    assert d.gains.k3 == pytest.approx(20.0 * 1.3 / 0.25, rel=1e-9)
-    assert d.limits["k3"] == (f"sampled friction ({rigid.joint_names[3]})",) * 4
-    assert design_gains(robot).gains.k3 == 20.0
-    sc = fj.default_scenario(robot, gains=d.gains, warn_limits=False)
-    fast = check_design(sc, rate=1000.0, points=3)
-    slow = check_design(sc.replace(gains=d.gains.replace(k3=20.0)), rate=1000.0, points=3)
-    assert fast.passed and slow.slowest.joint == 3
-    assert fast.margin > 2.0 * slow.margin
+    g = d.gains
+    assert g.mu.tolist() == [1.0, 1.0, 1.0, 0.0] and design_gains(robot).gains.mu == 1.0
+    assert (g.k1, g.k3, g.tau3, g.tau4) == (20.0, 500.0, 1e-3, 1e-3)
+    assert d.limits["k3"][0].startswith("rate") and d.limits["tau4"][0].startswith("rate")
+    lay = law.ColumnLayout(4, law.INPUTS)
+    gap = (law.law_forms(lay, g, robot).expr["x3_bar"]
+           - law.law_forms(lay, g.replace(mu=1.0), robot).expr["x3_bar"])
+    want = np.diag(F / robot.Km) @ (lay.var("x2f") - lay.var("z2") - 25.0 * lay.var("q")
+                                    + 25.0 * lay.var("z1"))  # v̂ = z2 + l1 (q - z1)
+    np.testing.assert_allclose(gap, want, atol=1e-15)
+    sc = fj.default_scenario(robot, gains=g, warn_limits=False)
+    damp = check_design(sc, rate=1000.0, points=3, max_error=1e-3)
+    cancel = check_design(sc.replace(gains=g.replace(mu=1.0)), rate=1000.0, points=3,
+                          max_error=1e-3)  # fmt: skip
+    assert damp.passed, damp.reason()
+    assert int(np.argmax(cancel.predicted_error)) == 3
+    assert cancel.predicted_error[3] > 3.0 * damp.predicted_error[3]
 
 
 def test_one_motor_chain_for_every_joint_keeps_a_coupled_chain_stable(tmp_path):
@@ -214,14 +233,17 @@ def test_forced_error_predicts_the_simulated_steady_error(case, tmp_path):
     the slowest mode decays at 5 1/s): the issue's light-tip arm with F = 2 N m s/rad on
     its last joint in the ideal loop (its error is that joint's friction through the motor
     chain's lag), a chain of tiny links at 1 kHz (the filters at one period and the held
-    torque). Dropping the sampled residual's plant step or its held torque fails it."""
+    torque; the rule's motor chain of the ideal loop, k3 = 2 λ, τ4 = c / k2, whose error is
+    worth predicting). Dropping the sampled residual's plant step or its held torque fails
+    it."""
     if case == "ideal":
         robot, rate, tol = _light_tip_arm(tmp_path), None, 0.05
     else:
         rigid = _chain(9, link_length=0.05, base_mass=0.3, tip_mass=0.02, base_radius=0.01)
         robot, rate, tol = _robot(rigid), 1000.0, 0.2
     sc = fj.default_scenario(robot, t_final=3.0, warn_limits=False)
-    sc = sc.replace(gains=design_gains(robot, reference=sc.reference, rate=rate).gains)
+    g = design_gains(robot, reference=sc.reference, rate=rate).gains
+    sc = sc.replace(gains=g if rate is None else g.replace(k3=20.0, tau4=0.01))
     r = fj.simulate(sc) if rate is None else fj.simulate_sampled(sc, fj.RealisticLoop(rate=rate))
     ts = np.arange(2.0, 3.0001, 0.125)
     k = [int(np.argmin(np.abs(r.t - t))) for t in ts]
@@ -425,8 +447,7 @@ SCARA = Path(__file__).parent / "data" / "scara.urdf"  # not from example-robot-
 def test_friction_gain_raises_k2_where_friction_is_faster_than_it():
     """A SCARA (revolute, revolute, prismatic quill, light revolute tool with damping 0.05
     N m s/rad: φ ≈ 500 1/s) at 1 kHz. κ_F = 0 (the rule's default) is the rule; κ_F = 2
-    sets k2_j = max(k2_j, min(2 φ_j, c/h)), which raises the tool joint only, and the check's
-    predicted steady error of the tool joint falls from 3.5e-3 to under 1e-3, still stable."""
+    sets k2_j = max(k2_j, min(2 φ_j, c/h)), which raises the tool joint only."""
     robot = fj.load_robot(str(SCARA))
     sc = fj.default_scenario(robot, warn_limits=False)
     base = design_gains(robot, reference=sc.reference, rate=1000.0)
@@ -441,11 +462,10 @@ def test_friction_gain_raises_k2_where_friction_is_faster_than_it():
     assert np.allclose(raised.gains.k2, want, rtol=1e-12)
     assert np.allclose(raised.gains.tau2, np.maximum(2.0 / want, 1e-3), rtol=1e-12)
     assert raised.limits["k2"][3] == "friction gain"
+    # the rule alone (the tool's friction as damping, μ = 0 there) already tracks the tool
     before = check_design(sc.replace(gains=base.gains), rate=1000.0, points=8)
-    after = check_design(sc.replace(gains=raised.gains), rate=1000.0, points=8)
-    assert before.passed and after.passed
-    assert before.predicted_error[3] > 3e-3 and after.predicted_error[3] < 1e-3
-    assert np.allclose(after.predicted_error[:3], before.predicted_error[:3], rtol=0.2)
+    assert base.gains.mu.tolist() == [1.0, 1.0, 1.0, 0.0]
+    assert before.passed and before.predicted_error[3] < 5e-4
     with pytest.raises(InvalidParameterError, match="friction_gain"):
         DesignParameters(friction_gain=-1.0)
 

@@ -62,11 +62,13 @@ def _realtime(gains, fast, steps=60):
 
 
 GAIN_NAMES = [f for f in BASE.as_dict()]
+#: Each gain's changed value: 1.3 times its own, and μ (a share in [0, 1], 1 by default) 0.4.
+SCALE = {name: 0.4 if name == "mu" else 1.3 for name in GAIN_NAMES}
 
 
 @pytest.mark.parametrize("name", GAIN_NAMES)
 def test_both_fast_paths_follow_the_plain_law_when_one_gain_changes(name, rng):
-    changed = BASE.replace(**{name: 1.3 * getattr(BASE, name)})
+    changed = BASE.replace(**{name: SCALE[name] * getattr(BASE, name)})
     gap, out = _fused_vs_plain(changed, np.random.default_rng(1))
     _, out_base = _fused_vs_plain(BASE, np.random.default_rng(1))
     assert gap < 1e-10
@@ -84,7 +86,7 @@ def test_both_fast_paths_follow_the_plain_law_when_one_gain_changes(name, rng):
 def test_per_joint_gains_follow_the_plain_law_joint_by_joint(name, rng):
     """One gain given per joint (three different values): both fast paths still follow the
     plain law, and each joint's value acts (moving one joint's entry moves the outputs)."""
-    value = getattr(BASE, name) * np.array([1.0, 1.3, 0.8])
+    value = getattr(BASE, name) * np.array([1.0, SCALE[name], 0.8])
     changed = BASE.replace(**{name: value})
     gap, out = _fused_vs_plain(changed, np.random.default_rng(1))
     assert gap < 1e-10

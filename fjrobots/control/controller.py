@@ -11,7 +11,7 @@ With the compensated surfaces S̄_i = S_i - ξ_i (S1 = q - q_d; ξ = 0 unless gi
 
     x̄2 = -k1 S̄1 - c1 ξ1 + q̇_d                      (20)    x2f' = (x̄2 - x2f) / tau2   (21)
     S̄2 = v_hat - x2f - ξ2                            (22)
-    x̄3 = q + Km^-1 [C(q, v_hat) v_hat + G(q) + F v_hat - D2 x̃1
+    x̄3 = q + Km^-1 [C(q, v_hat) v_hat + G(q) + F (μ v_hat + (1 - μ) x2f) - D2 x̃1
                      + M(q) (-k2 S̄2 - c2 ξ2 + x2f')]  (24)    x3f' = (x̄3 - x3f) / tau3   (25)
     S̄3 = qm - x3f - ξ3                               (26)
     x̄4 = -k3 S̄3 - c3 ξ3 + x3f'                      (28)    x4f' = (x̄4 - x4f) / tau4   (29)
@@ -74,9 +74,10 @@ class DynamicSurfaceController:
         self.c = self.k.copy() if compensation is None else np.asarray(compensation, float)
         self._no_xi = np.zeros(4 * self.n)
 
-    def _x3_bar(self, q, est: ObserverEstimate, a):
+    def _x3_bar(self, q, est: ObserverEstimate, a, x2f):
         r, g = self.robot, self.gains
-        tau = self._dyn.inverse_dynamics(q, est.v_hat, a) + r.F * est.v_hat - g.D2 * est.q_err
+        friction = r.F * (g.mu * est.v_hat + (1.0 - g.mu) * x2f)
+        tau = self._dyn.inverse_dynamics(q, est.v_hat, a) + friction - g.D2 * est.q_err
         return q + tau / r.Km
 
     def initial_state(
@@ -90,7 +91,7 @@ class DynamicSurfaceController:
         shape (3n,)."""
         g = self.gains
         x2f = -g.k1 * (q_meas - ref.q) + ref.v
-        x3f = self._x3_bar(q_meas, est, -g.k2 * (est.v_hat - x2f))
+        x3f = self._x3_bar(q_meas, est, -g.k2 * (est.v_hat - x2f), x2f)
         x4f = -g.k3 * (qm_meas - x3f)
         return np.concatenate((x2f, x3f, x4f))
 
@@ -105,7 +106,7 @@ class DynamicSurfaceController:
         x2_bar = -k[0] * s1 - c[0] * xi1 + ref.v
         x2f_dot = (x2_bar - x2f) / g.tau2
         s2 = est.v_hat - x2f - xi2
-        x3_bar = self._x3_bar(q_meas, est, -k[1] * s2 - c[1] * xi2 + x2f_dot)
+        x3_bar = self._x3_bar(q_meas, est, -k[1] * s2 - c[1] * xi2 + x2f_dot, x2f)
         x3f_dot = (x3_bar - x3f) / g.tau3
         s3 = qm_meas - x3f - xi3
         x4_bar = -k[2] * s3 - c[2] * xi3 + x3f_dot

@@ -5,7 +5,7 @@ The rule (written out with its reasons in ``docs/gain_design.md``): with λ = ``
 τ_min = max(``min_filter``, h), and per joint j:
 
     ω̄_j² = max(ω_j², Km_j / m_j)                                      (the stiffest spring)
-    k1 = λ,  k4 = 12 λ                                                 (the cascade)
+    k1 = λ (2 λ in a sampled loop),  k4 = 12 λ                         (the cascade)
     k2_j = max(ρ λ, sqrt(σ_F φ_j / 2.2), min(ρ ω̄_j² τ_min / θ3, k2_cap))  (friction, spring)
     k2_j = max(k2_j, min(κ_F φ_j, k2_cap_F))                    (κ_F = 0 by default: off)
     τ2_j = max(c / k2_j, h)                                            (k2 τ2 = c < 4)
@@ -13,10 +13,15 @@ The rule (written out with its reasons in ``docs/gain_design.md``): with λ = ``
 
 and for the motor chain, one number for every joint (the most demanding joint's):
 
-    k3 = max_j 2 λ max(1, h φ_j / ψ_F)   (at most 1/(2h))              (sampled friction)
+    k3 = 2 λ (max(2 λ, 1/(2h)) in a sampled loop)                      (the rate)
     τ3 = max(min_j min(b_j,  0.2 / k2_j,  τ2_j), τ_min)                 (spring, filter chain)
     τ4 = max(min_j min(c / k2_j,  c_F k2_j / (λ φ_j),  20 b_j), τ_min) (friction, spring)
+    τ4 = h in a sampled loop                                             (the rate)
     l1 = 25, l2 = 20, D1 = D3 = 5, D4 = 1,  D2 = min(1, l1 min_j m_j)  (observer)
+
+and the share of each joint's link friction the law cancels on its velocity estimate,
+μ_j = 1, or 0 in a sampled loop where h φ_j > ψ_μ = 0.1 (friction faster than the rate is
+used as damping; the law cancels it on the commanded velocity x2f instead).
 
 with k2_cap = 0.2 / τ_min (so that τ3 <= 0.2 / k2 holds at the floor; and <= c / h in a
 sampled loop) and k2_cap_F = k2_cap in the ideal loop, c / h in a sampled one, where, per joint j
@@ -58,6 +63,7 @@ __all__ = [
     "check_holds_itself",
     "design_gains",
     "joint_scales",
+    "friction_share",
     "spring_frequency_squared",
 ]
 
@@ -161,7 +167,7 @@ class GainDesign:
         scales: The robot's time scales (:func:`joint_scales`).
         rate: The control rate designed for [Hz], or ``None`` (ideal loop).
         limits: For k2, k3, τ3 and τ4: per joint (a tuple of n names), which term of the rule
-            set it (``"ratio"``, ``"spring"``, ``"friction"``, ``"sampled friction"``,
+            set it (``"ratio"``, ``"spring"``, ``"friction"``,
             ``"k2"``, ``"tau2"``, ``"floor"``, ``"rate"``); for the motor chain (k3, τ3, τ4,
             one number) the same entry on every joint, with the joint it came from
             (``"spring (joint7)"``).
@@ -295,19 +301,22 @@ def design_gains(
     h = 0.0 if rate is None else 1.0 / positive_scalar(rate, "rate")
     if h > 0:
         _check_rate(p, h, reference, robot)
-    k1 = p.bandwidth
+    k1 = p.bandwidth * (1.0 if h == 0 else _SAMPLED_BANDWIDTH)
     floor = max(p.min_filter, h)
     w2 = spring_frequency_squared(s)
     phi = s.friction_rate
     k2, why2 = _velocity_gains(p, phi, w2, floor, h)
     k3, why3k = _motor_gains(p, phi, h)
-    budget = p.spring * k1 * (k2 / (p.ratio * k1)) / np.where(w2 > 0, w2, np.nan)
-    budget = np.where(w2 > 0, budget, np.inf)  # θ3 k1 (k2_j / k2_0) / ω_j^2
+    lam = p.bandwidth
+    budget = p.spring * lam * (k2 / (p.ratio * lam)) / np.where(w2 > 0, w2, np.nan)
+    budget = np.where(w2 > 0, budget, np.inf)  # θ3 λ (k2_j / (ρ λ)) / ω_j^2
     tau2 = np.maximum(p.filter / k2, h)
     tau3, why3 = _pick([(budget, "spring"), (_K2_TAU3 / k2, "k2"), (tau2, "tau2")], floor, h, p)
     fric = np.where(phi > 0, p.friction * k2 / (k1 * np.where(phi > 0, phi, 1.0)), np.inf)
     tau4, why4 = _pick([(p.filter / k2, "k2"), (fric, "friction"),
                         (_TAU4_SPRING * budget, "spring")], floor, h, p)  # fmt: skip
+    if h > 0:  # the motor chain at the rate: x4f dead-beat, k3 τ4 = k3 h = 1/2
+        tau4, why4 = np.full_like(phi, h), ("rate",) * len(phi)
     # The motor chain (k3, τ3, τ4) is one number for every joint, the most demanding joint's:
     # it delivers the torque demand M a_c through the springs with a transfer function H_j
     # per joint, and the links then accelerate by M^-1 diag(H_j) M a_c, which is a_c
@@ -318,10 +327,19 @@ def design_gains(
     if np.ptp(k2) == 0:  # one number where every joint's is the same
         k2, tau2 = float(k2[0]), float(tau2[0])
     D2 = min(1.0, _OBSERVER["l1"] * float(s.inertia.min()))  # one number: see below
-    gains = Gains(**_OBSERVER, D2=D2, k1=k1, k2=k2, k3=k3, k4=12.0 * k1,
-                  tau2=tau2, tau3=tau3, tau4=tau4)  # fmt: skip
+    gains = Gains(**_OBSERVER, D2=D2, k1=k1, k2=k2, k3=k3, k4=12.0 * p.bandwidth,
+                  tau2=tau2, tau3=tau3, tau4=tau4, mu=friction_share(phi, h))  # fmt: skip
     limits = {"k2": why2, "k3": why3k, "tau3": why3, "tau4": why4}
     return GainDesign(gains, p, s, None if rate is None else float(rate), limits)
+
+
+def friction_share(phi, h: float):
+    """μ_j, the share of joint j's link friction the law cancels on the estimated velocity:
+    1 where the friction is slow against the rate (h φ_j <= ψ_μ, and in the ideal loop, h = 0),
+    0 where it is not (the law then cancels F on the commanded velocity x2f only, and the
+    rest, F (v - x2f), damps the velocity error); one number where every joint's is 1."""
+    mu = np.where(h * np.asarray(phi, float) > _FRICTION_AS_DAMPING, 0.0, 1.0)
+    return 1.0 if np.all(mu == 1.0) else mu
 
 
 def _uniform(values, why, names, pick):
@@ -362,15 +380,11 @@ def _velocity_gains(p: DesignParameters, phi, w2, floor: float, h: float):
 
 def _motor_gains(p: DesignParameters, phi, h: float):
     """k3_j (n,) and the term that set it: the cascade's 2 λ, or, in a sampled loop, the
-    sampled friction term 2 λ h φ_j / ψ_F (a joint whose friction stops its link within a few
-    periods, h φ_j > ψ_F, has a slow motor-side mode that a faster motor loop speeds up; at
-    most k3 h = 1/2)."""
+    motor position loop at the rate, 1/(2h) (forward Euler's range: k3 h <= 1/2)."""
     k3_0 = 2.0 * p.bandwidth
-    if h == 0:
+    if h == 0 or 0.5 / h <= k3_0:
         return np.full_like(phi, k3_0), ("ratio",) * len(phi)
-    want = k3_0 * h * phi / _SAMPLED_FRICTION
-    k3 = np.clip(want, k3_0, max(k3_0, 0.5 / h))
-    return k3, tuple("sampled friction" if k > k3_0 else "ratio" for k in k3)
+    return np.full_like(phi, 0.5 / h), ("rate",) * len(phi)
 
 
 #: τ3 <= this / k2_j: a slower x3f inside the k2 loop loses stability (k2 = 400 and τ3 = 4 ms
@@ -382,14 +396,15 @@ _K2_TAU3 = 0.2
 #: rad with the term, 7.9e-4 without; xArm7 2.7e-4 against 3.0e-4.
 _TAU4_SPRING = 20.0
 
-#: ψ_F in k3_j = 2 λ h φ_j / ψ_F: measured with the sampled check on z1's last joint
-#: (φ = 1340 1/s): its slow motor-side mode depends on h φ alone (0.52 1/s at 1 kHz and
-#: φ = 1340, 0.94 at 2 kHz and 0.97 at 1 kHz with half the friction), falls about as
-#: 1/(h φ) and rises about as k3^0.8 (0.52, 0.88, 1.55, 2.72 at k3 = 20, 40, 80, 160):
-#: k3 = 2 λ h φ / 0.25 puts it near σ_F = 2 1/s. Measured with forward Euler; re-measured
-#: with the default semi-implicit step: the mode remains (z1 at 1 kHz, -0.52 1/s at k3 = 20,
-#: -1.93 with the term; simulated RMS over [5, 10] s 4.6e-2 and 8.7e-3 rad).
-_SAMPLED_FRICTION = 0.25
+#: ψ_μ: a joint whose link friction stops it within this fraction of a period (h φ_j > ψ_μ)
+#: has its friction used as damping, not cancelled on the estimated velocity (μ_j = 0).
+#: Measured with the sampled check at 1 kHz (docs/gain_design.md): the friction-dominated
+#: joints of Z1, xArm7, hextilt, TIAGo and iCub have h φ from 0.17 to 15.
+_FRICTION_AS_DAMPING = 0.1
+
+#: k1 = this times λ in a sampled loop: the held torque and the one-period filters leave an
+#: error that 1/k1 divides, and k2 = ρ λ is at the rate's cap 0.2 / h at 1 kHz already.
+_SAMPLED_BANDWIDTH = 2.0
 
 
 def _pick(candidates, floor: float, h: float, p: DesignParameters):

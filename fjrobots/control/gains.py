@@ -16,15 +16,21 @@ __all__ = ["Gains"]
 Gain = float | np.ndarray
 
 
-def _gain(value, name: str) -> Gain:
-    """A scalar gain as a float; a list or array as a read-only positive (n,) array."""
+def _gain(value, name: str, share: bool = False) -> Gain:
+    """A scalar gain as a float; a list or array as a read-only positive (n,) array. A
+    ``share`` is in [0, 1] instead."""
     if np.ndim(value) == 0:
-        return positive_scalar(value, name)
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim != 1 or arr.size == 0:
-        raise InvalidParameterError(
-            f"{name} has shape {arr.shape}; give one number or a list of one number per joint.")
-    return per_joint(arr, arr.size, name, positive=True)
+        out = positive_scalar(value, name, allow_zero=share)
+    else:
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim != 1 or arr.size == 0:
+            raise InvalidParameterError(
+                f"{name} has shape {arr.shape}; give one number or a list of one number per "
+                "joint.")  # fmt: skip
+        out = per_joint(arr, arr.size, name, positive=not share, nonnegative=share)
+    if share and np.any(np.asarray(out) > 1.0):
+        raise InvalidParameterError(f"{name} is {value!r}; it must be in [0, 1].")
+    return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,6 +58,10 @@ class Gains:
         tau2: Time constant of the x2f filter, > 0 [s].
         tau3: Time constant of the x3f filter, > 0 [s].
         tau4: Time constant of the x4f filter, > 0 [s].
+        mu: The share of the link friction the law cancels on the estimated velocity, in
+            [0, 1]: x̄3 carries F (μ v̂ + (1 - μ) x2f), the rest of F v̂ acting as damping on
+            the velocity error v - x2f. 1 (default): the paper's law, F v̂. A sampled loop
+            cannot cancel a friction faster than its rate (docs/gain_design.md).
     """
 
     l1: Gain
@@ -67,11 +77,12 @@ class Gains:
     tau2: Gain
     tau3: Gain
     tau4: Gain
+    mu: Gain = 1.0
 
     def __post_init__(self) -> None:
         sizes: dict[int, list[str]] = {}
         for f in dataclasses.fields(self):
-            value = _gain(getattr(self, f.name), f.name)
+            value = _gain(getattr(self, f.name), f.name, share=f.name == "mu")
             object.__setattr__(self, f.name, value)
             if isinstance(value, np.ndarray):
                 sizes.setdefault(value.size, []).append(f.name)

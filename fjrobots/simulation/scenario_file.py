@@ -91,7 +91,8 @@ else:  # pragma: no cover
 
 __all__ = ["ScenarioFile", "load_scenario", "load_scenario_file"]
 
-_GAINS = ("l1", "l2", "D1", "D2", "D3", "D4", "k1", "k2", "k3", "k4", "tau2", "tau3", "tau4")
+_GAINS = ("l1", "l2", "D1", "D2", "D3", "D4", "k1", "k2", "k3", "k4", "tau2", "tau3", "tau4",
+          "mu")
 _SCHEMA: dict[str, Any] = {
     "name": str,
     "t_final": float,
@@ -392,7 +393,7 @@ def _gains(given: dict):
     from fjrobots.control.gains import Gains
     from fjrobots.simulation.scenario import GainRule
 
-    if set(given) == set(_GAINS):  # a full [gains] table
+    if set(_GAINS) - {"mu"} <= set(given):  # a full [gains] table (μ: 1 if not given)
         return Gains(**given)
     return GainRule(overrides=given)
 
