@@ -5,15 +5,19 @@ check's verdict matches what the loop then does. Three families, each swept acro
 
 A. the paper's arm and gains, sampled loop (forward Euler) at rates around 2/τ = 500 Hz;
 B. the UR5 with the default design, the x2f filter's k2 τ2 from 1 to 50 (ideal loop);
-C. a 7-joint chain with a light last link and URDF-like damping 2 N m s/rad on it (issue 10),
-   τ4 around the friction limit (ideal loop).
+C. a 7-joint chain with a light last link and URDF-like damping 2 N m s/rad on it,
+   τ4 around the friction limit (ideal loop);
+D. Z1 at 1 kHz with the design for 1 kHz, τ4 × 4 … 6 and k3 × 0.25 … 0.5;
+E. the UR5 with the default design (ideal loop), τ3 × 5 … 6 and τ4 × 2.5 … 3.5.
 
 Simulation verdict over ``--t-final`` s (default 15): the run's own status
 (``fjrobots.simulation.divergence``): "diverged" (a bound left, the run stopped), "grows" (the
 tracking error kept growing, judged period against period of the reference) or the RMS error
-over the second half. The check passes when every frozen mode decays faster than 0.5 1/s with
-damping >= 0.02; "agree" means: the check passes exactly when the run neither diverges nor
-grows (the check screens stability; how accurate a stable design is, is the RMS column).
+over the second half. Two verdicts of the check: frozen time (every frozen mode decays faster
+than 0.5 1/s with damping >= 0.02) and periodic (every Floquet exponent of the monodromy over
+one period of the reference decays faster than 0.5 1/s: the check's verdict where the reference
+is periodic, as here); "agree" means: the verdict passes exactly when the run neither diverges
+nor grows (the check screens stability; how accurate a stable design is, is the RMS column).
 Writes benchmarks/results/check_vs_simulation.md::
 
     nice python benchmarks/check_vs_simulation.py
@@ -69,6 +73,23 @@ def cases(T: float):
     for f in (0.5, 1.0, 2.0, 3.0, 4.0, 8.0, 30.0, 240.0):
         yield "C chain7 F=2", f"τ4 = {f:g} x rule ({f * t4:.2g} s)", \
             sc.replace(gains=sc.gains.replace(tau4=f * t4)), None
+    yield from edges(T, base)
+
+
+def edges(T: float, ur5):
+    """The designs near the edge: Z1 at 1 kHz (τ4, k3), the UR5 in the ideal loop (τ3, τ4)."""
+    z1 = fj.load_robot("z1", tip="link06")
+    sc = fj.default_scenario(z1, t_final=T, warn_limits=False)
+    g = design_gains(z1, reference=sc.reference, rate=1000.0).gains
+    for name, fs in (("tau4", (4.0, 4.5, 5.0, 5.5, 6.0)), ("k3", (0.25, 0.375, 0.5))):
+        for f in fs:
+            yield "D Z1 1 kHz", f"{name} x {f:g}", \
+                sc.replace(gains=g.replace(**{name: f * getattr(g, name)})), 1000.0
+    g = ur5.gains
+    for name, fs in (("tau3", (5.0, 5.5, 6.0)), ("tau4", (2.5, 3.0, 3.5))):
+        for f in fs:
+            yield "E UR5", f"{name} x {f:g}", \
+                ur5.replace(gains=g.replace(**{name: f * getattr(g, name)})), None
 
 
 def main(argv=None) -> int:
@@ -80,24 +101,29 @@ def main(argv=None) -> int:
     if T < 2 * PERIOD + 1.0:
         ap.error(f"--t-final must be at least {2 * PERIOD + 1:.3g} s (two periods and the start)")
     warnings.simplefilter("ignore")
-    head = ("| family | design | check margin 1/s | least ζ | check | predicted RMS | simulation "
-            "| agree |")
-    lines = [head, "|---|---|---|---|---|---|---|---|"]
-    agree = total = 0
+    head = ("| family | design | frozen margin 1/s | least ζ | frozen | Floquet margin 1/s | "
+            "periodic | predicted RMS | simulation | agree frozen | agree periodic |")
+    lines = [head, "|" + "---|" * 11]
+    agree = [0, 0]
+    total = 0
     for fam, label, sc, rate in cases(T):
         c = check_design(sc, rate=rate)
-        r = (fj.simulate(sc, throw=False) if rate is None
-             else fj.simulate_sampled(sc, fj.RealisticLoop(rate=rate), throw=False))  # fmt: skip
+        frozen = check_design(sc, rate=rate, periodic=False, predict=False).passed
+        r = (fj.simulate(sc, throw=False, force=True) if rate is None
+             else fj.simulate_sampled(sc, fj.RealisticLoop(rate=rate), throw=False,
+                                      force=True))  # fmt: skip
         text, ok = verdict(r, T)
-        same = ok == c.passed
-        agree += same
+        same = (ok == frozen, ok == c.passed)
+        agree = [a + s for a, s in zip(agree, same)]
         total += 1
-        row = (f"| {fam} | {label} | {c.margin:.3g} | {c.least_damped.damping:.3g} | "
+        row = (f"| {fam} | {label} | {c.frozen_margin:.3g} | {c.least_damped.damping:.3g} | "
+               f"{'pass' if frozen else 'refuse'} | {c.margin:.3g} | "
                f"{'pass' if c.passed else 'refuse'} | {c.predicted_rms:.2e} | {text} | "
-               f"{'yes' if same else 'NO'} |")
+               f"{'yes' if same[0] else 'NO'} | {'yes' if same[1] else 'NO'} |")
         print(row, flush=True)
         lines.append(row)
-    lines.append(f"\n{agree} of {total} verdicts agree (horizon {T:g} s).")
+    lines.append(f"\nFrozen time: {agree[0]} of {total} verdicts agree; periodic: {agree[1]} of "
+                 f"{total} (horizon {T:g} s).")
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "check_vs_simulation.md").write_text("\n".join(lines) + "\n")
     print(lines[-1])

@@ -54,8 +54,8 @@ from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
 from fjrobots.simulation.plant_rk import plant_maps
 from fjrobots.simulation.scenario import Scenario
 
-__all__ = ["LoopCheck", "ModeReport", "check_design", "forced_error", "plant_jacobian",
-           "require_passing", "sampled_map", "tracking_state"]
+__all__ = ["DEFAULT_SEGMENTS", "LoopCheck", "ModeReport", "check_design", "forced_error",
+           "monodromy", "plant_jacobian", "require_passing", "sampled_map", "tracking_state"]
 
 #: Default decay every mode must have [1/s]: slower than this is a loop that does not settle
 #: within a 10 s run (e^-0.5 s^-1 * 10 s = 0.7 % of the start).
@@ -129,10 +129,19 @@ class LoopCheck:
     predicted_error: tuple[float, ...] = ()
     max_error: float | None = None
     names: tuple[str, ...] = ()
+    floquet: ModeReport | None = None
+    period: float | None = None
 
     @property
     def margin(self) -> float:
-        """-max Re λ [1/s]: how fast the slowest mode decays (< 0: it grows)."""
+        """How fast the slowest mode decays [1/s] (< 0: it grows): -max Re of the Floquet
+        exponents where the reference is periodic (:attr:`floquet`), else of the frozen-time
+        eigenvalues."""
+        return -(self.floquet or self.slowest).eigenvalue.real
+
+    @property
+    def frozen_margin(self) -> float:
+        """-max Re λ of the frozen-time eigenvalues [1/s] (the screen)."""
         return -self.slowest.eigenvalue.real
 
     @property
@@ -147,20 +156,25 @@ class LoopCheck:
 
     @property
     def passed(self) -> bool:
-        return bool(self.margin >= self.min_decay
-                    and self.least_damped.damping >= self.min_damping and self.accurate)
+        """Every mode decays at ``min_decay`` (the Floquet exponents where the reference is
+        periodic, which judge the time-varying loop itself; else every frozen mode, also
+        damped at ``min_damping``), and the predicted error is within ``max_error``."""
+        damped = self.floquet is not None or self.least_damped.damping >= self.min_damping
+        return bool(self.margin >= self.min_decay and damped and self.accurate)
 
     def reason(self) -> str:
         """One sentence: why the design fails (or ``""``), naming the joint and the fix."""
         if self.margin < self.min_decay:
-            m = self.slowest
+            m = self.floquet or self.slowest
             grow = "grows" if m.eigenvalue.real > 0 else "decays too slowly"
+            at = (f"a Floquet exponent over one period ({self.period:.3g} s) of the reference"
+                  if self.floquet else f"t = {m.t:.3g} s")
             return (f"the linearised loop{self._where()} has a mode that {grow} "
-                    f"(Re λ = {m.eigenvalue.real:.3g} 1/s at t = {m.t:.3g} s, need <= "
+                    f"(Re λ = {m.eigenvalue.real:.3g} 1/s, {at}, need <= "
                     f"{-self.min_decay:.3g}), carried by joint {m.joint_name!r} "
                     f"({100 * m.share:.0f} %, mostly its {m.block}); "
                     f"{self._advice(m)}")  # fmt: skip
-        if self.least_damped.damping < self.min_damping:
+        if self.floquet is None and self.least_damped.damping < self.min_damping:
             m = self.least_damped
             return (f"the linearised loop{self._where()} has a mode with damping ratio "
                     f"{m.damping:.3g} < {self.min_damping:.3g} (λ = {m.eigenvalue:.3g} at "
@@ -200,7 +214,9 @@ class LoopCheck:
                 "friction_rate": list(self.friction_rate), "reason": self.reason(),
                 "discretisation": self.discretisation,
                 "predicted_error": list(self.predicted_error),
-                "predicted_rms": self.predicted_rms, "max_error": self.max_error}  # fmt: skip
+                "predicted_rms": self.predicted_rms, "max_error": self.max_error,
+                "frozen_margin": self.frozen_margin, "period": self.period,
+                "floquet": None if self.floquet is None else self.floquet.as_dict()}  # fmt: skip
 
 
 def _advice(block: str) -> str:
@@ -405,6 +421,7 @@ def check_design(
     discretisation: str = "semi-implicit",
     max_error: float | None = None,
     predict: bool = True,
+    periodic: bool = True,
 ) -> LoopCheck:
     """Linearise the scenario's closed loop at ``points`` times along its reference.
 
@@ -423,6 +440,9 @@ def check_design(
             or m] (:func:`forced_error`, RMS over the times) for the design to pass;
             ``None`` (default): reported, not required.
         predict: Compute the predicted error (False: skip it, and ``max_error`` with it).
+        periodic: Where the reference is periodic, judge stability by the Floquet exponents
+            of the loop linearised along it over one period (:func:`monodromy`); False, or a
+            reference that is not periodic: by the frozen-time eigenvalues.
 
     Raises:
         InvalidParameterError: the models are not Pinocchio models, or a bad option.
@@ -447,9 +467,13 @@ def check_design(
     if predict:
         predicted = (tuple(float(x) for x in np.sqrt(np.mean(np.square(errors), axis=0)))
                      if len(errors) == len(times) else (float("inf"),) * fused.n)  # fmt: skip
+    fastest = max(m.eigenvalue.real for m in modes)
+    floquet, span_p = (_floquet(fused, scenario, h, discretisation, fastest) if periodic
+                       else (None, None))  # fmt: skip
     return _loop_check(scenario, modes, times, predicted, min_decay=min_decay,
                        min_damping=min_damping, rate=rate, discretisation=discretisation,
-                       max_error=max_error if predict else None)  # fmt: skip
+                       max_error=max_error if predict else None, floquet=floquet,
+                       period=span_p)  # fmt: skip
 
 
 def _check_bounds(min_decay: float, min_damping: float, points: int) -> None:
@@ -484,8 +508,9 @@ def _steady_error(fused: FusedClosedLoop, scenario: Scenario, t: float, y: np.nd
 
 def _loop_check(scenario: Scenario, modes: list[ModeReport], times: tuple[float, ...],
                 predicted: tuple[float, ...], *, min_decay: float, min_damping: float,
-                rate: float | None, discretisation: str,
-                max_error: float | None) -> LoopCheck:  # fmt: skip
+                rate: float | None, discretisation: str, max_error: float | None,
+                floquet: ModeReport | None = None,
+                period: float | None = None) -> LoopCheck:  # fmt: skip
     """The modes of every time summed up: the slowest, the least damped, each joint's."""
     names = tuple(scenario.robot.joint_names)
     slowest = max(modes, key=lambda m: m.eigenvalue.real)
@@ -497,7 +522,92 @@ def _loop_check(scenario: Scenario, modes: list[ModeReport], times: tuple[float,
     return LoopCheck(slowest, least, float(min_decay), float(min_damping),
                      None if rate is None else float(rate), times, tuple(per_joint), phi,
                      None if rate is None else discretisation, predicted, max_error,
-                     names)  # fmt: skip
+                     names, floquet, period)  # fmt: skip
+
+
+#: Segments of one period over which :func:`monodromy` freezes the linearisation.
+DEFAULT_SEGMENTS = 32
+
+
+def monodromy(scenario: Scenario, *, rate: float | None = None,
+              segments: int = DEFAULT_SEGMENTS,
+              discretisation: str = "semi-implicit") -> tuple[np.ndarray, float, float]:
+    """The loop linearised along the reference over one period P: (Φ (11n, 11n), P, t0).
+
+    Φ maps a deviation δy from exact tracking (:func:`tracking_state`) at t0 to the one it
+    becomes at t0 + P: the monodromy matrix of the time-varying linearisation, whose
+    eigenvalues μ (the Floquet multipliers) say whether the loop along the periodic reference
+    is stable (|μ| < 1), unlike frozen-time eigenvalues. The linearisation is frozen over
+    each of ``segments`` equal parts of the period at its midpoint: ideal loop, Φ = Π
+    expm(A(t_k) P / segments) (A the fused loop's exact Jacobian, second order in the
+    segment); sampled loop at ``rate``, Φ = Π A_d(t_k)^m_k, A_d the one-period map
+    (:func:`sampled_map`) and the m_k periods of each segment summing to round(P · rate).
+
+    Raises:
+        InvalidParameterError: the reference is not periodic, or a bad option.
+    """
+    from fjrobots.reference.joint import periodicity_of
+
+    per = periodicity_of(scenario.reference)
+    if per is None:
+        raise InvalidParameterError("the reference does not repeat itself: the monodromy "
+                                    "needs a periodic one (the check screens others at "
+                                    "frozen times).")  # fmt: skip
+    if int(segments) != segments or segments < 1:
+        raise InvalidParameterError(f"segments is {segments!r}; give an integer >= 1.")
+    h = None if rate is None else 1.0 / positive_scalar(rate, "rate")
+    fused = _fused(scenario, discretisation)
+    Phi, scale = _monodromy(fused, scenario, per, h, int(segments), discretisation)
+    with np.errstate(over="ignore"):
+        return Phi * np.exp(scale), per[0], per[1]
+
+
+def _monodromy(fused, scenario, per, h, segments: int, discretisation: str):
+    """(Φ / e^s, s): the monodromy with its growth factored out as it is multiplied (a
+    growing loop's would overflow); non-finite where a segment's own map overflows."""
+    P, t0 = per
+    if h is None:
+        counts = np.full(segments, P / segments)
+    else:
+        counts = np.diff(np.round(np.linspace(0.0, round(P / h), segments + 1))).astype(int)
+    Phi, scale = np.eye(11 * fused.n), 0.0
+    t = t0
+    for c in counts:
+        span = c if h is None else c * h
+        tm = t + span / 2
+        y = tracking_state(scenario, tm)
+        if h is None:
+            step = expm(fused.jac(tm, y) * span)
+        else:
+            A = _sampled_matrix(fused, tm, y, h, scenario.robot, scenario.nominal,
+                                discretisation)  # fmt: skip
+            step = np.linalg.matrix_power(A, int(c))
+        Phi = step @ Phi
+        norm = np.linalg.norm(Phi)
+        if not (np.isfinite(norm) and norm > 0):
+            return Phi, scale
+        Phi, scale = Phi / norm, scale + float(np.log(norm))
+        t += span
+    return Phi, scale
+
+
+def _floquet(fused, scenario, h, discretisation, frozen_growth: float):
+    """The slowest Floquet exponent ln(μ)/P as a mode (t: the period's start) and P, or
+    (None, None) where the reference is not periodic, or a frozen mode grows by more than
+    e within a segment (``frozen_growth`` [1/s], the largest frozen Re λ: the segments do not
+    resolve it, and the frozen screen, which refuses it, judges that loop)."""
+    from fjrobots.reference.joint import periodicity_of
+
+    per = periodicity_of(scenario.reference)
+    if per is None or frozen_growth * per[0] / DEFAULT_SEGMENTS > 1.0:
+        return None, None
+    Phi, scale = _monodromy(fused, scenario, per, h, DEFAULT_SEGMENTS, discretisation)
+    if not np.all(np.isfinite(Phi)):
+        return None, None
+    mu, P = _participation(Phi, fused.n)
+    lam = (np.log(np.where(mu == 0, 1e-300, mu).astype(complex)) + scale) / per[0]
+    modes = _modes(per[1], lam, P, fused.n, tuple(scenario.robot.joint_names))
+    return max(modes, key=lambda m: m.eigenvalue.real), per[0]
 
 
 def _fused(scenario: Scenario, discretisation: str) -> FusedClosedLoop:
