@@ -484,3 +484,43 @@ def test_tune_searches_the_friction_gain_from_off(tmp_path):
     sf = fj.simulation.load_scenario_file(out)
     assert sf.scenario.loop is not None and sf.scenario.loop.rate == 1000.0
     assert sf.scenario.rule is None  # all thirteen gains, as tuned
+
+
+@pytest.mark.parametrize("name", ["ur5", "scara"])
+def test_lowest_rate_meets_the_accuracy_and_half_of_it_does_not(name):
+    """The lowest rate the check's prediction finds (a bisection over the design for each
+    rate): the simulation at that rate tracks to RMS < 1e-3 over [3, 6] s, at half of it it
+    does not (diverges, or tracks worse)."""
+    from fjrobots.simulation.linear_check import lowest_rate
+
+    robot = fj.load_robot("ur5" if name == "ur5" else str(SCARA))
+    sc = fj.default_scenario(robot, t_final=6.0, warn_limits=False)
+    found = lowest_rate(sc, relative=0.2)
+    assert found.rate is not None and 100.0 < found.rate < 1000.0
+    assert all(p for r, p, _ in found.tried if r >= found.rate)
+    rms = {}
+    for rate in (found.rate, found.rate / 2):
+        r = fj.simulate_sampled(sc, fj.RealisticLoop(rate=rate), throw=False, force=True)
+        done = r.success and r.t[-1] >= 6.0 - 1e-9
+        rms[rate] = float(np.max(rms_over(r.t, r.q - r.q_d, 3.0, 6.0))) if done else np.inf
+    assert rms[found.rate] < 1e-3 < rms[found.rate / 2], rms
+
+
+def test_an_implausible_urdf_value_is_named_with_its_option(tmp_path):
+    """Damping 2 N m s/rad on a 8e-6 kg m^2 link (F/m = 2.5e5 1/s), and a motor 1000 times
+    heavier than its link: each is named, with the option that overrides it, in the check's
+    notes and in the reason of a refusal; a plausible robot has none."""
+    from fjrobots.control.design import implausible_values
+
+    notes = implausible_values(["a", "b", "c"], np.array([1.0, 8e-6, 1e-3]),
+                               np.array([0.1, 1e-6, 1.0]), np.array([1.0, 2.0, 0.0]))
+    assert len(notes) == 2 and "'b'" in notes[0] and "--F" in notes[0]
+    assert "'c'" in notes[1] and "--J" in notes[1] and "1e+03 times" in notes[1]
+    assert implausible_values(["a"], np.array([1.0]), np.array([0.1]), np.array([4e3])) == []
+    assert implausible_values(["a"], np.array([1.0]), np.array([0.1]), np.array([6e3]))
+    robot = _light_tip_arm(tmp_path)
+    c = check_design(fj.default_scenario(robot, warn_limits=False), rate=1000.0, points=2,
+                     max_error=1e-4)  # fmt: skip
+    assert not c.passed and "'joint7'" in c.reason() and "give a smaller --F" in c.reason()
+    assert check_design(fj.default_scenario(_robot(_chain(3)), warn_limits=False),
+                        points=2).notes == ()

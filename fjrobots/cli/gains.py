@@ -43,6 +43,9 @@ def register(sub) -> None:
                    help="bound ω2 on the observer's link-velocity error [rad/s] (1)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="also design for and check the sampled loop at this control rate")
+    p.add_argument("--accuracy", type=float, default=1e-3, metavar="RAD",
+                   help="the predicted steady RMS error the lowest control rate is searched "
+                   "for (1e-3 rad or m)")
     p.add_argument("--json", metavar="PATH", default=None, help="also write the numbers here")
     p.set_defaults(func=run)
 
@@ -103,12 +106,13 @@ def gains_report(robot, *, samples=2000, seed=0, velocity_bound=None, k_star=1.0
     return out
 
 
-def design_report(robot, *, rate=None) -> dict:
-    """The robot-derived design (ideal loop, and at ``rate`` if given) and its linearised
-    check along the default reference, JSON-ready."""
+def design_report(robot, *, rate=None, accuracy=1e-3) -> dict:
+    """The robot-derived design (ideal loop, and at ``rate`` if given), its linearised check
+    along the default reference, and the lowest rate at which the design for it passes with
+    a predicted error below ``accuracy``, JSON-ready."""
     from fjrobots.control.design import design_gains
     from fjrobots.simulation.defaults import default_scenario
-    from fjrobots.simulation.linear_check import check_design
+    from fjrobots.simulation.linear_check import check_design, lowest_rate
 
     out: dict = {}
     for key, r in (("ideal", None), ("sampled", rate)):
@@ -117,6 +121,9 @@ def design_report(robot, *, rate=None) -> dict:
         d = design_gains(robot, rate=r)
         sc = default_scenario(robot, gains=d.gains, warn_limits=False)
         out[key] = {"design": d.as_dict(), "check": check_design(sc, rate=r).as_dict()}
+    found = lowest_rate(default_scenario(robot, warn_limits=False), accuracy=accuracy)
+    out["lowest_rate"] = {"rate": found.rate, "accuracy": accuracy, "reason": found.reason,
+                          "tried": [list(t) for t in found.tried]}  # fmt: skip
     return out
 
 
@@ -137,6 +144,8 @@ def format_design(r: dict) -> str:
                      f"{sc['friction_rate'][j]:>9.3g} {sc['J'][j]:>9.3g} "
                      f"{sc['Km'][j]:>9.3g}")  # fmt: skip
     for key, part in r.items():
+        if key == "lowest_rate":
+            continue
         d, c = part["design"], part["check"]
         where = "ideal loop" if key == "ideal" else f"sampled at {d['rate']:g} Hz"
         g = d["gains"]
@@ -150,6 +159,10 @@ def format_design(r: dict) -> str:
                      f"({lims})")  # fmt: skip
         lines += _per_joint_lines(g, sc["joint_names"], d["limits"])
         s, z = c["slowest"], c["least_damped"]
+        if c.get("floquet"):
+            f = c["floquet"]
+            lines.append(f"    Floquet exponents over one period ({c['period']:.3g} s): slowest "
+                         f"Re = {f['real']:.4g} 1/s (joint {f['joint_name']}, {f['block']})")
         lines.append(f"    check ({len(c['times'])} frozen times): slowest Re λ = {s['real']:.4g} "
                      f"1/s (joint {s['joint_name']}, {s['block']}), least damping ζ = "
                      f"{z['damping']:.3g} (joint {z['joint_name']}, {z['block']}): "
@@ -160,8 +173,15 @@ def format_design(r: dict) -> str:
             lines.append(f"    predicted steady tracking error (forced response, RMS over the "
                          f"frozen times): largest {e[j]:.3g} on "
                          f"{sc['joint_names'][j]}")  # fmt: skip
-    lines.append("  (frozen-time eigenvalues are a screen, not a proof, for this time-varying "
-                 "loop: benchmarks/check_vs_simulation.py)")  # fmt: skip
+    for note in r["ideal"]["check"].get("notes", []):
+        lines.append(f"  implausible: {note}")
+    low = r["lowest_rate"]
+    lines.append(f"  lowest control rate at which the design for it passes its check with a "
+                 f"predicted steady error below {low['accuracy']:g}: " + (
+                     f"{low['rate']:g} Hz" if low["rate"] is not None
+                     else f"none up to 64 kHz ({low['reason']})"))  # fmt: skip
+    lines.append("  (the check judges stability by the Floquet exponents of the loop along the "
+                 "periodic reference: benchmarks/check_vs_simulation.py)")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -266,7 +286,9 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
         raise InvalidParameterError(f"--rate is {args.rate}; it must be > 0 [Hz].")
-    report["design"] = design_report(robot, rate=args.rate)
+    if not (math.isfinite(args.accuracy) and args.accuracy > 0):
+        raise InvalidParameterError(f"--accuracy is {args.accuracy}; it must be > 0 [rad or m].")
+    report["design"] = design_report(robot, rate=args.rate, accuracy=args.accuracy)
     print(format_report(report))
     print(format_design(report["design"]))
     if args.json:

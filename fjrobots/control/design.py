@@ -64,6 +64,7 @@ __all__ = [
     "design_gains",
     "joint_scales",
     "friction_share",
+    "implausible_values",
     "spring_frequency_squared",
 ]
 
@@ -442,3 +443,30 @@ def _check_rate(p: DesignParameters, h: float, reference, robot) -> None:
             f"τ >= 1/rate = {h:.3g} s, so k2 <= {p.filter:g}/τ2 and k1 <= {k1_max:.3g} 1/s, "
             f"below the {k1_min:.3g} 1/s a link loop needs to follow the reference "
             f"({w_ref:g} rad/s). Use a rate of at least {need:.3g} Hz.")  # fmt: skip
+
+
+#: A link friction rate F/m [1/s] above this is taken as a URDF value no joint has: far above
+#: any drive's torque bandwidth (a few kHz), the link would stop within 0.2 ms of any push.
+IMPLAUSIBLE_FRICTION_RATE = 5e3
+
+#: A link whose inertia is below this fraction of its motor's reflected inertia J is taken as
+#: a URDF value no joint has (a gearbox reflects J times N²; the link it drives is heavier).
+IMPLAUSIBLE_INERTIA_RATIO = 1e-2
+
+
+def implausible_values(names, inertia, J, F) -> list[str]:
+    """One sentence per joint whose parameters no real joint has, naming the value and the
+    option that overrides it: link friction F/m above :data:`IMPLAUSIBLE_FRICTION_RATE`, a
+    link inertia m below :data:`IMPLAUSIBLE_INERTIA_RATIO` times J (arrays (n,))."""
+    out = []
+    for name, m, j, f in zip(names, inertia, J, F):
+        if f / m > IMPLAUSIBLE_FRICTION_RATE:
+            out.append(f"joint {name!r}: its link friction F = {f:.3g} N m s/rad on a link of "
+                       f"{m:.3g} kg m^2 is F/m = {f / m:.3g} 1/s, far above any drive's "
+                       f"bandwidth ({IMPLAUSIBLE_FRICTION_RATE:g} 1/s): physically "
+                       "implausible (a URDF <dynamics damping>?); give a smaller --F")
+        if m < IMPLAUSIBLE_INERTIA_RATIO * j:
+            out.append(f"joint {name!r}: its link ({m:.3g} kg m^2) is {j / m:.3g} times "
+                       f"lighter than its motor's reflected inertia J = {j:.3g} kg m^2: "
+                       "physically implausible (the URDF's <inertial>?); give a smaller --J")
+    return out

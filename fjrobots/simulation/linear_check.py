@@ -22,8 +22,8 @@ the model's torque, the observer on the true state, the filters on their inputs.
 Reported: the slowest eigenvalue's real part max Re λ [1/s] and the least damping ratio
 ζ = -Re λ / |λ| over all times, each attributed to the joint whose states carry most of the
 mode (participation factors |ψ_k φ_k| of left and right eigenvectors, summed over the 11
-states of each joint). A design passes if every frozen-time eigenvalue has
-Re λ <= -``min_decay`` and ζ >= ``min_damping``.
+states of each joint). A design passes if every Floquet exponent (periodic reference), else
+every frozen-time eigenvalue, has Re λ <= -``min_decay`` (frozen: and ζ >= ``min_damping``).
 
 Also reported: each joint's predicted steady tracking error (:func:`forced_error`), the
 loop's forced response to the residual of exact tracking (the filters' lag, the held torque),
@@ -33,9 +33,14 @@ last joint: margin 5 1/s, 1e-2 rad); ``max_error`` makes the prediction part of 
 given ``max_error`` (``--max-error``).
 
 Frozen-time eigenvalues are **not a proof**: the loop is time-varying (M(q(t)), C(q, q̇)),
-a loop whose every frozen linearisation is stable can still diverge, and the linearisation
-says nothing about the start-up transient far from the reference. It is a necessary-looking
-screen, measured against simulation in ``benchmarks/check_vs_simulation.py``.
+and a loop whose every frozen linearisation is stable can still diverge. Where the reference
+is periodic (period P, :func:`~fjrobots.reference.joint.periodicity_of`) the verdict is the
+time-varying loop's own: the monodromy Φ over one period (:func:`monodromy`), whose
+eigenvalues μ (Floquet multipliers) are reported as exponents ln(μ)/P and must decay at
+``min_decay``; the frozen modes stay the screen where the reference is not periodic (and
+give the damping, the attribution and the predicted error). Neither says anything about the
+start-up transient far from the reference. Both are measured against simulation in
+``benchmarks/check_vs_simulation.py``.
 """
 
 from __future__ import annotations
@@ -54,8 +59,9 @@ from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
 from fjrobots.simulation.plant_rk import plant_maps
 from fjrobots.simulation.scenario import Scenario
 
-__all__ = ["DEFAULT_SEGMENTS", "LoopCheck", "ModeReport", "check_design", "forced_error",
-           "monodromy", "plant_jacobian", "require_passing", "sampled_map", "tracking_state"]
+__all__ = ["DEFAULT_SEGMENTS", "LoopCheck", "ModeReport", "RateSearch", "check_design",
+           "forced_error", "lowest_rate", "monodromy", "plant_jacobian", "require_passing",
+           "sampled_map", "tracking_state"]
 
 #: Default decay every mode must have [1/s]: slower than this is a loop that does not settle
 #: within a 10 s run (e^-0.5 s^-1 * 10 s = 0.7 % of the start).
@@ -115,6 +121,12 @@ class LoopCheck:
         max_error: The predicted RMS error a design may have [rad or m], or ``None`` (not
             part of :attr:`passed`).
         names: The joint names (for the reason).
+        floquet: The slowest Floquet exponent (t: the period's start) where the reference
+            is periodic, else ``None``.
+        period: The reference's period [s], or ``None``.
+        notes: Physically implausible parameters of the robot, one sentence each with the
+            option that overrides them (:func:`~fjrobots.control.design.implausible_values`),
+            added to a failing design's reason.
     """
 
     slowest: ModeReport
@@ -131,6 +143,7 @@ class LoopCheck:
     names: tuple[str, ...] = ()
     floquet: ModeReport | None = None
     period: float | None = None
+    notes: tuple[str, ...] = ()
 
     @property
     def margin(self) -> float:
@@ -163,7 +176,12 @@ class LoopCheck:
         return bool(self.margin >= self.min_decay and damped and self.accurate)
 
     def reason(self) -> str:
-        """One sentence: why the design fails (or ``""``), naming the joint and the fix."""
+        """One sentence: why the design fails (or ``""``), naming the joint and the fix, and
+        the robot's implausible values (:attr:`notes`)."""
+        why = self._reason()
+        return f"{why}; {'; '.join(self.notes)}" if why and self.notes else why
+
+    def _reason(self) -> str:
         if self.margin < self.min_decay:
             m = self.floquet or self.slowest
             grow = "grows" if m.eigenvalue.real > 0 else "decays too slowly"
@@ -216,6 +234,7 @@ class LoopCheck:
                 "predicted_error": list(self.predicted_error),
                 "predicted_rms": self.predicted_rms, "max_error": self.max_error,
                 "frozen_margin": self.frozen_margin, "period": self.period,
+                "notes": list(self.notes),
                 "floquet": None if self.floquet is None else self.floquet.as_dict()}  # fmt: skip
 
 
@@ -517,12 +536,16 @@ def _loop_check(scenario: Scenario, modes: list[ModeReport], times: tuple[float,
     least = min(modes, key=lambda m: m.damping)
     per_joint = [max((m.eigenvalue.real for m in modes if m.joint == j), default=-np.inf)
                  for j in range(len(names))]  # fmt: skip
+    from fjrobots.control.design import implausible_values
+
     m = _effective_inertias(scenario)
-    phi = tuple(float(x) for x in np.asarray(scenario.robot.F, float) / m)
+    r = scenario.robot
+    phi = tuple(float(x) for x in np.asarray(r.F, float) / m)
+    notes = tuple(implausible_values(names, m, np.asarray(r.J, float), np.asarray(r.F, float)))
     return LoopCheck(slowest, least, float(min_decay), float(min_damping),
                      None if rate is None else float(rate), times, tuple(per_joint), phi,
                      None if rate is None else discretisation, predicted, max_error,
-                     names, floquet, period)  # fmt: skip
+                     names, floquet, period, notes)  # fmt: skip
 
 
 #: Segments of one period over which :func:`monodromy` freezes the linearisation.
@@ -708,3 +731,72 @@ def require_passing(scenario: Scenario, *, rate: float | None = None,
         raise CheckFailedError(f"the gains fail the pre-run check: {check.reason()}. "
                                     "Run anyway with --force.")  # fmt: skip
     return check
+
+
+@dataclass(frozen=True)
+class RateSearch:
+    """Result of :func:`lowest_rate`.
+
+    Attributes:
+        rate: The lowest control rate found [Hz] at which the design for it passes its check
+            with the accuracy asked for (two significant figures, rounded up), or ``None``
+            (none up to ``highest``).
+        accuracy: The predicted steady RMS error asked for [rad or m].
+        tried: (rate, passed, predicted RMS or nan where refused before predicting) per check.
+        reason: Why the design fails at the highest rate tried ("" when a rate was found).
+    """
+
+    rate: float | None
+    accuracy: float
+    tried: tuple[tuple[float, bool, float], ...]
+    reason: str = ""
+
+
+def lowest_rate(scenario: Scenario, *, accuracy: float = 1e-3, lowest: float = 20.0,
+                highest: float = 64000.0, relative: float = 0.05) -> RateSearch:
+    """The lowest control rate at which the design rule for that rate passes the pre-run
+    check with a predicted steady RMS error below ``accuracy``: a bisection in log(rate),
+    taking the check's verdict as monotonic in the rate.
+
+    The scenario's gains are designed again at each rate (its :class:`GainRule`, or the
+    default one); from 1 kHz it doubles up to ``highest`` until a rate passes, then halves
+    down to ``lowest`` until one fails, and bisects between the two to within ``relative``;
+    the rate returned is the lowest passing one rounded up to two significant figures (a rate
+    that divides the usual horizons).
+
+    Raises:
+        InvalidParameterError: a bad bound, or a rate at which the rule cannot design at all
+            is taken as failing (its message kept as the reason).
+    """
+    from fjrobots.simulation.scenario import GainRule
+
+    accuracy = positive_scalar(accuracy, "accuracy")
+    rule = scenario.rule or GainRule()
+    tried: list[tuple[float, bool, float]] = []
+    why = {}
+
+    def ok(rate: float) -> bool:
+        try:
+            sc = scenario.replace(gains=rule.design(scenario.nominal, scenario.reference, rate))
+            c = check_design(sc, rate=rate, max_error=accuracy)
+        except InvalidParameterError as e:
+            tried.append((rate, False, float("nan")))
+            why[rate] = str(e)
+            return False
+        tried.append((rate, c.passed, c.predicted_rms))
+        why[rate] = c.reason()
+        return c.passed
+
+    hi = 1000.0
+    while not ok(hi):
+        if hi >= highest:
+            return RateSearch(None, accuracy, tuple(tried), why[hi])
+        hi = min(2.0 * hi, highest)
+    lo = hi / 2.0
+    while lo >= lowest and ok(lo):
+        hi, lo = lo, lo / 2.0
+    while hi / lo > 1.0 + relative and lo >= lowest:
+        mid = float(np.sqrt(hi * lo))
+        hi, lo = (mid, lo) if ok(mid) else (hi, mid)
+    up = 10.0 ** (np.floor(np.log10(hi)) - 1)  # two significant figures, rounded up
+    return RateSearch(float(np.ceil(hi / up) * up), accuracy, tuple(tried))

@@ -149,12 +149,32 @@ def pre_run_check(scenario: Scenario, *, force: bool = False, max_error: float |
                                 else loop.discretisation)  # fmt: skip
     except CheckFailedError as e:
         if not force:
-            raise
+            raise _with_lowest_rate(e, scenario, max_error) from None
         warn(f"{e} (running anyway: forced)")
         return None
     if check is not None and max_error is None and check.predicted_rms > WARN_PREDICTED_ERROR:
         warn(_predicted_error_line(scenario, check))
     return check
+
+
+def _with_lowest_rate(error: CheckFailedError, scenario: Scenario,
+                      max_error: float | None) -> CheckFailedError:
+    """A sampled design's refusal, with the lowest rate at which the design for it passes
+    (:func:`~fjrobots.simulation.linear_check.lowest_rate`, the accuracy ``max_error`` or
+    :data:`WARN_PREDICTED_ERROR`); the refusal as it is for the ideal loop or given gains."""
+    from fjrobots.simulation.linear_check import lowest_rate
+
+    if scenario.loop is None or scenario.rule is None:
+        return error
+    found = lowest_rate(scenario, accuracy=max_error or WARN_PREDICTED_ERROR)
+    text = str(error).removesuffix(" Run anyway with --force.")
+    if found.rate is None:
+        more = (f" No rate up to 64 kHz passes it with a predicted error below "
+                f"{found.accuracy:g}: {found.reason}.")  # fmt: skip
+    else:
+        more = (f" The design for the rate passes (predicted error below {found.accuracy:g}) "
+                f"from {found.rate:g} Hz: use --rate {found.rate:g} or faster.")  # fmt: skip
+    return CheckFailedError(f"{text}{more} Run anyway with --force.")
 
 
 def _predicted_error_line(scenario: Scenario, check) -> str:
