@@ -12,8 +12,9 @@ E. the UR5 with the default design (ideal loop), τ3 × 5 … 6 and τ4 × 2.5 �
 
 Simulation verdict over ``--t-final`` s (default 15): the run's own status
 (``fjrobots.simulation.divergence``): "diverged" (a bound left, the run stopped), "grows" (the
-tracking error kept growing, judged period against period of the reference) or the RMS error
-over the second half. Two verdicts of the check: frozen time (every frozen mode decays faster
+tracking error kept growing, judged period against period of the reference), "bursts" (a
+steady peak above 10 √2 times the predicted RMS and 1e-2) or the RMS error over the second
+half (the accuracy aside: a stable design that tracks poorly is stable). Two verdicts of the check: frozen time (every frozen mode decays faster
 than 0.5 1/s with damping >= 0.02) and periodic (every Floquet exponent of the monodromy over
 one period of the reference decays faster than 0.5 1/s: the check's verdict where the reference
 is periodic, as here); "agree" means: the verdict passes exactly when the run neither diverges
@@ -46,14 +47,20 @@ HERE = Path(__file__).resolve().parent
 PERIOD = 2 * np.pi
 
 
-def verdict(r, T: float) -> tuple[str, bool]:
-    if r.success and r.t[-1] >= T - 1e-9:
-        rms = float(np.max(rms_over(r.t, r.q - r.q_d, T / 2, T)))
-        return f"RMS {rms:.2e}", True
-    d = r.divergence or {}
-    if d.get("reason") == "growing error":
-        return f"grows ({d['joint']}, to {d['value']:.2g})", False
-    return "diverged", False
+def verdict(r, T: float, predicted: float) -> tuple[str, bool]:
+    """The run's own verdict, the accuracy aside: a run that diverged, whose error kept
+    growing, or whose steady peak bursts above 10 √2 times the check's predicted RMS (and
+    above 1e-2), against one that settled (its RMS over the second half)."""
+    if r.status in ("diverged", "failed") or r.t[-1] < T - 1e-9:
+        return "diverged", False
+    if "grow" in (r.message or ""):
+        return "grows", False
+    k = r.t >= T / 2
+    peak = float(np.max(np.abs(r.q - r.q_d)[k]))
+    rms = float(np.max(rms_over(r.t, r.q - r.q_d, T / 2, T)))
+    if peak > max(10 * np.sqrt(2) * predicted, 1e-2):
+        return f"bursts to {peak:.2g} (RMS {rms:.2e})", False
+    return f"RMS {rms:.2e}", True
 
 
 def cases(T: float):
@@ -112,7 +119,7 @@ def main(argv=None) -> int:
         r = (fj.simulate(sc, throw=False, force=True) if rate is None
              else fj.simulate_sampled(sc, fj.RealisticLoop(rate=rate), throw=False,
                                       force=True))  # fmt: skip
-        text, ok = verdict(r, T)
+        text, ok = verdict(r, T, c.predicted_rms)
         same = (ok == frozen, ok == c.passed)
         agree = [a + s for a, s in zip(agree, same)]
         total += 1

@@ -54,18 +54,19 @@ def effort_lines(err):
 
 @pytest.mark.parametrize("loop", [
     ["--method", "RK45", "--rtol", "1e-4", "--atol", "1e-6"],  # the ideal loop
-    ["--rate", "1000"],  # the sampled loop: its command, before any actuator limit
+    ["--rate", "1000", "--soft-start", "0"],  # the sampled loop: its command, before any limit
 ])  # fmt: skip
 def test_both_loops_warn_one_line_per_joint_above_the_urdf_effort(tmp_path, capsys, loop):
     """The run itself warns (kept in the result); the command prints each warning as one
-    line on stderr."""
+    line on stderr, one per joint."""
     out = tmp_path / "u"
     code, _, err = run(["simulate", "ur5", "--t-final", "0.05", "--out", str(out), *loop,
                         *QUIET], capsys)  # fmt: skip
     assert code == 0, err
     lines = effort_lines(err)
-    assert len(lines) == 1 and lines[0].startswith("fjrobots: warning: joint shoulder_pan_joint")
-    assert "150 N m" in lines[0]
+    assert lines and lines[0].startswith("fjrobots: warning: joint shoulder_pan_joint")
+    assert len({ln.split()[3] for ln in lines}) == len(lines)
+    assert "150 N m" in lines[0] and (len(lines) == 1) == (loop[0] == "--method")
     r = SimulationResult.load(out / "result.npz")
     assert isinstance(r, SampledResult) == (loop[0] == "--rate")
     assert ["fjrobots: warning: " + w for w in r.warnings if "effort limit" in w] == lines
@@ -116,3 +117,21 @@ def test_bad_limits_are_one_line_errors(tmp_path, capsys, flags, pattern):
                         str(out), *flags, *QUIET], capsys)  # fmt: skip
     assert_user_error(code, err, pattern)
     assert not out.exists()  # nothing half-written
+
+
+def test_a_designed_sampled_run_starts_softly_within_the_urdf_effort(tmp_path, capsys):
+    """By default a sampled run of the design on a robot with URDF effort limits blends from
+    the first measurement into the reference over 1 s, and says so: the UR5 at 1 kHz stays
+    within its effort limits (from rest on the reference it asks 25 times them, above); the
+    paper's arm with the paper's gains starts on its reference."""
+    code, out, err = run(["simulate", "ur5", "--rate", "1000", "--t-final", "0.3", "--out",
+                          str(tmp_path / "u"), "--no-figures", "--no-html"], capsys)  # fmt: skip
+    assert code == 0, err
+    assert effort_lines(err) == [] and "start: soft" in out and "over 1 s" in out
+    r = SampledResult.load(tmp_path / "u" / "result.npz")
+    assert r.metadata["loop"]["soft_start"] == 1.0
+    code, out, err = run(["simulate", "paper", "--rate", "1000", "--t-final", "0.05", "--out",
+                          str(tmp_path / "p"), "--no-figures", "--no-html"], capsys)  # fmt: skip
+    assert code == 0, err
+    assert "start: soft" not in out
+    assert SampledResult.load(tmp_path / "p" / "result.npz").metadata["loop"]["soft_start"] == 0

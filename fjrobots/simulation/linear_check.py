@@ -60,8 +60,8 @@ from fjrobots.simulation.plant_rk import plant_maps
 from fjrobots.simulation.scenario import Scenario
 
 __all__ = ["DEFAULT_SEGMENTS", "LoopCheck", "ModeReport", "RateSearch", "check_design",
-           "forced_error", "lowest_rate", "monodromy", "plant_jacobian", "require_passing",
-           "sampled_map", "tracking_state"]
+           "forced_error", "lowest_rate", "monodromy", "plant_jacobian", "reference_torque",
+           "require_passing", "sampled_map", "tracking_state"]
 
 #: Default decay every mode must have [1/s]: slower than this is a loop that does not settle
 #: within a 10 s run (e^-0.5 s^-1 * 10 s = 0.7 % of the start).
@@ -272,6 +272,22 @@ def tracking_state(scenario: Scenario, t: float, *, dt: float = 1e-4) -> np.ndar
     q, v, qm = qm_at(t)
     vm = (qm_at(t + dt)[2] - qm_at(t - dt)[2]) / (2 * dt)
     return np.concatenate([q, v, qm, vm, q, v, qm, vm, v, qm, vm])
+
+
+def reference_torque(scenario: Scenario, times, *, dt: float = 1e-4) -> np.ndarray:
+    """The motor torque exact tracking needs at ``times`` (k, n): u = J q̈m + B q̇m +
+    Km (qm - q) along :func:`tracking_state` (q̈m by central differences over ``dt``), what
+    any controller must command to follow the reference on the nominal plant."""
+    r = scenario.robot
+    out = []
+    for t in np.atleast_1d(np.asarray(times, float)):
+        y = tracking_state(scenario, t)
+        n = r.n
+        q, qm, vm = y[:n], y[2 * n : 3 * n], y[3 * n : 4 * n]
+        am = (tracking_state(scenario, t + dt)[3 * n : 4 * n]
+              - tracking_state(scenario, t - dt)[3 * n : 4 * n]) / (2 * dt)  # fmt: skip
+        out.append(r.J * am + r.B * vm + r.Km * (qm - q))
+    return np.array(out)
 
 
 def _participation(A: np.ndarray, n: int):

@@ -97,6 +97,8 @@ def run(
 
     check = pre_run_check(scenario, force=force, max_error=max_error, warn=warn,
                           custom=controller is not None)  # fmt: skip
+    for line in reference_effort_warnings(scenario):
+        warn(line)
     result = _drive(scenario, controller, progress, fast)
     for line in effort_warnings(result, scenario):
         warn(line)
@@ -188,6 +190,32 @@ def _predicted_error_line(scenario: Scenario, check) -> str:
     return (f"the pre-run check predicts a steady tracking error of {check.predicted_rms:.3g} "
             f"{unit} RMS on joint {check.names[j]!r}{at}; --max-error "
             f"{WARN_PREDICTED_ERROR:g} refuses such gains, {tune} searches for better ones")
+
+
+def reference_effort_warnings(scenario: Scenario, points: int = 64) -> list[str]:
+    """One line per joint whose URDF effort limit is below the torque exact tracking of a
+    periodic reference needs (:func:`~fjrobots.simulation.linear_check.reference_torque` at
+    ``points`` times over its period): no controller follows it within the limit. Nothing
+    where the model has no limits or is not Pinocchio's, or the reference does not repeat."""
+    from fjrobots.model.actuators import joint_units
+    from fjrobots.reference.joint import periodicity_of
+    from fjrobots.simulation.linear_check import reference_torque
+
+    eff = getattr(scenario.robot.rigid, "effort_limits", None)
+    per = periodicity_of(scenario.reference)
+    if eff is None or per is None or scenario.robot.backend != "pinocchio":
+        return []
+    eff = np.asarray(eff, float)
+    u = np.abs(reference_torque(scenario, np.linspace(0.0, per[0], points))).max(axis=0)
+    names, units = scenario.robot.joint_names, joint_units(scenario.robot.rigid)
+    out = []
+    for j in np.flatnonzero(np.isfinite(eff) & (eff > 0) & (u > eff)):
+        e = units[j].effort
+        out.append(f"joint {names[j]}: the reference itself needs {u[j]:.4g} {e} against its "
+                   f"URDF effort limit {eff[j]:.4g} {e} ({u[j] / eff[j]:.3g}x): no controller "
+                   "follows it within the limit (slow the reference, or give the drive more "
+                   "effort)")  # fmt: skip
+    return out
 
 
 def effort_warnings(result: SimulationResult, scenario: Scenario) -> list[str]:

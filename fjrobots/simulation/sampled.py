@@ -136,6 +136,7 @@ class _Setup:
     @classmethod
     def build(cls, scenario: Scenario, loop: RealisticLoop, controller,
               adaptation=None) -> _Setup:  # fmt: skip
+        loop = loop.replace(soft_start=loop.start_blend(scenario, controller))
         N = loop.periods(scenario.t_final)
         n = scenario.robot.n
         check_recorded_size(N + 1, n, f"t_final = {scenario.t_final:g} s at {loop.rate:g} Hz")
