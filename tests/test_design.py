@@ -524,3 +524,15 @@ def test_an_implausible_urdf_value_is_named_with_its_option(tmp_path):
     assert not c.passed and "'joint7'" in c.reason() and "give a smaller --F" in c.reason()
     assert check_design(fj.default_scenario(_robot(_chain(3)), warn_limits=False),
                         points=2).notes == ()
+
+
+def test_tune_with_no_passing_design_says_what_would():
+    """At 40 Hz no design of the SCARA passes: tune's refusal names the lowest rate at which
+    the design does (the bisection's, 360 Hz) and the flag, not a dead end."""
+    robot = fj.load_robot(str(SCARA))
+    sc = fj.default_scenario(robot, t_final=0.5, warn_limits=False)
+    with pytest.raises(InvalidParameterError) as e:
+        tune(sc, rate=40.0, iterations=1, workers=1)
+    msg = str(e.value)
+    assert "No design passed" in msg and "tune with --rate 360 or faster" in msg
+    assert "give other start parameters" not in msg

@@ -59,6 +59,7 @@ def run(
     throw: bool = True,
     fast: bool = True,
     report: Callable[[str], None] | None = None,
+    name_rate: bool = True,
 ) -> SimulationResult:
     """Run ``scenario`` from t = 0 to ``scenario.t_final`` in its loop (module doc).
 
@@ -76,6 +77,8 @@ def run(
         fast: The ideal loop's fused fast path where the models allow it (False: the plain
             loop, the same right-hand side).
         report: Called with each warning line instead of a RunWarning (the CLI prints them).
+        name_rate: A sampled refusal of designed gains names the lowest rate at which the
+            design passes (a few more checks; False: the refusal alone).
 
     Raises:
         InvalidParameterError: bad options; :class:`~fjrobots.exceptions.CheckFailedError`,
@@ -96,7 +99,7 @@ def run(
             warnings.warn(line, RunWarning, stacklevel=3)
 
     check = pre_run_check(scenario, force=force, max_error=max_error, warn=warn,
-                          custom=controller is not None)  # fmt: skip
+                          custom=controller is not None, name_rate=name_rate)  # fmt: skip
     for line in reference_effort_warnings(scenario):
         warn(line)
     result = _drive(scenario, controller, progress, fast)
@@ -129,7 +132,8 @@ def covered_by_check(name: str) -> bool:
 
 
 def pre_run_check(scenario: Scenario, *, force: bool = False, max_error: float | None = None,
-                  warn: Callable[[str], None] = print, custom: bool = False):  # fmt: skip
+                  warn: Callable[[str], None] = print, custom: bool = False,
+                  name_rate: bool = True):  # fmt: skip
     """The pre-run check of a designed scenario: the :class:`LoopCheck`, or None where it does
     not apply (a controller it cannot linearise, a non-Pinocchio model); a failing design
     raises :class:`InvalidParameterError` unless ``force`` (then a warning)."""
@@ -151,7 +155,7 @@ def pre_run_check(scenario: Scenario, *, force: bool = False, max_error: float |
                                 else loop.discretisation)  # fmt: skip
     except CheckFailedError as e:
         if not force:
-            raise _with_lowest_rate(e, scenario, max_error) from None
+            raise (_with_lowest_rate(e, scenario, max_error) if name_rate else e) from None
         warn(f"{e} (running anyway: forced)")
         return None
     if check is not None and max_error is None and check.predicted_rms > WARN_PREDICTED_ERROR:

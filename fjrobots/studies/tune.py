@@ -102,7 +102,7 @@ def evaluate(scenario: Scenario, parameters: DesignParameters, rate: float | Non
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            r = run(s, throw=False)
+            r = run(s, throw=False, name_rate=False)
     except FJRobotsError as e:  # the design, or the pre-run check, refused it
         return Trial(parameters, None, False, math.nan, math.inf, f"refused: {e}")
     g = Gains(**r.metadata["gains"])
@@ -185,9 +185,30 @@ def tune(
             bar.close()
     if not math.isfinite(best.rms):
         raise InvalidParameterError(
-            f"No design passed the check and tracked: the start was refused ({first.note}); "
-            "give other start parameters or change the robot's Km/F/rate.")  # fmt: skip
+            f"No design passed the check and tracked: the start was refused ({first.note}). "
+            + _what_would(scenario, rate, p0))  # fmt: skip
     return TuneResult(first, best, tuple(trials), rate, scenario.t_final)
+
+
+def _what_would(scenario: Scenario, rate: float | None, p0: DesignParameters) -> str:
+    """What would give a design that passes, when none did: in a sampled loop the lowest
+    rate at which the rule's design passes its check (predicted error below 1e-3), else (and
+    where none does) the robot's physically implausible values with the flags that change
+    them."""
+    from fjrobots.simulation.linear_check import check_design, lowest_rate
+    from fjrobots.simulation.scenario import GainRule
+
+    sc = scenario.replace(gains=GainRule(parameters=p0))
+    if rate is not None:
+        found = lowest_rate(sc)
+        if found.rate is not None:
+            return (f"The design passes its check (predicted error below {found.accuracy:g}) "
+                    f"from {found.rate:g} Hz: tune with --rate {found.rate:g} or faster.")
+    notes = check_design(sc, rate=rate, points=2, predict=False).notes
+    if notes:
+        return "What makes the robot uncontrollable here: " + "; ".join(notes) + "."
+    return ("No rate up to 64 kHz makes the design pass either; change the robot's springs "
+            "or friction (--Km, --F), or its motors (--J, --B).")
 
 
 def _check_options(iterations, step, workers) -> None:
