@@ -5,14 +5,18 @@ moving joints (revolute, prismatic, continuous; mimic joints excluded), with tra
 or gripper joints cut off (they are locked by ``--tip``); chains of fewer than two joints,
 and hands (every chain a finger) are dropped; a robot's variants (``_limited``, ``_box``,
 ``_collision``, ``_gripper``) count once, with one arm and one leg each (the other limbs mirror
-them). Then robots from outside that set: generated chains with odd masses and lengths and the
-light-last-link arm with URDF damping 2 N m s/rad of the issue.
+them). Then robots from outside that set: pybullet's KUKA iiwa and xArm6 (where pybullet_data
+is installed and the URDF loads), the SCARA of the tests, generated chains with odd masses and
+lengths and the light-last-link arm with URDF damping 2 N m s/rad.
 
-Per row: joints, min λ(M) along the default reference, the check's margin (-max Re λ, ideal
-and at 1 kHz) and its predicted steady RMS error (refused above GOAL = 1e-3), RMS tracking error
-over [5, 10] s of the ideal loop and of the sampled loop at 1 kHz (design for 1 kHz), peak |u| over
-the effort limit. Rows the check refuses are still simulated (``throw=False``) to show what the
-refusal saved. Slow (tens of minutes)::
+Per row: joints, min λ(M) along the default reference, the check's margin (the slowest Floquet
+exponent's -Re, ideal and at 1 kHz) and its predicted steady RMS error (refused above GOAL =
+1e-3), RMS tracking error over [5, 10] s of the default run in the ideal loop and in the
+sampled loop at 1 kHz (the design for 1 kHz, the default soft start), peak |u| over the effort
+limit (ideal: the whole run; 1 kHz: after the soft start). A row refused at 1 kHz gets the
+lowest rate at which the design passes (:func:`~fjrobots.simulation.linear_check.lowest_rate`)
+and the runs at that rate and at half of it. Rows the check refuses are still simulated
+(``force``) to show what the refusal saved. Slow (tens of minutes)::
 
     nice python benchmarks/all_robots.py [--workers 2] [--t-final 10] [--only ur5,panda]
 
@@ -124,6 +128,16 @@ def extra_robots(tmp: Path) -> list[dict]:
                             base_radius=0.01),
     }
     out = []
+    try:  # pybullet's robots, where pybullet_data is installed
+        import pybullet_data
+
+        data = Path(pybullet_data.getDataPath())
+        for label in ("kuka_iiwa/model.urdf", "xarm/xarm6_robot.urdf"):
+            out.append({"robot": f"pybullet {label}", "source": str(data / label), "tip": None})
+    except ImportError:
+        pass
+    out.append({"robot": "scara (tests/data)", "tip": None,
+                "source": str(HERE.parent / "tests" / "data" / "scara.urdf")})
     for label, kw in specs.items():
         n = kw.pop("n_links")
         p = write_serial_chain_urdf(tmp / f"{label.split()[0]}.urdf", n, **kw)
@@ -138,8 +152,8 @@ def study(row: dict, t_final: float) -> dict:
     """One row of the table (runs in a worker process)."""
     import fjrobots as fj
     from fjrobots.control.design import design_gains
-    from fjrobots.simulation.linear_check import check_design
-    from fjrobots.simulation.metrics import rms_over
+    from fjrobots.simulation.linear_check import check_design, lowest_rate
+    from fjrobots.simulation.runner import reference_effort_warnings
 
     warnings.simplefilter("ignore")
     out = {k: row.get(k) for k in ("robot", "tip")}
@@ -156,28 +170,51 @@ def study(row: dict, t_final: float) -> dict:
     qs = [np.asarray(sc.reference.sample(t).q) for t in np.linspace(0, 2 * np.pi, 16)]
     out["min_eig_M"] = float(min(np.linalg.eigvalsh(dyn.mass_matrix(q)).min() for q in qs))
     eff = np.asarray(getattr(robot.rigid, "effort_limits", np.full(robot.n, np.nan)), float)
+    out["reference_infeasible"] = reference_effort_warnings(sc)
     for key, rate in (("ideal", None), ("1kHz", 1000.0)):
         try:
             g = design_gains(robot, reference=sc.reference, rate=rate).gains
         except fj.FJRobotsError as e:
             out[key] = {"refused": f"design: {e}"}
             continue
-        s = sc.replace(gains=g)
-        c = check_design(s, rate=rate, max_error=GOAL)
-        res = (fj.simulate(s, throw=False) if rate is None
-               else fj.simulate_sampled(s, fj.RealisticLoop(rate=rate), throw=False))  # fmt: skip
-        done = bool(res.t[-1] >= t_final - 1e-9) and bool(res.success)
-        rms = rms_over(res.t, res.q - res.q_d, t_final / 2, t_final) if done else None
-        u = np.abs(res.u).max(axis=0)
-        out[key] = {"margin": c.margin, "passed": c.passed, "reason": c.reason(),
-                    "predicted_rms": c.predicted_rms, "stable": c.margin >= c.min_decay
-                    and c.least_damped.damping >= c.min_damping,
-                    "rms_max": None if rms is None else float(np.max(rms)),
-                    "worst_joint": None if rms is None else robot.joint_names[int(np.argmax(rms))],
-                    "peak_u_over_effort": float(np.nanmax(u / eff)) if np.isfinite(eff).any()
-                    else None, "finished": done}  # fmt: skip
+        c = check_design(sc.replace(gains=g), rate=rate, max_error=GOAL)
+        out[key] = {"margin": c.margin, "frozen_margin": c.frozen_margin, "passed": c.passed,
+                    "reason": c.reason(), "predicted_rms": c.predicted_rms,
+                    "stable": c.margin >= c.min_decay and (c.floquet is not None or
+                                                           c.least_damped.damping >= c.min_damping),
+                    **_run(sc, rate, t_final, eff)}  # fmt: skip
+        if rate is not None and not c.passed:
+            found = lowest_rate(sc, accuracy=GOAL)
+            out[key]["lowest_rate"] = found.rate
+            if found.rate is not None:
+                out[key]["at_lowest_rate"] = _run(sc, found.rate, t_final, eff)
+                out[key]["at_half_rate"] = _run(sc, found.rate / 2, t_final, eff)
     out["wall_s"] = time.perf_counter() - t0
     return out
+
+
+def _run(sc, rate, t_final: float, eff) -> dict:
+    """The default run (the design for the loop, the sampled loop's default soft start):
+    RMS over the second half, peak |u| / effort over the run and after the start."""
+    import fjrobots as fj
+    from fjrobots.simulation.metrics import rms_over
+
+    try:
+        res = (fj.simulate(sc, throw=False, force=True) if rate is None else
+               fj.simulate_sampled(sc, fj.RealisticLoop(rate=rate), throw=False, force=True))
+    except fj.FJRobotsError as e:
+        return {"rms_max": None, "refused_run": str(e)[:200], "finished": False}
+    done = bool(res.t[-1] >= t_final - 1e-9) and bool(res.finished)
+    rms = rms_over(res.t, res.q - res.q_d, t_final / 2, t_final) if done else None
+    soft = (res.metadata.get("loop") or {}).get("soft_start") or 0.0
+    late = res.t >= soft
+    u, u_late = np.abs(res.u).max(axis=0), np.abs(res.u[late]).max(axis=0)
+    limited = np.isfinite(eff).any() and np.all(eff[np.isfinite(eff)] > 0)
+    return {"rms_max": None if rms is None else float(np.max(rms)),
+            "worst_joint": None if rms is None else sc.robot.joint_names[int(np.argmax(rms))],
+            "peak_u_over_effort": float(np.nanmax(u / eff)) if limited else None,
+            "peak_after_start": float(np.nanmax(u_late / eff)) if limited else None,
+            "soft_start": soft, "finished": done}  # fmt: skip
 
 
 def _cell(part: dict | None) -> tuple[str, str]:
@@ -194,24 +231,47 @@ def _cell(part: dict | None) -> tuple[str, str]:
     return m, f"{part['rms_max']:.2e}"
 
 
+def _lowest(part: dict | None) -> str:
+    """The lowest rate cell: the rate, and the runs at it and at half of it."""
+    if not part or "lowest_rate" not in part:
+        return ""
+    if part["lowest_rate"] is None:
+        return "none up to 64 kHz"
+    at, half = part.get("at_lowest_rate", {}), part.get("at_half_rate", {})
+
+    def rms(x):
+        return "diverged" if x.get("rms_max") is None else f"{x['rms_max']:.2e}"
+
+    return f"{part['lowest_rate']:g} Hz: {rms(at)} (half: {rms(half)})"
+
+
+def _peak(part: dict | None, key: str) -> str:
+    v = (part or {}).get(key)
+    return "" if v is None else f"{v:.2g}"
+
+
 def table(rows: list[dict]) -> str:
     head = ("| robot | tip | joints | min λ(M) kg m² | check ideal: margin 1/s / predicted RMS "
-            "| RMS ideal | check 1 kHz | RMS 1 kHz | peak |u|/effort | refused because |")
-    lines = [head, "|" + "---|" * 10]
+            "| RMS ideal | check 1 kHz | RMS 1 kHz | lowest rate: RMS there (at half) | "
+            "peak |u|/effort ideal | 1 kHz after the soft start | refused because |")
+    lines = [head, "|" + "---|" * 12]
     for r in rows:
         if "skip" in r:
-            lines.append(f"| {r['robot']} | | | | | | | | | skipped: {r['skip']} |")
+            lines.append(f"| {r['robot']} | | | | | | | | | | | skipped: {r['skip']} |")
             continue
         mi, ri = _cell(r.get("ideal"))
         ms, rs = _cell(r.get("1kHz"))
-        peak = (r.get("ideal") or {}).get("peak_u_over_effort")
         why = r.get("refused") or next((p.get("reason") or p.get("refused", "")
                                          for p in (r.get("ideal"), r.get("1kHz"))
                                          if p and not p.get("passed", False)), "")  # fmt: skip
+        if r.get("reference_infeasible"):
+            why = f"reference needs more than the effort limit on {len(r['reference_infeasible'])} "\
+                  f"joint(s); {why}"
         lam = f"{r['min_eig_M']:.2g}" if "min_eig_M" in r else ""
         lines.append(f"| {r['robot']} | {r.get('tip') or ''} | {r.get('n', '')} | {lam} | {mi} "
-                     f"| {ri} | {ms} | {rs} | {'' if peak is None else f'{peak:.2g}'} | "
-                     f"{why[:200]} |")  # fmt: skip
+                     f"| {ri} | {ms} | {rs} | {_lowest(r.get('1kHz'))} | "
+                     f"{_peak(r.get('ideal'), 'peak_u_over_effort')} | "
+                     f"{_peak(r.get('1kHz'), 'peak_after_start')} | {why[:200]} |")  # fmt: skip
     return "\n".join(lines)
 
 

@@ -536,3 +536,25 @@ def test_tune_with_no_passing_design_says_what_would():
     msg = str(e.value)
     assert "No design passed" in msg and "tune with --rate 360 or faster" in msg
     assert "give other start parameters" not in msg
+
+
+@pytest.mark.parametrize("D2", [0.01, 0.3, 50.0])
+def test_link_observer_error_polynomial(tmp_path, D2):
+    """docs/gain_design.md's link-observer error polynomial s² + (D1 + l1) s + (l1 D1 + D2/m):
+    on one link (no C, no F: the linearisation is exact there) its roots are eigenvalues of
+    the closed loop's Jacobian, real for D2/m below (l1 - D1)^2 / 4 (below l1 in particular),
+    a lightly damped pair far above it."""
+    p = fj.model.write_serial_chain_urdf(tmp_path / "c1.urdf", 1)
+    robot = fj.load_robot(str(p))
+    m = robot.create_dynamics().mass_matrix(np.zeros(1))[0, 0]
+    g = fj.Gains(l1=25.0, l2=20.0, D1=5.0, D2=D2, D3=4.0, D4=2.0, k1=10.0, k2=200.0, k3=20.0,
+                 k4=120.0, tau2=0.01, tau3=0.001, tau4=0.01)  # fmt: skip
+    ref = fj.SinusoidReference(offset=[0.3], amplitude=[0.5], omega=1.0)
+    sc = fj.default_scenario(robot, reference=ref, gains=g, warn_limits=False)
+    jac = FusedClosedLoop(build_closed_loop(sc)).jac(0.7, tracking_state(sc, 0.7))
+    lam = np.linalg.eigvals(jac)
+    roots = np.roots([1.0, g.D1 + g.l1, g.l1 * g.D1 + g.D2 / m])
+    for r in roots:
+        assert np.min(np.abs(lam - r)) < 1e-8 * abs(r)
+    # real exactly while (l1 - D1)^2 >= 4 D2/m (so for D2/m <= l1, the rule's bound)
+    assert np.all(np.isreal(roots)) == (D2 / m <= (g.l1 - g.D1) ** 2 / 4)
