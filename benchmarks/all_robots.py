@@ -265,8 +265,8 @@ def table(rows: list[dict]) -> str:
                                          for p in (r.get("ideal"), r.get("1kHz"))
                                          if p and not p.get("passed", False)), "")  # fmt: skip
         if r.get("reference_infeasible"):
-            why = f"reference needs more than the effort limit on {len(r['reference_infeasible'])} "\
-                  f"joint(s); {why}"
+            k = len(r["reference_infeasible"])
+            why = f"reference needs more than the effort limit on {k} joint(s); {why}"
         lam = f"{r['min_eig_M']:.2g}" if "min_eig_M" in r else ""
         lines.append(f"| {r['robot']} | {r.get('tip') or ''} | {r.get('n', '')} | {lam} | {mi} "
                      f"| {ri} | {ms} | {rs} | {_lowest(r.get('1kHz'))} | "

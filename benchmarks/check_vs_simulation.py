@@ -14,7 +14,8 @@ Simulation verdict over ``--t-final`` s (default 15): the run's own status
 (``fjrobots.simulation.divergence``): "diverged" (a bound left, the run stopped), "grows" (the
 tracking error kept growing, judged period against period of the reference), "bursts" (a
 steady peak above 10 √2 times the predicted RMS and 1e-2) or the RMS error over the second
-half (the accuracy aside: a stable design that tracks poorly is stable). Two verdicts of the check: frozen time (every frozen mode decays faster
+half (the accuracy aside: a stable design that tracks poorly is stable). Two verdicts of the
+check: frozen time (every frozen mode decays faster
 than 0.5 1/s with damping >= 0.02) and periodic (every Floquet exponent of the monodromy over
 one period of the reference decays faster than 0.5 1/s: the check's verdict where the reference
 is periodic, as here); "agree" means: the verdict passes exactly when the run neither diverges

@@ -489,26 +489,21 @@ def check_design(
     times = tuple(float(x) for x in np.linspace(0.0, span, int(points), endpoint=False))
     if max_error is not None:
         max_error = positive_scalar(max_error, "max_error")
-    names = tuple(scenario.robot.joint_names)
-    modes: list[ModeReport] = []
-    errors = []
+    names, modes, errors = tuple(scenario.robot.joint_names), [], []
     for t in times:
         y = tracking_state(scenario, t)
         A, lam, P = _linearised(fused, scenario, t, y, h, discretisation)
         modes.extend(_modes(t, lam, P, fused.n, names))
         if predict and np.all(lam.real < 0):  # a growing mode has no steady error
             errors.append(_steady_error(fused, scenario, t, y, h, discretisation, A))
-    predicted = ()
-    if predict:
-        predicted = (tuple(float(x) for x in np.sqrt(np.mean(np.square(errors), axis=0)))
-                     if len(errors) == len(times) else (float("inf"),) * fused.n)  # fmt: skip
-    fastest = max(m.eigenvalue.real for m in modes)
-    floquet, span_p = (_floquet(fused, scenario, h, discretisation, fastest) if periodic
-                       else (None, None))  # fmt: skip
+    predicted = () if not predict else (
+        tuple(float(x) for x in np.sqrt(np.mean(np.square(errors), axis=0)))
+        if len(errors) == len(times) else (float("inf"),) * fused.n)  # fmt: skip
+    floquet = (_floquet(fused, scenario, h, discretisation,
+                        max(m.eigenvalue.real for m in modes)) if periodic else (None, None))
     return _loop_check(scenario, modes, times, predicted, min_decay=min_decay,
                        min_damping=min_damping, rate=rate, discretisation=discretisation,
-                       max_error=max_error if predict else None, floquet=floquet,
-                       period=span_p)  # fmt: skip
+                       max_error=max_error if predict else None, floquet=floquet)  # fmt: skip
 
 
 def _check_bounds(min_decay: float, min_damping: float, points: int) -> None:
@@ -544,9 +539,9 @@ def _steady_error(fused: FusedClosedLoop, scenario: Scenario, t: float, y: np.nd
 def _loop_check(scenario: Scenario, modes: list[ModeReport], times: tuple[float, ...],
                 predicted: tuple[float, ...], *, min_decay: float, min_damping: float,
                 rate: float | None, discretisation: str, max_error: float | None,
-                floquet: ModeReport | None = None,
-                period: float | None = None) -> LoopCheck:  # fmt: skip
-    """The modes of every time summed up: the slowest, the least damped, each joint's."""
+                floquet=(None, None)) -> LoopCheck:  # fmt: skip
+    """The modes of every time summed up: the slowest, the least damped, each joint's; with
+    the slowest Floquet exponent and the period, ``floquet`` (:func:`_floquet`)."""
     names = tuple(scenario.robot.joint_names)
     slowest = max(modes, key=lambda m: m.eigenvalue.real)
     least = min(modes, key=lambda m: m.damping)
@@ -561,7 +556,7 @@ def _loop_check(scenario: Scenario, modes: list[ModeReport], times: tuple[float,
     return LoopCheck(slowest, least, float(min_decay), float(min_damping),
                      None if rate is None else float(rate), times, tuple(per_joint), phi,
                      None if rate is None else discretisation, predicted, max_error,
-                     names, floquet, period, notes)  # fmt: skip
+                     names, *floquet, notes)  # fmt: skip
 
 
 #: Segments of one period over which :func:`monodromy` freezes the linearisation.

@@ -77,8 +77,7 @@ def run(
         fast: The ideal loop's fused fast path where the models allow it (False: the plain
             loop, the same right-hand side).
         report: Called with each warning line instead of a RunWarning (the CLI prints them).
-        name_rate: A sampled refusal of designed gains names the lowest rate at which the
-            design passes (a few more checks; False: the refusal alone).
+        name_rate: A sampled refusal of designed gains names the lowest rate that passes.
 
     Raises:
         InvalidParameterError: bad options; :class:`~fjrobots.exceptions.CheckFailedError`,
@@ -100,15 +99,12 @@ def run(
 
     check = pre_run_check(scenario, force=force, max_error=max_error, warn=warn,
                           custom=controller is not None, name_rate=name_rate)  # fmt: skip
-    for line in reference_effort_warnings(scenario):
-        warn(line)
     result = _drive(scenario, controller, progress, fast)
     for line in effort_warnings(result, scenario):
         warn(line)
     result = judge(result, scenario, check=check, max_error=max_error, settle=settle, warn=warn)
-    meta = {**result.metadata, "warnings": said,
-            "check": None if check is None else check.as_dict()}
-    result = dataclasses.replace(result, metadata=meta)
+    result = dataclasses.replace(result, metadata={**result.metadata, "warnings": said, "check":
+                                                   None if check is None else check.as_dict()})
     if throw and result.status in ("diverged", "failed"):
         raise _failure(result)
     return result
@@ -136,9 +132,13 @@ def pre_run_check(scenario: Scenario, *, force: bool = False, max_error: float |
                   name_rate: bool = True):  # fmt: skip
     """The pre-run check of a designed scenario: the :class:`LoopCheck`, or None where it does
     not apply (a controller it cannot linearise, a non-Pinocchio model); a failing design
-    raises :class:`InvalidParameterError` unless ``force`` (then a warning)."""
+    raises :class:`InvalidParameterError` unless ``force`` (then a warning). First, a periodic
+    reference that needs more than the URDF's effort limits is said
+    (:func:`reference_effort_warnings`)."""
     from fjrobots.simulation.linear_check import LINEARISED, require_passing
 
+    for line in reference_effort_warnings(scenario):
+        warn(line)
     loop, name = scenario.loop, scenario.controller
     if custom or not covered_by_check(name):
         what = "a ready controller object" if custom else f"the controller {name!r}"
