@@ -117,8 +117,9 @@ class RealisticLoop:
 
     def start_blend(self, scenario, controller=None) -> float:
         """The soft start [s] this loop gives ``scenario`` (``soft_start``, or its default:
-        :data:`DEFAULT_SOFT_START` for designed gains on a robot with URDF effort limits and a
-        controller given by name)."""
+        :data:`DEFAULT_SOFT_START` for designed gains on a robot with URDF effort limits, a
+        controller given by name and the observer started from the measurement, which the
+        soft start does too; an exact or zero observer start is kept)."""
         import numpy as np
 
         if self.soft_start is not None:
@@ -126,7 +127,10 @@ class RealisticLoop:
         eff = getattr(scenario.robot.rigid, "effort_limits", None)
         limited = eff is not None and bool(np.any(np.isfinite(eff) & (np.asarray(eff) > 0)))
         named = controller is None or isinstance(controller, str)
-        return DEFAULT_SOFT_START if scenario.rule is not None and limited and named else 0.0
+        measured = isinstance(getattr(scenario.initial, "observer", None), str) and \
+            scenario.initial.observer == "measured"  # another observer start is kept
+        designed = scenario.rule is not None and limited and named and measured
+        return DEFAULT_SOFT_START if designed else 0.0
 
     @property
     def dt(self) -> float:
