@@ -611,18 +611,51 @@ def _monodromy(fused, scenario, per, h, segments: int, discretisation: str):
         tm = t + span / 2
         y = tracking_state(scenario, tm)
         if h is None:
-            step = expm(fused.jac(tm, y) * span)
+            step = _expm(fused.jac(tm, y) * span)
         else:
-            A = _sampled_matrix(fused, tm, y, h, scenario.robot, scenario.nominal,
-                                discretisation)  # fmt: skip
-            step = np.linalg.matrix_power(A, int(c))
-        Phi = step @ Phi
+            step = _power(_sampled_matrix(fused, tm, y, h, scenario.robot, scenario.nominal,
+                                          discretisation), int(c))  # fmt: skip
+        Phi = _flushed(step @ Phi)
         norm = np.linalg.norm(Phi)
         if not (np.isfinite(norm) and norm > 0):
             return Phi, scale
         Phi, scale = Phi / norm, scale + float(np.log(norm))
         t += span
     return Phi, scale
+
+
+def _flushed(E: np.ndarray) -> np.ndarray:
+    """E with entries below 1e-200 of its largest set to 0: the fast modes' decay would
+    otherwise fill the products with subnormal numbers, whose arithmetic is ~100 times slower,
+    for entries that weigh nothing."""
+    E[np.abs(E) < 1e-200 * np.abs(E).max()] = 0.0
+    return E
+
+
+def _expm(A: np.ndarray) -> np.ndarray:
+    """e^A by scaling and squaring: the degree-8 Taylor polynomial of A / 2^k, ||A / 2^k||_1 <=
+    1/64 (truncation below 1e-20), squared k times, each product :func:`_flushed`. scipy's
+    expm squares subnormal numbers on the loop's stiff Jacobians (|A|_1 up to 1e10): 7 ms for
+    33 states where this takes a fraction of one."""
+    k = max(0, int(np.ceil(np.log2(max(np.linalg.norm(A, 1), 1e-300)))) + 6)
+    B = A / 2.0**k
+    E = term = np.eye(len(A))
+    for j in range(1, 9):
+        term = term @ B / j
+        E = E + term
+    return _power(E, 2**k)
+
+
+def _power(E: np.ndarray, m: int) -> np.ndarray:
+    """E^m by repeated squaring, each product :func:`_flushed`."""
+    out = np.eye(len(E))
+    while m:
+        if m & 1:
+            out = _flushed(out @ E)
+        m >>= 1
+        if m:
+            E = _flushed(E @ E)
+    return out
 
 
 def _floquet(fused, scenario, h, discretisation, frozen_growth: float):

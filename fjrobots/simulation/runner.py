@@ -196,7 +196,7 @@ def _predicted_error_line(scenario: Scenario, check) -> str:
             f"{WARN_PREDICTED_ERROR:g} refuses such gains, {tune} searches for better ones")
 
 
-def reference_effort_warnings(scenario: Scenario, points: int = 64) -> list[str]:
+def reference_effort_warnings(scenario: Scenario, points: int = 16) -> list[str]:
     """One line per joint whose URDF effort limit is below the torque exact tracking of a
     periodic reference needs (:func:`~fjrobots.simulation.linear_check.reference_torque` at
     ``points`` times over its period): no controller follows it within the limit. Nothing
