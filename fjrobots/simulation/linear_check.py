@@ -627,23 +627,21 @@ def _monodromy(fused, scenario, per, h, segments: int, discretisation: str):
 def _flushed(E: np.ndarray) -> np.ndarray:
     """E with entries below 1e-200 of its largest set to 0: the fast modes' decay would
     otherwise fill the products with subnormal numbers, whose arithmetic is ~100 times slower,
-    for entries that weigh nothing."""
+    for entries that weigh nothing (in place)."""
     E[np.abs(E) < 1e-200 * np.abs(E).max()] = 0.0
     return E
 
 
 def _expm(A: np.ndarray) -> np.ndarray:
-    """e^A by scaling and squaring: the degree-8 Taylor polynomial of A / 2^k, ||A / 2^k||_1 <=
-    1/64 (truncation below 1e-20), squared k times, each product :func:`_flushed`. scipy's
-    expm squares subnormal numbers on the loop's stiff Jacobians (|A|_1 up to 1e10): 7 ms for
-    33 states where this takes a fraction of one."""
-    k = max(0, int(np.ceil(np.log2(max(np.linalg.norm(A, 1), 1e-300)))) + 6)
+    """e^A by scaling and squaring: scipy's expm of A / 2^k, ||A / 2^k||_1 <= 4 (inside its
+    Padé 13's range, so it does not scale again), squared k times. Entries below 1e-40 of the
+    largest are dropped before, each product :func:`_flushed` after: on the loop's stiff
+    Jacobians (||A||_1 up to 1e12) they would fill the powers with subnormal numbers, whose
+    arithmetic is ~100 times slower (scipy's expm of A itself: 7 ms for 33 states)."""
+    k = max(0, int(np.ceil(np.log2(max(np.linalg.norm(A, 1), 1e-300) / 4.0))))
     B = A / 2.0**k
-    E = term = np.eye(len(A))
-    for j in range(1, 9):
-        term = term @ B / j
-        E = E + term
-    return _power(E, 2**k)
+    B[np.abs(B) < 1e-40 * np.abs(B).max()] = 0.0
+    return _power(expm(B), 2**k)
 
 
 def _power(E: np.ndarray, m: int) -> np.ndarray:
