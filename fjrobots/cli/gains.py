@@ -205,7 +205,7 @@ def _per_joint_lines(g: dict, joint_names, limits: dict) -> list[str]:
         return []
     limits = {k: w for k, w in limits.items() if len(set(w)) > 1}  # the per-joint ones
     lines = ["    per joint: " + f"{'joint':<24}" + "".join(f"{k:>10}" for k in keys)
-             + "  set by (" + ", ".join(limits) + ")"]  # fmt: skip
+             + ("  set by (" + ", ".join(limits) + ")" if limits else "")]  # fmt: skip
     for j, name in enumerate(joint_names):
         lines.append("               " + f"{name:<24}"
                      + "".join(f"{g[k][j]:>10.3g}" for k in keys)
