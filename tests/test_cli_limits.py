@@ -55,18 +55,21 @@ def effort_lines(err):
 
 @pytest.mark.parametrize("loop", [
     ["--method", "RK45", "--rtol", "1e-4", "--atol", "1e-6"],  # the ideal loop
-    ["--rate", "1000"],  # the sampled loop: its command, before any actuator limit
+    ["--rate", "1000", "--soft-start", "0"],  # the sampled loop: its command, before any limit
 ])  # fmt: skip
+
+
 def test_both_loops_warn_one_line_per_joint_above_the_urdf_effort(tmp_path, capsys, loop):
     """The run itself warns (kept in the result); the command prints each warning as one
-    line on stderr."""
+    line on stderr, one per joint."""
     out = tmp_path / "u"
     code, _, err = run(["simulate", "ur5", "--t-final", "0.05", "--out", str(out), *loop,
                         *QUIET], capsys)  # fmt: skip
     assert code == 0, err
     lines = effort_lines(err)
-    assert len(lines) == 1 and lines[0].startswith("fjrobots: warning: joint shoulder_pan_joint")
-    assert "150 N m" in lines[0]
+    assert lines and lines[0].startswith("fjrobots: warning: joint shoulder_pan_joint")
+    assert len({ln.split()[3] for ln in lines}) == len(lines)
+    assert "150 N m" in lines[0] and (len(lines) == 1) == (loop[0] == "--method")
     r = SimulationResult.load(out / "result.npz")
     assert isinstance(r, SampledResult) == (loop[0] == "--rate")
     assert ["fjrobots: warning: " + w for w in r.warnings if "effort limit" in w] == lines
@@ -111,6 +114,8 @@ soft_start = 0.5
      "joint > 0 [N m/s], or left out (off)."),
     (["--torque-rate-limit", "-3"], "--torque-rate-limit is -3.0; it must be a number"),
 ])  # fmt: skip
+
+
 def test_bad_limits_are_one_line_errors(tmp_path, capsys, flags, pattern):
     out = tmp_path / "bad"
     code, _, err = run(["simulate", str(paper_urdf_path()), "--t-final", "0.05", "--out",
@@ -178,6 +183,8 @@ def test_every_printed_default_is_the_codes_value():
     (["inspect", "paper", "--repair-inertie"], "did you mean --repair-inertia?"),
     (["simulate", "paper", "--method", "Radau8"], "did you mean Radau"),
 ])  # fmt: skip
+
+
 def test_a_mistyped_subcommand_option_or_choice_gets_a_suggestion(argv, hint, capsys):
     with pytest.raises(SystemExit) as e:
         main(argv)
@@ -195,6 +202,8 @@ def test_no_suggestion_for_a_word_like_nothing(capsys):
     [], ["simulat"], ["simulate"], ["simulate", "ur5", "--reference", "amp"],
     ["sweep", "paper", "--workers", "x"], ["gains", "ur5", "--rat", "500"],
 ])  # fmt: skip
+
+
 def test_a_command_line_argparse_refuses_is_one_line(argv, capsys):
     """A mistyped command line ends as every error does: one ``fjrobots: error:`` line
     (no usage block), exit status 2."""
@@ -204,3 +213,21 @@ def test_a_command_line_argparse_refuses_is_one_line(argv, capsys):
         main(argv)
     err = capsys.readouterr().err
     assert e.value.code == 2 and err.startswith("fjrobots: error: ") and err.count("\n") == 1, err
+
+
+def test_a_designed_sampled_run_starts_softly_within_the_urdf_effort(tmp_path, capsys):
+    """By default a sampled run of the design on a robot with URDF effort limits blends from
+    the first measurement into the reference over 1 s, and says so: the UR5 at 1 kHz stays
+    within its effort limits (from rest on the reference it asks 25 times them, above); the
+    paper's arm with the paper's gains starts on its reference."""
+    code, out, err = run(["simulate", "ur5", "--rate", "1000", "--t-final", "0.3", "--out",
+                          str(tmp_path / "u"), "--no-figures", "--no-html"], capsys)  # fmt: skip
+    assert code == 0, err
+    assert effort_lines(err) == [] and "start: soft" in out and "over 1 s" in out
+    r = SampledResult.load(tmp_path / "u" / "result.npz")
+    assert r.metadata["loop"]["soft_start"] == 1.0
+    code, out, err = run(["simulate", "paper", "--rate", "1000", "--t-final", "0.05", "--out",
+                          str(tmp_path / "p"), "--no-figures", "--no-html"], capsys)  # fmt: skip
+    assert code == 0, err
+    assert "start: soft" not in out
+    assert SampledResult.load(tmp_path / "p" / "result.npz").metadata["loop"]["soft_start"] == 0

@@ -22,8 +22,8 @@ the model's torque, the observer on the true state, the filters on their inputs.
 Reported: the slowest eigenvalue's real part max Re λ [1/s] and the least damping ratio
 ζ = -Re λ / |λ| over all times, each attributed to the joint whose states carry most of the
 mode (participation factors |ψ_k φ_k| of left and right eigenvectors, summed over the 11
-states of each joint). A design passes if every frozen-time eigenvalue has
-Re λ <= -``min_decay`` and ζ >= ``min_damping``.
+states of each joint). A design passes if every Floquet exponent (periodic reference), else
+every frozen-time eigenvalue, has Re λ <= -``min_decay`` (frozen: and ζ >= ``min_damping``).
 
 Also reported: each joint's predicted steady tracking error (:func:`forced_error`), the
 loop's forced response to the residual of exact tracking (the filters' lag, the held torque),
@@ -33,9 +33,14 @@ last joint: margin 5 1/s, 1e-2 rad); ``max_error`` makes the prediction part of 
 given ``max_error`` (``--max-error``).
 
 Frozen-time eigenvalues are **not a proof**: the loop is time-varying (M(q(t)), C(q, q̇)),
-a loop whose every frozen linearisation is stable can still diverge, and the linearisation
-says nothing about the start-up transient far from the reference. It is a necessary-looking
-screen, measured against simulation in ``benchmarks/check_vs_simulation.py``.
+and a loop whose every frozen linearisation is stable can still diverge. Where the reference
+is periodic (period P, :func:`~fjrobots.reference.joint.periodicity_of`) the verdict is the
+time-varying loop's own: the monodromy Φ over one period (:func:`monodromy`), whose
+eigenvalues μ (Floquet multipliers) are reported as exponents ln(μ)/P and must decay at
+``min_decay``; the frozen modes stay the screen where the reference is not periodic (and
+give the damping, the attribution and the predicted error). Neither says anything about the
+start-up transient far from the reference. Both are measured against simulation in
+``benchmarks/check_vs_simulation.py``.
 """
 
 from __future__ import annotations
@@ -54,7 +59,8 @@ from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
 from fjrobots.simulation.plant_rk import plant_maps
 from fjrobots.simulation.scenario import Scenario
 
-__all__ = ["LoopCheck", "ModeReport", "check_design", "forced_error", "plant_jacobian",
+__all__ = ["DEFAULT_SEGMENTS", "LoopCheck", "ModeReport", "RateSearch", "check_design",
+           "forced_error", "lowest_rate", "monodromy", "plant_jacobian", "reference_torque",
            "require_passing", "sampled_map", "tracking_state"]
 
 #: Default decay every mode must have [1/s]: slower than this is a loop that does not settle
@@ -115,6 +121,12 @@ class LoopCheck:
         max_error: The predicted RMS error a design may have [rad or m], or ``None`` (not
             part of :attr:`passed`).
         names: The joint names (for the reason).
+        floquet: The slowest Floquet exponent (t: the period's start) where the reference
+            is periodic, else ``None``.
+        period: The reference's period [s], or ``None``.
+        notes: Physically implausible parameters of the robot, one sentence each with the
+            option that overrides them (:func:`~fjrobots.control.design.implausible_values`),
+            added to a failing design's reason.
     """
 
     slowest: ModeReport
@@ -129,10 +141,20 @@ class LoopCheck:
     predicted_error: tuple[float, ...] = ()
     max_error: float | None = None
     names: tuple[str, ...] = ()
+    floquet: ModeReport | None = None
+    period: float | None = None
+    notes: tuple[str, ...] = ()
 
     @property
     def margin(self) -> float:
-        """-max Re λ [1/s]: how fast the slowest mode decays (< 0: it grows)."""
+        """How fast the slowest mode decays [1/s] (< 0: it grows): -max Re of the Floquet
+        exponents where the reference is periodic (:attr:`floquet`), else of the frozen-time
+        eigenvalues."""
+        return -(self.floquet or self.slowest).eigenvalue.real
+
+    @property
+    def frozen_margin(self) -> float:
+        """-max Re λ of the frozen-time eigenvalues [1/s] (the screen)."""
         return -self.slowest.eigenvalue.real
 
     @property
@@ -147,20 +169,30 @@ class LoopCheck:
 
     @property
     def passed(self) -> bool:
-        return bool(self.margin >= self.min_decay
-                    and self.least_damped.damping >= self.min_damping and self.accurate)
+        """Every mode decays at ``min_decay`` (the Floquet exponents where the reference is
+        periodic, which judge the time-varying loop itself; else every frozen mode, also
+        damped at ``min_damping``), and the predicted error is within ``max_error``."""
+        damped = self.floquet is not None or self.least_damped.damping >= self.min_damping
+        return bool(self.margin >= self.min_decay and damped and self.accurate)
 
     def reason(self) -> str:
-        """One sentence: why the design fails (or ``""``), naming the joint and the fix."""
+        """One sentence: why the design fails (or ``""``), naming the joint and the fix, and
+        the robot's implausible values (:attr:`notes`)."""
+        why = self._reason()
+        return f"{why}; {'; '.join(self.notes)}" if why and self.notes else why
+
+    def _reason(self) -> str:
         if self.margin < self.min_decay:
-            m = self.slowest
+            m = self.floquet or self.slowest
             grow = "grows" if m.eigenvalue.real > 0 else "decays too slowly"
+            at = (f"a Floquet exponent over one period ({self.period:.3g} s) of the reference"
+                  if self.floquet else f"t = {m.t:.3g} s")
             return (f"the linearised loop{self._where()} has a mode that {grow} "
-                    f"(Re λ = {m.eigenvalue.real:.3g} 1/s at t = {m.t:.3g} s, need <= "
+                    f"(Re λ = {m.eigenvalue.real:.3g} 1/s, {at}, need <= "
                     f"{-self.min_decay:.3g}), carried by joint {m.joint_name!r} "
                     f"({100 * m.share:.0f} %, mostly its {m.block}); "
                     f"{self._advice(m)}")  # fmt: skip
-        if self.least_damped.damping < self.min_damping:
+        if self.floquet is None and self.least_damped.damping < self.min_damping:
             m = self.least_damped
             return (f"the linearised loop{self._where()} has a mode with damping ratio "
                     f"{m.damping:.3g} < {self.min_damping:.3g} (λ = {m.eigenvalue:.3g} at "
@@ -200,7 +232,10 @@ class LoopCheck:
                 "friction_rate": list(self.friction_rate), "reason": self.reason(),
                 "discretisation": self.discretisation,
                 "predicted_error": list(self.predicted_error),
-                "predicted_rms": self.predicted_rms, "max_error": self.max_error}  # fmt: skip
+                "predicted_rms": self.predicted_rms, "max_error": self.max_error,
+                "frozen_margin": self.frozen_margin, "period": self.period,
+                "notes": list(self.notes),
+                "floquet": None if self.floquet is None else self.floquet.as_dict()}  # fmt: skip
 
 
 def _advice(block: str) -> str:
@@ -237,6 +272,22 @@ def tracking_state(scenario: Scenario, t: float, *, dt: float = 1e-4) -> np.ndar
     q, v, qm = qm_at(t)
     vm = (qm_at(t + dt)[2] - qm_at(t - dt)[2]) / (2 * dt)
     return np.concatenate([q, v, qm, vm, q, v, qm, vm, v, qm, vm])
+
+
+def reference_torque(scenario: Scenario, times, *, dt: float = 1e-4) -> np.ndarray:
+    """The motor torque exact tracking needs at ``times`` (k, n): u = J q̈m + B q̇m +
+    Km (qm - q) along :func:`tracking_state` (q̈m by central differences over ``dt``), what
+    any controller must command to follow the reference on the nominal plant."""
+    r = scenario.robot
+    out = []
+    for t in np.atleast_1d(np.asarray(times, float)):
+        y = tracking_state(scenario, t)
+        n = r.n
+        q, qm, vm = y[:n], y[2 * n : 3 * n], y[3 * n : 4 * n]
+        am = (tracking_state(scenario, t + dt)[3 * n : 4 * n]
+              - tracking_state(scenario, t - dt)[3 * n : 4 * n]) / (2 * dt)  # fmt: skip
+        out.append(r.J * am + r.B * vm + r.Km * (qm - q))
+    return np.array(out)
 
 
 def _participation(A: np.ndarray, n: int):
@@ -405,6 +456,7 @@ def check_design(
     discretisation: str = "semi-implicit",
     max_error: float | None = None,
     predict: bool = True,
+    periodic: bool = True,
 ) -> LoopCheck:
     """Linearise the scenario's closed loop at ``points`` times along its reference.
 
@@ -423,6 +475,9 @@ def check_design(
             or m] (:func:`forced_error`, RMS over the times) for the design to pass;
             ``None`` (default): reported, not required.
         predict: Compute the predicted error (False: skip it, and ``max_error`` with it).
+        periodic: Where the reference is periodic, judge stability by the Floquet exponents
+            of the loop linearised along it over one period (:func:`monodromy`); False, or a
+            reference that is not periodic: by the frozen-time eigenvalues.
 
     Raises:
         InvalidParameterError: the models are not Pinocchio models, or a bad option.
@@ -434,22 +489,21 @@ def check_design(
     times = tuple(float(x) for x in np.linspace(0.0, span, int(points), endpoint=False))
     if max_error is not None:
         max_error = positive_scalar(max_error, "max_error")
-    names = tuple(scenario.robot.joint_names)
-    modes: list[ModeReport] = []
-    errors = []
+    names, modes, errors = tuple(scenario.robot.joint_names), [], []
     for t in times:
         y = tracking_state(scenario, t)
         A, lam, P = _linearised(fused, scenario, t, y, h, discretisation)
         modes.extend(_modes(t, lam, P, fused.n, names))
         if predict and np.all(lam.real < 0):  # a growing mode has no steady error
             errors.append(_steady_error(fused, scenario, t, y, h, discretisation, A))
-    predicted = ()
-    if predict:
-        predicted = (tuple(float(x) for x in np.sqrt(np.mean(np.square(errors), axis=0)))
-                     if len(errors) == len(times) else (float("inf"),) * fused.n)  # fmt: skip
+    predicted = () if not predict else (
+        tuple(float(x) for x in np.sqrt(np.mean(np.square(errors), axis=0)))
+        if len(errors) == len(times) else (float("inf"),) * fused.n)  # fmt: skip
+    floquet = (_floquet(fused, scenario, h, discretisation,
+                        max(m.eigenvalue.real for m in modes)) if periodic else (None, None))
     return _loop_check(scenario, modes, times, predicted, min_decay=min_decay,
                        min_damping=min_damping, rate=rate, discretisation=discretisation,
-                       max_error=max_error if predict else None)  # fmt: skip
+                       max_error=max_error if predict else None, floquet=floquet)  # fmt: skip
 
 
 def _check_bounds(min_decay: float, min_damping: float, points: int) -> None:
@@ -484,20 +538,141 @@ def _steady_error(fused: FusedClosedLoop, scenario: Scenario, t: float, y: np.nd
 
 def _loop_check(scenario: Scenario, modes: list[ModeReport], times: tuple[float, ...],
                 predicted: tuple[float, ...], *, min_decay: float, min_damping: float,
-                rate: float | None, discretisation: str,
-                max_error: float | None) -> LoopCheck:  # fmt: skip
-    """The modes of every time summed up: the slowest, the least damped, each joint's."""
+                rate: float | None, discretisation: str, max_error: float | None,
+                floquet=(None, None)) -> LoopCheck:  # fmt: skip
+    """The modes of every time summed up: the slowest, the least damped, each joint's; with
+    the slowest Floquet exponent and the period, ``floquet`` (:func:`_floquet`)."""
     names = tuple(scenario.robot.joint_names)
     slowest = max(modes, key=lambda m: m.eigenvalue.real)
     least = min(modes, key=lambda m: m.damping)
     per_joint = [max((m.eigenvalue.real for m in modes if m.joint == j), default=-np.inf)
                  for j in range(len(names))]  # fmt: skip
+    from fjrobots.control.design import implausible_values
+
     m = _effective_inertias(scenario)
-    phi = tuple(float(x) for x in np.asarray(scenario.robot.F, float) / m)
+    r = scenario.robot
+    phi = tuple(float(x) for x in np.asarray(r.F, float) / m)
+    notes = tuple(implausible_values(names, m, np.asarray(r.J, float), np.asarray(r.F, float)))
     return LoopCheck(slowest, least, float(min_decay), float(min_damping),
                      None if rate is None else float(rate), times, tuple(per_joint), phi,
                      None if rate is None else discretisation, predicted, max_error,
-                     names)  # fmt: skip
+                     names, *floquet, notes)  # fmt: skip
+
+
+#: Segments of one period over which :func:`monodromy` freezes the linearisation.
+DEFAULT_SEGMENTS = 32
+
+
+def monodromy(scenario: Scenario, *, rate: float | None = None,
+              segments: int = DEFAULT_SEGMENTS,
+              discretisation: str = "semi-implicit") -> tuple[np.ndarray, float, float]:
+    """The loop linearised along the reference over one period P: (Φ (11n, 11n), P, t0).
+
+    Φ maps a deviation δy from exact tracking (:func:`tracking_state`) at t0 to the one it
+    becomes at t0 + P: the monodromy matrix of the time-varying linearisation, whose
+    eigenvalues μ (the Floquet multipliers) say whether the loop along the periodic reference
+    is stable (|μ| < 1), unlike frozen-time eigenvalues. The linearisation is frozen over
+    each of ``segments`` equal parts of the period at its midpoint: ideal loop, Φ = Π
+    expm(A(t_k) P / segments) (A the fused loop's exact Jacobian, second order in the
+    segment); sampled loop at ``rate``, Φ = Π A_d(t_k)^m_k, A_d the one-period map
+    (:func:`sampled_map`) and the m_k periods of each segment summing to round(P · rate).
+
+    Raises:
+        InvalidParameterError: the reference is not periodic, or a bad option.
+    """
+    from fjrobots.reference.joint import periodicity_of
+
+    per = periodicity_of(scenario.reference)
+    if per is None:
+        raise InvalidParameterError("the reference does not repeat itself: the monodromy "
+                                    "needs a periodic one (the check screens others at "
+                                    "frozen times).")  # fmt: skip
+    if int(segments) != segments or segments < 1:
+        raise InvalidParameterError(f"segments is {segments!r}; give an integer >= 1.")
+    h = None if rate is None else 1.0 / positive_scalar(rate, "rate")
+    fused = _fused(scenario, discretisation)
+    Phi, scale = _monodromy(fused, scenario, per, h, int(segments), discretisation)
+    with np.errstate(over="ignore"):
+        return Phi * np.exp(scale), per[0], per[1]
+
+
+def _monodromy(fused, scenario, per, h, segments: int, discretisation: str):
+    """(Φ / e^s, s): the monodromy with its growth factored out as it is multiplied (a
+    growing loop's would overflow); non-finite where a segment's own map overflows."""
+    P, t0 = per
+    if h is None:
+        counts = np.full(segments, P / segments)
+    else:
+        counts = np.diff(np.round(np.linspace(0.0, round(P / h), segments + 1))).astype(int)
+    Phi, scale = np.eye(11 * fused.n), 0.0
+    t = t0
+    for c in counts:
+        span = c if h is None else c * h
+        tm = t + span / 2
+        y = tracking_state(scenario, tm)
+        if h is None:
+            step = _expm(fused.jac(tm, y) * span)
+        else:
+            step = _power(_sampled_matrix(fused, tm, y, h, scenario.robot, scenario.nominal,
+                                          discretisation), int(c))  # fmt: skip
+        Phi = _flushed(step @ Phi)
+        norm = np.linalg.norm(Phi)
+        if not (np.isfinite(norm) and norm > 0):
+            return Phi, scale
+        Phi, scale = Phi / norm, scale + float(np.log(norm))
+        t += span
+    return Phi, scale
+
+
+def _flushed(E: np.ndarray) -> np.ndarray:
+    """E with entries below 1e-200 of its largest set to 0: the fast modes' decay would
+    otherwise fill the products with subnormal numbers, whose arithmetic is ~100 times slower,
+    for entries that weigh nothing (in place)."""
+    E[np.abs(E) < 1e-200 * np.abs(E).max()] = 0.0
+    return E
+
+
+def _expm(A: np.ndarray) -> np.ndarray:
+    """e^A by scaling and squaring: scipy's expm of A / 2^k, ||A / 2^k||_1 <= 4 (inside its
+    Padé 13's range, so it does not scale again), squared k times. Entries below 1e-40 of the
+    largest are dropped before, each product :func:`_flushed` after: on the loop's stiff
+    Jacobians (||A||_1 up to 1e12) they would fill the powers with subnormal numbers, whose
+    arithmetic is ~100 times slower (scipy's expm of A itself: 7 ms for 33 states)."""
+    k = max(0, int(np.ceil(np.log2(max(np.linalg.norm(A, 1), 1e-300) / 4.0))))
+    B = A / 2.0**k
+    B[np.abs(B) < 1e-40 * np.abs(B).max()] = 0.0
+    return _power(expm(B), 2**k)
+
+
+def _power(E: np.ndarray, m: int) -> np.ndarray:
+    """E^m by repeated squaring, each product :func:`_flushed`."""
+    out = np.eye(len(E))
+    while m:
+        if m & 1:
+            out = _flushed(out @ E)
+        m >>= 1
+        if m:
+            E = _flushed(E @ E)
+    return out
+
+
+def _floquet(fused, scenario, h, discretisation, frozen_growth: float):
+    """The slowest Floquet exponent ln(μ)/P as a mode (t: the period's start) and P, or
+    (None, None) where the reference is not periodic, or a frozen mode grows by more than
+    e within a segment (``frozen_growth`` [1/s], the largest frozen Re λ: the segments do not
+    resolve it, and the frozen screen, which refuses it, judges that loop)."""
+    from fjrobots.reference.joint import periodicity_of
+
+    per = periodicity_of(scenario.reference)
+    if per is None or frozen_growth * per[0] / DEFAULT_SEGMENTS > 1.0:
+        return None, None
+    Phi, scale = _monodromy(fused, scenario, per, h, DEFAULT_SEGMENTS, discretisation)
+    if not np.all(np.isfinite(Phi)):
+        return None, None
+    mu, P = _participation(Phi, fused.n)
+    lam = (np.log(np.where(mu == 0, 1e-300, mu).astype(complex)) + scale) / per[0]
+    modes = _modes(per[1], lam, P, fused.n, tuple(scenario.robot.joint_names))
+    return max(modes, key=lambda m: m.eigenvalue.real), per[0]
 
 
 def _fused(scenario: Scenario, discretisation: str) -> FusedClosedLoop:
@@ -599,3 +774,72 @@ def require_passing(scenario: Scenario, *, rate: float | None = None,
         raise CheckFailedError(f"the gains fail the pre-run check: {check.reason()}. "
                                     "Run anyway with --force.")  # fmt: skip
     return check
+
+
+@dataclass(frozen=True)
+class RateSearch:
+    """Result of :func:`lowest_rate`.
+
+    Attributes:
+        rate: The lowest control rate found [Hz] at which the design for it passes its check
+            with the accuracy asked for (two significant figures, rounded up), or ``None``
+            (none up to ``highest``).
+        accuracy: The predicted steady RMS error asked for [rad or m].
+        tried: (rate, passed, predicted RMS or nan where refused before predicting) per check.
+        reason: Why the design fails at the highest rate tried ("" when a rate was found).
+    """
+
+    rate: float | None
+    accuracy: float
+    tried: tuple[tuple[float, bool, float], ...]
+    reason: str = ""
+
+
+def lowest_rate(scenario: Scenario, *, accuracy: float = 1e-3, lowest: float = 20.0,
+                highest: float = 64000.0, relative: float = 0.05) -> RateSearch:
+    """The lowest control rate at which the design rule for that rate passes the pre-run
+    check with a predicted steady RMS error below ``accuracy``: a bisection in log(rate),
+    taking the check's verdict as monotonic in the rate.
+
+    The scenario's gains are designed again at each rate (its :class:`GainRule`, or the
+    default one); from 1 kHz it doubles up to ``highest`` until a rate passes, then halves
+    down to ``lowest`` until one fails, and bisects between the two to within ``relative``;
+    the rate returned is the lowest passing one rounded up to two significant figures (a rate
+    that divides the usual horizons).
+
+    Raises:
+        InvalidParameterError: a bad bound, or a rate at which the rule cannot design at all
+            is taken as failing (its message kept as the reason).
+    """
+    from fjrobots.simulation.scenario import GainRule
+
+    accuracy = positive_scalar(accuracy, "accuracy")
+    rule = scenario.rule or GainRule()
+    tried: list[tuple[float, bool, float]] = []
+    why = {}
+
+    def ok(rate: float) -> bool:
+        try:
+            sc = scenario.replace(gains=rule.design(scenario.nominal, scenario.reference, rate))
+            c = check_design(sc, rate=rate, max_error=accuracy)
+        except InvalidParameterError as e:
+            tried.append((rate, False, float("nan")))
+            why[rate] = str(e)
+            return False
+        tried.append((rate, c.passed, c.predicted_rms))
+        why[rate] = c.reason()
+        return c.passed
+
+    hi = 1000.0
+    while not ok(hi):
+        if hi >= highest:
+            return RateSearch(None, accuracy, tuple(tried), why[hi])
+        hi = min(2.0 * hi, highest)
+    lo = hi / 2.0
+    while lo >= lowest and ok(lo):
+        hi, lo = lo, lo / 2.0
+    while hi / lo > 1.0 + relative and lo >= lowest:
+        mid = float(np.sqrt(hi * lo))
+        hi, lo = (mid, lo) if ok(mid) else (hi, mid)
+    up = 10.0 ** (np.floor(np.log10(hi)) - 1)  # two significant figures, rounded up
+    return RateSearch(float(np.ceil(hi / up) * up), accuracy, tuple(tried))

@@ -59,6 +59,7 @@ def run(
     throw: bool = True,
     fast: bool = True,
     report: Callable[[str], None] | None = None,
+    name_rate: bool = True,
 ) -> SimulationResult:
     """Run ``scenario`` from t = 0 to ``scenario.t_final`` in its loop (module doc).
 
@@ -76,6 +77,7 @@ def run(
         fast: The ideal loop's fused fast path where the models allow it (False: the plain
             loop, the same right-hand side).
         report: Called with each warning line instead of a RunWarning (the CLI prints them).
+        name_rate: A sampled refusal of designed gains names the lowest rate that passes.
 
     Raises:
         InvalidParameterError: bad options; :class:`~fjrobots.exceptions.CheckFailedError`,
@@ -96,14 +98,13 @@ def run(
             warnings.warn(line, RunWarning, stacklevel=3)
 
     check = pre_run_check(scenario, force=force, max_error=max_error, warn=warn,
-                          custom=controller is not None)  # fmt: skip
+                          custom=controller is not None, name_rate=name_rate)  # fmt: skip
     result = _drive(scenario, controller, progress, fast)
     for line in effort_warnings(result, scenario):
         warn(line)
     result = judge(result, scenario, check=check, max_error=max_error, settle=settle, warn=warn)
-    meta = {**result.metadata, "warnings": said,
-            "check": None if check is None else check.as_dict()}
-    result = dataclasses.replace(result, metadata=meta)
+    result = dataclasses.replace(result, metadata={**result.metadata, "warnings": said, "check":
+                                                   None if check is None else check.as_dict()})
     if throw and result.status in ("diverged", "failed"):
         raise _failure(result)
     return result
@@ -127,12 +128,17 @@ def covered_by_check(name: str) -> bool:
 
 
 def pre_run_check(scenario: Scenario, *, force: bool = False, max_error: float | None = None,
-                  warn: Callable[[str], None] = print, custom: bool = False):  # fmt: skip
+                  warn: Callable[[str], None] = print, custom: bool = False,
+                  name_rate: bool = True):  # fmt: skip
     """The pre-run check of a designed scenario: the :class:`LoopCheck`, or None where it does
     not apply (a controller it cannot linearise, a non-Pinocchio model); a failing design
-    raises :class:`InvalidParameterError` unless ``force`` (then a warning)."""
+    raises :class:`InvalidParameterError` unless ``force`` (then a warning). First, a periodic
+    reference that needs more than the URDF's effort limits is said
+    (:func:`reference_effort_warnings`)."""
     from fjrobots.simulation.linear_check import LINEARISED, require_passing
 
+    for line in reference_effort_warnings(scenario):
+        warn(line)
     loop, name = scenario.loop, scenario.controller
     if custom or not covered_by_check(name):
         what = "a ready controller object" if custom else f"the controller {name!r}"
@@ -153,12 +159,32 @@ def pre_run_check(scenario: Scenario, *, force: bool = False, max_error: float |
                                 else loop.discretisation)  # fmt: skip
     except CheckFailedError as e:
         if not force:
-            raise
+            raise (_with_lowest_rate(e, scenario, max_error) if name_rate else e) from None
         warn(f"{e} (running anyway: forced)")
         return None
     if check is not None and max_error is None and check.predicted_rms > WARN_PREDICTED_ERROR:
         warn(_predicted_error_line(scenario, check))
     return check
+
+
+def _with_lowest_rate(error: CheckFailedError, scenario: Scenario,
+                      max_error: float | None) -> CheckFailedError:
+    """A sampled design's refusal, with the lowest rate at which the design for it passes
+    (:func:`~fjrobots.simulation.linear_check.lowest_rate`, the accuracy ``max_error`` or
+    :data:`WARN_PREDICTED_ERROR`); the refusal as it is for the ideal loop or given gains."""
+    from fjrobots.simulation.linear_check import lowest_rate
+
+    if scenario.loop is None or scenario.rule is None:
+        return error
+    found = lowest_rate(scenario, accuracy=max_error or WARN_PREDICTED_ERROR)
+    text = str(error).removesuffix(" Run anyway with --force.")
+    if found.rate is None:
+        more = (f" No rate up to 64 kHz passes it with a predicted error below "
+                f"{found.accuracy:g}: {found.reason}.")  # fmt: skip
+    else:
+        more = (f" The design for the rate passes (predicted error below {found.accuracy:g}) "
+                f"from {found.rate:g} Hz: use --rate {found.rate:g} or faster.")  # fmt: skip
+    return CheckFailedError(f"{text}{more} Run anyway with --force.")
 
 
 def _predicted_error_line(scenario: Scenario, check) -> str:
@@ -172,6 +198,32 @@ def _predicted_error_line(scenario: Scenario, check) -> str:
     return (f"the pre-run check predicts a steady tracking error of {check.predicted_rms:.3g} "
             f"{unit} RMS on joint {check.names[j]!r}{at}; --max-error "
             f"{WARN_PREDICTED_ERROR:g} refuses such gains, {tune} searches for better ones")
+
+
+def reference_effort_warnings(scenario: Scenario, points: int = 16) -> list[str]:
+    """One line per joint whose URDF effort limit is below the torque exact tracking of a
+    periodic reference needs (:func:`~fjrobots.simulation.linear_check.reference_torque` at
+    ``points`` times over its period): no controller follows it within the limit. Nothing
+    where the model has no limits or is not Pinocchio's, or the reference does not repeat."""
+    from fjrobots.model.actuators import joint_units
+    from fjrobots.reference.joint import periodicity_of
+    from fjrobots.simulation.linear_check import reference_torque
+
+    eff = getattr(scenario.robot.rigid, "effort_limits", None)
+    per = periodicity_of(scenario.reference)
+    if eff is None or per is None or scenario.robot.backend != "pinocchio":
+        return []
+    eff = np.asarray(eff, float)
+    u = np.abs(reference_torque(scenario, np.linspace(0.0, per[0], points))).max(axis=0)
+    names, units = scenario.robot.joint_names, joint_units(scenario.robot.rigid)
+    out = []
+    for j in np.flatnonzero(np.isfinite(eff) & (eff > 0) & (u > eff)):
+        e = units[j].effort
+        out.append(f"joint {names[j]}: the reference itself needs {u[j]:.4g} {e} against its "
+                   f"URDF effort limit {eff[j]:.4g} {e} ({u[j] / eff[j]:.3g}x): no controller "
+                   "follows it within the limit (slow the reference, or give the drive more "
+                   "effort)")  # fmt: skip
+    return out
 
 
 def effort_warnings(result: SimulationResult, scenario: Scenario) -> list[str]:
