@@ -57,8 +57,6 @@ def effort_lines(err):
     ["--method", "RK45", "--rtol", "1e-4", "--atol", "1e-6"],  # the ideal loop
     ["--rate", "1000", "--soft-start", "0"],  # the sampled loop: its command, before any limit
 ])  # fmt: skip
-
-
 def test_both_loops_warn_one_line_per_joint_above_the_urdf_effort(tmp_path, capsys, loop):
     """The run itself warns (kept in the result); the command prints each warning as one
     line on stderr, one per joint."""
@@ -114,8 +112,6 @@ soft_start = 0.5
      "joint > 0 [N m/s], or left out (off)."),
     (["--torque-rate-limit", "-3"], "--torque-rate-limit is -3.0; it must be a number"),
 ])  # fmt: skip
-
-
 def test_bad_limits_are_one_line_errors(tmp_path, capsys, flags, pattern):
     out = tmp_path / "bad"
     code, _, err = run(["simulate", str(paper_urdf_path()), "--t-final", "0.05", "--out",
@@ -183,8 +179,6 @@ def test_every_printed_default_is_the_codes_value():
     (["inspect", "paper", "--repair-inertie"], "did you mean --repair-inertia?"),
     (["simulate", "paper", "--method", "Radau8"], "did you mean Radau"),
 ])  # fmt: skip
-
-
 def test_a_mistyped_subcommand_option_or_choice_gets_a_suggestion(argv, hint, capsys):
     with pytest.raises(SystemExit) as e:
         main(argv)
@@ -202,8 +196,6 @@ def test_no_suggestion_for_a_word_like_nothing(capsys):
     [], ["simulat"], ["simulate"], ["simulate", "ur5", "--reference", "amp"],
     ["sweep", "paper", "--workers", "x"], ["gains", "ur5", "--rat", "500"],
 ])  # fmt: skip
-
-
 def test_a_command_line_argparse_refuses_is_one_line(argv, capsys):
     """A mistyped command line ends as every error does: one ``fjrobots: error:`` line
     (no usage block), exit status 2."""
