@@ -323,6 +323,41 @@ def test_identification_under_a_torque_limit(paper_sc):
         np.testing.assert_array_equal(held, np.clip(u, -1.0, 1.0) if listens else u)
 
 
+def test_told_its_limit_it_is_dsc_aw_without_adaptation():
+    """Told a torque limit (limit_known) with both adaptation gains zero, dsc-adaptive is
+    dsc-aw sample by sample through a saturating start: the same compensated law (ξ), the
+    same limited torque; told nothing, it carries no ξ."""
+    sc = fj.paper_scenario(t_final=0.3)
+    loop = RealisticLoop(rate=1000.0, torque_limit=LIMIT, limit_known=True)
+    off = AdaptationGains(gamma_payload=0.0, gamma_km=0.0)
+    r_a = simulate_sampled(sc, loop, controller="dsc-adaptive", adaptation=off)
+    r_w = simulate_sampled(sc, loop, controller="dsc-aw")
+    assert (np.abs(r_w.u_command) > LIMIT).mean() > 0.05  # the start saturates
+    np.testing.assert_allclose(r_a.u_command, r_w.u_command, rtol=1e-7,
+                               atol=1e-7 * np.abs(r_w.u_command).max())  # fmt: skip
+    plain = AdaptiveDSC(sc.nominal, sc.gains, sc.reference, observe_applied=False)
+    assert not plain.compensated
+
+
+def test_told_the_urdf_limit_it_keeps_the_paper_arm():
+    """The paper's arm with 1 kg + every link x1.1 and its URDF effort limits, the observer
+    started at the measurement: without the anti-windup terms the law winds up and the arm is
+    lost at 0.69 s (as dsc's); told the limit, dsc-adaptive keeps it, every applied torque
+    within the limit, and its error falls after the start."""
+    import dataclasses
+
+    sc = fj.paper_scenario(t_final=1.0)
+    sc = sc.replace(initial=dataclasses.replace(sc.initial, observer="measured"))
+    limit = sc.robot.rigid.effort_limits
+    loop = RealisticLoop(rate=1000.0, torque_limit="urdf", limit_known=True,
+                         mismatch=ModelMismatch(payload=1.0, mass_scale=1.1))  # fmt: skip
+    r = simulate_sampled(sc, loop, controller="dsc-adaptive", throw=False)
+    assert r.success, r.message
+    assert (np.abs(r.u) <= limit * (1 + 1e-12)).all()
+    assert (np.abs(r.u_command) > limit).any()  # it saturated
+    assert np.abs(r.tracking_error[r.t > 0.9]).max() < 0.3 * np.abs(r.tracking_error).max()
+
+
 def test_a_payload_picked_up_late_is_learned(paper_sc):
     """A 1 kg payload picked up at 1.5 s (the run continued on the heavier plant with the same
     controller): the reset rule drops the old data and the estimate finds the new last body

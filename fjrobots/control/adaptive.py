@@ -35,15 +35,12 @@ import pinocchio as pin
 import scipy.linalg
 
 from fjrobots._validation import ArrayLike, per_joint, positive_scalar
+from fjrobots.control.antiwindup import AntiWindupDSC
 from fjrobots.control.gains import Gains
 from fjrobots.control.inertial import InertialProjection, pseudo_inertia
-from fjrobots.control.realtime import (
-    FAST_DISCRETISATIONS,
-    RealTimeDSC,
-    fast_path_program,
-    program_maps,
-)
-from fjrobots.control.registry import register_controller
+from fjrobots.control.law import DEFAULT_AW_RATIO, compensation_gains
+from fjrobots.control.realtime import RealTimeDSC, fast_path_program, program_maps
+from fjrobots.control.registry import register_controller, resolve_torque_limit
 from fjrobots.exceptions import InvalidParameterError
 from fjrobots.model.plant import FlexibleJointRobot
 from fjrobots.model.rigid_body import PinocchioModel
@@ -501,7 +498,7 @@ class KmDependence:
 @register_controller(
     "dsc-adaptive", checked=True, slow=True, options=("adaptation",),  # checked: at its nominal
     summary="the DSC with on-line estimates of every link's inertia and friction and of Km")
-class AdaptiveDSC(RealTimeDSC):
+class AdaptiveDSC(AntiWindupDSC):
     """The output-feedback DSC with link and stiffness adaptation, as a real-time stepper.
 
     Args:
@@ -514,6 +511,10 @@ class AdaptiveDSC(RealTimeDSC):
         observe_applied: As for :class:`RealTimeDSC`: whether the observer *and the
             identifier* take the torque reported by :meth:`applied` (the actuators' one, a
             controller told of the limit) instead of the command.
+        torque_limit, rate_limit, aw_ratio: As for
+            :class:`~fjrobots.control.antiwindup.AntiWindupDSC`. Given either limit, the law
+            carries the anti-windup compensation ξ (the law's one description, on the
+            estimated model) and the torque it integrates is limited; neither: the paper's law.
         discretisation: ``"semi-implicit"`` (default) or ``"euler"``, as for
             :class:`~fjrobots.control.realtime.RealTimeDSC` (its fast path).
         substeps: Steps of the observer and filters per period, >= 1 (the estimates are
@@ -523,12 +524,11 @@ class AdaptiveDSC(RealTimeDSC):
     :meth:`parameter_estimates` gives the current estimates.
     """
 
-    discretisations = FAST_DISCRETISATIONS
-
     def __init__(self, robot: FlexibleJointRobot, gains: Gains, reference: Reference, *,
                  adaptation: AdaptationGains | None = None, rate: float = 1000.0,
-                 observe_applied: bool = True, discretisation: str = "semi-implicit",
-                 substeps: int = 1) -> None:  # fmt: skip
+                 observe_applied: bool = True, torque_limit: ArrayLike | None = None,
+                 rate_limit: ArrayLike | None = None, aw_ratio: float = DEFAULT_AW_RATIO,
+                 discretisation: str = "semi-implicit", substeps: int = 1) -> None:  # fmt: skip
         if getattr(robot.rigid, "has_mimic", False):
             raise InvalidParameterError(
                 "dsc-adaptive takes no mimic joint (Pinocchio's joint-torque regressor does "
@@ -545,11 +545,24 @@ class AdaptiveDSC(RealTimeDSC):
         self.adaptation = a
         self.est_model = pin.Model(robot.rigid.model)  # the links at their estimates
         self.dF = np.zeros(robot.n)  # the estimated link friction beyond the nominal F
-        super().__init__(robot, gains, reference, rate=rate, discretisation=discretisation,
+        super().__init__(robot, gains, reference, rate=rate, torque_limit=torque_limit,
+                         rate_limit=rate_limit, aw_ratio=aw_ratio, discretisation=discretisation,
                          substeps=substeps, observe_applied=observe_applied)  # fmt: skip
         self.identifier = Identifier(robot, a)
         self.km_dependence = KmDependence(self, self._fp.maps)
         self.nb = self.est_model.njoints - 1
+
+    @classmethod
+    def from_loop(cls, model, gains, reference, loop, **options) -> AdaptiveDSC:
+        """Told the loop's limits (and so compensated) only when ``loop.limit_known``."""
+        known = {"torque_limit": resolve_torque_limit(loop, model),
+                 "rate_limit": loop.torque_rate_limit} if loop.limit_known else {}  # fmt: skip
+        return cls(model, gains, reference, **cls.loop_options(loop), **known, **options)
+
+    def _compensation(self) -> np.ndarray | None:
+        if self.torque_limit is None and self.rate_limit is None:
+            return None
+        return compensation_gains(self.gains, self.n, self.aw_ratio)
 
     def rigid_body_calls(self):
         """(aba, rnea, crba) on the estimated links: the friction beyond the nominal (dF q̇)
@@ -601,7 +614,7 @@ class AdaptiveDSC(RealTimeDSC):
         self._apply(ident.phi0.copy(), ident.km0.copy())
         self._t0, self._count, self._phase, self._ready = t, 0, 0, False
         self._ts, self._qs, self._qms = np.full(3, t), np.tile(q, (3, 1)), np.tile(qm, (3, 1))
-        self._u_prev = None  # the torque held over the step before the last
+        self._u_before = None  # the torque held over the step before the last
         super()._start(t, q, qm, **start)
 
     def _evaluate(self, t: float, q: np.ndarray, qm: np.ndarray) -> np.ndarray:
@@ -620,8 +633,8 @@ class AdaptiveDSC(RealTimeDSC):
         for buf, new in ((self._ts, t), (self._qs, q), (self._qms, qm)):
             buf[:2] = buf[1:]
             buf[2] = new
-        u0, u1 = self._u_prev, u_last
-        self._u_prev = u_last
+        u0, u1 = self._u_before, u_last
+        self._u_before = u_last
         self._count += 1
         a, age = self.adaptation, self._ts[1] - self._t0
         if self._count < 2 or age < a.start_time:  # the filters start after the start-up

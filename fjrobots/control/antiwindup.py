@@ -98,6 +98,8 @@ class AntiWindupDSC(RealTimeDSC):
             :class:`~fjrobots.control.realtime.RealTimeDSC`.
         substeps: Steps per nominal period, >= 1.
         fast: The compiled fast path (default) or the plain code (its reference).
+        observe_applied: Whether the state integrates the torque :meth:`applied` reports
+            (default; else always its own limited torque).
     """
 
     discretisations = ("semi-implicit", "euler")
@@ -106,12 +108,13 @@ class AntiWindupDSC(RealTimeDSC):
                  rate: float = 1000.0, torque_limit: ArrayLike | None = None,
                  rate_limit: ArrayLike | None = None, aw_ratio: float = DEFAULT_AW_RATIO,
                  discretisation: str = "semi-implicit", substeps: int = 1,
-                 fast: bool = True) -> None:  # fmt: skip
+                 fast: bool = True, observe_applied: bool = True) -> None:  # fmt: skip
         self.aw_ratio = aw_ratio
         self.torque_limit = _limits(torque_limit, robot.n, "torque_limit", "N m")
         self.rate_limit = _limits(rate_limit, robot.n, "rate_limit", "N m/s")
         super().__init__(robot, gains, reference, rate=rate, discretisation=discretisation,
-                         substeps=substeps, observe_applied=True, fast=fast)  # fmt: skip
+                         substeps=substeps, observe_applied=observe_applied,
+                         fast=fast)  # fmt: skip
 
     @classmethod
     def from_loop(cls, model, gains, reference, loop, **options) -> AntiWindupDSC:
@@ -124,11 +127,11 @@ class AntiWindupDSC(RealTimeDSC):
     def _compensation(self) -> np.ndarray:
         return compensation_gains(self.gains, self.n, self.aw_ratio)
 
-    def _start(self, t, q, qm, *, z=None) -> None:
-        """``reset(q_meas, qm_meas, t, *, z=None)``: ξ(0) = 0, the filters at x̄_j(0), the
-        observer at ``z`` (4n,), default [q_meas, 0, qm_meas, 0] (the first measurement)."""
+    def _start(self, t, q, qm, **start) -> None:
+        """``reset(q_meas, qm_meas, t, *, z=None, xf=None)`` as
+        :class:`~fjrobots.control.realtime.RealTimeDSC`, with ξ(0) = 0."""
         self._u_prev = None  # no torque held before the first: no rate window
-        super()._start(t, q, qm, z=z)
+        super()._start(t, q, qm, **start)
 
     def _advance(self, t0: float, t1: float) -> None:
         super()._advance(t0, t1)
