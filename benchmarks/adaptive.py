@@ -172,7 +172,7 @@ def row(sc, label, mismatch, loop_kw, t0, exact: dict, robot: str) -> str:
     cells = [label, f"{e_d:.2e} ({e_d / ref:.0f}x)", f"{e_a:.2e}", f"**{e_a / ref:.2f}x**",
              f"{np.abs(r_d.u).max():.3g}", f"{np.abs(r_a.u).max():.3g}",
              f"{np.abs(r_a.u_command).max():.3g}"]  # fmt: skip
-    if r_a.success:
+    if r_a.t[-1] + off >= t_end - 1e-9:  # reached the end (a poor start aside)
         est = ctrl.parameter_estimates()
         truth = true_parameters(plant)
         nb = len(est["links"]) // 10

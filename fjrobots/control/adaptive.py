@@ -9,7 +9,9 @@ The derivation, and what it proves, are in ``docs/adaptive.md``. In short:
   observer's ``aba`` and the law's ``rnea`` on a Pinocchio model holding thetâ, plus the
   estimated link friction beyond the nominal) and its compiled maps at K̂m: every coefficient
   of the law is a + b k + c / k in the joint's Km (found from the law itself at three values of
-  Km, checked at a fourth, :class:`KmDependence`).
+  Km, checked at a fourth, :class:`KmDependence`). Told a torque limit, it is
+  :class:`~fjrobots.control.antiwindup.AntiWindupDSC`'s stepper: the law's anti-windup ξ terms
+  on the estimated model.
 * **Identifier: filtered regressions of the plant, no acceleration differenced.** The motor
   equation at each sample, J δ²qm + B δqm + Km (qm - q) = ū (exact to O(h²) with the torque
   held, δ²qm being the hat-weighted mean of q̈m), and the sum of the link and motor equations
