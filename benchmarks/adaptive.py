@@ -141,6 +141,36 @@ def identifiable(model) -> np.ndarray:
     return np.flatnonzero(np.linalg.norm(np.eye(len(V)) - V @ V.T, axis=0) < 1e-6)
 
 
+#: Information thresholds of the data-determined directions, relative to the largest.
+DETERMINED = (1e-6, 1e-8)
+
+
+def relative_scale(plant, truth: np.ndarray) -> np.ndarray:
+    """What each parameter's error is relative to: itself, or 1 % of its body's mass (0.01
+    N m s/rad for a friction) where it is smaller."""
+    n = plant.n
+    body = np.repeat(np.abs(truth[: -n : 10]), 10)
+    return np.maximum(np.abs(truth), np.r_[1e-2 * body, np.full(n, 1e-2)])
+
+
+def determined(ctrl, plant, truth: np.ndarray) -> str:
+    """The estimate's error along the directions the identifier's data determine: the
+    eigenvectors of its information R in the relative coordinates x = theta / scale
+    (:func:`relative_scale`, where a unit vector's component is one parameter's relative
+    error) whose eigenvalue is at least each of :data:`DETERMINED` times the largest; per
+    threshold "count: largest |error|, how many within 5 %"."""
+    R = np.triu(ctrl.identifier.R) + np.triu(ctrl.identifier.R, 1).T
+    est = np.concatenate((ctrl.parameter_estimates()["links"], ctrl.parameter_estimates()["F"]))
+    scale = relative_scale(plant, truth)
+    lam, V = np.linalg.eigh(R * np.outer(scale, scale))
+    err = np.abs(V.T @ ((est - truth) / scale))[::-1]
+    cells = []
+    for thr in DETERMINED:
+        e = err[: int((lam > thr * lam[-1]).sum())]
+        cells.append(f"{len(e)}: {100 * e.max():.2g} %, {int((e <= 0.05).sum())}")
+    return "; ".join(cells)
+
+
 def identified(ctrl, plant, truth: np.ndarray) -> tuple[str, float]:
     """("count, max error, how many within 5 %" of the parameters the dynamics determine one
     by one (their direction lies in the row space of the joint-torque regressor at random
@@ -150,9 +180,7 @@ def identified(ctrl, plant, truth: np.ndarray) -> tuple[str, float]:
     R = np.triu(ctrl.identifier.R) + np.triu(ctrl.identifier.R, 1).T
     n = plant.n
     est = np.concatenate((ctrl.parameter_estimates()["links"], ctrl.parameter_estimates()["F"]))
-    body = np.repeat(np.abs(truth[: -n : 10]), 10)
-    scale = np.maximum(np.abs(truth), np.r_[1e-2 * body, np.full(n, 1e-2)])
-    err = np.abs(est - truth) / scale
+    err = np.abs(est - truth) / relative_scale(plant, truth)
     ok = np.r_[identifiable(plant.rigid.model), np.arange(len(truth) - n, len(truth))]
     cell = (f"{len(ok)}/{len(truth)}, {100 * err[ok].max():.1f} %, "
             f"{int((err[ok] <= 0.05).sum())}")  # fmt: skip
@@ -180,9 +208,10 @@ def row(sc, label, mismatch, loop_kw, t0, exact: dict, robot: str) -> str:
         km = est["Km"] / plant.Km
         alone, torque = identified(ctrl, plant, truth)
         cells += [f"{mass:.3f}", f"{km.min():.3f}-{km.max():.3f}",
-                  f"{np.abs(est['F'] - plant.F).max():.2g}", alone, f"{100 * torque:.3f} %"]
+                  f"{np.abs(est['F'] - plant.F).max():.2g}", alone,
+                  determined(ctrl, plant, truth), f"{100 * torque:.3f} %"]
     else:
-        cells += [f"diverged {r_a.t[-1] + off:.2f} s"] + [""] * 4
+        cells += [f"diverged {r_a.t[-1] + off:.2f} s"] + [""] * 5
     cells.append(f"{wall:.1f}")
     if mismatch == LOADED and not loop_kw and r_a.success:
         FIGURES.mkdir(exist_ok=True)
@@ -203,8 +232,9 @@ def run(robot: str, t_final: float) -> None:
     print("| case | dsc RMS (x exact) | dsc-adaptive RMS [rad] | ratio to exact dsc | dsc peak "
           "[N m] | adaptive peak applied [N m] | adaptive peak command [N m] | last-body mass "
           "est./true | Km est./true | max F error [N m s/rad] | determined alone: count, max "
-          "error, within 5 % | links' torque error | adaptive run [s] |")
-    print("|---" * 13 + "|")
+          "error, within 5 % | data-determined directions (information >= 1e-6; 1e-8 of the "
+          "largest): count: max error, within 5 % | links' torque error | adaptive run [s] |")
+    print("|---" * 14 + "|")
     for label, mismatch, loop_kw, t0 in CASES:
         print(row(sc, label, mismatch, loop_kw, t0, exact, robot), flush=True)
 
