@@ -490,20 +490,31 @@ def check_design(
     if max_error is not None:
         max_error = positive_scalar(max_error, "max_error")
     names, modes, errors = tuple(scenario.robot.joint_names), [], []
-    for t in times:
-        y = tracking_state(scenario, t)
-        A, lam, P = _linearised(fused, scenario, t, y, h, discretisation)
-        modes.extend(_modes(t, lam, P, fused.n, names))
-        if predict and np.all(lam.real < 0):  # a growing mode has no steady error
-            errors.append(_steady_error(fused, scenario, t, y, h, discretisation, A))
+    with _one_blas_thread():
+        for t in times:
+            y = tracking_state(scenario, t)
+            A, lam, P = _linearised(fused, scenario, t, y, h, discretisation)
+            modes.extend(_modes(t, lam, P, fused.n, names))
+            if predict and np.all(lam.real < 0):  # a growing mode has no steady error
+                errors.append(_steady_error(fused, scenario, t, y, h, discretisation, A))
+        floquet = (_floquet(fused, scenario, h, discretisation,
+                            max(m.eigenvalue.real for m in modes)) if periodic else (None, None))
     predicted = () if not predict else (
         tuple(float(x) for x in np.sqrt(np.mean(np.square(errors), axis=0)))
         if len(errors) == len(times) else (float("inf"),) * fused.n)  # fmt: skip
-    floquet = (_floquet(fused, scenario, h, discretisation,
-                        max(m.eigenvalue.real for m in modes)) if periodic else (None, None))
     return _loop_check(scenario, modes, times, predicted, min_decay=min_decay,
                        min_damping=min_damping, rate=rate, discretisation=discretisation,
                        max_error=max_error if predict else None, floquet=floquet)  # fmt: skip
+
+
+def _one_blas_thread():
+    """A context in which BLAS runs on one thread: the check's dense algebra (eigenvalues,
+    products of (11n, 11n) matrices) on a BLAS that starts a thread per core slows down many
+    times over when other work holds the cores (a sweep's workers, a second run), as its threads
+    wait on each other (benchmarks/README.md, "The check on one BLAS thread")."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _check_bounds(min_decay: float, min_damping: float, points: int) -> None:
@@ -591,7 +602,8 @@ def monodromy(scenario: Scenario, *, rate: float | None = None,
         raise InvalidParameterError(f"segments is {segments!r}; give an integer >= 1.")
     h = None if rate is None else 1.0 / positive_scalar(rate, "rate")
     fused = _fused(scenario, discretisation)
-    Phi, scale = _monodromy(fused, scenario, per, h, int(segments), discretisation)
+    with _one_blas_thread():
+        Phi, scale = _monodromy(fused, scenario, per, h, int(segments), discretisation)
     with np.errstate(over="ignore"):
         return Phi * np.exp(scale), per[0], per[1]
 
