@@ -291,7 +291,7 @@ def test_panda_left_finger_runs_with_the_right_finger_following(tmp_path, capsys
     assert e[:7].max() < 5e-3 and e[7] < 5e-5, e  # rad; m (q_d of the finger: 0.02 ± 2e-3)
     geometry = robot_geometry(result)
     model, visual = geometry.model, geometry.visual_model
-    data, gdata = model.createData(), pin.GeometryData(visual)
+    data = model.createData()
     left, right = (model.getFrameId(f"panda_{s}finger") for s in ("left", "right"))
     mimic = model.getJointId("panda_finger_joint2")
     assert model.frames[right].parentJoint == mimic

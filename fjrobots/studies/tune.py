@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fjrobots._process import check_workers, process_pool, stop_pool
-from fjrobots.control.design import DesignParameters, design_gains
+from fjrobots.control.design import DesignParameters
 from fjrobots.control.gains import Gains
 from fjrobots.exceptions import FJRobotsError, InvalidParameterError
 from fjrobots.simulation.scenario import Scenario
