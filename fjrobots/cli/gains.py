@@ -183,18 +183,23 @@ def format_design(r: dict) -> str:
             lines.append(f"    predicted steady tracking error (forced response, RMS over the "
                          f"frozen times): largest {e[j]:.3g} on "
                          f"{sc['joint_names'][j]}")  # fmt: skip
-    for note in (r["ideal"]["check"] or {}).get("notes", []):
-        lines.append(f"  implausible: {note}")
+    return "\n".join(lines + _rate_lines(r))
+
+
+def _rate_lines(r: dict) -> list[str]:
+    """The implausible values and the lowest rate (none for a robot with mimic joints: no
+    check, no rate search)."""
+    lines = [f"  implausible: {note}" for note in (r["ideal"]["check"] or {}).get("notes", [])]
     low = r.get("lowest_rate")
-    if low is None:  # a robot with mimic joints: no check, no rate search
-        return "\n".join(lines)
+    if low is None:
+        return lines
     lines.append(f"  lowest control rate at which the design for it passes its check with a "
                  f"predicted steady error below {low['accuracy']:g}: " + (
                      f"{low['rate']:g} Hz" if low["rate"] is not None
                      else f"none up to 64 kHz ({low['reason']})"))  # fmt: skip
     lines.append("  (the check judges stability by the Floquet exponents of the loop along the "
                  "periodic reference: benchmarks/check_vs_simulation.py)")  # fmt: skip
-    return "\n".join(lines)
+    return lines
 
 
 def _gain_text(value, spec: str = ".4g") -> str:

@@ -81,27 +81,7 @@ def run(args: argparse.Namespace) -> int:
     result = SimulationResult.load(args.result)
 
     if args.html:
-        playback.frame_times(result, args.fps)  # the frame count, before the page is made
-        from pathlib import Path
-
-        from fjrobots._io import check_output_file
-
-        if Path(args.html).is_dir():
-            raise InvalidParameterError(f"--html {args.html} is a directory; give a file name, "
-                                        f"e.g. {Path(args.html) / 'playback.html'}.")  # fmt: skip
-        check_output_file(args.html, "--html")
-        try:
-            path = playback.write_html(result, args.html, fps=args.fps,
-                                       show_motor=args.show_motor, urdf=args.urdf,
-                                       max_faces=args.mesh_faces or None,
-                                       **_where(args))  # fmt: skip
-        except OSError as e:
-            raise InvalidParameterError(f"Cannot write {args.html}: {e.strerror or e}. Choose "
-                                        "a writable place for --html.") from e  # fmt: skip
-        size = path.stat().st_size
-        print(f"wrote {path} ({size / 1e6:.2f} MB, {len(playback.frame_times(result, args.fps))} "
-              f"frames at {args.fps:g} fps)")  # fmt: skip
-        return 0
+        return _write_page(args, result)
     # Ctrl-C even when started with SIGINT ignored (e.g. `&` in a script); SIGTERM and SIGHUP
     # unwind the same way, so the meshcat server is always shut down.
     signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -121,6 +101,33 @@ def run(args: argparse.Namespace) -> int:
     playback.play(result, speed=args.speed, loop=args.loop, show_motor=args.show_motor,
                   urdf=args.urdf, fps=args.fps, hold=not args.loop, on_url=announce,
                   host=args.host, **_where(args))  # fmt: skip
+    return 0
+
+
+def _write_page(args: argparse.Namespace, result) -> int:
+    """``play --html``: the standalone page, its frame count checked before it is made."""
+    from pathlib import Path
+
+    from fjrobots._io import check_output_file
+    from fjrobots.exceptions import InvalidParameterError
+    from fjrobots.viz import playback
+
+    playback.frame_times(result, args.fps)
+    if Path(args.html).is_dir():
+        raise InvalidParameterError(f"--html {args.html} is a directory; give a file name, "
+                                    f"e.g. {Path(args.html) / 'playback.html'}.")  # fmt: skip
+    check_output_file(args.html, "--html")
+    try:
+        path = playback.write_html(result, args.html, fps=args.fps,
+                                   show_motor=args.show_motor, urdf=args.urdf,
+                                   max_faces=args.mesh_faces or None,
+                                   **_where(args))  # fmt: skip
+    except OSError as e:
+        raise InvalidParameterError(f"Cannot write {args.html}: {e.strerror or e}. Choose "
+                                    "a writable place for --html.") from e  # fmt: skip
+    size = path.stat().st_size
+    print(f"wrote {path} ({size / 1e6:.2f} MB, {len(playback.frame_times(result, args.fps))} "
+          f"frames at {args.fps:g} fps)")  # fmt: skip
     return 0
 
 
