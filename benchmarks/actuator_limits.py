@@ -40,7 +40,7 @@ import fjrobots
 from fjrobots.reference.joint import SoftStartReference
 from fjrobots.simulation.defaults import equilibrium_initial_state
 from fjrobots.simulation.metrics import rms_over
-from fjrobots.simulation import RealisticLoop, simulate_sampled
+from fjrobots.simulation import RealisticLoop, StartOptions, simulate_sampled
 from fjrobots.simulation.scenario import paper_scenario
 
 OUT = Path(__file__).resolve().parent / "results"
@@ -69,7 +69,11 @@ def reference_torque(scenario, t_final: float, dt: float = 1e-4, *, rate: bool =
     return (u[keep], np.gradient(u, dt, axis=0)[keep]) if rate else u[keep]
 
 
-def run(sc, loop, ctrl):
+def run(sc, loop, ctrl, soft=None):
+    """The run of ``sc`` in ``loop`` with ``ctrl`` (``soft``: its soft start [s], None: the
+    default)."""
+    if soft is not None:
+        sc = sc.replace(start=StartOptions(soft_start=soft))
     res = simulate_sampled(sc, loop, controller=ctrl, throw=False)
     t = res.t
     e = rms_over(t, res.tracking_error, 3.0, t[-1]) if res.success else None
@@ -103,13 +107,13 @@ def paper() -> None:
     rows = [("none", "dsc", "paper", base)]
     print(f"dsc unlimited: RMS[3,10] = {base['rms']:.3e} rad, peak {base['peak']:.3g} N m")
     for L in LIMITS:
-        for ctrl, start, s, loop in (
-            ("dsc", "paper", sc, RealisticLoop(torque_limit=L)),
-            ("dsc-aw", "paper", sc, RealisticLoop(torque_limit=L)),
-            ("dsc", "rest+soft", rest, RealisticLoop(torque_limit=L, soft_start=SOFT)),
-            ("dsc-aw", "rest+soft", rest, RealisticLoop(torque_limit=L, soft_start=SOFT)),
+        for ctrl, start, s, soft in (
+            ("dsc", "paper", sc, None),
+            ("dsc-aw", "paper", sc, None),
+            ("dsc", "rest+soft", rest, SOFT),
+            ("dsc-aw", "rest+soft", rest, SOFT),
         ):
-            m = run(s, loop, ctrl)
+            m = run(s, RealisticLoop(torque_limit=L), ctrl, soft)
             rows.append((f"{L:g}", ctrl, start, m))
             print(f"  {L:g} {ctrl} {start}: {m}", flush=True)
     _table("paper", rows, base["rms"])
@@ -173,9 +177,8 @@ def rates() -> None:
         tracked = s.replace(reference=soft) if "soft" in start else s
         nu, nr = need["soft start from q = 0.5 rad" if "soft" in start else "q_d"]
         for R in rate_limits:
-            loop = RealisticLoop(torque_limit=L, torque_rate_limit=R,
-                                 soft_start=SOFT if "soft" in start else 0.0)  # fmt: skip
-            m = run(s, loop, "dsc-aw")
+            loop = RealisticLoop(torque_limit=L, torque_rate_limit=R)
+            m = run(s, loop, "dsc-aw", SOFT if "soft" in start else 0.0)
             feas = rate_feasibility(tracked, L, R, nu, nr)
             rows.append((f"{L:g}", f"{R:g}", "dsc-aw", start, m, m["max_rate"], feas))
             print(f"  {L:g} N m, {R:g} N m/s, dsc-aw {start}: {feas}; {m}", flush=True)
@@ -249,9 +252,9 @@ def robot_row(row: dict, t_final: float) -> dict:
     lim = np.where(has, eff, NO_LIMIT)
     limited = RealisticLoop(rate=RATE, torque_limit=lim.tolist())
     out["dsc"] = run(sc, RealisticLoop(rate=RATE), "dsc")
-    for key, loop in (("aw", limited), ("aw_soft", limited.replace(soft_start=SOFT))):
+    for key, soft in (("aw", None), ("aw_soft", SOFT)):
         try:
-            m = run(sc, loop, "dsc-aw")
+            m = run(sc, limited, "dsc-aw", soft)
         except fjrobots.InvalidParameterError as e:  # below gravity at the start pose
             return {**out, "status": "refused", "why": f"limit: {e}",
                     "wall_s": time.perf_counter() - t0}  # fmt: skip
@@ -264,7 +267,7 @@ def robot_row(row: dict, t_final: float) -> dict:
             break
         if T != SOFT:  # the 2 s blend asked more than tracking: the run with a longer one
             out.setdefault("aw_soft_longer", {})[f"{T:g}"] = run(
-                sc, limited.replace(soft_start=T), "dsc-aw")
+                sc, limited, "dsc-aw", T)
             if out["aw_soft_longer"][f"{T:g}"]["early"] <= out["aw_soft_longer"][f"{T:g}"]["late"]:
                 break
     out["wall_s"] = time.perf_counter() - t0

@@ -194,7 +194,7 @@ def study(row: dict, t_final: float) -> dict:
 
 
 def _run(sc, rate, t_final: float, eff) -> dict:
-    """The default run (the design for the loop, the sampled loop's default soft start):
+    """The default run (the design for the loop, its default soft start):
     RMS over the second half, peak |u| / effort over the run and after the start."""
     import fjrobots as fj
     from fjrobots.simulation.metrics import rms_over
@@ -206,7 +206,7 @@ def _run(sc, rate, t_final: float, eff) -> dict:
         return {"rms_max": None, "refused_run": str(e)[:200], "finished": False}
     done = bool(res.t[-1] >= t_final - 1e-9) and bool(res.finished)
     rms = rms_over(res.t, res.q - res.q_d, t_final / 2, t_final) if done else None
-    soft = (res.metadata.get("loop") or {}).get("soft_start") or 0.0
+    soft = res.metadata.get("soft_start") or 0.0
     late = res.t >= soft
     u, u_late = np.abs(res.u).max(axis=0), np.abs(res.u[late]).max(axis=0)
     limited = np.isfinite(eff).any() and np.all(eff[np.isfinite(eff)] > 0)

@@ -217,8 +217,9 @@ def test_soft_start_reference_is_smooth_and_blends_into_q_d():
 def test_soft_start_asks_no_more_than_tracking_and_far_less_than_the_paper_start():
     # from a rest the arm can hold (springs loaded), the paper's gains and reference
     sc = fj.paper_scenario(t_final=3.0)
-    rest = sc.replace(initial=equilibrium_initial_state(sc.robot, 0.5))
-    soft = simulate_sampled(rest, RealisticLoop(soft_start=2.0), controller="dsc")
+    rest = sc.replace(initial=equilibrium_initial_state(sc.robot, 0.5),
+                      start=fj.StartOptions(soft_start=2.0))
+    soft = simulate_sampled(rest, RealisticLoop(), controller="dsc")
     paper = simulate_sampled(sc.replace(t_final=0.1), controller="dsc")
     peak_start = np.abs(soft.u[soft.t < 1.0]).max()
     peak_track = np.abs(soft.u[soft.t >= 1.0]).max()

@@ -181,13 +181,15 @@ def test_the_layout_page_names_every_module():
 
 
 def test_the_loop_options_table_is_the_declarations():
-    """docs/sampled_loop.md's options table is generated from RealisticLoop's declarations."""
+    """docs/sampled_loop.md's options tables are generated from RealisticLoop's and
+    StartOptions' declarations."""
     from fjrobots.options import markdown_table
-    from fjrobots.simulation.loop import RealisticLoop
+    from fjrobots.simulation.loop import RealisticLoop, StartOptions
 
     text = (PKG.parent / "docs" / "sampled_loop.md").read_text()
-    table = text.split("<!-- loop-options -->\n")[1].split("\n<!-- /loop-options -->")[0]
-    assert table == markdown_table(RealisticLoop)
+    for tag, cls in (("loop-options", RealisticLoop), ("start-options", StartOptions)):
+        table = text.split(f"<!-- {tag} -->\n")[1].split(f"\n<!-- /{tag} -->")[0]
+        assert table == markdown_table(cls)
 
 
 def test_the_wheel_lists_every_package_and_the_urdf_folder():

@@ -1,5 +1,6 @@
 """``fjrobots simulate`` with the sampled loop's options, scenario files' [loop] table, the ideal
-loop's effort-limit warning, and one-line errors for bad limits."""
+loop's effort-limit warning, the default soft start in both loops, and one-line errors for bad
+limits."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 from test_cli_simulate import assert_user_error, run
 
-from fjrobots import SimulationResult
+from fjrobots import SimulationResult, load_robot
 from fjrobots.cli import main
 from fjrobots.model import paper_urdf_path
 from fjrobots.simulation.result import SampledResult
@@ -54,7 +55,7 @@ def effort_lines(err):
 
 
 @pytest.mark.parametrize("loop", [
-    ["--method", "RK45", "--rtol", "1e-4", "--atol", "1e-6"],  # the ideal loop
+    ["--method", "RK45", "--rtol", "1e-4", "--atol", "1e-6", "--soft-start", "0"],  # ideal
     ["--rate", "1000", "--soft-start", "0"],  # the sampled loop: its command, before any limit
 ])  # fmt: skip
 def test_both_loops_warn_one_line_per_joint_above_the_urdf_effort(tmp_path, capsys, loop):
@@ -93,12 +94,13 @@ source = "{paper_urdf_path()}"
 [loop]
 controller = "dsc-aw"
 torque_limit = [60.0, 40.0, 20.0]
+[start]
 soft_start = 0.5
 ''')
     code, _, err = run(["simulate", str(f), "--out", str(tmp_path / "o"), *QUIET], capsys)
     assert code == 0, err
     r = SampledResult.load(tmp_path / "o" / "result.npz")
-    assert r.controller == "dsc-aw" and r.metadata["loop"]["soft_start"] == 0.5
+    assert r.controller == "dsc-aw" and r.metadata["soft_start"] == 0.5
     assert r.torque_limit.tolist() == [60.0, 40.0, 20.0]
 
 
@@ -217,9 +219,51 @@ def test_a_designed_sampled_run_starts_softly_within_the_urdf_effort(tmp_path, c
     assert code == 0, err
     assert effort_lines(err) == [] and "start: soft" in out and "over 1 s" in out
     r = SampledResult.load(tmp_path / "u" / "result.npz")
-    assert r.metadata["loop"]["soft_start"] == 1.0
+    assert r.metadata["soft_start"] == 1.0
     code, out, err = run(["simulate", "paper", "--rate", "1000", "--t-final", "0.05", "--out",
                           str(tmp_path / "p"), "--no-figures", "--no-html"], capsys)  # fmt: skip
     assert code == 0, err
     assert "start: soft" not in out
-    assert SampledResult.load(tmp_path / "p" / "result.npz").metadata["loop"]["soft_start"] == 0
+    assert SampledResult.load(tmp_path / "p" / "result.npz").metadata["soft_start"] == 0
+
+
+def test_the_default_ideal_run_starts_softly_within_the_urdf_effort(tmp_path, capsys):
+    """The ideal loop's default run of the design on the TIAGo arm blends from q(0) into the
+    reference over 1 s and stays within the URDF effort limits, and says so; --soft-start 0
+    (which does not run the sampled loop) starts on the reference and asks over twice the
+    limits within 0.1 s."""
+    arm = ["simulate", "tiago", "--tip", "arm_7_link", "--t-final", "0.1", "--no-figures",
+           "--no-html"]  # fmt: skip
+    code, out, err = run([*arm, "--out", str(tmp_path / "s")], capsys)
+    assert code == 0, err
+    assert effort_lines(err) == [] and "start: soft" in out and "over 1 s" in out
+    r = SimulationResult.load(tmp_path / "s" / "result.npz")
+    eff = np.asarray(load_robot("tiago", tip="arm_7_link").rigid.effort_limits)
+    assert not isinstance(r, SampledResult) and r.metadata["soft_start"] == 1.0
+    assert np.all(np.abs(r.u).max(axis=0) <= eff)
+    np.testing.assert_array_equal(r.q_d[0], r.q[0])  # the tracked reference leaves q(0)
+    code, out, err = run([*arm, "--soft-start", "0", "--out", str(tmp_path / "h")], capsys)
+    assert code == 0, err
+    r = SimulationResult.load(tmp_path / "h" / "result.npz")
+    assert not isinstance(r, SampledResult) and r.metadata["soft_start"] == 0
+    assert "start: soft" not in out and effort_lines(err)
+    assert np.max(np.abs(r.u).max(axis=0) / eff) > 2.0
+
+
+def test_the_soft_start_leaves_the_steady_run_as_it_is():
+    """After the 1 s blend the ideal UR5 run tracks the reference itself: its RMS over
+    [5, 10] s is that of the run without the soft start, and its recorded q_d is the
+    reference from 1 s on; the paper's arm with its own gains gets no soft start."""
+    import fjrobots as fj
+    from fjrobots.simulation.metrics import rms_over
+    from fjrobots.simulation.runner import soft_start_for
+
+    sc = fj.default_scenario(fj.load_robot("ur5"), warn_limits=False)
+    soft, hard = (fj.run(sc.replace(start=fj.StartOptions(soft_start=T))) for T in (None, 0.0))
+    assert (soft.metadata["soft_start"], hard.metadata["soft_start"]) == (1.0, 0.0)
+    late = soft.t >= 1.0
+    np.testing.assert_allclose(soft.q_d[late], sc.reference.sample(soft.t[late]).q, atol=1e-15)
+    assert np.abs(soft.q_d[~late] - hard.q_d[~late]).max() > 1e-2
+    np.testing.assert_allclose(rms_over(soft.t, soft.q - soft.q_d, 5.0, 10.0),
+                               rms_over(hard.t, hard.q - hard.q_d, 5.0, 10.0), rtol=1e-6)
+    assert soft_start_for(fj.paper_scenario()) == 0.0

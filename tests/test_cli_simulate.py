@@ -60,7 +60,8 @@ def test_simulate_robot_writes_paper_outputs(tmp_path, capsys):
 
 def test_simulate_scenario_file_with_overrides(tmp_path, capsys, monkeypatch):
     """The file's paths, the output folder too, are relative to the file, wherever the command
-    runs; [output] figures/html and [check] settle reach the run; flags override the file."""
+    runs; [output] figures/html, [check] settle and [start] reach the run; flags override the
+    file."""
     (tmp_path / "cwd").mkdir()
     monkeypatch.chdir(tmp_path / "cwd")
     (tmp_path / "wp.csv").write_text("t,a,b,c\n0,0.5,0.5,0.5\n1,0.6,0.4,0.5\n")
@@ -68,6 +69,7 @@ def test_simulate_scenario_file_with_overrides(tmp_path, capsys, monkeypatch):
         f'name = "csv"\nt_final = 5.0\n[robot]\nsource = "{paper_urdf_path()}"\n'
         'J = 0.5\nB = 0.02\nKm = 15.0\n[reference]\nkind = "csv"\nfile = "wp.csv"\n'
         '[output]\ndir = "from_file"\nfigures = false\nhtml = false\n[check]\nsettle = 0.2\n'
+        '[start]\nsoft_start = 0\n'  # q_d is the file's reference from t = 0
     )
     code, out, err = run(["simulate", "../s.toml", "--t-final", "0.3", "--method", "Radau"],
                          capsys)  # fmt: skip
@@ -80,6 +82,7 @@ def test_simulate_scenario_file_with_overrides(tmp_path, capsys, monkeypatch):
     np.testing.assert_allclose(r.q_d[-1], [0.53, 0.47, 0.5], atol=0.01)
     assert not list(folder.glob("*.png")) and not (folder / "playback.html").exists()
     assert json.loads((folder / "metrics.json").read_text())["settle"] == 0.2  # [check]
+    assert r.metadata["soft_start"] == 0
     code, _, err = run(["simulate", "../s.toml", "--t-final", "0.3", "--settle", "0.1",
                         "--out", str(tmp_path / "flags"), "--quiet"], capsys)  # fmt: skip
     assert code == 0, err

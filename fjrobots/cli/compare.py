@@ -14,6 +14,7 @@ from fjrobots.cli.options import (
     add_loop_options,
     chain_from_args,
     loop_from_args,
+    start_from_args,
 )
 
 __all__ = ["register"]
@@ -107,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
 
     names = _controller_names(args.controllers, adaptive=adaptation_from_args(args) is not None)
     out = check_output_dir(args.out, files=["compare.png", "compare.json"])
-    sc = _scenario(args)
+    sc = start_from_args(args, _scenario(args))
     opts = run_options(args)
     metric_windows(args.t_final, opts["settle"])  # a bad --settle fails before the runs
     loop = loop_from_args(args, sc.loop)

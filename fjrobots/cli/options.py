@@ -9,7 +9,7 @@ from fjrobots.cli import floats
 
 __all__ = ["adaptation_from_args", "add_adaptation_options", "add_chain_options",
            "add_loop_options", "chain_from_args", "lock_pairs", "loop_from_args",
-           "loop_options_given"]  # fmt: skip
+           "loop_options_given", "start_from_args"]  # fmt: skip
 
 
 def lock_pairs(text: str) -> dict[str, float]:
@@ -79,10 +79,19 @@ def add_loop_options(p: argparse.ArgumentParser, *, controller: bool = True) -> 
     """The :class:`~fjrobots.simulation.loop.RealisticLoop` options as flags, one per declared
     option (:mod:`fjrobots.options`); ``controller`` False leaves out ``--controller``."""
     from fjrobots.options import add_flags
-    from fjrobots.simulation.loop import RealisticLoop
+    from fjrobots.simulation.loop import RealisticLoop, StartOptions
 
     g = p.add_argument_group("sampled loop (a flag given runs it; every effect off by default)")
     add_flags(g, RealisticLoop, skip=() if controller else ("controller",))
+    add_flags(p.add_argument_group("start (either loop)"), StartOptions)
+
+
+def start_from_args(args: argparse.Namespace, scenario):
+    """``scenario`` with the :class:`~fjrobots.simulation.loop.StartOptions` flags given laid
+    over its start (they do not run the sampled loop)."""
+    from fjrobots.options import from_flags
+
+    return scenario.replace(start=from_flags(args, scenario.start))
 
 
 def loop_options_given(args: argparse.Namespace) -> list[str]:

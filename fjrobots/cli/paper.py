@@ -327,8 +327,8 @@ def format_metrics_table(m: dict) -> str:
     lines.append(f"run: {m['method']}, {m['nfev']} rhs evaluations, wall {m['wall_time']:.2f} s")
     if m.get("soft_start"):
         lines.append(f"start: soft, from the first measurement into q_d over "
-                     f"{m['soft_start']:g} s (the sampled loop's default for designed gains on "
-                     "a robot with URDF effort limits; --soft-start 0 starts on the reference)")
+                     f"{m['soft_start']:g} s (the default for designed gains on a robot with "
+                     "URDF effort limits; --soft-start 0 starts on the reference)")
     return "\n".join(lines)
 
 

@@ -21,6 +21,7 @@ from fjrobots.cli.options import (
     lock_pairs,
     loop_from_args,
     loop_options_given,
+    start_from_args,
     table_entry,
 )
 from fjrobots.exceptions import InvalidParameterError
@@ -135,7 +136,7 @@ def scenario_from_args(args: argparse.Namespace) -> Command:
     s = c.scenario
     if s.loop is not None or loop_options_given(args) or adaptation_from_args(args):
         s = s.replace(loop=loop_from_args(args, s.loop))
-    s = _initial_from_args(args, s)
+    s = _initial_from_args(args, start_from_args(args, s))
     if args.gains:
         rule = s.rule
         s = s.replace(gains=s.gains.replace(**args.gains) if rule is None else

@@ -28,6 +28,7 @@ from fjrobots.control.observer import VelocityObserver
 from fjrobots.exceptions import SimulationDivergedError, SimulationError
 from fjrobots.model.actuators import joint_kinds
 from fjrobots.reference.cartesian import task_space_series
+from fjrobots.reference.joint import SoftStartReference
 from fjrobots.simulation.closed_loop import ClosedLoop
 from fjrobots.simulation.divergence import DivergenceMonitor, divergence_record
 from fjrobots.simulation.fused import FusedClosedLoop, supports_fused
@@ -128,10 +129,12 @@ def simulate_ideal(scenario: Scenario, *,
     exact Jacobian) where the models allow it; False: the plain
     :class:`~fjrobots.simulation.closed_loop.ClosedLoop` (the same right-hand side).
     """
-    loop = build_closed_loop(scenario)
-    y0 = loop.initial_state(**scenario.initial.resolve(scenario.robot.n))
+    init = scenario.initial.resolve(scenario.robot.n)
+    tracked = _tracked(scenario, init["q"])
+    loop = build_closed_loop(tracked)
+    y0 = loop.initial_state(**init)
     fun, jac, opts = _right_hand_side(loop, y0, scenario.integrator, fast)
-    monitor = DivergenceMonitor.for_scenario(scenario, state_bound=opts.divergence_bound,
+    monitor = DivergenceMonitor.for_scenario(tracked, state_bound=opts.divergence_bound,
                                              hint=_HINT)  # fmt: skip
     check = _step_check(monitor, loop)
     t_out = scenario.output_times()
@@ -146,7 +149,7 @@ def simulate_ideal(scenario: Scenario, *,
     finally:
         close()
     k = ys.shape[0]
-    result = _record(scenario, loop, t_out[:k], ys[:k], fun)
+    result = _record(tracked, loop, t_out[:k], ys[:k], fun, task=scenario.reference)
     if failure is None:
         failure = monitor.check_growth(result["t"], result["q"] - result["q_d"])
     stats = {"nfev": int(fun.nfev), "fast": fun is not loop, **solver_stats,
@@ -154,6 +157,17 @@ def simulate_ideal(scenario: Scenario, *,
              "method": opts.method, "rtol": opts.rtol, "atol": opts.atol}  # fmt: skip
     return SimulationResult(**result, **run_outcome(failure), stats=stats,
                             metadata=run_metadata(scenario))  # fmt: skip
+
+
+def _tracked(scenario: Scenario, q0: np.ndarray) -> Scenario:
+    """The scenario the controller tracks: under a soft start (``scenario.start``, as
+    :func:`fjrobots.run` set it), its reference blended from ``q0`` at rest, the gains kept;
+    the recorded q_d is that reference, as in the sampled loop."""
+    T = scenario.start.soft_start or 0.0
+    if T <= 0:
+        return scenario
+    return scenario.replace(reference=SoftStartReference(scenario.reference, q0, T),
+                            gains=scenario.gains)  # fmt: skip
 
 
 def _right_hand_side(loop: ClosedLoop, y0: np.ndarray, opts, fast: bool):
@@ -335,9 +349,11 @@ def _integrate_scipy(fun, jac, y0, t_out, opts, report, check):
     return ys[:k], stats, failure
 
 
-def _record(scenario: Scenario, loop: ClosedLoop, t: np.ndarray, ys: np.ndarray, fun) -> dict:
+def _record(scenario: Scenario, loop: ClosedLoop, t: np.ndarray, ys: np.ndarray, fun, *,
+            task) -> dict:
     """The recorded series; u from the same state as each row (with the fused path's torque
-    where the run used it: the same law, tested equal to the plain controller's)."""
+    where the run used it: the same law, tested equal to the plain controller's); the task
+    space of the reference ``task``."""
     L, n = loop.layout, loop.layout.n
     N = t.size
     if isinstance(fun, FusedClosedLoop):
@@ -362,7 +378,7 @@ def _record(scenario: Scenario, loop: ClosedLoop, t: np.ndarray, ys: np.ndarray,
         "u": u,
         "z": ys[:, L.observer()],
         "xf": ys[:, L.filters()],
-        "task": task_space_series(scenario.reference, t, ys[:, L["q"]]),
+        "task": task_space_series(task, t, ys[:, L["q"]]),
         "robot": scenario.robot,
     }
 
@@ -392,6 +408,7 @@ def run_metadata(s: Scenario) -> dict:
         "t_final": s.t_final,
         "reference": type(s.reference).__name__,
         "nominal_model_differs": s.model is not None,
+        "soft_start": s.start.soft_start,
     }
 
 

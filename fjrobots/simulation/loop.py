@@ -20,7 +20,7 @@ from fjrobots.exceptions import InvalidParameterError, ScenarioError
 from fjrobots.model.mismatch import ModelMismatch
 from fjrobots.options import nested, option, validate
 
-__all__ = ["DEFAULT_SOFT_START", "DISCRETISATIONS", "PLANT_METHODS", "RealisticLoop"]
+__all__ = ["DISCRETISATIONS", "PLANT_METHODS", "RealisticLoop", "StartOptions"]
 
 #: How the DSC's observer and filters are advanced over a period
 #: (:mod:`fjrobots.control.realtime`).
@@ -29,11 +29,6 @@ DISCRETISATIONS = ("semi-implicit", "euler", "rk4", "zoh")
 #: :mod:`~fjrobots.simulation.plant_rk` (the same steps to round-off); scipy-RK45, scipy's own
 #: (what the tests hold the compiled one to); DOP853, LSODA, Radau: scipy's.
 PLANT_METHODS = ("RK45", "scipy-RK45", "DOP853", "LSODA", "Radau")
-
-#: The soft start [s] a sampled run of designed gains gets on a robot with URDF effort limits:
-#: the design for a rate (its motor chain at the rate) asks 25 times the UR5's effort limits
-#: within 50 ms of a start from rest, 0.4 times after a 1 s blend (benchmarks/README.md).
-DEFAULT_SOFT_START = 1.0
 
 #: Relative slack allowed when checking that the rate divides the horizon.
 _DIVIDE_TOL = 1e-9
@@ -54,11 +49,6 @@ class RealisticLoop:
 
     ``limit_known``: whether the DSC's observer integrates the applied (clipped) torque the
     loop reports, rather than its own command; ``dsc-aw`` always knows the limits (its design).
-    ``soft_start`` > 0 builds the controller on a reference that leaves the first measurement
-    at rest and blends into q_d over that time, its observer started from that measurement;
-    ``None`` (default): :data:`DEFAULT_SOFT_START` where the scenario's gains come from the
-    design rule and its robot has URDF effort limits (the design for a rate starts hard from
-    rest), else none (given gains such as the paper's, a ready controller object).
     ``adaptation``: :class:`~fjrobots.control.adaptive.AdaptationGains` of ``dsc-adaptive``
     (None: its defaults).
     """
@@ -78,10 +68,6 @@ class RealisticLoop:
     torque_rate_limit: float | Sequence[float] | None = option(
         None, "torque rate limit, one value or one per joint", kind="per_joint",
         unit="N m/s", low=0.0, strict=True, nullable=True)  # fmt: skip
-    soft_start: float | None = option(
-        None, "blend from the first measurement into q_d over this time (0: the scenario's "
-        "start; none: 1 s for designed gains on a robot with URDF effort limits, else 0)",
-        unit="s", low=0.0, nullable=True)  # fmt: skip
     seed: int = option(0, "noise seed", kind="int", low=0)
     discretisation: str = option("semi-implicit", "how the DSC's observer and filters advance "
                                  "over a period", kind="str", choices=DISCRETISATIONS)  # fmt: skip
@@ -115,23 +101,6 @@ class RealisticLoop:
         """The paper's assumptions at a sampled rate: no noise, limit, delay or mismatch."""
         return cls(rate=rate)
 
-    def start_blend(self, scenario, controller=None) -> float:
-        """The soft start [s] this loop gives ``scenario`` (``soft_start``, or its default:
-        :data:`DEFAULT_SOFT_START` for designed gains on a robot with URDF effort limits, a
-        controller given by name and the observer started from the measurement, which the
-        soft start does too; an exact or zero observer start is kept)."""
-        import numpy as np
-
-        if self.soft_start is not None:
-            return float(self.soft_start)
-        eff = getattr(scenario.robot.rigid, "effort_limits", None)
-        limited = eff is not None and bool(np.any(np.isfinite(eff) & (np.asarray(eff) > 0)))
-        named = controller is None or isinstance(controller, str)
-        measured = isinstance(getattr(scenario.initial, "observer", None), str) and \
-            scenario.initial.observer == "measured"  # another observer start is kept
-        designed = scenario.rule is not None and limited and named and measured
-        return DEFAULT_SOFT_START if designed else 0.0
-
     @property
     def dt(self) -> float:
         """Control period [s]."""
@@ -157,3 +126,28 @@ class RealisticLoop:
                 f"{max(hi, 1) / self.rate:g} s, or a rate that divides the horizon."
             )
         return k
+
+
+@dataclass(frozen=True, kw_only=True)
+class StartOptions:
+    """How a run starts, in either loop (``Scenario.start``; giving one of these does not run
+    the sampled loop).
+
+    ``soft_start`` > 0 builds the controller on a reference that leaves the first measurement
+    at rest and blends into q_d over that time
+    (:class:`~fjrobots.reference.joint.SoftStartReference`), its observer started from that
+    measurement; ``None`` (default): the default of
+    :func:`~fjrobots.simulation.runner.soft_start_for` (1 s for designed gains on a robot with
+    URDF effort limits, none for given gains such as the paper's or a ready controller).
+    """
+
+    soft_start: float | None = option(
+        None, "blend from the first measurement into q_d over this time, in either loop (0: "
+        "the scenario's start; none: 1 s for designed gains on a robot with URDF effort "
+        "limits, else 0)", unit="s", low=0.0, nullable=True)  # fmt: skip
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    def replace(self, **changes) -> StartOptions:
+        return dataclasses.replace(self, **changes)

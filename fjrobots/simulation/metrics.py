@@ -128,7 +128,7 @@ def compute_metrics(result: SimulationResult, *, settle: float = DEFAULT_SETTLE)
         "wall_time": float(result.stats.get("wall_time", float("nan"))),
         "method": result.stats.get("method"),
         "nfev": result.stats.get("nfev"),
-        "soft_start": (result.metadata.get("loop") or {}).get("soft_start"),
+        "soft_start": result.metadata.get("soft_start"),
     }
 
 

@@ -10,10 +10,11 @@ Every door (the command line's ``paper``, ``simulate``, ``compare-controllers``,
    every controller it can linearise (the DSC family, :func:`covered_by_check`); a failing
    design is refused in one line unless ``force``; a controller it cannot linearise is named
    in a warning.
-3. **The run**: the ideal driver (:mod:`fjrobots.simulation.ideal`) or the sampled one
+3. **The start** (:func:`soft_start_for`): the soft start the scenario gets, in either loop.
+4. **The run**: the ideal driver (:mod:`fjrobots.simulation.ideal`) or the sampled one
    (:mod:`fjrobots.simulation.sampled`).
-4. **Limit warnings**: a command above the URDF's effort limits, in either loop.
-5. **The verdict** (:mod:`fjrobots.simulation.verdict`): ``success``, ``inaccurate``,
+5. **Limit warnings**: a command above the URDF's effort limits, in either loop.
+6. **The verdict** (:mod:`fjrobots.simulation.verdict`): ``success``, ``inaccurate``,
    ``diverged`` or ``failed``, with the message saying why.
 
 Warnings are issued as :class:`~fjrobots.exceptions.RunWarning` (or handed to ``report``), one
@@ -40,12 +41,35 @@ from fjrobots.simulation.result import SimulationResult
 from fjrobots.simulation.scenario import Scenario
 from fjrobots.simulation.verdict import judge
 
-__all__ = ["WARN_PREDICTED_ERROR", "covered_by_check", "pre_run_check", "run", "simulate",
-           "simulate_sampled"]
+__all__ = ["DEFAULT_SOFT_START", "WARN_PREDICTED_ERROR", "covered_by_check", "pre_run_check",
+           "run", "simulate", "simulate_sampled", "soft_start_for"]
 
 #: Predicted steady RMS tracking error [rad or m] above which a run warns (``max_error``
 #: refuses instead): the default design's accuracy goal.
 WARN_PREDICTED_ERROR = 1e-3
+
+#: The soft start [s] a run of designed gains gets on a robot with URDF effort limits, in
+#: either loop: from rest off the reference, the design asks several times those limits
+#: within 0.1 s of the start, and within them after a 1 s blend (benchmarks/README.md).
+DEFAULT_SOFT_START = 1.0
+
+
+def soft_start_for(scenario: Scenario, controller=None) -> float:
+    """The soft start [s] ``scenario`` runs with (``scenario.start.soft_start``, or its
+    default): :data:`DEFAULT_SOFT_START` for designed gains (``scenario.rule``) on a robot
+    with URDF effort limits, a controller given by name and the observer started from the
+    measurement, which the soft start does too; else 0 (given gains such as the paper's, a
+    ready controller object, an exact or zero observer start)."""
+    given = scenario.start.soft_start
+    if given is not None:
+        return float(given)
+    eff = getattr(scenario.robot.rigid, "effort_limits", None)
+    limited = eff is not None and bool(np.any(np.isfinite(eff) & (np.asarray(eff) > 0)))
+    named = controller is None or isinstance(controller, str)
+    measured = isinstance(scenario.initial.observer, str) and \
+        scenario.initial.observer == "measured"  # another observer start is kept
+    designed = scenario.rule is not None and limited and named and measured
+    return DEFAULT_SOFT_START if designed else 0.0
 
 
 def run(
@@ -99,7 +123,8 @@ def run(
 
     check = pre_run_check(scenario, force=force, max_error=max_error, warn=warn,
                           custom=controller is not None, name_rate=name_rate)  # fmt: skip
-    result = _drive(scenario, controller, progress, fast)
+    start = scenario.start.replace(soft_start=soft_start_for(scenario, controller))
+    result = _drive(scenario.replace(start=start), controller, progress, fast)
     for line in effort_warnings(result, scenario):
         warn(line)
     result = judge(result, scenario, check=check, max_error=max_error, settle=settle, warn=warn)

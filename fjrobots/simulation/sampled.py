@@ -130,18 +130,18 @@ class _Setup:
         return self.t_grid.size - 1
 
     @property
-    def soft(self) -> bool:
-        return self.loop.soft_start > 0
+    def soft(self) -> float:
+        """The soft start [s] (0: none), as :func:`~fjrobots.simulation.runner.run` set it."""
+        return self.scenario.start.soft_start or 0.0
 
     @classmethod
     def build(cls, scenario: Scenario, loop: RealisticLoop, controller,
               adaptation=None) -> _Setup:  # fmt: skip
-        loop = loop.replace(soft_start=loop.start_blend(scenario, controller))
         N = loop.periods(scenario.t_final)
         n = scenario.robot.n
         check_recorded_size(N + 1, n, f"t_final = {scenario.t_final:g} s at {loop.rate:g} Hz")
         plant = loop.mismatch.apply(scenario.robot)
-        if loop.soft_start > 0 and not isinstance(controller, str):
+        if (scenario.start.soft_start or 0.0) > 0 and not isinstance(controller, str):
             raise InvalidParameterError(
                 "soft_start builds the controller on the first measurement; give the "
                 "controller by name, or wrap your reference in SoftStartReference yourself."
@@ -179,7 +179,7 @@ class _Setup:
         """At the first sample: a soft start's reference leaves the first measurement (and the
         controller is built on it); the controller is reset from the measurement."""
         if self.soft:
-            ref = SoftStartReference(self.scenario.reference, q_m, self.loop.soft_start)
+            ref = SoftStartReference(self.scenario.reference, q_m, self.soft)
             self.tracked = self.scenario.replace(reference=ref)
             self.ctrl = build_controller(self.controller, self.tracked, self.loop,
                                          adaptation=self.adaptation)  # fmt: skip
@@ -436,7 +436,7 @@ def _explain_rate_limit(setup: _Setup, rec: _Recorder, failure):
         return failure
     names = setup.scenario.robot.joint_names
     start = ("" if setup.soft else " start from the measured state with the soft start "
-             "(RealisticLoop(soft_start=...), --soft-start SECONDS),")  # fmt: skip
+             "(StartOptions(soft_start=...), --soft-start SECONDS),")  # fmt: skip
     msg = (f"{failure} The torque rate limit ({setup.rate_limit[j]:g} N m/s on joint "
            f"'{names[j]}') bound for {rec.rate_time[j]:.3g} s of the {failure.t:.3g} s: the "
            "actuators could not change the torque as fast as the controller needed (likely: "

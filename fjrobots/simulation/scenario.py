@@ -13,7 +13,9 @@ import numpy as np
 from fjrobots._validation import ArrayLike, check_recorded_size, positive_scalar, vector
 from fjrobots.control.gains import Gains
 from fjrobots.exceptions import InvalidParameterError, ScenarioError
+from fjrobots.options import nested, validate
 from fjrobots.reference.joint import Reference, SinusoidReference
+from fjrobots.simulation.loop import StartOptions
 from fjrobots.simulation.methods import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, METHODS
 
 if TYPE_CHECKING:  # the plant pulls in Pinocchio: imported where a robot is built
@@ -206,6 +208,8 @@ class Scenario:
         loop: ``None`` (default): the ideal continuous loop (the paper's DSC, integrated with
             ``integrator``); a :class:`~fjrobots.simulation.loop.RealisticLoop`: the sampled
             loop (its rate, sensors, actuators, mismatch and controller).
+        start: How the run starts in either loop
+            (:class:`~fjrobots.simulation.loop.StartOptions`: the soft start).
         name: A label for reports.
     """
 
@@ -222,6 +226,7 @@ class Scenario:
     fine_output_dt: float = 1e-5
     fine_output_window: float = 0.05
     loop: object = None
+    start: StartOptions = nested(StartOptions, "how the run starts, in either loop")
     name: str = ""
 
     def __post_init__(self) -> None:
@@ -244,6 +249,7 @@ class Scenario:
                 f"The nominal model has {self.model.n} joints but the plant has {n}."
             )
         self.initial.resolve(n)  # validate now, not mid-run
+        validate(self)  # the start's type
         if self.loop is not None:
             from fjrobots.simulation.loop import RealisticLoop
 

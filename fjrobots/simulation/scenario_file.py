@@ -64,7 +64,10 @@ An unknown key anywhere is an error that names it and lists the allowed ones::
     # rate = 1000.0                   # [Hz]
     # torque_limit = "urdf"           # a number, one per joint, or "urdf" [N m]
     # any option of fjrobots.RealisticLoop, by the name of its command-line flag
-    # (noise_q, counts_per_rev, delay, soft_start, payload, Km_scale, ...)
+    # (noise_q, counts_per_rev, delay, payload, Km_scale, ...)
+
+    [start]                           # how the run starts, in either loop
+    # soft_start = 1.0                # blend into q_d over this time [s]; 0: none
 
     [adaptation]                      # dsc-adaptive's AdaptationGains (with that controller)
     # gamma_payload = 1e4
@@ -81,7 +84,8 @@ from typing import Any
 import numpy as np
 
 from fjrobots.exceptions import FJRobotsError, InvalidParameterError, ScenarioError, first_line
-from fjrobots.simulation.loop import RealisticLoop
+from fjrobots.options import from_table
+from fjrobots.simulation.loop import RealisticLoop, StartOptions
 from fjrobots.simulation.scenario import Scenario
 
 if sys.version_info >= (3, 11):
@@ -120,6 +124,7 @@ _SCHEMA: dict[str, Any] = {
     "output": {"dir": str, "figures": bool, "html": bool, "dt": float, "package_dirs": dict},
     "check": {"force": bool, "max_error": float, "settle": float},
     "loop": "options",  # RealisticLoop's declared options (fjrobots.options.from_table)
+    "start": "options",  # StartOptions' declared options
     "adaptation": "options",  # AdaptationGains' fields
 }  # fmt: skip
 _KINDS = {
@@ -282,7 +287,8 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         t_final=t_final,
         integrator=integrator,
         name=data.get("name", path.stem),
-    ).replace(loop=loop)
+    ).replace(loop=loop, start=from_table(data.get("start", {}), StartOptions,
+                                          f"{path}: [start]"))  # fmt: skip
     out = data.get("output", {})
     if "dt" in out:
         scenario = scenario.replace(output_dt=float(out["dt"]))

@@ -15,8 +15,8 @@ A parameter is named ``namespace.field``:
     ``loop.*`` parameter.
 ``robot.<J|B|Km|F>``
     the plant's and the nominal model's flexible-joint parameter (both: no mismatch).
-``scenario.t_final``, ``scenario.observer``
-    the horizon [s] and the observer start.
+``scenario.t_final``, ``scenario.observer``, ``scenario.soft_start``
+    the horizon [s], the observer start and the soft start [s] (either loop).
 
 Each run goes through :func:`fjrobots.run`: the design for its loop, the pre-run check, the
 warnings (in the row's message) and the verdict (its ``status``) are those of a single run.
@@ -116,7 +116,7 @@ def _check_name(name: str) -> None:
         "gains": [x.name for x in dataclasses.fields(Gains)] + ["tau"],
         "loop": _loop_option(name)[1] + ["noise"],
         "robot": ["J", "B", "Km", "F"],
-        "scenario": ["t_final", "observer"],
+        "scenario": ["t_final", "observer", "soft_start"],
     }
     if ns not in allowed:
         raise InvalidParameterError(
@@ -319,6 +319,8 @@ def apply_parameters(scenario, params: Mapping[str, object]):
         scenario = scenario.replace(
             initial=dataclasses.replace(scenario.initial, observer=sc["observer"])
         )
+    if "soft_start" in sc:
+        scenario = scenario.replace(start=scenario.start.replace(soft_start=sc["soft_start"]))
     loop = None if kind == "ideal" else replace_flat(scenario.loop or RealisticLoop(), lp)
     t_final = float(sc.get("t_final", scenario.t_final))
     return dataclasses.replace(scenario, t_final=t_final, loop=loop)
