@@ -49,8 +49,8 @@ __all__ = ["DEFAULT_SOFT_START", "WARN_PREDICTED_ERROR", "covered_by_check", "pr
 WARN_PREDICTED_ERROR = 1e-3
 
 #: The soft start [s] a run of designed gains gets on a robot with URDF effort limits, in
-#: either loop: from rest off the reference, the design asks several times those limits
-#: within 0.1 s of the start, and within them after a 1 s blend (benchmarks/README.md).
+#: either loop: from rest on a moving reference the design asks several times those limits
+#: within 0.1 s of the start, within them with a 1 s blend (benchmarks/README.md).
 DEFAULT_SOFT_START = 1.0
 
 
