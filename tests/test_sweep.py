@@ -93,6 +93,10 @@ def test_apply_parameters_aliases():
     assert apply_parameters(sc, {"loop": "sampled"}).loop == fjrobots.RealisticLoop()
     with pytest.raises(InvalidParameterError, match="takes no loop"):
         apply_parameters(sc, {"loop": "ideal", "loop.rate": 2000.0})
+    # the soft start is the scenario's, in either loop
+    (half,) = parse_parameter("scenario.soft_start=0.5").values
+    soft = apply_parameters(sc, {"loop": "ideal", "scenario.soft_start": half})
+    assert soft.loop is None and soft.start.soft_start == 0.5
 
 
 def test_sweep_writes_one_row_per_run_and_resumes(tmp_path):
