@@ -102,6 +102,12 @@ soft_start = 0.5
     r = SampledResult.load(tmp_path / "o" / "result.npz")
     assert r.controller == "dsc-aw" and r.metadata["soft_start"] == 0.5
     assert r.torque_limit.tolist() == [60.0, 40.0, 20.0]
+    for table, says in (("soft_start = -1", "[start]: soft_start is -1"),
+                        ("bogus = 1", "[start]: unknown key(s) bogus; allowed: soft_start.")):
+        f.write_text(f't_final = 0.02\n[robot]\nsource = "{paper_urdf_path()}"\n[start]\n{table}\n')
+        code, _, err = run(["simulate", str(f), "--out", str(tmp_path / "x"), *QUIET], capsys)
+        assert_user_error(code, err, f"{f}: {says}")
+        assert not (tmp_path / "x").exists()
 
 
 @pytest.mark.parametrize(("flags", "pattern"), [

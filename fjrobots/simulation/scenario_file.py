@@ -287,8 +287,7 @@ def _build(path: Path, data: dict) -> ScenarioFile:
         t_final=t_final,
         integrator=integrator,
         name=data.get("name", path.stem),
-    ).replace(loop=loop, start=from_table(data.get("start", {}), StartOptions,
-                                          f"{path}: [start]"))  # fmt: skip
+    ).replace(loop=loop, start=from_table(data.get("start", {}), StartOptions, "[start]"))
     out = data.get("output", {})
     if "dt" in out:
         scenario = scenario.replace(output_dt=float(out["dt"]))
