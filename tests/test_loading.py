@@ -873,3 +873,16 @@ def test_an_mjcf_loads_the_model_of_its_urdf_and_sdf_is_one_line(tmp_path):
     if not pinocchio.WITH_SDFORMAT:
         with pytest.raises(ModelLoadError, match="reads no SDF"):
             load_rigid_model(str(sdf))
+
+
+@pytest.mark.parametrize("lock", [None, {"j1": 0.3}])
+def test_a_fixed_joint_with_a_mimic_tag_stays_fixed(tmp_path, lock):
+    """Some files (TALOS's gripper) tag fixed joints with <mimic>: such a joint does not move,
+    whether its leader is controlled or locked, and the chain loads."""
+    mimic = '<mimic joint="j1" multiplier="2" offset="0.1"/>'
+    text = U.robot('<link name="base"/>', U.link("l1"), U.link("l2"), U.link("l3"),
+                   U.joint("j1", "base", "l1", z=0.0),
+                   U.joint("j2", "l1", "l2", jtype="fixed", extra=mimic),
+                   U.joint("j3", "l2", "l3", axis="1 0 0"))  # fmt: skip
+    m = load_rigid_model(U.write(tmp_path, text), lock=lock)
+    assert m.joint_names == (("j3",) if lock else ("j1", "j3")) and not m.has_mimic

@@ -495,10 +495,11 @@ def _choose_root(tree: _Tree, src: RobotSource, root, tip, locks: dict, notes: l
 
 
 def _follow_mimics(tree: _Tree, kept: list[str], locks: dict, notes: list) -> None:
-    """A mimic joint whose leader is locked is locked where the mimic rule puts it."""
+    """A mimic joint whose leader is locked is locked where the mimic rule puts it (a fixed
+    joint with a ``<mimic>`` tag, as some files have, stays fixed)."""
     for name in kept:
         m = tree.joints[name].find("mimic")
-        if m is None or name in locks:
+        if m is None or name in locks or tree.jtype(name) == "fixed":
             continue
         leader = m.get("joint")
         if leader in locks:
@@ -518,6 +519,9 @@ def _followers(tree: _Tree, kept: list[str], active: list[str], notes: list):
     out: dict[str, str] = {}
     for name in kept:
         m = tree.joints[name].find("mimic")
+        if m is not None and tree.jtype(name) == "fixed":
+            tree.joints[name].remove(m)  # nothing to follow: a fixed joint does not move
+            continue
         if m is None or m.get("joint") not in active:
             if m is not None and name not in active:
                 tree.joints[name].remove(m)
