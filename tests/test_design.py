@@ -421,8 +421,11 @@ def test_tune_improves_on_a_poor_start_on_the_paper_arm():
     res = tune(sc, start=poor, iterations=2, workers=1)
     assert res.improved and res.best.passed
     assert res.best.rms < 0.5 * res.start.rms
-    # Independent: simulate the returned gains again.
-    r = fj.simulate(sc.replace(gains=res.best.gains))
+    # Independent: simulate the returned gains again, with the start the candidates had.
+    from fjrobots.simulation.runner import soft_start_for
+
+    start = fj.StartOptions(soft_start=soft_start_for(sc))
+    r = fj.simulate(sc.replace(gains=res.best.gains, start=start))
     assert np.max(rms_over(r.t, r.q - r.q_d, 0.5, 1.0)) == pytest.approx(res.best.rms, rel=1e-6)
 
 

@@ -88,9 +88,10 @@ def _vec(x) -> str:
 
 
 def scenario_toml(robot, source: str | None, args, gains, note: str,
-                  folder: Path | None = None) -> str:  # fmt: skip
-    """TOML text of a scenario that `fjrobots simulate` runs as it is; a URDF path is written
-    relative to ``folder`` (the file's own, as a scenario file reads its paths)."""
+                  folder: Path | None = None, soft_start: float = 0.0) -> str:  # fmt: skip
+    """TOML text of a scenario that `fjrobots simulate` runs as it is (with the soft start
+    [s] the candidates ran with); a URDF path is written relative to ``folder`` (the file's
+    own, as a scenario file reads its paths)."""
     import numpy as np
 
     from fjrobots.model.urdf import paper_urdf_path
@@ -120,6 +121,8 @@ def scenario_toml(robot, source: str | None, args, gains, note: str,
               for k, v in gains.as_dict().items()]  # fmt: skip
     if args.rate is not None and not args.gains_only:  # run as tuned: the sampled loop
         lines += ["", "[loop]", f"rate = {args.rate:.17g}"]
+    if soft_start and not args.gains_only:  # and its start: given gains get none by default
+        lines += ["", "[start]", f"soft_start = {soft_start:.17g}"]
     if args.package_dir and not args.gains_only:  # a xacro's $(find NAME), meshes
         dirs = {k: str(Path(v).expanduser().resolve()) for k, v in args.package_dir}
         if folder is not None:
@@ -165,7 +168,10 @@ def run(args: argparse.Namespace) -> int:
             + f", check margin {b.margin:.3g} 1/s, peak |u| "
             f"{b.peak_torque:.3g}" + (" x the limit" if args.torque_limit != "none" else
                                        " N m"))  # fmt: skip
-    atomic_write_text(out, scenario_toml(robot, source, args, b.gains, note, out.parent))
+    from fjrobots.simulation.runner import soft_start_for
+
+    atomic_write_text(out, scenario_toml(robot, source, args, b.gains, note, out.parent,
+                                         soft_start=soft_start_for(scenario)))  # fmt: skip
     print(f"{len(res.trials)} designs tried; best: {note}")
     print(f"wrote {out}" + ("" if args.gains_only else f" (run it: fjrobots simulate {out})"))
     return 0
