@@ -273,3 +273,36 @@ def test_the_soft_start_leaves_the_steady_run_as_it_is():
     np.testing.assert_allclose(rms_over(soft.t, soft.q - soft.q_d, 5.0, 10.0),
                                rms_over(hard.t, hard.q - hard.q_d, 5.0, 10.0), rtol=1e-6)
     assert soft_start_for(fj.paper_scenario()) == 0.0
+
+
+def test_a_full_disk_is_one_line_that_says_so_and_leaves_nothing(tmp_path, capsys, monkeypatch):
+    """ENOSPC while the outputs are written: one line naming the full device and the fix,
+    exit 2, no --out folder left; another OSError keeps the guard's own line."""
+    import errno
+
+    from fjrobots.simulation.result import SimulationResult
+
+    def full(self, path):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(SimulationResult, "save", full)
+    out = tmp_path / "o"
+    assert main(["simulate", "paper", "--t-final", "0.05", "--out", str(out), "--quiet",
+                 "--no-figures", "--no-html"]) == 2  # fmt: skip
+    err = _error_lines(capsys.readouterr().err)
+    assert len(err) == 1 and "no space left on the device while writing" in err[0], err
+    assert "free some space" in err[0] and not out.exists()
+
+    def denied(self, path):
+        raise OSError(errno.EACCES, "Permission denied", str(path))
+
+    monkeypatch.setattr(SimulationResult, "save", denied)
+    assert main(["simulate", "paper", "--t-final", "0.05", "--out", str(out), "--quiet",
+                 "--no-figures", "--no-html"]) == 2  # fmt: skip
+    err = _error_lines(capsys.readouterr().err)
+    assert len(err) == 1 and "PermissionError" in err[0] and "space" not in err[0], err
+
+
+def _error_lines(err: str) -> list[str]:
+    """The lines of ``err`` that are not warnings (the test fails on a traceback's too)."""
+    return [ln for ln in err.splitlines() if not ln.startswith("fjrobots: warning: ")]

@@ -228,6 +228,10 @@ def _sigterm_unwinds() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+#: The errors of a full disk (or quota): one line that says so and what to do.
+_DISK_FULL = (28, 122)  # ENOSPC, EDQUOT
+
+
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
@@ -251,6 +255,11 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # noqa: BLE001 - whatever escapes: one line, not a traceback
         if args.traceback:
             raise
+        if isinstance(e, OSError) and e.errno in _DISK_FULL:
+            where = f" while writing {e.filename}" if e.filename else ""
+            print(f"fjrobots: error: no space left on the device{where}; "
+                  "free some space, or write elsewhere (--out)", file=sys.stderr)  # fmt: skip
+            return 2
         print(f"fjrobots: error: {type(e).__name__}: {first_line(e)} (--traceback shows the "
               "traceback)", file=sys.stderr)  # fmt: skip
         return 2
