@@ -12,8 +12,10 @@ sampled at ``--rate``), the scenario is run through
 - a scenario file with ``[robot] source`` and ``[loop] rate``,
 
 and the table gives each door's status, steady RMS tracking error (the largest joint's, over
-[settle, t_final]), its relative spread against the Python door, and the warnings (the same
-set everywhere). Usage::
+[settle, t_final]), its relative spread against the Python door, and the run's warnings as the
+result records them (``result.warnings``, a comparison's or a sweep row's ``warnings``: the
+same set everywhere; a robot's load lines, such as friction it does not model, are the
+loader's, said once where the robot is loaded). Usage::
 
     python benchmarks/doors.py --t-final 10 --out benchmarks/results/doors.md
 """
@@ -109,7 +111,7 @@ def door_simulate(robot, T, rate, tmp):
     if "pre-run check" in error:
         return REFUSED
     r = fj.SimulationResult.load(out / "result.npz")
-    return r.status, summary_metrics(r)["rms_tracking_error"], said
+    return r.status, summary_metrics(r)["rms_tracking_error"], list(r.warnings)
 
 
 def door_compare(robot, T, rate, tmp):
@@ -119,7 +121,7 @@ def door_compare(robot, T, rate, tmp):
     rc, said, error = _cli(["compare-controllers", robot, "--controllers", "dsc", "--t-final", str(T),
                      "--rate", str(rate), "--out", str(out), "--quiet", *_lock_flags(robot)])
     m = json.loads((out / "compare.json").read_text())["metrics"]["dsc"]
-    return m["status"], m.get("rms_tracking_error"), said
+    return m["status"], m.get("rms_tracking_error"), list(m.get("warnings") or [])
 
 
 def door_sweep(robot, T, rate, tmp):
@@ -142,7 +144,7 @@ def door_file(robot, T, rate, tmp):
     if "pre-run check" in error:
         return REFUSED
     r = fj.SimulationResult.load(out / "result.npz")
-    return r.status, summary_metrics(r)["rms_tracking_error"], said
+    return r.status, summary_metrics(r)["rms_tracking_error"], list(r.warnings)
 
 
 DOORS = {"python": door_python, "simulate": door_simulate, "compare": door_compare,
