@@ -200,34 +200,17 @@ def rt_euler(X, CE, h, dw):  # pragma: no cover - compiled
 
 @njit(cache=True, inline="always")
 def _spd_solve(M, hF, b, S):  # pragma: no cover - compiled
-    """b <- (M + diag(hF))^-1 b by Cholesky, only M's upper triangle read (M + diag(hF)
-    symmetric positive definite); S (n, n): workspace."""
+    """b <- (M + diag(hF))^-1 b by Cholesky (:func:`id_cholesky`, in place in S), only M's
+    upper triangle read (M + diag(hF) symmetric positive definite); S (n, n): workspace."""
     n = b.shape[0]
-    for i in range(n):  # S = M + h F (full, from the upper triangle)
-        for j in range(n):
-            S[i, j] = M[i, j] if i <= j else M[j, i]
+    for i in range(n):  # S's upper triangle = M + h F
+        for j in range(i, n):
+            S[i, j] = M[i, j]
         S[i, i] += hF[i]
-    for j in range(n):  # Cholesky S = L L^T, L in the lower triangle of S
-        d = S[j, j]
-        for k in range(j):
-            d -= S[j, k] * S[j, k]
-        d = np.sqrt(d)
-        S[j, j] = d
-        for i in range(j + 1, n):
-            acc = S[i, j]
-            for k in range(j):
-                acc -= S[i, k] * S[j, k]
-            S[i, j] = acc / d
-    for i in range(n):  # L y = b
-        acc = b[i]
-        for k in range(i):
-            acc -= S[i, k] * b[k]
-        b[i] = acc / S[i, i]
-    for i in range(n - 1, -1, -1):  # L^T x = y
-        acc = b[i]
-        for k in range(i + 1, n):
-            acc -= S[k, i] * b[k]
-        b[i] = acc / S[i, i]
+    if not id_cholesky(S, S):
+        b[:] = np.nan
+        return
+    _cho_solve(S, b)
 
 
 @njit(cache=True)
