@@ -123,11 +123,6 @@ class PinocchioModel:
         state["visual_model"] = None
         return state
 
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        if self.has_mimic:
-            _restore_mimic_joints(self.model, self.spec)
-
     @property
     def name(self) -> str:
         return self.model.name

@@ -20,21 +20,18 @@ applied, plus the commanded torque, the measurements and the time each joint spe
 
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Literal
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import integrate
 
-from fjrobots._validation import check_recorded_size, per_joint, positive_scalar
-from fjrobots.control.realtime import DISCRETISATIONS, RealTimeController
+from fjrobots._validation import check_recorded_size, per_joint
+from fjrobots.control.realtime import RealTimeController
 from fjrobots.exceptions import (
     InvalidParameterError,
-    ScenarioError,
     SimulationDivergedError,
     SimulationError,
 )
