@@ -67,12 +67,41 @@ def _init_worker(parent: int) -> None:  # pragma: no cover - runs in the worker 
 def process_pool(workers: int):
     """A ``ProcessPoolExecutor`` of ``workers`` fresh interpreters (spawn: a forked child of
     a process that runs Pinocchio's or numba's threads can deadlock) that die with this
-    process, SIGKILL included. Stop it with :func:`stop_pool` on an error."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    process, SIGKILL included. Stop it with :func:`stop_pool` on an error.
 
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(
+    The workers are started here, each taking one empty task, with Ctrl-C and SIGTERM held
+    until they all have: a stop in the middle of a worker's start would leave it reading a
+    closed pipe (a traceback on the command's stderr)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, wait
+
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(
         "spawn"), initializer=_init_worker, initargs=(os.getpid(),))  # fmt: skip
+    with _signals_held():
+        wait([pool.submit(os.getpid) for _ in range(workers)])
+    return pool
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM recorded, not acted on, inside; the first one recorded is raised
+    as KeyboardInterrupt on leaving (in the main thread; elsewhere nothing is held)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    held = (signal.SIGINT, signal.SIGTERM)
+    previous = {s: signal.signal(s, lambda sig, frame: caught.append(sig)) for s in held}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            if handler is not None:  # None: a handler not set from Python, left as it is
+                signal.signal(s, handler)
+    if caught:
+        raise KeyboardInterrupt
 
 
 def stop_pool(pool) -> None:
